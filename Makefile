@@ -1,0 +1,29 @@
+# Two front-door targets: `make run` (SITL vehicle + control loop + TUI) and
+# `make test`. Each creates or updates the local virtual environment itself.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test bench experiment clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/groundstation
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/groundstation bench --out out/bench
+
+experiment: $(STAMP)
+	$(BIN)/groundstation experiment --vehicle leonard --case nominal --case disturbed --controller pd --controller rpd --controller pid --seed 1 --out out/experiment
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

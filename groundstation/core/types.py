@@ -1,0 +1,149 @@
+"""Plain data records shared by the control loop, the links and the simulator.
+
+Conventions (design.md §1): SI units, NED earth frame, z is depth (positive
+down), angles in radians, times in seconds. Fossen's symbols map to names as
+eta = pose [x, y, z, roll, pitch, yaw] (earth frame), nu = body velocity
+[u, v, w, p, q, r], tau = body wrench [X, Y, Z, K, M, N] (N, N*m).
+
+This module imports nothing but the standard library, so every layer can use it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+NAN = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """The latest vehicle measurements, as a link delivers them to the loop.
+
+    Each sensor carries its own vehicle-clock stamp, because depth and attitude
+    arrive at different rates. A field the vehicle has not reported yet is NaN.
+
+    Attributes:
+        seq: sample sequence number from the vehicle (monotonic per session).
+        depth_m: depth below the surface, m, positive down.
+        depth_stamp_s: vehicle time of the depth sample, s.
+        roll_rad, pitch_rad, yaw_rad: attitude (ZYX Euler), rad.
+        roll_rate_rad_s, pitch_rate_rad_s, yaw_rate_rad_s: body rates p, q, r, rad/s.
+        attitude_stamp_s: vehicle time of the attitude sample, s.
+        received_s: local monotonic time at which the link received it, s.
+        vehicle_armed: the vehicle's own armed flag (ESC enabled).
+        thrust_timeout: the vehicle zeroed its thrusters because commands stopped.
+    """
+
+    seq: int
+    depth_m: float
+    depth_stamp_s: float
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    roll_rate_rad_s: float = 0.0
+    pitch_rate_rad_s: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    attitude_stamp_s: float = NAN
+    received_s: float = NAN
+    vehicle_armed: bool = True
+    thrust_timeout: bool = False
+
+    def is_finite(self) -> bool:
+        """True when every measurement the loop uses is a finite number."""
+        return all(
+            math.isfinite(v)
+            for v in (
+                self.depth_m,
+                self.depth_stamp_s,
+                self.roll_rad,
+                self.pitch_rad,
+                self.yaw_rad,
+                self.roll_rate_rad_s,
+                self.pitch_rate_rad_s,
+                self.yaw_rate_rad_s,
+            )
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class ThrusterCommand:
+    """Normalised thruster commands, one per thruster, each in [-1, 1].
+
+    1 is full forward thrust of that thruster (design.md §1). ``telemetry_seq``
+    echoes the seq of the telemetry sample the command was computed from, so
+    the vehicle side can measure sample-to-command latency.
+    """
+
+    seq: int
+    commands: tuple[float, ...]
+    telemetry_seq: int = -1
+    armed: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class DepthReference:
+    """Desired heave trajectory sample: z_d, z_dot_d, z_ddot_d (m, m/s, m/s^2)."""
+
+    depth_m: float
+    depth_rate_m_s: float = 0.0
+    depth_accel_m_s2: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControlInfo:
+    """Diagnostics of one controller step on the heave axis (earth frame, N).
+
+    Read alike by the recorder, the TUI and the PD/RPD comparisons. For PD the
+    observer and sign fields are zero. Sign convention: the commanded heave
+    force is ``feedforward_n + p_term_n + d_term_n + disturbance_term_n +
+    sign_term_n`` (before saturation), positive down.
+
+    Attributes:
+        feedforward_n: M eta_dd_d + C eta_dot_d + D eta_dot_d + g (eqs. 9, 27).
+        p_term_n: -Kp e.
+        d_term_n: -Kd e_dot.
+        disturbance_term_n: -M d_hat (eq. 27).
+        sign_term_n: -K_hat Sign(e_dot) (eq. 27).
+        disturbance_est_m_s2: the observer's d_hat (Xi_hat), m/s^2 (eq. 26).
+        k_hat: adaptive sign gain K_hat (eq. 28), N.
+        error_m: e = z - z_d, m.
+        error_rate_m_s: e_dot, m/s.
+        saturated: the allocation could not deliver the commanded force.
+    """
+
+    feedforward_n: float = 0.0
+    p_term_n: float = 0.0
+    d_term_n: float = 0.0
+    disturbance_term_n: float = 0.0
+    sign_term_n: float = 0.0
+    disturbance_est_m_s2: float = 0.0
+    k_hat: float = 0.0
+    error_m: float = 0.0
+    error_rate_m_s: float = 0.0
+    saturated: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStats:
+    """Health of a vehicle link, as every ``VehicleLink`` reports it.
+
+    Attributes:
+        connected: the vehicle is seen alive (liveliness / heartbeat).
+        rate_hz: telemetry samples received per second (recent average).
+        sample_age_s: local time since the newest accepted sample, s (inf if none).
+        received: telemetry samples accepted.
+        rejected: messages dropped as malformed, wrong version, non-finite or out of range.
+        dropped: samples lost, from sequence gaps.
+        sent: commands sent.
+        detail: link-specific counters (e.g. signing rejects).
+    """
+
+    connected: bool = False
+    rate_hz: float = 0.0
+    sample_age_s: float = math.inf
+    received: int = 0
+    rejected: int = 0
+    dropped: int = 0
+    sent: int = 0
+    detail: dict[str, float] = field(default_factory=dict)
