@@ -1,0 +1,277 @@
+"""Zenoh key expressions and payload schema, version 1 — the one place they are defined.
+
+Every key lives under ``auv/<id>/``:
+
+=========================  =========  ==========================  =====================
+key                        kind       payload                     direction
+=========================  =========  ==========================  =====================
+``telemetry``              pub/sub    binary ``Telemetry``        vehicle -> loop
+``command``                pub/sub    binary ``ThrusterCommand``  loop -> vehicle
+``truth``                  pub/sub    binary ``GroundTruth``      simulator -> scoring
+``sim/admin``              queryable  JSON request / JSON reply   anyone -> simulator
+``loop/status``            pub/sub    JSON ``status``             loop -> TUI (20-50 Hz)
+``loop/command``           queryable  JSON request / JSON reply   TUI, scripts -> loop
+``alive/vehicle``          liveliness token                       vehicle
+``alive/loop``             liveliness token                       control loop
+=========================  =========  ==========================  =====================
+
+Binary payloads are little-endian ``struct`` records with a 8-byte header
+``magic u8 (0xA5) | version u8 (1) | kind u8 | flags u8 | seq u32``. JSON
+payloads are objects with ``"v": 1``. Decoders raise ``WireError`` with the
+reason on anything malformed, truncated, of the wrong version, non-finite or
+out of range; receivers drop such messages and count them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from dataclasses import dataclass
+from typing import Any
+
+from groundstation.core.types import Telemetry, ThrusterCommand
+
+VERSION = 1
+MAGIC = 0xA5
+KIND_TELEMETRY = 1
+KIND_COMMAND = 2
+KIND_TRUTH = 3
+
+FLAG_ARMED = 0x01
+FLAG_THRUST_TIMEOUT = 0x02
+
+MAX_THRUSTERS = 16
+MAX_ABS_DEPTH_M = 1000.0
+MAX_ABS_ANGLE_RAD = 2.0 * math.pi
+MAX_ABS_RATE_RAD_S = 50.0
+MAX_ABS_COMMAND = 1.0
+MAX_ABS_POSITION_M = 1.0e5
+MAX_ABS_VELOCITY = 100.0
+MAX_JSON_BYTES = 65536
+
+_HEADER = struct.Struct("<BBBBI")
+# time_s, depth_m, depth_stamp_s, roll, pitch, yaw, p, q, r, attitude_stamp_s
+_TELEMETRY = struct.Struct("<BBBBI10d")
+# telemetry_seq (i64), n_thrusters (u8), then n doubles
+_COMMAND_HEAD = struct.Struct("<BBBBIqB")
+# time_s, eta(6), nu(6), heave force applied (N), n_thrusters, then n thrust forces
+_TRUTH_HEAD = struct.Struct("<BBBBI14dB")
+
+
+class WireError(ValueError):
+    """A payload could not be decoded; ``str(err)`` is the reason."""
+
+
+def key(vehicle_id: str, leaf: str) -> str:
+    """The key expression ``auv/<vehicle_id>/<leaf>``; rejects ids zenoh cannot carry."""
+    if not vehicle_id or any(c in vehicle_id for c in "/*$?#"):
+        raise ValueError(f"vehicle id {vehicle_id!r} must be non-empty and free of / * $ ? #")
+    return f"auv/{vehicle_id}/{leaf}"
+
+
+TELEMETRY = "telemetry"
+COMMAND = "command"
+TRUTH = "truth"
+SIM_ADMIN = "sim/admin"
+LOOP_STATUS = "loop/status"
+LOOP_COMMAND = "loop/command"
+ALIVE_VEHICLE = "alive/vehicle"
+ALIVE_LOOP = "alive/loop"
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruth:
+    """Simulator state for scoring (never used for control).
+
+    Attributes:
+        seq: sample counter.
+        time_s: simulated time, s.
+        eta: pose [x, y, z, roll, pitch, yaw] (m, rad), NED.
+        nu: body velocity [u, v, w, p, q, r] (m/s, rad/s).
+        heave_force_n: earth-frame heave force the thrusters delivered, N (positive down).
+        thrust_n: per-thruster force actually produced, N.
+    """
+
+    seq: int
+    time_s: float
+    eta: tuple[float, ...]
+    nu: tuple[float, ...]
+    heave_force_n: float
+    thrust_n: tuple[float, ...]
+
+
+def _check_header(data: bytes, kind: int, min_len: int) -> tuple[int, int]:
+    if len(data) < _HEADER.size:
+        raise WireError(f"truncated: {len(data)} bytes, header needs {_HEADER.size}")
+    magic, version, got_kind, flags, seq = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise WireError(f"bad magic 0x{magic:02x}")
+    if version != VERSION:
+        raise WireError(f"unsupported version {version} (this build speaks {VERSION})")
+    if got_kind != kind:
+        raise WireError(f"wrong kind {got_kind}, expected {kind}")
+    if len(data) < min_len:
+        raise WireError(f"truncated: {len(data)} bytes, need {min_len}")
+    return flags, seq
+
+
+def _check_finite(name: str, values: tuple[float, ...], bound: float) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise WireError(f"{name}: non-finite value {v}")
+        if abs(v) > bound:
+            raise WireError(f"{name}: {v} out of range (|x| <= {bound})")
+
+
+def encode_telemetry(t: Telemetry, time_s: float) -> bytes:
+    """Pack a telemetry sample (``time_s`` = vehicle clock at publication)."""
+    flags = (FLAG_ARMED if t.vehicle_armed else 0) | (FLAG_THRUST_TIMEOUT if t.thrust_timeout else 0)
+    return _TELEMETRY.pack(
+        MAGIC, VERSION, KIND_TELEMETRY, flags, t.seq & 0xFFFFFFFF,
+        time_s, t.depth_m, t.depth_stamp_s, t.roll_rad, t.pitch_rad, t.yaw_rad,
+        t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s, t.attitude_stamp_s,
+    )
+
+
+def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
+    """Unpack and validate a telemetry sample; raises ``WireError``."""
+    _check_header(data, KIND_TELEMETRY, _TELEMETRY.size)
+    if len(data) != _TELEMETRY.size:
+        raise WireError(f"telemetry must be {_TELEMETRY.size} bytes, got {len(data)}")
+    (_, _, _, flags, seq, time_s, depth, depth_stamp, roll, pitch, yaw, p, q, r,
+     att_stamp) = _TELEMETRY.unpack(data)
+    _check_finite("time_s", (time_s, depth_stamp, att_stamp), 1.0e9)
+    _check_finite("depth_m", (depth,), MAX_ABS_DEPTH_M)
+    _check_finite("attitude_rad", (roll, pitch, yaw), MAX_ABS_ANGLE_RAD)
+    _check_finite("rates_rad_s", (p, q, r), MAX_ABS_RATE_RAD_S)
+    return Telemetry(
+        seq=seq, depth_m=depth, depth_stamp_s=depth_stamp, roll_rad=roll, pitch_rad=pitch,
+        yaw_rad=yaw, roll_rate_rad_s=p, pitch_rate_rad_s=q, yaw_rate_rad_s=r,
+        attitude_stamp_s=att_stamp, received_s=received_s,
+        vehicle_armed=bool(flags & FLAG_ARMED), thrust_timeout=bool(flags & FLAG_THRUST_TIMEOUT),
+    )
+
+
+def encode_command(c: ThrusterCommand) -> bytes:
+    """Pack normalised thruster commands."""
+    n = len(c.commands)
+    if not 0 < n <= MAX_THRUSTERS:
+        raise WireError(f"thruster count {n} not in 1..{MAX_THRUSTERS}")
+    head = _COMMAND_HEAD.pack(MAGIC, VERSION, KIND_COMMAND, FLAG_ARMED if c.armed else 0,
+                              c.seq & 0xFFFFFFFF, c.telemetry_seq, n)
+    return head + struct.pack(f"<{n}d", *c.commands)
+
+
+def decode_command(data: bytes, expected_thrusters: int | None = None) -> ThrusterCommand:
+    """Unpack and validate thruster commands (each in [-1, 1]); raises ``WireError``."""
+    flags, seq = _check_header(data, KIND_COMMAND, _COMMAND_HEAD.size)
+    *_, telemetry_seq, n = _COMMAND_HEAD.unpack_from(data)
+    if not 0 < n <= MAX_THRUSTERS:
+        raise WireError(f"thruster count {n} not in 1..{MAX_THRUSTERS}")
+    if expected_thrusters is not None and n != expected_thrusters:
+        raise WireError(f"{n} thruster commands for a vehicle with {expected_thrusters}")
+    if len(data) != _COMMAND_HEAD.size + 8 * n:
+        raise WireError(f"command with {n} thrusters must be {_COMMAND_HEAD.size + 8 * n} bytes, got {len(data)}")
+    commands = struct.unpack_from(f"<{n}d", data, _COMMAND_HEAD.size)
+    _check_finite("commands", commands, MAX_ABS_COMMAND)
+    return ThrusterCommand(seq=seq, commands=commands, telemetry_seq=telemetry_seq,
+                           armed=bool(flags & FLAG_ARMED))
+
+
+def encode_truth(g: GroundTruth) -> bytes:
+    """Pack a ground-truth sample."""
+    n = len(g.thrust_n)
+    head = _TRUTH_HEAD.pack(MAGIC, VERSION, KIND_TRUTH, 0, g.seq & 0xFFFFFFFF, g.time_s,
+                            *g.eta, *g.nu, g.heave_force_n, n)
+    return head + struct.pack(f"<{n}d", *g.thrust_n)
+
+
+def decode_truth(data: bytes) -> GroundTruth:
+    """Unpack and validate a ground-truth sample; raises ``WireError``."""
+    _, seq = _check_header(data, KIND_TRUTH, _TRUTH_HEAD.size)
+    fields = _TRUTH_HEAD.unpack_from(data)
+    time_s, eta, nu, heave, n = fields[5], fields[6:12], fields[12:18], fields[18], fields[19]
+    if n > MAX_THRUSTERS or len(data) != _TRUTH_HEAD.size + 8 * n:
+        raise WireError(f"truth with {n} thrusters has wrong length {len(data)}")
+    thrust = struct.unpack_from(f"<{n}d", data, _TRUTH_HEAD.size)
+    _check_finite("time_s", (time_s,), 1.0e9)
+    _check_finite("eta", eta, MAX_ABS_POSITION_M)
+    _check_finite("nu", nu, MAX_ABS_VELOCITY)
+    _check_finite("thrust_n", (heave, *thrust), 1.0e4)
+    return GroundTruth(seq=seq, time_s=time_s, eta=eta, nu=nu, heave_force_n=heave, thrust_n=thrust)
+
+
+# ---- JSON payloads: simulator admin, loop status, operator commands ----------
+
+SIM_ADMIN_COMMANDS = ("status", "reset", "scenario", "pause", "resume", "seed", "lockstep")
+"""Simulator admin requests: ``{"v":1, "cmd": <one of these>, "args": {...}}``.
+
+- ``status``: reply ``{"ok": true, "status": {...}}`` (time, paused, lockstep, rejects, latency, ...).
+- ``reset``: ``args`` may hold ``depth_m`` (initial depth, default 0) — state, time and sensors reset.
+- ``scenario``: ``args = {"name": "nominal"|"disturbed"|PATH}``.
+- ``pause`` / ``resume``: real-time clock only.
+- ``seed``: ``args = {"seed": int}``; takes effect at the next reset.
+- ``lockstep``: ``args = {"enabled": bool, "period_s": float}``.
+"""
+
+LOOP_COMMANDS = (
+    "arm", "disarm", "estop", "set_controller", "set_gains", "set_reference", "start_trajectory",
+    "stop_trajectory", "hold", "nudge", "ack_alarm", "shutdown", "status",
+)
+"""Operator requests to the loop: ``{"v":1, "cmd": <one of these>, "args": {...}}``.
+
+- ``arm`` / ``disarm`` / ``estop`` (zero thrust and disarm) / ``ack_alarm`` / ``shutdown``: no args.
+- ``set_controller``: ``{"name": "pd"|"rpd"|"pid"}`` (bumpless switch).
+- ``set_gains``: ``{"gains": {key: number}}`` for the active controller.
+- ``set_reference``: ``{"trajectory": "paper"|"hold:DEPTH"|PATH}``.
+- ``start_trajectory`` / ``stop_trajectory``: start the loaded trajectory at t = 0 / hold where it is.
+- ``hold``: hold the current measured depth. ``nudge``: ``{"delta_m": float}`` moves the hold set-point.
+Reply: ``{"v":1, "ok": bool, "reason": str}`` (reason says why a request was refused).
+"""
+
+
+def encode_json(obj: dict[str, Any]) -> bytes:
+    """Serialise a JSON payload, stamping the schema version."""
+    return json.dumps({"v": VERSION, **obj}, separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode_json(data: bytes) -> dict[str, Any]:
+    """Parse and version-check a JSON payload; raises ``WireError``."""
+    if len(data) > MAX_JSON_BYTES:
+        raise WireError(f"JSON payload of {len(data)} bytes exceeds {MAX_JSON_BYTES}")
+    try:
+        obj = json.loads(data, parse_constant=_reject_constant)
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise WireError(f"not JSON: {err}") from None
+    if not isinstance(obj, dict):
+        raise WireError("JSON payload must be an object")
+    if obj.get("v") != VERSION:
+        raise WireError(f"unsupported version {obj.get('v')!r} (this build speaks {VERSION})")
+    return obj
+
+
+def _reject_constant(name: str) -> float:
+    raise WireError(f"non-finite JSON constant {name}")
+
+
+def decode_request(data: bytes, allowed: tuple[str, ...]) -> tuple[str, dict[str, Any]]:
+    """Parse a ``{"v":1,"cmd":..,"args":{..}}`` request; returns (cmd, args)."""
+    obj = decode_json(data)
+    cmd = obj.get("cmd")
+    if cmd not in allowed:
+        raise WireError(f"unknown command {cmd!r}; expected one of {', '.join(allowed)}")
+    args = obj.get("args", {})
+    if not isinstance(args, dict):
+        raise WireError("args must be an object")
+    return cmd, args
+
+
+def encode_request(cmd: str, **args: Any) -> bytes:
+    """Build a request payload."""
+    return encode_json({"cmd": cmd, "args": args})
+
+
+def encode_reply(ok: bool, reason: str = "", **extra: Any) -> bytes:
+    """Build a reply payload ``{"v":1,"ok":..,"reason":..}``."""
+    return encode_json({"ok": ok, "reason": reason, **extra})

@@ -1,0 +1,51 @@
+"""Opening zenoh sessions the one way this project does it.
+
+Peer mode, multicast and gossip scouting off, explicit endpoints
+(ecosystem notes §2): the same code runs on one machine or several, peer to
+peer or through a router, with no change but the endpoints.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def session_config(
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    mode: str = "peer",
+    lease_ms: int | None = None,
+) -> zenoh.Config:
+    """A zenoh config with scouting off and the given endpoints.
+
+    Args:
+        listen: endpoints to listen on, e.g. ``["tcp/127.0.0.1:7447"]``.
+        connect: endpoints to connect to.
+        mode: ``"peer"`` (default) or ``"router"`` (a Python router, for tests and small setups).
+        lease_ms: transport lease; set it on the side others watch (the vehicle, the loop) so a
+            frozen process is noticed in about this time (default zenoh lease is 10 s).
+    """
+    conf: dict[str, object] = {
+        "mode": mode,
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "listen": {"endpoints": list(listen)},
+        "connect": {"endpoints": list(connect)},
+    }
+    if lease_ms is not None:
+        conf["transport"] = {"link": {"tx": {"lease": int(lease_ms)}}}
+    return zenoh.Config.from_json5(json.dumps(conf))
+
+
+def open_session(
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    mode: str = "peer",
+    lease_ms: int | None = None,
+) -> zenoh.Session:
+    """Open a session with ``session_config``; the caller must ``close()`` it."""
+    return zenoh.open(session_config(listen, connect, mode, lease_ms))
