@@ -1,0 +1,295 @@
+"""The vehicle model, one implementation for controller and simulator (design.md §2, eqs. 1-7).
+
+Body frame (paper eq. 3 and Fossen 2011):
+
+    M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau + external
+
+with ``eta = [x, y, z, phi, theta, psi]`` (pose, NED, z = depth down),
+``nu = [u, v, w, p, q, r]`` (body velocity), ``tau`` the body wrench from the
+thrusters [X, Y, Z, K, M, N] (N, N m). ``M = M_RB + M_A``; ``C = C_RB + C_A``
+in Fossen's skew-symmetric ``m2c`` form; ``D(nu) = D_lin + diag(|nu|) D_quad``;
+``g(eta)`` is Fossen's ``gvect`` (heave term ``-(W - B) cos(theta) cos(phi)``).
+
+The controller calls it with the nominal parameters, the simulator with the
+true ones. ``body_acceleration`` is the simulator's hot path (4 calls per RK4
+step) and works on Python floats with matrices cached per VehicleParams
+instance; the matrix functions are the readable reference it is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from groundstation.core.frames import jacobian, jacobian_derivative, jacobian_inverse, skew
+from groundstation.core.params import VehicleParams, frozen_array
+
+FloatArray = NDArray[np.float64]
+Rows = tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class _Derived:
+    """Matrices that depend only on the parameters, cached per instance."""
+
+    mass: FloatArray  # M, read-only
+    mass_rb: FloatArray  # M_RB, read-only
+    mass_rows: Rows  # M as nested float tuples (fast path)
+    mass_inv_rows: Rows  # M^-1 as nested float tuples (fast path)
+    damping_lin: tuple[float, ...]  # D_lin diagonal (fast path)
+    damping_quad: tuple[float, ...]  # D_quad diagonal (fast path)
+    moments_wb: tuple[float, float, float, float]  # (W - B, xgW - xbB, ygW - ybB, zgW - zbB)
+
+
+_CACHE: weakref.WeakKeyDictionary[VehicleParams, _Derived] = weakref.WeakKeyDictionary()
+
+
+def _rigid_body_mass(p: VehicleParams) -> FloatArray:
+    """M_RB about the body origin (Fossen 2011 eq. 3.44), inertia given about CG."""
+    m = p.mass_kg
+    s_rg = skew(p.cog_m)
+    out = np.zeros((6, 6))
+    out[:3, :3] = m * np.eye(3)
+    out[:3, 3:] = -m * s_rg
+    out[3:, :3] = m * s_rg
+    out[3:, 3:] = p.inertia_kg_m2 - m * s_rg @ s_rg
+    return out
+
+
+def _derived(p: VehicleParams) -> _Derived:
+    cached = _CACHE.get(p)
+    if cached is None:
+        m_rb = _rigid_body_mass(p)
+        mass = m_rb + np.diag(p.added_mass)
+        mass_inv = np.linalg.inv(mass)
+        cached = _Derived(
+            mass=frozen_array(mass, (6, 6), "mass"),
+            mass_rb=frozen_array(m_rb, (6, 6), "mass_rb"),
+            mass_rows=tuple(tuple(row) for row in mass.tolist()),
+            mass_inv_rows=tuple(tuple(row) for row in mass_inv.tolist()),
+            damping_lin=tuple(p.linear_damping.tolist()),
+            damping_quad=tuple(p.quadratic_damping.tolist()),
+            moments_wb=_hydrostatic_moments(p),
+        )
+        _CACHE[p] = cached
+    return cached
+
+
+def mass_matrix(p: VehicleParams) -> FloatArray:
+    """M = M_RB + M_A (paper eq. 3), (6, 6), read-only."""
+    return _derived(p).mass
+
+
+def _m2c(mass: FloatArray, nu: FloatArray) -> FloatArray:
+    """Fossen's m2c: the skew-symmetric C(nu) of a symmetric mass matrix."""
+    v, omega = nu[:3], nu[3:]
+    a = mass[:3, :3] @ v + mass[:3, 3:] @ omega
+    b = mass[3:, :3] @ v + mass[3:, 3:] @ omega
+    out = np.zeros((6, 6))
+    out[:3, 3:] = -skew(a)
+    out[3:, :3] = -skew(a)
+    out[3:, 3:] = -skew(b)
+    return out
+
+
+def _vec6(x: ArrayLike) -> FloatArray:
+    return np.asarray(x, dtype=np.float64).reshape(6)
+
+
+def coriolis_rigid_body(p: VehicleParams, nu: ArrayLike) -> FloatArray:
+    """C_RB(nu), (6, 6), skew-symmetric (Fossen m2c of M_RB)."""
+    return _m2c(_derived(p).mass_rb, _vec6(nu))
+
+
+def coriolis_added_mass(p: VehicleParams, nu: ArrayLike) -> FloatArray:
+    """C_A(nu), (6, 6), skew-symmetric (Fossen m2c of M_A = diag(added_mass))."""
+    return _m2c(np.diag(p.added_mass), _vec6(nu))
+
+
+def coriolis(p: VehicleParams, nu: ArrayLike) -> FloatArray:
+    """C(nu) = C_RB(nu) + C_A(nu), (6, 6)."""
+    return _m2c(_derived(p).mass, _vec6(nu))
+
+
+def damping(p: VehicleParams, nu: ArrayLike) -> FloatArray:
+    """D(nu) = D_lin + diag(|nu|) D_quad, (6, 6), positive semi-definite."""
+    return np.diag(p.linear_damping + p.quadratic_damping * np.abs(_vec6(nu)))
+
+
+def _hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
+    """(W - B, x_g W - x_b B, y_g W - y_b B, z_g W - z_b B) for gvect."""
+    w, b = p.weight_n, p.buoyancy_n
+    (xg, yg, zg), (xb, yb, zb) = p.cog_m.tolist(), p.cob_m.tolist()
+    return (w - b, xg * w - xb * b, yg * w - yb * b, zg * w - zb * b)
+
+
+def _restoring_floats(d: _Derived, roll_rad: float, pitch_rad: float) -> list[float]:
+    """Fossen's gvect as six floats (see ``restoring``)."""
+    wb, mx, my, mz = d.moments_wb
+    sth, cth = math.sin(pitch_rad), math.cos(pitch_rad)
+    sphi, cphi = math.sin(roll_rad), math.cos(roll_rad)
+    return [
+        wb * sth,
+        -wb * cth * sphi,
+        -wb * cth * cphi,
+        -my * cth * cphi + mz * cth * sphi,
+        mz * sth + mx * cth * cphi,
+        -mx * cth * sphi - my * sth,
+    ]
+
+
+def restoring(p: VehicleParams, eta: ArrayLike) -> FloatArray:
+    """Body-frame restoring vector g(eta) (Fossen gvect), vec6 N / N m.
+
+    It is the left-hand-side term of M nu_dot + C nu + D nu + g = tau, so at
+    level attitude its heave entry is B - W (negative for a heavy vehicle,
+    whose weight pushes it down, +z).
+    """
+    e = _vec6(eta)
+    return np.array(_restoring_floats(_derived(p), float(e[3]), float(e[4])))
+
+
+def body_acceleration(
+    p: VehicleParams,
+    eta: ArrayLike,
+    nu: ArrayLike,
+    tau_body: ArrayLike,
+    external_body: ArrayLike | None = None,
+) -> FloatArray:
+    """nu_dot = M^-1 (tau + external - C(nu) nu - D(nu) nu - g(eta)) (paper eq. 3).
+
+    Args:
+        p: vehicle parameters (true ones in the simulator).
+        eta: pose [x, y, z, roll, pitch, yaw], m / rad.
+        nu: body velocity [u, v, w, p, q, r], m/s / rad/s.
+        tau_body: thruster wrench in body axes [X, Y, Z, K, M, N], N / N m.
+        external_body: optional extra body wrench (disturbance, tether), N / N m.
+
+    Returns:
+        nu_dot, vec6 (m/s^2, rad/s^2).
+    """
+    d = _derived(p)
+    e = np.asarray(eta, dtype=np.float64).tolist()
+    n = np.asarray(nu, dtype=np.float64).tolist()
+    t = np.asarray(tau_body, dtype=np.float64).tolist()
+    if external_body is not None:
+        t = [ti + xi for ti, xi in zip(t, np.asarray(external_body, dtype=np.float64).tolist())]
+    a = [sum(m_ij * n_j for m_ij, n_j in zip(row, n)) for row in d.mass_rows]
+    u, v, w, pr, qr, rr = n
+    # C(nu) nu = [omega x a1, v x a1 + omega x a2] with [a1; a2] = M nu (Fossen m2c).
+    cn = (
+        qr * a[2] - rr * a[1],
+        rr * a[0] - pr * a[2],
+        pr * a[1] - qr * a[0],
+        v * a[2] - w * a[1] + qr * a[5] - rr * a[4],
+        w * a[0] - u * a[2] + rr * a[3] - pr * a[5],
+        u * a[1] - v * a[0] + pr * a[4] - qr * a[3],
+    )
+    lin, quad = d.damping_lin, d.damping_quad
+    g = _restoring_floats(d, e[3], e[4])
+    rhs = [
+        t[i] - cn[i] - (lin[i] + quad[i] * abs(n[i])) * n[i] - g[i] for i in range(6)
+    ]
+    return np.array([sum(mi * ri for mi, ri in zip(row, rhs)) for row in d.mass_inv_rows])
+
+
+@dataclass(frozen=True, eq=False)
+class EarthFrameTerms:
+    """The model in earth-fixed coordinates (paper eq. 2), all evaluated at one (eta, nu).
+
+    M_eta eta_dd + C_eta eta_dot + D_eta eta_dot + g_eta = tau_eta, with
+    tau_eta = J^-T tau.
+
+    Attributes:
+        mass: M_eta = J^-T M J^-1, (6, 6).
+        coriolis: C_eta = J^-T (C - M J^-1 J_dot) J^-1, (6, 6).
+        damping: D_eta = J^-T D J^-1, (6, 6).
+        restoring: g_eta = J^-T g, vec6.
+        jacobian: J(eta), (6, 6).
+        jacobian_inverse: J(eta)^-1, (6, 6).
+    """
+
+    mass: FloatArray
+    coriolis: FloatArray
+    damping: FloatArray
+    restoring: FloatArray
+    jacobian: FloatArray
+    jacobian_inverse: FloatArray
+
+
+def earth_frame_terms(p: VehicleParams, eta: ArrayLike, nu: ArrayLike) -> EarthFrameTerms:
+    """Evaluate the earth-frame model matrices of paper eq. 2 at (eta, nu).
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
+    """
+    e, n = _vec6(eta), _vec6(nu)
+    j = jacobian(e)
+    j_inv = jacobian_inverse(e)
+    j_inv_t = j_inv.T
+    mass = _derived(p).mass
+    c_body = coriolis(p, n) - mass @ j_inv @ jacobian_derivative(e, n)
+    return EarthFrameTerms(
+        mass=j_inv_t @ mass @ j_inv,
+        coriolis=j_inv_t @ c_body @ j_inv,
+        damping=j_inv_t @ damping(p, n) @ j_inv,
+        restoring=j_inv_t @ restoring(p, e),
+        jacobian=j,
+        jacobian_inverse=j_inv,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Heave-only fast path (design.md §6): phi = theta = 0, only z and w move.
+
+
+@dataclass(frozen=True)
+class HeaveParams:
+    """Scalar heave model m_z z_dd + d(w) w + g_z = tau_z + w_ext (design.md §6).
+
+    Attributes:
+        mass_kg: m_z = m + |Z_wdot|, kg.
+        linear_damping_n_s_m: |Z_w|, N s/m.
+        quadratic_damping_n_s2_m2: |Z_|w|w|, N s^2/m^2.
+        restoring_n: g_z = B - W, N (the heave entry of g(eta) at level
+            attitude; positive buoyancy gives g_z > 0, which pushes up, -z).
+    """
+
+    mass_kg: float
+    linear_damping_n_s_m: float
+    quadratic_damping_n_s2_m2: float
+    restoring_n: float
+
+
+def heave_params(p: VehicleParams) -> HeaveParams:
+    """Reduce VehicleParams to the heave axis (exact when CG/CB have x = y = 0)."""
+    return HeaveParams(
+        mass_kg=float(mass_matrix(p)[2, 2]),
+        linear_damping_n_s_m=float(p.linear_damping[2]),
+        quadratic_damping_n_s2_m2=float(p.quadratic_damping[2]),
+        restoring_n=p.buoyancy_n - p.weight_n,
+    )
+
+
+def heave_damping_force_n(hp: HeaveParams, depth_rate_m_s: float) -> float:
+    """d(w) w = (|Z_w| + |Z_|w|w|| |w|) w, N (opposes the motion)."""
+    return (hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)) * depth_rate_m_s
+
+
+def heave_acceleration(
+    hp: HeaveParams, depth_rate_m_s: float, force_n: float, external_n: float = 0.0
+) -> float:
+    """z_dd = (tau_z + external - d(w) w - g_z) / m_z, m/s^2 (positive = accelerating down).
+
+    Args:
+        hp: heave parameters.
+        depth_rate_m_s: w = z_dot, m/s (positive down).
+        force_n: thruster heave force tau_z, N (positive down).
+        external_n: extra heave force (disturbance), N (positive down).
+    """
+    drag_n = heave_damping_force_n(hp, depth_rate_m_s)
+    return (force_n + external_n - drag_n - hp.restoring_n) / hp.mass_kg
