@@ -31,7 +31,7 @@ class VehicleLink(Protocol):
         ...
 
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
-        """Block until a sample with ``seq`` greater than ``seq`` arrives (lockstep use).
+        """Block until a sample whose seq differs from ``seq`` arrives (lockstep use).
 
         Returns the sample, or None on timeout.
         """

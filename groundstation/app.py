@@ -1,0 +1,148 @@
+"""``groundstation run``: builds the control-loop process from its options and runs it.
+
+Wiring only: the vehicle link (zenoh or MAVLink), the operator port on zenoh,
+the recorder, signal handling (Ctrl-C and SIGTERM stop the loop and close the
+log), OS timing tuning and the garbage-collector freeze.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from datetime import datetime
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from config.load import ConfigError, load_vehicle
+from drivers.link import LinkError, VehicleLink
+from drivers.zenoh_session import open_session
+from groundstation.controller_config import controller_factory, parse_gain_overrides
+from groundstation.loop import ControlLoop, LoopConfig
+from groundstation.operator import ZenohOperatorPort
+from groundstation.recorder import Recorder
+from groundstation.safety import SafetyConfig
+from groundstation.timing import freeze_gc, tune_process
+
+DEFAULT_VEHICLE_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_LOOP_ENDPOINT = "tcp/127.0.0.1:7448"
+
+
+def default_log_path(vehicle_id: str) -> Path:
+    """``runs/<UTC time>-<id>.csv`` in the working directory."""
+    return Path("runs") / f"{datetime.utcnow():%Y%m%dT%H%M%S}-{vehicle_id}.csv"
+
+
+def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Path | None) -> VehicleLink:
+    """The vehicle link named by ``--link``."""
+    if args.link == "zenoh":
+        from drivers.zenoh_link import ZenohLink
+
+        return ZenohLink(args.id, session=session)
+    if args.link.startswith("mavlink:"):
+        from drivers.mavlink_link import open_mavlink_link
+
+        tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
+        return open_mavlink_link(args.link[len("mavlink:"):], params=params, thrust_path=args.thrust_path,
+                                 signing_key_file=args.signing_key, tlog_path=tlog, rate_hz=args.rate)
+    raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")
+
+
+def _install_signal_handlers(loop: ControlLoop) -> None:
+    def stop(signum: int, frame: FrameType | None) -> None:
+        loop.stop_requested.set()
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+
+
+def _headless_printer(loop: ControlLoop, stop: threading.Event) -> threading.Thread:
+    def show() -> None:
+        while not stop.wait(1.0):
+            st = loop.status()
+            print(f"t={st['t_s']:7.2f}s {st['state']:<9} {st['controller']:<3} ref={st['ref_depth_m']:.3f} "
+                  f"z={st['depth_m'] if st['depth_m'] is not None else float('nan'):.3f} "
+                  f"F={st['heave_force_n']:+6.2f}N link={st['link']['rate_hz']:.0f}Hz "
+                  f"missed={st['loop']['missed']}", flush=True)
+
+    th = threading.Thread(target=show, name="headless-status", daemon=True)
+    th.start()
+    return th
+
+
+def _arm_when_ready(loop: ControlLoop, timeout_s: float = 10.0) -> None:
+    """--arm: wait for usable telemetry, then arm (which starts the trajectory)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not loop.stop_requested.is_set():
+        t = loop.link.latest() if not loop.cfg.lockstep else loop.link.wait_newer(-1, 0.5)
+        if t is not None:
+            loop.tick(t, loop.clock())  # one disarmed tick primes the estimator
+            ok, reason = loop.handle("arm", {}, loop.clock())
+            if ok:
+                return
+        time.sleep(0.02)
+    print(f"groundstation run: could not arm within {timeout_s} s ({loop.safety.reason})", file=sys.stderr)
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run the control loop until --duration, shutdown, Ctrl-C or SIGTERM. Returns an exit code."""
+    try:
+        params = load_vehicle(args.vehicle)
+        make_controller, controllers = controller_factory(params, args.vehicle, args.gains)
+        overrides = parse_gain_overrides(args.gain)
+        make_controller(args.controller, overrides)  # validate the choice and the overrides now
+    except (ConfigError, ValueError) as err:
+        print(f"groundstation run: {err}", file=sys.stderr)
+        return 2
+    log_path = None if args.no_log else Path(args.log) if args.log else default_log_path(args.id)
+    period_s = 1.0 / args.rate
+    cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, controller=args.controller,
+                     controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
+                     vehicle_name=params.name,
+                     safety=SafetyConfig(stale_after_s=max(3 * period_s, 0.1)))
+    with ExitStack() as stack:
+        try:
+            session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
+                                   connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000)
+        except Exception as err:
+            print(f"groundstation run: cannot open zenoh session: {err}", file=sys.stderr)
+            return 2
+        stack.callback(session.close)
+        try:
+            link = open_link(args, session, params, log_path)
+        except LinkError as err:
+            print(f"groundstation run: {err}", file=sys.stderr)
+            return 2
+        stack.callback(link.close)
+        operator = ZenohOperatorPort(session, args.id)
+        stack.callback(operator.close)
+        recorder = Recorder(log_path, params.n_thrusters) if log_path else None
+        if recorder is not None:
+            stack.callback(recorder.close)
+
+        def factory(name: str, gains: Any) -> Any:
+            return make_controller(name, {**overrides, **(gains or {})} if name == args.controller else gains)
+
+        loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
+        _install_signal_handlers(loop)
+        tuned = tune_process(args.realtime)
+        print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
+              f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
+              f"log={log_path}", flush=True)
+        if args.arm:
+            _arm_when_ready(loop)
+        printer_stop = threading.Event()
+        if args.headless:
+            _headless_printer(loop, printer_stop)
+        freeze_gc()
+        summary = loop.run(args.duration)
+        printer_stop.set()
+        print(f"groundstation run: done ticks={summary.ticks} missed={summary.missed} "
+              f"p99_late_us={summary.p99_late_us:.0f} state={summary.final_state} log={summary.log_path}",
+              flush=True)
+    return 0

@@ -1,0 +1,87 @@
+"""Operator interface of the control loop over zenoh (for the TUI and scripts).
+
+- status published on ``auv/<id>/loop/status`` (JSON, see ``groundstation.status``);
+- requests on the queryable ``auv/<id>/loop/command``: the zenoh callback thread
+  validates the request, queues it, and waits (at most ``reply_timeout_s``) for
+  the loop to answer at its next tick; the loop itself never blocks here;
+- a liveliness token ``auv/<id>/alive/loop``.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from drivers import wire
+
+
+@dataclass
+class ZenohRequest:
+    """A request parked until the loop answers it."""
+
+    cmd: str
+    args: dict[str, Any]
+    done: threading.Event = field(default_factory=threading.Event)
+    ok: bool = False
+    reason: str = "no answer from the loop"
+
+    def respond(self, ok: bool, reason: str) -> None:
+        """Called by the loop thread."""
+        self.ok, self.reason = ok, reason
+        self.done.set()
+
+
+class ZenohOperatorPort:
+    """``OperatorPort`` on a zenoh session (the session is the caller's to close)."""
+
+    def __init__(self, session: zenoh.Session, vehicle_id: str, reply_timeout_s: float = 2.0) -> None:
+        self._timeout = reply_timeout_s
+        self._queue: queue.SimpleQueue[ZenohRequest] = queue.SimpleQueue()
+        self.rejected = 0
+        self._status_pub = session.declare_publisher(wire.key(vehicle_id, wire.LOOP_STATUS))
+        self._queryable = session.declare_queryable(wire.key(vehicle_id, wire.LOOP_COMMAND), self._on_query)
+        self._token = session.liveliness().declare_token(wire.key(vehicle_id, wire.ALIVE_LOOP))
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            cmd, args = wire.decode_request(payload, wire.LOOP_COMMANDS)
+        except wire.WireError as err:
+            self.rejected += 1
+            query.reply(query.key_expr, wire.encode_reply(False, f"rejected: {err}"))
+            return
+        req = ZenohRequest(cmd, args)
+        self._queue.put(req)
+        if not req.done.wait(self._timeout):
+            req.reason = "the loop did not answer in time"
+        query.reply(query.key_expr, wire.encode_reply(req.ok, req.reason))
+
+    def poll(self) -> list[ZenohRequest]:
+        """Requests that arrived since the last poll (never blocks)."""
+        out: list[ZenohRequest] = []
+        while True:
+            try:
+                out.append(self._queue.get_nowait())
+            except queue.Empty:
+                return out
+
+    def publish_status(self, status: dict[str, Any]) -> None:
+        """Publish one status record."""
+        self._status_pub.put(wire.encode_json(status))
+
+    def close(self) -> None:
+        """Undeclare the token, queryable and publisher (idempotent)."""
+        for entity in (self._token, self._queryable, self._status_pub):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+        while True:  # release anyone still waiting
+            try:
+                self._queue.get_nowait().respond(False, "loop stopped")
+            except queue.Empty:
+                break

@@ -1,0 +1,119 @@
+"""Safety state machine of the control loop (design.md §11). Pure: no clocks, no I/O.
+
+States:
+- ``DISARMED``: zero thrust, always. Left only by an explicit arm request with
+  fresh, valid telemetry.
+- ``ARMED``: the controller drives the thrusters.
+- ``FAILSAFE``: entered from ARMED when telemetry is stale, invalid or the link is
+  lost, or the vehicle leaves the depth envelope. Thrust goes to the configured
+  failsafe action (neutral by default). Left only by a re-arm once telemetry is
+  fresh again (``auto_rearm`` leaves it by itself when telemetry returns — off by
+  default, as the operator should decide), or by a disarm.
+
+Every transition is returned as a ``Transition`` so the loop can record it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from groundstation.core.types import Telemetry
+
+
+class SafetyState(str, Enum):
+    """Loop safety state (the string value is what status and logs show)."""
+
+    DISARMED = "DISARMED"
+    ARMED = "ARMED"
+    FAILSAFE = "FAILSAFE"
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    """Limits and policy.
+
+    Attributes:
+        stale_after_s: telemetry older than this (local receive time) is stale.
+        min_depth_m / max_depth_m: depth envelope; outside it while ARMED -> FAILSAFE.
+        max_abs_pitch_rad / max_abs_roll_rad: attitude envelope (Assumption 1 guard: < pi/2).
+        failsafe_action: ``"neutral"`` (zero thrust) or ``"surface"`` (a gentle upward force).
+        surface_force_n: upward force used by the surface action, N (> 0 means up).
+        auto_rearm: leave FAILSAFE automatically when telemetry is fresh again.
+    """
+
+    stale_after_s: float = 0.1
+    min_depth_m: float = -0.5
+    max_depth_m: float = 50.0
+    max_abs_pitch_rad: float = 1.2
+    max_abs_roll_rad: float = 1.2
+    failsafe_action: str = "neutral"
+    surface_force_n: float = 5.0
+    auto_rearm: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """A state change and why it happened."""
+
+    old: SafetyState
+    new: SafetyState
+    reason: str
+
+
+def telemetry_problem(t: Telemetry | None, now_s: float, cfg: SafetyConfig) -> str | None:
+    """Why this telemetry must not be used for control, or None if it is fine."""
+    if t is None:
+        return "no telemetry"
+    if not t.is_finite():
+        return "non-finite telemetry"
+    age = now_s - t.received_s
+    if not math.isfinite(age) or age > cfg.stale_after_s:
+        return f"telemetry stale ({age * 1e3:.0f} ms old)"
+    if not cfg.min_depth_m <= t.depth_m <= cfg.max_depth_m:
+        return f"depth {t.depth_m:.2f} m outside envelope [{cfg.min_depth_m}, {cfg.max_depth_m}] m"
+    if abs(t.pitch_rad) >= cfg.max_abs_pitch_rad or abs(t.roll_rad) >= cfg.max_abs_roll_rad:
+        return f"attitude outside envelope (roll {t.roll_rad:.2f}, pitch {t.pitch_rad:.2f} rad)"
+    return None
+
+
+class SafetyMonitor:
+    """Holds the safety state; every method returns the transition it caused, if any."""
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self.state = SafetyState.DISARMED
+        self.reason = "start-up"
+
+    def _go(self, new: SafetyState, reason: str) -> Transition | None:
+        if new == self.state:
+            return None
+        tr = Transition(self.state, new, reason)
+        self.state, self.reason = new, reason
+        return tr
+
+    def update(self, problem: str | None) -> Transition | None:
+        """Feed this tick's telemetry verdict (``telemetry_problem``)."""
+        if problem is not None and self.state == SafetyState.ARMED:
+            return self._go(SafetyState.FAILSAFE, problem)
+        if problem is None and self.state == SafetyState.FAILSAFE and self.cfg.auto_rearm:
+            return self._go(SafetyState.ARMED, "telemetry fresh again (auto re-arm)")
+        return None
+
+    def request_arm(self, problem: str | None) -> tuple[bool, str, Transition | None]:
+        """Operator arm request; refused while telemetry is not usable."""
+        if problem is not None:
+            return False, f"cannot arm: {problem}", None
+        if self.state == SafetyState.ARMED:
+            return True, "already armed", None
+        return True, "armed", self._go(SafetyState.ARMED, "operator armed")
+
+    def disarm(self, reason: str = "operator disarmed") -> Transition | None:
+        """Disarm (always accepted)."""
+        return self._go(SafetyState.DISARMED, reason)
+
+    @property
+    def thrust_allowed(self) -> bool:
+        """True only when the controller may drive the thrusters."""
+        return self.state == SafetyState.ARMED
