@@ -21,7 +21,7 @@ from config.load import (
 from groundstation.core import model
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "config"
-REFERENCE = Path("/work/shared/data/model-reference.json")
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "model-reference.json"
 
 # bad file -> (dotted key the message must name, words the reason must contain)
 BAD_FILES = {
@@ -94,8 +94,6 @@ def test_presets_are_listed_and_all_load() -> None:
 
 
 def test_bluerov2_heavy_preset_matches_the_oracle_parameters() -> None:
-    if not REFERENCE.exists():
-        pytest.skip("model-reference.json not available")
     ref = json.loads(REFERENCE.read_text())["parameters"]
     p = load_vehicle("bluerov2_heavy")
     assert p.mass_kg == ref["m_kg"]

@@ -13,16 +13,13 @@ import pytest
 from groundstation.core import frames, model
 from groundstation.core.params import ThrusterParams, VehicleParams, with_disturbance
 
-REFERENCE = Path("/work/shared/data/model-reference.json")
+REFERENCE = Path(__file__).resolve().parents[1] / "data" / "model-reference.json"
+"""A copy of ../shared/data/model-reference.json (design.md §12), kept in the repo."""
 RNG_SEED = 7
 
 
 def _reference() -> dict[str, Any]:
-    candidates = [REFERENCE, Path(__file__).resolve().parents[1] / "data" / "model-reference.json"]
-    for path in candidates:
-        if path.exists():
-            return json.loads(path.read_text())
-    pytest.skip("model-reference.json not available")
+    return json.loads(REFERENCE.read_text())
 
 
 def params_from_reference(ref: dict[str, Any]) -> VehicleParams:
