@@ -11,7 +11,6 @@ import argparse
 import signal
 import sys
 import threading
-import time
 from contextlib import ExitStack
 from datetime import datetime
 from pathlib import Path
@@ -75,20 +74,6 @@ def _headless_printer(loop: ControlLoop, stop: threading.Event) -> threading.Thr
     return th
 
 
-def _arm_when_ready(loop: ControlLoop, timeout_s: float = 10.0) -> None:
-    """--arm: wait for usable telemetry, then arm (which starts the trajectory)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not loop.stop_requested.is_set():
-        t = loop.link.latest() if not loop.cfg.lockstep else loop.link.wait_newer(-1, 0.5)
-        if t is not None:
-            loop.tick(t, loop.clock())  # one disarmed tick primes the estimator
-            ok, reason = loop.handle("arm", {}, loop.clock())
-            if ok:
-                return
-        time.sleep(0.02)
-    print(f"groundstation run: could not arm within {timeout_s} s ({loop.safety.reason})", file=sys.stderr)
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Run the control loop until --duration, shutdown, Ctrl-C or SIGTERM. Returns an exit code."""
     try:
@@ -135,7 +120,9 @@ def run_from_args(args: argparse.Namespace) -> int:
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
               f"log={log_path}", flush=True)
         if args.arm:
-            _arm_when_ready(loop)
+            ok, reason = loop.arm_when_ready()
+            if not ok:
+                print(f"groundstation run: could not arm: {reason}", file=sys.stderr)
         printer_stop = threading.Event()
         if args.headless:
             _headless_printer(loop, printer_stop)

@@ -71,6 +71,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="performance figures -> DIR/bench.json")
     p.add_argument("--out", default="out/bench")
     p.add_argument("--quick", action="store_true", help="shorter runs (for a smoke check)")
+    p.add_argument("--loop-seconds", type=float, default=None, help="seconds per loop-rate cell (default 10)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -149,6 +149,7 @@ class ControlLoop:
         self._next_status_s = 0.0
         self.stop_requested = threading.Event()
         self.started_s = clock()
+        self._lockstep_seq = -1
 
     # ---- the tick -----------------------------------------------------------------
     def tick(self, telemetry: Telemetry | None, now_s: float, late_us: float = 0.0) -> None:
@@ -405,13 +406,36 @@ class ControlLoop:
             self.tick(self.link.latest(), self.clock(), late_us)
 
     def _run_lockstep(self, n_ticks: float) -> None:
-        last_seq = -1
-        telemetry = self.link.wait_newer(last_seq, self.cfg.lockstep_timeout_s)
+        """Each tick uses the sample the previous command produced (run() may be called in chunks)."""
         while self.tick_count < n_ticks and not self.stop_requested.is_set():
+            telemetry = self.link.wait_newer(self._lockstep_seq, self.cfg.lockstep_timeout_s)
             self.stats.add(0.0, 0)
             self.tick(telemetry, self.clock())
-            last_seq = telemetry.seq if telemetry is not None else last_seq
-            telemetry = self.link.wait_newer(last_seq, self.cfg.lockstep_timeout_s)
+            if telemetry is not None:
+                self._lockstep_seq = telemetry.seq
+
+    def arm_when_ready(self, timeout_s: float = 10.0) -> tuple[bool, str]:
+        """Wait for usable telemetry, run one disarmed tick to prime the estimator, then arm.
+
+        Used by ``--arm`` and the experiment. Returns the arm request's (accepted, reason).
+        """
+        deadline = self.clock() + timeout_s
+        reason = "no telemetry"
+        while self.clock() < deadline and not self.stop_requested.is_set():
+            if self.cfg.lockstep:
+                t = self.link.wait_newer(self._lockstep_seq, min(0.5, self.cfg.lockstep_timeout_s))
+                if t is not None:
+                    self._lockstep_seq = t.seq
+            else:
+                t = self.link.latest()
+            if t is not None:
+                self.tick(t, self.clock())
+                ok, reason = self.handle("arm", {}, self.clock())
+                if ok:
+                    return ok, reason
+            if not self.cfg.lockstep:
+                self.sleep(self.period_s)
+        return False, reason
 
     def _send_zero(self) -> None:
         try:

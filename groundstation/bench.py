@@ -1,0 +1,159 @@
+"""``groundstation bench --out DIR``: every performance figure in one ``bench.json``.
+
+Shape (design.md §10), medians and tails in microseconds:
+
+- ``step_us``: controller step cost, p50/p99 of ``pd_1dof``, ``rpd_1dof``, ``rpd_6dof``;
+- ``loop``: lateness of the real-time control loop against the real-time
+  simulator over zenoh at 100, 500 and 1000 Hz (``p50_late_us``, ``p99_late_us``,
+  ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
+  (10 s; the issue suggests 60 s — pass ``--loop-seconds 60`` for that);
+- ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
+  command computed from N, measured by the simulator, with the loop in
+  lockstep so the figure is the pipeline's latency, not the scheduling phase;
+- ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
+- ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc``.
+
+Speed is measured here, never asserted in tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from config.load import load_vehicle
+from drivers.zenoh_link import ZenohLink
+from drivers.zenoh_session import open_session
+from groundstation.controller_config import controller_factory
+from groundstation.core.controllers import HeaveMeasurement
+from groundstation.core.types import DepthReference
+from groundstation.loop import ControlLoop, LoopConfig
+from groundstation.sim_process import SimProcess, sim_admin
+from groundstation.timing import freeze_gc, tune_process
+
+BENCH_LOOP_S = 10.0
+
+
+def _percentiles(samples_us: list[float]) -> dict[str, float]:
+    a = np.asarray(samples_us)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
+
+
+def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
+    """Per-step cost of the controllers on the leonard preset (perf_counter_ns per call)."""
+    from groundstation.core.controllers import make_six_dof_controller
+
+    params = load_vehicle("leonard")
+    make, _ = controller_factory(params, "leonard", None)
+    out: dict[str, dict[str, float]] = {}
+    ref = DepthReference(0.3, 0.01, 0.0)
+    for name in ("pd", "rpd"):
+        ctrl = make(name, None)
+        ctrl.reset(HeaveMeasurement(0.2, 0.0), None)
+        times = []
+        for k in range(n):
+            meas = HeaveMeasurement(0.2 + 1e-4 * (k % 7), 0.001 * (k % 5 - 2))
+            t0 = time.perf_counter_ns()
+            ctrl.step(meas, ref, 0.01)
+            times.append((time.perf_counter_ns() - t0) / 1e3)
+        out[f"{name}_1dof"] = _percentiles(times)
+    six = make_six_dof_controller(params)
+    eta = np.array([0.1, -0.2, 0.3, 0.02, -0.03, 0.5])
+    eta_dot = np.array([0.01, 0.0, 0.02, 0.0, 0.01, -0.01])
+    times = []
+    for _ in range(n // 4):
+        t0 = time.perf_counter_ns()
+        six.step(eta, eta_dot, None, 0.01)
+        times.append((time.perf_counter_ns() - t0) / 1e3)
+    out["rpd_6dof"] = _percentiles(times)
+    return out
+
+
+def bench_loop(rate_hz: float, seconds: float) -> dict[str, float]:
+    """The real-time loop at ``rate_hz`` against a real-time simulator process over zenoh."""
+    params = load_vehicle("leonard")
+    make, names = controller_factory(params, "leonard", None)
+    with SimProcess(vehicle_id="bench", seed=1) as sim, open_session(connect=[sim.endpoint]) as session:
+        link = ZenohLink("bench", session=session)
+        try:
+            cfg = LoopConfig(rate_hz=rate_hz, controller="rpd", controllers=names, trajectory="hold:0.3",
+                             vehicle_id="bench")
+            loop = ControlLoop(link, params, make, cfg)
+            ok, reason = loop.arm_when_ready(10.0)
+            if not ok:
+                raise RuntimeError(f"bench loop {rate_hz} Hz: could not arm: {reason}")
+            loop.stats = type(loop.stats)()
+            freeze_gc()
+            s = loop.run(loop.t_s + seconds)
+        finally:
+            link.close()
+    return {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us, "max_late_us": s.max_late_us,
+            "missed": s.missed, "ticks": s.ticks}
+
+
+def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
+    """Sample-out -> command-in latency over zenoh, measured by the simulator (loop in lockstep)."""
+    params = load_vehicle("leonard")
+    make, names = controller_factory(params, "leonard", None)
+    with SimProcess(vehicle_id="lat", seed=1, lockstep=True) as sim, open_session(connect=[sim.endpoint]) as session:
+        link = ZenohLink("lat", session=session)
+        try:
+            cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="rpd", controllers=names,
+                             trajectory="hold:0.3", vehicle_id="lat")
+            loop = ControlLoop(link, params, make, cfg)
+            loop.arm_when_ready(10.0)
+            wall0 = time.perf_counter()
+            loop.run(loop.t_s + seconds)
+            wall = time.perf_counter() - wall0
+            status = sim_admin(session, "lat", "status")["status"]
+        finally:
+            link.close()
+    lat = status.get("latency_us", {})
+    return {"p50": float(lat.get("p50", float("nan"))), "p99": float(lat.get("p99", float("nan"))),
+            "rtf": seconds / wall}
+
+
+def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
+    """Gather every figure; write ``bench.json``; return it."""
+    tune_process()
+    result: dict[str, Any] = {"step_us": bench_steps(5000 if quick else 20000)}
+    print("step_us:", json.dumps(result["step_us"]), flush=True)
+    result["loop"] = {}
+    for rate in (100, 500, 1000):
+        result["loop"][str(rate)] = bench_loop(float(rate), loop_seconds)
+        print(f"loop {rate} Hz:", json.dumps(result["loop"][str(rate)]), flush=True)
+    zen = bench_zenoh_latency(3.0 if quick else 10.0)
+    result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
+    try:
+        from drivers.mavlink_bench import bench_mavlink_latency
+
+        result["latency_us"]["mavlink_udp"] = bench_mavlink_latency(seconds=3.0 if quick else 10.0)
+    except ImportError as err:
+        result["latency_us"]["mavlink_udp"] = {"error": str(err)}
+    print("latency_us:", json.dumps(result["latency_us"]), flush=True)
+    from sim_vehicle.bench import bench_rtf
+
+    result["rtf"] = bench_rtf(quick=quick)
+    result["rtf"]["lockstep_loop_zenoh"] = zen["rtf"]
+    print("rtf:", json.dumps(result["rtf"]), flush=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """CLI entry."""
+    loop_s = getattr(args, "loop_seconds", None) or (2.0 if args.quick else BENCH_LOOP_S)
+    try:
+        run_bench(Path(args.out), loop_s, args.quick)
+    except RuntimeError as err:
+        print(f"groundstation bench: {err}", file=sys.stderr)
+        return 2
+    print(f"bench: {Path(args.out) / 'bench.json'}")
+    return 0

@@ -1,0 +1,184 @@
+"""Thrust allocation: body wrench -> thruster forces -> normalised commands.
+
+``tau = B f`` (design.md §1, ``VehicleParams.allocation``). The unconstrained
+solution is the weighted pseudo-inverse ``f = pinv(W^1/2 B) W^1/2 tau``,
+which minimises the weighted wrench error and then the thrust norm; an axis
+weight of 0 leaves that axis free (e.g. a vehicle with no pitch authority).
+
+Saturation is handled with heave priority: the wrench is split into a
+priority part (by default its heave force Z) and the rest. If the full
+solution exceeds a thruster limit, the rest is scaled down first (largest
+alpha in [0, 1] that fits); only if the priority part alone does not fit is it
+scaled too. The result reports the achieved wrench and the heave shortfall.
+Forces are then mapped to commands in [-1, 1] by the inverse thruster curve.
+
+Helpers convert the heave controller's earth-frame force to a body wrench
+(``tau = J^T tau_eta`` with only the z entry, eqs. 9/27) and back.
+
+Units: N and N m, body axes (SNAME), NED earth frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from groundstation.core.params import ThrusterParams, VehicleParams
+from groundstation.core.thruster import command_from_thrust, thrust_limits
+
+FloatArray = NDArray[np.float64]
+
+HEAVE = 2
+"""Index of the heave force Z in a body wrench [X, Y, Z, K, M, N]."""
+
+
+@dataclass(frozen=True, eq=False)
+class Allocator:
+    """Precomputed allocation for one vehicle.
+
+    Attributes:
+        matrix: B, (6, n), tau = B @ f.
+        pinv: weighted pseudo-inverse, (n, 6), f = pinv @ tau.
+        min_n, max_n: per-thruster thrust limits, N (min negative).
+        thruster: curve used to turn forces into commands.
+        weights: vec6 axis weights used in ``pinv``.
+    """
+
+    matrix: FloatArray
+    pinv: FloatArray
+    min_n: float
+    max_n: float
+    thruster: ThrusterParams
+    weights: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class AllocationResult:
+    """Outcome of one allocation.
+
+    Attributes:
+        forces_n: thrust per thruster, N, within the limits.
+        commands: normalised command per thruster, in [-1, 1].
+        achieved_wrench: B @ forces_n, body wrench, N / N m.
+        saturated: a thruster limit forced the wrench to be reduced.
+        heave_shortfall_n: commanded minus achieved body heave force Z, N.
+        rest_scale: factor applied to the non-priority wrench (1 = all of it).
+    """
+
+    forces_n: FloatArray
+    commands: tuple[float, ...]
+    achieved_wrench: FloatArray
+    saturated: bool
+    heave_shortfall_n: float
+    rest_scale: float
+
+
+def make_allocator(
+    params: VehicleParams, weights: ArrayLike | None = None, rcond: float = 1e-9
+) -> Allocator:
+    """Build the allocator of ``params`` (weights: vec6 >= 0, default all 1).
+
+    Raises:
+        ValueError: if a weight is negative/non-finite or B has no heave authority.
+    """
+    w = np.ones(6) if weights is None else np.asarray(weights, dtype=np.float64).reshape(6)
+    if not (np.all(np.isfinite(w)) and np.all(w >= 0.0)):
+        raise ValueError(f"allocation weights must be finite and >= 0, got {w.tolist()}")
+    b = np.asarray(params.allocation, dtype=np.float64)
+    sqrt_w = np.sqrt(w)
+    pinv = np.linalg.pinv(sqrt_w[:, None] * b, rcond=rcond) * sqrt_w[None, :]
+    if not np.any(np.abs(b[HEAVE]) > 0.0):
+        raise ValueError(f"{params.name}: allocation matrix has no heave authority (row Z is 0)")
+    lo, hi = thrust_limits(params.thruster)
+    return Allocator(b, pinv, lo, hi, params.thruster, w)
+
+
+def _max_scale(base: FloatArray, extra: FloatArray, lo: float, hi: float) -> float:
+    """Largest s in [0, 1] with lo <= base + s * extra <= hi (base must fit)."""
+    scale = 1.0
+    for b_i, e_i in zip(base.tolist(), extra.tolist()):
+        if e_i > 0.0:
+            scale = min(scale, (hi - b_i) / e_i)
+        elif e_i < 0.0:
+            scale = min(scale, (lo - b_i) / e_i)
+    return max(0.0, scale)
+
+
+def _fits(f: FloatArray, lo: float, hi: float, tol: float = 1e-9) -> bool:
+    return bool(np.all(f >= lo - tol) and np.all(f <= hi + tol))
+
+
+def allocate(
+    a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = None
+) -> AllocationResult:
+    """Thruster forces and commands for a body wrench, heave kept first.
+
+    Args:
+        a: the vehicle's allocator.
+        tau_body: desired body wrench [X, Y, Z, K, M, N], N / N m.
+        priority: the part of ``tau_body`` to keep when saturating (default:
+            its heave force Z alone). The heave controller passes its whole
+            wrench, e.g. from ``earth_heave_to_body_wrench``.
+
+    Raises:
+        ValueError: if the wrench is not six finite numbers.
+    """
+    tau = np.asarray(tau_body, dtype=np.float64).reshape(6)
+    if not np.all(np.isfinite(tau)):
+        raise ValueError(f"allocation: non-finite wrench {tau.tolist()}")
+    if priority is None:
+        prio = np.zeros(6)
+        prio[HEAVE] = tau[HEAVE]
+    else:
+        prio = np.asarray(priority, dtype=np.float64).reshape(6)
+    f_prio = a.pinv @ prio
+    f_rest = a.pinv @ (tau - prio)
+    forces, rest_scale, saturated = _saturate(f_prio, f_rest, a.min_n, a.max_n)
+    achieved = a.matrix @ forces
+    commands = tuple(command_from_thrust(a.thruster, f) for f in forces.tolist())
+    shortfall = float(tau[HEAVE] - achieved[HEAVE])
+    return AllocationResult(forces, commands, achieved, saturated, shortfall, rest_scale)
+
+
+def _saturate(
+    f_prio: FloatArray, f_rest: FloatArray, lo: float, hi: float
+) -> tuple[FloatArray, float, bool]:
+    """Scale the rest first, then the priority part, so that all forces fit."""
+    full = f_prio + f_rest
+    if _fits(full, lo, hi):
+        return full, 1.0, False
+    if _fits(f_prio, lo, hi):
+        alpha = _max_scale(f_prio, f_rest, lo, hi)
+        return np.clip(f_prio + alpha * f_rest, lo, hi), alpha, True
+    beta = _max_scale(np.zeros_like(f_prio), f_prio, lo, hi)
+    return np.clip(beta * f_prio, lo, hi), 0.0, True
+
+
+def earth_heave_to_body_wrench(force_n: float, roll_rad: float, pitch_rad: float) -> FloatArray:
+    """Body wrench J^T [0, 0, F_z, 0, 0, 0] = F_z R^T e_z (no moments), vec6.
+
+    Args:
+        force_n: earth-frame heave force F_z, N, positive down.
+        roll_rad, pitch_rad: attitude phi, theta, rad (yaw does not matter).
+    """
+    cth = math.cos(pitch_rad)
+    return np.array([
+        -math.sin(pitch_rad) * force_n,
+        cth * math.sin(roll_rad) * force_n,
+        cth * math.cos(roll_rad) * force_n,
+        0.0, 0.0, 0.0,
+    ])
+
+
+def body_wrench_to_earth_heave(wrench: ArrayLike, roll_rad: float, pitch_rad: float) -> float:
+    """Earth-frame heave force of a body wrench: e_z^T R f_body, N, positive down."""
+    w = np.asarray(wrench, dtype=np.float64).reshape(6)
+    cth = math.cos(pitch_rad)
+    return float(
+        -math.sin(pitch_rad) * w[0]
+        + cth * math.sin(roll_rad) * w[1]
+        + cth * math.cos(roll_rad) * w[2]
+    )

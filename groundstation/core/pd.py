@@ -1,0 +1,336 @@
+"""PD trajectory tracking with model feed-forward (paper eq. 9, corrected; design.md §3).
+
+    e = eta - eta_d,  e_dot = eta_dot - eta_dot_d
+    tau_eta = M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta - Kp e - Kd e_dot
+    tau     = J^T tau_eta
+
+The paper prints ``tau = -J^T [... + Kp e + Kd e_dot]``; the closed loop it
+derives (eq. 10) needs the signs above. Matrices are the *nominal* ones (the
+hats of eq. 7), evaluated at the measured state.
+
+Two paths share the law:
+
+* heave (the paper's experiment, design.md §6): plain floats,
+  ``tau_z = m_z z_dd_d + d(w) z_dot_d + g_z - Kp e - Kd e_dot`` with
+  ``d(w) = |Z_w| + |Z_|w|w|| |w|`` at the measured rate w and ``g_z = B - W``
+  (C_eta has no heave-only term). Positive force is down (+z).
+* 6-DOF (numpy): ``EarthFrameTerms`` at (eta, nu), an active-axes mask;
+  inactive axes get zero earth wrench (left to passive stability).
+
+Symbols: eta = [x, y, z, roll, pitch, yaw] (m, rad), eta_dot its rate,
+tau_eta the earth-frame wrench (N, N m), tau the body wrench.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from groundstation.core.frames import PITCH_LIMIT_RAD, SingularAttitudeError
+from groundstation.core.model import EarthFrameTerms, HeaveParams, mass_matrix, restoring
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import DepthReference
+
+FloatArray = NDArray[np.float64]
+ActiveAxes = Literal["heave", "heave_yaw", "all"]
+
+_MASKS: dict[str, tuple[float, ...]] = {
+    "heave": (0.0, 0.0, 1.0, 0.0, 0.0, 0.0),
+    "heave_yaw": (0.0, 0.0, 1.0, 0.0, 0.0, 1.0),
+    "all": (1.0, 1.0, 1.0, 1.0, 1.0, 1.0),
+}
+
+
+def axes_mask(active: str) -> FloatArray:
+    """vec6 of 1 (controlled) / 0 (left free) for "heave", "heave_yaw" or "all".
+
+    Raises:
+        ValueError: for any other name.
+    """
+    try:
+        mask = np.array(_MASKS[active])
+    except KeyError:
+        raise ValueError(f"active axes must be one of {sorted(_MASKS)}, got {active!r}") from None
+    mask.setflags(write=False)
+    return mask
+
+
+@dataclass(frozen=True, slots=True)
+class PdGains:
+    """Heave PD gains (eq. 9, z entry).
+
+    Attributes:
+        kp_n_m: Kp, N/m (> 0).
+        kd_n_s_m: Kd, N s/m (> 0).
+    """
+
+    kp_n_m: float
+    kd_n_s_m: float
+
+    def __post_init__(self) -> None:
+        _require_positive("kp_n_m", self.kp_n_m)
+        _require_positive("kd_n_s_m", self.kd_n_s_m, allow_zero=True)
+
+
+def _require_positive(name: str, value: float, allow_zero: bool = False) -> None:
+    ok = math.isfinite(value) and (value >= 0.0 if allow_zero else value > 0.0)
+    if not ok:
+        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value}")
+
+
+def heave_feedforward_n(hp: HeaveParams, depth_rate_m_s: float, ref: DepthReference) -> float:
+    """m_z z_dd_d + d(w) z_dot_d + g_z, N (eq. 9 feed-forward, heave, level attitude)."""
+    d_w = hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)
+    return hp.mass_kg * ref.depth_accel_m_s2 + d_w * ref.depth_rate_m_s + hp.restoring_n
+
+
+def pd_heave_terms(
+    hp: HeaveParams, g: PdGains, depth_m: float, depth_rate_m_s: float, ref: DepthReference
+) -> tuple[float, float, float, float, float]:
+    """The terms of the heave PD law (eq. 9); their sum is the force, N, positive down.
+
+    Returns:
+        (feedforward_n, p_term_n, d_term_n, error_m, error_rate_m_s) with
+        p_term = -Kp e and d_term = -Kd e_dot.
+    """
+    e = depth_m - ref.depth_m
+    e_dot = depth_rate_m_s - ref.depth_rate_m_s
+    d_w = hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)
+    ff = hp.mass_kg * ref.depth_accel_m_s2 + d_w * ref.depth_rate_m_s + hp.restoring_n
+    return ff, -g.kp_n_m * e, -g.kd_n_s_m * e_dot, e, e_dot
+
+
+# ---------------------------------------------------------------------------
+# 6-DOF path
+
+
+@dataclass(frozen=True, eq=False)
+class PdGains6:
+    """Diagonal 6-DOF PD gains.
+
+    Attributes:
+        kp: vec6 Kp diagonal, N/m (x, y, z) and N m/rad (roll, pitch, yaw).
+        kd: vec6 Kd diagonal, N s/m and N m s/rad.
+    """
+
+    kp: FloatArray
+    kd: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(6).copy()
+            if not (np.all(np.isfinite(arr)) and np.all(arr >= 0.0)):
+                raise ValueError(f"PD {name} must be six finite numbers >= 0, got {arr.tolist()}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+
+@dataclass(frozen=True, eq=False)
+class PoseReference:
+    """Desired 6-DOF trajectory sample (earth frame).
+
+    Attributes:
+        pose: eta_d = [x, y, z, roll, pitch, yaw], m / rad.
+        rate: eta_dot_d, m/s / rad/s.
+        accel: eta_dd_d, m/s^2 / rad/s^2.
+    """
+
+    pose: FloatArray
+    rate: FloatArray
+    accel: FloatArray
+
+    @staticmethod
+    def hold(pose: ArrayLike) -> PoseReference:
+        """A constant pose (zero rate and acceleration)."""
+        zero = np.zeros(6)
+        return PoseReference(np.asarray(pose, dtype=np.float64).reshape(6), zero, zero)
+
+    @staticmethod
+    def from_depth(depth: DepthReference, pose: ArrayLike) -> PoseReference:
+        """``pose`` with its z, z_dot, z_dd replaced by a depth reference sample."""
+        p = np.asarray(pose, dtype=np.float64).reshape(6).copy()
+        p[2] = depth.depth_m
+        rate, accel = np.zeros(6), np.zeros(6)
+        rate[2], accel[2] = depth.depth_rate_m_s, depth.depth_accel_m_s2
+        return PoseReference(p, rate, accel)
+
+
+@dataclass(frozen=True, eq=False)
+class PdTerms6:
+    """Earth-frame terms of the 6-DOF PD law, each vec6 (already masked).
+
+    Attributes:
+        feedforward: M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta.
+        p_term: -Kp e.
+        d_term: -Kd e_dot.
+        error: e = eta - eta_d (angles wrapped to [-pi, pi)).
+        error_rate: e_dot = eta_dot - eta_dot_d.
+    """
+
+    feedforward: FloatArray
+    p_term: FloatArray
+    d_term: FloatArray
+    error: FloatArray
+    error_rate: FloatArray
+
+    @property
+    def wrench(self) -> FloatArray:
+        """tau_eta = feedforward + p_term + d_term, vec6."""
+        return self.feedforward + self.p_term + self.d_term
+
+
+def pose_error(eta: FloatArray, eta_d: FloatArray) -> FloatArray:
+    """e = eta - eta_d with the three angle differences wrapped to [-pi, pi)."""
+    e = eta - eta_d
+    e[3:] = (e[3:] + math.pi) % (2.0 * math.pi) - math.pi
+    return e
+
+
+def pd_earth_terms(
+    terms: EarthFrameTerms,
+    g: PdGains6,
+    eta: FloatArray,
+    eta_dot: FloatArray,
+    ref: PoseReference,
+    mask: FloatArray,
+) -> PdTerms6:
+    """The 6-DOF PD law (eq. 9) in the earth frame, inactive axes zeroed.
+
+    Args:
+        terms: nominal earth-frame model at the measured (eta, nu).
+        g: diagonal gains.
+        eta, eta_dot: measured pose and its rate, vec6.
+        ref: desired trajectory sample.
+        mask: vec6 of 1/0 from ``axes_mask``.
+    """
+    e = pose_error(eta, ref.pose)
+    e_dot = eta_dot - ref.rate
+    ff = terms.mass @ ref.accel + (terms.coriolis + terms.damping) @ ref.rate + terms.restoring
+    return PdTerms6(ff * mask, -g.kp * e * mask, -g.kd * e_dot * mask, e, e_dot)
+
+
+def body_wrench(terms: EarthFrameTerms, tau_eta: FloatArray) -> FloatArray:
+    """tau = J^T tau_eta, the body wrench the allocation receives, vec6."""
+    return terms.jacobian.T @ tau_eta
+
+
+
+class EarthEval(NamedTuple):
+    """The nominal model pieces the 6-DOF laws need at one measured state.
+
+    Matrix-free: the earth-frame products of eq. 2 are formed as
+    J^-T [M (nu_a - J^-1 J_dot nu_d) + C(nu) nu_d + D(nu) nu_d + g] with
+    nu_d = J^-1 eta_dot_d, nu_a = J^-1 eta_dd_d, which equals
+    M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta exactly.
+
+    Attributes:
+        feedforward: M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta, vec6.
+        disturbance: M_eta d_hat, vec6 (N, N m).
+        drift_body: -(C(nu) nu + D(nu) nu + g(eta)), body frame, vec6.
+        jdot_nu: J_dot nu, vec6; eta_dd = J M^-1 (tau + drift_body) + J_dot nu.
+        jacobian: J(eta), (6, 6).
+        nu: body velocity J^-1 eta_dot, vec6.
+    """
+
+    feedforward: FloatArray
+    disturbance: FloatArray
+    drift_body: FloatArray
+    jdot_nu: FloatArray
+    jacobian: FloatArray
+    nu: FloatArray
+
+
+def evaluate_earth(
+    p: VehicleParams,
+    eta: FloatArray,
+    eta_dot: FloatArray,
+    ref: PoseReference,
+    d_hat: FloatArray,
+) -> EarthEval:
+    """Evaluate the nominal earth-frame model terms of eqs. 2, 9, 25, 27.
+
+    Args:
+        p: nominal vehicle parameters.
+        eta, eta_dot: measured pose and pose rate, vec6.
+        ref: desired pose, rate and acceleration.
+        d_hat: observer disturbance estimate Xi_hat, vec6 (zeros for PD).
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
+    """
+    phi, theta, psi = float(eta[3]), float(eta[4]), float(eta[5])
+    if not abs(theta) < PITCH_LIMIT_RAD:
+        raise SingularAttitudeError(
+            f"pitch {theta!r} rad reaches +-pi/2: the 6-DOF controller refuses to run "
+            "there (J(eta) is singular, paper Assumption 1)"
+        )
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    tt = st / ct
+    rot = ((cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st),
+           (sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf),
+           (-st, ct * sf, ct * cf))
+    t_mat = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
+    t_inv = ((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf))
+    j_inv = _blk(tuple(zip(*rot)), t_inv)  # type: ignore[arg-type]
+    body = np.array((eta_dot, ref.rate, ref.accel, d_hat)) @ j_inv.T
+    nu, nu_d = body[0], body[1]
+    nl, ndl = nu.tolist(), nu_d.tolist()
+    w = (nl[3], nl[4], nl[5])
+    t_dot = _t_dot(cf, sf, ct, st, _dot3(t_mat[0], w), _dot3(t_mat[1], w))
+    # J^-1 J_dot nu_d = [omega x nu_d_lin ; T^-1 T_dot nu_d_ang]
+    td_nd = _mat3(t_dot, ndl[3:])
+    q = _cross(w, ndl[:3]) + _mat3(t_inv, td_nd)
+    jdot_nu = _mat3(rot, _cross(w, nl[:3])) + _mat3(t_dot, w)
+    m_prod = np.array((nl, ndl, body[2] - q, body[3])) @ mass_matrix(p)
+    a = m_prod[0].tolist()
+    drag = p.linear_damping + p.quadratic_damping * np.abs(nu)
+    g = restoring(p, eta)
+    b_ff = m_prod[2] + np.array(_m2c_times(a, ndl)) + drag * nu_d + g
+    earth = np.array((b_ff, m_prod[3])) @ j_inv
+    drift = -(np.array(_m2c_times(a, nl)) + drag * nu + g)
+    return EarthEval(earth[0], earth[1], drift, np.array(jdot_nu), _blk(rot, t_mat), nu)
+
+
+Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+Vec3 = tuple[float, float, float]
+
+
+def _blk(a: Rows3, b: Rows3) -> FloatArray:
+    z = (0.0, 0.0, 0.0)
+    return np.array([a[0] + z, a[1] + z, a[2] + z, z + b[0], z + b[1], z + b[2]])
+
+
+def _dot3(a: Vec3, b: Sequence[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _mat3(m: Rows3, v: Sequence[float]) -> Vec3:
+    return (_dot3(m[0], v), _dot3(m[1], v), _dot3(m[2], v))
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _t_dot(cf: float, sf: float, ct: float, st: float, phi_dot: float, theta_dot: float) -> Rows3:
+    """d/dt T(Theta) (Fossen Tzyx) for Euler rates phi_dot, theta_dot."""
+    tt, sec2 = st / ct, 1.0 / (ct * ct)
+    return (
+        (0.0, cf * tt * phi_dot + sf * sec2 * theta_dot, -sf * tt * phi_dot + cf * sec2 * theta_dot),
+        (0.0, -sf * phi_dot, -cf * phi_dot),
+        (0.0, cf / ct * phi_dot + sf * st * sec2 * theta_dot,
+         -sf / ct * phi_dot + cf * st * sec2 * theta_dot),
+    )
+
+
+def _m2c_times(a: Sequence[float], y: Sequence[float]) -> tuple[float, ...]:
+    """C(nu) y for Fossen's m2c with a = M nu: [-a1 x y2 ; -a1 x y1 - a2 x y2] (as y x a)."""
+    f = _cross(y[3:], a[:3])
+    m1, m2 = _cross(y[:3], a[:3]), _cross(y[3:], a[3:])
+    return (f[0], f[1], f[2], m1[0] + m2[0], m1[1] + m2[1], m1[2] + m2[2])

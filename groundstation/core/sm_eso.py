@@ -1,0 +1,264 @@
+"""Sliding-mode extended state observer, SM-ESO (paper eqs. 18-26; design.md §4).
+
+    x1 = eta, x2 = eta_dot,  sigma = x2 + Lambda x1                      (eq. 20)
+    sigma_hat' = F(x) + Lambda x2 + G(x) tau_eta - K1 Phi1(s) + Xi_hat    (eq. 25)
+    Xi_hat'    = -K2 Phi2(s),   s = sigma_tilde = sigma_hat - sigma       (eq. 26)
+    phi1(s) = mu1 |s|^(1/2) sgn(s) + mu2 s
+    phi2(s) = (mu1^2 / 2) sgn(s) + (3/2) mu1 mu2 |s|^(1/2) sgn(s) + mu2^2 s
+
+with F = -M_eta^-1 (C_eta eta_dot + D_eta eta_dot + g_eta), G = M_eta^-1.
+``Xi_hat`` (the paper's d_hat in eq. 27) estimates the lumped disturbance in
+acceleration units, M_eta^-1 w. This is Moreno's generalised super-twisting
+observer; all gains are per-axis (diagonal). It needs x2, the measured rate
+(from ``differentiator.py``).
+
+Timing. ``update`` advances the observer from the previous sample to the new
+one, over the interval in which ``known_accel = F + Lambda x2 + G tau_eta``
+acted (F at the previous sample, tau_eta the wrench actually applied), and
+takes the new sigma. Two discretisations:
+
+* ``"explicit"`` (the paper's): forward Euler, the correction uses the
+  previous sample's s, so Xi_hat at t_k depends on data up to t_{k-1}.
+* ``"implicit"``: backward Euler in s (Brogliato, Polyakov, Efimov, IEEE TAC
+  65(11), 2020, for super-twisting), solved in closed form with the
+  set-valued sgn; the discrete sliding motion is exact (s = 0 held without
+  chattering) and Xi_hat does not chatter at steady state.
+
+Heave path: plain floats with ``HeaveParams``; 6-DOF path: numpy vec6, the
+caller supplies ``known_accel``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from groundstation.core.model import HeaveParams
+
+FloatArray = NDArray[np.float64]
+Scheme = Literal["explicit", "implicit"]
+SCHEMES = ("explicit", "implicit")
+
+
+@dataclass(frozen=True, slots=True)
+class SmEsoGains:
+    """Scalar (one-axis) observer gains of eqs. 20, 25, 26.
+
+    Attributes:
+        lam: Lambda, 1/s (> 0).
+        k1: K1 (>= 0).
+        k2: K2 (>= 0).
+        mu1: mu1 (>= 0), weight of the sliding-mode (|s|^1/2, sgn) terms.
+        mu2: mu2 (>= 0), weight of the linear terms.
+        scheme: "explicit" (paper) or "implicit" discretisation.
+    """
+
+    lam: float
+    k1: float
+    k2: float
+    mu1: float
+    mu2: float
+    scheme: Scheme = "explicit"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lam) and self.lam > 0.0):
+            raise ValueError(f"observer lam must be finite and > 0, got {self.lam}")
+        for name in ("k1", "k2", "mu1", "mu2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"observer {name} must be finite and >= 0, got {v}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
+
+    @staticmethod
+    def from_bandwidth(
+        omega_rad_s: float, mu1: float = 0.5, lam: float = 1.0, scheme: Scheme = "explicit"
+    ) -> SmEsoGains:
+        """Gains whose linear part (mu2 = 1) has a double pole at -omega.
+
+        With mu2 = 1 the linearised error dynamics are s'' + k1 s' + k2 s = 0,
+        so k1 = 2 omega, k2 = omega^2; ``mu1`` adds the finite-time terms.
+        """
+        return SmEsoGains(lam, 2.0 * omega_rad_s, omega_rad_s * omega_rad_s, mu1, 1.0, scheme)
+
+
+class EsoState(NamedTuple):
+    """Observer state at the last sample (scalar floats, or vec6 arrays).
+
+    Attributes:
+        sigma_hat: sigma estimate, m/s (rad/s).
+        xi_hat: Xi_hat = d_hat, disturbance estimate, m/s^2 (rad/s^2).
+        sigma: measured sigma = x2 + Lambda x1 at the last sample.
+    """
+
+    sigma_hat: float
+    xi_hat: float
+    sigma: float
+
+
+def phi1(g: SmEsoGains, s: float) -> float:
+    """phi1(s) = mu1 |s|^(1/2) sgn(s) + mu2 s."""
+    return g.mu1 * math.copysign(math.sqrt(abs(s)), s) + g.mu2 * s
+
+
+def phi2(g: SmEsoGains, s: float) -> float:
+    """phi2(s) = mu1^2/2 sgn(s) + 3/2 mu1 mu2 |s|^(1/2) sgn(s) + mu2^2 s (sgn(0) = 0)."""
+    sgn = 0.0 if s == 0.0 else math.copysign(1.0, s)
+    root = math.copysign(math.sqrt(abs(s)), s)
+    return 0.5 * g.mu1 * g.mu1 * sgn + 1.5 * g.mu1 * g.mu2 * root + g.mu2 * g.mu2 * s
+
+
+def init_state(sigma: float, xi_hat: float = 0.0) -> EsoState:
+    """State on engagement: sigma_hat = sigma (s = 0), Xi_hat given."""
+    return EsoState(sigma, xi_hat, sigma)
+
+
+def update(
+    g: SmEsoGains, s: EsoState, sigma_new: float, known_accel: float, dt_s: float
+) -> EsoState:
+    """Advance one interval ``dt_s`` and take the new measured sigma (one axis).
+
+    Args:
+        g: gains (and scheme).
+        s: state at the previous sample.
+        sigma_new: measured x2 + lam x1 at the new sample.
+        known_accel: F + lam x2 + G tau_eta over the interval, m/s^2.
+        dt_s: interval, s (<= 0: only the measurement is replaced).
+    """
+    if dt_s <= 0.0:
+        return EsoState(s.sigma_hat, s.xi_hat, sigma_new)
+    if g.scheme == "explicit":
+        err = s.sigma_hat - s.sigma
+        sigma_hat = s.sigma_hat + dt_s * (known_accel + s.xi_hat - g.k1 * phi1(g, err))
+        xi_hat = s.xi_hat - dt_s * g.k2 * phi2(g, err)
+        return EsoState(sigma_hat, xi_hat, sigma_new)
+    return _implicit(g, s, sigma_new, known_accel, dt_s)
+
+
+def _implicit(
+    g: SmEsoGains, s: EsoState, sigma_new: float, known_accel: float, h: float
+) -> EsoState:
+    """Backward Euler in s: s+ + h k1 phi1(s+) + h^2 k2 phi2(s+) = a, closed form.
+
+    a = sigma_hat + h (known + xi) - sigma_new. Collecting terms:
+    A s + B |s|^(1/2) sgn(s) + C Sgn(s) = a with A = 1 + h k1 mu2 + h^2 k2 mu2^2,
+    B = h mu1 (k1 + 3/2 h k2 mu2), C = h^2 k2 mu1^2 / 2. If |a| <= C then s+ = 0
+    and Sgn(s+) = a / C; else |s+|^(1/2) is the positive root of
+    A r^2 + B r - (|a| - C) = 0.
+    """
+    a = s.sigma_hat + h * (known_accel + s.xi_hat) - sigma_new
+    k1, k2, mu1, mu2 = g.k1, g.k2, g.mu1, g.mu2
+    c_sgn = 0.5 * h * h * k2 * mu1 * mu1
+    if a == 0.0:
+        err = root = sgn = 0.0
+    elif abs(a) <= c_sgn:
+        err, root, sgn = 0.0, 0.0, a / c_sgn
+    else:
+        a_lin = 1.0 + h * k1 * mu2 + h * h * k2 * mu2 * mu2
+        b_root = h * mu1 * (k1 + 1.5 * h * k2 * mu2)
+        excess = abs(a) - c_sgn
+        r = 2.0 * excess / (b_root + math.sqrt(b_root * b_root + 4.0 * a_lin * excess))
+        sgn = 1.0 if a > 0.0 else -1.0
+        err, root = sgn * r * r, sgn * r
+    phi2_val = 0.5 * mu1 * mu1 * sgn + 1.5 * mu1 * mu2 * root + mu2 * mu2 * err
+    return EsoState(sigma_new + err, s.xi_hat - h * k2 * phi2_val, sigma_new)
+
+
+# ---------------------------------------------------------------------------
+# Heave path (design.md §6): F = -(d(w) w + g_z) / m_z, G = 1 / m_z.
+
+
+def heave_sigma(g: SmEsoGains, depth_m: float, depth_rate_m_s: float) -> float:
+    """sigma = z_dot + lam z (eq. 20, heave), m/s."""
+    return depth_rate_m_s + g.lam * depth_m
+
+
+def heave_drift(g: SmEsoGains, hp: HeaveParams, depth_rate_m_s: float) -> float:
+    """F + lam x2 for heave: -(d(w) w + g_z) / m_z + lam w, m/s^2 (G = 1 / m_z)."""
+    w = depth_rate_m_s
+    drag = (hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(w)) * w
+    return -(drag + hp.restoring_n) / hp.mass_kg + g.lam * w
+
+
+# ---------------------------------------------------------------------------
+# Vector path (6-DOF): gains and states are vec6 arrays; known_accel from the caller.
+
+
+@dataclass(frozen=True, eq=False)
+class SmEsoGains6:
+    """Diagonal observer gains, each a read-only vec6 (see ``SmEsoGains``)."""
+
+    lam: FloatArray
+    k1: FloatArray
+    k2: FloatArray
+    mu1: FloatArray
+    mu2: FloatArray
+    scheme: Scheme = "explicit"
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "k1", "k2", "mu1", "mu2"):
+            arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(6).copy()
+            bad = arr <= 0.0 if name == "lam" else arr < 0.0
+            if not np.all(np.isfinite(arr)) or np.any(bad):
+                raise ValueError(f"observer {name} must be six finite numbers >= 0 (lam > 0)")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
+
+    @staticmethod
+    def uniform(g: SmEsoGains) -> SmEsoGains6:
+        """The same scalar gains on all six axes."""
+        ones = np.ones(6)
+        return SmEsoGains6(ones * g.lam, ones * g.k1, ones * g.k2, ones * g.mu1,
+                           ones * g.mu2, g.scheme)
+
+    def axis(self, i: int) -> SmEsoGains:
+        """The scalar gains of axis ``i``."""
+        return SmEsoGains(float(self.lam[i]), float(self.k1[i]), float(self.k2[i]),
+                          float(self.mu1[i]), float(self.mu2[i]), self.scheme)
+
+
+def update6(
+    g: SmEsoGains6, s: EsoState, sigma_new: FloatArray, known_accel: FloatArray, dt_s: float
+) -> EsoState:
+    """``update`` on vec6 arrays (all axes at once); see ``update``."""
+    if dt_s <= 0.0:
+        return EsoState(s.sigma_hat, s.xi_hat, sigma_new)
+    if g.scheme == "explicit":
+        err = s.sigma_hat - s.sigma
+        root = np.sign(err) * np.sqrt(np.abs(err))
+        p1 = g.mu1 * root + g.mu2 * err
+        p2 = 0.5 * g.mu1 * g.mu1 * np.sign(err) + 1.5 * g.mu1 * g.mu2 * root + g.mu2 * g.mu2 * err
+        sigma_hat = s.sigma_hat + dt_s * (known_accel + s.xi_hat - g.k1 * p1)
+        return EsoState(sigma_hat, s.xi_hat - dt_s * g.k2 * p2, sigma_new)
+    return _implicit6(g, s, sigma_new, known_accel, dt_s)
+
+
+def _implicit6(
+    g: SmEsoGains6, s: EsoState, sigma_new: FloatArray, known_accel: FloatArray, h: float
+) -> EsoState:
+    """Vectorised ``_implicit`` (same closed form, per axis)."""
+    a = s.sigma_hat + h * (known_accel + s.xi_hat) - sigma_new
+    c_sgn = 0.5 * h * h * g.k2 * g.mu1 * g.mu1
+    a_lin = 1.0 + h * g.k1 * g.mu2 + h * h * g.k2 * g.mu2 * g.mu2
+    b_root = h * g.mu1 * (g.k1 + 1.5 * h * g.k2 * g.mu2)
+    excess = np.maximum(np.abs(a) - c_sgn, 0.0)
+    r = 2.0 * excess / np.maximum(b_root + np.sqrt(b_root * b_root + 4.0 * a_lin * excess), 1e-300)
+    inside = np.abs(a) <= c_sgn
+    sgn = np.where(inside, a / np.where(c_sgn > 0.0, c_sgn, 1.0), np.sign(a))
+    root = np.where(inside, 0.0, np.sign(a) * r)
+    err = root * np.abs(root)
+    p2 = 0.5 * g.mu1 * g.mu1 * sgn + 1.5 * g.mu1 * g.mu2 * root + g.mu2 * g.mu2 * err
+    return EsoState(sigma_new + err, s.xi_hat - h * g.k2 * p2, sigma_new)
+
+
+def init_state6(sigma: ArrayLike, xi_hat: ArrayLike | None = None) -> EsoState:
+    """Vector state on engagement: sigma_hat = sigma, Xi_hat given (default 0)."""
+    sig = np.asarray(sigma, dtype=np.float64).reshape(6).copy()
+    xi = np.zeros(6) if xi_hat is None else np.asarray(xi_hat, dtype=np.float64).reshape(6).copy()
+    return EsoState(sig, xi, sig)  # type: ignore[arg-type]

@@ -1,0 +1,174 @@
+"""``groundstation experiment``: the paper's Table I in SITL (design.md §6, §10).
+
+For each case, one ``sim-vehicle`` process runs in lockstep; for each
+controller the simulator is reset with the same seed and the control loop
+(this process) flies the paper's depth profile over zenoh, recording every
+tick. Gains come from ``config/controllers/<vehicle>.toml`` and are the same
+in every case (tuned on the nominal case, as in the paper).
+
+Scoring: ``rmse_z_m`` uses the simulator's *true* depth (what the vehicle
+really did); ``rmse_z_meas_m`` uses the measured depth the controller saw,
+which includes the sensor's noise (~1.5 mm RMS) and so has a floor the paper's
+figure could not go below either.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from config.load import ConfigError, load_vehicle
+from drivers import wire
+from drivers.zenoh_link import ZenohLink
+from drivers.zenoh_session import open_session
+from groundstation.controller_config import controller_factory
+from groundstation.figures import RunSeries, plot_runs
+from groundstation.loop import ControlLoop, LoopConfig
+from groundstation.metrics import compute_metrics
+from groundstation.recorder import Recorder, read_log
+from groundstation.sim_process import SimProcess, sim_admin
+
+PAPER_TABLE = {"nominal": {"pd": 0.0036, "rpd": 0.00095}, "disturbed": {"pd": 0.0789, "rpd": 0.0047}}
+
+
+class TruthTracker:
+    """Keeps the newest true depth from the simulator's ``truth`` key."""
+
+    def __init__(self, session: Any, vehicle_id: str) -> None:
+        self.depth_m = math.nan
+        self.rejected = 0
+        self._sub = session.declare_subscriber(wire.key(vehicle_id, wire.TRUTH), self._on_truth)
+
+    def _on_truth(self, sample: Any) -> None:
+        try:
+            self.depth_m = wire.decode_truth(sample.payload.to_bytes()).eta[2]
+        except wire.WireError:
+            self.rejected += 1
+
+    def __call__(self) -> float:
+        return self.depth_m
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def _progress(label: str, done: float, total: float) -> None:
+    width = 30
+    filled = int(width * done / total) if total else width
+    sys.stderr.write(f"\r  {label:<22} [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}%")
+    sys.stderr.flush()
+
+
+def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callable[..., Any],
+            controller: str, controllers: tuple[str, ...], rate_hz: float, duration_s: float,
+            log_path: Path, label: str) -> dict[str, Any]:
+    """One controller on one (already reset) lockstep simulator; returns its run record."""
+    truth = TruthTracker(session, vehicle_id)
+    link = ZenohLink(vehicle_id, session=session)
+    cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
+                     trajectory=f"paper:{duration_s}", vehicle_id=vehicle_id, vehicle_name=params.name)
+    try:
+        with Recorder(log_path, params.n_thrusters) as rec:
+            loop = ControlLoop(link, params, make_controller, cfg, recorder=rec, truth_depth=truth)
+            ok, reason = loop.arm_when_ready(timeout_s=10.0)
+            if not ok:
+                raise RuntimeError(f"{label}: could not arm: {reason}")
+            chunks = 20
+            for k in range(1, chunks + 1):
+                loop.run(duration_s * k / chunks)
+                _progress(label, k, chunks)
+            sys.stderr.write("\n")
+            summary = loop.summary()
+    finally:
+        link.close()
+        truth.close()
+    return {"log": str(log_path), "ticks": summary.ticks, "missed_ticks": summary.missed,
+            "final_state": summary.final_state}
+
+
+def score_log(path: Path, rate_hz: float) -> tuple[dict[str, Any], RunSeries]:
+    """Metrics of the ARMED part of a run log, against true and measured depth."""
+    cols = read_log(path)
+    armed = np.array([s == "ARMED" for s in cols["state"]])
+    f = {k: np.array([float(v) for v in cols[k]])[armed] for k in
+         ("t_s", "truth_depth_m", "depth_meas_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")}
+    dt = 1.0 / rate_hz
+    m = compute_metrics(f["truth_depth_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], dt)
+    meas = compute_metrics(f["depth_meas_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], dt)
+    record = m.as_dict()
+    record["rmse_z_meas_m"] = meas.rmse_z_m
+    t0 = f["t_s"][0] if len(f["t_s"]) else 0.0
+    return record, RunSeries(f["t_s"] - t0, f["truth_depth_m"], f["ref_depth_m"], f["heave_force_cmd_n"])
+
+
+def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str], seed: int,
+                   rate_hz: float, duration_s: float | None, out_dir: Path) -> dict[str, Any]:
+    """Fly every (case, controller) pair; write results.json and the figures; return the results."""
+    params = load_vehicle(vehicle)
+    make_controller, available = controller_factory(params, vehicle, None)
+    for c in controllers:
+        make_controller(c, None)
+    duration = duration_s if duration_s is not None else 70.0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {"vehicle": vehicle, "rate_hz": rate_hz, "seed": seed, "duration_s": duration,
+                               "cases": {}, "setup": {}, "paper_table_rmse_z_m": PAPER_TABLE}
+    for case in cases:
+        vid = f"exp-{Path(case).stem}"
+        with SimProcess(vehicle=vehicle, scenario=case, vehicle_id=vid, seed=seed, lockstep=True) as sim:
+            with open_session(connect=[sim.endpoint]) as session:
+                results["setup"][case] = sim_admin(session, vid, "status").get("status", {})
+                series: dict[str, RunSeries] = {}
+                case_results: dict[str, Any] = {}
+                for ctrl in controllers:
+                    sim_admin(session, vid, "reset", depth_m=0.0, seed=seed)
+                    sim_admin(session, vid, "lockstep", enabled=True, period_s=1.0 / rate_hz)
+                    log = out_dir / f"{Path(case).stem}-{ctrl}.csv"
+                    run = fly_one(session, vid, params, make_controller, ctrl, available, rate_hz, duration,
+                                  log, f"{Path(case).stem}/{ctrl}")
+                    metrics, series[ctrl] = score_log(log, rate_hz)
+                    case_results[ctrl] = {**metrics, "ticks": run["ticks"], "missed_ticks": run["missed_ticks"],
+                                          "log": log.name}
+                results["cases"][Path(case).stem] = case_results
+                plot_runs(series, out_dir / f"{Path(case).stem}.png",
+                          f"{vehicle}, {Path(case).stem} case: depth, error, heave force")
+    results["gains"] = {c: make_controller(c, None).gains_dict() for c in controllers}
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True))
+    return results
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The table in the paper's layout (RMSE_z in m), with the paper's figures beside."""
+    cases = results["cases"]
+    ctrls = list(next(iter(cases.values())).keys()) if cases else []
+    head = f"{'Case':<12}" + "".join(f"{c.upper() + ' RMSE_z':>16}" for c in ctrls) + f"{'paper PD':>11}{'paper RPD':>11}"
+    lines = [f"Depth RMSE (true depth), {results['vehicle']}, {results['duration_s']:g} s profile", head]
+    for case, runs in cases.items():
+        paper = PAPER_TABLE.get(case, {})
+        row = f"{case:<12}" + "".join(f"{runs[c]['rmse_z_m']:>16.5f}" for c in ctrls)
+        row += f"{paper.get('pd', float('nan')):>11.5f}{paper.get('rpd', float('nan')):>11.5f}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """CLI entry: run, print the table, return an exit code."""
+    try:
+        results = run_experiment(args.vehicle, args.case or ["nominal", "disturbed"],
+                                 args.controller or ["pd", "rpd"], args.seed, args.rate, args.duration,
+                                 Path(args.out))
+    except (ConfigError, ValueError, RuntimeError, subprocess.SubprocessError) as err:
+        print(f"groundstation experiment: {err}", file=sys.stderr)
+        return 2
+    print(format_table(results))
+    print(f"results: {Path(args.out) / 'results.json'}")
+    return 0

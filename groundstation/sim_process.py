@@ -1,0 +1,118 @@
+"""Start a ``sim-vehicle`` process on a free loopback port, and talk to its admin queryable.
+
+Used by the experiment, the benchmarks, the embedded default and the tests, so
+there is one way of launching the simulator: ``python -m sim_vehicle.cli`` with
+the same interpreter, waiting for its ``sim-vehicle ready`` line, stopped with
+SIGTERM (SIGKILL after a grace period) so no process is left behind.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from typing import Any
+
+from drivers import wire
+
+READY_MARK = "sim-vehicle ready"
+
+
+def free_tcp_port() -> int:
+    """An OS-assigned free TCP port on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class SimProcess:
+    """A simulated vehicle in its own process.
+
+    Args:
+        vehicle: preset name or TOML path.
+        scenario: scenario name or TOML path.
+        vehicle_id: zenoh namespace id.
+        seed: RNG seed.
+        lockstep: start in lockstep mode.
+        endpoint: zenoh endpoint to listen on (default: a free loopback port).
+        extra_args: more ``sim-vehicle`` arguments (e.g. ``["--mavlink", URL]``).
+        ready_timeout_s: how long to wait for the ready line.
+    """
+
+    def __init__(self, vehicle: str = "leonard", scenario: str = "nominal", vehicle_id: str = "rov1",
+                 seed: int = 1, lockstep: bool = False, endpoint: str | None = None,
+                 extra_args: list[str] | None = None, ready_timeout_s: float = 30.0) -> None:
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_tcp_port()}"
+        self.vehicle_id = vehicle_id
+        self.argv = [sys.executable, "-m", "sim_vehicle.cli", "--vehicle", vehicle, "--scenario", scenario,
+                     "--id", vehicle_id, "--seed", str(seed), "--listen", self.endpoint]
+        if lockstep:
+            self.argv.append("--lockstep")
+        self.argv += extra_args or []
+        self.ready_timeout_s = ready_timeout_s
+        self.proc: subprocess.Popen[str] | None = None
+        self.output: list[str] = []
+
+    def start(self) -> "SimProcess":
+        """Launch and wait for the ready line; raises RuntimeError with the output on failure."""
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        deadline = time.monotonic() + self.ready_timeout_s
+        assert self.proc.stdout is not None
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            if ready:
+                line = self.proc.stdout.readline()
+                if line:
+                    self.output.append(line.rstrip())
+                    if READY_MARK in line:
+                        return self
+            if self.proc.poll() is not None:
+                break
+        self.stop()
+        raise RuntimeError(f"sim-vehicle did not start ({' '.join(self.argv)}):\n" + "\n".join(self.output[-20:]))
+
+    def kill(self) -> None:
+        """SIGKILL (for link-loss tests)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def stop(self, grace_s: float = 5.0) -> int | None:
+        """SIGTERM, wait, then SIGKILL; returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        return self.proc.returncode
+
+    def __enter__(self) -> "SimProcess":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def sim_admin(session: Any, vehicle_id: str, cmd: str, timeout_s: float = 5.0, **args: Any) -> dict[str, Any]:
+    """One simulator admin request; returns the reply, raises RuntimeError if refused or unanswered."""
+    replies = session.get(wire.key(vehicle_id, wire.SIM_ADMIN), payload=wire.encode_request(cmd, **args),
+                          timeout=timeout_s)
+    for reply in replies:
+        if reply.ok is None:
+            raise RuntimeError(f"sim admin {cmd}: error reply {reply.err.payload.to_string()}")
+        answer = wire.decode_json(reply.ok.payload.to_bytes())
+        if not answer.get("ok"):
+            raise RuntimeError(f"sim admin {cmd} refused: {answer.get('reason')}")
+        return answer
+    raise RuntimeError(f"sim admin {cmd}: no reply within {timeout_s} s")

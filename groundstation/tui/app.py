@@ -1,0 +1,289 @@
+"""The ground-station TUI: watches one control loop over zenoh and sends operator commands.
+
+Its own process; it only talks to the loop (``LoopClient``), never to the vehicle
+link, so closing or killing it never disturbs control (design.md §7). Status
+arrives on zenoh threads and is posted to the app (``post_message``, thread-safe);
+commands run in worker threads and every reply, ack or refusal, is shown.
+Widgets own their redraw timers (throttled, ~10 Hz); the app owns none.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+from textual import work
+from textual.app import App, ComposeResult, SystemCommand
+from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import Footer, Header, Static
+
+from groundstation.tui import keys
+from groundstation.tui.client import LoopClient
+from groundstation.tui.messages import CommandResult, LoopPresence, StatusUpdate
+from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
+from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
+from groundstation.tui.widgets.lineplot import LinePlot, Series
+from groundstation.tui.widgets.panels import ActuationPanel, HealthPanel, ObserverPanel, StatePanel
+
+PAPER_TRAJECTORY = "paper"
+DEFAULT_CONTROLLERS = ("pd", "rpd")
+
+
+class GroundStationApp(App[int]):
+    """Operator console of one control loop.
+
+    Args:
+        client: an open (or openable) ``LoopClient``; the caller closes it. Or:
+        client_factory: builds the client; the app opens it in a thread and closes it on exit.
+        nudge_step_m: set-point change per nudge key press, m.
+        window_s: width of the scrolling plots, s.
+    """
+
+    CSS_PATH = "app.tcss"
+    TITLE = "RPD ground station"
+    BINDINGS = keys.BINDINGS
+    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (100, "-wide")]
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (32, "-tall")]
+
+    def __init__(self, client: LoopClient | None = None, *,
+                 client_factory: Callable[[], LoopClient] | None = None,
+                 nudge_step_m: float = 0.05, window_s: float = 60.0) -> None:
+        super().__init__()
+        if (client is None) == (client_factory is None):
+            raise ValueError("give exactly one of client or client_factory")
+        self.client: LoopClient | None = client
+        self._client_factory = client_factory
+        self.nudge_step_m = nudge_step_m
+        self.window_s = window_s
+        self.status: dict[str, Any] | None = None
+        self.results: list[CommandResult] = []
+        self.sub_title = "connecting…"
+
+    # ---- layout ----------------------------------------------------------------
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield LoopLostBanner(self._target(), id="lost")
+        yield AlarmBanner(keys.ACK_KEY, id="alarm")
+        with Horizontal(id="main"):
+            with Vertical(id="plots"):
+                yield LinePlot([Series("depth", "green3"), Series("ref", "gold1")], title="Depth",
+                               unit="m", window_s=self.window_s, min_span=0.1, invert_y=True,
+                               id="depth-plot")
+                yield LinePlot([Series("error", "orange_red1")], title="Tracking error", unit="m",
+                               window_s=self.window_s, min_span=0.01, zero_line=True,
+                               id="error-plot")
+            with Vertical(id="side"):
+                yield StatePanel(id="state")
+                yield ActuationPanel(id="actuation")
+                yield ObserverPanel(id="observer")
+        yield HealthPanel(id="health")
+        yield Static("", id="cmdline")
+        yield Footer()
+
+    def _target(self) -> str:
+        client = self.client
+        if client is None:
+            return "(starting)"
+        return f"{client.vehicle_id} via {', '.join(client.connect) or 'listen'}"
+
+    def on_mount(self) -> None:
+        self.lost_banner = self.query_one(LoopLostBanner)
+        self.alarm_banner = self.query_one(AlarmBanner)
+        self.depth_plot = self.query_one("#depth-plot", LinePlot)
+        self.error_plot = self.query_one("#error-plot", LinePlot)
+        self.panels = [self.query_one(StatePanel), self.query_one(ActuationPanel),
+                       self.query_one(ObserverPanel), self.query_one(HealthPanel)]
+        self.cmdline = self.query_one("#cmdline", Static)
+        self.query_one("#state").border_title = "Safety"
+        self.query_one("#actuation").border_title = "Thrusters"
+        self.query_one("#observer").border_title = "Observer · RPD terms"
+        self.query_one("#health").border_title = "Health"
+        self._attach()
+
+    @work(thread=True, exclusive=True, group="connect")
+    def _attach(self) -> None:
+        """Open the client (in a thread: zenoh's open can take ~0.5 s) and subscribe."""
+        if self.client is None and self._client_factory is not None:
+            self.client = self._client_factory()
+        assert self.client is not None
+        try:
+            self.client.open()
+        except Exception as err:  # a bad endpoint, for instance
+            self.post_message(CommandResult("connect", False, f"cannot open zenoh session: {err}"))
+            return
+        self.client.set_listeners(self._post_status, self._post_presence)
+        self.post_message(CommandResult("connect", True, self._target()))
+
+    def _post_status(self, status: dict[str, Any]) -> None:
+        self.post_message(StatusUpdate(status))
+
+    def _post_presence(self, alive: bool) -> None:
+        self.post_message(LoopPresence(alive))
+
+    def on_unmount(self) -> None:
+        client = self.client
+        if client is not None:
+            client.set_listeners(None, None)
+            if self._client_factory is not None:
+                client.close()
+
+    # ---- incoming --------------------------------------------------------------
+
+    def on_status_update(self, message: StatusUpdate) -> None:
+        status = message.status
+        self.status = status
+        self.lost_banner.note_status()
+        t_s = _float(status.get("t_s"))
+        self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
+        self.error_plot.push(t_s, (_float(status.get("error_m")),))
+        for panel in self.panels:
+            panel.show(status)
+        self.alarm_banner.show(status)
+        self.sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · t={t_s:.1f} s"
+
+    def on_loop_presence(self, message: LoopPresence) -> None:
+        self.lost_banner.note_presence(message.alive)
+
+    def on_command_result(self, message: CommandResult) -> None:
+        self.results.append(message)
+        if message.cmd == "connect":
+            self.sub_title = message.reason if message.ok else "not connected"
+            if message.ok:
+                self.lost_banner.target = message.reason
+                return
+        mark, style = ("✔", "green3") if message.ok else ("✘", "bold red3")
+        verb = "ok" if message.ok else "REFUSED"
+        why = f": {message.reason}" if message.reason else ""
+        self.cmdline.update(f"[{style}]{mark} {message.cmd} {verb}{why}[/]")
+        if not message.ok:
+            self.notify(f"{message.cmd}: {message.reason}", title="Refused", severity="error")
+        elif message.cmd == "shutdown":
+            self.exit(0)
+
+    # ---- outgoing --------------------------------------------------------------
+
+    def send(self, cmd: str, **args: Any) -> None:
+        """Send one command to the loop in a worker thread; the reply comes back as a message."""
+        self.send_chain([(cmd, args)])
+
+    def send_chain(self, steps: Sequence[tuple[str, dict[str, Any]]]) -> None:
+        """Send commands one after another, stopping at the first refusal."""
+        self.cmdline.update(f"[dim]… {' + '.join(cmd for cmd, _ in steps)} sent[/]")
+        self._request_worker(list(steps))
+
+    @work(thread=True, group="commands")
+    def _request_worker(self, steps: list[tuple[str, dict[str, Any]]]) -> None:
+        for cmd, args in steps:
+            client = self.client
+            ok, reason = client.request(cmd, **args) if client else (False, "not connected yet")
+            self.post_message(CommandResult(cmd, ok, reason, dict(args)))
+            if not ok:
+                return
+
+    def action_estop(self) -> None:
+        """Zero thrust and disarm (no confirmation, always bound)."""
+        self.send("estop")
+
+    def action_arm(self) -> None:
+        """Ask for confirmation, then arm."""
+        def confirmed(yes: bool | None) -> None:
+            if yes:
+                self.send("arm")
+            else:
+                self.cmdline.update("[dim]arm cancelled[/]")
+        vehicle = (self.status or {}).get("id") or (self.client.vehicle_id if self.client else "?")
+        self.push_screen(ConfirmScreen(f"Arm {vehicle}? The thrusters will run.", "Arm"), confirmed)
+
+    def action_disarm(self) -> None:
+        self.send("disarm")
+
+    def action_cycle_controller(self) -> None:
+        """Switch to the next controller the loop lists (pd -> rpd -> pid -> pd)."""
+        status = self.status or {}
+        names = list(status.get("controllers") or DEFAULT_CONTROLLERS)
+        active = status.get("controller")
+        nxt = names[(names.index(active) + 1) % len(names)] if active in names else names[0]
+        self.send("set_controller", name=nxt)
+
+    def action_set_controller(self, name: str) -> None:
+        self.send("set_controller", name=name)
+
+    def action_toggle_trajectory(self) -> None:
+        """Stop the running trajectory, or (re)load the paper's and start it."""
+        status = self.status or {}
+        if status.get("trajectory_running"):
+            self.send("stop_trajectory")
+        elif status.get("trajectory") == PAPER_TRAJECTORY:
+            self.send("start_trajectory")
+        else:
+            self.send_chain([("set_reference", {"trajectory": PAPER_TRAJECTORY}),
+                             ("start_trajectory", {})])
+
+    def action_hold(self) -> None:
+        self.send("hold")
+
+    def action_nudge_up(self) -> None:
+        """Move the hold set-point shallower (depth is positive down)."""
+        self.send("nudge", delta_m=-self.nudge_step_m)
+
+    def action_nudge_down(self) -> None:
+        self.send("nudge", delta_m=self.nudge_step_m)
+
+    def action_ack_alarm(self) -> None:
+        self.send("ack_alarm")
+
+    def action_edit_gains(self) -> None:
+        """Open the gains form for the active controller; send only what changed."""
+        status = self.status or {}
+        gains = {k: float(v) for k, v in (status.get("gains") or {}).items()
+                 if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        if not gains:
+            self.notify("the loop has not reported any gains yet", severity="warning")
+            return
+
+        def done(changed: dict[str, float] | None) -> None:
+            if changed:
+                self.send("set_gains", gains=changed)
+            else:
+                self.cmdline.update("[dim]gains unchanged[/]")
+        self.push_screen(GainsScreen(str(status.get("controller", "?")), gains), done)
+
+    def action_quit_and_stop(self) -> None:
+        """Ask, then shut the control loop down and quit once it acknowledged."""
+        def confirmed(yes: bool | None) -> None:
+            if yes:
+                self.send("shutdown")
+        self.push_screen(ConfirmScreen("Stop the control loop and quit?", "Stop loop"), confirmed)
+
+    def get_system_commands(self, screen: Screen[Any]) -> Iterable[SystemCommand]:
+        yield from super().get_system_commands(screen)
+        for entry in keys.PALETTE:
+            yield SystemCommand(entry.title, entry.help, _action_caller(self, entry.action))
+        for name in (self.status or {}).get("controllers") or DEFAULT_CONTROLLERS:
+            yield SystemCommand(f"Switch to {str(name).upper()}", "bumpless controller switch",
+                                _action_caller(self, f"set_controller({name!r})"))
+
+
+def _action_caller(app: App[Any], action: str) -> Callable[[], Any]:
+    return lambda: app.run_action(action)
+
+
+def _float(value: Any) -> float:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
+
+
+def make_app(vehicle_id: str, connect: Sequence[str], **options: Any) -> GroundStationApp:
+    """The app attached to the loop of ``vehicle_id`` reachable at ``connect`` (tests reuse this).
+
+    ``options`` go to ``GroundStationApp`` (``nudge_step_m``, ``window_s``).
+    """
+    return GroundStationApp(client_factory=lambda: LoopClient(vehicle_id, connect), **options)
+
+
+def run_tui(vehicle_id: str, connect: list[str]) -> int:
+    """``groundstation tui``: run the TUI in this terminal until the operator quits."""
+    app = make_app(vehicle_id, connect)
+    result = app.run()
+    return int(result or 0) if app.return_code in (None, 0) else int(app.return_code or 1)

@@ -1,0 +1,44 @@
+"""Textual messages the ground-station TUI passes between its parts.
+
+``StatusUpdate`` and ``LoopPresence`` are posted from zenoh's callback threads
+(``post_message`` is thread-safe, ecosystem notes §5); ``CommandResult`` from the
+worker thread that waited for the loop's reply. None of them ever blocks the sender.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from textual.message import Message
+
+
+@dataclass
+class StatusUpdate(Message):
+    """A new control-loop status arrived (wire schema ``loop/status``, ``"v": 1``).
+
+    Consecutive updates coalesce: only the newest is handled when the app falls behind.
+    """
+
+    status: dict[str, Any] = field(default_factory=dict)
+
+    def can_replace(self, message: Message) -> bool:
+        """A newer status supersedes an older one still in the queue."""
+        return isinstance(message, StatusUpdate)
+
+
+@dataclass
+class LoopPresence(Message):
+    """The loop's liveliness token appeared (``alive=True``) or vanished."""
+
+    alive: bool = False
+
+
+@dataclass
+class CommandResult(Message):
+    """The loop's reply to an operator command (or why there was none)."""
+
+    cmd: str = ""
+    ok: bool = False
+    reason: str = ""
+    args: dict[str, Any] = field(default_factory=dict)

@@ -1,0 +1,202 @@
+"""Status panels: safety state, actuation, observer, link and loop health.
+
+Each panel keeps the newest status handed to ``show`` and re-renders on its own
+timer (10 Hz) only when something new arrived, so a 20-50 Hz status feed costs
+at most one render per panel per tick. Rendering reads the panel's size, so the
+same panels work at 120x40 and 80x24.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rich.text import Text
+from textual.timer import Timer
+from textual.widget import Widget
+
+from groundstation.tui.widgets.fmt import DASH, count, get, num, shorten_path
+
+STATE_STYLES = {
+    "ARMED": "bold black on green3",
+    "DISARMED": "bold black on gold1",
+    "FAILSAFE": "bold white on red3",
+}
+
+
+class StatusPanel(Widget):
+    """Base: throttled rendering of the newest status (``format`` does the work)."""
+
+    DEFAULT_CSS = "StatusPanel { height: auto; }"
+    REDRAW_HZ = 10.0
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(id=id, classes=classes)
+        self.status: dict[str, Any] | None = None
+        self._dirty = False
+        self._timer: Timer | None = None
+
+    def on_mount(self) -> None:
+        self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self._redraw_if_dirty)
+
+    def show(self, status: dict[str, Any]) -> None:
+        """Keep the newest status; it is drawn at the next tick."""
+        self.status = status
+        self._dirty = True
+
+    def _redraw_if_dirty(self) -> None:
+        if self._dirty:
+            self._dirty = False
+            self.refresh(layout=True)
+
+    def render(self) -> Text:
+        if self.status is None:
+            return Text("no status yet", style="dim")
+        return self.format(self.status, max(self.content_size.width, 10))
+
+    def format(self, status: dict[str, Any], width: int) -> Text:
+        """Render ``status`` into ``width`` columns."""
+        raise NotImplementedError
+
+
+class StatePanel(StatusPanel):
+    """Safety state (DISARMED / ARMED / FAILSAFE) with the reason, controller, trajectory."""
+
+    def format(self, status: dict[str, Any], width: int) -> Text:
+        state = str(status.get("state", DASH))
+        out = Text(no_wrap=True, overflow="ellipsis")
+        out.append(f" {state} ".center(width), style=STATE_STYLES.get(state, "reverse"))
+        out.append("\n")
+        out.append(str(status.get("reason") or ""), style="italic")
+        out.append("\n")
+        out.append_text(_controller_line(status))
+        out.append("\n")
+        out.append_text(_trajectory_line(status))
+        return out
+
+
+def _controller_line(status: dict[str, Any]) -> Text:
+    active = status.get("controller")
+    names = status.get("controllers") or ([active] if active else [])
+    line = Text("ctrl ", style="grey62")
+    for name in names:
+        if name == active:
+            line.append(f" {str(name).upper()} ", style="bold black on deep_sky_blue1")
+        else:
+            line.append(f" {name} ", style="grey62")
+    return line
+
+
+def _trajectory_line(status: dict[str, Any]) -> Text:
+    line = Text("traj ", style="grey62")
+    line.append(str(status.get("trajectory") or DASH), style="bold")
+    if status.get("trajectory_running"):
+        line.append(f"  ▶ {num(status.get('trajectory_time_s'), '.1f', 's')}", style="green3")
+    else:
+        line.append("  ■ held", style="gold1")
+    return line
+
+
+class ActuationPanel(StatusPanel):
+    """Per-thruster command bars (-1..1) and the heave force."""
+
+    def format(self, status: dict[str, Any], width: int) -> Text:
+        commands = [c for c in status.get("commands") or [] if isinstance(c, (int, float))]
+        out = Text(no_wrap=True, overflow="crop")
+        for i, cmd in enumerate(commands):
+            out.append(f"T{i + 1} ", style="grey62")
+            out.append_text(bar(float(cmd), max(width - 10, 4)))
+            out.append(f" {cmd:+.2f}\n")
+        out.append("heave ", style="grey62")
+        out.append(num(status.get("heave_force_n"), "+7.2f", "N"), style="bold")
+        if status.get("saturated"):
+            out.append("  SAT", style="bold white on dark_orange3")
+        return out
+
+
+def bar(value: float, width: int) -> Text:
+    """A bar centred on zero: ``value`` in [-1, 1] fills left or right of the centre mark."""
+    half = max((width - 1) // 2, 1)
+    v = max(-1.0, min(1.0, value)) if math.isfinite(value) else 0.0
+    full, part = divmod(round(abs(v) * half * 2), 2)  # half-cell resolution
+    color = "dark_orange" if abs(v) > 0.95 else "deep_sky_blue1"
+    if v < 0:
+        left, right = (("▐" if part else "") + "█" * full).rjust(half), " " * half
+    else:
+        left, right = " " * half, ("█" * full + ("▌" if part else "")).ljust(half)
+    text = Text(no_wrap=True)
+    text.append(left, style=color)
+    text.append("│", style="grey62")
+    text.append(right, style=color)
+    return text
+
+
+class ObserverPanel(StatusPanel):
+    """What the SM-ESO sees (disturbance in N), the adaptive gain K̂, and the RPD terms."""
+
+    def format(self, status: dict[str, Any], width: int) -> Text:
+        info = status.get("info") or {}
+        out = Text(no_wrap=True, overflow="crop")
+        out.append("d̂ ", style="grey62")
+        out.append(num(status.get("disturbance_est_n"), "+.2f", "N"), style="bold magenta")
+        out.append("   K̂ ", style="grey62")
+        out.append(num(status.get("k_hat"), ".4f"), style="bold")
+        terms = (("ff", "feedforward_n"), ("P", "p_term_n"), ("D", "d_term_n"),
+                 ("d̂", "disturbance_term_n"), ("sgn", "sign_term_n"))
+        for i, (label, key) in enumerate(terms):
+            out.append("\n" if i % 3 == 0 else "  ")
+            out.append(f"{label} ", style="grey62")
+            out.append(num(info.get(key), "+6.2f"))
+        out.append(" N", style="grey62")
+        return out
+
+
+class HealthPanel(StatusPanel):
+    """Link health, loop timing and the run log path, one line each."""
+
+    def format(self, status: dict[str, Any], width: int) -> Text:
+        out = Text(no_wrap=True, overflow="ellipsis")
+        out.append_text(_link_line(status))
+        out.append("\n")
+        out.append_text(_loop_line(status))
+        out.append("\n")
+        out.append("log  ", style="bold grey62")
+        path = status.get("log_path")
+        out.append(shorten_path(str(path), width - 5) if path else "not recording",
+                   style="" if path else "dim")
+        return out
+
+
+def _link_line(status: dict[str, Any]) -> Text:
+    link = status.get("link") or {}
+    up = bool(link.get("connected"))
+    line = Text("link ", style="bold grey62")
+    line.append("● up  " if up else "● DOWN  ", style="green3" if up else "bold red3")
+    age = get(link, "sample_age_s")
+    age_ms = age * 1e3 if isinstance(age, (int, float)) and not isinstance(age, bool) else None
+    fields = (("rate", num(link.get("rate_hz"), ".1f", "Hz")), ("age", num(age_ms, ".0f", "ms")),
+              ("rx", count(link.get("received"))), ("tx", count(link.get("sent"))),
+              ("rej", count(link.get("rejected"))), ("drop", count(link.get("dropped"))))
+    _append_fields(line, fields, warn={"rej", "drop"})
+    return line
+
+
+def _loop_line(status: dict[str, Any]) -> Text:
+    loop = status.get("loop") or {}
+    line = Text("loop ", style="bold grey62")
+    rate = f"{num(loop.get('achieved_hz'), '.1f')}/{num(loop.get('rate_hz'), '.0f')} Hz"
+    fields = (("rate", rate),
+              ("late p50", num(loop.get("p50_late_us"), ".0f")),
+              ("p99", num(loop.get("p99_late_us"), ".0f")),
+              ("max", num(loop.get("max_late_us"), ".0f", "µs")),
+              ("missed", count(loop.get("missed"))), ("ticks", count(loop.get("ticks"))))
+    _append_fields(line, fields, warn={"missed"})
+    return line
+
+
+def _append_fields(line: Text, fields: tuple[tuple[str, str], ...], warn: set[str]) -> None:
+    for label, value in fields:
+        line.append(f"{label} ", style="grey62")
+        bad = label in warn and value not in ("0", DASH)
+        line.append(value, style="bold dark_orange" if bad else "bold")
+        line.append("  ")
