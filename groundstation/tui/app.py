@@ -79,8 +79,9 @@ class GroundStationApp(App[int]):
                 yield ActuationPanel(id="actuation")
                 yield ObserverPanel(id="observer")
         yield HealthPanel(id="health")
-        yield Static("", id="cmdline")
-        yield Footer()
+        yield Static(f"[dim]ready — {keys.ARM_KEY} arms, {keys.ESTOP_KEY} is E-STOP, "
+                     "ctrl+p lists every command[/]", id="cmdline")
+        yield Footer(compact=True)
 
     def _target(self) -> str:
         client = self.client
@@ -136,12 +137,16 @@ class GroundStationApp(App[int]):
         self.status = status
         self.lost_banner.note_status()
         t_s = _float(status.get("t_s"))
-        self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
-        self.error_plot.push(t_s, (_float(status.get("error_m")),))
+        if t_s == t_s:  # not NaN
+            self._plot(t_s, status)
         for panel in self.panels:
             panel.show(status)
         self.alarm_banner.show(status)
         self.sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · t={t_s:.1f} s"
+
+    def _plot(self, t_s: float, status: dict[str, Any]) -> None:
+        self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
+        self.error_plot.push(t_s, (_float(status.get("error_m")),))
 
     def on_loop_presence(self, message: LoopPresence) -> None:
         self.lost_banner.note_presence(message.alive)

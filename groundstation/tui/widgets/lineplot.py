@@ -71,17 +71,17 @@ class LinePlot(Widget):
         self._update_title()
 
     def _update_title(self) -> None:
-        """Title, legend and the newest value of each series, e.g. ``Depth ━ depth +0.300 m``."""
+        """Title, legend and the newest value of each series, e.g. ``Depth ● depth +0.300 m``."""
         last = self.last_values() or ()
         title = Text(self.title, style="bold")
         for i, s in enumerate(self.series):
             value = last[i] if i < len(last) and math.isfinite(last[i]) else None
-            title.append("  ━ ", style=f"bold {s.color}")
+            title.append("  ● ", style=f"bold {s.color}")
             title.append(f"{s.label} ")
             title.append("—" if value is None else format(value, self.value_format), style="bold")
         if self.unit:
             title.append(f" {self.unit}")
-        self.border_title = title.markup
+        self.border_title = title
 
     # ---- data ------------------------------------------------------------------
 
@@ -209,15 +209,28 @@ class _Canvas:
 
 
 def _y_labels(lo: float, hi: float, rows: int, invert_y: bool) -> dict[int, str]:
-    """Tick labels for the top, middle and bottom rows."""
-    picks = {0, rows - 1} | ({rows // 2} if rows >= 5 else set())
-    digits = 3 if hi - lo < 0.1 else 2
-    labels = {}
-    for row in sorted(picks):
-        frac = (row + 0.5) / rows
-        value = lo + (hi - lo) * (frac if invert_y else 1.0 - frac)
-        labels[row] = f"{value:+.{digits}f}"
+    """Tick labels at round values (1-2-5 steps), keyed by the cell row they fall on."""
+    step = _nice_step((hi - lo) / max(1, min(4, rows // 3)))
+    decimals = max(0, -math.floor(math.log10(step)))
+    labels: dict[int, str] = {}
+    k = math.ceil(lo / step)
+    while k * step <= hi:
+        value = k * step
+        frac = (value - lo) / (hi - lo)
+        dot = frac * (rows * 4 - 1) if invert_y else (1.0 - frac) * (rows * 4 - 1)
+        labels.setdefault(int(dot) // 4, f"{value + 0.0:+.{decimals}f}" if k else "0")
+        k += 1
     return labels
+
+
+def _nice_step(raw: float) -> float:
+    """The 1-2-5 step nearest above ``raw``."""
+    if not raw > 0 or not math.isfinite(raw):
+        return 1.0
+    exponent = math.floor(math.log10(raw))
+    fraction = raw / 10 ** exponent
+    nice = 1.0 if fraction < 1.5 else 2.0 if fraction < 3.5 else 5.0 if fraction < 7.5 else 10.0
+    return nice * 10 ** exponent
 
 
 def _x_axis(width: int, window_s: float) -> str:

@@ -137,16 +137,20 @@ class ObserverPanel(StatusPanel):
     def format(self, status: dict[str, Any], width: int) -> Text:
         info = status.get("info") or {}
         out = Text(no_wrap=True, overflow="crop")
-        out.append("d̂ ", style="grey62")
+        out.append("dist ", style="grey62")
         out.append(num(status.get("disturbance_est_n"), "+.2f", "N"), style="bold magenta")
-        out.append("   K̂ ", style="grey62")
+        out.append("   K_hat ", style="grey62")
         out.append(num(status.get("k_hat"), ".4f"), style="bold")
+        out.append("\nerr  ", style="grey62")
+        out.append(num(status.get("error_m"), "+.3f", "m"), style="bold")
+        out.append("  rate ", style="grey62")
+        out.append(num(status.get("depth_rate_m_s"), "+.3f", "m/s"))
         terms = (("ff", "feedforward_n"), ("P", "p_term_n"), ("D", "d_term_n"),
-                 ("d̂", "disturbance_term_n"), ("sgn", "sign_term_n"))
+                 ("dist", "disturbance_term_n"), ("sgn", "sign_term_n"))
         for i, (label, key) in enumerate(terms):
-            out.append("\n" if i % 3 == 0 else "  ")
+            out.append("\n" if i % 3 == 0 else " ")
             out.append(f"{label} ", style="grey62")
-            out.append(num(info.get(key), "+6.2f"))
+            out.append(num(info.get(key), "+.2f"))
         out.append(" N", style="grey62")
         return out
 
