@@ -244,9 +244,6 @@ class GroundStationApp(App[int]):
         status = self.status or {}
         gains = {k: float(v) for k, v in (status.get("gains") or {}).items()
                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        if not gains:
-            self.notify("the loop has not reported any gains yet", severity="warning")
-            return
 
         def done(changed: dict[str, float] | None) -> None:
             if changed:

@@ -24,7 +24,7 @@ BINDINGS = [
     Binding("g", "edit_gains", "Gains"),
     Binding(ACK_KEY, "ack_alarm", "Ack"),
     Binding("q", "quit", "Quit", tooltip="Quit the TUI; the control loop keeps running"),
-    Binding("Q", "quit_and_stop", "Quit+stop", tooltip="Stop the control loop, then quit"),
+    Binding("Q", "quit_and_stop", "Quit+stop", show=False, tooltip="Stop the control loop, then quit"),
 ]
 
 

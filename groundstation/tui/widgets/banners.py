@@ -34,9 +34,9 @@ class AlarmBanner(Static):
         if active:
             text = Text(no_wrap=True, overflow="ellipsis")
             text.append(" ⚠ ALARM ", style="bold white on red3")
+            text.append(f" [{self.ack_key}] ack ", style="bold black on white")
             text.append(f" {alarm.get('text', '')}", style="bold")
-            text.append(f"  (since t={num(alarm.get('since_s'), '.1f', 's')})  ", style="")
-            text.append(f"press {self.ack_key} to acknowledge", style="italic")
+            text.append(f"  since t={num(alarm.get('since_s'), '.1f', 's')}")
             self.update(text)
 
     @property

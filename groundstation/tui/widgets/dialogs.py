@@ -42,6 +42,18 @@ class ConfirmScreen(ModalScreen[bool]):
         self.dismiss(yes)
 
 
+def parse_assignments(text: str) -> dict[str, float]:
+    """``"kp=80, kd=20"`` -> ``{"kp": 80.0, "kd": 20.0}``; raises ValueError naming the bad item."""
+    out: dict[str, float] = {}
+    for item in text.replace(",", " ").split():
+        name, sep, value = item.partition("=")
+        number = parse_gain(value) if sep else None
+        if not name or number is None:
+            raise ValueError(f"{item!r} is not NAME=NUMBER")
+        out[name] = number
+    return out
+
+
 def parse_gain(text: str) -> float | None:
     """A finite float from the form, or None."""
     try:
@@ -70,6 +82,8 @@ class GainsScreen(ModalScreen[dict[str, float] | None]):
                     yield Label(name, classes="gain-name")
                     yield Input(value=f"{value:g}", id=f"gain-{i}", type="number",
                                 classes="gain-input")
+                yield Label("other", classes="gain-name")
+                yield Input(placeholder="name=value, ...", id="gain-extra", classes="gain-input")
             yield Static("", id="gains-error", classes="dialog-error")
             with Horizontal(classes="dialog-buttons"):
                 yield Button("Apply", variant="success", id="apply")
@@ -98,4 +112,9 @@ class GainsScreen(ModalScreen[dict[str, float] | None]):
                 return
             if value != old:
                 changed[name] = value
+        try:
+            changed.update(parse_assignments(self.query_one("#gain-extra", Input).value))
+        except ValueError as err:
+            self.query_one("#gains-error", Static).update(f"other: {err}")
+            return
         self.dismiss(changed)

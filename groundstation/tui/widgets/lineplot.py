@@ -224,7 +224,7 @@ def _y_labels(lo: float, hi: float, rows: int, invert_y: bool) -> dict[int, str]
 
 
 def _nice_step(raw: float) -> float:
-    """The 1-2-5 step nearest above ``raw``."""
+    """The 1-2-5 step nearest to ``raw`` (1.4 -> 1, 3 -> 2, 7 -> 5, 8 -> 10)."""
     if not raw > 0 or not math.isfinite(raw):
         return 1.0
     exponent = math.floor(math.log10(raw))

@@ -118,7 +118,8 @@ def bar(value: float, width: int) -> Text:
     """A bar centred on zero: ``value`` in [-1, 1] fills left or right of the centre mark."""
     half = max((width - 1) // 2, 1)
     v = max(-1.0, min(1.0, value)) if math.isfinite(value) else 0.0
-    full, part = divmod(round(abs(v) * half * 2), 2)  # half-cell resolution
+    halves = round(abs(v) * half * 2) or (1 if abs(v) >= 0.005 else 0)  # visible when not ~0
+    full, part = divmod(halves, 2)  # half-cell resolution
     color = "dark_orange" if abs(v) > 0.95 else "deep_sky_blue1"
     if v < 0:
         left, right = (("▐" if part else "") + "█" * full).rjust(half), " " * half

@@ -1,0 +1,101 @@
+"""The TUI's own widgets, rendered by Textual's pilot (no loop needed)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from textual.app import App, ComposeResult
+
+from groundstation.tui.widgets.dialogs import parse_assignments, parse_gain
+from groundstation.tui.widgets.lineplot import BRAILLE_BASE, LinePlot, Series, _nice_step, _y_labels
+from groundstation.tui.widgets.panels import bar
+
+
+class PlotApp(App[None]):
+    def compose(self) -> ComposeResult:
+        yield LinePlot([Series("depth", "green"), Series("ref", "yellow")], title="Depth", unit="m",
+                       window_s=10.0, invert_y=True, id="plot")
+
+
+def _braille_cells(text: str) -> int:
+    return sum(1 for ch in text if BRAILLE_BASE < ord(ch) <= BRAILLE_BASE + 0xFF)
+
+
+@pytest.mark.asyncio
+async def test_line_plot_draws_each_series_and_labels_the_axes() -> None:
+    app = PlotApp()
+    async with app.run_test(size=(60, 16)) as pilot:
+        plot = app.query_one(LinePlot)
+        assert "waiting" in plot.render().plain
+        for i in range(200):
+            t = i * 0.05
+            plot.push(t, (0.3 * (1 - math.exp(-t)), 0.3))
+        await pilot.pause(0.3)  # the widget's own 10 Hz timer redraws
+        assert plot.redraws >= 1
+        text = plot.render().plain
+        assert _braille_cells(text) > 20
+        assert "now" in text and "-10s" in text
+        assert "+0.30" in text or "+0.3" in text
+        assert "depth" in (plot.border_title or "") and "+0.300" in (plot.border_title or "")
+
+
+@pytest.mark.asyncio
+async def test_line_plot_keeps_only_the_window_and_resets_when_time_goes_back() -> None:
+    app = PlotApp()
+    async with app.run_test(size=(60, 16)):
+        plot = app.query_one(LinePlot)
+        for i in range(1000):
+            plot.push(i * 0.1, (1.0, 2.0))
+        assert plot.sample_count <= 10.0 * 1.05 / 0.1 + 2
+        plot.push(0.0, (1.0, 2.0))  # the loop restarted
+        assert plot.sample_count == 1
+
+
+def test_nan_samples_leave_gaps_not_errors() -> None:
+    plot = LinePlot([Series("a", "red")], window_s=5.0)
+    plot.push(0.0, (math.nan,))
+    plot.push(0.1, (1.0,))
+    assert plot.last_values() == (1.0,)
+
+
+@pytest.mark.parametrize("raw,step", [(0.013, 0.01), (0.1, 0.1), (0.26, 0.2), (4.0, 5.0), (8.0, 10.0)])
+def test_nice_steps_are_one_two_five(raw: float, step: float) -> None:
+    assert _nice_step(raw) == pytest.approx(step)
+
+
+def test_y_labels_include_zero_for_a_symmetric_range() -> None:
+    labels = _y_labels(-0.011, 0.011, 9, invert_y=False)
+    assert "0" in labels.values()
+    top_row = min(labels)
+    assert labels[top_row].startswith("+")  # larger values on top when not inverted
+
+
+def test_y_labels_inverted_put_small_values_on_top() -> None:
+    labels = _y_labels(0.0, 0.3, 12, invert_y=True)
+    rows = sorted(labels)
+    assert float(labels[rows[0]]) < float(labels[rows[-1]])
+
+
+@pytest.mark.parametrize("value", [-1.0, -0.5, -0.01, 0.0, 0.3, 1.0, 2.0, math.nan])
+def test_thruster_bar_is_centred_and_fixed_width(value: float) -> None:
+    text = bar(value, 21).plain
+    assert len(text) == 21 and text[10] == "│"
+    filled_left, filled_right = text[:10].strip(), text[11:].strip()
+    if not math.isfinite(value) or value == 0:
+        assert not filled_left and not filled_right
+    elif value < 0:
+        assert filled_left and not filled_right
+    else:
+        assert filled_right and not filled_left
+    if value >= 1.0:
+        assert text[11:] == "█" * 10
+
+
+def test_gain_form_parsing() -> None:
+    assert parse_gain("80") == 80.0
+    assert parse_gain("nan") is None and parse_gain("inf") is None and parse_gain("x") is None
+    assert parse_assignments("kp=80, kd=2.5e1") == {"kp": 80.0, "kd": 25.0}
+    assert parse_assignments("") == {}
+    with pytest.raises(ValueError, match="gamma"):
+        parse_assignments("gamma=")
