@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from rich.text import Text
 from textual import work
 from textual.app import App, ComposeResult, SystemCommand
 from textual.containers import Horizontal, Vertical
@@ -161,9 +162,10 @@ class GroundStationApp(App[int]):
         mark, style = ("✔", "green3") if message.ok else ("✘", "bold red3")
         verb = "ok" if message.ok else "REFUSED"
         why = f": {message.reason}" if message.reason else ""
-        self.cmdline.update(f"[{style}]{mark} {message.cmd} {verb}{why}[/]")
+        self.cmdline.update(Text(f"{mark} {message.cmd} {verb}{why}", style=style))
         if not message.ok:
-            self.notify(f"{message.cmd}: {message.reason}", title="Refused", severity="error")
+            self.notify(f"{message.cmd}: {message.reason}", title="Refused", severity="error",
+                        markup=False)
         elif message.cmd == "shutdown":
             self.exit(0)
 

@@ -29,8 +29,8 @@ class ConfirmScreen(ModalScreen[bool]):
         with Vertical(classes="dialog-box"):
             yield Label(self.question, classes="dialog-question")
             with Horizontal(classes="dialog-buttons"):
-                yield Button(f"{self.yes_label} [y]", variant="warning", id="yes")
-                yield Button("Cancel [n]", variant="primary", id="no")
+                yield Button(f"{self.yes_label} (y)", variant="warning", id="yes")
+                yield Button("Cancel (n)", variant="primary", id="no")
 
     def on_mount(self) -> None:
         self.query_one("#no", Button).focus()

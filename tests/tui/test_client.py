@@ -1,0 +1,73 @@
+"""``LoopClient`` and the app when there is no loop, or a loop that goes away (real zenoh)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from groundstation.tui.app import make_app
+from groundstation.tui.client import LoopClient
+from groundstation.tui.widgets.banners import LoopLostBanner
+from tests.conftest import free_endpoint, wait_for
+from tests.tui.conftest import Rig, until
+
+
+def test_request_without_a_loop_says_nobody_answered() -> None:
+    with LoopClient("nobody", [free_endpoint()], request_timeout_s=0.3) as client:
+        ok, reason = client.request("arm")
+        assert not ok and "no reply" in reason
+        assert client.latest() is None and client.alive is None
+        assert client.wait_status(timeout_s=0.2) is None
+
+
+def test_request_on_a_closed_client_is_refused_not_raised() -> None:
+    client = LoopClient("nobody", [free_endpoint()])
+    ok, reason = client.request("arm")
+    assert not ok and "not connected" in reason
+    client.open()
+    client.close()
+    client.close()  # idempotent
+    assert client.request("arm")[0] is False
+
+
+def test_malformed_status_is_rejected_and_counted(zenoh_peer: Any) -> None:
+    endpoint = free_endpoint()
+    publisher = zenoh_peer(listen=[endpoint])
+    with LoopClient("bad", [endpoint]) as client:
+        for payload in (b"not json", b'{"v": 2}', b"[1, 2]"):
+            before = client.rejected
+
+            def rejected_once_more() -> bool:
+                publisher.put("auv/bad/loop/status", payload)  # repeat until the link is up
+                return client.rejected > before
+            wait_for(rejected_once_more, what=f"{payload!r} to be rejected")
+        assert client.latest() is None
+        assert "version" in client.last_reject_reason or "JSON" in client.last_reject_reason
+
+
+@pytest.mark.asyncio
+async def test_app_without_a_loop_waits_and_reports_unanswered_commands() -> None:
+    app = make_app("nobody", [free_endpoint()])
+    async with app.run_test(size=(80, 24)) as pilot:
+        banner = app.query_one(LoopLostBanner)
+        await until(pilot, lambda: banner.lost and "waiting" in str(banner.content), what="the waiting banner")
+        await until(pilot, lambda: any(r.cmd == "connect" for r in app.results), what="the client to open")
+        await pilot.press("d")
+        await until(pilot, lambda: any(r.cmd == "disarm" for r in app.results), timeout_s=10.0,
+                    what="the unanswered disarm")
+        result = [r for r in app.results if r.cmd == "disarm"][-1]
+        assert not result.ok and "no reply" in result.reason
+        assert "REFUSED" in str(app.cmdline.content)
+
+
+@pytest.mark.slow
+@pytest.mark.asyncio
+async def test_killing_the_loop_shows_the_loop_lost_banner(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(120, 40)) as pilot:
+        banner = app.query_one(LoopLostBanner)
+        await until(pilot, lambda: app.status is not None and not banner.lost, what="the loop's status")
+        assert rig.loop.proc is not None
+        rig.loop.proc.kill()
+        await until(pilot, lambda: banner.lost and "LOST" in str(banner.content), what="the loop-lost banner")

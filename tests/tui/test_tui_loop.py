@@ -1,0 +1,144 @@
+"""Issue 6 acceptance: the TUI drives a real control loop flying a real simulated vehicle.
+
+Every effect of a key press is checked in the loop's own status, read by an
+independent ``LoopClient`` (``rig.observer``), not only in the widgets.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from groundstation.tui.app import GroundStationApp, make_app
+from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
+from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
+from groundstation.tui.widgets.panels import StatePanel
+from tests.tui.conftest import SCREENSHOTS, Rig, until
+
+pytestmark = pytest.mark.slow
+
+
+def loop_says(rig: Rig, predicate: Any) -> Any:
+    """A predicate on the loop's newest status (for ``until``)."""
+    def check() -> bool:
+        status = rig.observer.latest()
+        return status is not None and bool(predicate(status))
+    return check
+
+
+def shown_state(app: GroundStationApp) -> str | None:
+    status = app.query_one(StatePanel).status
+    return None if status is None else status.get("state")
+
+
+async def attached(pilot: Any, app: GroundStationApp) -> None:
+    await until(pilot, lambda: app.status is not None and not app.query_one(LoopLostBanner).lost,
+                what="the TUI to show the loop's status")
+
+
+def last_result(app: GroundStationApp, cmd: str) -> Any:
+    for result in reversed(app.results):
+        if result.cmd == cmd:
+            return result
+    return None
+
+
+@pytest.mark.asyncio
+async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(120, 40)) as pilot:
+        await attached(pilot, app)
+        assert rig.observer.latest()["state"] == "DISARMED"
+
+        await pilot.press("a")  # arming asks first; "n" cancels
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("n")
+        assert not isinstance(app.screen, ConfirmScreen)
+        assert rig.fresh_status()["state"] == "DISARMED"
+
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="the loop to arm")
+        await until(pilot, lambda: shown_state(app) == "ARMED", what="the TUI to show ARMED")
+        assert last_result(app, "arm").ok
+
+        before = rig.observer.latest()
+        names = before["controllers"]
+        expected = names[(names.index(before["controller"]) + 1) % len(names)]
+        await pilot.press("c")
+        await until(pilot, loop_says(rig, lambda s: s["controller"] == expected),
+                    what=f"the loop to switch to {expected}")
+        assert rig.observer.latest()["state"] == "ARMED"  # bumpless: still flying
+
+        await pilot.press("t")
+        await until(pilot, loop_says(rig, lambda s: s["trajectory_running"] and s["trajectory"] == "paper"),
+                    what="the paper trajectory to start")
+        await until(pilot, lambda: app.depth_plot.redraws > 3 and app.depth_plot.sample_count > 20,
+                    what="the depth plot to draw")
+        SCREENSHOTS.mkdir(exist_ok=True)
+        app.save_screenshot(filename="main_120x40.svg", path=str(SCREENSHOTS))
+
+        await pilot.press("x")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "DISARMED" and not s["trajectory_running"]),
+                    what="the e-stop to disarm the loop")
+        assert all(c == 0.0 for c in rig.fresh_status()["commands"])
+        await until(pilot, lambda: app.query_one(AlarmBanner).active, what="the e-stop alarm banner")
+        await pilot.press("k")
+        await until(pilot, loop_says(rig, lambda s: s["alarm"] is None or s["alarm"].get("acked")),
+                    what="the loop to clear the acked alarm")
+        await until(pilot, lambda: not app.query_one(AlarmBanner).active, what="the banner to go")
+
+
+@pytest.mark.asyncio
+async def test_hold_nudge_and_gains_reach_the_loop(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint], nudge_step_m=0.1)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await attached(pilot, app)
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="arming")
+        await pilot.press("h")
+        await until(pilot, loop_says(rig, lambda s: str(s["trajectory"]).startswith("hold:")),
+                    what="a hold at the current depth")
+        held = float(rig.observer.latest()["trajectory"].split(":")[1])
+        await pilot.press("down")
+        await until(pilot, loop_says(rig, lambda s: abs(s["ref_depth_m"] - (held + 0.1)) < 1e-6),
+                    what="the set-point to move 0.1 m deeper")
+
+        await pilot.press("g")
+        assert isinstance(app.screen, GainsScreen)
+        gains_before = dict(rig.observer.latest()["gains"])
+        extra = app.screen.query_one("#gain-extra")
+        extra.value = "kp=55"
+        await pilot.press("enter")
+        await until(pilot, loop_says(rig, lambda s: s["gains"].get("kp") == 55.0),
+                    what="the loop to take kp=55")
+        assert last_result(app, "set_gains").ok
+        assert {k: v for k, v in rig.observer.latest()["gains"].items() if k != "kp"} == \
+            {k: v for k, v in gains_before.items() if k != "kp"}
+        await pilot.press("x")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "DISARMED"), what="e-stop")
+
+
+@pytest.mark.asyncio
+async def test_killing_the_simulator_shows_failsafe_alarm_and_refused_arm_reason(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(80, 24)) as pilot:
+        await attached(pilot, app)
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="arming")
+        rig.sim.kill()
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "FAILSAFE"), what="the loop's FAILSAFE")
+        await until(pilot, lambda: shown_state(app) == "FAILSAFE", what="the TUI to show FAILSAFE")
+        await until(pilot, lambda: app.query_one(AlarmBanner).active, what="the alarm banner")
+        reason = rig.observer.latest()["reason"]
+        assert reason and reason in str(app.query_one(StatePanel).render())
+        SCREENSHOTS.mkdir(exist_ok=True)
+        app.save_screenshot(filename="failsafe_80x24.svg", path=str(SCREENSHOTS))
+
+        await pilot.press("a", "y")
+        refused = await until(pilot, lambda: (r := last_result(app, "arm")) is not None and not r.ok and r,
+                              what="the refused arm to come back")
+        assert refused.reason, "a refusal must carry the loop's reason"
+        assert refused.reason in str(app.cmdline.content)
+        assert "REFUSED" in str(app.cmdline.content)
+        assert rig.fresh_status()["state"] == "FAILSAFE"

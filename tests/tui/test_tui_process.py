@@ -1,0 +1,183 @@
+"""Losing the TUI never disturbs control; the embedded default starts and stops cleanly.
+
+The TUI runs as ``groundstation tui`` in its own process on a pseudo-terminal
+(Textual needs one), is closed or killed, and the loop's own timing statistics
+are compared before and after.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.tui.conftest import Rig
+
+pytestmark = pytest.mark.slow
+
+
+class PtyProcess:
+    """A process on a pseudo-terminal; its screen output is drained continuously."""
+
+    def __init__(self, argv: list[str], cols: int = 120, rows: int = 40) -> None:
+        import fcntl
+        import termios
+
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", rows, cols, 0, 0))
+        env = {**os.environ, "TERM": "xterm-256color", "COLUMNS": str(cols), "LINES": str(rows)}
+        self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave, env=env,
+                                     start_new_session=True)
+        os.close(slave)
+        self._master = master
+        self._output = bytearray()
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._drain, daemon=True)
+        self._reader.start()
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                chunk = os.read(self._master, 65536)
+            except OSError:
+                return
+            if not chunk:
+                return
+            with self._lock:
+                self._output += chunk
+
+    def output(self) -> str:
+        with self._lock:
+            return self._output.decode(errors="replace")
+
+    def write(self, data: bytes) -> None:
+        os.write(self._master, data)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+        os.close(self._master)
+        self._reader.join(5)
+
+
+@pytest.fixture
+def tui_process(rig: Rig) -> Iterator[PtyProcess]:
+    p = PtyProcess([sys.executable, "-m", "groundstation.cli", "tui", "--id", rig.vehicle_id,
+                    "--connect", rig.loop_endpoint])
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def wait_until(predicate: Any, timeout_s: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def timing(status: dict[str, Any]) -> tuple[int, int]:
+    return int(status["loop"]["missed"]), int(status["loop"]["ticks"])
+
+
+@pytest.mark.parametrize("how", ["kill", "quit"])
+def test_losing_the_tui_leaves_the_loop_timing_unchanged(rig: Rig, tui_process: PtyProcess, how: str) -> None:
+    wait_until(lambda: "RPD ground station" in tui_process.output() and "DISARMED" in tui_process.output(),
+               30.0, "the TUI process to show the loop's state")
+    rig.observer.wait_status(timeout_s=5.0)
+    before = rig.fresh_status()
+    missed_before, ticks_before = timing(before)
+    if how == "kill":
+        tui_process.proc.send_signal(signal.SIGKILL)
+    else:
+        tui_process.write(b"q")
+    assert tui_process.proc.wait(15) is not None
+    rate = float(before["loop"]["rate_hz"])
+    after = rig.status(lambda s: timing(s)[1] >= ticks_before + int(2.0 * rate),
+                       what="two more seconds of loop ticks")
+    assert after["state"] == before["state"]
+    missed_after, _ = timing(after)
+    assert missed_after == missed_before, (
+        f"missed ticks went {missed_before} -> {missed_after} when the TUI went away ({how})")
+    assert rig.loop.running()
+
+
+def _children_of(pid: int) -> list[int]:
+    kids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(entry.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_embedded_default_headless_starts_and_stops_cleanly(tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "--duration", "4"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    children: set[int] = set()
+    try:
+        while proc.poll() is None:
+            children.update(_children_of(proc.pid))
+            time.sleep(0.1)
+        out = proc.stdout.read() if proc.stdout else ""
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(30)
+    assert proc.returncode == 0, out
+    assert "embedded session up" in out, out
+    lines = [line for line in out.splitlines() if line.startswith("t=")]
+    assert len(lines) >= 2, out
+    assert any("ARMED" in line for line in lines), out
+    assert len(children) >= 2, f"expected a simulator and a loop child, saw {children}"
+    assert not [pid for pid in children if _alive(pid)], "children left behind"
+    assert list((tmp_path / "runs").glob("*.csv")), "the loop's run log is missing"
+
+
+def test_embedded_default_stops_everything_on_sigterm(tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "--headless"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            if line.startswith("t="):
+                break
+        children = _children_of(proc.pid)
+        assert len(children) >= 2, "".join(seen)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(30) == 0
+        wait_until(lambda: not [pid for pid in children if _alive(pid)], 10.0, "the children to exit")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
