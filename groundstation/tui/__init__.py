@@ -1,0 +1,1 @@
+"""Textual operator console of the control loop (``groundstation tui``); see ``app.py``."""

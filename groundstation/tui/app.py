@@ -13,11 +13,11 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from rich.text import Text
-from textual import work
+from textual import events, work
 from textual.app import App, ComposeResult, SystemCommand
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
-from textual.widgets import Footer, Header, Static
+from textual.widgets import Footer, Header, RichLog, Static
 
 from groundstation.tui import keys
 from groundstation.tui.client import LoopClient
@@ -59,6 +59,7 @@ class GroundStationApp(App[int]):
         self.window_s = window_s
         self.status: dict[str, Any] | None = None
         self.results: list[CommandResult] = []
+        self.footer: Footer | None = None
         self.sub_title = "connecting…"
 
     # ---- layout ----------------------------------------------------------------
@@ -79,10 +80,11 @@ class GroundStationApp(App[int]):
                 yield StatePanel(id="state")
                 yield ActuationPanel(id="actuation")
                 yield ObserverPanel(id="observer")
+                yield RichLog(max_lines=200, wrap=False, markup=False, id="events")
         yield HealthPanel(id="health")
         yield Static(f"[dim]ready — {keys.ARM_KEY} arms, {keys.ESTOP_KEY} is E-STOP, "
                      "ctrl+p lists every command[/]", id="cmdline")
-        yield Footer(compact=True)
+        yield Footer()
 
     def _target(self) -> str:
         client = self.client
@@ -102,7 +104,21 @@ class GroundStationApp(App[int]):
         self.query_one("#actuation").border_title = "Thrusters"
         self.query_one("#observer").border_title = "Observer · RPD terms"
         self.query_one("#health").border_title = "Health"
+        self.events = self.query_one("#events", RichLog)
+        self.events.border_title = "Events"
+        self.events.can_focus = False  # the arrow keys nudge the set-point, they do not scroll
+        self.footer = self.query_one(Footer)
+        self._fit_footer(self.size.width)
         self._attach()
+
+    def on_resize(self, event: events.Resize) -> None:
+        self._fit_footer(event.size.width)
+
+    def _fit_footer(self, width: int) -> None:
+        """Keep every key visible: compact below 120 columns, palette key hidden below 100."""
+        if self.footer is not None:
+            self.footer.compact = width < 120
+            self.footer.show_command_palette = width >= 100
 
     @work(thread=True, exclusive=True, group="connect")
     def _attach(self) -> None:
@@ -134,8 +150,9 @@ class GroundStationApp(App[int]):
     # ---- incoming --------------------------------------------------------------
 
     def on_status_update(self, message: StatusUpdate) -> None:
-        status = message.status
+        status, previous = message.status, self.status
         self.status = status
+        self._note_changes(previous, status)
         self.lost_banner.note_status()
         t_s = _float(status.get("t_s"))
         if t_s == t_s:  # not NaN
@@ -144,6 +161,26 @@ class GroundStationApp(App[int]):
             panel.show(status)
         self.alarm_banner.show(status)
         self.sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · t={t_s:.1f} s"
+
+    def _note_changes(self, old: dict[str, Any] | None, new: dict[str, Any]) -> None:
+        """Log state, controller, trajectory and alarm changes in the events panel."""
+        old = old or {}
+        if new.get("state") != old.get("state"):
+            self._event(f"{new.get('state')}: {new.get('reason') or ''}",
+                        "bold red3" if new.get("state") == "FAILSAFE" else "bold")
+        if old and new.get("controller") != old.get("controller"):
+            self._event(f"controller {old.get('controller')} -> {new.get('controller')}", "deep_sky_blue1")
+        if old and new.get("trajectory_running") != old.get("trajectory_running"):
+            verb = "started" if new.get("trajectory_running") else "stopped"
+            self._event(f"trajectory {new.get('trajectory')} {verb}", "")
+        alarm, old_alarm = new.get("alarm"), old.get("alarm")
+        if isinstance(alarm, dict) and (not isinstance(old_alarm, dict) or alarm.get("text") != old_alarm.get("text")):
+            self._event(f"ALARM {alarm.get('text')}", "bold red3")
+
+    def _event(self, text: str, style: str) -> None:
+        t_s = _float((self.status or {}).get("t_s"))
+        stamp = Text(f"{t_s:7.1f} " if t_s == t_s else "      - ", style="grey50")
+        self.events.write(stamp + Text(text, style=style))
 
     def _plot(self, t_s: float, status: dict[str, Any]) -> None:
         self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
@@ -163,6 +200,7 @@ class GroundStationApp(App[int]):
         verb = "ok" if message.ok else "REFUSED"
         why = f": {message.reason}" if message.reason else ""
         self.cmdline.update(Text(f"{mark} {message.cmd} {verb}{why}", style=style))
+        self._event(f"{mark} {message.cmd}{why}", "green3" if message.ok else "red3")
         if not message.ok:
             self.notify(f"{message.cmd}: {message.reason}", title="Refused", severity="error",
                         markup=False)
@@ -289,5 +327,5 @@ def make_app(vehicle_id: str, connect: Sequence[str], **options: Any) -> GroundS
 def run_tui(vehicle_id: str, connect: list[str]) -> int:
     """``groundstation tui``: run the TUI in this terminal until the operator quits."""
     app = make_app(vehicle_id, connect)
-    result = app.run()
-    return int(result or 0) if app.return_code in (None, 0) else int(app.return_code or 1)
+    app.run()
+    return int(app.return_code or 0)

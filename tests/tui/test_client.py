@@ -59,6 +59,8 @@ async def test_app_without_a_loop_waits_and_reports_unanswered_commands() -> Non
         result = [r for r in app.results if r.cmd == "disarm"][-1]
         assert not result.ok and "no reply" in result.reason
         assert "REFUSED" in str(app.cmdline.content)
+    assert app.client is not None and app.client.request("status")[1].startswith("not connected"), \
+        "the app must close the zenoh session it opened"
 
 
 @pytest.mark.slow
