@@ -1,0 +1,547 @@
+"""The MAVLink vehicle link (ArduSub / BlueROV2) behind ``VehicleLink`` (design.md §8).
+
+MAVLink 2, ardupilotmega dialect, through pymavlink. One receive thread owns
+the socket: it waits on it with ``select``, parses every message and
+dispatches on its type (never ``recv_match``, which throws other types away),
+and between packets does the periodic work: the ground station's HEARTBEAT at
+1 Hz, the telemetry request (MAV_CMD_SET_MESSAGE_INTERVAL for the depth
+message, ATTITUDE, SCALED_IMU2, SERVO_OUTPUT_RAW, SYS_STATUS), re-sent when
+the vehicle reappears after a heartbeat gap, when its boot time jumps back
+(a reboot) or when the depth stream stops while heartbeats continue; and
+non-blocking arm/disarm for the loop's ``armed`` flag.
+
+Telemetry: one sample per depth message (depth from pressure, see
+``mavlink_codec``), carrying the newest ATTITUDE. Vehicle stamps are made
+monotonic across reboots. ``send`` maps the loop's normalised per-thruster
+commands either to a body wrench (thrust curve + allocation) and then, through
+the calibrated per-axis force map of ArduSub's mixer, to MANUAL_CONTROL or
+RC_CHANNELS_OVERRIDE ("wrench" path); or to one servo PWM per thruster on
+RC pass-through channels ("pwm" path). Only messages from the vehicle's system
+id are used; COMMAND_ACKs are matched by command and by our system id.
+
+The traffic of both directions goes to a ``.tlog`` if asked (8-byte
+big-endian microsecond UNIX time, then the raw packet), readable by
+``mavutil.mavlink_connection(path)`` and ``mavlogdump.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"  # must precede the pymavlink import: selects the MAVLink 2 dialects
+from pymavlink import mavutil  # noqa: E402
+
+if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # imported before us without MAVLINK20
+    mavutil.set_dialect("ardupilotmega")
+
+from drivers import mavlink_codec as codec  # noqa: E402
+from drivers.ardusub_mixing import AxisForceMap, Mixer  # noqa: E402
+from drivers.link import LinkError  # noqa: E402
+from drivers.mavlink_output import MANUAL_MODE, ArmPolicy, ManualControl, PilotMessage, ThrustEncoder  # noqa: E402
+from drivers.mavlink_signing import SigningKeyError, install_signing, load_signing_key, signing_counters  # noqa: E402
+from drivers.mavlink_telemetry import TelemetryAssembler, VehicleFlags  # noqa: E402
+from drivers.mavlink_tlog import TlogWriter  # noqa: E402
+from groundstation.core.params import VehicleParams  # noqa: E402
+from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand  # noqa: E402
+
+A = mavutil.mavlink
+GCS_SYSTEM_ID = 200
+"""Our default system id: not 255, which MAVProxy and QGroundControl use (set SYSID_MYGCS to it)."""
+GCS_COMPONENT_ID = A.MAV_COMP_ID_MISSIONPLANNER
+DEPTH_MESSAGES = ("SCALED_PRESSURE", "SCALED_PRESSURE2", "SCALED_PRESSURE3")
+
+
+def parse_url(url: str) -> tuple[str, int | None]:
+    """pymavlink device string and serial baud from our URL (``serial:/dev/ttyACM0:115200``)."""
+    if url.startswith("serial:"):
+        dev, _, baud = url[len("serial:"):].rpartition(":")
+        return (dev, int(baud)) if baud.isdigit() and dev else (url[len("serial:"):], 115200)
+    if not url.split(":", 1)[0] in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
+        raise LinkError(f"mavlink URL {url!r}: expected udpin:|udpout:|tcp:|tcpin:HOST:PORT or serial:DEV[:BAUD]")
+    return url, None
+
+
+class MavlinkLink:
+    """Ground-station side of a MAVLink link to an ArduSub vehicle (implements ``VehicleLink``).
+
+    Args:
+        url: ``udpin:HOST:PORT`` (listen; replies to the last sender),
+            ``udpout:HOST:PORT``, ``tcp:HOST:PORT`` or ``serial:DEV[:BAUD]``.
+        params: vehicle parameters (allocation and thruster curve; required by
+            the wrench path, gives ``n_thrusters``).
+        n_thrusters: thruster count when ``params`` is None (pwm path only).
+        thrust_path, wrench_message, mixer, axis_maps, pilot_gains, pwm_channels,
+            thruster_directions: how commands become pilot input (``ThrustEncoder``).
+        source_system, source_component: our MAVLink ids.
+        target_system: accept only this vehicle system id (default: the first submarine heard).
+        signing_key: 32-byte MAVLink 2 signing key, or None for no signing.
+        allow_unsigned_ids: message ids accepted unsigned when signing (never with a bad signature).
+        tlog_path: write all traffic to this .tlog.
+        depth_message: SCALED_PRESSURE2 (ArduSub's Bar30) or SCALED_PRESSURE/3.
+        depth, surface_pressure_hpa, surface_samples: depth from pressure
+            (``TelemetryAssembler``). None asks the vehicle for its own surface
+            calibration (``BARO2_GND_PRESS`` for SCALED_PRESSURE2) and, if it does
+            not answer within 1 s, averages the first readings (the vehicle must
+            then be at the surface).
+        rate_hz: telemetry rate to request (the control rate).
+        heartbeat_timeout_s: no vehicle heartbeat for this long = disconnected.
+        auto_arm, auto_disarm_after_s: follow the commands' ``armed`` flag (``ArmPolicy``).
+        clock: monotonic time source.
+    """
+
+    def __init__(self, url: str, *, params: VehicleParams | None = None, n_thrusters: int | None = None,
+                 thrust_path: str = "wrench", wrench_message: str = "manual_control",
+                 mixer: Mixer | None = None, axis_maps: Sequence[AxisForceMap] | None = None,
+                 pilot_gains: codec.PilotGains = codec.PilotGains(),
+                 pwm_channels: Sequence[int] | None = None, thruster_directions: Sequence[float] | None = None,
+                 source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID,
+                 target_system: int | None = None, signing_key: bytes | None = None,
+                 allow_unsigned_ids: Sequence[int] = (), tlog_path: str | Path | None = None,
+                 depth_message: str = "SCALED_PRESSURE2", depth: codec.DepthConfig = codec.DepthConfig(),
+                 surface_pressure_hpa: float | None = None, surface_samples: int = 10,
+                 rate_hz: float = 50.0, heartbeat_timeout_s: float = 3.0, auto_arm: bool = True,
+                 auto_disarm_after_s: float | None = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+        if depth_message not in DEPTH_MESSAGES:
+            raise ValueError(f"depth_message {depth_message!r} not in {DEPTH_MESSAGES}")
+        if not 0.1 <= rate_hz <= 1000.0:
+            raise ValueError(f"rate_hz {rate_hz} outside [0.1, 1000]")
+        n = params.n_thrusters if params is not None else n_thrusters
+        if n is None or not 1 <= n <= 16:
+            raise ValueError(f"n_thrusters must be 1..16 (or give params), got {n!r}")
+        self._n, self._clock = int(n), clock
+        self.encoder = ThrustEncoder(self._n, thrust_path, params, wrench_message, mixer, axis_maps,
+                                     pilot_gains, pwm_channels, thruster_directions)
+        self._policy = ArmPolicy(auto_arm, auto_disarm_after_s)
+        self._depth_msg = depth_message
+        self._period_us = int(round(1e6 / rate_hz))
+        self._hb_timeout_s = heartbeat_timeout_s
+        self._target_wanted = target_system
+        self._assembler = TelemetryAssembler(depth, surface_pressure_hpa, surface_samples, await_surface_s=1.0)
+        self._surface_param = f"BARO{DEPTH_MESSAGES.index(depth_message) + 1}_GND_PRESS"
+        self._init_state()
+        self._conn = self._open(url, source_system, source_component)
+        self._sysid = source_system
+        try:
+            if signing_key is not None:
+                install_signing(self._conn, signing_key, allow_unsigned_ids)
+            self._tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+        except (SigningKeyError, OSError) as err:
+            self._conn.close()
+            raise LinkError(f"mavlink link: {err}") from None
+        if self._tlog is not None:
+            self._conn.mav.set_send_callback(self._tlog.write_message)
+        self._thread = threading.Thread(target=self._run, name="mavlink-rx", daemon=True)
+        self._thread.start()
+
+    def _open(self, url: str, sysid: int, compid: int) -> Any:
+        device, baud = parse_url(url)
+        try:
+            if baud is not None:
+                return mavutil.mavlink_connection(device, baud=baud, source_system=sysid, source_component=compid)
+            return mavutil.mavlink_connection(device, source_system=sysid, source_component=compid)
+        except (OSError, ValueError) as err:
+            raise LinkError(f"mavlink URL {url!r}: {err}") from None
+
+    def _init_state(self) -> None:
+        self._lock = threading.Lock()  # guards the pymavlink object (parse and pack share state)
+        self._cond = threading.Condition()  # guards everything below; notified on new samples and acks
+        self._closed = False
+        self._latest: Telemetry | None = None
+        self._arrivals: deque[float] = deque(maxlen=64)
+        self._counts: dict[str, int] = {}
+        self._target: tuple[int, int] | None = None
+        self._last_hb_s = -math.inf
+        self._armed, self._mode = False, -1
+        self._acks: dict[int, int] = {}
+        self._seqs: dict[tuple[int, int], codec.SeqTracker] = {}
+        self._last_depth_rx_s = -math.inf
+        self._request_due, self._last_request_s = True, -math.inf
+        self._next_hb_s = -math.inf
+        self._pilot_failsafe = False
+        self._servo_pwm: tuple[int, ...] = ()
+        self._received = self._rejected = self._sent = 0
+
+    # ---- VehicleLink -----------------------------------------------------------------------------
+    @property
+    def n_thrusters(self) -> int | None:
+        """Thruster count of the configured vehicle (MAVLink does not report it)."""
+        return self._n
+
+    def latest(self) -> Telemetry | None:
+        """Newest accepted sample, or None before the first one. Never blocks."""
+        return self._latest
+
+    def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
+        """Block until a sample with a seq other than ``seq`` arrives, or ``timeout_s`` passes."""
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            while self._latest is None or self._latest.seq == seq:
+                remaining = deadline - self._clock()
+                if remaining <= 0 or self._closed:
+                    return None
+                self._cond.wait(remaining)
+            return self._latest
+
+    def send(self, command: ThrusterCommand) -> None:
+        """Send the thruster commands on the configured thrust path (a UDP write; never waits).
+
+        Raises:
+            ValueError: if the command count differs from ``n_thrusters`` or is non-finite.
+        """
+        msg = self.encoder.encode(command.commands, command.armed)
+        with self._cond:
+            self._policy.on_command(command.armed, self._clock())
+        self._send_pilot(msg)
+
+    def send_wrench(self, tau_body: Sequence[float]) -> None:
+        """Send a body wrench [X, Y, Z, K, M, N] (N, N m) as pilot input (wrench path only).
+
+        Each axis goes through its calibrated force map; beyond reach it is clamped.
+        """
+        try:
+            msg = self.encoder.encode_wrench(tau_body)
+        except ValueError as err:
+            raise LinkError(str(err)) from None
+        self._send_pilot(msg)
+
+    def _send_pilot(self, msg: PilotMessage) -> None:
+        target = self._target or (1, 1)
+        with self._lock:
+            if isinstance(msg, ManualControl):
+                self._conn.mav.manual_control_send(target[0], msg.x, msg.y, msg.z, msg.r, 0, 0, 0b11, msg.s, msg.t)
+            else:
+                self._conn.mav.rc_channels_override_send(target[0], target[1], *msg.fields())
+        with self._cond:
+            self._sent += 1
+            self._pilot_failsafe = False
+
+    def request_arm(self, armed: bool, timeout_s: float = 2.0) -> tuple[bool, str]:
+        """Arm (after switching to MANUAL) or disarm, waiting for the COMMAND_ACK."""
+        if not self.stats().connected:
+            return False, "no vehicle heartbeat"
+        deadline = self._clock() + timeout_s
+        if armed and self._mode != MANUAL_MODE:
+            ok, reason = self.request_mode("MANUAL", timeout_s / 2.0)
+            if not ok:
+                return False, f"cannot enter MANUAL: {reason}"
+        ok, reason = self._command_with_ack(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if armed else 0.0,),
+                                            max(0.05, deadline - self._clock()))
+        if ok:
+            with self._cond:
+                self._armed = armed
+        return ok, reason
+
+    def request_mode(self, mode: str | int, timeout_s: float = 2.0) -> tuple[bool, str]:
+        """Switch the ArduSub flight mode (name or custom_mode number), waiting for the ACK."""
+        number = codec.ARDUSUB_MODES.get(str(mode).upper(), mode)
+        if not isinstance(number, int) or number not in codec.ARDUSUB_MODES.values():
+            return False, f"unknown ArduSub mode {mode!r}"
+        ok, reason = self._command_with_ack(
+            A.MAV_CMD_DO_SET_MODE, (float(A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number)), timeout_s)
+        if ok:
+            with self._cond:
+                self._mode = number
+        return ok, reason
+
+    def stats(self) -> LinkStats:
+        """Heartbeat liveness, sample rate and age, counters and per-reason detail."""
+        now = self._clock()
+        with self._cond:
+            latest, arrivals = self._latest, self._arrivals
+            rate = 0.0
+            if len(arrivals) >= 2 and now - arrivals[-1] < 1.0:
+                rate = (len(arrivals) - 1) / max(arrivals[-1] - arrivals[0], 1e-9)
+            dropped = sum(t.lost for t in self._seqs.values())
+            detail = {k: float(v) for k, v in self._counts.items()}
+            detail.update(axis_clamped=float(self.encoder.clamped), auto_arm_failed=float(self._policy.failed_arms))
+            surface = self._assembler.surface_hpa
+            detail.update(vehicle_armed=float(self._armed), mode=float(self._mode),
+                          surface_pressure_hpa=surface if surface is not None else math.nan,
+                          surface_pressure_assumed=float(self._assembler.surface_assumed))
+            detail["surface_source:" + (self._assembler.surface_source or "pending")] = 1.0
+            connected = self._target is not None and now - self._last_hb_s < self._hb_timeout_s
+            stats = LinkStats(connected=connected, rate_hz=rate,
+                              sample_age_s=now - latest.received_s if latest is not None else math.inf,
+                              received=self._received, rejected=self._rejected, dropped=dropped,
+                              sent=self._sent, detail=detail)
+        stats.detail.update(signing_counters(self._conn))
+        return stats
+
+    def wait_connected(self, timeout_s: float) -> bool:
+        """Wait for the vehicle's heartbeat; True if it came within ``timeout_s``."""
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            while not (self._target is not None and self._clock() - self._last_hb_s < self._hb_timeout_s):
+                remaining = deadline - self._clock()
+                if remaining <= 0 or self._closed:
+                    return False
+                self._cond.wait(min(remaining, 0.1))
+            return True
+
+    def servo_pwm(self) -> tuple[int, ...]:
+        """The vehicle's newest SERVO_OUTPUT_RAW (servo 1..16 PWM, us), empty before one arrives."""
+        return self._servo_pwm
+
+    def close(self) -> None:
+        """Neutral command, disarm request (best effort), stop the thread, close socket and tlog."""
+        if self._closed:
+            return
+        try:
+            if self._target is not None:
+                self._send_pilot(self.encoder.neutral())
+                if self._armed:
+                    self._send_command(A.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+        except (OSError, ValueError):
+            pass
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            self._conn.close()
+            if self._tlog is not None:
+                self._tlog.close()
+
+    def __enter__(self) -> "MavlinkLink":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- receive thread --------------------------------------------------------------------------
+    def _run(self) -> None:
+        fd = self._conn.fd
+        while not self._closed:
+            try:
+                readable, _, _ = select.select([fd], [], [], 0.05)
+            except (OSError, ValueError):
+                time.sleep(0.05)  # the socket is closing
+                continue
+            if readable:
+                self._drain()
+            self._periodic(self._clock())
+
+    def _drain(self) -> None:
+        for _ in range(256):  # bounded, so periodic work runs under a flood
+            with self._lock:
+                try:
+                    msg = self._conn.recv_msg()
+                except (OSError, ValueError) as err:  # socket trouble or a parser corner case
+                    self._count(f"recv_error:{type(err).__name__}")
+                    return
+                if msg is None:
+                    return
+                if self._tlog is not None and msg.get_type() != "BAD_DATA":
+                    self._tlog.write_message(msg)
+            self._dispatch(msg)
+
+    def _dispatch(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self._reject("bad_signature" if "signature" in reason else "malformed")
+            return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if kind == "HEARTBEAT":
+            self._on_heartbeat(msg, src)
+            return
+        if self._target is None or src[0] != self._target[0]:
+            self._count("foreign")
+            return
+        self._track_seq(src, msg.get_seq())
+        if kind == self._depth_msg:
+            self._on_pressure(msg)
+            return
+        handler = self._handlers.get(kind)
+        if handler is not None:
+            handler(self, msg)
+
+    def _track_seq(self, src: tuple[int, int], seq: int) -> None:
+        with self._cond:
+            self._seqs[src] = self._seqs.get(src, codec.SeqTracker()).update(seq)
+
+    def _on_heartbeat(self, msg: Any, src: tuple[int, int]) -> None:
+        if msg.type != A.MAV_TYPE_SUBMARINE or msg.autopilot == A.MAV_AUTOPILOT_INVALID:
+            self._count("heartbeat_not_submarine")
+            return
+        if self._target_wanted is not None and src[0] != self._target_wanted:
+            self._count("foreign")
+            return
+        now = self._clock()
+        with self._cond:
+            if self._target is None:
+                self._target = src
+            elif src[0] != self._target[0]:
+                self._counts["foreign"] = self._counts.get("foreign", 0) + 1
+                return
+            if now - self._last_hb_s >= self._hb_timeout_s:
+                self._request_due = True  # first contact or back after a gap (maybe rebooted)
+                self._counts["contacts"] = self._counts.get("contacts", 0) + 1
+            self._last_hb_s = now
+            self._armed = bool(msg.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED)
+            self._mode = int(msg.custom_mode)
+            self._cond.notify_all()
+        self._track_seq(src, msg.get_seq())
+
+    def _on_pressure(self, msg: Any) -> None:
+        now = self._clock()
+        reboots = self._assembler.reboots
+        with self._cond:
+            flags = VehicleFlags(self._armed, self._pilot_failsafe)
+        out = self._assembler.on_depth(int(msg.time_boot_ms), float(msg.press_abs), now, flags)
+        self._after_boot_check(reboots)
+        if isinstance(out, str):
+            if out == "calibrating":
+                self._count(out)
+            else:
+                self._reject(out)
+            return
+        with self._cond:
+            self._latest = out
+            self._received += 1
+            self._arrivals.append(now)
+            self._last_depth_rx_s = now
+            self._cond.notify_all()
+
+    def _on_attitude(self, msg: Any) -> None:
+        reboots = self._assembler.reboots
+        values = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        problem = self._assembler.on_attitude(int(msg.time_boot_ms), values, self._clock())
+        self._after_boot_check(reboots)
+        if problem is not None:
+            self._reject(problem)
+
+    def _after_boot_check(self, reboots_before: int) -> None:
+        if self._assembler.reboots != reboots_before:
+            with self._cond:  # the vehicle's clock went back: it rebooted and forgot our requests
+                self._counts["reboots"] = self._counts.get("reboots", 0) + 1
+                self._request_due = True
+
+    def _on_ack(self, msg: Any) -> None:
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self._sysid):
+            self._count("ack_for_others")  # e.g. MAVProxy's own commands, forwarded
+            return
+        with self._cond:
+            self._acks[int(msg.command)] = int(msg.result)
+            self._cond.notify_all()
+
+    def _on_servo(self, msg: Any) -> None:
+        self._servo_pwm = tuple(int(getattr(msg, f"servo{i}_raw", 0)) for i in range(1, 17))
+
+    def _on_param(self, msg: Any) -> None:
+        name = msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)
+        if name.rstrip("\x00") == self._surface_param:
+            ok = self._assembler.set_surface(float(msg.param_value) / 100.0, f"vehicle {self._surface_param}")
+            self._count("surface_from_vehicle" if ok else "surface_param_ignored")
+
+    def _on_statustext(self, msg: Any) -> None:
+        if "lost manual control" in str(msg.text).lower():
+            with self._cond:
+                self._pilot_failsafe = True
+                self._counts["pilot_failsafe"] = self._counts.get("pilot_failsafe", 0) + 1
+
+    _handlers: dict[str, Callable[["MavlinkLink", Any], None]] = {
+        "ATTITUDE": _on_attitude, "COMMAND_ACK": _on_ack, "SERVO_OUTPUT_RAW": _on_servo,
+        "STATUSTEXT": _on_statustext, "PARAM_VALUE": _on_param,
+    }
+
+    # ---- periodic work (receive thread) ---------------------------------------------------------
+    def _periodic(self, now: float) -> None:
+        if now >= self._next_hb_s:
+            self._next_hb_s = now + 1.0
+            with self._lock:
+                self._conn.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, A.MAV_STATE_ACTIVE)
+            if self._tlog is not None:
+                self._tlog.flush()
+        if self._target is None:
+            return
+        connected = now - self._last_hb_s < self._hb_timeout_s
+        stalled = connected and now - max(self._last_depth_rx_s, self._last_request_s) > max(1.0, 20e-6 * self._period_us)
+        if connected and (self._request_due or stalled) and now - self._last_request_s >= 0.5:
+            self._request_telemetry(now)
+        if connected:
+            self._arm_step(now)
+
+    def _request_telemetry(self, now: float) -> None:
+        self._request_due, self._last_request_s = False, now
+        self._count("telemetry_requests")
+        depth_id = getattr(A, f"MAVLINK_MSG_ID_{self._depth_msg}")
+        if self._assembler.surface_hpa is None:
+            with self._lock:
+                self._conn.mav.param_request_read_send(self._target[0], self._target[1],
+                                                       self._surface_param.encode(), -1)
+        for msg_id, interval_us in ((depth_id, self._period_us), (A.MAVLINK_MSG_ID_ATTITUDE, self._period_us),
+                                    (A.MAVLINK_MSG_ID_SCALED_IMU2, self._period_us),
+                                    (A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, max(self._period_us, 100_000)),
+                                    (A.MAVLINK_MSG_ID_SYS_STATUS, 1_000_000)):
+            self._send_command(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(interval_us)))
+
+    def _arm_step(self, now: float) -> None:
+        """Non-blocking arm/disarm following the loop's armed flag (``ArmPolicy``)."""
+        with self._cond:
+            action = self._policy.action(self._armed, self._mode, now)
+        if action == "mode":
+            self._send_command(A.MAV_CMD_DO_SET_MODE, (float(A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(MANUAL_MODE)))
+        elif action in ("arm", "disarm"):
+            self._send_command(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if action == "arm" else 0.0,))
+        if action is not None:
+            self._count(f"auto_{action}_requests")
+
+    # ---- helpers -------------------------------------------------------------------------------
+    def _send_command(self, command: int, params: Sequence[float], confirmation: int = 0) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        target = self._target or (1, 1)
+        with self._lock:
+            self._conn.mav.command_long_send(target[0], target[1], command, confirmation, *p)
+
+    def _command_with_ack(self, command: int, params: Sequence[float], timeout_s: float) -> tuple[bool, str]:
+        deadline = self._clock() + timeout_s
+        with self._cond:
+            self._acks.pop(command, None)
+        for attempt in range(3):
+            self._send_command(command, params, confirmation=attempt)
+            wait_until = min(deadline, self._clock() + timeout_s / 3.0)
+            with self._cond:
+                while command not in self._acks and self._clock() < wait_until and not self._closed:
+                    self._cond.wait(max(0.0, wait_until - self._clock()))
+                result = self._acks.pop(command, None)
+            if result is not None and result != A.MAV_RESULT_IN_PROGRESS:
+                name = A.enums["MAV_RESULT"][result].name if result in A.enums["MAV_RESULT"] else str(result)
+                return result == A.MAV_RESULT_ACCEPTED, name.removeprefix("MAV_RESULT_").lower()
+            if self._clock() >= deadline:
+                break
+        return False, f"no COMMAND_ACK within {timeout_s:.1f} s"
+
+    def _count(self, key: str) -> None:
+        with self._cond:
+            self._counts[key] = self._counts.get(key, 0) + 1
+
+    def _reject(self, reason: str) -> None:
+        with self._cond:
+            self._rejected += 1
+            self._counts[f"reject:{reason}"] = self._counts.get(f"reject:{reason}", 0) + 1
+
+
+def open_mavlink_link(url: str, *, params: VehicleParams, thrust_path: str = "wrench",
+                      signing_key_file: str | Path | None = None, tlog_path: str | Path | None = None,
+                      rate_hz: float = 50.0, **options: Any) -> MavlinkLink:
+    """Build the link from CLI-style options; the key comes from the file or ``RPD_MAVLINK_KEY``.
+
+    Raises:
+        LinkError: bad URL, unreadable key, unusable options.
+    """
+    try:
+        key = load_signing_key(signing_key_file)
+        return MavlinkLink(url, params=params, thrust_path=thrust_path, signing_key=key,
+                           tlog_path=tlog_path, rate_hz=rate_hz, **options)
+    except (SigningKeyError, ValueError) as err:
+        raise LinkError(f"mavlink link: {err}") from None

@@ -1,0 +1,144 @@
+"""Telemetry samples from ArduSub's messages (pure: the receive time is passed in).
+
+``TelemetryAssembler`` turns the depth message (SCALED_PRESSURE2 by default)
+and ATTITUDE into ``Telemetry`` samples for the loop: one sample per accepted
+depth message, carrying the newest attitude. It
+
+- takes the surface pressure from the caller (a fixed value, or the vehicle's
+  own ``BAROn_GND_PRESS`` the link reads at connection); if none has come
+  ``await_surface_s`` after the first depth message, calibrates it from the
+  first readings (the vehicle must then be at the surface);
+- rejects stale, out-of-range, non-finite and implausibly fast depth samples
+  and invalid attitude, with a reason;
+- detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
+  more than a second, and keeps the stamps it hands out monotonic by adding the
+  lost time, so the loop's estimator never sees time run backwards.
+
+Sample numbers (``Telemetry.seq``) are local and strictly increasing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from drivers import mavlink_codec as codec
+from groundstation.core.types import Telemetry
+
+REBOOT_BACKSTEP_MS = 1000
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleFlags:
+    """Vehicle state copied into each sample."""
+
+    armed: bool = False
+    thrust_timeout: bool = False
+
+
+class TelemetryAssembler:
+    """Depth + attitude messages -> ``Telemetry`` (one instance per link).
+
+    Args:
+        depth: pressure-to-depth settings and limits.
+        surface_pressure_hpa: fixed surface pressure, or None to calibrate.
+        surface_samples: readings averaged by the calibration.
+        await_surface_s: how long to wait for ``set_surface`` before calibrating.
+    """
+
+    def __init__(self, depth: codec.DepthConfig = codec.DepthConfig(),
+                 surface_pressure_hpa: float | None = None, surface_samples: int = 10,
+                 await_surface_s: float = 0.0) -> None:
+        self.cfg = depth
+        self.surface_hpa = surface_pressure_hpa
+        self.surface_source = "given" if surface_pressure_hpa is not None else ""
+        self.surface_assumed = False
+        self._await_s = await_surface_s
+        self._first_rx_s: float | None = None
+        self._calib = codec.SurfaceCalibration(needed=max(1, int(surface_samples)))
+        self.seq = 0
+        self.reboots = 0
+        self._attitude = (0.0,) * 6
+        self._attitude_stamp_s = math.nan
+        self._prev: tuple[float, float] | None = None  # (stamp_s, depth_m) of the last accepted sample
+        self._last_boot_ms: int | None = None
+        self._offset_s = 0.0
+        self._last_rx_s: float | None = None
+
+    def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
+                 flags: VehicleFlags = VehicleFlags()) -> Telemetry | str:
+        """A new sample, or the reason the message gave none ('calibrating', 'depth stale', ...).
+
+        Args:
+            time_boot_ms: the message's vehicle boot time, ms.
+            press_abs_hpa: absolute pressure, hPa.
+            now_s: local monotonic receive time, s.
+            flags: vehicle state to copy into the sample.
+        """
+        self.note_boot_time(time_boot_ms, now_s)
+        surface = self._surface_for(press_abs_hpa, now_s)
+        if surface is None:
+            return "calibrating"
+        depth_m = codec.depth_from_pressure(press_abs_hpa, surface, self.cfg)
+        stamp_s = time_boot_ms / 1000.0 + self._offset_s
+        prev = self._prev
+        problem = codec.depth_problem(depth_m, stamp_s, prev[1] if prev else None,
+                                      prev[0] if prev else None, self.cfg)
+        if problem is not None:
+            return f"depth {problem}"
+        self._prev, self._last_rx_s = (stamp_s, depth_m), now_s
+        self.seq += 1
+        roll, pitch, yaw, p, q, r = self._attitude
+        return Telemetry(seq=self.seq, depth_m=depth_m, depth_stamp_s=stamp_s, roll_rad=roll,
+                         pitch_rad=pitch, yaw_rad=yaw, roll_rate_rad_s=p, pitch_rate_rad_s=q,
+                         yaw_rate_rad_s=r, attitude_stamp_s=self._attitude_stamp_s, received_s=now_s,
+                         vehicle_armed=flags.armed, thrust_timeout=flags.thrust_timeout)
+
+    def on_attitude(self, time_boot_ms: int, values: Sequence[float], now_s: float) -> str | None:
+        """Store ATTITUDE (roll, pitch, yaw, p, q, r); returns a reject reason or None."""
+        problem = codec.attitude_problem(values)
+        if problem is not None:
+            return f"attitude {problem}"
+        self.note_boot_time(time_boot_ms, now_s)
+        self._attitude = tuple(float(v) for v in values)
+        self._attitude_stamp_s = time_boot_ms / 1000.0 + self._offset_s
+        return None
+
+    def note_boot_time(self, time_boot_ms: int, now_s: float) -> bool:
+        """Track the vehicle clock; True if it just went back (the vehicle rebooted)."""
+        last = self._last_boot_ms
+        self._last_boot_ms = int(time_boot_ms)
+        if last is None or time_boot_ms + REBOOT_BACKSTEP_MS >= last:
+            return False
+        self.reboots += 1
+        gap_s = max(0.0, now_s - self._last_rx_s) if self._last_rx_s is not None else 0.0
+        self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s
+        self._prev = None
+        return True
+
+    def set_surface(self, press_hpa: float, source: str) -> bool:
+        """Use this surface pressure (e.g. the vehicle's calibration) unless one is set already.
+
+        Returns False (and changes nothing) for a value that cannot be air pressure.
+        """
+        lo, hi = codec.ATMOSPHERIC_BAND_HPA
+        if self.surface_hpa is not None or not (math.isfinite(press_hpa) and lo <= press_hpa <= hi):
+            return False
+        self.surface_hpa, self.surface_source = float(press_hpa), source
+        return True
+
+    def _surface_for(self, press_hpa: float, now_s: float) -> float | None:
+        if self.surface_hpa is not None:
+            return self.surface_hpa
+        if self._first_rx_s is None:
+            self._first_rx_s = now_s
+        if now_s - self._first_rx_s < self._await_s:
+            return None
+        self._calib = self._calib.add(press_hpa)
+        if self._calib.value is not None:
+            self.surface_hpa, self.surface_source = self._calib.value, "first readings"
+        elif self._calib.refused:
+            self.surface_hpa, self.surface_assumed = codec.STANDARD_ATMOSPHERE_HPA, True
+            self.surface_source = "standard atmosphere"
+        return self.surface_hpa
