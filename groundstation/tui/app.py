@@ -9,6 +9,7 @@ Widgets own their redraw timers (throttled, ~10 Hz); the app owns none.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -60,6 +61,8 @@ class GroundStationApp(App[int]):
         self.status: dict[str, Any] | None = None
         self.results: list[CommandResult] = []
         self.footer: Footer | None = None
+        self._lifecycle = threading.Lock()
+        self._detached = False
         self.sub_title = "connecting…"
 
     # ---- layout ----------------------------------------------------------------
@@ -123,15 +126,23 @@ class GroundStationApp(App[int]):
     @work(thread=True, exclusive=True, group="connect")
     def _attach(self) -> None:
         """Open the client (in a thread: zenoh's open can take ~0.5 s) and subscribe."""
-        if self.client is None and self._client_factory is not None:
-            self.client = self._client_factory()
-        assert self.client is not None
+        with self._lifecycle:
+            if self._detached:
+                return
+            if self.client is None and self._client_factory is not None:
+                self.client = self._client_factory()
+            client = self.client
+        assert client is not None
         try:
-            self.client.open()
+            client.open()
         except Exception as err:  # a bad endpoint, for instance
             self.post_message(CommandResult("connect", False, f"cannot open zenoh session: {err}"))
             return
-        self.client.set_listeners(self._post_status, self._post_presence)
+        with self._lifecycle:
+            if self._detached:  # the app quit while the session was opening
+                self._release(client)
+                return
+            client.set_listeners(self._post_status, self._post_presence)
         self.post_message(CommandResult("connect", True, self._target()))
 
     def _post_status(self, status: dict[str, Any]) -> None:
@@ -141,11 +152,16 @@ class GroundStationApp(App[int]):
         self.post_message(LoopPresence(alive))
 
     def on_unmount(self) -> None:
-        client = self.client
-        if client is not None:
-            client.set_listeners(None, None)
-            if self._client_factory is not None:
-                client.close()
+        with self._lifecycle:
+            self._detached = True
+            if self.client is not None:
+                self._release(self.client)
+
+    def _release(self, client: LoopClient) -> None:
+        """Stop the callbacks; close the session if this app opened it."""
+        client.set_listeners(None, None)
+        if self._client_factory is not None:
+            client.close()
 
     # ---- incoming --------------------------------------------------------------
 
