@@ -9,6 +9,7 @@ import pytest
 from groundstation.tui.app import make_app
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.banners import LoopLostBanner
+from groundstation.tui.widgets.dialogs import ConfirmScreen
 from tests.conftest import free_endpoint, wait_for
 from tests.tui.conftest import Rig, until
 
@@ -73,3 +74,18 @@ async def test_killing_the_loop_shows_the_loop_lost_banner(rig: Rig) -> None:
         assert rig.loop.proc is not None
         rig.loop.proc.kill()
         await until(pilot, lambda: banner.lost and "LOST" in str(banner.content), what="the loop-lost banner")
+
+
+@pytest.mark.asyncio
+async def test_estop_key_works_over_a_dialog_and_the_palette_lists_every_command() -> None:
+    app = make_app("nobody", [free_endpoint()])
+    async with app.run_test(size=(120, 40)) as pilot:
+        titles = {c.title for c in app.get_system_commands(app.screen)}
+        assert {"E-STOP", "Arm", "Disarm", "Edit gains", "Acknowledge alarm", "Hold depth",
+                "Switch to PD", "Switch to RPD", "Quit and stop the loop"} <= titles
+        await pilot.press("a")
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("x")  # e-stop is a priority binding: it is sent even with the dialog open
+        await until(pilot, lambda: any(r.cmd == "estop" for r in app.results), timeout_s=10.0,
+                    what="the e-stop request")
+        assert not any(r.cmd == "arm" for r in app.results)
