@@ -1,20 +1,24 @@
 """Depth-rate estimation from sampled depth (the z_dot that eqs. 9, 20, 27 need).
 
-Two estimators behind one small interface, both pure (state in -> state out,
-explicit ``dt_s``) and both tolerant of irregular sample times: ``update``
+Three estimators behind one small interface, all pure (state in -> state
+out, explicit ``dt_s``) and tolerant of irregular sample times: ``update``
 when a depth sample arrives, ``predict`` on a control tick without one.
 
+* ``kalman`` (default): a constant-acceleration Kalman filter (states z,
+  z_dot, z_dd; white-jerk PSD ``q``; exact discretisation for any dt). It has
+  no lag on ramps and constant accelerations, which is what the SM-ESO needs
+  (a lagging rate is read as a disturbance); in the closed-loop heave runs it
+  gave the smallest RPD tracking error on noisy depth.
 * ``levant``: Levant's robust exact (super-twisting) differentiator,
   ``z0' = -l1 L^(1/2) |z0 - f|^(1/2) sgn(z0 - f) + z1``, ``z1' = -l0 L sgn(z0 - f)``,
   discretised *implicitly* (Brogliato / Polyakov / Efimov, IEEE TAC 2020;
   Mojallizadeh, Brogliato, Acary 2021): the set-valued sign is solved in
   closed form each step, so the discrete estimate does not chatter and is
-  exact on signals whose second derivative is below ``L``.
-* ``kalman``: a constant-velocity Kalman filter (white-acceleration model,
-  continuous PSD ``q``). On noisy depth (2 mm RMS at 20-50 Hz) it gives a
-  markedly smaller rate error than the Levant differentiator (whose noise
-  gain grows like (L * noise)^(1/2)) and than finite difference + low-pass;
-  ``tests/unit/test_differentiator.py`` measures the three. It is the default.
+  exact on signals whose second derivative is below ``L``. Its noise gain
+  grows like (L * noise)^(1/2), and it fails when |z_dd| exceeds ``L``.
+* ``fd_lowpass``: finite difference + first-order low-pass (the baseline).
+
+``tests/unit/test_differentiator.py`` compares the three on a noisy sine.
 
 Units: depth m (positive down), rate m/s, time s.
 """
@@ -34,7 +38,8 @@ class DiffState(NamedTuple):
     Attributes:
         depth_m: filtered depth estimate z_hat, m.
         depth_rate_m_s: depth-rate estimate z_dot_hat, m/s.
-        p00, p01, p11: Kalman covariance of (z, z_dot) (m^2, m^2/s, m^2/s^2).
+        accel_m_s2: depth-acceleration estimate (Kalman only), m/s^2.
+        p00, p01, p02, p11, p12, p22: Kalman covariance of (z, z_dot, z_dd).
         anchor_m: depth at the last sample: Levant's z0 there, or the raw
             sample for fd_lowpass, m. ``predict`` extrapolates from it.
         since_sample_s: time since the last accepted sample, s.
@@ -42,9 +47,13 @@ class DiffState(NamedTuple):
 
     depth_m: float
     depth_rate_m_s: float
+    accel_m_s2: float = 0.0
     p00: float = 0.0
     p01: float = 0.0
+    p02: float = 0.0
     p11: float = 0.0
+    p12: float = 0.0
+    p22: float = 0.0
     anchor_m: float = 0.0
     since_sample_s: float = 0.0
 
@@ -55,28 +64,30 @@ class DifferentiatorParams:
 
     Attributes:
         kind: "kalman" (default), "levant" or "fd_lowpass" (baseline).
-        accel_psd_m2_s3: Kalman white-acceleration PSD q, m^2/s^3.
+        jerk_psd_m2_s5: Kalman white-jerk PSD q, m^2/s^5.
         meas_noise_m: Kalman depth-noise standard deviation, m.
         lipschitz_m_s2: Levant bound L on |z_ddot|, m/s^2.
         lambda0, lambda1: Levant gains (Levant's 1.1 and 1.5).
         lowpass_tau_s: fd_lowpass first-order filter time constant, s.
         initial_rate_std_m_s: Kalman initial rate standard deviation, m/s.
+        initial_accel_std_m_s2: Kalman initial acceleration standard deviation, m/s^2.
     """
 
     kind: DifferentiatorKind = "kalman"
-    accel_psd_m2_s3: float = 0.02
+    jerk_psd_m2_s5: float = 0.5
     meas_noise_m: float = 0.002
     lipschitz_m_s2: float = 0.5
     lambda0: float = 1.1
     lambda1: float = 1.5
-    lowpass_tau_s: float = 0.15
-    initial_rate_std_m_s: float = 0.1
+    lowpass_tau_s: float = 0.3
+    initial_rate_std_m_s: float = 0.05
+    initial_accel_std_m_s2: float = 0.1
 
     def __post_init__(self) -> None:
         if self.kind not in ("kalman", "levant", "fd_lowpass"):
             raise ValueError(f"differentiator kind must be kalman|levant|fd_lowpass, got {self.kind!r}")
-        for name in ("accel_psd_m2_s3", "meas_noise_m", "lipschitz_m_s2", "lambda0",
-                     "lambda1", "lowpass_tau_s", "initial_rate_std_m_s"):
+        for name in ("jerk_psd_m2_s5", "meas_noise_m", "lipschitz_m_s2", "lambda0", "lambda1",
+                     "lowpass_tau_s", "initial_rate_std_m_s", "initial_accel_std_m_s2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"differentiator {name} must be finite and > 0, got {value}")
@@ -86,24 +97,43 @@ def initial_state(p: DifferentiatorParams, depth_m: float, rate_m_s: float = 0.0
     """State for a first sample ``depth_m`` (no derivative kick: rate given)."""
     r = p.meas_noise_m * p.meas_noise_m
     v = p.initial_rate_std_m_s * p.initial_rate_std_m_s
-    return DiffState(depth_m, rate_m_s, r, 0.0, v, depth_m, 0.0)
+    a = p.initial_accel_std_m_s2 * p.initial_accel_std_m_s2
+    return DiffState(depth_m, rate_m_s, 0.0, r, 0.0, 0.0, v, 0.0, a, depth_m, 0.0)
 
 
 def predict(p: DifferentiatorParams, s: DiffState, dt_s: float) -> DiffState:
-    """Advance ``dt_s`` without a new sample (constant-rate extrapolation)."""
+    """Advance ``dt_s`` without a new sample (extrapolate; Kalman: grow P)."""
     if dt_s <= 0.0:
         return s
-    z = s.depth_m + dt_s * s.depth_rate_m_s
     since = s.since_sample_s + dt_s
     if p.kind != "kalman":
         z = s.anchor_m + since * s.depth_rate_m_s
         return s._replace(depth_m=z, since_sample_s=since)
-    q = p.accel_psd_m2_s3
-    h = dt_s
-    p00 = s.p00 + h * (2.0 * s.p01 + h * s.p11) + q * h * h * h / 3.0
-    p01 = s.p01 + h * s.p11 + q * h * h / 2.0
-    p11 = s.p11 + q * h
-    return DiffState(z, s.depth_rate_m_s, p00, p01, p11, s.anchor_m, since)
+    return _kalman_predict(p.jerk_psd_m2_s5, s, dt_s)
+
+
+def _kalman_predict(q: float, s: DiffState, h: float) -> DiffState:
+    """x+ = F x, P+ = F P F^T + Q for the constant-acceleration model (white jerk q)."""
+    h2 = 0.5 * h * h
+    r00 = s.p00 + h * s.p01 + h2 * s.p02
+    r01 = s.p01 + h * s.p11 + h2 * s.p12
+    r02 = s.p02 + h * s.p12 + h2 * s.p22
+    r11 = s.p11 + h * s.p12
+    r12 = s.p12 + h * s.p22
+    qh = q * h
+    return DiffState(
+        s.depth_m + h * s.depth_rate_m_s + h2 * s.accel_m_s2,
+        s.depth_rate_m_s + h * s.accel_m_s2,
+        s.accel_m_s2,
+        r00 + h * r01 + h2 * r02 + qh * h**4 / 20.0,
+        r01 + h * r02 + qh * h**3 / 8.0,
+        r02 + qh * h * h / 6.0,
+        r11 + h * r12 + qh * h * h / 3.0,
+        r12 + qh * h / 2.0,
+        s.p22 + qh,
+        s.anchor_m,
+        s.since_sample_s + h,
+    )
 
 
 def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -> DiffState:
@@ -121,17 +151,20 @@ def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -
 
 
 def _kalman_update(p: DifferentiatorParams, s: DiffState, depth_m: float) -> DiffState:
-    r = p.meas_noise_m * p.meas_noise_m
-    innov_var = s.p00 + r
-    k0 = s.p00 / innov_var
-    k1 = s.p01 / innov_var
+    """Measurement update with H = [1, 0, 0], R = meas_noise^2."""
+    innov_var = s.p00 + p.meas_noise_m * p.meas_noise_m
+    k0, k1, k2 = s.p00 / innov_var, s.p01 / innov_var, s.p02 / innov_var
     resid = depth_m - s.depth_m
     return DiffState(
         s.depth_m + k0 * resid,
         s.depth_rate_m_s + k1 * resid,
-        (1.0 - k0) * s.p00,
-        (1.0 - k0) * s.p01,
+        s.accel_m_s2 + k2 * resid,
+        s.p00 - k0 * s.p00,
+        s.p01 - k0 * s.p01,
+        s.p02 - k0 * s.p02,
         s.p11 - k1 * s.p01,
+        s.p12 - k1 * s.p02,
+        s.p22 - k2 * s.p02,
         depth_m,
         0.0,
     )
@@ -160,7 +193,7 @@ def _levant_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: flo
         sgn = 1.0 if a > 0.0 else -1.0
         err = sgn * root * root
     rate = s.depth_rate_m_s - h * p.lambda0 * lip * sgn
-    return DiffState(depth_m + err, rate, 0.0, 0.0, 0.0, depth_m + err, 0.0)
+    return DiffState(depth_m + err, rate, anchor_m=depth_m + err)
 
 
 def _fd_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: float) -> DiffState:
@@ -171,7 +204,7 @@ def _fd_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: float) 
     raw_rate = (depth_m - s.anchor_m) / span
     alpha = span / (p.lowpass_tau_s + span)
     rate = s.depth_rate_m_s + alpha * (raw_rate - s.depth_rate_m_s)
-    return DiffState(depth_m, rate, 0.0, 0.0, 0.0, depth_m, 0.0)
+    return DiffState(depth_m, rate, anchor_m=depth_m)
 
 
 class DepthRateEstimator:

@@ -1,0 +1,103 @@
+"""Thrust allocation: exactness, heave-priority saturation, commands, frame helpers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from config.load import load_vehicle
+from groundstation.core.allocation import (
+    HEAVE,
+    allocate,
+    body_wrench_to_earth_heave,
+    earth_heave_to_body_wrench,
+    make_allocator,
+)
+from groundstation.core.thruster import thrust_from_command
+
+PRESETS = ("leonard", "bluerov2", "bluerov2_heavy")
+
+
+@pytest.fixture(scope="module", params=PRESETS)
+def alloc(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    return make_allocator(load_vehicle(request.param))
+
+
+def test_pure_heave_is_delivered_exactly_without_moments(alloc) -> None:  # type: ignore[no-untyped-def]
+    res = allocate(alloc, [0, 0, 30.0, 0, 0, 0])
+    np.testing.assert_allclose(res.achieved_wrench, [0, 0, 30.0, 0, 0, 0], atol=1e-9)
+    assert not res.saturated and res.heave_shortfall_n == pytest.approx(0.0, abs=1e-9)
+
+
+def test_commands_reproduce_the_forces_through_the_thruster_curve(alloc) -> None:  # type: ignore[no-untyped-def]
+    res = allocate(alloc, [5.0, -3.0, 20.0, 0.0, 0.0, 1.0])
+    back = [thrust_from_command(alloc.thruster, u) for u in res.commands]
+    np.testing.assert_allclose(back, res.forces_n, rtol=1e-9, atol=1e-9)
+    assert all(-1.0 <= u <= 1.0 for u in res.commands)
+
+
+def test_full_rank_vehicle_delivers_any_small_wrench_exactly() -> None:
+    a = make_allocator(load_vehicle("leonard"))
+    tau = np.array([3.0, -2.0, 10.0, 0.4, -0.3, 0.5])
+    np.testing.assert_allclose(allocate(a, tau).achieved_wrench, tau, atol=1e-9)
+
+
+def test_heavy_uses_only_the_vertical_thrusters_for_heave() -> None:
+    a = make_allocator(load_vehicle("bluerov2_heavy"))
+    res = allocate(a, [0, 0, 40.0, 0, 0, 0])
+    np.testing.assert_allclose(res.forces_n[:4], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(res.forces_n[4:]), 10.0, rtol=1e-9)
+
+
+def test_saturation_scales_the_other_axes_first_and_keeps_heave(alloc) -> None:  # type: ignore[no-untyped-def]
+    tau = np.array([200.0, 0.0, 25.0, 0.0, 0.0, 30.0])
+    res = allocate(alloc, tau)
+    assert res.saturated and 0.0 <= res.rest_scale < 1.0
+    assert res.achieved_wrench[HEAVE] == pytest.approx(25.0, abs=1e-6)
+    assert res.heave_shortfall_n == pytest.approx(0.0, abs=1e-6)
+    assert np.all(res.forces_n <= alloc.max_n + 1e-9) and np.all(res.forces_n >= alloc.min_n - 1e-9)
+
+
+def test_heave_beyond_capacity_is_scaled_and_the_shortfall_reported(alloc) -> None:  # type: ignore[no-untyped-def]
+    res = allocate(alloc, [10.0, 0.0, 1000.0, 0.0, 0.0, 0.0])
+    assert res.saturated and res.rest_scale == 0.0
+    achieved = res.achieved_wrench[HEAVE]
+    assert 0.0 < achieved < 1000.0
+    assert res.heave_shortfall_n == pytest.approx(1000.0 - achieved)
+    assert np.all(res.forces_n <= alloc.max_n + 1e-9) and np.all(res.forces_n >= alloc.min_n - 1e-9)
+    assert np.any(np.isclose(res.forces_n, alloc.max_n)) or np.any(np.isclose(res.forces_n, alloc.min_n))
+
+
+def test_reverse_limit_is_respected_for_upward_heave(alloc) -> None:  # type: ignore[no-untyped-def]
+    res = allocate(alloc, [0.0, 0.0, -1000.0, 0.0, 0.0, 0.0])
+    assert res.saturated and res.achieved_wrench[HEAVE] < 0.0
+    assert np.all(res.forces_n >= alloc.min_n - 1e-9)
+
+
+def test_zero_weight_leaves_an_axis_free() -> None:
+    p = load_vehicle("bluerov2_heavy")
+    free_yaw = make_allocator(p, weights=[1, 1, 1, 1, 1, 0])
+    res = allocate(free_yaw, [0, 0, 10.0, 0, 0, 5.0])
+    assert res.achieved_wrench[5] == pytest.approx(0.0, abs=1e-9)
+    assert res.achieved_wrench[HEAVE] == pytest.approx(10.0)
+
+
+def test_bad_input_is_rejected_with_a_reason() -> None:
+    p = load_vehicle("leonard")
+    with pytest.raises(ValueError, match="weights"):
+        make_allocator(p, weights=[1, 1, -1, 1, 1, 1])
+    with pytest.raises(ValueError, match="non-finite"):
+        allocate(make_allocator(p), [0, 0, math.nan, 0, 0, 0])
+
+
+@pytest.mark.parametrize("roll,pitch", [(0.0, 0.0), (0.2, -0.1), (-0.4, 0.3)])
+def test_earth_heave_round_trips_through_the_body_wrench(roll: float, pitch: float) -> None:
+    w = earth_heave_to_body_wrench(12.5, roll, pitch)
+    assert body_wrench_to_earth_heave(w, roll, pitch) == pytest.approx(12.5)
+    assert np.linalg.norm(w[:3]) == pytest.approx(12.5) and np.all(w[3:] == 0.0)
+
+
+def test_level_heave_wrench_is_pure_body_z() -> None:
+    np.testing.assert_allclose(earth_heave_to_body_wrench(7.0, 0.0, 0.0), [0, 0, 7.0, 0, 0, 0])
