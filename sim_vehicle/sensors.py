@@ -1,0 +1,158 @@
+"""Simulated sensors: pressure depth (Bar30 class) and attitude / rates (AHRS class).
+
+Each sensor samples the plant on its own schedule, counted in physics steps
+(a 50 Hz sensor on a 1 kHz plant samples every 20th step, so the schedule
+never drifts), draws its noise from its own seeded ``numpy`` Generator, and
+publishes each sample ``latency_s`` after it was measured. A sample keeps its
+measurement time as its stamp (``Telemetry.depth_stamp_s``,
+``attitude_stamp_s``). Same seed and same plant trajectory give the same
+samples, bit for bit.
+
+Depth (design.md §9): the absolute pressure at the sensor,
+``p = p_surface + rho g max(z_sensor, 0)``, gets white noise of ``noise_m``
+metres of water, is quantised to ``resolution_pa`` and is converted back to
+depth with the sensor's assumed density: ``depth = (p_q - p_surface) /
+(rho_assumed g)``. Out of the water it reads about zero.
+
+Attitude: roll, pitch, yaw with white noise (yaw wrapped to [-pi, pi)); body
+rates with white noise plus a constant gyro bias drawn per axis at reset.
+
+At reset both sensors are primed with one sample of the initial state,
+available at once, so a client has a finite first sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from groundstation.core.frames import rotation_matrix, ssa
+from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig
+
+
+@dataclass(frozen=True, slots=True)
+class DepthSample:
+    """One depth measurement: value (m, positive down) and measurement time (s)."""
+
+    depth_m: float
+    stamp_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSample:
+    """One attitude measurement (rad, rad/s) and its measurement time (s)."""
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    roll_rate_rad_s: float
+    pitch_rate_rad_s: float
+    yaw_rate_rad_s: float
+    stamp_s: float
+
+
+def _period_steps(rate_hz: float, dt_s: float) -> int:
+    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+
+
+class Sensors:
+    """Depth and attitude sensors on the physics-step timeline.
+
+    Args:
+        depth: depth sensor settings.
+        attitude: attitude sensor settings.
+        physics_dt_s: the plant's step, s.
+        seed: seeds two independent generators (one per sensor).
+    """
+
+    def __init__(self, depth: DepthSensorConfig, attitude: AttitudeSensorConfig,
+                 physics_dt_s: float, seed: int = 0) -> None:
+        self.depth_cfg = depth
+        self.attitude_cfg = attitude
+        self.dt_s = physics_dt_s
+        self.depth_period_steps = _period_steps(depth.rate_hz, physics_dt_s)
+        self.attitude_period_steps = _period_steps(attitude.rate_hz, physics_dt_s)
+        self._depth_delay = int(round(depth.latency_s / physics_dt_s))
+        self._att_delay = int(round(attitude.latency_s / physics_dt_s))
+        self._rho_g = depth.water_density_kg_m3 * GRAVITY_M_S2
+        self._rho_g_assumed = depth.assumed_density_kg_m3 * GRAVITY_M_S2
+        self._offset = tuple(depth.offset_m)
+        self.reset(seed)
+
+    def reset(self, seed: int, step_index: int = 0,
+              eta: Sequence[float] | None = None, nu: Sequence[float] | None = None) -> None:
+        """New generators from ``seed``, new gyro bias, empty queues; primes both outputs."""
+        depth_seq, att_seq = np.random.SeedSequence(int(seed)).spawn(2)
+        self._rng_depth = np.random.default_rng(depth_seq)
+        self._rng_att = np.random.default_rng(att_seq)
+        self.gyro_bias_rad_s = tuple(
+            (self._rng_att.standard_normal(3) * self.attitude_cfg.gyro_bias_rad_s).tolist())
+        self._depth_queue: deque[tuple[int, DepthSample]] = deque()
+        self._att_queue: deque[tuple[int, AttitudeSample]] = deque()
+        eta = eta if eta is not None else [0.0] * 6
+        nu = nu if nu is not None else [0.0] * 6
+        t = step_index * self.dt_s
+        self.depth = self._measure_depth(eta, t)
+        self.attitude = self._measure_attitude(eta, nu, t)
+
+    def next_output_step(self, step_index: int) -> int:
+        """The first physics step after ``step_index`` at which a new sample is published."""
+        candidates = []
+        for period, delay, queue in ((self.depth_period_steps, self._depth_delay, self._depth_queue),
+                                     (self.attitude_period_steps, self._att_delay, self._att_queue)):
+            if queue:
+                candidates.append(queue[0][0])
+            candidates.append((step_index // period + 1) * period + delay)
+        return max(step_index + 1, min(candidates))
+
+    def update(self, step_index: int, eta: Sequence[float], nu: Sequence[float]) -> bool:
+        """Sample what is due at ``step_index`` (plant state at that step) and publish what is ready.
+
+        Returns:
+            True when a new depth or attitude sample became available.
+        """
+        t = step_index * self.dt_s
+        if step_index % self.depth_period_steps == 0:
+            self._depth_queue.append((step_index + self._depth_delay, self._measure_depth(eta, t)))
+        if step_index % self.attitude_period_steps == 0:
+            self._att_queue.append((step_index + self._att_delay, self._measure_attitude(eta, nu, t)))
+        fresh = False
+        while self._depth_queue and self._depth_queue[0][0] <= step_index:
+            self.depth = self._depth_queue.popleft()[1]
+            fresh = True
+        while self._att_queue and self._att_queue[0][0] <= step_index:
+            self.attitude = self._att_queue.popleft()[1]
+            fresh = True
+        return fresh
+
+    def _sensor_depth_m(self, eta: Sequence[float]) -> float:
+        if self._offset == (0.0, 0.0, 0.0):
+            return float(eta[2])
+        row = rotation_matrix(eta[3], eta[4], eta[5])[2]
+        return float(eta[2]) + float(row @ np.asarray(self._offset))
+
+    def _measure_depth(self, eta: Sequence[float], t: float) -> DepthSample:
+        cfg = self.depth_cfg
+        pressure = cfg.surface_pressure_pa + self._rho_g * max(self._sensor_depth_m(eta), 0.0)
+        pressure += self._rng_depth.standard_normal() * cfg.noise_m * self._rho_g
+        if cfg.resolution_pa > 0.0:
+            pressure = round(pressure / cfg.resolution_pa) * cfg.resolution_pa
+        return DepthSample((pressure - cfg.surface_pressure_pa) / self._rho_g_assumed, t)
+
+    def _measure_attitude(self, eta: Sequence[float], nu: Sequence[float], t: float) -> AttitudeSample:
+        cfg = self.attitude_cfg
+        n = self._rng_att.standard_normal(6).tolist()
+        bias = self.gyro_bias_rad_s
+        ang = [float(eta[3 + i]) + n[i] * cfg.noise_rad for i in range(3)]
+        rates = [float(nu[3 + i]) + bias[i] + n[3 + i] * cfg.rate_noise_rad_s for i in range(3)]
+        return AttitudeSample(ssa(ang[0]), ang[1], ssa(ang[2]), rates[0], rates[1], rates[2], t)
+
+
+def depth_noise_floor_m(cfg: DepthSensorConfig) -> float:
+    """Expected RMS depth error: white noise plus uniform quantisation, m."""
+    q_m = cfg.resolution_pa / (cfg.assumed_density_kg_m3 * GRAVITY_M_S2)
+    return math.hypot(cfg.noise_m, q_m / math.sqrt(12.0))
