@@ -23,6 +23,8 @@ A measured map (e.g. from a bollard-pull test) can be given as an
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -194,25 +196,32 @@ class AxisForceMap:
 
     def input_from_force(self, force: float) -> float:
         """The smallest-magnitude input giving ``force`` (clamped to the reachable range)."""
-        if not np.isfinite(force):
+        if not math.isfinite(force):
             raise ValueError(f"{self.axis}: non-finite force {force!r}")
         if force == 0.0:
             return 0.0
-        seg_u, seg_f = self._segments[force > 0.0]
-        if seg_f.size < 2:
+        seg_f, seg_u = self._segments[force > 0.0]
+        if len(seg_f) < 2:
             return 0.0
-        return float(np.interp(force, seg_f, seg_u))
+        if force <= seg_f[0]:
+            return seg_u[0]
+        if force >= seg_f[-1]:
+            return seg_u[-1]
+        k = bisect_right(seg_f, force)
+        f0, f1, u0, u1 = seg_f[k - 1], seg_f[k], seg_u[k - 1], seg_u[k]
+        return u0 + (u1 - u0) * (force - f0) / (f1 - f0)
 
     @property
-    def _segments(self) -> dict[bool, tuple[FloatArray, FloatArray]]:
-        """The invertible branches: {True: from the positive deadband edge up, False: ...down}."""
+    def _segments(self) -> dict[bool, tuple[list[float], list[float]]]:
+        """The invertible branches as (forces, inputs) lists, increasing in force:
+        {True: from the positive deadband edge up, False: from -1 up to the negative edge}."""
         cached = self.__dict__.get("_seg_cache")
         if cached is None:
             u, f = self.inputs, self.forces
             zero = int(np.searchsorted(u, 0.0))
             start = zero + int(np.count_nonzero(f[zero:] == 0.0)) - 1
             stop = zero - int(np.count_nonzero(f[: zero + 1] == 0.0)) + 2
-            cached = {True: (u[start:], f[start:]), False: (u[:stop], f[:stop])}
+            cached = {True: (f[start:].tolist(), u[start:].tolist()), False: (f[:stop].tolist(), u[:stop].tolist())}
             object.__setattr__(self, "_seg_cache", cached)
         return cached
 
@@ -268,9 +277,10 @@ def calibrate_axis_maps(mixer: Mixer, allocation: ArrayLike, thruster: ThrusterP
 
 def wrench_to_axes(maps: Sequence[AxisForceMap], tau_body: ArrayLike) -> tuple[float, ...]:
     """Pilot axes in [-1, 1] whose per-axis forces match a body wrench (axis by axis)."""
-    tau = np.asarray(tau_body, dtype=np.float64).reshape(6)
-    return tuple(m.input_from_force(AXIS_WRENCH_SIGN[a] * float(tau[AXIS_WRENCH_ROW[a]]))
-                 for a, m in enumerate(maps))
+    tau = [float(v) for v in tau_body]
+    if len(tau) != 6:
+        raise ValueError(f"a body wrench has 6 components, got {len(tau)}")
+    return tuple(m.input_from_force(AXIS_WRENCH_SIGN[a] * tau[AXIS_WRENCH_ROW[a]]) for a, m in enumerate(maps))
 
 
 def axes_to_wrench(maps: Sequence[AxisForceMap], axes: Sequence[float]) -> FloatArray:

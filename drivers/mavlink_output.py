@@ -26,8 +26,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import AxisForceMap, Mixer, calibrate_axis_maps, mixer_from_allocation, wrench_to_axes
 from groundstation.core.params import VehicleParams
@@ -109,6 +107,10 @@ class ThrustEncoder:
             mix = mixer or mixer_from_allocation(params.allocation)
             self.maps = tuple(axis_maps) if axis_maps is not None else calibrate_axis_maps(
                 mix, params.allocation, params.thruster)
+            self._rows = tuple(tuple(float(b) for b in row) for row in params.allocation)
+            self._thruster = params.thruster
+        g, tg = pilot_gains.gain, pilot_gains.gain * pilot_gains.throttle_gain
+        self._reach = (1.0, 1.0, g, min(1.0, tg), g, g)  # MANUAL_CONTROL reach per axis (AXES order)
         self.clamped = 0
 
     def encode(self, commands: Sequence[float], armed: bool) -> PilotMessage:
@@ -123,9 +125,9 @@ class ThrustEncoder:
         if self.thrust_path == "pwm":
             pwms = (codec.pwm_from_command(c, d) for c, d in zip(u, self.directions))
             return RcOverride(dict(zip(self.channels, pwms)))
-        assert self.params is not None
-        forces = np.array([thrust_from_command(self.params.thruster, c) for c in u])
-        return self.encode_wrench(self.params.allocation @ forces)
+        tp = self._thruster
+        forces = [thrust_from_command(tp, c) for c in u]
+        return self.encode_wrench([sum(b * f for b, f in zip(row, forces)) for row in self._rows])
 
     def encode_wrench(self, tau_body: Sequence[float]) -> PilotMessage:
         """The message for a body wrench [X, Y, Z, K, M, N] (N, N m); wrench path only."""
@@ -134,11 +136,9 @@ class ThrustEncoder:
         axes = wrench_to_axes(self.maps, tau_body)
         if self.wrench_message == "rc_override":
             return RcOverride(codec.axes_to_rc_override(axes))
-        mc = ManualControl(*codec.axes_to_manual_control(axes, self.gains))
-        reached = codec.rc_to_axes(codec.manual_control_to_rc(mc.x, mc.y, mc.z, mc.r, mc.s, mc.t, self.gains))
-        if reached != tuple(codec.norm_input(codec.axis_pwm(a)) for a in axes):
+        if any(abs(a) > r + 1e-9 for a, r in zip(axes, self._reach)):
             self.clamped += 1  # beyond what JS_GAIN lets MANUAL_CONTROL reach
-        return mc
+        return ManualControl(*codec.axes_to_manual_control(axes, self.gains))
 
     def neutral(self) -> PilotMessage:
         """Zero thrust on this path."""

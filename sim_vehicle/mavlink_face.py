@@ -124,9 +124,11 @@ class MavlinkFace:
         self._failsafe = False
         self._servo = (codec.PWM_NEUTRAL_US,) * self._n
         self._cmd_seq = 0
-        self._telemetry_seq = -1
         self._last_applied_s = -math.inf
         self._sample_sent_ns: int | None = None
+        self._depth_seq = -1  # simulator seq of the newest depth message not yet answered
+        self._rx_ns = 0
+        self._last_sample: tuple[Telemetry, int] | None = None
         self._latency_us: deque[float] = deque(maxlen=200_000)
         self._conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
         if signing_key is not None:
@@ -189,7 +191,7 @@ class MavlinkFace:
         if self._boot_s is None:
             self._boot_s = t_s
         boot_ms = int(round((t_s - self._boot_s) * 1000.0))
-        self._telemetry_seq = telemetry.seq
+        self._last_sample = (telemetry, boot_ms)
         with self._state:
             due = [(m, iv) for m, iv in self._intervals.items() if t_s >= self._next_due.get(m, -math.inf)]
             for msg_id, iv in due:
@@ -197,6 +199,7 @@ class MavlinkFace:
                 self._next_due[msg_id] = nxt if nxt > t_s else t_s + iv
         if not due:
             return
+        due.sort(key=lambda item: item[0] == A.MAVLINK_MSG_ID_SCALED_PRESSURE2)  # depth last: it completes a sample
         with self._lock:
             for msg_id, _ in due:
                 self._send_stream(msg_id, telemetry, boot_ms)
@@ -209,6 +212,7 @@ class MavlinkFace:
             mav.scaled_pressure2_send(boot_ms, press, press - self._surface_hpa, 1500)
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()
+                self._depth_seq = t.seq
         elif kind == "baro":
             mav.scaled_pressure_send(boot_ms, ENCLOSURE_HPA, 0.0, 2500)
         elif kind == "attitude":
@@ -242,6 +246,7 @@ class MavlinkFace:
                     return
             if msg is None:
                 return
+            self._rx_ns = time.perf_counter_ns()
             self._dispatch(msg)
 
     def _dispatch(self, msg: Any) -> None:
@@ -262,8 +267,8 @@ class MavlinkFace:
         armed = bool(self.sim.armed)
         if armed and not self._failsafe and now - self._last_input_s > self._pilot_timeout_s:
             self._pilot_failsafe()
-        if now - self._last_applied_s >= REAPPLY_S:
-            self._apply(now)
+        if now - self._last_applied_s >= REAPPLY_S and not getattr(self.sim, "lockstep", False):
+            self._apply(now)  # keep the ESC timeout fed while holding (real time only)
 
     def _send_wall(self, msg_id: int) -> None:
         mav = self._conn.mav
@@ -290,8 +295,10 @@ class MavlinkFace:
             result = A.MAV_RESULT_ACCEPTED if ok else A.MAV_RESULT_DENIED
         elif cmd == A.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._set_interval(int(msg.param1), float(msg.param2))
-        elif cmd == A.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) in WALL_STREAMED:
-            self._next_wall[int(msg.param1)] = -math.inf
+            if result == A.MAV_RESULT_ACCEPTED and float(msg.param2) >= 0:
+                self._send_now(int(msg.param1))
+        elif cmd == A.MAV_CMD_REQUEST_MESSAGE and (int(msg.param1) in WALL_STREAMED or int(msg.param1) in STREAMED):
+            self._send_now(int(msg.param1))
             result = A.MAV_RESULT_ACCEPTED
         else:
             result = A.MAV_RESULT_UNSUPPORTED
@@ -299,13 +306,24 @@ class MavlinkFace:
         with self._lock:
             self._conn.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
 
+    def _send_now(self, msg_id: int) -> None:
+        """Send one message at once with the newest sample (a simulator in lockstep waits for us)."""
+        if msg_id in WALL_STREAMED:
+            self._next_wall[msg_id] = -math.inf
+            return
+        sample = self._last_sample
+        if sample is not None and msg_id in STREAMED:
+            with self._lock:
+                self._send_stream(msg_id, sample[0], sample[1])
+
     def _arm(self, armed: bool) -> int:
         self.sim.set_armed(armed)
         with self._state:
             self._last_input_s = self._clock()
             self._failsafe = False
         self._count("arm" if armed else "disarm")
-        self._apply(self._clock())
+        if not getattr(self.sim, "lockstep", False):  # in lockstep every command advances time
+            self._apply(self._clock())
         self._next_wall[A.MAVLINK_MSG_ID_HEARTBEAT] = -math.inf  # report the new state at once
         return A.MAV_RESULT_ACCEPTED
 
@@ -314,7 +332,8 @@ class MavlinkFace:
             return False
         self._mode = number
         self._next_wall[A.MAVLINK_MSG_ID_HEARTBEAT] = -math.inf
-        self._apply(self._clock())
+        if not getattr(self.sim, "lockstep", False):
+            self._apply(self._clock())
         return True
 
     def _on_set_mode(self, msg: Any) -> None:
@@ -362,7 +381,7 @@ class MavlinkFace:
         self._pilot_input({c: v for c, v in updates.items() if v is not None})
 
     def _pilot_input(self, channels: dict[int, int]) -> None:
-        now_ns = time.perf_counter_ns()
+        now_ns = self._rx_ns
         with self._state:
             self._rc.update(channels)
             self._last_input_s = self._clock()
@@ -371,7 +390,8 @@ class MavlinkFace:
             if self._sample_sent_ns is not None:
                 self._latency_us.append((now_ns - self._sample_sent_ns) / 1e3)
                 self._sample_sent_ns = None
-        self._apply(self._clock())
+            answered, self._depth_seq = self._depth_seq, -1
+        self._apply(self._clock(), answered)
 
     def _pilot_failsafe(self) -> None:
         with self._state:
@@ -380,7 +400,8 @@ class MavlinkFace:
             self._counts["pilot_failsafes"] = self._counts.get("pilot_failsafes", 0) + 1
         with self._lock:
             self._conn.mav.statustext_send(A.MAV_SEVERITY_CRITICAL, b"Lost manual control")
-        self._apply(self._clock())
+        if not getattr(self.sim, "lockstep", False):
+            self._apply(self._clock())
 
     def _servo_outputs(self, armed: bool) -> tuple[int, ...]:
         with self._state:
@@ -393,14 +414,19 @@ class MavlinkFace:
         assert self._mixer is not None
         return tuple(codec.motor_pwm(o) for o in mix(self._mixer, codec.rc_to_axes(rc)))
 
-    def _apply(self, now: float) -> None:
+    def _apply(self, now: float, telemetry_seq: int = -1) -> None:
+        """Send the current servo outputs to the simulator.
+
+        ``telemetry_seq`` is the sample a pilot input answers (so the simulator's
+        latency statistics match it), -1 for re-applied or state-change outputs.
+        """
         armed = bool(self.sim.armed)
         servo = self._servo_outputs(armed)
         self._servo = servo
         self._last_applied_s = now
         self._cmd_seq += 1
         commands = tuple(codec.command_from_pwm(p) for p in servo)
-        self.sim.apply_command(ThrusterCommand(self._cmd_seq, commands, self._telemetry_seq, armed), "mavlink")
+        self.sim.apply_command(ThrusterCommand(self._cmd_seq, commands, telemetry_seq, armed), "mavlink")
 
     def _count(self, key: str) -> None:
         with self._state:
@@ -436,3 +462,34 @@ def _imu_fields(t: Telemetry) -> tuple[int, ...]:
     gyro = (t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
     clamp = lambda v: int(max(-32768, min(32767, round(v))))  # noqa: E731
     return (*(clamp(a) for a in acc), *(clamp(1000.0 * w) for w in gyro), 0, 0, 0, 2000)
+
+
+def add_cli_arguments(ap: Any) -> None:
+    """The ``--mavlink-*`` options of ``sim-vehicle`` (used with ``--mavlink URL``)."""
+    ap.add_argument("--mavlink-thrust-path", choices=("wrench", "pwm"), default="wrench",
+                    help="how pilot input drives the thrusters: ArduSub mixing of RC 1-6 (wrench, default) "
+                         "or RC pass-through per thruster (pwm)")
+    ap.add_argument("--mavlink-gcs-sysid", type=int, default=DEFAULT_GCS_SYSID,
+                    help=f"only this system id may send pilot input, like ArduSub's SYSID_MYGCS "
+                         f"(default {DEFAULT_GCS_SYSID})")
+    ap.add_argument("--mavlink-signing-key", metavar="FILE", default=None,
+                    help="MAVLink 2 signing key file (or env RPD_MAVLINK_KEY): sign, accept only signed")
+    ap.add_argument("--mavlink-pilot-gain", type=float, default=0.5,
+                    help="JS_GAIN_DEFAULT applied to MANUAL_CONTROL (default 0.5, as ArduSub)")
+    ap.add_argument("--mavlink-pilot-timeout", type=float, default=3.0,
+                    help="pilot-input failsafe timeout, s (ArduSub FS_PILOT_TIMEOUT, default 3)")
+
+
+def face_from_args(sim: Any, url: str, args: Any) -> MavlinkFace:
+    """A face configured from ``add_cli_arguments`` options.
+
+    Raises:
+        ValueError: bad options or an unreadable key (the message names the file, never the key).
+    """
+    from drivers.mavlink_signing import load_signing_key
+
+    key = load_signing_key(getattr(args, "mavlink_signing_key", None))
+    return MavlinkFace(sim, url, signing_key=key, gcs_sysid=getattr(args, "mavlink_gcs_sysid", DEFAULT_GCS_SYSID),
+                       thrust_path=getattr(args, "mavlink_thrust_path", "wrench"),
+                       pilot_gains=codec.PilotGains(gain=getattr(args, "mavlink_pilot_gain", 0.5)),
+                       pilot_timeout_s=getattr(args, "mavlink_pilot_timeout", 3.0))
