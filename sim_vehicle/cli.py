@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "unless --connect is given)")
     ap.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                     help="zenoh endpoint to connect to, e.g. a router (repeatable)")
+    ap.add_argument("--mode", choices=("auto", "peer", "client"), default="auto",
+                    help="zenoh mode; auto = peer with a --listen endpoint, client when it only connects "
+                         "(zenoh 1.10 routers do not forward between peers that have gossip off)")
     ap.add_argument("--rate", type=float, default=1000.0, help="physics rate, Hz (default 1000)")
     ap.add_argument("--esc-timeout", type=float, default=0.25, help="thrust to zero after s without commands")
     ap.add_argument("--disarmed", action="store_true", help="start with the ESCs disabled")
@@ -82,11 +85,12 @@ def _serve(args: argparse.Namespace) -> int:
 
     preset, scenario = _load(args)
     listen = args.listen or ([] if args.connect else [DEFAULT_ENDPOINT])
+    mode = args.mode if args.mode != "auto" else ("peer" if listen else "client")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     try:
-        session = open_session(listen=listen, connect=args.connect, lease_ms=LEASE_MS)
+        session = open_session(listen=listen, connect=args.connect, mode=mode, lease_ms=LEASE_MS)
     except Exception as err:  # zenoh raises its own error type on bad endpoints
         print(f"sim-vehicle: error: cannot open zenoh session: {err}", file=sys.stderr, flush=True)
         return 1
@@ -102,7 +106,8 @@ def _serve(args: argparse.Namespace) -> int:
             gc.collect()
             gc.freeze()
             print(f"sim-vehicle ready id={args.vehicle_id} listen={','.join(listen) or '-'} "
-                  f"connect={','.join(args.connect) or '-'} vehicle={preset.name} scenario={scenario.name} "
+                  f"connect={','.join(args.connect) or '-'} mode={mode} vehicle={preset.name} "
+                  f"scenario={scenario.name} "
                   f"clock={'lockstep' if args.lockstep else 'realtime'} seed={args.seed}", flush=True)
             while not stop.wait(0.2):
                 pass
