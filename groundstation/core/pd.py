@@ -24,7 +24,7 @@ tau_eta the earth-frame wrench (N, N m), tau the body wrench.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from collections.abc import Sequence
 from typing import Literal, NamedTuple
 
@@ -129,6 +129,14 @@ class PdGains6:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
+        object.__setattr__(self, "kp_tuple", tuple(self.kp.tolist()))
+        object.__setattr__(self, "kd_tuple", tuple(self.kd.tolist()))
+
+    kp_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+    """Kp as six floats (cached)."""
+    kd_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+    """Kd as six floats (cached)."""
+
 
 @dataclass(frozen=True, eq=False)
 class PoseReference:
@@ -220,8 +228,44 @@ def body_wrench(terms: EarthFrameTerms, tau_eta: FloatArray) -> FloatArray:
 
 
 
+Vec = tuple[float, ...]
+Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+@dataclass(frozen=True, eq=False)
+class NominalModel:
+    """Nominal parameters prepared once for the 6-DOF hot path.
+
+    Attributes:
+        params: the nominal vehicle parameters.
+        mass: M = M_RB + M_A, (6, 6).
+        mass_inv_rows: M^-1 as float rows.
+        linear, quadratic: damping diagonals (magnitudes).
+    """
+
+    params: VehicleParams
+    mass: FloatArray
+    mass_inv_rows: tuple[Vec, ...]
+    linear: Vec
+    quadratic: Vec
+
+    @staticmethod
+    def of(p: VehicleParams) -> NominalModel:
+        """Prepare ``p`` (inverts M once)."""
+        mass = mass_matrix(p)
+        inv = tuple(tuple(row) for row in np.linalg.inv(mass).tolist())
+        return NominalModel(p, mass, inv, tuple(p.linear_damping.tolist()),
+                            tuple(p.quadratic_damping.tolist()))
+
+    def solve_mass(self, x: Sequence[float]) -> Vec:
+        """M^-1 x."""
+        a, b, c, d, e, f = x
+        return tuple(r0 * a + r1 * b + r2 * c + r3 * d + r4 * e + r5 * f
+                     for r0, r1, r2, r3, r4, r5 in self.mass_inv_rows)
+
+
 class EarthEval(NamedTuple):
-    """The nominal model pieces the 6-DOF laws need at one measured state.
+    """The nominal model pieces the 6-DOF laws need at one measured state (floats).
 
     Matrix-free: the earth-frame products of eq. 2 are formed as
     J^-T [M (nu_a - J^-1 J_dot nu_d) + C(nu) nu_d + D(nu) nu_d + g] with
@@ -229,36 +273,50 @@ class EarthEval(NamedTuple):
     M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta exactly.
 
     Attributes:
-        feedforward: M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta, vec6.
-        disturbance: M_eta d_hat, vec6 (N, N m).
-        drift_body: -(C(nu) nu + D(nu) nu + g(eta)), body frame, vec6.
-        jdot_nu: J_dot nu, vec6; eta_dd = J M^-1 (tau + drift_body) + J_dot nu.
-        jacobian: J(eta), (6, 6).
-        nu: body velocity J^-1 eta_dot, vec6.
+        feedforward: M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta.
+        disturbance: M_eta d_hat (N, N m).
+        drift_body: -(C(nu) nu + D(nu) nu + g(eta)), body frame.
+        jdot_nu: J_dot nu; eta_dd = J M^-1 (tau + drift_body) + J_dot nu.
+        nu: body velocity J^-1 eta_dot.
+        rot: R(Theta) rows; t_mat: T(Theta) rows (J = blkdiag(R, T)).
     """
 
-    feedforward: FloatArray
-    disturbance: FloatArray
-    drift_body: FloatArray
-    jdot_nu: FloatArray
-    jacobian: FloatArray
-    nu: FloatArray
+    feedforward: Vec
+    disturbance: Vec
+    drift_body: Vec
+    jdot_nu: Vec
+    nu: Vec
+    rot: Rows3
+    t_mat: Rows3
+
+    def j_times(self, x: Sequence[float]) -> Vec:
+        """J x = [R x_lin ; T x_ang]."""
+        return _mat3(self.rot, x[:3]) + _mat3(self.t_mat, x[3:])
+
+    def jt_times(self, x: Sequence[float]) -> Vec:
+        """J^T x = [R^T x_lin ; T^T x_ang] (body wrench of an earth wrench)."""
+        return _mat3t(self.rot, x[:3]) + _mat3t(self.t_mat, x[3:])
+
+    @property
+    def jacobian(self) -> FloatArray:
+        """J(eta), (6, 6)."""
+        return _blk(self.rot, self.t_mat)
 
 
 def evaluate_earth(
-    p: VehicleParams,
-    eta: FloatArray,
-    eta_dot: FloatArray,
+    nm: NominalModel,
+    eta: Sequence[float],
+    eta_dot: Sequence[float],
     ref: PoseReference,
-    d_hat: FloatArray,
+    d_hat: Sequence[float],
 ) -> EarthEval:
     """Evaluate the nominal earth-frame model terms of eqs. 2, 9, 25, 27.
 
     Args:
-        p: nominal vehicle parameters.
-        eta, eta_dot: measured pose and pose rate, vec6.
+        nm: nominal model (``NominalModel.of(params)``).
+        eta, eta_dot: measured pose and pose rate (six floats each).
         ref: desired pose, rate and acceleration.
-        d_hat: observer disturbance estimate Xi_hat, vec6 (zeros for PD).
+        d_hat: observer disturbance estimate Xi_hat (zeros for PD).
 
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
@@ -277,28 +335,26 @@ def evaluate_earth(
            (-st, ct * sf, ct * cf))
     t_mat = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
     t_inv = ((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf))
-    j_inv = _blk(tuple(zip(*rot)), t_inv)  # type: ignore[arg-type]
-    body = np.array((eta_dot, ref.rate, ref.accel, d_hat)) @ j_inv.T
-    nu, nu_d = body[0], body[1]
-    nl, ndl = nu.tolist(), nu_d.tolist()
-    w = (nl[3], nl[4], nl[5])
-    t_dot = _t_dot(cf, sf, ct, st, _dot3(t_mat[0], w), _dot3(t_mat[1], w))
-    # J^-1 J_dot nu_d = [omega x nu_d_lin ; T^-1 T_dot nu_d_ang]
-    td_nd = _mat3(t_dot, ndl[3:])
-    q = _cross(w, ndl[:3]) + _mat3(t_inv, td_nd)
-    jdot_nu = _mat3(rot, _cross(w, nl[:3])) + _mat3(t_dot, w)
-    m_prod = np.array((nl, ndl, body[2] - q, body[3])) @ mass_matrix(p)
-    a = m_prod[0].tolist()
-    drag = p.linear_damping + p.quadratic_damping * np.abs(nu)
-    g = restoring(p, eta)
-    b_ff = m_prod[2] + np.array(_m2c_times(a, ndl)) + drag * nu_d + g
-    earth = np.array((b_ff, m_prod[3])) @ j_inv
-    drift = -(np.array(_m2c_times(a, nl)) + drag * nu + g)
-    return EarthEval(earth[0], earth[1], drift, np.array(jdot_nu), _blk(rot, t_mat), nu)
-
-
-Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
-Vec3 = tuple[float, float, float]
+    ed = [float(x) for x in eta_dot]
+    nu = _mat3t(rot, ed[:3]) + _mat3(t_inv, ed[3:])
+    rate, accel = ref.rate.tolist(), ref.accel.tolist()
+    nu_d = _mat3t(rot, rate[:3]) + _mat3(t_inv, rate[3:])
+    nu_a = _mat3t(rot, accel[:3]) + _mat3(t_inv, accel[3:])
+    nu_h = _mat3t(rot, d_hat[:3]) + _mat3(t_inv, d_hat[3:])
+    w = nu[3:]
+    t_dot = _t_dot(cf, sf, ct, st, ed[3], ed[4])  # Euler rates = T omega = eta_dot[3:]
+    q = _cross(w, nu_d[:3]) + _mat3(t_inv, _mat3(t_dot, nu_d[3:]))  # J^-1 J_dot nu_d
+    jdot_nu = _mat3(rot, _cross(w, nu[:3])) + _mat3(t_dot, w)
+    lhs = [a - b for a, b in zip(nu_a, q)]
+    a, b1, b2 = (np.array((nu, lhs, nu_h)) @ nm.mass).tolist()
+    drag = [l + k * abs(v) for l, k, v in zip(nm.linear, nm.quadratic, nu)]
+    g = restoring(nm.params, (0.0, 0.0, 0.0, phi, theta, psi)).tolist()
+    c_nd, c_n = _m2c_times(a, nu_d), _m2c_times(a, nu)
+    b_ff = [b1[i] + c_nd[i] + drag[i] * nu_d[i] + g[i] for i in range(6)]
+    drift = tuple(-(c_n[i] + drag[i] * nu[i] + g[i]) for i in range(6))
+    ff = _mat3(rot, b_ff[:3]) + _mat3t(t_inv, b_ff[3:])  # J^-T = blkdiag(R, T^-T)
+    dist = _mat3(rot, b2[:3]) + _mat3t(t_inv, b2[3:])
+    return EarthEval(ff, dist, drift, jdot_nu, nu, rot, t_mat)
 
 
 def _blk(a: Rows3, b: Rows3) -> FloatArray:
@@ -306,15 +362,23 @@ def _blk(a: Rows3, b: Rows3) -> FloatArray:
     return np.array([a[0] + z, a[1] + z, a[2] + z, z + b[0], z + b[1], z + b[2]])
 
 
-def _dot3(a: Vec3, b: Sequence[float]) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+def _mat3(m: Rows3, v: Sequence[float]) -> tuple[float, float, float]:
+    """m v for 3x3 rows m."""
+    x, y, z = v[0], v[1], v[2]
+    return (m[0][0] * x + m[0][1] * y + m[0][2] * z,
+            m[1][0] * x + m[1][1] * y + m[1][2] * z,
+            m[2][0] * x + m[2][1] * y + m[2][2] * z)
 
 
-def _mat3(m: Rows3, v: Sequence[float]) -> Vec3:
-    return (_dot3(m[0], v), _dot3(m[1], v), _dot3(m[2], v))
+def _mat3t(m: Rows3, v: Sequence[float]) -> tuple[float, float, float]:
+    """m^T v for 3x3 rows m."""
+    x, y, z = v[0], v[1], v[2]
+    return (m[0][0] * x + m[1][0] * y + m[2][0] * z,
+            m[0][1] * x + m[1][1] * y + m[2][1] * z,
+            m[0][2] * x + m[1][2] * y + m[2][2] * z)
 
 
-def _cross(a: Sequence[float], b: Sequence[float]) -> Vec3:
+def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 

@@ -24,14 +24,15 @@ takes the new sigma. Two discretisations:
   set-valued sgn; the discrete sliding motion is exact (s = 0 held without
   chattering) and Xi_hat does not chatter at steady state.
 
-Heave path: plain floats with ``HeaveParams``; 6-DOF path: numpy vec6, the
-caller supplies ``known_accel``.
+Heave path: plain floats with ``HeaveParams``; 6-DOF path: six floats per
+field, per-axis gains (``SmEsoGains6``), the caller supplies ``known_accel``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -131,17 +132,29 @@ def update(
     """
     if dt_s <= 0.0:
         return EsoState(s.sigma_hat, s.xi_hat, sigma_new)
-    if g.scheme == "explicit":
-        err = s.sigma_hat - s.sigma
-        sigma_hat = s.sigma_hat + dt_s * (known_accel + s.xi_hat - g.k1 * phi1(g, err))
-        xi_hat = s.xi_hat - dt_s * g.k2 * phi2(g, err)
-        return EsoState(sigma_hat, xi_hat, sigma_new)
-    return _implicit(g, s, sigma_new, known_accel, dt_s)
+    sigma_hat, xi_hat = _step(g, s.sigma_hat, s.xi_hat, s.sigma, sigma_new, known_accel, dt_s)
+    return EsoState(sigma_hat, xi_hat, sigma_new)
 
 
-def _implicit(
-    g: SmEsoGains, s: EsoState, sigma_new: float, known_accel: float, h: float
-) -> EsoState:
+def _step(g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma: float, sigma_new: float,
+          known_accel: float, h: float) -> tuple[float, float]:
+    """(sigma_hat, xi_hat) after one interval h > 0 (see ``update``)."""
+    if g.scheme == "explicit":  # phi1, phi2 inlined (hot path): one sqrt
+        err = sigma_hat - sigma
+        mu1, mu2 = g.mu1, g.mu2
+        root = math.sqrt(abs(err))
+        if err < 0.0:
+            root, sgn = -root, -1.0
+        else:
+            sgn = 1.0 if err > 0.0 else 0.0
+        p1 = mu1 * root + mu2 * err
+        p2 = 0.5 * mu1 * mu1 * sgn + 1.5 * mu1 * mu2 * root + mu2 * mu2 * err
+        return sigma_hat + h * (known_accel + xi_hat - g.k1 * p1), xi_hat - h * g.k2 * p2
+    return _implicit(g, sigma_hat, xi_hat, sigma_new, known_accel, h)
+
+
+def _implicit(g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma_new: float,
+              known_accel: float, h: float) -> tuple[float, float]:
     """Backward Euler in s: s+ + h k1 phi1(s+) + h^2 k2 phi2(s+) = a, closed form.
 
     a = sigma_hat + h (known + xi) - sigma_new. Collecting terms:
@@ -150,7 +163,7 @@ def _implicit(
     and Sgn(s+) = a / C; else |s+|^(1/2) is the positive root of
     A r^2 + B r - (|a| - C) = 0.
     """
-    a = s.sigma_hat + h * (known_accel + s.xi_hat) - sigma_new
+    a = sigma_hat + h * (known_accel + xi_hat) - sigma_new
     k1, k2, mu1, mu2 = g.k1, g.k2, g.mu1, g.mu2
     c_sgn = 0.5 * h * h * k2 * mu1 * mu1
     if a == 0.0:
@@ -165,7 +178,7 @@ def _implicit(
         sgn = 1.0 if a > 0.0 else -1.0
         err, root = sgn * r * r, sgn * r
     phi2_val = 0.5 * mu1 * mu1 * sgn + 1.5 * mu1 * mu2 * root + mu2 * mu2 * err
-    return EsoState(sigma_new + err, s.xi_hat - h * k2 * phi2_val, sigma_new)
+    return sigma_new + err, xi_hat - h * k2 * phi2_val
 
 
 # ---------------------------------------------------------------------------
@@ -209,6 +222,13 @@ class SmEsoGains6:
             object.__setattr__(self, name, arr)
         if self.scheme not in SCHEMES:
             raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        object.__setattr__(self, "axes", tuple(self.axis(i) for i in range(6)))
+        object.__setattr__(self, "lam_tuple", tuple(self.lam.tolist()))
+
+    axes: tuple[SmEsoGains, ...] = field(default=(), init=False, repr=False, compare=False)
+    """The six scalar gain records (cached)."""
+    lam_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+    """Lambda as six floats (cached)."""
 
     @staticmethod
     def uniform(g: SmEsoGains) -> SmEsoGains6:
@@ -224,41 +244,23 @@ class SmEsoGains6:
 
 
 def update6(
-    g: SmEsoGains6, s: EsoState, sigma_new: FloatArray, known_accel: FloatArray, dt_s: float
+    g: SmEsoGains6,
+    s: EsoState,
+    sigma_new: Sequence[float],
+    known_accel: Sequence[float],
+    dt_s: float,
 ) -> EsoState:
-    """``update`` on vec6 arrays (all axes at once); see ``update``."""
+    """``update`` on each of the six axes; the state's fields are six-float tuples."""
+    new = tuple(float(x) for x in sigma_new)
     if dt_s <= 0.0:
-        return EsoState(s.sigma_hat, s.xi_hat, sigma_new)
-    if g.scheme == "explicit":
-        err = s.sigma_hat - s.sigma
-        root = np.sign(err) * np.sqrt(np.abs(err))
-        p1 = g.mu1 * root + g.mu2 * err
-        p2 = 0.5 * g.mu1 * g.mu1 * np.sign(err) + 1.5 * g.mu1 * g.mu2 * root + g.mu2 * g.mu2 * err
-        sigma_hat = s.sigma_hat + dt_s * (known_accel + s.xi_hat - g.k1 * p1)
-        return EsoState(sigma_hat, s.xi_hat - dt_s * g.k2 * p2, sigma_new)
-    return _implicit6(g, s, sigma_new, known_accel, dt_s)
+        return EsoState(s.sigma_hat, s.xi_hat, new)  # type: ignore[arg-type]
+    out = [_step(gi, sh, xi, sg, sn, ka, dt_s) for gi, sh, xi, sg, sn, ka in
+           zip(g.axes, s.sigma_hat, s.xi_hat, s.sigma, new, known_accel)]  # type: ignore[call-overload]
+    return EsoState(tuple(o[0] for o in out), tuple(o[1] for o in out), new)  # type: ignore[arg-type]
 
 
-def _implicit6(
-    g: SmEsoGains6, s: EsoState, sigma_new: FloatArray, known_accel: FloatArray, h: float
-) -> EsoState:
-    """Vectorised ``_implicit`` (same closed form, per axis)."""
-    a = s.sigma_hat + h * (known_accel + s.xi_hat) - sigma_new
-    c_sgn = 0.5 * h * h * g.k2 * g.mu1 * g.mu1
-    a_lin = 1.0 + h * g.k1 * g.mu2 + h * h * g.k2 * g.mu2 * g.mu2
-    b_root = h * g.mu1 * (g.k1 + 1.5 * h * g.k2 * g.mu2)
-    excess = np.maximum(np.abs(a) - c_sgn, 0.0)
-    r = 2.0 * excess / np.maximum(b_root + np.sqrt(b_root * b_root + 4.0 * a_lin * excess), 1e-300)
-    inside = np.abs(a) <= c_sgn
-    sgn = np.where(inside, a / np.where(c_sgn > 0.0, c_sgn, 1.0), np.sign(a))
-    root = np.where(inside, 0.0, np.sign(a) * r)
-    err = root * np.abs(root)
-    p2 = 0.5 * g.mu1 * g.mu1 * sgn + 1.5 * g.mu1 * g.mu2 * root + g.mu2 * g.mu2 * err
-    return EsoState(sigma_new + err, s.xi_hat - h * g.k2 * p2, sigma_new)
-
-
-def init_state6(sigma: ArrayLike, xi_hat: ArrayLike | None = None) -> EsoState:
+def init_state6(sigma: Sequence[float], xi_hat: Sequence[float] | None = None) -> EsoState:
     """Vector state on engagement: sigma_hat = sigma, Xi_hat given (default 0)."""
-    sig = np.asarray(sigma, dtype=np.float64).reshape(6).copy()
-    xi = np.zeros(6) if xi_hat is None else np.asarray(xi_hat, dtype=np.float64).reshape(6).copy()
+    sig = tuple(float(x) for x in sigma)
+    xi = (0.0,) * 6 if xi_hat is None else tuple(float(x) for x in xi_hat)
     return EsoState(sig, xi, sig)  # type: ignore[arg-type]

@@ -1,0 +1,176 @@
+"""PD with model feed-forward (eq. 9 as corrected in design.md §3): heave and 6-DOF."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from config.load import load_vehicle
+from groundstation.core import frames, model
+from groundstation.core.frames import SingularAttitudeError
+from groundstation.core.pd import (
+    NominalModel,
+    PdGains,
+    PdGains6,
+    PoseReference,
+    axes_mask,
+    body_wrench,
+    evaluate_earth,
+    heave_feedforward_n,
+    pd_earth_terms,
+    pd_heave_terms,
+    pose_error,
+)
+from groundstation.core.reference import paper_profile
+from groundstation.core.types import DepthReference
+
+PARAMS = load_vehicle("bluerov2_heavy")
+HP = model.heave_params(PARAMS)
+
+
+def test_heave_terms_signs_and_sum() -> None:
+    g = PdGains(40.0, 80.0)
+    ref = DepthReference(0.3, 0.02, 0.01)
+    ff, p, d, e, e_dot = pd_heave_terms(HP, g, 0.32, 0.05, ref)
+    assert e == pytest.approx(0.02) and e_dot == pytest.approx(0.03)
+    assert p == pytest.approx(-0.8) and d == pytest.approx(-2.4)  # too deep, sinking: push up
+    d_w = HP.linear_damping_n_s_m + HP.quadratic_damping_n_s2_m2 * 0.05
+    assert ff == pytest.approx(HP.mass_kg * 0.01 + d_w * 0.02 + HP.restoring_n)
+    assert ff == heave_feedforward_n(HP, 0.05, ref)
+
+
+def test_hover_feedforward_cancels_net_buoyancy() -> None:
+    assert heave_feedforward_n(HP, 0.0, DepthReference(0.5)) == HP.restoring_n
+
+
+def _heave_closed_loop(g: PdGains, use_ff: bool, dt: float = 0.01) -> float:
+    traj = paper_profile()
+    z, w, errs = 0.0, 0.0, []
+    for k in range(int(traj.duration_s / dt)):
+        ref = traj.sample(k * dt)
+        ff, p, d, _, _ = pd_heave_terms(HP, g, z, w, ref)
+        force = (ff if use_ff else HP.restoring_n) + p + d
+        for _ in range(10):  # semi-implicit Euler substeps of the nominal model
+            w += dt / 10 * model.heave_acceleration(HP, w, force)
+            z += dt / 10 * w
+        errs.append(z - traj.sample((k + 1) * dt).depth_m)
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def test_feedforward_makes_the_nominal_heave_loop_track_the_paper_profile() -> None:
+    g = PdGains(HP.mass_kg, 2.0 * HP.mass_kg)
+    with_ff, without_ff = _heave_closed_loop(g, True), _heave_closed_loop(g, False)
+    assert with_ff < 2e-4 and without_ff > 10.0 * with_ff
+
+
+@pytest.mark.parametrize("kp,kd", [(0.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (math.nan, 1.0)])
+def test_bad_heave_gains_are_rejected(kp: float, kd: float) -> None:
+    with pytest.raises(ValueError):
+        PdGains(kp, kd)
+
+
+# ---------------------------------------------------------------------------
+# 6-DOF
+
+
+def _random_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, PoseReference, np.ndarray]:
+    eta = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-0.6, 0.6, 3)])
+    nu = rng.uniform(-0.5, 0.5, 6)
+    ref = PoseReference(rng.uniform(-1, 1, 6), rng.uniform(-0.5, 0.5, 6), rng.uniform(-0.5, 0.5, 6))
+    return eta, nu, ref, rng.uniform(-1, 1, 6)
+
+
+@pytest.mark.parametrize("preset", ["leonard", "bluerov2", "bluerov2_heavy"])
+def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
+    """evaluate_earth against model.earth_frame_terms (the reference, eq. 2)."""
+    p = load_vehicle(preset)
+    nm = NominalModel.of(p)
+    rng = np.random.default_rng(7)
+    minv = np.linalg.inv(model.mass_matrix(p))
+    for _ in range(20):
+        eta, nu, ref, d_hat = _random_case(rng)
+        t = model.earth_frame_terms(p, eta, nu)
+        eta_dot = t.jacobian @ nu
+        ev = evaluate_earth(nm, eta, eta_dot, ref, d_hat)
+        ff = t.mass @ ref.accel + (t.coriolis + t.damping) @ ref.rate + t.restoring
+        np.testing.assert_allclose(ev.feedforward, ff, atol=1e-10)
+        np.testing.assert_allclose(ev.disturbance, t.mass @ d_hat, atol=1e-10)
+        np.testing.assert_allclose(ev.jacobian, t.jacobian, atol=1e-13)
+        np.testing.assert_allclose(ev.nu, nu, atol=1e-12)
+        # F(x) of eq. 18 two ways: -M_eta^-1 (C_eta + D_eta) eta_dot - M_eta^-1 g_eta.
+        f_matrix = -np.linalg.solve(t.mass, (t.coriolis + t.damping) @ eta_dot + t.restoring)
+        f_fast = ev.jacobian @ (minv @ np.array(ev.drift_body)) + np.array(ev.jdot_nu)
+        np.testing.assert_allclose(f_fast, f_matrix, atol=1e-10)
+        np.testing.assert_allclose(nm.solve_mass(ev.drift_body), minv @ np.array(ev.drift_body), atol=1e-12)
+        x = rng.normal(size=6)
+        np.testing.assert_allclose(ev.j_times(x), t.jacobian @ x, atol=1e-12)
+        np.testing.assert_allclose(ev.jt_times(x), t.jacobian.T @ x, atol=1e-12)
+
+
+def test_pd_earth_terms_is_eq9_and_masks_inactive_axes() -> None:
+    rng = np.random.default_rng(2)
+    eta, nu, ref, _ = _random_case(rng)
+    t = model.earth_frame_terms(PARAMS, eta, nu)
+    eta_dot = t.jacobian @ nu
+    g = PdGains6(np.arange(1.0, 7.0), np.arange(2.0, 8.0))
+    full = pd_earth_terms(t, g, eta, eta_dot, ref, axes_mask("all"))
+    e = pose_error(eta, ref.pose)
+    expected = (t.mass @ ref.accel + t.coriolis @ ref.rate + t.damping @ ref.rate + t.restoring
+                - g.kp * e - g.kd * (eta_dot - ref.rate))
+    np.testing.assert_allclose(full.wrench, expected, atol=1e-12)
+    heave = pd_earth_terms(t, g, eta, eta_dot, ref, axes_mask("heave"))
+    assert np.all(heave.wrench[[0, 1, 3, 4, 5]] == 0.0) and heave.wrench[2] == full.wrench[2]
+    np.testing.assert_allclose(body_wrench(t, full.wrench), t.jacobian.T @ full.wrench)
+
+
+def test_pose_error_wraps_angles() -> None:
+    e = pose_error(np.array([0, 0, 0, 0, 0, 3.1]), np.array([0, 0, 0, 0, 0, -3.1]))
+    assert e[5] == pytest.approx(6.2 - 2 * math.pi)
+
+
+def test_axes_mask_names() -> None:
+    assert axes_mask("heave_yaw").tolist() == [0, 0, 1, 0, 0, 1]
+    with pytest.raises(ValueError, match="active axes"):
+        axes_mask("surge")
+
+
+def test_singular_pitch_is_refused_with_a_clear_message() -> None:
+    eta = np.array([0, 0, 0, 0.0, math.pi / 2, 0.0])
+    with pytest.raises(SingularAttitudeError, match="Assumption 1"):
+        evaluate_earth(NominalModel.of(PARAMS), eta, np.zeros(6), PoseReference.hold(np.zeros(6)), np.zeros(6))
+
+
+def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.01) -> float:
+    """Nominal plant (RK4 on body_acceleration) tracking a smooth 6-DOF reference."""
+    amp = np.array([0.3, 0.2, 0.25, 0.15, 0.1, 0.4])
+    om = np.array([0.5, 0.7, 0.6, 0.9, 0.8, 0.4])
+    def ref_at(t: float) -> PoseReference:
+        return PoseReference(amp * np.sin(om * t), amp * om * np.cos(om * t), -amp * om**2 * np.sin(om * t))
+    r0 = ref_at(0.0)
+    eta, nu = r0.pose.copy(), frames.jacobian_inverse(r0.pose) @ r0.rate
+    mask, errs, nm = axes_mask("all"), [], NominalModel.of(PARAMS)
+    for k in range(int(t_end / dt)):
+        ref = ref_at(k * dt)
+        eta_dot = frames.jacobian(eta) @ nu
+        ev = evaluate_earth(nm, eta, eta_dot, ref, np.zeros(6))
+        e = pose_error(eta, ref.pose)
+        ff = np.array(ev.feedforward) if use_ff else np.zeros(6)
+        tau = ev.jacobian.T @ (mask * (ff - g.kp * e - g.kd * (eta_dot - ref.rate)))
+        def f(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([frames.jacobian(x[:6]) @ x[6:],
+                                   model.body_acceleration(PARAMS, x[:6], x[6:], tau)])
+        x = np.concatenate([eta, nu])
+        k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)  # noqa: E702
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        eta, nu = x[:6], x[6:]
+        errs.append(np.linalg.norm(pose_error(eta, ref_at((k + 1) * dt).pose)))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def test_six_dof_feedforward_tracks_a_moving_reference_on_the_nominal_model() -> None:
+    m = np.diag(model.mass_matrix(PARAMS))
+    g = PdGains6(m * 1.0, m * 2.0)
+    with_ff, without_ff = _six_dof_run(g, True), _six_dof_run(g, False)
+    assert with_ff < 5e-3 and without_ff > 10.0 * with_ff
