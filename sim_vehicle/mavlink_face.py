@@ -201,28 +201,43 @@ class MavlinkFace:
             return
         due.sort(key=lambda item: item[0] == A.MAVLINK_MSG_ID_SCALED_PRESSURE2)  # depth last: it completes a sample
         with self._lock:
-            for msg_id, _ in due:
-                self._send_stream(msg_id, telemetry, boot_ms)
+            self._send_stream([msg_id for msg_id, _ in due], telemetry, boot_ms)
 
-    def _send_stream(self, msg_id: int, t: Telemetry, boot_ms: int) -> None:
+    def _stream_message(self, msg_id: int, t: Telemetry, boot_ms: int) -> Any:
+        """The pymavlink message of one streamed id for sample ``t``."""
         mav = self._conn.mav
         kind = STREAMED[msg_id]
         if kind == "depth":
             press = codec.pressure_from_depth(t.depth_m, self._surface_hpa, self._depth_cfg)
-            mav.scaled_pressure2_send(boot_ms, press, press - self._surface_hpa, 1500)
+            return mav.scaled_pressure2_encode(boot_ms, press, press - self._surface_hpa, 1500)
+        if kind == "baro":
+            return mav.scaled_pressure_encode(boot_ms, ENCLOSURE_HPA, 0.0, 2500)
+        if kind == "attitude":
+            return mav.attitude_encode(boot_ms, t.roll_rad, t.pitch_rad, t.yaw_rad,
+                                       t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
+        if kind == "imu":
+            return mav.scaled_imu2_encode(boot_ms, *_imu_fields(t))
+        servo = list(self._servo[:16]) + [0] * (16 - min(16, self._n))
+        return mav.servo_output_raw_encode(boot_ms * 1000 % 2**32, 0, *servo)
+
+    def _send_stream(self, msg_ids: Sequence[int], t: Telemetry, boot_ms: int) -> None:
+        """Send the messages of one sample in one datagram (one wake-up of the receiver).
+
+        The caller holds ``self._lock``. MAVLink over UDP allows several
+        packets per datagram; depth goes last so the sample is complete when
+        the ground station reads it.
+        """
+        mav = self._conn.mav
+        buf = bytearray()
+        for msg_id in msg_ids:
+            buf += self._stream_message(msg_id, t, boot_ms).pack(mav)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+        self._conn.write(bytes(buf))
+        if A.MAVLINK_MSG_ID_SCALED_PRESSURE2 in msg_ids:
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()
                 self._depth_seq = t.seq
-        elif kind == "baro":
-            mav.scaled_pressure_send(boot_ms, ENCLOSURE_HPA, 0.0, 2500)
-        elif kind == "attitude":
-            mav.attitude_send(boot_ms, t.roll_rad, t.pitch_rad, t.yaw_rad,
-                              t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
-        elif kind == "imu":
-            mav.scaled_imu2_send(boot_ms, *_imu_fields(t))
-        else:
-            servo = list(self._servo[:16]) + [0] * (16 - min(16, self._n))
-            mav.servo_output_raw_send(boot_ms * 1000 % 2**32, 0, *servo)
 
     # ---- receive thread ------------------------------------------------------------------------
     def _run(self) -> None:
@@ -314,7 +329,7 @@ class MavlinkFace:
         sample = self._last_sample
         if sample is not None and msg_id in STREAMED:
             with self._lock:
-                self._send_stream(msg_id, sample[0], sample[1])
+                self._send_stream([msg_id], sample[0], sample[1])
 
     def _arm(self, armed: bool) -> int:
         self.sim.set_armed(armed)

@@ -1,0 +1,201 @@
+"""MAVLink latency benchmark and a headless MAVProxy router (``latency_us.mavlink_udp``).
+
+``bench_mavlink_latency`` runs the real simulator in its own process
+(``sim-vehicle --mavlink udpout:...``, real time), our ``MavlinkLink`` and the
+real control loop in lockstep with the link's samples (so each command answers
+the newest sample and the figure is the pipeline's latency, not the loop's
+scheduling phase). The simulator measures it: from publishing telemetry seq N
+(which the face turns into SCALED_PRESSURE2) to receiving the command its face
+decoded from the MANUAL_CONTROL that answered N. The same is measured with a
+MAVProxy router in between when MAVProxy is installed.
+
+On a machine with two or more CPUs the simulator (and MAVProxy) run on the
+last CPU and the ground station on the others, as one would deploy them; the
+result says so (``"pinned"``).
+
+``MavproxyRouter`` starts ``mavproxy.py --master=udpin:... --out=udpout:...
+--daemon --non-interactive`` with its state in a temporary directory,
+``--streamrate=-1`` (so it does not override our stream rates) and no default
+modules; it uses system id 255, which is why our ground station does not.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROUTER_STARTUP_S = 15.0
+
+
+def mavproxy_available() -> tuple[bool, str]:
+    """(True, "") if MAVProxy can be started headless, else (False, why not)."""
+    if importlib.util.find_spec("MAVProxy") is None:
+        return False, ("MAVProxy is not installed (headless install: pip install pyserial defusedxml "
+                       "pynmeagps && pip install --no-deps mavproxy)")
+    return True, ""
+
+
+def free_udp_port() -> int:
+    """An OS-assigned free UDP port on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class MavproxyRouter:
+    """A MAVProxy process routing ``udpin:127.0.0.1:master_port`` to ``udpout:127.0.0.1:out_port``.
+
+    Args:
+        master_port: where the vehicle sends (MAVProxy listens).
+        out_port: where the ground station listens (MAVProxy sends).
+        cpu: pin the router to this CPU (Linux), or None.
+    """
+
+    def __init__(self, master_port: int, out_port: int, cpu: int | None = None) -> None:
+        ok, why = mavproxy_available()
+        if not ok:
+            raise RuntimeError(why)
+        self.state_dir = Path(tempfile.mkdtemp(prefix="mavproxy-"))
+        self.argv = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{master_port}",
+                     f"--out=udpout:127.0.0.1:{out_port}", "--daemon", "--non-interactive",
+                     f"--state-basedir={self.state_dir}", "--mav20", "--streamrate=-1", "--default-modules="]
+        if cpu is not None and shutil.which("taskset"):
+            self.argv = ["taskset", "-c", str(cpu), *self.argv]
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> "MavproxyRouter":
+        """Launch it (it forwards once the vehicle's first packet has arrived)."""
+        log = open(self.state_dir / "mavproxy.out", "wb")  # noqa: SIM115 - owned by the process
+        self.proc = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                     cwd=self.state_dir, start_new_session=True)
+        log.close()
+        return self
+
+    def output(self) -> str:
+        """What MAVProxy printed so far."""
+        try:
+            return (self.state_dir / "mavproxy.out").read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def stop(self) -> None:
+        """SIGTERM (MAVProxy exits in ~0.3 s), SIGKILL after 5 s; removes the state directory."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        shutil.rmtree(self.state_dir, ignore_errors=True)
+
+    def __enter__(self) -> "MavproxyRouter":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _cpus() -> tuple[int | None, set[int] | None]:
+    """(CPU for the simulator side, CPUs for the ground station) or (None, None) on 1 CPU."""
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return None, None
+    if len(cpus) < 2:
+        return None, None
+    return cpus[-1], set(cpus[:-1])
+
+
+def _controllers(params: Any, vehicle: str) -> tuple[Any, tuple[str, ...]]:
+    try:
+        from groundstation.controller_config import controller_factory
+    except ImportError:  # the configured factory is optional here: default gains are enough
+        from groundstation.core.controllers import make_heave_controller
+
+        return (lambda name, gains: make_heave_controller(name, params)), ("pd", "rpd")
+    make, names = controller_factory(params, vehicle, None)
+    return make, tuple(names)
+
+
+def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]:
+    from config.load import load_vehicle
+    from drivers.mavlink_link import MavlinkLink
+    from drivers.zenoh_session import open_session
+    from groundstation.loop import ControlLoop, LoopConfig
+    from groundstation.sim_process import SimProcess, sim_admin
+
+    sim_cpu, gs_cpus = _cpus()
+    gs_port = free_udp_port()
+    face_port = free_udp_port() if via_mavproxy else gs_port
+    extra = ["--mavlink", f"udpout:127.0.0.1:{face_port}"]
+    prefix = ["taskset", "-c", str(sim_cpu)] if sim_cpu is not None and shutil.which("taskset") else []
+    params = load_vehicle(vehicle)
+    make, names = _controllers(params, vehicle)
+    before = os.sched_getaffinity(0) if gs_cpus else None
+    router = MavproxyRouter(face_port, gs_port, sim_cpu).start() if via_mavproxy else None
+    sim = SimProcess(vehicle=vehicle, vehicle_id="mavlat", seed=1, extra_args=extra)
+    sim.argv = prefix + sim.argv
+    try:
+        sim.start()
+        if gs_cpus:
+            os.sched_setaffinity(0, gs_cpus)
+        with open_session(connect=[sim.endpoint]) as session, \
+                MavlinkLink(f"udpin:127.0.0.1:{gs_port}", params=params, rate_hz=100.0) as link:
+            if not link.wait_connected(ROUTER_STARTUP_S):
+                raise RuntimeError("no vehicle heartbeat over MAVLink" + (f":\n{router.output()}" if router else ""))
+            cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="pd", controllers=names,
+                             trajectory="hold:0.3", vehicle_id="mavlat")
+            loop = ControlLoop(link, params, make, cfg)
+            ok, reason = loop.arm_when_ready(10.0)
+            if not ok:
+                raise RuntimeError(f"mavlink latency bench: could not arm: {reason}")
+            sim_admin(session, "mavlat", "status")  # warm the admin path before the window
+            time.sleep(0.5)
+            loop.run(loop.t_s + seconds)
+            lat = sim_admin(session, "mavlat", "status")["status"]["latency_us"]
+    finally:
+        if before is not None:
+            os.sched_setaffinity(0, before)
+        sim.stop()
+        if router is not None:
+            router.stop()
+    return {"p50": float(lat["p50"]), "p99": float(lat["p99"]), "n": int(lat["n"]), "pinned": sim_cpu is not None}
+
+
+def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
+                          mavproxy: bool | None = None) -> dict[str, Any]:
+    """``latency_us.mavlink_udp``: ``{"p50", "p99", "n", "pinned", "mavproxy": {...}}``, microseconds.
+
+    Args:
+        seconds: measuring window per configuration.
+        vehicle: preset.
+        mavproxy: also measure through MAVProxy (None: when it is installed).
+    """
+    result = _one_run(seconds, False, vehicle)
+    available, why = mavproxy_available()
+    if mavproxy is None:
+        mavproxy = available
+    if mavproxy and available:
+        try:
+            result["mavproxy"] = _one_run(seconds, True, vehicle)
+        except RuntimeError as err:
+            result["mavproxy"] = {"error": str(err)}
+    else:
+        result["mavproxy"] = {"skipped": why or "not requested"}
+    return result
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(bench_mavlink_latency(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=2))
