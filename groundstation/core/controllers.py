@@ -50,6 +50,7 @@ from groundstation.core.rpd import (
     rpd6_step,
     rpd_heave_reset,
     rpd_heave_step,
+    with_applied,
     with_applied6,
 )
 from groundstation.core.sm_eso import SmEsoGains, SmEsoGains6
@@ -186,7 +187,7 @@ class RpdHeaveController:
     def notify_applied(self, applied_force_n: float, saturated: bool) -> None:
         """Feed the delivered force to the observer (anti-windup by construction)."""
         if math.isfinite(applied_force_n):
-            self.state = self.state._replace(applied_force_n=float(applied_force_n))
+            self.state = with_applied(self.state, float(applied_force_n))
         self._saturated = saturated
 
     def gains_dict(self) -> dict[str, Any]:
