@@ -97,7 +97,11 @@ class SimVehicle:
         self._latency = LatencyStats()
         self._pending_seed = seed
         self._thread = threading.Thread(target=self._run, name=f"sim-{vehicle_id}", daemon=True)
-        self._zenoh = _ZenohFace(self, session, vehicle_id) if session is not None else None
+        self._zenoh = None
+        if session is not None:
+            from sim_vehicle.zenoh_face import ZenohFace  # in-process use needs no zenoh
+
+            self._zenoh = ZenohFace(self, session, vehicle_id)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> "SimVehicle":
@@ -150,6 +154,11 @@ class SimVehicle:
         """True in lockstep, False in real time."""
         return self._lockstep
 
+    def truth(self) -> GroundTruth:
+        """The true state now (thread-safe snapshot; seq is the next telemetry seq)."""
+        with self._cond:
+            return self._sim.truth(self._seq)
+
     def set_armed(self, armed: bool) -> None:
         """Arm or disarm the ESCs; disarmed means zero thrust whatever the commands say."""
         with self._cond:
@@ -174,9 +183,10 @@ class SimVehicle:
         if reason:
             self._rejects.add(source, reason)
             return
-        self._accept(command, source, time.perf_counter_ns())
+        self.accept(command, source, time.perf_counter_ns())
 
-    def _accept(self, command: ThrusterCommand, source: str, received_ns: int) -> None:
+    def accept(self, command: ThrusterCommand, source: str, received_ns: int) -> None:
+        """Queue a decoded, valid command (faces call this; ``received_ns`` is perf_counter_ns)."""
         self._latency.command(command.telemetry_seq, received_ns)
         with self._cond:
             self._counters["commands"] += 1
@@ -391,53 +401,3 @@ def _number(value: Any, name: str, lo: float, hi: float) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not lo <= value <= hi:
         raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
     return float(value)
-
-
-class _ZenohFace:
-    """The zenoh entities of one SimVehicle (publishers, command subscriber, admin, token)."""
-
-    def __init__(self, sim: SimVehicle, session: Any, vehicle_id: str) -> None:
-        import zenoh  # only the served vehicle needs zenoh
-
-        self._sim = sim
-        k = lambda leaf: wire.key(vehicle_id, leaf)  # noqa: E731
-        drop = zenoh.CongestionControl.DROP
-        self._admin_key = k(wire.SIM_ADMIN)
-        self._telemetry = session.declare_publisher(k(wire.TELEMETRY), express=True, congestion_control=drop)
-        self._truth = session.declare_publisher(k(wire.TRUTH), express=True, congestion_control=drop)
-        self._sub = session.declare_subscriber(k(wire.COMMAND), self._on_command)
-        self._queryable = session.declare_queryable(self._admin_key, self._on_admin)
-        self._token = session.liveliness().declare_token(k(wire.ALIVE_VEHICLE))
-        self._encoding = zenoh.Encoding.APPLICATION_JSON
-
-    def publish(self, telemetry: Telemetry, truth: GroundTruth) -> None:
-        self._telemetry.put(wire.encode_telemetry(telemetry, truth.time_s))
-        self._truth.put(wire.encode_truth(truth))
-
-    def _on_command(self, sample: Any) -> None:
-        received_ns = time.perf_counter_ns()
-        try:
-            cmd = wire.decode_command(sample.payload.to_bytes(), expected_thrusters=self._sim.n_thrusters)
-        except wire.WireError as err:
-            self._sim.reject("zenoh", str(err))
-            return
-        self._sim._accept(cmd, "zenoh", received_ns)
-
-    def _on_admin(self, query: Any) -> None:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        try:
-            cmd, args = wire.decode_request(payload or wire.encode_request("status"), wire.SIM_ADMIN_COMMANDS)
-        except wire.WireError as err:
-            self._sim.reject("admin", str(err))
-            reply = {"ok": False, "reason": str(err)}
-        else:
-            reply = self._sim.admin(cmd, args)
-        ok, reason = reply.pop("ok"), reply.pop("reason")
-        query.reply(self._admin_key, wire.encode_reply(ok, reason, **reply), encoding=self._encoding)
-
-    def close(self) -> None:
-        for entity in (self._token, self._queryable, self._sub, self._truth, self._telemetry):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass

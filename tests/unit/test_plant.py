@@ -47,7 +47,7 @@ def heave_command(u: float) -> list[float]:
 def test_heave_terminal_velocity_matches_hand_solution() -> None:
     # 0.5 of 50 N = 25 N down, net buoyancy 2 N up: 23 N = 40 w + 200 w^2
     # w = (-40 + sqrt(40^2 + 4 * 200 * 23)) / (2 * 200) = (-40 + 141.4214) / 400 = 0.253553 m/s
-    plant = Plant(box(net_buoyancy_n=2.0), initial_depth_m=1.0)
+    plant = Plant(box(net_buoyancy_n=2.0), physics_dt_s=0.002, initial_depth_m=1.0)
     plant.set_commands(heave_command(0.5))
     plant.advance(8.0)  # time constant m_z / (40 + 2 * 200 * w) = 0.35 s
     expected = (-40.0 + math.sqrt(40.0**2 + 4.0 * 200.0 * 23.0)) / 400.0
@@ -58,7 +58,7 @@ def test_heave_terminal_velocity_matches_hand_solution() -> None:
 
 def test_heave_terminal_velocity_upwards_uses_the_reverse_limit() -> None:
     # -0.5 of 40 N reverse = 20 N up, plus 2 N buoyancy: 22 N = 40 |w| + 200 w^2, moving up (w < 0)
-    plant = Plant(box(net_buoyancy_n=2.0), initial_depth_m=5.0)
+    plant = Plant(box(net_buoyancy_n=2.0), physics_dt_s=0.002, initial_depth_m=5.0)
     plant.set_commands(heave_command(-0.5))
     plant.advance(8.0)
     expected = -(-40.0 + math.sqrt(1600.0 + 800.0 * 22.0)) / 400.0
@@ -198,7 +198,7 @@ def terminal_heave(plant: Plant, seconds: float) -> float:
 def test_earth_force_step_shifts_the_terminal_velocity() -> None:
     # + 10 N down from t = 1 s: 33 N = 40 w + 200 w^2
     step = Disturbance(kind="force_step", start_s=1.0, wrench=(0.0, 0.0, 10.0, 0.0, 0.0, 0.0))
-    plant = Plant(box(), Scenario(disturbances=(step,)), initial_depth_m=1.0)
+    plant = Plant(box(), Scenario(disturbances=(step,)), physics_dt_s=0.002, initial_depth_m=1.0)
     w = terminal_heave(plant, 9.0)
     assert w == pytest.approx((-40.0 + math.sqrt(1600.0 + 800.0 * 33.0)) / 400.0, abs=1e-6)
 
@@ -207,8 +207,9 @@ def test_buoyancy_and_damping_changes_apply_at_their_start_time() -> None:
     # net buoyancy +100 % (2 -> 4 N) and heave damping x 1.9 from t = 2 s: 21 N = 76 w + 380 w^2
     events = (Disturbance(kind="buoyancy", start_s=2.0, net_buoyancy_gain=1.0),
               Disturbance(kind="damping", start_s=2.0, scale=(1.0, 1.0, 1.9, 1.0, 1.0, 1.0)))
-    plant = Plant(box(net_buoyancy_n=2.0), Scenario(disturbances=events), initial_depth_m=1.0)
-    plant.advance(1.999)
+    plant = Plant(box(net_buoyancy_n=2.0), Scenario(disturbances=events), physics_dt_s=0.002,
+                  initial_depth_m=1.0)
+    plant.advance(1.998)
     assert plant.params.net_buoyancy_n == pytest.approx(2.0)
     w = terminal_heave(plant, 8.0)
     assert plant.params.net_buoyancy_n == pytest.approx(4.0)

@@ -1,0 +1,140 @@
+"""Real-time factors of the simulator, the ``rtf`` block of ``bench.json`` (design.md §10).
+
+rtf = simulated seconds per wall second.
+
+- ``inproc``: the plant alone, in this process: 6-DOF RK4 at 1 kHz with the
+  sensors and the ESC logic, a new command for every thruster every 10 ms.
+- ``lockstep_zenoh``: the real ``sim-vehicle --lockstep`` process (1 kHz
+  physics, 10 ms control period) and a minimal client in this process over a
+  zenoh peer link on loopback: each telemetry sample is answered with one
+  command, which advances the simulator by one period.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from config.load import load_vehicle
+from drivers import wire
+from groundstation.core.types import ThrusterCommand
+from sim_vehicle.scenario import load_scenario
+from sim_vehicle.simulation import Simulation
+
+PERIOD_S = 0.01
+PHYSICS_DT_S = 0.001
+
+
+def _commands(k: int, n: int) -> tuple[float, ...]:
+    """A smooth, bounded pattern that keeps every thruster (and so every axis) busy."""
+    return tuple(0.3 * math.sin(0.05 * k + 0.7 * i) + 0.2 for i in range(n))
+
+
+def rtf_inproc(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds: float = 3.0,
+               seed: int = 1) -> float:
+    """Simulated seconds per wall second of the plant + sensors alone (6-DOF, 1 kHz)."""
+    sim = Simulation(load_vehicle(vehicle), load_scenario(scenario), seed, PHYSICS_DT_S)
+    sim.reset(depth_m=2.0)
+    steps = int(round(PERIOD_S / PHYSICS_DT_S))
+    periods = int(round(sim_seconds / PERIOD_S))
+    t0 = time.perf_counter()
+    for k in range(periods):
+        sim.command(_commands(k, sim.n_thrusters), armed=True)
+        sim.run(steps)
+    return sim.time_s / (time.perf_counter() - t0)
+
+
+def _free_endpoint() -> str:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+
+
+def _start_simulator(endpoint: str, vehicle: str, scenario: str) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim_vehicle.cli", "--lockstep", "--listen", endpoint, "--id", "bench",
+         "--vehicle", vehicle, "--scenario", scenario, "--period", str(PERIOD_S), "--seed", "1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ready = threading.Event()
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.startswith("sim-vehicle ready"):
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not ready.wait(60.0):
+        proc.kill()
+        raise RuntimeError(f"sim-vehicle did not start: {proc.stderr.read() if proc.stderr else ''}")
+    return proc
+
+
+def _admin(session: Any, cmd: str) -> bool:
+    replies = list(session.get(wire.key("bench", wire.SIM_ADMIN), payload=wire.encode_request(cmd),
+                               timeout=2.0))
+    return bool(replies) and replies[0].ok is not None
+
+
+def _lockstep_loop(session: Any, samples: queue.SimpleQueue[bytes], periods: int) -> float:
+    """Answer each sample with one command; returns the wall time of the last ``periods`` cycles."""
+    pub = session.declare_publisher(wire.key("bench", wire.COMMAND), express=True)
+    warmup = 20
+    t0 = 0.0
+    try:
+        for k in range(periods + warmup):
+            if k == warmup:
+                t0 = time.perf_counter()
+            t = wire.decode_telemetry(samples.get(timeout=10.0))
+            u = max(-1.0, min(1.0, 0.2 + 3.0 * (0.3 - t.depth_m)))
+            pub.put(wire.encode_command(ThrusterCommand(k, (0.0, 0.0, 0.0, u, u, u), t.seq, True)))
+        samples.get(timeout=10.0)  # the sample answering the last command
+        return time.perf_counter() - t0
+    finally:
+        pub.undeclare()
+
+
+def rtf_lockstep_zenoh(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds: float = 3.0) -> float:
+    """Simulated seconds per wall second of the sim-vehicle process in lockstep over zenoh."""
+    from drivers.zenoh_session import open_session
+
+    endpoint = _free_endpoint()
+    proc = _start_simulator(endpoint, vehicle, scenario)
+    session = open_session(connect=[endpoint])
+    try:
+        samples: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        sub = session.declare_subscriber(wire.key("bench", wire.TELEMETRY),
+                                         lambda s: samples.put(s.payload.to_bytes()))
+        deadline = time.monotonic() + 30.0
+        while not _admin(session, "status"):
+            if time.monotonic() > deadline:
+                raise RuntimeError("no admin reply from sim-vehicle")
+        _admin(session, "reset")  # publishes the starting sample now that we listen
+        periods = int(round(sim_seconds / PERIOD_S))
+        wall = _lockstep_loop(session, samples, periods)
+        sub.undeclare()
+        return periods * PERIOD_S / wall
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        session.close()
+
+
+def run_bench(vehicle: str = "leonard", sim_seconds: float = 3.0) -> dict[str, float]:
+    """``{"lockstep_zenoh": x, "inproc": y}`` (rtf, simulated s per wall s)."""
+    return {"lockstep_zenoh": round(rtf_lockstep_zenoh(vehicle, sim_seconds=sim_seconds), 2),
+            "inproc": round(rtf_inproc(vehicle, sim_seconds=sim_seconds), 2)}
+
+
+def bench_rtf(quick: bool = False, vehicle: str = "leonard") -> dict[str, float]:
+    """The ``rtf`` block for ``groundstation bench``: 1.5 s (quick) or 5 s of simulated time each."""
+    return run_bench(vehicle, sim_seconds=1.5 if quick else 5.0)
