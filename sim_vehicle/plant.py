@@ -208,14 +208,14 @@ class Plant:
         h6 = h / 6.0
         return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
-    def derivative(self, t: float, x: Sequence[float]) -> list[float]:
+    def derivative(self, t: float, x: list[float]) -> list[float]:
         """d/dt [eta, nu] at time ``t`` for the current inputs (the RK4 right-hand side).
 
         Args:
             t: simulated time, s (for time-varying forces).
             x: the 12-state [eta, nu].
         """
-        eta, nu = list(x[:6]), list(x[6:])
+        eta, nu = x[:6], x[6:]
         eta_dot, rot = kinematics(eta, nu)
         ext = self._external(t, eta, rot)
         if not self._has_current:

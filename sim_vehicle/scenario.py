@@ -19,8 +19,9 @@ File schema (every table optional; see the presets for annotated examples)::
                      "force_step" (wrench, frame) | "force_sine" (amplitude, frequency_hz,
                      phase_rad, frame); all take start_s (default 0) and end_s (default never).
 
-``extends`` merges the base file first: tables are merged key by key and the
-``disturbance`` arrays are concatenated. Errors raise ``ConfigError`` naming
+``extends`` merges the base file first (a preset name, or a path relative to
+the including file): tables are merged key by key and the ``disturbance``
+arrays are concatenated. Errors raise ``ConfigError`` naming
 the file and the dotted key.
 """
 
@@ -237,6 +238,8 @@ def _read_with_base(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
     if not isinstance(base, str) or not base.strip():
         raise ConfigError(path, "extends", f"expected a scenario name or path, got {base!r}")
     base_path = resolve_scenario_path(base)
+    if not base_path.is_absolute():
+        base_path = path.parent / base_path  # a relative path is relative to the including file
     if base_path.resolve() in seen or base_path.resolve() == path.resolve():
         raise ConfigError(path, "extends", f"circular extends through {base_path}")
     merged = _merge(_read_with_base(base_path, (*seen, path.resolve())), raw)

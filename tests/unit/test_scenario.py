@@ -119,6 +119,14 @@ def test_bad_files_name_the_file_key_and_reason(tmp_path: Path, text: str, key: 
         assert err.path == str(path)
 
 
+def test_extends_a_file_relative_to_the_including_file(tmp_path: Path) -> None:
+    (tmp_path / "sub").mkdir()
+    write(tmp_path, "[mismatch]\nmass_scale = 1.2\n", "base.toml")
+    write(tmp_path, "extends = '../base.toml'\n[mismatch]\nthrust_scale = 0.9\n", "sub/case.toml")
+    s = load_scenario(tmp_path / "sub" / "case.toml")
+    assert (s.mismatch.mass_scale, s.mismatch.thrust_scale) == (1.2, 0.9)
+
+
 def test_circular_extends_is_refused(tmp_path: Path) -> None:
     write(tmp_path, f"extends = '{tmp_path / 'b.toml'}'", "a.toml")
     write(tmp_path, f"extends = '{tmp_path / 'a.toml'}'", "b.toml")
