@@ -236,9 +236,10 @@ def test_lockstep_advances_one_period_per_command(rig_factory: Callable[..., Rig
     assert status["lockstep"] and status["time_s"] == pytest.approx(25 * 0.02)
     assert status["control_period_s"] == pytest.approx(0.02)
     assert status["latency_us"]["n"] == 25
+    wait_for(lambda: len(client.truth) >= 26, 5.0, what="truth of every sample")
     with client.cond:
-        truth_times = [client.truth[t.seq].time_s for t in client.telemetry if t.seq in client.truth]
-    assert truth_times == pytest.approx([0.02 * k for k in range(len(truth_times))])
+        times = {seq: g.time_s for seq, g in client.truth.items()}
+    assert times == {seq: pytest.approx(0.02 * seq) for seq in range(26)}  # sample k at t = k period
 
 
 def test_switching_clocks_over_admin(rig_factory: Callable[..., Rig]) -> None:
