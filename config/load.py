@@ -37,7 +37,8 @@ from numpy.typing import NDArray
 from groundstation.core.model import mass_matrix
 from groundstation.core.params import ThrusterParams, VehicleParams
 
-VEHICLES_DIR = Path(__file__).resolve().parent / "vehicles"
+CONFIG_DIR = Path(__file__).resolve().parent
+VEHICLES_DIR = CONFIG_DIR / "vehicles"
 FILE_KEY = "(file)"
 _NO_DEFAULT: Any = object()
 

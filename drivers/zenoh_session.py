@@ -18,7 +18,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 def session_config(
     listen: Sequence[str] = (),
     connect: Sequence[str] = (),
-    mode: str = "peer",
+    mode: str | None = None,
     lease_ms: int | None = None,
 ) -> zenoh.Config:
     """A zenoh config with scouting off and the given endpoints.
@@ -26,10 +26,15 @@ def session_config(
     Args:
         listen: endpoints to listen on, e.g. ``["tcp/127.0.0.1:7447"]``.
         connect: endpoints to connect to.
-        mode: ``"peer"`` (default) or ``"router"`` (a Python router, for tests and small setups).
+        mode: ``"peer"``, ``"client"`` or ``"router"`` (a Python router, for tests and small
+            setups). Default: peer when listening, client when only connecting — a zenoh
+            router does not forward between peers that have gossip off, but does for clients,
+            and a client connected straight to a listening peer works too.
         lease_ms: transport lease; set it on the side others watch (the vehicle, the loop) so a
             frozen process is noticed in about this time (default zenoh lease is 10 s).
     """
+    if mode is None:
+        mode = "peer" if listen else "client"
     conf: dict[str, object] = {
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
@@ -44,7 +49,7 @@ def session_config(
 def open_session(
     listen: Sequence[str] = (),
     connect: Sequence[str] = (),
-    mode: str = "peer",
+    mode: str | None = None,
     lease_ms: int | None = None,
 ) -> zenoh.Session:
     """Open a session with ``session_config``; the caller must ``close()`` it."""

@@ -76,7 +76,7 @@ def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callabl
     truth = TruthTracker(session, vehicle_id)
     link = ZenohLink(vehicle_id, session=session)
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
-                     trajectory=f"paper:{duration_s}", vehicle_id=vehicle_id, vehicle_name=params.name)
+                     trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name)
     try:
         with Recorder(log_path, params.n_thrusters) as rec:
             loop = ControlLoop(link, params, make_controller, cfg, recorder=rec, truth_depth=truth)

@@ -173,14 +173,18 @@ class ControlLoop:
         return telemetry_problem(telemetry, now_s, self.cfg.safety)
 
     def _estimate(self, t: Telemetry) -> None:
-        if t.depth_stamp_s != self._last_depth_stamp:
-            if math.isnan(self._last_depth_stamp):
-                self.estimator.reset(t.depth_m)
-            else:
-                self.estimator.update(t.depth_m, max(t.depth_stamp_s - self._last_depth_stamp, 1e-6))
-            self._last_depth_stamp = t.depth_stamp_s
+        """Fuse a new depth sample, in the sensor's own time (stamps), once per sample.
+
+        Ticks without a new sample keep the estimate of the last sample: the
+        estimator runs in sample time, so irregular or missing samples are exact.
+        """
+        if t.depth_stamp_s == self._last_depth_stamp:
+            return
+        if math.isnan(self._last_depth_stamp) or t.depth_stamp_s < self._last_depth_stamp:
+            self.estimator.reset(t.depth_m)  # first sample, or a restarted vehicle clock
         else:
-            self.estimator.predict(self.period_s)
+            self.estimator.update(t.depth_m, t.depth_stamp_s - self._last_depth_stamp)
+        self._last_depth_stamp = t.depth_stamp_s
 
     def measurement(self) -> HeaveMeasurement:
         """The current state estimate as the controller sees it."""

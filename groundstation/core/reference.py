@@ -249,7 +249,7 @@ def _parse_row(
 def parse_trajectory(spec: str, duration_s: float | None = None) -> Trajectory:
     """Build a trajectory from a command-line spec.
 
-    Specs: ``"paper"``; ``"hold:DEPTH"`` or ``"hold:DEPTH:SECONDS"``; a path to
+    Specs: ``"paper"`` or ``"paper:SECONDS"``; ``"hold:DEPTH"`` or ``"hold:DEPTH:SECONDS"``; a path to
     a waypoint CSV (see ``load_waypoints_csv``). ``duration_s`` overrides the
     run length of "paper" and "hold".
 
@@ -257,6 +257,12 @@ def parse_trajectory(spec: str, duration_s: float | None = None) -> Trajectory:
         TrajectoryError: naming the spec and what is wrong with it.
     """
     spec = spec.strip()
+    if spec.startswith("paper:"):
+        try:
+            duration_s = float(spec.split(":", 1)[1])
+        except ValueError:
+            raise TrajectoryError(f"trajectory {spec!r}: expected 'paper:SECONDS'") from None
+        spec = "paper"
     if spec == "paper":
         return paper_profile() if duration_s is None else paper_profile(duration_s=duration_s)
     if spec.startswith("hold:"):
