@@ -78,8 +78,8 @@ class MavlinkLink:
         params: vehicle parameters (allocation and thruster curve; required by
             the wrench path, gives ``n_thrusters``).
         n_thrusters: thruster count when ``params`` is None (pwm path only).
-        thrust_path, wrench_message, mixer, axis_maps, pilot_gains, pwm_channels,
-            thruster_directions: how commands become pilot input (``ThrustEncoder``).
+        thrust_path, wrench_message, mixer, axis_maps, wrench_mapping, pilot_gains,
+            pwm_channels, thruster_directions: how commands become pilot input (``ThrustEncoder``).
         source_system, source_component: our MAVLink ids.
         target_system: accept only this vehicle system id (default: the first submarine heard).
         signing_key: 32-byte MAVLink 2 signing key, or None for no signing.
@@ -100,7 +100,7 @@ class MavlinkLink:
     def __init__(self, url: str, *, params: VehicleParams | None = None, n_thrusters: int | None = None,
                  thrust_path: str = "wrench", wrench_message: str = "manual_control",
                  mixer: Mixer | None = None, axis_maps: Sequence[AxisForceMap] | None = None,
-                 pilot_gains: codec.PilotGains = codec.PilotGains(),
+                 wrench_mapping: str = "mixer", pilot_gains: codec.PilotGains = codec.PilotGains(),
                  pwm_channels: Sequence[int] | None = None, thruster_directions: Sequence[float] | None = None,
                  source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID,
                  target_system: int | None = None, signing_key: bytes | None = None,
@@ -117,8 +117,9 @@ class MavlinkLink:
         if n is None or not 1 <= n <= 16:
             raise ValueError(f"n_thrusters must be 1..16 (or give params), got {n!r}")
         self._n, self._clock = int(n), clock
-        self.encoder = ThrustEncoder(self._n, thrust_path, params, wrench_message, mixer, axis_maps,
-                                     pilot_gains, pwm_channels, thruster_directions)
+        self.encoder = ThrustEncoder(self._n, thrust_path, params, wrench_message=wrench_message, mixer=mixer,
+                                     axis_maps=axis_maps, wrench_mapping=wrench_mapping, pilot_gains=pilot_gains,
+                                     pwm_channels=pwm_channels, directions=thruster_directions)
         self._policy = ArmPolicy(auto_arm, auto_disarm_after_s)
         self._depth_msg = depth_message
         self._period_us = int(round(1e6 / rate_hz))

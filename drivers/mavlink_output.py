@@ -3,11 +3,15 @@
 ``ThrustEncoder`` turns the loop's normalised per-thruster commands into one
 MAVLink pilot-input message on the chosen thrust path:
 
-- ``"wrench"``: commands -> thrust (T200 curve) -> body wrench tau = B f ->
-  per-axis inputs through the calibrated force maps of ArduSub's mixer ->
-  MANUAL_CONTROL (x, y, z, r and the s/t pitch/roll extensions; scaled by the
-  vehicle's JS_GAIN) or RC_CHANNELS_OVERRIDE on RC 1-6. The vehicle must be in
-  MANUAL mode, where ArduSub mixes these axes straight to its motors.
+- ``"wrench"``: the six pilot axes (roll, pitch, yaw, throttle, forward,
+  lateral) that make ArduSub's MANUAL-mode mixer output the loop's commands,
+  sent as MANUAL_CONTROL (x, y, z, r and the s/t pitch/roll extensions; scaled
+  by the vehicle's JS_GAIN) or RC_CHANNELS_OVERRIDE on RC 1-6. Two mappings
+  (``wrench_mapping``): ``"mixer"`` (default) inverts the mixer in command
+  space (least squares), which reproduces the per-thruster commands of a
+  full-rank mixer exactly; ``"force_map"`` converts the commands back to a body
+  wrench (T200 curve, tau = B f) and inverts each axis's calibrated force map
+  (measured or model-based), ignoring cross-coupling between axes.
 - ``"pwm"``: one PWM per thruster (1500 + 400 u, times the thruster's
   direction) on RC channels that the vehicle passes through to its servos
   (``SERVOn_FUNCTION`` = RCINn). The loop's commands are already the output of
@@ -26,13 +30,24 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from drivers import mavlink_codec as codec
-from drivers.ardusub_mixing import AxisForceMap, Mixer, calibrate_axis_maps, mixer_from_allocation, wrench_to_axes
+from drivers.ardusub_mixing import (
+    AxisForceMap,
+    Mixer,
+    calibrate_axis_maps,
+    commands_to_axes,
+    mixer_from_allocation,
+    mixer_inverse,
+    wrench_to_axes,
+)
 from groundstation.core.params import VehicleParams
-from groundstation.core.thruster import thrust_from_command
+from groundstation.core.thruster import command_from_thrust, thrust_from_command
 
 THRUST_PATHS = ("wrench", "pwm")
 WRENCH_MESSAGES = ("manual_control", "rc_override")
+WRENCH_MAPPINGS = ("mixer", "force_map")
 MANUAL_MODE = codec.ARDUSUB_MODES["MANUAL"]
 
 
@@ -71,6 +86,7 @@ class ThrustEncoder:
         params: vehicle parameters (needed by the wrench path).
         wrench_message: ``"manual_control"`` or ``"rc_override"``.
         mixer: the vehicle's ArduSub mixer (default: derived from the allocation).
+        wrench_mapping: ``"mixer"`` (command-space inverse) or ``"force_map"``.
         axis_maps: calibrated per-axis force maps (default: from mixer, allocation, curve).
         pilot_gains: the vehicle's JS_GAIN_DEFAULT / JS_THR_GAIN.
         pwm_channels: RC channel per thruster on the pwm path (default 1..n).
@@ -82,13 +98,16 @@ class ThrustEncoder:
 
     def __init__(self, n_thrusters: int, thrust_path: str = "wrench", params: VehicleParams | None = None,
                  wrench_message: str = "manual_control", mixer: Mixer | None = None,
-                 axis_maps: Sequence[AxisForceMap] | None = None,
+                 axis_maps: Sequence[AxisForceMap] | None = None, wrench_mapping: str = "mixer",
                  pilot_gains: codec.PilotGains = codec.PilotGains(),
                  pwm_channels: Sequence[int] | None = None, directions: Sequence[float] | None = None) -> None:
         if thrust_path not in THRUST_PATHS:
             raise ValueError(f"thrust_path {thrust_path!r} not in {THRUST_PATHS}")
         if wrench_message not in WRENCH_MESSAGES:
             raise ValueError(f"wrench_message {wrench_message!r} not in {WRENCH_MESSAGES}")
+        if wrench_mapping not in WRENCH_MAPPINGS:
+            raise ValueError(f"wrench_mapping {wrench_mapping!r} not in {WRENCH_MAPPINGS}")
+        self.wrench_mapping = wrench_mapping
         n = int(n_thrusters)
         self.n, self.thrust_path, self.wrench_message, self.gains = n, thrust_path, wrench_message, pilot_gains
         self.channels = tuple(pwm_channels) if pwm_channels is not None else tuple(range(1, n + 1))
@@ -105,8 +124,14 @@ class ThrustEncoder:
             if params.n_thrusters != n:
                 raise ValueError(f"params have {params.n_thrusters} thrusters, expected {n}")
             mix = mixer or mixer_from_allocation(params.allocation)
-            self.maps = tuple(axis_maps) if axis_maps is not None else calibrate_axis_maps(
-                mix, params.allocation, params.thruster)
+            if mix.n_motors != n:
+                raise ValueError(f"mixer has {mix.n_motors} motors, expected {n}")
+            self.mixer = mix
+            self._inverse = mixer_inverse(mix)
+            self._alloc_pinv = np.linalg.pinv(np.asarray(params.allocation, dtype=np.float64))
+            if wrench_mapping == "force_map" or axis_maps is not None:
+                self.maps = tuple(axis_maps) if axis_maps is not None else calibrate_axis_maps(
+                    mix, params.allocation, params.thruster)
             self._rows = tuple(tuple(float(b) for b in row) for row in params.allocation)
             self._thruster = params.thruster
         g, tg = pilot_gains.gain, pilot_gains.gain * pilot_gains.throttle_gain
@@ -125,15 +150,27 @@ class ThrustEncoder:
         if self.thrust_path == "pwm":
             pwms = (codec.pwm_from_command(c, d) for c, d in zip(u, self.directions))
             return RcOverride(dict(zip(self.channels, pwms)))
+        if self.wrench_mapping == "mixer":
+            return self._axes_message(commands_to_axes(self._inverse, u))
         tp = self._thruster
         forces = [thrust_from_command(tp, c) for c in u]
         return self.encode_wrench([sum(b * f for b, f in zip(row, forces)) for row in self._rows])
 
     def encode_wrench(self, tau_body: Sequence[float]) -> PilotMessage:
-        """The message for a body wrench [X, Y, Z, K, M, N] (N, N m); wrench path only."""
-        if self.maps is None:
+        """The message for a body wrench [X, Y, Z, K, M, N] (N, N m); wrench path only.
+
+        With the "mixer" mapping the wrench is first allocated (unconstrained
+        pseudo-inverse, then the thrust limits and the inverse T200 curve).
+        """
+        if self.thrust_path != "wrench":
             raise ValueError("encode_wrench needs thrust_path='wrench'")
-        axes = wrench_to_axes(self.maps, tau_body)
+        if self.wrench_mapping == "mixer" or self.maps is None:
+            forces = self._alloc_pinv @ np.asarray(tau_body, dtype=np.float64).reshape(6)
+            commands = [command_from_thrust(self._thruster, float(f)) for f in forces]
+            return self._axes_message(commands_to_axes(self._inverse, commands))
+        return self._axes_message(wrench_to_axes(self.maps, tau_body))
+
+    def _axes_message(self, axes: Sequence[float]) -> PilotMessage:
         if self.wrench_message == "rc_override":
             return RcOverride(codec.axes_to_rc_override(axes))
         if any(abs(a) > r + 1e-9 for a, r in zip(axes, self._reach)):

@@ -193,7 +193,8 @@ class MavlinkFace:
         boot_ms = int(round((t_s - self._boot_s) * 1000.0))
         self._last_sample = (telemetry, boot_ms)
         with self._state:
-            due = [(m, iv) for m, iv in self._intervals.items() if t_s >= self._next_due.get(m, -math.inf)]
+            due = [(m, iv) for m, iv in self._intervals.items()
+                   if t_s + min(1e-3, iv / 4.0) >= self._next_due.get(m, -math.inf)]  # tolerate float drift
             for msg_id, iv in due:
                 nxt = self._next_due.get(msg_id, t_s) + iv
                 self._next_due[msg_id] = nxt if nxt > t_s else t_s + iv

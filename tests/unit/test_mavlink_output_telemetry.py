@@ -29,16 +29,41 @@ def _face_outputs(msg: ManualControl | RcOverride, gains: codec.PilotGains) -> t
 
 
 # ---- thrust encoding --------------------------------------------------------------------------
+@pytest.mark.parametrize("mapping", ["mixer", "force_map"])
 @pytest.mark.parametrize("message", ["manual_control", "rc_override"])
-def test_wrench_path_reproduces_a_heave_allocation_through_ardusub_mixing(message: str) -> None:
+def test_wrench_path_reproduces_a_heave_allocation_through_ardusub_mixing(message: str, mapping: str) -> None:
     gains = codec.PilotGains(gain=1.0)
-    enc = ThrustEncoder(8, "wrench", HEAVY, message, pilot_gains=gains)
+    enc = ThrustEncoder(8, "wrench", HEAVY, message, pilot_gains=gains, wrench_mapping=mapping)
     result = allocate(make_allocator(HEAVY), [0.0, 0.0, 40.0, 0.0, 0.0, 0.0])  # 40 N down
     out = _face_outputs(enc.encode(result.commands, armed=True), gains)
     forces = [codec.thrust_from_pwm(HEAVY.thruster, codec.pwm_from_command(c)) for c in out]
     tau = HEAVY.allocation @ np.array(forces)
     assert tau[2] == pytest.approx(40.0, rel=0.02)  # 1 us PWM quantisation
     assert enc.clamped == 0
+
+
+def test_mixer_mapping_reproduces_any_command_of_a_full_rank_six_thruster_vehicle() -> None:
+    leonard = load_vehicle("leonard")
+    gains = codec.PilotGains(gain=1.0)
+    enc = ThrustEncoder(6, "wrench", leonard, "rc_override", pilot_gains=gains)
+    mixer = mixer_from_allocation(leonard.allocation)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        axes = rng.uniform(-0.3, 0.3, 6)
+        commands = mix(mixer, axes)  # anything ArduSub can output without clamping
+        msg = enc.encode(commands, armed=True)
+        assert isinstance(msg, RcOverride)
+        out = mix(mixer, codec.rc_to_axes(msg.channels))
+        assert np.allclose(out, commands, atol=2.5 / 400)  # 1 us of RC PWM per axis, summed
+
+
+def test_force_map_mapping_does_not_turn_rounding_noise_into_deadband_jumps() -> None:
+    enc = ThrustEncoder(8, "wrench", HEAVY, "rc_override", wrench_mapping="force_map")
+    result = allocate(make_allocator(HEAVY), [0.0, 0.0, 40.0, 0.0, 0.0, 0.0])  # Y, K, M, N come out ~1e-14
+    msg = enc.encode(result.commands, armed=True)
+    assert isinstance(msg, RcOverride)
+    assert msg.channels[codec.RC_THROTTLE] < 1500
+    assert all(msg.channels[ch] == 1500 for ch in (codec.RC_ROLL, codec.RC_PITCH, codec.RC_YAW, codec.RC_LATERAL))
 
 
 def test_not_armed_is_neutral_on_both_paths() -> None:
