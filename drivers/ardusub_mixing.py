@@ -16,9 +16,15 @@ vehicle's allocation matrix B, used by the simulated vehicle's MAVLink face)
 and ``ardusub_frame`` (ArduSub's own factor tables for the BlueROV2 frames, to
 describe a real vehicle). ``calibrate_axis_maps`` builds, for a mixer plus the
 vehicle's B and thruster curve, the per-axis map "axis input -> force on that
-axis"; the MAVLink link inverts it to turn the loop's wrench into pilot inputs.
-A measured map (e.g. from a bollard-pull test) can be given as an
-``AxisForceMap`` instead.
+axis"; a measured map (e.g. from a bollard-pull test) can be given as an
+``AxisForceMap`` instead. Two inverses turn the loop's output into pilot axes:
+
+- ``mixer_inverse`` / ``commands_to_axes``: least squares in command space, so
+  that ArduSub's mix reproduces the loop's per-thruster commands (exact for a
+  full-rank mixer of up to six motors). Needs the vehicle's true mixer.
+- ``wrench_to_axes``: axis by axis through the force maps. Needs only the maps,
+  but ignores cross-coupling: the mixer superposes axes in command space, so
+  the deadband and the curve's asymmetry couple axes that are active together.
 """
 
 from __future__ import annotations
@@ -198,8 +204,8 @@ class AxisForceMap:
         """The smallest-magnitude input giving ``force`` (clamped to the reachable range)."""
         if not math.isfinite(force):
             raise ValueError(f"{self.axis}: non-finite force {force!r}")
-        if force == 0.0:
-            return 0.0
+        if abs(force) <= 1e-9 * max(abs(self.forces[0]), abs(self.forces[-1]), 1e-300):
+            return 0.0  # zero, or rounding noise of a zero (which must not jump past the deadband)
         seg_f, seg_u = self._segments[force > 0.0]
         if len(seg_f) < 2:
             return 0.0
@@ -273,6 +279,21 @@ def calibrate_axis_maps(mixer: Mixer, allocation: ArrayLike, thruster: ThrusterP
             forces.append(AXIS_WRENCH_SIGN[a] * tau[AXIS_WRENCH_ROW[a]])
         maps.append(AxisForceMap(axis, nodes, np.array(forces)))
     return tuple(maps)
+
+
+def mixer_inverse(mixer: Mixer) -> FloatArray:
+    """Least-squares inverse of the mixer's linear part: axes = P @ motor outputs, (6, n).
+
+    Exact for outputs in the mixer's range (every output of an n <= 6 full-rank
+    mixer, and ``mix(axes)`` for any axes inside the limits).
+    """
+    return np.linalg.pinv(mixer.factors)
+
+
+def commands_to_axes(inverse: FloatArray, commands: Sequence[float]) -> tuple[float, ...]:
+    """Pilot axes in [-1, 1] whose mix is closest to the per-motor ``commands`` (command space)."""
+    u = inverse @ np.asarray(commands, dtype=np.float64)
+    return tuple(float(x) for x in np.clip(u, -1.0, 1.0))
 
 
 def wrench_to_axes(maps: Sequence[AxisForceMap], tau_body: ArrayLike) -> tuple[float, ...]:
