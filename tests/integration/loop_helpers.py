@@ -1,0 +1,65 @@
+"""Building a real control loop against a real simulator over zenoh, for the integration tests."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from config.load import load_vehicle
+from drivers.zenoh_link import ZenohLink
+from drivers.zenoh_session import open_session
+from groundstation.controller_config import controller_factory
+from groundstation.loop import ControlLoop, LoopConfig
+from groundstation.recorder import Recorder
+from groundstation.safety import SafetyConfig
+
+
+@contextmanager
+def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *, vehicle: str = "leonard",
+                 controller: str = "rpd", lockstep: bool = False, rate_hz: float = 100.0,
+                 trajectory: str = "paper", operator: Any = None) -> Iterator[ControlLoop]:
+    """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after)."""
+    params = load_vehicle(vehicle)
+    make, names = controller_factory(params, vehicle, None)
+    session = open_session(connect=[endpoint])
+    link = ZenohLink(vehicle_id, session=session)
+    rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
+    cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
+                     trajectory=trajectory, vehicle_id=vehicle_id,
+                     safety=SafetyConfig(stale_after_s=max(3.0 / rate_hz, 0.1)))
+    try:
+        yield ControlLoop(link, params, make, cfg, recorder=rec, operator=operator)
+    finally:
+        if rec is not None:
+            rec.close()
+        link.close()
+        session.close()
+
+
+class LoopThread:
+    """Runs ``loop.run(duration)`` in a thread; ``stop()`` asks it to end and joins."""
+
+    def __init__(self, loop: ControlLoop, duration_s: float | None = None) -> None:
+        self.loop = loop
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, args=(duration_s,), daemon=True)
+
+    def _run(self, duration_s: float | None) -> None:
+        try:
+            self.loop.run(duration_s)
+        except BaseException as err:  # surfaced by stop()
+            self.error = err
+
+    def start(self) -> "LoopThread":
+        self.thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self.loop.stop_requested.set()
+        self.thread.join(timeout_s)
+        assert not self.thread.is_alive(), "control loop thread did not stop"
+        if self.error is not None:
+            raise self.error

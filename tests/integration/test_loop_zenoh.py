@@ -1,0 +1,192 @@
+"""The control loop against the real simulated vehicle over real zenoh on loopback (issue 4 acceptance)."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers import wire
+from drivers.zenoh_session import open_session
+from groundstation.core.types import Telemetry
+from groundstation.metrics import compute_metrics
+from groundstation.recorder import read_log
+from groundstation.safety import SafetyState
+from groundstation.sim_process import SimProcess, sim_admin
+from groundstation.timing import freeze_gc, tune_process
+from tests.conftest import free_endpoint, wait_for
+from tests.integration.loop_helpers import LoopThread, loop_against
+
+SWITCH_BOUND_N = 2.0
+"""Documented bound on the heave-force step at a PD <-> RPD switch (README, Safety)."""
+
+
+def _armed_metrics(log: Path) -> tuple[float, float]:
+    cols = read_log(log)
+    armed = np.array([s == "ARMED" for s in cols["state"]])
+    f = {k: np.array([float(v) for v in cols[k]])[armed]
+         for k in ("depth_meas_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")}
+    m = compute_metrics(f["depth_meas_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], 0.01)
+    return m.rmse_z_m, m.max_abs_err_z_m
+
+
+@pytest.mark.parametrize("controller", ["pd", "rpd"])
+def test_lockstep_loop_tracks_the_paper_profile(controller: str, tmp_path: Path) -> None:
+    with SimProcess(vehicle_id="ls", lockstep=True, seed=3) as sim:
+        log = tmp_path / f"{controller}.csv"
+        with loop_against(sim.endpoint, "ls", log, controller=controller, lockstep=True) as loop:
+            with open_session(connect=[sim.endpoint]) as admin:
+                sim_admin(admin, "ls", "lockstep", enabled=True, period_s=0.01)
+            ok, reason = loop.arm_when_ready(10.0)
+            assert ok, reason
+            summary = loop.run(45.0)  # descent, 30 s hold, ascent to 0.2 m
+    assert summary.final_state == "ARMED" and summary.missed == 0
+    rmse, max_err = _armed_metrics(log)
+    assert rmse < 0.01 and max_err < 0.03, (rmse, max_err)
+    cols = read_log(log)
+    assert abs(float(cols["depth_meas_m"][-1]) - 0.2) < 0.02
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller,seconds", [("rpd", 30.0), ("pd", 12.0)])
+def test_realtime_loop_tracks_without_missed_ticks(controller: str, seconds: float, tmp_path: Path) -> None:
+    with SimProcess(vehicle_id="rt", seed=4) as sim:
+        log = tmp_path / "rt.csv"
+        with loop_against(sim.endpoint, "rt", log, controller=controller) as loop:
+            ok, reason = loop.arm_when_ready(10.0)
+            assert ok, reason
+            tune_process()
+            freeze_gc()
+            summary = loop.run(seconds)
+            why = loop.safety.reason
+    assert summary.final_state == "ARMED", why
+    assert summary.missed == 0, f"missed {summary.missed} ticks (p99 {summary.p99_late_us:.0f} us)"
+    rmse, max_err = _armed_metrics(log)
+    assert rmse < 0.01 and max_err < 0.03, (rmse, max_err)
+
+
+def test_pd_rpd_switch_mid_run_is_bumpless(tmp_path: Path) -> None:
+    with SimProcess(vehicle_id="sw", lockstep=True, seed=5, scenario="disturbed") as sim:
+        with loop_against(sim.endpoint, "sw", tmp_path / "sw.csv", controller="rpd", lockstep=True,
+                          trajectory="hold:0.3") as loop:
+            with open_session(connect=[sim.endpoint]) as admin:
+                sim_admin(admin, "sw", "lockstep", enabled=True, period_s=0.01)
+            assert loop.arm_when_ready(10.0)[0]
+            loop.run(loop.t_s + 15.0)  # let the observer take up the extra buoyancy
+            steps = []
+            for name in ("pd", "rpd", "pd"):
+                before = loop.last_force_n
+                ok, _ = loop.handle("set_controller", {"name": name}, loop.clock())
+                assert ok
+                loop.run(loop.t_s + 0.01)
+                steps.append(abs(loop.last_force_n - before))
+                loop.run(loop.t_s + 5.0)
+    assert max(steps) < SWITCH_BOUND_N, steps
+
+
+def _wait_state(loop, state: SafetyState, timeout_s: float) -> float:
+    t0 = time.monotonic()
+    wait_for(lambda: loop.safety.state == state, timeout_s, 0.0005, f"loop state {state.value}")
+    return time.monotonic() - t0
+
+
+@pytest.mark.slow
+def test_simulator_killed_gives_failsafe_then_recovers_and_waits_for_rearm(tmp_path: Path) -> None:
+    endpoint = free_endpoint()
+    log = tmp_path / "kill.csv"
+    sim = SimProcess(vehicle_id="k", seed=6, endpoint=endpoint).start()
+    try:
+        with loop_against(endpoint, "k", log, trajectory="hold:0.2") as loop:
+            assert loop.arm_when_ready(10.0)[0]
+            runner = LoopThread(loop).start()
+            time.sleep(1.0)
+            sim.kill()
+            delay = _wait_state(loop, SafetyState.FAILSAFE, 5.0)
+            assert delay <= max(3 * loop.period_s, 0.1), f"FAILSAFE after {delay * 1e3:.0f} ms"
+            assert "lost" in loop.safety.reason or "stale" in loop.safety.reason
+            sim = SimProcess(vehicle_id="k", seed=6, endpoint=endpoint).start()
+            wait_for(lambda: loop.link.stats().connected and loop.link.stats().sample_age_s < 0.05, 15.0,
+                     what="link recovery")
+            time.sleep(0.3)
+            assert loop.safety.state == SafetyState.FAILSAFE, "must wait for the operator to re-arm"
+            ok, reason = loop.handle("arm", {}, loop.clock())
+            assert ok, reason
+            time.sleep(0.3)
+            assert loop.safety.state == SafetyState.ARMED
+            runner.stop()
+    finally:
+        sim.stop()
+    cols = read_log(log)
+    failsafe = [i for i, s in enumerate(cols["state"]) if s == "FAILSAFE"]
+    assert failsafe, "no FAILSAFE ticks recorded"
+    for i in failsafe:
+        assert all(float(cols[f"cmd_{k}"][i]) == 0.0 for k in range(6)), f"thrust in FAILSAFE at row {i}"
+    assert any("FAILSAFE" in e for e in cols["event"])
+
+
+def test_garbage_and_nan_telemetry_are_rejected_counted_and_failsafe(tmp_path: Path) -> None:
+    endpoint = free_endpoint()
+    with open_session(listen=[endpoint]) as vehicle:
+        key = wire.key("g", wire.TELEMETRY)
+        token = vehicle.liveliness().declare_token(wire.key("g", wire.ALIVE_VEHICLE))
+        with loop_against(endpoint, "g", tmp_path / "g.csv", trajectory="hold:0.1") as loop:
+            wait_for(lambda: loop.link.stats().connected, 10.0, what="vehicle liveliness")
+            seq = 0
+
+            def good() -> None:
+                nonlocal seq
+                seq += 1
+                vehicle.put(key, wire.encode_telemetry(Telemetry(seq, 0.1, seq * 0.01, attitude_stamp_s=seq * 0.01), seq * 0.01))
+
+            for _ in range(20):
+                good()
+                time.sleep(0.005)
+            wait_for(lambda: loop.link.latest() is not None, 5.0, what="first telemetry")
+            loop.tick(loop.link.latest(), loop.clock())
+            assert loop.handle("arm", {}, loop.clock())[0]
+            runner = LoopThread(loop).start()
+            bad = [os.urandom(88), b"", b"\xa5", wire.encode_telemetry(Telemetry(999, math.nan, 1.0), 1.0),
+                   wire.encode_telemetry(Telemetry(1000, math.inf, 1.0), 1.0),
+                   wire.encode_telemetry(Telemetry(1001, 1e9, 1.0), 1.0)]
+            bad.append(bytes([0xA5, 9]) + bad[3][2:])  # wrong version
+            t_end = time.monotonic() + 0.6
+            while time.monotonic() < t_end:
+                for payload in bad:
+                    vehicle.put(key, payload)
+                time.sleep(0.01)
+            wait_for(lambda: loop.link.stats().rejected >= 7, 5.0, what="rejects counted")
+            assert loop.safety.state == SafetyState.FAILSAFE and "stale" in loop.safety.reason
+            assert loop.link.latest().depth_m == 0.1  # nothing bad was accepted
+            runner.stop()
+        token.undeclare()
+
+
+def test_sigterm_leaves_a_complete_parseable_log(tmp_path: Path) -> None:
+    log = tmp_path / "term.csv"
+    with SimProcess(vehicle_id="st", seed=7) as sim:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "groundstation.cli", "run", "--id", "st", "--connect", sim.endpoint,
+             "--listen", free_endpoint(), "--arm", "--log", str(log)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            wait_for(lambda: log.exists() and len(read_log(log)["tick"]) > 150, 30.0, what="150 logged ticks")
+            proc.send_signal(signal.SIGTERM)
+            out, _ = proc.communicate(timeout=15)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, out
+    text = log.read_text()
+    assert text.endswith("\n")
+    cols = read_log(log)
+    ticks = [int(t) for t in cols["tick"]]
+    assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
+    assert len(text.splitlines()) == 3 + len(ticks)  # magic, units, header + every row complete
+    assert "done ticks=" in out
