@@ -386,6 +386,7 @@ class MavlinkLink:
             if now - self._last_hb_s >= self._hb_timeout_s:
                 self._request_due = True  # first contact or back after a gap (maybe rebooted)
                 self._counts["contacts"] = self._counts.get("contacts", 0) + 1
+                self._assembler.expect_new_boot()
             self._last_hb_s = now
             self._armed = bool(msg.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED)
             self._mode = int(msg.custom_mode)

@@ -11,8 +11,10 @@ depth message, carrying the newest attitude. It
 - rejects stale, out-of-range, non-finite and implausibly fast depth samples
   and invalid attitude, with a reason;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
-  more than a second, and keeps the stamps it hands out monotonic by adding the
-  lost time, so the loop's estimator never sees time run backwards.
+  more than a second (by any amount after ``expect_new_boot``, which the link
+  calls when the vehicle comes back after a heartbeat gap), and keeps the
+  stamps it hands out monotonic by adding the lost time, so the loop's
+  estimator never sees time run backwards.
 
 Sample numbers (``Telemetry.seq``) are local and strictly increasing.
 """
@@ -65,6 +67,7 @@ class TelemetryAssembler:
         self._last_boot_ms: int | None = None
         self._offset_s = 0.0
         self._last_rx_s: float | None = None
+        self._new_boot_possible = False
 
     def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
                  flags: VehicleFlags = VehicleFlags()) -> Telemetry | str:
@@ -105,11 +108,21 @@ class TelemetryAssembler:
         self._attitude_stamp_s = time_boot_ms / 1000.0 + self._offset_s
         return None
 
+    def expect_new_boot(self) -> None:
+        """The vehicle was silent for a while: the next backward clock step of any size is a reboot."""
+        self._new_boot_possible = True
+
     def note_boot_time(self, time_boot_ms: int, now_s: float) -> bool:
-        """Track the vehicle clock; True if it just went back (the vehicle rebooted)."""
+        """Track the vehicle clock; True if it just went back (the vehicle rebooted).
+
+        A step back of more than ``REBOOT_BACKSTEP_MS`` is a reboot; after
+        ``expect_new_boot`` any step back is.
+        """
         last = self._last_boot_ms
         self._last_boot_ms = int(time_boot_ms)
-        if last is None or time_boot_ms + REBOOT_BACKSTEP_MS >= last:
+        tolerance = 0 if self._new_boot_possible else REBOOT_BACKSTEP_MS
+        self._new_boot_possible = False
+        if last is None or time_boot_ms + tolerance >= last:
             return False
         self.reboots += 1
         gap_s = max(0.0, now_s - self._last_rx_s) if self._last_rx_s is not None else 0.0

@@ -242,10 +242,10 @@ def test_link_loss_marks_disconnected_and_the_sample_ages() -> None:
         wait_for(lambda: link.stats().sample_age_s > age + 0.1, what="the sample ageing")
 
 
-@pytest.mark.parametrize("gap_s", [0.0, 1.2])
+@pytest.mark.parametrize("gap_s", [0.0, 3.0])
 def test_a_restarted_vehicle_is_asked_again_and_telemetry_recovers(gap_s: float) -> None:
     port = free_port(socket.SOCK_DGRAM)
-    with vehicle() as sim, face_and_link(sim, port=port, link_kw={"heartbeat_timeout_s": 1.0}) as (face, link):
+    with vehicle() as sim, face_and_link(sim, port=port, link_kw={"heartbeat_timeout_s": 2.5}) as (face, link):
         before = first_sample(link)
         face.close()
         if gap_s:

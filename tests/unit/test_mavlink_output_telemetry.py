@@ -193,3 +193,12 @@ def test_vehicle_surface_pressure_is_awaited_then_used_or_replaced_by_calibratio
     outs = [b.on_depth(k, 1012.0, 0.5 * k) for k in range(4)]  # waits 1 s, then averages 2 readings
     assert outs[:3] == ["calibrating"] * 3 and not isinstance(outs[3], str)
     assert b.surface_hpa == pytest.approx(1012.0) and b.surface_source == "first readings"
+
+
+def test_after_a_silence_any_backward_clock_step_is_a_reboot() -> None:
+    a = TelemetryAssembler(surface_pressure_hpa=1013.0)
+    a.on_depth(800, _press(1.0), 1.0)
+    assert a.on_depth(500, _press(1.0), 1.1) == "depth stale"  # 0.3 s back: a reordered packet, not a reboot
+    a.expect_new_boot()
+    t = a.on_depth(20, _press(1.0), 4.0)  # a vehicle that had run only 0.8 s came back from a restart
+    assert a.reboots == 1 and not isinstance(t, str) and t.depth_stamp_s > 0.8

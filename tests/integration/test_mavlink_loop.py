@@ -1,0 +1,183 @@
+"""The control loop over MAVLink: the paper's depth profile, failsafe on vehicle loss, recovery.
+
+Closed loop = ``ControlLoop`` -> ``MavlinkLink`` -> UDP -> ArduSub-like ``MavlinkFace`` ->
+``SimVehicle``. The tracking runs use a lockstep simulator (one control period per
+pilot input, so the result does not depend on this machine's speed) and score the
+simulator's TRUE depth against the reference over the ARMED part of the run; the
+loss/restart run uses a real-time simulator in its own process, killed and
+restarted on the same port.
+
+Measured RMSE of true depth over the 70 s profile (leonard, default gains, 100 Hz,
+seed 1, JS_GAIN 1), in mm; the paper's Table I is PD 3.6 / RPD 0.95 nominal and
+PD 78.9 / RPD 4.7 disturbed:
+
+    path     case       PD     RPD
+    wrench   nominal    7.4    0.65
+    pwm      nominal    7.4    0.70
+    wrench   disturbed  59     3.7
+
+(Both paths deliver the same thruster commands, hence the same figures. The PD's
+nominal error is a steady ~7.5 mm offset in the holds with these default gains.)
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from config.load import load_vehicle
+from drivers.mavlink_link import MavlinkLink
+from groundstation.core.controllers import make_heave_controller
+from groundstation.loop import ControlLoop, LoopConfig
+from groundstation.metrics import compute_metrics
+from groundstation.recorder import Recorder, read_log
+from groundstation.safety import SafetyConfig
+from groundstation.sim_process import SimProcess
+from sim_vehicle.mavlink_face import MavlinkFace
+from sim_vehicle.scenario import load_scenario
+from sim_vehicle.server import SimVehicle
+from tests.conftest import free_port, wait_for
+
+pytestmark = pytest.mark.slow
+VEHICLE = "leonard"
+PARAMS = load_vehicle(VEHICLE)
+RATE_HZ = 100.0
+
+
+def factory(name: str, gains: Any) -> Any:
+    """Controllers with the preset's default gains (the same for every case, as in the paper)."""
+    return make_heave_controller(name, PARAMS)
+
+
+class TruthTap:
+    """The simulator's newest true depth, from its listener API."""
+
+    def __init__(self, sim: SimVehicle) -> None:
+        self.depth_m = math.nan
+        sim.add_listener(self._on_sample)
+
+    def _on_sample(self, telemetry: Any, truth: Any) -> None:
+        self.depth_m = float(truth.eta[2])
+
+    def __call__(self) -> float:
+        return self.depth_m
+
+
+@contextmanager
+def lockstep_rig(path: str, case: str) -> Iterator[tuple[SimVehicle, MavlinkLink, TruthTap]]:
+    port = free_port(socket.SOCK_DGRAM)
+    sim = SimVehicle(PARAMS, load_scenario(case), seed=1, lockstep=True, control_period_s=1.0 / RATE_HZ)
+    truth = TruthTap(sim)
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}", params=PARAMS, thrust_path=path, rate_hz=RATE_HZ,
+                       pilot_gains=_gains())
+    face = MavlinkFace(sim, f"udpout:127.0.0.1:{port}", thrust_path=path, pilot_gains=_gains())
+    sim.start()
+    try:
+        yield sim, link, truth
+    finally:
+        link.close()
+        face.close()
+        sim.close()
+
+
+def _gains() -> Any:
+    from drivers.mavlink_codec import PilotGains
+
+    return PilotGains(gain=1.0)  # JS_GAIN_DEFAULT = 1: MANUAL_CONTROL reaches the full axis
+
+
+def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "paper") -> dict[str, float]:
+    """One lockstep run of ``trajectory``; RMSE of true and measured depth over the ARMED ticks."""
+    with lockstep_rig(path, case) as (sim, link, truth):
+        cfg = LoopConfig(rate_hz=RATE_HZ, lockstep=True, controller=controller, controllers=("pd", "rpd"),
+                         trajectory=trajectory, vehicle_id="mav", vehicle_name=PARAMS.name,
+                         safety=SafetyConfig(stale_after_s=1.0))  # lockstep: fresh by construction
+        with Recorder(log, PARAMS.n_thrusters) as rec:
+            loop = ControlLoop(link, PARAMS, factory, cfg, recorder=rec, truth_depth=truth)
+            ok, reason = loop.arm_when_ready(10.0)
+            assert ok, reason
+            summary = loop.run(70.0 if trajectory == "paper" else 10.0)
+        assert summary.final_state == "ARMED", summary
+        stats = link.stats()
+        assert stats.detail.get("reject:depth stale", 0) == 0 and stats.connected
+    cols = read_log(log)
+    armed = np.array([s == "ARMED" for s in cols["state"]])
+    col = {k: np.array([float(v) for v in cols[k]])[armed]
+           for k in ("truth_depth_m", "depth_meas_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")}
+    dt = 1.0 / RATE_HZ
+    true = compute_metrics(col["truth_depth_m"], col["ref_depth_m"], col["ref_depth_rate_m_s"],
+                           col["heave_force_cmd_n"], dt)
+    meas = compute_metrics(col["depth_meas_m"], col["ref_depth_m"], col["ref_depth_rate_m_s"],
+                           col["heave_force_cmd_n"], dt)
+    return {"rmse_true_m": true.rmse_z_m, "rmse_meas_m": meas.rmse_z_m, "max_err_m": true.max_abs_err_z_m,
+            "ticks": float(armed.sum())}
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str, str], dict[str, float]]:
+    out: dict[tuple[str, str, str], dict[str, float]] = {}
+    d = tmp_path_factory.mktemp("mavlink-loop")
+    for path in ("wrench", "pwm"):
+        for controller in ("pd", "rpd"):
+            out[path, controller, "nominal"] = fly(path, controller, "nominal", d / f"{path}-{controller}.csv")
+    for controller in ("pd", "rpd"):
+        out["wrench", controller, "disturbed"] = fly("wrench", controller, "disturbed", d / f"dist-{controller}.csv")
+    for key, value in out.items():
+        print(key, {k: round(v, 5) for k, v in value.items()})
+    return out
+
+
+@pytest.mark.parametrize("path", ["wrench", "pwm"])
+@pytest.mark.parametrize("controller", ["pd", "rpd"])
+def test_paper_profile_over_mavlink(results: dict[tuple[str, str, str], dict[str, float]], path: str,
+                                    controller: str) -> None:
+    r = results[path, controller, "nominal"]
+    assert r["ticks"] > 0.95 * 70.0 * RATE_HZ
+    assert r["rmse_true_m"] < 0.01 and r["max_err_m"] < 0.05
+
+
+def test_rpd_beats_pd_when_disturbed_over_mavlink(results: dict[tuple[str, str, str], dict[str, float]]) -> None:
+    pd_, rpd = results["wrench", "pd", "disturbed"], results["wrench", "rpd", "disturbed"]
+    assert rpd["rmse_true_m"] < 0.5 * pd_["rmse_true_m"]
+
+
+# ---- a real-time simulator process: killed, then restarted -------------------------------------
+def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> None:
+    port = free_port(socket.SOCK_DGRAM)
+    args = ["--mavlink", f"udpout:127.0.0.1:{port}"]
+    safety = SafetyConfig(stale_after_s=0.1)
+    cfg = LoopConfig(rate_hz=50.0, controller="pd", controllers=("pd", "rpd"), trajectory="hold:0.2",
+                     vehicle_id="mavrt", safety=safety)
+    sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()
+    with MavlinkLink(f"udpin:127.0.0.1:{port}", params=PARAMS, rate_hz=50.0, heartbeat_timeout_s=2.5) as link:
+        loop = ControlLoop(link, PARAMS, factory, cfg)
+        try:
+            ok, reason = loop.arm_when_ready(15.0)
+            assert ok, reason
+            loop.run(loop.t_s + 1.0)
+            assert loop.safety.state.value == "ARMED"
+            sim.kill()
+            loop.run(loop.t_s + 3.0)
+            assert loop.safety.state.value == "FAILSAFE" and not link.stats().connected
+            assert link.stats().sample_age_s > 2.5
+            before = link.latest()
+            sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()
+            fresh = wait_for(lambda: (t := link.latest()) is not None and t.seq > before.seq and t, 15.0,
+                             what="telemetry from the restarted vehicle")
+            assert fresh.depth_stamp_s > before.depth_stamp_s and link.stats().connected
+            loop.run(loop.t_s + 0.5)
+            assert loop.safety.state.value == "FAILSAFE"  # left only by the operator's re-arm
+            ok, reason = loop.handle("arm", {}, loop.clock())
+            assert ok, reason
+            loop.run(loop.t_s + 1.0)
+            assert loop.safety.state.value == "ARMED"
+            wait_for(lambda: link.stats().detail.get("vehicle_armed") == 1.0, 5.0, what="vehicle re-armed")
+        finally:
+            sim.stop()
