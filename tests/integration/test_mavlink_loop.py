@@ -181,3 +181,30 @@ def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> Non
             wait_for(lambda: link.stats().detail.get("vehicle_armed") == 1.0, 5.0, what="vehicle re-armed")
         finally:
             sim.stop()
+
+
+# ---- the command-line tools, as a user runs them -------------------------------------------------
+def test_groundstation_run_over_mavlink_against_sim_vehicle(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import free_endpoint
+
+    port = free_port(socket.SOCK_DGRAM)
+    log = tmp_path / "run.csv"
+    with SimProcess(vehicle=VEHICLE, vehicle_id="mavcli", seed=1, lockstep=True,
+                    extra_args=["--mavlink", f"udpout:127.0.0.1:{port}"]) as sim:
+        out = subprocess.run(
+            [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", VEHICLE, "--id", "mavcli",
+             "--link", f"mavlink:udpin:127.0.0.1:{port}", "--lockstep", "--arm", "--duration", "70",
+             "--controller", "rpd", "--headless", "--log", str(log), "--connect", sim.endpoint,
+             "--listen", free_endpoint()],
+            capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "state=ARMED" in out.stdout, out.stdout
+    cols = read_log(log)
+    armed = np.array([s == "ARMED" for s in cols["state"]])
+    err = np.array([float(a) - float(b) for a, b in zip(cols["depth_meas_m"], cols["ref_depth_m"])])[armed]
+    assert armed.sum() > 0.95 * 70 * RATE_HZ and float(np.sqrt(np.mean(err**2))) < 0.005
+    tlog = log.with_suffix(".tlog")
+    assert tlog.stat().st_size > 10_000  # the raw traffic, both directions (read back in the contract tests)
