@@ -195,7 +195,13 @@ def status_line(status: dict[str, Any]) -> str:
 def _headless(session: EmbeddedSession, stop: threading.Event, duration_s: float | None,
               out: Callable[[str], None]) -> int:
     assert session.loop is not None
-    with LoopClient(session.vehicle_id, [session.loop_endpoint]) as client:
+    client = LoopClient(session.vehicle_id, [session.loop_endpoint])
+    try:
+        client.open(wait_s=STATUS_TIMEOUT_S, cancel=stop)
+    except Exception as err:
+        out(f"groundstation: cannot reach the control loop: {err}\n" + session.loop.tail())
+        return 1
+    with client:
         if client.wait_status(timeout_s=STATUS_TIMEOUT_S) is None:
             out(f"groundstation: no status from the control loop within {STATUS_TIMEOUT_S:g} s\n"
                 + session.loop.tail())

@@ -9,6 +9,7 @@ Widgets own their redraw timers (throttled, ~10 Hz); the app owns none.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -63,6 +64,7 @@ class GroundStationApp(App[int]):
         self.footer: Footer | None = None
         self._lifecycle = threading.Lock()
         self._detached = False
+        self._detach_event = threading.Event()
         self.sub_title = "connecting…"
 
     # ---- layout ----------------------------------------------------------------
@@ -134,8 +136,8 @@ class GroundStationApp(App[int]):
             client = self.client
         assert client is not None
         try:
-            client.open()
-        except Exception as err:  # a bad endpoint, for instance
+            client.open(wait_s=math.inf, cancel=self._detach_event)  # the loop may start later
+        except Exception as err:  # a malformed endpoint, or the app quit while waiting
             self.post_message(CommandResult("connect", False, f"cannot open zenoh session: {err}"))
             return
         with self._lifecycle:
@@ -154,6 +156,7 @@ class GroundStationApp(App[int]):
     def on_unmount(self) -> None:
         with self._lifecycle:
             self._detached = True
+            self._detach_event.set()
             if self.client is not None:
                 self._release(self.client)
 

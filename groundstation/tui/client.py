@@ -61,20 +61,37 @@ class LoopClient:
 
     # ---- lifecycle -----------------------------------------------------------
 
-    def open(self) -> LoopClient:
-        """Open the zenoh session and declare the subscribers (idempotent)."""
-        if self._session is not None:
-            return self
+    def open(self, wait_s: float = 0.0, cancel: threading.Event | None = None) -> LoopClient:
+        """Open the zenoh session and declare the subscribers (idempotent).
+
+        A client-mode session cannot open while nothing listens at ``connect``; then
+        this retries every 0.25 s for up to ``wait_s`` seconds (or until ``cancel``
+        is set) before re-raising zenoh's error. Once open, zenoh reconnects by itself.
+        """
+        deadline = time.monotonic() + wait_s
+        while self._session is None:
+            try:
+                self._open_once()
+            except zenoh.ZError:
+                if time.monotonic() >= deadline or (cancel is not None and cancel.is_set()):
+                    raise
+                if cancel is not None:
+                    cancel.wait(0.25)
+                else:
+                    time.sleep(0.25)
+        return self
+
+    def _open_once(self) -> None:
         session = open_session(listen=self.listen, connect=self.connect)
         try:
             self._declared.append(session.declare_subscriber(self._status_key, self._status_sample))
             self._declared.append(session.liveliness().declare_subscriber(
                 self._alive_key, self._alive_sample, history=True))
         except Exception:
+            self._declared.clear()
             session.close()
             raise
         self._session = session
-        return self
 
     def close(self) -> None:
         """Stop callbacks and close the session (safe to call twice)."""

@@ -60,11 +60,16 @@ def _brief(status: dict[str, Any] | None) -> str:
     return str({k: status.get(k) for k in keys} | {"link": status.get("link"), "loop": status.get("loop")})
 
 
-def start_loop(vehicle_id: str, sim_endpoint: str, run_dir: Path) -> tuple[ChildProcess, str]:
-    """``groundstation run`` against the simulator, listening on a free endpoint for the TUI."""
+def start_loop(vehicle_id: str, sim_endpoint: str, run_dir: Path,
+               controller: str = "pd") -> tuple[ChildProcess, str]:
+    """``groundstation run`` against the simulator, listening on a free endpoint for the TUI.
+
+    It starts on PD so that the first controller switch is the paper's PD -> RPD.
+    """
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", "leonard", "--id", vehicle_id,
-            "--connect", sim_endpoint, "--listen", endpoint, "--log", str(run_dir / f"{vehicle_id}.csv")]
+            "--connect", sim_endpoint, "--listen", endpoint, "--controller", controller,
+            "--log", str(run_dir / f"{vehicle_id}.csv")]
     return ChildProcess(argv, run_dir / f"{vehicle_id}-loop.txt").start(), endpoint
 
 
@@ -77,7 +82,7 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
     observer: LoopClient | None = None
     try:
         loop, endpoint = start_loop(vehicle_id, sim.endpoint, tmp_path)
-        observer = LoopClient(vehicle_id, [endpoint]).open()
+        observer = LoopClient(vehicle_id, [endpoint]).open(wait_s=STATUS_TIMEOUT_S)
         rig = Rig(vehicle_id, sim, loop, endpoint, observer)
         rig.status(lambda s: bool((s.get("link") or {}).get("connected")), what="telemetry at the loop")
         yield rig
@@ -91,14 +96,20 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
 
 async def until(pilot: Any, predicate: Callable[[], Any], timeout_s: float = 15.0,
                 what: str = "condition") -> Any:
-    """Let the app run until ``predicate()`` is truthy; fail the test on timeout."""
+    """Let the app run until ``predicate()`` is truthy; fail the test on timeout.
+
+    The failure message carries the app's command replies, to tell a refusal from a hang.
+    """
     deadline = time.monotonic() + timeout_s
     while True:
         value = predicate()
         if value:
             return value
         if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+            replies = [(r.cmd, r.ok, r.reason) for r in getattr(pilot.app, "results", [])]
+            status = getattr(pilot.app, "status", None)
+            pytest.fail(f"timed out after {timeout_s} s waiting for {what}; replies {replies}; "
+                        f"last status seen by the app: {_brief(status)}")
         await pilot.pause(0.05)
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import pytest
+import zenoh
 
 from groundstation.tui.app import make_app
 from groundstation.tui.client import LoopClient
@@ -14,22 +16,34 @@ from tests.conftest import free_endpoint, wait_for
 from tests.tui.conftest import Rig, until
 
 
-def test_request_without_a_loop_says_nobody_answered() -> None:
-    with LoopClient("nobody", [free_endpoint()], request_timeout_s=0.3) as client:
+def test_request_nobody_answers_says_so(zenoh_peer: Any) -> None:
+    endpoint = free_endpoint()
+    zenoh_peer(listen=[endpoint])  # a peer, but no control loop behind it
+    with LoopClient("nobody", [endpoint], request_timeout_s=0.3) as client:
         ok, reason = client.request("arm")
         assert not ok and "no reply" in reason
         assert client.latest() is None and client.alive is None
         assert client.wait_status(timeout_s=0.2) is None
 
 
-def test_request_on_a_closed_client_is_refused_not_raised() -> None:
+def test_open_retries_until_the_loop_listens_then_gives_up() -> None:
     client = LoopClient("nobody", [free_endpoint()])
     ok, reason = client.request("arm")
     assert not ok and "not connected" in reason
-    client.open()
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(zenoh.ZError):
+        client.open(wait_s=60.0, cancel=cancel)  # cancelled: gives up at once
+    client.close()  # closing an unopened client is fine
+
+
+def test_closed_client_refuses_requests(zenoh_peer: Any) -> None:
+    endpoint = free_endpoint()
+    zenoh_peer(listen=[endpoint])
+    client = LoopClient("nobody", [endpoint]).open()
     client.close()
     client.close()  # idempotent
-    assert client.request("arm")[0] is False
+    assert client.request("arm") == (False, "not connected (client closed)")
 
 
 def test_malformed_status_is_rejected_and_counted(zenoh_peer: Any) -> None:
@@ -53,12 +67,11 @@ async def test_app_without_a_loop_waits_and_reports_unanswered_commands() -> Non
     async with app.run_test(size=(80, 24)) as pilot:
         banner = app.query_one(LoopLostBanner)
         await until(pilot, lambda: banner.lost and "waiting" in str(banner.content), what="the waiting banner")
-        await until(pilot, lambda: any(r.cmd == "connect" for r in app.results), what="the client to open")
         await pilot.press("d")
         await until(pilot, lambda: any(r.cmd == "disarm" for r in app.results), timeout_s=10.0,
                     what="the unanswered disarm")
         result = [r for r in app.results if r.cmd == "disarm"][-1]
-        assert not result.ok and "no reply" in result.reason
+        assert not result.ok and "not connected" in result.reason
         assert "REFUSED" in str(app.cmdline.content)
     assert app.client is not None and app.client.request("status")[1].startswith("not connected"), \
         "the app must close the zenoh session it opened"

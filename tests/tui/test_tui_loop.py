@@ -62,17 +62,22 @@ async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -
         await until(pilot, lambda: shown_state(app) == "ARMED", what="the TUI to show ARMED")
         assert last_result(app, "arm").ok
 
-        before = rig.observer.latest()
-        names = before["controllers"]
-        expected = names[(names.index(before["controller"]) + 1) % len(names)]
+        assert rig.observer.latest()["controller"] == "pd"
         await pilot.press("c")
-        await until(pilot, loop_says(rig, lambda s: s["controller"] == expected),
-                    what=f"the loop to switch to {expected}")
-        assert rig.observer.latest()["state"] == "ARMED"  # bumpless: still flying
+        await until(pilot, loop_says(rig, lambda s: s["controller"] == "rpd"), what="the switch PD -> RPD")
+        assert last_result(app, "set_controller").ok
+        assert rig.fresh_status()["state"] == "ARMED"  # bumpless: still flying
 
+        # arming starts the loaded (paper) trajectory; "t" stops it, "t" again restarts it at t = 0
+        await until(pilot, loop_says(rig, lambda s: s["trajectory_running"] and s["trajectory_time_s"] > 1.0),
+                    what="the paper trajectory to run for a second")
+        await pilot.press("t")
+        await until(pilot, loop_says(rig, lambda s: not s["trajectory_running"]), what="the trajectory to stop")
+        assert rig.fresh_status()["state"] == "ARMED"  # holding, not disarmed
         await pilot.press("t")
         await until(pilot, loop_says(rig, lambda s: s["trajectory_running"] and s["trajectory"] == "paper"),
                     what="the paper trajectory to start")
+        assert rig.observer.latest()["trajectory_time_s"] < 1.0
         await until(pilot, lambda: app.depth_plot.redraws > 3 and app.depth_plot.sample_count > 20,
                     what="the depth plot to draw")
         SCREENSHOTS.mkdir(exist_ok=True)
@@ -89,6 +94,27 @@ async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -
         await until(pilot, lambda: not app.query_one(AlarmBanner).active, what="the banner to go")
 
 
+@pytest.mark.xfail(strict=True, reason="loop bug: a bumpless switch to pid while armed raises "
+                   "'dt_s must be finite and > 0' (reported to the lead)")
+@pytest.mark.asyncio
+async def test_controller_key_cycles_through_every_listed_controller(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(120, 40)) as pilot:
+        await attached(pilot, app)
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="arming")
+        names = rig.observer.latest()["controllers"]
+        start = names.index(rig.observer.latest()["controller"])
+        for step in range(1, len(names) + 1):
+            expected = names[(start + step) % len(names)]
+            await pilot.press("c")
+            await until(pilot, loop_says(rig, lambda s: s["controller"] == expected),
+                        what=f"the switch to {expected}")
+            assert last_result(app, "set_controller").ok, last_result(app, "set_controller").reason
+            assert rig.fresh_status()["state"] == "ARMED"
+        await pilot.press("x")
+
+
 @pytest.mark.asyncio
 async def test_hold_nudge_and_gains_reach_the_loop(rig: Rig) -> None:
     app = make_app(rig.vehicle_id, [rig.loop_endpoint], nudge_step_m=0.1)
@@ -101,20 +127,23 @@ async def test_hold_nudge_and_gains_reach_the_loop(rig: Rig) -> None:
                     what="a hold at the current depth")
         held = float(rig.observer.latest()["trajectory"].split(":")[1])
         await pilot.press("down")
-        await until(pilot, loop_says(rig, lambda s: abs(s["ref_depth_m"] - (held + 0.1)) < 1e-6),
+        await until(pilot, loop_says(rig, lambda s: s["trajectory"] == f"hold:{held + 0.1:.3f}"),
                     what="the set-point to move 0.1 m deeper")
+        await pilot.press("up")
+        await until(pilot, loop_says(rig, lambda s: s["trajectory"] == f"hold:{held:.3f}"),
+                    what="the set-point to move back up")
 
         await pilot.press("g")
         assert isinstance(app.screen, GainsScreen)
         gains_before = dict(rig.observer.latest()["gains"])
         extra = app.screen.query_one("#gain-extra")
-        extra.value = "kp=55"
-        await pilot.press("enter")
-        await until(pilot, loop_says(rig, lambda s: s["gains"].get("kp") == 55.0),
-                    what="the loop to take kp=55")
+        extra.focus()
+        await pilot.press(*"kp_n_m=55", "enter")
+        await until(pilot, loop_says(rig, lambda s: s["gains"].get("kp_n_m") == 55.0),
+                    what="the loop to take kp_n_m=55")
         assert last_result(app, "set_gains").ok
-        assert {k: v for k, v in rig.observer.latest()["gains"].items() if k != "kp"} == \
-            {k: v for k, v in gains_before.items() if k != "kp"}
+        assert {k: v for k, v in rig.observer.latest()["gains"].items() if k != "kp_n_m"} == \
+            {k: v for k, v in gains_before.items() if k != "kp_n_m"}
         await pilot.press("x")
         await until(pilot, loop_says(rig, lambda s: s["state"] == "DISARMED"), what="e-stop")
 

@@ -89,6 +89,10 @@ class GainsScreen(ModalScreen[dict[str, float] | None]):
                 yield Button("Apply", variant="success", id="apply")
                 yield Button("Cancel", variant="primary", id="cancel")
 
+    def on_mount(self) -> None:
+        self.query_one(".gains-scroll").can_focus = False
+        self.query(Input).first().focus()
+
     def on_button_pressed(self, event: Button.Pressed) -> None:
         if event.button.id == "apply":
             self.action_apply()
