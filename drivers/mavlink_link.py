@@ -27,7 +27,6 @@ big-endian microsecond UNIX time, then the raw packet), readable by
 from __future__ import annotations
 
 import math
-import os
 import select
 import threading
 import time
@@ -36,37 +35,21 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # must precede the pymavlink import: selects the MAVLink 2 dialects
-from pymavlink import mavutil  # noqa: E402
+from drivers import mavlink_codec as codec
+from drivers.ardusub_mixing import AxisForceMap, Mixer
+from drivers.link import LinkError
+from drivers.mavlink_commands import CommandClient
+from drivers.mavlink_conn import A, MavConnection
+from drivers.mavlink_output import MANUAL_MODE, ArmPolicy, ManualControl, PilotMessage, ThrustEncoder
+from drivers.mavlink_signing import SigningKeyError, load_signing_key
+from drivers.mavlink_telemetry import TelemetryAssembler, VehicleFlags
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
 
-if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # imported before us without MAVLINK20
-    mavutil.set_dialect("ardupilotmega")
-
-from drivers import mavlink_codec as codec  # noqa: E402
-from drivers.ardusub_mixing import AxisForceMap, Mixer  # noqa: E402
-from drivers.link import LinkError  # noqa: E402
-from drivers.mavlink_output import MANUAL_MODE, ArmPolicy, ManualControl, PilotMessage, ThrustEncoder  # noqa: E402
-from drivers.mavlink_signing import SigningKeyError, install_signing, load_signing_key, signing_counters  # noqa: E402
-from drivers.mavlink_telemetry import TelemetryAssembler, VehicleFlags  # noqa: E402
-from drivers.mavlink_tlog import TlogWriter  # noqa: E402
-from groundstation.core.params import VehicleParams  # noqa: E402
-from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand  # noqa: E402
-
-A = mavutil.mavlink
 GCS_SYSTEM_ID = 200
 """Our default system id: not 255, which MAVProxy and QGroundControl use (set SYSID_MYGCS to it)."""
 GCS_COMPONENT_ID = A.MAV_COMP_ID_MISSIONPLANNER
 DEPTH_MESSAGES = ("SCALED_PRESSURE", "SCALED_PRESSURE2", "SCALED_PRESSURE3")
-
-
-def parse_url(url: str) -> tuple[str, int | None]:
-    """pymavlink device string and serial baud from our URL (``serial:/dev/ttyACM0:115200``)."""
-    if url.startswith("serial:"):
-        dev, _, baud = url[len("serial:"):].rpartition(":")
-        return (dev, int(baud)) if baud.isdigit() and dev else (url[len("serial:"):], 115200)
-    if not url.split(":", 1)[0] in ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin"):
-        raise LinkError(f"mavlink URL {url!r}: expected udpin:|udpout:|tcp:|tcpin:HOST:PORT or serial:DEV[:BAUD]")
-    return url, None
 
 
 class MavlinkLink:
@@ -128,31 +111,12 @@ class MavlinkLink:
         self._assembler = TelemetryAssembler(depth, surface_pressure_hpa, surface_samples, await_surface_s=1.0)
         self._surface_param = f"BARO{DEPTH_MESSAGES.index(depth_message) + 1}_GND_PRESS"
         self._init_state()
-        self._conn = self._open(url, source_system, source_component)
-        self._sysid = source_system
-        try:
-            if signing_key is not None:
-                install_signing(self._conn, signing_key, allow_unsigned_ids)
-            self._tlog = TlogWriter(tlog_path) if tlog_path is not None else None
-        except (SigningKeyError, OSError) as err:
-            self._conn.close()
-            raise LinkError(f"mavlink link: {err}") from None
-        if self._tlog is not None:
-            self._conn.mav.set_send_callback(self._tlog.write_message)
+        self._conn = MavConnection(url, source_system, source_component, signing_key, allow_unsigned_ids, tlog_path)
+        self._commands = CommandClient(self._conn, source_system, clock)
         self._thread = threading.Thread(target=self._run, name="mavlink-rx", daemon=True)
         self._thread.start()
 
-    def _open(self, url: str, sysid: int, compid: int) -> Any:
-        device, baud = parse_url(url)
-        try:
-            if baud is not None:
-                return mavutil.mavlink_connection(device, baud=baud, source_system=sysid, source_component=compid)
-            return mavutil.mavlink_connection(device, source_system=sysid, source_component=compid)
-        except (OSError, ValueError) as err:
-            raise LinkError(f"mavlink URL {url!r}: {err}") from None
-
     def _init_state(self) -> None:
-        self._lock = threading.Lock()  # guards the pymavlink object (parse and pack share state)
         self._cond = threading.Condition()  # guards everything below; notified on new samples and acks
         self._closed = False
         self._latest: Telemetry | None = None
@@ -161,7 +125,6 @@ class MavlinkLink:
         self._target: tuple[int, int] | None = None
         self._last_hb_s = -math.inf
         self._armed, self._mode = False, -1
-        self._acks: dict[int, int] = {}
         self._seqs: dict[tuple[int, int], codec.SeqTracker] = {}
         self._last_depth_rx_s = -math.inf
         self._request_due, self._last_request_s = True, -math.inf
@@ -215,11 +178,10 @@ class MavlinkLink:
 
     def _send_pilot(self, msg: PilotMessage) -> None:
         target = self._target or (1, 1)
-        with self._lock:
-            if isinstance(msg, ManualControl):
-                self._conn.mav.manual_control_send(target[0], msg.x, msg.y, msg.z, msg.r, 0, 0, 0b11, msg.s, msg.t)
-            else:
-                self._conn.mav.rc_channels_override_send(target[0], target[1], *msg.fields())
+        if isinstance(msg, ManualControl):
+            self._conn.send("manual_control", target[0], msg.x, msg.y, msg.z, msg.r, 0, 0, 0b11, msg.s, msg.t)
+        else:
+            self._conn.send("rc_channels_override", target[0], target[1], *msg.fields())
         with self._cond:
             self._sent += 1
             self._pilot_failsafe = False
@@ -233,8 +195,8 @@ class MavlinkLink:
             ok, reason = self.request_mode("MANUAL", timeout_s / 2.0)
             if not ok:
                 return False, f"cannot enter MANUAL: {reason}"
-        ok, reason = self._command_with_ack(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if armed else 0.0,),
-                                            max(0.05, deadline - self._clock()))
+        ok, reason = self._commands.call(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if armed else 0.0,),
+                                         max(0.05, deadline - self._clock()))
         if ok:
             with self._cond:
                 self._armed = armed
@@ -245,7 +207,7 @@ class MavlinkLink:
         number = codec.ARDUSUB_MODES.get(str(mode).upper(), mode)
         if not isinstance(number, int) or number not in codec.ARDUSUB_MODES.values():
             return False, f"unknown ArduSub mode {mode!r}"
-        ok, reason = self._command_with_ack(
+        ok, reason = self._commands.call(
             A.MAV_CMD_DO_SET_MODE, (float(A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number)), timeout_s)
         if ok:
             with self._cond:
@@ -273,7 +235,7 @@ class MavlinkLink:
                               sample_age_s=now - latest.received_s if latest is not None else math.inf,
                               received=self._received, rejected=self._rejected, dropped=dropped,
                               sent=self._sent, detail=detail)
-        stats.detail.update(signing_counters(self._conn))
+        stats.detail.update(self._conn.signing_counters())
         return stats
 
     def wait_connected(self, timeout_s: float) -> bool:
@@ -299,17 +261,15 @@ class MavlinkLink:
             if self._target is not None:
                 self._send_pilot(self.encoder.neutral())
                 if self._armed:
-                    self._send_command(A.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+                    self._commands.send(A.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
         except (OSError, ValueError):
             pass
         with self._cond:
             self._closed = True
             self._cond.notify_all()
+        self._commands.close()
         self._thread.join(timeout=2.0)
-        with self._lock:
-            self._conn.close()
-            if self._tlog is not None:
-                self._tlog.close()
+        self._conn.close()
 
     def __enter__(self) -> "MavlinkLink":
         return self
@@ -332,16 +292,13 @@ class MavlinkLink:
 
     def _drain(self) -> None:
         for _ in range(256):  # bounded, so periodic work runs under a flood
-            with self._lock:
-                try:
-                    msg = self._conn.recv_msg()
-                except (OSError, ValueError) as err:  # socket trouble or a parser corner case
-                    self._count(f"recv_error:{type(err).__name__}")
-                    return
-                if msg is None:
-                    return
-                if self._tlog is not None and msg.get_type() != "BAD_DATA":
-                    self._tlog.write_message(msg)
+            try:
+                msg = self._conn.recv()
+            except (OSError, ValueError) as err:  # socket trouble or a parser corner case
+                self._count(f"recv_error:{type(err).__name__}")
+                return
+            if msg is None:
+                return
             self._dispatch(msg)
 
     def _dispatch(self, msg: Any) -> None:
@@ -379,7 +336,7 @@ class MavlinkLink:
         now = self._clock()
         with self._cond:
             if self._target is None:
-                self._target = src
+                self._target = self._commands.target = src
             elif src[0] != self._target[0]:
                 self._counts["foreign"] = self._counts.get("foreign", 0) + 1
                 return
@@ -428,13 +385,8 @@ class MavlinkLink:
                 self._request_due = True
 
     def _on_ack(self, msg: Any) -> None:
-        target = getattr(msg, "target_system", 0)
-        if target not in (0, self._sysid):
+        if not self._commands.on_ack(msg):
             self._count("ack_for_others")  # e.g. MAVProxy's own commands, forwarded
-            return
-        with self._cond:
-            self._acks[int(msg.command)] = int(msg.result)
-            self._cond.notify_all()
 
     def _on_servo(self, msg: Any) -> None:
         self._servo_pwm = tuple(int(getattr(msg, f"servo{i}_raw", 0)) for i in range(1, 17))
@@ -460,10 +412,8 @@ class MavlinkLink:
     def _periodic(self, now: float) -> None:
         if now >= self._next_hb_s:
             self._next_hb_s = now + 1.0
-            with self._lock:
-                self._conn.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, A.MAV_STATE_ACTIVE)
-            if self._tlog is not None:
-                self._tlog.flush()
+            self._conn.send("heartbeat", A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, A.MAV_STATE_ACTIVE)
+            self._conn.flush_tlog()
         if self._target is None:
             return
         connected = now - self._last_hb_s < self._hb_timeout_s
@@ -478,51 +428,26 @@ class MavlinkLink:
         self._count("telemetry_requests")
         depth_id = getattr(A, f"MAVLINK_MSG_ID_{self._depth_msg}")
         if self._assembler.surface_hpa is None:
-            with self._lock:
-                self._conn.mav.param_request_read_send(self._target[0], self._target[1],
-                                                       self._surface_param.encode(), -1)
+            assert self._target is not None
+            self._conn.send("param_request_read", self._target[0], self._target[1], self._surface_param.encode(), -1)
         for msg_id, interval_us in ((depth_id, self._period_us), (A.MAVLINK_MSG_ID_ATTITUDE, self._period_us),
                                     (A.MAVLINK_MSG_ID_SCALED_IMU2, self._period_us),
                                     (A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, max(self._period_us, 100_000)),
                                     (A.MAVLINK_MSG_ID_SYS_STATUS, 1_000_000)):
-            self._send_command(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(interval_us)))
+            self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(interval_us)))
 
     def _arm_step(self, now: float) -> None:
         """Non-blocking arm/disarm following the loop's armed flag (``ArmPolicy``)."""
         with self._cond:
             action = self._policy.action(self._armed, self._mode, now)
         if action == "mode":
-            self._send_command(A.MAV_CMD_DO_SET_MODE, (float(A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(MANUAL_MODE)))
+            self._commands.send(A.MAV_CMD_DO_SET_MODE, (float(A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(MANUAL_MODE)))
         elif action in ("arm", "disarm"):
-            self._send_command(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if action == "arm" else 0.0,))
+            self._commands.send(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if action == "arm" else 0.0,))
         if action is not None:
             self._count(f"auto_{action}_requests")
 
     # ---- helpers -------------------------------------------------------------------------------
-    def _send_command(self, command: int, params: Sequence[float], confirmation: int = 0) -> None:
-        p = list(params) + [0.0] * (7 - len(params))
-        target = self._target or (1, 1)
-        with self._lock:
-            self._conn.mav.command_long_send(target[0], target[1], command, confirmation, *p)
-
-    def _command_with_ack(self, command: int, params: Sequence[float], timeout_s: float) -> tuple[bool, str]:
-        deadline = self._clock() + timeout_s
-        with self._cond:
-            self._acks.pop(command, None)
-        for attempt in range(3):
-            self._send_command(command, params, confirmation=attempt)
-            wait_until = min(deadline, self._clock() + timeout_s / 3.0)
-            with self._cond:
-                while command not in self._acks and self._clock() < wait_until and not self._closed:
-                    self._cond.wait(max(0.0, wait_until - self._clock()))
-                result = self._acks.pop(command, None)
-            if result is not None and result != A.MAV_RESULT_IN_PROGRESS:
-                name = A.enums["MAV_RESULT"][result].name if result in A.enums["MAV_RESULT"] else str(result)
-                return result == A.MAV_RESULT_ACCEPTED, name.removeprefix("MAV_RESULT_").lower()
-            if self._clock() >= deadline:
-                break
-        return False, f"no COMMAND_ACK within {timeout_s:.1f} s"
-
     def _count(self, key: str) -> None:
         with self._cond:
             self._counts[key] = self._counts.get(key, 0) + 1

@@ -34,6 +34,8 @@ class ZenohLink:
         listen: endpoints to listen on (so a vehicle can connect to us).
         session: an already open session to share (not closed by ``close``).
         clock: monotonic clock, seconds (injected for tests).
+        reliable: block instead of dropping commands under congestion (lockstep, where a
+            lost command stalls the exchange); real time drops (fresh beats late).
     """
 
     def __init__(
@@ -43,6 +45,7 @@ class ZenohLink:
         listen: Sequence[str] = (),
         session: zenoh.Session | None = None,
         clock: Any = time.monotonic,
+        reliable: bool = False,
     ) -> None:
         self._id = vehicle_id
         self._clock = clock
@@ -62,9 +65,9 @@ class ZenohLink:
         self._alive = False
         self._closed = False
         self._n_thrusters: int | None = None
+        congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
         self._pub = self._session.declare_publisher(
-            wire.key(vehicle_id, wire.COMMAND), express=True,
-            congestion_control=zenoh.CongestionControl.DROP)
+            wire.key(vehicle_id, wire.COMMAND), express=True, congestion_control=congestion)
         self._sub = self._session.declare_subscriber(wire.key(vehicle_id, wire.TELEMETRY), self._on_telemetry)
         self._live = self._session.liveliness().declare_subscriber(
             wire.key(vehicle_id, wire.ALIVE_VEHICLE), self._on_liveliness, history=True)
@@ -119,7 +122,7 @@ class ZenohLink:
             return self._latest
 
     def send(self, command: ThrusterCommand) -> None:
-        """Publish thruster commands (express, dropped rather than queued under congestion)."""
+        """Publish thruster commands (express; dropped under congestion unless ``reliable``)."""
         self._pub.put(wire.encode_command(command))
         self._sent += 1
 

@@ -41,7 +41,7 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
     if args.link == "zenoh":
         from drivers.zenoh_link import ZenohLink
 
-        return ZenohLink(args.id, session=session)
+        return ZenohLink(args.id, session=session, reliable=args.lockstep)
     if args.link.startswith("mavlink:"):
         from drivers.mavlink_link import open_mavlink_link
 

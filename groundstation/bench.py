@@ -102,7 +102,7 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="lat", seed=1, lockstep=True) as sim, open_session(connect=[sim.endpoint]) as session:
-        link = ZenohLink("lat", session=session)
+        link = ZenohLink("lat", session=session, reliable=True)
         try:
             cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="rpd", controllers=names,
                              trajectory="hold:0.3", vehicle_id="lat")

@@ -37,44 +37,68 @@ from groundstation.loop import ControlLoop, LoopConfig
 from groundstation.metrics import compute_metrics
 from groundstation.recorder import Recorder, read_log
 from groundstation.sim_process import SimProcess, sim_admin
+from sim_vehicle.scenario import load_scenario
 
 PAPER_TABLE = {"nominal": {"pd": 0.0036, "rpd": 0.00095}, "disturbed": {"pd": 0.0789, "rpd": 0.0047}}
 
 
 class TruthTracker:
-    """Keeps the newest true depth from the simulator's ``truth`` key."""
+    """The simulator's true depth by sample seq, from its ``truth`` key.
 
-    def __init__(self, session: Any, vehicle_id: str) -> None:
-        self.depth_m = math.nan
+    The simulator publishes the truth of a step just before its telemetry (same
+    seq); ``__call__(seq)`` waits briefly for it, since zenoh hands the two keys
+    to different callback threads.
+    """
+
+    def __init__(self, session: Any, vehicle_id: str, keep: int = 256, wait_s: float = 0.5) -> None:
+        self._depth_by_seq: dict[int, float] = {}
+        self._keep, self._wait_s = keep, wait_s
+        self._cond = threading.Condition()
         self.rejected = 0
         self._sub = session.declare_subscriber(wire.key(vehicle_id, wire.TRUTH), self._on_truth)
 
     def _on_truth(self, sample: Any) -> None:
         try:
-            self.depth_m = wire.decode_truth(sample.payload.to_bytes()).eta[2]
+            truth = wire.decode_truth(sample.payload.to_bytes())
         except wire.WireError:
             self.rejected += 1
+            return
+        with self._cond:
+            self._depth_by_seq[truth.seq] = truth.eta[2]
+            if len(self._depth_by_seq) > self._keep:
+                del self._depth_by_seq[min(self._depth_by_seq)]
+            self._cond.notify_all()
 
-    def __call__(self) -> float:
-        return self.depth_m
+    def __call__(self, seq: int) -> float:
+        """True depth of sample ``seq``, m (NaN if it never came)."""
+        with self._cond:
+            self._cond.wait_for(lambda: seq in self._depth_by_seq, self._wait_s)
+            return self._depth_by_seq.get(seq, math.nan)
 
     def close(self) -> None:
         self._sub.undeclare()
 
 
 def _progress(label: str, done: float, total: float) -> None:
+    """A progress bar on a terminal; one line per finished run otherwise."""
     width = 30
     filled = int(width * done / total) if total else width
-    sys.stderr.write(f"\r  {label:<22} [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}%")
+    if sys.stderr.isatty():
+        end = "\n" if done >= total else ""
+        sys.stderr.write(f"\r  {label:<22} [{'#' * filled}{'.' * (width - filled)}] {100 * done / total:5.1f}%{end}")
+    elif done >= total:
+        sys.stderr.write(f"  {label}: done\n")
     sys.stderr.flush()
 
 
 def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callable[..., Any],
             controller: str, controllers: tuple[str, ...], rate_hz: float, duration_s: float,
-            log_path: Path, label: str) -> dict[str, Any]:
-    """One controller on one (already reset) lockstep simulator; returns its run record."""
+            log_path: Path, label: str, seed: int) -> dict[str, Any]:
+    """One controller on the lockstep simulator, reset to the surface with ``seed``; returns its run record."""
     truth = TruthTracker(session, vehicle_id)
-    link = ZenohLink(vehicle_id, session=session)
+    link = ZenohLink(vehicle_id, session=session, reliable=True)
+    sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=seed)
+    sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
                      trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name)
     try:
@@ -87,8 +111,9 @@ def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callabl
             for k in range(1, chunks + 1):
                 loop.run(duration_s * k / chunks)
                 _progress(label, k, chunks)
-            sys.stderr.write("\n")
             summary = loop.summary()
+            if summary.final_state != "ARMED" or loop.failsafe_count:
+                raise RuntimeError(f"{label}: left ARMED during the run ({loop.safety.reason}); see {log_path}")
     finally:
         link.close()
         truth.close()
@@ -111,6 +136,13 @@ def score_log(path: Path, rate_hz: float) -> tuple[dict[str, Any], RunSeries]:
     return record, RunSeries(f["t_s"] - t0, f["truth_depth_m"], f["ref_depth_m"], f["heave_force_cmd_n"])
 
 
+def _setup_record(case: str, status: dict[str, Any]) -> dict[str, Any]:
+    """What the simulator did to the plant and the sensors in this case (for reviewers)."""
+    scenario = load_scenario(case)
+    keep = ("physics_dt_s", "esc_timeout_s", "control_period_s", "n_thrusters", "scenario", "vehicle")
+    return {"scenario": asdict(scenario), "simulator": {k: status.get(k) for k in keep}}
+
+
 def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str], seed: int,
                    rate_hz: float, duration_s: float | None, out_dir: Path) -> dict[str, Any]:
     """Fly every (case, controller) pair; write results.json and the figures; return the results."""
@@ -126,15 +158,13 @@ def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str
         vid = f"exp-{Path(case).stem}"
         with SimProcess(vehicle=vehicle, scenario=case, vehicle_id=vid, seed=seed, lockstep=True) as sim:
             with open_session(connect=[sim.endpoint]) as session:
-                results["setup"][case] = sim_admin(session, vid, "status").get("status", {})
+                results["setup"][Path(case).stem] = _setup_record(case, sim_admin(session, vid, "status")["status"])
                 series: dict[str, RunSeries] = {}
                 case_results: dict[str, Any] = {}
                 for ctrl in controllers:
-                    sim_admin(session, vid, "reset", depth_m=0.0, seed=seed)
-                    sim_admin(session, vid, "lockstep", enabled=True, period_s=1.0 / rate_hz)
                     log = out_dir / f"{Path(case).stem}-{ctrl}.csv"
                     run = fly_one(session, vid, params, make_controller, ctrl, available, rate_hz, duration,
-                                  log, f"{Path(case).stem}/{ctrl}")
+                                  log, f"{Path(case).stem}/{ctrl}", seed)
                     metrics, series[ctrl] = score_log(log, rate_hz)
                     case_results[ctrl] = {**metrics, "ticks": run["ticks"], "missed_ticks": run["missed_ticks"],
                                           "log": log.name}

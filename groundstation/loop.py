@@ -109,13 +109,13 @@ class ControlLoop:
         cfg: loop configuration.
         recorder: per-tick log, or None.
         operator: operator port, or None.
-        truth_depth: returns the simulator's true depth (scoring only), or None.
+        truth_depth: the simulator's true depth at a telemetry seq (scoring only), or None.
         clock / sleep: injected time sources.
     """
 
     def __init__(self, link: VehicleLink, params: VehicleParams, make_controller: ControllerFactory,
                  cfg: LoopConfig, recorder: Recorder | None = None, operator: OperatorPort | None = None,
-                 truth_depth: Callable[[], float] | None = None,
+                 truth_depth: Callable[[int], float] | None = None,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
         self.link, self.params, self.cfg = link, params, cfg
         self.recorder, self.operator, self.truth_depth = recorder, operator, truth_depth
@@ -143,6 +143,7 @@ class ControlLoop:
         self.commands: tuple[float, ...] = (0.0,) * params.n_thrusters
         self.saturated = False
         self.alarm: dict[str, Any] | None = None
+        self.failsafe_count = 0
         self._last_depth_stamp = math.nan
         self._telemetry: Telemetry | None = None
         self._events: list[str] = []
@@ -170,6 +171,11 @@ class ControlLoop:
     def _problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
         if not self.link.stats().connected and telemetry is not None:
             return "vehicle link lost"
+        if self.cfg.lockstep and telemetry is not None:
+            # Lockstep time is the simulator's: each tick waits for the sample its previous
+            # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
+            # age of a sample says nothing and must not make a run non-deterministic.
+            now_s = telemetry.received_s
         return telemetry_problem(telemetry, now_s, self.cfg.safety)
 
     def _estimate(self, t: Telemetry) -> None:
@@ -234,7 +240,7 @@ class ControlLoop:
         nan = math.nan
         depth = t.depth_m if t is not None else nan
         att = (t.roll_rad, t.pitch_rad, t.yaw_rad) if t is not None else (nan, nan, nan)
-        truth = self.truth_depth() if self.truth_depth is not None else nan
+        truth = self.truth_depth(t.seq) if self.truth_depth is not None and t is not None else nan
         values = (
             self.tick_count, round(late_us, 1), self.safety.state.value, self.controller_name,
             ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2,
@@ -253,6 +259,7 @@ class ControlLoop:
             return
         self._events.append(f"{tr.old.value}->{tr.new.value}: {tr.reason}")
         if tr.new == SafetyState.FAILSAFE:
+            self.failsafe_count += 1
             self.alarm = {"text": f"FAILSAFE: {tr.reason}", "since_s": self.t_s, "acked": False}
 
     def _drain_operator(self, now_s: float) -> None:
@@ -428,7 +435,9 @@ class ControlLoop:
         while self.clock() < deadline and not self.stop_requested.is_set():
             if self.cfg.lockstep:
                 t = self.link.wait_newer(self._lockstep_seq, min(0.5, self.cfg.lockstep_timeout_s))
-                if t is not None:
+                if t is None:
+                    self._send_zero()  # a lockstep simulator publishes once per command it gets
+                else:
                     self._lockstep_seq = t.seq
             else:
                 t = self.link.latest()

@@ -1,7 +1,7 @@
 """The zenoh face of the simulated vehicle: keys and payloads from ``drivers.wire``.
 
 Declared on a session its owner opened (and closes): express publishers for
-``telemetry`` and ``truth`` (congestion: drop), a callback subscriber on
+``telemetry`` and ``truth`` (congestion: drop in real time, block in lockstep), a callback subscriber on
 ``command`` (decoded and validated here; rejects are handed to the vehicle
 with the decoder's reason), the ``sim/admin`` queryable and the
 ``alive/vehicle`` liveliness token.
@@ -31,19 +31,28 @@ class ZenohFace:
     def __init__(self, sim: Any, session: Any, vehicle_id: str) -> None:
         self._sim = sim
         k = lambda leaf: wire.key(vehicle_id, leaf)  # noqa: E731
-        drop = zenoh.CongestionControl.DROP
+        drop, block = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
         self._admin_key = k(wire.SIM_ADMIN)
-        self._telemetry = session.declare_publisher(k(wire.TELEMETRY), express=True, congestion_control=drop)
-        self._truth = session.declare_publisher(k(wire.TRUTH), express=True, congestion_control=drop)
+        # Real time: drop rather than queue under congestion (fresh data beats old data).
+        # Lockstep: block, because one lost sample would stall the exchange.
+        self._publishers = {
+            lockstep: (session.declare_publisher(k(wire.TRUTH), express=True, congestion_control=cc),
+                       session.declare_publisher(k(wire.TELEMETRY), express=True, congestion_control=cc))
+            for lockstep, cc in ((False, drop), (True, block))
+        }
         self._sub = session.declare_subscriber(k(wire.COMMAND), self._on_command)
         self._queryable = session.declare_queryable(self._admin_key, self._on_admin)
         self._token = session.liveliness().declare_token(k(wire.ALIVE_VEHICLE))
         self._encoding = zenoh.Encoding.APPLICATION_JSON
 
     def publish(self, telemetry: Telemetry, truth: GroundTruth) -> None:
-        """Put one telemetry sample and its ground truth (dropped, never queued, under congestion)."""
-        self._telemetry.put(wire.encode_telemetry(telemetry, truth.time_s))
-        self._truth.put(wire.encode_truth(truth))
+        """Put the ground truth, then the telemetry sample of the same step (same seq).
+
+        Truth goes first so a client woken by the telemetry finds its truth already sent.
+        """
+        truth_pub, telemetry_pub = self._publishers[bool(self._sim.lockstep)]
+        truth_pub.put(wire.encode_truth(truth))
+        telemetry_pub.put(wire.encode_telemetry(telemetry, truth.time_s))
 
     def _on_command(self, sample: Any) -> None:
         received_ns = time.perf_counter_ns()
@@ -68,7 +77,8 @@ class ZenohFace:
 
     def close(self) -> None:
         """Undeclare every entity (the session stays open)."""
-        for entity in (self._token, self._queryable, self._sub, self._truth, self._telemetry):
+        pubs = [p for pair in self._publishers.values() for p in pair]
+        for entity in (self._token, self._queryable, self._sub, *pubs):
             try:
                 entity.undeclare()
             except Exception:

@@ -25,7 +25,7 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
     params = load_vehicle(vehicle)
     make, names = controller_factory(params, vehicle, None)
     session = open_session(connect=[endpoint])
-    link = ZenohLink(vehicle_id, session=session)
+    link = ZenohLink(vehicle_id, session=session, reliable=lockstep)
     rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
                      trajectory=trajectory, vehicle_id=vehicle_id,
