@@ -30,7 +30,6 @@ Only MANUAL mode is emulated: in other modes the thrusters stay neutral.
 from __future__ import annotations
 
 import math
-import os
 import select
 import threading
 import time
@@ -38,19 +37,12 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # must precede the pymavlink import
-from pymavlink import mavutil  # noqa: E402
+from drivers import mavlink_codec as codec
+from drivers.ardusub_mixing import Mixer, mix, mixer_from_allocation
+from drivers.mavlink_conn import A, MavConnection
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import Telemetry, ThrusterCommand
 
-if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
-    mavutil.set_dialect("ardupilotmega")
-
-from drivers import mavlink_codec as codec  # noqa: E402
-from drivers.ardusub_mixing import Mixer, mix, mixer_from_allocation  # noqa: E402
-from drivers.mavlink_signing import install_signing, signing_counters  # noqa: E402
-from groundstation.core.params import VehicleParams  # noqa: E402
-from groundstation.core.types import Telemetry, ThrusterCommand  # noqa: E402
-
-A = mavutil.mavlink
 DEFAULT_GCS_SYSID = 200
 STREAMED = {
     A.MAVLINK_MSG_ID_SCALED_PRESSURE2: "depth", A.MAVLINK_MSG_ID_SCALED_PRESSURE: "baro",
@@ -109,7 +101,6 @@ class MavlinkFace:
         self._channels = tuple(passthrough_channels) if passthrough_channels else tuple(range(1, self._n + 1))
         self._pilot_timeout_s, self._surface_hpa, self._depth_cfg = pilot_timeout_s, surface_pressure_hpa, depth
         self._clock = clock
-        self._lock = threading.Lock()  # the pymavlink object, shared by the receive and simulator threads
         self._state = threading.Lock()
         self._closed = False
         self._counts: dict[str, int] = {}
@@ -130,9 +121,7 @@ class MavlinkFace:
         self._rx_ns = 0
         self._last_sample: tuple[Telemetry, int] | None = None
         self._latency_us: deque[float] = deque(maxlen=200_000)
-        self._conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
-        if signing_key is not None:
-            install_signing(self._conn, signing_key)
+        self._conn = MavConnection(url, sysid, compid, signing_key)  # shared by the receive and sim threads
         if start_disarmed:
             sim.set_armed(False)  # ArduSub boots disarmed
         sim.add_listener(self._on_sample)
@@ -154,7 +143,7 @@ class MavlinkFace:
         """Counters: malformed, bad_signature, ignored_not_gcs, pilot_inputs, pilot_failsafes, ..."""
         with self._state:
             out = {k: float(v) for k, v in self._counts.items()}
-        out.update(signing_counters(self._conn))
+        out.update(self._conn.signing_counters())
         return out
 
     def latency_us(self) -> list[float]:
@@ -174,8 +163,7 @@ class MavlinkFace:
             except (KeyError, ValueError):
                 pass
         self._thread.join(timeout=2.0)
-        with self._lock:
-            self._conn.close()
+        self._conn.close()
 
     def __enter__(self) -> "MavlinkFace":
         return self
@@ -201,8 +189,7 @@ class MavlinkFace:
         if not due:
             return
         due.sort(key=lambda item: item[0] == A.MAVLINK_MSG_ID_SCALED_PRESSURE2)  # depth last: it completes a sample
-        with self._lock:
-            self._send_stream([msg_id for msg_id, _ in due], telemetry, boot_ms)
+        self._send_stream([msg_id for msg_id, _ in due], telemetry, boot_ms)
 
     def _stream_message(self, msg_id: int, t: Telemetry, boot_ms: int) -> Any:
         """The pymavlink message of one streamed id for sample ``t``."""
@@ -224,17 +211,10 @@ class MavlinkFace:
     def _send_stream(self, msg_ids: Sequence[int], t: Telemetry, boot_ms: int) -> None:
         """Send the messages of one sample in one datagram (one wake-up of the receiver).
 
-        The caller holds ``self._lock``. MAVLink over UDP allows several
-        packets per datagram; depth goes last so the sample is complete when
-        the ground station reads it.
+        MAVLink over UDP allows several packets per datagram; depth goes last so
+        the sample is complete when the ground station reads it.
         """
-        mav = self._conn.mav
-        buf = bytearray()
-        for msg_id in msg_ids:
-            buf += self._stream_message(msg_id, t, boot_ms).pack(mav)
-            mav.seq = (mav.seq + 1) % 256
-            mav.total_packets_sent += 1
-        self._conn.write(bytes(buf))
+        self._conn.send_batch([self._stream_message(msg_id, t, boot_ms) for msg_id in msg_ids])
         if A.MAVLINK_MSG_ID_SCALED_PRESSURE2 in msg_ids:
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()
@@ -254,12 +234,11 @@ class MavlinkFace:
 
     def _drain(self) -> None:
         for _ in range(256):
-            with self._lock:
-                try:
-                    msg = self._conn.recv_msg()
-                except (OSError, ValueError) as err:
-                    self._count(f"recv_error:{type(err).__name__}")
-                    return
+            try:
+                msg = self._conn.recv()
+            except (OSError, ValueError) as err:
+                self._count(f"recv_error:{type(err).__name__}")
+                return
             if msg is None:
                 return
             self._rx_ns = time.perf_counter_ns()
@@ -278,8 +257,7 @@ class MavlinkFace:
         for msg_id, default_s in WALL_STREAMED.items():
             if now >= self._next_wall.get(msg_id, -math.inf):
                 self._next_wall[msg_id] = now + self._intervals_wall.get(msg_id, default_s)
-                with self._lock:
-                    self._send_wall(msg_id)
+                self._send_wall(msg_id)
         armed = bool(self.sim.armed)
         if armed and not self._failsafe and now - self._last_input_s > self._pilot_timeout_s:
             self._pilot_failsafe()
@@ -287,17 +265,16 @@ class MavlinkFace:
             self._apply(now)  # keep the ESC timeout fed while holding (real time only)
 
     def _send_wall(self, msg_id: int) -> None:
-        mav = self._conn.mav
         if msg_id == A.MAVLINK_MSG_ID_HEARTBEAT:
             armed = bool(self.sim.armed)
             base = A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (A.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-            mav.heartbeat_send(A.MAV_TYPE_SUBMARINE, A.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self._mode,
-                               A.MAV_STATE_ACTIVE if armed else A.MAV_STATE_STANDBY)
+            self._conn.send("heartbeat", A.MAV_TYPE_SUBMARINE, A.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self._mode,
+                            A.MAV_STATE_ACTIVE if armed else A.MAV_STATE_STANDBY)
         else:
             sensors = A.MAV_SYS_STATUS_SENSOR_3D_GYRO | A.MAV_SYS_STATUS_SENSOR_3D_ACCEL | \
                 A.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
             errors = min(65535, self._counts.get("malformed", 0) + self._counts.get("bad_signature", 0))
-            mav.sys_status_send(sensors, sensors, sensors, 100, 16000, -1, -1, 0, errors, 0, 0, 0, 0)
+            self._conn.send("sys_status", sensors, sensors, sensors, 100, 16000, -1, -1, 0, errors, 0, 0, 0, 0)
 
     # ---- commands ---------------------------------------------------------------------------------
     def _on_command_long(self, msg: Any) -> None:
@@ -319,8 +296,7 @@ class MavlinkFace:
         else:
             result = A.MAV_RESULT_UNSUPPORTED
         self._count(f"command:{cmd}")
-        with self._lock:
-            self._conn.mav.command_ack_send(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._conn.send("command_ack", cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
 
     def _send_now(self, msg_id: int) -> None:
         """Send one message at once with the newest sample (a simulator in lockstep waits for us)."""
@@ -329,8 +305,7 @@ class MavlinkFace:
             return
         sample = self._last_sample
         if sample is not None and msg_id in STREAMED:
-            with self._lock:
-                self._send_stream([msg_id], sample[0], sample[1])
+            self._send_stream([msg_id], sample[0], sample[1])
 
     def _arm(self, armed: bool) -> int:
         self.sim.set_armed(armed)
@@ -414,8 +389,7 @@ class MavlinkFace:
             self._failsafe = True
             self._rc.update({ch: codec.PWM_NEUTRAL_US for ch in range(1, 9)})
             self._counts["pilot_failsafes"] = self._counts.get("pilot_failsafes", 0) + 1
-        with self._lock:
-            self._conn.mav.statustext_send(A.MAV_SEVERITY_CRITICAL, b"Lost manual control")
+        self._conn.send("statustext", A.MAV_SEVERITY_CRITICAL, b"Lost manual control")
         if not getattr(self.sim, "lockstep", False):
             self._apply(self._clock())
 
@@ -458,9 +432,7 @@ class MavlinkFace:
         if name not in params:
             return  # ArduPilot stays silent about unknown parameters
         index = list(params).index(name)
-        with self._lock:
-            self._conn.mav.param_value_send(name.encode(), params[name], A.MAV_PARAM_TYPE_REAL32,
-                                            len(params), index)
+        self._conn.send("param_value", name.encode(), params[name], A.MAV_PARAM_TYPE_REAL32, len(params), index)
 
     _handlers: dict[str, Callable[["MavlinkFace", Any], None]] = {
         "COMMAND_LONG": _on_command_long, "SET_MODE": _on_set_mode,

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from config.load import load_vehicle
+from drivers.mavlink_conn import A, mavutil
 from drivers.mavlink_link import MavlinkLink
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import ThrusterCommand
@@ -23,10 +24,6 @@ from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
 from tests.conftest import free_port, wait_for
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
-
-A = mavutil.mavlink
 HEAVY: VehicleParams = load_vehicle("bluerov2_heavy")
 KEY = bytes(range(1, 33))
 WRONG_KEY = bytes(range(101, 133))
@@ -93,7 +90,9 @@ def raw_sender(to_port: int, sysid: int, key: bytes | None = None) -> Any:
 
 def face_port(face: MavlinkFace) -> int:
     """The UDP port the face sends from (and receives on)."""
-    return int(face._conn.port.getsockname()[1])
+    port = face._conn.local_port
+    assert port is not None
+    return port
 
 
 def true_depth_m(sim: SimVehicle) -> float:
@@ -261,7 +260,7 @@ def test_a_restarted_vehicle_is_asked_again_and_telemetry_recovers(gap_s: float)
 def test_malformed_bytes_are_counted_and_do_not_stop_either_side() -> None:
     with vehicle() as sim, face_and_link(sim) as (face, link):
         first = first_sample(link)
-        link_port = int(link._conn.port.getsockname()[1])
+        link_port = link._conn.local_port
         frame = bytearray(raw_frame())
         frame[-1] ^= 0xFF  # bad CRC
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as junk:
