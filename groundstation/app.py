@@ -127,7 +127,10 @@ def run_from_args(args: argparse.Namespace) -> int:
         if args.headless:
             _headless_printer(loop, printer_stop)
         freeze_gc()
-        summary = loop.run(args.duration)
+        try:
+            summary = loop.run(args.duration)
+        finally:
+            loop.finish()
         printer_stop.set()
         print(f"groundstation run: done ticks={summary.ticks} missed={summary.missed} "
               f"p99_late_us={summary.p99_late_us:.0f} state={summary.final_state} log={summary.log_path}",

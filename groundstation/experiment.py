@@ -97,13 +97,15 @@ def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callabl
     """One controller on the lockstep simulator, reset to the surface with ``seed``; returns its run record."""
     truth = TruthTracker(session, vehicle_id)
     link = ZenohLink(vehicle_id, session=session, reliable=True)
-    sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=seed)
     sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
+    first_seq = int(sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=seed)["status"]["next_seq"])
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
                      trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name)
     try:
         with Recorder(log_path, params.n_thrusters) as rec:
             loop = ControlLoop(link, params, make_controller, cfg, recorder=rec, truth_depth=truth)
+            if not loop.expect_lockstep_sample(first_seq):
+                raise RuntimeError(f"{label}: the simulator's first sample after reset never came")
             ok, reason = loop.arm_when_ready(timeout_s=10.0)
             if not ok:
                 raise RuntimeError(f"{label}: could not arm: {reason}")

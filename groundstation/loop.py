@@ -399,14 +399,17 @@ class ControlLoop:
 
     # ---- running ------------------------------------------------------------------
     def run(self, duration_s: float | None = None) -> LoopSummary:
-        """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``."""
+        """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
+
+        May be called again to continue (durations count from the first tick). Call
+        ``finish()`` when done, to leave the vehicle with zero thrust.
+        """
         n_ticks = math.inf if duration_s is None else round(duration_s * self.cfg.rate_hz)
         self.started_s = self.clock()
         if self.cfg.lockstep:
             self._run_lockstep(n_ticks)
         else:
             self._run_realtime(n_ticks)
-        self._send_zero()
         return self.summary()
 
     def _run_realtime(self, n_ticks: float) -> None:
@@ -424,6 +427,22 @@ class ControlLoop:
             self.tick(telemetry, self.clock())
             if telemetry is not None:
                 self._lockstep_seq = telemetry.seq
+
+    def expect_lockstep_sample(self, seq: int, timeout_s: float = 5.0) -> bool:
+        """Lockstep: make sample ``seq`` (announced by a simulator reset) the next one used.
+
+        Older samples still in flight are skipped, so a run starts from exactly the
+        same state every time (deterministic experiments). Returns False on timeout.
+        """
+        deadline = self.clock() + timeout_s
+        latest = self.link.latest()
+        while latest is None or latest.seq < seq:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                return False
+            latest = self.link.wait_newer(latest.seq if latest is not None else -1, remaining)
+        self._lockstep_seq = seq - 1
+        return latest.seq == seq
 
     def arm_when_ready(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         """Wait for usable telemetry, run one disarmed tick to prime the estimator, then arm.
@@ -449,6 +468,10 @@ class ControlLoop:
             if not self.cfg.lockstep:
                 self.sleep(self.period_s)
         return False, reason
+
+    def finish(self) -> None:
+        """Send zero thrust, disarmed (the last command of a session)."""
+        self._send_zero()
 
     def _send_zero(self) -> None:
         try:

@@ -210,6 +210,7 @@ class SimVehicle:
                 "esc_timeout_s": sim.esc_timeout_s, "n_thrusters": sim.n_thrusters,
                 "commands_received": self._counters["commands"],
                 "telemetry_published": self._counters["published"],
+                "next_seq": self._seq,
                 "rebased": self._counters["rebased"],
                 "listener_errors": self._counters["listener_errors"],
                 "rejected": self._rejects.total(), "rejects": self._rejects.snapshot(),

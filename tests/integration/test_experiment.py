@@ -1,0 +1,62 @@
+"""A shortened Table I experiment over zenoh in lockstep: contract of results.json, figures, determinism."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from groundstation.cli import main
+
+CASES = ("nominal", "disturbed")
+CONTROLLERS = ("pd", "rpd", "pid")
+RUN_KEYS = ("rmse_z_m", "max_abs_err_z_m", "duration_s", "ticks", "missed_ticks")
+
+
+def _run(out: Path, seconds: float = 3.0) -> dict:
+    argv = ["experiment", "--vehicle", "leonard", "--seed", "11", "--duration", str(seconds), "--out", str(out)]
+    for c in CASES:
+        argv += ["--case", c]
+    for c in CONTROLLERS:
+        argv += ["--controller", c]
+    assert main(argv) == 0
+    return json.loads((out / "results.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("exp1")
+    return out, _run(out)
+
+
+def test_results_follow_the_contract(first_run: tuple[Path, dict]) -> None:
+    out, results = first_run
+    assert results["vehicle"] == "leonard" and results["rate_hz"] == 100 and results["seed"] == 11
+    assert set(results["cases"]) == set(CASES)
+    for case in CASES:
+        assert set(results["cases"][case]) == set(CONTROLLERS)
+        for ctrl in CONTROLLERS:
+            run = results["cases"][case][ctrl]
+            for key in RUN_KEYS:
+                assert key in run, f"{case}/{ctrl} lacks {key}"
+            assert math.isfinite(run["rmse_z_m"]) and 0 < run["rmse_z_m"] < 0.05
+            assert run["ticks"] >= 295 and run["missed_ticks"] == 0
+            assert run["duration_s"] == pytest.approx(3.0, abs=0.05)
+    for key in ("gains", "setup"):
+        assert key in results
+    assert results["setup"]["disturbed"]["scenario"]["name"] == "disturbed"
+
+
+def test_a_figure_per_case_is_written(first_run: tuple[Path, dict]) -> None:
+    out, _ = first_run
+    for case in CASES:
+        png = out / f"{case}.png"
+        assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_same_seed_gives_identical_results(first_run: tuple[Path, dict], tmp_path: Path) -> None:
+    out, _ = first_run
+    _run(tmp_path)
+    assert (tmp_path / "results.json").read_text() == (out / "results.json").read_text()
