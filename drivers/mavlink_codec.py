@@ -159,6 +159,22 @@ def attitude_problem(values: Sequence[float]) -> str | None:
     return None
 
 
+def imu_fields(roll_rad: float, pitch_rad: float, rates_rad_s: Sequence[float]) -> tuple[int, ...]:
+    """SCALED_IMU2 fields for a vehicle at rest in this attitude (what the simulator's face sends).
+
+    Accelerometer: the specific force of gravity in body axes, mG (1000 = 1 g);
+    gyro: the body rates, mrad/s; magnetometer 0; temperature 20.00 degC.
+    """
+    sp, cp = math.sin(pitch_rad), math.cos(pitch_rad)
+    sr, cr = math.sin(roll_rad), math.cos(roll_rad)
+    acc = (1000.0 * sp, -1000.0 * sr * cp, -1000.0 * cr * cp)
+
+    def i16(v: float) -> int:
+        return int(max(-32768, min(32767, round(v))))
+
+    return (*(i16(a) for a in acc), *(i16(1000.0 * w) for w in rates_rad_s), 0, 0, 0, 2000)
+
+
 # ---- ArduSub pilot input (MANUAL_CONTROL / RC) ------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class PilotGains:
@@ -333,9 +349,13 @@ class SeqTracker:
     def update(self, seq: int) -> "SeqTracker":
         """Account for one packet with sequence number ``seq`` (0..255)."""
         if self.last is None:
-            return SeqTracker(seq, 1, 0)
+            return SeqTracker(seq, self.received + 1, self.lost)
         gap = (seq - self.last - 1) % 256
         return SeqTracker(seq, self.received + 1, self.lost + (gap if gap < 128 else 0))
+
+    def restarted_by(self, seq: int) -> bool:
+        """True if ``seq`` looks like a restarted sender: 0 where 0 is not next (a hint, not proof)."""
+        return seq == 0 and self.last is not None and self.last != 255
 
     @property
     def loss_fraction(self) -> float:

@@ -324,7 +324,13 @@ class MavlinkLink:
 
     def _track_seq(self, src: tuple[int, int], seq: int) -> None:
         with self._cond:
-            self._seqs[src] = self._seqs.get(src, codec.SeqTracker()).update(seq)
+            tracker = self._seqs.get(src, codec.SeqTracker())
+            if tracker.restarted_by(seq):  # a sender starts at 0: probably rebooted, ask again
+                self._counts["seq_resets"] = self._counts.get("seq_resets", 0) + 1
+                self._request_due = True
+                self._assembler.expect_new_boot()
+                tracker = codec.SeqTracker(None, tracker.received, tracker.lost)
+            self._seqs[src] = tracker.update(seq)
 
     def _on_heartbeat(self, msg: Any, src: tuple[int, int]) -> None:
         if msg.type != A.MAV_TYPE_SUBMARINE or msg.autopilot == A.MAV_AUTOPILOT_INVALID:

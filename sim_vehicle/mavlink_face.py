@@ -204,7 +204,8 @@ class MavlinkFace:
             return mav.attitude_encode(boot_ms, t.roll_rad, t.pitch_rad, t.yaw_rad,
                                        t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
         if kind == "imu":
-            return mav.scaled_imu2_encode(boot_ms, *_imu_fields(t))
+            return mav.scaled_imu2_encode(boot_ms, *codec.imu_fields(t.roll_rad, t.pitch_rad, (
+                t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)))
         servo = list(self._servo[:16]) + [0] * (16 - min(16, self._n))
         return mav.servo_output_raw_encode(boot_ms * 1000 % 2**32, 0, *servo)
 
@@ -439,17 +440,6 @@ class MavlinkFace:
         "PARAM_REQUEST_READ": _on_param_request_read,
         "MANUAL_CONTROL": _on_manual_control, "RC_CHANNELS_OVERRIDE": _on_rc_override,
     }
-
-
-def _imu_fields(t: Telemetry) -> tuple[int, ...]:
-    """SCALED_IMU2 fields: the static specific force of the attitude (mg), body rates (mrad/s)."""
-    g_mg = 1000.0
-    sp, cp = math.sin(t.pitch_rad), math.cos(t.pitch_rad)
-    sr, cr = math.sin(t.roll_rad), math.cos(t.roll_rad)
-    acc = (g_mg * sp, -g_mg * sr * cp, -g_mg * cr * cp)
-    gyro = (t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
-    clamp = lambda v: int(max(-32768, min(32767, round(v))))  # noqa: E731
-    return (*(clamp(a) for a in acc), *(clamp(1000.0 * w) for w in gyro), 0, 0, 0, 2000)
 
 
 def add_cli_arguments(ap: Any) -> None:

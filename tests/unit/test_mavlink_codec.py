@@ -82,6 +82,12 @@ def test_attitude_problems() -> None:
     assert codec.attitude_problem((0, 0, 0, 0, 99.0, 0)) == "out of range"
 
 
+def test_imu_fields_hold_gravity_in_body_axes_and_the_rates() -> None:
+    assert codec.imu_fields(0.0, 0.0, (0.0, 0.0, 0.0)) == (0, 0, -1000, 0, 0, 0, 0, 0, 0, 2000)
+    xacc, yacc, zacc, p, q, r, *_ = codec.imu_fields(0.0, math.pi / 6, (0.1, -0.2, 50.0))
+    assert (xacc, yacc, zacc) == (500, 0, -866) and (p, q, r) == (100, -200, 32767)
+
+
 # ---- ArduSub MANUAL_CONTROL / RC --------------------------------------------------------------
 def test_manual_control_neutral_and_full_scale_match_ardusub() -> None:
     full = codec.PilotGains(gain=1.0)
@@ -251,6 +257,7 @@ def test_seq_tracker_counts_gaps_with_wraparound_and_ignores_backward_jumps() ->
     t = t.update(3).update(200)  # duplicate, then a restarted sender far behind
     assert t.lost == 3
     assert t.loss_fraction == pytest.approx(3 / 12)
+    assert t.restarted_by(0) and not t.update(255).restarted_by(0) and not codec.SeqTracker().restarted_by(0)
 
 
 # ---- signing keys -----------------------------------------------------------------------------
