@@ -10,6 +10,7 @@ status is handed to it without blocking.
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import time
@@ -299,7 +300,10 @@ class ControlLoop:
             return
         previous = self.last_force_n
         self.controller.reset(meas, previous)
-        probe, _ = self.controller.step(meas, self.ref, 0.0)
+        # Controllers with state (RPD, PID) start at ``previous`` by themselves; a stateless
+        # one (PD) cannot, so whatever step remains is hidden by a decaying offset. The probe
+        # steps a copy, so the controller's own state is not advanced twice.
+        probe, _ = copy.deepcopy(self.controller).step(meas, self.ref, self.period_s)
         self.bumpless_offset_n = previous - probe
 
     def _start_trajectory(self) -> None:
