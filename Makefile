@@ -5,6 +5,8 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
+MAVPROXY := $(VENV)/.mavproxy
+
 .PHONY: run test bench experiment clean
 
 $(STAMP): pyproject.toml
@@ -13,10 +15,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# MAVProxy headless (for the router test), without its 1 GB of GUI dependencies
+# (vtk, opencv, matplotlib wx): its pure-Python wheel with --no-deps plus what the
+# router needs. If it cannot be installed, the router test skips and says why.
+$(MAVPROXY): $(STAMP)
+	-$(BIN)/pip install --quiet pyserial defusedxml pynmeagps && $(BIN)/pip install --quiet --no-deps mavproxy && touch $(MAVPROXY)
+
 run: $(STAMP)
 	$(BIN)/groundstation
 
-test: $(STAMP)
+test: $(STAMP) $(MAVPROXY)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

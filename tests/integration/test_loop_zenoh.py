@@ -72,7 +72,7 @@ def test_realtime_loop_tracks_without_missed_ticks(controller: str, seconds: flo
     assert rmse < 0.01 and max_err < 0.03, (rmse, max_err)
 
 
-def test_pd_rpd_switch_mid_run_is_bumpless(tmp_path: Path) -> None:
+def test_controller_switches_mid_run_are_bumpless(tmp_path: Path) -> None:
     with SimProcess(vehicle_id="sw", lockstep=True, seed=5, scenario="disturbed") as sim:
         with loop_against(sim.endpoint, "sw", tmp_path / "sw.csv", controller="rpd", lockstep=True,
                           trajectory="hold:0.3") as loop:
@@ -81,7 +81,7 @@ def test_pd_rpd_switch_mid_run_is_bumpless(tmp_path: Path) -> None:
             assert loop.arm_when_ready(10.0)[0]
             loop.run(loop.t_s + 15.0)  # let the observer take up the extra buoyancy
             steps = []
-            for name in ("pd", "rpd", "pd"):
+            for name in ("pd", "rpd", "pid", "rpd", "pd"):
                 before = loop.last_force_n
                 ok, _ = loop.handle("set_controller", {"name": name}, loop.clock())
                 assert ok
