@@ -86,7 +86,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         return 2
     log_path = None if args.no_log else Path(args.log) if args.log else default_log_path(args.id)
     period_s = 1.0 / args.rate
-    cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, controller=args.controller,
+    cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
                      vehicle_name=params.name,
                      safety=SafetyConfig(stale_after_s=max(3 * period_s, 0.1)))

@@ -6,7 +6,9 @@ Shape (design.md §10), medians and tails in microseconds:
 - ``loop``: lateness of the real-time control loop against the real-time
   simulator over zenoh at 100, 500 and 1000 Hz (``p50_late_us``, ``p99_late_us``,
   ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
-  (10 s; the issue suggests 60 s — pass ``--loop-seconds 60`` for that);
+  (10 s; the issue suggests 60 s — pass ``--loop-seconds 60`` for that), plus
+  ``1000_spin200us`` (the same with a 200 us busy-wait before each deadline);
+  the process asks for timer slack 1 ns and SCHED_FIFO (``tuning`` says what it got);
 - ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
   command computed from N, measured by the simulator, with the loop in
   lockstep so the figure is the pipeline's latency, not the scheduling phase;
@@ -75,7 +77,7 @@ def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
     return out
 
 
-def bench_loop(rate_hz: float, seconds: float) -> dict[str, float]:
+def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str, float]:
     """The real-time loop at ``rate_hz`` against a real-time simulator process over zenoh."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
@@ -83,7 +85,7 @@ def bench_loop(rate_hz: float, seconds: float) -> dict[str, float]:
         link = ZenohLink("bench", session=session)
         try:
             cfg = LoopConfig(rate_hz=rate_hz, controller="rpd", controllers=names, trajectory="hold:0.3",
-                             vehicle_id="bench")
+                             vehicle_id="bench", spin_us=spin_us)
             loop = ControlLoop(link, params, make, cfg)
             ok, reason = loop.arm_when_ready(10.0)
             if not ok:
@@ -121,13 +123,15 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
     """Gather every figure; write ``bench.json``; return it."""
-    tune_process()
-    result: dict[str, Any] = {"step_us": bench_steps(5000 if quick else 20000)}
+    tuning = tune_process(realtime=True)
+    result: dict[str, Any] = {"tuning": tuning, "step_us": bench_steps(5000 if quick else 20000)}
+    print("tuning:", ",".join(tuning) or "none", flush=True)
     print("step_us:", json.dumps(result["step_us"]), flush=True)
     result["loop"] = {}
-    for rate in (100, 500, 1000):
-        result["loop"][str(rate)] = bench_loop(float(rate), loop_seconds)
-        print(f"loop {rate} Hz:", json.dumps(result["loop"][str(rate)]), flush=True)
+    for rate, spin_us, label in ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"),
+                                 (1000, 200.0, "1000_spin200us")):
+        result["loop"][label] = bench_loop(float(rate), loop_seconds, spin_us)
+        print(f"loop {label}:", json.dumps(result["loop"][label]), flush=True)
     zen = bench_zenoh_latency(3.0 if quick else 10.0)
     result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
     try:

@@ -36,6 +36,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--headless", action="store_true", help="print a one-line status every second")
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
+    p.add_argument("--spin-us", type=float, default=0.0,
+                   help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")
     p.add_argument("--thrust-path", default="wrench", choices=("wrench", "pwm"),
                    help="MAVLink only: MANUAL_CONTROL wrench or per-thruster PWM pass-through")
     p.add_argument("--signing-key", default=None,

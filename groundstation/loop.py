@@ -63,6 +63,7 @@ class LoopConfig:
         rate_hz: control rate, Hz.
         lockstep: wait for the simulator's telemetry each tick instead of the clock.
         lockstep_timeout_s: how long a lockstep tick waits before FAILSAFE.
+        spin_us: busy-wait this long before each deadline (0 = sleep only), us.
         status_rate_hz: operator status publication rate, Hz.
         controller: initial controller name.
         controllers: names the operator may select.
@@ -76,6 +77,7 @@ class LoopConfig:
     rate_hz: float = 100.0
     lockstep: bool = False
     lockstep_timeout_s: float = 1.0
+    spin_us: float = 0.0
     status_rate_hz: float = 20.0
     controller: str = "rpd"
     controllers: tuple[str, ...] = ("pd", "rpd")
@@ -417,7 +419,7 @@ class ControlLoop:
         return self.summary()
 
     def _run_realtime(self, n_ticks: float) -> None:
-        ticker = Ticker(self.period_s, self.clock, self.sleep)
+        ticker = Ticker(self.period_s, self.clock, self.sleep, self.cfg.spin_us * 1e-6)
         while self.tick_count < n_ticks and not self.stop_requested.is_set():
             _, late_us, missed = ticker.wait()
             self.stats.add(late_us, missed)

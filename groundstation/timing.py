@@ -89,6 +89,9 @@ class Ticker:
     period_s: float
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], None] = time.sleep
+    spin_s: float = 0.0
+    """Sleep only to ``deadline - spin_s``, then busy-wait: sub-10 us lateness for CPU
+    (ecosystem notes §6: 200 us of spin costs ~15 % of a core at 1 kHz). 0 = pure sleep."""
 
     def __post_init__(self) -> None:
         self.start_s = self.clock()
@@ -96,9 +99,11 @@ class Ticker:
 
     def wait(self) -> tuple[float, float, int]:
         """Sleep to the next deadline; returns (deadline_s, late_us, missed_periods)."""
-        remaining = self.next_s - self.clock()
+        remaining = self.next_s - self.clock() - self.spin_s
         if remaining > 0:
             self.sleep(remaining)
+        while self.spin_s > 0 and self.clock() < self.next_s:
+            pass
         now = self.clock()
         late = now - self.next_s
         missed = int(late // self.period_s) if late >= self.period_s else 0

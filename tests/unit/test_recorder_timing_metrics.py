@@ -117,3 +117,25 @@ def test_hold_segments_and_settling_time() -> None:
     m = compute_metrics(ref + err, ref, rate, np.zeros_like(t), dt)
     assert m.settling_time_s[0] == pytest.approx(2.0, abs=2 * dt)
     assert not math.isnan(m.settling_time_s[0])
+
+
+def test_ticker_spin_wakes_on_the_deadline_not_before() -> None:
+    clock = FakeClock()
+    slept: list[float] = []
+
+    def sleep(s: float) -> None:
+        slept.append(s)
+        clock.sleep(s)
+
+    class SpinClock:
+        """Each read advances 50 us, as a busy-wait loop would see time pass."""
+
+        def __call__(self) -> float:
+            clock.now += 50e-6
+            return clock.now
+
+    ticker = Ticker(0.01, SpinClock(), sleep, spin_s=0.001)
+    ticker.wait()
+    d, late_us, missed = ticker.wait()
+    assert slept and max(slept) < 0.01 - 0.001 + 1e-9  # slept only to deadline - spin
+    assert 0.0 <= late_us < 200.0 and missed == 0
