@@ -179,7 +179,9 @@ class GroundStationApp(App[int]):
         for panel in self.panels:
             panel.show(status)
         self.alarm_banner.show(status)
-        self.sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · t={t_s:.1f} s"
+        sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')}"
+        if sub_title != self.sub_title:  # the header re-renders on every change
+            self.sub_title = sub_title
 
     def _note_changes(self, old: dict[str, Any] | None, new: dict[str, Any]) -> None:
         """Log state, controller, trajectory and alarm changes in the events panel."""

@@ -22,7 +22,7 @@ from groundstation.embedded import ChildProcess
 from groundstation.sim_process import SimProcess, free_tcp_port
 from groundstation.tui.client import LoopClient
 
-SCREENSHOTS = Path(__file__).parent / "__screenshots__"
+SCREENSHOTS = Path(__file__).resolve().parents[2] / "out" / "tui"  # review these SVGs (gitignored)
 STATUS_TIMEOUT_S = 30.0
 
 

@@ -28,13 +28,19 @@ def loop_says(rig: Rig, predicate: Any) -> Any:
 
 
 def shown_state(app: GroundStationApp) -> str | None:
-    status = app.query_one(StatePanel).status
+    """The safety state the operator sees (the state panel's last drawn status)."""
+    status = app.query_one(StatePanel).drawn
     return None if status is None else status.get("state")
 
 
 async def attached(pilot: Any, app: GroundStationApp) -> None:
     await until(pilot, lambda: app.status is not None and not app.query_one(LoopLostBanner).lost,
                 what="the TUI to show the loop's status")
+
+
+def drawn_since(app: GroundStationApp, seq: int) -> bool:
+    """Every panel has drawn a status at least as new as ``seq`` (for a consistent screenshot)."""
+    return all(p.drawn is not None and p.drawn.get("seq", -1) >= seq for p in app.panels)
 
 
 def last_result(app: GroundStationApp, cmd: str) -> Any:
@@ -46,7 +52,7 @@ def last_result(app: GroundStationApp, cmd: str) -> Any:
 
 @pytest.mark.asyncio
 async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -> None:
-    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint], window_s=20.0)
     async with app.run_test(size=(120, 40)) as pilot:
         await attached(pilot, app)
         assert rig.observer.latest()["state"] == "DISARMED"
@@ -78,9 +84,12 @@ async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -
         await until(pilot, loop_says(rig, lambda s: s["trajectory_running"] and s["trajectory"] == "paper"),
                     what="the paper trajectory to start")
         assert rig.observer.latest()["trajectory_time_s"] < 1.0
-        await until(pilot, lambda: app.depth_plot.redraws > 3 and app.depth_plot.sample_count > 20,
-                    what="the depth plot to draw")
-        SCREENSHOTS.mkdir(exist_ok=True)
+        await until(pilot, loop_says(rig, lambda s: s["trajectory_time_s"] > 7.0), timeout_s=30.0,
+                    what="7 s of the paper trajectory (the descent, for the screenshot)")
+        seq = rig.observer.latest()["seq"]
+        await until(pilot, lambda: drawn_since(app, seq) and app.depth_plot.sample_count > 100,
+                    what="the panels and plots to draw")
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
         app.save_screenshot(filename="main_120x40.svg", path=str(SCREENSHOTS))
 
         await pilot.press("x")
@@ -161,7 +170,9 @@ async def test_killing_the_simulator_shows_failsafe_alarm_and_refused_arm_reason
         await until(pilot, lambda: app.query_one(AlarmBanner).active, what="the alarm banner")
         reason = rig.observer.latest()["reason"]
         assert reason and reason in str(app.query_one(StatePanel).render())
-        SCREENSHOTS.mkdir(exist_ok=True)
+        seq = rig.observer.latest()["seq"]
+        await until(pilot, lambda: drawn_since(app, seq), what="the panels to draw the FAILSAFE status")
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
         app.save_screenshot(filename="failsafe_80x24.svg", path=str(SCREENSHOTS))
 
         await pilot.press("a", "y")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from itertools import groupby
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -173,8 +174,12 @@ class LinePlot(Widget):
         for row in range(canvas.height):
             out.append(labels.get(row, "").rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
                        else " " * (GUTTER - 1) + "│", style="grey62")
-            for char, layer in canvas.row(row):
-                out.append(char, style=styles[layer] if layer >= 0 else None)
+            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
+                chars = "".join(char for char, _ in run)
+                if layer < 0:
+                    out.append(" " * len(chars))
+                else:
+                    out.append(chars, style=styles[layer])
             out.append("\n")
         out.append(" " * (GUTTER - 1) + "└", style="grey62")
         out.append(_x_axis(plot_w, self.window_s), style="grey62")

@@ -28,11 +28,14 @@ class StatusPanel(Widget):
     """Base: throttled rendering of the newest status (``format`` does the work)."""
 
     DEFAULT_CSS = "StatusPanel { height: auto; }"
-    REDRAW_HZ = 10.0
+    REDRAW_HZ = 5.0
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
         self.status: dict[str, Any] | None = None
+        self.drawn: dict[str, Any] | None = None  # the status on screen now
+        self._lines = 1  # height of the last render (a change needs a new layout)
+        self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
         self._dirty = False
         self._timer: Timer | None = None
 
@@ -47,12 +50,23 @@ class StatusPanel(Widget):
     def _redraw_if_dirty(self) -> None:
         if self._dirty:
             self._dirty = False
-            self.refresh(layout=True)
+            text = self._text()
+            self._cache = (self.content_size.width, self.status, text)
+            self.refresh(layout=len(text.split()) != self._lines)  # re-layout only if the height changes
 
-    def render(self) -> Text:
+    def _text(self) -> Text:
         if self.status is None:
             return Text("no status yet", style="dim")
         return self.format(self.status, max(self.content_size.width, 10))
+
+    def render(self) -> Text:
+        width, status, text = self._cache
+        if width != self.content_size.width or status is not self.status:
+            text = self._text()
+            self._cache = (self.content_size.width, self.status, text)
+        self.drawn = self.status
+        self._lines = len(text.split())
+        return text
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
