@@ -1,13 +1,15 @@
 """MAVLink latency benchmark and a headless MAVProxy router (``latency_us.mavlink_udp``).
 
-``bench_mavlink_latency`` runs the real simulator in its own process
-(``sim-vehicle --mavlink udpout:...``, real time), our ``MavlinkLink`` and the
-real control loop in lockstep with the link's samples (so each command answers
-the newest sample and the figure is the pipeline's latency, not the loop's
-scheduling phase). The simulator measures it: from publishing telemetry seq N
-(which the face turns into SCALED_PRESSURE2) to receiving the command its face
-decoded from the MANUAL_CONTROL that answered N. The same is measured with a
-MAVProxy router in between when MAVProxy is installed.
+``bench_mavlink_latency`` runs the real simulator and its MAVLink face in
+their own process (real time), our ``MavlinkLink`` and the real control loop
+in lockstep with the link's samples (so each command answers the newest
+sample and the figure is the pipeline's latency, not the loop's scheduling
+phase). ``p50``/``p99``: measured by the face, from sending the sample's
+datagram (ending with SCALED_PRESSURE2) to decoding the MANUAL_CONTROL that
+answers it. ``sim_p50``/``sim_p99``: measured by the simulator, from
+publishing the sample to receiving the thruster command the face made of that
+MANUAL_CONTROL (so it adds the simulator's other faces and the face's mixing).
+The same is measured with a MAVProxy router in between when it is installed.
 
 On a machine with two or more CPUs the simulator (and MAVProxy) run on the
 last CPU and the ground station on the others, as one would deploy them; the
@@ -127,30 +129,65 @@ def _controllers(params: Any, vehicle: str) -> tuple[Any, tuple[str, ...]]:
     return make, tuple(names)
 
 
+def _percentiles(samples: list[float]) -> dict[str, float]:
+    data = sorted(samples)
+    if not data:
+        return {"p50": float("nan"), "p99": float("nan"), "n": 0}
+    pick = lambda q: data[min(len(data) - 1, int(q * (len(data) - 1) + 0.5))]  # noqa: E731
+    return {"p50": pick(0.5), "p99": pick(0.99), "n": len(data)}
+
+
+def serve_vehicle(url: str, vehicle: str) -> None:
+    """The vehicle side (its own process): a real-time ``SimVehicle`` with its ``MavlinkFace``.
+
+    Prints ``ready``, runs until SIGTERM, then prints one JSON line: the face's
+    sample-out -> command-in times and the simulator's publish -> command-applied times.
+    """
+    import json
+
+    from config.load import load_vehicle
+    from sim_vehicle.mavlink_face import MavlinkFace
+    from sim_vehicle.scenario import load_scenario
+    from sim_vehicle.server import SimVehicle
+
+    stop: list[int] = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    sim = SimVehicle(load_vehicle(vehicle), load_scenario("nominal"), seed=1)
+    face = MavlinkFace(sim, url)
+    sim.start()
+    print("ready", flush=True)
+    while not stop:
+        time.sleep(0.05)
+    sim_lat = sim.stats()["latency_us"]
+    print(json.dumps({"face": _percentiles(face.latency_us()), "sim": sim_lat}), flush=True)
+    face.close()
+    sim.close()
+
+
 def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]:
+    import json
+
     from config.load import load_vehicle
     from drivers.mavlink_link import MavlinkLink
-    from drivers.zenoh_session import open_session
     from groundstation.loop import ControlLoop, LoopConfig
-    from groundstation.sim_process import SimProcess, sim_admin
 
     sim_cpu, gs_cpus = _cpus()
     gs_port = free_udp_port()
     face_port = free_udp_port() if via_mavproxy else gs_port
-    extra = ["--mavlink", f"udpout:127.0.0.1:{face_port}"]
     prefix = ["taskset", "-c", str(sim_cpu)] if sim_cpu is not None and shutil.which("taskset") else []
     params = load_vehicle(vehicle)
     make, names = _controllers(params, vehicle)
     before = os.sched_getaffinity(0) if gs_cpus else None
     router = MavproxyRouter(face_port, gs_port, sim_cpu).start() if via_mavproxy else None
-    sim = SimProcess(vehicle=vehicle, vehicle_id="mavlat", seed=1, extra_args=extra)
-    sim.argv = prefix + sim.argv
+    proc = subprocess.Popen([*prefix, sys.executable, "-m", "drivers.mavlink_bench", "--serve-vehicle",
+                             f"udpout:127.0.0.1:{face_port}", vehicle], stdout=subprocess.PIPE, text=True)
     try:
-        sim.start()
+        assert proc.stdout is not None
+        if proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("mavlink latency bench: the vehicle process did not start")
         if gs_cpus:
             os.sched_setaffinity(0, gs_cpus)
-        with open_session(connect=[sim.endpoint]) as session, \
-                MavlinkLink(f"udpin:127.0.0.1:{gs_port}", params=params, rate_hz=100.0) as link:
+        with MavlinkLink(f"udpin:127.0.0.1:{gs_port}", params=params, rate_hz=100.0) as link:
             if not link.wait_connected(ROUTER_STARTUP_S):
                 raise RuntimeError("no vehicle heartbeat over MAVLink" + (f":\n{router.output()}" if router else ""))
             cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="pd", controllers=names,
@@ -159,17 +196,21 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]
             ok, reason = loop.arm_when_ready(10.0)
             if not ok:
                 raise RuntimeError(f"mavlink latency bench: could not arm: {reason}")
-            sim_admin(session, "mavlat", "status")  # warm the admin path before the window
-            time.sleep(0.5)
             loop.run(loop.t_s + seconds)
-            lat = sim_admin(session, "mavlat", "status")["status"]["latency_us"]
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=10.0)
+        lat = json.loads(out.strip().splitlines()[-1])
     finally:
         if before is not None:
             os.sched_setaffinity(0, before)
-        sim.stop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5.0)
         if router is not None:
             router.stop()
-    return {"p50": float(lat["p50"]), "p99": float(lat["p99"]), "n": int(lat["n"]), "pinned": sim_cpu is not None}
+    face, sim = lat["face"], lat["sim"]
+    return {"p50": float(face["p50"]), "p99": float(face["p99"]), "n": int(face["n"]),
+            "sim_p50": float(sim["p50"]), "sim_p99": float(sim["p99"]), "pinned": sim_cpu is not None}
 
 
 def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
@@ -198,4 +239,7 @@ def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
 if __name__ == "__main__":
     import json
 
-    print(json.dumps(bench_mavlink_latency(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=2))
+    if len(sys.argv) == 4 and sys.argv[1] == "--serve-vehicle":
+        serve_vehicle(sys.argv[2], sys.argv[3])
+    else:
+        print(json.dumps(bench_mavlink_latency(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=2))
