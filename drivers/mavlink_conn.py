@@ -11,9 +11,9 @@ for a few tens of microseconds. Signing is installed with the fixes of
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-import threading
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # must precede the pymavlink import: selects the MAVLink 2 dialects

@@ -12,12 +12,13 @@ non-blocking arm/disarm for the loop's ``armed`` flag.
 
 Telemetry: one sample per depth message (depth from pressure, see
 ``mavlink_codec``), carrying the newest ATTITUDE. Vehicle stamps are made
-monotonic across reboots. ``send`` maps the loop's normalised per-thruster
-commands either to a body wrench (thrust curve + allocation) and then, through
-the calibrated per-axis force map of ArduSub's mixer, to MANUAL_CONTROL or
-RC_CHANNELS_OVERRIDE ("wrench" path); or to one servo PWM per thruster on
-RC pass-through channels ("pwm" path). Only messages from the vehicle's system
-id are used; COMMAND_ACKs are matched by command and by our system id.
+monotonic across reboots. ``send`` turns the loop's normalised per-thruster
+commands into one pilot-input message (``mavlink_output.ThrustEncoder``): on
+the "wrench" path, the MANUAL_CONTROL (or RC_CHANNELS_OVERRIDE) axes whose
+ArduSub MANUAL-mode mix reproduces the commands; on the "pwm" path, one servo
+PWM per thruster on RC pass-through channels. Only messages from the
+vehicle's system id are used; COMMAND_ACKs are matched by command and by our
+system id (``mavlink_commands``).
 
 The traffic of both directions goes to a ``.tlog`` if asked (8-byte
 big-endian microsecond UNIX time, then the raw packet), readable by
@@ -117,7 +118,7 @@ class MavlinkLink:
         self._thread.start()
 
     def _init_state(self) -> None:
-        self._cond = threading.Condition()  # guards everything below; notified on new samples and acks
+        self._cond = threading.Condition()  # guards everything below; notified on new samples and heartbeats
         self._closed = False
         self._latest: Telemetry | None = None
         self._arrivals: deque[float] = deque(maxlen=64)
