@@ -33,16 +33,22 @@ _SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
 
 
 def parse_url(url: str) -> tuple[str, int | None]:
-    """pymavlink device string and serial baud from our URL (``serial:/dev/ttyACM0:115200``).
+    """pymavlink device string and serial baud (None for sockets) from our URL.
+
+    ``udpin:H:P``, ``udpout:H:P``, ``tcp:H:P``, ``tcpin:H:P`` go to pymavlink as
+    they are; ``serial:/dev/ttyACM0:115200``, ``/dev/ttyACM0`` or
+    ``/dev/ttyUSB0,57600`` open a serial port (default 115200 baud).
 
     Raises:
         LinkError: an unknown scheme.
     """
-    if url.startswith("serial:"):
-        dev, _, baud = url[len("serial:"):].rpartition(":")
-        return (dev, int(baud)) if baud.isdigit() and dev else (url[len("serial:"):], 115200)
+    serial = url[len("serial:"):] if url.startswith("serial:") else url if url.startswith(("/dev/", "COM")) else None
+    if serial is not None:
+        dev, _, baud = serial.replace(",", ":").rpartition(":")
+        return (dev, int(baud)) if baud.isdigit() and dev else (serial, 115200)
     if url.split(":", 1)[0] not in _SCHEMES:
-        raise LinkError(f"mavlink URL {url!r}: expected udpin:|udpout:|tcp:|tcpin:HOST:PORT or serial:DEV[:BAUD]")
+        raise LinkError(f"mavlink URL {url!r}: expected udpin:|udpout:|tcp:|tcpin:HOST:PORT, "
+                        "serial:DEV[:BAUD] or /dev/DEV[:BAUD]")
     return url, None
 
 

@@ -282,3 +282,16 @@ def test_signing_key_sources(tmp_path: object) -> None:
         load_signing_key(d / "missing.key")
     assert "missing.key" in str(err.value)
     assert raw.hex() not in key_fingerprint(raw) and len(key_fingerprint(raw)) == 8
+
+
+def test_link_urls() -> None:
+    from drivers.link import LinkError
+    from drivers.mavlink_conn import parse_url
+
+    assert parse_url("udpin:0.0.0.0:14550") == ("udpin:0.0.0.0:14550", None)
+    assert parse_url("tcp:192.168.2.2:5760") == ("tcp:192.168.2.2:5760", None)
+    assert parse_url("serial:/dev/ttyACM0:57600") == ("/dev/ttyACM0", 57600)
+    assert parse_url("/dev/ttyUSB0,921600") == ("/dev/ttyUSB0", 921600)
+    assert parse_url("/dev/ttyACM0") == ("/dev/ttyACM0", 115200)
+    with pytest.raises(LinkError, match="expected"):
+        parse_url("http://vehicle")
