@@ -102,3 +102,17 @@ async def test_estop_key_works_over_a_dialog_and_the_palette_lists_every_command
         await until(pilot, lambda: any(r.cmd == "estop" for r in app.results), timeout_s=10.0,
                     what="the e-stop request")
         assert not any(r.cmd == "arm" for r in app.results)
+
+
+@pytest.mark.slow
+@pytest.mark.asyncio
+async def test_quit_and_stop_shuts_the_loop_down_after_confirmation(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(120, 40)) as pilot:
+        await until(pilot, lambda: app.status is not None, what="the loop's status")
+        await pilot.press("Q", "n")  # cancelled: nothing sent
+        assert rig.loop.running() and not any(r.cmd == "shutdown" for r in app.results)
+        await pilot.press("Q", "y")
+        await until(pilot, lambda: not rig.loop.running(), what="the control loop to exit")
+    assert rig.loop.proc is not None and rig.loop.proc.returncode == 0
+    assert [r.ok for r in app.results if r.cmd == "shutdown"] == [True]

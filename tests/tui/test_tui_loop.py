@@ -103,8 +103,6 @@ async def test_keys_arm_switch_controller_start_trajectory_and_estop(rig: Rig) -
         await until(pilot, lambda: not app.query_one(AlarmBanner).active, what="the banner to go")
 
 
-@pytest.mark.xfail(strict=True, reason="loop bug: a bumpless switch to pid while armed raises "
-                   "'dt_s must be finite and > 0' (reported to the lead)")
 @pytest.mark.asyncio
 async def test_controller_key_cycles_through_every_listed_controller(rig: Rig) -> None:
     app = make_app(rig.vehicle_id, [rig.loop_endpoint])

@@ -204,7 +204,7 @@ def _loop_line(status: dict[str, Any]) -> Text:
     loop = status.get("loop") or {}
     line = Text("loop ", style="bold grey62")
     rate = f"{num(loop.get('achieved_hz'), '.1f')}/{num(loop.get('rate_hz'), '.0f')} Hz"
-    fields = (("rate", rate),
+    fields = (("t", num(status.get("t_s"), ".1f", "s")), ("rate", rate),
               ("late p50", num(loop.get("p50_late_us"), ".0f")),
               ("p99", num(loop.get("p99_late_us"), ".0f")),
               ("max", num(loop.get("max_late_us"), ".0f", "µs")),
