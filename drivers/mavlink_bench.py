@@ -1,8 +1,8 @@
 """MAVLink latency benchmark and a headless MAVProxy router (``latency_us.mavlink_udp``).
 
 ``bench_mavlink_latency`` runs the real simulator and its MAVLink face in
-their own process (real time), our ``MavlinkLink`` and the real control loop
-in lockstep with the link's samples (so each command answers the newest
+their own process (lockstep, like the zenoh figure, and again in real time),
+our ``MavlinkLink`` and the real control loop in lockstep with the link's samples (so each command answers the newest
 sample and the figure is the pipeline's latency, not the loop's scheduling
 phase). ``p50``/``p99``: measured by the face, from sending the sample's
 datagram (ending with SCALED_PRESSURE2) to decoding the MANUAL_CONTROL that
@@ -23,6 +23,7 @@ modules; it uses system id 255, which is why our ground station does not.
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 import os
 import shutil
@@ -137,8 +138,8 @@ def _percentiles(samples: list[float]) -> dict[str, float]:
     return {"p50": pick(0.5), "p99": pick(0.99), "n": len(data)}
 
 
-def serve_vehicle(url: str, vehicle: str) -> None:
-    """The vehicle side (its own process): a real-time ``SimVehicle`` with its ``MavlinkFace``.
+def serve_vehicle(url: str, vehicle: str, lockstep: bool = True) -> None:
+    """The vehicle side (its own process): a ``SimVehicle`` with its ``MavlinkFace``.
 
     Prints ``ready``, runs until SIGTERM, then prints one JSON line: the face's
     sample-out -> command-in times and the simulator's publish -> command-applied times.
@@ -152,9 +153,11 @@ def serve_vehicle(url: str, vehicle: str) -> None:
 
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    sim = SimVehicle(load_vehicle(vehicle), load_scenario("nominal"), seed=1)
+    sim = SimVehicle(load_vehicle(vehicle), load_scenario("nominal"), seed=1, lockstep=lockstep)
     face = MavlinkFace(sim, url)
     sim.start()
+    gc.collect()
+    gc.freeze()  # as sim-vehicle does: no long collector pauses in the measurement
     print("ready", flush=True)
     while not stop:
         time.sleep(0.05)
@@ -164,12 +167,13 @@ def serve_vehicle(url: str, vehicle: str) -> None:
     sim.close()
 
 
-def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]:
+def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = True) -> dict[str, Any]:
     import json
 
     from config.load import load_vehicle
     from drivers.mavlink_link import MavlinkLink
     from groundstation.loop import ControlLoop, LoopConfig
+    from groundstation.timing import freeze_gc, tune_process
 
     sim_cpu, gs_cpus = _cpus()
     gs_port = free_udp_port()
@@ -180,7 +184,8 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]
     before = os.sched_getaffinity(0) if gs_cpus else None
     router = MavproxyRouter(face_port, gs_port, sim_cpu).start() if via_mavproxy else None
     proc = subprocess.Popen([*prefix, sys.executable, "-m", "drivers.mavlink_bench", "--serve-vehicle",
-                             f"udpout:127.0.0.1:{face_port}", vehicle], stdout=subprocess.PIPE, text=True)
+                             f"udpout:127.0.0.1:{face_port}", vehicle, "lockstep" if lockstep else "realtime"],
+                            stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
         if proc.stdout.readline().strip() != "ready":
@@ -196,6 +201,8 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]
             ok, reason = loop.arm_when_ready(10.0)
             if not ok:
                 raise RuntimeError(f"mavlink latency bench: could not arm: {reason}")
+            tune_process()
+            freeze_gc()  # as ``groundstation run`` does
             loop.run(loop.t_s + seconds)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=10.0)
@@ -215,14 +222,20 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str) -> dict[str, Any]
 
 def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
                           mavproxy: bool | None = None) -> dict[str, Any]:
-    """``latency_us.mavlink_udp``: ``{"p50", "p99", "n", "pinned", "mavproxy": {...}}``, microseconds.
+    """``latency_us.mavlink_udp``: ``{"p50", "p99", "n", "sim_p50", "sim_p99", "pinned",
+    "realtime": {...}, "mavproxy": {...}}``, microseconds.
+
+    The headline figures use a lockstep simulator, like ``latency_us.zenoh`` (the
+    simulator is idle while the command travels); ``realtime`` repeats it with
+    the simulator's physics running in real time beside its face.
 
     Args:
-        seconds: measuring window per configuration.
+        seconds: loop time measured per configuration.
         vehicle: preset.
         mavproxy: also measure through MAVProxy (None: when it is installed).
     """
     result = _one_run(seconds, False, vehicle)
+    result["realtime"] = _one_run(seconds, False, vehicle, lockstep=False)
     available, why = mavproxy_available()
     if mavproxy is None:
         mavproxy = available
@@ -239,7 +252,7 @@ def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
 if __name__ == "__main__":
     import json
 
-    if len(sys.argv) == 4 and sys.argv[1] == "--serve-vehicle":
-        serve_vehicle(sys.argv[2], sys.argv[3])
+    if len(sys.argv) == 5 and sys.argv[1] == "--serve-vehicle":
+        serve_vehicle(sys.argv[2], sys.argv[3], sys.argv[4] == "lockstep")
     else:
         print(json.dumps(bench_mavlink_latency(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0), indent=2))
