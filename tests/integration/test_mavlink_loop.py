@@ -57,7 +57,11 @@ def factory(name: str, gains: Any) -> Any:
 
 
 class TruthTap:
-    """The simulator's newest true depth, from its listener API."""
+    """The simulator's newest true depth, from its listener API.
+
+    The loop asks by telemetry seq, but MAVLink does not carry the simulator's
+    seq; in lockstep the newest truth is the one of the sample being used.
+    """
 
     def __init__(self, sim: SimVehicle) -> None:
         self.depth_m = math.nan
@@ -66,7 +70,7 @@ class TruthTap:
     def _on_sample(self, telemetry: Any, truth: Any) -> None:
         self.depth_m = float(truth.eta[2])
 
-    def __call__(self) -> float:
+    def __call__(self, seq: int = -1) -> float:
         return self.depth_m
 
 
