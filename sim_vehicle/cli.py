@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mavlink", metavar="URL", help="also expose the ArduSub-like MAVLink face, "
                                                      "e.g. udpout:127.0.0.1:14550")
     ap.add_argument("--bench", action="store_true", help="print rtf.inproc and rtf.lockstep_zenoh as JSON")
+    from sim_vehicle.mavlink_face import add_cli_arguments
+
+    add_cli_arguments(ap)
     return ap
 
 
@@ -71,12 +74,10 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any]:
     return load_vehicle(args.vehicle), load_scenario(args.scenario)
 
 
-def _mavlink_face(sim: Any, url: str) -> Any:
-    try:
-        from sim_vehicle.mavlink_face import MavlinkFace
-    except ImportError as err:
-        raise ImportError(f"--mavlink needs sim_vehicle.mavlink_face, which cannot be imported: {err}") from err
-    return MavlinkFace(sim, url)
+def _mavlink_face(sim: Any, url: str, args: argparse.Namespace) -> Any:
+    from sim_vehicle.mavlink_face import face_from_args
+
+    return face_from_args(sim, url, args)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -101,7 +102,7 @@ def _serve(args: argparse.Namespace) -> int:
                          esc_timeout_s=args.esc_timeout, session=session, armed=not args.disarmed)
         try:
             if args.mavlink:
-                face = _mavlink_face(sim, args.mavlink)
+                face = _mavlink_face(sim, args.mavlink, args)
             sim.start()
             gc.collect()
             gc.freeze()

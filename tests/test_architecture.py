@@ -19,7 +19,9 @@ PURE_MODULES = [
     "groundstation.core.sm_eso", "groundstation.core.rpd", "groundstation.core.reference",
     "groundstation.core.differentiator", "groundstation.core.allocation",
     "groundstation.core.controllers", "groundstation.safety", "groundstation.metrics",
-    "config.load", "drivers.wire",
+    "config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
+    "drivers.mavlink_output", "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
+    "groundstation.core.pid", "groundstation.controller_config",
 ]
 
 
