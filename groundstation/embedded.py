@@ -110,9 +110,12 @@ def _drain(stream: IO[str] | None, path: Path) -> threading.Thread:
         if stream is None:
             return
         with open(path, "a") as out:
-            for line in stream:
-                out.write(line)
-                out.flush()
+            try:
+                for line in stream:
+                    out.write(line)
+                    out.flush()
+            except (ValueError, OSError):  # the pipe was closed when the child was stopped
+                pass
 
     thread = threading.Thread(target=copy, name=f"drain-{path.name}", daemon=True)
     thread.start()
