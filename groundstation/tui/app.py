@@ -41,6 +41,7 @@ class GroundStationApp(App[int]):
         client_factory: builds the client; the app opens it in a thread and closes it on exit.
         nudge_step_m: set-point change per nudge key press, m.
         window_s: width of the scrolling plots, s.
+        target: how to name the loop in banners (default: from the client).
     """
 
     CSS_PATH = "app.tcss"
@@ -51,8 +52,9 @@ class GroundStationApp(App[int]):
 
     def __init__(self, client: LoopClient | None = None, *,
                  client_factory: Callable[[], LoopClient] | None = None,
-                 nudge_step_m: float = 0.05, window_s: float = 60.0) -> None:
+                 nudge_step_m: float = 0.05, window_s: float = 60.0, target: str | None = None) -> None:
         super().__init__()
+        self._target_label = target
         if (client is None) == (client_factory is None):
             raise ValueError("give exactly one of client or client_factory")
         self.client: LoopClient | None = client
@@ -94,7 +96,7 @@ class GroundStationApp(App[int]):
     def _target(self) -> str:
         client = self.client
         if client is None:
-            return "(starting)"
+            return self._target_label or "(starting)"
         return f"{client.vehicle_id} via {', '.join(client.connect) or 'listen'}"
 
     def on_mount(self) -> None:
@@ -342,6 +344,7 @@ def make_app(vehicle_id: str, connect: Sequence[str], **options: Any) -> GroundS
 
     ``options`` go to ``GroundStationApp`` (``nudge_step_m``, ``window_s``).
     """
+    options.setdefault("target", f"{vehicle_id} via {', '.join(connect)}")
     return GroundStationApp(client_factory=lambda: LoopClient(vehicle_id, connect), **options)
 
 
