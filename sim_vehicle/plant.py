@@ -12,8 +12,8 @@ only what the controller's model does not know):
 
 - thrusters: each thruster's thrust follows the static T200-class curve of its
   command (deadband, asymmetric saturation, ``thrust_from_command``) through a
-  first-order lag (``thrust_lag_step``), held constant over one physics step
-  (a zero-order hold, as an ESC updates); tau = B @ thrust (``allocation``).
+  first-order lag, held constant over one physics step (a zero-order hold, as
+  an ESC updates); tau = B @ thrust (``allocation``). See ``thrust_lag``.
 - surface: the hull occupies ``hull_height_m`` below the body origin; when the
   origin rises above the surface (z < 0) the displaced volume, and so the
   buoyancy at the centre of buoyancy, falls linearly, reaching zero at
@@ -26,7 +26,13 @@ only what the controller's model does not know):
   damping changes swap the true parameters at their boundaries; external
   force steps and sines enter as an external wrench.
 
-Pure: no clocks, no I/O; ``advance(duration_s)`` moves simulated time.
+Pure: no clocks, no I/O; ``advance(duration_s)`` and ``run(steps)`` move simulated time.
+
+Speed: when M is diagonal (CG at the body origin, as for the presets) and there
+is no current, a step is RK4 on floats over ``model.diagonal_kernel``, the
+model's own float form of eqs. 1 and 3, called 4 times per step; the general
+path (any M, currents) evaluates ``derivative`` with ``model.body_acceleration``.
+Both compute the same RK4 sums (``tests/unit/test_plant.py`` checks it).
 """
 
 from __future__ import annotations
@@ -39,13 +45,14 @@ from numpy.typing import NDArray
 
 from groundstation.core import frames, model
 from groundstation.core.params import VehicleParams, with_disturbance
-from groundstation.core.thruster import thrust_from_command, thrust_lag_step
+from groundstation.core.thruster import thrust_from_command
 from sim_vehicle.scenario import Disturbance, Scenario
+from sim_vehicle.thrust_lag import ThrustLag
 
 FloatArray = NDArray[np.float64]
 Rows = tuple[tuple[float, float, float], ...]
-_LAG_SNAP_N = 1e-9
-"""Once a thruster is this close to its steady thrust it is set to it (ends the lag work)."""
+_NEVER = 2**62
+"""A step index never reached (no later disturbance boundary)."""
 
 
 class Plant:
@@ -73,7 +80,7 @@ class Plant:
         self.scenario = scenario if scenario is not None else Scenario()
         self._base = true_params
         self._n = true_params.n_thrusters
-        self._alloc = np.array(true_params.allocation)
+        self._lag = ThrustLag(true_params.allocation, self.dt_s)
         self._hull_m = self.scenario.hull_height_m
         self._schedule = self._boundaries()
         self.reset(seed=seed, depth_m=initial_depth_m)
@@ -94,11 +101,8 @@ class Plant:
         self._x = x
         self.step_index = 0
         self._commands = [0.0] * self._n
-        self._target_n = [0.0] * self._n
-        self._thrust_n = [0.0] * self._n
-        self._tau = [0.0] * 6
+        self._lag.reset()
         self._gm = {i: np.zeros(3) for i, d in enumerate(self.scenario.disturbances) if d.kind == "current"}
-        self._next_boundary = -1.0
         self._refresh_disturbances(0.0)
 
     @property
@@ -138,17 +142,19 @@ class Plant:
     @property
     def thrust_n(self) -> tuple[float, ...]:
         """Thrust each thruster produces now (after the lag), N."""
-        return tuple(self._thrust_n)
+        return self._lag.thrust_n
 
     @property
     def tau_body(self) -> FloatArray:
         """Thruster body wrench B @ thrust, N / N m, a copy."""
-        return np.array(self._tau)
+        return np.array(self._lag.tau)
 
     def heave_force_n(self) -> float:
         """Earth-frame vertical force the thrusters deliver now, N (positive down)."""
-        row = frames.rotation_matrix(self._x[3], self._x[4], self._x[5])[2]
-        return float(row @ np.array(self._tau[:3]))
+        roll, pitch = self._x[3], self._x[4]
+        x, y, z = self._lag.tau[:3]
+        # third row of R(Theta): [-sin(pitch), cos(pitch) sin(roll), cos(pitch) cos(roll)]
+        return -math.sin(pitch) * x + math.cos(pitch) * (math.sin(roll) * y + math.cos(roll) * z)
 
     def current_m_s(self) -> FloatArray:
         """Earth-frame water velocity now (mean plus Gauss-Markov), m/s."""
@@ -163,41 +169,56 @@ class Plant:
         """
         if len(commands) != self._n:
             raise ValueError(f"{len(commands)} commands for {self._n} thrusters")
-        values = [float(c) for c in commands]
-        if not all(math.isfinite(c) for c in values):
+        values = list(map(float, commands))
+        if not all(map(math.isfinite, values)):
             raise ValueError(f"thruster commands must be finite, got {values!r}")
+        self._commands = [1.0 if c > 1.0 else -1.0 if c < -1.0 else c for c in values]
+        self._retarget()
+
+    def _retarget(self) -> None:
         tp = self._params.thruster
-        self._commands = [min(1.0, max(-1.0, c)) for c in values]
-        self._target_n = [thrust_from_command(tp, c) for c in self._commands]
+        self._lag.retarget([thrust_from_command(tp, c) for c in self._commands], tp.time_constant_s)
 
     # ------------------------------------------------------------------ time
     def advance(self, duration_s: float) -> int:
         """Integrate ``round(duration_s / dt)`` physics steps; returns the count."""
         steps = int(round(duration_s / self.dt_s))
-        for _ in range(steps):
-            self.step()
+        self.run(steps)
         return steps
 
     def step(self) -> None:
         """One physics step: disturbances, thruster lag (held over the step), then RK4."""
-        t = self.time_s
-        if t >= self._next_boundary:
-            self._refresh_disturbances(t)
-        if self._gm_active:
-            self._step_currents()
-        self._step_thrusters()
-        self._x = self._rk4(t, self._x, self.dt_s)
-        self.step_index += 1
+        self.run(1)
 
-    def _step_thrusters(self) -> None:
-        thrust, target = self._thrust_n, self._target_n
-        if thrust == target:
+    def run(self, steps: int) -> None:
+        """``steps`` physics steps (each as ``step`` describes)."""
+        while steps > 0:
+            if self.step_index >= self._boundary_step:
+                self._refresh_disturbances(self.time_s)
+            n = min(steps, self._boundary_step - self.step_index)
+            self._integrate(n)
+            steps -= n
+
+    def _integrate(self, n: int) -> None:
+        """``n`` steps inside which the active disturbances stay the same."""
+        kernel = None if self._has_current or self._forces else self._kernel
+        if kernel is None:
+            for _ in range(n):
+                if self._gm_active:
+                    self._step_currents()
+                self._lag.step()
+                self._x = self._rk4(self.time_s, self._x, self.dt_s)
+                self.step_index += 1
             return
-        tp, dt = self._params.thruster, self.dt_s
-        for i in range(self._n):
-            new = thrust_lag_step(tp, thrust[i], target[i], dt)
-            thrust[i] = target[i] if abs(new - target[i]) < _LAG_SNAP_N else new
-        self._tau = (self._alloc @ np.array(thrust)).tolist()
+        lag, h, f = self._lag, self.dt_s, kernel.derivative
+        i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
+        x = self._x
+        for _ in range(n):
+            lag.step()
+            t0, t1, t2, t3, t4, t5 = lag.tau
+            new = _rk4_submerged(f, x, (t0 * i0, t1 * i1, t2 * i2, t3 * i3, t4 * i4, t5 * i5), h)
+            self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
+            self.step_index += 1
 
     def _rk4(self, t: float, x: list[float], h: float) -> list[float]:
         hh = 0.5 * h
@@ -216,14 +237,21 @@ class Plant:
             x: the 12-state [eta, nu].
         """
         eta, nu = x[:6], x[6:]
+        tau, kernel = self._lag.tau, self._kernel
+        if kernel is not None and not self._has_current:
+            if self._forces or eta[2] < 0.0:
+                ext = self._external(t, eta, kinematics(eta, nu)[1])
+                tau = [a + b for a, b in zip(tau, ext)]  # type: ignore[arg-type]
+            acc = [a * m for a, m in zip(tau, kernel.inverse_mass)]
+            return list(kernel.derivative(*x[3:], *acc))
         eta_dot, rot = kinematics(eta, nu)
         ext = self._external(t, eta, rot)
         if not self._has_current:
-            return eta_dot + model.body_acceleration(self._params, eta, nu, self._tau, ext).tolist()
+            return eta_dot + model.body_acceleration(self._params, eta, nu, tau, ext).tolist()
         cx, cy, cz = self._current
         v_c = [rot[0][i] * cx + rot[1][i] * cy + rot[2][i] * cz for i in range(3)]
         nu_r = [nu[0] - v_c[0], nu[1] - v_c[1], nu[2] - v_c[2], nu[3], nu[4], nu[5]]
-        nu_dot = model.body_acceleration(self._params, eta, nu_r, self._tau, ext).tolist()
+        nu_dot = model.body_acceleration(self._params, eta, nu_r, tau, ext).tolist()
         p, q, r = nu[3], nu[4], nu[5]
         # d/dt (R^T V_c) = -omega x v_c
         nu_dot[0] -= q * v_c[2] - r * v_c[1]
@@ -274,7 +302,8 @@ class Plant:
         """Recompute the active set at a schedule boundary (buoyancy, damping, currents, forces)."""
         active = [d for d in self.scenario.disturbances if d.active(t)]
         self._params = _disturbed_params(self._base, active)
-        self._target_n = [thrust_from_command(self._params.thruster, c) for c in self._commands]
+        self._kernel = model.diagonal_kernel(self._params)
+        self._retarget()
         self._forces = [d for d in active if d.kind in ("force_step", "force_sine")]
         self._currents = [(i, d) for i, d in enumerate(self.scenario.disturbances)
                           if d.kind == "current" and d.active(t)]
@@ -283,7 +312,14 @@ class Plant:
         self._current = self._current_now()
         self._cob = self._params.cob_m.tolist()
         later = [b for b in self._schedule if b > t + 0.5 * self.dt_s]
-        self._next_boundary = later[0] if later else math.inf
+        self._boundary_step = self._first_step_at(later[0]) if later else _NEVER
+
+    def _first_step_at(self, t_s: float) -> int:
+        """The first step index k (after now) with k * dt >= t_s."""
+        k = max(self.step_index + 1, int(t_s / self.dt_s) - 1)
+        while k * self.dt_s < t_s:
+            k += 1
+        return k
 
     def _step_currents(self) -> None:
         for i, d in self._currents:
@@ -297,6 +333,45 @@ class Plant:
         for i, d in self._currents:
             total += np.asarray(d.velocity_m_s) + self._gm[i]
         return total.tolist()
+
+
+def _rk4_submerged(f: model.StateDerivative, x: list[float], acc: tuple[float, ...],
+                   h: float) -> list[float] | None:
+    """``Plant._rk4`` on the diagonal kernel ``f`` with no external wrench, on floats.
+
+    The same sums as ``_rk4`` over ``derivative`` (so the same result, bit for
+    bit), unrolled. Returns None if any stage is above the surface (z < 0),
+    where the lost buoyancy needs ``derivative``.
+    """
+    X, Y, Z, f0, t0, s0, u0, v0, w0, p0, q0, r0 = x
+    a0, a1, a2, a3, a4, a5 = acc
+    hh = 0.5 * h
+    if Z < 0.0:
+        return None
+    A0, A1, A2, A3, A4, A5, A6, A7, A8, A9, A10, A11 = f(
+        f0, t0, s0, u0, v0, w0, p0, q0, r0, a0, a1, a2, a3, a4, a5)
+    if Z + hh * A2 < 0.0:
+        return None
+    B0, B1, B2, B3, B4, B5, B6, B7, B8, B9, B10, B11 = f(
+        f0 + hh * A3, t0 + hh * A4, s0 + hh * A5, u0 + hh * A6, v0 + hh * A7, w0 + hh * A8,
+        p0 + hh * A9, q0 + hh * A10, r0 + hh * A11, a0, a1, a2, a3, a4, a5)
+    if Z + hh * B2 < 0.0:
+        return None
+    C0, C1, C2, C3, C4, C5, C6, C7, C8, C9, C10, C11 = f(
+        f0 + hh * B3, t0 + hh * B4, s0 + hh * B5, u0 + hh * B6, v0 + hh * B7, w0 + hh * B8,
+        p0 + hh * B9, q0 + hh * B10, r0 + hh * B11, a0, a1, a2, a3, a4, a5)
+    if Z + h * C2 < 0.0:
+        return None
+    D0, D1, D2, D3, D4, D5, D6, D7, D8, D9, D10, D11 = f(
+        f0 + h * C3, t0 + h * C4, s0 + h * C5, u0 + h * C6, v0 + h * C7, w0 + h * C8,
+        p0 + h * C9, q0 + h * C10, r0 + h * C11, a0, a1, a2, a3, a4, a5)
+    h6 = h / 6.0
+    return [X + h6 * (A0 + 2.0 * (B0 + C0) + D0), Y + h6 * (A1 + 2.0 * (B1 + C1) + D1),
+            Z + h6 * (A2 + 2.0 * (B2 + C2) + D2), f0 + h6 * (A3 + 2.0 * (B3 + C3) + D3),
+            t0 + h6 * (A4 + 2.0 * (B4 + C4) + D4), s0 + h6 * (A5 + 2.0 * (B5 + C5) + D5),
+            u0 + h6 * (A6 + 2.0 * (B6 + C6) + D6), v0 + h6 * (A7 + 2.0 * (B7 + C7) + D7),
+            w0 + h6 * (A8 + 2.0 * (B8 + C8) + D8), p0 + h6 * (A9 + 2.0 * (B9 + C9) + D9),
+            q0 + h6 * (A10 + 2.0 * (B10 + C10) + D10), r0 + h6 * (A11 + 2.0 * (B11 + C11) + D11)]
 
 
 def _disturbed_params(base: VehicleParams, active: list[Disturbance]) -> VehicleParams:

@@ -109,6 +109,19 @@ class Sensors:
             candidates.append((step_index // period + 1) * period + delay)
         return max(step_index + 1, min(candidates))
 
+    def next_event_step(self, step_index: int) -> int:
+        """The first physics step after ``step_index`` at which ``update`` samples or publishes.
+
+        ``update`` at any step before it changes nothing and returns False.
+        """
+        d, a = self.depth_period_steps, self.attitude_period_steps
+        nxt = min((step_index // d + 1) * d, (step_index // a + 1) * a)
+        if self._depth_queue:
+            nxt = min(nxt, self._depth_queue[0][0])
+        if self._att_queue:
+            nxt = min(nxt, self._att_queue[0][0])
+        return max(nxt, step_index + 1)
+
     def update(self, step_index: int, eta: Sequence[float], nu: Sequence[float]) -> bool:
         """Sample what is due at ``step_index`` (plant state at that step) and publish what is ready.
 
@@ -145,11 +158,12 @@ class Sensors:
 
     def _measure_attitude(self, eta: Sequence[float], nu: Sequence[float], t: float) -> AttitudeSample:
         cfg = self.attitude_cfg
-        n = self._rng_att.standard_normal(6).tolist()
-        bias = self.gyro_bias_rad_s
-        ang = [float(eta[3 + i]) + n[i] * cfg.noise_rad for i in range(3)]
-        rates = [float(nu[3 + i]) + bias[i] + n[3 + i] * cfg.rate_noise_rad_s for i in range(3)]
-        return AttitudeSample(ssa(ang[0]), ang[1], ssa(ang[2]), rates[0], rates[1], rates[2], t)
+        n0, n1, n2, n3, n4, n5 = self._rng_att.standard_normal(6).tolist()
+        b0, b1, b2 = self.gyro_bias_rad_s
+        na, nr = cfg.noise_rad, cfg.rate_noise_rad_s
+        return AttitudeSample(
+            ssa(float(eta[3]) + n0 * na), float(eta[4]) + n1 * na, ssa(float(eta[5]) + n2 * na),
+            float(nu[3]) + b0 + n3 * nr, float(nu[4]) + b1 + n4 * nr, float(nu[5]) + b2 + n5 * nr, t)
 
 
 def depth_noise_floor_m(cfg: DepthSensorConfig) -> float:

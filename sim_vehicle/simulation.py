@@ -105,19 +105,32 @@ class Simulation:
 
     def step(self) -> bool:
         """One physics step; returns True when a sensor published a new sample."""
-        last = self._last_command_step
-        if not self._timed_out and last is not None and self.step_index - last >= self._timeout_steps:
-            self._timed_out = True
-            self._apply()
-        self.plant.step()
-        eta, nu = self.plant.state_lists()
-        return self.sensors.update(self.plant.step_index, eta, nu)
+        return self.run(1)
 
     def run(self, steps: int) -> bool:
-        """``steps`` physics steps; True if any produced a new sample."""
+        """``steps`` physics steps; True if any produced a new sample.
+
+        The same as ``steps`` calls of ``step``: before each physics step the
+        ESC timeout is checked, after it the sensors sample what is due. The
+        plant runs uninterrupted between the steps where either can act
+        (``Sensors.next_event_step``, the timeout step), which is what makes
+        this faster than stepping one at a time.
+        """
         fresh = False
-        for _ in range(steps):
-            fresh = self.step() or fresh
+        end = self.plant.step_index + steps
+        while self.plant.step_index < end:
+            now = self.plant.step_index
+            last = self._last_command_step
+            stop = min(end, self.sensors.next_event_step(now))
+            if not self._timed_out and last is not None:
+                if now - last >= self._timeout_steps:
+                    self._timed_out = True
+                    self._apply()
+                else:
+                    stop = min(stop, last + self._timeout_steps)
+            self.plant.run(stop - now)
+            eta, nu = self.plant.state_lists()
+            fresh = self.sensors.update(stop, eta, nu) or fresh
         return fresh
 
     def next_output_step(self) -> int:

@@ -11,16 +11,20 @@ in Fossen's skew-symmetric ``m2c`` form; ``D(nu) = D_lin + diag(|nu|) D_quad``;
 ``g(eta)`` is Fossen's ``gvect`` (heave term ``-(W - B) cos(theta) cos(phi)``).
 
 The controller calls it with the nominal parameters, the simulator with the
-true ones. ``body_acceleration`` is the simulator's hot path (4 calls per RK4
-step) and works on Python floats with matrices cached per VehicleParams
-instance; the matrix functions are the readable reference it is tested against.
+true ones. ``body_acceleration`` works on Python floats with matrices cached
+per VehicleParams instance; the matrix functions are the readable reference
+it is tested against. When M is diagonal (CG at the body origin, diagonal
+inertia: every preset) it goes through ``diagonal_kernel``, the float form of
+eqs. 1 and 3 that the simulator's RK4 calls directly (4 calls per step).
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +47,7 @@ class _Derived:
     damping_lin: tuple[float, ...]  # D_lin diagonal (fast path)
     damping_quad: tuple[float, ...]  # D_quad diagonal (fast path)
     moments_wb: tuple[float, float, float, float]  # (W - B, xgW - xbB, ygW - ybB, zgW - zbB)
+    diagonal: DiagonalKernel | None  # the diagonal-M fast path, or None
 
 
 _CACHE: weakref.WeakKeyDictionary[VehicleParams, _Derived] = weakref.WeakKeyDictionary()
@@ -74,6 +79,7 @@ def _derived(p: VehicleParams) -> _Derived:
             damping_lin=tuple(p.linear_damping.tolist()),
             damping_quad=tuple(p.quadratic_damping.tolist()),
             moments_wb=_hydrostatic_moments(p),
+            diagonal=_diagonal_kernel(p, mass) if _is_diagonal(mass) else None,
         )
         _CACHE[p] = cached
     return cached
@@ -127,19 +133,24 @@ def _hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
     return (w - b, xg * w - xb * b, yg * w - yb * b, zg * w - zb * b)
 
 
-def _restoring_floats(d: _Derived, roll_rad: float, pitch_rad: float) -> list[float]:
+def _restoring_floats(d: _Derived, roll_rad: float, pitch_rad: float) -> tuple[float, ...]:
     """Fossen's gvect as six floats (see ``restoring``)."""
-    wb, mx, my, mz = d.moments_wb
-    sth, cth = math.sin(pitch_rad), math.cos(pitch_rad)
-    sphi, cphi = math.sin(roll_rad), math.cos(roll_rad)
-    return [
-        wb * sth,
-        -wb * cth * sphi,
-        -wb * cth * cphi,
-        -my * cth * cphi + mz * cth * sphi,
-        mz * sth + mx * cth * cphi,
-        -mx * cth * sphi - my * sth,
-    ]
+    return gvect(d.moments_wb, math.sin(roll_rad), math.cos(roll_rad),
+                 math.sin(pitch_rad), math.cos(pitch_rad))
+
+
+def hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
+    """(W - B, x_g W - x_b B, y_g W - y_b B, z_g W - z_b B), N and N m (cached), for ``gvect``."""
+    return _derived(p).moments_wb
+
+
+def gvect(moments: tuple[float, float, float, float], sin_roll: float, cos_roll: float,
+          sin_pitch: float, cos_pitch: float) -> tuple[float, ...]:
+    """g(eta) (Fossen's gvect) as six floats from ``hydrostatic_moments`` and the attitude's sines and cosines."""
+    wb, mx, my, mz = moments
+    ctsf, ctcf = cos_pitch * sin_roll, cos_pitch * cos_roll
+    return (wb * sin_pitch, -wb * ctsf, -wb * ctcf, -my * ctcf + mz * ctsf,
+            mz * sin_pitch + mx * ctcf, -mx * ctsf - my * sin_pitch)
 
 
 def restoring(p: VehicleParams, eta: ArrayLike) -> FloatArray:
@@ -173,11 +184,29 @@ def body_acceleration(
         nu_dot, vec6 (m/s^2, rad/s^2).
     """
     d = _derived(p)
-    e = np.asarray(eta, dtype=np.float64).tolist()
-    n = np.asarray(nu, dtype=np.float64).tolist()
-    t = np.asarray(tau_body, dtype=np.float64).tolist()
+    e, n, t = _floats(eta), _floats(nu), _floats(tau_body)
     if external_body is not None:
-        t = [ti + xi for ti, xi in zip(t, np.asarray(external_body, dtype=np.float64).tolist())]
+        t = [ti + xi for ti, xi in zip(t, _floats(external_body))]
+    k = d.diagonal
+    if k is not None:
+        im = k.inverse_mass
+        return np.array(k.derivative(e[3], e[4], e[5], *n, *[ti * mi for ti, mi in zip(t, im)])[6:])
+    return np.array(_general_acceleration(d, e, n, t))
+
+
+def _floats(x: ArrayLike) -> list[float]:
+    """Six Python floats from a list, tuple or array (lists of floats pass through cheaply)."""
+    if type(x) is list or type(x) is tuple:
+        out = [float(v) for v in x]
+    else:
+        out = np.asarray(x, dtype=np.float64).reshape(-1).tolist()
+    if len(out) != 6:
+        raise ValueError(f"expected six numbers, got {len(out)}")
+    return out
+
+
+def _general_acceleration(d: _Derived, e: list[float], n: list[float], t: list[float]) -> list[float]:
+    """nu_dot for any symmetric M (M nu and M^-1 rhs as full 6x6 products)."""
     a = [sum(m_ij * n_j for m_ij, n_j in zip(row, n)) for row in d.mass_rows]
     u, v, w, pr, qr, rr = n
     # C(nu) nu = [omega x a1, v x a1 + omega x a2] with [a1; a2] = M nu (Fossen m2c).
@@ -194,7 +223,95 @@ def body_acceleration(
     rhs = [
         t[i] - cn[i] - (lin[i] + quad[i] * abs(n[i])) * n[i] - g[i] for i in range(6)
     ]
-    return np.array([sum(mi * ri for mi, ri in zip(row, rhs)) for row in d.mass_inv_rows])
+    return [sum(mi * ri for mi, ri in zip(row, rhs)) for row in d.mass_inv_rows]
+
+
+# ---------------------------------------------------------------------------
+# Diagonal-M fast path: CG at the body origin, diagonal inertia and added mass.
+
+StateDerivative = Callable[..., tuple[float, ...]]
+"""``f(phi, theta, psi, u, v, w, p, q, r, a0, ..., a5) -> (eta_dot, nu_dot)`` (twelve floats)."""
+
+
+class DiagonalKernel(NamedTuple):
+    """The equations of motion for a diagonal M, as floats (see ``diagonal_kernel``).
+
+    Attributes:
+        inverse_mass: 1 / M_ii, six floats (kg^-1, kg^-1 m^-2).
+        derivative: the state derivative; its last six arguments are the
+            applied acceleration a = M^-1 (tau + external).
+    """
+
+    inverse_mass: tuple[float, ...]
+    derivative: StateDerivative
+
+
+def _is_diagonal(mass: FloatArray) -> bool:
+    return bool(np.count_nonzero(mass - np.diag(np.diag(mass))) == 0)
+
+
+def diagonal_kernel(p: VehicleParams) -> DiagonalKernel | None:
+    """The float fast path of eqs. 1 and 3 when M is diagonal, else None (cached per ``p``).
+
+    ``derivative(phi, theta, psi, u, v, w, p, q, r, a0, .., a5)`` returns
+    ``eta_dot = J(eta) nu`` (paper eq. 1) followed by
+    ``nu_dot = a - M^-1 (C(nu) nu + D(nu) nu + g(eta))`` (eq. 3), with every
+    constant already divided by M_ii. It equals ``body_acceleration`` (and
+    ``frames.jacobian(eta) @ nu``) to rounding. Fifteen positional floats in,
+    a 12-tuple out, because at this size an argument record or a numpy
+    vector costs more than the arithmetic (the simulator calls it 4000 times
+    per simulated second; about 1.5 us a call against 12 us for the general
+    path on numpy inputs).
+    """
+    return _derived(p).diagonal
+
+
+def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
+    """Build the closure of ``diagonal_kernel`` (constants bound as cells)."""
+    m = np.diag(mass).tolist()
+    m0, m1, m2, m3, m4, m5 = m
+    i0, i1, i2, i3, i4, i5 = im = tuple(1.0 / mi for mi in m)
+    l0, l1, l2, l3, l4, l5 = (li / mi for li, mi in zip(p.linear_damping.tolist(), m))
+    k0, k1, k2, k3, k4, k5 = (ki / mi for ki, mi in zip(p.quadratic_damping.tolist(), m))
+    # C(nu) nu / M_ii for diagonal M (Fossen m2c with a = M nu); see _general_acceleration
+    c01, c02, c10, c12, c20, c21 = m1 * i0, m2 * i0, m0 * i1, m2 * i1, m0 * i2, m1 * i2
+    c3vw, c3qr = (m2 - m1) * i3, (m5 - m4) * i3
+    c4uw, c4pr = (m0 - m2) * i4, (m3 - m5) * i4
+    c5uv, c5pq = (m1 - m0) * i5, (m4 - m3) * i5
+    # g(eta) / M_ii (Fossen gvect, see _restoring_floats)
+    wb, mx, my, mz = _hydrostatic_moments(p)
+    g0, g1, g2 = wb * i0, wb * i1, wb * i2
+    g3c, g3s, g4s, g4c, g5s, g5t = my * i3, mz * i3, mz * i4, mx * i4, mx * i5, my * i5
+    sin, cos = math.sin, math.cos
+
+    off_axis = mx != 0.0 or my != 0.0  # CG and CB not on one body z axis
+
+    def derivative(phi: float, theta: float, psi: float, u: float, v: float, w: float,
+                   p: float, q: float, r: float, a0: float, a1: float, a2: float,
+                   a3: float, a4: float, a5: float) -> tuple[float, ...]:
+        sf, cf, st, ct, sp, cp = sin(phi), cos(phi), sin(theta), cos(theta), sin(psi), cos(psi)
+        # R(Theta) nu_1 = Rz(psi) [Ry(theta) Rx(phi) nu_1]; T(Theta) omega (Fossen Rzyx, Tzyx)
+        vw = sf * v + cf * w
+        bx, by = ct * u + st * vw, cf * v - sf * w
+        qr = sf * q + cf * r
+        ctsf, ctcf = ct * sf, ct * cf
+        dp = a3 - c3vw * v * w - c3qr * q * r - (l3 + k3 * abs(p)) * p - g3s * ctsf
+        dq = a4 - c4uw * u * w - c4pr * p * r - (l4 + k4 * abs(q)) * q - g4s * st
+        dr = a5 - c5uv * u * v - c5pq * p * q - (l5 + k5 * abs(r)) * r
+        if off_axis:
+            dp += g3c * ctcf
+            dq -= g4c * ctcf
+            dr += g5s * ctsf + g5t * st
+        return (
+            cp * bx - sp * by, sp * bx + cp * by, ct * vw - st * u,
+            p + qr * st / ct, cf * q - sf * r, qr / ct,
+            a0 + c01 * r * v - c02 * q * w - (l0 + k0 * abs(u)) * u - g0 * st,
+            a1 + c12 * p * w - c10 * r * u - (l1 + k1 * abs(v)) * v + g1 * ctsf,
+            a2 + c20 * q * u - c21 * p * v - (l2 + k2 * abs(w)) * w + g2 * ctcf,
+            dp, dq, dr,
+        )
+
+    return DiagonalKernel(im, derivative)
 
 
 @dataclass(frozen=True, eq=False)

@@ -240,3 +240,71 @@ def test_parameter_arrays_are_read_only(vehicle: VehicleParams) -> None:
     for arr in (vehicle.added_mass, vehicle.allocation, vehicle.inertia_kg_m2, model.mass_matrix(vehicle)):
         with pytest.raises(ValueError):
             arr[0] = 1.0
+
+
+# ---------------------------------------------------------------- diagonal-M fast path
+
+
+def _matrix_acceleration(p: VehicleParams, eta: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """M^-1 (tau - C nu - D nu - g) from the matrix functions (the readable reference)."""
+    rhs = tau - model.coriolis(p, nu) @ nu - model.damping(p, nu) @ nu - model.restoring(p, eta)
+    return np.linalg.solve(model.mass_matrix(p), rhs)
+
+
+@pytest.fixture
+def off_axis_cb_vehicle(vehicle: VehicleParams) -> VehicleParams:
+    """CG at the origin (M stays diagonal) but the CB off the body z axis: every gvect term."""
+    from dataclasses import replace
+
+    return replace(vehicle, cob_m=[0.01, -0.015, -0.02])
+
+
+def test_diagonal_kernel_is_used_only_for_a_diagonal_mass_matrix(
+    vehicle: VehicleParams, offset_vehicle: VehicleParams, off_axis_cb_vehicle: VehicleParams
+) -> None:
+    assert model.diagonal_kernel(vehicle) is not None
+    assert model.diagonal_kernel(off_axis_cb_vehicle) is not None
+    assert model.diagonal_kernel(offset_vehicle) is None  # off-centre CG couples M
+
+
+def test_diagonal_kernel_agrees_with_the_general_path_and_the_matrices(
+    vehicle: VehicleParams, offset_vehicle: VehicleParams, off_axis_cb_vehicle: VehicleParams
+) -> None:
+    rng = np.random.default_rng(RNG_SEED + 4)
+    disturbed = with_disturbance(vehicle, 5.0, [1.2, 0.8, 1.9, 1.1, 1.0, 0.7])
+    for p in (vehicle, disturbed, off_axis_cb_vehicle, offset_vehicle):
+        kernel = model.diagonal_kernel(p)
+        for _ in range(200):
+            eta, nu = _random_state(rng)
+            nu *= 2.0
+            tau = rng.uniform(-60.0, 60.0, 6)
+            reference = _matrix_acceleration(p, eta, nu, tau)
+            scale = max(1.0, float(np.max(np.abs(reference))))
+            general = model._general_acceleration(model._derived(p), eta.tolist(), nu.tolist(), tau.tolist())
+            np.testing.assert_allclose(general, reference, rtol=0, atol=1e-12 * scale)
+            np.testing.assert_allclose(model.body_acceleration(p, eta, nu, tau), reference, rtol=0,
+                                       atol=1e-12 * scale)
+            if kernel is None:
+                continue
+            acc = (tau * np.array(kernel.inverse_mass)).tolist()
+            out = kernel.derivative(*eta[3:].tolist(), *nu.tolist(), *acc)
+            np.testing.assert_allclose(out[6:], general, rtol=0, atol=1e-12 * scale)
+            np.testing.assert_allclose(out[:6], frames.jacobian(eta) @ nu, rtol=0, atol=1e-12)
+
+
+def test_body_acceleration_accepts_lists_tuples_and_arrays(vehicle: VehicleParams) -> None:
+    eta, nu, tau = [0.0, 0.0, 1.0, 0.1, -0.2, 0.3], (0.1, 0, -0.2, 0.0, 0.05, 0.1), np.arange(6.0)
+    a = model.body_acceleration(vehicle, eta, nu, tau)
+    np.testing.assert_array_equal(a, model.body_acceleration(vehicle, np.array(eta), list(nu), tuple(tau)))
+    with pytest.raises(ValueError, match="six numbers"):
+        model.body_acceleration(vehicle, eta[:5], nu, tau)
+
+
+def test_gvect_from_trig_is_the_restoring_vector(offset_vehicle: VehicleParams) -> None:
+    rng = np.random.default_rng(RNG_SEED + 5)
+    for _ in range(20):
+        eta, _ = _random_state(rng)
+        phi, theta = float(eta[3]), float(eta[4])
+        g = model.gvect(model.hydrostatic_moments(offset_vehicle), math.sin(phi), math.cos(phi),
+                        math.sin(theta), math.cos(theta))
+        np.testing.assert_allclose(g, model.restoring(offset_vehicle, eta), rtol=0, atol=1e-14)

@@ -10,6 +10,7 @@ import pytest
 from config.load import load_vehicle
 from groundstation.core import frames, model
 from groundstation.core.params import ThrusterParams, VehicleParams
+from groundstation.core.thruster import thrust_from_command, thrust_lag_step
 from sim_vehicle.plant import Plant, kinematics
 from sim_vehicle.scenario import Disturbance, Scenario
 from sim_vehicle.simulation import Simulation
@@ -312,3 +313,107 @@ def test_simulation_is_deterministic_for_a_seed() -> None:
 
     assert run(3) == run(3)
     assert run(3) != run(4)
+
+
+# ---------------------------------------------------------------- the float fast path
+
+
+def test_fast_rk4_step_equals_the_general_rk4_bit_for_bit() -> None:
+    import sim_vehicle.plant as plant_module
+
+    p = load_vehicle("leonard")
+    plant = Plant(p, initial_depth_m=2.0)
+    plant.set_commands([0.4, -0.3, 0.2, 0.5, 0.1, -0.2])
+    plant.step()
+    kernel = model.diagonal_kernel(plant.params)
+    assert kernel is not None
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        x = [0.0, 0.0, 2.0, 0.0, 0.0, 0.0] + [0.0] * 6
+        x[:6] = (np.array(x[:6]) + rng.uniform(-1.0, 1.0, 6)).tolist()
+        x[6:] = rng.uniform(-1.5, 1.5, 6).tolist()
+        acc = tuple(t * m for t, m in zip(plant.tau_body.tolist(), kernel.inverse_mass))
+        fast = plant_module._rk4_submerged(kernel.derivative, x, acc, plant.dt_s)
+        assert fast == plant._rk4(0.0, x, plant.dt_s)
+
+
+def test_fast_rk4_leaves_surface_steps_to_the_general_path() -> None:
+    import sim_vehicle.plant as plant_module
+
+    kernel = model.diagonal_kernel(box())
+    assert kernel is not None
+    x = [0.0, 0.0, 0.0001, 0.0, 0.0, 0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0]  # rising through z = 0
+    assert plant_module._rk4_submerged(kernel.derivative, x, (0.0,) * 6, 0.001) is None
+    x[8] = 0.0
+    assert plant_module._rk4_submerged(kernel.derivative, x, (0.0,) * 6, 0.001) is not None
+
+
+def test_off_centre_cg_plant_uses_the_general_model() -> None:
+    from dataclasses import replace
+
+    p = replace(box(), cog_m=[0.01, 0.0, 0.02])
+    assert model.diagonal_kernel(p) is None
+    plant = Plant(p, initial_depth_m=3.0)
+    plant.set_commands([0.2, 0.0, 0.3, 0.0, 0.1, 0.0])
+    plant.advance(0.5)
+    x = np.concatenate((plant.eta, plant.nu))
+    assert np.all(np.isfinite(x)) and plant.nu[0] > 0.0 and plant.nu[HEAVE] > 0.0
+
+
+def test_lag_in_closed_form_equals_iterating_the_lag_step() -> None:
+    p = load_vehicle("leonard")
+    tp = p.thruster
+    plant = Plant(p, initial_depth_m=2.0)
+    thrust = [0.0] * 6
+    rng = np.random.default_rng(5)
+    for _ in range(12):  # new commands every 37 steps, mid-lag
+        commands = rng.uniform(-1.0, 1.0, 6).tolist()
+        plant.set_commands(commands)
+        target = [thrust_from_command(tp, c) for c in commands]
+        for _ in range(37):
+            plant.step()
+            thrust = [thrust_lag_step(tp, f, t, plant.dt_s) for f, t in zip(thrust, target)]
+            np.testing.assert_allclose(plant.thrust_n, thrust, rtol=0, atol=1e-11)
+            np.testing.assert_allclose(plant.tau_body, np.asarray(p.allocation) @ thrust, rtol=0, atol=1e-11)
+
+
+def test_lag_ends_exactly_on_the_target() -> None:
+    plant = Plant(box(lag_s=0.07), initial_depth_m=1.0)
+    plant.set_commands(heave_command(0.5))
+    plant.advance(3.0)  # 43 time constants: far below the 1e-9 N snap
+    assert plant.thrust_n[HEAVE] == 25.0 and plant.tau_body[HEAVE] == 25.0
+
+
+# ---------------------------------------------------------------- simulation: run(n) == n x step()
+
+
+def _scripted(sim: Simulation, stepper: str) -> list[tuple[object, ...]]:
+    """A script with commands, a disarm and an ESC timeout; run in chunks or one step at a time."""
+    out: list[tuple[object, ...]] = []
+    rng = np.random.default_rng(9)
+    for k, steps in enumerate([7, 10, 1, 33, 260, 4, 19, 10]):
+        if k != 4:  # before the 260-step gap: no command, so the ESC times out inside it
+            sim.command(rng.uniform(-0.6, 0.6, sim.n_thrusters).tolist(), armed=True)
+        if k == 6:
+            sim.set_armed(False)
+        if stepper == "run":
+            fresh = sim.run(steps)
+        else:
+            fresh = any([sim.step() for _ in range(steps)])
+        t = sim.telemetry(k)
+        out.append((fresh, sim.step_index, sim.thrust_timeout, t, sim.truth(k)))
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["nominal", "disturbed"])
+def test_run_in_chunks_equals_stepping_one_at_a_time(scenario: str) -> None:
+    from sim_vehicle.scenario import load_scenario
+
+    def make() -> Simulation:
+        sim = Simulation(load_vehicle("leonard"), load_scenario(scenario), seed=4)
+        sim.reset(depth_m=1.0)
+        return sim
+
+    chunked = _scripted(make(), "run")
+    assert chunked == _scripted(make(), "step")
+    assert any(row[2] for row in chunked) and not chunked[-1][2]  # the ESC timed out on the way

@@ -151,3 +151,21 @@ def test_reset_primes_a_finite_sample_at_once() -> None:
     s.reset(4, 0, [0.0, 0.0, 0.5, 0.0, 0.0, 0.0], REST)
     assert s.depth.stamp_s == 0.0 and abs(s.depth.depth_m - 0.5) < 0.01
     assert s.attitude.stamp_s == 0.0 and math.isfinite(s.attitude.roll_rad)
+
+
+def test_nothing_happens_before_the_next_event_step() -> None:
+    s, quiet = sensors(seed=3), sensors(seed=3)
+    eta, nu = [0.0, 0.0, 1.0, 0.1, 0.0, 0.2], [0.0, 0.0, 0.1, 0.0, 0.0, 0.01]
+    k, events = 0, 0
+    while k < 500:
+        nxt = s.next_event_step(k)
+        assert nxt > k
+        for j in range(k + 1, nxt):  # every step in between: no sample, no publication
+            assert not s.update(j, eta, nu)
+        s.update(nxt, eta, nu)
+        quiet.update(nxt, eta, nu)  # the same sensors updated only at the events
+        assert (s.depth, s.attitude) == (quiet.depth, quiet.attitude)
+        k, events = nxt, events + 1
+    # attitude samples every 10 steps and publishes 5 later, depth every 20 and 15 later (the reset
+    # primes step 0 directly): every step from 10 on that is 0 or 5 mod 10
+    assert events == len([j for j in range(10, k + 1) if j % 10 in (0, 5)])
