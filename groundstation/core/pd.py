@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from groundstation.core.frames import PITCH_LIMIT_RAD, SingularAttitudeError
-from groundstation.core.model import EarthFrameTerms, HeaveParams, mass_matrix, restoring
+from groundstation.core.model import EarthFrameTerms, HeaveParams, gvect, hydrostatic_moments, mass_matrix
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import DepthReference
 
@@ -241,6 +241,9 @@ class NominalModel:
         mass: M = M_RB + M_A, (6, 6).
         mass_inv_rows: M^-1 as float rows.
         linear, quadratic: damping diagonals (magnitudes).
+        mass_rows: M as float rows (derived).
+        mass_diagonal: M's diagonal when M is diagonal (CG at the origin), else None (derived).
+        moments: ``model.hydrostatic_moments`` for g(eta) (derived).
     """
 
     params: VehicleParams
@@ -248,6 +251,19 @@ class NominalModel:
     mass_inv_rows: tuple[Vec, ...]
     linear: Vec
     quadratic: Vec
+    mass_rows: tuple[Vec, ...] = field(default=(), init=False, repr=False)
+    mass_diagonal: Vec | None = field(default=None, init=False, repr=False)
+    mass_inv_diagonal: Vec | None = field(default=None, init=False, repr=False)
+    moments: tuple[float, float, float, float] = field(default=(0.0,) * 4, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        rows = tuple(tuple(row) for row in np.asarray(self.mass, dtype=np.float64).tolist())
+        diag = np.count_nonzero(self.mass - np.diag(np.diag(self.mass))) == 0
+        object.__setattr__(self, "mass_rows", rows)
+        object.__setattr__(self, "mass_diagonal", tuple(rows[i][i] for i in range(6)) if diag else None)
+        object.__setattr__(self, "mass_inv_diagonal",
+                           tuple(self.mass_inv_rows[i][i] for i in range(6)) if diag else None)
+        object.__setattr__(self, "moments", hydrostatic_moments(self.params))
 
     @staticmethod
     def of(p: VehicleParams) -> NominalModel:
@@ -260,8 +276,20 @@ class NominalModel:
     def solve_mass(self, x: Sequence[float]) -> Vec:
         """M^-1 x."""
         a, b, c, d, e, f = x
+        inv = self.mass_inv_diagonal
+        if inv is not None:
+            return (inv[0] * a, inv[1] * b, inv[2] * c, inv[3] * d, inv[4] * e, inv[5] * f)
         return tuple(r0 * a + r1 * b + r2 * c + r3 * d + r4 * e + r5 * f
                      for r0, r1, r2, r3, r4, r5 in self.mass_inv_rows)
+
+    def times_mass(self, x: Sequence[float]) -> Vec:
+        """M x."""
+        a, b, c, d, e, f = x
+        m = self.mass_diagonal
+        if m is not None:
+            return (m[0] * a, m[1] * b, m[2] * c, m[3] * d, m[4] * e, m[5] * f)
+        return tuple(r0 * a + r1 * b + r2 * c + r3 * d + r4 * e + r5 * f
+                     for r0, r1, r2, r3, r4, r5 in self.mass_rows)
 
 
 class EarthEval(NamedTuple):
@@ -291,16 +319,61 @@ class EarthEval(NamedTuple):
 
     def j_times(self, x: Sequence[float]) -> Vec:
         """J x = [R x_lin ; T x_ang]."""
-        return _mat3(self.rot, x[:3]) + _mat3(self.t_mat, x[3:])
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.rot
+        (_, t01, t02), (_, t11, t12), (_, t21, t22) = self.t_mat  # T's first column is [1, 0, 0]
+        x0, x1, x2, x3, x4, x5 = x
+        return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2,
+                r20 * x0 + r21 * x1 + r22 * x2, x3 + t01 * x4 + t02 * x5,
+                t11 * x4 + t12 * x5, t21 * x4 + t22 * x5)
 
     def jt_times(self, x: Sequence[float]) -> Vec:
         """J^T x = [R^T x_lin ; T^T x_ang] (body wrench of an earth wrench)."""
-        return _mat3t(self.rot, x[:3]) + _mat3t(self.t_mat, x[3:])
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.rot
+        (_, t01, t02), (_, t11, t12), (_, t21, t22) = self.t_mat
+        x0, x1, x2, x3, x4, x5 = x
+        return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2,
+                r02 * x0 + r12 * x1 + r22 * x2, x3,
+                t01 * x3 + t11 * x4 + t21 * x5, t02 * x3 + t12 * x4 + t22 * x5)
 
     @property
     def jacobian(self) -> FloatArray:
         """J(eta), (6, 6)."""
         return _blk(self.rot, self.t_mat)
+
+
+class _Attitude(NamedTuple):
+    """R(Theta) rows and the sines and cosines the transforms need (one evaluation)."""
+
+    rot: Rows3
+    sf: float
+    cf: float
+    st: float
+    ct: float
+
+
+def _to_body(a: _Attitude, x: Sequence[float]) -> Vec:
+    """J^-1 x = [R^T x_lin ; T^-1 x_ang], T^-1 = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]."""
+    ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), sf, cf, st, ct = a
+    x0, x1, x2, x3, x4, x5 = x
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2,
+            r02 * x0 + r12 * x1 + r22 * x2, x3 - st * x5,
+            cf * x4 + ct * sf * x5, ct * cf * x5 - sf * x4)
+
+
+def _t_inv(a: _Attitude, x: Sequence[float]) -> tuple[float, float, float]:
+    """T^-1 x for a 3-vector of Euler rates."""
+    _, sf, cf, st, ct = a
+    x0, x1, x2 = x
+    return (x0 - st * x2, cf * x1 + ct * sf * x2, ct * cf * x2 - sf * x1)
+
+
+def _to_earth(a: _Attitude, x: Sequence[float]) -> Vec:
+    """J^-T x = [R x_lin ; T^-T x_ang] (earth wrench of a body wrench)."""
+    ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), sf, cf, st, ct = a
+    x0, x1, x2, x3, x4, x5 = x
+    return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2,
+            r20 * x0 + r21 * x1 + r22 * x2, x3,
+            cf * x4 - sf * x5, ct * sf * x4 + ct * cf * x5 - st * x3)
 
 
 def evaluate_earth(
@@ -334,27 +407,23 @@ def evaluate_earth(
            (sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf),
            (-st, ct * sf, ct * cf))
     t_mat = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf / ct, cf / ct))
-    t_inv = ((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, ct * cf))
-    ed = [float(x) for x in eta_dot]
-    nu = _mat3t(rot, ed[:3]) + _mat3(t_inv, ed[3:])
-    rate, accel = ref.rate.tolist(), ref.accel.tolist()
-    nu_d = _mat3t(rot, rate[:3]) + _mat3(t_inv, rate[3:])
-    nu_a = _mat3t(rot, accel[:3]) + _mat3(t_inv, accel[3:])
-    nu_h = _mat3t(rot, d_hat[:3]) + _mat3(t_inv, d_hat[3:])
-    w = nu[3:]
+    att = _Attitude(rot, sf, cf, st, ct)
+    ed = list(map(float, eta_dot))
+    nu = _to_body(att, ed)
+    nu_d = _to_body(att, ref.rate.tolist())
+    nu_a = _to_body(att, ref.accel.tolist())
+    nu_h = _to_body(att, d_hat)
     t_dot = _t_dot(cf, sf, ct, st, ed[3], ed[4])  # Euler rates = T omega = eta_dot[3:]
-    q = _cross(w, nu_d[:3]) + _mat3(t_inv, _mat3(t_dot, nu_d[3:]))  # J^-1 J_dot nu_d
-    jdot_nu = _mat3(rot, _cross(w, nu[:3])) + _mat3(t_dot, w)
-    lhs = [a - b for a, b in zip(nu_a, q)]
-    a, b1, b2 = (np.array((nu, lhs, nu_h)) @ nm.mass).tolist()
+    # J^-1 J_dot nu_d = [omega x nu_d1 ; T^-1 T_dot nu_d2] and J_dot nu = [R (omega x nu_1) ; T_dot omega]
+    q = _cross(nu[3:], nu_d[:3]) + _t_inv(att, _mat3(t_dot, nu_d[3:]))
+    jdot_nu = _mat3(rot, _cross(nu[3:], nu[:3])) + _mat3(t_dot, nu[3:])
+    a, b1, b2 = nm.times_mass(nu), nm.times_mass([x - y for x, y in zip(nu_a, q)]), nm.times_mass(nu_h)
     drag = [l + k * abs(v) for l, k, v in zip(nm.linear, nm.quadratic, nu)]
-    g = restoring(nm.params, (0.0, 0.0, 0.0, phi, theta, psi)).tolist()
+    g = gvect(nm.moments, sf, cf, st, ct)
     c_nd, c_n = _m2c_times(a, nu_d), _m2c_times(a, nu)
-    b_ff = [b1[i] + c_nd[i] + drag[i] * nu_d[i] + g[i] for i in range(6)]
-    drift = tuple(-(c_n[i] + drag[i] * nu[i] + g[i]) for i in range(6))
-    ff = _mat3(rot, b_ff[:3]) + _mat3t(t_inv, b_ff[3:])  # J^-T = blkdiag(R, T^-T)
-    dist = _mat3(rot, b2[:3]) + _mat3t(t_inv, b2[3:])
-    return EarthEval(ff, dist, drift, jdot_nu, nu, rot, t_mat)
+    b_ff = [b + c + d * v + gi for b, c, d, v, gi in zip(b1, c_nd, drag, nu_d, g)]
+    drift = tuple([-(c + d * v + gi) for c, d, v, gi in zip(c_n, drag, nu, g)])
+    return EarthEval(_to_earth(att, b_ff), _to_earth(att, b2), drift, jdot_nu, nu, rot, t_mat)
 
 
 def _blk(a: Rows3, b: Rows3) -> FloatArray:
@@ -364,18 +433,9 @@ def _blk(a: Rows3, b: Rows3) -> FloatArray:
 
 def _mat3(m: Rows3, v: Sequence[float]) -> tuple[float, float, float]:
     """m v for 3x3 rows m."""
-    x, y, z = v[0], v[1], v[2]
-    return (m[0][0] * x + m[0][1] * y + m[0][2] * z,
-            m[1][0] * x + m[1][1] * y + m[1][2] * z,
-            m[2][0] * x + m[2][1] * y + m[2][2] * z)
-
-
-def _mat3t(m: Rows3, v: Sequence[float]) -> tuple[float, float, float]:
-    """m^T v for 3x3 rows m."""
-    x, y, z = v[0], v[1], v[2]
-    return (m[0][0] * x + m[1][0] * y + m[2][0] * z,
-            m[0][1] * x + m[1][1] * y + m[2][1] * z,
-            m[0][2] * x + m[1][2] * y + m[2][2] * z)
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    x, y, z = v
+    return (m00 * x + m01 * y + m02 * z, m10 * x + m11 * y + m12 * z, m20 * x + m21 * y + m22 * z)
 
 
 def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
@@ -395,6 +455,9 @@ def _t_dot(cf: float, sf: float, ct: float, st: float, phi_dot: float, theta_dot
 
 def _m2c_times(a: Sequence[float], y: Sequence[float]) -> tuple[float, ...]:
     """C(nu) y for Fossen's m2c with a = M nu: [-a1 x y2 ; -a1 x y1 - a2 x y2] (as y x a)."""
-    f = _cross(y[3:], a[:3])
-    m1, m2 = _cross(y[:3], a[:3]), _cross(y[3:], a[3:])
-    return (f[0], f[1], f[2], m1[0] + m2[0], m1[1] + m2[1], m1[2] + m2[2])
+    a0, a1, a2, a3, a4, a5 = a
+    y0, y1, y2, y3, y4, y5 = y
+    return (y4 * a2 - y5 * a1, y5 * a0 - y3 * a2, y3 * a1 - y4 * a0,
+            (y1 * a2 - y2 * a1) + (y4 * a5 - y5 * a4),
+            (y2 * a0 - y0 * a2) + (y5 * a3 - y3 * a5),
+            (y0 * a1 - y1 * a0) + (y3 * a4 - y4 * a3))

@@ -287,7 +287,7 @@ def _observe6(g: SmEsoGains6, nm: NominalModel, s: Rpd6State, sigma: Vec, dt_s: 
         return sm_eso.init_state6(sigma)
     body_acc = nm.solve_mass([a + d for a, d in zip(s.applied_body, last.drift_body)])
     eta_dd = last.j_times(body_acc)
-    known = [eta_dd[i] + last.jdot_nu[i] + g.lam_tuple[i] * s.eta_dot[i] for i in range(6)]
+    known = [a + b + c * d for a, b, c, d in zip(eta_dd, last.jdot_nu, g.lam_tuple, s.eta_dot)]
     return sm_eso.update6(g, EsoState(s.sigma_hat, s.xi_hat, s.sigma), sigma, known, dt_s)  # type: ignore[arg-type]
 
 
@@ -309,9 +309,8 @@ def rpd6_step(
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    et, ed = [float(x) for x in eta], tuple(float(x) for x in eta_dot)
-    lam = g.eso.lam_tuple
-    sigma = tuple(ed[i] + lam[i] * et[i] for i in range(6))
+    et, ed = list(map(float, eta)), tuple(map(float, eta_dot))
+    sigma = tuple([d + lam * x for d, lam, x in zip(ed, g.eso.lam_tuple, et)])
     engaged = s.last is not None
     eso = _observe6(g.eso, nm, s, sigma, dt_s)
     xi: Vec = eso.xi_hat  # type: ignore[assignment]
@@ -319,14 +318,14 @@ def rpd6_step(
     e, e_dot = _errors(et, ed, ref)
     k_hat = s.k_hat
     if engaged and dt_s > 0.0:
-        norm = math.sqrt(sum((m * v) ** 2 for m, v in zip(mask, e_dot)))
+        norm = math.sqrt(sum([(m * v) ** 2 for m, v in zip(mask, e_dot)]))
         k_hat = min(k_hat + dt_s * g.gamma * norm, g.options.k_hat_max)
     ff, p_t, d_t, sg_t = _pd_sign_terms(g, ev, e, e_dot, k_hat, mask)
     if not engaged and s.bumpless_body is not None:
         xi = _bumpless_xi(nm, ev, ff, p_t, d_t, sg_t, s.bumpless_body, mask)
         ev = evaluate_earth(nm, et, ed, ref, xi)
-    ds_t = tuple(-m * v for m, v in zip(mask, ev.disturbance))
-    tau_eta = tuple(a + b + c + d + f for a, b, c, d, f in zip(ff, p_t, d_t, ds_t, sg_t))
+    ds_t = tuple([-m * v for m, v in zip(mask, ev.disturbance)])
+    tau_eta = tuple([a + b + c + d + f for a, b, c, d, f in zip(ff, p_t, d_t, ds_t, sg_t)])
     tau_body = ev.jt_times(tau_eta)
     info = SixDofInfo(tau_eta, ff, p_t, d_t, ds_t, sg_t, xi, k_hat, e, e_dot)
     state = Rpd6State(eso.sigma_hat, xi, sigma, k_hat, tau_body, ev, ed, None)  # type: ignore[arg-type]
@@ -339,7 +338,7 @@ def _errors(et: list[float], ed: Vec, ref: PoseReference) -> tuple[Vec, Vec]:
     e = [a - b for a, b in zip(et, pose)]
     for i in (3, 4, 5):
         e[i] = (e[i] + math.pi) % (2.0 * math.pi) - math.pi
-    return tuple(e), tuple(a - b for a, b in zip(ed, rate))
+    return tuple(e), tuple([a - b for a, b in zip(ed, rate)])
 
 
 def _pd_sign_terms(g: RpdGains6, ev: EarthEval, e: Vec, e_dot: Vec, k_hat: float,
@@ -347,10 +346,14 @@ def _pd_sign_terms(g: RpdGains6, ev: EarthEval, e: Vec, e_dot: Vec, k_hat: float
     """Masked feed-forward, -Kp e, -Kd e_dot and -K_hat Sign(e_dot) (eq. 27)."""
     phi = g.options.boundary_layer_m_s
     kp, kd = g.pd.kp_tuple, g.pd.kd_tuple
-    ff = tuple(m * v for m, v in zip(mask, ev.feedforward))
-    p_t = tuple(-m * k * v for m, k, v in zip(mask, kp, e))
-    d_t = tuple(-m * k * v for m, k, v in zip(mask, kd, e_dot))
-    sg_t = tuple(-m * k_hat * _sign(v, phi) for m, v in zip(mask, e_dot))
+    ff = tuple([m * v for m, v in zip(mask, ev.feedforward)])
+    p_t = tuple([-m * k * v for m, k, v in zip(mask, kp, e)])
+    d_t = tuple([-m * k * v for m, k, v in zip(mask, kd, e_dot)])
+    if phi > 0.0:  # _sign inlined
+        sg_t = tuple([-m * k_hat * max(-1.0, min(1.0, v / phi)) for m, v in zip(mask, e_dot)])
+    else:
+        sg_t = tuple([-m * k_hat * (0.0 if v == 0.0 else math.copysign(1.0, v))
+                      for m, v in zip(mask, e_dot)])
     return ff, p_t, d_t, sg_t
 
 

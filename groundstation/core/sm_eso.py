@@ -224,11 +224,16 @@ class SmEsoGains6:
             raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
         object.__setattr__(self, "axes", tuple(self.axis(i) for i in range(6)))
         object.__setattr__(self, "lam_tuple", tuple(self.lam.tolist()))
+        object.__setattr__(self, "explicit_terms", tuple(
+            (a.k1, a.k2, a.mu1, a.mu2, 0.5 * a.mu1 * a.mu1, 1.5 * a.mu1 * a.mu2, a.mu2 * a.mu2)
+            for a in self.axes))
 
     axes: tuple[SmEsoGains, ...] = field(default=(), init=False, repr=False, compare=False)
     """The six scalar gain records (cached)."""
     lam_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
     """Lambda as six floats (cached)."""
+    explicit_terms: tuple[tuple[float, ...], ...] = field(default=(), init=False, repr=False, compare=False)
+    """Per axis (k1, k2, mu1, mu2, mu1^2 / 2, 3/2 mu1 mu2, mu2^2) for the explicit scheme (cached)."""
 
     @staticmethod
     def uniform(g: SmEsoGains) -> SmEsoGains6:
@@ -251,12 +256,31 @@ def update6(
     dt_s: float,
 ) -> EsoState:
     """``update`` on each of the six axes; the state's fields are six-float tuples."""
-    new = tuple(float(x) for x in sigma_new)
+    new = tuple(map(float, sigma_new))
     if dt_s <= 0.0:
         return EsoState(s.sigma_hat, s.xi_hat, new)  # type: ignore[arg-type]
+    if g.scheme == "explicit":
+        return _explicit6(g, s, new, known_accel, dt_s)
     out = [_step(gi, sh, xi, sg, sn, ka, dt_s) for gi, sh, xi, sg, sn, ka in
            zip(g.axes, s.sigma_hat, s.xi_hat, s.sigma, new, known_accel)]  # type: ignore[call-overload]
     return EsoState(tuple(o[0] for o in out), tuple(o[1] for o in out), new)  # type: ignore[arg-type]
+
+
+def _explicit6(g: SmEsoGains6, s: EsoState, new: tuple[float, ...], known_accel: Sequence[float],
+               h: float) -> EsoState:
+    """``_step``'s explicit scheme on six axes in one loop (the same arithmetic)."""
+    sigma_hat, xi_hat = [], []
+    for (k1, k2, mu1, mu2, c_sgn, c_root, c_lin), sh, xi, sg, known in zip(
+            g.explicit_terms, s.sigma_hat, s.xi_hat, s.sigma, known_accel):  # type: ignore[call-overload]
+        err = sh - sg
+        root = math.sqrt(abs(err))
+        if err < 0.0:
+            root, sgn = -root, -1.0
+        else:
+            sgn = 1.0 if err > 0.0 else 0.0
+        sigma_hat.append(sh + h * (known + xi - k1 * (mu1 * root + mu2 * err)))
+        xi_hat.append(xi - h * k2 * (c_sgn * sgn + c_root * root + c_lin * err))
+    return EsoState(tuple(sigma_hat), tuple(xi_hat), new)  # type: ignore[arg-type]
 
 
 def init_state6(sigma: Sequence[float], xi_hat: Sequence[float] | None = None) -> EsoState:

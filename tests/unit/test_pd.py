@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from config.load import load_vehicle
 from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError
+from groundstation.core.params import VehicleParams
 from groundstation.core.pd import (
     NominalModel,
     PdGains,
@@ -82,11 +84,19 @@ def _random_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, Pose
     return eta, nu, ref, rng.uniform(-1, 1, 6)
 
 
-@pytest.mark.parametrize("preset", ["leonard", "bluerov2", "bluerov2_heavy"])
+def _off_centre(preset: str) -> VehicleParams:
+    """The preset with its CG off the origin and a full inertia tensor (M not diagonal)."""
+    p = load_vehicle(preset)
+    inertia = np.asarray(p.inertia_kg_m2) + np.array([[0.0, 0.01, -0.02], [0.01, 0.0, 0.015], [-0.02, 0.015, 0.0]])
+    return replace(p, cog_m=[0.01, -0.02, 0.03], inertia_kg_m2=inertia)
+
+
+@pytest.mark.parametrize("preset", ["leonard", "bluerov2", "bluerov2_heavy", "off-centre leonard"])
 def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
     """evaluate_earth against model.earth_frame_terms (the reference, eq. 2)."""
-    p = load_vehicle(preset)
+    p = _off_centre("leonard") if preset.startswith("off-centre") else load_vehicle(preset)
     nm = NominalModel.of(p)
+    assert (nm.mass_diagonal is None) == preset.startswith("off-centre")
     rng = np.random.default_rng(7)
     minv = np.linalg.inv(model.mass_matrix(p))
     for _ in range(20):
@@ -104,6 +114,7 @@ def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
         f_fast = ev.jacobian @ (minv @ np.array(ev.drift_body)) + np.array(ev.jdot_nu)
         np.testing.assert_allclose(f_fast, f_matrix, atol=1e-10)
         np.testing.assert_allclose(nm.solve_mass(ev.drift_body), minv @ np.array(ev.drift_body), atol=1e-12)
+        np.testing.assert_allclose(nm.times_mass(ev.nu), model.mass_matrix(p) @ ev.nu, atol=1e-12)
         x = rng.normal(size=6)
         np.testing.assert_allclose(ev.j_times(x), t.jacobian @ x, atol=1e-12)
         np.testing.assert_allclose(ev.jt_times(x), t.jacobian.T @ x, atol=1e-12)

@@ -126,8 +126,8 @@ def test_vector_update_equals_scalar_update_per_axis(scheme: str) -> None:
     for i in range(6):
         si = EsoState(float(s.sigma_hat[i]), float(s.xi_hat[i]), float(s.sigma[i]))  # type: ignore[index]
         sc = sm_eso.update(g6.axis(i), si, float(sigma_new[i]), float(known[i]), 0.01)
-        assert v.sigma_hat[i] == pytest.approx(sc.sigma_hat, abs=1e-13)  # type: ignore[index]
-        assert v.xi_hat[i] == pytest.approx(sc.xi_hat, abs=1e-13)  # type: ignore[index]
+        assert v.sigma_hat[i] == sc.sigma_hat  # type: ignore[index]  # the same arithmetic
+        assert v.xi_hat[i] == sc.xi_hat  # type: ignore[index]
 
 
 def test_zero_dt_only_replaces_the_measurement() -> None:
