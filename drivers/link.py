@@ -8,6 +8,8 @@ uses only in lockstep with a simulator.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Sequence
 from typing import Protocol, runtime_checkable
 
 from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
@@ -56,3 +58,31 @@ class VehicleLink(Protocol):
     def __enter__(self) -> "VehicleLink": ...
 
     def __exit__(self, *exc: object) -> None: ...
+
+
+def wait_for_other_sample(cond: threading.Condition, latest: Callable[[], Telemetry | None], seq: int,
+                          timeout_s: float, clock: Callable[[], float],
+                          closed: Callable[[], bool]) -> Telemetry | None:
+    """``wait_newer`` for links that keep their newest sample under ``cond``.
+
+    Waits until ``latest()`` holds a sample whose seq differs from ``seq`` ("differs",
+    not "greater": a restarted vehicle counts from 0 again). The link notifies
+    ``cond`` on every new sample and on close. Returns None on timeout or close.
+    """
+    deadline = clock() + timeout_s
+    with cond:
+        while True:
+            sample = latest()
+            if sample is not None and sample.seq != seq:
+                return sample
+            remaining = deadline - clock()
+            if remaining <= 0 or closed():
+                return None
+            cond.wait(remaining)
+
+
+def arrival_rate_hz(arrivals: Sequence[float], now_s: float, max_gap_s: float = 1.0) -> float:
+    """Mean sample rate over a window of arrival times (0 if the newest is older than ``max_gap_s``)."""
+    if len(arrivals) < 2 or now_s - arrivals[-1] >= max_gap_s:
+        return 0.0
+    return (len(arrivals) - 1) / max(arrivals[-1] - arrivals[0], 1e-9)

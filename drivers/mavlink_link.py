@@ -38,7 +38,7 @@ from typing import Any
 
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import AxisForceMap, Mixer
-from drivers.link import LinkError
+from drivers.link import LinkError, arrival_rate_hz, wait_for_other_sample
 from drivers.mavlink_commands import CommandClient
 from drivers.mavlink_conn import A, MavConnection
 from drivers.mavlink_output import MANUAL_MODE, ArmPolicy, ManualControl, PilotMessage, ThrustEncoder
@@ -146,14 +146,7 @@ class MavlinkLink:
 
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
         """Block until a sample with a seq other than ``seq`` arrives, or ``timeout_s`` passes."""
-        deadline = self._clock() + timeout_s
-        with self._cond:
-            while self._latest is None or self._latest.seq == seq:
-                remaining = deadline - self._clock()
-                if remaining <= 0 or self._closed:
-                    return None
-                self._cond.wait(remaining)
-            return self._latest
+        return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)
 
     def send(self, command: ThrusterCommand) -> None:
         """Send the thruster commands on the configured thrust path (a UDP write; never waits).
@@ -219,10 +212,8 @@ class MavlinkLink:
         """Heartbeat liveness, sample rate and age, counters and per-reason detail."""
         now = self._clock()
         with self._cond:
-            latest, arrivals = self._latest, self._arrivals
-            rate = 0.0
-            if len(arrivals) >= 2 and now - arrivals[-1] < 1.0:
-                rate = (len(arrivals) - 1) / max(arrivals[-1] - arrivals[0], 1e-9)
+            latest = self._latest
+            rate = arrival_rate_hz(self._arrivals, now)
             dropped = sum(t.lost for t in self._seqs.values())
             detail = {k: float(v) for k, v in self._counts.items()}
             detail.update(axis_clamped=float(self.encoder.clamped), auto_arm_failed=float(self._policy.failed_arms))

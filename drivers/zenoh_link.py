@@ -18,7 +18,7 @@ from typing import Any
 import zenoh
 
 from drivers import wire
-from drivers.link import LinkError
+from drivers.link import LinkError, arrival_rate_hz, wait_for_other_sample
 from drivers.zenoh_session import open_session
 from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
 
@@ -108,18 +108,8 @@ class ZenohLink:
         return self._latest
 
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
-        """Block until a sample other than ``seq`` arrives, or ``timeout_s`` passes.
-
-        "Other" rather than "greater": a restarted vehicle counts from 0 again.
-        """
-        deadline = self._clock() + timeout_s
-        with self._cond:
-            while self._latest is None or self._latest.seq == seq:
-                remaining = deadline - self._clock()
-                if remaining <= 0 or self._closed:
-                    return None
-                self._cond.wait(remaining)
-            return self._latest
+        """Block until a sample other than ``seq`` arrives, or ``timeout_s`` passes."""
+        return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)
 
     def send(self, command: ThrusterCommand) -> None:
         """Publish thruster commands (express; dropped under congestion unless ``reliable``)."""
@@ -134,12 +124,9 @@ class ZenohLink:
         """Link health: liveliness, rate over the last samples, sample age, counters."""
         now = self._clock()
         with self._cond:
-            arrivals = list(self._arrivals)
             latest = self.latest()
             age = now - latest.received_s if latest is not None else float("inf")
-            rate = 0.0
-            if len(arrivals) >= 2 and now - arrivals[-1] < 1.0:
-                rate = (len(arrivals) - 1) / max(arrivals[-1] - arrivals[0], 1e-9)
+            rate = arrival_rate_hz(self._arrivals, now)
             return LinkStats(connected=self._alive, rate_hz=rate, sample_age_s=age,
                              received=self._received, rejected=self._rejected,
                              dropped=self._dropped, sent=self._sent,
