@@ -89,7 +89,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
                      vehicle_name=params.name,
-                     safety=SafetyConfig(stale_after_s=max(3 * period_s, 0.1)))
+                     safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1)))
     with ExitStack() as stack:
         try:
             session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],

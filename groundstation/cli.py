@@ -35,6 +35,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-log", action="store_true", help="do not record")
     p.add_argument("--headless", action="store_true", help="print a one-line status every second")
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")
+    p.add_argument("--stale-after", type=float, default=None, metavar="S",
+                   help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s))")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")

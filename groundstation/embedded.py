@@ -25,7 +25,7 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any
+from typing import Any
 
 from groundstation.sim_process import SimProcess, free_tcp_port
 from groundstation.tui.client import LoopClient
@@ -104,24 +104,6 @@ def stop_process(proc: subprocess.Popen[Any] | None, grace_s: float = GRACE_S) -
     return proc.returncode
 
 
-def _drain(stream: IO[str] | None, path: Path) -> threading.Thread:
-    """Copy a child's piped output to a file so the pipe never fills up and blocks it."""
-    def copy() -> None:
-        if stream is None:
-            return
-        with open(path, "a") as out:
-            try:
-                for line in stream:
-                    out.write(line)
-                    out.flush()
-            except (ValueError, OSError):  # the pipe was closed when the child was stopped
-                pass
-
-    thread = threading.Thread(target=copy, name=f"drain-{path.name}", daemon=True)
-    thread.start()
-    return thread
-
-
 class EmbeddedSession:
     """The simulator and the control loop of one embedded run (use as a context manager).
 
@@ -156,8 +138,8 @@ class EmbeddedSession:
     def start(self) -> EmbeddedSession:
         """Start the simulator (waits for its ready line), then the loop."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.sim = SimProcess(self.vehicle, self.scenario, self.vehicle_id).start()
-        _drain(self.sim.proc.stdout if self.sim.proc else None, self.run_dir / f"{self.prefix}-sim.txt")
+        self.sim = SimProcess(self.vehicle, self.scenario, self.vehicle_id,
+                              output_path=self.run_dir / f"{self.prefix}-sim.txt").start()
         argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", self.vehicle,
                 "--id", self.vehicle_id, "--connect", self.sim.endpoint, "--listen", self.loop_endpoint,
                 "--log", str(self.log_path)]

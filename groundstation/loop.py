@@ -134,6 +134,7 @@ class ControlLoop:
         self.trajectory_spec = cfg.trajectory
         self.trajectory: Trajectory = parse_trajectory(cfg.trajectory)
         self.trajectory_running = False
+        self._trajectory_started = False
         self.trajectory_t_s = 0.0
         self.hold_ref = DepthReference(0.0)
         self.stats = LatenessStats()
@@ -263,6 +264,9 @@ class ControlLoop:
         self._events.append(f"{tr.old.value}->{tr.new.value}: {tr.reason}")
         if tr.new == SafetyState.FAILSAFE:
             self.failsafe_count += 1
+            if self.trajectory_running:  # the reference freezes: say so, and hold where it stopped
+                self.trajectory_running = False
+                self.hold_ref = DepthReference(self.ref.depth_m)
             self.alarm = {"text": f"FAILSAFE: {tr.reason}", "since_s": self.t_s, "acked": False}
 
     def _drain_operator(self, now_s: float) -> None:
@@ -297,8 +301,8 @@ class ControlLoop:
             self.controller.reset(meas, None)
             self.bumpless_offset_n = 0.0
             self.hold_ref = DepthReference(meas.depth_m)
-            if self.cfg.start_trajectory and not self.trajectory_running:
-                self._start_trajectory()
+            if self.cfg.start_trajectory and not self._trajectory_started:
+                self._start_trajectory()  # first arm only: a re-arm holds the depth it finds
             return
         previous = self.last_force_n
         self.controller.reset(meas, previous)
@@ -310,6 +314,7 @@ class ControlLoop:
 
     def _start_trajectory(self) -> None:
         self.trajectory_running, self.trajectory_t_s = True, 0.0
+        self._trajectory_started = True
 
     def _cmd_disarm(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
         self._note(self.safety.disarm())

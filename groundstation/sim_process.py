@@ -14,7 +14,10 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
+from collections import deque
+from pathlib import Path
 from typing import Any
 
 from drivers import wire
@@ -41,11 +44,14 @@ class SimProcess:
         endpoint: zenoh endpoint to listen on (default: a free loopback port).
         extra_args: more ``sim-vehicle`` arguments (e.g. ``["--mavlink", URL]``).
         ready_timeout_s: how long to wait for the ready line.
+        output_path: after the ready line, the simulator's output is copied there
+            (default: kept in ``output``, last 200 lines) so its pipe never fills up.
     """
 
     def __init__(self, vehicle: str = "leonard", scenario: str = "nominal", vehicle_id: str = "rov1",
                  seed: int = 1, lockstep: bool = False, endpoint: str | None = None,
-                 extra_args: list[str] | None = None, ready_timeout_s: float = 30.0) -> None:
+                 extra_args: list[str] | None = None, ready_timeout_s: float = 30.0,
+                 output_path: Path | None = None) -> None:
         self.endpoint = endpoint or f"tcp/127.0.0.1:{free_tcp_port()}"
         self.vehicle_id = vehicle_id
         self.argv = [sys.executable, "-m", "sim_vehicle.cli", "--vehicle", vehicle, "--scenario", scenario,
@@ -55,7 +61,8 @@ class SimProcess:
         self.argv += extra_args or []
         self.ready_timeout_s = ready_timeout_s
         self.proc: subprocess.Popen[str] | None = None
-        self.output: list[str] = []
+        self.output: deque[str] = deque(maxlen=200)
+        self.output_path = output_path
 
     def start(self) -> "SimProcess":
         """Launch and wait for the ready line; raises RuntimeError with the output on failure."""
@@ -70,11 +77,28 @@ class SimProcess:
                 if line:
                     self.output.append(line.rstrip())
                     if READY_MARK in line:
+                        threading.Thread(target=self._drain, name="sim-output", daemon=True).start()
                         return self
             if self.proc.poll() is not None:
                 break
         self.stop()
-        raise RuntimeError(f"sim-vehicle did not start ({' '.join(self.argv)}):\n" + "\n".join(self.output[-20:]))
+        raise RuntimeError(f"sim-vehicle did not start ({' '.join(self.argv)}):\n" + "\n".join(list(self.output)[-20:]))
+
+    def _drain(self) -> None:
+        """Keep reading the simulator's output so a chatty simulator never blocks on its pipe."""
+        assert self.proc is not None and self.proc.stdout is not None
+        out = open(self.output_path, "a", encoding="utf-8") if self.output_path else None
+        try:
+            for line in self.proc.stdout:
+                self.output.append(line.rstrip())
+                if out is not None:
+                    out.write(line)
+                    out.flush()
+        except (ValueError, OSError):  # the pipe was closed by stop()
+            pass
+        finally:
+            if out is not None:
+                out.close()
 
     def kill(self) -> None:
         """SIGKILL (for link-loss tests)."""

@@ -71,7 +71,7 @@ def build_status(loop: "ControlLoop") -> dict[str, Any]:
         "k_hat": info.k_hat,
         "info": asdict(info),
         "commands": list(loop.commands),
-        "gains": dict(loop.gains),
+        "gains": {k: v for k, v in loop.controller.gains_dict().items() if isinstance(v, (int, float))},
         "link": {
             "connected": link.connected, "rate_hz": link.rate_hz,
             "sample_age_s": _finite(link.sample_age_s), "received": link.received,

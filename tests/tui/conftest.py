@@ -69,7 +69,10 @@ def start_loop(vehicle_id: str, sim_endpoint: str, run_dir: Path,
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", "leonard", "--id", vehicle_id,
             "--connect", sim_endpoint, "--listen", endpoint, "--controller", controller,
-            "--log", str(run_dir / f"{vehicle_id}.csv")]
+            "--log", str(run_dir / f"{vehicle_id}.csv"),
+            # These tests are about the TUI, not the stale threshold: give a loaded machine margin.
+            # (The simulator being killed is still seen at once, through its liveliness token.)
+            "--stale-after", "0.3"]
     return ChildProcess(argv, run_dir / f"{vehicle_id}-loop.txt").start(), endpoint
 
 
