@@ -6,14 +6,15 @@ rtf = simulated seconds per wall second.
   sensors and the ESC logic, a new command for every thruster every 10 ms.
 - ``lockstep_zenoh``: the real ``sim-vehicle --lockstep`` process (1 kHz
   physics, 10 ms control period) and a minimal client in this process over a
-  zenoh peer link on loopback: each telemetry sample is answered with one
-  command, which advances the simulator by one period.
+  zenoh peer link on loopback: each telemetry sample is decoded and answered
+  with one command from the subscriber's callback (no hand-over to another
+  thread), which advances the simulator by one period. The ground station's
+  own loop in lockstep is ``rtf.lockstep_loop_zenoh`` (``groundstation.bench``).
 """
 
 from __future__ import annotations
 
 import math
-import queue
 import socket
 import subprocess
 import sys
@@ -82,22 +83,36 @@ def _admin(session: Any, cmd: str) -> bool:
     return bool(replies) and replies[0].ok is not None
 
 
-def _lockstep_loop(session: Any, samples: queue.SimpleQueue[bytes], periods: int) -> float:
-    """Answer each sample with one command; returns the wall time of the last ``periods`` cycles."""
-    pub = session.declare_publisher(wire.key("bench", wire.COMMAND), express=True)
-    warmup = 20
-    t0 = 0.0
-    try:
-        for k in range(periods + warmup):
-            if k == warmup:
-                t0 = time.perf_counter()
-            t = wire.decode_telemetry(samples.get(timeout=10.0))
-            u = max(-1.0, min(1.0, 0.2 + 3.0 * (0.3 - t.depth_m)))
-            pub.put(wire.encode_command(ThrusterCommand(k, (0.0, 0.0, 0.0, u, u, u), t.seq, True)))
-        samples.get(timeout=10.0)  # the sample answering the last command
-        return time.perf_counter() - t0
-    finally:
-        pub.undeclare()
+class _Responder:
+    """Answers each telemetry sample with one command, on the subscriber's thread.
+
+    Times the ``periods`` cycles that follow ``WARMUP`` cycles; ``wait`` returns their wall time.
+    """
+
+    WARMUP = 20
+
+    def __init__(self, pub: Any, periods: int) -> None:
+        self._pub, self._periods = pub, periods
+        self._k, self._t0, self._t1 = 0, 0.0, 0.0
+        self._done = threading.Event()
+
+    def on_sample(self, sample: Any) -> None:
+        k = self._k
+        if k == self.WARMUP:
+            self._t0 = time.perf_counter()
+        if k == self.WARMUP + self._periods:  # the sample answering the last timed command
+            self._t1 = time.perf_counter()
+            self._done.set()
+            return
+        t = wire.decode_telemetry(sample.payload.to_bytes())
+        u = max(-1.0, min(1.0, 0.2 + 3.0 * (0.3 - t.depth_m)))
+        self._k = k + 1
+        self._pub.put(wire.encode_command(ThrusterCommand(k, (0.0, 0.0, 0.0, u, u, u), t.seq, True)))
+
+    def wait(self, timeout_s: float) -> float:
+        if not self._done.wait(timeout_s):
+            raise RuntimeError(f"lockstep bench stalled after {self._k} cycles")
+        return self._t1 - self._t0
 
 
 def rtf_lockstep_zenoh(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds: float = 3.0) -> float:
@@ -108,17 +123,20 @@ def rtf_lockstep_zenoh(vehicle: str = "leonard", scenario: str = "nominal", sim_
     proc = _start_simulator(endpoint, vehicle, scenario)
     session = open_session(connect=[endpoint])
     try:
-        samples: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-        sub = session.declare_subscriber(wire.key("bench", wire.TELEMETRY),
-                                         lambda s: samples.put(s.payload.to_bytes()))
+        periods = int(round(sim_seconds / PERIOD_S))
+        pub = session.declare_publisher(wire.key("bench", wire.COMMAND), express=True)
+        responder = _Responder(pub, periods)
         deadline = time.monotonic() + 30.0
         while not _admin(session, "status"):
             if time.monotonic() > deadline:
                 raise RuntimeError("no admin reply from sim-vehicle")
-        _admin(session, "reset")  # publishes the starting sample now that we listen
-        periods = int(round(sim_seconds / PERIOD_S))
-        wall = _lockstep_loop(session, samples, periods)
-        sub.undeclare()
+        sub = session.declare_subscriber(wire.key("bench", wire.TELEMETRY), responder.on_sample)
+        try:
+            _admin(session, "reset")  # publishes the starting sample now that we listen
+            wall = responder.wait(10.0 + 10.0 * periods * PERIOD_S)
+        finally:
+            sub.undeclare()
+            pub.undeclare()
         return periods * PERIOD_S / wall
     finally:
         proc.terminate()

@@ -88,7 +88,7 @@ class Simulation:
 
     def command(self, commands: Sequence[float], armed: bool) -> None:
         """Take a new command at the current step (validated by the caller)."""
-        self._command = tuple(float(c) for c in commands)
+        self._command = tuple(map(float, commands))
         self._command_armed = bool(armed)
         self._last_command_step = self.step_index
         self._timed_out = False

@@ -415,15 +415,34 @@ def evaluate_earth(
     nu_h = _to_body(att, d_hat)
     t_dot = _t_dot(cf, sf, ct, st, ed[3], ed[4])  # Euler rates = T omega = eta_dot[3:]
     # J^-1 J_dot nu_d = [omega x nu_d1 ; T^-1 T_dot nu_d2] and J_dot nu = [R (omega x nu_1) ; T_dot omega]
-    q = _cross(nu[3:], nu_d[:3]) + _t_inv(att, _mat3(t_dot, nu_d[3:]))
-    jdot_nu = _mat3(rot, _cross(nu[3:], nu[:3])) + _mat3(t_dot, nu[3:])
+    q = _cross(nu[3:], nu_d[:3]) + _t_inv(att, _t_dot_times(t_dot, nu_d[4], nu_d[5]))
+    jdot_nu = _mat3(rot, _cross(nu[3:], nu[:3])) + _t_dot_times(t_dot, nu[4], nu[5])
     a, b1, b2 = nm.times_mass(nu), nm.times_mass([x - y for x, y in zip(nu_a, q)]), nm.times_mass(nu_h)
-    drag = [l + k * abs(v) for l, k, v in zip(nm.linear, nm.quadratic, nu)]
     g = gvect(nm.moments, sf, cf, st, ct)
-    c_nd, c_n = _m2c_times(a, nu_d), _m2c_times(a, nu)
-    b_ff = [b + c + d * v + gi for b, c, d, v, gi in zip(b1, c_nd, drag, nu_d, g)]
-    drift = tuple([-(c + d * v + gi) for c, d, v, gi in zip(c_n, drag, nu, g)])
+    b_ff, drift = _ff_and_drift(nm, nu, nu_d, b1, _m2c_times(a, nu_d), _m2c_times(a, nu), g)
     return EarthEval(_to_earth(att, b_ff), _to_earth(att, b2), drift, jdot_nu, nu, rot, t_mat)
+
+
+def _ff_and_drift(nm: NominalModel, nu: Vec, nu_d: Vec, m_lhs: Vec, c_nd: Vec, c_n: Vec,
+                  g: Vec) -> tuple[Vec, Vec]:
+    """Body feed-forward M lhs + C(nu) nu_d + D(nu) nu_d + g and drift -(C(nu) nu + D(nu) nu + g).
+
+    D(nu) = diag(lin + quad |nu|); written out for the six axes (a comprehension costs three times more).
+    """
+    l0, l1, l2, l3, l4, l5 = nm.linear
+    k0, k1, k2, k3, k4, k5 = nm.quadratic
+    n0, n1, n2, n3, n4, n5 = nu
+    d0, d1, d2, d3, d4, d5 = (l0 + k0 * abs(n0), l1 + k1 * abs(n1), l2 + k2 * abs(n2),
+                              l3 + k3 * abs(n3), l4 + k4 * abs(n4), l5 + k5 * abs(n5))
+    v0, v1, v2, v3, v4, v5 = nu_d
+    b0, b1, b2, b3, b4, b5 = m_lhs
+    e0, e1, e2, e3, e4, e5 = c_nd
+    c0, c1, c2, c3, c4, c5 = c_n
+    g0, g1, g2, g3, g4, g5 = g
+    return ((b0 + e0 + d0 * v0 + g0, b1 + e1 + d1 * v1 + g1, b2 + e2 + d2 * v2 + g2,
+             b3 + e3 + d3 * v3 + g3, b4 + e4 + d4 * v4 + g4, b5 + e5 + d5 * v5 + g5),
+            (-(c0 + d0 * n0 + g0), -(c1 + d1 * n1 + g1), -(c2 + d2 * n2 + g2),
+             -(c3 + d3 * n3 + g3), -(c4 + d4 * n4 + g4), -(c5 + d5 * n5 + g5)))
 
 
 def _blk(a: Rows3, b: Rows3) -> FloatArray:
@@ -442,15 +461,19 @@ def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _t_dot(cf: float, sf: float, ct: float, st: float, phi_dot: float, theta_dot: float) -> Rows3:
-    """d/dt T(Theta) (Fossen Tzyx) for Euler rates phi_dot, theta_dot."""
+def _t_dot(cf: float, sf: float, ct: float, st: float, phi_dot: float, theta_dot: float) -> Vec:
+    """d/dt T(Theta) (Fossen Tzyx) for Euler rates phi_dot, theta_dot: its entries
+    (0,1), (0,2), (1,1), (1,2), (2,1), (2,2) (the first column is zero)."""
     tt, sec2 = st / ct, 1.0 / (ct * ct)
-    return (
-        (0.0, cf * tt * phi_dot + sf * sec2 * theta_dot, -sf * tt * phi_dot + cf * sec2 * theta_dot),
-        (0.0, -sf * phi_dot, -cf * phi_dot),
-        (0.0, cf / ct * phi_dot + sf * st * sec2 * theta_dot,
-         -sf / ct * phi_dot + cf * st * sec2 * theta_dot),
-    )
+    return (cf * tt * phi_dot + sf * sec2 * theta_dot, -sf * tt * phi_dot + cf * sec2 * theta_dot,
+            -sf * phi_dot, -cf * phi_dot,
+            cf / ct * phi_dot + sf * st * sec2 * theta_dot, -sf / ct * phi_dot + cf * st * sec2 * theta_dot)
+
+
+def _t_dot_times(t_dot: Vec, y1: float, y2: float) -> tuple[float, float, float]:
+    """T_dot y for y = [y0, y1, y2] (T_dot's first column is zero, so y0 does not enter)."""
+    t01, t02, t11, t12, t21, t22 = t_dot
+    return (t01 * y1 + t02 * y2, t11 * y1 + t12 * y2, t21 * y1 + t22 * y2)
 
 
 def _m2c_times(a: Sequence[float], y: Sequence[float]) -> tuple[float, ...]:

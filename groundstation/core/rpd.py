@@ -325,11 +325,22 @@ def rpd6_step(
         xi = _bumpless_xi(nm, ev, ff, p_t, d_t, sg_t, s.bumpless_body, mask)
         ev = evaluate_earth(nm, et, ed, ref, xi)
     ds_t = tuple([-m * v for m, v in zip(mask, ev.disturbance)])
-    tau_eta = tuple([a + b + c + d + f for a, b, c, d, f in zip(ff, p_t, d_t, ds_t, sg_t)])
+    tau_eta = _sum5(ff, p_t, d_t, ds_t, sg_t)
     tau_body = ev.jt_times(tau_eta)
     info = SixDofInfo(tau_eta, ff, p_t, d_t, ds_t, sg_t, xi, k_hat, e, e_dot)
     state = Rpd6State(eso.sigma_hat, xi, sigma, k_hat, tau_body, ev, ed, None)  # type: ignore[arg-type]
     return tau_body, info, state
+
+
+def _sum5(a: Vec, b: Vec, c: Vec, d: Vec, e: Vec) -> Vec:
+    """a + b + c + d + e for six-float vectors, written out (a comprehension costs three times more)."""
+    a0, a1, a2, a3, a4, a5 = a
+    b0, b1, b2, b3, b4, b5 = b
+    c0, c1, c2, c3, c4, c5 = c
+    d0, d1, d2, d3, d4, d5 = d
+    e0, e1, e2, e3, e4, e5 = e
+    return (a0 + b0 + c0 + d0 + e0, a1 + b1 + c1 + d1 + e1, a2 + b2 + c2 + d2 + e2,
+            a3 + b3 + c3 + d3 + e3, a4 + b4 + c4 + d4 + e4, a5 + b5 + c5 + d5 + e5)
 
 
 def _errors(et: list[float], ed: Vec, ref: PoseReference) -> tuple[Vec, Vec]:
@@ -345,16 +356,24 @@ def _pd_sign_terms(g: RpdGains6, ev: EarthEval, e: Vec, e_dot: Vec, k_hat: float
                    mask: Sequence[float]) -> tuple[Vec, Vec, Vec, Vec]:
     """Masked feed-forward, -Kp e, -Kd e_dot and -K_hat Sign(e_dot) (eq. 27)."""
     phi = g.options.boundary_layer_m_s
-    kp, kd = g.pd.kp_tuple, g.pd.kd_tuple
-    ff = tuple([m * v for m, v in zip(mask, ev.feedforward)])
-    p_t = tuple([-m * k * v for m, k, v in zip(mask, kp, e)])
-    d_t = tuple([-m * k * v for m, k, v in zip(mask, kd, e_dot)])
+    m0, m1, m2, m3, m4, m5 = mask
+    f0, f1, f2, f3, f4, f5 = ev.feedforward
+    ff = (m0 * f0, m1 * f1, m2 * f2, m3 * f3, m4 * f4, m5 * f5)
+    p_t, d_t = _neg_masked_gain(mask, g.pd.kp_tuple, e), _neg_masked_gain(mask, g.pd.kd_tuple, e_dot)
     if phi > 0.0:  # _sign inlined
         sg_t = tuple([-m * k_hat * max(-1.0, min(1.0, v / phi)) for m, v in zip(mask, e_dot)])
     else:
         sg_t = tuple([-m * k_hat * (0.0 if v == 0.0 else math.copysign(1.0, v))
                       for m, v in zip(mask, e_dot)])
     return ff, p_t, d_t, sg_t
+
+
+def _neg_masked_gain(mask: Sequence[float], k: Vec, x: Vec) -> Vec:
+    """-mask * k * x for six axes, written out (the P and D terms of eq. 27)."""
+    m0, m1, m2, m3, m4, m5 = mask
+    k0, k1, k2, k3, k4, k5 = k
+    x0, x1, x2, x3, x4, x5 = x
+    return (-m0 * k0 * x0, -m1 * k1 * x1, -m2 * k2 * x2, -m3 * k3 * x3, -m4 * k4 * x4, -m5 * k5 * x5)
 
 
 def _bumpless_xi(nm: NominalModel, ev: EarthEval, ff: Vec, p_t: Vec, d_t: Vec, sg_t: Vec,
