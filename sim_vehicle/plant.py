@@ -28,11 +28,15 @@ only what the controller's model does not know):
 
 Pure: no clocks, no I/O; ``advance(duration_s)`` and ``run(steps)`` move simulated time.
 
-Speed: when M is diagonal (CG at the body origin, as for the presets) and there
-is no current, a step is RK4 on floats over ``model.diagonal_kernel``, the
-model's own float form of eqs. 1 and 3, called 4 times per step; the general
-path (any M, currents) evaluates ``derivative`` with ``model.body_acceleration``.
-Both compute the same RK4 sums (``tests/unit/test_plant.py`` checks it).
+Speed (about 7 us of the ~10 us a 1 ms step costs is the RK4 arithmetic
+itself): when M is diagonal (CG at the body origin, as for every preset) and
+there is no current or force event, a step is ``_rk4_submerged``, RK4 unrolled
+on floats over ``model.diagonal_kernel`` (the model's own float form of eqs. 1
+and 3); it gives the same numbers, bit for bit, as ``_rk4`` over
+``derivative``, which takes over for a step in which any stage is above the
+surface. Other cases (force events, currents, an off-centre CG) step with
+``_rk4`` over ``derivative`` (the kernel when M is diagonal and there is no
+current, ``model.body_acceleration`` otherwise).
 """
 
 from __future__ import annotations

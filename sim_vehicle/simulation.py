@@ -2,7 +2,7 @@
 
 ``Simulation`` is what ``SimVehicle`` (``server.py``) drives from its clock and
 what benchmarks and tests drive directly. It has no clock, lock or socket:
-every method runs on the caller's thread and time moves only in ``step()``.
+every method runs on the caller's thread and time moves only in ``step()`` and ``run()``.
 
 Thrust is zero unless the vehicle is armed (``armed``, the ESCs' enable), the
 newest command says ``armed`` and it is younger than ``esc_timeout_s`` of

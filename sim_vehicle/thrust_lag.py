@@ -59,7 +59,7 @@ class ThrustLag:
         if not self.active:
             return tuple(self._target)
         d = self._decay()
-        return tuple(t + (s - t) * d for s, t in zip(self._start, self._target))
+        return tuple([t + (s - t) * d for s, t in zip(self._start, self._target)])
 
     def retarget(self, target_n: Sequence[float], time_constant_s: float) -> None:
         """New steady thrusts, N; the lag restarts from the thrust in force now.
