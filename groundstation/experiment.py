@@ -45,9 +45,8 @@ PAPER_TABLE = {"nominal": {"pd": 0.0036, "rpd": 0.00095}, "disturbed": {"pd": 0.
 class TruthTracker:
     """The simulator's true depth by sample seq, from its ``truth`` key.
 
-    The simulator publishes the truth of a step just before its telemetry (same
-    seq); ``__call__(seq)`` waits briefly for it, since zenoh hands the two keys
-    to different callback threads.
+    The simulator publishes the truth of a step just after its telemetry (same
+    seq); ``__call__(seq)`` waits briefly for it.
     """
 
     def __init__(self, session: Any, vehicle_id: str, keep: int = 256, wait_s: float = 0.5) -> None:

@@ -46,13 +46,14 @@ class ZenohFace:
         self._encoding = zenoh.Encoding.APPLICATION_JSON
 
     def publish(self, telemetry: Telemetry, truth: GroundTruth) -> None:
-        """Put the ground truth, then the telemetry sample of the same step (same seq).
+        """Put the telemetry sample, then the ground truth of the same step (same seq).
 
-        Truth goes first so a client woken by the telemetry finds its truth already sent.
+        Telemetry first: it is on the control loop's critical path; scorers pair the
+        truth with a sample by its seq (``groundstation.experiment.TruthTracker``).
         """
         truth_pub, telemetry_pub = self._publishers[bool(self._sim.lockstep)]
-        truth_pub.put(wire.encode_truth(truth))
         telemetry_pub.put(wire.encode_telemetry(telemetry, truth.time_s))
+        truth_pub.put(wire.encode_truth(truth))
 
     def _on_command(self, sample: Any) -> None:
         received_ns = time.perf_counter_ns()
