@@ -52,6 +52,20 @@ def parse_url(url: str) -> tuple[str, int | None]:
     return url, None
 
 
+def _holds_whole_frame(data: bytes) -> bool:
+    """True if ``data`` contains a complete MAVLink 1 or 2 frame after some (skippable) junk."""
+    for i, byte in enumerate(data):
+        if byte == 0xFD and i + 3 <= len(data):  # v2: 10-byte header + payload + CRC (+13 signature)
+            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif byte == 0xFE and i + 2 <= len(data):  # v1: 6-byte header + payload + CRC
+            size = 8 + data[i + 1]
+        else:
+            continue
+        if len(data) - i >= size:
+            return True
+    return False
+
+
 class MavConnection:
     """A locked pymavlink connection.
 
@@ -77,6 +91,7 @@ class MavConnection:
         except (OSError, ValueError) as err:
             raise LinkError(f"mavlink URL {url!r}: {err}") from None
         self._lock = threading.Lock()
+        self.partial_frames_dropped = 0
         self.tlog: TlogWriter | None = None
         try:
             if signing_key is not None:
@@ -110,10 +125,28 @@ class MavConnection:
     def recv(self) -> Any:
         """The next parsed message (BAD_DATA included) or None when nothing is waiting."""
         with self._lock:
+            self._drop_partial_frame()
             msg = self._conn.recv_msg()
             if msg is not None and self.tlog is not None and msg.get_type() != "BAD_DATA":
                 self.tlog.write_message(msg)
         return msg
+
+    def _drop_partial_frame(self) -> None:
+        """UDP: a frame never spans datagrams, so a truncated frame left over from the last
+        datagram is junk. pymavlink would glue it to the next datagram and lose that one's
+        first message too; drop it instead (counted in ``partial_frames_dropped``).
+
+        Whole frames still buffered (several messages in one datagram) are kept.
+        """
+        if not isinstance(self._conn, mavutil.mavudp):
+            return
+        mav = self._conn.mav
+        rest = bytes(mav.buf[mav.buf_index:])
+        if not rest or _holds_whole_frame(rest):
+            return
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        self.partial_frames_dropped += 1
 
     def send(self, name: str, *fields: Any) -> None:
         """Send one message, e.g. ``send("heartbeat", type, autopilot, ...)`` (``<name>_send``)."""

@@ -295,3 +295,13 @@ def test_link_urls() -> None:
     assert parse_url("/dev/ttyACM0") == ("/dev/ttyACM0", 115200)
     with pytest.raises(LinkError, match="expected"):
         parse_url("http://vehicle")
+
+
+def test_a_truncated_udp_frame_is_junk_but_whole_batched_frames_are_kept() -> None:
+    from drivers.mavlink_conn import _holds_whole_frame, mavutil
+
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame = bytes(mav.heartbeat_encode(12, 3, 0, 19, 3).pack(mav))
+    assert _holds_whole_frame(frame) and _holds_whole_frame(b"\x00junk" + frame)
+    assert not _holds_whole_frame(b"\xfd\x09") and not _holds_whole_frame(frame[:-1])
+    assert not _holds_whole_frame(b"\x00garbage\xff")
