@@ -13,6 +13,9 @@ from collections.abc import Sequence
 import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+"""Where the vehicle (simulator) listens by default."""
+DEFAULT_LOOP_ENDPOINT = "tcp/127.0.0.1:7448"
+"""Where the control loop listens for the TUI and scripts by default."""
 
 
 def session_config(

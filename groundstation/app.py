@@ -19,7 +19,8 @@ from typing import Any
 
 from config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
-from drivers.zenoh_session import open_session
+from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
+from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
 from groundstation.controller_config import controller_factory, parse_gain_overrides
 from groundstation.loop import ControlLoop, LoopConfig
 from groundstation.operator import ZenohOperatorPort
@@ -27,8 +28,6 @@ from groundstation.recorder import Recorder
 from groundstation.safety import SafetyConfig
 from groundstation.timing import freeze_gc, tune_process
 
-DEFAULT_VEHICLE_ENDPOINT = "tcp/127.0.0.1:7447"
-DEFAULT_LOOP_ENDPOINT = "tcp/127.0.0.1:7448"
 
 
 def default_log_path(vehicle_id: str) -> Path:

@@ -10,8 +10,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-DEFAULT_VEHICLE_ENDPOINT = "tcp/127.0.0.1:7447"
-DEFAULT_LOOP_ENDPOINT = "tcp/127.0.0.1:7448"
+from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
+from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:

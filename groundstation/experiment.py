@@ -25,7 +25,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from config.load import ConfigError, load_vehicle
 from drivers import wire
@@ -34,8 +33,8 @@ from drivers.zenoh_session import open_session
 from groundstation.controller_config import controller_factory
 from groundstation.figures import RunSeries, plot_runs
 from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.metrics import compute_metrics
-from groundstation.recorder import Recorder, read_log
+from groundstation.recorder import Recorder
+from groundstation.report import armed_columns, metrics_of
 from groundstation.sim_process import SimProcess, sim_admin
 from sim_vehicle.scenario import load_scenario
 
@@ -124,15 +123,10 @@ def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callabl
 
 def score_log(path: Path, rate_hz: float) -> tuple[dict[str, Any], RunSeries]:
     """Metrics of the ARMED part of a run log, against true and measured depth."""
-    cols = read_log(path)
-    armed = np.array([s == "ARMED" for s in cols["state"]])
-    f = {k: np.array([float(v) for v in cols[k]])[armed] for k in
-         ("t_s", "truth_depth_m", "depth_meas_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")}
+    f, _ = armed_columns(path)
     dt = 1.0 / rate_hz
-    m = compute_metrics(f["truth_depth_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], dt)
-    meas = compute_metrics(f["depth_meas_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], dt)
-    record = m.as_dict()
-    record["rmse_z_meas_m"] = meas.rmse_z_m
+    record = metrics_of(f, "truth_depth_m", dt).as_dict()
+    record["rmse_z_meas_m"] = metrics_of(f, "depth_meas_m", dt).rmse_z_m
     t0 = f["t_s"][0] if len(f["t_s"]) else 0.0
     return record, RunSeries(f["t_s"] - t0, f["truth_depth_m"], f["ref_depth_m"], f["heave_force_cmd_n"])
 

@@ -165,7 +165,7 @@ class ControlLoop:
         if problem is None and telemetry is not None:
             self._estimate(telemetry)
             self._telemetry = telemetry
-        force_n = self._heave_force(problem)
+        force_n = self._heave_force()
         self._allocate_and_send(force_n, telemetry)
         self._record(telemetry, now_s, late_us, force_n)
         self._publish_status(now_s)
@@ -209,7 +209,7 @@ class ControlLoop:
             return ref
         return self.hold_ref
 
-    def _heave_force(self, problem: str | None) -> float:
+    def _heave_force(self) -> float:
         if self.safety.state == SafetyState.ARMED:
             self.ref = self._reference()
             force, self.info = self.controller.step(self.measurement(), self.ref, self.period_s)

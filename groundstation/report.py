@@ -14,24 +14,35 @@ from groundstation.metrics import RunMetrics, compute_metrics
 from groundstation.recorder import read_log
 
 
-def _floats(cols: dict[str, list[str]], name: str) -> np.ndarray:
-    return np.array([float(v) for v in cols[name]], dtype=float)
+SCORED_COLUMNS = ("t_s", "depth_meas_m", "truth_depth_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")
+
+
+def armed_columns(path: str | Path) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The ``SCORED_COLUMNS`` of a log's ARMED ticks as float arrays, and the controllers used.
+
+    Raises:
+        ValueError: not a log, or no ARMED tick in it.
+    """
+    cols = read_log(path)
+    armed = np.array([s == "ARMED" for s in cols["state"]], dtype=bool)
+    if not armed.any():
+        raise ValueError(f"{path}: no ARMED ticks to analyse")
+    arrays = {k: np.array([float(v) for v in cols[k]], dtype=float)[armed] for k in SCORED_COLUMNS}
+    return arrays, sorted({c for c, a in zip(cols["controller"], armed) if a})
+
+
+def metrics_of(f: dict[str, np.ndarray], depth_column: str, dt_s: float) -> RunMetrics:
+    """Metrics of ``armed_columns`` output, scoring ``depth_column`` against the reference."""
+    return compute_metrics(f[depth_column], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], dt_s)
 
 
 def analyse_log(path: str | Path) -> tuple[RunMetrics, RunSeries, str]:
-    """Metrics and series of the ARMED part of a recorded run, and its controller(s)."""
-    cols = read_log(path)
-    armed = np.array([s == "ARMED" for s in cols["state"]])
-    if not armed.any():
-        raise ValueError(f"{path}: no ARMED ticks to analyse")
-    t = _floats(cols, "t_s")[armed]
-    depth = _floats(cols, "depth_meas_m")[armed]
-    ref = _floats(cols, "ref_depth_m")[armed]
-    rate = _floats(cols, "ref_depth_rate_m_s")[armed]
-    force = _floats(cols, "heave_force_cmd_n")[armed]
+    """Metrics (measured depth) and series of the ARMED part of a recorded run, and its controller(s)."""
+    f, names = armed_columns(path)
+    t = f["t_s"]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
-    names = sorted({c for c, a in zip(cols["controller"], armed) if a})
-    return compute_metrics(depth, ref, rate, force, dt), RunSeries(t, depth, ref, force), "+".join(names)
+    series = RunSeries(t, f["depth_meas_m"], f["ref_depth_m"], f["heave_force_cmd_n"])
+    return metrics_of(f, "depth_meas_m", dt), series, "+".join(names)
 
 
 def run_from_args(args: argparse.Namespace) -> int:

@@ -10,13 +10,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from drivers import wire
 from drivers.zenoh_session import open_session
 from groundstation.core.types import Telemetry
-from groundstation.metrics import compute_metrics
+from groundstation.report import armed_columns, metrics_of
 from groundstation.recorder import read_log
 from groundstation.safety import SafetyState
 from groundstation.sim_process import SimProcess, sim_admin
@@ -29,11 +28,7 @@ SWITCH_BOUND_N = 2.0
 
 
 def _armed_metrics(log: Path) -> tuple[float, float]:
-    cols = read_log(log)
-    armed = np.array([s == "ARMED" for s in cols["state"]])
-    f = {k: np.array([float(v) for v in cols[k]])[armed]
-         for k in ("depth_meas_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")}
-    m = compute_metrics(f["depth_meas_m"], f["ref_depth_m"], f["ref_depth_rate_m_s"], f["heave_force_cmd_n"], 0.01)
+    m = metrics_of(armed_columns(log)[0], "depth_meas_m", 0.01)
     return m.rmse_z_m, m.max_abs_err_z_m
 
 
