@@ -60,3 +60,21 @@ def test_same_seed_gives_identical_results(first_run: tuple[Path, dict], tmp_pat
     out, _ = first_run
     _run(tmp_path)
     assert (tmp_path / "results.json").read_text() == (out / "results.json").read_text()
+
+
+def test_report_prints_metrics_and_writes_a_figure_for_a_recorded_run(
+        first_run: tuple[Path, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, results = first_run
+    log = out / results["cases"]["nominal"]["rpd"]["log"]
+    assert main(["report", str(log), "--out", str(tmp_path)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["controller"] == "rpd" and 0 < printed["rmse_z_m"] < 0.05
+    assert printed["rmse_z_m"] == pytest.approx(results["cases"]["nominal"]["rpd"]["rmse_z_meas_m"])
+    assert (tmp_path / f"{log.stem}.png").stat().st_size > 10_000
+
+
+def test_report_refuses_a_file_that_is_not_a_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "x.csv"
+    bad.write_text("a,b\n1,2\n")
+    assert main(["report", str(bad)]) == 2
+    assert "not an rpd-groundstation log" in capsys.readouterr().err
