@@ -27,7 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from groundstation.sim_process import SimProcess, free_tcp_port
+from groundstation.sim_process import SimProcess, free_tcp_port, stop_process
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
 
@@ -88,20 +88,6 @@ class ChildProcess:
             return "\n".join(self.output_path.read_text(errors="replace").splitlines()[-lines:])
         except OSError:
             return ""
-
-
-def stop_process(proc: subprocess.Popen[Any] | None, grace_s: float = GRACE_S) -> int | None:
-    """SIGTERM, wait, SIGKILL fallback; returns the exit code (None if never started)."""
-    if proc is None:
-        return None
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(grace_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(GRACE_S)
-    return proc.returncode
 
 
 class EmbeddedSession:

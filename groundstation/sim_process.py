@@ -108,24 +108,30 @@ class SimProcess:
 
     def stop(self, grace_s: float = 5.0) -> int | None:
         """SIGTERM, wait, then SIGKILL; returns the exit code."""
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        if self.proc.stdout is not None:
+        code = stop_process(self.proc, grace_s)
+        if self.proc is not None and self.proc.stdout is not None:
             self.proc.stdout.close()
-        return self.proc.returncode
+        return code
 
     def __enter__(self) -> "SimProcess":
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def stop_process(proc: subprocess.Popen[Any] | None, grace_s: float = 5.0) -> int | None:
+    """SIGTERM, wait up to ``grace_s``, SIGKILL fallback; returns the exit code (None if never started)."""
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5.0)
+    return proc.returncode
 
 
 def sim_admin(session: Any, vehicle_id: str, cmd: str, timeout_s: float = 5.0, **args: Any) -> dict[str, Any]:
