@@ -127,7 +127,6 @@ class ControlLoop:
         self._make_controller = make_controller
         self.controller_name = cfg.controller
         self.controller = make_controller(cfg.controller, None)
-        self.gains: dict[str, float] = {}
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
         self.estimator = DepthRateEstimator(cfg.estimator)
@@ -334,15 +333,15 @@ class ControlLoop:
         if name == self.controller_name:
             return True, f"already {name}"
         self.controller = self._make_controller(name, None)
-        self.controller_name, self.gains = name, {}
+        self.controller_name = name
         if self.safety.state == SafetyState.ARMED:
             self._engage(bumpless=True)
         return True, f"switched to {name}"
 
     def _cmd_set_gains(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
         gains = {str(k): float(v) for k, v in dict(args["gains"]).items()}
-        new = self._make_controller(self.controller_name, {**self.gains, **gains})
-        self.controller, self.gains = new, {**self.gains, **gains}
+        # On top of the active controller's own gains, so earlier edits are kept.
+        self.controller = self._make_controller(self.controller_name, {**self.controller.gains_dict(), **gains})
         if self.safety.state == SafetyState.ARMED:
             self._engage(bumpless=True)
         return True, f"gains set: {', '.join(f'{k}={v:g}' for k, v in gains.items())}"
