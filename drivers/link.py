@@ -28,6 +28,11 @@ class VehicleLink(Protocol):
         """Thruster count the vehicle reported, or None if unknown yet."""
         ...
 
+    @property
+    def connected(self) -> bool:
+        """The vehicle is seen alive now (cheap: the loop asks every tick)."""
+        ...
+
     def latest(self) -> Telemetry | None:
         """Newest accepted telemetry sample, or None if none yet. Never blocks."""
         ...

@@ -140,6 +140,11 @@ class MavlinkLink:
         """Thruster count of the configured vehicle (MAVLink does not report it)."""
         return self._n
 
+    @property
+    def connected(self) -> bool:
+        """A vehicle heartbeat arrived within ``heartbeat_timeout_s``."""
+        return self._target is not None and self._clock() - self._last_hb_s < self._hb_timeout_s
+
     def latest(self) -> Telemetry | None:
         """Newest accepted sample, or None before the first one. Never blocks."""
         return self._latest
@@ -182,7 +187,7 @@ class MavlinkLink:
 
     def request_arm(self, armed: bool, timeout_s: float = 2.0) -> tuple[bool, str]:
         """Arm (after switching to MANUAL) or disarm, waiting for the COMMAND_ACK."""
-        if not self.stats().connected:
+        if not self.connected:
             return False, "no vehicle heartbeat"
         deadline = self._clock() + timeout_s
         if armed and self._mode != MANUAL_MODE:
@@ -222,7 +227,7 @@ class MavlinkLink:
                           surface_pressure_hpa=surface if surface is not None else math.nan,
                           surface_pressure_assumed=float(self._assembler.surface_assumed))
             detail["surface_source:" + (self._assembler.surface_source or "pending")] = 1.0
-            connected = self._target is not None and now - self._last_hb_s < self._hb_timeout_s
+            connected = self.connected
             stats = LinkStats(connected=connected, rate_hz=rate,
                               sample_age_s=now - latest.received_s if latest is not None else math.inf,
                               received=self._received, rejected=self._rejected, dropped=dropped,
@@ -234,7 +239,7 @@ class MavlinkLink:
         """Wait for the vehicle's heartbeat; True if it came within ``timeout_s``."""
         deadline = self._clock() + timeout_s
         with self._cond:
-            while not (self._target is not None and self._clock() - self._last_hb_s < self._hb_timeout_s):
+            while not self.connected:
                 remaining = deadline - self._clock()
                 if remaining <= 0 or self._closed:
                     return False

@@ -103,6 +103,11 @@ class ZenohLink:
         """Unknown on this link (the vehicle validates the count it receives)."""
         return self._n_thrusters
 
+    @property
+    def connected(self) -> bool:
+        """The vehicle's liveliness token is present."""
+        return self._alive
+
     def latest(self) -> Telemetry | None:
         """Newest accepted sample, or None before the first one."""
         return self._latest

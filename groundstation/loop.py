@@ -172,7 +172,7 @@ class ControlLoop:
         self.t_s += self.period_s
 
     def _problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
-        if not self.link.stats().connected and telemetry is not None:
+        if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
         if self.cfg.lockstep and telemetry is not None:
             # Lockstep time is the simulator's: each tick waits for the sample its previous
