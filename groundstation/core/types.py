@@ -33,6 +33,13 @@ class Telemetry:
         received_s: local monotonic time at which the link received it, s.
         vehicle_armed: the vehicle's own armed flag (ESC enabled).
         thrust_timeout: the vehicle zeroed its thrusters because commands stopped.
+        north_m, east_m: horizontal position x, y in the NED earth frame, m, from
+            a position source (DVL/USBL-like fix, MAVLink LOCAL_POSITION_NED);
+            NaN when the vehicle has none.
+        position_stamp_s: vehicle time of the position fix, s (NaN if none).
+        vehicle_depth_rate_m_s: the vehicle's own estimate of z_dot, m/s,
+            positive down (e.g. ArduSub's EKF vz); NaN when not reported.
+        vehicle_depth_rate_stamp_s: vehicle time of that estimate, s.
     """
 
     seq: int
@@ -48,6 +55,15 @@ class Telemetry:
     received_s: float = NAN
     vehicle_armed: bool = True
     thrust_timeout: bool = False
+    north_m: float = NAN
+    east_m: float = NAN
+    position_stamp_s: float = NAN
+    vehicle_depth_rate_m_s: float = NAN
+    vehicle_depth_rate_stamp_s: float = NAN
+
+    def has_position(self) -> bool:
+        """True when the sample carries a finite horizontal position fix."""
+        return math.isfinite(self.north_m) and math.isfinite(self.east_m)
 
     def is_finite(self) -> bool:
         """True when every measurement the loop uses is a finite number."""
