@@ -97,13 +97,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``groundstation`` console script."""
     args = build_parser().parse_args(argv)
     if args.command is None:
-        from groundstation.embedded import run_embedded
+        from groundstation.launch.embedded import run_embedded
 
         headless = True if args.headless else None
         return run_embedded(vehicle=args.vehicle, scenario=args.scenario, headless=headless,
                             duration_s=args.duration)
     if args.command == "run":
-        from groundstation.app import run_from_args
+        from groundstation.runtime.run import run_from_args
 
         return run_from_args(args)
     if args.command == "tui":
@@ -111,14 +111,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT])
     if args.command == "experiment":
-        from groundstation.experiment import run_from_args as run_experiment
+        from groundstation.tools.experiment import run_from_args as run_experiment
 
         return run_experiment(args)
     if args.command == "report":
-        from groundstation.report import run_from_args as run_report
+        from groundstation.tools.report import run_from_args as run_report
 
         return run_report(args)
-    from groundstation.bench import run_from_args as run_bench
+    from groundstation.tools.bench import run_from_args as run_bench
 
     return run_bench(args)
 

@@ -9,7 +9,7 @@ rtf = simulated seconds per wall second.
   zenoh peer link on loopback: each telemetry sample is decoded and answered
   with one command from the subscriber's callback (no hand-over to another
   thread), which advances the simulator by one period. The ground station's
-  own loop in lockstep is ``rtf.lockstep_loop_zenoh`` (``groundstation.bench``).
+  own loop in lockstep is ``rtf.lockstep_loop_zenoh`` (``groundstation.tools.bench``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import threading
 import time
 from typing import Any
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import wire
 from groundstation.core.types import ThrusterCommand
 from sim_vehicle.scenario import load_scenario

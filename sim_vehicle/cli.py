@@ -66,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _load(args: argparse.Namespace) -> tuple[Any, Any]:
-    from config.load import load_vehicle
+    from groundstation.config.load import load_vehicle
     from sim_vehicle.scenario import load_scenario
 
     if not (args.rate > 0.0 and 1.0 / args.rate <= 0.1):

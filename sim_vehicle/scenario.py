@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from config.load import (
+from groundstation.config.load import (
+    CONFIG_DIR,
     ConfigError,
     check_keys,
     read_toml,
@@ -44,7 +45,7 @@ from config.load import (
 )
 from groundstation.core.params import VehicleParams
 
-SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
+SCENARIOS_DIR = CONFIG_DIR / "scenarios"
 GRAVITY_M_S2 = 9.80665
 _NEVER = math.inf
 

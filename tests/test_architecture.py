@@ -15,13 +15,13 @@ FORBIDDEN = ("zenoh", "pymavlink", "textual", "matplotlib")
 
 PURE_MODULES = [
     "groundstation.core.types", "groundstation.core.frames", "groundstation.core.params",
-    "groundstation.core.model", "groundstation.core.thruster", "groundstation.core.pd",
-    "groundstation.core.sm_eso", "groundstation.core.rpd", "groundstation.core.reference",
-    "groundstation.core.differentiator", "groundstation.core.allocation",
-    "groundstation.core.controllers", "groundstation.safety", "groundstation.metrics",
-    "config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
+    "groundstation.core.model", "groundstation.core.thruster", "groundstation.control.pd",
+    "groundstation.control.sm_eso", "groundstation.control.rpd", "groundstation.control.reference",
+    "groundstation.control.estimator", "groundstation.control.allocation",
+    "groundstation.control.controllers", "groundstation.runtime.safety", "groundstation.tools.metrics",
+    "groundstation.config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
     "drivers.mavlink_output", "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
-    "groundstation.core.pid", "groundstation.controller_config",
+    "groundstation.control.pid", "groundstation.config.gains",
 ]
 
 
@@ -38,5 +38,5 @@ def test_pure_module_loads_no_io_library(module: str) -> None:
 
 
 def test_control_loop_does_not_load_the_tui() -> None:
-    loaded = _loaded_after_import("groundstation.loop")
+    loaded = _loaded_after_import("groundstation.runtime.loop")
     assert "textual" not in loaded and "matplotlib" not in loaded

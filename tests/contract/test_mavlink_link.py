@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.mavlink_conn import A, mavutil
 from drivers.mavlink_link import MavlinkLink
 from groundstation.core.params import VehicleParams

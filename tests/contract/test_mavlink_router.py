@@ -11,7 +11,7 @@ import socket
 
 import pytest
 
-from drivers.mavlink_bench import MavproxyRouter, mavproxy_available
+from groundstation.tools.mavlink_bench import MavproxyRouter, mavproxy_available
 from drivers.mavlink_link import MavlinkLink
 from sim_vehicle.mavlink_face import MavlinkFace
 from tests.conftest import free_port

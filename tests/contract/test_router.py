@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import wire
 from drivers.zenoh_link import ZenohLink
 from groundstation.core.types import ThrusterCommand

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import wire
 from drivers.zenoh_link import ZenohLink
 from groundstation.core.types import Telemetry, ThrusterCommand

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import wire
 from groundstation.core.types import Telemetry, ThrusterCommand
 from sim_vehicle.scenario import load_scenario

@@ -8,13 +8,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
-from groundstation.controller_config import controller_factory
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.recorder import Recorder
-from groundstation.safety import SafetyConfig
+from groundstation.config.gains import controller_factory
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.safety import SafetyConfig
 
 
 @contextmanager

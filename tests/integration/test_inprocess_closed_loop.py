@@ -32,13 +32,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
-from groundstation.core import allocation, model
-from groundstation.core.controllers import HeaveMeasurement, make_heave_controller, make_six_dof_controller
-from groundstation.core.differentiator import DepthRateEstimator
+from groundstation.config.load import load_vehicle
+from groundstation.control import allocation
+from groundstation.core import model
+from groundstation.control.controllers import HeaveMeasurement, make_heave_controller, make_six_dof_controller
+from groundstation.control.estimator import DepthRateEstimator
 from groundstation.core.params import VehicleParams, with_disturbance
-from groundstation.core.pd import PoseReference
-from groundstation.core.reference import paper_profile
+from groundstation.control.pd import PoseReference
+from groundstation.control.reference import paper_profile
 from groundstation.core.thruster import thrust_from_command, thrust_lag_step
 
 RATE_HZ = 100.0

@@ -15,11 +15,11 @@ import pytest
 from drivers import wire
 from drivers.zenoh_session import open_session
 from groundstation.core.types import Telemetry
-from groundstation.report import armed_columns, metrics_of
-from groundstation.recorder import read_log
-from groundstation.safety import SafetyState
-from groundstation.sim_process import SimProcess, sim_admin
-from groundstation.timing import freeze_gc, tune_process
+from groundstation.tools.report import armed_columns, metrics_of
+from groundstation.runtime.recorder import read_log
+from groundstation.runtime.safety import SafetyState
+from groundstation.launch.sim_process import SimProcess, sim_admin
+from groundstation.runtime.timing import freeze_gc, tune_process
 from tests.conftest import free_endpoint, wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 

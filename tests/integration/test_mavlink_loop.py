@@ -32,14 +32,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.mavlink_link import MavlinkLink
-from groundstation.core.controllers import make_heave_controller
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.metrics import compute_metrics
-from groundstation.recorder import Recorder, read_log
-from groundstation.safety import SafetyConfig
-from groundstation.sim_process import SimProcess
+from groundstation.control.controllers import make_heave_controller
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.tools.metrics import compute_metrics
+from groundstation.runtime.recorder import Recorder, read_log
+from groundstation.runtime.safety import SafetyConfig
+from groundstation.launch.sim_process import SimProcess
 from sim_vehicle.mavlink_face import MavlinkFace
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
-from groundstation.embedded import ChildProcess
-from groundstation.sim_process import SimProcess, free_tcp_port
+from groundstation.launch.embedded import ChildProcess
+from groundstation.launch.sim_process import SimProcess, free_tcp_port
 from groundstation.tui.client import LoopClient
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "out" / "tui"  # review these SVGs (gitignored)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
-from groundstation.core.allocation import (
+from groundstation.config.load import load_vehicle
+from groundstation.control.allocation import (
     HEAVE,
     allocate,
     body_wrench_to_earth_heave,

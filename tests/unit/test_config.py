@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from config.load import (
+from groundstation.config.load import (
     ConfigError,
     check_keys,
     list_vehicles,

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from groundstation.core.differentiator import (
+from groundstation.control.estimator import (
     DepthRateEstimator,
     DifferentiatorParams,
     initial_state,

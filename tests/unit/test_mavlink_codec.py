@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import (
     AXES,

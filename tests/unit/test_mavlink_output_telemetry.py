@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import mix, mixer_from_allocation
 from drivers.mavlink_output import ArmPolicy, ManualControl, RcOverride, ThrustEncoder
 from drivers.mavlink_telemetry import TelemetryAssembler, VehicleFlags
-from groundstation.core.allocation import allocate, make_allocator
+from groundstation.control.allocation import allocate, make_allocator
 
 HEAVY = load_vehicle("bluerov2_heavy")
 MANUAL = codec.ARDUSUB_MODES["MANUAL"]

@@ -8,11 +8,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError
 from groundstation.core.params import VehicleParams
-from groundstation.core.pd import (
+from groundstation.control.pd import (
     NominalModel,
     PdGains,
     PdGains6,
@@ -25,7 +25,7 @@ from groundstation.core.pd import (
     pd_heave_terms,
     pose_error,
 )
-from groundstation.core.reference import paper_profile
+from groundstation.control.reference import paper_profile
 from groundstation.core.types import DepthReference
 
 PARAMS = load_vehicle("bluerov2_heavy")

@@ -1,4 +1,4 @@
-"""ArduSub-style cascaded depth-hold PID (groundstation.core.pid): exact steps, engagement, closed loop."""
+"""ArduSub-style cascaded depth-hold PID (groundstation.control.pid): exact steps, engagement, closed loop."""
 
 from __future__ import annotations
 
@@ -8,18 +8,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
-from groundstation.core.controllers import HeaveMeasurement
+from groundstation.config.load import load_vehicle
+from groundstation.control.controllers import HeaveMeasurement
 from groundstation.core.model import HeaveParams, heave_acceleration, heave_params
 from groundstation.core.params import with_disturbance
-from groundstation.core.pid import (
+from groundstation.control.pid import (
     PidGains,
     PidHeaveController,
     default_pid_gains,
     heave_thrust_capacity_n,
     sqrt_controller,
 )
-from groundstation.core.reference import Trajectory, hold, paper_profile
+from groundstation.control.reference import Trajectory, hold, paper_profile
 from groundstation.core.types import DepthReference
 
 LEONARD = load_vehicle("leonard")

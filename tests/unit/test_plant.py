@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from groundstation.core import frames, model
 from groundstation.core.params import ThrusterParams, VehicleParams
 from groundstation.core.thruster import thrust_from_command, thrust_lag_step

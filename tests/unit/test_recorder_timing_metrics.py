@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groundstation.metrics import compute_metrics, hold_segments
-from groundstation.recorder import BASE_COLUMNS, Recorder, column_names, read_log
-from groundstation.timing import LatenessStats, Ticker
+from groundstation.tools.metrics import compute_metrics, hold_segments
+from groundstation.runtime.recorder import BASE_COLUMNS, Recorder, column_names, read_log
+from groundstation.runtime.timing import LatenessStats, Ticker
 
 
 def _row(i: int) -> list[object]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.core.reference import (
+from groundstation.control.reference import (
     Move,
     Trajectory,
     TrajectoryError,

@@ -9,9 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from groundstation.core import frames, model
-from groundstation.core.controllers import (
+from groundstation.control.controllers import (
     GainsError,
     HeaveMeasurement,
     PdHeaveController,
@@ -25,10 +25,10 @@ from groundstation.core.controllers import (
     make_six_dof_controller,
 )
 from groundstation.core.frames import SingularAttitudeError
-from groundstation.core.pd import PoseReference, axes_mask, body_wrench, pd_earth_terms
-from groundstation.core.reference import paper_profile
-from groundstation.core.rpd import RpdGains, RpdGains6, RpdOptions
-from groundstation.core.sm_eso import SmEsoGains, SmEsoGains6
+from groundstation.control.pd import PoseReference, axes_mask, body_wrench, pd_earth_terms
+from groundstation.control.reference import paper_profile
+from groundstation.control.rpd import RpdGains, RpdGains6, RpdOptions
+from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
 from groundstation.core.types import DepthReference
 
 PARAMS = load_vehicle("leonard")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from groundstation.core.types import Telemetry
-from groundstation.safety import SafetyConfig, SafetyMonitor, SafetyState, telemetry_problem
+from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, telemetry_problem
 
 CFG = SafetyConfig(stale_after_s=0.1)
 

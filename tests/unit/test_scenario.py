@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from config.load import ConfigError, load_vehicle
+from groundstation.config.load import ConfigError, load_vehicle
 from sim_vehicle.plant import Plant
 from sim_vehicle.scenario import SCENARIOS_DIR, load_scenario
 

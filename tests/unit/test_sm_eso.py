@@ -9,10 +9,10 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
-from groundstation.core import sm_eso
+from groundstation.config.load import load_vehicle
+from groundstation.control import sm_eso
 from groundstation.core.model import HeaveParams, heave_acceleration, heave_params
-from groundstation.core.sm_eso import EsoState, SmEsoGains, SmEsoGains6
+from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
 
 HP = heave_params(load_vehicle("leonard"))
 GAINS = SmEsoGains.from_bandwidth(4.0, mu1=0.3)

@@ -27,7 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from groundstation.sim_process import SimProcess, free_tcp_port, stop_process
+from groundstation.launch.sim_process import SimProcess, free_tcp_port, stop_process
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
 

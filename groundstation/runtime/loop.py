@@ -19,16 +19,16 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from drivers.link import VehicleLink
-from groundstation.core import allocation
-from groundstation.core.controllers import HeaveController, HeaveMeasurement
-from groundstation.core.differentiator import DepthRateEstimator, DifferentiatorParams
+from groundstation.control import allocation
+from groundstation.control.controllers import HeaveController, HeaveMeasurement
+from groundstation.control.estimator import DepthRateEstimator, DifferentiatorParams
 from groundstation.core.params import VehicleParams
-from groundstation.core.reference import Trajectory, TrajectoryError, hold, parse_trajectory
+from groundstation.control.reference import Trajectory, TrajectoryError, hold, parse_trajectory
 from groundstation.core.types import ControlInfo, DepthReference, Telemetry, ThrusterCommand
-from groundstation.recorder import Recorder
-from groundstation.status import build_status
-from groundstation.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
-from groundstation.timing import LatenessStats, Ticker
+from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.status import build_status
+from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
+from groundstation.runtime.timing import LatenessStats, Ticker
 
 BUMPLESS_TAU_S = 1.0
 """Time constant of the decaying offset that hides a controller switch, s."""
@@ -103,7 +103,7 @@ class LoopSummary:
 
 
 class ControlLoop:
-    """The control loop process's core (no sockets of its own; see ``groundstation.app``).
+    """The control loop process's core (no sockets of its own; see ``groundstation.runtime.run``).
 
     Args:
         link: the vehicle link.
@@ -404,7 +404,7 @@ class ControlLoop:
         self.operator.publish_status(self.status())
 
     def status(self) -> dict[str, Any]:
-        """The status record the TUI shows (fields in ``groundstation.status``)."""
+        """The status record the TUI shows (fields in ``groundstation.runtime.status``)."""
         return build_status(self)
 
     # ---- running ------------------------------------------------------------------

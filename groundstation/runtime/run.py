@@ -17,16 +17,16 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from config.load import ConfigError, load_vehicle
+from groundstation.config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
-from groundstation.controller_config import controller_factory, parse_gain_overrides
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.operator import ZenohOperatorPort
-from groundstation.recorder import Recorder
-from groundstation.safety import SafetyConfig
-from groundstation.timing import freeze_gc, tune_process
+from groundstation.config.gains import controller_factory, parse_gain_overrides
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.runtime.operator import ZenohOperatorPort
+from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.safety import SafetyConfig
+from groundstation.runtime.timing import freeze_gc, tune_process
 
 
 

@@ -17,7 +17,7 @@ hold the state between ticks. ``SixDofController`` is the 6-DOF analogue
 Gains: ``default_gains(kind, params)`` (tuned per preset, see
 ``HEAVE_TUNING``), ``gains_from_dict`` / ``gains_to_dict`` for flat TOML or
 operator dicts. Errors in a gains dict raise ``GainsError(path, key, reason)``
-(a ValueError with the same fields as ``config.load.ConfigError``; core may
+(a ValueError with the same fields as ``groundstation.config.load.ConfigError``; core may
 not import config).
 """
 
@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from groundstation.core.model import HeaveParams, heave_params, mass_matrix
 from groundstation.core.params import VehicleParams
-from groundstation.core.pd import (
+from groundstation.control.pd import (
     NominalModel,
     PdGains,
     PdGains6,
@@ -41,7 +41,7 @@ from groundstation.core.pd import (
     axes_mask,
     pd_heave_terms,
 )
-from groundstation.core.rpd import (
+from groundstation.control.rpd import (
     RpdGains,
     RpdGains6,
     RpdOptions,
@@ -53,7 +53,7 @@ from groundstation.core.rpd import (
     with_applied,
     with_applied6,
 )
-from groundstation.core.sm_eso import SmEsoGains, SmEsoGains6
+from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
 from groundstation.core.types import ControlInfo, DepthReference
 
 FloatArray = NDArray[np.float64]

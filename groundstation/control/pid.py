@@ -81,7 +81,7 @@ from groundstation.core.params import VehicleParams
 from groundstation.core.types import ControlInfo, DepthReference
 
 if TYPE_CHECKING:  # controllers.py imports this module to register "pid"
-    from groundstation.core.controllers import HeaveMeasurement
+    from groundstation.control.controllers import HeaveMeasurement
 
 # ArduSub defaults, in ArduPilot's units (sources in the module docstring).
 ARDUSUB_POSZ_P = 3.0  # 1/s

@@ -9,10 +9,10 @@ table per controller:
     [rpd]
     ...                  # pd keys + SM-ESO (lam, k1, k2, mu1, mu2, scheme) + gamma, K_hat options
     [pid]
-    ...                  # groundstation.core.pid.PidGains fields
+    ...                  # groundstation.control.pid.PidGains fields
 
 A table or key left out takes the built-in default of that vehicle
-(``groundstation.core.controllers.default_gains`` / ``pid.default_pid_gains``).
+(``groundstation.control.controllers.default_gains`` / ``pid.default_pid_gains``).
 Unknown tables or keys, wrong types and refused values raise
 ``ConfigError(path, key, reason)``.
 """
@@ -24,11 +24,11 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from config.load import CONFIG_DIR, ConfigError, read_toml
-from groundstation.core import controllers as ctl
+from groundstation.config.load import CONFIG_DIR, ConfigError, read_toml
+from groundstation.control import controllers as ctl
 from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.pid import PidGains, PidHeaveController, default_pid_gains, heave_thrust_capacity_n
+from groundstation.control.pid import PidGains, PidHeaveController, default_pid_gains, heave_thrust_capacity_n
 
 CONTROLLERS = ("pd", "rpd", "pid")
 CONTROLLERS_DIR = CONFIG_DIR / "controllers"

@@ -26,16 +26,16 @@ from pathlib import Path
 from typing import Any
 
 
-from config.load import ConfigError, load_vehicle
+from groundstation.config.load import ConfigError, load_vehicle
 from drivers import wire
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
-from groundstation.controller_config import controller_factory
-from groundstation.figures import RunSeries, plot_runs
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.recorder import Recorder
-from groundstation.report import armed_columns, metrics_of
-from groundstation.sim_process import SimProcess, sim_admin
+from groundstation.config.gains import controller_factory
+from groundstation.tools.figures import RunSeries, plot_runs
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.runtime.recorder import Recorder
+from groundstation.tools.report import armed_columns, metrics_of
+from groundstation.launch.sim_process import SimProcess, sim_admin
 from sim_vehicle.scenario import load_scenario
 
 PAPER_TABLE = {"nominal": {"pd": 0.0036, "rpd": 0.00095}, "disturbed": {"pd": 0.0789, "rpd": 0.0047}}

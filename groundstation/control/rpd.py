@@ -40,9 +40,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from groundstation.core import sm_eso
+from groundstation.control import sm_eso
 from groundstation.core.model import HeaveParams
-from groundstation.core.pd import (
+from groundstation.control.pd import (
     EarthEval,
     NominalModel,
     PdGains,
@@ -52,7 +52,7 @@ from groundstation.core.pd import (
     evaluate_earth,
     pd_heave_terms,
 )
-from groundstation.core.sm_eso import EsoState, SmEsoGains, SmEsoGains6
+from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
 from groundstation.core.types import ControlInfo, DepthReference
 
 FloatArray = NDArray[np.float64]

@@ -121,9 +121,9 @@ def _cpus() -> tuple[int | None, set[int] | None]:
 
 def _controllers(params: Any, vehicle: str) -> tuple[Any, tuple[str, ...]]:
     try:
-        from groundstation.controller_config import controller_factory
+        from groundstation.config.gains import controller_factory
     except ImportError:  # the configured factory is optional here: default gains are enough
-        from groundstation.core.controllers import make_heave_controller
+        from groundstation.control.controllers import make_heave_controller
 
         return (lambda name, gains: make_heave_controller(name, params)), ("pd", "rpd")
     make, names = controller_factory(params, vehicle, None)
@@ -146,7 +146,7 @@ def serve_vehicle(url: str, vehicle: str, lockstep: bool = True) -> None:
     """
     import json
 
-    from config.load import load_vehicle
+    from groundstation.config.load import load_vehicle
     from sim_vehicle.mavlink_face import MavlinkFace
     from sim_vehicle.scenario import load_scenario
     from sim_vehicle.server import SimVehicle
@@ -170,10 +170,10 @@ def serve_vehicle(url: str, vehicle: str, lockstep: bool = True) -> None:
 def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = True) -> dict[str, Any]:
     import json
 
-    from config.load import load_vehicle
+    from groundstation.config.load import load_vehicle
     from drivers.mavlink_link import MavlinkLink
-    from groundstation.loop import ControlLoop, LoopConfig
-    from groundstation.timing import freeze_gc, tune_process
+    from groundstation.runtime.loop import ControlLoop, LoopConfig
+    from groundstation.runtime.timing import freeze_gc, tune_process
 
     sim_cpu, gs_cpus = _cpus()
     gs_port = free_udp_port()
@@ -183,7 +183,7 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = 
     make, names = _controllers(params, vehicle)
     before = os.sched_getaffinity(0) if gs_cpus else None
     router = MavproxyRouter(face_port, gs_port, sim_cpu).start() if via_mavproxy else None
-    proc = subprocess.Popen([*prefix, sys.executable, "-m", "drivers.mavlink_bench", "--serve-vehicle",
+    proc = subprocess.Popen([*prefix, sys.executable, "-m", "groundstation.tools.mavlink_bench", "--serve-vehicle",
                              f"udpout:127.0.0.1:{face_port}", vehicle, "lockstep" if lockstep else "realtime"],
                             stdout=subprocess.PIPE, text=True)
     try:

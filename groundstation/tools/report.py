@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from groundstation.figures import RunSeries, plot_runs
-from groundstation.metrics import RunMetrics, compute_metrics
-from groundstation.recorder import read_log
+from groundstation.tools.figures import RunSeries, plot_runs
+from groundstation.tools.metrics import RunMetrics, compute_metrics
+from groundstation.runtime.recorder import read_log
 
 
 SCORED_COLUMNS = ("t_s", "depth_meas_m", "truth_depth_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")

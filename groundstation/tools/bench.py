@@ -29,15 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
-from groundstation.controller_config import controller_factory
-from groundstation.core.controllers import HeaveMeasurement
+from groundstation.config.gains import controller_factory
+from groundstation.control.controllers import HeaveMeasurement
 from groundstation.core.types import DepthReference
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.sim_process import SimProcess, sim_admin
-from groundstation.timing import freeze_gc, tune_process
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.launch.sim_process import SimProcess, sim_admin
+from groundstation.runtime.timing import freeze_gc, tune_process
 
 BENCH_LOOP_S = 10.0
 
@@ -49,7 +49,7 @@ def _percentiles(samples_us: list[float]) -> dict[str, float]:
 
 def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
     """Per-step cost of the controllers on the leonard preset (perf_counter_ns per call)."""
-    from groundstation.core.controllers import make_six_dof_controller
+    from groundstation.control.controllers import make_six_dof_controller
 
     params = load_vehicle("leonard")
     make, _ = controller_factory(params, "leonard", None)
@@ -135,7 +135,7 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
     zen = bench_zenoh_latency(3.0 if quick else 10.0)
     result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
     try:
-        from drivers.mavlink_bench import bench_mavlink_latency
+        from groundstation.tools.mavlink_bench import bench_mavlink_latency
 
         result["latency_us"]["mavlink_udp"] = bench_mavlink_latency(seconds=3.0 if quick else 10.0)
     except ImportError as err:

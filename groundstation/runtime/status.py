@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 from groundstation.core.model import heave_params
 
 if TYPE_CHECKING:
-    from groundstation.loop import ControlLoop
+    from groundstation.runtime.loop import ControlLoop
 
 
 def _finite(x: float) -> float | None:

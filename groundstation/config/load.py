@@ -37,7 +37,17 @@ from numpy.typing import NDArray
 from groundstation.core.model import mass_matrix
 from groundstation.core.params import ThrusterParams, VehicleParams
 
-CONFIG_DIR = Path(__file__).resolve().parent
+
+
+def _shipped_config_dir() -> Path:
+    """The shipped TOML files: the wheel's copy (``groundstation/config/data``), else the checkout's ``config/``."""
+    here = Path(__file__).resolve().parent
+    installed = here / "data"
+    return installed if installed.is_dir() else here.parents[1] / "config"
+
+
+CONFIG_DIR = _shipped_config_dir()
+"""Where the shipped presets, scenarios and gains files are (data, not a Python package)."""
 VEHICLES_DIR = CONFIG_DIR / "vehicles"
 FILE_KEY = "(file)"
 _NO_DEFAULT: Any = object()

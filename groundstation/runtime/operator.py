@@ -1,6 +1,6 @@
 """Operator interface of the control loop over zenoh (for the TUI and scripts).
 
-- status published on ``auv/<id>/loop/status`` (JSON, see ``groundstation.status``);
+- status published on ``auv/<id>/loop/status`` (JSON, see ``groundstation.runtime.status``);
 - requests on the queryable ``auv/<id>/loop/command``: the zenoh callback thread
   validates the request, queues it, and waits (at most ``reply_timeout_s``) for
   the loop to answer at its next tick; the loop itself never blocks here;

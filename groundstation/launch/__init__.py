@@ -1,0 +1,1 @@
+"""Starting processes: the embedded default (simulator + loop + TUI) and a ``sim-vehicle`` child."""

@@ -1,0 +1,1 @@
+"""Offline tools over the loop and the simulator: the experiment, reports, metrics, figures, benchmarks."""
