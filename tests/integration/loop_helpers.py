@@ -20,8 +20,12 @@ from groundstation.runtime.safety import SafetyConfig
 @contextmanager
 def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *, vehicle: str = "leonard",
                  controller: str = "rpd", lockstep: bool = False, rate_hz: float = 100.0,
-                 trajectory: str = "paper", operator: Any = None) -> Iterator[ControlLoop]:
-    """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after)."""
+                 trajectory: str = "paper", operator: Any = None,
+                 stale_after_s: float | None = None) -> Iterator[ControlLoop]:
+    """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after).
+
+    ``stale_after_s`` defaults to the product's max(3 periods, 0.1 s).
+    """
     params = load_vehicle(vehicle)
     make, names = controller_factory(params, vehicle, None)
     session = open_session(connect=[endpoint])
@@ -29,7 +33,7 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
     rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
                      trajectory=trajectory, vehicle_id=vehicle_id,
-                     safety=SafetyConfig(stale_after_s=max(3.0 / rate_hz, 0.1)))
+                     safety=SafetyConfig(stale_after_s=stale_after_s or max(3.0 / rate_hz, 0.1)))
     try:
         yield ControlLoop(link, params, make, cfg, recorder=rec, operator=operator)
     finally:
