@@ -47,7 +47,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from groundstation.core import frames, model
+from groundstation.core import model
+from groundstation.core.frames import kinematics
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.thruster import thrust_from_command
 from sim_vehicle.scenario import Disturbance, Scenario
@@ -397,35 +398,3 @@ def _vec(values: Sequence[float], n: int, name: str) -> list[float]:
     if len(out) != n or not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be {n} finite numbers, got {values!r}")
     return out
-
-
-def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], Rows]:
-    """eta_dot = J(eta) nu (paper eq. 1) on floats, and the rotation R(Theta) as rows.
-
-    The same formulas as ``frames.jacobian`` (Fossen's Rzyx and Tzyx), unrolled
-    for the RK4 hot path; ``tests/unit/test_plant.py`` checks them against it.
-
-    Raises:
-        SingularAttitudeError: within 1e-6 of |pitch| = pi/2 (Assumption 1).
-    """
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    if not abs(theta) < frames.PITCH_LIMIT_RAD:
-        frames.attitude_transform(phi, theta)  # raises the standard error
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    rot = (
-        (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
-        (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
-        (-sth, cth * sphi, cth * cphi),
-    )
-    u, v, w, p, q, r = nu
-    tth = sth / cth
-    return [
-        rot[0][0] * u + rot[0][1] * v + rot[0][2] * w,
-        rot[1][0] * u + rot[1][1] * v + rot[1][2] * w,
-        rot[2][0] * u + rot[2][1] * v + rot[2][2] * w,
-        p + (sphi * q + cphi * r) * tth,
-        cphi * q - sphi * r,
-        (sphi * q + cphi * r) / cth,
-    ], rot

@@ -31,21 +31,16 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from groundstation.core import model
 from groundstation.core.model import HeaveParams, heave_params, mass_matrix
 from groundstation.core.params import VehicleParams
-from groundstation.control.pd import (
-    NominalModel,
-    PdGains,
-    PdGains6,
-    PoseReference,
-    axes_mask,
-    pd_heave_terms,
-)
+from groundstation.control.pd import PdGains, PdGains6, pd_heave_terms
 from groundstation.control.rpd import (
     RpdGains,
     RpdGains6,
     RpdOptions,
     SixDofInfo,
+    pd_only,
     rpd6_reset,
     rpd6_step,
     rpd_heave_reset,
@@ -54,7 +49,7 @@ from groundstation.control.rpd import (
     with_applied6,
 )
 from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
-from groundstation.core.types import ControlInfo, DepthReference
+from groundstation.core.types import ControlInfo, DepthReference, PoseReference, axis_mask, parse_axes
 
 FloatArray = NDArray[np.float64]
 HeaveGains = PdGains | RpdGains
@@ -375,7 +370,7 @@ def default_gains6(params: VehicleParams, tuning: HeaveTuning | None = None) -> 
 
 
 class SixDofController:
-    """6-DOF PD or RPD on the active axes ("heave", "heave_yaw", "all").
+    """6-DOF PD or RPD on the active axes (``parse_axes``: "z", "z,yaw", ..., "all").
 
     ``step(eta, eta_dot, ref, dt_s)`` returns the body wrench tau = J^T tau_eta
     (numpy vec6) and a ``SixDofInfo``; ``ref=None`` holds the pose seen at
@@ -391,12 +386,12 @@ class SixDofController:
     def __init__(self, params: VehicleParams, gains: RpdGains6, axes: str = "all",
                  kind: ControllerKind = "rpd") -> None:
         if kind == "pd":
-            gains = _pd_only(gains)
+            gains = pd_only(gains)
         elif kind != "rpd":
             raise ValueError(f"controller kind must be one of {KINDS}, got {kind!r}")
         self.name = f"{kind}_6dof"
-        self.model, self.gains = NominalModel.of(params), gains
-        self.mask = tuple(axes_mask(axes).tolist())
+        self.model, self.gains = model.prepare(params), gains
+        self.mask = axis_mask(parse_axes(axes))
         self.state = rpd6_reset(gains)
         self._hold: PoseReference | None = None
 
@@ -427,12 +422,6 @@ def _floats6(x: ArrayLike) -> list[float]:
     if len(out) != 6:
         raise ValueError(f"expected six numbers, got {len(out)}")
     return out
-
-
-def _pd_only(g: RpdGains6) -> RpdGains6:
-    zero = np.zeros(6)
-    eso = SmEsoGains6(g.eso.lam, zero, zero, zero, zero, g.eso.scheme)
-    return RpdGains6(g.pd, eso, 0.0, RpdOptions(bumpless=False))
 
 
 def make_six_dof_controller(params: VehicleParams, kind: ControllerKind = "rpd",

@@ -26,8 +26,10 @@ Options (``RpdOptions``), defaults = the paper's law:
   Engagement (``reset``) always restarts the observer and resets K_hat to
   ``k_hat_initial``.
 
-Heave path: plain floats (the paper's experiment). 6-DOF path: numpy, via
-``pd.evaluate_earth``; inactive axes get zero earth wrench.
+Heave path: plain floats (the paper's experiment). 6-DOF path: floats per
+axis, the nominal model's earth-frame terms from ``core.model_earth``;
+inactive axes get zero earth wrench. PD is this law with the observer, gamma
+and K_hat at zero (``pd_only``).
 """
 
 from __future__ import annotations
@@ -41,19 +43,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundstation.control import sm_eso
-from groundstation.core.model import HeaveParams
-from groundstation.control.pd import (
-    EarthEval,
-    NominalModel,
-    PdGains,
-    PdGains6,
-    PoseReference,
-    Vec,
-    evaluate_earth,
-    pd_heave_terms,
-)
+from groundstation.control.pd import PdGains, PdGains6, pd_heave_terms
 from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
-from groundstation.core.types import ControlInfo, DepthReference
+from groundstation.core import frames
+from groundstation.core.model import HeaveParams, PreparedModel
+from groundstation.core.model_earth import EarthEval, earth_terms
+from groundstation.core.types import ControlInfo, DepthReference, PoseReference
+
+Vec = tuple[float, ...]
 
 FloatArray = NDArray[np.float64]
 
@@ -195,7 +192,7 @@ def with_applied(s: RpdHeaveState, applied_force_n: float) -> RpdHeaveState:
 
 
 # ---------------------------------------------------------------------------
-# 6-DOF path (floats per axis; the model terms come from pd.evaluate_earth)
+# 6-DOF path (floats per axis; the model terms come from model_earth.earth_terms)
 
 
 @dataclass(frozen=True, eq=False)
@@ -280,19 +277,19 @@ def rpd6_reset(g: RpdGains6, applied_body: Sequence[float] | None = None) -> Rpd
     return Rpd6State(z, z, z, g.options.k_hat_initial, z, None, z, target)
 
 
-def _observe6(g: SmEsoGains6, nm: NominalModel, s: Rpd6State, sigma: Vec, dt_s: float) -> EsoState:
+def _observe6(g: SmEsoGains6, m: PreparedModel, s: Rpd6State, sigma: Vec, dt_s: float) -> EsoState:
     """Advance the observer over the last interval with the applied wrench (eq. 25-26)."""
     last = s.last
     if last is None:
         return sm_eso.init_state6(sigma)
-    body_acc = nm.solve_mass([a + d for a, d in zip(s.applied_body, last.drift_body)])
-    eta_dd = last.j_times(body_acc)
+    body_acc = m.solve_mass([a + d for a, d in zip(s.applied_body, last.drift_body)])
+    eta_dd = frames.j_times(last.attitude, body_acc)
     known = [a + b + c * d for a, b, c, d in zip(eta_dd, last.jdot_nu, g.lam_tuple, s.eta_dot)]
     return sm_eso.update6(g, EsoState(s.sigma_hat, s.xi_hat, s.sigma), sigma, known, dt_s)  # type: ignore[arg-type]
 
 
 def rpd6_step(
-    nm: NominalModel,
+    m: PreparedModel,
     g: RpdGains6,
     s: Rpd6State,
     eta: Sequence[float],
@@ -312,21 +309,22 @@ def rpd6_step(
     et, ed = list(map(float, eta)), tuple(map(float, eta_dot))
     sigma = tuple([d + lam * x for d, lam, x in zip(ed, g.eso.lam_tuple, et)])
     engaged = s.last is not None
-    eso = _observe6(g.eso, nm, s, sigma, dt_s)
+    eso = _observe6(g.eso, m, s, sigma, dt_s)
     xi: Vec = eso.xi_hat  # type: ignore[assignment]
-    ev = evaluate_earth(nm, et, ed, ref, xi)
-    e, e_dot = _errors(et, ed, ref)
+    ev = earth_terms(m, et, ed, ref.rate, ref.accel, xi)
+    e = frames.pose_error(et, ref.pose)
+    e_dot = tuple([a - b for a, b in zip(ed, ref.rate)])
     k_hat = s.k_hat
     if engaged and dt_s > 0.0:
         norm = math.sqrt(sum([(m * v) ** 2 for m, v in zip(mask, e_dot)]))
         k_hat = min(k_hat + dt_s * g.gamma * norm, g.options.k_hat_max)
     ff, p_t, d_t, sg_t = _pd_sign_terms(g, ev, e, e_dot, k_hat, mask)
     if not engaged and s.bumpless_body is not None:
-        xi = _bumpless_xi(nm, ev, ff, p_t, d_t, sg_t, s.bumpless_body, mask)
-        ev = evaluate_earth(nm, et, ed, ref, xi)
+        xi = _bumpless_xi(m, ev, ff, p_t, d_t, sg_t, s.bumpless_body, mask)
+        ev = earth_terms(m, et, ed, ref.rate, ref.accel, xi)
     ds_t = tuple([-m * v for m, v in zip(mask, ev.disturbance)])
     tau_eta = _sum5(ff, p_t, d_t, ds_t, sg_t)
-    tau_body = ev.jt_times(tau_eta)
+    tau_body = frames.jt_times(ev.attitude, tau_eta)
     info = SixDofInfo(tau_eta, ff, p_t, d_t, ds_t, sg_t, xi, k_hat, e, e_dot)
     state = Rpd6State(eso.sigma_hat, xi, sigma, k_hat, tau_body, ev, ed, None)  # type: ignore[arg-type]
     return tau_body, info, state
@@ -341,15 +339,6 @@ def _sum5(a: Vec, b: Vec, c: Vec, d: Vec, e: Vec) -> Vec:
     e0, e1, e2, e3, e4, e5 = e
     return (a0 + b0 + c0 + d0 + e0, a1 + b1 + c1 + d1 + e1, a2 + b2 + c2 + d2 + e2,
             a3 + b3 + c3 + d3 + e3, a4 + b4 + c4 + d4 + e4, a5 + b5 + c5 + d5 + e5)
-
-
-def _errors(et: list[float], ed: Vec, ref: PoseReference) -> tuple[Vec, Vec]:
-    """e = eta - eta_d (angles wrapped to [-pi, pi)), e_dot = eta_dot - eta_dot_d."""
-    pose, rate = ref.pose.tolist(), ref.rate.tolist()
-    e = [a - b for a, b in zip(et, pose)]
-    for i in (3, 4, 5):
-        e[i] = (e[i] + math.pi) % (2.0 * math.pi) - math.pi
-    return tuple(e), tuple([a - b for a, b in zip(ed, rate)])
 
 
 def _pd_sign_terms(g: RpdGains6, ev: EarthEval, e: Vec, e_dot: Vec, k_hat: float,
@@ -376,15 +365,23 @@ def _neg_masked_gain(mask: Sequence[float], k: Vec, x: Vec) -> Vec:
     return (-m0 * k0 * x0, -m1 * k1 * x1, -m2 * k2 * x2, -m3 * k3 * x3, -m4 * k4 * x4, -m5 * k5 * x5)
 
 
-def _bumpless_xi(nm: NominalModel, ev: EarthEval, ff: Vec, p_t: Vec, d_t: Vec, sg_t: Vec,
+def _bumpless_xi(m: PreparedModel, ev: EarthEval, ff: Vec, p_t: Vec, d_t: Vec, sg_t: Vec,
                  applied_body: Vec, mask: Sequence[float]) -> Vec:
     """Xi_hat with M_eta Xi = mask (ff + p + d + sign - J^-T applied), so the
     first tau_eta equals J^-T applied on the active axes (M_eta^-1 = J M^-1 J^T)."""
-    target = np.linalg.solve(ev.jacobian.T, np.asarray(applied_body)).tolist()
+    att = ev.attitude
+    target = frames.j_inv_t_times(att, applied_body)
     y = [mask[i] * (ff[i] + p_t[i] + d_t[i] + sg_t[i] - target[i]) for i in range(6)]
-    return ev.j_times(nm.solve_mass(ev.jt_times(y)))
+    return frames.j_times(att, m.solve_mass(frames.jt_times(att, y)))
 
 
 def with_applied6(s: Rpd6State, applied_body: Sequence[float]) -> Rpd6State:
     """The state with the body wrench actually applied (after allocation)."""
     return s._replace(applied_body=tuple(float(x) for x in applied_body))
+
+
+def pd_only(g: RpdGains6) -> RpdGains6:
+    """The 6-DOF PD of eq. 9 as RPD gains: observer, gamma and K_hat zero (one implementation of the law)."""
+    zero = np.zeros(6)
+    eso = SmEsoGains6(g.eso.lam, zero, zero, zero, zero, g.eso.scheme)
+    return RpdGains6(g.pd, eso, 0.0, RpdOptions(bumpless=False))

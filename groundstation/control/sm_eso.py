@@ -38,7 +38,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from groundstation.core.model import HeaveParams
+from groundstation.core.model import HeaveParams, heave_damping_force_n
 
 FloatArray = NDArray[np.float64]
 Scheme = Literal["explicit", "implicit"]
@@ -193,8 +193,7 @@ def heave_sigma(g: SmEsoGains, depth_m: float, depth_rate_m_s: float) -> float:
 def heave_drift(g: SmEsoGains, hp: HeaveParams, depth_rate_m_s: float) -> float:
     """F + lam x2 for heave: -(d(w) w + g_z) / m_z + lam w, m/s^2 (G = 1 / m_z)."""
     w = depth_rate_m_s
-    drag = (hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(w)) * w
-    return -(drag + hp.restoring_n) / hp.mass_kg + g.lam * w
+    return -(heave_damping_force_n(hp, w) + hp.restoring_n) / hp.mass_kg + g.lam * w
 
 
 # ---------------------------------------------------------------------------

@@ -8,17 +8,26 @@ Rzyx and Tzyx). ``T`` is singular at ``|theta| = pi/2`` (the paper's
 Assumption 1); every function that needs ``T`` or its inverse refuses to
 evaluate within ``PITCH_LIMIT_RAD`` of that and raises SingularAttitudeError.
 
-Pure functions on numpy float64 arrays; no state.
+R(Theta) and T(Theta) are written once, as float rows (``_rotation_rows``,
+``_transform_rows``). Two forms use them: ``Attitude`` and the products
+``j_times`` ... ``j_inv_t_times`` on six Python floats (the controllers' and
+the simulator's hot paths), and the numpy matrices ``rotation_matrix``,
+``jacobian`` ... (the readable reference the model's earth-frame terms and the
+tests use). Pure functions; no state.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+Vec = tuple[float, ...]
+Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
 
 PITCH_LIMIT_RAD = math.pi / 2.0 - 1e-6
 """Largest |pitch| at which T(Theta) is evaluated (Assumption 1 guard), rad."""
@@ -30,7 +39,12 @@ class SingularAttitudeError(ValueError):
     """Raised when |pitch| >= pi/2 - 1e-6, where the Euler-angle Jacobian is singular."""
 
 
-def _check_pitch(pitch_rad: float) -> None:
+def check_pitch(pitch_rad: float) -> None:
+    """Refuse a pitch at which T(Theta) is singular (paper Assumption 1).
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 or pitch is NaN.
+    """
     if not abs(pitch_rad) < PITCH_LIMIT_RAD:  # also rejects NaN
         raise SingularAttitudeError(
             f"pitch {pitch_rad!r} rad is within 1e-6 of +-pi/2: J(eta) is singular (Assumption 1)"
@@ -52,6 +66,12 @@ def ssa(angle_rad: float) -> float:
     return wrapped
 
 
+def pose_error(eta: Sequence[float], eta_d: Sequence[float]) -> Vec:
+    """e = eta - eta_d with the three angle differences wrapped by ``ssa`` (six floats)."""
+    e = [a - b for a, b in zip(eta, eta_d)]
+    return (e[0], e[1], e[2], ssa(e[3]), ssa(e[4]), ssa(e[5]))
+
+
 def skew(v3: ArrayLike) -> FloatArray:
     """Skew-symmetric cross-product matrix S(v) with S(v) @ a == cross(v, a).
 
@@ -65,6 +85,149 @@ def skew(v3: ArrayLike) -> FloatArray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """a x b for 3-vectors of floats."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+# ---------------------------------------------------------------------------
+# R(Theta) and T(Theta), written once
+
+
+def _rotation_rows(cphi: float, sphi: float, cth: float, sth: float, cpsi: float, spsi: float) -> Rows3:
+    """R(Theta) = Rz(psi) Ry(theta) Rx(phi), body -> NED (Fossen Rzyx), as rows."""
+    return (
+        (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
+        (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
+        (-sth, cth * sphi, cth * cphi),
+    )
+
+
+def _transform_rows(cphi: float, sphi: float, cth: float, sth: float) -> Rows3:
+    """T(Theta) with Theta_dot = T [p, q, r] (Fossen Tzyx), as rows."""
+    tth = sth / cth
+    return ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
+
+
+def rotation_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Rows3:
+    """R(Theta) as three rows of floats (``R @ v_body`` is ``v`` in NED)."""
+    return _rotation_rows(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad),
+                          math.cos(yaw_rad), math.sin(yaw_rad))
+
+
+def down_row(roll_rad: float, pitch_rad: float) -> tuple[float, float, float]:
+    """The third row of R(Theta): e_z^T R, the NED-down component of a body vector (yaw-free)."""
+    return _rotation_rows(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad),
+                          1.0, 0.0)[2]
+
+
+class Attitude(NamedTuple):
+    """R(Theta) and T(Theta) at one attitude, evaluated once for the float products below.
+
+    Attributes:
+        rot: R(Theta) rows.
+        t_mat: T(Theta) rows.
+        sf, cf, st, ct: sin and cos of roll and pitch.
+    """
+
+    rot: Rows3
+    t_mat: Rows3
+    sf: float
+    cf: float
+    st: float
+    ct: float
+
+
+def attitude(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Attitude:
+    """R(Theta) and T(Theta) at (phi, theta, psi).
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
+    """
+    check_pitch(pitch_rad)
+    cf, sf, ct, st = math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad)
+    rot = _rotation_rows(cf, sf, ct, st, math.cos(yaw_rad), math.sin(yaw_rad))
+    return Attitude(rot, _transform_rows(cf, sf, ct, st), sf, cf, st, ct)
+
+
+def _mat3(m: Rows3, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    return (m00 * x0 + m01 * x1 + m02 * x2, m10 * x0 + m11 * x1 + m12 * x2, m20 * x0 + m21 * x1 + m22 * x2)
+
+
+def _mat3_t(m: Rows3, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    return (m00 * x0 + m10 * x1 + m20 * x2, m01 * x0 + m11 * x1 + m21 * x2, m02 * x0 + m12 * x1 + m22 * x2)
+
+
+def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
+    """R x: a body 3-vector in NED."""
+    return _mat3(a.rot, x[0], x[1], x[2])
+
+
+def j_times(a: Attitude, x: Sequence[float]) -> Vec:
+    """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
+    x0, x1, x2, x3, x4, x5 = x
+    sq_cr = a.sf * x4 + a.cf * x5
+    return (*_mat3(a.rot, x0, x1, x2), x3 + sq_cr * (a.st / a.ct), a.cf * x4 - a.sf * x5, sq_cr / a.ct)
+
+
+def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
+    """J^T x = [R^T x_lin ; T^T x_ang]: the body wrench of an earth-frame wrench (tau = J^T tau_eta)."""
+    x0, x1, x2, x3, x4, x5 = x
+    return (*_mat3_t(a.rot, x0, x1, x2), *_mat3_t(a.t_mat, x3, x4, x5))
+
+
+def j_inv_times(a: Attitude, x: Sequence[float]) -> Vec:
+    """J^-1 x = [R^T x_lin ; T^-1 x_ang] (closed form), six floats."""
+    x0, x1, x2, x3, x4, x5 = x
+    return (*_mat3_t(a.rot, x0, x1, x2), *t_inv_times(a, (x3, x4, x5)))
+
+
+def t_inv_times(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
+    """T^-1 x for three Euler rates: T^-1 = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]."""
+    sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
+    x0, x1, x2 = x
+    return (x0 - st * x2, cf * x1 + ct * sf * x2, ct * cf * x2 - sf * x1)
+
+
+def j_inv_t_times(a: Attitude, x: Sequence[float]) -> Vec:
+    """J^-T x = [R x_lin ; T^-T x_ang]: the earth-frame wrench of a body wrench."""
+    sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
+    x0, x1, x2, x3, x4, x5 = x
+    return (*_mat3(a.rot, x0, x1, x2), x3, cf * x4 - sf * x5, ct * sf * x4 + ct * cf * x5 - st * x3)
+
+
+def t_dot_entries(a: Attitude, roll_rate: float, pitch_rate: float) -> Vec:
+    """d/dt T(Theta) for Euler rates (phi_dot, theta_dot): its entries (0,1), (0,2), (1,1),
+    (1,2), (2,1), (2,2) (the first column is zero)."""
+    cf, sf, ct, st = a.cf, a.sf, a.ct, a.st
+    tt, sec2 = st / ct, 1.0 / (ct * ct)
+    return (cf * tt * roll_rate + sf * sec2 * pitch_rate, -sf * tt * roll_rate + cf * sec2 * pitch_rate,
+            -sf * roll_rate, -cf * roll_rate,
+            cf / ct * roll_rate + sf * st * sec2 * pitch_rate, -sf / ct * roll_rate + cf * st * sec2 * pitch_rate)
+
+
+def t_dot_times(t_dot: Vec, y1: float, y2: float) -> tuple[float, float, float]:
+    """T_dot y for y = [y0, y1, y2] (T_dot's first column is zero, so y0 does not enter)."""
+    t01, t02, t11, t12, t21, t22 = t_dot
+    return (t01 * y1 + t02 * y2, t11 * y1 + t12 * y2, t21 * y1 + t22 * y2)
+
+
+def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], Rows3]:
+    """eta_dot = J(eta) nu (paper eq. 1) as a list of floats, and R(Theta) as rows.
+
+    Raises:
+        SingularAttitudeError: within 1e-6 of |pitch| = pi/2 (Assumption 1).
+    """
+    a = attitude(eta[3], eta[4], eta[5])
+    return list(j_times(a, nu)), a.rot
+
+
+# ---------------------------------------------------------------------------
+# numpy forms (the reference)
+
+
 def rotation_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:
     """Rotation R(Theta) = Rz(psi) Ry(theta) Rx(phi), body -> NED (Fossen Rzyx).
 
@@ -74,16 +237,7 @@ def rotation_matrix(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatA
     Returns:
         (3, 3) orthonormal matrix; ``R @ v_body`` is ``v`` in NED.
     """
-    cphi, sphi = math.cos(roll_rad), math.sin(roll_rad)
-    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
-    cpsi, spsi = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array(
-        [
-            [cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth],
-            [spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi],
-            [-sth, cth * sphi, cth * cphi],
-        ]
-    )
+    return np.array(rotation_rows(roll_rad, pitch_rad, yaw_rad))
 
 
 def attitude_transform(roll_rad: float, pitch_rad: float) -> FloatArray:
@@ -92,16 +246,7 @@ def attitude_transform(roll_rad: float, pitch_rad: float) -> FloatArray:
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    _check_pitch(pitch_rad)
-    cphi, sphi = math.cos(roll_rad), math.sin(roll_rad)
-    cth, tth = math.cos(pitch_rad), math.tan(pitch_rad)
-    return np.array(
-        [
-            [1.0, sphi * tth, cphi * tth],
-            [0.0, cphi, -sphi],
-            [0.0, sphi / cth, cphi / cth],
-        ]
-    )
+    return np.array(attitude(roll_rad, pitch_rad, 0.0).t_mat)
 
 
 def attitude_transform_inverse(roll_rad: float, pitch_rad: float) -> FloatArray:
@@ -111,28 +256,20 @@ def attitude_transform_inverse(roll_rad: float, pitch_rad: float) -> FloatArray:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (T^-1 exists there,
             but T does not, so the pair is refused consistently).
     """
-    _check_pitch(pitch_rad)
-    cphi, sphi = math.cos(roll_rad), math.sin(roll_rad)
-    cth, sth = math.cos(pitch_rad), math.sin(pitch_rad)
-    return np.array(
-        [
-            [1.0, 0.0, -sth],
-            [0.0, cphi, cth * sphi],
-            [0.0, -sphi, cth * cphi],
-        ]
-    )
+    a = attitude(roll_rad, pitch_rad, 0.0)
+    return np.array([t_inv_times(a, col) for col in np.eye(3).tolist()]).T
 
 
-def _blkdiag(a: FloatArray, b: FloatArray) -> FloatArray:
+def _blkdiag(a: ArrayLike, b: ArrayLike) -> FloatArray:
     out = np.zeros((6, 6))
     out[:3, :3] = a
     out[3:, 3:] = b
     return out
 
 
-def _angles(eta: ArrayLike) -> tuple[float, float, float]:
+def _attitude_of(eta: ArrayLike) -> Attitude:
     e = np.asarray(eta, dtype=np.float64).reshape(6)
-    return float(e[3]), float(e[4]), float(e[5])
+    return attitude(float(e[3]), float(e[4]), float(e[5]))
 
 
 def jacobian(eta: ArrayLike) -> FloatArray:
@@ -141,8 +278,8 @@ def jacobian(eta: ArrayLike) -> FloatArray:
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    phi, theta, psi = _angles(eta)
-    return _blkdiag(rotation_matrix(phi, theta, psi), attitude_transform(phi, theta))
+    a = _attitude_of(eta)
+    return _blkdiag(a.rot, a.t_mat)
 
 
 def jacobian_inverse(eta: ArrayLike) -> FloatArray:
@@ -151,25 +288,9 @@ def jacobian_inverse(eta: ArrayLike) -> FloatArray:
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    phi, theta, psi = _angles(eta)
-    rot = rotation_matrix(phi, theta, psi)
-    return _blkdiag(rot.T, attitude_transform_inverse(phi, theta))
-
-
-def _attitude_transform_derivative(
-    phi: float, theta: float, phi_dot: float, theta_dot: float
-) -> FloatArray:
-    """d/dt T(Theta) = dT/dphi phi_dot + dT/dtheta theta_dot."""
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth, tth = math.cos(theta), math.sin(theta), math.tan(theta)
-    sec2 = 1.0 / (cth * cth)
-    d_dphi = np.array(
-        [[0.0, cphi * tth, -sphi * tth], [0.0, -sphi, -cphi], [0.0, cphi / cth, -sphi / cth]]
-    )
-    d_dtheta = np.array(
-        [[0.0, sphi * sec2, cphi * sec2], [0.0, 0.0, 0.0], [0.0, sphi * sth * sec2, cphi * sth * sec2]]
-    )
-    return d_dphi * phi_dot + d_dtheta * theta_dot
+    e = np.asarray(eta, dtype=np.float64).reshape(6)
+    a = _attitude_of(e)
+    return _blkdiag(np.array(a.rot).T, attitude_transform_inverse(float(e[3]), float(e[4])))
 
 
 def jacobian_derivative(eta: ArrayLike, nu: ArrayLike) -> FloatArray:
@@ -181,10 +302,9 @@ def jacobian_derivative(eta: ArrayLike, nu: ArrayLike) -> FloatArray:
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    phi, theta, psi = _angles(eta)
+    a = _attitude_of(eta)
     omega = np.asarray(nu, dtype=np.float64).reshape(6)[3:]
-    t_mat = attitude_transform(phi, theta)
-    euler_rates = t_mat @ omega
-    r_dot = rotation_matrix(phi, theta, psi) @ skew(omega)
-    t_dot = _attitude_transform_derivative(phi, theta, float(euler_rates[0]), float(euler_rates[1]))
-    return _blkdiag(r_dot, t_dot)
+    euler_rates = np.array(a.t_mat) @ omega
+    r_dot = np.array(a.rot) @ skew(omega)
+    t01, t02, t11, t12, t21, t22 = t_dot_entries(a, float(euler_rates[0]), float(euler_rates[1]))
+    return _blkdiag(r_dot, [[0.0, t01, t02], [0.0, t11, t12], [0.0, t21, t22]])

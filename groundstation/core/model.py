@@ -11,25 +11,30 @@ in Fossen's skew-symmetric ``m2c`` form; ``D(nu) = D_lin + diag(|nu|) D_quad``;
 ``g(eta)`` is Fossen's ``gvect`` (heave term ``-(W - B) cos(theta) cos(phi)``).
 
 The controller calls it with the nominal parameters, the simulator with the
-true ones. ``body_acceleration`` works on Python floats with matrices cached
-per VehicleParams instance; the matrix functions are the readable reference
-it is tested against. When M is diagonal (CG at the body origin, diagonal
-inertia: every preset) it goes through ``diagonal_kernel``, the float form of
-eqs. 1 and 3 that the simulator's RK4 calls directly (4 calls per step).
+true ones. The matrix functions (``mass_matrix``, ``coriolis``, ``damping``,
+``restoring``) are the readable reference; the float forms (``times_mass``,
+``solve_mass``, ``coriolis_times``, ``damping_force``, ``gvect``) are what the
+hot paths use, with matrices cached per VehicleParams instance, and the tests
+hold them against the reference. ``body_acceleration`` is eq. 3 solved for
+nu_dot; when M is diagonal (CG at the body origin, diagonal inertia: every
+preset) it goes through ``diagonal_kernel``, the float form of eqs. 1 and 3
+that the simulator's RK4 calls directly (4 calls per step). The same model in
+earth-fixed coordinates (eq. 2) is ``model_earth``; its heave reduction
+(design.md §6) is at the end of this module.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from groundstation.core.frames import jacobian, jacobian_derivative, jacobian_inverse, skew
+from groundstation.core.frames import skew
 from groundstation.core.params import VehicleParams, frozen_array
 
 FloatArray = NDArray[np.float64]
@@ -37,20 +42,56 @@ Rows = tuple[tuple[float, ...], ...]
 
 
 @dataclass(frozen=True)
-class _Derived:
-    """Matrices that depend only on the parameters, cached per instance."""
+class PreparedModel:
+    """The model's constant parts for one VehicleParams, cached per instance (``prepare``).
+
+    Its methods are the float forms of the model's terms that the hot paths
+    (controller steps, the simulator) call; they equal the matrix functions
+    below to rounding (tests/unit/test_model.py).
+    """
 
     mass: FloatArray  # M, read-only
     mass_rb: FloatArray  # M_RB, read-only
     mass_rows: Rows  # M as nested float tuples (fast path)
     mass_inv_rows: Rows  # M^-1 as nested float tuples (fast path)
+    mass_diag: tuple[float, ...] | None  # M's diagonal when M is diagonal, else None
+    mass_inv_diag: tuple[float, ...] | None  # 1 / M_ii when M is diagonal, else None
     damping_lin: tuple[float, ...]  # D_lin diagonal (fast path)
     damping_quad: tuple[float, ...]  # D_quad diagonal (fast path)
     moments_wb: tuple[float, float, float, float]  # (W - B, xgW - xbB, ygW - ybB, zgW - zbB)
     diagonal: DiagonalKernel | None  # the diagonal-M fast path, or None
 
+    def times_mass(self, x: Sequence[float]) -> tuple[float, ...]:
+        """M x, six floats (diagonal M: six products)."""
+        return _times(self.mass_diag, self.mass_rows, x)
 
-_CACHE: weakref.WeakKeyDictionary[VehicleParams, _Derived] = weakref.WeakKeyDictionary()
+    def solve_mass(self, x: Sequence[float]) -> tuple[float, ...]:
+        """M^-1 x, six floats (diagonal M: six products)."""
+        return _times(self.mass_inv_diag, self.mass_inv_rows, x)
+
+    def damping_coefficients(self, nu: Sequence[float]) -> tuple[float, ...]:
+        """The diagonal of D(nu) = D_lin + diag(|nu|) D_quad: lin_i + quad_i |nu_i| (N s/m, N m s/rad)."""
+        l0, l1, l2, l3, l4, l5 = self.damping_lin
+        k0, k1, k2, k3, k4, k5 = self.damping_quad
+        n0, n1, n2, n3, n4, n5 = nu
+        return (l0 + k0 * abs(n0), l1 + k1 * abs(n1), l2 + k2 * abs(n2),
+                l3 + k3 * abs(n3), l4 + k4 * abs(n4), l5 + k5 * abs(n5))
+
+    def restoring(self, sin_roll: float, cos_roll: float, sin_pitch: float,
+                  cos_pitch: float) -> tuple[float, ...]:
+        """g(eta) (Fossen's gvect) as six floats from the attitude's sines and cosines."""
+        return gvect(self.moments_wb, sin_roll, cos_roll, sin_pitch, cos_pitch)
+
+
+def _times(diag: tuple[float, ...] | None, rows: Rows, x: Sequence[float]) -> tuple[float, ...]:
+    """A 6x6 matrix times x: six products when it is diagonal (``diag``), else the full rows."""
+    a, b, c, e, f, g = x
+    if diag is not None:
+        return (diag[0] * a, diag[1] * b, diag[2] * c, diag[3] * e, diag[4] * f, diag[5] * g)
+    return tuple([r0 * a + r1 * b + r2 * c + r3 * e + r4 * f + r5 * g for r0, r1, r2, r3, r4, r5 in rows])
+
+
+_CACHE: weakref.WeakKeyDictionary[VehicleParams, PreparedModel] = weakref.WeakKeyDictionary()
 
 
 def _rigid_body_mass(p: VehicleParams) -> FloatArray:
@@ -65,21 +106,27 @@ def _rigid_body_mass(p: VehicleParams) -> FloatArray:
     return out
 
 
-def _derived(p: VehicleParams) -> _Derived:
+def prepare(p: VehicleParams) -> PreparedModel:
+    """The cached constant parts of the model of ``p`` (built on first use)."""
     cached = _CACHE.get(p)
     if cached is None:
         m_rb = _rigid_body_mass(p)
         mass = m_rb + np.diag(p.added_mass)
         mass_inv = np.linalg.inv(mass)
-        cached = _Derived(
+        diagonal = _is_diagonal(mass)
+        mass_rows = tuple(tuple(row) for row in mass.tolist())
+        mass_inv_rows = tuple(tuple(row) for row in mass_inv.tolist())
+        cached = PreparedModel(
             mass=frozen_array(mass, (6, 6), "mass"),
             mass_rb=frozen_array(m_rb, (6, 6), "mass_rb"),
-            mass_rows=tuple(tuple(row) for row in mass.tolist()),
-            mass_inv_rows=tuple(tuple(row) for row in mass_inv.tolist()),
+            mass_rows=mass_rows,
+            mass_inv_rows=mass_inv_rows,
+            mass_diag=tuple(mass_rows[i][i] for i in range(6)) if diagonal else None,
+            mass_inv_diag=tuple(mass_inv_rows[i][i] for i in range(6)) if diagonal else None,
             damping_lin=tuple(p.linear_damping.tolist()),
             damping_quad=tuple(p.quadratic_damping.tolist()),
             moments_wb=_hydrostatic_moments(p),
-            diagonal=_diagonal_kernel(p, mass) if _is_diagonal(mass) else None,
+            diagonal=_diagonal_kernel(p, mass) if diagonal else None,
         )
         _CACHE[p] = cached
     return cached
@@ -87,7 +134,7 @@ def _derived(p: VehicleParams) -> _Derived:
 
 def mass_matrix(p: VehicleParams) -> FloatArray:
     """M = M_RB + M_A (paper eq. 3), (6, 6), read-only."""
-    return _derived(p).mass
+    return prepare(p).mass
 
 
 def _m2c(mass: FloatArray, nu: FloatArray) -> FloatArray:
@@ -108,7 +155,7 @@ def _vec6(x: ArrayLike) -> FloatArray:
 
 def coriolis_rigid_body(p: VehicleParams, nu: ArrayLike) -> FloatArray:
     """C_RB(nu), (6, 6), skew-symmetric (Fossen m2c of M_RB)."""
-    return _m2c(_derived(p).mass_rb, _vec6(nu))
+    return _m2c(prepare(p).mass_rb, _vec6(nu))
 
 
 def coriolis_added_mass(p: VehicleParams, nu: ArrayLike) -> FloatArray:
@@ -118,12 +165,28 @@ def coriolis_added_mass(p: VehicleParams, nu: ArrayLike) -> FloatArray:
 
 def coriolis(p: VehicleParams, nu: ArrayLike) -> FloatArray:
     """C(nu) = C_RB(nu) + C_A(nu), (6, 6)."""
-    return _m2c(_derived(p).mass, _vec6(nu))
+    return _m2c(prepare(p).mass, _vec6(nu))
 
 
 def damping(p: VehicleParams, nu: ArrayLike) -> FloatArray:
     """D(nu) = D_lin + diag(|nu|) D_quad, (6, 6), positive semi-definite."""
     return np.diag(p.linear_damping + p.quadratic_damping * np.abs(_vec6(nu)))
+
+
+def damping_force(p: VehicleParams, nu: Sequence[float]) -> tuple[float, ...]:
+    """D(nu) nu, six floats (N, N m); it opposes the motion relative to the water."""
+    return tuple([d * n for d, n in zip(prepare(p).damping_coefficients(nu), nu)])
+
+
+def coriolis_times(m_nu: Sequence[float], y: Sequence[float]) -> tuple[float, ...]:
+    """C(nu) y for Fossen's m2c, given ``m_nu`` = M nu: [-S(a1) y2 ; -S(a1) y1 - S(a2) y2]
+    with [a1; a2] = M nu (so C(nu) nu = [omega x a1 ; v x a1 + omega x a2])."""
+    a0, a1, a2, a3, a4, a5 = m_nu
+    y0, y1, y2, y3, y4, y5 = y
+    return (y4 * a2 - y5 * a1, y5 * a0 - y3 * a2, y3 * a1 - y4 * a0,
+            (y1 * a2 - y2 * a1) + (y4 * a5 - y5 * a4),
+            (y2 * a0 - y0 * a2) + (y5 * a3 - y3 * a5),
+            (y0 * a1 - y1 * a0) + (y3 * a4 - y4 * a3))
 
 
 def _hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
@@ -133,15 +196,9 @@ def _hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
     return (w - b, xg * w - xb * b, yg * w - yb * b, zg * w - zb * b)
 
 
-def _restoring_floats(d: _Derived, roll_rad: float, pitch_rad: float) -> tuple[float, ...]:
-    """Fossen's gvect as six floats (see ``restoring``)."""
-    return gvect(d.moments_wb, math.sin(roll_rad), math.cos(roll_rad),
-                 math.sin(pitch_rad), math.cos(pitch_rad))
-
-
 def hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
     """(W - B, x_g W - x_b B, y_g W - y_b B, z_g W - z_b B), N and N m (cached), for ``gvect``."""
-    return _derived(p).moments_wb
+    return prepare(p).moments_wb
 
 
 def gvect(moments: tuple[float, float, float, float], sin_roll: float, cos_roll: float,
@@ -161,7 +218,8 @@ def restoring(p: VehicleParams, eta: ArrayLike) -> FloatArray:
     whose weight pushes it down, +z).
     """
     e = _vec6(eta)
-    return np.array(_restoring_floats(_derived(p), float(e[3]), float(e[4])))
+    roll, pitch = float(e[3]), float(e[4])
+    return np.array(prepare(p).restoring(math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)))
 
 
 def body_acceleration(
@@ -183,7 +241,7 @@ def body_acceleration(
     Returns:
         nu_dot, vec6 (m/s^2, rad/s^2).
     """
-    d = _derived(p)
+    d = prepare(p)
     e, n, t = _floats(eta), _floats(nu), _floats(tau_body)
     if external_body is not None:
         t = [ti + xi for ti, xi in zip(t, _floats(external_body))]
@@ -205,24 +263,13 @@ def _floats(x: ArrayLike) -> list[float]:
     return out
 
 
-def _general_acceleration(d: _Derived, e: list[float], n: list[float], t: list[float]) -> list[float]:
+def _general_acceleration(d: PreparedModel, e: list[float], n: list[float], t: list[float]) -> list[float]:
     """nu_dot for any symmetric M (M nu and M^-1 rhs as full 6x6 products)."""
     a = [sum(m_ij * n_j for m_ij, n_j in zip(row, n)) for row in d.mass_rows]
-    u, v, w, pr, qr, rr = n
-    # C(nu) nu = [omega x a1, v x a1 + omega x a2] with [a1; a2] = M nu (Fossen m2c).
-    cn = (
-        qr * a[2] - rr * a[1],
-        rr * a[0] - pr * a[2],
-        pr * a[1] - qr * a[0],
-        v * a[2] - w * a[1] + qr * a[5] - rr * a[4],
-        w * a[0] - u * a[2] + rr * a[3] - pr * a[5],
-        u * a[1] - v * a[0] + pr * a[4] - qr * a[3],
-    )
-    lin, quad = d.damping_lin, d.damping_quad
-    g = _restoring_floats(d, e[3], e[4])
-    rhs = [
-        t[i] - cn[i] - (lin[i] + quad[i] * abs(n[i])) * n[i] - g[i] for i in range(6)
-    ]
+    cn = coriolis_times(a, n)
+    dn = d.damping_coefficients(n)
+    g = d.restoring(math.sin(e[3]), math.cos(e[3]), math.sin(e[4]), math.cos(e[4]))
+    rhs = [t[i] - cn[i] - dn[i] * n[i] - g[i] for i in range(6)]
     return [sum(mi * ri for mi, ri in zip(row, rhs)) for row in d.mass_inv_rows]
 
 
@@ -263,7 +310,7 @@ def diagonal_kernel(p: VehicleParams) -> DiagonalKernel | None:
     per simulated second; about 1.5 us a call against 12 us for the general
     path on numpy inputs).
     """
-    return _derived(p).diagonal
+    return prepare(p).diagonal
 
 
 def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
@@ -278,7 +325,7 @@ def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
     c3vw, c3qr = (m2 - m1) * i3, (m5 - m4) * i3
     c4uw, c4pr = (m0 - m2) * i4, (m3 - m5) * i4
     c5uv, c5pq = (m1 - m0) * i5, (m4 - m3) * i5
-    # g(eta) / M_ii (Fossen gvect, see _restoring_floats)
+    # g(eta) / M_ii (Fossen gvect, see PreparedModel.restoring)
     wb, mx, my, mz = _hydrostatic_moments(p)
     g0, g1, g2 = wb * i0, wb * i1, wb * i2
     g3c, g3s, g4s, g4c, g5s, g5t = my * i3, mz * i3, mz * i4, mx * i4, mx * i5, my * i5
@@ -314,52 +361,6 @@ def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
     return DiagonalKernel(im, derivative)
 
 
-@dataclass(frozen=True, eq=False)
-class EarthFrameTerms:
-    """The model in earth-fixed coordinates (paper eq. 2), all evaluated at one (eta, nu).
-
-    M_eta eta_dd + C_eta eta_dot + D_eta eta_dot + g_eta = tau_eta, with
-    tau_eta = J^-T tau.
-
-    Attributes:
-        mass: M_eta = J^-T M J^-1, (6, 6).
-        coriolis: C_eta = J^-T (C - M J^-1 J_dot) J^-1, (6, 6).
-        damping: D_eta = J^-T D J^-1, (6, 6).
-        restoring: g_eta = J^-T g, vec6.
-        jacobian: J(eta), (6, 6).
-        jacobian_inverse: J(eta)^-1, (6, 6).
-    """
-
-    mass: FloatArray
-    coriolis: FloatArray
-    damping: FloatArray
-    restoring: FloatArray
-    jacobian: FloatArray
-    jacobian_inverse: FloatArray
-
-
-def earth_frame_terms(p: VehicleParams, eta: ArrayLike, nu: ArrayLike) -> EarthFrameTerms:
-    """Evaluate the earth-frame model matrices of paper eq. 2 at (eta, nu).
-
-    Raises:
-        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
-    """
-    e, n = _vec6(eta), _vec6(nu)
-    j = jacobian(e)
-    j_inv = jacobian_inverse(e)
-    j_inv_t = j_inv.T
-    mass = _derived(p).mass
-    c_body = coriolis(p, n) - mass @ j_inv @ jacobian_derivative(e, n)
-    return EarthFrameTerms(
-        mass=j_inv_t @ mass @ j_inv,
-        coriolis=j_inv_t @ c_body @ j_inv,
-        damping=j_inv_t @ damping(p, n) @ j_inv,
-        restoring=j_inv_t @ restoring(p, e),
-        jacobian=j,
-        jacobian_inverse=j_inv,
-    )
-
-
 # ---------------------------------------------------------------------------
 # Heave-only fast path (design.md §6): phi = theta = 0, only z and w move.
 
@@ -392,9 +393,14 @@ def heave_params(p: VehicleParams) -> HeaveParams:
     )
 
 
+def heave_damping_n_s_m(hp: HeaveParams, depth_rate_m_s: float) -> float:
+    """d(w) = |Z_w| + |Z_|w|w|| |w|, N s/m: the heave entry of D(nu) (eq. 3) at w."""
+    return hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)
+
+
 def heave_damping_force_n(hp: HeaveParams, depth_rate_m_s: float) -> float:
-    """d(w) w = (|Z_w| + |Z_|w|w|| |w|) w, N (opposes the motion)."""
-    return (hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)) * depth_rate_m_s
+    """d(w) w, N (opposes the motion)."""
+    return heave_damping_n_s_m(hp, depth_rate_m_s) * depth_rate_m_s
 
 
 def heave_acceleration(

@@ -11,9 +11,39 @@ This module imports nothing but the standard library, so every layer can use it.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 NAN = math.nan
+
+AXES: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
+"""The six pose axes in eta order: NED position x (north), y (east), z (depth, down), m;
+ZYX Euler roll, pitch, yaw, rad."""
+
+AxisSet = tuple[str, ...]
+"""Axes under closed-loop control, a subset of ``AXES`` in eta order, e.g. ``("z",)``."""
+
+HEAVE_ONLY: AxisSet = ("z",)
+"""Depth alone: the paper's experiment and the loop's default."""
+
+
+def parse_axes(spec: str | Iterable[str]) -> AxisSet:
+    """``"z"``, ``"z,yaw"``, ``"z,roll,pitch,yaw"`` or ``"all"`` (or names) -> an ``AxisSet`` in eta order.
+
+    Raises:
+        ValueError: for an unknown axis name or an empty set.
+    """
+    names = AXES if spec == "all" else tuple(spec.split(",")) if isinstance(spec, str) else tuple(spec)
+    names = tuple(n.strip() for n in names)
+    unknown = [n for n in names if n not in AXES]
+    if unknown or not names:
+        raise ValueError(f"axes {spec!r}: expected 'all' or names from {', '.join(AXES)}")
+    return tuple(a for a in AXES if a in names)
+
+
+def axis_mask(axes: AxisSet) -> tuple[float, ...]:
+    """Six floats, 1.0 on the axes of ``axes`` and 0.0 elsewhere (eta order)."""
+    return tuple(1.0 if a in axes else 0.0 for a in AXES)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +134,30 @@ class DepthReference:
     depth_m: float
     depth_rate_m_s: float = 0.0
     depth_accel_m_s2: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PoseReference:
+    """Desired 6-DOF trajectory sample (earth frame), six floats each.
+
+    Attributes:
+        pose: eta_d = [x, y, z, roll, pitch, yaw], m / rad.
+        rate: eta_dot_d, m/s / rad/s.
+        accel: eta_dd_d, m/s^2 / rad/s^2.
+    """
+
+    pose: tuple[float, ...]
+    rate: tuple[float, ...] = (0.0,) * 6
+    accel: tuple[float, ...] = (0.0,) * 6
+
+    @staticmethod
+    def hold(pose: Sequence[float]) -> PoseReference:
+        """A constant pose (zero rate and acceleration)."""
+        return PoseReference(tuple(float(x) for x in pose))
+
+    def depth(self) -> DepthReference:
+        """The z entries as a depth reference sample (z_d, z_dot_d, z_dd_d)."""
+        return DepthReference(self.pose[2], self.rate[2], self.accel[2])
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,7 +38,7 @@ from groundstation.core import model
 from groundstation.control.controllers import HeaveMeasurement, make_heave_controller, make_six_dof_controller
 from groundstation.control.estimator import DepthRateEstimator
 from groundstation.core.params import VehicleParams, with_disturbance
-from groundstation.control.pd import PoseReference
+from groundstation.core.types import PoseReference
 from groundstation.control.reference import paper_profile
 from groundstation.core.thruster import thrust_from_command, thrust_lag_step
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from groundstation.core import frames, model
+from groundstation.core import frames, model, model_earth
 from groundstation.core.params import ThrusterParams, VehicleParams, with_disturbance
 
 REFERENCE = Path(__file__).resolve().parents[1] / "data" / "model-reference.json"
@@ -159,7 +159,7 @@ def test_earth_frame_terms_match_the_definitions_of_eq_2(vehicle: VehicleParams)
     rng = np.random.default_rng(RNG_SEED)
     for _ in range(20):
         eta, nu = _random_state(rng)
-        t = model.earth_frame_terms(vehicle, eta, nu)
+        t = model_earth.earth_frame_terms(vehicle, eta, nu)
         j_inv = np.linalg.inv(frames.jacobian(eta))
         np.testing.assert_allclose(t.jacobian_inverse, j_inv, atol=1e-9)
         np.testing.assert_allclose(t.mass, j_inv.T @ model.mass_matrix(vehicle) @ j_inv, atol=1e-9)
@@ -173,7 +173,7 @@ def test_earth_frame_equation_is_the_body_equation_transformed(vehicle: VehicleP
     for _ in range(20):
         eta, nu = _random_state(rng)
         tau = rng.uniform(-30.0, 30.0, 6)
-        t = model.earth_frame_terms(vehicle, eta, nu)
+        t = model_earth.earth_frame_terms(vehicle, eta, nu)
         nu_dot = model.body_acceleration(vehicle, eta, nu, tau)
         eta_dot = t.jacobian @ nu
         eta_dd = t.jacobian @ nu_dot + frames.jacobian_derivative(eta, nu) @ nu
@@ -190,16 +190,16 @@ def test_earth_frame_mass_derivative_minus_twice_coriolis_is_skew(
         for _ in range(20):
             eta, nu = _random_state(rng)
             eta_dot = frames.jacobian(eta) @ nu
-            m_plus = model.earth_frame_terms(p, eta + h * eta_dot, nu).mass
-            m_minus = model.earth_frame_terms(p, eta - h * eta_dot, nu).mass
-            n_mat = (m_plus - m_minus) / (2 * h) - 2.0 * model.earth_frame_terms(p, eta, nu).coriolis
+            m_plus = model_earth.earth_frame_terms(p, eta + h * eta_dot, nu).mass
+            m_minus = model_earth.earth_frame_terms(p, eta - h * eta_dot, nu).mass
+            n_mat = (m_plus - m_minus) / (2 * h) - 2.0 * model_earth.earth_frame_terms(p, eta, nu).coriolis
             scale = max(1.0, float(np.max(np.abs(n_mat))))
             np.testing.assert_allclose(n_mat + n_mat.T, 0.0, atol=1e-5 * scale)
 
 
 def test_earth_frame_terms_refuse_the_singular_attitude(vehicle: VehicleParams) -> None:
     with pytest.raises(frames.SingularAttitudeError):
-        model.earth_frame_terms(vehicle, [0, 0, 1, 0, math.pi / 2, 0], np.zeros(6))
+        model_earth.earth_frame_terms(vehicle, [0, 0, 1, 0, math.pi / 2, 0], np.zeros(6))
 
 
 def test_heave_parameters_reduce_the_six_dof_model(vehicle: VehicleParams) -> None:
@@ -280,7 +280,7 @@ def test_diagonal_kernel_agrees_with_the_general_path_and_the_matrices(
             tau = rng.uniform(-60.0, 60.0, 6)
             reference = _matrix_acceleration(p, eta, nu, tau)
             scale = max(1.0, float(np.max(np.abs(reference))))
-            general = model._general_acceleration(model._derived(p), eta.tolist(), nu.tolist(), tau.tolist())
+            general = model._general_acceleration(model.prepare(p), eta.tolist(), nu.tolist(), tau.tolist())
             np.testing.assert_allclose(general, reference, rtol=0, atol=1e-12 * scale)
             np.testing.assert_allclose(model.body_acceleration(p, eta, nu, tau), reference, rtol=0,
                                        atol=1e-12 * scale)

@@ -9,24 +9,13 @@ import numpy as np
 import pytest
 
 from groundstation.config.load import load_vehicle
-from groundstation.core import frames, model
-from groundstation.core.frames import SingularAttitudeError
-from groundstation.core.params import VehicleParams
-from groundstation.control.pd import (
-    NominalModel,
-    PdGains,
-    PdGains6,
-    PoseReference,
-    axes_mask,
-    body_wrench,
-    evaluate_earth,
-    heave_feedforward_n,
-    pd_earth_terms,
-    pd_heave_terms,
-    pose_error,
-)
+from groundstation.control.pd import PdGains, PdGains6, pd_heave_terms
 from groundstation.control.reference import paper_profile
-from groundstation.core.types import DepthReference
+from groundstation.core import frames, model
+from groundstation.core.frames import SingularAttitudeError, pose_error
+from groundstation.core.model_earth import earth_frame_terms, earth_terms
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import AXES, DepthReference, PoseReference, axis_mask, parse_axes
 
 PARAMS = load_vehicle("bluerov2_heavy")
 HP = model.heave_params(PARAMS)
@@ -40,11 +29,11 @@ def test_heave_terms_signs_and_sum() -> None:
     assert p == pytest.approx(-0.8) and d == pytest.approx(-2.4)  # too deep, sinking: push up
     d_w = HP.linear_damping_n_s_m + HP.quadratic_damping_n_s2_m2 * 0.05
     assert ff == pytest.approx(HP.mass_kg * 0.01 + d_w * 0.02 + HP.restoring_n)
-    assert ff == heave_feedforward_n(HP, 0.05, ref)
 
 
 def test_hover_feedforward_cancels_net_buoyancy() -> None:
-    assert heave_feedforward_n(HP, 0.0, DepthReference(0.5)) == HP.restoring_n
+    ff, *_ = pd_heave_terms(HP, PdGains(1.0, 1.0), 0.5, 0.0, DepthReference(0.5))
+    assert ff == HP.restoring_n
 
 
 def _heave_closed_loop(g: PdGains, use_ff: bool, dt: float = 0.01) -> float:
@@ -80,7 +69,7 @@ def test_bad_heave_gains_are_rejected(kp: float, kd: float) -> None:
 def _random_case(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, PoseReference, np.ndarray]:
     eta = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-0.6, 0.6, 3)])
     nu = rng.uniform(-0.5, 0.5, 6)
-    ref = PoseReference(rng.uniform(-1, 1, 6), rng.uniform(-0.5, 0.5, 6), rng.uniform(-0.5, 0.5, 6))
+    ref = PoseReference(*(tuple(rng.uniform(-a, a, 6).tolist()) for a in (1.0, 0.5, 0.5)))
     return eta, nu, ref, rng.uniform(-1, 1, 6)
 
 
@@ -93,17 +82,17 @@ def _off_centre(preset: str) -> VehicleParams:
 
 @pytest.mark.parametrize("preset", ["leonard", "bluerov2", "bluerov2_heavy", "off-centre leonard"])
 def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
-    """evaluate_earth against model.earth_frame_terms (the reference, eq. 2)."""
+    """earth_terms against earth_frame_terms (the reference, eq. 2)."""
     p = _off_centre("leonard") if preset.startswith("off-centre") else load_vehicle(preset)
-    nm = NominalModel.of(p)
-    assert (nm.mass_diagonal is None) == preset.startswith("off-centre")
+    nm = model.prepare(p)
+    assert (nm.mass_diag is None) == preset.startswith("off-centre")
     rng = np.random.default_rng(7)
     minv = np.linalg.inv(model.mass_matrix(p))
     for _ in range(20):
         eta, nu, ref, d_hat = _random_case(rng)
-        t = model.earth_frame_terms(p, eta, nu)
+        t = earth_frame_terms(p, eta, nu)
         eta_dot = t.jacobian @ nu
-        ev = evaluate_earth(nm, eta, eta_dot, ref, d_hat)
+        ev = earth_terms(nm, eta, eta_dot, ref.rate, ref.accel, d_hat)
         ff = t.mass @ ref.accel + (t.coriolis + t.damping) @ ref.rate + t.restoring
         np.testing.assert_allclose(ev.feedforward, ff, atol=1e-10)
         np.testing.assert_allclose(ev.disturbance, t.mass @ d_hat, atol=1e-10)
@@ -116,41 +105,28 @@ def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
         np.testing.assert_allclose(nm.solve_mass(ev.drift_body), minv @ np.array(ev.drift_body), atol=1e-12)
         np.testing.assert_allclose(nm.times_mass(ev.nu), model.mass_matrix(p) @ ev.nu, atol=1e-12)
         x = rng.normal(size=6)
-        np.testing.assert_allclose(ev.j_times(x), t.jacobian @ x, atol=1e-12)
-        np.testing.assert_allclose(ev.jt_times(x), t.jacobian.T @ x, atol=1e-12)
-
-
-def test_pd_earth_terms_is_eq9_and_masks_inactive_axes() -> None:
-    rng = np.random.default_rng(2)
-    eta, nu, ref, _ = _random_case(rng)
-    t = model.earth_frame_terms(PARAMS, eta, nu)
-    eta_dot = t.jacobian @ nu
-    g = PdGains6(np.arange(1.0, 7.0), np.arange(2.0, 8.0))
-    full = pd_earth_terms(t, g, eta, eta_dot, ref, axes_mask("all"))
-    e = pose_error(eta, ref.pose)
-    expected = (t.mass @ ref.accel + t.coriolis @ ref.rate + t.damping @ ref.rate + t.restoring
-                - g.kp * e - g.kd * (eta_dot - ref.rate))
-    np.testing.assert_allclose(full.wrench, expected, atol=1e-12)
-    heave = pd_earth_terms(t, g, eta, eta_dot, ref, axes_mask("heave"))
-    assert np.all(heave.wrench[[0, 1, 3, 4, 5]] == 0.0) and heave.wrench[2] == full.wrench[2]
-    np.testing.assert_allclose(body_wrench(t, full.wrench), t.jacobian.T @ full.wrench)
+        np.testing.assert_allclose(frames.j_times(ev.attitude, x), t.jacobian @ x, atol=1e-12)
+        np.testing.assert_allclose(frames.jt_times(ev.attitude, x), t.jacobian.T @ x, atol=1e-12)
+        np.testing.assert_allclose(frames.j_inv_times(ev.attitude, x), t.jacobian_inverse @ x, atol=1e-12)
+        np.testing.assert_allclose(frames.j_inv_t_times(ev.attitude, x), t.jacobian_inverse.T @ x, atol=1e-12)
 
 
 def test_pose_error_wraps_angles() -> None:
-    e = pose_error(np.array([0, 0, 0, 0, 0, 3.1]), np.array([0, 0, 0, 0, 0, -3.1]))
+    e = pose_error([0, 0, 0, 0, 0, 3.1], [0, 0, 0, 0, 0, -3.1])
     assert e[5] == pytest.approx(6.2 - 2 * math.pi)
 
 
-def test_axes_mask_names() -> None:
-    assert axes_mask("heave_yaw").tolist() == [0, 0, 1, 0, 0, 1]
-    with pytest.raises(ValueError, match="active axes"):
-        axes_mask("surge")
+def test_axis_sets_parse_in_eta_order_and_give_their_mask() -> None:
+    assert parse_axes("yaw,z") == ("z", "yaw") and parse_axes("all") == AXES
+    assert axis_mask(parse_axes("z,yaw")) == (0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="axes"):
+        parse_axes("surge")
 
 
 def test_singular_pitch_is_refused_with_a_clear_message() -> None:
     eta = np.array([0, 0, 0, 0.0, math.pi / 2, 0.0])
     with pytest.raises(SingularAttitudeError, match="Assumption 1"):
-        evaluate_earth(NominalModel.of(PARAMS), eta, np.zeros(6), PoseReference.hold(np.zeros(6)), np.zeros(6))
+        earth_terms(model.prepare(PARAMS), eta, np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6))
 
 
 def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.01) -> float:
@@ -158,17 +134,18 @@ def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.0
     amp = np.array([0.3, 0.2, 0.25, 0.15, 0.1, 0.4])
     om = np.array([0.5, 0.7, 0.6, 0.9, 0.8, 0.4])
     def ref_at(t: float) -> PoseReference:
-        return PoseReference(amp * np.sin(om * t), amp * om * np.cos(om * t), -amp * om**2 * np.sin(om * t))
+        return PoseReference(*(tuple(v.tolist()) for v in (
+            amp * np.sin(om * t), amp * om * np.cos(om * t), -amp * om**2 * np.sin(om * t))))
     r0 = ref_at(0.0)
-    eta, nu = r0.pose.copy(), frames.jacobian_inverse(r0.pose) @ r0.rate
-    mask, errs, nm = axes_mask("all"), [], NominalModel.of(PARAMS)
+    eta, nu = np.array(r0.pose), frames.jacobian_inverse(r0.pose) @ np.array(r0.rate)
+    errs, nm = [], model.prepare(PARAMS)
     for k in range(int(t_end / dt)):
         ref = ref_at(k * dt)
         eta_dot = frames.jacobian(eta) @ nu
-        ev = evaluate_earth(nm, eta, eta_dot, ref, np.zeros(6))
-        e = pose_error(eta, ref.pose)
+        ev = earth_terms(nm, eta, eta_dot, ref.rate, ref.accel, np.zeros(6))
+        e = np.array(pose_error(eta, ref.pose))
         ff = np.array(ev.feedforward) if use_ff else np.zeros(6)
-        tau = ev.jacobian.T @ (mask * (ff - g.kp * e - g.kd * (eta_dot - ref.rate)))
+        tau = ev.jacobian.T @ (ff - g.kp * e - g.kd * (eta_dot - np.array(ref.rate)))
         def f(x: np.ndarray) -> np.ndarray:
             return np.concatenate([frames.jacobian(x[:6]) @ x[6:],
                                    model.body_acceleration(PARAMS, x[:6], x[6:], tau)])
@@ -176,7 +153,7 @@ def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.0
         k1 = f(x); k2 = f(x + dt / 2 * k1); k3 = f(x + dt / 2 * k2); k4 = f(x + dt * k3)  # noqa: E702
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         eta, nu = x[:6], x[6:]
-        errs.append(np.linalg.norm(pose_error(eta, ref_at((k + 1) * dt).pose)))
+        errs.append(np.linalg.norm(np.array(pose_error(eta, ref_at((k + 1) * dt).pose))))
     return float(np.sqrt(np.mean(np.square(errs))))
 
 

@@ -24,12 +24,12 @@ from groundstation.control.controllers import (
     make_heave_controller,
     make_six_dof_controller,
 )
-from groundstation.core.frames import SingularAttitudeError
-from groundstation.control.pd import PoseReference, axes_mask, body_wrench, pd_earth_terms
+from groundstation.core.frames import SingularAttitudeError, pose_error
+from groundstation.core.model_earth import earth_frame_terms
 from groundstation.control.reference import paper_profile
 from groundstation.control.rpd import RpdGains, RpdGains6, RpdOptions
 from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
-from groundstation.core.types import DepthReference
+from groundstation.core.types import DepthReference, PoseReference, axis_mask, parse_axes
 
 PARAMS = load_vehicle("leonard")
 HP = model.heave_params(PARAMS)
@@ -231,26 +231,34 @@ def _states(n: int, seed: int = 5) -> list[tuple[np.ndarray, np.ndarray, PoseRef
     out = []
     for _ in range(n):
         eta = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-0.5, 0.5, 3)])
-        ref = PoseReference(eta + rng.normal(0, 0.05, 6), rng.normal(0, 0.1, 6), rng.normal(0, 0.1, 6))
+        ref = PoseReference(*(tuple(v.tolist()) for v in (
+            eta + rng.normal(0, 0.05, 6), rng.normal(0, 0.1, 6), rng.normal(0, 0.1, 6))))
         out.append((eta, rng.normal(0, 0.2, 6), ref))
     return out
 
 
-@pytest.mark.parametrize("axes", ["heave", "heave_yaw", "all"])
+def _pd_oracle(gains: RpdGains6, eta: np.ndarray, eta_dot: np.ndarray, ref: PoseReference,
+               mask: np.ndarray) -> np.ndarray:
+    """Eq. 9 (corrected) with the matrix model: tau = J^T mask (M_eta a_d + (C_eta + D_eta) v_d + g_eta - Kp e - Kd e_dot)."""
+    t = earth_frame_terms(PARAMS, eta, frames.jacobian_inverse(eta) @ eta_dot)
+    rate = np.array(ref.rate)
+    tau_eta = (t.mass @ np.array(ref.accel) + (t.coriolis + t.damping) @ rate + t.restoring
+               - gains.pd.kp * np.array(pose_error(eta, ref.pose)) - gains.pd.kd * (eta_dot - rate))
+    return t.jacobian.T @ (mask * tau_eta)
+
+
+@pytest.mark.parametrize("axes", ["z", "z,yaw", "z,roll,pitch,yaw", "all"])
 def test_six_dof_rpd_with_zero_gains_equals_pd(axes: str) -> None:
     gains = default_gains6(PARAMS)
     rpd0 = SixDofController(PARAMS, _zeroed6(gains), axes, "rpd")
     pd = make_six_dof_controller(PARAMS, "pd", gains, axes)
-    mask = axes_mask(axes)
+    mask = np.array(axis_mask(parse_axes(axes)))
     for eta, eta_dot, ref in _states(30):
         tau_rpd, _ = rpd0.step(eta, eta_dot, ref, 0.01)
         tau_pd, _ = pd.step(eta, eta_dot, ref, 0.01)
         assert np.array_equal(tau_rpd, tau_pd)  # same code path: exactly equal
         # and equal to eq. 9 evaluated with the matrix model (independent path)
-        nu = frames.jacobian_inverse(eta) @ eta_dot
-        terms = model.earth_frame_terms(PARAMS, eta, nu)
-        oracle = body_wrench(terms, pd_earth_terms(terms, gains.pd, eta, eta_dot, ref, mask).wrench)
-        np.testing.assert_allclose(tau_pd, oracle, atol=1e-10)
+        np.testing.assert_allclose(tau_pd, _pd_oracle(gains, eta, eta_dot, ref, mask), atol=1e-10)
 
 
 def test_six_dof_bumpless_engagement() -> None:
@@ -266,7 +274,7 @@ def test_six_dof_bumpless_engagement() -> None:
 
 
 def test_six_dof_heave_info_matches_the_shared_record() -> None:
-    c = make_six_dof_controller(PARAMS, "rpd", axes="heave")
+    c = make_six_dof_controller(PARAMS, "rpd", axes="z")
     eta, eta_dot, ref = _states(1)[0]
     _, info = c.step(eta, eta_dot, ref, 0.01)
     h = info.heave
