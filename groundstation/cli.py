@@ -26,7 +26,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default="rpd", help="pd | rpd | pid (default rpd)")
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one gain of the chosen controller (repeatable), e.g. --gain kp=80")
+                   help="override one gain of the chosen controller (repeatable), e.g. --gain kp_n_m=80")
     p.add_argument("--trajectory", default="paper", help="paper | hold:DEPTH | PATH.csv (default paper)")
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100, up to 1000)")
     p.add_argument("--arm", action="store_true", help="arm at start (waits for telemetry) and run the trajectory")

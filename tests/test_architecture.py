@@ -18,7 +18,7 @@ PURE_MODULES = [
     "groundstation.core.model", "groundstation.core.thruster", "groundstation.control.pd",
     "groundstation.control.sm_eso", "groundstation.control.rpd", "groundstation.control.reference",
     "groundstation.control.estimator", "groundstation.control.allocation",
-    "groundstation.control.controllers", "groundstation.runtime.safety", "groundstation.tools.metrics",
+    "groundstation.control.registry", "groundstation.control.rpd6", "groundstation.runtime.safety", "groundstation.tools.metrics",
     "groundstation.config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
     "drivers.mavlink_output", "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
     "groundstation.control.pid", "groundstation.config.gains",

@@ -1,39 +1,38 @@
-"""Controller gains from TOML, command-line overrides, and the controller factory.
+"""Controller gains from TOML and ``--gain``, read through the controller registry.
 
 Gains live in ``config/controllers/<vehicle>.toml`` (or ``--gains PATH``), one
-table per controller:
+table per registered controller (``groundstation.control.registry``):
 
     [pd]
     kp_n_m = 66.8        # N/m
     kd_n_s_m = 133.5     # N s/m
     [rpd]
-    ...                  # pd keys + SM-ESO (lam, k1, k2, mu1, mu2, scheme) + gamma, K_hat options
+    ...                  # its schema: pd keys + SM-ESO (lam, k1, k2, mu1, mu2, scheme) + gamma, options
     [pid]
-    ...                  # groundstation.control.pid.PidGains fields
+    ...
 
-A table or key left out takes the built-in default of that vehicle
-(``groundstation.control.controllers.default_gains`` / ``pid.default_pid_gains``).
-Unknown tables or keys, wrong types and refused values raise
-``ConfigError(path, key, reason)``.
+A table or key left out takes the controller's built-in default for that
+vehicle. Unknown tables or keys, wrong types and refused values raise
+``ConfigError(path, "table.key", reason)``; every check is the registry's.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 from groundstation.config.load import CONFIG_DIR, ConfigError, read_toml
-from groundstation.control import controllers as ctl
-from groundstation.core.model import heave_params
+from groundstation.control import registry
+from groundstation.control.interface import Controller
+from groundstation.control.registry import GainsRecord
+from groundstation.control.schema import GainsError
 from groundstation.core.params import VehicleParams
-from groundstation.control.pid import PidGains, PidHeaveController, default_pid_gains, heave_thrust_capacity_n
 
-CONTROLLERS = ("pd", "rpd", "pid")
 CONTROLLERS_DIR = CONFIG_DIR / "controllers"
 
-MakeController = Callable[[str, Mapping[str, Any] | None], Any]
+MakeController = Callable[[str, Mapping[str, Any] | None], Controller]
+"""``make(name, overrides)``: a registered controller with the vehicle's gains, ``overrides`` on top."""
 
 
 def gains_path_for(vehicle: str) -> Path | None:
@@ -42,65 +41,52 @@ def gains_path_for(vehicle: str) -> Path | None:
     return path if path.exists() else None
 
 
-def _pid_gains(values: Mapping[str, Any], base: PidGains, path: str) -> PidGains:
-    fields = {f.name for f in dataclasses.fields(PidGains)}
-    for key, value in values.items():
-        if key not in fields:
-            raise ConfigError(path, f"pid.{key}", f"unknown gain; allowed: {', '.join(sorted(fields))}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(path, f"pid.{key}", f"must be a number, got {value!r}")
-    try:
-        return dataclasses.replace(base, **{k: float(v) for k, v in values.items()})
-    except ValueError as err:
-        culprit = next((k for k in values if k in str(err)), "(table)")
-        raise ConfigError(path, f"pid.{culprit}", str(err)) from None
-
-
-def _heave_gains(kind: str, values: Mapping[str, Any], base: Any, path: str) -> Any:
-    try:
-        return ctl.gains_from_dict(kind, values, path, base=base)
-    except ctl.GainsError as err:
-        raise ConfigError(path, f"{kind}.{err.key}", err.reason) from None
-
-
-def load_gains(params: VehicleParams, path: Path | None) -> dict[str, Any]:
-    """Gains of every controller for ``params``: defaults, then the file's tables on top."""
-    gains: dict[str, Any] = {k: ctl.default_gains(k, params) for k in ("pd", "rpd")}
-    gains["pid"] = default_pid_gains(params)
+def load_gains(params: VehicleParams, path: Path | None) -> dict[str, GainsRecord]:
+    """Gains of every registered controller for ``params``: built-in defaults, then the file's tables."""
+    gains = {name: spec.defaults(params) for name, spec in registry.REGISTRY.items()}
     if path is None:
         return gains
-    raw = read_toml(path)
     where = str(path)
-    for table, values in raw.items():
-        if table not in CONTROLLERS:
-            raise ConfigError(where, table, f"unknown controller table; expected {', '.join(CONTROLLERS)}")
+    for table, values in read_toml(path).items():
+        if table not in registry.REGISTRY:
+            raise ConfigError(where, table, f"unknown controller table; expected {', '.join(registry.names())}")
         if not isinstance(values, dict):
             raise ConfigError(where, table, "must be a table of gains")
-        if table == "pid":
-            gains["pid"] = _pid_gains(values, gains["pid"], where)
-        else:
-            gains[table] = _heave_gains(table, values, gains[table], where)
+        try:
+            gains[table] = registry.REGISTRY[table].resolve(values, gains[table].as_dict(), where)
+        except GainsError as err:
+            raise ConfigError(where, f"{table}.{err.key}", err.reason) from None
     return gains
 
 
-def parse_gain_overrides(items: Iterable[str]) -> dict[str, Any]:
-    """``["kp_n_m=80", "scheme=implicit"]`` -> ``{"kp_n_m": 80.0, "scheme": "implicit"}``."""
+def parse_gain_overrides(items: Iterable[str], controller: str) -> dict[str, Any]:
+    """``["kp_n_m=80", "scheme=implicit"]`` -> typed values, by the schema of ``controller``.
+
+    Raises:
+        ConfigError: "--gain" with the item and the reason (not KEY=VALUE, unknown gain, bad value).
+    """
+    try:
+        schema = {g.name: g for g in registry.spec(controller).gains}
+    except GainsError as err:
+        raise ConfigError(err.path, err.key, err.reason) from None
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep or not key.strip():
+        key = key.strip()
+        if not sep or not key:
             raise ConfigError("--gain", item, "expected KEY=VALUE")
-        text = value.strip()
+        if key not in schema:
+            raise ConfigError("--gain", key, f"unknown gain of {controller}; allowed: {', '.join(schema)}")
         try:
-            out[key.strip()] = float(text)
-        except ValueError:
-            out[key.strip()] = {"true": True, "false": False}.get(text.lower(), text)
+            out[key] = schema[key].parse(value)
+        except GainsError as err:
+            raise ConfigError("--gain", key, err.reason) from None
     return out
 
 
 def controller_factory(params: VehicleParams, vehicle: str,
                        gains_path: str | Path | None) -> tuple[MakeController, tuple[str, ...]]:
-    """A factory ``make(name, overrides)`` building controllers with the vehicle's gains.
+    """A factory ``make(name, overrides)`` building registered controllers with the vehicle's gains.
 
     Args:
         params: nominal vehicle parameters.
@@ -109,20 +95,19 @@ def controller_factory(params: VehicleParams, vehicle: str,
 
     Returns:
         The factory and the names it accepts.
+
+    Raises:
+        ConfigError: the gains file is invalid (names file, key and reason).
     """
     path = Path(gains_path) if gains_path is not None else gains_path_for(vehicle)
-    gains = load_gains(params, path)
-    hp = heave_params(params)
-    max_force = min(heave_thrust_capacity_n(params))
+    loaded = load_gains(params, path)
 
-    def make(name: str, overrides: Mapping[str, Any] | None = None) -> Any:
-        if name not in CONTROLLERS:
-            raise ConfigError("--controller", name, f"unknown controller; choose from {', '.join(CONTROLLERS)}")
-        where = "--gain"
-        if name == "pid":
-            g = _pid_gains(overrides or {}, gains["pid"], where)
-            return PidHeaveController(g, hp, max_force)
-        g = _heave_gains(name, overrides or {}, gains[name], where) if overrides else gains[name]
-        return ctl.make_heave_controller(name, params, g)
+    def make(name: str, overrides: Mapping[str, Any] | None = None) -> Controller:
+        try:
+            spec = registry.spec(name)
+            record = spec.resolve(overrides or {}, loaded[name].as_dict(), "--gain")
+        except GainsError as err:
+            raise ConfigError(err.path, err.key, err.reason) from None
+        return spec.build(params, record, spec.axes[0])
 
-    return make, CONTROLLERS
+    return make, registry.names()

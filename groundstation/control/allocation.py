@@ -12,15 +12,11 @@ alpha in [0, 1] that fits); only if the priority part alone does not fit is it
 scaled too. The result reports the achieved wrench and the heave shortfall.
 Forces are then mapped to commands in [-1, 1] by the inverse thruster curve.
 
-Helpers convert the heave controller's earth-frame force to a body wrench
-(``tau = J^T tau_eta`` with only the z entry, eqs. 9/27) and back.
-
 Units: N and N m, body axes (SNAME), NED earth frame.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,8 +116,7 @@ def allocate(
         a: the vehicle's allocator.
         tau_body: desired body wrench [X, Y, Z, K, M, N], N / N m.
         priority: the part of ``tau_body`` to keep when saturating (default:
-            its heave force Z alone). The heave controller passes its whole
-            wrench, e.g. from ``earth_heave_to_body_wrench``.
+            its heave force Z alone).
 
     Raises:
         ValueError: if the wrench is not six finite numbers.
@@ -155,30 +150,3 @@ def _saturate(
         return np.clip(f_prio + alpha * f_rest, lo, hi), alpha, True
     beta = _max_scale(np.zeros_like(f_prio), f_prio, lo, hi)
     return np.clip(beta * f_prio, lo, hi), 0.0, True
-
-
-def earth_heave_to_body_wrench(force_n: float, roll_rad: float, pitch_rad: float) -> FloatArray:
-    """Body wrench J^T [0, 0, F_z, 0, 0, 0] = F_z R^T e_z (no moments), vec6.
-
-    Args:
-        force_n: earth-frame heave force F_z, N, positive down.
-        roll_rad, pitch_rad: attitude phi, theta, rad (yaw does not matter).
-    """
-    cth = math.cos(pitch_rad)
-    return np.array([
-        -math.sin(pitch_rad) * force_n,
-        cth * math.sin(roll_rad) * force_n,
-        cth * math.cos(roll_rad) * force_n,
-        0.0, 0.0, 0.0,
-    ])
-
-
-def body_wrench_to_earth_heave(wrench: ArrayLike, roll_rad: float, pitch_rad: float) -> float:
-    """Earth-frame heave force of a body wrench: e_z^T R f_body, N, positive down."""
-    w = np.asarray(wrench, dtype=np.float64).reshape(6)
-    cth = math.cos(pitch_rad)
-    return float(
-        -math.sin(pitch_rad) * w[0]
-        + cth * math.sin(roll_rad) * w[1]
-        + cth * math.cos(roll_rad) * w[2]
-    )

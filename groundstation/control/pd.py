@@ -24,21 +24,31 @@ tau_eta the earth-frame wrench (N, N m), tau the body wrench.
 
 from __future__ import annotations
 
-import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from groundstation.control import schema
+from groundstation.control.interface import AxisTerms, ControlOutput, PoseMeasurement, Vec, heave_output
+from groundstation.control.schema import Gain
 from groundstation.core.model import HeaveParams, heave_damping_n_s_m
-from groundstation.core.types import DepthReference
+from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
 
 FloatArray = NDArray[np.float64]
+
+PD_GAINS: schema.Schema = (
+    Gain("kp_n_m", "N/m", "Kp, force per depth error (eq. 9)", low=0.0, low_open=True),
+    Gain("kd_n_s_m", "N s/m", "Kd, force per depth-rate error (eq. 9)", low=0.0),
+)
+"""The heave PD's gains."""
 
 
 @dataclass(frozen=True, slots=True)
 class PdGains:
-    """Heave PD gains (eq. 9, z entry).
+    """Heave PD gains (eq. 9, z entry), ranges in ``PD_GAINS``.
 
     Attributes:
         kp_n_m: Kp, N/m (> 0).
@@ -49,14 +59,16 @@ class PdGains:
     kd_n_s_m: float
 
     def __post_init__(self) -> None:
-        _require_positive("kp_n_m", self.kp_n_m)
-        _require_positive("kd_n_s_m", self.kd_n_s_m, allow_zero=True)
+        schema.check(PD_GAINS, {"kp_n_m": self.kp_n_m, "kd_n_s_m": self.kd_n_s_m})
 
+    def as_dict(self) -> dict[str, Any]:
+        """The gains by their ``PD_GAINS`` names."""
+        return {"kp_n_m": self.kp_n_m, "kd_n_s_m": self.kd_n_s_m}
 
-def _require_positive(name: str, value: float, allow_zero: bool = False) -> None:
-    ok = math.isfinite(value) and (value >= 0.0 if allow_zero else value > 0.0)
-    if not ok:
-        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value}")
+    @staticmethod
+    def of(values: Mapping[str, Any]) -> PdGains:
+        """From a complete flat mapping (``schema.merge`` output)."""
+        return PdGains(float(values["kp_n_m"]), float(values["kd_n_s_m"]))
 
 
 def pd_heave_terms(
@@ -74,6 +86,46 @@ def pd_heave_terms(
     d_w = heave_damping_n_s_m(hp, depth_rate_m_s)
     ff = hp.mass_kg * ref.depth_accel_m_s2 + d_w * ref.depth_rate_m_s + hp.restoring_n
     return ff, -g.kp_n_m * e, -g.kd_n_s_m * e_dot, e, e_dot
+
+
+class PdController:
+    """Heave PD with model feed-forward (eq. 9) behind the controller interface. Stateless between ticks.
+
+    A non-finite measurement is rejected (counted in ``rejected``) and the
+    previous output repeated. No derivative kick: e_dot is measured.
+    """
+
+    name = "pd"
+    axes = HEAVE_ONLY
+    __slots__ = ("hp", "pd_gains", "rejected", "_last", "_saturated")
+
+    def __init__(self, hp: HeaveParams, gains: PdGains) -> None:
+        self.hp, self.pd_gains = hp, gains
+        self.rejected = 0
+        self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
+        self._saturated = False
+
+    def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
+        """PD has no state to initialise (the loop hides a switch with a decaying offset)."""
+        self._saturated = False
+
+    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
+        """Eq. 9 on the heave axis."""
+        if not meas.finite_on(self.axes):
+            self.rejected += 1
+            return self._last
+        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, meas.depth_m, meas.depth_rate_m_s, ref.depth())
+        self._last = heave_output(AxisTerms(ff + p + d, ff, p, d, error=e, error_rate=e_dot), meas,
+                                  saturated=self._saturated)
+        return self._last
+
+    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
+        """Only the saturation flag is kept (reported in the next output)."""
+        self._saturated = saturated
+
+    def gains(self) -> dict[str, Any]:
+        """{"kp_n_m", "kd_n_s_m"}."""
+        return self.pd_gains.as_dict()
 
 
 @dataclass(frozen=True, eq=False)

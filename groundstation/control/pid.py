@@ -47,12 +47,10 @@ The hover force is 0 N (ArduSub), or the nominal g_z = B - W when given
 (``hover_from_model``).
 
 Acceleration measurement. ArduSub closes the accel loop on the IMU's vertical
-acceleration (INS_ACCEL_FILTER 20 Hz, ``AP_InertialSensor``). The heave
-interface has no accelerometer, so ``a_meas`` is ``meas.depth_accel_m_s2``
-when the measurement carries a finite one (the loop's Kalman estimate),
-filtered at ``accel_meas_filter_hz`` (20 Hz); otherwise the backward
-difference of the depth rate, filtered at ``accel_diff_filter_hz`` (1 Hz:
-on the paper profile that is as smooth as the Kalman estimate; at 20 Hz the
+acceleration (INS_ACCEL_FILTER 20 Hz, ``AP_InertialSensor``). The loop's
+measurement has no accelerometer, so ``a_meas`` is the backward difference of
+the depth rate, filtered at ``accel_diff_filter_hz`` (1 Hz: on the paper
+profile that is as smooth as a Kalman acceleration estimate; at 20 Hz the
 command chatters three times as much, with the same RMSE). This stand-in is
 the one part that is not ArduSub's.
 
@@ -71,17 +69,25 @@ Units: m, m/s, m/s^2, N, s, Hz. The filters are ArduPilot's first-order
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Literal
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Literal
 
 import numpy as np
 
+from groundstation.control import schema
+from groundstation.control.interface import (
+    AxisTerms,
+    ControlOutput,
+    PoseMeasurement,
+    Vec,
+    delivered_heave_n,
+    heave_output,
+)
+from groundstation.control.schema import Gain
 from groundstation.core.model import HeaveParams, heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import ControlInfo, DepthReference
-
-if TYPE_CHECKING:  # controllers.py imports this module to register "pid"
-    from groundstation.control.controllers import HeaveMeasurement
+from groundstation.core.types import HEAVE_ONLY, PoseReference
 
 # ArduSub defaults, in ArduPilot's units (sources in the module docstring).
 ARDUSUB_POSZ_P = 3.0  # 1/s
@@ -100,7 +106,6 @@ ARDUSUB_ACCZ_FLTD_HZ = 0.0
 ARDUSUB_THST_HOVER = 0.5  # throttle 0..1; 0.5 = neutral
 ARDUSUB_PILOT_SPEED_CM_S = 500.0
 ARDUSUB_PILOT_ACCEL_Z_CM_S2 = 100.0
-ARDUPILOT_INS_ACCEL_FILTER_HZ = 20.0
 
 # The vehicle ArduSub's defaults were tuned on: BlueROV2, vectored frame (design.md §9,
 # config/vehicles/bluerov2.toml): m + |Z_wdot| = 11.5 + 14.57 kg (Wu 2018), two vertical
@@ -109,6 +114,31 @@ BLUEROV2_HEAVE_MASS_KG = 26.07
 BLUEROV2_VERTICAL_THRUST_N = 80.4
 
 _TWO_PI = 2.0 * math.pi
+
+_POS, _NONNEG = {"low": 0.0, "low_open": True}, {"low": 0.0}
+PID_GAINS: schema.Schema = (
+    Gain("pos_p_1_s", "1/s", "PSC_POSZ_P: velocity correction per depth error", **_POS),
+    Gain("vel_p_1_s", "1/s", "PSC_VELZ_P: acceleration per velocity error", **_POS),
+    Gain("accel_p_kg", "N/(m/s^2)", "PSC_ACCZ_P scaled to the vehicle: force per acceleration error", **_POS),
+    Gain("accel_i_kg_per_s", "N/(m/s^2 s)", "PSC_ACCZ_I scaled: force per integrated acceleration error",
+         **_POS),
+    Gain("accel_imax_n", "N", "bound of the acceleration integrator (IMAX)", **_NONNEG),
+    Gain("vel_i_1_s2", "1/s^2", "PSC_VELZ_I: velocity integrator gain", **_NONNEG),
+    Gain("vel_d", "1", "PSC_VELZ_D: acceleration per velocity-error rate", **_NONNEG),
+    Gain("vel_imax_m_s2", "m/s^2", "PSC_VELZ_IMAX: bound of the velocity integrator", **_NONNEG),
+    Gain("vel_error_filter_hz", "Hz", "PSC_VELZ_FLTE: low-pass on the velocity error (0 = off)", **_NONNEG),
+    Gain("vel_d_filter_hz", "Hz", "PSC_VELZ_FLTD: low-pass on its derivative (0 = off)", **_NONNEG),
+    Gain("accel_d_kg_s", "N/(m/s^3)", "PSC_ACCZ_D scaled: force per acceleration-error rate", **_NONNEG),
+    Gain("accel_error_filter_hz", "Hz", "PSC_ACCZ_FLTE: low-pass on the acceleration error (0 = off)",
+         **_NONNEG),
+    Gain("accel_d_filter_hz", "Hz", "PSC_ACCZ_FLTD: low-pass on its derivative (0 = off)", **_NONNEG),
+    Gain("accel_diff_filter_hz", "Hz", "low-pass on the differentiated depth rate standing in for the IMU "
+         "(0 = off)", **_NONNEG),
+    Gain("speed_max_m_s", "m/s", "PILOT_SPEED_UP/DN: bound of the position loop's velocity correction", **_POS),
+    Gain("accel_max_m_s2", "m/s^2", "PILOT_ACCEL_Z: limit of the sqrt controller (0 = linear P)", **_NONNEG),
+    Gain("hover_force_n", "N", "force added to the output, positive down (ArduSub: 0, neutral throttle)"),
+)
+"""The depth PID's gains, in ArduPilot's names where it has them (ranges: its pre-arm checks)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,10 +159,8 @@ class PidGains:
         accel_imax_n: bound of the accel integrator, N (>= 0).
         accel_error_filter_hz: PSC_ACCZ_FLTE, Hz (0 = off).
         accel_d_filter_hz: PSC_ACCZ_FLTD, Hz (0 = off).
-        accel_meas_filter_hz: low-pass on a measured acceleration
-            (``depth_accel_m_s2``), Hz (0 = off); INS_ACCEL_FILTER.
-        accel_diff_filter_hz: low-pass on the differentiated depth rate used
-            when no acceleration is measured, Hz (0 = off).
+        accel_diff_filter_hz: low-pass on the differentiated depth rate that
+            stands in for the IMU's acceleration, Hz (0 = off).
         speed_max_m_s: PILOT_SPEED_UP/DN, bound of the position loop's velocity correction, m/s (> 0).
         accel_max_m_s2: PILOT_ACCEL_Z, the sqrt controller's limit, m/s^2 (0 = linear P).
         hover_force_n: force added to the output, N, positive down (MOT_THST_HOVER).
@@ -151,21 +179,22 @@ class PidGains:
     accel_d_kg_s: float = 0.0
     accel_error_filter_hz: float = ARDUSUB_ACCZ_FLTE_HZ
     accel_d_filter_hz: float = ARDUSUB_ACCZ_FLTD_HZ
-    accel_meas_filter_hz: float = ARDUPILOT_INS_ACCEL_FILTER_HZ
     accel_diff_filter_hz: float = 1.0
     speed_max_m_s: float = ARDUSUB_PILOT_SPEED_CM_S / 100.0
     accel_max_m_s2: float = ARDUSUB_PILOT_ACCEL_Z_CM_S2 / 100.0
     hover_force_n: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not math.isfinite(value):
-                raise ValueError(f"PID gain {name} must be finite, got {value}")
-            if name != "hover_force_n" and value < 0.0:
-                raise ValueError(f"PID gain {name} must be >= 0, got {value}")
-        for name in ("pos_p_1_s", "vel_p_1_s", "accel_p_kg", "accel_i_kg_per_s", "speed_max_m_s"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"PID gain {name} must be > 0 (ArduPilot pre-arm check)")
+        schema.check(PID_GAINS, asdict(self))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The gains by their ``PID_GAINS`` names, as floats."""
+        return {k: float(v) for k, v in asdict(self).items()}
+
+    @staticmethod
+    def of(values: Mapping[str, Any]) -> PidGains:
+        """From a complete flat mapping (``schema.merge`` output)."""
+        return PidGains(**{f.name: float(values[f.name]) for f in fields(PidGains)})
 
 
 def heave_thrust_capacity_n(params: VehicleParams) -> tuple[float, float]:
@@ -251,8 +280,8 @@ def _clamp(x: float, bound: float) -> float:
     return min(bound, max(-bound, x))
 
 
-class PidHeaveController:
-    """ArduSub-style cascaded depth hold behind the heave-controller interface.
+class PidController:
+    """ArduSub-style cascaded depth hold behind the controller interface.
 
     ``reset`` on every engagement, then ``step`` once per control period and
     ``notify_applied`` with what the allocation delivered. A non-finite
@@ -267,45 +296,50 @@ class PidHeaveController:
     """
 
     name = "pid"
+    axes = HEAVE_ONLY
 
-    __slots__ = ("gains", "heave", "max_force_n", "rejected", "_last", "_prev_rate", "_reset_filters",
+    __slots__ = ("pid_gains", "heave", "max_force_n", "rejected", "_last", "_prev_rate", "_reset_filters",
                  "_bumpless_n", "_vel_err", "_vel_der", "_vel_i", "_acc_meas", "_acc_err",
-                 "_acc_der", "_acc_i", "_limited", "_limit_dir", "_dt_s", "_alphas")
+                 "_acc_der", "_acc_i", "_limited", "_limit_dir", "_dt_s", "_alphas", "_attitude")
 
     def __init__(self, gains: PidGains, heave: HeaveParams, max_force_n: float) -> None:
         if not (math.isfinite(max_force_n) and max_force_n > 0.0):
             raise ValueError(f"max_force_n must be finite and > 0, got {max_force_n}")
-        self.gains = gains
+        self.pid_gains = gains
         self.heave = heave
         self.max_force_n = float(max_force_n)
         self.rejected = 0
-        self._last: tuple[float, ControlInfo] = (0.0, ControlInfo())
+        self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
         self._dt_s = math.nan
-        self._alphas: tuple[float, ...] = (1.0,) * 6
+        self._alphas: tuple[float, ...] = (1.0,) * 5
+        self._attitude = (0.0, 0.0)
         self.reset(None, None)
 
-    def reset(self, meas: HeaveMeasurement | None, applied_force_n: float | None) -> None:
+    def reset(self, meas: PoseMeasurement | None, applied_body: Vec | None) -> None:
         """Engage: clear integrators, reset filters (ArduPilot ``init_z_controller``).
 
         Args:
-            meas: the current measurement (a HeaveMeasurement); its depth rate
-                seeds the acceleration estimate. None: assume at rest.
-            applied_force_n: None for a fresh engagement (integrators 0); a
-                force (N) for a bumpless switch: the accel integrator is set on
-                the first step so that step's output equals it (bounded by
-                ``accel_imax_n``, as ``AC_PID::set_integrator``).
+            meas: the current measurement; its depth rate seeds the acceleration
+                estimate. None: assume at rest.
+            applied_body: None for a fresh engagement (integrators 0); the body
+                wrench applied just before, for a bumpless switch: the accel
+                integrator is set on the first step so that step's heave force
+                equals that wrench's (bounded by ``accel_imax_n``, as
+                ``AC_PID::set_integrator``).
         """
         rate = meas.depth_rate_m_s if meas is not None else 0.0
         self._prev_rate = rate if math.isfinite(rate) else 0.0
         self._reset_filters = True
-        self._bumpless_n = applied_force_n if applied_force_n is not None else math.nan
+        self._bumpless_n = math.nan
+        if applied_body is not None and meas is not None:
+            self._bumpless_n = delivered_heave_n(applied_body, meas.eta[3], meas.eta[4])
         self._vel_err = self._vel_der = self._vel_i = 0.0
         self._acc_meas = self._acc_err = self._acc_der = self._acc_i = 0.0
         self._limited = False
         self._limit_dir = 0.0
 
-    def step(self, meas: HeaveMeasurement, ref: DepthReference, dt_s: float) -> tuple[float, ControlInfo]:
-        """One control period: earth-frame heave force (N, positive down) and its terms.
+    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
+        """One control period: the heave force (N, positive down) as a body wrench, and its terms.
 
         Raises:
             ValueError: if ``dt_s`` is not finite and > 0.
@@ -313,16 +347,16 @@ class PidHeaveController:
         if not (dt_s > 0.0 and dt_s < math.inf):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
         z, w = meas.depth_m, meas.depth_rate_m_s
-        zd, wd, ad = ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2
+        zd, wd, ad = ref.pose[2], ref.rate[2], ref.accel[2]
         if not math.isfinite(z + w + zd + wd + ad):
             self.rejected += 1
             return self._last
         if dt_s != self._dt_s:
             self._set_dt(dt_s)
-        g = self.gains
+        g = self.pid_gains
         vel_target = _clamp(sqrt_controller(zd - z, g.pos_p_1_s, g.accel_max_m_s2, dt_s),
                             g.speed_max_m_s) + wd
-        accel_meas = self._measure_accel(meas, w, dt_s)
+        accel_meas = self._measure_accel(w, dt_s)
         accel_target = self._velocity_pid(vel_target - w, dt_s) + ad
         p_n, i_n, d_n = self._accel_pid(accel_target - accel_meas, dt_s)
         self._reset_filters = False
@@ -330,52 +364,42 @@ class PidHeaveController:
         out = _clamp(force, self.max_force_n)
         self._limited = out != force
         self._limit_dir = math.copysign(1.0, force) if self._limited else 0.0
-        info = ControlInfo(
-            feedforward_n=g.hover_force_n, p_term_n=p_n, d_term_n=d_n, disturbance_term_n=i_n,
-            disturbance_est_m_s2=-i_n / self.heave.mass_kg, error_m=z - zd,
-            error_rate_m_s=w - wd, saturated=self._limited,
-        )
-        self._last = (out, info)
+        terms = AxisTerms(command=out, feedforward=g.hover_force_n, p_term=p_n, d_term=d_n,
+                          disturbance_term=i_n, disturbance_est=-i_n / self.heave.mass_kg,
+                          error=z - zd, error_rate=w - wd)
+        self._attitude = (meas.eta[3], meas.eta[4])
+        self._last = heave_output(terms, meas, saturated=self._limited)
         return self._last
 
     def _set_dt(self, dt_s: float) -> None:
         """Filter coefficients for this period (recomputed only when dt changes)."""
-        g = self.gains
+        g = self.pid_gains
         self._dt_s = dt_s
         self._alphas = tuple(_alpha(dt_s, hz) for hz in (
-            g.accel_meas_filter_hz, g.accel_diff_filter_hz, g.vel_error_filter_hz,
+            g.accel_diff_filter_hz, g.vel_error_filter_hz,
             g.vel_d_filter_hz, g.accel_error_filter_hz, g.accel_d_filter_hz))
 
-    def _measure_accel(self, meas: HeaveMeasurement, rate_m_s: float, dt_s: float) -> float:
-        """The stand-in for ArduSub's IMU vertical acceleration, m/s^2, filtered.
-
-        ``meas.depth_accel_m_s2`` when the measurement carries a finite one
-        (the loop's estimate), filtered at ``accel_meas_filter_hz``; otherwise
-        the backward difference of the depth rate, filtered at
-        ``accel_diff_filter_hz``.
-        """
-        given = getattr(meas, "depth_accel_m_s2", math.nan)
-        if math.isfinite(given):
-            raw, alpha = given, self._alphas[0]
-        else:
-            raw, alpha = (rate_m_s - self._prev_rate) / dt_s, self._alphas[1]
+    def _measure_accel(self, rate_m_s: float, dt_s: float) -> float:
+        """The stand-in for ArduSub's IMU vertical acceleration, m/s^2: the backward
+        difference of the depth rate, filtered at ``accel_diff_filter_hz``."""
+        raw = (rate_m_s - self._prev_rate) / dt_s
         self._prev_rate = rate_m_s
         if self._reset_filters:
             self._acc_meas = raw
         else:
-            self._acc_meas += alpha * (raw - self._acc_meas)
+            self._acc_meas += self._alphas[0] * (raw - self._acc_meas)
         return self._acc_meas
 
     def _velocity_pid(self, error: float, dt_s: float) -> float:
         """AC_PID_Basic: acceleration correction for a velocity error, m/s^2."""
-        g = self.gains
+        g = self.pid_gains
         if self._reset_filters:
             self._vel_err, self._vel_der = error, 0.0
         else:
             last = self._vel_err
-            self._vel_err += self._alphas[2] * (error - last)
+            self._vel_err += self._alphas[1] * (error - last)
             deriv = (self._vel_err - last) / dt_s
-            self._vel_der += self._alphas[3] * (deriv - self._vel_der)
+            self._vel_der += self._alphas[2] * (deriv - self._vel_der)
         if g.vel_i_1_s2 > 0.0:
             if self._limit_dir * self._vel_err <= 0.0:  # may not grow toward the saturated side
                 self._vel_i = _clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)
@@ -385,14 +409,14 @@ class PidHeaveController:
 
     def _accel_pid(self, error: float, dt_s: float) -> tuple[float, float, float]:
         """AC_PID: (P, I, D) force terms for an acceleration error, N."""
-        g = self.gains
+        g = self.pid_gains
         if self._reset_filters:
             self._acc_err, self._acc_der = error, 0.0
         else:
             last = self._acc_err
-            self._acc_err += self._alphas[4] * (error - last)
+            self._acc_err += self._alphas[3] * (error - last)
             deriv = (self._acc_err - last) / dt_s
-            self._acc_der += self._alphas[5] * (deriv - self._acc_der)
+            self._acc_der += self._alphas[4] * (deriv - self._acc_der)
         p_n = g.accel_p_kg * self._acc_err
         d_n = g.accel_d_kg_s * self._acc_der
         if self._bumpless_n == self._bumpless_n:  # not NaN: first step after a bumpless reset
@@ -402,17 +426,15 @@ class PidHeaveController:
             self._acc_i = _clamp(self._acc_i + self._acc_err * g.accel_i_kg_per_s * dt_s, g.accel_imax_n)
         return p_n, self._acc_i, d_n
 
-    def notify_applied(self, applied_force_n: float, saturated: bool) -> None:
-        """What the allocation delivered (N) and whether it saturated (anti-windup).
+    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
+        """What the allocation delivered and whether it saturated (anti-windup).
 
         The limit flag for the next step is this OR the controller's own clamp.
         """
         if saturated and not self._limited:
             self._limited = True
-            self._limit_dir = math.copysign(1.0, applied_force_n)
+            self._limit_dir = math.copysign(1.0, delivered_heave_n(applied_body, *self._attitude))
 
-    def gains_dict(self) -> dict[str, float]:
-        """The gains as plain floats (for results.json / the TUI), plus max_force_n."""
-        out = {k: float(v) for k, v in asdict(self.gains).items()}
-        out["max_force_n"] = self.max_force_n
-        return out
+    def gains(self) -> dict[str, Any]:
+        """The gains (``PID_GAINS``) as plain floats; the output bound is the vehicle's, not a gain."""
+        return self.pid_gains.as_dict()

@@ -26,42 +26,56 @@ Options (``RpdOptions``), defaults = the paper's law:
   Engagement (``reset``) always restarts the observer and resets K_hat to
   ``k_hat_initial``.
 
-Heave path: plain floats (the paper's experiment). 6-DOF path: floats per
-axis, the nominal model's earth-frame terms from ``core.model_earth``;
-inactive axes get zero earth wrench. PD is this law with the observer, gamma
-and K_hat at zero (``pd_only``).
+This module is the heave path (plain floats, the paper's experiment) and its
+controller; the 6-DOF path of the same law is ``rpd6``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-import numpy as np
-from numpy.typing import NDArray
+from groundstation.control import schema, sm_eso
+from groundstation.control.interface import (
+    AxisTerms,
+    ControlOutput,
+    PoseMeasurement,
+    Vec,
+    delivered_heave_n,
+    heave_output,
+)
+from groundstation.control.pd import PD_GAINS, PdGains, pd_heave_terms
+from groundstation.control.schema import Gain
+from groundstation.control.sm_eso import ESO_GAINS, EsoState, SmEsoGains
+from groundstation.core.model import HeaveParams
+from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
 
-from groundstation.control import sm_eso
-from groundstation.control.pd import PdGains, PdGains6, pd_heave_terms
-from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
-from groundstation.core import frames
-from groundstation.core.model import HeaveParams, PreparedModel
-from groundstation.core.model_earth import EarthEval, earth_terms
-from groundstation.core.types import ControlInfo, DepthReference, PoseReference
+OPTION_GAINS: schema.Schema = (
+    Gain("k_hat_max", "N", "upper bound on K_hat (inf: the paper's unbounded eq. 28)", low=0.0, allow_inf=True),
+    Gain("k_hat_initial", "N", "K_hat at engagement (<= k_hat_max)", low=0.0),
+    Gain("boundary_layer_m_s", "m/s", "phi of sat(e_dot / phi) in place of Sign (0: Sign, the paper)", low=0.0),
+    Gain("bumpless", "-", "start the observer so the first output equals the force applied before",
+         kind="bool"),
+)
+"""RPD's practical options (not in the paper when they differ from the defaults)."""
 
-Vec = tuple[float, ...]
+RPD_OWN_GAINS: schema.Schema = (
+    Gain("gamma", "N/m", "adaptation gain of K_hat' = gamma |e_dot| (eq. 28)", low=0.0),
+)
 
-FloatArray = NDArray[np.float64]
+RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + RPD_OWN_GAINS + OPTION_GAINS
+"""The heave RPD's gains, flat: the PD's, the observer's, gamma and the options."""
 
 
 @dataclass(frozen=True, slots=True)
 class RpdOptions:
-    """Practical options around eqs. 27-28 (see the module docstring).
+    """Practical options around eqs. 27-28 (see the module docstring; ranges in ``OPTION_GAINS``).
 
     Attributes:
         k_hat_max: upper bound on K_hat, N (inf = the paper's unbounded law).
-        k_hat_initial: K_hat at engagement, N.
+        k_hat_initial: K_hat at engagement, N (<= k_hat_max).
         boundary_layer_m_s: phi of sat(e_dot / phi), m/s (0 = Sign, the paper).
         bumpless: initialise Xi_hat so the first output equals the applied force.
     """
@@ -72,12 +86,10 @@ class RpdOptions:
     bumpless: bool = True
 
     def __post_init__(self) -> None:
-        if not (self.k_hat_max >= 0.0 and not math.isnan(self.k_hat_max)):
-            raise ValueError(f"k_hat_max must be >= 0 (inf allowed), got {self.k_hat_max}")
-        if not (math.isfinite(self.k_hat_initial) and 0.0 <= self.k_hat_initial <= self.k_hat_max):
-            raise ValueError(f"k_hat_initial must be in [0, k_hat_max], got {self.k_hat_initial}")
-        if not (math.isfinite(self.boundary_layer_m_s) and self.boundary_layer_m_s >= 0.0):
-            raise ValueError(f"boundary_layer_m_s must be finite and >= 0, got {self.boundary_layer_m_s}")
+        schema.check(OPTION_GAINS, {g.name: getattr(self, g.name) for g in OPTION_GAINS})
+        if not self.k_hat_initial <= self.k_hat_max:
+            raise schema.GainsError("(gains)", "k_hat_initial",
+                                    f"must be <= k_hat_max ({self.k_hat_max}), got {self.k_hat_initial}")
 
 
 def _sign(x: float, phi: float) -> float:
@@ -108,8 +120,22 @@ class RpdGains:
     options: RpdOptions = field(default_factory=RpdOptions)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gamma) and self.gamma >= 0.0):
-            raise ValueError(f"gamma must be finite and >= 0, got {self.gamma}")
+        schema.check(RPD_OWN_GAINS, {"gamma": self.gamma})
+
+    def as_dict(self) -> dict[str, Any]:
+        """The gains by their ``RPD_GAINS`` names."""
+        return {**self.pd.as_dict(), **{g.name: getattr(self.eso, g.name) for g in ESO_GAINS},
+                "gamma": self.gamma, **{g.name: getattr(self.options, g.name) for g in OPTION_GAINS}}
+
+    @staticmethod
+    def of(values: Mapping[str, Any]) -> RpdGains:
+        """From a complete flat mapping (``schema.merge`` output)."""
+        v = values
+        eso = SmEsoGains(float(v["lam"]), float(v["k1"]), float(v["k2"]), float(v["mu1"]), float(v["mu2"]),
+                         v["scheme"])
+        opts = RpdOptions(float(v["k_hat_max"]), float(v["k_hat_initial"]), float(v["boundary_layer_m_s"]),
+                          bool(v["bumpless"]))
+        return RpdGains(PdGains.of(v), eso, float(v["gamma"]), opts)
 
 
 class RpdHeaveState(NamedTuple):
@@ -152,7 +178,7 @@ def rpd_heave_step(
     depth_rate_m_s: float,
     ref: DepthReference,
     dt_s: float,
-) -> tuple[float, ControlInfo, RpdHeaveState]:
+) -> tuple[AxisTerms, RpdHeaveState]:
     """One heave RPD step (eqs. 20-28). NED: force positive down, N.
 
     Args:
@@ -164,8 +190,9 @@ def rpd_heave_step(
         dt_s: time since the previous step, s.
 
     Returns:
-        (earth heave force N, diagnostics, new state). The state records the
-        commanded force as applied; use ``with_applied`` to correct it.
+        (the terms, whose ``command`` is the earth heave force, N; new state).
+        The state records the commanded force as applied; use ``with_applied``
+        to correct it. K_hat is ``state.k_hat``.
     """
     eg = g.eso
     ff, p_term, d_term, e, e_dot = pd_heave_terms(hp, g.pd, depth_m, depth_rate_m_s, ref)
@@ -181,9 +208,9 @@ def rpd_heave_step(
         eso = EsoState(eso.sigma_hat, xi, eso.sigma)
     dist_term = -hp.mass_kg * eso.xi_hat
     force = ff + p_term + d_term + dist_term + sign_term
-    info = ControlInfo(ff, p_term, d_term, dist_term, sign_term, eso.xi_hat, k_hat, e, e_dot)
+    terms = AxisTerms(force, ff, p_term, d_term, dist_term, sign_term, eso.xi_hat, e, e_dot)
     drift = sm_eso.heave_drift(eg, hp, depth_rate_m_s)
-    return force, info, RpdHeaveState(eso, k_hat, force, drift, True, math.nan)
+    return terms, RpdHeaveState(eso, k_hat, force, drift, True, math.nan)
 
 
 def with_applied(s: RpdHeaveState, applied_force_n: float) -> RpdHeaveState:
@@ -191,197 +218,54 @@ def with_applied(s: RpdHeaveState, applied_force_n: float) -> RpdHeaveState:
     return s._replace(applied_force_n=applied_force_n)
 
 
-# ---------------------------------------------------------------------------
-# 6-DOF path (floats per axis; the model terms come from model_earth.earth_terms)
+class RpdController:
+    """Heave RPD (eqs. 20-28) behind the controller interface: PD + SM-ESO + adaptive sign term.
 
-
-@dataclass(frozen=True, eq=False)
-class RpdGains6:
-    """6-DOF RPD gains (diagonal PD and observer gains, scalar gamma and K_hat).
-
-    Attributes:
-        pd: diagonal Kp, Kd.
-        eso: diagonal observer gains.
-        gamma: K_hat' = gamma ||e_dot|| (e_dot over the active axes).
-        options: as for the heave path.
+    ``reset`` restarts the observer and K_hat; with ``options.bumpless`` the
+    first output equals the heave force of ``applied_body``. ``notify_applied``
+    replaces the force the observer will assume was applied over the last tick
+    (anti-windup by construction). A non-finite measurement is rejected
+    (counted in ``rejected``) and the previous output repeated.
     """
 
-    pd: PdGains6
-    eso: SmEsoGains6
-    gamma: float
-    options: RpdOptions = field(default_factory=RpdOptions)
+    name = "rpd"
+    axes = HEAVE_ONLY
+    __slots__ = ("hp", "rpd_gains", "state", "rejected", "_last", "_saturated", "_attitude")
 
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.gamma) and self.gamma >= 0.0):
-            raise ValueError(f"gamma must be finite and >= 0, got {self.gamma}")
+    def __init__(self, hp: HeaveParams, gains: RpdGains) -> None:
+        self.hp, self.rpd_gains = hp, gains
+        self.state = rpd_heave_reset(gains)
+        self.rejected = 0
+        self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
+        self._saturated = False
+        self._attitude = (0.0, 0.0)
 
+    def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
+        """Restart observer and K_hat (bumpless to the heave force of ``applied_body`` if given)."""
+        roll, pitch = meas.eta[3], meas.eta[4]
+        target = math.nan if applied_body is None else delivered_heave_n(applied_body, roll, pitch)
+        self.state = rpd_heave_reset(self.rpd_gains, target)
+        self._saturated = False
 
-class SixDofInfo(NamedTuple):
-    """Diagnostics of one 6-DOF step: six floats per term (earth frame, N / N m, masked).
+    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
+        """Eqs. 20-28 on the heave axis (observer advanced first, see the module docstring)."""
+        if not meas.finite_on(self.axes):
+            self.rejected += 1
+            return self._last
+        terms, self.state = rpd_heave_step(self.hp, self.rpd_gains, self.state, meas.depth_m,
+                                           meas.depth_rate_m_s, ref.depth(), dt_s)
+        self._attitude = (meas.eta[3], meas.eta[4])
+        self._last = heave_output(terms, meas, self.state.k_hat, self._saturated)
+        return self._last
 
-    ``tau_eta = feedforward + p_term + d_term + disturbance_term + sign_term``.
+    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
+        """Feed the delivered heave force to the observer."""
+        applied_n = delivered_heave_n(applied_body, *self._attitude)
+        if math.isfinite(applied_n):
+            self.state = with_applied(self.state, applied_n)
+        self._saturated = saturated
 
-    Attributes:
-        tau_eta: earth-frame wrench commanded.
-        feedforward, p_term, d_term, disturbance_term, sign_term: its terms.
-        d_hat: observer Xi_hat (m/s^2, rad/s^2).
-        k_hat: K_hat.
-        error, error_rate: e and e_dot.
-    """
+    def gains(self) -> dict[str, Any]:
+        """Flat dict of the PD, observer, gamma and option values (``RPD_GAINS``)."""
+        return self.rpd_gains.as_dict()
 
-    tau_eta: Vec
-    feedforward: Vec
-    p_term: Vec
-    d_term: Vec
-    disturbance_term: Vec
-    sign_term: Vec
-    d_hat: Vec
-    k_hat: float
-    error: Vec
-    error_rate: Vec
-
-    @property
-    def heave(self) -> ControlInfo:
-        """The z entries as the shared heave diagnostics record."""
-        return ControlInfo(self.feedforward[2], self.p_term[2], self.d_term[2],
-                           self.disturbance_term[2], self.sign_term[2], self.d_hat[2],
-                           self.k_hat, self.error[2], self.error_rate[2])
-
-
-class Rpd6State(NamedTuple):
-    """6-DOF RPD state between steps (six floats per field unless noted).
-
-    Attributes:
-        sigma_hat, xi_hat, sigma: observer state per axis (see ``sm_eso.EsoState``).
-        k_hat: K_hat.
-        applied_body: body wrench applied since the last sample.
-        last: model terms at the last sample (J, drift, J_dot nu), or None.
-        eta_dot: eta_dot at the last sample.
-        bumpless_body: body wrench the first output should equal (None: none).
-    """
-
-    sigma_hat: Vec
-    xi_hat: Vec
-    sigma: Vec
-    k_hat: float
-    applied_body: Vec
-    last: EarthEval | None
-    eta_dot: Vec
-    bumpless_body: Vec | None
-
-
-def rpd6_reset(g: RpdGains6, applied_body: Sequence[float] | None = None) -> Rpd6State:
-    """State for (re)engagement (see ``rpd_heave_reset``); the next step initialises."""
-    z = (0.0,) * 6
-    target = tuple(float(x) for x in applied_body) if applied_body is not None and g.options.bumpless else None
-    return Rpd6State(z, z, z, g.options.k_hat_initial, z, None, z, target)
-
-
-def _observe6(g: SmEsoGains6, m: PreparedModel, s: Rpd6State, sigma: Vec, dt_s: float) -> EsoState:
-    """Advance the observer over the last interval with the applied wrench (eq. 25-26)."""
-    last = s.last
-    if last is None:
-        return sm_eso.init_state6(sigma)
-    body_acc = m.solve_mass([a + d for a, d in zip(s.applied_body, last.drift_body)])
-    eta_dd = frames.j_times(last.attitude, body_acc)
-    known = [a + b + c * d for a, b, c, d in zip(eta_dd, last.jdot_nu, g.lam_tuple, s.eta_dot)]
-    return sm_eso.update6(g, EsoState(s.sigma_hat, s.xi_hat, s.sigma), sigma, known, dt_s)  # type: ignore[arg-type]
-
-
-def rpd6_step(
-    m: PreparedModel,
-    g: RpdGains6,
-    s: Rpd6State,
-    eta: Sequence[float],
-    eta_dot: Sequence[float],
-    ref: PoseReference,
-    mask: Sequence[float],
-    dt_s: float,
-) -> tuple[Vec, SixDofInfo, Rpd6State]:
-    """One 6-DOF RPD step (eqs. 20-28) on the active axes (mask 1) of eq. 27.
-
-    Returns:
-        (body wrench tau = J^T tau_eta, diagnostics, new state).
-
-    Raises:
-        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
-    """
-    et, ed = list(map(float, eta)), tuple(map(float, eta_dot))
-    sigma = tuple([d + lam * x for d, lam, x in zip(ed, g.eso.lam_tuple, et)])
-    engaged = s.last is not None
-    eso = _observe6(g.eso, m, s, sigma, dt_s)
-    xi: Vec = eso.xi_hat  # type: ignore[assignment]
-    ev = earth_terms(m, et, ed, ref.rate, ref.accel, xi)
-    e = frames.pose_error(et, ref.pose)
-    e_dot = tuple([a - b for a, b in zip(ed, ref.rate)])
-    k_hat = s.k_hat
-    if engaged and dt_s > 0.0:
-        norm = math.sqrt(sum([(m * v) ** 2 for m, v in zip(mask, e_dot)]))
-        k_hat = min(k_hat + dt_s * g.gamma * norm, g.options.k_hat_max)
-    ff, p_t, d_t, sg_t = _pd_sign_terms(g, ev, e, e_dot, k_hat, mask)
-    if not engaged and s.bumpless_body is not None:
-        xi = _bumpless_xi(m, ev, ff, p_t, d_t, sg_t, s.bumpless_body, mask)
-        ev = earth_terms(m, et, ed, ref.rate, ref.accel, xi)
-    ds_t = tuple([-m * v for m, v in zip(mask, ev.disturbance)])
-    tau_eta = _sum5(ff, p_t, d_t, ds_t, sg_t)
-    tau_body = frames.jt_times(ev.attitude, tau_eta)
-    info = SixDofInfo(tau_eta, ff, p_t, d_t, ds_t, sg_t, xi, k_hat, e, e_dot)
-    state = Rpd6State(eso.sigma_hat, xi, sigma, k_hat, tau_body, ev, ed, None)  # type: ignore[arg-type]
-    return tau_body, info, state
-
-
-def _sum5(a: Vec, b: Vec, c: Vec, d: Vec, e: Vec) -> Vec:
-    """a + b + c + d + e for six-float vectors, written out (a comprehension costs three times more)."""
-    a0, a1, a2, a3, a4, a5 = a
-    b0, b1, b2, b3, b4, b5 = b
-    c0, c1, c2, c3, c4, c5 = c
-    d0, d1, d2, d3, d4, d5 = d
-    e0, e1, e2, e3, e4, e5 = e
-    return (a0 + b0 + c0 + d0 + e0, a1 + b1 + c1 + d1 + e1, a2 + b2 + c2 + d2 + e2,
-            a3 + b3 + c3 + d3 + e3, a4 + b4 + c4 + d4 + e4, a5 + b5 + c5 + d5 + e5)
-
-
-def _pd_sign_terms(g: RpdGains6, ev: EarthEval, e: Vec, e_dot: Vec, k_hat: float,
-                   mask: Sequence[float]) -> tuple[Vec, Vec, Vec, Vec]:
-    """Masked feed-forward, -Kp e, -Kd e_dot and -K_hat Sign(e_dot) (eq. 27)."""
-    phi = g.options.boundary_layer_m_s
-    m0, m1, m2, m3, m4, m5 = mask
-    f0, f1, f2, f3, f4, f5 = ev.feedforward
-    ff = (m0 * f0, m1 * f1, m2 * f2, m3 * f3, m4 * f4, m5 * f5)
-    p_t, d_t = _neg_masked_gain(mask, g.pd.kp_tuple, e), _neg_masked_gain(mask, g.pd.kd_tuple, e_dot)
-    if phi > 0.0:  # _sign inlined
-        sg_t = tuple([-m * k_hat * max(-1.0, min(1.0, v / phi)) for m, v in zip(mask, e_dot)])
-    else:
-        sg_t = tuple([-m * k_hat * (0.0 if v == 0.0 else math.copysign(1.0, v))
-                      for m, v in zip(mask, e_dot)])
-    return ff, p_t, d_t, sg_t
-
-
-def _neg_masked_gain(mask: Sequence[float], k: Vec, x: Vec) -> Vec:
-    """-mask * k * x for six axes, written out (the P and D terms of eq. 27)."""
-    m0, m1, m2, m3, m4, m5 = mask
-    k0, k1, k2, k3, k4, k5 = k
-    x0, x1, x2, x3, x4, x5 = x
-    return (-m0 * k0 * x0, -m1 * k1 * x1, -m2 * k2 * x2, -m3 * k3 * x3, -m4 * k4 * x4, -m5 * k5 * x5)
-
-
-def _bumpless_xi(m: PreparedModel, ev: EarthEval, ff: Vec, p_t: Vec, d_t: Vec, sg_t: Vec,
-                 applied_body: Vec, mask: Sequence[float]) -> Vec:
-    """Xi_hat with M_eta Xi = mask (ff + p + d + sign - J^-T applied), so the
-    first tau_eta equals J^-T applied on the active axes (M_eta^-1 = J M^-1 J^T)."""
-    att = ev.attitude
-    target = frames.j_inv_t_times(att, applied_body)
-    y = [mask[i] * (ff[i] + p_t[i] + d_t[i] + sg_t[i] - target[i]) for i in range(6)]
-    return frames.j_times(att, m.solve_mass(frames.jt_times(att, y)))
-
-
-def with_applied6(s: Rpd6State, applied_body: Sequence[float]) -> Rpd6State:
-    """The state with the body wrench actually applied (after allocation)."""
-    return s._replace(applied_body=tuple(float(x) for x in applied_body))
-
-
-def pd_only(g: RpdGains6) -> RpdGains6:
-    """The 6-DOF PD of eq. 9 as RPD gains: observer, gamma and K_hat zero (one implementation of the law)."""
-    zero = np.zeros(6)
-    eso = SmEsoGains6(g.eso.lam, zero, zero, zero, zero, g.eso.scheme)
-    return RpdGains6(g.pd, eso, 0.0, RpdOptions(bumpless=False))

@@ -38,11 +38,24 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from groundstation.control import schema
+from groundstation.control.schema import Gain
 from groundstation.core.model import HeaveParams, heave_damping_force_n
 
 FloatArray = NDArray[np.float64]
 Scheme = Literal["explicit", "implicit"]
 SCHEMES = ("explicit", "implicit")
+
+ESO_GAINS: schema.Schema = (
+    Gain("lam", "1/s", "Lambda of the sliding variable sigma = z_dot + lam z (eq. 20)", low=0.0, low_open=True),
+    Gain("k1", "1/s", "K1, observer gain on Phi1 (eq. 25)", low=0.0),
+    Gain("k2", "1/s^2", "K2, observer gain on Phi2 (eq. 26)", low=0.0),
+    Gain("mu1", "1", "mu1, weight of the sliding-mode |s|^1/2 and sgn terms of phi1, phi2", low=0.0),
+    Gain("mu2", "1", "mu2, weight of the linear terms of phi1, phi2", low=0.0),
+    Gain("scheme", "-", "observer discretisation: explicit Euler (the paper) or implicit super-twisting",
+         kind="choice", choices=SCHEMES),
+)
+"""The SM-ESO's gains (eqs. 20-26), one axis."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,14 +79,7 @@ class SmEsoGains:
     scheme: Scheme = "explicit"
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.lam) and self.lam > 0.0):
-            raise ValueError(f"observer lam must be finite and > 0, got {self.lam}")
-        for name in ("k1", "k2", "mu1", "mu2"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"observer {name} must be finite and >= 0, got {v}")
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        schema.check(ESO_GAINS, {g.name: getattr(self, g.name) for g in ESO_GAINS})
 
     @staticmethod
     def from_bandwidth(

@@ -155,43 +155,15 @@ class PoseReference:
         """A constant pose (zero rate and acceleration)."""
         return PoseReference(tuple(float(x) for x in pose))
 
+    @staticmethod
+    def heave(ref: DepthReference) -> PoseReference:
+        """A depth sample on z, zero on the other axes (which a heave-only controller does not read)."""
+        return PoseReference((0.0, 0.0, ref.depth_m, 0.0, 0.0, 0.0), (0.0, 0.0, ref.depth_rate_m_s, 0.0, 0.0, 0.0),
+                             (0.0, 0.0, ref.depth_accel_m_s2, 0.0, 0.0, 0.0))
+
     def depth(self) -> DepthReference:
         """The z entries as a depth reference sample (z_d, z_dot_d, z_dd_d)."""
         return DepthReference(self.pose[2], self.rate[2], self.accel[2])
-
-
-@dataclass(frozen=True, slots=True)
-class ControlInfo:
-    """Diagnostics of one controller step on the heave axis (earth frame, N).
-
-    Read alike by the recorder, the TUI and the PD/RPD comparisons. For PD the
-    observer and sign fields are zero. Sign convention: the commanded heave
-    force is ``feedforward_n + p_term_n + d_term_n + disturbance_term_n +
-    sign_term_n`` (before saturation), positive down.
-
-    Attributes:
-        feedforward_n: M eta_dd_d + C eta_dot_d + D eta_dot_d + g (eqs. 9, 27).
-        p_term_n: -Kp e.
-        d_term_n: -Kd e_dot.
-        disturbance_term_n: -M d_hat (eq. 27).
-        sign_term_n: -K_hat Sign(e_dot) (eq. 27).
-        disturbance_est_m_s2: the observer's d_hat (Xi_hat), m/s^2 (eq. 26).
-        k_hat: adaptive sign gain K_hat (eq. 28), N.
-        error_m: e = z - z_d, m.
-        error_rate_m_s: e_dot, m/s.
-        saturated: the allocation could not deliver the commanded force.
-    """
-
-    feedforward_n: float = 0.0
-    p_term_n: float = 0.0
-    d_term_n: float = 0.0
-    disturbance_term_n: float = 0.0
-    sign_term_n: float = 0.0
-    disturbance_est_m_s2: float = 0.0
-    k_hat: float = 0.0
-    error_m: float = 0.0
-    error_rate_m_s: float = 0.0
-    saturated: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,11 +20,18 @@ from typing import Any, Protocol
 
 from drivers.link import VehicleLink
 from groundstation.control import allocation
-from groundstation.control.controllers import HeaveController, HeaveMeasurement
 from groundstation.control.estimator import DepthRateEstimator, DifferentiatorParams
-from groundstation.core.params import VehicleParams
+from groundstation.control.interface import (
+    IDLE,
+    ControlOutput,
+    Controller,
+    PoseMeasurement,
+    delivered_heave_n,
+    heave_wrench,
+)
 from groundstation.control.reference import Trajectory, TrajectoryError, hold, parse_trajectory
-from groundstation.core.types import ControlInfo, DepthReference, Telemetry, ThrusterCommand
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import DepthReference, PoseReference, Telemetry, ThrusterCommand
 from groundstation.runtime.recorder import Recorder
 from groundstation.runtime.status import build_status
 from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
@@ -51,7 +58,7 @@ class OperatorPort(Protocol):
     def publish_status(self, status: dict[str, Any]) -> None: ...
 
 
-ControllerFactory = Callable[[str, Mapping[str, float] | None], HeaveController]
+ControllerFactory = Callable[[str, Mapping[str, Any] | None], Controller]
 """Builds a controller by name, with optional gain overrides."""
 
 
@@ -141,8 +148,9 @@ class ControlLoop:
         self.t_s = 0.0
         self.last_force_n = 0.0
         self.bumpless_offset_n = 0.0
-        self.info = ControlInfo()
+        self.info: ControlOutput | None = None
         self.ref = DepthReference(0.0)
+        self.applied_body: tuple[float, ...] = (0.0,) * 6
         self.commands: tuple[float, ...] = (0.0,) * params.n_thrusters
         self.saturated = False
         self.alarm: dict[str, Any] | None = None
@@ -164,8 +172,8 @@ class ControlLoop:
         if problem is None and telemetry is not None:
             self._estimate(telemetry)
             self._telemetry = telemetry
-        force_n = self._heave_force()
-        self._allocate_and_send(force_n, telemetry)
+        force_n, wrench = self._heave_force()
+        self._allocate_and_send(force_n, wrench, telemetry)
         self._record(telemetry, now_s, late_us, force_n)
         self._publish_status(now_s)
         self.tick_count += 1
@@ -195,11 +203,11 @@ class ControlLoop:
             self.estimator.update(t.depth_m, t.depth_stamp_s - self._last_depth_stamp)
         self._last_depth_stamp = t.depth_stamp_s
 
-    def measurement(self) -> HeaveMeasurement:
+    def measurement(self) -> PoseMeasurement:
         """The current state estimate as the controller sees it."""
         t = self._telemetry
         roll, pitch = (t.roll_rad, t.pitch_rad) if t is not None else (0.0, 0.0)
-        return HeaveMeasurement(self.estimator.depth_m, self.estimator.depth_rate_m_s, roll, pitch)
+        return PoseMeasurement.heave(self.estimator.depth_m, self.estimator.depth_rate_m_s, roll, pitch)
 
     def _reference(self) -> DepthReference:
         if self.trajectory_running:
@@ -208,30 +216,37 @@ class ControlLoop:
             return ref
         return self.hold_ref
 
-    def _heave_force(self) -> float:
+    def _heave_force(self) -> tuple[float, tuple[float, ...]]:
+        """(earth heave force commanded, N; body wrench to allocate)."""
+        roll, pitch = self._attitude()
         if self.safety.state == SafetyState.ARMED:
             self.ref = self._reference()
-            force, self.info = self.controller.step(self.measurement(), self.ref, self.period_s)
+            self.info = out = self.controller.step(self.measurement(), PoseReference.heave(self.ref), self.period_s)
             self.bumpless_offset_n *= math.exp(-self.period_s / BUMPLESS_TAU_S)
-            return force + self.bumpless_offset_n
-        self.info = ControlInfo()
+            offset = heave_wrench(self.bumpless_offset_n, roll, pitch)
+            return out.heave.command + self.bumpless_offset_n, tuple(a + b for a, b in zip(out.wrench_body, offset))
+        self.info = None
+        force = 0.0
         if self.safety.state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
-            return -self.cfg.safety.surface_force_n
-        return 0.0
+            force = -self.cfg.safety.surface_force_n
+        return force, heave_wrench(force, roll, pitch)
 
-    def _allocate_and_send(self, force_n: float, telemetry: Telemetry | None) -> None:
+    def _attitude(self) -> tuple[float, float]:
+        t = self._telemetry
+        return (t.roll_rad, t.pitch_rad) if t is not None else (0.0, 0.0)
+
+    def _allocate_and_send(self, force_n: float, wrench: tuple[float, ...], telemetry: Telemetry | None) -> None:
         thrust_on = self.safety.state != SafetyState.DISARMED and force_n != 0.0
         if thrust_on:
-            t = self._telemetry
-            roll, pitch = (t.roll_rad, t.pitch_rad) if t is not None else (0.0, 0.0)
-            wrench = allocation.earth_heave_to_body_wrench(force_n, roll, pitch)
             result = allocation.allocate(self.allocator, wrench)
             self.commands, self.saturated = result.commands, result.saturated
-            achieved = allocation.body_wrench_to_earth_heave(result.achieved_wrench, roll, pitch)
+            self.applied_body = tuple(result.achieved_wrench.tolist())
+            achieved = delivered_heave_n(self.applied_body, *self._attitude())
         else:
             self.commands, self.saturated, achieved = (0.0,) * self.params.n_thrusters, False, 0.0
+            self.applied_body = (0.0,) * 6
         if self.safety.state == SafetyState.ARMED:
-            self.controller.notify_applied(achieved, self.saturated)
+            self.controller.notify_applied(self.applied_body, self.saturated)
         self.last_force_n = achieved
         seq = telemetry.seq if telemetry is not None else -1
         self.link.send(ThrusterCommand(self.tick_count, self.commands, seq, thrust_on))
@@ -240,6 +255,8 @@ class ControlLoop:
         if self.recorder is None:
             return
         info, ref = self.info, self.ref
+        z = info.heave if info is not None else IDLE
+        k_hat = info.k_hat if info is not None else 0.0
         nan = math.nan
         depth = t.depth_m if t is not None else nan
         att = (t.roll_rad, t.pitch_rad, t.yaw_rad) if t is not None else (nan, nan, nan)
@@ -248,8 +265,8 @@ class ControlLoop:
             self.tick_count, round(late_us, 1), self.safety.state.value, self.controller_name,
             ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2,
             depth, self.estimator.depth_m, self.estimator.depth_rate_m_s, *att,
-            info.error_m, info.error_rate_m_s, info.feedforward_n, info.p_term_n, info.d_term_n,
-            info.disturbance_term_n, info.sign_term_n, info.disturbance_est_m_s2, info.k_hat,
+            z.error, z.error_rate, z.feedforward, z.p_term, z.d_term,
+            z.disturbance_term, z.sign_term, z.disturbance_est, k_hat,
             force_n, self.last_force_n, self.saturated,
             t.seq if t is not None else -1, (now_s - t.received_s) if t is not None else nan, truth,
         )
@@ -304,12 +321,12 @@ class ControlLoop:
                 self._start_trajectory()  # first arm only: a re-arm holds the depth it finds
             return
         previous = self.last_force_n
-        self.controller.reset(meas, previous)
+        self.controller.reset(meas, self.applied_body)
         # Controllers with state (RPD, PID) start at ``previous`` by themselves; a stateless
         # one (PD) cannot, so whatever step remains is hidden by a decaying offset. The probe
         # steps a copy, so the controller's own state is not advanced twice.
-        probe, _ = copy.deepcopy(self.controller).step(meas, self.ref, self.period_s)
-        self.bumpless_offset_n = previous - probe
+        probe = copy.deepcopy(self.controller).step(meas, PoseReference.heave(self.ref), self.period_s)
+        self.bumpless_offset_n = previous - probe.heave.command
 
     def _start_trajectory(self) -> None:
         self.trajectory_running, self.trajectory_t_s = True, 0.0
@@ -339,12 +356,12 @@ class ControlLoop:
         return True, f"switched to {name}"
 
     def _cmd_set_gains(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        gains = {str(k): float(v) for k, v in dict(args["gains"]).items()}
+        gains = {str(k): v for k, v in dict(args["gains"]).items()}
         # On top of the active controller's own gains, so earlier edits are kept.
-        self.controller = self._make_controller(self.controller_name, {**self.controller.gains_dict(), **gains})
+        self.controller = self._make_controller(self.controller_name, {**self.controller.gains(), **gains})
         if self.safety.state == SafetyState.ARMED:
             self._engage(bumpless=True)
-        return True, f"gains set: {', '.join(f'{k}={v:g}' for k, v in gains.items())}"
+        return True, f"gains set: {', '.join(f'{k}={v}' for k, v in gains.items())}"
 
     def _cmd_set_reference(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
         spec = str(args["trajectory"])

@@ -78,7 +78,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         params = load_vehicle(args.vehicle)
         make_controller, controllers = controller_factory(params, args.vehicle, args.gains)
-        overrides = parse_gain_overrides(args.gain)
+        overrides = parse_gain_overrides(args.gain, args.controller)
         make_controller(args.controller, overrides)  # validate the choice and the overrides now
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)

@@ -3,7 +3,9 @@
 Fields (all SI; the TUI and scripts read exactly these):
 ``t_s, seq, id, vehicle, state, reason, controller, controllers, trajectory,
 trajectory_running, trajectory_time_s, ref_depth_m, depth_m, depth_rate_m_s,
-error_m, heave_force_n, saturated, disturbance_est_n, k_hat, info{...ControlInfo},
+error_m, heave_force_n, saturated, disturbance_est_n, k_hat, info{feedforward_n, p_term_n,
+d_term_n, disturbance_term_n, sign_term_n, disturbance_est_m_s2, k_hat, error_m,
+error_rate_m_s, saturated} (the controller's heave terms),
 commands[], gains{}, link{connected, rate_hz, sample_age_s, received, rejected,
 dropped, sent}, loop{rate_hz, achieved_hz, ticks, missed, p50_late_us,
 p99_late_us, max_late_us}, alarm (null | {text, since_s, acked}), log_path``.
@@ -16,8 +18,9 @@ force, ``m_z * d_hat`` (N, positive down): extra buoyancy shows as negative.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
+
+from groundstation.control.interface import IDLE, ControlOutput
 
 from groundstation.core.model import heave_params
 
@@ -40,12 +43,22 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def heave_info(out: ControlOutput | None) -> dict[str, Any]:
+    """The controller's heave terms by the status record's names (zeros when no controller ran)."""
+    z = out.heave if out is not None else IDLE
+    return {"feedforward_n": z.feedforward, "p_term_n": z.p_term, "d_term_n": z.d_term,
+            "disturbance_term_n": z.disturbance_term, "sign_term_n": z.sign_term,
+            "disturbance_est_m_s2": z.disturbance_est, "k_hat": out.k_hat if out is not None else 0.0,
+            "error_m": z.error, "error_rate_m_s": z.error_rate,
+            "saturated": out.saturated if out is not None else False}
+
+
 def build_status(loop: "ControlLoop") -> dict[str, Any]:
     """Assemble the status record from the loop's current state."""
     link = loop.link.stats()
     s = loop.stats
     hp = heave_params(loop.params)
-    info = loop.info
+    info = heave_info(loop.info)
     elapsed = loop.clock() - loop.started_s
     return _clean({
         "t_s": loop.t_s,
@@ -62,16 +75,16 @@ def build_status(loop: "ControlLoop") -> dict[str, Any]:
         "ref_depth_m": loop.ref.depth_m,
         "depth_m": _finite(loop.estimator.depth_m),
         "depth_rate_m_s": _finite(loop.estimator.depth_rate_m_s),
-        "error_m": info.error_m,
+        "error_m": info["error_m"],
         "heave_force_n": loop.last_force_n,
         "saturated": loop.saturated,
         # Xi_hat is an acceleration (eq. 26); times the heave mass it is the force offset
         # the observer attributes to disturbance (e.g. extra buoyancy, N, positive down).
-        "disturbance_est_n": hp.mass_kg * info.disturbance_est_m_s2,
-        "k_hat": info.k_hat,
-        "info": asdict(info),
+        "disturbance_est_n": hp.mass_kg * info["disturbance_est_m_s2"],
+        "k_hat": info["k_hat"],
+        "info": info,
         "commands": list(loop.commands),
-        "gains": {k: v for k, v in loop.controller.gains_dict().items() if isinstance(v, (int, float))},
+        "gains": loop.controller.gains(),
         "link": {
             "connected": link.connected, "rate_hz": link.rate_hz,
             "sample_age_s": _finite(link.sample_age_s), "received": link.received,

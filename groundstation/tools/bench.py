@@ -33,8 +33,8 @@ from groundstation.config.load import load_vehicle
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
 from groundstation.config.gains import controller_factory
-from groundstation.control.controllers import HeaveMeasurement
-from groundstation.core.types import DepthReference
+from groundstation.control.interface import PoseMeasurement
+from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, tune_process
@@ -49,29 +49,28 @@ def _percentiles(samples_us: list[float]) -> dict[str, float]:
 
 def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
     """Per-step cost of the controllers on the leonard preset (perf_counter_ns per call)."""
-    from groundstation.control.controllers import make_six_dof_controller
+    from groundstation.control.rpd6 import make_six_dof_controller
 
     params = load_vehicle("leonard")
     make, _ = controller_factory(params, "leonard", None)
     out: dict[str, dict[str, float]] = {}
-    ref = DepthReference(0.3, 0.01, 0.0)
+    ref = PoseReference.heave(DepthReference(0.3, 0.01, 0.0))
     for name in ("pd", "rpd"):
         ctrl = make(name, None)
-        ctrl.reset(HeaveMeasurement(0.2, 0.0), None)
+        ctrl.reset(PoseMeasurement.heave(0.2, 0.0), None)
         times = []
         for k in range(n):
-            meas = HeaveMeasurement(0.2 + 1e-4 * (k % 7), 0.001 * (k % 5 - 2))
+            meas = PoseMeasurement.heave(0.2 + 1e-4 * (k % 7), 0.001 * (k % 5 - 2))
             t0 = time.perf_counter_ns()
             ctrl.step(meas, ref, 0.01)
             times.append((time.perf_counter_ns() - t0) / 1e3)
         out[f"{name}_1dof"] = _percentiles(times)
     six = make_six_dof_controller(params)
-    eta = np.array([0.1, -0.2, 0.3, 0.02, -0.03, 0.5])
-    eta_dot = np.array([0.01, 0.0, 0.02, 0.0, 0.01, -0.01])
+    meas6 = PoseMeasurement((0.1, -0.2, 0.3, 0.02, -0.03, 0.5), (0.01, 0.0, 0.02, 0.0, 0.01, -0.01))
     times = []
     for _ in range(n // 4):
         t0 = time.perf_counter_ns()
-        six.step(eta, eta_dot, None, 0.01)
+        six.step(meas6, None, 0.01)
         times.append((time.perf_counter_ns() - t0) / 1e3)
     out["rpd_6dof"] = _percentiles(times)
     return out

@@ -166,7 +166,7 @@ def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str
                 results["cases"][Path(case).stem] = case_results
                 plot_runs(series, out_dir / f"{Path(case).stem}.png",
                           f"{vehicle}, {Path(case).stem} case: depth, error, heave force")
-    results["gains"] = {c: make_controller(c, None).gains_dict() for c in controllers}
+    results["gains"] = {c: make_controller(c, None).gains() for c in controllers}
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True))
     return results
 

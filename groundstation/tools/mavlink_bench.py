@@ -120,12 +120,8 @@ def _cpus() -> tuple[int | None, set[int] | None]:
 
 
 def _controllers(params: Any, vehicle: str) -> tuple[Any, tuple[str, ...]]:
-    try:
-        from groundstation.config.gains import controller_factory
-    except ImportError:  # the configured factory is optional here: default gains are enough
-        from groundstation.control.controllers import make_heave_controller
+    from groundstation.config.gains import controller_factory
 
-        return (lambda name, gains: make_heave_controller(name, params)), ("pd", "rpd")
     make, names = controller_factory(params, vehicle, None)
     return make, tuple(names)
 

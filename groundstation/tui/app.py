@@ -305,10 +305,9 @@ class GroundStationApp(App[int]):
     def action_edit_gains(self) -> None:
         """Open the gains form for the active controller; send only what changed."""
         status = self.status or {}
-        gains = {k: float(v) for k, v in (status.get("gains") or {}).items()
-                 if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        gains = dict(status.get("gains") or {})
 
-        def done(changed: dict[str, float] | None) -> None:
+        def done(changed: dict[str, Any] | None) -> None:
             if changed:
                 self.send("set_gains", gains=changed)
             else:

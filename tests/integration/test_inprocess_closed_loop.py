@@ -35,7 +35,9 @@ import pytest
 from groundstation.config.load import load_vehicle
 from groundstation.control import allocation
 from groundstation.core import model
-from groundstation.control.controllers import HeaveMeasurement, make_heave_controller, make_six_dof_controller
+from groundstation.control.interface import PoseMeasurement, delivered_heave_n, heave_wrench
+from groundstation.control.registry import make_controller
+from groundstation.control.rpd6 import make_six_dof_controller
 from groundstation.control.estimator import DepthRateEstimator
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.types import PoseReference
@@ -101,9 +103,9 @@ class Sensor:
         self.next_sample_s = 0.0
         self.last_s = 0.0
 
-    def measure(self, t: float, plant: HeavePlant) -> HeaveMeasurement:
+    def measure(self, t: float, plant: HeavePlant) -> PoseMeasurement:
         if self.s.noise_m == 0.0 and self.s.rate_hz == RATE_HZ and self.s.latency_s == 0.0:
-            return HeaveMeasurement(plant.z, plant.w)
+            return PoseMeasurement.heave(plant.z, plant.w)
         self.history.append(plant.z)
         while self.next_sample_s <= t + 1e-9:
             lag_ticks = int(round(self.s.latency_s * RATE_HZ))
@@ -113,14 +115,14 @@ class Sensor:
             self.next_sample_s += 1.0 / self.s.rate_hz
         self.est.predict(t - self.last_s)
         self.last_s = t
-        return HeaveMeasurement(self.est.depth_m, self.est.depth_rate_m_s)
+        return PoseMeasurement.heave(self.est.depth_m, self.est.depth_rate_m_s)
 
 
 def fly(preset: str, kind: str, case: str, sensing: Sensing | None = None) -> float:
     """RMSE (m) of the true depth against the paper profile, the loop at 100 Hz."""
     nominal = load_vehicle(preset)
     plant = HeavePlant(nominal if case == "nominal" else disturbed(nominal))
-    ctrl = make_heave_controller(kind, nominal)
+    ctrl = make_controller(kind, nominal)
     alloc = allocation.make_allocator(nominal)
     sensor = Sensor(sensing or Sensing())
     traj, dt = paper_profile(), 1.0 / RATE_HZ
@@ -129,9 +131,9 @@ def fly(preset: str, kind: str, case: str, sensing: Sensing | None = None) -> fl
         meas = sensor.measure(k * dt, plant)
         if k == 0:
             ctrl.reset(meas, None)  # armed from zero thrust (the loop's --arm)
-        force, _ = ctrl.step(meas, traj.sample(k * dt), dt)
-        res = allocation.allocate(alloc, allocation.earth_heave_to_body_wrench(force, 0.0, 0.0))
-        ctrl.notify_applied(allocation.body_wrench_to_earth_heave(res.achieved_wrench, 0.0, 0.0), res.saturated)
+        out = ctrl.step(meas, PoseReference.heave(traj.sample(k * dt)), dt)
+        res = allocation.allocate(alloc, out.wrench_body)
+        ctrl.notify_applied(tuple(res.achieved_wrench.tolist()), res.saturated)
         plant.advance(res.commands, dt)
         sq_err += (plant.z - traj.sample((k + 1) * dt).depth_m) ** 2
     return math.sqrt(sq_err / n)
@@ -180,12 +182,13 @@ def test_six_dof_rpd_holds_pose_against_buoyancy_and_a_current_force() -> None:
         hold = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.2])
         eta, nu, dt = hold.copy(), np.zeros(6), 0.01
         ref = PoseReference.hold(hold)
-        ctrl.reset(eta)
+        ctrl.reset(PoseMeasurement(tuple(eta.tolist()), (0.0,) * 6))
         errs = []
         for k in range(1500):
-            tau, _ = ctrl.step(eta, frames.jacobian(eta) @ nu, ref, dt)
+            m = PoseMeasurement(tuple(eta.tolist()), tuple((frames.jacobian(eta) @ nu).tolist()))
+            tau = ctrl.step(m, ref, dt).wrench_body
             res = allocation.allocate(alloc, tau)
-            ctrl.notify_applied(res.achieved_wrench)
+            ctrl.notify_applied(tuple(res.achieved_wrench.tolist()), res.saturated)
             tau_true = b @ res.forces_n
 
             def f(x: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ import pytest
 
 from groundstation.config.load import load_vehicle
 from drivers.mavlink_link import MavlinkLink
-from groundstation.control.controllers import make_heave_controller
+from groundstation.control.registry import make_controller
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.tools.metrics import compute_metrics
 from groundstation.runtime.recorder import Recorder, read_log
@@ -53,7 +53,7 @@ RATE_HZ = 100.0
 
 def factory(name: str, gains: Any) -> Any:
     """Controllers with the preset's default gains (the same for every case, as in the paper)."""
-    return make_heave_controller(name, PARAMS)
+    return make_controller(name, PARAMS)
 
 
 class TruthTap:

@@ -10,6 +10,8 @@ from typing import Any
 
 import pytest
 
+from textual.widgets import Input
+
 from groundstation.tui.app import GroundStationApp, make_app
 from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
@@ -143,9 +145,10 @@ async def test_hold_nudge_and_gains_reach_the_loop(rig: Rig) -> None:
         await pilot.press("g")
         assert isinstance(app.screen, GainsScreen)
         gains_before = dict(rig.observer.latest()["gains"])
-        extra = app.screen.query_one("#gain-extra")
-        extra.focus()
-        await pilot.press(*"kp_n_m=55", "enter")
+        kp = app.screen.query_one("#gain-kp_n_m", Input)
+        kp.value = ""
+        kp.focus()
+        await pilot.press(*"55", "enter")
         await until(pilot, loop_says(rig, lambda s: s["gains"].get("kp_n_m") == 55.0),
                     what="the loop to take kp_n_m=55")
         assert last_result(app, "set_gains").ok

@@ -7,7 +7,8 @@ import math
 import pytest
 from textual.app import App, ComposeResult
 
-from groundstation.tui.widgets.dialogs import parse_assignments, parse_gain
+from groundstation.control.schema import GainsError
+from groundstation.tui.widgets.dialogs import gain_text, schema_of
 from groundstation.tui.widgets.lineplot import BRAILLE_BASE, LinePlot, Series, _nice_step, _y_labels
 from groundstation.tui.widgets.panels import bar
 
@@ -92,10 +93,14 @@ def test_thruster_bar_is_centred_and_fixed_width(value: float) -> None:
         assert text[11:] == "█" * 10
 
 
-def test_gain_form_parsing() -> None:
-    assert parse_gain("80") == 80.0
-    assert parse_gain("nan") is None and parse_gain("inf") is None and parse_gain("x") is None
-    assert parse_assignments("kp=80, kd=2.5e1") == {"kp": 80.0, "kd": 25.0}
-    assert parse_assignments("") == {}
-    with pytest.raises(ValueError, match="gamma"):
-        parse_assignments("gamma=")
+def test_gain_form_reads_the_registry_schema_and_parses_typed_values() -> None:
+    schema = {g.name: g for g in schema_of("rpd", {})}
+    assert schema["kp_n_m"].unit == "N/m" and schema["kp_n_m"].parse("80") == 80.0
+    assert schema["bumpless"].parse("false") is False and schema["scheme"].parse("implicit") == "implicit"
+    for bad in ("nan", "inf", "x", "-1", ""):
+        with pytest.raises(GainsError, match="kp_n_m"):
+            schema["kp_n_m"].parse(bad)
+    assert schema["k_hat_max"].parse("inf") == math.inf
+    assert gain_text(schema["k_hat_max"], None) == "inf"  # the status JSON carries inf as null
+    assert gain_text(schema["bumpless"], True) == "true" and gain_text(schema["kp_n_m"], 66.76) == "66.76"
+    assert [g.name for g in schema_of("lqr", {"a": 1.0})] == ["a"]  # unknown controller: plain numbers

@@ -8,13 +8,9 @@ import numpy as np
 import pytest
 
 from groundstation.config.load import load_vehicle
-from groundstation.control.allocation import (
-    HEAVE,
-    allocate,
-    body_wrench_to_earth_heave,
-    earth_heave_to_body_wrench,
-    make_allocator,
-)
+from groundstation.control.allocation import HEAVE, allocate, make_allocator
+from groundstation.control.interface import delivered_heave_n, heave_wrench
+from groundstation.core import frames
 from groundstation.core.thruster import thrust_from_command
 
 PRESETS = ("leonard", "bluerov2", "bluerov2_heavy")
@@ -94,10 +90,13 @@ def test_bad_input_is_rejected_with_a_reason() -> None:
 
 @pytest.mark.parametrize("roll,pitch", [(0.0, 0.0), (0.2, -0.1), (-0.4, 0.3)])
 def test_earth_heave_round_trips_through_the_body_wrench(roll: float, pitch: float) -> None:
-    w = earth_heave_to_body_wrench(12.5, roll, pitch)
-    assert body_wrench_to_earth_heave(w, roll, pitch) == pytest.approx(12.5)
+    w = np.array(heave_wrench(12.5, roll, pitch))
+    assert delivered_heave_n(w, roll, pitch) == pytest.approx(12.5)
     assert np.linalg.norm(w[:3]) == pytest.approx(12.5) and np.all(w[3:] == 0.0)
+    # it is J^T [0, 0, F, 0, 0, 0] (eqs. 9, 27), for any heading
+    np.testing.assert_allclose(w, frames.jacobian([0, 0, 0, roll, pitch, 0.7]).T @ [0, 0, 12.5, 0, 0, 0],
+                               atol=1e-12)
 
 
 def test_level_heave_wrench_is_pure_body_z() -> None:
-    np.testing.assert_allclose(earth_heave_to_body_wrench(7.0, 0.0, 0.0), [0, 0, 7.0, 0, 0, 0])
+    np.testing.assert_allclose(heave_wrench(7.0, 0.0, 0.0), [0, 0, 7.0, 0, 0, 0])

@@ -1,5 +1,5 @@
 """Robust PD (eqs. 27-28) and the controller interface: oracle against PD, K_hat
-law and options, bumpless engagement, applied-force feedback, gains parsing."""
+law and options, bumpless engagement, applied-force feedback, gains through the registry."""
 
 from __future__ import annotations
 
@@ -10,31 +10,46 @@ import numpy as np
 import pytest
 
 from groundstation.config.load import load_vehicle
-from groundstation.core import frames, model
-from groundstation.control.controllers import (
-    GainsError,
-    HeaveMeasurement,
-    PdHeaveController,
-    RpdHeaveController,
+from groundstation.control import registry
+from groundstation.control.interface import ControlOutput, PoseMeasurement, heave_wrench
+from groundstation.control.pd import PdController
+from groundstation.control.reference import paper_profile
+from groundstation.control.rpd import RpdController, RpdGains, RpdOptions
+from groundstation.control.rpd6 import (
+    RpdGains6,
     SixDofController,
-    default_gains,
     default_gains6,
-    gains_from_dict,
-    gains_to_dict,
-    make_heave_controller,
     make_six_dof_controller,
 )
+from groundstation.control.schema import GainsError
+from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
+from groundstation.control.tuning import rpd_defaults
+from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError, pose_error
 from groundstation.core.model_earth import earth_frame_terms
-from groundstation.control.reference import paper_profile
-from groundstation.control.rpd import RpdGains, RpdGains6, RpdOptions
-from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
 from groundstation.core.types import DepthReference, PoseReference, axis_mask, parse_axes
 
 PARAMS = load_vehicle("leonard")
 HP = model.heave_params(PARAMS)
-RPD = default_gains("rpd", PARAMS)
-assert isinstance(RPD, RpdGains)
+RPD = rpd_defaults(PARAMS)
+RPD_SPEC = registry.spec("rpd")
+
+
+def meas(depth_m: float, rate_m_s: float) -> PoseMeasurement:
+    return PoseMeasurement.heave(depth_m, rate_m_s)
+
+
+def ref(depth_m: float, rate_m_s: float = 0.0, accel_m_s2: float = 0.0) -> PoseReference:
+    return PoseReference.heave(DepthReference(depth_m, rate_m_s, accel_m_s2))
+
+
+def body(force_n: float) -> tuple[float, ...]:
+    """The body wrench of a level vehicle pushing ``force_n`` down."""
+    return heave_wrench(force_n, 0.0, 0.0)
+
+
+def force(out: ControlOutput) -> float:
+    return out.heave.command
 
 
 def _zeroed(g: RpdGains) -> RpdGains:
@@ -42,45 +57,43 @@ def _zeroed(g: RpdGains) -> RpdGains:
     return RpdGains(g.pd, eso, 0.0, RpdOptions(k_hat_initial=0.0))
 
 
-def _measurements(n: int = 3000, seed: int = 4) -> list[HeaveMeasurement]:
+def _measurements(n: int = 3000, seed: int = 4) -> list[PoseMeasurement]:
     rng = np.random.default_rng(seed)
     traj = paper_profile()
     out = []
     for k in range(n):
         r = traj.sample(k * 0.01)
-        out.append(HeaveMeasurement(r.depth_m + 0.003 * rng.standard_normal(),
-                                    r.depth_rate_m_s + 0.02 * rng.standard_normal()))
+        out.append(meas(r.depth_m + 0.003 * rng.standard_normal(), r.depth_rate_m_s + 0.02 * rng.standard_normal()))
     return out
 
 
 def test_rpd_with_zero_observer_gamma_and_k_hat_equals_pd_exactly() -> None:
-    pd = PdHeaveController(HP, RPD.pd)
-    rpd = RpdHeaveController(HP, _zeroed(RPD))
+    pd = PdController(HP, RPD.pd)
+    rpd = RpdController(HP, _zeroed(RPD))
     traj = paper_profile()
-    meas = _measurements()
-    pd.reset(meas[0], None)
-    rpd.reset(meas[0], None)
-    for k, m in enumerate(meas):
-        ref = traj.sample(k * 0.01)
-        f_pd, i_pd = pd.step(m, ref, 0.01)
-        f_rpd, i_rpd = rpd.step(m, ref, 0.01)
-        assert f_rpd == f_pd
-        assert (i_rpd.p_term_n, i_rpd.d_term_n, i_rpd.feedforward_n) == (i_pd.p_term_n, i_pd.d_term_n, i_pd.feedforward_n)
-        rpd.notify_applied(f_rpd * 0.9, False)  # whatever is applied, no observer => no effect
+    ms = _measurements()
+    pd.reset(ms[0], None)
+    rpd.reset(ms[0], None)
+    for k, m in enumerate(ms):
+        r = PoseReference.heave(traj.sample(k * 0.01))
+        o_pd, o_rpd = pd.step(m, r, 0.01), rpd.step(m, r, 0.01)
+        assert o_rpd.wrench_body == o_pd.wrench_body
+        a, b = o_rpd.heave, o_pd.heave
+        assert (a.p_term, a.d_term, a.feedforward) == (b.p_term, b.d_term, b.feedforward)
+        rpd.notify_applied(body(force(o_rpd) * 0.9), False)  # whatever is applied, no observer => no effect
 
 
 def test_k_hat_integrates_gamma_times_abs_error_rate_and_is_bounded() -> None:
     g = replace(RPD, gamma=2.0, options=RpdOptions(k_hat_max=0.05))
-    c = RpdHeaveController(HP, g)
-    ref = DepthReference(0.3)
-    c.reset(HeaveMeasurement(0.3, 0.0), None)
-    c.step(HeaveMeasurement(0.3, 0.0), ref, 0.01)
-    _, info = c.step(HeaveMeasurement(0.3, 0.5), ref, 0.01)
-    assert info.k_hat == pytest.approx(2.0 * 0.5 * 0.01)
-    assert info.sign_term_n == pytest.approx(-info.k_hat)  # -K_hat Sign(e_dot), e_dot > 0
+    c = RpdController(HP, g)
+    c.reset(meas(0.3, 0.0), None)
+    c.step(meas(0.3, 0.0), ref(0.3), 0.01)
+    out = c.step(meas(0.3, 0.5), ref(0.3), 0.01)
+    assert out.k_hat == pytest.approx(2.0 * 0.5 * 0.01)
+    assert out.heave.sign_term == pytest.approx(-out.k_hat)  # -K_hat Sign(e_dot), e_dot > 0
     for _ in range(10):
-        _, info = c.step(HeaveMeasurement(0.3, -0.5), ref, 0.01)
-    assert info.k_hat == 0.05 and info.sign_term_n == pytest.approx(0.05)
+        out = c.step(meas(0.3, -0.5), ref(0.3), 0.01)
+    assert out.k_hat == 0.05 and out.heave.sign_term == pytest.approx(0.05)
 
 
 def test_paper_law_k_hat_is_unbounded_by_default() -> None:
@@ -90,64 +103,61 @@ def test_paper_law_k_hat_is_unbounded_by_default() -> None:
 
 def test_boundary_layer_replaces_sign_by_saturation() -> None:
     g = replace(RPD, gamma=0.0, options=RpdOptions(k_hat_initial=1.0, k_hat_max=1.0, boundary_layer_m_s=0.1))
-    c = RpdHeaveController(HP, g)
-    c.reset(HeaveMeasurement(0.3, 0.0), None)
-    _, info = c.step(HeaveMeasurement(0.3, 0.05), DepthReference(0.3), 0.01)
-    assert info.sign_term_n == pytest.approx(-0.5)
+    c = RpdController(HP, g)
+    c.reset(meas(0.3, 0.0), None)
+    assert c.step(meas(0.3, 0.05), ref(0.3), 0.01).heave.sign_term == pytest.approx(-0.5)
 
 
 def test_reset_restores_k_hat_and_restarts_the_observer() -> None:
     g = replace(RPD, gamma=5.0, options=RpdOptions(k_hat_initial=0.2, k_hat_max=10.0))
-    c = RpdHeaveController(HP, g)
-    c.reset(HeaveMeasurement(0.0, 0.0), None)
+    c = RpdController(HP, g)
+    c.reset(meas(0.0, 0.0), None)
     for m in _measurements(300):
-        c.step(m, DepthReference(0.1), 0.01)
+        c.step(m, ref(0.1), 0.01)
     assert c.state.k_hat > 0.2 and c.state.eso.xi_hat != 0.0
-    c.reset(HeaveMeasurement(0.1, 0.0), None)
-    _, info = c.step(HeaveMeasurement(0.1, 0.0), DepthReference(0.1), 0.01)
-    assert info.k_hat == 0.2 and info.disturbance_est_m_s2 == 0.0
+    c.reset(meas(0.1, 0.0), None)
+    out = c.step(meas(0.1, 0.0), ref(0.1), 0.01)
+    assert out.k_hat == 0.2 and out.heave.disturbance_est == 0.0
 
 
 @pytest.mark.parametrize("applied", [0.0, 12.5, -30.0])
 def test_bumpless_engagement_first_output_equals_the_applied_force(applied: float) -> None:
-    c = make_heave_controller("rpd", PARAMS)
-    meas = HeaveMeasurement(0.25, 0.01)
-    c.reset(meas, applied)
-    force, info = c.step(meas, DepthReference(0.3, 0.02, 0.0), 0.01)
-    assert force == pytest.approx(applied, abs=1e-9)
-    total = info.feedforward_n + info.p_term_n + info.d_term_n + info.disturbance_term_n + info.sign_term_n
-    assert total == pytest.approx(force, abs=1e-12)
+    c = registry.make_controller("rpd", PARAMS)
+    m = meas(0.25, 0.01)
+    c.reset(m, body(applied))
+    out = c.step(m, ref(0.3, 0.02, 0.0), 0.01)
+    assert force(out) == pytest.approx(applied, abs=1e-9)
+    z = out.heave
+    assert z.feedforward + z.p_term + z.d_term + z.disturbance_term + z.sign_term == pytest.approx(force(out), abs=1e-12)
 
 
 def test_observer_is_advanced_with_the_notified_applied_force() -> None:
     """Order: d_hat used first, then the observer advances with the applied force."""
-    a, b = (make_heave_controller("rpd", PARAMS) for _ in range(2))
-    assert isinstance(a, RpdHeaveController) and isinstance(b, RpdHeaveController)
-    meas = [HeaveMeasurement(0.2, 0.0), HeaveMeasurement(0.2005, 0.01), HeaveMeasurement(0.201, 0.012)]
-    ref = DepthReference(0.2)
+    a, b = (registry.make_controller("rpd", PARAMS) for _ in range(2))
+    assert isinstance(a, RpdController) and isinstance(b, RpdController)
+    ms = [meas(0.2, 0.0), meas(0.2005, 0.01), meas(0.201, 0.012)]
     for c in (a, b):
-        c.reset(meas[0], None)
-    fa, _ = a.step(meas[0], ref, 0.01)
-    fb, _ = b.step(meas[0], ref, 0.01)
-    a.notify_applied(fa, False)
-    b.notify_applied(fb - 5.0, True)  # saturated: 5 N less delivered
-    a.step(meas[1], ref, 0.01)
-    _, info_b = b.step(meas[1], ref, 0.01)
+        c.reset(ms[0], None)
+    fa, fb = force(a.step(ms[0], ref(0.2), 0.01)), force(b.step(ms[0], ref(0.2), 0.01))
+    a.notify_applied(body(fa), False)
+    b.notify_applied(body(fb - 5.0), True)  # saturated: 5 N less delivered
+    a.step(ms[1], ref(0.2), 0.01)
+    out_b = b.step(ms[1], ref(0.2), 0.01)
     # explicit Euler: sigma_hat differs by dt * dF / m_z; Xi_hat not yet (uses the old s)
     assert a.state.eso.sigma_hat - b.state.eso.sigma_hat == pytest.approx(0.01 * 5.0 / HP.mass_kg)
     assert a.state.eso.xi_hat == b.state.eso.xi_hat
-    assert info_b.saturated
+    assert out_b.saturated
 
 
 def test_rpd_removes_a_constant_disturbance_that_pd_cannot() -> None:
     """Nominal heave model + 8 N external force, exact sensing, hold 0.3 m."""
     def run(kind: str) -> float:
-        c = make_heave_controller(kind, PARAMS)
+        c = registry.make_controller(kind, PARAMS)
         z, w = 0.3, 0.0
-        c.reset(HeaveMeasurement(z, w), None)
+        c.reset(meas(z, w), None)
         for _ in range(3000):
-            f, _ = c.step(HeaveMeasurement(z, w), DepthReference(0.3), 0.01)
-            c.notify_applied(f, False)
+            f = force(c.step(meas(z, w), ref(0.3), 0.01))
+            c.notify_applied(body(f), False)
             for _ in range(5):
                 w += 0.002 * model.heave_acceleration(HP, w, f, 8.0)
                 z += 0.002 * w
@@ -159,34 +169,35 @@ def test_rpd_removes_a_constant_disturbance_that_pd_cannot() -> None:
 
 def test_non_finite_measurements_are_rejected_and_counted() -> None:
     for kind in ("pd", "rpd"):
-        c = make_heave_controller(kind, PARAMS)
-        c.reset(HeaveMeasurement(0.3, 0.0), None)
-        good = c.step(HeaveMeasurement(0.3, 0.0), DepthReference(0.3), 0.01)
-        bad = c.step(HeaveMeasurement(math.nan, 0.0), DepthReference(0.3), 0.01)
-        assert bad == good and c.rejected == 1
+        c = registry.make_controller(kind, PARAMS)
+        c.reset(meas(0.3, 0.0), None)
+        good = c.step(meas(0.3, 0.0), ref(0.3), 0.01)
+        bad = c.step(meas(math.nan, 0.0), ref(0.3), 0.01)
+        assert bad == good and c.rejected == 1  # type: ignore[attr-defined]
 
 
-def test_controllers_have_names_and_gains_dicts() -> None:
-    pd, rpd = make_heave_controller("pd", PARAMS), make_heave_controller("rpd", PARAMS)
-    assert (pd.name, rpd.name) == ("pd", "rpd")
-    assert set(pd.gains_dict()) == {"kp_n_m", "kd_n_s_m"}
-    assert rpd.gains_dict()["gamma"] == RPD.gamma
-    with pytest.raises(ValueError, match="kind"):
-        make_heave_controller("pid", PARAMS)
+def test_controllers_have_names_axes_and_gains_of_their_schema() -> None:
+    pd, rpd = registry.make_controller("pd", PARAMS), registry.make_controller("rpd", PARAMS)
+    assert (pd.name, rpd.name) == ("pd", "rpd") and pd.axes == rpd.axes == ("z",)
+    assert set(pd.gains()) == {"kp_n_m", "kd_n_s_m"}
+    assert list(rpd.gains()) == [g.name for g in RPD_SPEC.gains] and rpd.gains()["gamma"] == RPD.gamma
+    with pytest.raises(GainsError, match="unknown controller"):
+        registry.make_controller("lqr", PARAMS)
 
 
 # ---------------------------------------------------------------------------
-# gains dicts
+# gains through the registry
 
 
 def test_gains_dict_round_trip() -> None:
-    for kind in ("pd", "rpd"):
-        g = default_gains(kind, PARAMS)
-        assert gains_from_dict(kind, gains_to_dict(g)) == g
+    for name in registry.names():
+        s = registry.spec(name)
+        record = s.defaults(PARAMS)
+        assert s.resolve(record.as_dict(), None, "x").as_dict() == record.as_dict()
 
 
 def test_partial_dict_overrides_a_base() -> None:
-    g = gains_from_dict("rpd", {"kp_n_m": 99.0, "scheme": "implicit"}, "x.toml", base=RPD)
+    g = RPD_SPEC.resolve({"kp_n_m": 99.0, "scheme": "implicit"}, RPD.as_dict(), "x.toml")
     assert isinstance(g, RpdGains)
     assert g.pd.kp_n_m == 99.0 and g.eso.scheme == "implicit" and g.eso.k1 == RPD.eso.k1
 
@@ -201,19 +212,18 @@ def test_partial_dict_overrides_a_base() -> None:
 )
 def test_bad_gains_dicts_name_the_key(values: dict[str, object], key: str, reason: str) -> None:
     with pytest.raises(GainsError, match=reason) as exc:
-        gains_from_dict("pd", values, "ctrl.toml")
+        registry.spec("pd").resolve(values, None, "ctrl.toml")
     assert exc.value.key == key and exc.value.path == "ctrl.toml"
 
 
 def test_bad_rpd_values_name_the_key() -> None:
-    with pytest.raises(GainsError) as exc:
-        gains_from_dict("rpd", {"scheme": "euler"}, "c.toml", base=RPD)
-    assert exc.value.key == "scheme"
-    with pytest.raises(GainsError) as exc:
-        gains_from_dict("rpd", {"gamma": -1.0}, "c.toml", base=RPD)
-    assert exc.value.key == "gamma"
-    with pytest.raises(GainsError, match="unknown controller"):
-        gains_from_dict("lqr", {}, "c.toml")
+    base = RPD.as_dict()
+    for values, key in (({"scheme": "euler"}, "scheme"), ({"gamma": -1.0}, "gamma"),
+                        ({"k_hat_initial": 2.0, "k_hat_max": 1.0}, "k_hat_initial"),
+                        ({"bumpless": 1.0}, "bumpless")):
+        with pytest.raises(GainsError) as exc:
+            RPD_SPEC.resolve(values, base, "c.toml")
+        assert exc.value.key == key and exc.value.path == "c.toml"
 
 
 # ---------------------------------------------------------------------------
@@ -247,50 +257,55 @@ def _pd_oracle(gains: RpdGains6, eta: np.ndarray, eta_dot: np.ndarray, ref: Pose
     return t.jacobian.T @ (mask * tau_eta)
 
 
+def _pm(eta: np.ndarray, eta_dot: np.ndarray) -> PoseMeasurement:
+    return PoseMeasurement(tuple(eta.tolist()), tuple(eta_dot.tolist()))
+
+
 @pytest.mark.parametrize("axes", ["z", "z,yaw", "z,roll,pitch,yaw", "all"])
 def test_six_dof_rpd_with_zero_gains_equals_pd(axes: str) -> None:
     gains = default_gains6(PARAMS)
     rpd0 = SixDofController(PARAMS, _zeroed6(gains), axes, "rpd")
     pd = make_six_dof_controller(PARAMS, "pd", gains, axes)
     mask = np.array(axis_mask(parse_axes(axes)))
-    for eta, eta_dot, ref in _states(30):
-        tau_rpd, _ = rpd0.step(eta, eta_dot, ref, 0.01)
-        tau_pd, _ = pd.step(eta, eta_dot, ref, 0.01)
-        assert np.array_equal(tau_rpd, tau_pd)  # same code path: exactly equal
+    for eta, eta_dot, r in _states(30):
+        tau_rpd = rpd0.step(_pm(eta, eta_dot), r, 0.01).wrench_body
+        tau_pd = pd.step(_pm(eta, eta_dot), r, 0.01).wrench_body
+        assert tau_rpd == tau_pd  # same code path: exactly equal
         # and equal to eq. 9 evaluated with the matrix model (independent path)
-        np.testing.assert_allclose(tau_pd, _pd_oracle(gains, eta, eta_dot, ref, mask), atol=1e-10)
+        np.testing.assert_allclose(tau_pd, _pd_oracle(gains, eta, eta_dot, r, mask), atol=1e-10)
 
 
 def test_six_dof_bumpless_engagement() -> None:
     c = make_six_dof_controller(PARAMS, "rpd", axes="all")
-    eta, eta_dot, ref = _states(1)[0]
-    applied = np.array([1.0, -2.0, 10.0, 0.1, -0.2, 0.3])
-    c.reset(eta, applied)
-    tau, info = c.step(eta, eta_dot, ref, 0.01)
-    np.testing.assert_allclose(tau, applied, atol=1e-9)
-    parts = (np.array(info.feedforward) + np.array(info.p_term) + np.array(info.d_term)
-             + np.array(info.disturbance_term) + np.array(info.sign_term))
-    np.testing.assert_allclose(parts, info.tau_eta, atol=1e-12)
+    eta, eta_dot, r = _states(1)[0]
+    applied = (1.0, -2.0, 10.0, 0.1, -0.2, 0.3)
+    c.reset(_pm(eta, eta_dot), applied)
+    out = c.step(_pm(eta, eta_dot), r, 0.01)
+    np.testing.assert_allclose(out.wrench_body, applied, atol=1e-9)
+    for t in out.terms:
+        assert t.feedforward + t.p_term + t.d_term + t.disturbance_term + t.sign_term == pytest.approx(
+            t.command, abs=1e-12)
 
 
-def test_six_dof_heave_info_matches_the_shared_record() -> None:
-    c = make_six_dof_controller(PARAMS, "rpd", axes="z")
-    eta, eta_dot, ref = _states(1)[0]
-    _, info = c.step(eta, eta_dot, ref, 0.01)
-    h = info.heave
-    assert h.error_m == info.error[2] and h.feedforward_n == info.feedforward[2]
-    assert all(info.tau_eta[i] == 0.0 for i in (0, 1, 3, 4, 5))
+def test_six_dof_terms_are_reported_for_the_active_axes_only() -> None:
+    c = make_six_dof_controller(PARAMS, "rpd", axes="z,yaw")
+    eta, eta_dot, r = _states(1)[0]
+    out = c.step(_pm(eta, eta_dot), r, 0.01)
+    info = c.last_info
+    assert info is not None and out.axes == ("z", "yaw")
+    assert out.heave.error == info.error[2] and out.axis("yaw").feedforward == info.feedforward[5]
+    assert out.axis("roll").command == 0.0 and all(info.tau_eta[i] == 0.0 for i in (0, 1, 3, 4))
 
 
 def test_six_dof_refuses_singular_pitch() -> None:
     c = make_six_dof_controller(PARAMS)
     with pytest.raises(SingularAttitudeError, match="pi/2"):
-        c.step(np.array([0, 0, 0, 0, -math.pi / 2, 0]), np.zeros(6), None, 0.01)
+        c.step(PoseMeasurement((0, 0, 0, 0, -math.pi / 2, 0), (0.0,) * 6), None, 0.01)
 
 
 def test_six_dof_none_reference_holds_the_engagement_pose() -> None:
     c = make_six_dof_controller(PARAMS, "pd")
-    eta = np.array([0.1, 0.2, 0.3, 0.0, 0.0, 0.5])
-    c.reset(eta)
-    _, info = c.step(eta, np.zeros(6), None, 0.01)
-    assert all(v == 0.0 for v in info.error)
+    m = PoseMeasurement((0.1, 0.2, 0.3, 0.0, 0.0, 0.5), (0.0,) * 6)
+    c.reset(m)
+    out = c.step(m, None, 0.01)
+    assert all(t.error == 0.0 for t in out.terms)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
+from typing import Any
 
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, Static
+
+from groundstation.control import registry
+from groundstation.control.schema import Gain, GainsError
 
 
 class ConfirmScreen(ModalScreen[bool]):
@@ -42,48 +45,46 @@ class ConfirmScreen(ModalScreen[bool]):
         self.dismiss(yes)
 
 
-def parse_assignments(text: str) -> dict[str, float]:
-    """``"kp=80, kd=20"`` -> ``{"kp": 80.0, "kd": 20.0}``; raises ValueError naming the bad item."""
-    out: dict[str, float] = {}
-    for item in text.replace(",", " ").split():
-        name, sep, value = item.partition("=")
-        number = parse_gain(value) if sep else None
-        if not name or number is None:
-            raise ValueError(f"{item!r} is not NAME=NUMBER")
-        out[name] = number
-    return out
+def gain_text(gain: Gain, value: Any) -> str:
+    """A gain's value as the form shows it (``None`` from the status JSON is an infinite bound)."""
+    if value is None:
+        return "inf" if gain.allow_inf else ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return f"{value:g}" if isinstance(value, float | int) else str(value)
 
 
-def parse_gain(text: str) -> float | None:
-    """A finite float from the form, or None."""
+def schema_of(controller: str, gains: Mapping[str, Any]) -> tuple[Gain, ...]:
+    """The registry's gains schema of ``controller``; plain numbers for a controller it does not know."""
     try:
-        value = float(text)
-    except ValueError:
-        return None
-    return value if math.isfinite(value) else None
+        return registry.spec(controller).gains
+    except GainsError:
+        return tuple(Gain(name, "", "") for name in gains)
 
 
-class GainsScreen(ModalScreen[dict[str, float] | None]):
-    """Edit the active controller's gains; dismisses with the changed ones (or None)."""
+class GainsScreen(ModalScreen[dict[str, Any] | None]):
+    """Edit the active controller's gains (its registry schema: unit, range, meaning);
+    dismisses with the changed ones, typed (or None)."""
 
     BINDINGS = [Binding("escape", "cancel", "Cancel"), Binding("ctrl+s", "apply", "Apply")]
 
-    def __init__(self, controller: str, gains: Mapping[str, float]) -> None:
+    def __init__(self, controller: str, gains: Mapping[str, Any]) -> None:
         super().__init__(classes="dialog")
         self.controller = controller
         self.gains = dict(gains)
+        self.schema = schema_of(controller, gains)
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="dialog-box gains-box"):
             yield Label(f"Gains of {self.controller.upper()} (enter applies, esc cancels)",
                         classes="dialog-question")
             with VerticalScroll(classes="gains-scroll"), Grid(classes="gains-grid"):
-                for i, (name, value) in enumerate(self.gains.items()):
-                    yield Label(name, classes="gain-name")
-                    yield Input(value=f"{value:g}", id=f"gain-{i}", type="number",
-                                classes="gain-input")
-                yield Label("other", classes="gain-name")
-                yield Input(placeholder="name=value, ...", id="gain-extra", classes="gain-input")
+                for g in self.schema:
+                    label = Label(f"{g.name} [{g.unit}]" if g.unit else g.name, classes="gain-name")
+                    label.tooltip = f"{g.doc} ({g.range_text()})"
+                    yield label
+                    yield Input(value=gain_text(g, self.gains.get(g.name)), id=f"gain-{g.name}",
+                                classes="gain-input", tooltip=g.range_text())
             yield Static("", id="gains-error", classes="dialog-error")
             with Horizontal(classes="dialog-buttons"):
                 yield Button("Apply", variant="success", id="apply")
@@ -106,19 +107,15 @@ class GainsScreen(ModalScreen[dict[str, float] | None]):
         self.dismiss(None)
 
     def action_apply(self) -> None:
-        """Validate every field; dismiss with the gains that changed."""
-        changed: dict[str, float] = {}
-        for i, (name, old) in enumerate(self.gains.items()):
-            text = self.query_one(f"#gain-{i}", Input).value.strip()
-            value = parse_gain(text)
-            if value is None:
-                self.query_one("#gains-error", Static).update(f"{name}: {text!r} is not a finite number")
+        """Check every field against its schema entry; dismiss with the gains that changed."""
+        changed: dict[str, Any] = {}
+        for g in self.schema:
+            text = self.query_one(f"#gain-{g.name}", Input).value
+            try:
+                value = g.parse(text)
+            except GainsError as err:
+                self.query_one("#gains-error", Static).update(f"{g.name}: {err.reason}")
                 return
-            if value != old:
-                changed[name] = value
-        try:
-            changed.update(parse_assignments(self.query_one("#gain-extra", Input).value))
-        except ValueError as err:
-            self.query_one("#gains-error", Static).update(f"other: {err}")
-            return
+            if text.strip() != gain_text(g, self.gains.get(g.name)):
+                changed[g.name] = value
         self.dismiss(changed)

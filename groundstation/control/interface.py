@@ -1,0 +1,171 @@
+"""The one controller interface the loop uses, and the records that cross it.
+
+Every controller (PD, RPD, PID, and any later one) is an object with
+
+    name: str                       its registry name
+    axes: AxisSet                   the axes it closes the loop on, e.g. ("z",)
+    reset(meas, applied_body)       (re)engage; bumpless to ``applied_body`` when given
+    step(meas, ref, dt_s)           -> ControlOutput (body wrench + per-axis terms)
+    notify_applied(body, saturated) what the allocation delivered this tick
+    gains()                         its gains as a flat dict (keys of its schema)
+
+``meas`` is a ``PoseMeasurement`` (the estimate of eta and eta_dot, earth
+frame), ``ref`` a ``PoseReference``; the output's ``wrench_body`` is
+tau = J^T tau_eta, the body wrench the allocation receives (design.md §1).
+A heave-only law computes the earth-frame heave force F_z and maps it with
+``heave_wrench`` (tau = F_z R^T e_z, no moments); it reads back what was
+delivered with ``delivered_heave_n``. Names: SI units, NED (z is depth,
+positive down); per-axis terms are N (x, y, z) or N m (roll, pitch, yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from groundstation.core.frames import down_row
+from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference
+
+Vec = tuple[float, ...]
+NAN6: Vec = (math.nan,) * 6
+ZERO6: Vec = (0.0,) * 6
+
+
+@dataclass(frozen=True, slots=True)
+class PoseMeasurement:
+    """What a controller sees each tick: the estimated pose and its rate (earth frame).
+
+    Attributes:
+        eta: [x, y, z, roll, pitch, yaw], m / rad; NaN where there is no source
+            (x, y without a position fix).
+        eta_dot: its rate, m/s / rad/s (NaN where unknown).
+    """
+
+    eta: Vec
+    eta_dot: Vec
+
+    @staticmethod
+    def heave(depth_m: float, depth_rate_m_s: float, roll_rad: float = 0.0,
+              pitch_rad: float = 0.0) -> PoseMeasurement:
+        """Depth and its rate, with the attitude the heave wrench needs (other axes unknown)."""
+        return PoseMeasurement((math.nan, math.nan, depth_m, roll_rad, pitch_rad, math.nan),
+                               (math.nan, math.nan, depth_rate_m_s, math.nan, math.nan, math.nan))
+
+    @property
+    def depth_m(self) -> float:
+        """z, m, positive down."""
+        return self.eta[2]
+
+    @property
+    def depth_rate_m_s(self) -> float:
+        """z_dot, m/s, positive down."""
+        return self.eta_dot[2]
+
+    def finite_on(self, axes: AxisSet) -> bool:
+        """True when eta and eta_dot are finite on every axis of ``axes``."""
+        return all(math.isfinite(self.eta[i]) and math.isfinite(self.eta_dot[i])
+                   for i, a in enumerate(AXES) if a in axes)
+
+
+@dataclass(frozen=True, slots=True)
+class AxisTerms:
+    """One axis of one controller step, earth frame (N or N m; m or rad).
+
+    ``command`` is the earth-frame force (moment) asked of this axis, before the
+    allocation. For PD and RPD it is ``feedforward + p_term + d_term +
+    disturbance_term + sign_term``; PID reports its integrator as the
+    disturbance term.
+
+    Attributes:
+        command: tau_eta on this axis.
+        feedforward: M eta_dd_d + C eta_dot_d + D eta_dot_d + g (eqs. 9, 27).
+        p_term: -Kp e.
+        d_term: -Kd e_dot.
+        disturbance_term: -M d_hat (eq. 27).
+        sign_term: -K_hat Sign(e_dot) (eq. 27).
+        disturbance_est: the observer's d_hat (Xi_hat), m/s^2 or rad/s^2 (eq. 26).
+        error: e = eta - eta_d.
+        error_rate: e_dot = eta_dot - eta_dot_d.
+    """
+
+    command: float = 0.0
+    feedforward: float = 0.0
+    p_term: float = 0.0
+    d_term: float = 0.0
+    disturbance_term: float = 0.0
+    sign_term: float = 0.0
+    disturbance_est: float = 0.0
+    error: float = 0.0
+    error_rate: float = 0.0
+
+
+IDLE = AxisTerms()
+"""The terms of an axis no controller is driving."""
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """The result of one controller step.
+
+    Attributes:
+        wrench_body: tau = J^T tau_eta, six floats [X, Y, Z, K, M, N] (N, N m).
+        axes: the axes the controller drove.
+        terms: one ``AxisTerms`` per axis of ``axes``, same order.
+        k_hat: the adaptive sign gain K_hat (eq. 28), N (0 without one).
+        saturated: the allocation reported saturation last tick (or the law clamped itself).
+    """
+
+    wrench_body: Vec
+    axes: AxisSet
+    terms: tuple[AxisTerms, ...]
+    k_hat: float = 0.0
+    saturated: bool = False
+
+    def axis(self, name: str) -> AxisTerms:
+        """The terms of axis ``name`` (``IDLE`` when the controller does not drive it)."""
+        return self.terms[self.axes.index(name)] if name in self.axes else IDLE
+
+    @property
+    def heave(self) -> AxisTerms:
+        """The z axis terms."""
+        return self.axis("z")
+
+
+def heave_wrench(force_n: float, roll_rad: float, pitch_rad: float) -> Vec:
+    """Body wrench J^T [0, 0, F_z, 0, 0, 0] = F_z R^T e_z (no moments) of an earth heave force."""
+    r0, r1, r2 = down_row(roll_rad, pitch_rad)
+    return (r0 * force_n, r1 * force_n, r2 * force_n, 0.0, 0.0, 0.0)
+
+
+def delivered_heave_n(wrench_body: Sequence[float], roll_rad: float, pitch_rad: float) -> float:
+    """The earth-frame heave force e_z^T R f of a body wrench, N, positive down."""
+    r0, r1, r2 = down_row(roll_rad, pitch_rad)
+    return r0 * wrench_body[0] + r1 * wrench_body[1] + r2 * wrench_body[2]
+
+
+def heave_output(terms: AxisTerms, meas: PoseMeasurement, k_hat: float = 0.0,
+                 saturated: bool = False) -> ControlOutput:
+    """The output of a heave-only law: its terms, and its command as a body wrench."""
+    wrench = heave_wrench(terms.command, meas.eta[3], meas.eta[4])
+    return ControlOutput(wrench, HEAVE_ONLY, (terms,), k_hat, saturated)
+
+
+class Controller(Protocol):
+    """The interface every controller offers the loop (see the module docstring)."""
+
+    name: str
+    axes: AxisSet
+
+    def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
+        """(Re)engage: restart internal state; the first output ~= ``applied_body`` when given."""
+
+    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
+        """One tick: the body wrench and the per-axis terms."""
+
+    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
+        """The body wrench actually delivered this tick (after allocation/saturation)."""
+
+    def gains(self) -> dict[str, Any]:
+        """The controller's gains, the keys of its registry schema."""

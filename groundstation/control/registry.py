@@ -1,0 +1,152 @@
+"""The controller registry: every controller declared once, with its gains schema and its factory.
+
+An entry (``ControllerSpec``) names the controller, says in one line what it
+is, lists its gains (``schema.Gain``: name, unit, range, meaning), gives its
+built-in default gains for a vehicle and builds it behind the controller
+interface (``interface.Controller``). The TOML gains files, ``--gain``, the
+operator's ``set_gains``, the TUI's gains editor, ``results.json`` and the
+README's gains table all read these entries. Adding a controller is one module
+(its law, its gains schema, its ``Controller`` class) plus one entry in
+``REGISTRY`` (see the README, "Adding a controller").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from groundstation.control import schema
+from groundstation.control.interface import Controller
+from groundstation.control.pd import PD_GAINS, PdController, PdGains
+from groundstation.control.pid import PID_GAINS, PidController, PidGains, default_pid_gains, heave_thrust_capacity_n
+from groundstation.control.rpd import RPD_GAINS, RpdController, RpdGains
+from groundstation.control.schema import GainsError
+from groundstation.control.tuning import pd_defaults, rpd_defaults
+from groundstation.core.model import heave_params
+from groundstation.core.params import VehicleParams
+from groundstation.core.types import HEAVE_ONLY, AxisSet
+
+class GainsRecord(Protocol):
+    """A law's gains record (e.g. ``PdGains``): checks itself when built, flattens by its schema's names."""
+
+    def as_dict(self) -> dict[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller, declared once.
+
+    Attributes:
+        name: its name on the command line, in TOML tables, logs and results (e.g. "rpd").
+        title: one line: what it is, with the paper's equations.
+        gains: its gains schema (every key it accepts, with unit, range and meaning).
+        record: a complete flat gains dict -> the law's gains record (which checks itself).
+        defaults: its built-in gains record for a vehicle.
+        build: ``build(params, record, axes)``: the controller on the nominal ``params``,
+            closing the loop on ``axes``.
+        axes: the axis sets it implements (today every entry: depth alone).
+    """
+
+    name: str
+    title: str
+    gains: schema.Schema
+    record: Callable[[Mapping[str, Any]], GainsRecord]
+    defaults: Callable[[VehicleParams], GainsRecord]
+    build: Callable[[VehicleParams, Any, AxisSet], Controller]
+    axes: tuple[AxisSet, ...] = (HEAVE_ONLY,)
+
+    def resolve(self, values: Mapping[str, Any], base: Mapping[str, Any] | None, path: str) -> GainsRecord:
+        """The gains record of ``base`` overridden by ``values``, checked against the schema and by
+        the record itself (cross-field rules, e.g. k_hat_initial <= k_hat_max).
+
+        Raises:
+            GainsError: naming ``path``, the key and the reason.
+        """
+        gains = schema.merge(self.gains, values, base, path)
+        try:
+            return self.record(gains)
+        except GainsError as err:
+            raise GainsError(path, err.key, err.reason) from None
+        except ValueError as err:
+            raise GainsError(path, schema.culprit(str(err), schema.names(self.gains)), str(err)) from None
+
+    def make(self, params: VehicleParams, gains: Mapping[str, Any] | None = None,
+             axes: AxisSet = HEAVE_ONLY, path: str = "(gains)") -> Controller:
+        """The controller with ``gains`` over its defaults for ``params``.
+
+        Raises:
+            GainsError: bad gains; ValueError: an axis set it does not implement.
+        """
+        if axes not in self.axes:
+            raise ValueError(f"{self.name} implements the axes {[','.join(a) for a in self.axes]}, "
+                             f"not {','.join(axes)}")
+        record = self.resolve(gains or {}, self.defaults(params).as_dict(), path)
+        return self.build(params, record, axes)
+
+
+def _pd(params: VehicleParams, gains: PdGains, axes: AxisSet) -> Controller:
+    return PdController(heave_params(params), gains)
+
+
+def _rpd(params: VehicleParams, gains: RpdGains, axes: AxisSet) -> Controller:
+    return RpdController(heave_params(params), gains)
+
+
+def _pid(params: VehicleParams, gains: PidGains, axes: AxisSet) -> Controller:
+    return PidController(gains, heave_params(params), min(heave_thrust_capacity_n(params)))
+
+
+REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
+    ControllerSpec("pd", "PD with model feed-forward (paper eq. 9, sign-corrected)",
+                   PD_GAINS, PdGains.of, pd_defaults, _pd),
+    ControllerSpec("rpd", "Robust PD: PD + SM-ESO disturbance observer + adaptive sign term (eqs. 20-28)",
+                   RPD_GAINS, RpdGains.of, rpd_defaults, _rpd),
+    ControllerSpec("pid", "ArduSub's depth hold: AC_PosControl's P -> PID -> PID cascade, scaled to the vehicle",
+                   PID_GAINS, PidGains.of, default_pid_gains, _pid),
+)}
+"""Every controller the loop can run, by name."""
+
+
+def names() -> tuple[str, ...]:
+    """The registered controller names, in declaration order."""
+    return tuple(REGISTRY)
+
+
+def spec(name: str, path: str = "--controller") -> ControllerSpec:
+    """The entry of ``name``.
+
+    Raises:
+        GainsError: unknown name (naming ``path`` and the choices).
+    """
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise GainsError(path, name, f"unknown controller; choose from {', '.join(REGISTRY)}") from None
+
+
+def make_controller(name: str, params: VehicleParams, gains: Mapping[str, Any] | None = None,
+                    axes: AxisSet = HEAVE_ONLY) -> Controller:
+    """The controller ``name`` on the nominal ``params``, with ``gains`` over its built-in defaults."""
+    return spec(name).make(params, gains, axes)
+
+
+def gains_table(params: VehicleParams) -> str:
+    """The README's gains table (Markdown): every gain of every controller, defaults for ``params``."""
+    lines = [f"| controller | gain | unit | range | default ({params.name}) | meaning |",
+             "|---|---|---|---|---|---|"]
+    for s in REGISTRY.values():
+        defaults = s.defaults(params).as_dict()
+        for g in s.gains:
+            cells = (s.name, f"`{g.name}`", g.unit, g.range_text(), _fmt(defaults[g.name]), g.doc)
+            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "inf" if math.isinf(value) else f"{value:.6g}"
+    return str(value)
