@@ -5,6 +5,9 @@ A trajectory is an initial depth and a sorted list of non-overlapping
 z_d, z_dot_d and z_ddot_d are continuous everywhere, as the feed-forward of
 eqs. 9 and 27 needs (design.md §6). Between moves the depth is held.
 
+``ReferencePlayer`` is the reference stage of the loop: the loaded trajectory,
+whether it runs and since when, and the hold set-point when it does not.
+
 Constructors: ``paper_profile`` (the paper's experiment: surface -> 0.3 m,
 hold 30 s, -> 0.2 m, hold to the end), ``hold``, ``steps``, ``waypoints`` and
 ``load_waypoints_csv``; ``parse_trajectory`` maps a command-line spec
@@ -105,11 +108,6 @@ class Trajectory:
         if t_s >= mv.end_s:
             return DepthReference(mv.to_m)
         return mv.sample(t_s)
-
-    @property
-    def final_m(self) -> float:
-        """Depth held after the last move, m."""
-        return self.moves[-1].to_m if self.moves else self.initial_m
 
 
 def _check_finite(what: str, value: float) -> None:
@@ -285,3 +283,68 @@ def _parse_hold(spec: str, duration_s: float | None) -> Trajectory:
     if duration_s is None:
         duration_s = values[1] if len(values) == 2 else 60.0
     return hold(values[0], duration_s)
+
+
+class ReferencePlayer:
+    """The loop's reference stage: plays a trajectory in control periods, or holds a depth.
+
+    Pure state and arithmetic (no clock): ``sample(dt_s)`` is called once per
+    armed tick and advances the trajectory's time by ``dt_s``.
+
+    Args:
+        spec: the trajectory spec it was loaded from (shown in the status).
+        trajectory: the trajectory.
+    """
+
+    __slots__ = ("spec", "trajectory", "running", "time_s", "hold_ref", "last", "started")
+
+    def __init__(self, spec: str, trajectory: Trajectory) -> None:
+        self.spec, self.trajectory = spec, trajectory
+        self.running = False
+        self.started = False
+        self.time_s = 0.0
+        self.hold_ref = DepthReference(0.0)
+        self.last = DepthReference(0.0)
+
+    def sample(self, dt_s: float) -> DepthReference:
+        """This tick's reference: the trajectory at its time (then advanced by ``dt_s``), or the hold."""
+        if self.running:
+            self.last = self.trajectory.sample(self.time_s)
+            self.time_s += dt_s
+        else:
+            self.last = self.hold_ref
+        return self.last
+
+    def start(self) -> None:
+        """Play the trajectory from its beginning."""
+        self.running, self.time_s, self.started = True, 0.0, True
+
+    def stop(self) -> float:
+        """Stop the trajectory and hold the depth it had reached; returns that depth, m."""
+        self.running = False
+        self.hold_ref = DepthReference(self.last.depth_m)
+        return self.last.depth_m
+
+    def halt(self) -> None:
+        """Stop the trajectory where it is, keeping the hold set-point (disarm, e-stop)."""
+        self.running = False
+
+    def set_hold(self, depth_m: float) -> None:
+        """The depth to hold when no trajectory runs (the trajectory itself stays loaded)."""
+        self.hold_ref = DepthReference(depth_m)
+
+    def hold(self, depth_m: float) -> None:
+        """Hold ``depth_m`` (the trajectory stops; a hold trajectory replaces it)."""
+        self.running = False
+        self.hold_ref = DepthReference(depth_m)
+        self.trajectory, self.spec = hold(depth_m), f"hold:{depth_m:.3f}"
+
+    def load(self, spec: str, trajectory: Trajectory) -> None:
+        """Load another trajectory (stopped; ``start`` plays it)."""
+        self.spec, self.trajectory, self.running = spec, trajectory, False
+
+    @property
+    def set_point_m(self) -> float:
+        """The depth a nudge moves: the trajectory's current one when it runs, else the hold."""
+        return self.last.depth_m if self.running else self.hold_ref.depth_m
+

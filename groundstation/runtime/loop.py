@@ -1,10 +1,15 @@
-"""The fixed-rate control loop: telemetry -> safety -> estimate -> reference ->
-controller -> allocation -> command -> record -> status.
+"""The fixed-rate control loop, the glue of the data's way:
 
-It owns time: real time on absolute deadlines (``timing.Ticker``), or lockstep
-with a simulator (each tick waits for the telemetry the previous command
-produced, so a run goes as fast as the simulator answers). It never waits on
-the operator: requests are drained once per tick from the operator port and
+    link -> safety -> estimate -> reference -> control law -> allocation -> link
+
+``tick`` takes the newest telemetry, passes each stage's result to the next
+(the stages are the pure parts in ``groundstation.control`` and
+``runtime.safety``) and returns an immutable ``TickRecord`` of all of it, which
+the recorder and the status consume. The loop owns time: real time on absolute
+deadlines (``timing.Ticker``), or lockstep with a simulator (each tick waits
+for the telemetry the previous command produced, so a run goes as fast as the
+simulator answers). It never waits on the operator: requests are drained once
+per tick from the operator port (their handlers are ``runtime.commands``) and
 status is handed to it without blocking.
 """
 
@@ -20,21 +25,18 @@ from typing import Any, Protocol
 
 from drivers.link import VehicleLink
 from groundstation.control import allocation
-from groundstation.control.estimator import DepthRateEstimator, DifferentiatorParams
-from groundstation.control.interface import (
-    IDLE,
-    ControlOutput,
-    Controller,
-    PoseMeasurement,
-    delivered_heave_n,
-    heave_wrench,
-)
-from groundstation.control.reference import Trajectory, TrajectoryError, hold, parse_trajectory
+from groundstation.control.allocation import AllocationResult
+from groundstation.control.estimator import DifferentiatorParams, PoseEstimator
+from groundstation.control.interface import ControlOutput, Controller, PoseMeasurement, delivered_heave_n, heave_wrench
+from groundstation.control.reference import ReferencePlayer, parse_trajectory
+from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import DepthReference, PoseReference, Telemetry, ThrusterCommand
+from groundstation.core.types import PoseReference, Telemetry, ThrusterCommand
+from groundstation.runtime import commands
 from groundstation.runtime.recorder import Recorder
-from groundstation.runtime.status import build_status
 from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
+from groundstation.runtime.status import LoopView, build_status
+from groundstation.runtime.tick import TickRecord, before_first_tick
 from groundstation.runtime.timing import LatenessStats, Ticker
 
 BUMPLESS_TAU_S = 1.0
@@ -136,50 +138,71 @@ class ControlLoop:
         self.controller = make_controller(cfg.controller, None)
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
-        self.estimator = DepthRateEstimator(cfg.estimator)
-        self.trajectory_spec = cfg.trajectory
-        self.trajectory: Trajectory = parse_trajectory(cfg.trajectory)
-        self.trajectory_running = False
-        self._trajectory_started = False
-        self.trajectory_t_s = 0.0
-        self.hold_ref = DepthReference(0.0)
+        self.heave_mass_kg = heave_params(params).mass_kg
+        self.estimator = PoseEstimator(cfg.estimator)
+        self.reference = ReferencePlayer(cfg.trajectory, parse_trajectory(cfg.trajectory))
         self.stats = LatenessStats()
         self.tick_count = 0
         self.t_s = 0.0
-        self.last_force_n = 0.0
         self.bumpless_offset_n = 0.0
-        self.info: ControlOutput | None = None
-        self.ref = DepthReference(0.0)
-        self.applied_body: tuple[float, ...] = (0.0,) * 6
-        self.commands: tuple[float, ...] = (0.0,) * params.n_thrusters
-        self.saturated = False
         self.alarm: dict[str, Any] | None = None
         self.failsafe_count = 0
-        self._last_depth_stamp = math.nan
-        self._telemetry: Telemetry | None = None
+        self.last = before_first_tick(cfg.controller, params.n_thrusters, self.safety.reason)
         self._events: list[str] = []
         self._next_status_s = 0.0
         self.stop_requested = threading.Event()
         self.started_s = clock()
         self._lockstep_seq = -1
 
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        """The controllers the operator may select."""
+        return self.cfg.controllers
+
+    def latest_telemetry(self) -> Telemetry | None:
+        """The link's newest sample (an arm request checks it)."""
+        return self.link.latest()
+
+    def active_gains(self) -> dict[str, Any]:
+        """The active controller's gains (its registry schema's keys)."""
+        return self.controller.gains()
+
+    @property
+    def last_force_n(self) -> float:
+        """Earth heave force the allocation delivered at the last tick, N."""
+        return self.last.heave_force_alloc_n
+
     # ---- the tick -----------------------------------------------------------------
-    def tick(self, telemetry: Telemetry | None, now_s: float, late_us: float = 0.0) -> None:
-        """One control period with the given newest telemetry (None = nothing usable)."""
+    def tick(self, telemetry: Telemetry | None, now_s: float, late_us: float = 0.0) -> TickRecord:
+        """One control period with the given newest telemetry (None = nothing usable); returns its record."""
         self._drain_operator(now_s)
-        problem = self._problem(telemetry, now_s)
-        self._note(self.safety.update(problem))
+        problem = self.problem(telemetry, now_s)
+        self.note(self.safety.update(problem))
         if problem is None and telemetry is not None:
-            self._estimate(telemetry)
-            self._telemetry = telemetry
-        force_n, wrench = self._heave_force()
-        self._allocate_and_send(force_n, wrench, telemetry)
-        self._record(telemetry, now_s, late_us, force_n)
-        self._publish_status(now_s)
+            self.estimator.update(telemetry)
+        estimate = self.estimator.measurement()
+        out, force_n, wrench = self._control(estimate)
+        alloc, delivered_n = self._allocate(force_n, wrench, estimate)
+        command = ThrusterCommand(self.tick_count, alloc.commands if alloc is not None else
+                                  (0.0,) * self.params.n_thrusters, telemetry.seq if telemetry is not None else -1,
+                                  alloc is not None)
+        self.link.send(command)
+        self.last = record = TickRecord(
+            self.tick_count, self.t_s, round(late_us, 1), telemetry,
+            (now_s - telemetry.received_s) if telemetry is not None else math.nan,
+            self.truth_depth(telemetry.seq) if self.truth_depth is not None and telemetry is not None else math.nan,
+            self.safety.state.value, self.safety.reason, self.controller_name, estimate, self.reference.last, out,
+            force_n, alloc, delivered_n, command, tuple(self._events))
+        self._events.clear()
+        if self.recorder is not None:
+            self.recorder.write_tick(record)
+        self._publish_status()
         self.tick_count += 1
         self.t_s += self.period_s
+        return record
 
-    def _problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
+    def problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
+        """Why ``telemetry`` must not be used for control now, or None (``safety.telemetry_problem``)."""
         if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
         if self.cfg.lockstep and telemetry is not None:
@@ -189,232 +212,101 @@ class ControlLoop:
             now_s = telemetry.received_s
         return telemetry_problem(telemetry, now_s, self.cfg.safety)
 
-    def _estimate(self, t: Telemetry) -> None:
-        """Fuse a new depth sample, in the sensor's own time (stamps), once per sample.
-
-        Ticks without a new sample keep the estimate of the last sample: the
-        estimator runs in sample time, so irregular or missing samples are exact.
-        """
-        if t.depth_stamp_s == self._last_depth_stamp:
-            return
-        if math.isnan(self._last_depth_stamp) or t.depth_stamp_s < self._last_depth_stamp:
-            self.estimator.reset(t.depth_m)  # first sample, or a restarted vehicle clock
-        else:
-            self.estimator.update(t.depth_m, t.depth_stamp_s - self._last_depth_stamp)
-        self._last_depth_stamp = t.depth_stamp_s
-
-    def measurement(self) -> PoseMeasurement:
-        """The current state estimate as the controller sees it."""
-        t = self._telemetry
-        roll, pitch = (t.roll_rad, t.pitch_rad) if t is not None else (0.0, 0.0)
-        return PoseMeasurement.heave(self.estimator.depth_m, self.estimator.depth_rate_m_s, roll, pitch)
-
-    def _reference(self) -> DepthReference:
-        if self.trajectory_running:
-            ref = self.trajectory.sample(self.trajectory_t_s)
-            self.trajectory_t_s += self.period_s
-            return ref
-        return self.hold_ref
-
-    def _heave_force(self) -> tuple[float, tuple[float, ...]]:
-        """(earth heave force commanded, N; body wrench to allocate)."""
-        roll, pitch = self._attitude()
+    def _control(self, estimate: PoseMeasurement) -> tuple[ControlOutput | None, float, tuple[float, ...]]:
+        """The controller's step when ARMED (else the failsafe action or nothing): (its output,
+        the earth heave force commanded with the bumpless offset, N; the body wrench to allocate)."""
+        roll, pitch = self.estimator.attitude
         if self.safety.state == SafetyState.ARMED:
-            self.ref = self._reference()
-            self.info = out = self.controller.step(self.measurement(), PoseReference.heave(self.ref), self.period_s)
+            ref = PoseReference.heave(self.reference.sample(self.period_s))
+            out = self.controller.step(estimate, ref, self.period_s)
             self.bumpless_offset_n *= math.exp(-self.period_s / BUMPLESS_TAU_S)
             offset = heave_wrench(self.bumpless_offset_n, roll, pitch)
-            return out.heave.command + self.bumpless_offset_n, tuple(a + b for a, b in zip(out.wrench_body, offset))
-        self.info = None
+            wrench = tuple(a + b for a, b in zip(out.wrench_body, offset))
+            return out, out.heave.command + self.bumpless_offset_n, wrench
         force = 0.0
         if self.safety.state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
             force = -self.cfg.safety.surface_force_n
-        return force, heave_wrench(force, roll, pitch)
+        return None, force, heave_wrench(force, roll, pitch)
 
-    def _attitude(self) -> tuple[float, float]:
-        t = self._telemetry
-        return (t.roll_rad, t.pitch_rad) if t is not None else (0.0, 0.0)
-
-    def _allocate_and_send(self, force_n: float, wrench: tuple[float, ...], telemetry: Telemetry | None) -> None:
-        thrust_on = self.safety.state != SafetyState.DISARMED and force_n != 0.0
-        if thrust_on:
-            result = allocation.allocate(self.allocator, wrench)
-            self.commands, self.saturated = result.commands, result.saturated
-            self.applied_body = tuple(result.achieved_wrench.tolist())
-            achieved = delivered_heave_n(self.applied_body, *self._attitude())
-        else:
-            self.commands, self.saturated, achieved = (0.0,) * self.params.n_thrusters, False, 0.0
-            self.applied_body = (0.0,) * 6
+    def _allocate(self, force_n: float, wrench: tuple[float, ...],
+                  estimate: PoseMeasurement) -> tuple[AllocationResult | None, float]:
+        """Thruster forces for the wrench (None: thrust off), and the earth heave force they deliver."""
+        if self.safety.state == SafetyState.DISARMED or force_n == 0.0:
+            if self.safety.state == SafetyState.ARMED:
+                self.controller.notify_applied((0.0,) * 6, False)
+            return None, 0.0
+        result = allocation.allocate(self.allocator, wrench)
+        applied = tuple(result.achieved_wrench.tolist())
         if self.safety.state == SafetyState.ARMED:
-            self.controller.notify_applied(self.applied_body, self.saturated)
-        self.last_force_n = achieved
-        seq = telemetry.seq if telemetry is not None else -1
-        self.link.send(ThrusterCommand(self.tick_count, self.commands, seq, thrust_on))
+            self.controller.notify_applied(applied, result.saturated)
+        return result, delivered_heave_n(applied, estimate.eta[3], estimate.eta[4])
 
-    def _record(self, t: Telemetry | None, now_s: float, late_us: float, force_n: float) -> None:
-        if self.recorder is None:
-            return
-        info, ref = self.info, self.ref
-        z = info.heave if info is not None else IDLE
-        k_hat = info.k_hat if info is not None else 0.0
-        nan = math.nan
-        depth = t.depth_m if t is not None else nan
-        att = (t.roll_rad, t.pitch_rad, t.yaw_rad) if t is not None else (nan, nan, nan)
-        truth = self.truth_depth(t.seq) if self.truth_depth is not None and t is not None else nan
-        values = (
-            self.tick_count, round(late_us, 1), self.safety.state.value, self.controller_name,
-            ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2,
-            depth, self.estimator.depth_m, self.estimator.depth_rate_m_s, *att,
-            z.error, z.error_rate, z.feedforward, z.p_term, z.d_term,
-            z.disturbance_term, z.sign_term, z.disturbance_est, k_hat,
-            force_n, self.last_force_n, self.saturated,
-            t.seq if t is not None else -1, (now_s - t.received_s) if t is not None else nan, truth,
-        )
-        self.recorder.write(self.t_s, values, self.commands, "; ".join(self._events))
-        self._events.clear()
-
-    # ---- safety and operator ------------------------------------------------------
-    def _note(self, tr: Transition | None) -> None:
+    # ---- modes the operator commands change (handlers: runtime.commands) -----------
+    def note(self, tr: Transition | None) -> None:
+        """Record a safety transition; entering FAILSAFE stops the trajectory and raises the alarm."""
         if tr is None:
             return
         self._events.append(f"{tr.old.value}->{tr.new.value}: {tr.reason}")
         if tr.new == SafetyState.FAILSAFE:
             self.failsafe_count += 1
-            if self.trajectory_running:  # the reference freezes: say so, and hold where it stopped
-                self.trajectory_running = False
-                self.hold_ref = DepthReference(self.ref.depth_m)
-            self.alarm = {"text": f"FAILSAFE: {tr.reason}", "since_s": self.t_s, "acked": False}
+            if self.reference.running:  # the reference freezes: say so, and hold where it stopped
+                self.reference.stop()
+            self.raise_alarm(f"FAILSAFE: {tr.reason}")
+
+    def raise_alarm(self, text: str) -> None:
+        """Show ``text`` in the operator's alarm banner until acknowledged."""
+        self.alarm = {"text": text, "since_s": self.t_s, "acked": False}
+
+    def engage(self, bumpless: bool) -> None:
+        """(Re)engage the active controller.
+
+        A fresh engagement (arm) restarts it, holds the depth it finds and, on the first
+        arm only, starts the trajectory. A bumpless one (a switch or new gains while
+        ARMED) starts it at the wrench being applied.
+        """
+        meas = self.estimator.measurement()
+        if not bumpless:
+            self.controller.reset(meas, None)
+            self.bumpless_offset_n = 0.0
+            self.reference.set_hold(meas.depth_m)
+            if self.cfg.start_trajectory and not self.reference.started:
+                self.reference.start()  # first arm only: a re-arm holds the depth it finds
+            return
+        previous = self.last.heave_force_alloc_n
+        applied = tuple(self.last.allocation.achieved_wrench.tolist()) if self.last.allocation else (0.0,) * 6
+        self.controller.reset(meas, applied)
+        # Controllers with state (RPD, PID) start at ``previous`` by themselves; a stateless
+        # one (PD) cannot, so whatever step remains is hidden by a decaying offset. The probe
+        # steps a copy, so the controller's own state is not advanced twice.
+        probe = copy.deepcopy(self.controller).step(meas, PoseReference.heave(self.reference.last), self.period_s)
+        self.bumpless_offset_n = previous - probe.heave.command
+
+    def use_controller(self, name: str, gains: Mapping[str, Any] | None) -> None:
+        """Make controller ``name`` (with ``gains`` over its configured ones) the active one,
+        bumpless when ARMED.
+
+        Raises:
+            ValueError: the factory refused the name or the gains (ConfigError says which).
+        """
+        self.controller = self._make_controller(name, gains)
+        self.controller_name = name
+        if self.safety.state == SafetyState.ARMED:
+            self.engage(bumpless=True)
 
     def _drain_operator(self, now_s: float) -> None:
         if self.operator is None:
             return
         for req in self.operator.poll():
-            try:
-                ok, reason = self.handle(req.cmd, req.args, now_s)
-            except (ValueError, KeyError, TypeError) as err:
-                ok, reason = False, f"bad request: {err}"
+            ok, reason = self.handle(req.cmd, req.args, now_s)
             self._events.append(f"operator {req.cmd}: {'ok' if ok else 'refused'} {reason}")
             req.respond(ok, reason)
 
     def handle(self, cmd: str, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        """Apply one operator request; returns (accepted, reason)."""
-        handler = getattr(self, f"_cmd_{cmd}", None)
-        if handler is None:
-            return False, f"unknown command {cmd!r}"
-        return handler(args, now_s)
-
-    def _cmd_arm(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        problem = self._problem(self.link.latest(), now_s)
-        ok, reason, tr = self.safety.request_arm(problem)
-        if tr is not None:
-            self._note(tr)
-            self._engage(bumpless=False)
-        return ok, reason
-
-    def _engage(self, bumpless: bool) -> None:
-        meas = self.measurement()
-        if not bumpless:
-            self.controller.reset(meas, None)
-            self.bumpless_offset_n = 0.0
-            self.hold_ref = DepthReference(meas.depth_m)
-            if self.cfg.start_trajectory and not self._trajectory_started:
-                self._start_trajectory()  # first arm only: a re-arm holds the depth it finds
-            return
-        previous = self.last_force_n
-        self.controller.reset(meas, self.applied_body)
-        # Controllers with state (RPD, PID) start at ``previous`` by themselves; a stateless
-        # one (PD) cannot, so whatever step remains is hidden by a decaying offset. The probe
-        # steps a copy, so the controller's own state is not advanced twice.
-        probe = copy.deepcopy(self.controller).step(meas, PoseReference.heave(self.ref), self.period_s)
-        self.bumpless_offset_n = previous - probe.heave.command
-
-    def _start_trajectory(self) -> None:
-        self.trajectory_running, self.trajectory_t_s = True, 0.0
-        self._trajectory_started = True
-
-    def _cmd_disarm(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        self._note(self.safety.disarm())
-        self.trajectory_running = False
-        return True, "disarmed"
-
-    def _cmd_estop(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        self._note(self.safety.disarm("E-STOP"))
-        self.trajectory_running = False
-        self.alarm = {"text": "E-STOP: thrust zero, disarmed", "since_s": self.t_s, "acked": False}
-        return True, "e-stop: thrust zero, disarmed"
-
-    def _cmd_set_controller(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        name = str(args["name"])
-        if name not in self.cfg.controllers:
-            return False, f"unknown controller {name!r}; choose from {', '.join(self.cfg.controllers)}"
-        if name == self.controller_name:
-            return True, f"already {name}"
-        self.controller = self._make_controller(name, None)
-        self.controller_name = name
-        if self.safety.state == SafetyState.ARMED:
-            self._engage(bumpless=True)
-        return True, f"switched to {name}"
-
-    def _cmd_set_gains(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        gains = {str(k): v for k, v in dict(args["gains"]).items()}
-        # On top of the active controller's own gains, so earlier edits are kept.
-        self.controller = self._make_controller(self.controller_name, {**self.controller.gains(), **gains})
-        if self.safety.state == SafetyState.ARMED:
-            self._engage(bumpless=True)
-        return True, f"gains set: {', '.join(f'{k}={v}' for k, v in gains.items())}"
-
-    def _cmd_set_reference(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        spec = str(args["trajectory"])
-        try:
-            self.trajectory = parse_trajectory(spec)
-        except (TrajectoryError, OSError) as err:
-            return False, str(err)
-        self.trajectory_spec, self.trajectory_running = spec, False
-        return True, f"trajectory {spec} loaded (start it to run)"
-
-    def _cmd_start_trajectory(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        if self.safety.state != SafetyState.ARMED:
-            return False, f"cannot start the trajectory while {self.safety.state.value}"
-        self._start_trajectory()
-        return True, f"trajectory {self.trajectory_spec} started"
-
-    def _cmd_stop_trajectory(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        self.trajectory_running = False
-        self.hold_ref = DepthReference(self.ref.depth_m)
-        return True, f"holding {self.ref.depth_m:.3f} m"
-
-    def _cmd_hold(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        depth = float(args.get("depth_m", self.estimator.depth_m))
-        if not math.isfinite(depth):
-            return False, "no depth estimate to hold"
-        self.trajectory_running = False
-        self.hold_ref = DepthReference(depth)
-        self.trajectory = hold(depth)
-        self.trajectory_spec = f"hold:{depth:.3f}"
-        return True, f"holding {depth:.3f} m"
-
-    def _cmd_nudge(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        delta = float(args["delta_m"])
-        if not math.isfinite(delta) or abs(delta) > 1.0:
-            return False, f"nudge {delta} m refused (|delta| <= 1 m)"
-        base = self.ref.depth_m if self.trajectory_running else self.hold_ref.depth_m
-        return self._cmd_hold({"depth_m": base + delta}, now_s)
-
-    def _cmd_ack_alarm(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        if self.alarm is None:
-            return True, "no alarm"
-        self.alarm = None
-        return True, "alarm acknowledged"
-
-    def _cmd_shutdown(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        self.stop_requested.set()
-        return True, "loop stopping"
-
-    def _cmd_status(self, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        return True, self.safety.state.value
+        """Apply one operator request (``runtime.commands``); returns (accepted, reason)."""
+        return commands.handle(self, cmd, args, now_s)
 
     # ---- status -------------------------------------------------------------------
-    def _publish_status(self, now_s: float) -> None:
+    def _publish_status(self) -> None:
         if self.operator is None or self.t_s < self._next_status_s:
             return
         self._next_status_s = self.t_s + 1.0 / self.cfg.status_rate_hz
@@ -422,7 +314,20 @@ class ControlLoop:
 
     def status(self) -> dict[str, Any]:
         """The status record the TUI shows (fields in ``groundstation.runtime.status``)."""
-        return build_status(self)
+        return build_status(self.last, self.view())
+
+    def view(self) -> LoopView:
+        """What the status shows besides the last tick: settings, modes, counters."""
+        s, elapsed, ref = self.stats, self.clock() - self.started_s, self.reference
+        return LoopView(
+            vehicle_id=self.cfg.vehicle_id, vehicle_name=self.cfg.vehicle_name or self.params.name,
+            rate_hz=self.cfg.rate_hz, controllers=self.cfg.controllers, trajectory=ref.spec,
+            trajectory_running=ref.running, trajectory_time_s=ref.time_s, gains=self.controller.gains(),
+            link=self.link.stats(), ticks=s.ticks, missed=s.missed,
+            achieved_hz=s.ticks / elapsed if elapsed > 0 else 0.0, p50_late_us=s.percentile(50),
+            p99_late_us=s.percentile(99), max_late_us=s.max_late_us, alarm=self.alarm,
+            log_path=str(self.recorder.path) if self.recorder is not None else None,
+            heave_mass_kg=self.heave_mass_kg)
 
     # ---- running ------------------------------------------------------------------
     def run(self, duration_s: float | None = None) -> LoopSummary:

@@ -18,6 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
+from groundstation.runtime.tick import TickRecord
+
 LOG_MAGIC = "# rpd-groundstation log v1"
 
 BASE_COLUMNS: tuple[tuple[str, str], ...] = (
@@ -80,6 +82,10 @@ class Recorder:
             self._file.flush()
             self._last_flush_s = t_s
 
+    def write_tick(self, r: TickRecord) -> None:
+        """Append the row of one tick record (``BASE_COLUMNS``, commands, events)."""
+        self.write(r.t_s, row_values(r), r.command.commands, "; ".join(r.events))
+
     def close(self) -> None:
         """Flush and close (idempotent)."""
         if self._file is not None:
@@ -92,6 +98,20 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def row_values(r: TickRecord) -> tuple[object, ...]:
+    """The ``BASE_COLUMNS`` after ``t_s`` of one tick record."""
+    t, z, ref, est = r.telemetry, r.heave, r.reference, r.estimate
+    nan = math.nan
+    measured = (t.depth_m, t.roll_rad, t.pitch_rad, t.yaw_rad) if t is not None else (nan, nan, nan, nan)
+    return (
+        r.tick, r.late_us, r.state, r.controller, ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2,
+        measured[0], est.depth_m, est.depth_rate_m_s, *measured[1:],
+        z.error, z.error_rate, z.feedforward, z.p_term, z.d_term, z.disturbance_term, z.sign_term,
+        z.disturbance_est, r.k_hat, r.heave_force_cmd_n, r.heave_force_alloc_n, r.saturated,
+        t.seq if t is not None else -1, r.telemetry_age_s, r.truth_depth_m,
+    )
 
 
 def _fmt(v: object) -> str:

@@ -18,14 +18,35 @@ force, ``m_z * d_hat`` (N, positive down): extra buoyancy shows as negative.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
-from groundstation.control.interface import IDLE, ControlOutput
+from groundstation.core.types import LinkStats
+from groundstation.runtime.tick import TickRecord
 
-from groundstation.core.model import heave_params
 
-if TYPE_CHECKING:
-    from groundstation.runtime.loop import ControlLoop
+@dataclass(frozen=True, slots=True)
+class LoopView:
+    """What the status shows besides the last tick: the loop's settings, modes and counters."""
+
+    vehicle_id: str
+    vehicle_name: str
+    rate_hz: float
+    controllers: tuple[str, ...]
+    trajectory: str
+    trajectory_running: bool
+    trajectory_time_s: float
+    gains: dict[str, Any]
+    link: LinkStats
+    ticks: int
+    missed: int
+    achieved_hz: float
+    p50_late_us: float
+    p99_late_us: float
+    max_late_us: float
+    alarm: dict[str, Any] | None
+    log_path: str | None
+    heave_mass_kg: float
 
 
 def _finite(x: float) -> float | None:
@@ -43,60 +64,52 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
-def heave_info(out: ControlOutput | None) -> dict[str, Any]:
+def heave_info(r: TickRecord) -> dict[str, Any]:
     """The controller's heave terms by the status record's names (zeros when no controller ran)."""
-    z = out.heave if out is not None else IDLE
+    z = r.heave
     return {"feedforward_n": z.feedforward, "p_term_n": z.p_term, "d_term_n": z.d_term,
             "disturbance_term_n": z.disturbance_term, "sign_term_n": z.sign_term,
-            "disturbance_est_m_s2": z.disturbance_est, "k_hat": out.k_hat if out is not None else 0.0,
-            "error_m": z.error, "error_rate_m_s": z.error_rate,
-            "saturated": out.saturated if out is not None else False}
+            "disturbance_est_m_s2": z.disturbance_est, "k_hat": r.k_hat, "error_m": z.error,
+            "error_rate_m_s": z.error_rate, "saturated": r.control.saturated if r.control else False}
 
 
-def build_status(loop: "ControlLoop") -> dict[str, Any]:
-    """Assemble the status record from the loop's current state."""
-    link = loop.link.stats()
-    s = loop.stats
-    hp = heave_params(loop.params)
-    info = heave_info(loop.info)
-    elapsed = loop.clock() - loop.started_s
+def build_status(r: TickRecord, v: LoopView) -> dict[str, Any]:
+    """The status record of the tick ``r`` with the loop's view ``v``."""
+    info, link = heave_info(r), v.link
     return _clean({
-        "t_s": loop.t_s,
-        "seq": loop.tick_count,
-        "id": loop.cfg.vehicle_id,
-        "vehicle": loop.cfg.vehicle_name or loop.params.name,
-        "state": loop.safety.state.value,
-        "reason": loop.safety.reason,
-        "controller": loop.controller_name,
-        "controllers": list(loop.cfg.controllers),
-        "trajectory": loop.trajectory_spec,
-        "trajectory_running": loop.trajectory_running,
-        "trajectory_time_s": loop.trajectory_t_s,
-        "ref_depth_m": loop.ref.depth_m,
-        "depth_m": _finite(loop.estimator.depth_m),
-        "depth_rate_m_s": _finite(loop.estimator.depth_rate_m_s),
+        "t_s": r.t_s,
+        "seq": r.tick,
+        "id": v.vehicle_id,
+        "vehicle": v.vehicle_name,
+        "state": r.state,
+        "reason": r.reason,
+        "controller": r.controller,
+        "controllers": list(v.controllers),
+        "trajectory": v.trajectory,
+        "trajectory_running": v.trajectory_running,
+        "trajectory_time_s": v.trajectory_time_s,
+        "ref_depth_m": r.reference.depth_m,
+        "depth_m": _finite(r.estimate.depth_m),
+        "depth_rate_m_s": _finite(r.estimate.depth_rate_m_s),
         "error_m": info["error_m"],
-        "heave_force_n": loop.last_force_n,
-        "saturated": loop.saturated,
+        "heave_force_n": r.heave_force_alloc_n,
+        "saturated": r.saturated,
         # Xi_hat is an acceleration (eq. 26); times the heave mass it is the force offset
         # the observer attributes to disturbance (e.g. extra buoyancy, N, positive down).
-        "disturbance_est_n": hp.mass_kg * info["disturbance_est_m_s2"],
+        "disturbance_est_n": v.heave_mass_kg * info["disturbance_est_m_s2"],
         "k_hat": info["k_hat"],
         "info": info,
-        "commands": list(loop.commands),
-        "gains": loop.controller.gains(),
+        "commands": list(r.command.commands),
+        "gains": v.gains,
         "link": {
             "connected": link.connected, "rate_hz": link.rate_hz,
             "sample_age_s": _finite(link.sample_age_s), "received": link.received,
             "rejected": link.rejected, "dropped": link.dropped, "sent": link.sent,
         },
         "loop": {
-            "rate_hz": loop.cfg.rate_hz,
-            "achieved_hz": s.ticks / elapsed if elapsed > 0 else 0.0,
-            "ticks": s.ticks, "missed": s.missed,
-            "p50_late_us": s.percentile(50), "p99_late_us": s.percentile(99),
-            "max_late_us": s.max_late_us,
+            "rate_hz": v.rate_hz, "achieved_hz": v.achieved_hz, "ticks": v.ticks, "missed": v.missed,
+            "p50_late_us": v.p50_late_us, "p99_late_us": v.p99_late_us, "max_late_us": v.max_late_us,
         },
-        "alarm": loop.alarm,
-        "log_path": str(loop.recorder.path) if loop.recorder is not None else None,
+        "alarm": v.alarm,
+        "log_path": v.log_path,
     })
