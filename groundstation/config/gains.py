@@ -28,11 +28,13 @@ from groundstation.control.interface import Controller
 from groundstation.control.registry import GainsRecord
 from groundstation.control.schema import GainsError
 from groundstation.core.params import VehicleParams
+from groundstation.core.types import HEAVE_ONLY, AxisSet, parse_axes
 
 CONTROLLERS_DIR = CONFIG_DIR / "controllers"
 
-MakeController = Callable[[str, Mapping[str, Any] | None], Controller]
-"""``make(name, overrides)``: a registered controller with the vehicle's gains, ``overrides`` on top."""
+MakeController = Callable[..., Controller]
+"""``make(name, overrides, axes="z")``: a registered controller with the vehicle's gains, ``overrides``
+on top, closing the loop on ``axes``."""
 
 
 def gains_path_for(vehicle: str) -> Path | None:
@@ -102,12 +104,16 @@ def controller_factory(params: VehicleParams, vehicle: str,
     path = Path(gains_path) if gains_path is not None else gains_path_for(vehicle)
     loaded = load_gains(params, path)
 
-    def make(name: str, overrides: Mapping[str, Any] | None = None) -> Controller:
+    def make(name: str, overrides: Mapping[str, Any] | None = None, axes: str | AxisSet = HEAVE_ONLY) -> Controller:
         try:
             spec = registry.spec(name)
             record = spec.resolve(overrides or {}, loaded[name].as_dict(), "--gain")
         except GainsError as err:
             raise ConfigError(err.path, err.key, err.reason) from None
-        return spec.build(params, record, spec.axes[0])
+        axes = parse_axes(axes)
+        if axes not in spec.axes:
+            raise ConfigError("--axes", ",".join(axes), f"{name} implements "
+                              f"{' | '.join(','.join(a) for a in spec.axes)}")
+        return spec.build(params, record, axes)
 
     return make, registry.names()

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from groundstation.core.frames import down_row
 from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference
@@ -69,11 +69,11 @@ class PoseMeasurement:
                    for i, a in enumerate(AXES) if a in axes)
 
 
-@dataclass(frozen=True, slots=True)
-class AxisTerms:
+class AxisTerms(NamedTuple):
     """One axis of one controller step, earth frame (N or N m; m or rad).
 
-    ``command`` is the earth-frame force (moment) asked of this axis, before the
+    A NamedTuple (cheap to build: a six-axis step makes six per tick). ``command``
+    is the earth-frame force (moment) asked of this axis, before the
     allocation. For PD and RPD it is ``feedforward + p_term + d_term +
     disturbance_term + sign_term``; PID reports its integrator as the
     disturbance term.
@@ -105,8 +105,7 @@ IDLE = AxisTerms()
 """The terms of an axis no controller is driving."""
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """The result of one controller step.
 
     Attributes:
@@ -125,7 +124,7 @@ class ControlOutput:
 
     def axis(self, name: str) -> AxisTerms:
         """The terms of axis ``name`` (``IDLE`` when the controller does not drive it)."""
-        return self.terms[self.axes.index(name)] if name in self.axes else IDLE
+        return self.terms[self.axes.index(name)] if name in self.axes else AxisTerms()
 
     @property
     def heave(self) -> AxisTerms:

@@ -1,22 +1,20 @@
-"""PD trajectory tracking with model feed-forward (paper eq. 9, corrected; design.md §3).
+"""PD trajectory tracking with model feed-forward (paper eq. 9, corrected; design.md §3): its gains.
 
     e = eta - eta_d,  e_dot = eta_dot - eta_dot_d
     tau_eta = M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta - Kp e - Kd e_dot
     tau     = J^T tau_eta
 
 The paper prints ``tau = -J^T [... + Kp e + Kd e_dot]``; the closed loop it
-derives (eq. 10) needs the signs above. Matrices are the *nominal* ones (the
-hats of eq. 7), evaluated at the measured state; they come from the one model
-(``core.model``, ``core.model_earth``).
+derives (eq. 10) needs the signs above. The law itself is ``control.law``
+(eq. 27 with the observer and the sign term off: one implementation of both
+laws), on a model view (``control.views``): the heave reduction for the axis
+set ``z`` (design.md §6: tau_z = m_z z_dd_d + d(w) z_dot_d + g_z - Kp e - Kd
+e_dot, positive force down), the full earth-frame model for the others.
 
-Two paths share the law:
-
-* heave (the paper's experiment, design.md §6): plain floats,
-  ``tau_z = m_z z_dd_d + d(w) z_dot_d + g_z - Kp e - Kd e_dot`` with d(w) the
-  heave damping of the model at the measured rate w and ``g_z = B - W``
-  (C_eta has no heave-only term). Positive force is down (+z).
-* 6-DOF: RPD with the observer, gamma and K_hat at zero (``rpd.rpd6_step``;
-  ``rpd.pd_only`` makes those gains), so the law has one implementation.
+This module declares the PD's gains: a diagonal Kp and Kd, one pair per pose
+axis. Depth keeps the names it always had (``kp_n_m``, ``kd_n_s_m``); the other
+axes carry their name (``kp_yaw_nm_rad`` ...). A controller reports the gains of
+its active axes only.
 
 Symbols: eta = [x, y, z, roll, pitch, yaw] (m, rad), eta_dot its rate,
 tau_eta the earth-frame wrench (N, N m), tau the body wrench.
@@ -24,134 +22,95 @@ tau_eta the earth-frame wrench (N, N m), tau the body wrench.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from groundstation.control import schema
-from groundstation.control.interface import AxisTerms, ControlOutput, PoseMeasurement, Vec, heave_output
 from groundstation.control.schema import Gain
-from groundstation.core.model import HeaveParams, heave_damping_n_s_m
-from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
+from groundstation.core.types import AXES
 
-FloatArray = NDArray[np.float64]
+Vec = tuple[float, ...]
 
-PD_GAINS: schema.Schema = (
-    Gain("kp_n_m", "N/m", "Kp, force per depth error (eq. 9)", low=0.0, low_open=True),
-    Gain("kd_n_s_m", "N s/m", "Kd, force per depth-rate error (eq. 9)", low=0.0),
-)
-"""The heave PD's gains."""
+_LINEAR = ("N/m", "N s/m", "force per {what} error", "m")
+_ANGULAR = ("N m/rad", "N m s/rad", "moment per {what} error", "rad")
+
+
+def gain_names(axis: str) -> tuple[str, str]:
+    """(Kp name, Kd name) of ``axis``: ``kp_n_m`` / ``kd_n_s_m`` for depth, e.g.
+    ``kp_x_n_m`` / ``kd_x_n_s_m`` and ``kp_yaw_nm_rad`` / ``kd_yaw_nm_s_rad`` for the others."""
+    if axis == "z":
+        return "kp_n_m", "kd_n_s_m"
+    if AXES.index(axis) < 3:
+        return f"kp_{axis}_n_m", f"kd_{axis}_n_s_m"
+    return f"kp_{axis}_nm_rad", f"kd_{axis}_nm_s_rad"
+
+
+def _axis_gains(axis: str) -> schema.Schema:
+    kp_unit, kd_unit, doc, _ = _LINEAR if AXES.index(axis) < 3 else _ANGULAR
+    what = "depth" if axis == "z" else axis
+    kp, kd = gain_names(axis)
+    return (Gain(kp, kp_unit, f"Kp, {doc.format(what=what)} (eq. 9)", low=0.0, low_open=True, axis=axis),
+            Gain(kd, kd_unit, f"Kd, {doc.format(what=what + '-rate')} (eq. 9)", low=0.0, axis=axis))
+
+
+PD_AXIS_ORDER = ("z", "x", "y", "roll", "pitch", "yaw")
+"""The order of the per-axis gains in the schema (depth first, as it always was)."""
+
+PD_GAINS: schema.Schema = tuple(g for a in PD_AXIS_ORDER for g in _axis_gains(a))
+"""The PD's gains: Kp, Kd per pose axis."""
 
 
 @dataclass(frozen=True, slots=True)
 class PdGains:
-    """Heave PD gains (eq. 9, z entry), ranges in ``PD_GAINS``.
+    """Diagonal PD gains (eq. 9), six floats each in eta order; ranges in ``PD_GAINS``.
 
     Attributes:
-        kp_n_m: Kp, N/m (> 0).
-        kd_n_s_m: Kd, N s/m (>= 0).
+        kp: Kp diagonal, N/m (x, y, z) and N m/rad (roll, pitch, yaw), each > 0.
+        kd: Kd diagonal, N s/m and N m s/rad, each >= 0.
     """
 
-    kp_n_m: float
-    kd_n_s_m: float
+    kp: Vec
+    kd: Vec
 
     def __post_init__(self) -> None:
-        schema.check(PD_GAINS, {"kp_n_m": self.kp_n_m, "kd_n_s_m": self.kd_n_s_m})
+        for name in ("kp", "kd"):
+            values = tuple(float(v) for v in getattr(self, name))
+            if len(values) != 6:
+                raise ValueError(f"PD {name} must have six entries (eta order), got {len(values)}")
+            object.__setattr__(self, name, values)
+        schema.check(PD_GAINS, self.as_dict())
+
+    @property
+    def kp_n_m(self) -> float:
+        """Depth Kp, N/m."""
+        return self.kp[2]
+
+    @property
+    def kd_n_s_m(self) -> float:
+        """Depth Kd, N s/m."""
+        return self.kd[2]
+
+    def on(self, index: Sequence[int]) -> tuple[Vec, Vec]:
+        """(Kp, Kd) on the eta indices ``index``."""
+        return tuple(self.kp[i] for i in index), tuple(self.kd[i] for i in index)
 
     def as_dict(self) -> dict[str, Any]:
         """The gains by their ``PD_GAINS`` names."""
-        return {"kp_n_m": self.kp_n_m, "kd_n_s_m": self.kd_n_s_m}
+        out: dict[str, Any] = {}
+        for axis in PD_AXIS_ORDER:
+            i = AXES.index(axis)
+            kp, kd = gain_names(axis)
+            out[kp], out[kd] = self.kp[i], self.kd[i]
+        return out
 
     @staticmethod
     def of(values: Mapping[str, Any]) -> PdGains:
         """From a complete flat mapping (``schema.merge`` output)."""
-        return PdGains(float(values["kp_n_m"]), float(values["kd_n_s_m"]))
+        names = [gain_names(a) for a in AXES]
+        return PdGains(tuple(float(values[kp]) for kp, _ in names), tuple(float(values[kd]) for _, kd in names))
 
-
-def pd_heave_terms(
-    hp: HeaveParams, g: PdGains, depth_m: float, depth_rate_m_s: float, ref: DepthReference
-) -> tuple[float, float, float, float, float]:
-    """The terms of the heave PD law (eq. 9); their sum is the force, N, positive down.
-
-    Returns:
-        (feedforward_n, p_term_n, d_term_n, error_m, error_rate_m_s) with
-        feedforward = m_z z_dd_d + d(w) z_dot_d + g_z, p_term = -Kp e and
-        d_term = -Kd e_dot.
-    """
-    e = depth_m - ref.depth_m
-    e_dot = depth_rate_m_s - ref.depth_rate_m_s
-    d_w = heave_damping_n_s_m(hp, depth_rate_m_s)
-    ff = hp.mass_kg * ref.depth_accel_m_s2 + d_w * ref.depth_rate_m_s + hp.restoring_n
-    return ff, -g.kp_n_m * e, -g.kd_n_s_m * e_dot, e, e_dot
-
-
-class PdController:
-    """Heave PD with model feed-forward (eq. 9) behind the controller interface. Stateless between ticks.
-
-    A non-finite measurement is rejected (counted in ``rejected``) and the
-    previous output repeated. No derivative kick: e_dot is measured.
-    """
-
-    name = "pd"
-    axes = HEAVE_ONLY
-    __slots__ = ("hp", "pd_gains", "rejected", "_last", "_saturated")
-
-    def __init__(self, hp: HeaveParams, gains: PdGains) -> None:
-        self.hp, self.pd_gains = hp, gains
-        self.rejected = 0
-        self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
-        self._saturated = False
-
-    def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
-        """PD has no state to initialise (the loop hides a switch with a decaying offset)."""
-        self._saturated = False
-
-    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
-        """Eq. 9 on the heave axis."""
-        if not meas.finite_on(self.axes):
-            self.rejected += 1
-            return self._last
-        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, meas.depth_m, meas.depth_rate_m_s, ref.depth())
-        self._last = heave_output(AxisTerms(ff + p + d, ff, p, d, error=e, error_rate=e_dot), meas,
-                                  saturated=self._saturated)
-        return self._last
-
-    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
-        """Only the saturation flag is kept (reported in the next output)."""
-        self._saturated = saturated
-
-    def gains(self) -> dict[str, Any]:
-        """{"kp_n_m", "kd_n_s_m"}."""
-        return self.pd_gains.as_dict()
-
-
-@dataclass(frozen=True, eq=False)
-class PdGains6:
-    """Diagonal 6-DOF PD gains.
-
-    Attributes:
-        kp: vec6 Kp diagonal, N/m (x, y, z) and N m/rad (roll, pitch, yaw).
-        kd: vec6 Kd diagonal, N s/m and N m s/rad.
-    """
-
-    kp: FloatArray
-    kd: FloatArray
-
-    def __post_init__(self) -> None:
-        for name in ("kp", "kd"):
-            arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(6).copy()
-            if not (np.all(np.isfinite(arr)) and np.all(arr >= 0.0)):
-                raise ValueError(f"PD {name} must be six finite numbers >= 0, got {arr.tolist()}")
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-        object.__setattr__(self, "kp_tuple", tuple(self.kp.tolist()))
-        object.__setattr__(self, "kd_tuple", tuple(self.kd.tolist()))
-
-    kp_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
-    """Kp as six floats (cached)."""
-    kd_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
-    """Kd as six floats (cached)."""
+    @staticmethod
+    def uniform(kp: float, kd: float) -> PdGains:
+        """The same Kp, Kd on every axis (tests, examples)."""
+        return PdGains((kp,) * 6, (kd,) * 6)

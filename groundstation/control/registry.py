@@ -19,14 +19,18 @@ from typing import Any, Protocol
 
 from groundstation.control import schema
 from groundstation.control.interface import Controller
-from groundstation.control.pd import PD_GAINS, PdController, PdGains
+from groundstation.control.pd import PD_GAINS, PdGains
 from groundstation.control.pid import PID_GAINS, PidController, PidGains, default_pid_gains, heave_thrust_capacity_n
-from groundstation.control.rpd import RPD_GAINS, RpdController, RpdGains
+from groundstation.control.rpd import RPD_GAINS, RpdGains
+from groundstation.control.rpd6 import make_law_controller
 from groundstation.control.schema import GainsError
 from groundstation.control.tuning import pd_defaults, rpd_defaults
 from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import HEAVE_ONLY, AxisSet
+from groundstation.core.types import HEAVE_ONLY, AxisSet, parse_axes
+
+AXIS_SETS: tuple[AxisSet, ...] = tuple(parse_axes(a) for a in ("z", "z,yaw", "z,roll,pitch,yaw", "all"))
+"""The axis sets a controller may close the loop on (``--axes``)."""
 
 class GainsRecord(Protocol):
     """A law's gains record (e.g. ``PdGains``): checks itself when built, flattens by its schema's names."""
@@ -46,7 +50,7 @@ class ControllerSpec:
         defaults: its built-in gains record for a vehicle.
         build: ``build(params, record, axes)``: the controller on the nominal ``params``,
             closing the loop on ``axes``.
-        axes: the axis sets it implements (today every entry: depth alone).
+        axes: the axis sets it implements.
     """
 
     name: str
@@ -73,12 +77,13 @@ class ControllerSpec:
             raise GainsError(path, schema.culprit(str(err), schema.names(self.gains)), str(err)) from None
 
     def make(self, params: VehicleParams, gains: Mapping[str, Any] | None = None,
-             axes: AxisSet = HEAVE_ONLY, path: str = "(gains)") -> Controller:
+             axes: str | AxisSet = HEAVE_ONLY, path: str = "(gains)") -> Controller:
         """The controller with ``gains`` over its defaults for ``params``.
 
         Raises:
             GainsError: bad gains; ValueError: an axis set it does not implement.
         """
+        axes = parse_axes(axes)
         if axes not in self.axes:
             raise ValueError(f"{self.name} implements the axes {[','.join(a) for a in self.axes]}, "
                              f"not {','.join(axes)}")
@@ -87,11 +92,12 @@ class ControllerSpec:
 
 
 def _pd(params: VehicleParams, gains: PdGains, axes: AxisSet) -> Controller:
-    return PdController(heave_params(params), gains)
+    full = rpd_defaults(params)
+    return make_law_controller("pd", params, RpdGains(gains, full.eso, full.gamma, full.options), axes)
 
 
 def _rpd(params: VehicleParams, gains: RpdGains, axes: AxisSet) -> Controller:
-    return RpdController(heave_params(params), gains)
+    return make_law_controller("rpd", params, gains, axes)
 
 
 def _pid(params: VehicleParams, gains: PidGains, axes: AxisSet) -> Controller:
@@ -100,9 +106,9 @@ def _pid(params: VehicleParams, gains: PidGains, axes: AxisSet) -> Controller:
 
 REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec("pd", "PD with model feed-forward (paper eq. 9, sign-corrected)",
-                   PD_GAINS, PdGains.of, pd_defaults, _pd),
+                   PD_GAINS, PdGains.of, pd_defaults, _pd, AXIS_SETS),
     ControllerSpec("rpd", "Robust PD: PD + SM-ESO disturbance observer + adaptive sign term (eqs. 20-28)",
-                   RPD_GAINS, RpdGains.of, rpd_defaults, _rpd),
+                   RPD_GAINS, RpdGains.of, rpd_defaults, _rpd, AXIS_SETS),
     ControllerSpec("pid", "ArduSub's depth hold: AC_PosControl's P -> PID -> PID cascade, scaled to the vehicle",
                    PID_GAINS, PidGains.of, default_pid_gains, _pid),
 )}
@@ -127,7 +133,7 @@ def spec(name: str, path: str = "--controller") -> ControllerSpec:
 
 
 def make_controller(name: str, params: VehicleParams, gains: Mapping[str, Any] | None = None,
-                    axes: AxisSet = HEAVE_ONLY) -> Controller:
+                    axes: str | AxisSet = HEAVE_ONLY) -> Controller:
     """The controller ``name`` on the nominal ``params``, with ``gains`` over its built-in defaults."""
     return spec(name).make(params, gains, axes)
 

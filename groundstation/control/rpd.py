@@ -26,8 +26,10 @@ Options (``RpdOptions``), defaults = the paper's law:
   Engagement (``reset``) always restarts the observer and resets K_hat to
   ``k_hat_initial``.
 
-This module is the heave path (plain floats, the paper's experiment) and its
-controller; the 6-DOF path of the same law is ``rpd6``.
+This module declares RPD's gains and options; the law is ``control.law`` (one
+implementation for every axis set), its controllers are built by ``control.rpd6``.
+K_hat is one scalar for all active axes, as in the paper (eq. 28 uses ||e_dot||),
+so it is in N on the force axes and N m on the moment axes.
 """
 
 from __future__ import annotations
@@ -35,22 +37,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import Any
 
-from groundstation.control import schema, sm_eso
-from groundstation.control.interface import (
-    AxisTerms,
-    ControlOutput,
-    PoseMeasurement,
-    Vec,
-    delivered_heave_n,
-    heave_output,
-)
-from groundstation.control.pd import PD_GAINS, PdGains, pd_heave_terms
+from groundstation.control import schema
+from groundstation.control.pd import PD_GAINS, PdGains
 from groundstation.control.schema import Gain
-from groundstation.control.sm_eso import ESO_GAINS, EsoState, SmEsoGains
-from groundstation.core.model import HeaveParams
-from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
+from groundstation.control.sm_eso import ESO_GAINS, SmEsoGains
 
 OPTION_GAINS: schema.Schema = (
     Gain("k_hat_max", "N", "upper bound on K_hat (inf: the paper's unbounded eq. 28)", low=0.0, allow_inf=True),
@@ -66,7 +58,7 @@ RPD_OWN_GAINS: schema.Schema = (
 )
 
 RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + RPD_OWN_GAINS + OPTION_GAINS
-"""The heave RPD's gains, flat: the PD's, the observer's, gamma and the options."""
+"""RPD's gains, flat: the PD's, the observer's, gamma and the options."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,24 +84,13 @@ class RpdOptions:
                                     f"must be <= k_hat_max ({self.k_hat_max}), got {self.k_hat_initial}")
 
 
-def _sign(x: float, phi: float) -> float:
-    """Sign(x) (0 at 0), or sat(x / phi) when phi > 0."""
-    if phi > 0.0:
-        return max(-1.0, min(1.0, x / phi))
-    return 0.0 if x == 0.0 else math.copysign(1.0, x)
-
-
-# ---------------------------------------------------------------------------
-# Heave path
-
-
 @dataclass(frozen=True, slots=True)
 class RpdGains:
-    """Heave RPD gains: the PD's, the observer's, and gamma of eq. 28.
+    """RPD gains: the PD's (per axis), the observer's (the same on every axis), and gamma of eq. 28.
 
     Attributes:
-        pd: Kp, Kd (eq. 27 uses the PD's gains).
-        eso: SM-ESO gains (eqs. 20-26).
+        pd: Kp, Kd per axis (eq. 27 uses the PD's gains).
+        eso: SM-ESO gains (eqs. 20-26), used on each active axis.
         gamma: adaptation gain of K_hat' = gamma |e_dot|, N s/m per s (N/m).
         options: practical options (defaults = the paper's law).
     """
@@ -136,136 +117,3 @@ class RpdGains:
         opts = RpdOptions(float(v["k_hat_max"]), float(v["k_hat_initial"]), float(v["boundary_layer_m_s"]),
                           bool(v["bumpless"]))
         return RpdGains(PdGains.of(v), eso, float(v["gamma"]), opts)
-
-
-class RpdHeaveState(NamedTuple):
-    """Heave RPD state between steps.
-
-    Attributes:
-        eso: observer state at the last sample.
-        k_hat: K_hat, N.
-        applied_force_n: earth heave force applied since the last sample, N.
-        drift: F + lam x2 at the last sample, m/s^2 (observer input).
-        engaged: False until the first step after ``rpd_heave_reset``.
-        bumpless_force_n: force the first output should equal (NaN: none).
-    """
-
-    eso: EsoState
-    k_hat: float
-    applied_force_n: float
-    drift: float
-    engaged: bool
-    bumpless_force_n: float
-
-
-def rpd_heave_reset(g: RpdGains, applied_force_n: float = math.nan) -> RpdHeaveState:
-    """State for (re)engagement; the next step initialises the observer.
-
-    Args:
-        g: gains (K_hat starts at ``options.k_hat_initial``).
-        applied_force_n: heave force applied just before engagement, N (NaN:
-            none known; the bumpless initialisation is then skipped).
-    """
-    target = applied_force_n if g.options.bumpless else math.nan
-    return RpdHeaveState(EsoState(0.0, 0.0, 0.0), g.options.k_hat_initial, 0.0, 0.0, False, target)
-
-
-def rpd_heave_step(
-    hp: HeaveParams,
-    g: RpdGains,
-    s: RpdHeaveState,
-    depth_m: float,
-    depth_rate_m_s: float,
-    ref: DepthReference,
-    dt_s: float,
-) -> tuple[AxisTerms, RpdHeaveState]:
-    """One heave RPD step (eqs. 20-28). NED: force positive down, N.
-
-    Args:
-        hp: nominal heave parameters.
-        g: gains.
-        s: state from the previous step (or ``rpd_heave_reset``).
-        depth_m, depth_rate_m_s: measured z and z_dot (m, m/s).
-        ref: desired z_d, z_dot_d, z_dd_d.
-        dt_s: time since the previous step, s.
-
-    Returns:
-        (the terms, whose ``command`` is the earth heave force, N; new state).
-        The state records the commanded force as applied; use ``with_applied``
-        to correct it. K_hat is ``state.k_hat``.
-    """
-    eg = g.eso
-    ff, p_term, d_term, e, e_dot = pd_heave_terms(hp, g.pd, depth_m, depth_rate_m_s, ref)
-    sigma = depth_rate_m_s + eg.lam * depth_m
-    if s.engaged:
-        eso = sm_eso.update(eg, s.eso, sigma, s.drift + s.applied_force_n / hp.mass_kg, dt_s)
-        k_hat = min(s.k_hat + max(dt_s, 0.0) * g.gamma * abs(e_dot), g.options.k_hat_max)
-    else:
-        eso, k_hat = sm_eso.init_state(sigma), s.k_hat
-    sign_term = -k_hat * _sign(e_dot, g.options.boundary_layer_m_s)
-    if not s.engaged and s.bumpless_force_n == s.bumpless_force_n:  # not NaN
-        xi = (ff + p_term + d_term + sign_term - s.bumpless_force_n) / hp.mass_kg
-        eso = EsoState(eso.sigma_hat, xi, eso.sigma)
-    dist_term = -hp.mass_kg * eso.xi_hat
-    force = ff + p_term + d_term + dist_term + sign_term
-    terms = AxisTerms(force, ff, p_term, d_term, dist_term, sign_term, eso.xi_hat, e, e_dot)
-    drift = sm_eso.heave_drift(eg, hp, depth_rate_m_s)
-    return terms, RpdHeaveState(eso, k_hat, force, drift, True, math.nan)
-
-
-def with_applied(s: RpdHeaveState, applied_force_n: float) -> RpdHeaveState:
-    """The state with the force actually applied (e.g. after saturation), N."""
-    return s._replace(applied_force_n=applied_force_n)
-
-
-class RpdController:
-    """Heave RPD (eqs. 20-28) behind the controller interface: PD + SM-ESO + adaptive sign term.
-
-    ``reset`` restarts the observer and K_hat; with ``options.bumpless`` the
-    first output equals the heave force of ``applied_body``. ``notify_applied``
-    replaces the force the observer will assume was applied over the last tick
-    (anti-windup by construction). A non-finite measurement is rejected
-    (counted in ``rejected``) and the previous output repeated.
-    """
-
-    name = "rpd"
-    axes = HEAVE_ONLY
-    __slots__ = ("hp", "rpd_gains", "state", "rejected", "_last", "_saturated", "_attitude")
-
-    def __init__(self, hp: HeaveParams, gains: RpdGains) -> None:
-        self.hp, self.rpd_gains = hp, gains
-        self.state = rpd_heave_reset(gains)
-        self.rejected = 0
-        self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
-        self._saturated = False
-        self._attitude = (0.0, 0.0)
-
-    def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
-        """Restart observer and K_hat (bumpless to the heave force of ``applied_body`` if given)."""
-        roll, pitch = meas.eta[3], meas.eta[4]
-        target = math.nan if applied_body is None else delivered_heave_n(applied_body, roll, pitch)
-        self.state = rpd_heave_reset(self.rpd_gains, target)
-        self._saturated = False
-
-    def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
-        """Eqs. 20-28 on the heave axis (observer advanced first, see the module docstring)."""
-        if not meas.finite_on(self.axes):
-            self.rejected += 1
-            return self._last
-        terms, self.state = rpd_heave_step(self.hp, self.rpd_gains, self.state, meas.depth_m,
-                                           meas.depth_rate_m_s, ref.depth(), dt_s)
-        self._attitude = (meas.eta[3], meas.eta[4])
-        self._last = heave_output(terms, meas, self.state.k_hat, self._saturated)
-        return self._last
-
-    def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
-        """Feed the delivered heave force to the observer."""
-        applied_n = delivered_heave_n(applied_body, *self._attitude)
-        if math.isfinite(applied_n):
-            self.state = with_applied(self.state, applied_n)
-        self._saturated = saturated
-
-    def gains(self) -> dict[str, Any]:
-        """Flat dict of the PD, observer, gamma and option values (``RPD_GAINS``)."""
-        return self.rpd_gains.as_dict()
-

@@ -39,6 +39,8 @@ class Gain:
         low, high: bounds of a number (``low_open``: > low, else >= low; high inclusive).
         allow_inf: +inf is accepted (e.g. an unbounded K_hat, the paper's law).
         choices: the accepted strings of a choice.
+        axis: the pose axis the gain acts on ("x" ... "yaw"), or "" for a gain every
+            axis shares (a controller reports the gains of its active axes only).
     """
 
     name: str
@@ -50,6 +52,7 @@ class Gain:
     low_open: bool = False
     allow_inf: bool = False
     choices: tuple[str, ...] = ()
+    axis: str = ""
 
     def check(self, value: Any) -> float | bool | str:
         """The value in its canonical type (numbers as float).
@@ -111,6 +114,12 @@ Schema = tuple[Gain, ...]
 def names(schema: Schema) -> tuple[str, ...]:
     """The gain names of a schema, in declaration order."""
     return tuple(g.name for g in schema)
+
+
+def for_axes(schema: Schema, axes: Iterable[str]) -> Schema:
+    """The gains of ``schema`` that apply on ``axes``: the shared ones and those of these axes."""
+    active = set(axes)
+    return tuple(g for g in schema if not g.axis or g.axis in active)
 
 
 def check(schema: Schema, values: Mapping[str, Any]) -> None:

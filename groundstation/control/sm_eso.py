@@ -24,25 +24,20 @@ takes the new sigma. Two discretisations:
   set-valued sgn; the discrete sliding motion is exact (s = 0 held without
   chattering) and Xi_hat does not chatter at steady state.
 
-Heave path: plain floats with ``HeaveParams``; 6-DOF path: six floats per
-field, per-axis gains (``SmEsoGains6``), the caller supplies ``known_accel``.
+One axis at a time: ``advance`` (plain floats) is the observer step of every
+axis of every controller (``control.law``); the caller supplies ``known_accel``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Literal, NamedTuple
-
-import numpy as np
-from numpy.typing import NDArray
 
 from groundstation.control import schema
 from groundstation.control.schema import Gain
 from groundstation.core.model import HeaveParams, heave_damping_force_n
 
-FloatArray = NDArray[np.float64]
 Scheme = Literal["explicit", "implicit"]
 SCHEMES = ("explicit", "implicit")
 
@@ -94,7 +89,7 @@ class SmEsoGains:
 
 
 class EsoState(NamedTuple):
-    """Observer state at the last sample (scalar floats, or vec6 arrays).
+    """Observer state at the last sample (floats, one axis).
 
     Attributes:
         sigma_hat: sigma estimate, m/s (rad/s).
@@ -136,10 +131,25 @@ def update(
         known_accel: F + lam x2 + G tau_eta over the interval, m/s^2.
         dt_s: interval, s (<= 0: only the measurement is replaced).
     """
-    if dt_s <= 0.0:
-        return EsoState(s.sigma_hat, s.xi_hat, sigma_new)
-    sigma_hat, xi_hat = _step(g, s.sigma_hat, s.xi_hat, s.sigma, sigma_new, known_accel, dt_s)
+    sigma_hat, xi_hat = advance(g, s.sigma_hat, s.xi_hat, s.sigma, sigma_new, known_accel, dt_s)
     return EsoState(sigma_hat, xi_hat, sigma_new)
+
+
+def advance(g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma: float, sigma_new: float,
+            known_accel: float, dt_s: float) -> tuple[float, float]:
+    """``update`` on plain floats: (sigma_hat, Xi_hat) at the new sample (the one observer step
+    every axis of every controller uses).
+
+    Args:
+        g: gains of this axis.
+        sigma_hat, xi_hat, sigma: the state at the previous sample.
+        sigma_new: measured sigma at the new sample.
+        known_accel: F + lam x2 + G tau_eta over the interval.
+        dt_s: interval, s (<= 0: the estimates are kept).
+    """
+    if dt_s <= 0.0:
+        return sigma_hat, xi_hat
+    return _step(g, sigma_hat, xi_hat, sigma, sigma_new, known_accel, dt_s)
 
 
 def _step(g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma: float, sigma_new: float,
@@ -200,96 +210,3 @@ def heave_drift(g: SmEsoGains, hp: HeaveParams, depth_rate_m_s: float) -> float:
     """F + lam x2 for heave: -(d(w) w + g_z) / m_z + lam w, m/s^2 (G = 1 / m_z)."""
     w = depth_rate_m_s
     return -(heave_damping_force_n(hp, w) + hp.restoring_n) / hp.mass_kg + g.lam * w
-
-
-# ---------------------------------------------------------------------------
-# Vector path (6-DOF): gains and states are vec6 arrays; known_accel from the caller.
-
-
-@dataclass(frozen=True, eq=False)
-class SmEsoGains6:
-    """Diagonal observer gains, each a read-only vec6 (see ``SmEsoGains``)."""
-
-    lam: FloatArray
-    k1: FloatArray
-    k2: FloatArray
-    mu1: FloatArray
-    mu2: FloatArray
-    scheme: Scheme = "explicit"
-
-    def __post_init__(self) -> None:
-        for name in ("lam", "k1", "k2", "mu1", "mu2"):
-            arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(6).copy()
-            bad = arr <= 0.0 if name == "lam" else arr < 0.0
-            if not np.all(np.isfinite(arr)) or np.any(bad):
-                raise ValueError(f"observer {name} must be six finite numbers >= 0 (lam > 0)")
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"observer scheme must be one of {SCHEMES}, got {self.scheme!r}")
-        object.__setattr__(self, "axes", tuple(self.axis(i) for i in range(6)))
-        object.__setattr__(self, "lam_tuple", tuple(self.lam.tolist()))
-        object.__setattr__(self, "explicit_terms", tuple(
-            (a.k1, a.k2, a.mu1, a.mu2, 0.5 * a.mu1 * a.mu1, 1.5 * a.mu1 * a.mu2, a.mu2 * a.mu2)
-            for a in self.axes))
-
-    axes: tuple[SmEsoGains, ...] = field(default=(), init=False, repr=False, compare=False)
-    """The six scalar gain records (cached)."""
-    lam_tuple: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
-    """Lambda as six floats (cached)."""
-    explicit_terms: tuple[tuple[float, ...], ...] = field(default=(), init=False, repr=False, compare=False)
-    """Per axis (k1, k2, mu1, mu2, mu1^2 / 2, 3/2 mu1 mu2, mu2^2) for the explicit scheme (cached)."""
-
-    @staticmethod
-    def uniform(g: SmEsoGains) -> SmEsoGains6:
-        """The same scalar gains on all six axes."""
-        ones = np.ones(6)
-        return SmEsoGains6(ones * g.lam, ones * g.k1, ones * g.k2, ones * g.mu1,
-                           ones * g.mu2, g.scheme)
-
-    def axis(self, i: int) -> SmEsoGains:
-        """The scalar gains of axis ``i``."""
-        return SmEsoGains(float(self.lam[i]), float(self.k1[i]), float(self.k2[i]),
-                          float(self.mu1[i]), float(self.mu2[i]), self.scheme)
-
-
-def update6(
-    g: SmEsoGains6,
-    s: EsoState,
-    sigma_new: Sequence[float],
-    known_accel: Sequence[float],
-    dt_s: float,
-) -> EsoState:
-    """``update`` on each of the six axes; the state's fields are six-float tuples."""
-    new = tuple(map(float, sigma_new))
-    if dt_s <= 0.0:
-        return EsoState(s.sigma_hat, s.xi_hat, new)  # type: ignore[arg-type]
-    if g.scheme == "explicit":
-        return _explicit6(g, s, new, known_accel, dt_s)
-    out = [_step(gi, sh, xi, sg, sn, ka, dt_s) for gi, sh, xi, sg, sn, ka in
-           zip(g.axes, s.sigma_hat, s.xi_hat, s.sigma, new, known_accel)]  # type: ignore[call-overload]
-    return EsoState(tuple(o[0] for o in out), tuple(o[1] for o in out), new)  # type: ignore[arg-type]
-
-
-def _explicit6(g: SmEsoGains6, s: EsoState, new: tuple[float, ...], known_accel: Sequence[float],
-               h: float) -> EsoState:
-    """``_step``'s explicit scheme on six axes in one loop (the same arithmetic)."""
-    sigma_hat, xi_hat = [], []
-    for (k1, k2, mu1, mu2, c_sgn, c_root, c_lin), sh, xi, sg, known in zip(
-            g.explicit_terms, s.sigma_hat, s.xi_hat, s.sigma, known_accel):  # type: ignore[call-overload]
-        err = sh - sg
-        root = math.sqrt(abs(err))
-        if err < 0.0:
-            root, sgn = -root, -1.0
-        else:
-            sgn = 1.0 if err > 0.0 else 0.0
-        sigma_hat.append(sh + h * (known + xi - k1 * (mu1 * root + mu2 * err)))
-        xi_hat.append(xi - h * k2 * (c_sgn * sgn + c_root * root + c_lin * err))
-    return EsoState(tuple(sigma_hat), tuple(xi_hat), new)  # type: ignore[arg-type]
-
-
-def init_state6(sigma: Sequence[float], xi_hat: Sequence[float] | None = None) -> EsoState:
-    """Vector state on engagement: sigma_hat = sigma, Xi_hat given (default 0)."""
-    sig = tuple(float(x) for x in sigma)
-    xi = (0.0,) * 6 if xi_hat is None else tuple(float(x) for x in xi_hat)
-    return EsoState(sig, xi, sig)  # type: ignore[arg-type]

@@ -1,6 +1,10 @@
-"""Default heave gains of PD and RPD for a vehicle, from a few design knobs (``HeaveTuning``).
+"""Default gains of PD and RPD for a vehicle, from a few design knobs (``HeaveTuning``).
 
-Kp = m_z wc^2, Kd = 2 zeta wc m_z (m_z the nominal heave mass, ``model.heave_params``);
+Per axis i: Kp_i = M_ii wc^2, Kd_i = 2 zeta wc M_ii, with M_ii the nominal mass
+(inertia) of that axis including added mass (``model.mass_matrix``; for depth
+m_z, ``model.heave_params``) and wc the bandwidth of its kind: depth and the
+horizontal axes at ``bandwidth_rad_s``, the three angles at
+``attitude_bandwidth_rad_s``;
 the observer's linear part has a double pole at -wo (k1 = 2 wo, k2 = wo^2, mu2 = 1),
 mu1 the weight of its sliding-mode terms. The shipped gains files
 (``config/controllers/<vehicle>.toml``) hold these values, rounded.
@@ -11,10 +15,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
+
 from groundstation.control.pd import PdGains
 from groundstation.control.rpd import RpdGains, RpdOptions
 from groundstation.control.sm_eso import SmEsoGains
-from groundstation.core.model import heave_params
+from groundstation.core.model import heave_params, mass_matrix
 from groundstation.core.params import VehicleParams
 
 
@@ -23,7 +29,8 @@ class HeaveTuning:
     """Design knobs from which heave gains are computed for a vehicle.
 
     Attributes:
-        bandwidth_rad_s: wc, closed-loop PD natural frequency, rad/s.
+        bandwidth_rad_s: wc, closed-loop PD natural frequency of depth and x, y, rad/s.
+        attitude_bandwidth_rad_s: wc of roll, pitch and yaw, rad/s.
         damping_ratio: zeta.
         observer_rad_s: wo, rad/s.
         mu1: sliding-mode weight of the observer.
@@ -34,6 +41,7 @@ class HeaveTuning:
     """
 
     bandwidth_rad_s: float = 1.0
+    attitude_bandwidth_rad_s: float = 2.0
     damping_ratio: float = 1.0
     observer_rad_s: float = 4.0
     mu1: float = 0.05
@@ -66,14 +74,17 @@ def tuning_of(params: VehicleParams) -> HeaveTuning:
 
 
 def pd_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> PdGains:
-    """Heave PD gains for ``params``: Kp = m_z wc^2, Kd = 2 zeta wc m_z."""
+    """PD gains for ``params``: Kp_i = M_ii wc^2, Kd_i = 2 zeta wc M_ii per axis (depth: m_z)."""
     t = t or tuning_of(params)
-    m = heave_params(params).mass_kg
-    return PdGains(m * t.bandwidth_rad_s**2, 2.0 * t.damping_ratio * t.bandwidth_rad_s * m)
+    masses = [float(m) for m in np.diag(mass_matrix(params))]
+    masses[2] = heave_params(params).mass_kg
+    wc = (t.bandwidth_rad_s,) * 3 + (t.attitude_bandwidth_rad_s,) * 3
+    return PdGains(tuple(m * w**2 for m, w in zip(masses, wc)),
+                   tuple(2.0 * t.damping_ratio * w * m for m, w in zip(masses, wc)))
 
 
 def rpd_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> RpdGains:
-    """Heave RPD gains for ``params``: the PD's, the observer at wo, gamma and the K_hat bound."""
+    """RPD gains for ``params``: the PD's, the observer at wo, gamma and the K_hat bound."""
     t = t or tuning_of(params)
     eso = SmEsoGains.from_bandwidth(t.observer_rad_s, t.mu1, t.lam, t.scheme)
     return RpdGains(pd_defaults(params, t), eso, t.gamma, RpdOptions(k_hat_max=t.k_hat_max))

@@ -157,3 +157,119 @@ def _ff_and_drift(m: PreparedModel, nu: Vec, nu_d: Vec, m_lhs: Vec, c_nd: Vec, c
              b3 + e3 + d3 * v3 + g3, b4 + e4 + d4 * v4 + g4, b5 + e5 + d5 * v5 + g5),
             (-(c0 + d0 * n0 + g0), -(c1 + d1 * n1 + g1), -(c2 + d2 * n2 + g2),
              -(c3 + d3 * n3 + g3), -(c4 + d4 * n4 + g4), -(c5 + d5 * n5 + g5)))
+
+
+class EarthFast(NamedTuple):
+    """The earth-frame terms a control step needs at one measured state (``earth_fast``).
+
+    Attributes:
+        feedforward: M_eta eta_dd_d + C_eta eta_dot_d + D_eta eta_dot_d + g_eta (eqs. 9, 27).
+        drift_body: -(C(nu) nu + D(nu) nu + g(eta)), body frame.
+        jdot_nu: J_dot nu (so eta_dd = J M^-1 (tau + drift_body) + J_dot nu, eq. 25's F + G tau).
+        attitude: R(Theta) and T(Theta).
+    """
+
+    feedforward: Vec
+    drift_body: Vec
+    jdot_nu: Vec
+    attitude: Attitude
+
+
+def earth_fast(m: PreparedModel, eta: Sequence[float], eta_dot: Sequence[float],
+               rate_d: Sequence[float], accel_d: Sequence[float]) -> EarthFast:
+    """``earth_terms`` without the disturbance product, written out for a diagonal M.
+
+    The same products as ``earth_terms`` (J^-1, J_dot, C(nu), D(nu), g(eta)) in one
+    function on local floats: a six-axis control step calls it once per tick, and at
+    this size the calls and tuples of the composed form cost more than the arithmetic.
+    A non-diagonal M (CG off the body origin) takes the composed form.
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
+    """
+    if m.mass_diag is None:
+        ev = earth_terms(m, eta, eta_dot, rate_d, accel_d, (0.0,) * 6)
+        return EarthFast(ev.feedforward, ev.drift_body, ev.jdot_nu, ev.attitude)
+    try:
+        att = frames.attitude(float(eta[3]), float(eta[4]), float(eta[5]))
+    except SingularAttitudeError as err:
+        raise SingularAttitudeError(f"{err}: the 6-DOF controller refuses to run there") from None
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
+    sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
+    xd, yd, zd, fd, td, pd = eta_dot
+    # nu = J^-1 eta_dot, nu_d = J^-1 eta_dot_d, nu_a = J^-1 eta_dd_d (R^T and the closed-form T^-1)
+    u, v, w = r00 * xd + r10 * yd + r20 * zd, r01 * xd + r11 * yd + r21 * zd, r02 * xd + r12 * yd + r22 * zd
+    p, q, r = fd - st * pd, cf * td + ct * sf * pd, ct * cf * pd - sf * td
+    a0, a1, a2, a3, a4, a5 = rate_d
+    ud, vd, wd = r00 * a0 + r10 * a1 + r20 * a2, r01 * a0 + r11 * a1 + r21 * a2, r02 * a0 + r12 * a1 + r22 * a2
+    pd_, qd, rd = a3 - st * a5, cf * a4 + ct * sf * a5, ct * cf * a5 - sf * a4
+    a0, a1, a2, a3, a4, a5 = accel_d
+    ua, va, wa = r00 * a0 + r10 * a1 + r20 * a2, r01 * a0 + r11 * a1 + r21 * a2, r02 * a0 + r12 * a1 + r22 * a2
+    pa, qa, ra = a3 - st * a5, cf * a4 + ct * sf * a5, ct * cf * a5 - sf * a4
+    t01, t02, t11, t12, t21, t22 = frames.t_dot_entries(att, fd, td)
+    # J^-1 J_dot nu_d = [omega x nu_d1 ; T^-1 T_dot omega_d] and J_dot nu = [R (omega x nu_1) ; T_dot omega]
+    y0, y1, y2 = t01 * qd + t02 * rd, t11 * qd + t12 * rd, t21 * qd + t22 * rd
+    q0, q1, q2 = q * wd - r * vd, r * ud - p * wd, p * vd - q * ud
+    q3, q4, q5 = y0 - st * y2, cf * y1 + ct * sf * y2, ct * cf * y2 - sf * y1
+    c0, c1, c2 = q * w - r * v, r * u - p * w, p * v - q * u
+    jdot_nu = (r00 * c0 + r01 * c1 + r02 * c2, r10 * c0 + r11 * c1 + r12 * c2, r20 * c0 + r21 * c1 + r22 * c2,
+               t01 * q + t02 * r, t11 * q + t12 * r, t21 * q + t22 * r)
+    m0, m1, m2, m3, m4, m5 = m.mass_diag
+    n0, n1, n2, n3, n4, n5 = m0 * u, m1 * v, m2 * w, m3 * p, m4 * q, m5 * r  # M nu, for C(nu) (Fossen m2c)
+    d0, d1, d2, d3, d4, d5 = m.damping_coefficients((u, v, w, p, q, r))
+    g0, g1, g2, g3, g4, g5 = m.restoring(sf, cf, st, ct)
+    b0 = m0 * (ua - q0) + (qd * n2 - rd * n1) + d0 * ud + g0
+    b1 = m1 * (va - q1) + (rd * n0 - pd_ * n2) + d1 * vd + g1
+    b2 = m2 * (wa - q2) + (pd_ * n1 - qd * n0) + d2 * wd + g2
+    b3 = m3 * (pa - q3) + (vd * n2 - wd * n1) + (qd * n5 - rd * n4) + d3 * pd_ + g3
+    b4 = m4 * (qa - q4) + (wd * n0 - ud * n2) + (rd * n3 - pd_ * n5) + d4 * qd + g4
+    b5 = m5 * (ra - q5) + (ud * n1 - vd * n0) + (pd_ * n4 - qd * n3) + d5 * rd + g5
+    drift = (-((q * n2 - r * n1) + d0 * u + g0), -((r * n0 - p * n2) + d1 * v + g1),
+             -((p * n1 - q * n0) + d2 * w + g2), -((v * n2 - w * n1) + (q * n5 - r * n4) + d3 * p + g3),
+             -((w * n0 - u * n2) + (r * n3 - p * n5) + d4 * q + g4),
+             -((u * n1 - v * n0) + (p * n4 - q * n3) + d5 * r + g5))
+    ff = (r00 * b0 + r01 * b1 + r02 * b2, r10 * b0 + r11 * b1 + r12 * b2, r20 * b0 + r21 * b1 + r22 * b2,
+          b3, cf * b4 - sf * b5, ct * sf * b4 + ct * cf * b5 - st * b3)
+    return EarthFast(ff, drift, jdot_nu, att)
+
+
+def earth_mass_times(m: PreparedModel, att: Attitude, x: Sequence[float]) -> Vec:
+    """M_eta x = J^-T M J^-1 x (paper eq. 2) at the attitude ``att``, six floats.
+
+    Written out for a diagonal M (one call per control step, for the disturbance
+    term M_eta d_hat of eq. 27); the composed products otherwise.
+    """
+    if m.mass_diag is None:
+        return frames.j_inv_t_times(att, m.times_mass(frames.j_inv_times(att, x)))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
+    sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
+    m0, m1, m2, m3, m4, m5 = m.mass_diag
+    x0, x1, x2, x3, x4, x5 = x
+    b0 = m0 * (r00 * x0 + r10 * x1 + r20 * x2)  # M R^T x_lin
+    b1 = m1 * (r01 * x0 + r11 * x1 + r21 * x2)
+    b2 = m2 * (r02 * x0 + r12 * x1 + r22 * x2)
+    b3 = m3 * (x3 - st * x5)  # M T^-1 x_ang
+    b4 = m4 * (cf * x4 + ct * sf * x5)
+    b5 = m5 * (ct * cf * x5 - sf * x4)
+    return (r00 * b0 + r01 * b1 + r02 * b2, r10 * b0 + r11 * b1 + r12 * b2, r20 * b0 + r21 * b1 + r22 * b2,
+            b3, cf * b4 - sf * b5, ct * sf * b4 + ct * cf * b5 - st * b3)
+
+
+def earth_acceleration(m: PreparedModel, ev: EarthFast, tau_body: Sequence[float]) -> Vec:
+    """eta_dd = J M^-1 (tau + drift_body) + J_dot nu: the model's earth-frame acceleration under
+    the body wrench ``tau_body`` at the state of ``ev`` (eq. 18's F + G tau_eta), six floats."""
+    att = ev.attitude
+    if m.mass_inv_diag is None:
+        acc = frames.j_times(att, m.solve_mass([a + d for a, d in zip(tau_body, ev.drift_body)]))
+        return tuple([a + j for a, j in zip(acc, ev.jdot_nu)])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
+    sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
+    i0, i1, i2, i3, i4, i5 = m.mass_inv_diag
+    t0, t1, t2, t3, t4, t5 = tau_body
+    d0, d1, d2, d3, d4, d5 = ev.drift_body
+    j0, j1, j2, j3, j4, j5 = ev.jdot_nu
+    a0, a1, a2 = i0 * (t0 + d0), i1 * (t1 + d1), i2 * (t2 + d2)
+    p, q, r = i3 * (t3 + d3), i4 * (t4 + d4), i5 * (t5 + d5)
+    sq_cr = sf * q + cf * r  # T [p, q, r]
+    return (r00 * a0 + r01 * a1 + r02 * a2 + j0, r10 * a0 + r11 * a1 + r12 * a2 + j1,
+            r20 * a0 + r21 * a1 + r22 * a2 + j2, p + sq_cr * (st / ct) + j3, cf * q - sf * r + j4, sq_cr / ct + j5)

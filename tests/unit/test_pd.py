@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from groundstation.config.load import load_vehicle
-from groundstation.control.pd import PdGains, PdGains6, pd_heave_terms
+from groundstation.control.interface import PoseMeasurement
+from groundstation.control.pd import PD_GAINS, PdGains, gain_names
 from groundstation.control.reference import paper_profile
+from groundstation.control.rpd6 import make_law_controller, pd_only
+from groundstation.control.tuning import rpd_defaults
 from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError, pose_error
 from groundstation.core.model_earth import earth_frame_terms, earth_terms
@@ -21,10 +24,20 @@ PARAMS = load_vehicle("bluerov2_heavy")
 HP = model.heave_params(PARAMS)
 
 
+def _heave_pd(kp: float, kd: float):  # the registry's PD on "z": the law on the heave view
+    full = rpd_defaults(PARAMS)
+    return make_law_controller("pd", PARAMS, pd_only(replace(full, pd=PdGains((kp,) * 6, (kd,) * 6))), "z")
+
+
+def _heave_terms(c, depth_m: float, rate_m_s: float, ref: DepthReference):
+    z = c.step(PoseMeasurement.heave(depth_m, rate_m_s), PoseReference.heave(ref), 0.01).heave
+    return z.feedforward, z.p_term, z.d_term, z.error, z.error_rate
+
+
 def test_heave_terms_signs_and_sum() -> None:
-    g = PdGains(40.0, 80.0)
+    c = _heave_pd(40.0, 80.0)
     ref = DepthReference(0.3, 0.02, 0.01)
-    ff, p, d, e, e_dot = pd_heave_terms(HP, g, 0.32, 0.05, ref)
+    ff, p, d, e, e_dot = _heave_terms(c, 0.32, 0.05, ref)
     assert e == pytest.approx(0.02) and e_dot == pytest.approx(0.03)
     assert p == pytest.approx(-0.8) and d == pytest.approx(-2.4)  # too deep, sinking: push up
     d_w = HP.linear_damping_n_s_m + HP.quadratic_damping_n_s2_m2 * 0.05
@@ -32,16 +45,17 @@ def test_heave_terms_signs_and_sum() -> None:
 
 
 def test_hover_feedforward_cancels_net_buoyancy() -> None:
-    ff, *_ = pd_heave_terms(HP, PdGains(1.0, 1.0), 0.5, 0.0, DepthReference(0.5))
+    ff, *_ = _heave_terms(_heave_pd(1.0, 1.0), 0.5, 0.0, DepthReference(0.5))
     assert ff == HP.restoring_n
 
 
 def _heave_closed_loop(g: PdGains, use_ff: bool, dt: float = 0.01) -> float:
     traj = paper_profile()
+    c = _heave_pd(g.kp_n_m, g.kd_n_s_m)
     z, w, errs = 0.0, 0.0, []
     for k in range(int(traj.duration_s / dt)):
         ref = traj.sample(k * dt)
-        ff, p, d, _, _ = pd_heave_terms(HP, g, z, w, ref)
+        ff, p, d, _, _ = _heave_terms(c, z, w, ref)
         force = (ff if use_ff else HP.restoring_n) + p + d
         for _ in range(10):  # semi-implicit Euler substeps of the nominal model
             w += dt / 10 * model.heave_acceleration(HP, w, force)
@@ -51,7 +65,7 @@ def _heave_closed_loop(g: PdGains, use_ff: bool, dt: float = 0.01) -> float:
 
 
 def test_feedforward_makes_the_nominal_heave_loop_track_the_paper_profile() -> None:
-    g = PdGains(HP.mass_kg, 2.0 * HP.mass_kg)
+    g = PdGains.uniform(HP.mass_kg, 2.0 * HP.mass_kg)
     with_ff, without_ff = _heave_closed_loop(g, True), _heave_closed_loop(g, False)
     assert with_ff < 2e-4 and without_ff > 10.0 * with_ff
 
@@ -59,7 +73,14 @@ def test_feedforward_makes_the_nominal_heave_loop_track_the_paper_profile() -> N
 @pytest.mark.parametrize("kp,kd", [(0.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (math.nan, 1.0)])
 def test_bad_heave_gains_are_rejected(kp: float, kd: float) -> None:
     with pytest.raises(ValueError):
-        PdGains(kp, kd)
+        PdGains.uniform(kp, kd)
+
+
+def test_every_axis_has_its_gain_pair_and_depth_keeps_its_names() -> None:
+    assert gain_names("z") == ("kp_n_m", "kd_n_s_m") and gain_names("yaw") == ("kp_yaw_nm_rad", "kd_yaw_nm_s_rad")
+    assert [g.axis for g in PD_GAINS[:2]] == ["z", "z"] and {g.axis for g in PD_GAINS} == set(AXES)
+    g = PdGains(tuple(range(1, 7)), tuple(range(7, 13)))
+    assert PdGains.of(g.as_dict()) == g and g.as_dict()["kp_pitch_nm_rad"] == 5.0
 
 
 # ---------------------------------------------------------------------------
@@ -129,7 +150,7 @@ def test_singular_pitch_is_refused_with_a_clear_message() -> None:
         earth_terms(model.prepare(PARAMS), eta, np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6))
 
 
-def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.01) -> float:
+def _six_dof_run(g: PdGains, use_ff: bool, t_end: float = 10.0, dt: float = 0.01) -> float:
     """Nominal plant (RK4 on body_acceleration) tracking a smooth 6-DOF reference."""
     amp = np.array([0.3, 0.2, 0.25, 0.15, 0.1, 0.4])
     om = np.array([0.5, 0.7, 0.6, 0.9, 0.8, 0.4])
@@ -145,7 +166,7 @@ def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.0
         ev = earth_terms(nm, eta, eta_dot, ref.rate, ref.accel, np.zeros(6))
         e = np.array(pose_error(eta, ref.pose))
         ff = np.array(ev.feedforward) if use_ff else np.zeros(6)
-        tau = ev.jacobian.T @ (ff - g.kp * e - g.kd * (eta_dot - np.array(ref.rate)))
+        tau = ev.jacobian.T @ (ff - np.array(g.kp) * e - np.array(g.kd) * (eta_dot - np.array(ref.rate)))
         def f(x: np.ndarray) -> np.ndarray:
             return np.concatenate([frames.jacobian(x[:6]) @ x[6:],
                                    model.body_acceleration(PARAMS, x[:6], x[6:], tau)])
@@ -159,6 +180,6 @@ def _six_dof_run(g: PdGains6, use_ff: bool, t_end: float = 10.0, dt: float = 0.0
 
 def test_six_dof_feedforward_tracks_a_moving_reference_on_the_nominal_model() -> None:
     m = np.diag(model.mass_matrix(PARAMS))
-    g = PdGains6(m * 1.0, m * 2.0)
+    g = PdGains(tuple((m * 1.0).tolist()), tuple((m * 2.0).tolist()))
     with_ff, without_ff = _six_dof_run(g, True), _six_dof_run(g, False)
     assert with_ff < 5e-3 and without_ff > 10.0 * with_ff

@@ -12,17 +12,12 @@ import pytest
 from groundstation.config.load import load_vehicle
 from groundstation.control import registry
 from groundstation.control.interface import ControlOutput, PoseMeasurement, heave_wrench
-from groundstation.control.pd import PdController
+from groundstation.control.law import LawController
 from groundstation.control.reference import paper_profile
-from groundstation.control.rpd import RpdController, RpdGains, RpdOptions
-from groundstation.control.rpd6 import (
-    RpdGains6,
-    SixDofController,
-    default_gains6,
-    make_six_dof_controller,
-)
+from groundstation.control.rpd import RpdGains, RpdOptions
+from groundstation.control.rpd6 import default_gains6, make_law_controller, make_six_dof_controller
 from groundstation.control.schema import GainsError
-from groundstation.control.sm_eso import SmEsoGains, SmEsoGains6
+from groundstation.control.sm_eso import SmEsoGains
 from groundstation.control.tuning import rpd_defaults
 from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError, pose_error
@@ -67,9 +62,13 @@ def _measurements(n: int = 3000, seed: int = 4) -> list[PoseMeasurement]:
     return out
 
 
+def RpdController(gains: RpdGains, axes: str = "z") -> LawController:  # noqa: N802 (the heave RPD)
+    return make_law_controller("rpd", PARAMS, gains, axes)
+
+
 def test_rpd_with_zero_observer_gamma_and_k_hat_equals_pd_exactly() -> None:
-    pd = PdController(HP, RPD.pd)
-    rpd = RpdController(HP, _zeroed(RPD))
+    pd = make_law_controller("pd", PARAMS, RPD)
+    rpd = RpdController(_zeroed(RPD))
     traj = paper_profile()
     ms = _measurements()
     pd.reset(ms[0], None)
@@ -85,7 +84,7 @@ def test_rpd_with_zero_observer_gamma_and_k_hat_equals_pd_exactly() -> None:
 
 def test_k_hat_integrates_gamma_times_abs_error_rate_and_is_bounded() -> None:
     g = replace(RPD, gamma=2.0, options=RpdOptions(k_hat_max=0.05))
-    c = RpdController(HP, g)
+    c = RpdController(g)
     c.reset(meas(0.3, 0.0), None)
     c.step(meas(0.3, 0.0), ref(0.3), 0.01)
     out = c.step(meas(0.3, 0.5), ref(0.3), 0.01)
@@ -103,18 +102,18 @@ def test_paper_law_k_hat_is_unbounded_by_default() -> None:
 
 def test_boundary_layer_replaces_sign_by_saturation() -> None:
     g = replace(RPD, gamma=0.0, options=RpdOptions(k_hat_initial=1.0, k_hat_max=1.0, boundary_layer_m_s=0.1))
-    c = RpdController(HP, g)
+    c = RpdController(g)
     c.reset(meas(0.3, 0.0), None)
     assert c.step(meas(0.3, 0.05), ref(0.3), 0.01).heave.sign_term == pytest.approx(-0.5)
 
 
 def test_reset_restores_k_hat_and_restarts_the_observer() -> None:
     g = replace(RPD, gamma=5.0, options=RpdOptions(k_hat_initial=0.2, k_hat_max=10.0))
-    c = RpdController(HP, g)
+    c = RpdController(g)
     c.reset(meas(0.0, 0.0), None)
     for m in _measurements(300):
         c.step(m, ref(0.1), 0.01)
-    assert c.state.k_hat > 0.2 and c.state.eso.xi_hat != 0.0
+    assert c.state.k_hat > 0.2 and c.state.xi_hat[0] != 0.0
     c.reset(meas(0.1, 0.0), None)
     out = c.step(meas(0.1, 0.0), ref(0.1), 0.01)
     assert out.k_hat == 0.2 and out.heave.disturbance_est == 0.0
@@ -134,7 +133,7 @@ def test_bumpless_engagement_first_output_equals_the_applied_force(applied: floa
 def test_observer_is_advanced_with_the_notified_applied_force() -> None:
     """Order: d_hat used first, then the observer advances with the applied force."""
     a, b = (registry.make_controller("rpd", PARAMS) for _ in range(2))
-    assert isinstance(a, RpdController) and isinstance(b, RpdController)
+    assert isinstance(a, LawController) and isinstance(b, LawController)
     ms = [meas(0.2, 0.0), meas(0.2005, 0.01), meas(0.201, 0.012)]
     for c in (a, b):
         c.reset(ms[0], None)
@@ -144,8 +143,8 @@ def test_observer_is_advanced_with_the_notified_applied_force() -> None:
     a.step(ms[1], ref(0.2), 0.01)
     out_b = b.step(ms[1], ref(0.2), 0.01)
     # explicit Euler: sigma_hat differs by dt * dF / m_z; Xi_hat not yet (uses the old s)
-    assert a.state.eso.sigma_hat - b.state.eso.sigma_hat == pytest.approx(0.01 * 5.0 / HP.mass_kg)
-    assert a.state.eso.xi_hat == b.state.eso.xi_hat
+    assert a.state.sigma_hat[0] - b.state.sigma_hat[0] == pytest.approx(0.01 * 5.0 / HP.mass_kg)
+    assert a.state.xi_hat == b.state.xi_hat
     assert out_b.saturated
 
 
@@ -180,7 +179,10 @@ def test_controllers_have_names_axes_and_gains_of_their_schema() -> None:
     pd, rpd = registry.make_controller("pd", PARAMS), registry.make_controller("rpd", PARAMS)
     assert (pd.name, rpd.name) == ("pd", "rpd") and pd.axes == rpd.axes == ("z",)
     assert set(pd.gains()) == {"kp_n_m", "kd_n_s_m"}
-    assert list(rpd.gains()) == [g.name for g in RPD_SPEC.gains] and rpd.gains()["gamma"] == RPD.gamma
+    heave_keys = [g.name for g in RPD_SPEC.gains if g.axis in ("", "z")]
+    assert list(rpd.gains()) == heave_keys and rpd.gains()["gamma"] == RPD.gamma
+    yaw = registry.make_controller("rpd", PARAMS, None, "z,yaw")
+    assert set(yaw.gains()) == set(heave_keys) | {"kp_yaw_nm_rad", "kd_yaw_nm_s_rad"}
     with pytest.raises(GainsError, match="unknown controller"):
         registry.make_controller("lqr", PARAMS)
 
@@ -230,10 +232,8 @@ def test_bad_rpd_values_name_the_key() -> None:
 # 6-DOF
 
 
-def _zeroed6(g: RpdGains6) -> RpdGains6:
-    z = np.zeros(6)
-    return RpdGains6(g.pd, SmEsoGains6(g.eso.lam, z, z, g.eso.mu1, g.eso.mu2), 0.0,
-                     RpdOptions(bumpless=False))
+def _zeroed6(g: RpdGains) -> RpdGains:
+    return RpdGains(g.pd, SmEsoGains(g.eso.lam, 0.0, 0.0, g.eso.mu1, g.eso.mu2), 0.0, RpdOptions(bumpless=False))
 
 
 def _states(n: int, seed: int = 5) -> list[tuple[np.ndarray, np.ndarray, PoseReference]]:
@@ -247,13 +247,15 @@ def _states(n: int, seed: int = 5) -> list[tuple[np.ndarray, np.ndarray, PoseRef
     return out
 
 
-def _pd_oracle(gains: RpdGains6, eta: np.ndarray, eta_dot: np.ndarray, ref: PoseReference,
+def _pd_oracle(gains: RpdGains, eta: np.ndarray, eta_dot: np.ndarray, ref: PoseReference,
                mask: np.ndarray) -> np.ndarray:
-    """Eq. 9 (corrected) with the matrix model: tau = J^T mask (M_eta a_d + (C_eta + D_eta) v_d + g_eta - Kp e - Kd e_dot)."""
+    """Eq. 9 (corrected) with the matrix model: tau = J^T mask (M_eta a_d + (C_eta + D_eta) v_d + g_eta - Kp e - Kd e_dot),
+    the reference's rate and acceleration taken on the active axes only (views.EarthView)."""
     t = earth_frame_terms(PARAMS, eta, frames.jacobian_inverse(eta) @ eta_dot)
-    rate = np.array(ref.rate)
-    tau_eta = (t.mass @ np.array(ref.accel) + (t.coriolis + t.damping) @ rate + t.restoring
-               - gains.pd.kp * np.array(pose_error(eta, ref.pose)) - gains.pd.kd * (eta_dot - rate))
+    rate = mask * np.array(ref.rate)
+    tau_eta = (t.mass @ (mask * np.array(ref.accel)) + (t.coriolis + t.damping) @ rate + t.restoring
+               - np.array(gains.pd.kp) * np.array(pose_error(eta, ref.pose))
+               - np.array(gains.pd.kd) * (eta_dot - np.array(ref.rate)))
     return t.jacobian.T @ (mask * tau_eta)
 
 
@@ -264,7 +266,7 @@ def _pm(eta: np.ndarray, eta_dot: np.ndarray) -> PoseMeasurement:
 @pytest.mark.parametrize("axes", ["z", "z,yaw", "z,roll,pitch,yaw", "all"])
 def test_six_dof_rpd_with_zero_gains_equals_pd(axes: str) -> None:
     gains = default_gains6(PARAMS)
-    rpd0 = SixDofController(PARAMS, _zeroed6(gains), axes, "rpd")
+    rpd0 = make_six_dof_controller(PARAMS, "rpd", _zeroed6(gains), axes)
     pd = make_six_dof_controller(PARAMS, "pd", gains, axes)
     mask = np.array(axis_mask(parse_axes(axes)))
     for eta, eta_dot, r in _states(30):
@@ -291,10 +293,13 @@ def test_six_dof_terms_are_reported_for_the_active_axes_only() -> None:
     c = make_six_dof_controller(PARAMS, "rpd", axes="z,yaw")
     eta, eta_dot, r = _states(1)[0]
     out = c.step(_pm(eta, eta_dot), r, 0.01)
-    info = c.last_info
-    assert info is not None and out.axes == ("z", "yaw")
-    assert out.heave.error == info.error[2] and out.axis("yaw").feedforward == info.feedforward[5]
-    assert out.axis("roll").command == 0.0 and all(info.tau_eta[i] == 0.0 for i in (0, 1, 3, 4))
+    assert out.axes == ("z", "yaw") and len(out.terms) == 2
+    assert out.heave.error == pose_error(eta, r.pose)[2] and out.axis("yaw").error == pose_error(eta, r.pose)[5]
+    assert out.axis("roll").command == 0.0
+    # the earth wrench of the body output is zero on the inactive axes
+    tau_eta = np.linalg.solve(frames.jacobian(eta).T, np.array(out.wrench_body))
+    np.testing.assert_allclose(tau_eta[[0, 1, 3, 4]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(tau_eta[[2, 5]], [out.heave.command, out.axis("yaw").command], atol=1e-12)
 
 
 def test_six_dof_refuses_singular_pitch() -> None:

@@ -12,7 +12,7 @@ import pytest
 from groundstation.config.load import load_vehicle
 from groundstation.control import sm_eso
 from groundstation.core.model import HeaveParams, heave_acceleration, heave_params
-from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
+from groundstation.control.sm_eso import EsoState, SmEsoGains
 
 HP = heave_params(load_vehicle("leonard"))
 GAINS = SmEsoGains.from_bandwidth(4.0, mu1=0.3)
@@ -116,18 +116,14 @@ def test_implicit_sliding_band_holds_sigma_tilde_at_exactly_zero() -> None:
 
 
 @pytest.mark.parametrize("scheme", ["explicit", "implicit"])
-def test_vector_update_equals_scalar_update_per_axis(scheme: str) -> None:
+def test_advance_on_floats_is_the_update_of_the_state(scheme: str) -> None:
     rng = np.random.default_rng(3)
-    g6 = SmEsoGains6(rng.uniform(0.5, 2, 6), rng.uniform(1, 8, 6), rng.uniform(1, 20, 6),
-                     rng.uniform(0, 1, 6), rng.uniform(0.5, 1.5, 6), scheme)  # type: ignore[arg-type]
-    s = EsoState(*(tuple(rng.normal(size=6).tolist()) for _ in range(3)))  # type: ignore[arg-type]
-    sigma_new, known = rng.normal(size=6).tolist(), rng.normal(size=6).tolist()
-    v = sm_eso.update6(g6, s, sigma_new, known, 0.01)
-    for i in range(6):
-        si = EsoState(float(s.sigma_hat[i]), float(s.xi_hat[i]), float(s.sigma[i]))  # type: ignore[index]
-        sc = sm_eso.update(g6.axis(i), si, float(sigma_new[i]), float(known[i]), 0.01)
-        assert v.sigma_hat[i] == sc.sigma_hat  # type: ignore[index]  # the same arithmetic
-        assert v.xi_hat[i] == sc.xi_hat  # type: ignore[index]
+    g = SmEsoGains(1.3, 5.0, 12.0, 0.4, 1.1, scheme)  # type: ignore[arg-type]
+    for _ in range(20):
+        sh, xi, sg, sn, known = rng.normal(size=5).tolist()
+        s = sm_eso.update(g, EsoState(sh, xi, sg), sn, known, 0.01)
+        assert sm_eso.advance(g, sh, xi, sg, sn, known, 0.01) == (s.sigma_hat, s.xi_hat)
+    assert sm_eso.advance(g, 1.0, 2.0, 3.0, 4.0, 5.0, 0.0) == (1.0, 2.0)
 
 
 def test_zero_dt_only_replaces_the_measurement() -> None:
