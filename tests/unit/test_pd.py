@@ -16,7 +16,13 @@ from groundstation.control.rpd6 import make_law_controller, pd_only
 from groundstation.control.tuning import rpd_defaults
 from groundstation.core import frames, model
 from groundstation.core.frames import SingularAttitudeError, pose_error
-from groundstation.core.model_earth import earth_frame_terms, earth_terms
+from groundstation.core.model_earth import (
+    earth_acceleration,
+    earth_fast,
+    earth_frame_terms,
+    earth_mass_times,
+    earth_terms,
+)
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import AXES, DepthReference, PoseReference, axis_mask, parse_axes
 
@@ -130,6 +136,15 @@ def test_fast_earth_evaluation_matches_the_matrix_model(preset: str) -> None:
         np.testing.assert_allclose(frames.jt_times(ev.attitude, x), t.jacobian.T @ x, atol=1e-12)
         np.testing.assert_allclose(frames.j_inv_times(ev.attitude, x), t.jacobian_inverse @ x, atol=1e-12)
         np.testing.assert_allclose(frames.j_inv_t_times(ev.attitude, x), t.jacobian_inverse.T @ x, atol=1e-12)
+        # the written-out forms a control step uses (diagonal M) or their composed fallback
+        fast = earth_fast(nm, eta, eta_dot, ref.rate, ref.accel)
+        np.testing.assert_allclose(fast.feedforward, ff, atol=1e-10)
+        np.testing.assert_allclose(fast.drift_body, ev.drift_body, atol=1e-12)
+        np.testing.assert_allclose(fast.jdot_nu, ev.jdot_nu, atol=1e-12)
+        np.testing.assert_allclose(earth_mass_times(nm, fast.attitude, x), t.mass @ x, atol=1e-10)
+        tau = rng.normal(size=6)
+        eta_dd = np.linalg.solve(t.mass, t.jacobian_inverse.T @ tau) + f_matrix
+        np.testing.assert_allclose(earth_acceleration(nm, fast, tau), eta_dd, atol=1e-10)
 
 
 def test_pose_error_wraps_angles() -> None:
