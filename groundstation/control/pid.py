@@ -76,6 +76,7 @@ from typing import Any, Literal
 import numpy as np
 
 from groundstation.control import schema
+from groundstation.control.ac_pid import AcPid, AcPidGains, clamp, lowpass_alpha
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
@@ -112,8 +113,6 @@ ARDUSUB_PILOT_ACCEL_Z_CM_S2 = 100.0
 # T200s at 16 V, 40.2 N each in their weaker (reverse) direction (Blue Robotics data).
 BLUEROV2_HEAVE_MASS_KG = 26.07
 BLUEROV2_VERTICAL_THRUST_N = 80.4
-
-_TWO_PI = 2.0 * math.pi
 
 _POS, _NONNEG = {"low": 0.0, "low_open": True}, {"low": 0.0}
 PID_GAINS: schema.Schema = (
@@ -271,15 +270,6 @@ def sqrt_controller(error: float, p: float, second_order_limit: float, dt_s: flo
     return min(bound, max(-bound, out))
 
 
-def _alpha(dt_s: float, hz: float) -> float:
-    """ArduPilot's ``calc_lowpass_alpha_dt``; 1 (no filter) for hz <= 0."""
-    return dt_s / (dt_s + 1.0 / (_TWO_PI * hz)) if hz > 0.0 else 1.0
-
-
-def _clamp(x: float, bound: float) -> float:
-    return min(bound, max(-bound, x))
-
-
 class PidController:
     """ArduSub-style cascaded depth hold behind the controller interface.
 
@@ -299,8 +289,8 @@ class PidController:
     axes = HEAVE_ONLY
 
     __slots__ = ("pid_gains", "heave", "max_force_n", "rejected", "_last", "_prev_rate", "_reset_filters",
-                 "_bumpless_n", "_vel_err", "_vel_der", "_vel_i", "_acc_meas", "_acc_err",
-                 "_acc_der", "_acc_i", "_limited", "_limit_dir", "_dt_s", "_alphas", "_attitude")
+                 "_bumpless_n", "_vel_err", "_vel_der", "_vel_i", "_acc_meas", "_accel",
+                 "_limited", "_limit_dir", "_dt_s", "_alphas", "_attitude")
 
     def __init__(self, gains: PidGains, heave: HeaveParams, max_force_n: float) -> None:
         if not (math.isfinite(max_force_n) and max_force_n > 0.0):
@@ -313,6 +303,8 @@ class PidController:
         self._dt_s = math.nan
         self._alphas: tuple[float, ...] = (1.0,) * 5
         self._attitude = (0.0, 0.0)
+        self._accel = AcPid(AcPidGains(gains.accel_p_kg, gains.accel_i_kg_per_s, gains.accel_d_kg_s, gains.accel_imax_n,
+                                       0.0, gains.accel_error_filter_hz, gains.accel_d_filter_hz))
         self.reset(None, None)
 
     def reset(self, meas: PoseMeasurement | None, applied_body: Vec | None) -> None:
@@ -334,7 +326,8 @@ class PidController:
         if applied_body is not None and meas is not None:
             self._bumpless_n = delivered_heave_n(applied_body, meas.eta[3], meas.eta[4])
         self._vel_err = self._vel_der = self._vel_i = 0.0
-        self._acc_meas = self._acc_err = self._acc_der = self._acc_i = 0.0
+        self._acc_meas = 0.0
+        self._accel.reset()
         self._limited = False
         self._limit_dir = 0.0
 
@@ -354,14 +347,16 @@ class PidController:
         if dt_s != self._dt_s:
             self._set_dt(dt_s)
         g = self.pid_gains
-        vel_target = _clamp(sqrt_controller(zd - z, g.pos_p_1_s, g.accel_max_m_s2, dt_s),
+        vel_target = clamp(sqrt_controller(zd - z, g.pos_p_1_s, g.accel_max_m_s2, dt_s),
                             g.speed_max_m_s) + wd
         accel_meas = self._measure_accel(w, dt_s)
         accel_target = self._velocity_pid(vel_target - w, dt_s) + ad
-        p_n, i_n, d_n = self._accel_pid(accel_target - accel_meas, dt_s)
+        bumpless = None if self._bumpless_n != self._bumpless_n else self._bumpless_n - g.hover_force_n
+        self._bumpless_n = math.nan
+        p_n, i_n, d_n = self._accel.update(accel_target, accel_meas, dt_s, self._limited, bumpless)
         self._reset_filters = False
         force = g.hover_force_n + p_n + i_n + d_n
-        out = _clamp(force, self.max_force_n)
+        out = clamp(force, self.max_force_n)
         self._limited = out != force
         self._limit_dir = math.copysign(1.0, force) if self._limited else 0.0
         terms = AxisTerms(command=out, feedforward=g.hover_force_n, p_term=p_n, d_term=d_n,
@@ -375,9 +370,8 @@ class PidController:
         """Filter coefficients for this period (recomputed only when dt changes)."""
         g = self.pid_gains
         self._dt_s = dt_s
-        self._alphas = tuple(_alpha(dt_s, hz) for hz in (
-            g.accel_diff_filter_hz, g.vel_error_filter_hz,
-            g.vel_d_filter_hz, g.accel_error_filter_hz, g.accel_d_filter_hz))
+        self._alphas = tuple(lowpass_alpha(dt_s, hz) for hz in (
+            g.accel_diff_filter_hz, g.vel_error_filter_hz, g.vel_d_filter_hz))
 
     def _measure_accel(self, rate_m_s: float, dt_s: float) -> float:
         """The stand-in for ArduSub's IMU vertical acceleration, m/s^2: the backward
@@ -402,29 +396,10 @@ class PidController:
             self._vel_der += self._alphas[2] * (deriv - self._vel_der)
         if g.vel_i_1_s2 > 0.0:
             if self._limit_dir * self._vel_err <= 0.0:  # may not grow toward the saturated side
-                self._vel_i = _clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)
+                self._vel_i = clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)
         else:
             self._vel_i = 0.0
         return g.vel_p_1_s * self._vel_err + self._vel_i + g.vel_d * self._vel_der
-
-    def _accel_pid(self, error: float, dt_s: float) -> tuple[float, float, float]:
-        """AC_PID: (P, I, D) force terms for an acceleration error, N."""
-        g = self.pid_gains
-        if self._reset_filters:
-            self._acc_err, self._acc_der = error, 0.0
-        else:
-            last = self._acc_err
-            self._acc_err += self._alphas[3] * (error - last)
-            deriv = (self._acc_err - last) / dt_s
-            self._acc_der += self._alphas[4] * (deriv - self._acc_der)
-        p_n = g.accel_p_kg * self._acc_err
-        d_n = g.accel_d_kg_s * self._acc_der
-        if self._bumpless_n == self._bumpless_n:  # not NaN: first step after a bumpless reset
-            self._acc_i = _clamp(self._bumpless_n - g.hover_force_n - p_n - d_n, g.accel_imax_n)
-            self._bumpless_n = math.nan
-        elif not self._limited or self._acc_i * self._acc_err < 0.0:  # shrink-only while limited
-            self._acc_i = _clamp(self._acc_i + self._acc_err * g.accel_i_kg_per_s * dt_s, g.accel_imax_n)
-        return p_n, self._acc_i, d_n
 
     def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
         """What the allocation delivered and whether it saturated (anti-windup).

@@ -20,7 +20,8 @@ from typing import Any, Protocol
 from groundstation.control import schema
 from groundstation.control.interface import Controller
 from groundstation.control.pd import PD_GAINS, PdGains
-from groundstation.control.pid import PID_GAINS, PidController, PidGains, default_pid_gains, heave_thrust_capacity_n
+from groundstation.control.pid import PidController, heave_thrust_capacity_n
+from groundstation.control.pid_axes import PID_ALL_GAINS, PidAllGains, PidAxesController, default_pid_all_gains
 from groundstation.control.rpd import RPD_GAINS, RpdGains
 from groundstation.control.rpd6 import make_law_controller
 from groundstation.control.schema import GainsError
@@ -100,8 +101,9 @@ def _rpd(params: VehicleParams, gains: RpdGains, axes: AxisSet) -> Controller:
     return make_law_controller("rpd", params, gains, axes)
 
 
-def _pid(params: VehicleParams, gains: PidGains, axes: AxisSet) -> Controller:
-    return PidController(gains, heave_params(params), min(heave_thrust_capacity_n(params)))
+def _pid(params: VehicleParams, gains: PidAllGains, axes: AxisSet) -> Controller:
+    depth = PidController(gains.depth, heave_params(params), min(heave_thrust_capacity_n(params)))
+    return depth if axes == HEAVE_ONLY else PidAxesController(params, gains, axes, depth)
 
 
 REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
@@ -109,8 +111,9 @@ REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
                    PD_GAINS, PdGains.of, pd_defaults, _pd, AXIS_SETS),
     ControllerSpec("rpd", "Robust PD: PD + SM-ESO disturbance observer + adaptive sign term (eqs. 20-28)",
                    RPD_GAINS, RpdGains.of, rpd_defaults, _rpd, AXIS_SETS),
-    ControllerSpec("pid", "ArduSub's depth hold: AC_PosControl's P -> PID -> PID cascade, scaled to the vehicle",
-                   PID_GAINS, PidGains.of, default_pid_gains, _pid),
+    ControllerSpec("pid", "ArduSub's controllers scaled to the vehicle: AC_PosControl's depth cascade, "
+                   "AC_AttitudeControl's angle P -> rate PID, AC_PosControl NE",
+                   PID_ALL_GAINS, PidAllGains.of, default_pid_all_gains, _pid, AXIS_SETS),
 )}
 """Every controller the loop can run, by name."""
 
