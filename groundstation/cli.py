@@ -63,6 +63,9 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=None, help="shorten the profile to this many seconds")
     p.add_argument("--out", default="out/experiment")
+    p.add_argument("--transport", choices=("zenoh", "inproc"), default="zenoh",
+                   help="zenoh: a sim-vehicle process per case, lockstep over zenoh (default); "
+                        "inproc: the same simulator in this process, in simulated time (same results, faster)")
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:

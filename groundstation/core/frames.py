@@ -165,11 +165,17 @@ def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     return _mat3(a.rot, x[0], x[1], x[2])
 
 
+def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
+                 r: float) -> tuple[float, float, float]:
+    """T(Theta) [p, q, r]: the Euler-angle rates of body rates (T's rows, multiplied out)."""
+    sq_cr = sf * q + cf * r
+    return (p + sq_cr * (st / ct), cf * q - sf * r, sq_cr / ct)
+
+
 def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
     x0, x1, x2, x3, x4, x5 = x
-    sq_cr = a.sf * x4 + a.cf * x5
-    return (*_mat3(a.rot, x0, x1, x2), x3 + sq_cr * (a.st / a.ct), a.cf * x4 - a.sf * x5, sq_cr / a.ct)
+    return (*_mat3(a.rot, x0, x1, x2), *_euler_rates(a.sf, a.cf, a.st, a.ct, x3, x4, x5))
 
 
 def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
@@ -220,8 +226,15 @@ def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], 
     Raises:
         SingularAttitudeError: within 1e-6 of |pitch| = pi/2 (Assumption 1).
     """
-    a = attitude(eta[3], eta[4], eta[5])
-    return list(j_times(a, nu)), a.rot
+    phi, theta, psi = eta[3], eta[4], eta[5]
+    if not abs(theta) < PITCH_LIMIT_RAD:
+        check_pitch(theta)
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    rot = _rotation_rows(cf, sf, ct, st, math.cos(psi), math.sin(psi))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    u, v, w, p, q, r = nu
+    return [r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
+            *_euler_rates(sf, cf, st, ct, p, q, r)], rot
 
 
 # ---------------------------------------------------------------------------

@@ -33,10 +33,9 @@ from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import PoseReference, Telemetry, ThrusterCommand
 from groundstation.runtime import commands
-from groundstation.runtime.recorder import Recorder
 from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
 from groundstation.runtime.status import LoopView, build_status
-from groundstation.runtime.tick import TickRecord, before_first_tick
+from groundstation.runtime.tick import TickRecord, TickSink, before_first_tick
 from groundstation.runtime.timing import LatenessStats, Ticker
 
 BUMPLESS_TAU_S = 1.0
@@ -119,14 +118,14 @@ class ControlLoop:
         params: nominal vehicle parameters (used by the controller and allocation).
         make_controller: controller factory by name.
         cfg: loop configuration.
-        recorder: per-tick log, or None.
+        recorder: where each tick's record goes (the run log, ``recorder.Recorder``), or None.
         operator: operator port, or None.
         truth_depth: the simulator's true depth at a telemetry seq (scoring only), or None.
         clock / sleep: injected time sources.
     """
 
     def __init__(self, link: VehicleLink, params: VehicleParams, make_controller: ControllerFactory,
-                 cfg: LoopConfig, recorder: Recorder | None = None, operator: OperatorPort | None = None,
+                 cfg: LoopConfig, recorder: TickSink | None = None, operator: OperatorPort | None = None,
                  truth_depth: Callable[[int], float] | None = None,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
         self.link, self.params, self.cfg = link, params, cfg
@@ -326,7 +325,7 @@ class ControlLoop:
             link=self.link.stats(), ticks=s.ticks, missed=s.missed,
             achieved_hz=s.ticks / elapsed if elapsed > 0 else 0.0, p50_late_us=s.percentile(50),
             p99_late_us=s.percentile(99), max_late_us=s.max_late_us, alarm=self.alarm,
-            log_path=str(self.recorder.path) if self.recorder is not None else None,
+            log_path=_log_path(self.recorder),
             heave_mass_kg=self.heave_mass_kg)
 
     # ---- running ------------------------------------------------------------------
@@ -415,4 +414,10 @@ class ControlLoop:
         """Timing and outcome of the run so far."""
         s = self.stats
         return LoopSummary(s.ticks, s.missed, s.percentile(50), s.percentile(99), s.max_late_us,
-                           self.safety.state.value, str(self.recorder.path) if self.recorder else None)
+                           self.safety.state.value, _log_path(self.recorder))
+
+
+def _log_path(sink: TickSink | None) -> str | None:
+    path = getattr(sink, "path", None)
+    return str(path) if path is not None else None
+

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from groundstation.control.allocation import AllocationResult
 from groundstation.control.interface import IDLE, AxisTerms, ControlOutput, PoseMeasurement
@@ -73,6 +74,12 @@ class TickRecord:
     def saturated(self) -> bool:
         """The allocation could not deliver the commanded wrench."""
         return self.allocation is not None and self.allocation.saturated
+
+
+class TickSink(Protocol):
+    """Where tick records go (the run log: ``recorder.Recorder``; tests keep them in memory)."""
+
+    def write_tick(self, r: TickRecord) -> None: ...
 
 
 def before_first_tick(controller: str, n_thrusters: int, reason: str) -> TickRecord:

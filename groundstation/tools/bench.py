@@ -13,7 +13,9 @@ Shape (design.md §10), medians and tails in microseconds:
   command computed from N, measured by the simulator, with the loop in
   lockstep so the figure is the pipeline's latency, not the scheduling phase;
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
-- ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc``.
+- ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
+  simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
+  ``inproc_loop`` (the loop on the simulator in this process, ``InProcessLink``).
 
 Speed is measured here, never asserted in tests.
 """
@@ -120,6 +122,25 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
             "rtf": seconds / wall}
 
 
+def bench_inproc_loop(seconds: float = 10.0) -> float:
+    """rtf of the control loop on the simulator in this process (``InProcessLink``, lockstep, RPD)."""
+    from sim_vehicle.inproc import InProcessLink
+    from sim_vehicle.scenario import load_scenario
+
+    params = load_vehicle("leonard")
+    make, names = controller_factory(params, "leonard", None)
+    link = InProcessLink(params, load_scenario("nominal"), seed=1)
+    cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="rpd", controllers=names, trajectory="paper",
+                     vehicle_id="bench")
+    loop = ControlLoop(link, params, make, cfg, truth_depth=link.truth_depth, clock=link.clock)
+    ok, reason = loop.arm_when_ready(10.0)
+    if not ok:
+        raise RuntimeError(f"bench in-process loop: could not arm: {reason}")
+    wall0 = time.perf_counter()
+    loop.run(loop.t_s + seconds)
+    return seconds / (time.perf_counter() - wall0)
+
+
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
     """Gather every figure; write ``bench.json``; return it."""
     tuning = tune_process(realtime=True)
@@ -144,6 +165,7 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
 
     result["rtf"] = bench_rtf(quick=quick)
     result["rtf"]["lockstep_loop_zenoh"] = zen["rtf"]
+    result["rtf"]["inproc_loop"] = bench_inproc_loop(3.0 if quick else 10.0)
     print("rtf:", json.dumps(result["rtf"]), flush=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))

@@ -1,9 +1,10 @@
 """``groundstation experiment``: the paper's Table I in SITL (design.md §6, §10).
 
-For each case, one ``sim-vehicle`` process runs in lockstep; for each
-controller the simulator is reset with the same seed and the control loop
-(this process) flies the paper's depth profile over zenoh, recording every
-tick. Gains come from ``config/controllers/<vehicle>.toml`` and are the same
+For each case, one simulated vehicle runs in lockstep: a ``sim-vehicle``
+process over zenoh (``--transport zenoh``, the default) or the same simulator
+in this process (``--transport inproc``; same results, see ``transports``);
+for each controller the simulator is reset with the same seed and the control
+loop flies the paper's depth profile, recording every tick. Gains come from ``config/controllers/<vehicle>.toml`` and are the same
 in every case (tuned on the nominal case, as in the paper).
 
 Scoring: ``rmse_z_m`` uses the simulator's *true* depth (what the vehicle
@@ -16,65 +17,23 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-
-from groundstation.config.load import ConfigError, load_vehicle
-from drivers import wire
-from drivers.zenoh_link import ZenohLink
-from drivers.zenoh_session import open_session
 from groundstation.config.gains import controller_factory
-from groundstation.tools.figures import RunSeries, plot_runs
+from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
+from groundstation.tools.figures import RunSeries, plot_runs
 from groundstation.tools.report import armed_columns, metrics_of
-from groundstation.launch.sim_process import SimProcess, sim_admin
+from groundstation.tools.transports import Run, open_case
 from sim_vehicle.scenario import load_scenario
 
 PAPER_TABLE = {"nominal": {"pd": 0.0036, "rpd": 0.00095}, "disturbed": {"pd": 0.0789, "rpd": 0.0047}}
-
-
-class TruthTracker:
-    """The simulator's true depth by sample seq, from its ``truth`` key.
-
-    The simulator publishes the truth of a step just after its telemetry (same
-    seq); ``__call__(seq)`` waits briefly for it.
-    """
-
-    def __init__(self, session: Any, vehicle_id: str, keep: int = 256, wait_s: float = 0.5) -> None:
-        self._depth_by_seq: dict[int, float] = {}
-        self._keep, self._wait_s = keep, wait_s
-        self._cond = threading.Condition()
-        self.rejected = 0
-        self._sub = session.declare_subscriber(wire.key(vehicle_id, wire.TRUTH), self._on_truth)
-
-    def _on_truth(self, sample: Any) -> None:
-        try:
-            truth = wire.decode_truth(sample.payload.to_bytes())
-        except wire.WireError:
-            self.rejected += 1
-            return
-        with self._cond:
-            self._depth_by_seq[truth.seq] = truth.eta[2]
-            if len(self._depth_by_seq) > self._keep:
-                del self._depth_by_seq[min(self._depth_by_seq)]
-            self._cond.notify_all()
-
-    def __call__(self, seq: int) -> float:
-        """True depth of sample ``seq``, m (NaN if it never came)."""
-        with self._cond:
-            self._cond.wait_for(lambda: seq in self._depth_by_seq, self._wait_s)
-            return self._depth_by_seq.get(seq, math.nan)
-
-    def close(self) -> None:
-        self._sub.undeclare()
 
 
 def _progress(label: str, done: float, total: float) -> None:
@@ -89,34 +48,27 @@ def _progress(label: str, done: float, total: float) -> None:
     sys.stderr.flush()
 
 
-def fly_one(session: Any, vehicle_id: str, params: Any, make_controller: Callable[..., Any],
-            controller: str, controllers: tuple[str, ...], rate_hz: float, duration_s: float,
-            log_path: Path, label: str, seed: int) -> dict[str, Any]:
-    """One controller on the lockstep simulator, reset to the surface with ``seed``; returns its run record."""
-    truth = TruthTracker(session, vehicle_id)
-    link = ZenohLink(vehicle_id, session=session, reliable=True)
-    sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
-    first_seq = int(sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=seed)["status"]["next_seq"])
+def fly_one(run: Run, params: Any, make_controller: Callable[..., Any], controller: str,
+            controllers: tuple[str, ...], rate_hz: float, duration_s: float, log_path: Path, label: str,
+            vehicle_id: str) -> dict[str, Any]:
+    """One controller on the lockstep simulator of ``run`` (reset to the surface); returns its run record."""
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
                      trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name)
-    try:
-        with Recorder(log_path, params.n_thrusters) as rec:
-            loop = ControlLoop(link, params, make_controller, cfg, recorder=rec, truth_depth=truth)
-            if not loop.expect_lockstep_sample(first_seq):
-                raise RuntimeError(f"{label}: the simulator's first sample after reset never came")
-            ok, reason = loop.arm_when_ready(timeout_s=10.0)
-            if not ok:
-                raise RuntimeError(f"{label}: could not arm: {reason}")
-            chunks = 20
-            for k in range(1, chunks + 1):
-                loop.run(duration_s * k / chunks)
-                _progress(label, k, chunks)
-            summary = loop.summary()
-            if summary.final_state != "ARMED" or loop.failsafe_count:
-                raise RuntimeError(f"{label}: left ARMED during the run ({loop.safety.reason}); see {log_path}")
-    finally:
-        link.close()
-        truth.close()
+    clock = {"clock": run.clock} if run.clock is not None else {}
+    with Recorder(log_path, params.n_thrusters) as rec:
+        loop = ControlLoop(run.link, params, make_controller, cfg, recorder=rec, truth_depth=run.truth_depth, **clock)
+        if not loop.expect_lockstep_sample(run.first_seq):
+            raise RuntimeError(f"{label}: the simulator's first sample after reset never came")
+        ok, reason = loop.arm_when_ready(timeout_s=10.0)
+        if not ok:
+            raise RuntimeError(f"{label}: could not arm: {reason}")
+        chunks = 20
+        for k in range(1, chunks + 1):
+            loop.run(duration_s * k / chunks)
+            _progress(label, k, chunks)
+        summary = loop.summary()
+        if summary.final_state != "ARMED" or loop.failsafe_count:
+            raise RuntimeError(f"{label}: left ARMED during the run ({loop.safety.reason}); see {log_path}")
     return {"log": str(log_path), "ticks": summary.ticks, "missed_ticks": summary.missed,
             "final_state": summary.final_state}
 
@@ -139,8 +91,13 @@ def _setup_record(case: str, status: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str], seed: int,
-                   rate_hz: float, duration_s: float | None, out_dir: Path) -> dict[str, Any]:
-    """Fly every (case, controller) pair; write results.json and the figures; return the results."""
+                   rate_hz: float, duration_s: float | None, out_dir: Path,
+                   transport: str = "zenoh") -> dict[str, Any]:
+    """Fly every (case, controller) pair; write results.json and the figures; return the results.
+
+    ``transport``: "zenoh" (a ``sim-vehicle --lockstep`` process per case, the default) or
+    "inproc" (the same simulator in this process); the results are the same.
+    """
     params = load_vehicle(vehicle)
     make_controller, available = controller_factory(params, vehicle, None)
     for c in controllers:
@@ -150,22 +107,21 @@ def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str
     results: dict[str, Any] = {"vehicle": vehicle, "rate_hz": rate_hz, "seed": seed, "duration_s": duration,
                                "cases": {}, "setup": {}, "paper_table_rmse_z_m": PAPER_TABLE}
     for case in cases:
-        vid = f"exp-{Path(case).stem}"
-        with SimProcess(vehicle=vehicle, scenario=case, vehicle_id=vid, seed=seed, lockstep=True) as sim:
-            with open_session(connect=[sim.endpoint]) as session:
-                results["setup"][Path(case).stem] = _setup_record(case, sim_admin(session, vid, "status")["status"])
-                series: dict[str, RunSeries] = {}
-                case_results: dict[str, Any] = {}
-                for ctrl in controllers:
-                    log = out_dir / f"{Path(case).stem}-{ctrl}.csv"
-                    run = fly_one(session, vid, params, make_controller, ctrl, available, rate_hz, duration,
-                                  log, f"{Path(case).stem}/{ctrl}", seed)
-                    metrics, series[ctrl] = score_log(log, rate_hz)
-                    case_results[ctrl] = {**metrics, "ticks": run["ticks"], "missed_ticks": run["missed_ticks"],
-                                          "log": log.name}
-                results["cases"][Path(case).stem] = case_results
-                plot_runs(series, out_dir / f"{Path(case).stem}.png",
-                          f"{vehicle}, {Path(case).stem} case: depth, error, heave force")
+        name, vid = Path(case).stem, f"exp-{Path(case).stem}"
+        with open_case(transport, vehicle, case, vid, seed) as sim:
+            results["setup"][name] = _setup_record(case, sim.status())
+            series: dict[str, RunSeries] = {}
+            case_results: dict[str, Any] = {}
+            for ctrl in controllers:
+                log = out_dir / f"{name}-{ctrl}.csv"
+                with sim.run(rate_hz, seed) as run:
+                    flown = fly_one(run, params, make_controller, ctrl, available, rate_hz, duration, log,
+                                    f"{name}/{ctrl}", vid)
+                metrics, series[ctrl] = score_log(log, rate_hz)
+                case_results[ctrl] = {**metrics, "ticks": flown["ticks"], "missed_ticks": flown["missed_ticks"],
+                                      "log": log.name}
+            results["cases"][name] = case_results
+            plot_runs(series, out_dir / f"{name}.png", f"{vehicle}, {name} case: depth, error, heave force")
     results["gains"] = {c: make_controller(c, None).gains() for c in controllers}
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True))
     return results
@@ -190,7 +146,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         results = run_experiment(args.vehicle, args.case or ["nominal", "disturbed"],
                                  args.controller or ["pd", "rpd"], args.seed, args.rate, args.duration,
-                                 Path(args.out))
+                                 Path(args.out), getattr(args, "transport", "zenoh"))
     except (ConfigError, ValueError, RuntimeError, subprocess.SubprocessError) as err:
         print(f"groundstation experiment: {err}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -15,6 +16,9 @@ from groundstation.config.gains import controller_factory
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
 from groundstation.runtime.safety import SafetyConfig
+from groundstation.runtime.tick import TickRecord
+from sim_vehicle.inproc import InProcessLink
+from sim_vehicle.scenario import load_scenario
 
 
 @contextmanager
@@ -67,3 +71,36 @@ class LoopThread:
         assert not self.thread.is_alive(), "control loop thread did not stop"
         if self.error is not None:
             raise self.error
+
+
+class Records:
+    """Keeps every tick record of a loop in memory (a ``TickSink``)."""
+
+    def __init__(self) -> None:
+        self.rows: list[TickRecord] = []
+
+    def write_tick(self, r: TickRecord) -> None:
+        self.rows.append(r)
+
+    def armed(self) -> list[TickRecord]:
+        return [r for r in self.rows if r.state == "ARMED"]
+
+
+def inproc_loop(vehicle: str = "leonard", scenario: str = "nominal", controller: str = "rpd", seed: int = 1,
+                trajectory: str = "paper", rate_hz: float = 100.0) -> tuple[ControlLoop, InProcessLink, Records]:
+    """A ControlLoop on the shipped simulator in this process (lockstep, simulated time), armed."""
+    params = load_vehicle(vehicle)
+    make, names = controller_factory(params, vehicle, None)
+    link = InProcessLink(params, load_scenario(scenario), seed=seed, control_period_s=1.0 / rate_hz)
+    records = Records()
+    cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=names,
+                     trajectory=trajectory, vehicle_id="inproc")
+    loop = ControlLoop(link, params, make, cfg, recorder=records, truth_depth=link.truth_depth, clock=link.clock)
+    ok, reason = loop.arm_when_ready(10.0)
+    assert ok, reason
+    return loop, link, records
+
+
+def truth_rmse_m(rows: list[TickRecord]) -> float:
+    """RMSE of the simulator's true depth against the reference over ``rows``, m."""
+    return math.sqrt(sum((r.truth_depth_m - r.reference.depth_m) ** 2 for r in rows) / len(rows))

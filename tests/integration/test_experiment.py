@@ -15,8 +15,9 @@ CONTROLLERS = ("pd", "rpd", "pid")
 RUN_KEYS = ("rmse_z_m", "max_abs_err_z_m", "duration_s", "ticks", "missed_ticks")
 
 
-def _run(out: Path, seconds: float = 3.0) -> dict:
-    argv = ["experiment", "--vehicle", "leonard", "--seed", "11", "--duration", str(seconds), "--out", str(out)]
+def _run(out: Path, seconds: float = 3.0, transport: str = "zenoh") -> dict:
+    argv = ["experiment", "--vehicle", "leonard", "--seed", "11", "--duration", str(seconds), "--out", str(out),
+            "--transport", transport]
     for c in CASES:
         argv += ["--case", c]
     for c in CONTROLLERS:
@@ -59,6 +60,12 @@ def test_a_figure_per_case_is_written(first_run: tuple[Path, dict]) -> None:
 def test_same_seed_gives_identical_results(first_run: tuple[Path, dict], tmp_path: Path) -> None:
     out, _ = first_run
     _run(tmp_path)
+    assert (tmp_path / "results.json").read_text() == (out / "results.json").read_text()
+
+
+def test_in_process_and_zenoh_lockstep_give_identical_results(first_run: tuple[Path, dict], tmp_path: Path) -> None:
+    out, _ = first_run
+    _run(tmp_path, transport="inproc")
     assert (tmp_path / "results.json").read_text() == (out / "results.json").read_text()
 
 
