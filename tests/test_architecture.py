@@ -1,40 +1,174 @@
-"""Import hygiene: the pure math never loads I/O libraries (checked in a fresh interpreter).
+"""The architecture, checked: imports go one way between the layers, no module circle, pure math loads no I/O.
 
-Static checks cannot see deferred imports, so each module is imported in a
-subprocess and ``sys.modules`` is inspected (harlequin's test_import_hygiene idea).
+Layers (README, "Architecture"), each importing only those it lists (and itself):
+
+    groundstation.core     physics and data                         -> nothing of the project
+    groundstation.control  laws, estimator, reference, allocation   -> core
+    groundstation.config   reads the TOML files of config/          -> core, control
+    drivers                vehicle links                            -> core
+    sim_vehicle            the simulated vehicle                    -> core, config, drivers
+    groundstation.runtime  the loop process                         -> core, control, config, drivers
+    groundstation.tui      the operator console                     -> core, control, drivers
+    groundstation.launch   starting processes                       -> config, drivers, tui
+    groundstation.tools    experiment, reports, benchmarks          -> all but tui
+    groundstation.cli      the command line                         -> anything
+
+The static part reads every ``import`` of every module (also inside functions
+and under TYPE_CHECKING: a deferred import is still a dependency). Static
+checks cannot see what an import loads at run time, so the pure modules are
+also imported in a fresh interpreter and ``sys.modules`` is inspected
+(harlequin's test_import_hygiene idea).
 """
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-FORBIDDEN = ("zenoh", "pymavlink", "textual", "matplotlib")
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("groundstation", "drivers", "sim_vehicle")
 
-PURE_MODULES = [
-    "groundstation.core.types", "groundstation.core.frames", "groundstation.core.params",
-    "groundstation.core.model", "groundstation.core.thruster", "groundstation.control.pd",
-    "groundstation.control.sm_eso", "groundstation.control.rpd", "groundstation.control.reference",
-    "groundstation.control.estimator", "groundstation.control.allocation",
-    "groundstation.control.registry", "groundstation.control.rpd6", "groundstation.runtime.safety", "groundstation.tools.metrics",
-    "groundstation.config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
-    "drivers.mavlink_output", "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
-    "groundstation.control.pid", "groundstation.config.gains",
+ALL = {"groundstation.core", "groundstation.control", "groundstation.config", "drivers", "sim_vehicle",
+       "groundstation.runtime", "groundstation.tui", "groundstation.launch", "groundstation.tools"}
+ALLOWED: dict[str, set[str]] = {
+    "groundstation.core": set(),
+    "groundstation.control": {"groundstation.core"},
+    "groundstation.config": {"groundstation.core", "groundstation.control"},
+    "drivers": {"groundstation.core"},
+    "sim_vehicle": {"groundstation.core", "groundstation.config", "drivers"},
+    "groundstation.runtime": {"groundstation.core", "groundstation.control", "groundstation.config", "drivers"},
+    "groundstation.tui": {"groundstation.core", "groundstation.control", "drivers"},
+    "groundstation.launch": {"groundstation.config", "drivers", "groundstation.tui"},
+    "groundstation.tools": ALL - {"groundstation.tui"},
+    "groundstation.cli": ALL,
+}
+
+FORBIDDEN_LIBRARIES = ("zenoh", "pymavlink", "textual", "matplotlib")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+MODULES = _modules()
+
+
+def _resolve(name: str) -> str | None:
+    """The project module ``name`` refers to (a module, else its package), or None if not ours."""
+    while name:
+        if name in MODULES:
+            return name
+        name = name.rpartition(".")[0]
+    return None
+
+
+def _imports(path: Path) -> set[str]:
+    """Every project module ``path`` imports, anywhere in the file."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        out.update(m for m in map(_resolve, names) if m is not None)
+    return out
+
+
+GRAPH = {name: _imports(path) - {name} for name, path in MODULES.items()}
+
+
+def _layer(module: str) -> str | None:
+    """The layer of a module: the longest key of ALLOWED it lies in."""
+    hits = [k for k in ALLOWED if module == k or module.startswith(k + ".")]
+    return max(hits, key=len) if hits else None
+
+
+def test_every_module_belongs_to_a_layer() -> None:
+    loose = [m for m in MODULES if _layer(m) is None and m not in ("groundstation",)]
+    assert not loose, f"modules outside every layer of the README: {loose}"
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_imports_go_one_way_between_layers(module: str) -> None:
+    own = _layer(module)
+    if own is None:
+        return
+    wrong = sorted(f"{module} -> {dep}" for dep in GRAPH[module]
+                   if (dep_layer := _layer(dep)) not in (own, None) and dep_layer not in ALLOWED[own])
+    assert not wrong, f"imports against the layering ({own} may import {sorted(ALLOWED[own])}): {wrong}"
+
+
+def test_no_module_imports_itself_through_others() -> None:
+    """No import circle (Tarjan's strongly connected components of the module graph)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in GRAPH[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(GRAPH)))
+    for v in sorted(GRAPH):
+        if v not in index:
+            visit(v)
+    assert not circles, f"import circles: {circles}"
+
+
+def test_the_checker_sees_a_wrong_way_import(tmp_path: Path) -> None:
+    """The static check itself: a core module that imported the runtime would be caught."""
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from groundstation.runtime.loop import ControlLoop\n    return ControlLoop\n")
+    assert _imports(bad) == {"groundstation.runtime.loop"}
+    assert _layer("groundstation.runtime.loop") not in ALLOWED[_layer("groundstation.core.model") or ""]
+
+
+PURE = sorted(m for m in MODULES if _layer(m) in ("groundstation.core", "groundstation.control",
+                                                   "groundstation.config")) + [
+    "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing", "drivers.mavlink_output",
+    "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
+    "groundstation.runtime.safety", "groundstation.runtime.tick", "groundstation.tools.metrics",
+    "sim_vehicle.simulation", "sim_vehicle.inproc",
 ]
 
 
 def _loaded_after_import(module: str) -> set[str]:
     code = f"import sys, {module}; print('\\n'.join(sorted(sys.modules)))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     return {m.split(".")[0] for m in out.stdout.split()}
 
 
-@pytest.mark.parametrize("module", PURE_MODULES)
+@pytest.mark.parametrize("module", PURE)
 def test_pure_module_loads_no_io_library(module: str) -> None:
     loaded = _loaded_after_import(module)
-    assert not loaded & set(FORBIDDEN), f"{module} pulls in {sorted(loaded & set(FORBIDDEN))}"
+    assert not loaded & set(FORBIDDEN_LIBRARIES), f"{module} pulls in {sorted(loaded & set(FORBIDDEN_LIBRARIES))}"
 
 
 def test_control_loop_does_not_load_the_tui() -> None:
