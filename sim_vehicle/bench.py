@@ -15,7 +15,6 @@ rtf = simulated seconds per wall second.
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import threading
@@ -24,6 +23,7 @@ from typing import Any
 
 from groundstation.config.load import load_vehicle
 from drivers import wire
+from drivers.ports import free_endpoint
 from groundstation.core.types import ThrusterCommand
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.simulation import Simulation
@@ -49,12 +49,6 @@ def rtf_inproc(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds:
         sim.command(_commands(k, sim.n_thrusters), armed=True)
         sim.run(steps)
     return sim.time_s / (time.perf_counter() - t0)
-
-
-def _free_endpoint() -> str:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
 
 
 def _start_simulator(endpoint: str, vehicle: str, scenario: str) -> subprocess.Popen[str]:
@@ -119,7 +113,7 @@ def rtf_lockstep_zenoh(vehicle: str = "leonard", scenario: str = "nominal", sim_
     """Simulated seconds per wall second of the sim-vehicle process in lockstep over zenoh."""
     from drivers.zenoh_session import open_session
 
-    endpoint = _free_endpoint()
+    endpoint = free_endpoint()
     proc = _start_simulator(endpoint, vehicle, scenario)
     session = open_session(connect=[endpoint])
     try:

@@ -5,26 +5,15 @@ Everything here talks to 127.0.0.1 only, with multicast and gossip scouting off.
 
 from __future__ import annotations
 
-import socket
 import time
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
 import pytest
 
+from drivers.ports import free_endpoint, free_port  # noqa: F401 (re-exported for the tests)
+
 T = TypeVar("T")
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    """An OS-assigned free port on 127.0.0.1 (TCP by default, UDP with SOCK_DGRAM)."""
-    with socket.socket(socket.AF_INET, kind) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def free_endpoint() -> str:
-    """A zenoh TCP endpoint on a free loopback port."""
-    return f"tcp/127.0.0.1:{free_port()}"
 
 
 def wait_for(predicate: Callable[[], T], timeout_s: float = 10.0, interval_s: float = 0.01,

@@ -276,6 +276,19 @@ def _alpha(dt_s: float, hz: float) -> float:
     return dt_s / (dt_s + 1.0 / (_TWO_PI * hz)) if hz > 0.0 else 1.0
 
 
+def _filtered(reset: bool, err: float, der: float, error: float, alpha_err: float, alpha_der: float,
+              dt_s: float) -> tuple[float, float]:
+    """AC_PID's input stage: (error low-passed (FLTE), its derivative low-passed (FLTD)).
+
+    On a reset (``reset_filter``) the first error is taken unfiltered and the
+    derivative is 0, so there is no derivative kick.
+    """
+    if reset:
+        return error, 0.0
+    filtered = err + alpha_err * (error - err)
+    return filtered, der + alpha_der * ((filtered - err) / dt_s - der)
+
+
 def _clamp(x: float, bound: float) -> float:
     return min(bound, max(-bound, x))
 
@@ -393,13 +406,8 @@ class PidController:
     def _velocity_pid(self, error: float, dt_s: float) -> float:
         """AC_PID_Basic: acceleration correction for a velocity error, m/s^2."""
         g = self.pid_gains
-        if self._reset_filters:
-            self._vel_err, self._vel_der = error, 0.0
-        else:
-            last = self._vel_err
-            self._vel_err += self._alphas[1] * (error - last)
-            deriv = (self._vel_err - last) / dt_s
-            self._vel_der += self._alphas[2] * (deriv - self._vel_der)
+        self._vel_err, self._vel_der = _filtered(self._reset_filters, self._vel_err, self._vel_der, error,
+                                                 self._alphas[1], self._alphas[2], dt_s)
         if g.vel_i_1_s2 > 0.0:
             if self._limit_dir * self._vel_err <= 0.0:  # may not grow toward the saturated side
                 self._vel_i = _clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)
@@ -410,13 +418,8 @@ class PidController:
     def _accel_pid(self, error: float, dt_s: float) -> tuple[float, float, float]:
         """AC_PID: (P, I, D) force terms for an acceleration error, N."""
         g = self.pid_gains
-        if self._reset_filters:
-            self._acc_err, self._acc_der = error, 0.0
-        else:
-            last = self._acc_err
-            self._acc_err += self._alphas[3] * (error - last)
-            deriv = (self._acc_err - last) / dt_s
-            self._acc_der += self._alphas[4] * (deriv - self._acc_der)
+        self._acc_err, self._acc_der = _filtered(self._reset_filters, self._acc_err, self._acc_der, error,
+                                                 self._alphas[3], self._alphas[4], dt_s)
         p_n = g.accel_p_kg * self._acc_err
         d_n = g.accel_d_kg_s * self._acc_der
         if self._bumpless_n == self._bumpless_n:  # not NaN: first step after a bumpless reset

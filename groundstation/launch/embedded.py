@@ -27,7 +27,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from groundstation.launch.sim_process import SimProcess, free_tcp_port, stop_process
+from drivers.ports import free_port
+from groundstation.launch.sim_process import SimProcess, stop_process
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
 
@@ -107,7 +108,7 @@ class EmbeddedSession:
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
         self.run_dir = Path(run_dir) if run_dir is not None else Path("runs")
         self.prefix = f"{stamp}-{vehicle_id}"
-        self.loop_endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        self.loop_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.sim: SimProcess | None = None
         self.loop: ChildProcess | None = None
 

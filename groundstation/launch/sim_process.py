@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import select
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -21,15 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from drivers import wire
+from drivers.ports import free_endpoint
 
 READY_MARK = "sim-vehicle ready"
-
-
-def free_tcp_port() -> int:
-    """An OS-assigned free TCP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class SimProcess:
@@ -52,7 +45,7 @@ class SimProcess:
                  seed: int = 1, lockstep: bool = False, endpoint: str | None = None,
                  extra_args: list[str] | None = None, ready_timeout_s: float = 30.0,
                  output_path: Path | None = None) -> None:
-        self.endpoint = endpoint or f"tcp/127.0.0.1:{free_tcp_port()}"
+        self.endpoint = endpoint or free_endpoint()
         self.vehicle_id = vehicle_id
         self.argv = [sys.executable, "-m", "sim_vehicle.cli", "--vehicle", vehicle, "--scenario", scenario,
                      "--id", vehicle_id, "--seed", str(seed), "--listen", self.endpoint]

@@ -36,6 +36,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from drivers.ports import free_port
+
 ROUTER_STARTUP_S = 15.0
 
 
@@ -45,13 +47,6 @@ def mavproxy_available() -> tuple[bool, str]:
         return False, ("MAVProxy is not installed (headless install: pip install pyserial defusedxml "
                        "pynmeagps && pip install --no-deps mavproxy)")
     return True, ""
-
-
-def free_udp_port() -> int:
-    """An OS-assigned free UDP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class MavproxyRouter:
@@ -172,8 +167,8 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = 
     from groundstation.runtime.timing import freeze_gc, tune_process
 
     sim_cpu, gs_cpus = _cpus()
-    gs_port = free_udp_port()
-    face_port = free_udp_port() if via_mavproxy else gs_port
+    gs_port = free_port(socket.SOCK_DGRAM)
+    face_port = free_port(socket.SOCK_DGRAM) if via_mavproxy else gs_port
     prefix = ["taskset", "-c", str(sim_cpu)] if sim_cpu is not None and shutil.which("taskset") else []
     params = load_vehicle(vehicle)
     make, names = _controllers(params, vehicle)

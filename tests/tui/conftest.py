@@ -19,7 +19,8 @@ from typing import Any
 import pytest
 
 from groundstation.launch.embedded import ChildProcess
-from groundstation.launch.sim_process import SimProcess, free_tcp_port
+from drivers.ports import free_port
+from groundstation.launch.sim_process import SimProcess
 from groundstation.tui.client import LoopClient
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "out" / "tui"  # review these SVGs (gitignored)
@@ -66,7 +67,7 @@ def start_loop(vehicle_id: str, sim_endpoint: str, run_dir: Path,
 
     It starts on PD so that the first controller switch is the paper's PD -> RPD.
     """
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", "leonard", "--id", vehicle_id,
             "--connect", sim_endpoint, "--listen", endpoint, "--controller", controller,
             "--log", str(run_dir / f"{vehicle_id}.csv"),
