@@ -111,3 +111,18 @@ def controller_factory(params: VehicleParams, vehicle: str,
         return spec.build(params, record, spec.axes[0])
 
     return make, registry.names()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m groundstation.config.gains [VEHICLE]``: the README's gains table (Markdown)."""
+    import sys
+
+    from groundstation.config.load import load_vehicle
+
+    args = sys.argv[1:] if argv is None else argv
+    print(registry.gains_table(load_vehicle(args[0] if args else "leonard")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
