@@ -20,6 +20,7 @@ positive down); per-axis terms are N (x, y, z) or N m (roll, pitch, yaw).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,6 +30,14 @@ from groundstation.core.frames import down_row
 from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference
 
 Vec = tuple[float, ...]
+
+
+@functools.lru_cache(maxsize=64)
+def _indices(axes: AxisSet) -> tuple[int, ...]:
+    """The eta indices of an axis set."""
+    return tuple(AXES.index(a) for a in axes)
+
+
 NAN6: Vec = (math.nan,) * 6
 ZERO6: Vec = (0.0,) * 6
 
@@ -65,8 +74,11 @@ class PoseMeasurement:
 
     def finite_on(self, axes: AxisSet) -> bool:
         """True when eta and eta_dot are finite on every axis of ``axes``."""
-        return all(math.isfinite(self.eta[i]) and math.isfinite(self.eta_dot[i])
-                   for i, a in enumerate(AXES) if a in axes)
+        eta, eta_dot, isfinite = self.eta, self.eta_dot, math.isfinite
+        for i in _indices(axes):
+            if not (isfinite(eta[i]) and isfinite(eta_dot[i])):
+                return False
+        return True
 
 
 @dataclass(frozen=True, slots=True)

@@ -99,8 +99,13 @@ def _rotation_rows(cphi: float, sphi: float, cth: float, sth: float, cpsi: float
     return (
         (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
         (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
-        (-sth, cth * sphi, cth * cphi),
+        _down(cphi, sphi, cth, sth),
     )
+
+
+def _down(cphi: float, sphi: float, cth: float, sth: float) -> tuple[float, float, float]:
+    """R(Theta)'s third row, e_z^T R: it does not depend on yaw."""
+    return (-sth, cth * sphi, cth * cphi)
 
 
 def _transform_rows(cphi: float, sphi: float, cth: float, sth: float) -> Rows3:
@@ -117,8 +122,7 @@ def rotation_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Rows3:
 
 def down_row(roll_rad: float, pitch_rad: float) -> tuple[float, float, float]:
     """The third row of R(Theta): e_z^T R, the NED-down component of a body vector (yaw-free)."""
-    return _rotation_rows(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad),
-                          1.0, 0.0)[2]
+    return _down(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad))
 
 
 class Attitude(NamedTuple):
