@@ -29,6 +29,19 @@ def lowpass_alpha(dt_s: float, hz: float) -> float:
     return dt_s / (dt_s + 1.0 / (_TWO_PI * hz)) if hz > 0.0 else 1.0
 
 
+def filtered(reset: bool, err: float, der: float, error: float, alpha_err: float, alpha_der: float,
+             dt_s: float) -> tuple[float, float]:
+    """AC_PID's input stage: (error low-passed (FLTE), its derivative low-passed (FLTD)).
+
+    On a reset (``reset_filter``) the first error is taken unfiltered and the
+    derivative is 0, so there is no derivative kick.
+    """
+    if reset:
+        return error, 0.0
+    low = err + alpha_err * (error - err)
+    return low, der + alpha_der * ((low - err) / dt_s - der)
+
+
 def clamp(x: float, bound: float) -> float:
     """x bounded to [-bound, bound]."""
     return min(bound, max(-bound, x))
@@ -85,18 +98,13 @@ class AcPid:
             self._alphas = (lowpass_alpha(dt_s, g.target_hz), lowpass_alpha(dt_s, g.error_hz),
                             lowpass_alpha(dt_s, g.d_hz))
         a_t, a_e, a_d = self._alphas
-        if self.fresh:
+        if self.fresh or g.target_hz <= 0.0:
             self.target = target
-            self.error, self.derivative = target - measurement, 0.0
-            self.fresh = False
         else:
-            if g.target_hz > 0.0:
-                self.target += a_t * (target - self.target)
-            else:
-                self.target = target
-            last = self.error
-            self.error += a_e * ((self.target - measurement) - last)
-            self.derivative += a_d * ((self.error - last) / dt_s - self.derivative)
+            self.target += a_t * (target - self.target)
+        self.error, self.derivative = filtered(self.fresh, self.error, self.derivative, self.target - measurement,
+                                               a_e, a_d, dt_s)
+        self.fresh = False
         p, d = g.p * self.error, g.d * self.derivative
         if set_output is not None:
             self.integrator = clamp(set_output - p - d, g.imax)

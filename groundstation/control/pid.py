@@ -76,7 +76,7 @@ from typing import Any, Literal
 import numpy as np
 
 from groundstation.control import schema
-from groundstation.control.ac_pid import AcPid, AcPidGains, clamp, lowpass_alpha
+from groundstation.control.ac_pid import AcPid, AcPidGains, clamp, filtered, lowpass_alpha
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
@@ -387,13 +387,8 @@ class PidController:
     def _velocity_pid(self, error: float, dt_s: float) -> float:
         """AC_PID_Basic: acceleration correction for a velocity error, m/s^2."""
         g = self.pid_gains
-        if self._reset_filters:
-            self._vel_err, self._vel_der = error, 0.0
-        else:
-            last = self._vel_err
-            self._vel_err += self._alphas[1] * (error - last)
-            deriv = (self._vel_err - last) / dt_s
-            self._vel_der += self._alphas[2] * (deriv - self._vel_der)
+        self._vel_err, self._vel_der = filtered(self._reset_filters, self._vel_err, self._vel_der, error,
+                                                 self._alphas[1], self._alphas[2], dt_s)
         if g.vel_i_1_s2 > 0.0:
             if self._limit_dir * self._vel_err <= 0.0:  # may not grow toward the saturated side
                 self._vel_i = clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)

@@ -143,12 +143,13 @@ def make_controller(name: str, params: VehicleParams, gains: Mapping[str, Any] |
 
 def gains_table(params: VehicleParams) -> str:
     """The README's gains table (Markdown): every gain of every controller, defaults for ``params``."""
-    lines = [f"| controller | gain | unit | range | default ({params.name}) | meaning |",
-             "|---|---|---|---|---|---|"]
+    lines = [f"| controller | gain | axis | unit | range | default ({params.name}) | meaning |",
+             "|---|---|---|---|---|---|---|"]
     for s in REGISTRY.values():
         defaults = s.defaults(params).as_dict()
         for g in s.gains:
-            cells = (s.name, f"`{g.name}`", g.unit, g.range_text(), _fmt(defaults[g.name]), g.doc)
+            axis = {"": "all", "x": "x, y"}.get(g.axis, g.axis)
+            cells = (s.name, f"`{g.name}`", axis, g.unit, g.range_text(), _fmt(defaults[g.name]), g.doc)
             lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(lines)
 

@@ -99,8 +99,13 @@ def _rotation_rows(cphi: float, sphi: float, cth: float, sth: float, cpsi: float
     return (
         (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
         (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),
-        (-sth, cth * sphi, cth * cphi),
+        _down(cphi, sphi, cth, sth),
     )
+
+
+def _down(cphi: float, sphi: float, cth: float, sth: float) -> tuple[float, float, float]:
+    """R(Theta)'s third row, e_z^T R: it does not depend on yaw."""
+    return (-sth, cth * sphi, cth * cphi)
 
 
 def _transform_rows(cphi: float, sphi: float, cth: float, sth: float) -> Rows3:
@@ -117,8 +122,7 @@ def rotation_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Rows3:
 
 def down_row(roll_rad: float, pitch_rad: float) -> tuple[float, float, float]:
     """The third row of R(Theta): e_z^T R, the NED-down component of a body vector (yaw-free)."""
-    return _rotation_rows(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad),
-                          1.0, 0.0)[2]
+    return _down(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad))
 
 
 class Attitude(NamedTuple):
@@ -165,11 +169,17 @@ def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     return _mat3(a.rot, x[0], x[1], x[2])
 
 
+def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
+                 r: float) -> tuple[float, float, float]:
+    """T(Theta) [p, q, r]: the Euler-angle rates of body rates (T's rows, multiplied out)."""
+    sq_cr = sf * q + cf * r
+    return (p + sq_cr * (st / ct), cf * q - sf * r, sq_cr / ct)
+
+
 def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
     x0, x1, x2, x3, x4, x5 = x
-    sq_cr = a.sf * x4 + a.cf * x5
-    return (*_mat3(a.rot, x0, x1, x2), x3 + sq_cr * (a.st / a.ct), a.cf * x4 - a.sf * x5, sq_cr / a.ct)
+    return (*_mat3(a.rot, x0, x1, x2), *_euler_rates(a.sf, a.cf, a.st, a.ct, x3, x4, x5))
 
 
 def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
@@ -220,8 +230,15 @@ def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], 
     Raises:
         SingularAttitudeError: within 1e-6 of |pitch| = pi/2 (Assumption 1).
     """
-    a = attitude(eta[3], eta[4], eta[5])
-    return list(j_times(a, nu)), a.rot
+    phi, theta, psi = eta[3], eta[4], eta[5]
+    if not abs(theta) < PITCH_LIMIT_RAD:
+        check_pitch(theta)
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    rot = _rotation_rows(cf, sf, ct, st, math.cos(psi), math.sin(psi))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    u, v, w, p, q, r = nu
+    return [r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
+            *_euler_rates(sf, cf, st, ct, p, q, r)], rot
 
 
 # ---------------------------------------------------------------------------
