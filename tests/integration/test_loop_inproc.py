@@ -31,7 +31,9 @@ def test_every_controller_s_gains_can_be_edited_through_the_operator_interface_a
     loop.run(2.0)
     assert loop.handle("set_controller", {"name": name}, loop.clock())[0] or name == "rpd"
     before = loop.status()["gains"]
-    for g in registry.spec(name).gains:
+    active = [g for g in registry.spec(name).gains if g.name in before]  # the active axes' gains (here: depth)
+    assert active and len(active) == len(before)
+    for g in active:
         value = _edited(g, before[g.name])
         ok, reason = loop.handle("set_gains", {"gains": {g.name: value}}, loop.clock())
         assert ok, f"{name}.{g.name} = {value!r} refused: {reason}"
@@ -40,7 +42,7 @@ def test_every_controller_s_gains_can_be_edited_through_the_operator_interface_a
         assert shown["gains"][g.name] == value and shown["state"] == "ARMED", (g.name, shown["reason"])
         assert shown["controller"] == name
     after = loop.status()["gains"]
-    assert all(after[g.name] != before[g.name] for g in registry.spec(name).gains)  # earlier edits are kept
+    assert all(after[g.name] != before[g.name] for g in active)  # earlier edits are kept
 
 
 def test_bad_gains_are_refused_with_the_key_and_change_nothing() -> None:

@@ -7,6 +7,8 @@ import math
 import pytest
 from textual.app import App, ComposeResult
 
+from groundstation.config.load import load_vehicle
+from groundstation.control import registry
 from groundstation.control.schema import GainsError
 from groundstation.tui.widgets.dialogs import gain_text, schema_of
 from groundstation.tui.widgets.lineplot import BRAILLE_BASE, LinePlot, Series, _nice_step, _y_labels
@@ -94,7 +96,9 @@ def test_thruster_bar_is_centred_and_fixed_width(value: float) -> None:
 
 
 def test_gain_form_reads_the_registry_schema_and_parses_typed_values() -> None:
-    schema = {g.name: g for g in schema_of("rpd", {})}
+    shown = registry.make_controller("rpd", load_vehicle("leonard"), None, "z,yaw").gains()
+    schema = {g.name: g for g in schema_of("rpd", shown)}
+    assert set(schema) == set(shown) and "kp_yaw_nm_rad" in schema and "kp_x_n_m" not in schema
     assert schema["kp_n_m"].unit == "N/m" and schema["kp_n_m"].parse("80") == 80.0
     assert schema["bumpless"].parse("false") is False and schema["scheme"].parse("implicit") == "implicit"
     for bad in ("nan", "inf", "x", "-1", ""):

@@ -55,9 +55,10 @@ def gain_text(gain: Gain, value: Any) -> str:
 
 
 def schema_of(controller: str, gains: Mapping[str, Any]) -> tuple[Gain, ...]:
-    """The registry's gains schema of ``controller``; plain numbers for a controller it does not know."""
+    """The registry's gains schema of ``controller``, restricted to the gains the loop shows (those of
+    its active axes); plain numbers for a controller it does not know."""
     try:
-        return registry.spec(controller).gains
+        return tuple(g for g in registry.spec(controller).gains if g.name in gains)
     except GainsError:
         return tuple(Gain(name, "", "") for name in gains)
 
