@@ -217,16 +217,21 @@ SIM_ADMIN_COMMANDS = ("status", "reset", "scenario", "pause", "resume", "seed", 
 
 LOOP_COMMANDS = (
     "arm", "disarm", "estop", "set_controller", "set_gains", "set_reference", "start_trajectory",
-    "stop_trajectory", "hold", "nudge", "ack_alarm", "shutdown", "status",
+    "stop_trajectory", "hold", "nudge", "ack_alarm", "shutdown", "status", "set_axes", "pilot",
 )
 """Operator requests to the loop: ``{"v":1, "cmd": <one of these>, "args": {...}}``.
 
 - ``arm`` / ``disarm`` / ``estop`` (zero thrust and disarm) / ``ack_alarm`` / ``shutdown``: no args.
 - ``set_controller``: ``{"name": "pd"|"rpd"|"pid"}`` (bumpless switch).
 - ``set_gains``: ``{"gains": {key: number}}`` for the active controller.
-- ``set_reference``: ``{"trajectory": "paper"|"hold:DEPTH"|PATH}``.
+- ``set_reference``: ``{"trajectory": "paper"|"hold:DEPTH"|"hold"|PATH[+heading:T=DEG,...]}``.
 - ``start_trajectory`` / ``stop_trajectory``: start the loaded trajectory at t = 0 / hold where it is.
-- ``hold``: hold the current measured depth. ``nudge``: ``{"delta_m": float}`` moves the hold set-point.
+- ``hold``: hold the current measured pose (``{"depth_m": float}``: that depth).
+  ``nudge``: ``{"delta_m": float}`` moves the depth set-point, ``{"axis": "yaw", "delta_deg": float}``
+  (or ``"delta"`` in m / rad) another axis.
+- ``set_axes``: ``{"axes": "z"|"z,yaw"|"z,roll,pitch,yaw"|"all"}`` (bumpless; "all" needs a position fix).
+- ``pilot``: ``{"surge"|"sway"|"heave"|"yaw": float in [-1, 1], "timeout_s": float}``: open-loop input
+  on the free axes, set-point moves on the closed-loop ones, back to zero after the dead-man timeout.
 Reply: ``{"v":1, "ok": bool, "reason": str}`` (reason says why a request was refused).
 """
 

@@ -27,7 +27,12 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
                    help="override one gain of the chosen controller (repeatable), e.g. --gain kp_n_m=80")
-    p.add_argument("--trajectory", default="paper", help="paper | hold:DEPTH | PATH.csv (default paper)")
+    p.add_argument("--axes", default="z",
+                   help="closed-loop axes: z | z,yaw | z,roll,pitch,yaw | all (all needs a position fix; default z)")
+    p.add_argument("--trajectory", default="paper",
+                   help="paper | hold:DEPTH | hold | PATH.csv, optionally +heading:T=DEG,... (default paper)")
+    p.add_argument("--turn-rate", type=float, default=10.0, metavar="DEG_S",
+                   help="peak yaw rate of the trajectory's heading turns, deg/s (default 10)")
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100, up to 1000)")
     p.add_argument("--arm", action="store_true", help="arm at start (waits for telemetry) and run the trajectory")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds of loop time")

@@ -5,11 +5,13 @@ solution is the weighted pseudo-inverse ``f = pinv(W^1/2 B) W^1/2 tau``,
 which minimises the weighted wrench error and then the thrust norm; an axis
 weight of 0 leaves that axis free (e.g. a vehicle with no pitch authority).
 
-Saturation is handled with heave priority: the wrench is split into a
-priority part (by default its heave force Z) and the rest. If the full
-solution exceeds a thruster limit, the rest is scaled down first (largest
-alpha in [0, 1] that fits); only if the priority part alone does not fit is it
-scaled too. The result reports the achieved wrench and the heave shortfall.
+Saturation priorities: the wrench is split into a priority part (by default
+its heave force Z and the moments K, M, N: depth and attitude) and the rest
+(surge X and sway Y). If the full solution exceeds a thruster limit, the rest
+gives way first (scaled by the largest alpha in [0, 1] that fits); only if the
+priority part alone does not fit is it scaled too (depth and attitude
+together). The result reports the achieved wrench and the shortfall on every
+axis (commanded minus achieved).
 Forces are then mapped to commands in [-1, 1] by the inverse thruster curve.
 
 Units: N and N m, body axes (SNAME), NED earth frame.
@@ -29,6 +31,9 @@ FloatArray = NDArray[np.float64]
 
 HEAVE = 2
 """Index of the heave force Z in a body wrench [X, Y, Z, K, M, N]."""
+
+PRIORITY_AXES = (2, 3, 4, 5)
+"""Body axes that keep their share when the thrusters saturate: Z (depth) and K, M, N (attitude)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +67,7 @@ class AllocationResult:
         saturated: a thruster limit forced the wrench to be reduced.
         heave_shortfall_n: commanded minus achieved body heave force Z, N.
         rest_scale: factor applied to the non-priority wrench (1 = all of it).
+        shortfall: commanded minus achieved body wrench on every axis [X, Y, Z, K, M, N].
     """
 
     forces_n: FloatArray
@@ -70,6 +76,7 @@ class AllocationResult:
     saturated: bool
     heave_shortfall_n: float
     rest_scale: float
+    shortfall: tuple[float, ...] = (0.0,) * 6
 
 
 def make_allocator(
@@ -92,6 +99,24 @@ def make_allocator(
     return Allocator(b, pinv, lo, hi, params.thruster, w)
 
 
+def thrust_capacity(params: VehicleParams, axis: int) -> tuple[float, float]:
+    """(positive, negative) pure force or moment along body axis ``axis`` the thrusters give, both >= 0.
+
+    The minimum-norm allocation of a unit wrench on that axis is ``f = pinv(B)[:, axis]``;
+    each direction is limited by the first thruster to reach its forward or reverse
+    limit. (0, 0) when B cannot produce that axis on its own (no authority).
+    """
+    b = np.asarray(params.allocation, dtype=np.float64)
+    col = np.linalg.pinv(b)[:, axis]
+    if np.linalg.norm(b @ col - np.eye(6)[axis]) > 1e-6:
+        return 0.0, 0.0
+    fwd, rev = params.thruster.max_forward_n, params.thruster.max_reverse_n
+    used = [c for c in col.tolist() if abs(c) > 1e-12]
+    pos = min((fwd / c if c > 0.0 else rev / -c) for c in used)
+    neg = min((rev / c if c > 0.0 else fwd / -c) for c in used)
+    return pos, neg
+
+
 def _max_scale(base: FloatArray, extra: FloatArray, lo: float, hi: float) -> float:
     """Largest s in [0, 1] with lo <= base + s * extra <= hi (base must fit)."""
     scale = 1.0
@@ -110,13 +135,13 @@ def _fits(f: FloatArray, lo: float, hi: float, tol: float = 1e-9) -> bool:
 def allocate(
     a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = None
 ) -> AllocationResult:
-    """Thruster forces and commands for a body wrench, heave kept first.
+    """Thruster forces and commands for a body wrench, depth and attitude kept first.
 
     Args:
         a: the vehicle's allocator.
         tau_body: desired body wrench [X, Y, Z, K, M, N], N / N m.
         priority: the part of ``tau_body`` to keep when saturating (default:
-            its heave force Z alone).
+            its Z, K, M, N components, ``PRIORITY_AXES``).
 
     Raises:
         ValueError: if the wrench is not six finite numbers.
@@ -126,7 +151,7 @@ def allocate(
         raise ValueError(f"allocation: non-finite wrench {tau.tolist()}")
     if priority is None:
         prio = np.zeros(6)
-        prio[HEAVE] = tau[HEAVE]
+        prio[list(PRIORITY_AXES)] = tau[list(PRIORITY_AXES)]
     else:
         prio = np.asarray(priority, dtype=np.float64).reshape(6)
     f_prio = a.pinv @ prio
@@ -134,8 +159,9 @@ def allocate(
     forces, rest_scale, saturated = _saturate(f_prio, f_rest, a.min_n, a.max_n)
     achieved = a.matrix @ forces
     commands = tuple(command_from_thrust(a.thruster, f) for f in forces.tolist())
-    shortfall = float(tau[HEAVE] - achieved[HEAVE])
-    return AllocationResult(forces, commands, achieved, saturated, shortfall, rest_scale)
+    shortfall = tau - achieved
+    return AllocationResult(forces, commands, achieved, saturated, float(shortfall[HEAVE]), rest_scale,
+                            tuple(shortfall.tolist()))
 
 
 def _saturate(

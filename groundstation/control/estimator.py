@@ -29,8 +29,6 @@ import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
-from groundstation.control.interface import PoseMeasurement
-from groundstation.core.types import Telemetry
 
 DifferentiatorKind = Literal["kalman", "levant", "fd_lowpass"]
 
@@ -252,43 +250,3 @@ class DepthRateEstimator:
     def depth_rate_m_s(self) -> float:
         """Current depth-rate estimate, m/s (NaN before the first sample)."""
         return self.state.depth_rate_m_s if self.state is not None else math.nan
-
-
-class PoseEstimator:
-    """The loop's state estimate, fed with every accepted telemetry sample (the loop's "estimate" stage).
-
-    Depth and its rate: a new depth sample (a new ``depth_stamp_s``) is fused
-    once, in the sensor's own time stamps, so irregular or missing samples are
-    exact; ticks without one keep the estimate of the last sample. A stamp that
-    goes backwards (a restarted vehicle clock) restarts the estimator.
-    Attitude: the newest sample's.
-    """
-
-    __slots__ = ("depth", "_last_stamp_s", "_roll_rad", "_pitch_rad")
-
-    def __init__(self, params: DifferentiatorParams | None = None) -> None:
-        self.depth = DepthRateEstimator(params)
-        self._last_stamp_s = math.nan
-        self._roll_rad = self._pitch_rad = 0.0
-
-    def update(self, t: Telemetry) -> None:
-        """Take one accepted sample."""
-        self._roll_rad, self._pitch_rad = t.roll_rad, t.pitch_rad
-        if t.depth_stamp_s == self._last_stamp_s:
-            return
-        if math.isnan(self._last_stamp_s) or t.depth_stamp_s < self._last_stamp_s:
-            self.depth.reset(t.depth_m)  # first sample, or a restarted vehicle clock
-        else:
-            self.depth.update(t.depth_m, t.depth_stamp_s - self._last_stamp_s)
-        self._last_stamp_s = t.depth_stamp_s
-
-    @property
-    def attitude(self) -> tuple[float, float]:
-        """(roll, pitch) of the newest sample, rad (level before the first)."""
-        return self._roll_rad, self._pitch_rad
-
-    def measurement(self) -> PoseMeasurement:
-        """The estimate as a controller sees it (depth axis and attitude; NaN before the first sample)."""
-        return PoseMeasurement.heave(self.depth.depth_m, self.depth.depth_rate_m_s, self._roll_rad,
-                                     self._pitch_rad)
-

@@ -73,9 +73,9 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
 
-import numpy as np
 
 from groundstation.control import schema
+from groundstation.control.allocation import thrust_capacity
 from groundstation.control.ac_pid import AcPid, AcPidGains, clamp, filtered, lowpass_alpha
 from groundstation.control.interface import (
     AxisTerms,
@@ -197,17 +197,8 @@ class PidGains:
 
 
 def heave_thrust_capacity_n(params: VehicleParams) -> tuple[float, float]:
-    """(down, up) pure-heave force the thrusters can give, N (both > 0).
-
-    The minimum-norm allocation of a pure heave force Z is ``f = Z pinv(B)[:, z]``;
-    each direction is limited by the first thruster to reach its forward or
-    reverse limit.
-    """
-    col = np.linalg.pinv(np.asarray(params.allocation, dtype=np.float64))[:, 2]
-    fwd, rev = params.thruster.max_forward_n, params.thruster.max_reverse_n
-    down = min((fwd / c if c > 0.0 else rev / -c) for c in col.tolist() if abs(c) > 1e-12)
-    up = min((rev / c if c > 0.0 else fwd / -c) for c in col.tolist() if abs(c) > 1e-12)
-    return down, up
+    """(down, up) pure-heave force the thrusters can give, N (both > 0; ``allocation.thrust_capacity``)."""
+    return thrust_capacity(params, 2)
 
 
 def default_pid_gains(

@@ -47,6 +47,7 @@ import numpy as np
 
 from groundstation.control import schema
 from groundstation.control.ac_pid import AcPid, AcPidGains, clamp
+from groundstation.control.allocation import thrust_capacity
 from groundstation.control.interface import AxisTerms, ControlOutput, PoseMeasurement, heave_wrench
 from groundstation.control.pid import PID_GAINS, PidController, PidGains, default_pid_gains, sqrt_controller
 from groundstation.core import frames
@@ -156,20 +157,9 @@ class PidAllGains:
 
 
 def axis_capacity(params: VehicleParams, axis: str) -> float:
-    """The pure force (moment) the thrusters give along one pose axis before the first saturates, N or N m.
-
-    Minimum-norm allocation of a unit wrench on that body axis, the weaker of the two
-    directions; 0 when the thrusters have no authority there.
-    """
-    col = np.linalg.pinv(np.asarray(params.allocation, dtype=np.float64))[:, AXES.index(axis)]
-    b = np.asarray(params.allocation, dtype=np.float64)
-    if np.linalg.norm(b @ col - np.eye(6)[AXES.index(axis)]) > 1e-6:
-        return 0.0  # the pseudo-inverse cannot produce this axis: no authority
-    fwd, rev = params.thruster.max_forward_n, params.thruster.max_reverse_n
-    used = [c for c in col.tolist() if abs(c) > 1e-12]
-    pos = min((fwd / c if c > 0.0 else rev / -c) for c in used)
-    neg = min((rev / c if c > 0.0 else fwd / -c) for c in used)
-    return min(pos, neg)
+    """The pure force (moment) the thrusters give along one pose axis, the weaker direction, N or N m
+    (0 without authority; ``allocation.thrust_capacity``)."""
+    return min(thrust_capacity(params, AXES.index(axis)))
 
 
 def default_pid_all_gains(params: VehicleParams) -> PidAllGains:

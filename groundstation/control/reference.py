@@ -5,13 +5,14 @@ A trajectory is an initial depth and a sorted list of non-overlapping
 z_d, z_dot_d and z_ddot_d are continuous everywhere, as the feed-forward of
 eqs. 9 and 27 needs (design.md §6). Between moves the depth is held.
 
-``ReferencePlayer`` is the reference stage of the loop: the loaded trajectory,
-whether it runs and since when, and the hold set-point when it does not.
+The pose-level reference (heading turns, CSVs of poses, hold-current-pose) is
+``pose_reference``; the loop's reference stage is ``reference_player``.
 
 Constructors: ``paper_profile`` (the paper's experiment: surface -> 0.3 m,
-hold 30 s, -> 0.2 m, hold to the end), ``hold``, ``steps``, ``waypoints`` and
-``load_waypoints_csv``; ``parse_trajectory`` maps a command-line spec
-("paper", "hold:0.5", "hold:0.5:120", "path.csv") to a trajectory.
+hold 30 s, -> 0.2 m, hold to the end), ``hold``, ``steps`` and ``waypoints``;
+``parse_trajectory`` maps a depth spec ("paper", "hold:0.5", "hold:0.5:120")
+to a trajectory. A ``Trajectory`` is one axis: its values are m, or rad when
+``pose_reference`` uses it for an angle.
 
 NED: depth positive down, m; times in s, measured from the trajectory start.
 """
@@ -19,11 +20,9 @@ NED: depth positive down, m; times in s, measured from the trajectory start.
 from __future__ import annotations
 
 import bisect
-import csv
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from groundstation.core.types import DepthReference
 
@@ -199,57 +198,12 @@ def waypoints(
     return Trajectory(points[0][1], tuple(moves), end_s)
 
 
-def load_waypoints_csv(path: str | Path, transition_s: float | None = None) -> Trajectory:
-    """Read waypoints from a CSV of ``t, depth`` rows (s, m); see ``waypoints``.
-
-    A first row that does not parse as numbers is taken as a header (e.g.
-    ``t_s,depth_m``). Blank lines and lines starting with ``#`` are skipped.
-
-    Raises:
-        TrajectoryError: naming the file, line and reason for any bad row.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot read waypoints: {exc.strerror or exc}") from exc
-    points: list[tuple[float, float]] = []
-    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
-        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
-            continue
-        parsed = _parse_row(path, lineno, row, allow_header=not points and lineno == 1)
-        if parsed is not None:
-            points.append(parsed)
-    if not points:
-        raise TrajectoryError(f"{path}: no waypoints (expected rows 't_s, depth_m')")
-    try:
-        return waypoints(points, transition_s)
-    except TrajectoryError as exc:
-        raise TrajectoryError(f"{path}: {exc}") from exc
-
-
-def _parse_row(
-    path: Path, lineno: int, row: list[str], allow_header: bool
-) -> tuple[float, float] | None:
-    if len(row) != 2:
-        raise TrajectoryError(f"{path}:{lineno}: expected 2 columns (t_s, depth_m), got {len(row)}")
-    try:
-        t_s, z_m = float(row[0]), float(row[1])
-    except ValueError:
-        if allow_header:
-            return None
-        raise TrajectoryError(f"{path}:{lineno}: not a number: {','.join(row)!r}") from None
-    if not (math.isfinite(t_s) and math.isfinite(z_m)):
-        raise TrajectoryError(f"{path}:{lineno}: non-finite value in {','.join(row)!r}")
-    return t_s, z_m
-
-
 def parse_trajectory(spec: str, duration_s: float | None = None) -> Trajectory:
     """Build a trajectory from a command-line spec.
 
-    Specs: ``"paper"`` or ``"paper:SECONDS"``; ``"hold:DEPTH"`` or ``"hold:DEPTH:SECONDS"``; a path to
-    a waypoint CSV (see ``load_waypoints_csv``). ``duration_s`` overrides the
-    run length of "paper" and "hold".
+    Specs: ``"paper"`` or ``"paper:SECONDS"``; ``"hold:DEPTH"`` or ``"hold:DEPTH:SECONDS"``.
+    ``duration_s`` overrides the run length of "paper" and "hold". (A waypoint CSV
+    and the pose specs are ``pose_reference.parse_pose_trajectory``'s.)
 
     Raises:
         TrajectoryError: naming the spec and what is wrong with it.
@@ -265,10 +219,8 @@ def parse_trajectory(spec: str, duration_s: float | None = None) -> Trajectory:
         return paper_profile() if duration_s is None else paper_profile(duration_s=duration_s)
     if spec.startswith("hold:"):
         return _parse_hold(spec, duration_s)
-    if spec.lower().endswith(".csv"):
-        return load_waypoints_csv(spec)
     raise TrajectoryError(
-        f"trajectory {spec!r}: expected 'paper', 'hold:DEPTH[:SECONDS]' or a .csv path"
+        f"trajectory {spec!r}: expected 'paper', 'hold:DEPTH[:SECONDS]', 'hold' or a .csv path"
     )
 
 
@@ -283,68 +235,3 @@ def _parse_hold(spec: str, duration_s: float | None) -> Trajectory:
     if duration_s is None:
         duration_s = values[1] if len(values) == 2 else 60.0
     return hold(values[0], duration_s)
-
-
-class ReferencePlayer:
-    """The loop's reference stage: plays a trajectory in control periods, or holds a depth.
-
-    Pure state and arithmetic (no clock): ``sample(dt_s)`` is called once per
-    armed tick and advances the trajectory's time by ``dt_s``.
-
-    Args:
-        spec: the trajectory spec it was loaded from (shown in the status).
-        trajectory: the trajectory.
-    """
-
-    __slots__ = ("spec", "trajectory", "running", "time_s", "hold_ref", "last", "started")
-
-    def __init__(self, spec: str, trajectory: Trajectory) -> None:
-        self.spec, self.trajectory = spec, trajectory
-        self.running = False
-        self.started = False
-        self.time_s = 0.0
-        self.hold_ref = DepthReference(0.0)
-        self.last = DepthReference(0.0)
-
-    def sample(self, dt_s: float) -> DepthReference:
-        """This tick's reference: the trajectory at its time (then advanced by ``dt_s``), or the hold."""
-        if self.running:
-            self.last = self.trajectory.sample(self.time_s)
-            self.time_s += dt_s
-        else:
-            self.last = self.hold_ref
-        return self.last
-
-    def start(self) -> None:
-        """Play the trajectory from its beginning."""
-        self.running, self.time_s, self.started = True, 0.0, True
-
-    def stop(self) -> float:
-        """Stop the trajectory and hold the depth it had reached; returns that depth, m."""
-        self.running = False
-        self.hold_ref = DepthReference(self.last.depth_m)
-        return self.last.depth_m
-
-    def halt(self) -> None:
-        """Stop the trajectory where it is, keeping the hold set-point (disarm, e-stop)."""
-        self.running = False
-
-    def set_hold(self, depth_m: float) -> None:
-        """The depth to hold when no trajectory runs (the trajectory itself stays loaded)."""
-        self.hold_ref = DepthReference(depth_m)
-
-    def hold(self, depth_m: float) -> None:
-        """Hold ``depth_m`` (the trajectory stops; a hold trajectory replaces it)."""
-        self.running = False
-        self.hold_ref = DepthReference(depth_m)
-        self.trajectory, self.spec = hold(depth_m), f"hold:{depth_m:.3f}"
-
-    def load(self, spec: str, trajectory: Trajectory) -> None:
-        """Load another trajectory (stopped; ``start`` plays it)."""
-        self.spec, self.trajectory, self.running = spec, trajectory, False
-
-    @property
-    def set_point_m(self) -> float:
-        """The depth a nudge moves: the trajectory's current one when it runs, else the hold."""
-        return self.last.depth_m if self.running else self.hold_ref.depth_m
-

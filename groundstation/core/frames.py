@@ -176,6 +176,22 @@ def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
     return (p + sq_cr * (st / ct), cf * q - sf * r, sq_cr / ct)
 
 
+def euler_rates(roll_rad: float, pitch_rad: float, p: float, q: float, r: float) -> tuple[float, float, float]:
+    """Theta_dot = T(Theta) [p, q, r]: roll, pitch and yaw rates (rad/s) of the body rates (a gyro's).
+
+    Raises:
+        SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
+    """
+    check_pitch(pitch_rad)
+    return _euler_rates(math.sin(roll_rad), math.cos(roll_rad), math.sin(pitch_rad), math.cos(pitch_rad), p, q, r)
+
+
+def unwrap(previous_rad: float, angle_rad: float) -> float:
+    """``angle_rad`` moved by whole turns to lie within pi of ``previous_rad`` (the short way from it):
+    a continuous angle from wrapped samples."""
+    return previous_rad + ssa(angle_rad - previous_rad)
+
+
 def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
     x0, x1, x2, x3, x4, x5 = x

@@ -165,6 +165,16 @@ class PoseReference:
         """The z entries as a depth reference sample (z_d, z_dot_d, z_dd_d)."""
         return DepthReference(self.pose[2], self.rate[2], self.accel[2])
 
+    @property
+    def depth_m(self) -> float:
+        """z_d, m, positive down."""
+        return self.pose[2]
+
+    @property
+    def depth_rate_m_s(self) -> float:
+        """z_dot_d, m/s."""
+        return self.rate[2]
+
 
 @dataclass(frozen=True, slots=True)
 class LinkStats:

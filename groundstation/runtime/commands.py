@@ -14,13 +14,20 @@ import threading
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
-from groundstation.control.estimator import PoseEstimator
-from groundstation.control.reference import ReferencePlayer, TrajectoryError, parse_trajectory
-from groundstation.core.types import Telemetry
+from groundstation.control import pilot
+from groundstation.control.pose_estimator import PoseEstimator
+from groundstation.control.pose_reference import parse_pose_trajectory
+from groundstation.control.reference import TrajectoryError
+from groundstation.control.reference_player import ReferencePlayer
+from groundstation.core.frames import ssa
+from groundstation.core.types import AXES, AxisSet, Telemetry, parse_axes
 from groundstation.runtime.safety import SafetyMonitor, SafetyState, Transition
 
 MAX_NUDGE_M = 1.0
 """Largest set-point nudge accepted in one command, m."""
+
+MAX_NUDGE_RAD = math.radians(45.0)
+"""Largest angle nudge accepted in one command, rad."""
 
 
 class Operable(Protocol):
@@ -30,8 +37,10 @@ class Operable(Protocol):
     reference: ReferencePlayer
     estimator: PoseEstimator
     controller_name: str
+    axes: AxisSet
     alarm: dict[str, Any] | None
     stop_requested: threading.Event
+    cfg: Any
 
     @property
     def controllers(self) -> tuple[str, ...]: ...
@@ -49,6 +58,10 @@ class Operable(Protocol):
     def use_controller(self, name: str, gains: Mapping[str, Any] | None) -> None: ...
 
     def active_gains(self) -> dict[str, Any]: ...
+
+    def use_axes(self, axes: AxisSet) -> None: ...
+
+    def set_pilot(self, sticks: pilot.Sticks, now_s: float, timeout_s: float | None) -> None: ...
 
 
 Result = tuple[bool, str]
@@ -108,7 +121,7 @@ def set_gains(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
 def set_reference(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
     spec = str(args["trajectory"])
     try:
-        trajectory = parse_trajectory(spec)
+        trajectory = parse_pose_trajectory(spec, math.radians(loop.cfg.turn_rate_deg_s))
     except (TrajectoryError, OSError) as err:
         return False, str(err)
     loop.reference.load(spec, trajectory)
@@ -118,7 +131,7 @@ def set_reference(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
 def start_trajectory(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
     if loop.safety.state != SafetyState.ARMED:
         return False, f"cannot start the trajectory while {loop.safety.state.value}"
-    loop.reference.start()
+    loop.reference.start(loop.estimator.measurement().eta)
     return True, f"trajectory {loop.reference.spec} started"
 
 
@@ -127,18 +140,68 @@ def stop_trajectory(loop: Operable, args: dict[str, Any], now_s: float) -> Resul
 
 
 def hold(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    depth = float(args.get("depth_m", loop.estimator.depth.depth_m))
-    if not math.isfinite(depth):
+    """Hold a depth (``depth_m``), or the pose measured now (no arguments): hold-current-pose."""
+    if "depth_m" in args:
+        depth = float(args["depth_m"])
+        if not math.isfinite(depth):
+            return False, "no depth to hold"
+        loop.reference.hold(depth)
+        return True, f"holding {depth:.3f} m"
+    pose = loop.estimator.measurement().eta
+    if not math.isfinite(pose[2]):
         return False, "no depth estimate to hold"
-    loop.reference.hold(depth)
-    return True, f"holding {depth:.3f} m"
+    loop.reference.hold_pose(pose, f"hold:{pose[2]:.3f}")
+    return True, f"holding {pose[2]:.3f} m, heading {_deg(pose[5])}"
+
+
+def _deg(angle_rad: float) -> str:
+    return f"{math.degrees(ssa(angle_rad)):.0f} deg" if math.isfinite(angle_rad) else "-"
 
 
 def nudge(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    delta = float(args["delta_m"])
-    if not math.isfinite(delta) or abs(delta) > MAX_NUDGE_M:
-        return False, f"nudge {delta} m refused (|delta| <= {MAX_NUDGE_M:g} m)"
-    return hold(loop, {"depth_m": loop.reference.set_point_m + delta}, now_s)
+    """Move one axis of the set-point: ``delta_m`` (depth), or ``axis`` with ``delta_deg`` / ``delta`` (SI)."""
+    axis = str(args.get("axis", "z"))
+    if axis not in AXES:
+        return False, f"unknown axis {axis!r}; expected one of {', '.join(AXES)}"
+    i = AXES.index(axis)
+    if "delta_deg" in args and i >= 3:
+        delta = math.radians(float(args["delta_deg"]))
+    else:
+        delta = float(args["delta_m"] if "delta_m" in args else args["delta"])
+    bound = MAX_NUDGE_M if i < 3 else MAX_NUDGE_RAD
+    if not math.isfinite(delta) or abs(delta) > bound:
+        unit = "m" if i < 3 else "rad"
+        return False, f"nudge {delta:g} {unit} refused (|delta| <= {bound:g} {unit})"
+    if axis not in loop.axes and axis != "z":
+        return False, f"{axis} is not under closed-loop control (axes {','.join(loop.axes)}); use pilot input"
+    value = loop.reference.nudge(i, delta)
+    if i < 3:
+        return True, f"holding {value:.3f} m" if axis == "z" else f"holding {axis} {value:.3f} m"
+    return True, f"holding {axis} {_deg(value)}"
+
+
+def set_axes(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
+    """Close the loop on another axis set (bumpless); "all" needs a position fix."""
+    axes = parse_axes(str(args["axes"]))
+    if axes == loop.axes:
+        return True, f"already {','.join(axes)}"
+    try:
+        loop.use_axes(axes)
+    except ValueError as err:
+        return False, f"axes {','.join(axes)} refused: {err}"
+    return True, f"axes {','.join(axes)}"
+
+
+def pilot_input(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
+    """Pilot sticks (surge, sway, heave, yaw in [-1, 1]) until the dead-man timeout."""
+    sticks = pilot.parse_sticks(args)
+    timeout = args.get("timeout_s")
+    if timeout is not None and not (isinstance(timeout, int | float) and 0.0 < float(timeout) <= 5.0):
+        return False, f"pilot timeout_s must be in (0, 5] s, got {timeout!r}"
+    loop.set_pilot(sticks, now_s, None if timeout is None else float(timeout))
+    closed = [k for k, a in (("surge", "x"), ("sway", "y"), ("yaw", "yaw")) if a in loop.axes] + ["heave"]
+    return True, f"pilot {sticks.surge:+.2f} {sticks.sway:+.2f} {sticks.heave:+.2f} {sticks.yaw:+.2f} " \
+                 f"(set-point moves on {', '.join(closed)})"
 
 
 def ack_alarm(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
@@ -161,5 +224,6 @@ HANDLERS: dict[str, Handler] = {
     "arm": arm, "disarm": disarm, "estop": estop, "set_controller": set_controller, "set_gains": set_gains,
     "set_reference": set_reference, "start_trajectory": start_trajectory, "stop_trajectory": stop_trajectory,
     "hold": hold, "nudge": nudge, "ack_alarm": ack_alarm, "shutdown": shutdown, "status": status,
+    "set_axes": set_axes, "pilot": pilot_input,
 }
 """Every command the loop answers, by its wire name."""

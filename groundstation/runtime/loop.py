@@ -24,22 +24,33 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from drivers.link import VehicleLink
-from groundstation.control import allocation
+from groundstation.control import allocation, pilot
 from groundstation.control.allocation import AllocationResult
-from groundstation.control.estimator import DifferentiatorParams, PoseEstimator
+from groundstation.control.estimator import DifferentiatorParams
 from groundstation.control.interface import ControlOutput, Controller, PoseMeasurement, delivered_heave_n, heave_wrench
-from groundstation.control.reference import ReferencePlayer, parse_trajectory
+from groundstation.control.pilot import PilotConfig, PilotHold, PilotSplit
+from groundstation.control.pose_estimator import PoseEstimator
+from groundstation.control.pose_reference import parse_pose_trajectory
+from groundstation.control.reference_player import ReferencePlayer
+from groundstation.core import frames
 from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import PoseReference, Telemetry, ThrusterCommand
+from groundstation.core.types import AXES, AxisSet, Telemetry, ThrusterCommand, parse_axes
 from groundstation.runtime import commands
 from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
 from groundstation.runtime.status import LoopView, build_status
 from groundstation.runtime.tick import TickRecord, TickSink, before_first_tick
-from groundstation.runtime.timing import LatenessStats, Ticker
+from groundstation.runtime.running import LoopSummary, Running, log_path
+from groundstation.runtime.timing import LatenessStats
 
 BUMPLESS_TAU_S = 1.0
-"""Time constant of the decaying offset that hides a controller switch, s."""
+"""Time constant of the decaying offset that hides a controller or axes switch, s."""
+
+AXIS_SET_NAMES = ("z", "z,yaw", "z,roll,pitch,yaw", "all")
+"""The axis sets the operator may choose (``set_axes``)."""
+
+NEEDS_POSITION = ("x", "y")
+"""Axes that can only be controlled with a position fix."""
 
 
 class PendingRequest(Protocol):
@@ -59,8 +70,8 @@ class OperatorPort(Protocol):
     def publish_status(self, status: dict[str, Any]) -> None: ...
 
 
-ControllerFactory = Callable[[str, Mapping[str, Any] | None], Controller]
-"""Builds a controller by name, with optional gain overrides."""
+ControllerFactory = Callable[[str, Mapping[str, Any] | None, AxisSet], Controller]
+"""Builds a controller by name, with optional gain overrides, on an axis set."""
 
 
 @dataclass
@@ -75,8 +86,12 @@ class LoopConfig:
         status_rate_hz: operator status publication rate, Hz.
         controller: initial controller name.
         controllers: names the operator may select.
-        trajectory: trajectory spec ("paper", "hold:DEPTH", CSV path).
+        trajectory: trajectory spec (``pose_reference.parse_pose_trajectory``: "paper",
+            "hold:DEPTH", "hold", a CSV path, each optionally "+heading:T=DEG,...").
         start_trajectory: start the trajectory when armed (else hold).
+        axes: the axes under closed-loop control ("z", "z,yaw", "z,roll,pitch,yaw", "all").
+        turn_rate_deg_s: peak yaw rate of the trajectory's heading turns, deg/s.
+        pilot: scales and dead-man timeout of pilot input.
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
         vehicle_id, vehicle_name: shown in the status.
@@ -91,26 +106,16 @@ class LoopConfig:
     controllers: tuple[str, ...] = ("pd", "rpd")
     trajectory: str = "paper"
     start_trajectory: bool = True
+    axes: str = "z"
+    turn_rate_deg_s: float = 10.0
+    pilot: PilotConfig = field(default_factory=PilotConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
 
 
-@dataclass
-class LoopSummary:
-    """What a finished run reports."""
-
-    ticks: int
-    missed: int
-    p50_late_us: float
-    p99_late_us: float
-    max_late_us: float
-    final_state: str
-    log_path: str | None
-
-
-class ControlLoop:
+class ControlLoop(Running):
     """The control loop process's core (no sockets of its own; see ``groundstation.runtime.run``).
 
     Args:
@@ -134,16 +139,20 @@ class ControlLoop:
         self.period_s = 1.0 / cfg.rate_hz
         self._make_controller = make_controller
         self.controller_name = cfg.controller
-        self.controller = make_controller(cfg.controller, None)
+        self.axes = parse_axes(cfg.axes)
+        self.controller = make_controller(cfg.controller, None, self.axes)
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
         self.heave_mass_kg = heave_params(params).mass_kg
         self.estimator = PoseEstimator(cfg.estimator)
-        self.reference = ReferencePlayer(cfg.trajectory, parse_trajectory(cfg.trajectory))
+        self.reference = ReferencePlayer(cfg.trajectory, parse_pose_trajectory(
+            cfg.trajectory, math.radians(cfg.turn_rate_deg_s)))
+        self.pilot = PilotHold(cfg.pilot.timeout_s)
+        self.authority = {a: min(allocation.thrust_capacity(params, AXES.index(a))) for a in ("x", "y", "yaw")}
         self.stats = LatenessStats()
         self.tick_count = 0
         self.t_s = 0.0
-        self.bumpless_offset_n = 0.0
+        self.offset_eta: tuple[float, ...] = (0.0,) * 6
         self.alarm: dict[str, Any] | None = None
         self.failsafe_count = 0
         self.last = before_first_tick(cfg.controller, params.n_thrusters, self.safety.reason)
@@ -180,7 +189,7 @@ class ControlLoop:
         if problem is None and telemetry is not None:
             self.estimator.update(telemetry)
         estimate = self.estimator.measurement()
-        out, force_n, wrench = self._control(estimate)
+        out, force_n, wrench, piloted = self._control(estimate, now_s)
         alloc, delivered_n = self._allocate(force_n, wrench, estimate)
         command = ThrusterCommand(self.tick_count, alloc.commands if alloc is not None else
                                   (0.0,) * self.params.n_thrusters, telemetry.seq if telemetry is not None else -1,
@@ -191,7 +200,7 @@ class ControlLoop:
             (now_s - telemetry.received_s) if telemetry is not None else math.nan,
             self.truth_depth(telemetry.seq) if self.truth_depth is not None and telemetry is not None else math.nan,
             self.safety.state.value, self.safety.reason, self.controller_name, estimate, self.reference.last, out,
-            force_n, alloc, delivered_n, command, tuple(self._events))
+            force_n, alloc, delivered_n, command, tuple(self._events), self.axes, piloted)
         self._events.clear()
         if self.recorder is not None:
             self.recorder.write_tick(record)
@@ -209,23 +218,42 @@ class ControlLoop:
             # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
             # age of a sample says nothing and must not make a run non-deterministic.
             now_s = telemetry.received_s
-        return telemetry_problem(telemetry, now_s, self.cfg.safety)
+        problem = telemetry_problem(telemetry, now_s, self.cfg.safety)
+        if problem is None and telemetry is not None:
+            problem = self.axes_problem(self.axes)
+        return problem
 
-    def _control(self, estimate: PoseMeasurement) -> tuple[ControlOutput | None, float, tuple[float, ...]]:
+    def axes_problem(self, axes: AxisSet) -> str | None:
+        """Why ``axes`` cannot be controlled now (x, y without a position fix), or None."""
+        if any(a in axes for a in NEEDS_POSITION) and not self.estimator.has_position:
+            return ("no position fix: x, y (axes all) need a position source in the telemetry "
+                    "(a DVL/USBL fix, MAVLink LOCAL_POSITION_NED)")
+        return None
+
+    def _control(self, estimate: PoseMeasurement,
+                 now_s: float) -> tuple[ControlOutput | None, float, tuple[float, ...], PilotSplit]:
         """The controller's step when ARMED (else the failsafe action or nothing): (its output,
-        the earth heave force commanded with the bumpless offset, N; the body wrench to allocate)."""
+        the earth heave force commanded with the bumpless offset, N; the body wrench to allocate;
+        the pilot's share: open-loop wrench on the free axes, set-point rates on the others)."""
         roll, pitch = self.estimator.attitude
         if self.safety.state == SafetyState.ARMED:
-            ref = PoseReference.heave(self.reference.sample(self.period_s))
+            sticks = self.pilot.at(now_s)
+            piloted = pilot.split(sticks, self.axes, estimate.eta[5], self.authority, self.cfg.pilot)
+            self.reference.drift(piloted.rates, self.period_s)
+            ref = self.reference.sample(self.period_s)
             out = self.controller.step(estimate, ref, self.period_s)
-            self.bumpless_offset_n *= math.exp(-self.period_s / BUMPLESS_TAU_S)
-            offset = heave_wrench(self.bumpless_offset_n, roll, pitch)
-            wrench = tuple(a + b for a, b in zip(out.wrench_body, offset))
-            return out, out.heave.command + self.bumpless_offset_n, wrench
+            wrench = out.wrench_body
+            if any(self.offset_eta):
+                decay = math.exp(-self.period_s / BUMPLESS_TAU_S)
+                self.offset_eta = tuple(x * decay for x in self.offset_eta)
+                wrench = tuple(a + b for a, b in zip(wrench, _body_of(self.offset_eta, estimate)))
+            if piloted is not pilot.NONE:
+                wrench = tuple(a + b for a, b in zip(wrench, piloted.body_wrench))
+            return out, out.heave.command + self.offset_eta[2], wrench, piloted
         force = 0.0
         if self.safety.state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
             force = -self.cfg.safety.surface_force_n
-        return None, force, heave_wrench(force, roll, pitch)
+        return None, force, heave_wrench(force, roll, pitch), pilot.NONE
 
     def _allocate(self, force_n: float, wrench: tuple[float, ...],
                   estimate: PoseMeasurement) -> tuple[AllocationResult | None, float]:
@@ -266,19 +294,20 @@ class ControlLoop:
         meas = self.estimator.measurement()
         if not bumpless:
             self.controller.reset(meas, None)
-            self.bumpless_offset_n = 0.0
-            self.reference.set_hold(meas.depth_m)
+            self.offset_eta = (0.0,) * 6
+            self.reference.set_hold(meas.eta)
             if self.cfg.start_trajectory and not self.reference.started:
-                self.reference.start()  # first arm only: a re-arm holds the depth it finds
+                self.reference.start(meas.eta)  # first arm only: a re-arm holds the pose it finds
             return
-        previous = self.last.heave_force_alloc_n
         applied = tuple(self.last.allocation.achieved_wrench.tolist()) if self.last.allocation else (0.0,) * 6
-        self.controller.reset(meas, applied)
-        # Controllers with state (RPD, PID) start at ``previous`` by themselves; a stateless
-        # one (PD) cannot, so whatever step remains is hidden by a decaying offset. The probe
-        # steps a copy, so the controller's own state is not advanced twice.
-        probe = copy.deepcopy(self.controller).step(meas, PoseReference.heave(self.reference.last), self.period_s)
-        self.bumpless_offset_n = previous - probe.heave.command
+        target = tuple(a - p for a, p in zip(applied, self.last.pilot.body_wrench))  # the pilot's share goes on
+        self.controller.reset(meas, target)
+        # Controllers with state (RPD, PID) start at ``target`` by themselves; a stateless one
+        # (PD), or an axis that leaves closed-loop control, cannot, so whatever step remains is
+        # hidden by a decaying offset (earth frame, per axis). The probe steps a copy, so the
+        # controller's own state is not advanced twice.
+        probe = copy.deepcopy(self.controller).step(meas, self.reference.last, self.period_s)
+        self.offset_eta = _earth_of(tuple(t - p for t, p in zip(target, probe.wrench_body)), meas)
 
     def use_controller(self, name: str, gains: Mapping[str, Any] | None) -> None:
         """Make controller ``name`` (with ``gains`` over its configured ones) the active one,
@@ -287,10 +316,31 @@ class ControlLoop:
         Raises:
             ValueError: the factory refused the name or the gains (ConfigError says which).
         """
-        self.controller = self._make_controller(name, gains)
+        self.controller = self._make_controller(name, gains, self.axes)
         self.controller_name = name
         if self.safety.state == SafetyState.ARMED:
             self.engage(bumpless=True)
+
+    def use_axes(self, axes: AxisSet) -> None:
+        """Close the loop on ``axes`` with the active controller (its current gains), bumpless when
+        ARMED; the axes that join hold the pose measured now.
+
+        Raises:
+            ValueError: the controller does not implement them, or they need a position fix there is not.
+        """
+        problem = self.axes_problem(axes)
+        if problem is not None:
+            raise ValueError(problem)
+        controller = self._make_controller(self.controller_name, self.controller.gains(), axes)
+        joining = [AXES.index(a) for a in axes if a not in self.axes]
+        self.controller, self.axes = controller, axes
+        self.reference.rehold(joining, self.estimator.measurement().eta)
+        if self.safety.state == SafetyState.ARMED:
+            self.engage(bumpless=True)
+
+    def set_pilot(self, sticks: pilot.Sticks, now_s: float, timeout_s: float | None) -> None:
+        """New pilot input, held until its dead-man timeout."""
+        self.pilot.set(sticks, now_s, timeout_s)
 
     def _drain_operator(self, now_s: float) -> None:
         if self.operator is None:
@@ -325,99 +375,19 @@ class ControlLoop:
             link=self.link.stats(), ticks=s.ticks, missed=s.missed,
             achieved_hz=s.ticks / elapsed if elapsed > 0 else 0.0, p50_late_us=s.percentile(50),
             p99_late_us=s.percentile(99), max_late_us=s.max_late_us, alarm=self.alarm,
-            log_path=_log_path(self.recorder),
-            heave_mass_kg=self.heave_mass_kg)
+            log_path=log_path(self.recorder),
+            heave_mass_kg=self.heave_mass_kg, has_position=self.estimator.has_position,
+            axis_sets=AXIS_SET_NAMES)
 
-    # ---- running ------------------------------------------------------------------
-    def run(self, duration_s: float | None = None) -> LoopSummary:
-        """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
-
-        May be called again to continue (durations count from the first tick). Call
-        ``finish()`` when done, to leave the vehicle with zero thrust.
-        """
-        n_ticks = math.inf if duration_s is None else round(duration_s * self.cfg.rate_hz)
-        self.started_s = self.clock()
-        if self.cfg.lockstep:
-            self._run_lockstep(n_ticks)
-        else:
-            self._run_realtime(n_ticks)
-        return self.summary()
-
-    def _run_realtime(self, n_ticks: float) -> None:
-        ticker = Ticker(self.period_s, self.clock, self.sleep, self.cfg.spin_us * 1e-6)
-        while self.tick_count < n_ticks and not self.stop_requested.is_set():
-            _, late_us, missed = ticker.wait()
-            self.stats.add(late_us, missed)
-            self.tick(self.link.latest(), self.clock(), late_us)
-
-    def _run_lockstep(self, n_ticks: float) -> None:
-        """Each tick uses the sample the previous command produced (run() may be called in chunks)."""
-        while self.tick_count < n_ticks and not self.stop_requested.is_set():
-            telemetry = self.link.wait_newer(self._lockstep_seq, self.cfg.lockstep_timeout_s)
-            self.stats.add(0.0, 0)
-            self.tick(telemetry, self.clock())
-            if telemetry is not None:
-                self._lockstep_seq = telemetry.seq
-
-    def expect_lockstep_sample(self, seq: int, timeout_s: float = 5.0) -> bool:
-        """Lockstep: make sample ``seq`` (announced by a simulator reset) the next one used.
-
-        Older samples still in flight are skipped, so a run starts from exactly the
-        same state every time (deterministic experiments). Returns False on timeout.
-        """
-        deadline = self.clock() + timeout_s
-        latest = self.link.latest()
-        while latest is None or latest.seq < seq:
-            remaining = deadline - self.clock()
-            if remaining <= 0:
-                return False
-            latest = self.link.wait_newer(latest.seq if latest is not None else -1, remaining)
-        self._lockstep_seq = seq - 1
-        return latest.seq == seq
-
-    def arm_when_ready(self, timeout_s: float = 10.0) -> tuple[bool, str]:
-        """Wait for usable telemetry, run one disarmed tick to prime the estimator, then arm.
-
-        Used by ``--arm`` and the experiment. Returns the arm request's (accepted, reason).
-        """
-        deadline = self.clock() + timeout_s
-        reason = "no telemetry"
-        while self.clock() < deadline and not self.stop_requested.is_set():
-            if self.cfg.lockstep:
-                t = self.link.wait_newer(self._lockstep_seq, min(0.5, self.cfg.lockstep_timeout_s))
-                if t is None:
-                    self._send_zero()  # a lockstep simulator publishes once per command it gets
-                else:
-                    self._lockstep_seq = t.seq
-            else:
-                t = self.link.latest()
-            if t is not None:
-                self.tick(t, self.clock())
-                ok, reason = self.handle("arm", {}, self.clock())
-                if ok:
-                    return ok, reason
-            if not self.cfg.lockstep:
-                self.sleep(self.period_s)
-        return False, reason
-
-    def finish(self) -> None:
-        """Send zero thrust, disarmed (the last command of a session)."""
-        self._send_zero()
-
-    def _send_zero(self) -> None:
-        try:
-            self.link.send(ThrusterCommand(self.tick_count, (0.0,) * self.params.n_thrusters, -1, False))
-        except Exception:  # the link may already be gone at shutdown
-            pass
-
-    def summary(self) -> LoopSummary:
-        """Timing and outcome of the run so far."""
-        s = self.stats
-        return LoopSummary(s.ticks, s.missed, s.percentile(50), s.percentile(99), s.max_late_us,
-                           self.safety.state.value, _log_path(self.recorder))
+def _body_of(wrench_eta: tuple[float, ...], meas: PoseMeasurement) -> tuple[float, ...]:
+    """tau = J^T tau_eta at the measured attitude (heave alone: F_z R^T e_z)."""
+    roll, pitch, yaw = meas.eta[3], meas.eta[4], meas.eta[5]
+    if not any(wrench_eta[i] for i in (0, 1, 3, 4, 5)):
+        return heave_wrench(wrench_eta[2], roll, pitch)
+    return frames.jt_times(frames.attitude(roll, pitch, yaw if math.isfinite(yaw) else 0.0), wrench_eta)
 
 
-def _log_path(sink: TickSink | None) -> str | None:
-    path = getattr(sink, "path", None)
-    return str(path) if path is not None else None
-
+def _earth_of(body: tuple[float, ...], meas: PoseMeasurement) -> tuple[float, ...]:
+    """tau_eta = J^-T tau at the measured attitude."""
+    roll, pitch, yaw = meas.eta[3], meas.eta[4], meas.eta[5]
+    return frames.j_inv_t_times(frames.attitude(roll, pitch, yaw if math.isfinite(yaw) else 0.0), body)

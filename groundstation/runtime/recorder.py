@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
+from groundstation.core.types import AXES
 from groundstation.runtime.tick import TickRecord
 
 LOG_MAGIC = "# rpd-groundstation log v1"
@@ -34,10 +35,31 @@ BASE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("telemetry_seq", "1"), ("telemetry_age_s", "s"), ("truth_depth_m", "m"),
 )
 
+OTHER_AXES: tuple[tuple[str, str, str], ...] = (
+    ("x", "m", "N"), ("y", "m", "N"), ("roll", "rad", "N m"), ("pitch", "rad", "N m"), ("yaw", "rad", "N m"))
+"""The axes besides depth, with the unit of the axis and of its force or moment."""
+
+AXIS_COLUMNS: tuple[tuple[str, str], ...] = (("axes", "-"),) + tuple(
+    col for a, u, f in OTHER_AXES for col in (
+        (f"ref_{a}", u), (f"est_{a}", u), (f"err_{a}", u), (f"cmd_{a}", f), (f"dist_est_{a}", f"{u}/s^2")))
+"""Per tick, for each axis besides depth: reference, estimate, error (angles wrapped), the controller's
+earth-frame command and its observer's disturbance estimate; then the allocation's shortfall per body
+axis and the pilot's open-loop wrench. The yaw estimate is continuous (unwrapped); ``yaw_rad`` is the
+AHRS's."""
+
+ALLOC_COLUMNS: tuple[tuple[str, str], ...] = tuple(
+    (f"shortfall_{n}", u) for n, u in (("X", "N"), ("Y", "N"), ("Z", "N"), ("K", "N m"), ("M", "N m"),
+                                       ("N", "N m"))) + tuple(
+    (f"pilot_{n}", u) for n, u in (("X", "N"), ("Y", "N"), ("N", "N m")))
+
+
+COLUMNS = BASE_COLUMNS + AXIS_COLUMNS + ALLOC_COLUMNS
+"""Every column before the thruster commands, with its unit."""
+
 
 def column_names(n_thrusters: int) -> list[str]:
     """All column names for a vehicle with ``n_thrusters`` thrusters."""
-    return [c for c, _ in BASE_COLUMNS] + [f"cmd_{i}" for i in range(n_thrusters)] + ["event"]
+    return [c for c, _ in COLUMNS] + [f"cmd_{i}" for i in range(n_thrusters)] + ["event"]
 
 
 class Recorder:
@@ -57,7 +79,7 @@ class Recorder:
         self._flush_interval_s = flush_interval_s
         self._last_flush_s = -math.inf
         self._rows = 0
-        units = [u for _, u in BASE_COLUMNS] + ["1"] * n_thrusters + ["-"]
+        units = [u for _, u in COLUMNS] + ["1"] * n_thrusters + ["-"]
         self._file.write(f"{LOG_MAGIC}\n# units: {','.join(units)}\n")
         self._writer = csv.writer(self._file)
         self._writer.writerow(column_names(n_thrusters))
@@ -69,7 +91,7 @@ class Recorder:
         return self._rows
 
     def write(self, t_s: float, values: Sequence[object], commands: Sequence[float], event: str = "") -> None:
-        """Append one tick: ``values`` in ``BASE_COLUMNS`` order after ``t_s``."""
+        """Append one tick: ``values`` in the order of the columns after ``t_s`` (before the commands)."""
         if self._file is None:
             return
         row = [_fmt(t_s), *(_fmt(v) for v in values)]
@@ -101,16 +123,21 @@ class Recorder:
 
 
 def row_values(r: TickRecord) -> tuple[object, ...]:
-    """The ``BASE_COLUMNS`` after ``t_s`` of one tick record."""
+    """The columns after ``t_s`` (before the commands) of one tick record."""
     t, z, ref, est = r.telemetry, r.heave, r.reference, r.estimate
     nan = math.nan
     measured = (t.depth_m, t.roll_rad, t.pitch_rad, t.yaw_rad) if t is not None else (nan, nan, nan, nan)
+    axes: list[object] = [",".join(r.axes)]
+    for name, _, _ in OTHER_AXES:
+        i, a = AXES.index(name), r.axis(name)
+        axes += [ref.pose[i], est.eta[i], a.error if name in r.axes else nan, a.command, a.disturbance_est]
+    w = r.pilot.body_wrench
     return (
-        r.tick, r.late_us, r.state, r.controller, ref.depth_m, ref.depth_rate_m_s, ref.depth_accel_m_s2,
+        r.tick, r.late_us, r.state, r.controller, ref.pose[2], ref.rate[2], ref.accel[2],
         measured[0], est.depth_m, est.depth_rate_m_s, *measured[1:],
         z.error, z.error_rate, z.feedforward, z.p_term, z.d_term, z.disturbance_term, z.sign_term,
         z.disturbance_est, r.k_hat, r.heave_force_cmd_n, r.heave_force_alloc_n, r.saturated,
-        t.seq if t is not None else -1, r.telemetry_age_s, r.truth_depth_m,
+        t.seq if t is not None else -1, r.telemetry_age_s, r.truth_depth_m, *axes, *r.shortfall, w[0], w[1], w[5],
     )
 
 

@@ -22,6 +22,7 @@ from drivers.link import LinkError, VehicleLink
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
 from groundstation.config.gains import controller_factory, parse_gain_overrides
+from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.recorder import Recorder
@@ -79,7 +80,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         params = load_vehicle(args.vehicle)
         make_controller, controllers = controller_factory(params, args.vehicle, args.gains)
         overrides = parse_gain_overrides(args.gain, args.controller)
-        make_controller(args.controller, overrides)  # validate the choice and the overrides now
+        axes = parse_axes(args.axes)
+        make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
@@ -87,7 +89,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     period_s = 1.0 / args.rate
     cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
-                     vehicle_name=params.name,
+                     vehicle_name=params.name, axes=",".join(axes), turn_rate_deg_s=args.turn_rate,
                      safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1)))
     with ExitStack() as stack:
         try:
@@ -109,13 +111,14 @@ def run_from_args(args: argparse.Namespace) -> int:
         if recorder is not None:
             stack.callback(recorder.close)
 
-        def factory(name: str, gains: Any) -> Any:
-            return make_controller(name, {**overrides, **(gains or {})} if name == args.controller else gains)
+        def factory(name: str, gains: Any, axes: Any = HEAVE_ONLY) -> Any:
+            return make_controller(name, {**overrides, **(gains or {})} if name == args.controller else gains, axes)
 
         loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
         _install_signal_handlers(loop)
         tuned = tune_process(args.realtime)
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
+              f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
               f"log={log_path}", flush=True)
         if args.arm:

@@ -8,7 +8,13 @@ d_term_n, disturbance_term_n, sign_term_n, disturbance_est_m_s2, k_hat, error_m,
 error_rate_m_s, saturated} (the controller's heave terms),
 commands[], gains{}, link{connected, rate_hz, sample_age_s, received, rejected,
 dropped, sent}, loop{rate_hz, achieved_hz, ticks, missed, p50_late_us,
-p99_late_us, max_late_us}, alarm (null | {text, since_s, acked}), log_path``.
+p99_late_us, max_late_us}, alarm (null | {text, since_s, acked}), log_path``, and for multi-axis
+control: ``axes`` (the closed-loop axes), ``axis_sets`` (what ``set_axes`` accepts), ``has_position``,
+``pose`` and ``ref_pose`` ({x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad}, angles wrapped to [-pi, pi)),
+``axis`` ({name: {error, command, disturbance, disturbance_est}} for every axis under control:
+error m / rad, command and disturbance (the observer's M_eta d_hat, or PID's integrator) N / N m),
+``shortfall`` (commanded minus delivered body wrench [X, Y, Z, K, M, N]) and ``pilot``
+({X_n, Y_n, N_nm, rates}: the pilot's open-loop wrench and set-point rates).
 
 ``disturbance_est_n`` is the observer's disturbance estimate expressed as a
 force, ``m_z * d_hat`` (N, positive down): extra buoyancy shows as negative.
@@ -21,6 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from groundstation.core.frames import ssa
 from groundstation.core.types import LinkStats
 from groundstation.runtime.tick import TickRecord
 
@@ -47,6 +54,8 @@ class LoopView:
     alarm: dict[str, Any] | None
     log_path: str | None
     heave_mass_kg: float
+    has_position: bool = False
+    axis_sets: tuple[str, ...] = ()
 
 
 def _finite(x: float) -> float | None:
@@ -73,6 +82,25 @@ def heave_info(r: TickRecord) -> dict[str, Any]:
             "error_rate_m_s": z.error_rate, "saturated": r.control.saturated if r.control else False}
 
 
+def _pose(values: tuple[float, ...]) -> dict[str, float]:
+    x, y, z, roll, pitch, yaw = values
+    return {"x_m": x, "y_m": y, "z_m": z, "roll_rad": _wrap(roll), "pitch_rad": _wrap(pitch), "yaw_rad": _wrap(yaw)}
+
+
+def _wrap(angle: float) -> float:
+    return ssa(angle) if math.isfinite(angle) else math.nan
+
+
+def axis_info(r: TickRecord) -> dict[str, dict[str, float]]:
+    """Per controlled axis: error (angles wrapped), command, disturbance estimate (N / N m) and d_hat."""
+    out = {}
+    for name in r.axes:
+        a = r.axis(name)
+        out[name] = {"error": a.error, "command": a.command, "disturbance": -a.disturbance_term,
+                     "disturbance_est": a.disturbance_est}
+    return out
+
+
 def build_status(r: TickRecord, v: LoopView) -> dict[str, Any]:
     """The status record of the tick ``r`` with the loop's view ``v``."""
     info, link = heave_info(r), v.link
@@ -88,7 +116,7 @@ def build_status(r: TickRecord, v: LoopView) -> dict[str, Any]:
         "trajectory": v.trajectory,
         "trajectory_running": v.trajectory_running,
         "trajectory_time_s": v.trajectory_time_s,
-        "ref_depth_m": r.reference.depth_m,
+        "ref_depth_m": r.reference.pose[2],
         "depth_m": _finite(r.estimate.depth_m),
         "depth_rate_m_s": _finite(r.estimate.depth_rate_m_s),
         "error_m": info["error_m"],
@@ -112,4 +140,13 @@ def build_status(r: TickRecord, v: LoopView) -> dict[str, Any]:
         },
         "alarm": v.alarm,
         "log_path": v.log_path,
+        "axes": list(r.axes),
+        "axis_sets": list(v.axis_sets),
+        "has_position": v.has_position,
+        "pose": _pose(r.estimate.eta),
+        "ref_pose": _pose(r.reference.pose),
+        "axis": axis_info(r),
+        "shortfall": list(r.shortfall),
+        "pilot": {"X_n": r.pilot.body_wrench[0], "Y_n": r.pilot.body_wrench[1], "N_nm": r.pilot.body_wrench[5],
+                  "rates": list(r.pilot.rates)},
     })

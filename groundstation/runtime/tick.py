@@ -14,7 +14,8 @@ from typing import Protocol
 
 from groundstation.control.allocation import AllocationResult
 from groundstation.control.interface import IDLE, AxisTerms, ControlOutput, PoseMeasurement
-from groundstation.core.types import DepthReference, Telemetry, ThrusterCommand
+from groundstation.control.pilot import NONE, PilotSplit
+from groundstation.core.types import HEAVE_ONLY, AxisSet, PoseReference, Telemetry, ThrusterCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,8 +32,8 @@ class TickRecord:
         truth_depth_m: the simulator's true depth of that sample (scoring only), m, or NaN.
         state, reason: the safety state after this tick's checks, and why.
         controller: the active controller's name.
-        estimate: the state estimate the controller saw (depth, rate, attitude).
-        reference: the depth reference of this tick (the last one used when not armed).
+        estimate: the state estimate the controller saw (pose and its rate; NaN without a source).
+        reference: the pose reference of this tick (the last one used when not armed).
         control: the controller's output, or None when it did not run (not ARMED).
         heave_force_cmd_n: earth heave force commanded, N: the controller's plus the
             bumpless offset, or the failsafe action's, or 0.
@@ -40,6 +41,9 @@ class TickRecord:
         heave_force_alloc_n: earth heave force the allocation delivers, N.
         command: the thruster command sent.
         events: safety transitions and operator commands of this tick, in order.
+        axes: the axes under closed-loop control.
+        pilot: the pilot's share: open-loop body wrench on the free axes, set-point rates on
+            the closed-loop ones (zero when no stick is off centre).
     """
 
     tick: int
@@ -52,13 +56,15 @@ class TickRecord:
     reason: str
     controller: str
     estimate: PoseMeasurement
-    reference: DepthReference
+    reference: PoseReference
     control: ControlOutput | None
     heave_force_cmd_n: float
     allocation: AllocationResult | None
     heave_force_alloc_n: float
     command: ThrusterCommand
     events: tuple[str, ...]
+    axes: AxisSet = HEAVE_ONLY
+    pilot: PilotSplit = NONE
 
     @property
     def heave(self) -> AxisTerms:
@@ -69,6 +75,15 @@ class TickRecord:
     def k_hat(self) -> float:
         """K_hat of the controller's step (0 when it did not run)."""
         return self.control.k_hat if self.control is not None else 0.0
+
+    def axis(self, name: str) -> AxisTerms:
+        """The controller's terms on axis ``name`` (``IDLE`` when it did not run or does not drive it)."""
+        return self.control.axis(name) if self.control is not None else IDLE
+
+    @property
+    def shortfall(self) -> tuple[float, ...]:
+        """Commanded minus delivered body wrench per axis [X, Y, Z, K, M, N] (zeros without thrust)."""
+        return self.allocation.shortfall if self.allocation is not None else (0.0,) * 6
 
     @property
     def saturated(self) -> bool:
@@ -85,5 +100,5 @@ class TickSink(Protocol):
 def before_first_tick(controller: str, n_thrusters: int, reason: str) -> TickRecord:
     """The record the status shows before the loop has ticked."""
     return TickRecord(0, 0.0, 0.0, None, math.nan, math.nan, "DISARMED", reason, controller,
-                      PoseMeasurement.heave(math.nan, math.nan), DepthReference(0.0), None, 0.0, None, 0.0,
+                      PoseMeasurement.heave(math.nan, math.nan), PoseReference.hold((0.0,) * 6), None, 0.0, None, 0.0,
                       ThrusterCommand(-1, (0.0,) * n_thrusters), ())

@@ -11,7 +11,7 @@ from drivers import wire
 from groundstation.control import registry
 from groundstation.control.schema import Gain
 from groundstation.runtime import commands
-from groundstation.runtime.recorder import Recorder, read_log, row_values
+from groundstation.runtime.recorder import COLUMNS, Recorder, read_log, row_values
 from tests.integration.loop_helpers import inproc_loop
 
 
@@ -75,7 +75,7 @@ def test_a_tick_returns_the_record_that_the_recorder_and_the_status_show(tmp_pat
     assert record.truth_depth_m == link.truth_depth(record.telemetry.seq)
     row = read_log(tmp_path / "one.csv")
     assert row["tick"] == [str(record.tick)] and float(row["heave_force_cmd_n"][0]) == record.heave_force_cmd_n
-    assert float(row["k_hat"][0]) == record.k_hat and len(row_values(record)) == 28
+    assert float(row["k_hat"][0]) == record.k_hat and len(row_values(record)) == len(COLUMNS) - 1
     status = loop.status()
     assert (status["seq"], status["t_s"], status["state"]) == (record.tick, record.t_s, "ARMED")
     assert status["heave_force_n"] == record.heave_force_alloc_n

@@ -47,13 +47,26 @@ def test_heavy_uses_only_the_vertical_thrusters_for_heave() -> None:
     np.testing.assert_allclose(np.abs(res.forces_n[4:]), 10.0, rtol=1e-9)
 
 
-def test_saturation_scales_the_other_axes_first_and_keeps_heave(alloc) -> None:  # type: ignore[no-untyped-def]
-    tau = np.array([200.0, 0.0, 25.0, 0.0, 0.0, 30.0])
+def test_saturation_scales_surge_and_sway_first_and_keeps_depth_and_attitude(alloc) -> None:  # type: ignore[no-untyped-def]
+    tau = np.array([200.0, -150.0, 25.0, 1.0, 0.0, 8.0])  # (the vectored BlueROV2 has no pitch authority)
     res = allocate(alloc, tau)
     assert res.saturated and 0.0 <= res.rest_scale < 1.0
-    assert res.achieved_wrench[HEAVE] == pytest.approx(25.0, abs=1e-6)
+    kept = [2, 3, 5]  # Z, K, N (M too, where the thrusters can produce it independently)
+    np.testing.assert_allclose(res.achieved_wrench[kept], tau[kept], atol=1e-6)
+    np.testing.assert_allclose(np.array(res.shortfall)[kept], 0.0, atol=1e-6)
+    assert np.all(np.abs(res.achieved_wrench[:2]) < np.abs(tau[:2]))  # X, Y gave way
+    np.testing.assert_allclose(res.shortfall, tau - res.achieved_wrench, atol=1e-9)
     assert res.heave_shortfall_n == pytest.approx(0.0, abs=1e-6)
     assert np.all(res.forces_n <= alloc.max_n + 1e-9) and np.all(res.forces_n >= alloc.min_n - 1e-9)
+
+
+def test_depth_and_attitude_beyond_capacity_shrink_together_and_report_the_shortfall(alloc) -> None:  # type: ignore[no-untyped-def]
+    tau = np.array([50.0, 0.0, 100.0, 0.0, 0.0, 60.0])
+    res = allocate(alloc, tau)
+    assert res.saturated and res.rest_scale == 0.0
+    kept = res.achieved_wrench[[2, 5]] / tau[[2, 5]]
+    assert 0.0 < kept[0] < 1.0 and kept[0] == pytest.approx(kept[1], rel=1e-6)  # same share
+    np.testing.assert_allclose(res.shortfall, tau - res.achieved_wrench, atol=1e-9)
 
 
 def test_heave_beyond_capacity_is_scaled_and_the_shortfall_reported(alloc) -> None:  # type: ignore[no-untyped-def]

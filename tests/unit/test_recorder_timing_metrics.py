@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from groundstation.tools.metrics import compute_metrics, hold_segments
-from groundstation.runtime.recorder import BASE_COLUMNS, Recorder, column_names, read_log
+from groundstation.runtime.recorder import COLUMNS, Recorder, column_names, read_log
 from groundstation.runtime.timing import LatenessStats, Ticker
 
 
 def _row(i: int) -> list[object]:
-    values: list[object] = [0.0] * (len(BASE_COLUMNS) - 1)
+    values: list[object] = [0.0] * (len(COLUMNS) - 1)
     values[0] = i
     values[2] = "ARMED"
     return values

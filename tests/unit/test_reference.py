@@ -12,7 +12,6 @@ from groundstation.control.reference import (
     Trajectory,
     TrajectoryError,
     hold,
-    load_waypoints_csv,
     paper_profile,
     parse_trajectory,
     steps,
@@ -118,30 +117,3 @@ def test_parse_trajectory_specs() -> None:
 def test_parse_trajectory_rejects_bad_specs_naming_them(spec: str) -> None:
     with pytest.raises(TrajectoryError, match="trajectory"):
         parse_trajectory(spec)
-
-
-def test_csv_waypoints_with_header_and_comments(tmp_path: Path) -> None:
-    f = tmp_path / "wp.csv"
-    f.write_text("t_s,depth_m\n# descend\n0,0\n10,0.5\n\n20,0.5\n30,0.2\n")
-    traj = parse_trajectory(str(f))
-    assert traj.sample(10.0).depth_m == pytest.approx(0.5)
-    assert traj.sample(30.0).depth_m == pytest.approx(0.2)
-    assert traj.duration_s == 30.0
-
-
-def test_csv_errors_name_file_and_line(tmp_path: Path) -> None:
-    f = tmp_path / "bad.csv"
-    f.write_text("t_s,depth_m\n0,0\n5,oops\n")
-    with pytest.raises(TrajectoryError, match=r"bad\.csv:3: not a number"):
-        load_waypoints_csv(f)
-    f.write_text("0,0,1\n")
-    with pytest.raises(TrajectoryError, match=r"bad\.csv:1: expected 2 columns"):
-        load_waypoints_csv(f)
-    f.write_text("0,0\n5,0.3\n4,0.1\n")
-    with pytest.raises(TrajectoryError, match=r"bad\.csv: waypoint 2"):
-        load_waypoints_csv(f)
-
-
-def test_missing_csv_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(TrajectoryError, match="cannot read waypoints"):
-        parse_trajectory(str(tmp_path / "none.csv"))

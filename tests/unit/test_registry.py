@@ -103,7 +103,7 @@ def test_the_readme_worked_example_adds_a_controller_that_flies() -> None:
         link = InProcessLink(LEONARD, load_scenario("nominal"), seed=1)
         records = Records()
         cfg = LoopConfig(lockstep=True, controller=name, controllers=tuple(specs), trajectory="paper")
-        loop = ControlLoop(link, LEONARD, lambda n, g: specs[n].make(LEONARD, g), cfg, recorder=records,
+        loop = ControlLoop(link, LEONARD, lambda n, g, axes: specs[n].make(LEONARD, g, axes), cfg, recorder=records,
                            truth_depth=link.truth_depth, clock=link.clock)
         assert loop.arm_when_ready(10.0)[0]
         loop.run(70.0)

@@ -1,0 +1,138 @@
+"""Running the control loop: real time on absolute deadlines, or lockstep with a simulator.
+
+``Running`` is the part of ``loop.ControlLoop`` that owns time (its ``tick`` is
+the glue of one period): ``run`` in real time (``timing.Ticker``) or in
+lockstep (each tick waits for the telemetry the previous command produced),
+arming once telemetry is usable, and the run's summary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from groundstation.core.types import ThrusterCommand
+from groundstation.runtime.timing import Ticker
+
+
+@dataclass
+class LoopSummary:
+    """What a finished run reports."""
+
+    ticks: int
+    missed: int
+    p50_late_us: float
+    p99_late_us: float
+    max_late_us: float
+    final_state: str
+    log_path: str | None
+
+
+class Running:
+    """The loop's running and arming (mixed into ``loop.ControlLoop``; uses its ``tick``, link and config)."""
+
+    cfg: Any
+    link: Any
+    stats: Any
+    safety: Any
+    params: Any
+    recorder: Any
+    tick_count: int
+    t_s: float
+    period_s: float
+    started_s: float
+    _lockstep_seq: int
+
+    def run(self, duration_s: float | None = None) -> LoopSummary:
+        """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
+
+        May be called again to continue (durations count from the first tick). Call
+        ``finish()`` when done, to leave the vehicle with zero thrust.
+        """
+        n_ticks = math.inf if duration_s is None else round(duration_s * self.cfg.rate_hz)
+        self.started_s = self.clock()
+        if self.cfg.lockstep:
+            self._run_lockstep(n_ticks)
+        else:
+            self._run_realtime(n_ticks)
+        return self.summary()
+
+    def _run_realtime(self, n_ticks: float) -> None:
+        ticker = Ticker(self.period_s, self.clock, self.sleep, self.cfg.spin_us * 1e-6)
+        while self.tick_count < n_ticks and not self.stop_requested.is_set():
+            _, late_us, missed = ticker.wait()
+            self.stats.add(late_us, missed)
+            self.tick(self.link.latest(), self.clock(), late_us)
+
+    def _run_lockstep(self, n_ticks: float) -> None:
+        """Each tick uses the sample the previous command produced (run() may be called in chunks)."""
+        while self.tick_count < n_ticks and not self.stop_requested.is_set():
+            telemetry = self.link.wait_newer(self._lockstep_seq, self.cfg.lockstep_timeout_s)
+            self.stats.add(0.0, 0)
+            self.tick(telemetry, self.clock())
+            if telemetry is not None:
+                self._lockstep_seq = telemetry.seq
+
+    def expect_lockstep_sample(self, seq: int, timeout_s: float = 5.0) -> bool:
+        """Lockstep: make sample ``seq`` (announced by a simulator reset) the next one used.
+
+        Older samples still in flight are skipped, so a run starts from exactly the
+        same state every time (deterministic experiments). Returns False on timeout.
+        """
+        deadline = self.clock() + timeout_s
+        latest = self.link.latest()
+        while latest is None or latest.seq < seq:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                return False
+            latest = self.link.wait_newer(latest.seq if latest is not None else -1, remaining)
+        self._lockstep_seq = seq - 1
+        return latest.seq == seq
+
+    def arm_when_ready(self, timeout_s: float = 10.0) -> tuple[bool, str]:
+        """Wait for usable telemetry, run one disarmed tick to prime the estimator, then arm.
+
+        Used by ``--arm`` and the experiment. Returns the arm request's (accepted, reason).
+        """
+        deadline = self.clock() + timeout_s
+        reason = "no telemetry"
+        while self.clock() < deadline and not self.stop_requested.is_set():
+            if self.cfg.lockstep:
+                t = self.link.wait_newer(self._lockstep_seq, min(0.5, self.cfg.lockstep_timeout_s))
+                if t is None:
+                    self._send_zero()  # a lockstep simulator publishes once per command it gets
+                else:
+                    self._lockstep_seq = t.seq
+            else:
+                t = self.link.latest()
+            if t is not None:
+                self.tick(t, self.clock())
+                ok, reason = self.handle("arm", {}, self.clock())
+                if ok:
+                    return ok, reason
+            if not self.cfg.lockstep:
+                self.sleep(self.period_s)
+        return False, reason
+
+    def finish(self) -> None:
+        """Send zero thrust, disarmed (the last command of a session)."""
+        self._send_zero()
+
+    def _send_zero(self) -> None:
+        try:
+            self.link.send(ThrusterCommand(self.tick_count, (0.0,) * self.params.n_thrusters, -1, False))
+        except Exception:  # the link may already be gone at shutdown
+            pass
+
+    def summary(self) -> LoopSummary:
+        """Timing and outcome of the run so far."""
+        s = self.stats
+        return LoopSummary(s.ticks, s.missed, s.percentile(50), s.percentile(99), s.max_late_us,
+                           self.safety.state.value, log_path(self.recorder))
+
+
+def log_path(sink: Any) -> str | None:
+    """The path a tick sink writes to, if it has one."""
+    path = getattr(sink, "path", None)
+    return str(path) if path is not None else None
