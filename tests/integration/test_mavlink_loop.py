@@ -51,9 +51,9 @@ PARAMS = load_vehicle(VEHICLE)
 RATE_HZ = 100.0
 
 
-def factory(name: str, gains: Any) -> Any:
+def factory(name: str, gains: Any, axes: Any = "z") -> Any:
     """Controllers with the preset's default gains (the same for every case, as in the paper)."""
-    return make_controller(name, PARAMS)
+    return make_controller(name, PARAMS, None, axes)
 
 
 class TruthTap:
