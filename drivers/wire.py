@@ -16,7 +16,9 @@ key                        kind       payload                     direction
 =========================  =========  ==========================  =====================
 
 Binary payloads are little-endian ``struct`` records with a 8-byte header
-``magic u8 (0xA5) | version u8 (1) | kind u8 | flags u8 | seq u32``. JSON
+``magic u8 (0xA5) | version u8 (1) | kind u8 | flags u8 | seq u32``; telemetry
+with ``FLAG_HAS_POSITION`` carries a position block after its 88-byte base
+record (receivers accept both lengths; the flag says which). JSON
 payloads are objects with ``"v": 1``. Decoders raise ``WireError`` with the
 reason on anything malformed, truncated, of the wrong version, non-finite or
 out of range; receivers drop such messages and count them.
@@ -40,6 +42,8 @@ KIND_TRUTH = 3
 
 FLAG_ARMED = 0x01
 FLAG_THRUST_TIMEOUT = 0x02
+FLAG_HAS_POSITION = 0x04
+"""Telemetry: a position block (north_m, east_m, position_stamp_s) follows the base record."""
 
 MAX_THRUSTERS = 16
 MAX_ABS_DEPTH_M = 1000.0
@@ -53,6 +57,10 @@ MAX_JSON_BYTES = 65536
 _HEADER = struct.Struct("<BBBBI")
 # time_s, depth_m, depth_stamp_s, roll, pitch, yaw, p, q, r, attitude_stamp_s
 _TELEMETRY = struct.Struct("<BBBBI10d")
+# optional block after the base record when FLAG_HAS_POSITION: north_m, east_m, position_stamp_s
+_POSITION = struct.Struct("<3d")
+TELEMETRY_SIZE = _TELEMETRY.size
+TELEMETRY_WITH_POSITION_SIZE = _TELEMETRY.size + _POSITION.size
 # telemetry_seq (i64), n_thrusters (u8), then n doubles
 _COMMAND_HEAD = struct.Struct("<BBBBIqB")
 # time_s, eta(6), nu(6), heave force applied (N), n_thrusters, then n thrust forces
@@ -125,31 +133,47 @@ def _check_finite(name: str, values: tuple[float, ...], bound: float) -> None:
 
 
 def encode_telemetry(t: Telemetry, time_s: float) -> bytes:
-    """Pack a telemetry sample (``time_s`` = vehicle clock at publication)."""
-    flags = (FLAG_ARMED if t.vehicle_armed else 0) | (FLAG_THRUST_TIMEOUT if t.thrust_timeout else 0)
-    return _TELEMETRY.pack(
+    """Pack a telemetry sample (``time_s`` = vehicle clock at publication).
+
+    A sample with a position fix (``t.has_position()``) sets ``FLAG_HAS_POSITION``
+    and appends the position block (112 bytes); without one it is the 88-byte
+    record every version-1 receiver reads.
+    """
+    position = t.has_position()
+    flags = ((FLAG_ARMED if t.vehicle_armed else 0) | (FLAG_THRUST_TIMEOUT if t.thrust_timeout else 0)
+             | (FLAG_HAS_POSITION if position else 0))
+    base = _TELEMETRY.pack(
         MAGIC, VERSION, KIND_TELEMETRY, flags, t.seq & 0xFFFFFFFF,
         time_s, t.depth_m, t.depth_stamp_s, t.roll_rad, t.pitch_rad, t.yaw_rad,
         t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s, t.attitude_stamp_s,
     )
+    return base + _POSITION.pack(t.north_m, t.east_m, t.position_stamp_s) if position else base
 
 
 def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
-    """Unpack and validate a telemetry sample; raises ``WireError``."""
-    _check_header(data, KIND_TELEMETRY, _TELEMETRY.size)
-    if len(data) != _TELEMETRY.size:
-        raise WireError(f"telemetry must be {_TELEMETRY.size} bytes, got {len(data)}")
+    """Unpack and validate a telemetry sample (88 bytes, or 112 with a position fix); raises ``WireError``."""
+    flags, _ = _check_header(data, KIND_TELEMETRY, _TELEMETRY.size)
+    size = TELEMETRY_WITH_POSITION_SIZE if flags & FLAG_HAS_POSITION else TELEMETRY_SIZE
+    if len(data) != size:
+        with_or_not = "with" if flags & FLAG_HAS_POSITION else "without"
+        raise WireError(f"telemetry {with_or_not} the position flag must be {size} bytes, got {len(data)}")
     (_, _, _, flags, seq, time_s, depth, depth_stamp, roll, pitch, yaw, p, q, r,
-     att_stamp) = _TELEMETRY.unpack(data)
+     att_stamp) = _TELEMETRY.unpack_from(data)
     _check_finite("time_s", (time_s, depth_stamp, att_stamp), 1.0e9)
     _check_finite("depth_m", (depth,), MAX_ABS_DEPTH_M)
     _check_finite("attitude_rad", (roll, pitch, yaw), MAX_ABS_ANGLE_RAD)
     _check_finite("rates_rad_s", (p, q, r), MAX_ABS_RATE_RAD_S)
+    north = east = pos_stamp = math.nan
+    if flags & FLAG_HAS_POSITION:
+        north, east, pos_stamp = _POSITION.unpack_from(data, _TELEMETRY.size)
+        _check_finite("position_m", (north, east), MAX_ABS_POSITION_M)
+        _check_finite("position_stamp_s", (pos_stamp,), 1.0e9)
     return Telemetry(
         seq=seq, depth_m=depth, depth_stamp_s=depth_stamp, roll_rad=roll, pitch_rad=pitch,
         yaw_rad=yaw, roll_rate_rad_s=p, pitch_rate_rad_s=q, yaw_rate_rad_s=r,
         attitude_stamp_s=att_stamp, received_s=received_s,
         vehicle_armed=bool(flags & FLAG_ARMED), thrust_timeout=bool(flags & FLAG_THRUST_TIMEOUT),
+        north_m=north, east_m=east, position_stamp_s=pos_stamp,
     )
 
 
@@ -209,7 +233,8 @@ SIM_ADMIN_COMMANDS = ("status", "reset", "scenario", "pause", "resume", "seed", 
 
 - ``status``: reply ``{"ok": true, "status": {...}}`` (time, paused, lockstep, rejects, latency, ...).
 - ``reset``: ``args`` may hold ``depth_m`` (initial depth, default 0) — state, time and sensors reset.
-- ``scenario``: ``args = {"name": "nominal"|"disturbed"|PATH}``.
+- ``scenario``: ``args = {"name": "nominal"|"disturbed"|PATH, "set": {DOTTED_KEY: value}}``
+  (``set`` optional: scenario values overridden as ``sim-vehicle --set`` does).
 - ``pause`` / ``resume``: real-time clock only.
 - ``seed``: ``args = {"seed": int}``; takes effect at the next reset.
 - ``lockstep``: ``args = {"enabled": bool, "period_s": float}``.

@@ -27,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--vehicle", default="leonard", help="preset name or PATH.toml (default leonard)")
     ap.add_argument("--id", default="rov1", dest="vehicle_id", help="vehicle id, keys auv/<id>/... (default rov1)")
     ap.add_argument("--scenario", default="nominal", help="nominal | disturbed | PATH.toml (default nominal)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="override one scenario value by its dotted key, e.g. mismatch.thrust_scale=0.8 or "
+                         "'disturbance[0].wrench=[0,0,0,0,0,1.5]' (repeatable; TOML values)")
     ap.add_argument("--lockstep", action="store_true", help="advance one control period per received command")
     ap.add_argument("--period", type=float, default=0.01, help="lockstep control period, s (default 0.01)")
     ap.add_argument("--seed", type=int, default=0, help="sensor / current seed (default 0)")
@@ -67,11 +70,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _load(args: argparse.Namespace) -> tuple[Any, Any]:
     from config.load import load_vehicle
-    from sim_vehicle.scenario import load_scenario
+    from sim_vehicle.scenario import load_scenario, parse_assignment
 
     if not (args.rate > 0.0 and 1.0 / args.rate <= 0.1):
         raise ValueError(f"--rate must be >= 10 Hz, got {args.rate}")
-    return load_vehicle(args.vehicle), load_scenario(args.scenario)
+    preset = load_vehicle(args.vehicle)
+    scenario = load_scenario(args.scenario, dict(parse_assignment(text) for text in args.overrides))
+    scenario.true_params(preset)  # a thruster the preset lacks is an error before anything starts
+    return preset, scenario
 
 
 def _mavlink_face(sim: Any, url: str, args: argparse.Namespace) -> Any:

@@ -20,11 +20,17 @@ only what the controller's model does not know):
   z = -hull_height_m. A positively buoyant vehicle therefore floats at rest at
   z = -hull_height_m (1 - W / B), a few millimetres above the surface.
 - current: the model sees the relative velocity ``nu_r = nu - [R^T V_c, 0]``
-  (Fossen's irrotational current, constant over a step); ``d/dt (R^T V_c) =
+  (Fossen's irrotational current, constant over a step) in its damping and
+  Coriolis terms (``model.body_acceleration``); ``d/dt (R^T V_c) =
   -omega x (R^T V_c)`` is added back so the state stays the absolute velocity.
-- timed disturbances from the scenario (``sim_vehicle.scenario``): buoyancy and
-  damping changes swap the true parameters at their boundaries; external
-  force steps and sines enter as an external wrench.
+  Its Gauss-Markov part (``disturbances.GaussMarkov``) is stepped once per
+  physics step and held over it.
+- timed disturbances from the scenario (``sim_vehicle.disturbances``): buoyancy
+  and damping changes swap the true parameters at their boundaries; external
+  wrenches (steps, pulses, sines, Gauss-Markov) come from a ``WrenchSource``.
+- a weakened thruster: ``Scenario.thruster_gains`` scales each thruster's
+  target thrust (``mismatch.thrust_scale_by_thruster``), so ``thrust_n`` is
+  what it really delivers.
 
 Pure: no clocks, no I/O; ``advance(duration_s)`` and ``run(steps)`` move simulated time.
 
@@ -50,6 +56,7 @@ from numpy.typing import NDArray
 from groundstation.core import frames, model
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.thruster import thrust_from_command
+from sim_vehicle.disturbances import GaussMarkov, WrenchSource, gm_generator
 from sim_vehicle.scenario import Disturbance, Scenario
 from sim_vehicle.thrust_lag import ThrustLag
 
@@ -65,7 +72,7 @@ class Plant:
     Args:
         true_params: the plant's parameters at t = 0 (usually ``scenario.true_params(preset)``).
         scenario: timed disturbances and the hull height (sensors are not used here).
-        seed: seeds the Gauss-Markov currents.
+        seed: seeds the Gauss-Markov currents and wrenches.
         physics_dt_s: fixed RK4 step, s (default 1 ms).
         initial_depth_m: z at reset, m.
     """
@@ -87,6 +94,8 @@ class Plant:
         self._lag = ThrustLag(true_params.allocation, self.dt_s)
         self._hull_m = self.scenario.hull_height_m
         self._schedule = self._boundaries()
+        self._gains = self.scenario.thruster_gains(true_params)
+        self._wrench = WrenchSource(self.scenario.disturbances, self.dt_s, seed)
         self.reset(seed=seed, depth_m=initial_depth_m)
 
     # ------------------------------------------------------------------ state
@@ -95,7 +104,6 @@ class Plant:
         """Back to t = 0 at rest (or the given eta / nu), thrusters idle, disturbances re-armed."""
         if seed is not None:
             self._seed = int(seed)
-        self._rng = np.random.default_rng(self._seed)
         x = [0.0] * 12
         x[2] = float(depth_m)
         if eta is not None:
@@ -106,7 +114,9 @@ class Plant:
         self.step_index = 0
         self._commands = [0.0] * self._n
         self._lag.reset()
-        self._gm = {i: np.zeros(3) for i, d in enumerate(self.scenario.disturbances) if d.kind == "current"}
+        self._gm = {i: GaussMarkov(d.gm_sigma_m_s, d.gm_tau_s, self.dt_s, gm_generator(self._seed, i))
+                    for i, d in enumerate(self.scenario.disturbances) if d.kind == "current" and any(d.gm_sigma_m_s)}
+        self._wrench.reset(self._seed)
         self._refresh_disturbances(0.0)
 
     @property
@@ -181,7 +191,8 @@ class Plant:
 
     def _retarget(self) -> None:
         tp = self._params.thruster
-        self._lag.retarget([thrust_from_command(tp, c) for c in self._commands], tp.time_constant_s)
+        self._lag.retarget([g * thrust_from_command(tp, c) for g, c in zip(self._gains, self._commands)],
+                           tp.time_constant_s)
 
     # ------------------------------------------------------------------ time
     def advance(self, duration_s: float) -> int:
@@ -210,6 +221,8 @@ class Plant:
             for _ in range(n):
                 if self._gm_active:
                     self._step_currents()
+                if self._wrench_gm:
+                    self._wrench.step()
                 self._lag.step()
                 self._x = self._rk4(self.time_s, self._x, self.dt_s)
                 self.step_index += 1
@@ -268,7 +281,7 @@ class Plant:
         """External body wrench: force events plus the buoyancy lost above the surface."""
         if not self._forces and eta[2] >= 0.0:
             return None
-        earth, body = self._force_at(t)
+        earth, body = self._wrench.at(t)
         z = eta[2]
         if z < 0.0:
             lost_n = self._params.buoyancy_n * min(1.0, -z / self._hull_m)
@@ -280,19 +293,6 @@ class Plant:
         return [
             sum(rot[j][i] * earth[j] for j in range(3)) + body[i] for i in range(3)
         ] + [sum(rot[j][i] * earth[3 + j] for j in range(3)) + body[3 + i] for i in range(3)]
-
-    def _force_at(self, t: float) -> tuple[list[float], list[float]]:
-        earth, body = [0.0] * 6, [0.0] * 6
-        for d in self._forces:
-            if d.kind == "force_step":
-                w = d.wrench
-            else:
-                gain = math.sin(2.0 * math.pi * d.frequency_hz * (t - d.start_s) + d.phase_rad)
-                w = tuple(a * gain for a in d.amplitude)
-            acc = body if d.frame == "body" else earth
-            for i in range(6):
-                acc[i] += w[i]
-        return earth, body
 
     def _boundaries(self) -> list[float]:
         times = {0.0}
@@ -308,10 +308,11 @@ class Plant:
         self._params = _disturbed_params(self._base, active)
         self._kernel = model.diagonal_kernel(self._params)
         self._retarget()
-        self._forces = [d for d in active if d.kind in ("force_step", "force_sine")]
+        self._forces = self._wrench.activate(t)
+        self._wrench_gm = self._wrench.stepping
         self._currents = [(i, d) for i, d in enumerate(self.scenario.disturbances)
                           if d.kind == "current" and d.active(t)]
-        self._gm_active = any(any(s > 0.0 for s in d.gm_sigma_m_s) for _, d in self._currents)
+        self._gm_active = any(i in self._gm for i, _ in self._currents)
         self._has_current = bool(self._currents)
         self._current = self._current_now()
         self._cob = self._params.cob_m.tolist()
@@ -326,17 +327,19 @@ class Plant:
         return k
 
     def _step_currents(self) -> None:
-        for i, d in self._currents:
-            sigma = np.asarray(d.gm_sigma_m_s)
-            a = math.exp(-self.dt_s / d.gm_tau_s)
-            self._gm[i] = a * self._gm[i] + math.sqrt(1.0 - a * a) * sigma * self._rng.standard_normal(3)
+        for i, _ in self._currents:
+            gm = self._gm.get(i)
+            if gm is not None:
+                gm.step()
         self._current = self._current_now()
 
     def _current_now(self) -> list[float]:
-        total = np.zeros(3)
+        total = [0.0, 0.0, 0.0]
         for i, d in self._currents:
-            total += np.asarray(d.velocity_m_s) + self._gm[i]
-        return total.tolist()
+            gm = self._gm.get(i)
+            part = gm.value if gm is not None else (0.0, 0.0, 0.0)
+            total = [s + v + g for s, v, g in zip(total, d.velocity_m_s, part)]
+        return total
 
 
 def _rk4_submerged(f: model.StateDerivative, x: list[float], acc: tuple[float, ...],

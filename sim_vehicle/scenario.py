@@ -2,32 +2,41 @@
 
 A scenario says how the simulated vehicle differs from the preset the
 controller uses (design.md §2 "nominal vs true", §6 cases), which sensors it
-has, and what happens to it over time. Presets live in ``config/scenarios/``;
-``load_scenario("nominal" | "disturbed" | PATH)`` reads one.
+has, and what happens to it over time. Presets live in ``config/scenarios/``
+(README "Disturbance classes"); ``load_scenario("nominal" | "disturbed" | PATH)`` reads one.
 
 File schema (every table optional; see the presets for annotated examples)::
 
     name = "..."            description = "..."      extends = "nominal" (base scenario)
     [mismatch]    mass_scale, added_mass_scale, damping_scale (1 or 6 factors),
-                  net_buoyancy_delta_n, thrust_scale
+                  net_buoyancy_delta_n, thrust_scale (every thruster),
+                  cog_shift_m (3, added to the preset's r_g: a roll / pitch moment through g(eta))
+    [mismatch.thrust_scale_by_thruster]   THRUSTER_NAME = factor (a weakened thruster, e.g. T5 = 0.5)
     [surface]     hull_height_m
     [sensors.depth]     rate_hz, latency_s, noise_m, resolution_pa, surface_pressure_pa,
                         water_density_kg_m3, assumed_density_kg_m3, offset_m
     [sensors.attitude]  rate_hz, latency_s, noise_rad, rate_noise_rad_s, gyro_bias_rad_s
-    [[disturbance]]  kind = "buoyancy" (net_buoyancy_gain | delta_n) | "damping" (scale) |
-                     "current" (velocity_m_s, gm_sigma_m_s, gm_tau_s) |
-                     "force_step" (wrench, frame) | "force_sine" (amplitude, frequency_hz,
-                     phase_rad, frame); all take start_s (default 0) and end_s (default never).
+    [sensors.position]  enabled (default false), rate_hz, latency_s, noise_m (DVL/USBL-like x, y fix)
+    [[disturbance]]     kind = ... (see ``sim_vehicle.disturbances``), start_s, end_s, ...
 
 ``extends`` merges the base file first (a preset name, or a path relative to
 the including file): tables are merged key by key and the ``disturbance``
-arrays are concatenated. Errors raise ``ConfigError`` naming
+arrays are concatenated (base first). Errors raise ``ConfigError`` naming
 the file and the dotted key.
+
+Overrides (parameter sweeps, ``sim-vehicle --set``): ``scenario_with(table,
+path, key, value)`` is the pure function that sets one dotted key
+(``mismatch.thrust_scale``, ``disturbance[1].wrench[5]``,
+``sensors.position.rate_hz``, ``mismatch.thrust_scale_by_thruster.T5``) in a
+scenario's merged table and validates the result exactly as a file value.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,10 +52,12 @@ from config.load import (
     require_vector,
 )
 from groundstation.core.params import VehicleParams
+from sim_vehicle.disturbances import Disturbance, parse_disturbance, scale6
+
+__all__ = ["Disturbance", "Scenario", "load_scenario", "scenario_with", "read_scenario_table"]
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
 GRAVITY_M_S2 = 9.80665
-_NEVER = math.inf
 
 
 @dataclass(frozen=True)
@@ -59,6 +70,12 @@ class Mismatch:
         damping_scale: vec6 factors on linear and quadratic damping.
         net_buoyancy_delta_n: added to B, N.
         thrust_scale: factor on both thrust limits of the thruster curve.
+        cog_shift_m: added to the preset's centre of gravity r_g (body axes), m:
+            an off-centre payload; the restoring term g(eta) then carries a roll /
+            pitch moment W (r_g x ...) and M_RB its off-diagonal terms.
+        thrust_scale_by_thruster: (thruster name, factor) pairs: that thruster
+            delivers ``factor`` times its curve's thrust (fouled or damaged
+            propeller); on top of ``thrust_scale``.
     """
 
     mass_scale: float = 1.0
@@ -66,6 +83,8 @@ class Mismatch:
     damping_scale: tuple[float, ...] = (1.0,) * 6
     net_buoyancy_delta_n: float = 0.0
     thrust_scale: float = 1.0
+    cog_shift_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    thrust_scale_by_thruster: tuple[tuple[str, float], ...] = ()
 
     def apply(self, p: VehicleParams) -> VehicleParams:
         """The true plant parameters for preset ``p`` (``p`` is left unchanged)."""
@@ -82,6 +101,7 @@ class Mismatch:
             linear_damping=p.linear_damping * scale,
             quadratic_damping=p.quadratic_damping * scale,
             buoyancy_n=p.buoyancy_n + self.net_buoyancy_delta_n,
+            cog_m=p.cog_m + np.asarray(self.cog_shift_m) if any(self.cog_shift_m) else p.cog_m,
             thruster=thruster,
         )
 
@@ -131,42 +151,21 @@ class AttitudeSensorConfig:
 
 
 @dataclass(frozen=True)
-class Disturbance:
-    """One timed disturbance, active for start_s <= t < end_s.
+class PositionSensorConfig:
+    """Horizontal position fix (DVL dead-reckoning / USBL class), off unless ``enabled``.
 
     Attributes:
-        kind: "buoyancy", "damping", "current", "force_step" or "force_sine".
-        start_s, end_s: activity window in simulated time, s.
-        net_buoyancy_gain: buoyancy: B += gain * (B - W) of the plant at t = 0.
-        delta_n: buoyancy: B += delta_n, N (added to the gain term).
-        scale: damping: vec6 factors on linear and quadratic damping.
-        velocity_m_s: current: mean earth-frame (NED) velocity, m/s.
-        gm_sigma_m_s: current: stationary RMS of a first-order Gauss-Markov part, m/s.
-        gm_tau_s: current: its correlation time, s.
-        wrench: force_step: [X, Y, Z, K, M, N], N / N m.
-        amplitude: force_sine: wrench amplitude, N / N m.
-        frequency_hz, phase_rad: force_sine: amplitude * sin(2 pi f (t - start) + phase).
-        frame: forces: "earth" (NED, rotated into the body) or "body".
+        enabled: the vehicle has a position source (Telemetry.north_m / east_m
+            are NaN without one).
+        rate_hz: fix rate (DVL-based fixes 5-10 Hz; USBL 1-2 Hz).
+        latency_s: measurement to publication delay, s.
+        noise_m: RMS white noise on north and east, m.
     """
 
-    kind: str
-    start_s: float = 0.0
-    end_s: float = _NEVER
-    net_buoyancy_gain: float = 0.0
-    delta_n: float = 0.0
-    scale: tuple[float, ...] = (1.0,) * 6
-    velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gm_sigma_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gm_tau_s: float = 60.0
-    wrench: tuple[float, ...] = (0.0,) * 6
-    amplitude: tuple[float, ...] = (0.0,) * 6
-    frequency_hz: float = 0.0
-    phase_rad: float = 0.0
-    frame: str = "earth"
-
-    def active(self, time_s: float) -> bool:
-        """True while ``start_s <= time_s < end_s``."""
-        return self.start_s <= time_s < self.end_s
+    enabled: bool = False
+    rate_hz: float = 5.0
+    latency_s: float = 0.1
+    noise_m: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -182,6 +181,7 @@ class Scenario:
         attitude: attitude sensor settings.
         disturbances: timed disturbances.
         source: file it was read from ("" if built in code).
+        position: horizontal position sensor settings (off by default).
     """
 
     name: str = "ideal"
@@ -192,23 +192,36 @@ class Scenario:
     attitude: AttitudeSensorConfig = field(default_factory=AttitudeSensorConfig)
     disturbances: tuple[Disturbance, ...] = ()
     source: str = ""
+    position: PositionSensorConfig = field(default_factory=PositionSensorConfig)
 
     def true_params(self, preset: VehicleParams) -> VehicleParams:
-        """The plant's parameters at t = 0: the preset with the mismatch applied."""
+        """The plant's parameters at t = 0: the preset with the mismatch applied.
+
+        Raises:
+            ConfigError: if the mismatch names a thruster the preset does not have.
+        """
+        self.thruster_gains(preset)
         return self.mismatch.apply(preset)
+
+    def thruster_gains(self, preset: VehicleParams) -> tuple[float, ...]:
+        """Per-thruster thrust factor, in the preset's thruster order (1 where not named).
+
+        Raises:
+            ConfigError: naming ``mismatch.thrust_scale_by_thruster.NAME`` for an unknown thruster.
+        """
+        names = preset.thruster_names
+        gains = [1.0] * len(names)
+        for name, factor in self.mismatch.thrust_scale_by_thruster:
+            if name not in names:
+                raise ConfigError(self.source or "(scenario)", f"mismatch.thrust_scale_by_thruster.{name}",
+                                  f"no thruster {name!r} on {preset.name} (it has {', '.join(names)})")
+            gains[names.index(name)] *= factor
+        return tuple(gains)
 
 
 # --------------------------------------------------------------------------- loading
 
 _TOP_KEYS = ("name", "description", "extends", "mismatch", "surface", "sensors", "disturbance")
-_KINDS = ("buoyancy", "damping", "current", "force_step", "force_sine")
-_KIND_KEYS = {
-    "buoyancy": ("net_buoyancy_gain", "delta_n"),
-    "damping": ("scale",),
-    "current": ("velocity_m_s", "gm_sigma_m_s", "gm_tau_s"),
-    "force_step": ("wrench", "frame"),
-    "force_sine": ("amplitude", "frequency_hz", "phase_rad", "frame"),
-}
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
@@ -219,15 +232,99 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     return SCENARIOS_DIR / f"{text}.toml"
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read and validate a scenario preset or file.
+def list_scenarios() -> list[str]:
+    """Names of the scenario presets shipped in config/scenarios/."""
+    return sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario preset or file, with optional dotted-key ``overrides``.
 
     Raises:
         ConfigError: naming the file, the dotted key and the reason.
     """
-    path = resolve_scenario_path(name_or_path)
-    raw = _read_with_base(path, seen=())
+    raw, path = read_scenario_table(name_or_path)
+    for key, value in (overrides or {}).items():
+        raw = override_table(raw, key, value, path)
     return parse_scenario(raw, path)
+
+
+def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], Path]:
+    """The merged (``extends`` resolved) TOML table of a scenario, and its path (the only I/O)."""
+    path = resolve_scenario_path(name_or_path)
+    return _read_with_base(path, seen=()), path
+
+
+def scenario_with(raw: Mapping[str, Any], path: str | Path, key: str, value: Any) -> Scenario:
+    """The scenario of the merged table ``raw`` with dotted ``key`` set to ``value`` (pure).
+
+    ``raw`` is left unchanged. The value is validated as if the file said it.
+
+    Raises:
+        ConfigError: naming ``path`` and ``key`` (a path that does not exist, or an invalid value).
+    """
+    return parse_scenario(override_table(raw, key, value, path), path)
+
+
+_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*)((?:\[\d+\])*)$")
+
+
+def _key_parts(key: str, path: str | Path) -> list[str | int]:
+    parts: list[str | int] = []
+    for segment in key.split(".") if key else [""]:
+        m = _SEGMENT.match(segment)
+        if m is None:
+            raise ConfigError(path, key, "not a dotted key (expected e.g. mismatch.thrust_scale or "
+                                         "disturbance[0].wrench[5])")
+        parts.append(m.group(1))
+        parts.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return parts
+
+
+def override_table(raw: Mapping[str, Any], key: str, value: Any, path: str | Path) -> dict[str, Any]:
+    """A copy of ``raw`` with dotted ``key`` set to ``value`` (missing tables are created; pure).
+
+    Raises:
+        ConfigError: for a malformed key, an index past the end of an array, or
+            a key that crosses a value that is not a table.
+    """
+    parts = _key_parts(key, path)
+    root: dict[str, Any] = dict(raw)
+    node: Any = root
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        here = ".".join(str(p) for p in parts[:depth]) or "(top)"
+        if isinstance(part, int):
+            if not isinstance(node, list) or part >= len(node):
+                n = len(node) if isinstance(node, list) else 0
+                raise ConfigError(path, key, f"no element {part} under {here} (it has {n})")
+        elif not isinstance(node, dict):
+            raise ConfigError(path, key, f"{here} is not a table")
+        if last:
+            node[part] = value
+            break
+        child = node[part] if (isinstance(part, int) or part in node) else None
+        if child is None:
+            if isinstance(parts[depth + 1], int):
+                raise ConfigError(path, key, f"no array {part!r} under {here} to index")
+            child = {}
+        child = dict(child) if isinstance(child, dict) else list(child) if isinstance(child, list) else child
+        node[part] = child
+        node = child
+    return root
+
+
+def parse_assignment(text: str, source: str = "--set") -> tuple[str, Any]:
+    """``KEY=VALUE`` with a TOML value (``0.5``, ``[0, 0, 1]``, ``true``, ``'earth'``) -> (key, value)."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(source, text, "expected KEY=VALUE")
+    try:
+        return key, tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ConfigError(source, key, f"value {value.strip()!r} is not a TOML value (number, [list], "
+                                       "true/false or 'string')") from None
 
 
 def _read_with_base(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
@@ -259,11 +356,11 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def parse_scenario(raw: dict[str, Any], path: str | Path) -> Scenario:
+def parse_scenario(raw: Mapping[str, Any], path: str | Path) -> Scenario:
     """Validate a parsed scenario table (see the module docstring for the schema)."""
     check_keys(raw, _TOP_KEYS, path)
     sensors = _table(raw, "sensors", path, "")
-    check_keys(sensors, ("depth", "attitude"), path, "sensors")
+    check_keys(sensors, ("depth", "attitude", "position"), path, "sensors")
     surface = _table(raw, "surface", path, "")
     check_keys(surface, ("hull_height_m",), path, "surface")
     items = raw.get("disturbance", [])
@@ -276,19 +373,20 @@ def parse_scenario(raw: dict[str, Any], path: str | Path) -> Scenario:
         hull_height_m=require_number(surface, "hull_height_m", path, "surface", default=0.3, positive=True),
         depth=_parse_depth(_table(sensors, "depth", path, "sensors"), path),
         attitude=_parse_attitude(_table(sensors, "attitude", path, "sensors"), path),
-        disturbances=tuple(_parse_disturbance(d, path, i) for i, d in enumerate(items)),
+        position=_parse_position(_table(sensors, "position", path, "sensors"), path),
+        disturbances=tuple(parse_disturbance(d, path, i) for i, d in enumerate(items)),
         source=str(path),
     )
 
 
-def _description(raw: dict[str, Any], path: str | Path) -> str:
+def _description(raw: Mapping[str, Any], path: str | Path) -> str:
     value = raw.get("description", "")
     if not isinstance(value, str):
         raise ConfigError(path, "description", f"expected a string, got {type(value).__name__}")
     return value
 
 
-def _table(raw: dict[str, Any], key: str, path: str | Path, prefix: str) -> dict[str, Any]:
+def _table(raw: Mapping[str, Any], key: str, path: str | Path, prefix: str) -> dict[str, Any]:
     value = raw.get(key, {})
     if not isinstance(value, dict):
         full = f"{prefix}.{key}" if prefix else key
@@ -296,24 +394,28 @@ def _table(raw: dict[str, Any], key: str, path: str | Path, prefix: str) -> dict
     return value
 
 
-def _scale6(table: dict[str, Any], key: str, path: str | Path, prefix: str) -> tuple[float, ...]:
-    if isinstance(table.get(key), int | float) and not isinstance(table.get(key), bool):
-        table = {**table, key: [table[key]]}
-    vec = require_vector(table, key, path, prefix, length=(1, 6), default=[1.0], minimum=0.0)
-    return tuple(float(x) for x in np.broadcast_to(vec, (6,)))
-
-
 def _parse_mismatch(t: dict[str, Any], path: str | Path) -> Mismatch:
     pre = "mismatch"
     check_keys(t, ("mass_scale", "added_mass_scale", "damping_scale", "net_buoyancy_delta_n",
-                   "thrust_scale"), path, pre)
+                   "thrust_scale", "cog_shift_m", "thrust_scale_by_thruster"), path, pre)
+    cog = require_vector(t, "cog_shift_m", path, pre, length=3, default=(0.0, 0.0, 0.0))
+    for i, x in enumerate(cog.tolist()):
+        if abs(x) > 0.5:
+            raise ConfigError(path, f"{pre}.cog_shift_m[{i}]", f"must be within +-0.5 m, got {x!r}")
     return Mismatch(
         mass_scale=require_number(t, "mass_scale", path, pre, default=1.0, positive=True),
         added_mass_scale=require_number(t, "added_mass_scale", path, pre, default=1.0, minimum=0.0),
-        damping_scale=_scale6(t, "damping_scale", path, pre),
+        damping_scale=scale6(t, "damping_scale", path, pre),
         net_buoyancy_delta_n=require_number(t, "net_buoyancy_delta_n", path, pre, default=0.0),
         thrust_scale=require_number(t, "thrust_scale", path, pre, default=1.0, positive=True),
+        cog_shift_m=(float(cog[0]), float(cog[1]), float(cog[2])),
+        thrust_scale_by_thruster=_per_thruster(_table(t, "thrust_scale_by_thruster", path, pre), path),
     )
+
+
+def _per_thruster(t: dict[str, Any], path: str | Path) -> tuple[tuple[str, float], ...]:
+    pre = "mismatch.thrust_scale_by_thruster"
+    return tuple((name, require_number(t, name, path, pre, minimum=0.0)) for name in sorted(t))
 
 
 def _parse_depth(t: dict[str, Any], path: str | Path) -> DepthSensorConfig:
@@ -349,36 +451,17 @@ def _parse_attitude(t: dict[str, Any], path: str | Path) -> AttitudeSensorConfig
     )
 
 
-def _vec(t: dict[str, Any], key: str, path: str | Path, pre: str, n: int, **kw: Any) -> tuple[float, ...]:
-    return tuple(float(x) for x in require_vector(t, key, path, pre, length=n, default=(0.0,) * n, **kw))
-
-
-def _parse_disturbance(t: Any, path: str | Path, index: int) -> Disturbance:
-    pre = f"disturbance[{index}]"
-    if not isinstance(t, dict):
-        raise ConfigError(path, pre, "expected a table")
-    kind = require_string(t, "kind", path, pre)
-    if kind not in _KINDS:
-        raise ConfigError(path, f"{pre}.kind", f"unknown kind {kind!r} (expected one of {', '.join(_KINDS)})")
-    check_keys(t, ("kind", "start_s", "end_s", *_KIND_KEYS[kind]), path, pre)
-    start = require_number(t, "start_s", path, pre, default=0.0, minimum=0.0)
-    end = require_number(t, "end_s", path, pre, default=1.0e12)
-    if end <= start:
-        raise ConfigError(path, f"{pre}.end_s", f"must be > start_s ({start}), got {end}")
-    frame = require_string(t, "frame", path, pre, default="earth")
-    if frame not in ("earth", "body"):
-        raise ConfigError(path, f"{pre}.frame", f"expected 'earth' or 'body', got {frame!r}")
-    return Disturbance(
-        kind=kind, start_s=start, end_s=end if end < 1.0e12 else _NEVER, frame=frame,
-        net_buoyancy_gain=require_number(t, "net_buoyancy_gain", path, pre, default=0.0),
-        delta_n=require_number(t, "delta_n", path, pre, default=0.0),
-        scale=_scale6(t, "scale", path, pre),
-        velocity_m_s=_vec(t, "velocity_m_s", path, pre, 3),  # type: ignore[arg-type]
-        gm_sigma_m_s=_vec(t, "gm_sigma_m_s", path, pre, 3, minimum=0.0),  # type: ignore[arg-type]
-        gm_tau_s=require_number(t, "gm_tau_s", path, pre, default=60.0, positive=True),
-        wrench=_vec(t, "wrench", path, pre, 6),
-        amplitude=_vec(t, "amplitude", path, pre, 6),
-        frequency_hz=require_number(t, "frequency_hz", path, pre, default=0.0, minimum=0.0),
-        phase_rad=require_number(t, "phase_rad", path, pre, default=0.0),
+def _parse_position(t: dict[str, Any], path: str | Path) -> PositionSensorConfig:
+    pre, d = "sensors.position", PositionSensorConfig()
+    check_keys(t, tuple(PositionSensorConfig.__dataclass_fields__), path, pre)
+    enabled = t.get("enabled", d.enabled)
+    if not isinstance(enabled, bool):
+        raise ConfigError(path, f"{pre}.enabled", f"expected true or false, got {enabled!r}")
+    rate = require_number(t, "rate_hz", path, pre, default=d.rate_hz, positive=True)
+    if rate > 100.0:
+        raise ConfigError(path, f"{pre}.rate_hz", f"must be <= 100 Hz (a position fix, not an IMU), got {rate!r}")
+    return PositionSensorConfig(
+        enabled=enabled, rate_hz=rate,
+        latency_s=require_number(t, "latency_s", path, pre, default=d.latency_s, minimum=0.0),
+        noise_m=require_number(t, "noise_m", path, pre, default=d.noise_m, minimum=0.0),
     )
-

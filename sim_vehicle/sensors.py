@@ -1,4 +1,4 @@
-"""Simulated sensors: pressure depth (Bar30 class) and attitude / rates (AHRS class).
+"""Simulated sensors: pressure depth (Bar30 class), attitude / rates (AHRS class), position fix.
 
 Each sensor samples the plant on its own schedule, counted in physics steps
 (a 50 Hz sensor on a 1 kHz plant samples every 20th step, so the schedule
@@ -17,7 +17,12 @@ depth with the sensor's assumed density: ``depth = (p_q - p_surface) /
 Attitude: roll, pitch, yaw with white noise (yaw wrapped to [-pi, pi)); body
 rates with white noise plus a constant gyro bias drawn per axis at reset.
 
-At reset both sensors are primed with one sample of the initial state,
+Position (optional, ``[sensors.position] enabled = true``): the body
+origin's north and east (eta x, y) with white noise of ``noise_m`` per axis,
+like a DVL dead-reckoned or USBL fix; disabled, it samples nothing and adds
+no events, so a scenario without it runs exactly as before.
+
+At reset every sensor is primed with one sample of the initial state,
 available at once, so a client has a finite first sample.
 """
 
@@ -31,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.core.frames import rotation_matrix, ssa
-from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig
+from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig, PositionSensorConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,29 +60,43 @@ class AttitudeSample:
     stamp_s: float
 
 
+@dataclass(frozen=True, slots=True)
+class PositionSample:
+    """One horizontal position fix: north, east (m, NED) and measurement time (s)."""
+
+    north_m: float
+    east_m: float
+    stamp_s: float
+
+
 def _period_steps(rate_hz: float, dt_s: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt_s))))
 
 
 class Sensors:
-    """Depth and attitude sensors on the physics-step timeline.
+    """Depth, attitude and (optional) position sensors on the physics-step timeline.
 
     Args:
         depth: depth sensor settings.
         attitude: attitude sensor settings.
         physics_dt_s: the plant's step, s.
-        seed: seeds two independent generators (one per sensor).
+        seed: seeds independent generators (one per sensor).
+        position: position sensor settings (None or disabled: no position fix).
     """
 
     def __init__(self, depth: DepthSensorConfig, attitude: AttitudeSensorConfig,
-                 physics_dt_s: float, seed: int = 0) -> None:
+                 physics_dt_s: float, seed: int = 0, position: PositionSensorConfig | None = None) -> None:
         self.depth_cfg = depth
         self.attitude_cfg = attitude
+        self.position_cfg = position if position is not None and position.enabled else None
         self.dt_s = physics_dt_s
         self.depth_period_steps = _period_steps(depth.rate_hz, physics_dt_s)
         self.attitude_period_steps = _period_steps(attitude.rate_hz, physics_dt_s)
         self._depth_delay = int(round(depth.latency_s / physics_dt_s))
         self._att_delay = int(round(attitude.latency_s / physics_dt_s))
+        pos = self.position_cfg
+        self.position_period_steps = _period_steps(pos.rate_hz, physics_dt_s) if pos else 0
+        self._pos_delay = int(round(pos.latency_s / physics_dt_s)) if pos else 0
         self._rho_g = depth.water_density_kg_m3 * GRAVITY_M_S2
         self._rho_g_assumed = depth.assumed_density_kg_m3 * GRAVITY_M_S2
         self._offset = tuple(depth.offset_m)
@@ -85,25 +104,36 @@ class Sensors:
 
     def reset(self, seed: int, step_index: int = 0,
               eta: Sequence[float] | None = None, nu: Sequence[float] | None = None) -> None:
-        """New generators from ``seed``, new gyro bias, empty queues; primes both outputs."""
-        depth_seq, att_seq = np.random.SeedSequence(int(seed)).spawn(2)
+        """New generators from ``seed``, new gyro bias, empty queues; primes every output."""
+        # spawn(3) gives the same first two children as spawn(2): depth and attitude keep their streams
+        depth_seq, att_seq, pos_seq = np.random.SeedSequence(int(seed)).spawn(3)
         self._rng_depth = np.random.default_rng(depth_seq)
         self._rng_att = np.random.default_rng(att_seq)
+        self._rng_pos = np.random.default_rng(pos_seq)
         self.gyro_bias_rad_s = tuple(
             (self._rng_att.standard_normal(3) * self.attitude_cfg.gyro_bias_rad_s).tolist())
         self._depth_queue: deque[tuple[int, DepthSample]] = deque()
         self._att_queue: deque[tuple[int, AttitudeSample]] = deque()
+        self._pos_queue: deque[tuple[int, PositionSample]] = deque()
         eta = eta if eta is not None else [0.0] * 6
         nu = nu if nu is not None else [0.0] * 6
         t = step_index * self.dt_s
         self.depth = self._measure_depth(eta, t)
         self.attitude = self._measure_attitude(eta, nu, t)
+        self.position: PositionSample | None = self._measure_position(eta, t) if self.position_cfg else None
+
+    def _schedules(self) -> list[tuple[int, int, deque]]:
+        """(period, delay, queue) of every enabled sensor."""
+        out: list[tuple[int, int, deque]] = [(self.depth_period_steps, self._depth_delay, self._depth_queue),
+                                             (self.attitude_period_steps, self._att_delay, self._att_queue)]
+        if self.position_cfg is not None:
+            out.append((self.position_period_steps, self._pos_delay, self._pos_queue))
+        return out
 
     def next_output_step(self, step_index: int) -> int:
         """The first physics step after ``step_index`` at which a new sample is published."""
         candidates = []
-        for period, delay, queue in ((self.depth_period_steps, self._depth_delay, self._depth_queue),
-                                     (self.attitude_period_steps, self._att_delay, self._att_queue)):
+        for period, delay, queue in self._schedules():
             if queue:
                 candidates.append(queue[0][0])
             candidates.append((step_index // period + 1) * period + delay)
@@ -120,13 +150,17 @@ class Sensors:
             nxt = min(nxt, self._depth_queue[0][0])
         if self._att_queue:
             nxt = min(nxt, self._att_queue[0][0])
+        if self.position_cfg is not None:
+            nxt = min(nxt, (step_index // self.position_period_steps + 1) * self.position_period_steps)
+            if self._pos_queue:
+                nxt = min(nxt, self._pos_queue[0][0])
         return max(nxt, step_index + 1)
 
     def update(self, step_index: int, eta: Sequence[float], nu: Sequence[float]) -> bool:
         """Sample what is due at ``step_index`` (plant state at that step) and publish what is ready.
 
         Returns:
-            True when a new depth or attitude sample became available.
+            True when a new depth, attitude or position sample became available.
         """
         t = step_index * self.dt_s
         if step_index % self.depth_period_steps == 0:
@@ -140,6 +174,12 @@ class Sensors:
         while self._att_queue and self._att_queue[0][0] <= step_index:
             self.attitude = self._att_queue.popleft()[1]
             fresh = True
+        if self.position_cfg is not None:
+            if step_index % self.position_period_steps == 0:
+                self._pos_queue.append((step_index + self._pos_delay, self._measure_position(eta, t)))
+            while self._pos_queue and self._pos_queue[0][0] <= step_index:
+                self.position = self._pos_queue.popleft()[1]
+                fresh = True
         return fresh
 
     def _sensor_depth_m(self, eta: Sequence[float]) -> float:
@@ -164,6 +204,12 @@ class Sensors:
         return AttitudeSample(
             ssa(float(eta[3]) + n0 * na), float(eta[4]) + n1 * na, ssa(float(eta[5]) + n2 * na),
             float(nu[3]) + b0 + n3 * nr, float(nu[4]) + b1 + n4 * nr, float(nu[5]) + b2 + n5 * nr, t)
+
+
+    def _measure_position(self, eta: Sequence[float], t: float) -> PositionSample:
+        n0, n1 = self._rng_pos.standard_normal(2).tolist()
+        noise = self.position_cfg.noise_m if self.position_cfg is not None else 0.0
+        return PositionSample(float(eta[0]) + n0 * noise, float(eta[1]) + n1 * noise, t)
 
 
 def depth_noise_floor_m(cfg: DepthSensorConfig) -> float:

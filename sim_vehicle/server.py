@@ -258,10 +258,12 @@ class SimVehicle:
         return ""
 
     def _admin_scenario(self, args: dict[str, Any]) -> str:
-        name = args.get("name")
+        name, overrides = args.get("name"), args.get("set", {})
         if not isinstance(name, str) or not name:
             return "args.name must be a scenario name or path"
-        scenario = load_scenario(name)
+        if not isinstance(overrides, dict):
+            return "args.set must be an object of dotted scenario keys to values"
+        scenario = load_scenario(name, overrides)
         with self._cond:
             old = self._sim
             sim = Simulation(old.preset, scenario, self._pending_seed, old.dt_s, old.esc_timeout_s)

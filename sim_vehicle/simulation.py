@@ -45,7 +45,7 @@ class Simulation:
         self.armed = True
         self.seed = int(seed)
         self.plant = Plant(scenario.true_params(preset), scenario, seed, physics_dt_s, initial_depth_m)
-        self.sensors = Sensors(scenario.depth, scenario.attitude, physics_dt_s, seed)
+        self.sensors = Sensors(scenario.depth, scenario.attitude, physics_dt_s, seed, scenario.position)
         self._timeout_steps = max(1, int(round(esc_timeout_s / physics_dt_s)))
         self.reset(seed, initial_depth_m)
 
@@ -138,14 +138,16 @@ class Simulation:
         return self.sensors.next_output_step(self.step_index)
 
     def telemetry(self, seq: int) -> Telemetry:
-        """The latest sensor values as a telemetry record numbered ``seq``."""
-        d, a = self.sensors.depth, self.sensors.attitude
+        """The latest sensor values as a telemetry record numbered ``seq`` (position NaN without a fix)."""
+        d, a, fix = self.sensors.depth, self.sensors.attitude, self.sensors.position
+        position = {} if fix is None else {"north_m": fix.north_m, "east_m": fix.east_m,
+                                            "position_stamp_s": fix.stamp_s}
         return Telemetry(
             seq=seq, depth_m=d.depth_m, depth_stamp_s=d.stamp_s,
             roll_rad=a.roll_rad, pitch_rad=a.pitch_rad, yaw_rad=a.yaw_rad,
             roll_rate_rad_s=a.roll_rate_rad_s, pitch_rate_rad_s=a.pitch_rate_rad_s,
             yaw_rate_rad_s=a.yaw_rate_rad_s, attitude_stamp_s=a.stamp_s,
-            vehicle_armed=self.armed, thrust_timeout=self._timed_out,
+            vehicle_armed=self.armed, thrust_timeout=self._timed_out, **position,
         )
 
     def truth(self, seq: int) -> GroundTruth:
