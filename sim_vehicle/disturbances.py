@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from config.load import ConfigError, require_number, require_string, require_vector, check_keys
+from config.load import ConfigError, check_keys, require_number, require_string, require_vector
 
 NEVER_S = math.inf
 _OPEN_END = 1.0e12

@@ -1,4 +1,4 @@
-"""Simulated sensors: noise, quantisation, latency, rates, stamps, determinism."""
+"""Simulated sensors: noise, quantisation, latency, rates, stamps, determinism; the optional position fix."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig
+from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig, PositionSensorConfig
 from sim_vehicle.sensors import Sensors, depth_noise_floor_m
 
 DT = 0.001
@@ -169,3 +169,72 @@ def test_nothing_happens_before_the_next_event_step() -> None:
     # attitude samples every 10 steps and publishes 5 later, depth every 20 and 15 later (the reset
     # primes step 0 directly): every step from 10 on that is 0 or 5 mod 10
     assert events == len([j for j in range(10, k + 1) if j % 10 in (0, 5)])
+
+
+# ---------------------------------------------------------------- position fix (DVL / USBL class)
+
+ON_STATION = [3.0, -2.0, 1.0, 0.0, 0.0, 0.0]
+
+
+def with_position(seed: int = 0, **cfg: float) -> Sensors:
+    position = replace(PositionSensorConfig(enabled=True), **cfg)
+    return Sensors(DepthSensorConfig(), AttitudeSensorConfig(), DT, seed, position)
+
+
+def fixes(s: Sensors, eta: list[float], steps: int) -> list[tuple[int, float, float, float]]:
+    out = []
+    for k in range(1, steps + 1):
+        last = s.position
+        s.update(k, eta, REST)
+        if s.position is not last:
+            assert s.position is not None
+            out.append((k, s.position.stamp_s, s.position.north_m, s.position.east_m))
+    return out
+
+
+def test_position_fix_has_its_rate_latency_and_noise() -> None:
+    s = with_position(seed=5, rate_hz=8.0, latency_s=0.06, noise_m=0.03)
+    got = fixes(s, ON_STATION, 200_000)
+    period = s.position_period_steps
+    assert period == 125 and [k for k, *_ in got][:3] == [185, 310, 435]  # measured at 125, 250, ...; +60 steps
+    assert {k - round(stamp / DT) for k, stamp, *_ in got} == {60}
+    err = np.array([(n - 3.0, e + 2.0) for *_, n, e in got])
+    assert np.std(err, axis=0) == pytest.approx((0.03, 0.03), rel=0.05)
+    assert np.all(np.abs(np.mean(err, axis=0)) < 0.002)
+
+
+def test_position_fix_is_primed_at_reset_and_seeded() -> None:
+    a, b, c = with_position(), with_position(), with_position()
+    for s, seed in ((a, 2), (b, 2), (c, 3)):
+        s.reset(seed, eta=ON_STATION)
+        assert s.position is not None and s.position.stamp_s == 0.0
+        assert s.position.north_m == pytest.approx(3.0, abs=0.1)
+    assert fixes(a, ON_STATION, 3000) == fixes(b, ON_STATION, 3000) != fixes(c, ON_STATION, 3000)
+
+
+def test_disabled_position_adds_no_samples_no_events_and_keeps_the_other_streams() -> None:
+    off = Sensors(DepthSensorConfig(), AttitudeSensorConfig(), DT, 4, PositionSensorConfig(enabled=False))
+    plain = Sensors(DepthSensorConfig(), AttitudeSensorConfig(), DT, 4)
+    on = with_position(seed=4, rate_hz=7.0)
+    assert off.position is None and plain.position is None
+    for k in range(1, 2000):
+        assert off.next_event_step(k) == plain.next_event_step(k)
+        for s in (off, plain, on):
+            s.update(k, LEVEL, REST)
+        # depth and attitude draw from the same streams with or without the position sensor
+        assert off.depth == plain.depth == on.depth and off.attitude == plain.attitude == on.attitude
+    assert off.position is None
+
+
+def test_next_output_step_includes_the_position_fix() -> None:
+    s = Sensors(DepthSensorConfig(rate_hz=1.0), AttitudeSensorConfig(rate_hz=1.0), DT, 0,
+                PositionSensorConfig(enabled=True, rate_hz=10.0, latency_s=0.02))
+    k = 0
+    while k < 3000:
+        nxt = s.next_output_step(k)
+        assert s.next_event_step(k) <= nxt
+        while k < nxt - 1:
+            k += 1
+            assert not s.update(k, LEVEL, REST)
+        k += 1
+        assert s.update(k, LEVEL, REST)
