@@ -26,7 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sim-vehicle", description="Simulated underwater vehicle over zenoh.")
     ap.add_argument("--vehicle", default="leonard", help="preset name or PATH.toml (default leonard)")
     ap.add_argument("--id", default="rov1", dest="vehicle_id", help="vehicle id, keys auv/<id>/... (default rov1)")
-    ap.add_argument("--scenario", default="nominal", help="nominal | disturbed | PATH.toml (default nominal)")
+    ap.add_argument("--scenario", default="nominal", help="a preset in config/scenarios/ (nominal, disturbed, waves, payload_drop, ...; "
+                         "README 'Disturbance classes') or PATH.toml (default nominal)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                     help="override one scenario value by its dotted key, e.g. mismatch.thrust_scale=0.8 or "
                          "'disturbance[0].wrench=[0,0,0,0,0,1.5]' (repeatable; TOML values)")
