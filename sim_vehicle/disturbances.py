@@ -284,6 +284,16 @@ class WrenchSource:
         return bool(self._active)
 
     @property
+    def time_varying(self) -> bool:
+        """True when an active wrench changes with time (sines or Gauss-Markov), not only at boundaries."""
+        return any(d.kind in ("force_sine", "force_sines") or i in self._gm for i, d in self._active)
+
+    @property
+    def has_earth(self) -> bool:
+        """True when an active wrench is given in the earth frame (it must be rotated into the body)."""
+        return any(d.frame == "earth" for _, d in self._active)
+
+    @property
     def stepping(self) -> bool:
         """True when an active Gauss-Markov wrench must be stepped every physics step."""
         return bool(self._stepping)

@@ -27,7 +27,10 @@ only what the controller's model does not know):
   physics step and held over it.
 - timed disturbances from the scenario (``sim_vehicle.disturbances``): buoyancy
   and damping changes swap the true parameters at their boundaries; external
-  wrenches (steps, pulses, sines, Gauss-Markov) come from a ``WrenchSource``.
+  wrenches (steps, pulses, sines, Gauss-Markov) come from a ``WrenchSource``,
+  held over each physics step like the thrust (sampled at mid-step, the earth
+  part rotated into the body at the step's start), so a step with a wrench
+  and no current still takes the fast kernel path.
 - a weakened thruster: ``Scenario.thruster_gains`` scales each thruster's
   target thrust (``mismatch.thrust_scale_by_thruster``), so ``thrust_n`` is
   what it really delivers.
@@ -36,13 +39,13 @@ Pure: no clocks, no I/O; ``advance(duration_s)`` and ``run(steps)`` move simulat
 
 Speed (about 7 us of the ~10 us a 1 ms step costs is the RK4 arithmetic
 itself): when M is diagonal (CG at the body origin, as for every preset) and
-there is no current or force event, a step is ``_rk4_submerged``, RK4 unrolled
-on floats over ``model.diagonal_kernel`` (the model's own float form of eqs. 1
-and 3); it gives the same numbers, bit for bit, as ``_rk4`` over
-``derivative``, which takes over for a step in which any stage is above the
-surface. Other cases (force events, currents, an off-centre CG) step with
-``_rk4`` over ``derivative`` (the kernel when M is diagonal and there is no
-current, ``model.body_acceleration`` otherwise).
+there is no current, a step is ``_rk4_submerged``, RK4 unrolled on floats over
+``model.diagonal_kernel`` (the model's own float form of eqs. 1 and 3) with the
+thrust and the held external wrench as the applied acceleration; it gives the
+same numbers, bit for bit, as ``_rk4`` over ``derivative``, which takes over
+for a step in which any stage is above the surface. Other cases (currents, an
+off-centre CG) step with ``_rk4`` over ``derivative`` (the kernel when M is
+diagonal and there is no current, ``model.body_acceleration`` otherwise).
 """
 
 from __future__ import annotations
@@ -216,13 +219,13 @@ class Plant:
 
     def _integrate(self, n: int) -> None:
         """``n`` steps inside which the active disturbances stay the same."""
-        kernel = None if self._has_current or self._forces else self._kernel
+        kernel = None if self._has_current else self._kernel
         if kernel is None:
             for _ in range(n):
                 if self._gm_active:
                     self._step_currents()
-                if self._wrench_gm:
-                    self._wrench.step()
+                if self._forces:
+                    self._hold_wrench()
                 self._lag.step()
                 self._x = self._rk4(self.time_s, self._x, self.dt_s)
                 self.step_index += 1
@@ -230,6 +233,17 @@ class Plant:
         lag, h, f = self._lag, self.dt_s, kernel.derivative
         i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
         x = self._x
+        if self._forces:  # the held wrench joins the thrust in the applied acceleration
+            for _ in range(n):
+                w0, w1, w2, w3, w4, w5 = self._hold_wrench()
+                lag.step()
+                t0, t1, t2, t3, t4, t5 = lag.tau
+                acc = ((t0 + w0) * i0, (t1 + w1) * i1, (t2 + w2) * i2, (t3 + w3) * i3, (t4 + w4) * i4,
+                       (t5 + w5) * i5)
+                new = _rk4_submerged(f, x, acc, h)
+                self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
+                self.step_index += 1
+            return
         for _ in range(n):
             lag.step()
             t0, t1, t2, t3, t4, t5 = lag.tau
@@ -247,10 +261,14 @@ class Plant:
         return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
     def derivative(self, t: float, x: list[float]) -> list[float]:
-        """d/dt [eta, nu] at time ``t`` for the current inputs (the RK4 right-hand side).
+        """d/dt [eta, nu] for the current inputs (the RK4 right-hand side).
+
+        The thrust and the external wrench are those held over the step in
+        progress (``external_wrench_body``); the lost buoyancy above the surface
+        follows ``x``.
 
         Args:
-            t: simulated time, s (for time-varying forces).
+            t: simulated time, s.
             x: the 12-state [eta, nu].
         """
         eta, nu = x[:6], x[6:]
@@ -277,22 +295,42 @@ class Plant:
         return eta_dot + nu_dot
 
     # ------------------------------------------------------------------ disturbances
+    @property
+    def external_wrench_body(self) -> tuple[float, ...]:
+        """The scenario's external wrench held over the current (or last) physics step, body axes, N / N m."""
+        return tuple(self._held)
+
+    def _hold_wrench(self) -> list[float]:
+        """Sample the wrench disturbances for the next step: a zero-order hold, like the thrust.
+
+        Gauss-Markov parts advance one step; the wrench is evaluated at mid-step
+        and its earth part rotated into the body at the step's starting attitude
+        (over 1 ms a 0.5 Hz sine or a turning vehicle changes by < 0.3 %).
+        """
+        if self._wrench_gm:
+            self._wrench.step()
+        earth, body = self._static_wrench or self._wrench.at(self.time_s + 0.5 * self.dt_s)
+        if not self._earth_wrench:
+            self._held = list(body)
+            return self._held
+        self._held = [a + b for a, b in zip(earth_to_body(self._x[3], self._x[4], self._x[5], earth), body)]
+        return self._held
+
     def _external(self, t: float, eta: list[float], rot: Rows) -> list[float] | None:
-        """External body wrench: force events plus the buoyancy lost above the surface."""
+        """External body wrench: the held wrench disturbances plus the buoyancy lost above the surface."""
         if not self._forces and eta[2] >= 0.0:
             return None
-        earth, body = self._wrench.at(t)
+        ext = list(self._held) if self._forces else [0.0] * 6
         z = eta[2]
         if z < 0.0:
             lost_n = self._params.buoyancy_n * min(1.0, -z / self._hull_m)
             # lost buoyancy acts down at the centre of buoyancy: moment (R r_b) x [0, 0, lost]
             xb, yb, _ = (sum(rot[i][j] * self._cob[j] for j in range(3)) for i in range(3))
-            earth[2] += lost_n
-            earth[3] += yb * lost_n
-            earth[4] -= xb * lost_n
-        return [
-            sum(rot[j][i] * earth[j] for j in range(3)) + body[i] for i in range(3)
-        ] + [sum(rot[j][i] * earth[3 + j] for j in range(3)) + body[3 + i] for i in range(3)]
+            earth = (0.0, 0.0, lost_n, yb * lost_n, -xb * lost_n, 0.0)
+            for i in range(3):
+                ext[i] += sum(rot[j][i] * earth[j] for j in range(3))
+                ext[3 + i] += sum(rot[j][i] * earth[3 + j] for j in range(3))
+        return ext
 
     def _boundaries(self) -> list[float]:
         times = {0.0}
@@ -310,6 +348,9 @@ class Plant:
         self._retarget()
         self._forces = self._wrench.activate(t)
         self._wrench_gm = self._wrench.stepping
+        self._static_wrench = self._wrench.at(t) if self._forces and not self._wrench.time_varying else None
+        self._earth_wrench = self._wrench.has_earth
+        self._held = [0.0] * 6
         self._currents = [(i, d) for i, d in enumerate(self.scenario.disturbances)
                           if d.kind == "current" and d.active(t)]
         self._gm_active = any(i in self._gm for i, _ in self._currents)
@@ -432,3 +473,19 @@ def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], 
         cphi * q - sphi * r,
         (sphi * q + cphi * r) / cth,
     ], rot
+
+
+def earth_to_body(phi: float, theta: float, psi: float, wrench: Sequence[float]) -> tuple[float, ...]:
+    """An earth-frame (NED) wrench in body axes: R(Theta)^T applied to its force and its moment.
+
+    The rotation of ``kinematics`` (Fossen's Rzyx), unrolled.
+    """
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    r00, r01, r02 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
+    r10, r11, r12 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
+    r20, r21, r22 = -sth, cth * sphi, cth * cphi
+    fx, fy, fz, mx, my, mz = wrench
+    return (r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
+            r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz)

@@ -144,6 +144,16 @@ def test_kinematics_match_the_shared_jacobian() -> None:
         assert np.allclose(rot, frames.rotation_matrix(*eta[3:]), rtol=0.0, atol=1e-15)
 
 
+def test_earth_to_body_is_the_transpose_of_the_shared_rotation() -> None:
+    from sim_vehicle.plant import earth_to_body
+
+    for phi, theta, psi in ((0.1, -0.4, 2.5), (-1.0, 0.7, -3.0), (0.0, 0.0, 0.0)):
+        wrench = np.array([1.0, -2.0, 3.0, 0.4, -0.5, 0.6])
+        rot = frames.rotation_matrix(phi, theta, psi)
+        expected = np.concatenate([rot.T @ wrench[:3], rot.T @ wrench[3:]])
+        assert earth_to_body(phi, theta, psi, wrench.tolist()) == pytest.approx(expected, abs=1e-14)
+
+
 def test_kinematics_refuse_the_singular_pitch() -> None:
     with pytest.raises(frames.SingularAttitudeError):
         kinematics([0.0, 0.0, 0.0, 0.0, math.pi / 2, 0.0], [0.0] * 6)
@@ -226,15 +236,42 @@ def test_disturbance_ends_restore_the_plant() -> None:
     assert plant.params.net_buoyancy_n == pytest.approx(2.0)
 
 
-def test_sine_force_enters_the_heave_acceleration() -> None:
-    # neutral, level, at rest: z_dd = F sin(2 pi f (t - t0) + phase) / m_z with m_z = 50 kg
+def test_sine_force_is_held_over_each_step_at_its_mid_step_value() -> None:
+    # neutral, level, at rest: z_dd = F sin(2 pi f (t_mid - t0) + phase) / m_z with m_z = 50 kg
     sine = Disturbance(kind="force_sine", start_s=0.0, amplitude=(0.0, 0.0, 8.0, 0.0, 0.0, 0.0),
                        frequency_hz=0.5, phase_rad=0.3)
     plant = Plant(box(net_buoyancy_n=0.0), Scenario(disturbances=(sine,)), initial_depth_m=2.0)
     x = [0.0, 0.0, 2.0, 0.0, 0.0, 0.0] + [0.0] * 6
     for t in (0.0, 0.4, 1.3):
-        expected = 8.0 * math.sin(2.0 * math.pi * 0.5 * t + 0.3) / 50.0
-        assert plant.derivative(t, x)[6 + HEAVE] == pytest.approx(expected, rel=1e-12)
+        plant.advance(t + 0.001 - plant.time_s)  # the step from t to t + 1 ms
+        force = 8.0 * math.sin(2.0 * math.pi * 0.5 * (t + 0.0005) + 0.3)
+        assert plant.external_wrench_body[HEAVE] == pytest.approx(force, rel=1e-12)
+        assert plant.derivative(t, x)[6 + HEAVE] == pytest.approx(force / 50.0, rel=1e-12)
+
+
+def test_earth_force_is_rotated_into_the_body_and_a_body_moment_is_not() -> None:
+    push = (Disturbance(kind="force_step", wrench=(0.0, 0.0, 10.0, 0.0, 0.0, 0.0), frame="earth"),
+            Disturbance(kind="force_step", wrench=(0.0, 0.0, 0.0, 0.0, 0.0, 1.0), frame="body"))
+    plant = Plant(box(net_buoyancy_n=0.0), Scenario(disturbances=push), initial_depth_m=2.0)
+    plant.reset(eta=[0.0, 0.0, 2.0, 0.0, 0.3, 0.0])  # pitched 0.3 rad nose up
+    plant.step()
+    x, _, z, k, m, n = plant.external_wrench_body
+    assert (x, z) == pytest.approx((-10.0 * math.sin(0.3), 10.0 * math.cos(0.3)), rel=1e-12)
+    assert (k, m, n) == (0.0, 0.0, 1.0)
+
+
+def test_wrench_steps_take_the_fast_kernel_and_equal_the_general_rk4() -> None:
+    pulse = Disturbance(kind="force_pulse", start_s=0.0, end_s=1.0, wrench=(1.0, -2.0, 5.0, 0.1, 0.2, 0.3))
+    fast = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
+    fast.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
+    slow_x = list(fast.state_lists()[0] + fast.state_lists()[1])
+    fast.step()
+    # the same step through the general RK4 over derivative, with the wrench it held
+    slow = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
+    slow.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
+    slow._hold_wrench()
+    slow._lag.step()
+    assert slow._rk4(0.0, slow_x, slow.dt_s) == fast.state_lists()[0] + fast.state_lists()[1]
 
 
 def test_vehicle_drifts_with_a_constant_current() -> None:
@@ -405,12 +442,17 @@ def _scripted(sim: Simulation, stepper: str) -> list[tuple[object, ...]]:
     return out
 
 
-@pytest.mark.parametrize("scenario", ["nominal", "disturbed"])
-def test_run_in_chunks_equals_stepping_one_at_a_time(scenario: str) -> None:
+@pytest.mark.parametrize(("scenario", "overrides"), [
+    ("nominal", {}), ("disturbed", {}), ("waves", {}), ("yaw_moment_gm", {}), ("current_gm", {}),
+    ("cg_shift", {}), ("weak_thruster", {}), ("current_station", {}),
+    ("tether_pull", {"disturbance[0].start_s": 0.1, "disturbance[0].duration_s": 0.1}),  # both edges inside
+    ("payload_drop", {"disturbance[0].start_s": 0.05}),
+])
+def test_run_in_chunks_equals_stepping_one_at_a_time(scenario: str, overrides: dict[str, float]) -> None:
     from sim_vehicle.scenario import load_scenario
 
     def make() -> Simulation:
-        sim = Simulation(load_vehicle("leonard"), load_scenario(scenario), seed=4)
+        sim = Simulation(load_vehicle("leonard"), load_scenario(scenario, overrides), seed=4)
         sim.reset(depth_m=1.0)
         return sim
 
