@@ -276,22 +276,17 @@ class WrenchSource:
                     for i, d in enumerate(self._all) if d.kind == "force_gm" and any(d.gm_sigma)}
         self._active = []
         self._stepping: list[GaussMarkov] = []
+        self._constant: tuple[list[float], list[float]] | None = None
+        self._has_earth = False
 
     def activate(self, time_s: float) -> bool:
         """Select the wrench disturbances active at ``time_s``; True if any is."""
         self._active = [(i, d) for i, d in enumerate(self._all) if d.kind in WRENCH_KINDS and d.active(time_s)]
         self._stepping = [self._gm[i] for i, _ in self._active if i in self._gm]
+        varying = any(d.kind in ("force_sine", "force_sines") or i in self._gm for i, d in self._active)
+        self._constant = None if varying else self.at(time_s)
+        self._has_earth = any(d.frame == "earth" for _, d in self._active)
         return bool(self._active)
-
-    @property
-    def time_varying(self) -> bool:
-        """True when an active wrench changes with time (sines or Gauss-Markov), not only at boundaries."""
-        return any(d.kind in ("force_sine", "force_sines") or i in self._gm for i, d in self._active)
-
-    @property
-    def has_earth(self) -> bool:
-        """True when an active wrench is given in the earth frame (it must be rotated into the body)."""
-        return any(d.frame == "earth" for _, d in self._active)
 
     @property
     def stepping(self) -> bool:
@@ -312,6 +307,13 @@ class WrenchSource:
                 acc[k] += w
         return earth, body
 
+    def body_wrench(self, t: float, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
+        """The wrench at ``t`` in body axes for the attitude given (the earth part rotated by R^T), N / N m."""
+        earth, body = self._constant or self.at(t)
+        if not self._has_earth:
+            return list(body)
+        return [a + b for a, b in zip(earth_to_body(roll_rad, pitch_rad, yaw_rad, earth), body)]
+
     def _value(self, i: int, d: Disturbance, t: float) -> Sequence[float]:
         kind = d.kind
         if kind == "force_step" or kind == "force_pulse":
@@ -328,3 +330,19 @@ class WrenchSource:
             return out
         gm = self._gm.get(i)
         return d.wrench if gm is None else [m + x for m, x in zip(d.wrench, gm.value)]
+
+
+def earth_to_body(phi: float, theta: float, psi: float, wrench: Sequence[float]) -> tuple[float, ...]:
+    """An earth-frame (NED) wrench in body axes: R(Theta)^T applied to its force and its moment.
+
+    Fossen's Rzyx (``frames.rotation_matrix``, ``plant.kinematics``), unrolled on floats.
+    """
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    r00, r01, r02 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
+    r10, r11, r12 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
+    r20, r21, r22 = -sth, cth * sphi, cth * cphi
+    fx, fy, fz, mx, my, mz = wrench
+    return (r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
+            r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz)

@@ -309,11 +309,8 @@ class Plant:
         """
         if self._wrench_gm:
             self._wrench.step()
-        earth, body = self._static_wrench or self._wrench.at(self.time_s + 0.5 * self.dt_s)
-        if not self._earth_wrench:
-            self._held = list(body)
-            return self._held
-        self._held = [a + b for a, b in zip(earth_to_body(self._x[3], self._x[4], self._x[5], earth), body)]
+        x = self._x
+        self._held = self._wrench.body_wrench(self.time_s + 0.5 * self.dt_s, x[3], x[4], x[5])
         return self._held
 
     def _external(self, t: float, eta: list[float], rot: Rows) -> list[float] | None:
@@ -348,8 +345,6 @@ class Plant:
         self._retarget()
         self._forces = self._wrench.activate(t)
         self._wrench_gm = self._wrench.stepping
-        self._static_wrench = self._wrench.at(t) if self._forces and not self._wrench.time_varying else None
-        self._earth_wrench = self._wrench.has_earth
         self._held = [0.0] * 6
         self._currents = [(i, d) for i, d in enumerate(self.scenario.disturbances)
                           if d.kind == "current" and d.active(t)]
@@ -474,18 +469,3 @@ def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], 
         (sphi * q + cphi * r) / cth,
     ], rot
 
-
-def earth_to_body(phi: float, theta: float, psi: float, wrench: Sequence[float]) -> tuple[float, ...]:
-    """An earth-frame (NED) wrench in body axes: R(Theta)^T applied to its force and its moment.
-
-    The rotation of ``kinematics`` (Fossen's Rzyx), unrolled.
-    """
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    r00, r01, r02 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
-    r10, r11, r12 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
-    r20, r21, r22 = -sth, cth * sphi, cth * cphi
-    fx, fy, fz, mx, my, mz = wrench
-    return (r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
-            r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz)

@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from sim_vehicle.disturbances import Disturbance, GaussMarkov, SineComponent, WrenchSource, gm_generator
+from groundstation.core import frames
+from sim_vehicle.disturbances import (
+    Disturbance,
+    GaussMarkov,
+    SineComponent,
+    WrenchSource,
+    earth_to_body,
+    gm_generator,
+)
 
 Z = 2
 YAW = 5
@@ -95,3 +103,20 @@ def test_inactive_and_non_wrench_disturbances_give_no_wrench() -> None:
     src = WrenchSource(items, dt_s=0.001)
     assert not src.activate(1.0)
     assert src.at(1.0) == ([0.0] * 6, [0.0] * 6)
+
+
+def test_earth_to_body_is_the_transpose_of_the_shared_rotation() -> None:
+    for phi, theta, psi in ((0.1, -0.4, 2.5), (-1.0, 0.7, -3.0), (0.0, 0.0, 0.0)):
+        wrench = np.array([1.0, -2.0, 3.0, 0.4, -0.5, 0.6])
+        rot = frames.rotation_matrix(phi, theta, psi)
+        expected = np.concatenate([rot.T @ wrench[:3], rot.T @ wrench[3:]])
+        assert earth_to_body(phi, theta, psi, wrench.tolist()) == pytest.approx(expected, abs=1e-14)
+
+
+def test_body_wrench_rotates_only_the_earth_part() -> None:
+    items = (Disturbance(kind="force_step", wrench=vec6(Z, 10.0), frame="earth"),
+             Disturbance(kind="force_step", wrench=vec6(YAW, 1.0), frame="body"))
+    src = WrenchSource(items, dt_s=0.001)
+    src.activate(0.0)
+    w = src.body_wrench(0.0, 0.0, 0.3, 1.0)  # pitched 0.3 rad nose up, heading 1 rad
+    assert w == pytest.approx([-10.0 * math.sin(0.3), 0.0, 10.0 * math.cos(0.3), 0.0, 0.0, 1.0], abs=1e-12)

@@ -144,16 +144,6 @@ def test_kinematics_match_the_shared_jacobian() -> None:
         assert np.allclose(rot, frames.rotation_matrix(*eta[3:]), rtol=0.0, atol=1e-15)
 
 
-def test_earth_to_body_is_the_transpose_of_the_shared_rotation() -> None:
-    from sim_vehicle.plant import earth_to_body
-
-    for phi, theta, psi in ((0.1, -0.4, 2.5), (-1.0, 0.7, -3.0), (0.0, 0.0, 0.0)):
-        wrench = np.array([1.0, -2.0, 3.0, 0.4, -0.5, 0.6])
-        rot = frames.rotation_matrix(phi, theta, psi)
-        expected = np.concatenate([rot.T @ wrench[:3], rot.T @ wrench[3:]])
-        assert earth_to_body(phi, theta, psi, wrench.tolist()) == pytest.approx(expected, abs=1e-14)
-
-
 def test_kinematics_refuse_the_singular_pitch() -> None:
     with pytest.raises(frames.SingularAttitudeError):
         kinematics([0.0, 0.0, 0.0, 0.0, math.pi / 2, 0.0], [0.0] * 6)
