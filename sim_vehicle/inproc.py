@@ -76,10 +76,14 @@ class InProcessLink:
 
     def truth_depth(self, seq: int) -> float:
         """The true depth of sample ``seq``, m (NaN once it is older than ``TRUTH_KEPT`` samples)."""
+        return self.truth_pose(seq)[2]
+
+    def truth_pose(self, seq: int) -> tuple[float, ...]:
+        """The true pose eta of sample ``seq`` (m, rad; NaN once older than ``TRUTH_KEPT`` samples)."""
         for truth in reversed(self._truth):
             if truth.seq == seq:
-                return truth.eta[2]
-        return math.nan
+                return tuple(truth.eta)
+        return (math.nan,) * 6
 
     def status(self) -> dict[str, Any]:
         """The simulator's settings, under the names of ``sim/admin``'s status reply."""

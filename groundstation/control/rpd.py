@@ -57,7 +57,15 @@ RPD_OWN_GAINS: schema.Schema = (
     Gain("gamma", "N/m", "adaptation gain of K_hat' = gamma |e_dot| (eq. 28)", low=0.0),
 )
 
-RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + RPD_OWN_GAINS + OPTION_GAINS
+ESO_XY_GAINS: schema.Schema = (
+    Gain("lam_xy", "1/s", "Lambda of sigma on x and y (eq. 20)", low=0.0, low_open=True, axis="x"),
+    Gain("k1_xy", "1/s", "K1 on x and y (eq. 25): a position fix is slow and late, so its observer is slower",
+         low=0.0, axis="x"),
+    Gain("k2_xy", "1/s^2", "K2 on x and y (eq. 26)", low=0.0, axis="x"),
+)
+"""The observer's gains on the horizontal axes (mu1, mu2 and the scheme are shared)."""
+
+RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + ESO_XY_GAINS + RPD_OWN_GAINS + OPTION_GAINS
 """RPD's gains, flat: the PD's, the observer's, gamma and the options."""
 
 
@@ -90,7 +98,8 @@ class RpdGains:
 
     Attributes:
         pd: Kp, Kd per axis (eq. 27 uses the PD's gains).
-        eso: SM-ESO gains (eqs. 20-26), used on each active axis.
+        eso: SM-ESO gains (eqs. 20-26), used on each active axis but x and y.
+        eso_xy: the observer on x and y (None: ``eso``), slower: a position fix is 5-10 Hz and late.
         gamma: adaptation gain of K_hat' = gamma |e_dot|, N s/m per s (N/m).
         options: practical options (defaults = the paper's law).
     """
@@ -99,13 +108,21 @@ class RpdGains:
     eso: SmEsoGains
     gamma: float
     options: RpdOptions = field(default_factory=RpdOptions)
+    eso_xy: SmEsoGains | None = None
 
     def __post_init__(self) -> None:
         schema.check(RPD_OWN_GAINS, {"gamma": self.gamma})
 
+    @property
+    def horizontal(self) -> SmEsoGains:
+        """The observer's gains on x and y."""
+        return self.eso_xy if self.eso_xy is not None else self.eso
+
     def as_dict(self) -> dict[str, Any]:
         """The gains by their ``RPD_GAINS`` names."""
+        h = self.horizontal
         return {**self.pd.as_dict(), **{g.name: getattr(self.eso, g.name) for g in ESO_GAINS},
+                "lam_xy": h.lam, "k1_xy": h.k1, "k2_xy": h.k2,
                 "gamma": self.gamma, **{g.name: getattr(self.options, g.name) for g in OPTION_GAINS}}
 
     @staticmethod
@@ -116,4 +133,5 @@ class RpdGains:
                          v["scheme"])
         opts = RpdOptions(float(v["k_hat_max"]), float(v["k_hat_initial"]), float(v["boundary_layer_m_s"]),
                           bool(v["bumpless"]))
-        return RpdGains(PdGains.of(v), eso, float(v["gamma"]), opts)
+        eso_xy = SmEsoGains(float(v["lam_xy"]), float(v["k1_xy"]), float(v["k2_xy"]), eso.mu1, eso.mu2, eso.scheme)
+        return RpdGains(PdGains.of(v), eso, float(v["gamma"]), opts, eso_xy)

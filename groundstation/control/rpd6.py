@@ -30,9 +30,9 @@ ControllerKind = Literal["pd", "rpd"]
 
 
 def law_gains(g: RpdGains, index: tuple[int, ...], observer: bool) -> LawGains:
-    """The law's gains on the eta indices ``index`` (the observer's are the same on every axis)."""
+    """The law's gains on the eta indices ``index`` (the observer's: x, y have their own)."""
     kp, kd = g.pd.on(index)
-    return LawGains(kp, kd, (g.eso,) * len(index), g.gamma, g.options, observer)
+    return LawGains(kp, kd, tuple(g.horizontal if i < 2 else g.eso for i in index), g.gamma, g.options, observer)
 
 
 def view_for(params: VehicleParams, axes: AxisSet) -> ModelViewLike:
@@ -63,7 +63,7 @@ def default_gains6(params: VehicleParams, tuning: HeaveTuning | None = None) -> 
 
 def pd_only(g: RpdGains) -> RpdGains:
     """The same gains with no sign term and no bumpless start (the PD controller ignores the observer)."""
-    return RpdGains(g.pd, g.eso, 0.0, RpdOptions(bumpless=False))
+    return RpdGains(g.pd, g.eso, 0.0, RpdOptions(bumpless=False), g.eso_xy)
 
 
 def make_six_dof_controller(params: VehicleParams, kind: ControllerKind = "rpd",

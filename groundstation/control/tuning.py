@@ -29,10 +29,12 @@ class HeaveTuning:
     """Design knobs from which heave gains are computed for a vehicle.
 
     Attributes:
-        bandwidth_rad_s: wc, closed-loop PD natural frequency of depth and x, y, rad/s.
+        bandwidth_rad_s: wc, closed-loop PD natural frequency of depth, rad/s.
+        horizontal_bandwidth_rad_s: wc of x and y, rad/s (slower: the position fix is 5-10 Hz and late).
         attitude_bandwidth_rad_s: wc of roll, pitch and yaw, rad/s.
         damping_ratio: zeta.
         observer_rad_s: wo, rad/s.
+        horizontal_observer_rad_s: wo on x and y, rad/s.
         mu1: sliding-mode weight of the observer.
         lam: Lambda of eq. 20, 1/s.
         gamma: K_hat adaptation gain (eq. 28), N/m.
@@ -41,9 +43,11 @@ class HeaveTuning:
     """
 
     bandwidth_rad_s: float = 1.0
+    horizontal_bandwidth_rad_s: float = 0.5
     attitude_bandwidth_rad_s: float = 2.0
     damping_ratio: float = 1.0
     observer_rad_s: float = 4.0
+    horizontal_observer_rad_s: float = 1.0
     mu1: float = 0.05
     lam: float = 1.0
     gamma: float = 0.1
@@ -78,7 +82,7 @@ def pd_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> PdGains:
     t = t or tuning_of(params)
     masses = [float(m) for m in np.diag(mass_matrix(params))]
     masses[2] = heave_params(params).mass_kg
-    wc = (t.bandwidth_rad_s,) * 3 + (t.attitude_bandwidth_rad_s,) * 3
+    wc = (t.horizontal_bandwidth_rad_s,) * 2 + (t.bandwidth_rad_s,) + (t.attitude_bandwidth_rad_s,) * 3
     return PdGains(tuple(m * w**2 for m, w in zip(masses, wc)),
                    tuple(2.0 * t.damping_ratio * w * m for m, w in zip(masses, wc)))
 
@@ -87,4 +91,5 @@ def rpd_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> RpdGain
     """RPD gains for ``params``: the PD's, the observer at wo, gamma and the K_hat bound."""
     t = t or tuning_of(params)
     eso = SmEsoGains.from_bandwidth(t.observer_rad_s, t.mu1, t.lam, t.scheme)
-    return RpdGains(pd_defaults(params, t), eso, t.gamma, RpdOptions(k_hat_max=t.k_hat_max))
+    eso_xy = SmEsoGains.from_bandwidth(t.horizontal_observer_rad_s, t.mu1, t.lam, t.scheme)
+    return RpdGains(pd_defaults(params, t), eso, t.gamma, RpdOptions(k_hat_max=t.k_hat_max), eso_xy)

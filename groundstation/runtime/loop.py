@@ -50,6 +50,8 @@ AXIS_SET_NAMES = ("z", "z,yaw", "z,roll,pitch,yaw", "all")
 """The axis sets the operator may choose (``set_axes``)."""
 
 NEEDS_POSITION = ("x", "y")
+
+NAN6 = (math.nan,) * 6
 """Axes that can only be controlled with a position fix."""
 
 
@@ -126,15 +128,19 @@ class ControlLoop(Running):
         recorder: where each tick's record goes (the run log, ``recorder.Recorder``), or None.
         operator: operator port, or None.
         truth_depth: the simulator's true depth at a telemetry seq (scoring only), or None.
+        truth_pose: the simulator's true pose eta at a telemetry seq (scoring only), or None;
+            when given, the true depth is its z.
         clock / sleep: injected time sources.
     """
 
     def __init__(self, link: VehicleLink, params: VehicleParams, make_controller: ControllerFactory,
                  cfg: LoopConfig, recorder: TickSink | None = None, operator: OperatorPort | None = None,
                  truth_depth: Callable[[int], float] | None = None,
+                 truth_pose: Callable[[int], tuple[float, ...]] | None = None,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
         self.link, self.params, self.cfg = link, params, cfg
         self.recorder, self.operator, self.truth_depth = recorder, operator, truth_depth
+        self.truth_pose = truth_pose
         self.clock, self.sleep = clock, sleep
         self.period_s = 1.0 / cfg.rate_hz
         self._make_controller = make_controller
@@ -184,10 +190,11 @@ class ControlLoop(Running):
     def tick(self, telemetry: Telemetry | None, now_s: float, late_us: float = 0.0) -> TickRecord:
         """One control period with the given newest telemetry (None = nothing usable); returns its record."""
         self._drain_operator(now_s)
-        problem = self.problem(telemetry, now_s)
-        self.note(self.safety.update(problem))
+        problem = self.telemetry_problem(telemetry, now_s)
         if problem is None and telemetry is not None:
             self.estimator.update(telemetry)
+            problem = self.axes_problem(self.axes)
+        self.note(self.safety.update(problem))
         estimate = self.estimator.measurement()
         out, force_n, wrench, piloted = self._control(estimate, now_s)
         alloc, delivered_n = self._allocate(force_n, wrench, estimate)
@@ -195,12 +202,15 @@ class ControlLoop(Running):
                                   (0.0,) * self.params.n_thrusters, telemetry.seq if telemetry is not None else -1,
                                   alloc is not None)
         self.link.send(command)
+        truth = self.truth_pose(telemetry.seq) if self.truth_pose is not None and telemetry is not None else None
         self.last = record = TickRecord(
             self.tick_count, self.t_s, round(late_us, 1), telemetry,
             (now_s - telemetry.received_s) if telemetry is not None else math.nan,
-            self.truth_depth(telemetry.seq) if self.truth_depth is not None and telemetry is not None else math.nan,
+            truth[2] if truth is not None else (self.truth_depth(telemetry.seq) if self.truth_depth is not None and
+                                                telemetry is not None else math.nan),
             self.safety.state.value, self.safety.reason, self.controller_name, estimate, self.reference.last, out,
-            force_n, alloc, delivered_n, command, tuple(self._events), self.axes, piloted)
+            force_n, alloc, delivered_n, command, tuple(self._events), self.axes, piloted,
+            truth if truth is not None else NAN6)
         self._events.clear()
         if self.recorder is not None:
             self.recorder.write_tick(record)
@@ -210,7 +220,13 @@ class ControlLoop(Running):
         return record
 
     def problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
-        """Why ``telemetry`` must not be used for control now, or None (``safety.telemetry_problem``)."""
+        """Why the loop must not control now with ``telemetry``, or None: a telemetry problem
+        (``safety.telemetry_problem``) or the axes' (x, y without a position fix)."""
+        return self.telemetry_problem(telemetry, now_s) or (
+            self.axes_problem(self.axes) if telemetry is not None else None)
+
+    def telemetry_problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
+        """Why ``telemetry`` must not be used now, or None (``safety.telemetry_problem``)."""
         if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
         if self.cfg.lockstep and telemetry is not None:
@@ -218,10 +234,7 @@ class ControlLoop(Running):
             # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
             # age of a sample says nothing and must not make a run non-deterministic.
             now_s = telemetry.received_s
-        problem = telemetry_problem(telemetry, now_s, self.cfg.safety)
-        if problem is None and telemetry is not None:
-            problem = self.axes_problem(self.axes)
-        return problem
+        return telemetry_problem(telemetry, now_s, self.cfg.safety)
 
     def axes_problem(self, axes: AxisSet) -> str | None:
         """Why ``axes`` cannot be controlled now (x, y without a position fix), or None."""

@@ -41,10 +41,11 @@ OTHER_AXES: tuple[tuple[str, str, str], ...] = (
 
 AXIS_COLUMNS: tuple[tuple[str, str], ...] = (("axes", "-"),) + tuple(
     col for a, u, f in OTHER_AXES for col in (
-        (f"ref_{a}", u), (f"est_{a}", u), (f"err_{a}", u), (f"cmd_{a}", f), (f"dist_est_{a}", f"{u}/s^2")))
+        (f"ref_{a}", u), (f"est_{a}", u), (f"err_{a}", u), (f"cmd_{a}", f), (f"dist_est_{a}", f"{u}/s^2"),
+        (f"truth_{a}", u)))
 """Per tick, for each axis besides depth: reference, estimate, error (angles wrapped), the controller's
-earth-frame command and its observer's disturbance estimate; then the allocation's shortfall per body
-axis and the pilot's open-loop wrench. The yaw estimate is continuous (unwrapped); ``yaw_rad`` is the
+earth-frame command, its observer's disturbance estimate and the simulator's true value (scoring only,
+NaN otherwise); then the allocation's shortfall per body axis and the pilot's open-loop wrench. The yaw estimate is continuous (unwrapped); ``yaw_rad`` is the
 AHRS's."""
 
 ALLOC_COLUMNS: tuple[tuple[str, str], ...] = tuple(
@@ -130,7 +131,8 @@ def row_values(r: TickRecord) -> tuple[object, ...]:
     axes: list[object] = [",".join(r.axes)]
     for name, _, _ in OTHER_AXES:
         i, a = AXES.index(name), r.axis(name)
-        axes += [ref.pose[i], est.eta[i], a.error if name in r.axes else nan, a.command, a.disturbance_est]
+        axes += [ref.pose[i], est.eta[i], a.error if name in r.axes else nan, a.command, a.disturbance_est,
+                 r.truth_pose[i]]
     w = r.pilot.body_wrench
     return (
         r.tick, r.late_us, r.state, r.controller, ref.pose[2], ref.rate[2], ref.accel[2],

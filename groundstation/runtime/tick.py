@@ -44,6 +44,7 @@ class TickRecord:
         axes: the axes under closed-loop control.
         pilot: the pilot's share: open-loop body wrench on the free axes, set-point rates on
             the closed-loop ones (zero when no stick is off centre).
+        truth_pose: the simulator's true pose of that sample (scoring only), or NaN.
     """
 
     tick: int
@@ -65,6 +66,7 @@ class TickRecord:
     events: tuple[str, ...]
     axes: AxisSet = HEAVE_ONLY
     pilot: PilotSplit = NONE
+    truth_pose: tuple[float, ...] = (math.nan,) * 6
 
     @property
     def heave(self) -> AxisTerms:
