@@ -15,7 +15,6 @@ status is handed to it without blocking.
 
 from __future__ import annotations
 
-import copy
 import math
 import threading
 import time
@@ -159,6 +158,7 @@ class ControlLoop(Running):
         self.tick_count = 0
         self.t_s = 0.0
         self.offset_eta: tuple[float, ...] = (0.0,) * 6
+        self._bumpless_target: tuple[float, ...] | None = None
         self.alarm: dict[str, Any] | None = None
         self.failsafe_count = 0
         self.last = before_first_tick(cfg.controller, params.n_thrusters, self.safety.reason)
@@ -256,9 +256,13 @@ class ControlLoop(Running):
             ref = self.reference.sample(self.period_s)
             out = self.controller.step(estimate, ref, self.period_s)
             wrench = out.wrench_body
-            if any(self.offset_eta):
+            if self._bumpless_target is not None:  # the first step after a switch: start from the wrench before
+                self.offset_eta = _earth_of(tuple(t - w for t, w in zip(self._bumpless_target, wrench)), estimate)
+                self._bumpless_target = None
+            elif any(self.offset_eta):
                 decay = math.exp(-self.period_s / BUMPLESS_TAU_S)
                 self.offset_eta = tuple(x * decay for x in self.offset_eta)
+            if any(self.offset_eta):
                 wrench = tuple(a + b for a, b in zip(wrench, _body_of(self.offset_eta, estimate)))
             if piloted is not pilot.NONE:
                 wrench = tuple(a + b for a, b in zip(wrench, piloted.body_wrench))
@@ -307,7 +311,7 @@ class ControlLoop(Running):
         meas = self.estimator.measurement()
         if not bumpless:
             self.controller.reset(meas, None)
-            self.offset_eta = (0.0,) * 6
+            self.offset_eta, self._bumpless_target = (0.0,) * 6, None
             self.reference.set_hold(meas.eta)
             if self.cfg.start_trajectory and not self.reference.started:
                 self.reference.start(meas.eta)  # first arm only: a re-arm holds the pose it finds
@@ -316,11 +320,9 @@ class ControlLoop(Running):
         target = tuple(a - p for a, p in zip(applied, self.last.pilot.body_wrench))  # the pilot's share goes on
         self.controller.reset(meas, target)
         # Controllers with state (RPD, PID) start at ``target`` by themselves; a stateless one
-        # (PD), or an axis that leaves closed-loop control, cannot, so whatever step remains is
-        # hidden by a decaying offset (earth frame, per axis). The probe steps a copy, so the
-        # controller's own state is not advanced twice.
-        probe = copy.deepcopy(self.controller).step(meas, self.reference.last, self.period_s)
-        self.offset_eta = _earth_of(tuple(t - p for t, p in zip(target, probe.wrench_body)), meas)
+        # (PD), or an axis that leaves closed-loop control, cannot, so whatever its first step
+        # leaves is hidden by a decaying offset (earth frame, per axis), set at that step.
+        self._bumpless_target = target
 
     def use_controller(self, name: str, gains: Mapping[str, Any] | None) -> None:
         """Make controller ``name`` (with ``gains`` over its configured ones) the active one,

@@ -50,13 +50,16 @@ def _progress(label: str, done: float, total: float) -> None:
 
 def fly_one(run: Run, params: Any, make_controller: Callable[..., Any], controller: str,
             controllers: tuple[str, ...], rate_hz: float, duration_s: float, log_path: Path, label: str,
-            vehicle_id: str) -> dict[str, Any]:
+            vehicle_id: str, axes: str = "z", trajectory: str = "paper",
+            turn_rate_deg_s: float = 10.0) -> dict[str, Any]:
     """One controller on the lockstep simulator of ``run`` (reset to the surface); returns its run record."""
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=controllers,
-                     trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name)
+                     trajectory=trajectory, vehicle_id=vehicle_id, vehicle_name=params.name, axes=axes,
+                     turn_rate_deg_s=turn_rate_deg_s)
     clock = {"clock": run.clock} if run.clock is not None else {}
     with Recorder(log_path, params.n_thrusters) as rec:
-        loop = ControlLoop(run.link, params, make_controller, cfg, recorder=rec, truth_depth=run.truth_depth, **clock)
+        loop = ControlLoop(run.link, params, make_controller, cfg, recorder=rec, truth_depth=run.truth_depth,
+                           truth_pose=run.truth_pose, **clock)
         if not loop.expect_lockstep_sample(run.first_seq):
             raise RuntimeError(f"{label}: the simulator's first sample after reset never came")
         ok, reason = loop.arm_when_ready(timeout_s=10.0)

@@ -39,6 +39,7 @@ class Run(NamedTuple):
     truth_depth: Callable[[int], float]
     first_seq: int
     clock: Callable[[], float] | None
+    truth_pose: Callable[[int], tuple[float, ...]] | None = None
 
 
 class Case(Protocol):
@@ -54,14 +55,14 @@ class Case(Protocol):
 
 
 class TruthTracker:
-    """The simulator's true depth by sample seq, from its ``truth`` key.
+    """The simulator's true pose by sample seq, from its ``truth`` key.
 
     The simulator publishes the truth of a step just after its telemetry (same
-    seq); ``__call__(seq)`` waits briefly for it.
+    seq); ``__call__(seq)`` (the depth) and ``pose(seq)`` wait briefly for it.
     """
 
     def __init__(self, session: Any, vehicle_id: str, keep: int = 256, wait_s: float = 0.5) -> None:
-        self._depth_by_seq: dict[int, float] = {}
+        self._depth_by_seq: dict[int, tuple[float, ...]] = {}
         self._keep, self._wait_s = keep, wait_s
         self._cond = threading.Condition()
         self.rejected = 0
@@ -74,16 +75,20 @@ class TruthTracker:
             self.rejected += 1
             return
         with self._cond:
-            self._depth_by_seq[truth.seq] = truth.eta[2]
+            self._depth_by_seq[truth.seq] = tuple(truth.eta)
             if len(self._depth_by_seq) > self._keep:
                 del self._depth_by_seq[min(self._depth_by_seq)]
             self._cond.notify_all()
 
     def __call__(self, seq: int) -> float:
         """True depth of sample ``seq``, m (NaN if it never came)."""
+        return self.pose(seq)[2]
+
+    def pose(self, seq: int) -> tuple[float, ...]:
+        """True pose eta of sample ``seq``, m / rad (NaN if it never came)."""
         with self._cond:
             self._cond.wait_for(lambda: seq in self._depth_by_seq, self._wait_s)
-            return self._depth_by_seq.get(seq, math.nan)
+            return self._depth_by_seq.get(seq, (math.nan,) * 6)
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -123,7 +128,7 @@ class ZenohCase:
         try:
             sim_admin(self._session, self.vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
             reply = sim_admin(self._session, self.vehicle_id, "reset", depth_m=0.0, seed=seed)
-            yield Run(link, truth, int(reply["status"]["next_seq"]), None)
+            yield Run(link, truth, int(reply["status"]["next_seq"]), None, truth.pose)
         finally:
             link.close()
             truth.close()
@@ -151,7 +156,7 @@ class InprocCase:
         """The same steps as over zenoh: period 1 / ``rate_hz``, reset to the surface with ``seed``."""
         self._link.set_period(1.0 / rate_hz)
         first = self._link.reset(depth_m=0.0, seed=seed)
-        yield Run(self._link, self._link.truth_depth, first, self._link.clock)
+        yield Run(self._link, self._link.truth_depth, first, self._link.clock, self._link.truth_pose)
 
 
 def open_case(transport: str, vehicle: str, scenario: str, vehicle_id: str, seed: int) -> Case:
