@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, NamedTuple, Protocol
@@ -28,6 +29,7 @@ from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
 
 TRANSPORTS = ("zenoh", "inproc")
+LIVELINESS_TIMEOUT_S = 30.0
 SIM_PERIOD_S = 0.01
 """``sim-vehicle``'s default control period (its status before the experiment sets the rate's)."""
 
@@ -121,6 +123,13 @@ class ZenohCase:
         truth = TruthTracker(self._session, self.vehicle_id)
         link = ZenohLink(self.vehicle_id, session=self._session, reliable=True)
         try:
+            # the new link must see the vehicle alive first, or the loop's first arm request is
+            # refused ("vehicle link lost") and an extra zero command shifts the run by a period
+            deadline = time.monotonic() + LIVELINESS_TIMEOUT_S
+            while not link.connected:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"{self.vehicle_id}: the simulator's liveliness token never came")
+                time.sleep(0.005)
             sim_admin(self._session, self.vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
             reply = sim_admin(self._session, self.vehicle_id, "reset", depth_m=0.0, seed=seed)
             yield Run(link, truth, int(reply["status"]["next_seq"]), None)

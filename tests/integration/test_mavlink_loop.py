@@ -156,7 +156,9 @@ def test_rpd_beats_pd_when_disturbed_over_mavlink(results: dict[tuple[str, str, 
 def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> None:
     port = free_port(socket.SOCK_DGRAM)
     args = ["--mavlink", f"udpout:127.0.0.1:{port}"]
-    safety = SafetyConfig(stale_after_s=0.1)
+    # Real time on a possibly loaded machine: a 1 s staleness bound, so that a CPU-starved simulator
+    # is not taken for a lost one; the loss here is the vehicle's heartbeat (2.5 s), the test's subject.
+    safety = SafetyConfig(stale_after_s=1.0)
     cfg = LoopConfig(rate_hz=50.0, controller="pd", controllers=("pd", "rpd"), trajectory="hold:0.2",
                      vehicle_id="mavrt", safety=safety)
     sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()
