@@ -41,6 +41,8 @@ class ZenohOperatorPort:
     def __init__(self, session: zenoh.Session, vehicle_id: str, reply_timeout_s: float = 2.0) -> None:
         self._timeout = reply_timeout_s
         self._queue: queue.SimpleQueue[ZenohRequest] = queue.SimpleQueue()
+        self._in_flight = 0
+        self._idle = threading.Condition()
         self.rejected = 0
         self._status_pub = session.declare_publisher(wire.key(vehicle_id, wire.LOOP_STATUS))
         self._queryable = session.declare_queryable(wire.key(vehicle_id, wire.LOOP_COMMAND), self._on_query)
@@ -55,10 +57,17 @@ class ZenohOperatorPort:
             query.reply(query.key_expr, wire.encode_reply(False, f"rejected: {err}"))
             return
         req = ZenohRequest(cmd, args)
-        self._queue.put(req)
-        if not req.done.wait(self._timeout):
-            req.reason = "the loop did not answer in time"
-        query.reply(query.key_expr, wire.encode_reply(req.ok, req.reason))
+        with self._idle:
+            self._in_flight += 1
+        try:
+            self._queue.put(req)
+            if not req.done.wait(self._timeout):
+                req.reason = "the loop did not answer in time"
+            query.reply(query.key_expr, wire.encode_reply(req.ok, req.reason))
+        finally:
+            with self._idle:
+                self._in_flight -= 1
+                self._idle.notify_all()
 
     def poll(self) -> list[ZenohRequest]:
         """Requests that arrived since the last poll (never blocks)."""
@@ -73,15 +82,19 @@ class ZenohOperatorPort:
         """Publish one status record."""
         self._status_pub.put(wire.encode_json(status))
 
-    def close(self) -> None:
-        """Undeclare the token, queryable and publisher (idempotent)."""
-        for entity in (self._token, self._queryable, self._status_pub):
-            try:
-                entity.undeclare()
-            except Exception:
-                pass
+    def close(self, drain_s: float = 2.0) -> None:
+        """Answer what is still queued ("loop stopped"), let the replies in flight go out (at most
+        ``drain_s``: e.g. the ack of the ``shutdown`` that stopped the loop), then undeclare the
+        token, queryable and publisher (idempotent)."""
         while True:  # release anyone still waiting
             try:
                 self._queue.get_nowait().respond(False, "loop stopped")
             except queue.Empty:
                 break
+        with self._idle:
+            self._idle.wait_for(lambda: self._in_flight == 0, drain_s)
+        for entity in (self._token, self._queryable, self._status_pub):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass

@@ -73,7 +73,7 @@ def start_loop(vehicle_id: str, sim_endpoint: str, run_dir: Path,
             "--log", str(run_dir / f"{vehicle_id}.csv"),
             # These tests are about the TUI, not the stale threshold: give a loaded machine margin.
             # (The simulator being killed is still seen at once, through its liveliness token.)
-            "--stale-after", "0.3"]
+            "--stale-after", "1.0"]
     return ChildProcess(argv, run_dir / f"{vehicle_id}-loop.txt").start(), endpoint
 
 
