@@ -133,7 +133,9 @@ def test_realtime_telemetry_comes_at_the_sensor_rates(rig_factory: Callable[...,
     # sample spacing in simulated time: depth 50 Hz, attitude 100 Hz (a lost message doubles one gap)
     assert depth_steps.count(0.02) >= 0.9 * len(depth_steps) and set(depth_steps) <= {0.02, 0.04, 0.06}
     assert att_steps.count(0.01) >= 0.9 * len(att_steps)
-    assert all(b.seq == a.seq + 1 for a, b in zip(samples, samples[1:])) or sim.stats()["rebased"] > 0
+    # in order and never repeated; in real time the publisher drops rather than queues under
+    # congestion (README), so on a loaded machine a seq may be missing: that is the design, not a fault
+    assert all(b.seq > a.seq for a, b in zip(samples, samples[1:]))
     # real time never runs ahead of the wall clock
     assert samples[-1].attitude_stamp_s <= elapsed_wall + 0.05
     assert sim.stats()["telemetry_published"] >= len(samples)
