@@ -23,8 +23,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from groundstation.core.frames import down_row
 from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference
@@ -42,8 +41,7 @@ NAN6: Vec = (math.nan,) * 6
 ZERO6: Vec = (0.0,) * 6
 
 
-@dataclass(frozen=True, slots=True)
-class PoseMeasurement:
+class PoseMeasurement(NamedTuple):
     """What a controller sees each tick: the estimated pose and its rate (earth frame).
 
     Attributes:
@@ -81,8 +79,7 @@ class PoseMeasurement:
         return True
 
 
-@dataclass(frozen=True, slots=True)
-class AxisTerms:
+class AxisTerms(NamedTuple):
     """One axis of one controller step, earth frame (N or N m; m or rad).
 
     ``command`` is the earth-frame force (moment) asked of this axis, before the
@@ -117,8 +114,7 @@ IDLE = AxisTerms()
 """The terms of an axis no controller is driving."""
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """The result of one controller step.
 
     Attributes:

@@ -35,7 +35,7 @@ from groundstation.control import schema
 from groundstation.control.interface import AxisTerms, ControlOutput, PoseMeasurement, Vec, heave_output
 from groundstation.control.schema import Gain
 from groundstation.core.model import HeaveParams, heave_damping_n_s_m
-from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
+from groundstation.core.types import HEAVE_ONLY, DepthSample, PoseReference
 
 FloatArray = NDArray[np.float64]
 
@@ -72,7 +72,7 @@ class PdGains:
 
 
 def pd_heave_terms(
-    hp: HeaveParams, g: PdGains, depth_m: float, depth_rate_m_s: float, ref: DepthReference
+    hp: HeaveParams, g: PdGains, depth_m: float, depth_rate_m_s: float, ref: DepthSample
 ) -> tuple[float, float, float, float, float]:
     """The terms of the heave PD law (eq. 9); their sum is the force, N, positive down.
 
@@ -114,7 +114,7 @@ class PdController:
         if not meas.finite_on(self.axes):
             self.rejected += 1
             return self._last
-        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, meas.depth_m, meas.depth_rate_m_s, ref.depth())
+        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, meas.depth_m, meas.depth_rate_m_s, ref)
         self._last = heave_output(AxisTerms(ff + p + d, ff, p, d, error=e, error_rate=e_dot), meas,
                                   saturated=self._saturated)
         return self._last

@@ -50,7 +50,7 @@ from groundstation.control.pd import PD_GAINS, PdGains, pd_heave_terms
 from groundstation.control.schema import Gain
 from groundstation.control.sm_eso import ESO_GAINS, EsoState, SmEsoGains
 from groundstation.core.model import HeaveParams
-from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
+from groundstation.core.types import HEAVE_ONLY, DepthSample, PoseReference
 
 OPTION_GAINS: schema.Schema = (
     Gain("k_hat_max", "N", "upper bound on K_hat (inf: the paper's unbounded eq. 28)", low=0.0, allow_inf=True),
@@ -176,7 +176,7 @@ def rpd_heave_step(
     s: RpdHeaveState,
     depth_m: float,
     depth_rate_m_s: float,
-    ref: DepthReference,
+    ref: DepthSample,
     dt_s: float,
 ) -> tuple[AxisTerms, RpdHeaveState]:
     """One heave RPD step (eqs. 20-28). NED: force positive down, N.
@@ -253,7 +253,7 @@ class RpdController:
             self.rejected += 1
             return self._last
         terms, self.state = rpd_heave_step(self.hp, self.rpd_gains, self.state, meas.depth_m,
-                                           meas.depth_rate_m_s, ref.depth(), dt_s)
+                                           meas.depth_rate_m_s, ref, dt_s)
         self._attitude = (meas.eta[3], meas.eta[4])
         self._last = heave_output(terms, meas, self.state.k_hat, self._saturated)
         return self._last

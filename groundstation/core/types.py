@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
 
 NAN = math.nan
 
@@ -136,9 +137,21 @@ class DepthReference:
     depth_accel_m_s2: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class PoseReference:
-    """Desired 6-DOF trajectory sample (earth frame), six floats each.
+class DepthSample(Protocol):
+    """A depth reference sample: ``DepthReference``, or the z entries of a ``PoseReference``."""
+
+    @property
+    def depth_m(self) -> float: ...
+
+    @property
+    def depth_rate_m_s(self) -> float: ...
+
+    @property
+    def depth_accel_m_s2(self) -> float: ...
+
+
+class PoseReference(NamedTuple):
+    """Desired 6-DOF trajectory sample (earth frame), six floats each (a NamedTuple: cheap per tick).
 
     Attributes:
         pose: eta_d = [x, y, z, roll, pitch, yaw], m / rad.
@@ -164,6 +177,21 @@ class PoseReference:
     def depth(self) -> DepthReference:
         """The z entries as a depth reference sample (z_d, z_dot_d, z_dd_d)."""
         return DepthReference(self.pose[2], self.rate[2], self.accel[2])
+
+    @property
+    def depth_m(self) -> float:
+        """z_d, m (a ``DepthSample``)."""
+        return self.pose[2]
+
+    @property
+    def depth_rate_m_s(self) -> float:
+        """z_dot_d, m/s."""
+        return self.rate[2]
+
+    @property
+    def depth_accel_m_s2(self) -> float:
+        """z_dd_d, m/s^2."""
+        return self.accel[2]
 
 
 @dataclass(frozen=True, slots=True)
