@@ -114,20 +114,49 @@ IDLE = AxisTerms()
 """The terms of an axis no controller is driving."""
 
 
+class TermsByColumn(Sequence[AxisTerms]):
+    """Per-axis terms kept as the law computed them, one six-float column per field of
+    ``AxisTerms`` (eta order); the ``AxisTerms`` of an axis is made when it is read, so a
+    multi-axis step does not pay for records nobody looks at.
+
+    Args:
+        columns: nine six-float vectors, in the order of ``AxisTerms``'s fields.
+        picks: the eta indices of the axes this sequence holds, in order.
+    """
+
+    __slots__ = ("_columns", "_picks")
+
+    def __init__(self, columns: tuple[Sequence[float], ...], picks: tuple[int, ...]) -> None:
+        self._columns, self._picks = columns, picks
+
+    def __len__(self) -> int:
+        return len(self._picks)
+
+    def __getitem__(self, k: int) -> AxisTerms:  # type: ignore[override]
+        i = self._picks[k]
+        return AxisTerms(*[c[i] for c in self._columns])
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and tuple(self) == tuple(other)
+
+    def __repr__(self) -> str:
+        return f"TermsByColumn({list(self)!r})"
+
+
 class ControlOutput(NamedTuple):
     """The result of one controller step.
 
     Attributes:
         wrench_body: tau = J^T tau_eta, six floats [X, Y, Z, K, M, N] (N, N m).
         axes: the axes the controller drove.
-        terms: one ``AxisTerms`` per axis of ``axes``, same order.
+        terms: one ``AxisTerms`` per axis of ``axes``, same order (a tuple, or ``TermsByColumn``).
         k_hat: the adaptive sign gain K_hat (eq. 28), N (0 without one).
         saturated: the allocation reported saturation last tick (or the law clamped itself).
     """
 
     wrench_body: Vec
     axes: AxisSet
-    terms: tuple[AxisTerms, ...]
+    terms: Sequence[AxisTerms]
     k_hat: float = 0.0
     saturated: bool = False
 
@@ -155,9 +184,10 @@ def delivered_heave_n(wrench_body: Sequence[float], roll_rad: float, pitch_rad: 
 
 def heave_output(terms: AxisTerms, meas: PoseMeasurement, k_hat: float = 0.0,
                  saturated: bool = False) -> ControlOutput:
-    """The output of a heave-only law: its terms, and its command as a body wrench."""
-    wrench = heave_wrench(terms.command, meas.eta[3], meas.eta[4])
-    return ControlOutput(wrench, HEAVE_ONLY, (terms,), k_hat, saturated)
+    """The output of a heave-only law: its terms, and its command as a body wrench (``heave_wrench``)."""
+    eta, f = meas.eta, terms.command
+    r0, r1, r2 = down_row(eta[3], eta[4])
+    return ControlOutput((r0 * f, r1 * f, r2 * f, 0.0, 0.0, 0.0), HEAVE_ONLY, (terms,), k_hat, saturated)
 
 
 class Controller(Protocol):

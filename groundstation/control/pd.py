@@ -24,6 +24,7 @@ tau_eta the earth-frame wrench (N, N m), tau the body wrench.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -111,12 +112,13 @@ class PdController:
 
     def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
         """Eq. 9 on the heave axis."""
-        if not meas.finite_on(self.axes):
+        z, w = meas.eta[2], meas.eta_dot[2]
+        if not (math.isfinite(z) and math.isfinite(w)):
             self.rejected += 1
             return self._last
-        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, meas.depth_m, meas.depth_rate_m_s, ref)
-        self._last = heave_output(AxisTerms(ff + p + d, ff, p, d, error=e, error_rate=e_dot), meas,
-                                  saturated=self._saturated)
+        ff, p, d, e, e_dot = pd_heave_terms(self.hp, self.pd_gains, z, w, ref)
+        self._last = heave_output(AxisTerms(ff + p + d, ff, p, d, 0.0, 0.0, 0.0, e, e_dot), meas, 0.0,
+                                  self._saturated)
         return self._last
 
     def notify_applied(self, applied_body: Vec, saturated: bool) -> None:

@@ -313,7 +313,7 @@ class PidController:
 
     __slots__ = ("pid_gains", "heave", "max_force_n", "rejected", "_last", "_prev_rate", "_reset_filters",
                  "_bumpless_n", "_vel_err", "_vel_der", "_vel_i", "_acc_meas", "_acc_err",
-                 "_acc_der", "_acc_i", "_limited", "_limit_dir", "_dt_s", "_alphas", "_attitude")
+                 "_acc_der", "_acc_i", "_limited", "_limit_dir", "_dt_s", "_alphas", "_meas")
 
     def __init__(self, gains: PidGains, heave: HeaveParams, max_force_n: float) -> None:
         if not (math.isfinite(max_force_n) and max_force_n > 0.0):
@@ -325,7 +325,7 @@ class PidController:
         self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
         self._dt_s = math.nan
         self._alphas: tuple[float, ...] = (1.0,) * 5
-        self._attitude = (0.0, 0.0)
+        self._meas = PoseMeasurement.heave(0.0, 0.0)
         self.reset(None, None)
 
     def reset(self, meas: PoseMeasurement | None, applied_body: Vec | None) -> None:
@@ -380,7 +380,7 @@ class PidController:
         terms = AxisTerms(command=out, feedforward=g.hover_force_n, p_term=p_n, d_term=d_n,
                           disturbance_term=i_n, disturbance_est=-i_n / self.heave.mass_kg,
                           error=z - zd, error_rate=w - wd)
-        self._attitude = (meas.eta[3], meas.eta[4])
+        self._meas = meas
         self._last = heave_output(terms, meas, saturated=self._limited)
         return self._last
 
@@ -436,7 +436,7 @@ class PidController:
         """
         if saturated and not self._limited:
             self._limited = True
-            self._limit_dir = math.copysign(1.0, delivered_heave_n(applied_body, *self._attitude))
+            self._limit_dir = math.copysign(1.0, delivered_heave_n(applied_body, self._meas.eta[3], self._meas.eta[4]))
 
     def gains(self) -> dict[str, Any]:
         """The gains (``PID_GAINS``) as plain floats; the output bound is the vehicle's, not a gain."""

@@ -230,7 +230,7 @@ class RpdController:
 
     name = "rpd"
     axes = HEAVE_ONLY
-    __slots__ = ("hp", "rpd_gains", "state", "rejected", "_last", "_saturated", "_attitude")
+    __slots__ = ("hp", "rpd_gains", "state", "rejected", "_last", "_saturated", "_meas")
 
     def __init__(self, hp: HeaveParams, gains: RpdGains) -> None:
         self.hp, self.rpd_gains = hp, gains
@@ -238,7 +238,7 @@ class RpdController:
         self.rejected = 0
         self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
         self._saturated = False
-        self._attitude = (0.0, 0.0)
+        self._meas = PoseMeasurement.heave(0.0, 0.0)
 
     def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
         """Restart observer and K_hat (bumpless to the heave force of ``applied_body`` if given)."""
@@ -249,18 +249,18 @@ class RpdController:
 
     def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
         """Eqs. 20-28 on the heave axis (observer advanced first, see the module docstring)."""
-        if not meas.finite_on(self.axes):
+        z, w = meas.eta[2], meas.eta_dot[2]
+        if not (math.isfinite(z) and math.isfinite(w)):
             self.rejected += 1
             return self._last
-        terms, self.state = rpd_heave_step(self.hp, self.rpd_gains, self.state, meas.depth_m,
-                                           meas.depth_rate_m_s, ref, dt_s)
-        self._attitude = (meas.eta[3], meas.eta[4])
+        terms, self.state = rpd_heave_step(self.hp, self.rpd_gains, self.state, z, w, ref, dt_s)
+        self._meas = meas
         self._last = heave_output(terms, meas, self.state.k_hat, self._saturated)
         return self._last
 
     def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
         """Feed the delivered heave force to the observer."""
-        applied_n = delivered_heave_n(applied_body, *self._attitude)
+        applied_n = delivered_heave_n(applied_body, self._meas.eta[3], self._meas.eta[4])
         if math.isfinite(applied_n):
             self.state = with_applied(self.state, applied_n)
         self._saturated = saturated

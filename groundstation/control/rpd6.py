@@ -23,7 +23,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from groundstation.control import schema, sm_eso
-from groundstation.control.interface import AxisTerms, ControlOutput, PoseMeasurement
+from groundstation.control.interface import ControlOutput, PoseMeasurement, TermsByColumn
 from groundstation.control.pd import PdGains6
 from groundstation.control.rpd import RPD_OWN_GAINS, RpdOptions
 from groundstation.control.sm_eso import EsoState, SmEsoGains, SmEsoGains6
@@ -82,11 +82,10 @@ class SixDofInfo(NamedTuple):
     error: Vec
     error_rate: Vec
 
-    def axis_terms(self, i: int) -> AxisTerms:
-        """The terms of axis ``i`` (eta order)."""
-        return AxisTerms(self.tau_eta[i], self.feedforward[i], self.p_term[i], self.d_term[i],
-                         self.disturbance_term[i], self.sign_term[i], self.d_hat[i], self.error[i],
-                         self.error_rate[i])
+    def terms_of(self, axes: tuple[int, ...]) -> TermsByColumn:
+        """The terms of the axes of eta indices ``axes`` (made per axis when read)."""
+        return TermsByColumn((self.tau_eta, self.feedforward, self.p_term, self.d_term, self.disturbance_term,
+                              self.sign_term, self.d_hat, self.error, self.error_rate), axes)
 
 
 class Rpd6State(NamedTuple):
@@ -249,7 +248,7 @@ class SixDofController:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
     """
 
-    __slots__ = ("name", "axes", "model", "rpd6_gains", "mask", "state", "last_info", "_hold", "_saturated")
+    __slots__ = ("name", "axes", "model", "rpd6_gains", "mask", "state", "last_info", "_hold", "_saturated", "_pick")
 
     def __init__(self, params: VehicleParams, gains: RpdGains6, axes: str | AxisSet = "all",
                  kind: ControllerKind = "rpd") -> None:
@@ -261,6 +260,7 @@ class SixDofController:
         self.axes = parse_axes(axes)
         self.model, self.rpd6_gains = model.prepare(params), gains
         self.mask = axis_mask(self.axes)
+        self._pick = tuple(AXES.index(a) for a in self.axes)
         self.state = rpd6_reset(gains)
         self.last_info: SixDofInfo | None = None
         self._hold: PoseReference | None = None
@@ -281,8 +281,7 @@ class SixDofController:
         tau, info, self.state = rpd6_step(self.model, self.rpd6_gains, self.state, meas.eta,
                                           meas.eta_dot, ref, self.mask, dt_s)
         self.last_info = info
-        terms = tuple(info.axis_terms(AXES.index(a)) for a in self.axes)
-        return ControlOutput(tau, self.axes, terms, info.k_hat, self._saturated)
+        return ControlOutput(tau, self.axes, info.terms_of(self._pick), info.k_hat, self._saturated)
 
     def notify_applied(self, applied_body: Sequence[float], saturated: bool = False) -> None:
         """The body wrench actually delivered this tick (after allocation)."""

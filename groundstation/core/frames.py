@@ -148,25 +148,18 @@ def attitude(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Attitude:
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6.
     """
-    check_pitch(pitch_rad)
+    if not abs(pitch_rad) < PITCH_LIMIT_RAD:
+        check_pitch(pitch_rad)
     cf, sf, ct, st = math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad)
     rot = _rotation_rows(cf, sf, ct, st, math.cos(yaw_rad), math.sin(yaw_rad))
     return Attitude(rot, _transform_rows(cf, sf, ct, st), sf, cf, st, ct)
 
 
-def _mat3(m: Rows3, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return (m00 * x0 + m01 * x1 + m02 * x2, m10 * x0 + m11 * x1 + m12 * x2, m20 * x0 + m21 * x1 + m22 * x2)
-
-
-def _mat3_t(m: Rows3, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return (m00 * x0 + m10 * x1 + m20 * x2, m01 * x0 + m11 * x1 + m21 * x2, m02 * x0 + m12 * x1 + m22 * x2)
-
-
 def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     """R x: a body 3-vector in NED."""
-    return _mat3(a.rot, x[0], x[1], x[2])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
+    x0, x1, x2 = x[0], x[1], x[2]
+    return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2, r20 * x0 + r21 * x1 + r22 * x2)
 
 
 def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
@@ -176,36 +169,49 @@ def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
     return (p + sq_cr * (st / ct), cf * q - sf * r, sq_cr / ct)
 
 
+# The four products below are written out (no helper calls): the 6-DOF controller makes
+# about ten of them per step, and at this size a call costs more than the arithmetic.
+
 def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
     x0, x1, x2, x3, x4, x5 = x
-    return (*_mat3(a.rot, x0, x1, x2), *_euler_rates(a.sf, a.cf, a.st, a.ct, x3, x4, x5))
+    sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
+    sq_cr = sf * x4 + cf * x5
+    return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2, r20 * x0 + r21 * x1 + r22 * x2,
+            x3 + sq_cr * (st / ct), cf * x4 - sf * x5, sq_cr / ct)
 
 
 def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J^T x = [R^T x_lin ; T^T x_ang]: the body wrench of an earth-frame wrench (tau = J^T tau_eta)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
+    (_, t01, t02), (_, t11, t12), (_, t21, t22) = a.t_mat  # T's first column is [1, 0, 0]
     x0, x1, x2, x3, x4, x5 = x
-    return (*_mat3_t(a.rot, x0, x1, x2), *_mat3_t(a.t_mat, x3, x4, x5))
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2,
+            x3, t01 * x3 + t11 * x4 + t21 * x5, t02 * x3 + t12 * x4 + t22 * x5)
 
 
 def j_inv_times(a: Attitude, x: Sequence[float]) -> Vec:
-    """J^-1 x = [R^T x_lin ; T^-1 x_ang] (closed form), six floats."""
+    """J^-1 x = [R^T x_lin ; T^-1 x_ang], T^-1 = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
+    sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
     x0, x1, x2, x3, x4, x5 = x
-    return (*_mat3_t(a.rot, x0, x1, x2), *t_inv_times(a, (x3, x4, x5)))
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2,
+            x3 - st * x5, cf * x4 + ct * sf * x5, ct * cf * x5 - sf * x4)
 
 
 def t_inv_times(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
-    """T^-1 x for three Euler rates: T^-1 = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]."""
-    sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
-    x0, x1, x2 = x
-    return (x0 - st * x2, cf * x1 + ct * sf * x2, ct * cf * x2 - sf * x1)
+    """T^-1 x for three Euler rates (the angular half of ``j_inv_times``)."""
+    return j_inv_times(a, (0.0, 0.0, 0.0, x[0], x[1], x[2]))[3:]  # type: ignore[return-value]
 
 
 def j_inv_t_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J^-T x = [R x_lin ; T^-T x_ang]: the earth-frame wrench of a body wrench."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
     sf, cf, st, ct = a.sf, a.cf, a.st, a.ct
     x0, x1, x2, x3, x4, x5 = x
-    return (*_mat3(a.rot, x0, x1, x2), x3, cf * x4 - sf * x5, ct * sf * x4 + ct * cf * x5 - st * x3)
+    return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2, r20 * x0 + r21 * x1 + r22 * x2,
+            x3, cf * x4 - sf * x5, ct * sf * x4 + ct * cf * x5 - st * x3)
 
 
 def t_dot_entries(a: Attitude, roll_rate: float, pitch_rate: float) -> Vec:

@@ -61,13 +61,8 @@ class PreparedModel:
     moments_wb: tuple[float, float, float, float]  # (W - B, xgW - xbB, ygW - ybB, zgW - zbB)
     diagonal: DiagonalKernel | None  # the diagonal-M fast path, or None
 
-    def times_mass(self, x: Sequence[float]) -> tuple[float, ...]:
-        """M x, six floats (diagonal M: six products)."""
-        return _times(self.mass_diag, self.mass_rows, x)
-
-    def solve_mass(self, x: Sequence[float]) -> tuple[float, ...]:
-        """M^-1 x, six floats (diagonal M: six products)."""
-        return _times(self.mass_inv_diag, self.mass_inv_rows, x)
+    times_mass: Callable[[Sequence[float]], tuple[float, ...]]  # M x, six floats (diagonal: six products)
+    solve_mass: Callable[[Sequence[float]], tuple[float, ...]]  # M^-1 x, six floats
 
     def damping_coefficients(self, nu: Sequence[float]) -> tuple[float, ...]:
         """The diagonal of D(nu) = D_lin + diag(|nu|) D_quad: lin_i + quad_i |nu_i| (N s/m, N m s/rad)."""
@@ -83,12 +78,20 @@ class PreparedModel:
         return gvect(self.moments_wb, sin_roll, cos_roll, sin_pitch, cos_pitch)
 
 
-def _times(diag: tuple[float, ...] | None, rows: Rows, x: Sequence[float]) -> tuple[float, ...]:
-    """A 6x6 matrix times x: six products when it is diagonal (``diag``), else the full rows."""
-    a, b, c, e, f, g = x
+def _product(diag: tuple[float, ...] | None, rows: Rows) -> Callable[[Sequence[float]], tuple[float, ...]]:
+    """``x -> A x`` for a 6x6 matrix A: six products when it is diagonal (``diag``), else its full rows."""
     if diag is not None:
-        return (diag[0] * a, diag[1] * b, diag[2] * c, diag[3] * e, diag[4] * f, diag[5] * g)
-    return tuple([r0 * a + r1 * b + r2 * c + r3 * e + r4 * f + r5 * g for r0, r1, r2, r3, r4, r5 in rows])
+        d0, d1, d2, d3, d4, d5 = diag
+
+        def diagonal(x: Sequence[float]) -> tuple[float, ...]:
+            a, b, c, e, f, g = x
+            return (d0 * a, d1 * b, d2 * c, d3 * e, d4 * f, d5 * g)
+        return diagonal
+
+    def full(x: Sequence[float]) -> tuple[float, ...]:
+        a, b, c, e, f, g = x
+        return tuple([r0 * a + r1 * b + r2 * c + r3 * e + r4 * f + r5 * g for r0, r1, r2, r3, r4, r5 in rows])
+    return full
 
 
 _CACHE: weakref.WeakKeyDictionary[VehicleParams, PreparedModel] = weakref.WeakKeyDictionary()
@@ -116,17 +119,21 @@ def prepare(p: VehicleParams) -> PreparedModel:
         diagonal = _is_diagonal(mass)
         mass_rows = tuple(tuple(row) for row in mass.tolist())
         mass_inv_rows = tuple(tuple(row) for row in mass_inv.tolist())
+        mass_diag = tuple(mass_rows[i][i] for i in range(6)) if diagonal else None
+        mass_inv_diag = tuple(mass_inv_rows[i][i] for i in range(6)) if diagonal else None
         cached = PreparedModel(
             mass=frozen_array(mass, (6, 6), "mass"),
             mass_rb=frozen_array(m_rb, (6, 6), "mass_rb"),
             mass_rows=mass_rows,
             mass_inv_rows=mass_inv_rows,
-            mass_diag=tuple(mass_rows[i][i] for i in range(6)) if diagonal else None,
-            mass_inv_diag=tuple(mass_inv_rows[i][i] for i in range(6)) if diagonal else None,
+            mass_diag=mass_diag,
+            mass_inv_diag=mass_inv_diag,
             damping_lin=tuple(p.linear_damping.tolist()),
             damping_quad=tuple(p.quadratic_damping.tolist()),
             moments_wb=_hydrostatic_moments(p),
             diagonal=_diagonal_kernel(p, mass) if diagonal else None,
+            times_mass=_product(mass_diag, mass_rows),
+            solve_mass=_product(mass_inv_diag, mass_inv_rows),
         )
         _CACHE[p] = cached
     return cached

@@ -135,7 +135,7 @@ def earth_terms(m: PreparedModel, eta: Sequence[float], eta_dot: Sequence[float]
     m_nu = m.times_mass(nu)
     b_ff, drift = _ff_and_drift(m, nu, nu_d, m.times_mass([x - y for x, y in zip(nu_a, q)]),
                                 model.coriolis_times(m_nu, nu_d), model.coriolis_times(m_nu, nu),
-                                m.restoring(att.sf, att.cf, att.st, att.ct))
+                                model.gvect(m.moments_wb, att.sf, att.cf, att.st, att.ct))
     disturbance = frames.j_inv_t_times(att, m.times_mass(frames.j_inv_times(att, d_hat)))
     return EarthEval(frames.j_inv_t_times(att, b_ff), disturbance, drift, jdot_nu, nu, att)
 
