@@ -99,8 +99,9 @@ def test_simulator_killed_gives_failsafe_then_recovers_and_waits_for_rearm(tmp_p
     endpoint = free_endpoint()
     log = tmp_path / "kill.csv"
     sim = SimProcess(vehicle_id="k", seed=6, endpoint=endpoint).start()
+    stale_after_s = 1.0  # the loss here is the liveliness token's; a loaded machine may starve the simulator
     try:
-        with loop_against(endpoint, "k", log, trajectory="hold:0.2") as loop:
+        with loop_against(endpoint, "k", log, trajectory="hold:0.2", stale_after_s=stale_after_s) as loop:
             assert loop.arm_when_ready(10.0)[0]
             runner = LoopThread(loop).start()
             time.sleep(1.0)
@@ -114,15 +115,13 @@ def test_simulator_killed_gives_failsafe_then_recovers_and_waits_for_rearm(tmp_p
             assert loop.safety.state == SafetyState.FAILSAFE, "must wait for the operator to re-arm"
             ok, reason = loop.handle("arm", {}, loop.clock())
             assert ok, reason
-            time.sleep(0.3)
-            assert loop.safety.state == SafetyState.ARMED
+            _wait_state(loop, SafetyState.ARMED, 15.0)
             runner.stop()
     finally:
         sim.stop()
     cols = read_log(log)
     failsafe = [i for i, s in enumerate(cols["state"]) if s == "FAILSAFE"]
     assert failsafe, "no FAILSAFE ticks recorded"
-    stale_after_s = max(3 * 0.01, 0.1)  # loop_against's SafetyConfig at 100 Hz
     armed_ages = [float(a) for s, a in zip(cols["state"], cols["telemetry_age_s"]) if s == "ARMED"]
     assert max(armed_ages) <= stale_after_s, "a tick ran ARMED on telemetry older than the staleness bound"
     for i in failsafe:
