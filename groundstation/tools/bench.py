@@ -67,26 +67,40 @@ def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
             ctrl.step(meas, ref, 0.01)
             times.append((time.perf_counter_ns() - t0) / 1e3)
         out[f"{name}_1dof"] = _percentiles(times)
-    six = make_six_dof_controller(params)
     meas6 = PoseMeasurement((0.1, -0.2, 0.3, 0.02, -0.03, 0.5), (0.01, 0.0, 0.02, 0.0, 0.01, -0.01))
-    times = []
-    for _ in range(n // 4):
-        t0 = time.perf_counter_ns()
-        six.step(meas6, None, 0.01)
-        times.append((time.perf_counter_ns() - t0) / 1e3)
-    out["rpd_6dof"] = _percentiles(times)
+    ref6 = PoseReference((0.12, -0.18, 0.31, 0.0, 0.0, 0.45), (0.01, 0.0, 0.01, 0.0, 0.0, 0.02))
+    for label, axes, six in (("rpd_z_6dof", "z", make_six_dof_controller(params, axes="z")),
+                             ("rpd_zyaw", "z,yaw", make("rpd", None, "z,yaw")),
+                             ("rpd_4dof", "z,roll,pitch,yaw", make("rpd", None, "z,roll,pitch,yaw")),
+                             ("rpd_6dof", "all", make("rpd", None, "all"))):
+        six.reset(meas6, None)
+        times = []
+        for _ in range(n // 4):
+            t0 = time.perf_counter_ns()
+            six.step(meas6, ref6, 0.01)
+            times.append((time.perf_counter_ns() - t0) / 1e3)
+        out[label] = _percentiles(times)
     return out
 
 
-def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str, float]:
-    """The real-time loop at ``rate_hz`` against a real-time simulator process over zenoh."""
+def step_ratios(steps: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Multi-axis RPD step p50 over the 1-axis ones of the same run: the heave law the loop runs for
+    ``--axes z`` (``rpd_1dof``), and the same six-axis path on z alone (``rpd_z_6dof``)."""
+    one, path = steps["rpd_1dof"]["p50"], steps["rpd_z_6dof"]["p50"]
+    return {"rpd_4dof_vs_1dof": steps["rpd_4dof"]["p50"] / one, "rpd_6dof_vs_1dof": steps["rpd_6dof"]["p50"] / one,
+            "rpd_4dof_vs_z_6dof": steps["rpd_4dof"]["p50"] / path,
+            "rpd_6dof_vs_z_6dof": steps["rpd_6dof"]["p50"] / path}
+
+
+def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z") -> dict[str, float]:
+    """The real-time loop at ``rate_hz`` on ``axes`` against a real-time simulator process over zenoh."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="bench", seed=1) as sim, open_session(connect=[sim.endpoint]) as session:
         link = ZenohLink("bench", session=session)
         try:
             cfg = LoopConfig(rate_hz=rate_hz, controller="rpd", controllers=names, trajectory="hold:0.3",
-                             vehicle_id="bench", spin_us=spin_us)
+                             vehicle_id="bench", spin_us=spin_us, axes=axes)
             loop = ControlLoop(link, params, make, cfg)
             ok, reason = loop.arm_when_ready(10.0)
             if not ok:
@@ -98,6 +112,21 @@ def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str
             link.close()
     return {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us, "max_late_us": s.max_late_us,
             "missed": s.missed, "ticks": s.ticks}
+
+
+def bench_loop_axes(seconds: float, rate_hz: float = 100.0) -> dict[str, Any]:
+    """Loop lateness at ``rate_hz`` with ``z,roll,pitch,yaw`` against ``z``, interleaved in the same run
+    (z, 4-axis, z, 4-axis; half the time each cell) so that a change of machine load hits both."""
+    cells: dict[str, list[dict[str, float]]] = {"z": [], "z,roll,pitch,yaw": []}
+    for _ in range(2):
+        for axes in cells:
+            cells[axes].append(bench_loop(rate_hz, seconds / 2.0, axes=axes))
+    out: dict[str, Any] = {a: {"p99_late_us": max(c["p99_late_us"] for c in runs),
+                               "p50_late_us": float(np.median([c["p50_late_us"] for c in runs])),
+                               "missed": sum(c["missed"] for c in runs), "ticks": sum(c["ticks"] for c in runs)}
+                           for a, runs in cells.items()}
+    out["p99_ratio"] = out["z,roll,pitch,yaw"]["p99_late_us"] / out["z"]["p99_late_us"]
+    return out
 
 
 def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
@@ -146,12 +175,16 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
     tuning = tune_process(realtime=True)
     result: dict[str, Any] = {"tuning": tuning, "step_us": bench_steps(5000 if quick else 20000)}
     print("tuning:", ",".join(tuning) or "none", flush=True)
-    print("step_us:", json.dumps(result["step_us"]), flush=True)
+    result["ratios"] = {"step": step_ratios(result["step_us"])}
+    print("step_us:", json.dumps(result["step_us"]), json.dumps(result["ratios"]["step"]), flush=True)
     result["loop"] = {}
     for rate, spin_us, label in ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"),
                                  (1000, 200.0, "1000_spin200us")):
         result["loop"][label] = bench_loop(float(rate), loop_seconds, spin_us)
         print(f"loop {label}:", json.dumps(result["loop"][label]), flush=True)
+    result["loop"]["axes"] = bench_loop_axes(loop_seconds)
+    result["ratios"]["loop_p99_4dof_vs_z"] = result["loop"]["axes"]["p99_ratio"]
+    print("loop axes:", json.dumps(result["loop"]["axes"]), flush=True)
     zen = bench_zenoh_latency(3.0 if quick else 10.0)
     result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
     try:

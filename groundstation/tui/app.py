@@ -28,9 +28,16 @@ from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
 from groundstation.tui.widgets.lineplot import LinePlot, Series
 from groundstation.tui.widgets.panels import ActuationPanel, HealthPanel, ObserverPanel, StatePanel
+from groundstation.tui.widgets.pose import PosePanel, unwrap_deg
 
 PAPER_TRAJECTORY = "paper"
 DEFAULT_CONTROLLERS = ("pd", "rpd")
+DEFAULT_AXIS_SETS = ("z", "z,yaw", "z,roll,pitch,yaw", "all")
+HEADING_STEP_DEG = 5.0
+PILOT_LEVEL = 0.5
+"""Stick deflection of one pilot key press (of 1)."""
+PILOT_TIMEOUT_S = 0.6
+"""Dead-man timeout of a key press: the loop zeroes the stick unless the key repeats within it."""
 
 
 class GroundStationApp(App[int]):
@@ -80,6 +87,9 @@ class GroundStationApp(App[int]):
                 yield LinePlot([Series("depth", "green3"), Series("ref", "gold1")], title="Depth",
                                unit="m", window_s=self.window_s, min_span=0.1, invert_y=True,
                                id="depth-plot")
+                yield LinePlot([Series("heading", "deep_sky_blue1"), Series("ref", "gold1")], title="Heading",
+                               unit="°", window_s=self.window_s, min_span=10.0, value_format="+.1f",
+                               id="heading-plot")
                 yield LinePlot([Series("error", "orange_red1")], title="Tracking error", unit="m",
                                window_s=self.window_s, min_span=0.01, zero_line=True,
                                id="error-plot")
@@ -87,6 +97,7 @@ class GroundStationApp(App[int]):
                 yield StatePanel(id="state")
                 yield ActuationPanel(id="actuation")
                 yield ObserverPanel(id="observer")
+                yield PosePanel(id="pose")
                 yield RichLog(max_lines=200, wrap=False, markup=False, id="events")
         yield HealthPanel(id="health")
         yield Static(f"[dim]ready — {keys.ARM_KEY} arms, {keys.ESTOP_KEY} is E-STOP, "
@@ -104,12 +115,15 @@ class GroundStationApp(App[int]):
         self.alarm_banner = self.query_one(AlarmBanner)
         self.depth_plot = self.query_one("#depth-plot", LinePlot)
         self.error_plot = self.query_one("#error-plot", LinePlot)
+        self.heading_plot = self.query_one("#heading-plot", LinePlot)
+        self._heading_deg = self._ref_heading_deg = float("nan")
         self.panels = [self.query_one(StatePanel), self.query_one(ActuationPanel),
-                       self.query_one(ObserverPanel), self.query_one(HealthPanel)]
+                       self.query_one(ObserverPanel), self.query_one(PosePanel), self.query_one(HealthPanel)]
         self.cmdline = self.query_one("#cmdline", Static)
         self.query_one("#state").border_title = "Safety"
         self.query_one("#actuation").border_title = "Thrusters"
         self.query_one("#observer").border_title = "Observer · RPD terms"
+        self.query_one("#pose").border_title = "Pose · axes · pilot"
         self.query_one("#health").border_title = "Health"
         self.events = self.query_one("#events", RichLog)
         self.events.border_title = "Events"
@@ -122,9 +136,9 @@ class GroundStationApp(App[int]):
         self._fit_footer(event.size.width)
 
     def _fit_footer(self, width: int) -> None:
-        """Keep every key visible: compact below 120 columns, palette key hidden below 100."""
+        """Keep every key visible: compact below 150 columns, palette key hidden below 100."""
         if self.footer is not None:
-            self.footer.compact = width < 120
+            self.footer.compact = width < 150
             self.footer.show_command_palette = width >= 100
 
     @work(thread=True, exclusive=True, group="connect")
@@ -191,6 +205,9 @@ class GroundStationApp(App[int]):
         if new.get("state") != old.get("state"):
             self._event(f"{new.get('state')}: {new.get('reason') or ''}",
                         "bold red3" if new.get("state") == "FAILSAFE" else "bold")
+        if old and new.get("axes") != old.get("axes"):
+            self._event(f"axes {','.join(old.get('axes') or [])} -> {','.join(new.get('axes') or [])}",
+                        "deep_sky_blue1")
         if old and new.get("controller") != old.get("controller"):
             self._event(f"controller {old.get('controller')} -> {new.get('controller')}", "deep_sky_blue1")
         if old and new.get("trajectory_running") != old.get("trajectory_running"):
@@ -208,6 +225,12 @@ class GroundStationApp(App[int]):
     def _plot(self, t_s: float, status: dict[str, Any]) -> None:
         self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
         self.error_plot.push(t_s, (_float(status.get("error_m")),))
+        pose, ref = status.get("pose") or {}, status.get("ref_pose") or {}
+        self._heading_deg = unwrap_deg(self._heading_deg, pose.get("yaw_rad"))  # the short way: no 360° jumps
+        controlled = "yaw" in (status.get("axes") or [])
+        self._ref_heading_deg = unwrap_deg(self._heading_deg if not math.isfinite(self._ref_heading_deg)
+                                           else self._ref_heading_deg, ref.get("yaw_rad")) if controlled else math.nan
+        self.heading_plot.push(t_s, (self._heading_deg, self._ref_heading_deg))
 
     def on_loop_presence(self, message: LoopPresence) -> None:
         self.lost_banner.note_presence(message.alive)
@@ -242,11 +265,12 @@ class GroundStationApp(App[int]):
         self._request_worker(list(steps))
 
     @work(thread=True, group="commands")
-    def _request_worker(self, steps: list[tuple[str, dict[str, Any]]]) -> None:
+    def _request_worker(self, steps: list[tuple[str, dict[str, Any]]], quiet: bool = False) -> None:
         for cmd, args in steps:
             client = self.client
             ok, reason = client.request(cmd, **args) if client else (False, "not connected yet")
-            self.post_message(CommandResult(cmd, ok, reason, dict(args)))
+            if not (quiet and ok):  # a repeating pilot key would flood the event log with its acks
+                self.post_message(CommandResult(cmd, ok, reason, dict(args)))
             if not ok:
                 return
 
@@ -299,6 +323,32 @@ class GroundStationApp(App[int]):
     def action_nudge_down(self) -> None:
         self.send("nudge", delta_m=self.nudge_step_m)
 
+    def action_heading_left(self) -> None:
+        """Heading set-point 5° to port (needs closed-loop yaw; the loop says why otherwise)."""
+        self.send("nudge", axis="yaw", delta_deg=-HEADING_STEP_DEG)
+
+    def action_heading_right(self) -> None:
+        self.send("nudge", axis="yaw", delta_deg=HEADING_STEP_DEG)
+
+    def action_cycle_axes(self) -> None:
+        """Switch to the next axis set the loop lists (bumpless; "all" needs a position fix)."""
+        status = self.status or {}
+        sets = list(status.get("axis_sets") or DEFAULT_AXIS_SETS)
+        active = ",".join(status.get("axes") or ["z"])
+        nxt = sets[(sets.index(active) + 1) % len(sets)] if active in sets else sets[0]
+        self.send("set_axes", axes=nxt)
+
+    def action_set_axes(self, axes: str) -> None:
+        self.send("set_axes", axes=axes)
+
+    def action_pilot(self, stick: str, sign: int) -> None:
+        """One pilot stick at ``PILOT_LEVEL`` while the key repeats (dead-man ``PILOT_TIMEOUT_S``)."""
+        self._request_worker([("pilot", {stick: PILOT_LEVEL * float(sign), "timeout_s": PILOT_TIMEOUT_S})],
+                             quiet=True)
+
+    def action_pilot_stop(self) -> None:
+        self.send("pilot")
+
     def action_ack_alarm(self) -> None:
         self.send("ack_alarm")
 
@@ -328,6 +378,9 @@ class GroundStationApp(App[int]):
         for name in (self.status or {}).get("controllers") or DEFAULT_CONTROLLERS:
             yield SystemCommand(f"Switch to {str(name).upper()}", "bumpless controller switch",
                                 _action_caller(self, f"set_controller({name!r})"))
+        for axes in (self.status or {}).get("axis_sets") or DEFAULT_AXIS_SETS:
+            yield SystemCommand(f"Axes {axes}", "closed-loop axes (bumpless; all needs a position fix)",
+                                _action_caller(self, f"set_axes({axes!r})"))
 
 
 def _action_caller(app: App[Any], action: str) -> Callable[[], Any]:

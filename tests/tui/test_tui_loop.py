@@ -183,3 +183,40 @@ async def test_killing_the_simulator_shows_failsafe_alarm_and_refused_arm_reason
         assert refused.reason in str(app.cmdline.content)
         assert "REFUSED" in str(app.cmdline.content)
         assert rig.fresh_status()["state"] == "FAILSAFE"
+
+
+@pytest.mark.asyncio
+async def test_axes_heading_nudges_and_pilot_keys_reach_the_loop_and_show_at_120x40(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint])
+    async with app.run_test(size=(120, 40)) as pilot:
+        await attached(pilot, app)
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="ARMED")
+        await pilot.press("h")  # hold the pose found
+        await until(pilot, loop_says(rig, lambda s: not s["trajectory_running"]), what="the hold")
+        await pilot.press("m")  # z -> z,yaw
+        await until(pilot, loop_says(rig, lambda s: s["axes"] == ["z", "yaw"]), what="axes z,yaw")
+        before = rig.fresh_status()["ref_pose"]["yaw_rad"]
+        await pilot.press("right", "right")  # two 5 deg heading nudges
+        await until(pilot, loop_says(rig, lambda s: abs(_deg_apart(s["ref_pose"]["yaw_rad"], before) - 10.0) < 0.01),
+                    what="the heading set-point 10 deg to starboard")
+        for _ in range(8):  # a held key: repeated presses inside the dead-man timeout
+            await pilot.press("w")
+            await pilot.pause(0.1)
+        await until(pilot, loop_says(rig, lambda s: s["pilot"]["X_n"] > 1.0), what="open-loop surge from the pilot")
+        await until(pilot, loop_says(rig, lambda s: s["pilot"]["X_n"] == 0.0), timeout_s=20.0,
+                    what="the dead-man timeout to centre the stick")
+        await pilot.press("m", "m")  # z,roll,pitch,yaw -> all: refused, no position fix in this scenario
+        await until(pilot, lambda: (r := last_result(app, "set_axes")) is not None and not r.ok,
+                    what="the refusal of axes all")
+        assert "position" in last_result(app, "set_axes").reason
+        seq = rig.fresh_status()["seq"]
+        await until(pilot, lambda: drawn_since(app, seq), what="panels drawn")
+        app.save_screenshot(filename="multi_axis_120x40.svg", path=str(SCREENSHOTS))
+        assert "hdg" in str(app.query_one("#pose").render()) and app.heading_plot.sample_count > 0
+
+
+def _deg_apart(a: float, b: float) -> float:
+    import math
+
+    return math.degrees((a - b + math.pi) % (2 * math.pi) - math.pi)

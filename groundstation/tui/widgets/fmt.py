@@ -34,3 +34,9 @@ def get(status: dict[str, Any] | None, *path: str) -> Any:
 def shorten_path(path: str, width: int) -> str:
     """Keep the end of a long path (the file name matters most)."""
     return path if len(path) <= width else "…" + path[-(width - 1):]
+
+
+def deg(value: Any, spec: str = "+6.1f") -> str:
+    """Degrees of an angle in rad (a dash when missing)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return num(math.degrees(value), spec, "°") if ok else DASH

@@ -15,7 +15,7 @@ from rich.text import Text
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.fmt import DASH, count, get, num, shorten_path
+from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
     "ARMED": "bold black on green3",
@@ -112,15 +112,19 @@ def _trajectory_line(status: dict[str, Any]) -> Text:
 
 
 class ActuationPanel(StatusPanel):
-    """Per-thruster command bars (-1..1) and the heave force."""
+    """Per-thruster command bars (-1..1), two thrusters a line, and the heave force."""
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         commands = [c for c in status.get("commands") or [] if isinstance(c, (int, float))]
         out = Text(no_wrap=True, overflow="crop")
+        half = max((width - 1) // 2, 12)
         for i, cmd in enumerate(commands):
             out.append(f"T{i + 1} ", style="grey62")
-            out.append_text(bar(float(cmd), max(width - 10, 4)))
-            out.append(f" {cmd:+.2f}\n")
+            out.append_text(bar(float(cmd), max(half - 9, 4)))
+            out.append(f"{cmd:+.2f}")
+            out.append(" " if i % 2 == 0 and i + 1 < len(commands) else "\n")
+        if len(commands) % 2:
+            out.append("\n")
         out.append("heave ", style="grey62")
         out.append(num(status.get("heave_force_n"), "+7.2f", "N"), style="bold")
         if status.get("saturated"):
@@ -167,7 +171,28 @@ class ObserverPanel(StatusPanel):
             out.append(f"{label} ", style="grey62")
             out.append(num(info.get(key), "+.2f"))
         out.append(" N", style="grey62")
+        out.append_text(axis_lines(status))
         return out
+
+
+ANGLES = ("roll", "pitch", "yaw")
+
+
+def axis_lines(status: dict[str, Any]) -> Text:
+    """One line per controlled axis besides depth: error and the observer's disturbance estimate."""
+    out = Text(no_wrap=True, overflow="crop")
+    info = status.get("axis") or {}
+    for name in ("x", "y", "roll", "pitch", "yaw"):
+        a = info.get(name)
+        if not isinstance(a, dict):
+            continue
+        angle = name in ANGLES
+        out.append(f"\n{name[:5]:<5} ", style="grey62")
+        out.append("err ", style="grey62")
+        out.append(deg(a.get("error"), "+5.1f") if angle else num(a.get("error"), "+.3f", "m"), style="bold")
+        out.append(" dist ", style="grey62")
+        out.append(num(a.get("disturbance"), "+.2f", "N·m" if angle else "N"), style="bold magenta")
+    return out
 
 
 class HealthPanel(StatusPanel):
