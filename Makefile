@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 
 MAVPROXY := $(VENV)/.mavproxy
 
-.PHONY: run test bench experiment clean
+.PHONY: run test bench experiment experiment-multi clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ bench: $(STAMP)
 
 experiment: $(STAMP)
 	$(BIN)/groundstation experiment --vehicle leonard --case nominal --case disturbed --controller pd --controller rpd --controller pid --seed 1 --out out/experiment
+
+# The multi-axis case (issue 11): the paper's depth profile with a turn to 90 deg and back, under the
+# paper's heave disturbance and a constant 1 N m yaw moment; per-axis RMSE and a figure per axis.
+experiment-multi: $(STAMP)
+	$(BIN)/groundstation experiment --vehicle leonard --case disturbed_yaw --axes z,yaw --trajectory "paper+heading:15=90,45=0" --controller pd --controller rpd --controller pid --seed 1 --out out/experiment-multi
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

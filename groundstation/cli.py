@@ -68,6 +68,11 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=None, help="shorten the profile to this many seconds")
     p.add_argument("--out", default="out/experiment")
+    p.add_argument("--axes", default="z", help="closed-loop axes (default z: the paper's Table I); e.g. z,yaw")
+    p.add_argument("--trajectory", default="paper",
+                   help="reference (default paper); e.g. paper+heading:15=90,45=0 for the multi-axis case")
+    p.add_argument("--turn-rate", type=float, default=10.0, metavar="DEG_S",
+                   help="peak yaw rate of the heading turns, deg/s (default 10)")
     p.add_argument("--transport", choices=("zenoh", "inproc"), default="zenoh",
                    help="zenoh: a sim-vehicle process per case, lockstep over zenoh (default); "
                         "inproc: the same simulator in this process, in simulated time (same results, faster)")

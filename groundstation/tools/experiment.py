@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 from collections.abc import Callable, Sequence
@@ -28,6 +29,8 @@ from groundstation.config.gains import controller_factory
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
+from groundstation.core.types import HEAVE_ONLY, parse_axes
+from groundstation.tools.axes_scoring import axis_metrics, axis_series, plot_axis
 from groundstation.tools.figures import RunSeries, plot_runs
 from groundstation.tools.report import armed_columns, metrics_of
 from groundstation.tools.transports import Run, open_case
@@ -95,12 +98,17 @@ def _setup_record(case: str, status: dict[str, Any]) -> dict[str, Any]:
 
 def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str], seed: int,
                    rate_hz: float, duration_s: float | None, out_dir: Path,
-                   transport: str = "zenoh") -> dict[str, Any]:
+                   transport: str = "zenoh", axes: str = "z", trajectory: str = "paper",
+                   turn_rate_deg_s: float = 10.0) -> dict[str, Any]:
     """Fly every (case, controller) pair; write results.json and the figures; return the results.
 
     ``transport``: "zenoh" (a ``sim-vehicle --lockstep`` process per case, the default) or
-    "inproc" (the same simulator in this process); the results are the same.
+    "inproc" (the same simulator in this process); the results are the same. With ``axes``
+    other than "z" (and a ``trajectory`` with a heading profile, say) every run also gets the
+    RMSE of each controlled axis (``axes_scoring``) and each case a figure per axis
+    (``<case>-<axis>.png``); a heave-only experiment writes exactly what it always did.
     """
+    axis_set = parse_axes(axes)
     params = load_vehicle(vehicle)
     make_controller, available = controller_factory(params, vehicle, None)
     for c in controllers:
@@ -119,15 +127,43 @@ def run_experiment(vehicle: str, cases: Sequence[str], controllers: Sequence[str
                 log = out_dir / f"{name}-{ctrl}.csv"
                 with sim.run(rate_hz, seed) as run:
                     flown = fly_one(run, params, make_controller, ctrl, available, rate_hz, duration, log,
-                                    f"{name}/{ctrl}", vid)
+                                    f"{name}/{ctrl}", vid, ",".join(axis_set), trajectory, turn_rate_deg_s)
                 metrics, series[ctrl] = score_log(log, rate_hz)
                 case_results[ctrl] = {**metrics, "ticks": flown["ticks"], "missed_ticks": flown["missed_ticks"],
                                       "log": log.name}
+                if axis_set != HEAVE_ONLY:
+                    case_results[ctrl]["axes"] = axis_metrics(log, axis_set)
             results["cases"][name] = case_results
             plot_runs(series, out_dir / f"{name}.png", f"{vehicle}, {name} case: depth, error, heave force")
-    results["gains"] = {c: make_controller(c, None).gains() for c in controllers}
+            if axis_set != HEAVE_ONLY:
+                _plot_axes(out_dir, name, vehicle, controllers, axis_set)
+    results["gains"] = {c: make_controller(c, None, axis_set).gains() for c in controllers}
+    if axis_set != HEAVE_ONLY:
+        results.update(axes=",".join(axis_set), trajectory=trajectory, turn_rate_deg_s=turn_rate_deg_s)
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, sort_keys=True))
     return results
+
+
+def _plot_axes(out_dir: Path, case: str, vehicle: str, controllers: Sequence[str], axes: tuple[str, ...]) -> None:
+    """A figure per controlled axis besides depth (depth has ``<case>.png``)."""
+    for a in axes:
+        if a != "z":
+            runs = {c: axis_series(out_dir / f"{case}-{c}.csv", a) for c in controllers}
+            plot_axis(runs, a, out_dir / f"{case}-{a}.png", f"{vehicle}, {case} case: {a}, error, command")
+
+
+def format_axes_table(results: dict[str, Any]) -> str:
+    """Per-axis RMSE of every controller (true pose; m for x, y, z, deg for the angles)."""
+    lines = [f"Per-axis RMSE (true pose), axes {results.get('axes')}, trajectory {results.get('trajectory')}"]
+    for case, runs in results["cases"].items():
+        ctrls = list(runs)
+        axes = list(next(iter(runs.values()))["axes"])
+        lines.append(f"{case:<14}" + "".join(f"{c.upper():>12}" for c in ctrls))
+        for a in axes:
+            scale, unit = (180.0 / math.pi, "deg") if a in ("roll", "pitch", "yaw") else (1.0, "m")
+            lines.append(f"  {a + ' [' + unit + ']':<12}" + "".join(
+                f"{runs[c]['axes'][a]['rmse'] * scale:>12.5f}" for c in ctrls))
+    return "\n".join(lines)
 
 
 def format_table(results: dict[str, Any]) -> str:
@@ -149,10 +185,14 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         results = run_experiment(args.vehicle, args.case or ["nominal", "disturbed"],
                                  args.controller or ["pd", "rpd"], args.seed, args.rate, args.duration,
-                                 Path(args.out), getattr(args, "transport", "zenoh"))
+                                 Path(args.out), getattr(args, "transport", "zenoh"),
+                                 getattr(args, "axes", "z"), getattr(args, "trajectory", "paper"),
+                                 getattr(args, "turn_rate", 10.0))
     except (ConfigError, ValueError, RuntimeError, subprocess.SubprocessError) as err:
         print(f"groundstation experiment: {err}", file=sys.stderr)
         return 2
     print(format_table(results))
+    if "axes" in results:
+        print(format_axes_table(results))
     print(f"results: {Path(args.out) / 'results.json'}")
     return 0

@@ -85,3 +85,23 @@ def test_report_refuses_a_file_that_is_not_a_log(tmp_path: Path, capsys: pytest.
     bad.write_text("a,b\n1,2\n")
     assert main(["report", str(bad)]) == 2
     assert "not an rpd-groundstation log" in capsys.readouterr().err
+
+
+def test_the_multi_axis_case_scores_every_axis_and_draws_a_figure_per_axis(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The paper's depth profile with a turn to 90 deg and back, under the heave disturbance and a yaw
+    moment (disturbed_yaw), shortened; in process (the same simulator as over zenoh)."""
+    argv = ["experiment", "--vehicle", "leonard", "--seed", "2", "--duration", "25", "--out", str(tmp_path),
+            "--transport", "inproc", "--case", "disturbed_yaw", "--controller", "pd", "--controller", "rpd",
+            "--axes", "z,yaw", "--trajectory", "paper+heading:5=90", "--turn-rate", "20"]
+    assert main(argv) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["axes"] == "z,yaw" and results["trajectory"] == "paper+heading:5=90"
+    runs = results["cases"]["disturbed_yaw"]
+    for c in ("pd", "rpd"):
+        assert set(runs[c]["axes"]) == {"z", "yaw"} and runs[c]["axes"]["z"]["rmse"] == runs[c]["rmse_z_m"]
+        assert "kp_yaw_nm_rad" in results["gains"][c]
+    assert runs["rpd"]["axes"]["yaw"]["rmse"] < runs["pd"]["axes"]["yaw"]["rmse"]  # the yaw moment
+    assert (tmp_path / "disturbed_yaw.png").stat().st_size > 0 and (tmp_path / "disturbed_yaw-yaw.png").stat().st_size > 0
+    printed = capsys.readouterr().out
+    assert "Per-axis RMSE" in printed and "yaw [deg]" in printed
