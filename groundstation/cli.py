@@ -26,7 +26,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default="rpd", help="pd | rpd | pid (default rpd)")
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one gain of the chosen controller (repeatable), e.g. --gain kp=80")
+                   help="override one gain of the chosen controller (repeatable), e.g. --gain kp_n_m=80")
     p.add_argument("--trajectory", default="paper", help="paper | hold:DEPTH | PATH.csv (default paper)")
     p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100, up to 1000)")
     p.add_argument("--arm", action="store_true", help="arm at start (waits for telemetry) and run the trajectory")
@@ -63,6 +63,9 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=None, help="shorten the profile to this many seconds")
     p.add_argument("--out", default="out/experiment")
+    p.add_argument("--transport", choices=("zenoh", "inproc"), default="zenoh",
+                   help="zenoh: a sim-vehicle process per case, lockstep over zenoh (default); "
+                        "inproc: the same simulator in this process, in simulated time (same results, faster)")
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
@@ -97,13 +100,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``groundstation`` console script."""
     args = build_parser().parse_args(argv)
     if args.command is None:
-        from groundstation.embedded import run_embedded
+        from groundstation.launch.embedded import run_embedded
 
         headless = True if args.headless else None
         return run_embedded(vehicle=args.vehicle, scenario=args.scenario, headless=headless,
                             duration_s=args.duration)
     if args.command == "run":
-        from groundstation.app import run_from_args
+        from groundstation.runtime.run import run_from_args
 
         return run_from_args(args)
     if args.command == "tui":
@@ -111,14 +114,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT])
     if args.command == "experiment":
-        from groundstation.experiment import run_from_args as run_experiment
+        from groundstation.tools.experiment import run_from_args as run_experiment
 
         return run_experiment(args)
     if args.command == "report":
-        from groundstation.report import run_from_args as run_report
+        from groundstation.tools.report import run_from_args as run_report
 
         return run_report(args)
-    from groundstation.bench import run_from_args as run_bench
+    from groundstation.tools.bench import run_from_args as run_bench
 
     return run_bench(args)
 

@@ -47,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from config.load import ConfigError, check_keys, require_number, require_string, require_vector
+from groundstation.core import frames
+from groundstation.config.load import ConfigError, check_keys, require_number, require_string, require_vector
 
 NEVER_S = math.inf
 _OPEN_END = 1.0e12
@@ -333,16 +334,6 @@ class WrenchSource:
 
 
 def earth_to_body(phi: float, theta: float, psi: float, wrench: Sequence[float]) -> tuple[float, ...]:
-    """An earth-frame (NED) wrench in body axes: R(Theta)^T applied to its force and its moment.
-
-    Fossen's Rzyx (``frames.rotation_matrix``, ``plant.kinematics``), unrolled on floats.
-    """
-    cphi, sphi = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
-    cpsi, spsi = math.cos(psi), math.sin(psi)
-    r00, r01, r02 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
-    r10, r11, r12 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
-    r20, r21, r22 = -sth, cth * sphi, cth * cphi
-    fx, fy, fz, mx, my, mz = wrench
-    return (r00 * fx + r10 * fy + r20 * fz, r01 * fx + r11 * fy + r21 * fz, r02 * fx + r12 * fy + r22 * fz,
-            r00 * mx + r10 * my + r20 * mz, r01 * mx + r11 * my + r21 * mz, r02 * mx + r12 * my + r22 * mz)
+    """An earth-frame (NED) wrench in body axes: R(Theta)^T applied to its force and its moment."""
+    rot = frames.rotation_rows(phi, theta, psi)
+    return (*frames.to_body(rot, wrench[:3]), *frames.to_body(rot, wrench[3:]))

@@ -41,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from config.load import (
+from groundstation.config.load import (
+    CONFIG_DIR,
     ConfigError,
     check_keys,
     read_toml,
@@ -55,7 +56,7 @@ from sim_vehicle.overrides import override_table, parse_assignment
 
 __all__ = ["Disturbance", "Scenario", "load_scenario", "parse_assignment", "read_scenario_table", "scenario_with"]
 
-SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "config" / "scenarios"
+SCENARIOS_DIR = CONFIG_DIR / "scenarios"
 GRAVITY_M_S2 = 9.80665
 
 

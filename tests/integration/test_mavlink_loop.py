@@ -32,14 +32,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.mavlink_link import MavlinkLink
-from groundstation.core.controllers import make_heave_controller
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.metrics import compute_metrics
-from groundstation.recorder import Recorder, read_log
-from groundstation.safety import SafetyConfig
-from groundstation.sim_process import SimProcess
+from groundstation.control.registry import make_controller
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.tools.metrics import compute_metrics
+from groundstation.runtime.recorder import Recorder, read_log
+from groundstation.runtime.safety import SafetyConfig
+from groundstation.launch.sim_process import SimProcess
 from sim_vehicle.mavlink_face import MavlinkFace
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
@@ -53,7 +53,7 @@ RATE_HZ = 100.0
 
 def factory(name: str, gains: Any) -> Any:
     """Controllers with the preset's default gains (the same for every case, as in the paper)."""
-    return make_heave_controller(name, PARAMS)
+    return make_controller(name, PARAMS)
 
 
 class TruthTap:
@@ -156,7 +156,9 @@ def test_rpd_beats_pd_when_disturbed_over_mavlink(results: dict[tuple[str, str, 
 def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> None:
     port = free_port(socket.SOCK_DGRAM)
     args = ["--mavlink", f"udpout:127.0.0.1:{port}"]
-    safety = SafetyConfig(stale_after_s=0.1)
+    # Real time on a possibly loaded machine: a 1 s staleness bound, so that a CPU-starved simulator
+    # is not taken for a lost one; the loss here is the vehicle's heartbeat (2.5 s), the test's subject.
+    safety = SafetyConfig(stale_after_s=1.0)
     cfg = LoopConfig(rate_hz=50.0, controller="pd", controllers=("pd", "rpd"), trajectory="hold:0.2",
                      vehicle_id="mavrt", safety=safety)
     sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()

@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from groundstation.core import frames, model
 from sim_vehicle.disturbances import GaussMarkov, gm_generator
 from sim_vehicle.plant import kinematics

@@ -13,7 +13,9 @@ Shape (design.md §10), medians and tails in microseconds:
   command computed from N, measured by the simulator, with the loop in
   lockstep so the figure is the pipeline's latency, not the scheduling phase;
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
-- ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc``.
+- ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
+  simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
+  ``inproc_loop`` (the loop on the simulator in this process, ``InProcessLink``).
 
 Speed is measured here, never asserted in tests.
 """
@@ -29,15 +31,15 @@ from typing import Any
 
 import numpy as np
 
-from config.load import load_vehicle
+from groundstation.config.load import load_vehicle
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
-from groundstation.controller_config import controller_factory
-from groundstation.core.controllers import HeaveMeasurement
-from groundstation.core.types import DepthReference
-from groundstation.loop import ControlLoop, LoopConfig
-from groundstation.sim_process import SimProcess, sim_admin
-from groundstation.timing import freeze_gc, tune_process
+from groundstation.config.gains import controller_factory
+from groundstation.control.interface import PoseMeasurement
+from groundstation.core.types import DepthReference, PoseReference
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.launch.sim_process import SimProcess, sim_admin
+from groundstation.runtime.timing import freeze_gc, tune_process
 
 BENCH_LOOP_S = 10.0
 
@@ -49,29 +51,28 @@ def _percentiles(samples_us: list[float]) -> dict[str, float]:
 
 def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
     """Per-step cost of the controllers on the leonard preset (perf_counter_ns per call)."""
-    from groundstation.core.controllers import make_six_dof_controller
+    from groundstation.control.rpd6 import make_six_dof_controller
 
     params = load_vehicle("leonard")
     make, _ = controller_factory(params, "leonard", None)
     out: dict[str, dict[str, float]] = {}
-    ref = DepthReference(0.3, 0.01, 0.0)
+    ref = PoseReference.heave(DepthReference(0.3, 0.01, 0.0))
     for name in ("pd", "rpd"):
         ctrl = make(name, None)
-        ctrl.reset(HeaveMeasurement(0.2, 0.0), None)
+        ctrl.reset(PoseMeasurement.heave(0.2, 0.0), None)
         times = []
         for k in range(n):
-            meas = HeaveMeasurement(0.2 + 1e-4 * (k % 7), 0.001 * (k % 5 - 2))
+            meas = PoseMeasurement.heave(0.2 + 1e-4 * (k % 7), 0.001 * (k % 5 - 2))
             t0 = time.perf_counter_ns()
             ctrl.step(meas, ref, 0.01)
             times.append((time.perf_counter_ns() - t0) / 1e3)
         out[f"{name}_1dof"] = _percentiles(times)
     six = make_six_dof_controller(params)
-    eta = np.array([0.1, -0.2, 0.3, 0.02, -0.03, 0.5])
-    eta_dot = np.array([0.01, 0.0, 0.02, 0.0, 0.01, -0.01])
+    meas6 = PoseMeasurement((0.1, -0.2, 0.3, 0.02, -0.03, 0.5), (0.01, 0.0, 0.02, 0.0, 0.01, -0.01))
     times = []
     for _ in range(n // 4):
         t0 = time.perf_counter_ns()
-        six.step(eta, eta_dot, None, 0.01)
+        six.step(meas6, None, 0.01)
         times.append((time.perf_counter_ns() - t0) / 1e3)
     out["rpd_6dof"] = _percentiles(times)
     return out
@@ -121,6 +122,25 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
             "rtf": seconds / wall}
 
 
+def bench_inproc_loop(seconds: float = 10.0) -> float:
+    """rtf of the control loop on the simulator in this process (``InProcessLink``, lockstep, RPD)."""
+    from sim_vehicle.inproc import InProcessLink
+    from sim_vehicle.scenario import load_scenario
+
+    params = load_vehicle("leonard")
+    make, names = controller_factory(params, "leonard", None)
+    link = InProcessLink(params, load_scenario("nominal"), seed=1)
+    cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="rpd", controllers=names, trajectory="paper",
+                     vehicle_id="bench")
+    loop = ControlLoop(link, params, make, cfg, truth_depth=link.truth_depth, clock=link.clock)
+    ok, reason = loop.arm_when_ready(10.0)
+    if not ok:
+        raise RuntimeError(f"bench in-process loop: could not arm: {reason}")
+    wall0 = time.perf_counter()
+    loop.run(loop.t_s + seconds)
+    return seconds / (time.perf_counter() - wall0)
+
+
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
     """Gather every figure; write ``bench.json``; return it."""
     tuning = tune_process(realtime=True)
@@ -135,7 +155,7 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
     zen = bench_zenoh_latency(3.0 if quick else 10.0)
     result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
     try:
-        from drivers.mavlink_bench import bench_mavlink_latency
+        from groundstation.tools.mavlink_bench import bench_mavlink_latency
 
         result["latency_us"]["mavlink_udp"] = bench_mavlink_latency(seconds=3.0 if quick else 10.0)
     except ImportError as err:
@@ -145,6 +165,7 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
 
     result["rtf"] = bench_rtf(quick=quick)
     result["rtf"]["lockstep_loop_zenoh"] = zen["rtf"]
+    result["rtf"]["inproc_loop"] = bench_inproc_loop(3.0 if quick else 10.0)
     print("rtf:", json.dumps(result["rtf"]), flush=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
