@@ -93,6 +93,62 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, FILE_KEY, f"cannot read: {exc}") from None
 
 
+def read_toml_extending(
+    path: Path,
+    resolve: Any,
+    concat_keys: tuple[str, ...] = (),
+    exclusive_groups: tuple[tuple[str, tuple[str, ...]], ...] = (),
+    _seen: tuple[Path, ...] = (),
+) -> dict[str, Any]:
+    """Read a TOML file whose optional ``extends = "NAME|PATH"`` names a base file read first.
+
+    The base is merged under the file: tables key by key, arrays and values
+    replaced, except the arrays of ``concat_keys`` (top level), which are
+    concatenated. ``exclusive_groups`` lists (table, keys) of which a file gives
+    at most one: when the file gives one, the base's others are dropped (e.g.
+    a vehicle overlay's ``net_buoyancy_n`` replaces the base's ``displaced_volume_m3``).
+
+    Args:
+        path: the file.
+        resolve: maps an ``extends`` value to a path (a preset name or a path);
+            a relative path is taken relative to the including file.
+
+    Raises:
+        ConfigError: unreadable file, bad ``extends`` value, or a circular chain.
+    """
+    raw = read_toml(path)
+    base = raw.get("extends")
+    if base is None:
+        return raw
+    if not isinstance(base, str) or not base.strip():
+        raise ConfigError(path, "extends", f"expected a preset name or path, got {base!r}")
+    base_path = Path(resolve(base))
+    if not base_path.is_absolute():
+        relative = path.parent / base_path
+        base_path = relative if relative.exists() or not base_path.exists() else base_path
+    if base_path.resolve() in _seen or base_path.resolve() == path.resolve():
+        raise ConfigError(path, "extends", f"circular extends through {base_path}")
+    base_doc = read_toml_extending(base_path, resolve, concat_keys, exclusive_groups, (*_seen, path.resolve()))
+    for table, keys in exclusive_groups:
+        if any(k in raw.get(table, {}) for k in keys) and isinstance(base_doc.get(table), dict):
+            base_doc[table] = {k: v for k, v in base_doc[table].items() if k not in keys}
+    merged = _merge_tables(base_doc, raw, concat_keys)
+    merged.pop("extends", None)
+    return merged
+
+
+def _merge_tables(base: dict[str, Any], over: dict[str, Any], concat_keys: tuple[str, ...]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if key in concat_keys and isinstance(value, list):
+            out[key] = [*base.get(key, []), *value]
+        elif isinstance(value, dict) and isinstance(base.get(key), dict):
+            out[key] = _merge_tables(base[key], value, ())
+        else:
+            out[key] = value
+    return out
+
+
 def check_keys(
     table: Mapping[str, Any],
     allowed: Iterable[str],
@@ -240,8 +296,13 @@ _VEHICLE_KEYS = (
 _BUOYANCY_KEYS = ("displaced_volume_m3", "buoyancy_n", "net_buoyancy_n")
 _HYDRO_KEYS = ("added_mass", "linear_damping", "quadratic_damping")
 _THRUSTER_MODEL_KEYS = ("description", "max_forward_n", "max_reverse_n", "deadband", "time_constant_s", "exponent")
-_TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation")
+_TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation", "identification")
 HEAVE_TOLERANCE = 1e-6
+
+
+def _vehicle_ref(name_or_path: str) -> Path:
+    """An ``extends`` value: a preset name, else a path (not checked here)."""
+    return VEHICLES_DIR / f"{name_or_path}.toml" if name_or_path in list_vehicles() else Path(name_or_path)
 
 
 def list_vehicles() -> list[str]:
@@ -263,11 +324,16 @@ def vehicle_path(name_or_path: str | Path) -> Path:
 def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     """Load and validate a vehicle: a preset name (see ``list_vehicles``) or a TOML path.
 
+    A file may start with ``extends = "PRESET|PATH"`` and give only what differs
+    (an overlay, as ``groundstation identify`` writes): see ``read_toml_extending``.
+    An ``[identification]`` table (provenance of identified numbers) is kept as
+    documentation and not interpreted.
+
     Raises:
         ConfigError: naming the file, the key and the reason.
     """
     path = vehicle_path(name_or_path)
-    doc = read_toml(path)
+    doc = read_toml_extending(path, _vehicle_ref, exclusive_groups=(("vehicle", _BUOYANCY_KEYS),))
     check_keys(doc, _TOP_KEYS, path, required=("vehicle", "hydrodynamics", "thruster_model", "thrusters"))
     vehicle = require_table(doc, "vehicle", path)
     hydro = require_table(doc, "hydrodynamics", path)

@@ -1,0 +1,132 @@
+"""Identification: excitation bounds, guard rails, the overlay preset and its loading."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from config.load import ConfigError, load_vehicle
+from groundstation.core.model import heave_params
+from groundstation.core.reference import waypoints
+from groundstation.tools.identify_excitation import ExcitationSpec, excitation_waypoints, write_excitation_csv
+from groundstation.tools.identify_fit import Estimate, Excitation, HeaveData, HeaveFit, IdentifyError, check_excitation
+from groundstation.tools.identify_preset import overlay_toml, overlay_values, write_overlay
+
+
+@pytest.mark.parametrize("spec", [ExcitationSpec(), ExcitationSpec(min_depth_m=1.0, max_depth_m=2.5, max_speed_m_s=0.5)])
+def test_excitation_stays_inside_its_depth_and_speed_bounds(spec: ExcitationSpec) -> None:
+    traj = waypoints(excitation_waypoints(spec))
+    t = np.arange(0.0, traj.duration_s, 0.01)
+    ref = [traj.sample(x) for x in t]
+    z = np.array([r.depth_m for r in ref])
+    w = np.array([r.depth_rate_m_s for r in ref])
+    after_descent = t > spec.descent_s
+    assert z[after_descent].min() >= spec.min_depth_m - 1e-9
+    assert z.max() <= spec.max_depth_m + 1e-9
+    assert np.abs(w).max() <= spec.max_speed_m_s * 1.0001
+    # several distinct top speeds (damping), and quick moves (mass)
+    assert np.abs(w).max() >= 0.95 * spec.max_speed_m_s
+    assert np.abs(np.array([r.depth_accel_m_s2 for r in ref])).max() > 0.5
+
+
+def test_excitation_csv_is_a_trajectory_the_run_command_reads(tmp_path: Path) -> None:
+    from groundstation.core.reference import parse_trajectory
+
+    path = tmp_path / "exc.csv"
+    duration = write_excitation_csv(str(path))
+    traj = parse_trajectory(str(path))
+    assert math.isclose(traj.duration_s, duration, rel_tol=1e-6)
+    assert traj.sample(duration).depth_m == pytest.approx(0.9, abs=1e-3)
+
+
+def test_bad_excitation_bounds_are_refused() -> None:
+    with pytest.raises(ValueError, match="depth range"):
+        ExcitationSpec(min_depth_m=1.0, max_depth_m=0.5).validate()
+    with pytest.raises(ValueError, match="max_speed"):
+        ExcitationSpec(max_speed_m_s=0.0).validate()
+
+
+def _hold_data(seconds: float = 60.0) -> HeaveData:
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, seconds, 0.01)
+    depth = 0.5 + rng.normal(0.0, 0.0015, t.size)
+    return HeaveData(t, depth, np.full(t.size, -3.0), 0.07)
+
+
+def test_a_steady_hold_is_refused_with_the_axis_and_the_reason() -> None:
+    with pytest.raises(IdentifyError, match="heave: the vehicle hardly moved"):
+        check_excitation(_hold_data())
+
+
+def test_a_short_run_is_refused() -> None:
+    with pytest.raises(IdentifyError, match="heave: .*need a run"):
+        check_excitation(_hold_data(0.5))
+
+
+def _fit(mass: float, lin: float, quad: float, nb: float, rel: float = 0.01) -> HeaveFit:
+    def est(name: str, v: float, unit: str) -> Estimate:
+        return Estimate(name, v, abs(v) * rel, unit, rel <= 0.1)
+
+    return HeaveFit(
+        estimates={"mass_kg": est("mass_kg", mass, "kg"), "linear_damping_n_s_m": est("linear_damping_n_s_m", lin, "N s/m"),
+                   "quadratic_damping_n_s2_m2": est("quadratic_damping_n_s2_m2", quad, "N s^2/m^2"),
+                   "net_buoyancy_n": est("net_buoyancy_n", nb, "N"), "delay_s": est("delay_s", 0.02, "s")},
+        excitation=Excitation(90.0, 0.8, 0.1, 0.35, 0.2), residual_rms_m=0.0017,
+        predicted_depth_m=np.zeros(3), initial={}, window_s=4.0)
+
+
+def test_the_overlay_loads_as_a_preset_with_the_identified_heave_model(tmp_path: Path) -> None:
+    base = load_vehicle("leonard")
+    path = write_overlay(tmp_path / "leonard-id.toml", overlay_toml(_fit(75.0, 60.0, 350.0, 5.5), "leonard", base, "run.csv"))
+    got = load_vehicle(path)
+    hp = heave_params(got)
+    assert (hp.mass_kg, hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2) == pytest.approx((75.0, 60.0, 350.0))
+    assert hp.restoring_n == pytest.approx(5.5)
+    # the other axes and the thrusters come from the base
+    assert np.allclose(got.added_mass[[0, 1, 3, 4, 5]], base.added_mass[[0, 1, 3, 4, 5]])
+    assert np.allclose(got.allocation, base.allocation)
+    assert got.name == "leonard-identified"
+    text = path.read_text()
+    assert 'source = "identified from run.csv on' in text and "95 % [" in text
+
+
+def test_untrusted_estimates_keep_the_base_value() -> None:
+    base = load_vehicle("leonard")
+    values = overlay_values(_fit(75.0, 60.0, 350.0, 5.5, rel=0.5), base)
+    assert values["mass_kg"] == pytest.approx(heave_params(base).mass_kg)
+    assert overlay_values(_fit(75.0, 60.0, 350.0, 5.5, rel=0.5), base, keep_untrusted=True)["mass_kg"] == 75.0
+
+
+def test_a_physically_impossible_preset_is_never_written() -> None:
+    base = load_vehicle("leonard")
+    with pytest.raises(IdentifyError, match="added mass would be negative"):
+        overlay_values(_fit(base.mass_kg - 1.0, 60.0, 350.0, 5.5), base)
+
+
+def test_extends_errors_name_the_file_and_key(tmp_path: Path) -> None:
+    loop_a, loop_b = tmp_path / "a.toml", tmp_path / "b.toml"
+    loop_a.write_text('extends = "b.toml"\n')
+    loop_b.write_text('extends = "a.toml"\n')
+    with pytest.raises(ConfigError, match=r"extends: circular"):
+        load_vehicle(loop_a)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("extends = 3\n")
+    with pytest.raises(ConfigError, match=r"bad.toml: extends: expected a preset name"):
+        load_vehicle(bad)
+    missing = tmp_path / "missing.toml"
+    missing.write_text('extends = "no-such-base.toml"\n')
+    with pytest.raises(ConfigError, match="no such file"):
+        load_vehicle(missing)
+
+
+def test_an_overlay_buoyancy_replaces_the_base_hydrostatics(tmp_path: Path) -> None:
+    # bluerov2_heavy gives displaced_volume_m3; an overlay's net_buoyancy_n must win, not conflict
+    over = tmp_path / "o.toml"
+    over.write_text('extends = "bluerov2_heavy"\n[vehicle]\nnet_buoyancy_n = 2.0\n')
+    got = load_vehicle(over)
+    assert got.buoyancy_n - got.weight_n == pytest.approx(2.0)
+    assert replace(got, buoyancy_n=0.0).mass_kg == load_vehicle("bluerov2_heavy").mass_kg
