@@ -1,0 +1,206 @@
+"""Anchors for the benchmarks: what this machine does with none of our code in the way.
+
+These machines are noisy and differ from one another, so a figure alone does
+not travel; its ratio to an anchor measured in the same run does (design.md
+§10). Each anchor does the same thing as the product with no work inside:
+
+- ``bare_loop``: the product's ``Ticker`` (absolute deadlines, the same OS
+  tuning) with an empty tick: the scheduler's own lateness and missed ticks;
+- ``zenoh_rtt``: a message to another Python process and back, with the
+  product's session settings (``drivers.zenoh_session``) and the product's
+  receive style (callback subscriber, then a ``threading.Event``);
+- ``udp_rtt``: a MAVLink message to another process over UDP with pymavlink
+  and back (MANUAL_CONTROL out, the echo's TIMESYNC back);
+- ``machine``: CPU model, cores, load average, Python and package versions.
+
+The echo ends of the two round trips run as ``python -m
+groundstation.tools.anchors zenoh-echo|udp-echo ...`` child processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import socket
+import subprocess
+import sys
+import threading
+import time
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+PACKAGES = ("numpy", "eclipse-zenoh", "pymavlink", "textual", "scipy", "matplotlib")
+
+
+def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
+    a = np.asarray(samples_s) * 1e6
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+            "n": int(a.size)}
+
+
+def bare_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str, float]:
+    """The product's ticker at ``rate_hz`` for ``seconds`` with an empty tick (lateness in us)."""
+    from groundstation.timing import LatenessStats, Ticker
+
+    stats = LatenessStats(window=max(4096, int(rate_hz * seconds)))
+    ticker = Ticker(1.0 / rate_hz, spin_s=spin_us * 1e-6)
+    end = ticker.start_s + seconds
+    while ticker.next_s < end:
+        _, late_us, missed = ticker.wait()
+        stats.add(late_us, missed)
+    return {"p50_late_us": stats.percentile(50), "p99_late_us": stats.percentile(99),
+            "max_late_us": stats.max_late_us, "missed": stats.missed, "ticks": stats.ticks}
+
+
+def free_port() -> int:
+    """A free TCP/UDP port on loopback (ephemeral, chosen by the OS)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _echo(kind: str, port: int) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation.tools.anchors", kind, str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = proc.stdout.readline() if proc.stdout else ""
+    if "ready" not in line:
+        proc.kill()
+        raise RuntimeError(f"anchor echo {kind} did not start: {line!r}")
+    return proc
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def zenoh_rtt(n: int = 2000, payload_bytes: int = 100) -> dict[str, float]:
+    """Round trip of ``n`` messages to a zenoh echo process, us (p50/p99/max)."""
+    from drivers.zenoh_session import open_session
+
+    port = free_port()
+    proc = _echo("zenoh-echo", port)
+    got = threading.Event()
+    try:
+        with open_session(connect=[f"tcp/127.0.0.1:{port}"]) as session:
+            sub = session.declare_subscriber("anchor/pong", lambda _s: got.set())
+            pub = session.declare_publisher("anchor/ping")
+            payload = bytes(payload_bytes)
+            rtts: list[float] = []
+            for i in range(n + 50):
+                got.clear()
+                t0 = time.perf_counter()
+                pub.put(payload)
+                if not got.wait(2.0):
+                    continue
+                if i >= 50:  # warm-up
+                    rtts.append(time.perf_counter() - t0)
+            sub.undeclare()
+    finally:
+        _stop(proc)
+    if not rtts:
+        raise RuntimeError("zenoh anchor: no round trip completed")
+    return _percentiles_us(rtts)
+
+
+def udp_rtt(n: int = 2000) -> dict[str, float]:
+    """Round trip of ``n`` MAVLink messages to a pymavlink echo process over UDP, us."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    port = free_port()
+    proc = _echo("udp-echo", port)
+    rtts: list[float] = []
+    try:
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=200, source_component=190,
+                                         dialect="ardupilotmega")
+        gcs.port.settimeout(2.0)
+        for i in range(n + 50):
+            t0 = time.perf_counter()
+            gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
+            msg = gcs.recv_match(type="TIMESYNC", blocking=True, timeout=2.0)
+            if msg is not None and i >= 50:
+                rtts.append(time.perf_counter() - t0)
+        gcs.close()
+    finally:
+        _stop(proc)
+    if not rtts:
+        raise RuntimeError("udp anchor: no round trip completed")
+    return _percentiles_us(rtts)
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict[str, Any]:
+    """What the figures were measured on."""
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "loadavg": list(os.getloadavg()),
+            "python": platform.python_version(), "platform": platform.platform(), "packages": versions}
+
+
+# --------------------------------------------------------------------------- echo ends (child processes)
+
+def _zenoh_echo(port: int) -> None:
+    from drivers.zenoh_session import open_session
+
+    with open_session(listen=[f"tcp/127.0.0.1:{port}"]) as session:
+        pub = session.declare_publisher("anchor/pong")
+        sub = session.declare_subscriber("anchor/ping", lambda s: pub.put(s.payload.to_bytes()))
+        print("ready", flush=True)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            sub.undeclare()
+
+
+def _udp_echo(port: int) -> None:
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    veh = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1,
+                                     dialect="ardupilotmega")
+    print("ready", flush=True)
+    while True:
+        msg = veh.recv_match(blocking=True, timeout=1.0)
+        if msg is not None and msg.get_type() == "MANUAL_CONTROL":
+            veh.mav.timesync_send(0, 0)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry of the echo child processes."""
+    ap = argparse.ArgumentParser(description="bench anchor echo ends")
+    ap.add_argument("kind", choices=("zenoh-echo", "udp-echo"))
+    ap.add_argument("port", type=int)
+    args = ap.parse_args(argv)
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
+    (_zenoh_echo if args.kind == "zenoh-echo" else _udp_echo)(args.port)
+
+
+if __name__ == "__main__":
+    main()
