@@ -15,7 +15,11 @@ from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="the control loop alone")
+    _run_options(sub.add_parser("run", help="the control loop alone"))
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """The options of ``run`` (``identify --fly`` takes them too)."""
     p.add_argument("--vehicle", default="leonard", help="preset name or PATH.toml (default leonard)")
     p.add_argument("--id", default="rov1", help="vehicle id, zenoh namespace auv/<id>/ (default rov1)")
     p.add_argument("--link", default="zenoh", help="zenoh | mavlink:URL (e.g. mavlink:udpin:0.0.0.0:14550)")
@@ -45,6 +49,21 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--signing-key", default=None,
                    help="MAVLink only: file holding the 32-byte signing key (or env RPD_MAVLINK_KEY)")
     p.add_argument("--tlog", default=None, help="MAVLink only: .tlog path (default beside the log)")
+
+
+def _add_identify(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("identify", help="fly an excitation and/or fit the heave model from a run; write a preset")
+    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log (CSV) to fit")
+    p.add_argument("--fly", action="store_true", help="arm and fly the excitation under PD first (run options apply)")
+    p.add_argument("--no-fit", action="store_true", help="with --fly: only fly and record")
+    p.add_argument("--out", default=None, help="preset overlay to write (default LOG.identified.toml)")
+    p.add_argument("--keep-untrusted", action="store_true", help="write estimates with too-wide intervals too")
+    p.add_argument("--min-depth", type=float, default=0.5, help="excitation: shallowest depth, m (default 0.5)")
+    p.add_argument("--max-depth", type=float, default=1.3, help="excitation: deepest depth, m (default 1.3)")
+    p.add_argument("--max-speed", type=float, default=0.35, help="excitation: fastest depth rate, m/s (default 0.35)")
+    p.add_argument("--fit-min-depth", type=float, default=0.3,
+                   help="fit: ignore samples shallower than this, m (hull breaching; default 0.3)")
+    _run_options(p)
 
 
 def _add_tui(sub: argparse._SubParsersAction) -> None:
@@ -91,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--headless", action="store_true", help="embedded default: no TUI, print status lines")
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
-    for add in (_add_run, _add_tui, _add_experiment, _add_report, _add_bench):
+    for add in (_add_run, _add_tui, _add_experiment, _add_report, _add_bench, _add_identify):
         add(sub)
     return parser
 
@@ -117,6 +136,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.experiment import run_from_args as run_experiment
 
         return run_experiment(args)
+    if args.command == "identify":
+        from groundstation.app import run_from_args as run_loop
+        from groundstation.tools.identify import run_from_args as run_identify
+
+        return run_identify(args, run_loop)
     if args.command == "report":
         from groundstation.tools.report import run_from_args as run_report
 

@@ -280,56 +280,104 @@ def _delayed(z: FloatArray, delay_steps: float) -> FloatArray:
     return z[:, k0] * (1.0 - frac) + z[:, k1] * frac
 
 
-def fit_heave(data: HeaveData, window_s: float = 4.0, fit_delay: bool = True, min_depth_m: float = 0.3) -> HeaveFit:
+@dataclass(frozen=True)
+class _Problem:
+    """The output-error problem over a set of windows."""
+
+    force: FloatArray
+    depth: FloatArray
+    windows: list[tuple[int, int]]
+    inits: FloatArray
+    start: FloatArray
+    dt_s: float
+    fit_delay: bool
+
+    @property
+    def n_glob(self) -> int:
+        return 5 if self.fit_delay else 4
+
+    def subset(self, keep: list[int]) -> "_Problem":
+        return _Problem(self.force, self.depth, [self.windows[i] for i in keep], self.inits[keep], self.start,
+                        self.dt_s, self.fit_delay)
+
+
+def _solve(pb: _Problem, start: FloatArray | None = None) -> tuple[object, NDArray[np.bool_]]:
+    """Least squares over the windows of ``pb``; returns (scipy result, residual mask)."""
+    n_w, n_glob, dt = len(pb.windows), pb.n_glob, pb.dt_s
+    length = max(e - s for s, e in pb.windows)
+    mask = np.zeros((n_w, length), dtype=bool)
+    measured = np.zeros((n_w, length))
+    for i, (s, e) in enumerate(pb.windows):
+        mask[i, : e - s] = True
+        measured[i, : e - s] = pb.depth[s:e]
+    glob = pb.start if start is None else start
+
+    def residuals(x: FloatArray) -> FloatArray:
+        delay = x[4] if pb.fit_delay else 0.0
+        z = _simulate_windows(x[:4], x[n_glob:].reshape(n_w, 2), pb.force, pb.windows, dt, length)
+        return (measured - _delayed(z, delay / dt))[mask]
+
+    lower = np.concatenate([[1e-3, 0.0, 0.0, -np.inf, 0.0][:n_glob], np.full(2 * n_w, -np.inf)])
+    upper = np.concatenate([[np.inf, np.inf, np.inf, np.inf, 0.3][:n_glob], np.full(2 * n_w, np.inf)])
+    x0 = np.clip(np.concatenate([glob[:n_glob], pb.inits.ravel()]), lower + 1e-9, upper - 1e-9)
+    scale = np.concatenate([np.abs(pb.start[:n_glob]) + [1.0, 1.0, 1.0, 1.0, 0.01][:n_glob],
+                            np.full(2 * n_w, 0.1)])
+    sol = least_squares(residuals, x0, jac_sparsity=_sparsity(mask, n_glob), bounds=(lower, upper),
+                        x_scale=scale, method="trf", xtol=1e-10, ftol=1e-10, max_nfev=200)
+    if not sol.success and sol.status <= 0:
+        raise IdentifyError("heave", f"the fit did not converge: {sol.message}")
+    return sol, mask
+
+
+def _jackknife_stderr(pb: _Problem, full: FloatArray, groups: int) -> FloatArray:
+    """Grouped delete-one jackknife over interleaved windows (window i in group i mod G).
+
+    Captures what the residual-based errors miss: how much the estimate moves
+    with the data it rests on, unmodelled effects included.
+    """
+    n_w = len(pb.windows)
+    estimates = []
+    for g in range(groups):
+        keep = [i for i in range(n_w) if i % groups != g]
+        sol, _ = _solve(pb.subset(keep), full)
+        estimates.append(np.asarray(sol.x[: pb.n_glob]))  # type: ignore[attr-defined]
+    est = np.array(estimates)
+    return np.sqrt((groups - 1) / groups * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
+
+
+def fit_heave(data: HeaveData, window_s: float = 4.0, fit_delay: bool = True, min_depth_m: float = 0.3,
+              jackknife_groups: int = 5) -> HeaveFit:
     """Fit (m_z, d_lin, d_quad, B - W[, delay]) to a run; see the module docstring.
+
+    The standard error of each parameter is the larger of the residual-based
+    one (``_stderr``) and the grouped jackknife's (``_jackknife_stderr``).
 
     Raises:
         IdentifyError: when ``check_excitation`` refuses the run or the fit fails.
     """
     excitation = check_excitation(data)
     dt = data.dt_s
-    n = len(data.t_s)
     initial = equation_error_fit(data)
     force = lagged_force(data)
     per_window = max(20, int(round(window_s / dt)))
-    windows = _windows(np.asarray(data.depth_m, dtype=float), per_window, min_depth_m)
-    if len(windows) < 5:
-        raise IdentifyError("heave", f"only {len(windows)} windows of {window_s:g} s deeper than {min_depth_m:g} m; "
-                                     f"fly deeper or longer")
-    length = max(e - s for s, e in windows)
+    depth = np.asarray(data.depth_m, dtype=float)
+    windows = _windows(depth, per_window, min_depth_m)
+    if len(windows) < 2 * jackknife_groups:
+        raise IdentifyError("heave", f"only {len(windows)} windows of {window_s:g} s deeper than {min_depth_m:g} m "
+                                     f"(need {2 * jackknife_groups}); fly deeper or longer")
     z_s, w_s, _ = smoothed_states(data)
-    n_w = len(windows)
-    mask = np.zeros((n_w, length), dtype=bool)
-    measured = np.zeros((n_w, length))
-    for i, (s, e) in enumerate(windows):
-        mask[i, : e - s] = True
-        measured[i, : e - s] = data.depth_m[s:e]
+    firsts = [s for s, _ in windows]
     start = np.array([max(initial["mass_kg"], 1e-3), max(initial["linear_damping_n_s_m"], 0.0),
                       max(initial["quadratic_damping_n_s2_m2"], 0.0), initial["net_buoyancy_n"], 0.01])
-    inits0 = np.column_stack([z_s[[s for s, _ in windows]], w_s[[s for s, _ in windows]]])
-    n_glob = 5 if fit_delay else 4
-    x0 = np.concatenate([start[:n_glob], inits0.ravel()])
-
-    def residuals(x: FloatArray) -> FloatArray:
-        theta, delay = x[:4], (x[4] if fit_delay else 0.0)
-        inits = x[n_glob:].reshape(n_w, 2)
-        z = _delayed(_simulate_windows(theta, inits, force, windows, dt, length), delay / dt)
-        return (measured - z)[mask]
-
-    sparsity = _sparsity(mask, n_glob)
-    lower = np.concatenate([[1e-3, 0.0, 0.0, -np.inf, 0.0][:n_glob], np.full(2 * n_w, -np.inf)])
-    upper = np.concatenate([[np.inf, np.inf, np.inf, np.inf, 0.3][:n_glob], np.full(2 * n_w, np.inf)])
-    x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-    scale = np.concatenate([np.abs(start[:n_glob]) + [1.0, 1.0, 1.0, 1.0, 0.01][:n_glob], np.full(2 * n_w, 0.1)])
-    sol = least_squares(residuals, x0, jac_sparsity=sparsity, bounds=(lower, upper), x_scale=scale,
-                        method="trf", xtol=1e-10, ftol=1e-10, max_nfev=200)
-    if not sol.success and sol.status <= 0:
-        raise IdentifyError("heave", f"the fit did not converge: {sol.message}")
-    stderr = _stderr(sol, n_glob, mask)
+    pb = _Problem(force, depth, windows, np.column_stack([z_s[firsts], w_s[firsts]]), start, dt, fit_delay)
+    sol, mask = _solve(pb)
+    x = np.asarray(sol.x)  # type: ignore[attr-defined]
+    stderr = np.maximum(_stderr(sol, pb.n_glob, mask), _jackknife_stderr(pb, x, jackknife_groups))
     names = HEAVE_PARAMETERS + (("delay_s",) if fit_delay else ())
-    estimates = {name: _estimate(name, float(sol.x[i]), float(stderr[i])) for i, name in enumerate(names)}
-    predicted = _predicted(sol.x, n_glob, fit_delay, force, windows, dt, length, n)
-    res = data.depth_m - predicted
+    estimates = {name: _estimate(name, float(x[i]), float(stderr[i])) for i, name in enumerate(names)}
+    length = max(e - s for s, e in windows)
+    predicted = _predicted(x, pb.n_glob, fit_delay, force, windows, dt, length, len(depth))
+    res = depth - predicted
     return HeaveFit(estimates=estimates, excitation=excitation, residual_rms_m=float(np.sqrt(np.nanmean(res ** 2))),
                     predicted_depth_m=predicted, initial=initial, window_s=window_s)
 
@@ -348,14 +396,29 @@ def _sparsity(mask: NDArray[np.bool_], n_glob: int) -> lil_matrix:
 
 
 def _stderr(sol: object, n_glob: int, mask: NDArray[np.bool_]) -> FloatArray:
-    """Gauss-Newton standard errors of the global parameters, inflated for correlated residuals."""
+    """Cluster-robust (sandwich) standard errors of the global parameters, windows as clusters.
+
+    Residuals within a window are correlated (repeated sensor samples,
+    unmodelled thruster effects); the sandwich (J'J)^-1 (sum_w J_w' r_w r_w' J_w) (J'J)^-1
+    allows for that, where the plain Gauss-Newton covariance would be too narrow.
+    The larger of the two is used.
+    """
     jac = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)  # type: ignore[attr-defined]
     res = np.asarray(sol.fun)  # type: ignore[attr-defined]
     dof = max(1, len(res) - jac.shape[1])
-    sigma2 = float(res @ res) / dof
+    bread = np.linalg.pinv(jac.T @ jac)
     rho = _lag1_autocorrelation(res, mask)
-    cov = np.linalg.pinv(jac.T @ jac) * sigma2 * (1.0 + rho) / (1.0 - rho)
-    return np.sqrt(np.clip(np.diag(cov)[:n_glob], 0.0, None))
+    plain = bread * float(res @ res) / dof * (1.0 + rho) / (1.0 - rho)
+    meat = np.zeros_like(bread)
+    row = 0
+    for count in mask.sum(axis=1):
+        g = jac[row:row + count].T @ res[row:row + count]
+        meat += np.outer(g, g)
+        row += count
+    n_w = mask.shape[0]
+    sandwich = bread @ meat @ bread * n_w / max(1, n_w - 1)
+    var = np.maximum(np.diag(plain), np.diag(sandwich))[:n_glob]
+    return np.sqrt(np.clip(var, 0.0, None))
 
 
 def _lag1_autocorrelation(res: FloatArray, mask: NDArray[np.bool_]) -> float:
