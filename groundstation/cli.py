@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return run_experiment(args)
     if args.command == "identify":
-        from groundstation.app import run_from_args as run_loop
+        from groundstation.runtime.run import run_from_args as run_loop
         from groundstation.tools.identify import run_from_args as run_identify
 
         return run_identify(args, run_loop)

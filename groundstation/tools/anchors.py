@@ -43,7 +43,7 @@ def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
 
 def bare_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str, float]:
     """The product's ticker at ``rate_hz`` for ``seconds`` with an empty tick (lateness in us)."""
-    from groundstation.timing import LatenessStats, Ticker
+    from groundstation.runtime.timing import LatenessStats, Ticker
 
     stats = LatenessStats(window=max(4096, int(rate_hz * seconds)))
     ticker = Ticker(1.0 / rate_hz, spin_s=spin_us * 1e-6)

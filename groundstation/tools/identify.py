@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from config.load import ConfigError, load_vehicle
+from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.params import VehicleParams
-from groundstation.recorder import read_log
+from groundstation.runtime.recorder import read_log
 from groundstation.tools.identify_excitation import ExcitationSpec, write_excitation_csv
 from groundstation.tools.identify_fit import HeaveData, HeaveFit, IdentifyError, fit_heave
 from groundstation.tools.identify_preset import overlay_toml, write_overlay

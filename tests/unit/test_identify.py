@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from config.load import ConfigError, load_vehicle
+from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.model import heave_params
-from groundstation.core.reference import waypoints
+from groundstation.control.reference import waypoints
 from groundstation.tools.identify_excitation import ExcitationSpec, excitation_waypoints, write_excitation_csv
 from groundstation.tools.identify_fit import Estimate, Excitation, HeaveData, HeaveFit, IdentifyError, check_excitation
 from groundstation.tools.identify_preset import overlay_toml, overlay_values, write_overlay
@@ -34,7 +34,7 @@ def test_excitation_stays_inside_its_depth_and_speed_bounds(spec: ExcitationSpec
 
 
 def test_excitation_csv_is_a_trajectory_the_run_command_reads(tmp_path: Path) -> None:
-    from groundstation.core.reference import parse_trajectory
+    from groundstation.control.reference import parse_trajectory
 
     path = tmp_path / "exc.csv"
     duration = write_excitation_csv(str(path))

@@ -1,0 +1,125 @@
+"""`groundstation identify` end to end: fly the excitation against the shipped simulator, fit, load the preset.
+
+The simulator runs a plant that differs from the leonard preset (heave damping
++30 %, net buoyancy +3 N, added mass +15 %); the fit must recover the
+simulator's true heave model, and the identified preset must fly better than
+the base preset on that plant.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drivers.ports import free_endpoint
+from groundstation.config.load import load_vehicle
+from groundstation.core.model import heave_params
+from groundstation.launch.sim_process import SimProcess
+from groundstation.runtime.recorder import read_log
+from sim_vehicle.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+MISMATCH = """\
+name = "identify_mismatch"
+description = "identification test: heave damping +30 %, net buoyancy +3 N, added mass +15 % over the preset"
+extends = "nominal"
+[mismatch]
+mass_scale = 1.0
+added_mass_scale = 1.15
+damping_scale = [1.1, 1.1, 1.3, 1.1, 1.1, 1.1]
+net_buoyancy_delta_n = 3.0
+thrust_scale = 1.0
+"""
+
+
+def _groundstation(*args: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "groundstation.cli", *args], capture_output=True, text=True,
+                          timeout=timeout_s)
+
+
+def _fly(sim: SimProcess, vid: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return _groundstation(*args, "--id", vid, "--connect", sim.endpoint, "--listen", free_endpoint(), "--lockstep")
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One excitation flight and its fit, shared by the tests of this module."""
+    tmp = tmp_path_factory.mktemp("identify")
+    scenario = tmp / "mismatch.toml"
+    scenario.write_text(MISMATCH)
+    log = tmp / "fly.csv"
+    with SimProcess(vehicle="leonard", scenario=str(scenario), vehicle_id="idt", seed=1, lockstep=True) as sim:
+        done = _fly(sim, "idt", "identify", "--fly", "--vehicle", "leonard", "--log", str(log))
+        hold_log = tmp / "hold.csv"
+        hold = _fly(sim, "idt", "run", "--vehicle", "leonard", "--controller", "pd", "--trajectory", "hold:0.6",
+                    "--arm", "--duration", "40", "--log", str(hold_log))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert hold.returncode == 0, hold.stdout + hold.stderr
+    print(done.stdout)
+    return {"scenario": scenario, "log": log, "overlay": tmp / "fly.identified.toml", "hold": hold_log, "tmp": tmp}
+
+
+def test_fly_then_fit_recovers_the_true_heave_model_with_intervals_that_hold_it(flown: dict[str, Path]) -> None:
+    truth = heave_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))
+    fitted = load_vehicle(flown["overlay"])
+    got = heave_params(fitted)
+    assert got.mass_kg == pytest.approx(truth.mass_kg, rel=0.10)
+    assert got.linear_damping_n_s_m == pytest.approx(truth.linear_damping_n_s_m, rel=0.10)
+    assert got.quadratic_damping_n_s2_m2 == pytest.approx(truth.quadratic_damping_n_s2_m2, rel=0.10)
+    assert got.restoring_n == pytest.approx(truth.restoring_n, abs=0.3)
+    import tomllib
+
+    ident = tomllib.loads(flown["overlay"].read_text())["identification"]
+    expected = {"mass_kg": truth.mass_kg, "linear_damping_n_s_m": truth.linear_damping_n_s_m,
+                "quadratic_damping_n_s2_m2": truth.quadratic_damping_n_s2_m2, "net_buoyancy_n": truth.restoring_n}
+    for name, value in expected.items():
+        lo, hi = ident[name]["ci95"]
+        assert lo <= value <= hi, (name, value, ident[name])
+    assert ident["source"].startswith("identified from ")
+    assert flown["overlay"].with_suffix(".png").stat().st_size > 10_000
+
+
+def test_a_steady_hold_is_refused_with_the_reason(flown: dict[str, Path]) -> None:
+    res = _groundstation("identify", str(flown["hold"]), "--vehicle", "leonard", "--out", str(flown["tmp"] / "h.toml"))
+    assert res.returncode == 2
+    assert "heave: the vehicle hardly moved" in res.stderr
+    assert not (flown["tmp"] / "h.toml").exists()
+
+
+def test_a_log_of_another_vehicle_or_a_corrupt_file_gets_a_clear_error(flown: dict[str, Path]) -> None:
+    res = _groundstation("identify", str(flown["log"]), "--vehicle", "bluerov2_heavy")
+    assert res.returncode == 2 and "recorded with 6 thrusters, but bluerov2_heavy has 8" in res.stderr
+    corrupt = flown["tmp"] / "corrupt.csv"
+    corrupt.write_bytes(b"\x00\xffnot a log\n1,2,3\n")
+    res = _groundstation("identify", str(corrupt), "--vehicle", "leonard")
+    assert res.returncode == 2 and str(corrupt) in res.stderr and "Traceback" not in res.stderr
+
+
+def _rmse_paper(sim: SimProcess, vid: str, vehicle: str, controller: str, log: Path) -> float:
+    res = _fly(sim, vid, "run", "--vehicle", vehicle, "--controller", controller, "--trajectory", "paper",
+               "--arm", "--duration", "70", "--log", str(log))
+    assert res.returncode == 0, res.stdout + res.stderr
+    cols = read_log(log)
+    armed = np.array([s == "ARMED" for s in cols["state"]])
+    z = np.array([float(v) for v in cols["depth_meas_m"]])[armed]
+    ref = np.array([float(v) for v in cols["ref_depth_m"]])[armed]
+    return float(np.sqrt(np.mean((z - ref) ** 2)))
+
+
+@pytest.mark.parametrize("controller", ["pd", "rpd"])
+def test_the_identified_preset_tracks_the_paper_profile_better_than_the_base(flown: dict[str, Path],
+                                                                            controller: str) -> None:
+    tmp = flown["tmp"]
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id=f"cmp{controller}", seed=2,
+                    lockstep=True) as sim:
+        base = _rmse_paper(sim, f"cmp{controller}", "leonard", controller, tmp / f"base-{controller}.csv")
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id=f"cmi{controller}", seed=2,
+                    lockstep=True) as sim:
+        ident = _rmse_paper(sim, f"cmi{controller}", str(flown["overlay"]), controller, tmp / f"id-{controller}.csv")
+    print(f"{controller}: paper profile RMSE (measured depth) base {base:.5f} m, identified {ident:.5f} m")
+    assert ident < base
