@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from groundstation.control import schema
+from groundstation.control import adrc, schema
 from groundstation.control.interface import Controller
 from groundstation.control.pd import PD_GAINS, PdController, PdGains
 from groundstation.control.pid import PID_GAINS, PidController, PidGains, default_pid_gains, heave_thrust_capacity_n
@@ -105,6 +105,8 @@ REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
                    RPD_GAINS, RpdGains.of, rpd_defaults, _rpd),
     ControllerSpec("pid", "ArduSub's depth hold: AC_PosControl's P -> PID -> PID cascade, scaled to the vehicle",
                    PID_GAINS, PidGains.of, default_pid_gains, _pid),
+    ControllerSpec("adrc", "ADRC as ArduPilot's AC_ADRC: PD + model feed-forward + linear extended-state observer",
+                   adrc.ADRC_GAINS, adrc.AdrcGains.of, adrc.adrc_defaults, lambda p, g, a: adrc.build(p, g)),
 )}
 """Every controller the loop can run, by name."""
 
