@@ -1,7 +1,7 @@
 """``groundstation`` command line (design.md §10).
 
 With no arguments: the embedded default (simulated vehicle + control loop + TUI).
-Subcommands: ``run``, ``tui``, ``experiment``, ``report``, ``bench``.
+Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``report``, ``bench``.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help=f"zenoh endpoint of the vehicle or a router (repeatable; default {DEFAULT_VEHICLE_ENDPOINT})")
     p.add_argument("--listen", action="append", default=None,
                    help=f"zenoh endpoint for the TUI and scripts (repeatable; default {DEFAULT_LOOP_ENDPOINT})")
-    p.add_argument("--controller", default="rpd", help="pd | rpd | pid (default rpd)")
+    p.add_argument("--controller", default="rpd", help="pd | rpd | pid | adrc (default rpd)")
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--gain", action="append", default=[], metavar="KEY=VALUE",
                    help="override one gain of the chosen controller (repeatable), e.g. --gain kp_n_m=80")
@@ -54,15 +54,67 @@ def _add_tui(sub: argparse._SubParsersAction) -> None:
                    help=f"zenoh endpoint of the control loop (default {DEFAULT_LOOP_ENDPOINT})")
 
 
-def _add_experiment(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("experiment", help="reproduce the paper's Table I in SITL (lockstep over zenoh)")
-    p.add_argument("--vehicle", default="leonard")
-    p.add_argument("--case", action="append", default=None, help="nominal | disturbed | PATH.toml (repeatable)")
-    p.add_argument("--controller", action="append", default=None, help="pd | rpd | pid (repeatable)")
-    p.add_argument("--seed", type=int, default=1)
+def _experiment_options(p: argparse.ArgumentParser, vehicles: str, cases: str, controllers: str,
+                        seeds: str | None) -> None:
+    """The options experiment and study share (their defaults differ)."""
+    p.add_argument("--vehicle", action="append", default=None,
+                   help=f"preset name or PATH.toml (repeatable; default {vehicles})")
+    p.add_argument("--case", action="append", default=None,
+                   help=f"scenario name | PATH.toml | heave (every class acting on depth) | all (repeatable; "
+                        f"default {cases})")
+    p.add_argument("--controller", action="append", default=None,
+                   help=f"pd | rpd | pid | adrc (repeatable; default {controllers})")
+    p.add_argument("--seed", type=int, default=1, help="one seed (default 1)")
+    p.add_argument("--seeds", default=seeds, help="several seeds, e.g. 1-20 or 1,4,9 (overrides --seed)")
+    p.add_argument("--sweep", action="append", default=None, metavar="KEY=START:STOP:N",
+                   help="fly every case at N values of a dotted scenario key (repeatable: their product)")
+    p.add_argument("--gains", default="shipped",
+                   help="shipped (config/controllers/<vehicle>.toml) or DIR of tuned gains (groundstation tune)")
+    p.add_argument("--estimator", action="append", default=None, metavar="KEY=VALUE",
+                   help="the loop's rate estimator, e.g. jerk_psd_m2_s5=0.05 (repeatable)")
+    p.add_argument("--transport", default="inproc", choices=("inproc", "zenoh"),
+                   help="simulator in this process (default) or sim-vehicle over zenoh in lockstep")
+    p.add_argument("--workers", type=int, default=None, help="parallel runs (default: the machine's cores)")
+    p.add_argument("--logs", default="first", choices=("first", "all", "none"),
+                   help="per-tick CSV logs for the first seed (default), every seed or none")
     p.add_argument("--rate", type=float, default=100.0)
     p.add_argument("--duration", type=float, default=None, help="shorten the profile to this many seconds")
+
+
+def _add_experiment(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiment", help="reproduce the paper's Table I in SITL; many seeds, cases, sweeps")
+    _experiment_options(p, "leonard", "nominal, disturbed", "pd, rpd", None)
+    p.add_argument("--report", action="store_true", help="also write the study report (report.md) beside")
     p.add_argument("--out", default="out/experiment")
+
+
+def _add_study(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("study", help="the robustness study: vehicles x classes x controllers x seeds, and its report")
+    _experiment_options(p, "leonard, bluerov2_heavy", "heave", "pd, rpd, pid, adrc", "1-20")
+    p.add_argument("--out", default="out/study")
+
+
+def _add_study_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("study-report", help="write DIR/report.md from the results.json files under DIR")
+    p.add_argument("dir")
+
+
+def _add_tune(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("tune", help="search a controller's gains on a case with CMA-ES -> a gains TOML")
+    p.add_argument("--vehicle", default="leonard")
+    p.add_argument("--controller", required=True, help="pd | rpd | pid | adrc")
+    p.add_argument("--case", default="nominal", help="the case tuned on (default nominal, as in the paper)")
+    p.add_argument("--budget", type=int, default=60, help="runs the search may fly, the same for every controller")
+    p.add_argument("--seed", type=int, action="append", default=None,
+                   help="seed(s) of the runs scored (repeatable; default 1001, outside the study's 1-20)")
+    p.add_argument("--search-seed", type=int, default=1, help="the optimiser's own random seed")
+    p.add_argument("--sigma0", type=float, default=None, help="initial step, in decades of each gain")
+    p.add_argument("--weight", action="append", default=None, metavar="TERM=W",
+                   help="cost weights: hf=W (per N rms above 2 Hz), tv=W (per 100 N/s of thrust variation)")
+    p.add_argument("--duration", type=float, default=None, help="shorten the profile (smoke runs)")
+    p.add_argument("--rate", type=float, default=100.0)
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--out", default="out/tune")
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
@@ -88,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--headless", action="store_true", help="embedded default: no TUI, print status lines")
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
-    for add in (_add_run, _add_tui, _add_experiment, _add_report, _add_bench):
+    for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_report,
+                _add_bench):
         add(sub)
     return parser
 
@@ -114,6 +167,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.experiment import run_from_args as run_experiment
 
         return run_experiment(args)
+    if args.command == "study":
+        from groundstation.tools.study import run_from_args as run_study
+
+        return run_study(args)
+    if args.command == "study-report":
+        from groundstation.tools.study_report import run_from_args as run_study_report
+
+        return run_study_report(args)
+    if args.command == "tune":
+        from groundstation.tools.tune import run_from_args as run_tune
+
+        return run_tune(args)
     if args.command == "report":
         from groundstation.tools.report import run_from_args as run_report
 

@@ -12,7 +12,8 @@ table per registered controller (``groundstation.control.registry``):
     ...
 
 A table or key left out takes the controller's built-in default for that
-vehicle. Unknown tables or keys, wrong types and refused values raise
+vehicle. A ``[tuning]`` table (the search record ``groundstation tune`` writes
+beside the gains it found) is not gains and is skipped. Unknown tables or keys, wrong types and refused values raise
 ``ConfigError(path, "table.key", reason)``; every check is the registry's.
 """
 
@@ -30,6 +31,8 @@ from groundstation.control.schema import GainsError
 from groundstation.core.params import VehicleParams
 
 CONTROLLERS_DIR = CONFIG_DIR / "controllers"
+TUNING_TABLE = "tuning"
+"""The search record of a tuned gains file (``groundstation.tools.tune``), not gains."""
 
 MakeController = Callable[[str, Mapping[str, Any] | None], Controller]
 """``make(name, overrides)``: a registered controller with the vehicle's gains, ``overrides`` on top."""
@@ -48,6 +51,8 @@ def load_gains(params: VehicleParams, path: Path | None) -> dict[str, GainsRecor
         return gains
     where = str(path)
     for table, values in read_toml(path).items():
+        if table == TUNING_TABLE:
+            continue
         if table not in registry.REGISTRY:
             raise ConfigError(where, table, f"unknown controller table; expected {', '.join(registry.names())}")
         if not isinstance(values, dict):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-COLOURS = {"pd": "tab:blue", "rpd": "tab:red", "pid": "tab:green"}
+COLOURS = {"pd": "tab:blue", "rpd": "tab:red", "pid": "tab:green", "adrc": "tab:purple"}
 
 
 @dataclass(frozen=True)

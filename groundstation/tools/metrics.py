@@ -17,6 +17,15 @@ Definitions:
   and the integral of tau_z^2 dt.
 - ``chattering_n_per_s``: total variation of the heave command per second,
   sum |tau_z[k+1] - tau_z[k]| / duration — high for a chattering sign term.
+
+Thrust metrics (``thrust_metrics``; what the thrusters and their ESCs go through):
+- ``thrust_tv_n_per_s``: total variation of the commanded thrust of every
+  thruster per second, sum_i sum_k |f_i[k+1] - f_i[k]| / duration (N/s); sensor
+  noise through a derivative gain shows here as heat and wear.
+- ``force_hf_power_n2``: power of the heave command above ``HF_CUTOFF_HZ``
+  (mean square of its part above the cutoff, Parseval on the FFT, N^2). The
+  paper's profile and the slowest disturbances live below 1 Hz; above 2 Hz
+  there is only what noise and chattering put there.
 """
 
 from __future__ import annotations
@@ -28,6 +37,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 HOLD_MIN_S = 5.0
+HF_CUTOFF_HZ = 2.0
+"""Above this the heave command's power counts as high-frequency (``force_hf_power_n2``), Hz."""
 
 
 @dataclass(frozen=True)
@@ -105,3 +116,33 @@ def compute_metrics(depth_m: ArrayLike, ref_depth_m: ArrayLike, ref_rate_m_s: Ar
         force_sq_integral_n2s=float(np.sum(force**2) * dt_s),
         chattering_n_per_s=float(np.sum(np.abs(np.diff(force))) / duration) if n > 1 else 0.0,
     )
+
+
+def high_frequency_power(x: ArrayLike, dt_s: float, cutoff_hz: float = HF_CUTOFF_HZ) -> float:
+    """Mean-square power of the part of ``x`` above ``cutoff_hz`` (Parseval on its FFT), unit^2."""
+    v = np.asarray(x, float)
+    n = len(v)
+    if n < 2:
+        return 0.0
+    spec = np.abs(np.fft.rfft(v - v.mean())) ** 2
+    freq = np.fft.rfftfreq(n, dt_s)
+    weight = np.full(len(spec), 2.0)
+    weight[0] = 1.0
+    if n % 2 == 0:
+        weight[-1] = 1.0
+    keep = freq >= cutoff_hz
+    return float(np.sum(weight[keep] * spec[keep]) / (n * n))
+
+
+def thrust_metrics(heave_force_n: ArrayLike, thrust_n: ArrayLike, dt_s: float) -> dict[str, float]:
+    """``thrust_tv_n_per_s`` and ``force_hf_power_n2`` (module docstring).
+
+    Args:
+        heave_force_n: the earth heave force commanded, one per tick, N.
+        thrust_n: commanded thrust per tick and thruster, shape (ticks, thrusters), N.
+        dt_s: control period, s.
+    """
+    f = np.asarray(thrust_n, float)
+    duration = len(f) * dt_s
+    tv = float(np.sum(np.abs(np.diff(f, axis=0))) / duration) if len(f) > 1 else 0.0
+    return {"thrust_tv_n_per_s": tv, "force_hf_power_n2": high_frequency_power(heave_force_n, dt_s)}

@@ -1,0 +1,194 @@
+"""Run independent jobs over the machine's cores, with a progress bar and an ETA.
+
+``run_parallel(jobs, work, workers)`` calls the module-level function ``work``
+on every job in worker processes (``forkserver``: a clean interpreter per
+worker, nothing of the parent's threads or zenoh sessions inherited) and
+returns the results in the jobs' order, so the outcome does not depend on
+which worker finished first. ``workers = 1`` runs them one after another in
+this process (no pool). A job that raises stops the rest and is re-raised as
+``JobError`` naming it.
+
+Progress goes to standard error: a ``rich`` bar with done/total, elapsed time
+and ETA on a terminal; otherwise one plain line every ``line_every_s`` of wall
+time (and at the end), e.g. ``experiment: 40/160 runs (25%), 1m12s elapsed, ETA 3m36s``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, TextIO, TypeVar
+
+J = TypeVar("J")
+R = TypeVar("R")
+
+
+class JobError(RuntimeError):
+    """A job failed; the message names it and says why."""
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+class Progress:
+    """Done/total with elapsed time and ETA: a rich bar on a terminal, periodic lines otherwise.
+
+    Args:
+        label: what is being done ("experiment").
+        total: number of units (runs).
+        unit: their name in the lines.
+        stream: where to write (default standard error).
+        line_every_s: wall time between plain lines when not on a terminal.
+    """
+
+    def __init__(self, label: str, total: int, unit: str = "runs", stream: TextIO | None = None,
+                 line_every_s: float = 15.0) -> None:
+        self.label, self.total, self.unit = label, total, unit
+        self.stream = stream or sys.stderr
+        self.line_every_s = line_every_s
+        self.done = 0
+        self.t0 = time.monotonic()
+        self._next_line = self.t0 + line_every_s
+        self._rich: Any = None
+        self._task: Any = None
+        if self.stream.isatty():
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress
+            from rich.progress import TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._rich = RichProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                      console=Console(file=self.stream), transient=False)
+            self._rich.start()
+            self._task = self._rich.add_task(f"{label} ({unit})", total=total)
+
+    def line(self) -> str:
+        """The plain progress line now."""
+        elapsed = time.monotonic() - self.t0
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        eta = elapsed * (self.total - self.done) / self.done if self.done else float("nan")
+        eta_text = _clock(eta) if eta == eta else "?"
+        return (f"{self.label}: {self.done}/{self.total} {self.unit} ({pct:.0f}%), "
+                f"{_clock(elapsed)} elapsed, ETA {eta_text}")
+
+    def advance(self, n: int = 1) -> None:
+        """``n`` more units done."""
+        self.done += n
+        if self._rich is not None:
+            self._rich.update(self._task, advance=n)
+            return
+        now = time.monotonic()
+        if now >= self._next_line or self.done >= self.total:
+            self._next_line = now + self.line_every_s
+            self.stream.write(self.line() + "\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self._rich is not None:
+            self._rich.stop()
+            self._rich = None
+
+
+class WorkerPool:
+    """Worker processes kept for several batches (``map``), e.g. the generations of a search.
+
+    ``workers = 1``: no processes, jobs run in this one.
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or default_workers()
+        self._pool: ProcessPoolExecutor | None = None
+        if self.workers > 1:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers,
+                                             mp_context=multiprocessing.get_context("forkserver"))
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def map(self, jobs: Sequence[J], work: Callable[[J], R], progress: Progress | None = None,
+            weight: Callable[[J], int] = lambda job: 1, describe: Callable[[J], str] = str) -> list[R]:
+        """``[work(job) for job in jobs]`` in the jobs' order (module docstring).
+
+        Raises:
+            JobError: the first job that raised (the others of the batch are cancelled).
+        """
+        if self._pool is None or len(jobs) == 1:
+            out = []
+            for job in jobs:
+                out.append(_call(work, job, describe))
+                if progress is not None:
+                    progress.advance(weight(job))
+            return out
+        results: list[Any] = [None] * len(jobs)
+        pending: dict[Future[R], int] = {self._pool.submit(work, job): i for i, job in enumerate(jobs)}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    err = fut.exception()
+                    if err is not None:
+                        raise JobError(f"{describe(jobs[i])}: {err}") from err
+                    results[i] = fut.result()
+                    if progress is not None:
+                        progress.advance(weight(jobs[i]))
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+        return results
+
+
+def run_parallel(jobs: Sequence[J], work: Callable[[J], R], workers: int | None = None, label: str = "jobs",
+                 weight: Callable[[J], int] = lambda job: 1, unit: str = "runs",
+                 describe: Callable[[J], str] = str) -> list[R]:
+    """``[work(job) for job in jobs]`` over ``workers`` processes, in the jobs' order.
+
+    Args:
+        jobs: picklable job descriptions.
+        work: a module-level function (it crosses to the workers by name).
+        workers: processes (default: the cores this process may use; 1: in this process).
+        label: the progress line's label.
+        weight: how many progress units a job counts for (e.g. its number of runs).
+        unit: the name of a progress unit.
+        describe: a job's name in an error.
+
+    Raises:
+        JobError: the first job that raised (the others are cancelled).
+    """
+    workers = min(workers or default_workers(), max(1, len(jobs)))
+    progress = Progress(label, sum(weight(j) for j in jobs), unit)
+    try:
+        with WorkerPool(workers) as pool:
+            return pool.map(jobs, work, progress, weight, describe)
+    finally:
+        progress.close()
+
+
+def _call(work: Callable[[J], R], job: J, describe: Callable[[J], str]) -> R:
+    try:
+        return work(job)
+    except Exception as err:
+        raise JobError(f"{describe(job)}: {err}") from err

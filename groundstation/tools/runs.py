@@ -1,0 +1,266 @@
+"""One scored run of the experiment: a controller flies the paper's profile against the simulator.
+
+A ``RunSpec`` says everything a run depends on (vehicle, scenario and its
+dotted-key overrides, controller and gains, seed, rate, duration, the loop's
+rate estimator); ``fly`` flies it and returns a ``RunResult`` of metrics, with
+the time series kept in memory (for figures) and optionally a per-tick CSV log.
+
+Two transports, the same run sample for sample:
+
+* ``inproc`` (default): the shipped ``Simulation`` in this process behind the
+  ``VehicleLink`` interface (``sim_vehicle.inproc.InProcessLink``), in
+  simulated time; no sockets.
+* ``zenoh``: a ``sim-vehicle --lockstep`` process and the loop over zenoh, as
+  on a real deployment (``fly_zenoh``; one simulator serves every run of a
+  ``RunGroup``).
+
+Scoring (``score``): the ARMED ticks, against the simulator's *true* depth
+(``rmse_z_m``) and the measured depth the controller saw (``rmse_z_meas_m``),
+plus the thrust metrics of ``metrics.thrust_metrics``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from groundstation.config.gains import controller_factory
+from groundstation.config.load import load_vehicle
+from groundstation.control.estimator import DifferentiatorParams
+from groundstation.core.params import VehicleParams
+from groundstation.core.thruster import thrust_from_command
+from groundstation.runtime.loop import ControlLoop, LoopConfig
+from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.tick import TickRecord
+from groundstation.tools.figures import RunSeries
+from groundstation.tools.metrics import compute_metrics, thrust_metrics
+
+DEFAULT_DURATION_S = 70.0
+"""The paper's profile: surface -> 0.3 m, hold, -> 0.2 m, hold; 70 s."""
+
+TRANSPORTS = ("inproc", "zenoh")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run depends on (picklable: it crosses to worker processes).
+
+    Attributes:
+        vehicle: preset name or TOML path.
+        case: scenario name or TOML path.
+        controller: registered controller name.
+        seed: the simulator's seed (sensor noise, currents, biases).
+        gains: the controller's gains over the vehicle's shipped ones (tuned gains, or {}).
+        overrides: dotted-key scenario overrides, e.g. (("mismatch.thrust_scale", 0.8),).
+        estimator: the loop's rate estimator (``DifferentiatorParams`` fields) over its defaults.
+        rate_hz: control rate, Hz.
+        duration_s: loop time flown, s.
+    """
+
+    vehicle: str
+    case: str
+    controller: str
+    seed: int
+    gains: Mapping[str, Any] = field(default_factory=dict)
+    overrides: tuple[tuple[str, Any], ...] = ()
+    estimator: Mapping[str, Any] = field(default_factory=dict)
+    rate_hz: float = 100.0
+    duration_s: float = DEFAULT_DURATION_S
+
+    @property
+    def label(self) -> str:
+        """Short name for progress lines and errors."""
+        return f"{Path(self.vehicle).stem}/{case_key(self.case, self.overrides)}/{self.controller}/s{self.seed}"
+
+
+def case_key(case: str, overrides: Sequence[tuple[str, Any]]) -> str:
+    """The name a case has in results: ``waves``, or ``waves@disturbance[0].amplitude=2`` for a sweep point."""
+    name = Path(case).stem
+    if not overrides:
+        return name
+    return name + "@" + ",".join(f"{k}={_fmt(v)}" for k, v in overrides)
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+@dataclass
+class RunResult:
+    """What one run gave.
+
+    Attributes:
+        spec: the run.
+        metrics: JSON-ready metrics (``metrics.RunMetrics`` fields, ``rmse_z_meas_m``, thrust metrics,
+            ``ticks``, ``missed_ticks``).
+        series: the ARMED part for figures (None when not kept).
+        log: the CSV log written, if any.
+    """
+
+    spec: RunSpec
+    metrics: dict[str, Any]
+    series: RunSeries | None = None
+    log: Path | None = None
+
+
+class TickSink:
+    """Keeps what scoring needs of every tick in memory (the loop's ``recorder`` interface).
+
+    With ``csv`` it also writes the usual per-tick log through ``Recorder``.
+    """
+
+    def __init__(self, n_thrusters: int, csv: Path | None = None) -> None:
+        self.rows: list[tuple[float, ...]] = []
+        self.commands: list[tuple[float, ...]] = []
+        self._csv = Recorder(csv, n_thrusters) if csv is not None else None
+        self.path = str(csv) if csv is not None else "(memory)"
+
+    def write_tick(self, r: TickRecord) -> None:
+        """Every tick to the CSV log (if any); the ARMED ones kept for scoring."""
+        if self._csv is not None:
+            self._csv.write_tick(r)
+        if r.state != "ARMED":
+            return
+        t = r.telemetry
+        self.rows.append((r.t_s, r.truth_depth_m, r.reference.depth_m, r.reference.depth_rate_m_s,
+                          t.depth_m if t is not None else math.nan, r.heave_force_cmd_n))
+        self.commands.append(r.command.commands)
+
+    def close(self) -> None:
+        if self._csv is not None:
+            self._csv.close()
+
+
+def score(sink: TickSink, params: VehicleParams, rate_hz: float) -> tuple[dict[str, Any], RunSeries]:
+    """Metrics of the ARMED ticks against true and measured depth, and the series for a figure."""
+    if not sink.rows:
+        raise RuntimeError("no ARMED tick to score")
+    a = np.asarray(sink.rows, dtype=float)
+    t, truth, ref, ref_rate, meas, force = a.T
+    dt = 1.0 / rate_hz
+    record = compute_metrics(truth, ref, ref_rate, force, dt).as_dict()
+    record["rmse_z_meas_m"] = compute_metrics(meas, ref, ref_rate, force, dt).rmse_z_m
+    tp = params.thruster
+    thrust = np.array([[thrust_from_command(tp, u) for u in cmd] for cmd in sink.commands], dtype=float)
+    record.update(thrust_metrics(force, thrust, dt))
+    return record, RunSeries(t - t[0], truth, ref, force)
+
+
+def _controller_factory(spec: RunSpec, params: VehicleParams) -> tuple[Any, tuple[str, ...]]:
+    """The registry factory with the run's gains over the vehicle's shipped ones for its controller."""
+    make, names = controller_factory(params, spec.vehicle, None)
+    tuned = dict(spec.gains)
+
+    def build(name: str, overrides: Mapping[str, Any] | None = None) -> Any:
+        return make(name, {**tuned, **(overrides or {})} if name == spec.controller else overrides)
+
+    build(spec.controller)  # refuse bad gains before flying
+    return build, names
+
+
+def _loop_config(spec: RunSpec, names: tuple[str, ...], params: VehicleParams, vehicle_id: str) -> LoopConfig:
+    return LoopConfig(rate_hz=spec.rate_hz, lockstep=True, controller=spec.controller, controllers=names,
+                      trajectory="paper", vehicle_id=vehicle_id, vehicle_name=params.name,
+                      estimator=replace(DifferentiatorParams(), **dict(spec.estimator)))
+
+
+def load_case(case: str, overrides: Sequence[tuple[str, Any]] = ()) -> Any:
+    """The scenario of ``case`` with its dotted-key overrides (validated like a file)."""
+    from sim_vehicle.scenario import load_scenario
+
+    return load_scenario(case, dict(overrides)) if overrides else load_scenario(case)
+
+
+def _fly_loop(spec: RunSpec, params: VehicleParams, link: Any, first_seq: int, truth: Any, clock: Any,
+              vehicle_id: str, log: Path | None) -> tuple[TickSink, Any]:
+    """Arm when the first sample after the reset is there, fly the profile, return the ticks and summary."""
+    make, names = _controller_factory(spec, params)
+    sink = TickSink(params.n_thrusters, log)
+    kwargs = {"clock": clock} if clock is not None else {}
+    try:
+        loop = ControlLoop(link, params, make, _loop_config(spec, names, params, vehicle_id),
+                           recorder=sink, truth_depth=truth, **kwargs)
+        if not loop.expect_lockstep_sample(first_seq):
+            raise RuntimeError(f"{spec.label}: the simulator's first sample after reset never came")
+        ok, reason = loop.arm_when_ready(timeout_s=10.0)
+        if not ok:
+            raise RuntimeError(f"{spec.label}: could not arm: {reason}")
+        summary = loop.run(spec.duration_s)
+        loop.finish()
+    finally:
+        sink.close()
+    if summary.final_state != "ARMED" or loop.failsafe_count:
+        raise RuntimeError(f"{spec.label}: left ARMED during the run ({loop.safety.reason})")
+    return sink, summary
+
+
+def _result(spec: RunSpec, params: VehicleParams, sink: TickSink, summary: Any, log: Path | None,
+            keep_series: bool) -> RunResult:
+    metrics, series = score(sink, params, spec.rate_hz)
+    metrics.update(ticks=summary.ticks, missed_ticks=summary.missed)
+    return RunResult(spec, metrics, series if keep_series else None, log)
+
+
+def fly_inproc(spec: RunSpec, log: Path | None = None, keep_series: bool = False) -> RunResult:
+    """Fly ``spec`` against the simulator in this process (simulated time, no sockets)."""
+    from sim_vehicle.inproc import InProcessLink
+
+    params = load_vehicle(spec.vehicle)
+    link = InProcessLink(params, load_case(spec.case, spec.overrides), seed=spec.seed,
+                         control_period_s=1.0 / spec.rate_hz)
+    with link:
+        first = link.reset(0.0, spec.seed)
+        sink, summary = _fly_loop(spec, params, link, first, link.truth_depth, link.clock, "inproc", log)
+    return _result(spec, params, sink, summary, log, keep_series)
+
+
+@contextmanager
+def zenoh_simulator(vehicle: str, case: str, overrides: Sequence[tuple[str, Any]], seed: int,
+                    vehicle_id: str) -> Iterator[tuple[Any, Any]]:
+    """A lockstep ``sim-vehicle`` process for one (vehicle, case) and a zenoh session to it."""
+    from drivers.zenoh_session import open_session
+    from groundstation.launch.sim_process import SimProcess
+
+    extra: list[str] = []
+    for key, value in overrides:
+        extra += ["--set", f"{key}={_toml_value(value)}"]
+    with SimProcess(vehicle=vehicle, scenario=case, vehicle_id=vehicle_id, seed=seed, lockstep=True,
+                    extra_args=extra) as sim:
+        with open_session(connect=[sim.endpoint]) as session:
+            yield sim, session
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f"'{v}'"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def fly_zenoh(spec: RunSpec, session: Any, vehicle_id: str, log: Path | None = None,
+              keep_series: bool = False) -> RunResult:
+    """Fly ``spec`` against a lockstep ``sim-vehicle`` over zenoh (``zenoh_simulator``'s session)."""
+    from drivers.zenoh_link import ZenohLink
+    from groundstation.launch.sim_process import sim_admin
+    from groundstation.tools.truth import TruthTracker
+
+    params = load_vehicle(spec.vehicle)
+    truth = TruthTracker(session, vehicle_id)
+    link = ZenohLink(vehicle_id, session=session, reliable=True)
+    try:
+        sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=1.0 / spec.rate_hz)
+        first = int(sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=spec.seed)["status"]["next_seq"])
+        sink, summary = _fly_loop(spec, params, link, first, truth, None, vehicle_id, log)
+    finally:
+        link.close()
+        truth.close()
+    return _result(spec, params, sink, summary, log, keep_series)
