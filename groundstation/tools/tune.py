@@ -49,7 +49,7 @@ from groundstation.tools.runs import RunSpec
 
 DEFAULT_SEEDS = (1001,)
 DEFAULT_SIGMA0 = 0.3
-WEIGHTS = {"hf": 0.5, "tv": 0.25}
+WEIGHTS = {"hf": 0.25, "tv": 0.25}
 """Default cost weights: per N rms of the heave command above 2 Hz, per 100 N/s of thrust variation."""
 FAILED_COST = 1000.0
 SPAN_DECADES = 1.0
