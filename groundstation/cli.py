@@ -73,7 +73,8 @@ def _experiment_options(p: argparse.ArgumentParser, vehicles: str, cases: str, c
     p.add_argument("--estimator", action="append", default=None, metavar="KEY=VALUE",
                    help="the loop's rate estimator, e.g. jerk_psd_m2_s5=0.05 (repeatable)")
     p.add_argument("--transport", default="inproc", choices=("inproc", "zenoh"),
-                   help="simulator in this process (default) or sim-vehicle over zenoh in lockstep")
+                   help="inproc: the simulator in each worker process, in simulated time (default, fastest); "
+                        "zenoh: a sim-vehicle process per job, lockstep over zenoh (same results)")
     p.add_argument("--workers", type=int, default=None, help="parallel runs (default: the machine's cores)")
     p.add_argument("--logs", default="first", choices=("first", "all", "none"),
                    help="per-tick CSV logs for the first seed (default), every seed or none")

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
@@ -78,16 +77,8 @@ class Job:
 
 def fly_job(job: Job) -> list[RunResult]:
     """Fly every run of ``job`` (module level: it runs in the worker processes)."""
-    out: list[RunResult] = []
-    log = lambda spec: Path(p) if (p := job.logs.get(spec.controller)) else None  # noqa: E731
-    if job.transport == "inproc":
-        return [runs.fly_inproc(spec, log(spec), job.keep_series) for spec in job.specs]
-    first = job.specs[0]
-    vid = f"exp-{os.getpid()}-{first.seed}"
-    with runs.zenoh_simulator(first.vehicle, first.case, first.overrides, first.seed, vid) as (_, session):
-        for spec in job.specs:
-            out.append(runs.fly_zenoh(spec, session, vid, log(spec), job.keep_series))
-    return out
+    logs = {c: Path(p) if p else None for c, p in job.logs.items()}
+    return runs.fly(job.specs, job.transport, logs, job.keep_series)
 
 
 # ---------------------------------------------------------------------------- the plan

@@ -11,8 +11,10 @@ Two transports, the same run sample for sample:
   ``VehicleLink`` interface (``sim_vehicle.inproc.InProcessLink``), in
   simulated time; no sockets.
 * ``zenoh``: a ``sim-vehicle --lockstep`` process and the loop over zenoh, as
-  on a real deployment (``fly_zenoh``; one simulator serves every run of a
-  ``RunGroup``).
+  on a real deployment.
+
+Both come from ``transports.open_case``; ``fly`` flies several runs (one per
+controller) against one simulated vehicle, reset with the seed before each.
 
 Scoring (``score``): the ARMED ticks, against the simulator's *true* depth
 (``rmse_z_m``) and the measured depth the controller saw (``rmse_z_meas_m``),
@@ -22,8 +24,8 @@ plus the thrust metrics of ``metrics.thrust_metrics``.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -174,7 +176,7 @@ def load_case(case: str, overrides: Sequence[tuple[str, Any]] = ()) -> Any:
     """The scenario of ``case`` with its dotted-key overrides (validated like a file)."""
     from sim_vehicle.scenario import load_scenario
 
-    return load_scenario(case, dict(overrides)) if overrides else load_scenario(case)
+    return load_scenario(case, dict(overrides))
 
 
 def _fly_loop(spec: RunSpec, params: VehicleParams, link: Any, first_seq: int, truth: Any, clock: Any,
@@ -207,60 +209,35 @@ def _result(spec: RunSpec, params: VehicleParams, sink: TickSink, summary: Any, 
     return RunResult(spec, metrics, series if keep_series else None, log)
 
 
+def fly(specs: Sequence[RunSpec], transport: str = "inproc", logs: Mapping[str, Path | None] | None = None,
+        keep_series: bool = False) -> list[RunResult]:
+    """Fly runs that share vehicle, case, overrides and seed against one simulated vehicle.
+
+    Args:
+        specs: the runs (typically one per controller).
+        transport: "inproc" or "zenoh" (``transports.open_case``); the same results either way.
+        logs: per controller, a CSV log to write.
+        keep_series: keep the time series in the results (for figures).
+    """
+    from groundstation.tools.transports import open_case
+
+    first = specs[0]
+    if any((s.vehicle, s.case, s.overrides, s.seed) != (first.vehicle, first.case, first.overrides, first.seed)
+           for s in specs):
+        raise ValueError("fly: the runs must share vehicle, case, overrides and seed")
+    params = load_vehicle(first.vehicle)
+    vid = f"exp-{os.getpid()}-{first.seed}"
+    out: list[RunResult] = []
+    with open_case(transport, first.vehicle, first.case, vid, first.seed, dict(first.overrides)) as sim:
+        for spec in specs:
+            log = (logs or {}).get(spec.controller)
+            with sim.run(spec.rate_hz, spec.seed) as run:
+                sink, summary = _fly_loop(spec, params, run.link, run.first_seq, run.truth_depth, run.clock,
+                                          vid, log)
+            out.append(_result(spec, params, sink, summary, log, keep_series))
+    return out
+
+
 def fly_inproc(spec: RunSpec, log: Path | None = None, keep_series: bool = False) -> RunResult:
-    """Fly ``spec`` against the simulator in this process (simulated time, no sockets)."""
-    from sim_vehicle.inproc import InProcessLink
-
-    params = load_vehicle(spec.vehicle)
-    link = InProcessLink(params, load_case(spec.case, spec.overrides), seed=spec.seed,
-                         control_period_s=1.0 / spec.rate_hz)
-    with link:
-        first = link.reset(0.0, spec.seed)
-        sink, summary = _fly_loop(spec, params, link, first, link.truth_depth, link.clock, "inproc", log)
-    return _result(spec, params, sink, summary, log, keep_series)
-
-
-@contextmanager
-def zenoh_simulator(vehicle: str, case: str, overrides: Sequence[tuple[str, Any]], seed: int,
-                    vehicle_id: str) -> Iterator[tuple[Any, Any]]:
-    """A lockstep ``sim-vehicle`` process for one (vehicle, case) and a zenoh session to it."""
-    from drivers.zenoh_session import open_session
-    from groundstation.launch.sim_process import SimProcess
-
-    extra: list[str] = []
-    for key, value in overrides:
-        extra += ["--set", f"{key}={_toml_value(value)}"]
-    with SimProcess(vehicle=vehicle, scenario=case, vehicle_id=vehicle_id, seed=seed, lockstep=True,
-                    extra_args=extra) as sim:
-        with open_session(connect=[sim.endpoint]) as session:
-            yield sim, session
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f"'{v}'"
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else str(v)
-
-
-def fly_zenoh(spec: RunSpec, session: Any, vehicle_id: str, log: Path | None = None,
-              keep_series: bool = False) -> RunResult:
-    """Fly ``spec`` against a lockstep ``sim-vehicle`` over zenoh (``zenoh_simulator``'s session)."""
-    from drivers.zenoh_link import ZenohLink
-    from groundstation.launch.sim_process import sim_admin
-    from groundstation.tools.truth import TruthTracker
-
-    params = load_vehicle(spec.vehicle)
-    truth = TruthTracker(session, vehicle_id)
-    link = ZenohLink(vehicle_id, session=session, reliable=True)
-    try:
-        sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=1.0 / spec.rate_hz)
-        first = int(sim_admin(session, vehicle_id, "reset", depth_m=0.0, seed=spec.seed)["status"]["next_seq"])
-        sink, summary = _fly_loop(spec, params, link, first, truth, None, vehicle_id, log)
-    finally:
-        link.close()
-        truth.close()
-    return _result(spec, params, sink, summary, log, keep_series)
+    """One run against the simulator in this process (simulated time, no sockets)."""
+    return fly([spec], "inproc", {spec.controller: log}, keep_series)[0]
