@@ -20,23 +20,32 @@ only what the controller's model does not know):
   z = -hull_height_m. A positively buoyant vehicle therefore floats at rest at
   z = -hull_height_m (1 - W / B), a few millimetres above the surface.
 - current: the model sees the relative velocity ``nu_r = nu - [R^T V_c, 0]``
-  (Fossen's irrotational current, constant over a step); ``d/dt (R^T V_c) =
+  (Fossen's irrotational current, constant over a step) in its damping and
+  Coriolis terms (``model.body_acceleration``); ``d/dt (R^T V_c) =
   -omega x (R^T V_c)`` is added back so the state stays the absolute velocity.
-- timed disturbances from the scenario (``sim_vehicle.scenario``): buoyancy and
-  damping changes swap the true parameters at their boundaries; external
-  force steps and sines enter as an external wrench.
+  Its Gauss-Markov part (``disturbances.GaussMarkov``) is stepped once per
+  physics step and held over it.
+- timed disturbances from the scenario (``sim_vehicle.disturbances``): buoyancy
+  and damping changes swap the true parameters at their boundaries; external
+  wrenches (steps, pulses, sines, Gauss-Markov) come from a ``WrenchSource``,
+  held over each physics step like the thrust (sampled at mid-step, the earth
+  part rotated into the body at the step's start), so a step with a wrench
+  and no current still takes the fast kernel path.
+- a weakened thruster: ``Scenario.thruster_gains`` scales each thruster's
+  target thrust (``mismatch.thrust_scale_by_thruster``), so ``thrust_n`` is
+  what it really delivers.
 
 Pure: no clocks, no I/O; ``advance(duration_s)`` and ``run(steps)`` move simulated time.
 
 Speed (about 7 us of the ~10 us a 1 ms step costs is the RK4 arithmetic
 itself): when M is diagonal (CG at the body origin, as for every preset) and
-there is no current or force event, a step is ``_rk4_submerged``, RK4 unrolled
-on floats over ``model.diagonal_kernel`` (the model's own float form of eqs. 1
-and 3); it gives the same numbers, bit for bit, as ``_rk4`` over
-``derivative``, which takes over for a step in which any stage is above the
-surface. Other cases (force events, currents, an off-centre CG) step with
-``_rk4`` over ``derivative`` (the kernel when M is diagonal and there is no
-current, ``model.body_acceleration`` otherwise).
+there is no current, a step is ``_rk4_submerged``, RK4 unrolled on floats over
+``model.diagonal_kernel`` (the model's own float form of eqs. 1 and 3) with the
+thrust and the held external wrench as the applied acceleration; it gives the
+same numbers, bit for bit, as ``_rk4`` over ``derivative``, which takes over
+for a step in which any stage is above the surface. Other cases (currents, an
+off-centre CG) step with ``_rk4`` over ``derivative`` (the kernel when M is
+diagonal and there is no current, ``model.body_acceleration`` otherwise).
 """
 
 from __future__ import annotations
@@ -51,6 +60,7 @@ from groundstation.core import model
 from groundstation.core.frames import kinematics
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.thruster import thrust_from_command
+from sim_vehicle.disturbances import GaussMarkov, WrenchSource, gm_generator
 from sim_vehicle.scenario import Disturbance, Scenario
 from sim_vehicle.thrust_lag import ThrustLag
 
@@ -66,7 +76,7 @@ class Plant:
     Args:
         true_params: the plant's parameters at t = 0 (usually ``scenario.true_params(preset)``).
         scenario: timed disturbances and the hull height (sensors are not used here).
-        seed: seeds the Gauss-Markov currents.
+        seed: seeds the Gauss-Markov currents and wrenches.
         physics_dt_s: fixed RK4 step, s (default 1 ms).
         initial_depth_m: z at reset, m.
     """
@@ -88,6 +98,8 @@ class Plant:
         self._lag = ThrustLag(true_params.allocation, self.dt_s)
         self._hull_m = self.scenario.hull_height_m
         self._schedule = self._boundaries()
+        self._gains = self.scenario.thruster_gains(true_params)
+        self._wrench = WrenchSource(self.scenario.disturbances, self.dt_s, seed)
         self.reset(seed=seed, depth_m=initial_depth_m)
 
     # ------------------------------------------------------------------ state
@@ -96,7 +108,6 @@ class Plant:
         """Back to t = 0 at rest (or the given eta / nu), thrusters idle, disturbances re-armed."""
         if seed is not None:
             self._seed = int(seed)
-        self._rng = np.random.default_rng(self._seed)
         x = [0.0] * 12
         x[2] = float(depth_m)
         if eta is not None:
@@ -107,7 +118,9 @@ class Plant:
         self.step_index = 0
         self._commands = [0.0] * self._n
         self._lag.reset()
-        self._gm = {i: np.zeros(3) for i, d in enumerate(self.scenario.disturbances) if d.kind == "current"}
+        self._gm = {i: GaussMarkov(d.gm_sigma_m_s, d.gm_tau_s, self.dt_s, gm_generator(self._seed, i))
+                    for i, d in enumerate(self.scenario.disturbances) if d.kind == "current" and any(d.gm_sigma_m_s)}
+        self._wrench.reset(self._seed)
         self._refresh_disturbances(0.0)
 
     @property
@@ -182,7 +195,8 @@ class Plant:
 
     def _retarget(self) -> None:
         tp = self._params.thruster
-        self._lag.retarget([thrust_from_command(tp, c) for c in self._commands], tp.time_constant_s)
+        self._lag.retarget([g * thrust_from_command(tp, c) for g, c in zip(self._gains, self._commands)],
+                           tp.time_constant_s)
 
     # ------------------------------------------------------------------ time
     def advance(self, duration_s: float) -> int:
@@ -206,11 +220,13 @@ class Plant:
 
     def _integrate(self, n: int) -> None:
         """``n`` steps inside which the active disturbances stay the same."""
-        kernel = None if self._has_current or self._forces else self._kernel
+        kernel = None if self._has_current else self._kernel
         if kernel is None:
             for _ in range(n):
                 if self._gm_active:
                     self._step_currents()
+                if self._forces:
+                    self._hold_wrench()
                 self._lag.step()
                 self._x = self._rk4(self.time_s, self._x, self.dt_s)
                 self.step_index += 1
@@ -218,6 +234,17 @@ class Plant:
         lag, h, f = self._lag, self.dt_s, kernel.derivative
         i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
         x = self._x
+        if self._forces:  # the held wrench joins the thrust in the applied acceleration
+            for _ in range(n):
+                w0, w1, w2, w3, w4, w5 = self._hold_wrench()
+                lag.step()
+                t0, t1, t2, t3, t4, t5 = lag.tau
+                acc = ((t0 + w0) * i0, (t1 + w1) * i1, (t2 + w2) * i2, (t3 + w3) * i3, (t4 + w4) * i4,
+                       (t5 + w5) * i5)
+                new = _rk4_submerged(f, x, acc, h)
+                self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
+                self.step_index += 1
+            return
         for _ in range(n):
             lag.step()
             t0, t1, t2, t3, t4, t5 = lag.tau
@@ -235,10 +262,14 @@ class Plant:
         return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
     def derivative(self, t: float, x: list[float]) -> list[float]:
-        """d/dt [eta, nu] at time ``t`` for the current inputs (the RK4 right-hand side).
+        """d/dt [eta, nu] for the current inputs (the RK4 right-hand side).
+
+        The thrust and the external wrench are those held over the step in
+        progress (``external_wrench_body``); the lost buoyancy above the surface
+        follows ``x``.
 
         Args:
-            t: simulated time, s (for time-varying forces).
+            t: simulated time, s.
             x: the 12-state [eta, nu].
         """
         eta, nu = x[:6], x[6:]
@@ -265,35 +296,39 @@ class Plant:
         return eta_dot + nu_dot
 
     # ------------------------------------------------------------------ disturbances
+    @property
+    def external_wrench_body(self) -> tuple[float, ...]:
+        """The scenario's external wrench held over the current (or last) physics step, body axes, N / N m."""
+        return tuple(self._held)
+
+    def _hold_wrench(self) -> list[float]:
+        """Sample the wrench disturbances for the next step: a zero-order hold, like the thrust.
+
+        Gauss-Markov parts advance one step; the wrench is evaluated at mid-step
+        and its earth part rotated into the body at the step's starting attitude
+        (over 1 ms a 0.5 Hz sine or a turning vehicle changes by < 0.3 %).
+        """
+        if self._wrench_gm:
+            self._wrench.step()
+        x = self._x
+        self._held = self._wrench.body_wrench(self.time_s + 0.5 * self.dt_s, x[3], x[4], x[5])
+        return self._held
+
     def _external(self, t: float, eta: list[float], rot: Rows) -> list[float] | None:
-        """External body wrench: force events plus the buoyancy lost above the surface."""
+        """External body wrench: the held wrench disturbances plus the buoyancy lost above the surface."""
         if not self._forces and eta[2] >= 0.0:
             return None
-        earth, body = self._force_at(t)
+        ext = list(self._held) if self._forces else [0.0] * 6
         z = eta[2]
         if z < 0.0:
             lost_n = self._params.buoyancy_n * min(1.0, -z / self._hull_m)
             # lost buoyancy acts down at the centre of buoyancy: moment (R r_b) x [0, 0, lost]
             xb, yb, _ = (sum(rot[i][j] * self._cob[j] for j in range(3)) for i in range(3))
-            earth[2] += lost_n
-            earth[3] += yb * lost_n
-            earth[4] -= xb * lost_n
-        return [
-            sum(rot[j][i] * earth[j] for j in range(3)) + body[i] for i in range(3)
-        ] + [sum(rot[j][i] * earth[3 + j] for j in range(3)) + body[3 + i] for i in range(3)]
-
-    def _force_at(self, t: float) -> tuple[list[float], list[float]]:
-        earth, body = [0.0] * 6, [0.0] * 6
-        for d in self._forces:
-            if d.kind == "force_step":
-                w = d.wrench
-            else:
-                gain = math.sin(2.0 * math.pi * d.frequency_hz * (t - d.start_s) + d.phase_rad)
-                w = tuple(a * gain for a in d.amplitude)
-            acc = body if d.frame == "body" else earth
-            for i in range(6):
-                acc[i] += w[i]
-        return earth, body
+            earth = (0.0, 0.0, lost_n, yb * lost_n, -xb * lost_n, 0.0)
+            for i in range(3):
+                ext[i] += sum(rot[j][i] * earth[j] for j in range(3))
+                ext[3 + i] += sum(rot[j][i] * earth[3 + j] for j in range(3))
+        return ext
 
     def _boundaries(self) -> list[float]:
         times = {0.0}
@@ -309,10 +344,12 @@ class Plant:
         self._params = _disturbed_params(self._base, active)
         self._kernel = model.diagonal_kernel(self._params)
         self._retarget()
-        self._forces = [d for d in active if d.kind in ("force_step", "force_sine")]
+        self._forces = self._wrench.activate(t)
+        self._wrench_gm = self._wrench.stepping
+        self._held = [0.0] * 6
         self._currents = [(i, d) for i, d in enumerate(self.scenario.disturbances)
                           if d.kind == "current" and d.active(t)]
-        self._gm_active = any(any(s > 0.0 for s in d.gm_sigma_m_s) for _, d in self._currents)
+        self._gm_active = any(i in self._gm for i, _ in self._currents)
         self._has_current = bool(self._currents)
         self._current = self._current_now()
         self._cob = self._params.cob_m.tolist()
@@ -327,17 +364,19 @@ class Plant:
         return k
 
     def _step_currents(self) -> None:
-        for i, d in self._currents:
-            sigma = np.asarray(d.gm_sigma_m_s)
-            a = math.exp(-self.dt_s / d.gm_tau_s)
-            self._gm[i] = a * self._gm[i] + math.sqrt(1.0 - a * a) * sigma * self._rng.standard_normal(3)
+        for i, _ in self._currents:
+            gm = self._gm.get(i)
+            if gm is not None:
+                gm.step()
         self._current = self._current_now()
 
     def _current_now(self) -> list[float]:
-        total = np.zeros(3)
+        total = [0.0, 0.0, 0.0]
         for i, d in self._currents:
-            total += np.asarray(d.velocity_m_s) + self._gm[i]
-        return total.tolist()
+            gm = self._gm.get(i)
+            part = gm.value if gm is not None else (0.0, 0.0, 0.0)
+            total = [s + v + g for s, v, g in zip(total, d.velocity_m_s, part)]
+        return total
 
 
 def _rk4_submerged(f: model.StateDerivative, x: list[float], acc: tuple[float, ...],
