@@ -92,6 +92,8 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:
 def _add_study(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help="the robustness study: vehicles x classes x controllers x seeds, and its report")
     _experiment_options(p, "leonard, bluerov2_heavy", "heave", "pd, rpd, pid, adrc", "1-20")
+    p.add_argument("--tune", type=int, default=None, metavar="BUDGET",
+                   help="first tune every (vehicle, controller) on nominal with this many runs each, fly those gains")
     p.add_argument("--out", default="out/study")
 
 

@@ -205,7 +205,8 @@ def aggregate(results: Sequence[RunResult], controllers: Sequence[str], seeds: S
         cases[key] = {}
         for c in controllers:
             seeded = [per_ctrl[c][s] for s in seeds]
-            names = list(seeded[0].metrics)
+            names = next((list(r.metrics) for r in seeded if "failed" not in r.metrics), list(seeded[0].metrics))
+            names = [m for m in names if m != "failed"]
             entry = {m: _mean_value([r.metrics.get(m) for r in seeded]) for m in names}
             entry["stats"] = {m: stats.summary([r.metrics.get(m) for r in seeded])
                               for m in SCALAR_METRICS if m in names}
@@ -213,6 +214,9 @@ def aggregate(results: Sequence[RunResult], controllers: Sequence[str], seeds: S
                                  for s, r in zip(seeds, seeded)}
             if seeded[0].log is not None:
                 entry["log"] = seeded[0].log.name
+            failures = {str(s): r.metrics["failed"] for s, r in zip(seeds, seeded) if "failed" in r.metrics}
+            if failures:
+                entry["failed"] = failures
             cases[key][c] = entry
         if REFERENCE_CONTROLLER in per_ctrl:
             ref = [per_ctrl[REFERENCE_CONTROLLER][s].metrics for s in seeds]
@@ -319,7 +323,8 @@ def format_table(results: dict[str, Any]) -> str:
         for c in ctrls:
             st = per[c]["stats"]["rmse_z_m"]
             ci = st.get("ci95")
-            cells.append(f"{st['mean']:.5f}" + (f" +-{(ci[1] - ci[0]) / 2:.5f}" if ci else ""))
+            cells.append("failed" if st["mean"] is None else
+                         f"{st['mean']:.5f}" + (f" +-{(ci[1] - ci[0]) / 2:.5f}" if ci else ""))
         row = f"{case:<24}" + "".join(f"{x:>20}" for x in cells)
         row += f"{paper.get('pd', float('nan')):>10.5f}{paper.get('rpd', float('nan')):>10.5f}"
         lines.append(row)
@@ -378,10 +383,16 @@ def run_from_args(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError, RuntimeError, JobError, subprocess.SubprocessError) as err:
         print(f"groundstation experiment: {err}", file=sys.stderr)
         return 2
+    failed = 0
     for v, res in results.items():
         print(format_table(res))
+        for case, per in res["cases"].items():
+            for c, entry in per.items():
+                for seed, why in entry.get("failed", {}).items():
+                    failed += 1
+                    print(f"FAILED: {v}/{case}/{c}/seed {seed}: {why}", file=sys.stderr)
         print(f"results: {plan.out_dir(Path(args.out), v) / 'results.json'}  (gains: "
               f"{'shipped' if plan.gains_dir is None else 'tuned, ' + plan.gains_dir}; transport {plan.transport})")
     if getattr(args, "report", False):
         print(f"report: {report}")
-    return 0
+    return 1 if failed else 0

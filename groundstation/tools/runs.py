@@ -100,7 +100,7 @@ class RunResult:
     Attributes:
         spec: the run.
         metrics: JSON-ready metrics (``metrics.RunMetrics`` fields, ``rmse_z_meas_m``, thrust metrics,
-            ``ticks``, ``missed_ticks``).
+            ``ticks``, ``missed_ticks``); a run that left ARMED has only ``failed`` (why) and the counts.
         series: the ARMED part for figures (None when not kept).
         log: the CSV log written, if any.
     """
@@ -180,8 +180,15 @@ def load_case(case: str, overrides: Sequence[tuple[str, Any]] = ()) -> Any:
 
 
 def _fly_loop(spec: RunSpec, params: VehicleParams, link: Any, first_seq: int, truth: Any, clock: Any,
-              vehicle_id: str, log: Path | None) -> tuple[TickSink, Any]:
-    """Arm when the first sample after the reset is there, fly the profile, return the ticks and summary."""
+              vehicle_id: str, log: Path | None) -> tuple[TickSink, Any, str | None]:
+    """Arm when the first sample after the reset is there, fly the profile.
+
+    Returns:
+        The ticks, the loop's summary and why the run failed (None: it stayed ARMED to the end).
+
+    Raises:
+        RuntimeError: the simulator did not answer or the loop could not arm.
+    """
     make, names = _controller_factory(spec, params)
     sink = TickSink(params.n_thrusters, log)
     kwargs = {"clock": clock} if clock is not None else {}
@@ -197,13 +204,17 @@ def _fly_loop(spec: RunSpec, params: VehicleParams, link: Any, first_seq: int, t
         loop.finish()
     finally:
         sink.close()
+    failed = None
     if summary.final_state != "ARMED" or loop.failsafe_count:
-        raise RuntimeError(f"{spec.label}: left ARMED during the run ({loop.safety.reason})")
-    return sink, summary
+        failed = f"left ARMED during the run ({loop.safety.reason})"
+    return sink, summary, failed
 
 
-def _result(spec: RunSpec, params: VehicleParams, sink: TickSink, summary: Any, log: Path | None,
-            keep_series: bool) -> RunResult:
+def _result(spec: RunSpec, params: VehicleParams, sink: TickSink, summary: Any, failed: str | None,
+            log: Path | None, keep_series: bool) -> RunResult:
+    """The scored run; a failed one (it left ARMED: FAILSAFE, envelope) has no metrics but its reason."""
+    if failed is not None:
+        return RunResult(spec, {"failed": failed, "ticks": summary.ticks, "missed_ticks": summary.missed}, None, log)
     metrics, series = score(sink, params, spec.rate_hz)
     metrics.update(ticks=summary.ticks, missed_ticks=summary.missed)
     return RunResult(spec, metrics, series if keep_series else None, log)
@@ -232,9 +243,9 @@ def fly(specs: Sequence[RunSpec], transport: str = "inproc", logs: Mapping[str, 
         for spec in specs:
             log = (logs or {}).get(spec.controller)
             with sim.run(spec.rate_hz, spec.seed) as run:
-                sink, summary = _fly_loop(spec, params, run.link, run.first_seq, run.truth_depth, run.clock,
-                                          vid, log)
-            out.append(_result(spec, params, sink, summary, log, keep_series))
+                sink, summary, failed = _fly_loop(spec, params, run.link, run.first_seq, run.truth_depth,
+                                                  run.clock, vid, log)
+            out.append(_result(spec, params, sink, summary, failed, log, keep_series))
     return out
 
 

@@ -117,10 +117,12 @@ def evaluate(job: tuple[Setting, dict[str, Any]]) -> dict[str, float]:
         spec = RunSpec(setting.vehicle, setting.case, setting.controller, seed, gains,
                        rate_hz=setting.rate_hz, duration_s=setting.duration_s)
         try:
-            terms.append(cost_terms(runs.fly_inproc(spec).metrics, setting.weights))
-        except (RuntimeError, ValueError, ArithmeticError) as err:
-            return {"rmse_mm": math.nan, "hf": math.nan, "tv": math.nan, "cost": FAILED_COST,
-                    "failed": 1.0, "reason_len": float(len(str(err)))}
+            metrics = runs.fly_inproc(spec).metrics
+        except (RuntimeError, ValueError, ArithmeticError):
+            metrics = {"failed": "could not fly"}
+        if "failed" in metrics:
+            return {"rmse_mm": math.nan, "hf": math.nan, "tv": math.nan, "cost": FAILED_COST, "failed": 1.0}
+        terms.append(cost_terms(metrics, setting.weights))
     return {k: float(np.mean([t[k] for t in terms])) for k in terms[0]}
 
 
