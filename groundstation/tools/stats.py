@@ -86,13 +86,17 @@ def paired_ratio(numerator: Sequence[float | None], denominator: Sequence[float 
 
 def _bootstrap_ratio(num: np.ndarray, den: np.ndarray, ratio: float) -> list[float]:
     """BCa 95 % interval of mean(num) / mean(den), resampling pairs; degenerate data give [ratio, ratio]."""
-    if np.ptp(num / den) == 0.0 and np.ptp(num) == 0.0:
+    if np.ptp(num / den) == 0.0:  # a constant ratio: every resample gives it
         return [ratio, ratio]
+    import warnings
+
     from scipy.stats import bootstrap
 
-    res = bootstrap((num, den), lambda a, b, axis=-1: np.mean(a, axis=axis) / np.mean(b, axis=axis),
-                    paired=True, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=CONFIDENCE,
-                    method="BCa", random_state=np.random.default_rng(BOOTSTRAP_SEED))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # BCa undefined: the percentile interval below takes over
+        res = bootstrap((num, den), lambda a, b, axis=-1: np.mean(a, axis=axis) / np.mean(b, axis=axis),
+                        paired=True, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=CONFIDENCE,
+                        method="BCa", random_state=np.random.default_rng(BOOTSTRAP_SEED))
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (math.isfinite(lo) and math.isfinite(hi)):  # BCa undefined (e.g. too few distinct resamples)
         res = bootstrap((num, den), lambda a, b, axis=-1: np.mean(a, axis=axis) / np.mean(b, axis=axis),
