@@ -230,7 +230,7 @@ _VEHICLE_KEYS = (
 _BUOYANCY_KEYS = ("displaced_volume_m3", "buoyancy_n", "net_buoyancy_n")
 _HYDRO_KEYS = ("added_mass", "linear_damping", "quadratic_damping")
 _THRUSTER_MODEL_KEYS = ("description", "max_forward_n", "max_reverse_n", "deadband", "time_constant_s", "exponent")
-_TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation")
+_TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation", "ardusub")
 HEAVE_TOLERANCE = 1e-6
 
 

@@ -28,7 +28,6 @@ big-endian microsecond UNIX time, then the raw packet), readable by
 from __future__ import annotations
 
 import math
-import select
 import threading
 import time
 from collections import deque
@@ -42,6 +41,8 @@ from drivers.link import LinkError, arrival_rate_hz, wait_for_other_sample
 from drivers.mavlink_commands import CommandClient
 from drivers.mavlink_conn import A, MavConnection
 from drivers.mavlink_output import MANUAL_MODE, ArmPolicy, ManualControl, PilotMessage, ThrustEncoder
+from drivers.mavlink_rx import ReceiveLoop
+from drivers import mavlink_streams as streams
 from drivers.mavlink_signing import SigningKeyError, load_signing_key
 from drivers.mavlink_telemetry import TelemetryAssembler, VehicleFlags
 from groundstation.core.params import VehicleParams
@@ -62,8 +63,14 @@ class MavlinkLink:
         params: vehicle parameters (allocation and thruster curve; required by
             the wrench path, gives ``n_thrusters``).
         n_thrusters: thruster count when ``params`` is None (pwm path only).
-        thrust_path, wrench_message, mixer, axis_maps, wrench_mapping, pilot_gains,
+        thrust_path, wrench_message, mixer, axis_maps, wrench_mapping,
             pwm_channels, thruster_directions: how commands become pilot input (``ThrustEncoder``).
+        pilot_gains: the vehicle's joystick gain; None (default) reads it from the
+            vehicle (JS_GAIN_DEFAULT/MIN/MAX, JS_THR_GAIN) and assumes ArduSub's
+            default 0.5 until it answers.
+        set_ekf_origin: if the vehicle sends no LOCAL_POSITION_NED (its EKF has no
+            origin, as on a BlueROV2 without GPS), send SET_GPS_GLOBAL_ORIGIN at
+            ``ekf_origin`` (lat, lon deg, alt m) once; GLOBAL_POSITION_INT's vz is used meanwhile.
         source_system, source_component: our MAVLink ids.
         target_system: accept only this vehicle system id (default: the first submarine heard).
         signing_key: 32-byte MAVLink 2 signing key, or None for no signing.
@@ -84,7 +91,7 @@ class MavlinkLink:
     def __init__(self, url: str, *, params: VehicleParams | None = None, n_thrusters: int | None = None,
                  thrust_path: str = "wrench", wrench_message: str = "manual_control",
                  mixer: Mixer | None = None, axis_maps: Sequence[AxisForceMap] | None = None,
-                 wrench_mapping: str = "mixer", pilot_gains: codec.PilotGains = codec.PilotGains(),
+                 wrench_mapping: str = "mixer", pilot_gains: codec.PilotGains | None = None,
                  pwm_channels: Sequence[int] | None = None, thruster_directions: Sequence[float] | None = None,
                  source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID,
                  target_system: int | None = None, signing_key: bytes | None = None,
@@ -92,7 +99,9 @@ class MavlinkLink:
                  depth_message: str = "SCALED_PRESSURE2", depth: codec.DepthConfig = codec.DepthConfig(),
                  surface_pressure_hpa: float | None = None, surface_samples: int = 10,
                  rate_hz: float = 50.0, heartbeat_timeout_s: float = 3.0, auto_arm: bool = True,
-                 auto_disarm_after_s: float | None = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+                 auto_disarm_after_s: float | None = 1.0, set_ekf_origin: bool = False,
+                 ekf_origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if depth_message not in DEPTH_MESSAGES:
             raise ValueError(f"depth_message {depth_message!r} not in {DEPTH_MESSAGES}")
         if not 0.1 <= rate_hz <= 1000.0:
@@ -102,20 +111,24 @@ class MavlinkLink:
             raise ValueError(f"n_thrusters must be 1..16 (or give params), got {n!r}")
         self._n, self._clock = int(n), clock
         self.encoder = ThrustEncoder(self._n, thrust_path, params, wrench_message=wrench_message, mixer=mixer,
-                                     axis_maps=axis_maps, wrench_mapping=wrench_mapping, pilot_gains=pilot_gains,
+                                     axis_maps=axis_maps, wrench_mapping=wrench_mapping,
+                                     pilot_gains=pilot_gains or codec.PilotGains(),
                                      pwm_channels=pwm_channels, directions=thruster_directions)
         self._policy = ArmPolicy(auto_arm, auto_disarm_after_s)
         self._depth_msg = depth_message
         self._period_us = int(round(1e6 / rate_hz))
+        self._gains_from_vehicle = pilot_gains is None
+        self._origin = ekf_origin if set_ekf_origin else None
+        self._requests = streams.stream_requests(depth_message, rate_hz)
         self._hb_timeout_s = heartbeat_timeout_s
         self._target_wanted = target_system
         self._assembler = TelemetryAssembler(depth, surface_pressure_hpa, surface_samples, await_surface_s=1.0)
         self._surface_param = f"BARO{DEPTH_MESSAGES.index(depth_message) + 1}_GND_PRESS"
+        self._param_names = streams.params_to_read(self._surface_param)
         self._init_state()
         self._conn = MavConnection(url, source_system, source_component, signing_key, allow_unsigned_ids, tlog_path)
         self._commands = CommandClient(self._conn, source_system, clock)
-        self._thread = threading.Thread(target=self._run, name="mavlink-rx", daemon=True)
-        self._thread.start()
+        self._rx = ReceiveLoop(self._conn, self._dispatch, self._periodic, self._count, clock, "mavlink-rx").start()
 
     def _init_state(self) -> None:
         self._cond = threading.Condition()  # guards everything below; notified on new samples and heartbeats
@@ -132,6 +145,9 @@ class MavlinkLink:
         self._next_hb_s = -math.inf
         self._pilot_failsafe = False
         self._servo_pwm: tuple[int, ...] = ()
+        self._rates = streams.RateMeter(r.name for r in self._requests)
+        self.vehicle_params: dict[str, float] = {}
+        self._origin_sent_s = -math.inf
         self._received = self._rejected = self._sent = 0
 
     # ---- VehicleLink -----------------------------------------------------------------------------
@@ -162,17 +178,6 @@ class MavlinkLink:
         msg = self.encoder.encode(command.commands, command.armed)
         with self._cond:
             self._policy.on_command(command.armed, self._clock())
-        self._send_pilot(msg)
-
-    def send_wrench(self, tau_body: Sequence[float]) -> None:
-        """Send a body wrench [X, Y, Z, K, M, N] (N, N m) as pilot input (wrench path only).
-
-        Each axis goes through its calibrated force map; beyond reach it is clamped.
-        """
-        try:
-            msg = self.encoder.encode_wrench(tau_body)
-        except ValueError as err:
-            raise LinkError(str(err)) from None
         self._send_pilot(msg)
 
     def _send_pilot(self, msg: PilotMessage) -> None:
@@ -227,6 +232,13 @@ class MavlinkLink:
                           surface_pressure_hpa=surface if surface is not None else math.nan,
                           surface_pressure_assumed=float(self._assembler.surface_assumed))
             detail["surface_source:" + (self._assembler.surface_source or "pending")] = 1.0
+            detail.update({f"rate_hz:{k}": v for k, v in self._rates.rates_hz(now).items()})
+            detail.update({f"requested_hz:{r.name}": r.rate_hz for r in self._requests})
+            detail.update({f"param:{k}": v for k, v in self.vehicle_params.items()})
+            detail.update(depth_readings=float(self._assembler.depth_readings), pilot_gain=self.encoder.gains.gain,
+                          pilot_throttle_gain=self.encoder.gains.throttle_gain)
+            if self._assembler.nav_source:
+                detail["nav_source:" + self._assembler.nav_source] = 1.0
             connected = self.connected
             stats = LinkStats(connected=connected, rate_hz=rate,
                               sample_age_s=now - latest.received_s if latest is not None else math.inf,
@@ -265,7 +277,7 @@ class MavlinkLink:
             self._closed = True
             self._cond.notify_all()
         self._commands.close()
-        self._thread.join(timeout=2.0)
+        self._rx.stop()
         self._conn.close()
 
     def __enter__(self) -> "MavlinkLink":
@@ -274,30 +286,7 @@ class MavlinkLink:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # ---- receive thread --------------------------------------------------------------------------
-    def _run(self) -> None:
-        fd = self._conn.fd
-        while not self._closed:
-            try:
-                readable, _, _ = select.select([fd], [], [], 0.05)
-            except (OSError, ValueError):
-                time.sleep(0.05)  # the socket is closing
-                continue
-            if readable:
-                self._drain()
-            self._periodic(self._clock())
-
-    def _drain(self) -> None:
-        for _ in range(256):  # bounded, so periodic work runs under a flood
-            try:
-                msg = self._conn.recv()
-            except (OSError, ValueError) as err:  # socket trouble or a parser corner case
-                self._count(f"recv_error:{type(err).__name__}")
-                return
-            if msg is None:
-                return
-            self._dispatch(msg)
-
+    # ---- receive thread (``ReceiveLoop``) -------------------------------------------------------
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
@@ -312,6 +301,7 @@ class MavlinkLink:
             self._count("foreign")
             return
         self._track_seq(src, msg.get_seq())
+        self._rates.note(kind, self._clock())
         if kind == self._depth_msg:
             self._on_pressure(msg)
             return
@@ -381,6 +371,20 @@ class MavlinkLink:
         if problem is not None:
             self._reject(problem)
 
+    def _on_local_position(self, msg: Any) -> None:
+        reboots = self._assembler.reboots
+        problem = self._assembler.on_local_position(int(msg.time_boot_ms), msg.x, msg.y, msg.z, msg.vz, self._clock())
+        self._after_boot_check(reboots)
+        if problem is not None:
+            self._reject(problem)
+
+    def _on_global_position(self, msg: Any) -> None:
+        reboots = self._assembler.reboots
+        problem = self._assembler.on_global_position(int(msg.time_boot_ms), int(msg.vz), self._clock())
+        self._after_boot_check(reboots)
+        if problem is not None:
+            self._reject(problem)
+
     def _after_boot_check(self, reboots_before: int) -> None:
         if self._assembler.reboots != reboots_before:
             with self._cond:  # the vehicle's clock went back: it rebooted and forgot our requests
@@ -395,10 +399,21 @@ class MavlinkLink:
         self._servo_pwm = tuple(int(getattr(msg, f"servo{i}_raw", 0)) for i in range(1, 17))
 
     def _on_param(self, msg: Any) -> None:
-        name = msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)
-        if name.rstrip("\x00") == self._surface_param:
-            ok = self._assembler.set_surface(float(msg.param_value) / 100.0, f"vehicle {self._surface_param}")
+        name = (msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)).rstrip("\x00")
+        if name not in self._param_names:
+            return
+        value = float(msg.param_value)
+        with self._cond:
+            self.vehicle_params[name] = value
+            params = dict(self.vehicle_params)
+        if name == self._surface_param:
+            ok = self._assembler.set_surface(value / 100.0, f"vehicle {self._surface_param}")
             self._count("surface_from_vehicle" if ok else "surface_param_ignored")
+        elif name in streams.PILOT_GAIN_PARAMS and self._gains_from_vehicle:
+            gains = streams.pilot_gains_from_params(params)
+            if gains is not None and gains != self.encoder.gains:
+                self.encoder.set_pilot_gains(gains)
+                self._count("pilot_gains_from_vehicle")
 
     def _on_statustext(self, msg: Any) -> None:
         if "lost manual control" in str(msg.text).lower():
@@ -409,6 +424,7 @@ class MavlinkLink:
     _handlers: dict[str, Callable[["MavlinkLink", Any], None]] = {
         "ATTITUDE": _on_attitude, "COMMAND_ACK": _on_ack, "SERVO_OUTPUT_RAW": _on_servo,
         "STATUSTEXT": _on_statustext, "PARAM_VALUE": _on_param,
+        "LOCAL_POSITION_NED": _on_local_position, "GLOBAL_POSITION_INT": _on_global_position,
     }
 
     # ---- periodic work (receive thread) ---------------------------------------------------------
@@ -425,19 +441,30 @@ class MavlinkLink:
             self._request_telemetry(now)
         if connected:
             self._arm_step(now)
+            self._origin_step(now)
+
+    def _origin_step(self, now: float) -> None:
+        """Give the EKF an origin once if asked and LOCAL_POSITION_NED has not come 2 s after a request."""
+        if (self._origin is None or now - self._origin_sent_s < 5.0 or now - self._last_request_s < 2.0
+                or self._assembler.nav_source == "LOCAL_POSITION_NED"):
+            return
+        assert self._target is not None
+        lat, lon, alt = self._origin
+        self._conn.send("set_gps_global_origin", self._target[0], int(round(lat * 1e7)), int(round(lon * 1e7)),
+                        int(round(alt * 1e3)), int(time.time() * 1e6))
+        self._origin_sent_s = now
+        self._count("ekf_origin_sent")
 
     def _request_telemetry(self, now: float) -> None:
         self._request_due, self._last_request_s = False, now
         self._count("telemetry_requests")
-        depth_id = getattr(A, f"MAVLINK_MSG_ID_{self._depth_msg}")
-        if self._assembler.surface_hpa is None:
-            assert self._target is not None
-            self._conn.send("param_request_read", self._target[0], self._target[1], self._surface_param.encode(), -1)
-        for msg_id, interval_us in ((depth_id, self._period_us), (A.MAVLINK_MSG_ID_ATTITUDE, self._period_us),
-                                    (A.MAVLINK_MSG_ID_SCALED_IMU2, self._period_us),
-                                    (A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, max(self._period_us, 100_000)),
-                                    (A.MAVLINK_MSG_ID_SYS_STATUS, 1_000_000)):
-            self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(interval_us)))
+        assert self._target is not None
+        for name in self._param_names:
+            if name != self._surface_param or self._assembler.surface_hpa is None:
+                self._conn.send("param_request_read", self._target[0], self._target[1], name.encode(), -1)
+        for req in self._requests:
+            msg_id = getattr(A, f"MAVLINK_MSG_ID_{req.name}")
+            self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(req.interval_us)))
 
     def _arm_step(self, now: float) -> None:
         """Non-blocking arm/disarm following the loop's armed flag (``ArmPolicy``)."""

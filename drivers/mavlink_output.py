@@ -134,9 +134,14 @@ class ThrustEncoder:
                     mix, params.allocation, params.thruster)
             self._rows = tuple(tuple(float(b) for b in row) for row in params.allocation)
             self._thruster = params.thruster
-        g, tg = pilot_gains.gain, pilot_gains.gain * pilot_gains.throttle_gain
-        self._reach = (1.0, 1.0, g, min(1.0, tg), g, g)  # MANUAL_CONTROL reach per axis (AXES order)
+        self.set_pilot_gains(pilot_gains)
         self.clamped = 0
+
+    def set_pilot_gains(self, gains: codec.PilotGains) -> None:
+        """Use the vehicle's joystick gain (the link reads it from JS_GAIN_* parameters)."""
+        g, tg = gains.gain, gains.gain * gains.throttle_gain
+        self._reach = (1.0, 1.0, g, min(1.0, tg), g, g)  # MANUAL_CONTROL reach per axis (AXES order)
+        self.gains = gains
 
     def encode(self, commands: Sequence[float], armed: bool) -> PilotMessage:
         """The message for one command; not armed means neutral.

@@ -10,6 +10,16 @@ depth message, carrying the newest attitude. It
   first readings (the vehicle must then be at the surface);
 - rejects stale, out-of-range, non-finite and implausibly fast depth samples
   and invalid attitude, with a reason;
+- knows that ArduSub reads its pressure sensor at 10 Hz but sends
+  SCALED_PRESSURE2 at the requested rate, repeating the last reading: a
+  message carrying exactly the pressure of the previous one (within
+  ``repeat_hold_s``) is the *same* sample, so it keeps that sample's stamp
+  (the loop's estimator then sees one sample per reading, in the reading's
+  own time, while the telemetry stays fresh for the safety monitor);
+- adds the vehicle's own navigation estimate when the link feeds it:
+  LOCAL_POSITION_NED (EKF x, y, z, vz; needs an EKF origin) or, without it,
+  GLOBAL_POSITION_INT (EKF vz in cm/s) -> ``vehicle_depth_rate_m_s``,
+  ``north_m``, ``east_m`` with their stamps;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
   calls when the vehicle comes back after a heartbeat gap), and keeps the
@@ -29,6 +39,12 @@ from drivers import mavlink_codec as codec
 from groundstation.core.types import Telemetry
 
 REBOOT_BACKSTEP_MS = 1000
+REPEAT_HOLD_S = 0.35
+"""A pressure equal to the last one is a repeat of that reading if it came less than this
+after it (ArduSub reads at 10 Hz); later, a real sensor that read the same value again."""
+LOCAL_POSITION_PREFERRED_S = 1.0
+"""GLOBAL_POSITION_INT's vz is used only if no LOCAL_POSITION_NED came for this long."""
+MAX_VEHICLE_RATE_M_S = 20.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +84,11 @@ class TelemetryAssembler:
         self._offset_s = 0.0
         self._last_rx_s: float | None = None
         self._new_boot_possible = False
+        self._reading: tuple[float, int, float] | None = None  # (press_abs, time_boot_ms, stamp_s) of the reading
+        self.depth_readings = 0
+        self._nav = (math.nan, math.nan, math.nan, math.nan, math.nan)  # north, east, stamp, vz, vz stamp
+        self._local_rx_s = -math.inf
+        self.nav_source = ""
 
     def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
                  flags: VehicleFlags = VehicleFlags()) -> Telemetry | str:
@@ -83,20 +104,64 @@ class TelemetryAssembler:
         surface = self._surface_for(press_abs_hpa, now_s)
         if surface is None:
             return "calibrating"
-        depth_m = codec.depth_from_pressure(press_abs_hpa, surface, self.cfg)
         stamp_s = time_boot_ms / 1000.0 + self._offset_s
         prev = self._prev
+        reading = self._reading
+        if (prev is not None and reading is not None and press_abs_hpa == reading[0]
+                and reading[1] < time_boot_ms and stamp_s - reading[2] < REPEAT_HOLD_S):
+            self._last_rx_s = now_s  # the same reading again: same stamp, fresh telemetry
+            return self._sample(prev[1], prev[0], now_s, flags)
+        depth_m = codec.depth_from_pressure(press_abs_hpa, surface, self.cfg)
         problem = codec.depth_problem(depth_m, stamp_s, prev[1] if prev else None,
                                       prev[0] if prev else None, self.cfg)
         if problem is not None:
             return f"depth {problem}"
         self._prev, self._last_rx_s = (stamp_s, depth_m), now_s
+        self._reading = (press_abs_hpa, int(time_boot_ms), stamp_s)
+        self.depth_readings += 1
+        return self._sample(depth_m, stamp_s, now_s, flags)
+
+    def _sample(self, depth_m: float, stamp_s: float, now_s: float, flags: VehicleFlags) -> Telemetry:
         self.seq += 1
         roll, pitch, yaw, p, q, r = self._attitude
+        north, east, pos_stamp, vz, vz_stamp = self._nav
         return Telemetry(seq=self.seq, depth_m=depth_m, depth_stamp_s=stamp_s, roll_rad=roll,
                          pitch_rad=pitch, yaw_rad=yaw, roll_rate_rad_s=p, pitch_rate_rad_s=q,
                          yaw_rate_rad_s=r, attitude_stamp_s=self._attitude_stamp_s, received_s=now_s,
-                         vehicle_armed=flags.armed, thrust_timeout=flags.thrust_timeout)
+                         vehicle_armed=flags.armed, thrust_timeout=flags.thrust_timeout,
+                         north_m=north, east_m=east, position_stamp_s=pos_stamp,
+                         vehicle_depth_rate_m_s=vz, vehicle_depth_rate_stamp_s=vz_stamp)
+
+    def on_local_position(self, time_boot_ms: int, north_m: float, east_m: float, down_m: float,
+                          vz_m_s: float, now_s: float) -> str | None:
+        """Store LOCAL_POSITION_NED (EKF position and vertical speed, NED); a reject reason or None.
+
+        ``down_m`` (the EKF's depth relative to its origin) is checked but not
+        used as depth: depth comes from pressure, in the vehicle's own surface calibration.
+        """
+        values = (north_m, east_m, down_m, vz_m_s)
+        if not all(math.isfinite(v) for v in values):
+            return "local position non-finite"
+        if abs(vz_m_s) > MAX_VEHICLE_RATE_M_S:
+            return "local position out of range"
+        self.note_boot_time(time_boot_ms, now_s)
+        stamp_s = time_boot_ms / 1000.0 + self._offset_s
+        self._nav = (float(north_m), float(east_m), stamp_s, float(vz_m_s), stamp_s)
+        self._local_rx_s, self.nav_source = now_s, "LOCAL_POSITION_NED"
+        return None
+
+    def on_global_position(self, time_boot_ms: int, vz_cm_s: int, now_s: float) -> str | None:
+        """Use GLOBAL_POSITION_INT's vz (EKF, cm/s, down) unless LOCAL_POSITION_NED is coming."""
+        if now_s - self._local_rx_s < LOCAL_POSITION_PREFERRED_S:
+            return None
+        vz = float(vz_cm_s) / 100.0
+        if abs(vz) > MAX_VEHICLE_RATE_M_S:
+            return "global position out of range"
+        self.note_boot_time(time_boot_ms, now_s)
+        stamp_s = time_boot_ms / 1000.0 + self._offset_s
+        self._nav = (math.nan, math.nan, math.nan, vz, stamp_s)
+        self.nav_source = "GLOBAL_POSITION_INT"
+        return None
 
     def on_attitude(self, time_boot_ms: int, values: Sequence[float], now_s: float) -> str | None:
         """Store ATTITUDE (roll, pitch, yaw, p, q, r); returns a reject reason or None."""
@@ -127,7 +192,8 @@ class TelemetryAssembler:
         self.reboots += 1
         gap_s = max(0.0, now_s - self._last_rx_s) if self._last_rx_s is not None else 0.0
         self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s
-        self._prev = None
+        self._prev = self._reading = None
+        self._nav = (math.nan,) * 5
         return True
 
     def set_surface(self, press_hpa: float, source: str) -> bool:

@@ -21,7 +21,8 @@ from typing import Any, Protocol
 from drivers.link import VehicleLink
 from groundstation.core import allocation
 from groundstation.core.controllers import HeaveController, HeaveMeasurement
-from groundstation.core.differentiator import DepthRateEstimator, DifferentiatorParams
+from groundstation.core.depth_fusion import DepthFusion, FusionParams
+from groundstation.core.differentiator import DifferentiatorParams
 from groundstation.core.params import VehicleParams
 from groundstation.core.reference import Trajectory, TrajectoryError, hold, parse_trajectory
 from groundstation.core.types import ControlInfo, DepthReference, Telemetry, ThrusterCommand
@@ -71,6 +72,7 @@ class LoopConfig:
         start_trajectory: start the trajectory when armed (else hold).
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
+        fusion: fusing the vehicle's own depth rate when it reports one (``depth_fusion``).
         vehicle_id, vehicle_name: shown in the status.
     """
 
@@ -85,6 +87,7 @@ class LoopConfig:
     start_trajectory: bool = True
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
+    fusion: FusionParams = field(default_factory=FusionParams)
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
 
@@ -129,7 +132,7 @@ class ControlLoop:
         self.controller = make_controller(cfg.controller, None)
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
-        self.estimator = DepthRateEstimator(cfg.estimator)
+        self.estimator = DepthFusion(cfg.estimator, cfg.fusion)
         self.trajectory_spec = cfg.trajectory
         self.trajectory: Trajectory = parse_trajectory(cfg.trajectory)
         self.trajectory_running = False
@@ -147,7 +150,6 @@ class ControlLoop:
         self.saturated = False
         self.alarm: dict[str, Any] | None = None
         self.failsafe_count = 0
-        self._last_depth_stamp = math.nan
         self._telemetry: Telemetry | None = None
         self._events: list[str] = []
         self._next_status_s = 0.0
@@ -187,13 +189,7 @@ class ControlLoop:
         Ticks without a new sample keep the estimate of the last sample: the
         estimator runs in sample time, so irregular or missing samples are exact.
         """
-        if t.depth_stamp_s == self._last_depth_stamp:
-            return
-        if math.isnan(self._last_depth_stamp) or t.depth_stamp_s < self._last_depth_stamp:
-            self.estimator.reset(t.depth_m)  # first sample, or a restarted vehicle clock
-        else:
-            self.estimator.update(t.depth_m, t.depth_stamp_s - self._last_depth_stamp)
-        self._last_depth_stamp = t.depth_stamp_s
+        self.estimator.observe(t)  # depth (and the vehicle's own rate, if any), each reading once
 
     def measurement(self) -> HeaveMeasurement:
         """The current state estimate as the controller sees it."""

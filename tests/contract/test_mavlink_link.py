@@ -110,7 +110,8 @@ def test_link_is_a_vehicle_link_and_telemetry_flows_after_the_heartbeat() -> Non
         assert link.n_thrusters == 8
         assert abs(sample.depth_m - true_depth_m(sim)) < 0.05
         nxt = link.wait_newer(sample.seq, 5.0)
-        assert nxt is not None and nxt.seq > sample.seq and nxt.depth_stamp_s > sample.depth_stamp_s
+        assert nxt is not None and nxt.seq > sample.seq and nxt.depth_stamp_s >= sample.depth_stamp_s
+        wait_for(lambda: link.latest().depth_stamp_s > sample.depth_stamp_s, what="a newer depth reading")
         wait_for(lambda: link.latest().attitude_stamp_s == link.latest().attitude_stamp_s, what="attitude")
         st = link.stats()
         assert st.connected and st.received >= 2 and st.rejected == 0

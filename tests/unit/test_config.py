@@ -85,7 +85,7 @@ def test_missing_file_and_unknown_preset_are_reported() -> None:
 
 
 def test_presets_are_listed_and_all_load() -> None:
-    assert list_vehicles() == ["bluerov2", "bluerov2_heavy", "leonard"]
+    assert list_vehicles() == ["ardusub_sitl", "bluerov2", "bluerov2_heavy", "leonard"]
     for name in list_vehicles():
         p = load_vehicle(name)
         assert p.name == name
@@ -144,7 +144,10 @@ def test_bluerov2_preset_uses_wu_2018_values() -> None:
 def test_t200_curve_in_presets() -> None:
     for name in list_vehicles():
         t = load_vehicle(name).thruster
-        assert (t.max_forward_n, t.max_reverse_n, t.deadband) == (51.5, 40.2, 0.0625)
+        if name == "ardusub_sitl":  # ArduPilot's SIM_Submarine thruster, not a T200
+            assert (t.max_forward_n, t.max_reverse_n, t.deadband, t.exponent) == (51.48, 51.48, 0.0, 2.0)
+        else:
+            assert (t.max_forward_n, t.max_reverse_n, t.deadband) == (51.5, 40.2, 0.0625)
 
 
 def test_generic_helpers_report_prefixed_keys(tmp_path: Path) -> None:
