@@ -78,6 +78,14 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--loop-seconds", type=float, default=None, help="seconds per loop-rate cell (default 10)")
 
 
+def _add_firmware(sub: argparse._SubParsersAction) -> None:
+    from groundstation.calibrate import add_arguments as add_calibrate
+    from groundstation.sitl_experiment import add_arguments as add_sitl
+
+    add_sitl(sub.add_parser("sitl-experiment", help="PD, RPD, PID and ArduSub's ALT_HOLD on the ArduSub SITL firmware"))
+    add_calibrate(sub.add_parser("calibrate", help="fit heave force against MANUAL_CONTROL on an ArduSub vehicle"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used by the docs and tests)."""
     parser = argparse.ArgumentParser(
@@ -88,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--headless", action="store_true", help="embedded default: no TUI, print status lines")
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
-    for add in (_add_run, _add_tui, _add_experiment, _add_report, _add_bench):
+    for add in (_add_run, _add_tui, _add_experiment, _add_report, _add_bench, _add_firmware):
         add(sub)
     return parser
 
@@ -114,6 +122,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.experiment import run_from_args as run_experiment
 
         return run_experiment(args)
+    if args.command in ("sitl-experiment", "calibrate"):
+        from groundstation import calibrate, sitl_experiment
+
+        return (sitl_experiment if args.command == "sitl-experiment" else calibrate).run_from_args(args)
     if args.command == "report":
         from groundstation.report import run_from_args as run_report
 
