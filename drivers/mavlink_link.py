@@ -68,9 +68,10 @@ class MavlinkLink:
         pilot_gains: the vehicle's joystick gain; None (default) reads it from the
             vehicle (JS_GAIN_DEFAULT/MIN/MAX, JS_THR_GAIN) and assumes ArduSub's
             default 0.5 until it answers.
-        set_ekf_origin: if the vehicle sends no LOCAL_POSITION_NED (its EKF has no
-            origin, as on a BlueROV2 without GPS), send SET_GPS_GLOBAL_ORIGIN at
-            ``ekf_origin`` (lat, lon deg, alt m) once; GLOBAL_POSITION_INT's vz is used meanwhile.
+        ekf_origin: (lat deg, lon deg, alt m): if the vehicle sends no LOCAL_POSITION_NED
+            (its EKF has no origin, as on a BlueROV2 without GPS), send it as
+            SET_GPS_GLOBAL_ORIGIN (every 5 s until LOCAL_POSITION_NED comes; ArduPilot
+            ignores 0, 0). None (default): never; GLOBAL_POSITION_INT's vz (cm/s) is used.
         source_system, source_component: our MAVLink ids.
         target_system: accept only this vehicle system id (default: the first submarine heard).
         signing_key: 32-byte MAVLink 2 signing key, or None for no signing.
@@ -99,8 +100,7 @@ class MavlinkLink:
                  depth_message: str = "SCALED_PRESSURE2", depth: codec.DepthConfig = codec.DepthConfig(),
                  surface_pressure_hpa: float | None = None, surface_samples: int = 10,
                  rate_hz: float = 50.0, heartbeat_timeout_s: float = 3.0, auto_arm: bool = True,
-                 auto_disarm_after_s: float | None = 1.0, set_ekf_origin: bool = False,
-                 ekf_origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 auto_disarm_after_s: float | None = 1.0, ekf_origin: tuple[float, float, float] | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         if depth_message not in DEPTH_MESSAGES:
             raise ValueError(f"depth_message {depth_message!r} not in {DEPTH_MESSAGES}")
@@ -118,7 +118,7 @@ class MavlinkLink:
         self._depth_msg = depth_message
         self._period_us = int(round(1e6 / rate_hz))
         self._gains_from_vehicle = pilot_gains is None
-        self._origin = ekf_origin if set_ekf_origin else None
+        self._origin = ekf_origin
         self._requests = streams.stream_requests(depth_message, rate_hz)
         self._hb_timeout_s = heartbeat_timeout_s
         self._target_wanted = target_system
@@ -385,6 +385,11 @@ class MavlinkLink:
         if problem is not None:
             self._reject(problem)
 
+    def _on_vfr_hud(self, msg: Any) -> None:
+        problem = self._assembler.on_vfr_hud(float(msg.climb), self._clock())
+        if problem is not None:
+            self._reject(problem)
+
     def _after_boot_check(self, reboots_before: int) -> None:
         if self._assembler.reboots != reboots_before:
             with self._cond:  # the vehicle's clock went back: it rebooted and forgot our requests
@@ -425,6 +430,7 @@ class MavlinkLink:
         "ATTITUDE": _on_attitude, "COMMAND_ACK": _on_ack, "SERVO_OUTPUT_RAW": _on_servo,
         "STATUSTEXT": _on_statustext, "PARAM_VALUE": _on_param,
         "LOCAL_POSITION_NED": _on_local_position, "GLOBAL_POSITION_INT": _on_global_position,
+        "VFR_HUD": _on_vfr_hud,
     }
 
     # ---- periodic work (receive thread) ---------------------------------------------------------

@@ -11,7 +11,9 @@ instance and parameters (the firmware wipes its stored parameters at every start
 ``5762 + 10 * INSTANCE``, with a system id the firmware does not obey as a
 pilot (``ADMIN_SYSID``): it sets and reads parameters (``SIM_BUOYANCY`` steps
 while the ground station flies), switches modes, and streams SITL's
-``SIM_STATE`` (the simulator's true position) for scoring. It never sends
+``SIM_STATE`` (the simulator's true position) for scoring: its altitude
+comes in whole centimetres, so the true depth is its vertical speed (exact)
+integrated and pulled to that altitude over ``TRUTH_BLEND_S``. It never sends
 heartbeats, so it cannot keep the GCS failsafe quiet.
 
 ``find_run_sitl`` resolves the script relative to the repository
@@ -38,6 +40,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 ADMIN_SYSID = 250
 """The admin connection's system id: not MAV_GCS_SYSID, so the firmware takes no pilot input from it."""
 GCS_SYSID = 200
+TRUTH_BLEND_S = 3.0
+"""Time constant pulling the integrated true speed to SIM_STATE's centimetre altitude, s."""
 
 
 def find_run_sitl() -> Path | None:
@@ -161,6 +165,7 @@ class SitlAdmin:
         self._params: dict[str, float] = {}
         self._acks: dict[int, int] = {}
         self.truth_down_m = math.nan
+        self.truth_coarse_m = math.nan
         self.truth_vd_m_s = math.nan
         self.truth_rx_s = -math.inf
         self.mode = -1
@@ -173,10 +178,18 @@ class SitlAdmin:
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "SIM_STATE":
+            now = time.monotonic()
+            coarse, vd = -float(msg.alt), float(msg.vd)
             with self._cond:
-                # SIM_STATE.alt is the true altitude (home at 0 m): depth = -alt.
-                self.truth_down_m, self.truth_vd_m_s = -float(msg.alt), float(msg.vd)
-                self.truth_rx_s = time.monotonic()
+                # SIM_STATE.alt is the true altitude (home at 0 m) but in whole centimetres; vd is exact.
+                # The depth is their complementary blend: integrated vd, pulled to alt over TRUTH_BLEND_S.
+                if math.isfinite(self.truth_down_m) and now - self.truth_rx_s < 1.0:
+                    dt = now - self.truth_rx_s
+                    z = self.truth_down_m + 0.5 * (vd + self.truth_vd_m_s) * dt
+                    self.truth_down_m = z + (coarse - z) * min(1.0, dt / TRUTH_BLEND_S)
+                else:
+                    self.truth_down_m = coarse
+                self.truth_coarse_m, self.truth_vd_m_s, self.truth_rx_s = coarse, vd, now
         elif kind == "PARAM_VALUE":
             name = (msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)).rstrip("\x00")
             with self._cond:

@@ -1,7 +1,7 @@
 """What the link asks an ArduSub vehicle for, and what it measures of what comes (pure).
 
 - ``stream_requests``: the MAV_CMD_SET_MESSAGE_INTERVAL requests of the link
-  (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED and
+  (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED, VFR_HUD and
   GLOBAL_POSITION_INT at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW at
   10 Hz; SYS_STATUS at 1 Hz). ArduSub sends at most about 50 Hz whatever is
   asked; a lockstep simulator sends one depth message per control period.
@@ -50,7 +50,8 @@ def stream_requests(depth_message: str, rate_hz: float) -> tuple[StreamRequest, 
     fast = int(round(1e6 / rate_hz))
     slow = max(fast, 100_000)
     return (StreamRequest(depth_message, fast), StreamRequest("ATTITUDE", fast),
-            StreamRequest("LOCAL_POSITION_NED", fast), StreamRequest("GLOBAL_POSITION_INT", fast),
+            StreamRequest("LOCAL_POSITION_NED", fast), StreamRequest("VFR_HUD", fast),
+            StreamRequest("GLOBAL_POSITION_INT", fast),
             StreamRequest("SCALED_IMU2", slow), StreamRequest("SERVO_OUTPUT_RAW", slow),
             StreamRequest("SYS_STATUS", 1_000_000))
 

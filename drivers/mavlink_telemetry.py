@@ -16,9 +16,13 @@ depth message, carrying the newest attitude. It
   ``repeat_hold_s``) is the *same* sample, so it keeps that sample's stamp
   (the loop's estimator then sees one sample per reading, in the reading's
   own time, while the telemetry stays fresh for the safety monitor);
-- adds the vehicle's own navigation estimate when the link feeds it:
-  LOCAL_POSITION_NED (EKF x, y, z, vz; needs an EKF origin) or, without it,
-  GLOBAL_POSITION_INT (EKF vz in cm/s) -> ``vehicle_depth_rate_m_s``,
+- adds the vehicle's own navigation estimate when the link feeds it, best
+  first: LOCAL_POSITION_NED (EKF x, y, z, vz as floats; only once the EKF
+  has an origin), VFR_HUD ``climb`` (the EKF's vertical speed as a float,
+  up; it has no time stamp, so it gets the vehicle time of the newest
+  stamped message plus the local time since), GLOBAL_POSITION_INT (EKF vz in
+  cm/s, truncated to whole cm/s by ArduPilot's int16 cast: integrated, that
+  truncation is a slow depth drift) -> ``vehicle_depth_rate_m_s``,
   ``north_m``, ``east_m`` with their stamps;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
@@ -45,6 +49,11 @@ after it (ArduSub reads at 10 Hz); later, a real sensor that read the same value
 LOCAL_POSITION_PREFERRED_S = 1.0
 """GLOBAL_POSITION_INT's vz is used only if no LOCAL_POSITION_NED came for this long."""
 MAX_VEHICLE_RATE_M_S = 20.0
+HUD_CHECK_S = 0.2
+HUD_TOLERANCE_M_S = 0.02
+"""VFR_HUD's climb is used only within this of GLOBAL_POSITION_INT's vz (cm/s, truncated) of the last
+``HUD_CHECK_S``: ArduPilot's climb falls back to the barometer's rate when the EKF's is missing (measured
+spikes of 4-8 m/s on the SITL)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +97,9 @@ class TelemetryAssembler:
         self.depth_readings = 0
         self._nav = (math.nan, math.nan, math.nan, math.nan, math.nan)  # north, east, stamp, vz, vz stamp
         self._local_rx_s = -math.inf
+        self._hud_rx_s = -math.inf
+        self._global_vz = (math.nan, -math.inf)  # (vz m/s, local rx s) of the newest GLOBAL_POSITION_INT
+        self._boot_rx: tuple[float, float] | None = None  # (vehicle time s, local rx s) of the newest stamp
         self.nav_source = ""
 
     def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
@@ -150,9 +162,25 @@ class TelemetryAssembler:
         self._local_rx_s, self.nav_source = now_s, "LOCAL_POSITION_NED"
         return None
 
+    def on_vfr_hud(self, climb_m_s: float, now_s: float) -> str | None:
+        """Use VFR_HUD's climb (EKF vertical speed, up, float) unless LOCAL_POSITION_NED is coming."""
+        if now_s - self._local_rx_s < LOCAL_POSITION_PREFERRED_S or self._boot_rx is None:
+            return None
+        if not math.isfinite(climb_m_s) or abs(climb_m_s) > MAX_VEHICLE_RATE_M_S:
+            return "vfr_hud climb out of range"
+        gvz, g_rx = self._global_vz
+        if now_s - g_rx > HUD_CHECK_S or abs(-climb_m_s - gvz) > HUD_TOLERANCE_M_S:
+            return "vfr_hud climb disagrees with GLOBAL_POSITION_INT"  # (ArduPilot falls back to the baro's)
+        stamp_s = self._boot_rx[0] + self._offset_s + max(0.0, now_s - self._boot_rx[1])
+        north, east, pos_stamp, _, _ = self._nav
+        self._nav = (north, east, pos_stamp, -float(climb_m_s), stamp_s)
+        self._hud_rx_s, self.nav_source = now_s, "VFR_HUD"
+        return None
+
     def on_global_position(self, time_boot_ms: int, vz_cm_s: int, now_s: float) -> str | None:
-        """Use GLOBAL_POSITION_INT's vz (EKF, cm/s, down) unless LOCAL_POSITION_NED is coming."""
-        if now_s - self._local_rx_s < LOCAL_POSITION_PREFERRED_S:
+        """Use GLOBAL_POSITION_INT's vz (EKF, cm/s, down) unless a better source is coming."""
+        self._global_vz = (float(vz_cm_s) / 100.0, now_s)
+        if min(now_s - self._local_rx_s, now_s - self._hud_rx_s) < LOCAL_POSITION_PREFERRED_S:
             return None
         vz = float(vz_cm_s) / 100.0
         if abs(vz) > MAX_VEHICLE_RATE_M_S:
@@ -185,13 +213,14 @@ class TelemetryAssembler:
         """
         last = self._last_boot_ms
         self._last_boot_ms = int(time_boot_ms)
+        self._boot_rx = (time_boot_ms / 1000.0, now_s)
         tolerance = 0 if self._new_boot_possible else REBOOT_BACKSTEP_MS
         self._new_boot_possible = False
         if last is None or time_boot_ms + tolerance >= last:
             return False
         self.reboots += 1
         gap_s = max(0.0, now_s - self._last_rx_s) if self._last_rx_s is not None else 0.0
-        self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s
+        self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s  # _boot_rx is the new boot's time
         self._prev = self._reading = None
         self._nav = (math.nan,) * 5
         return True

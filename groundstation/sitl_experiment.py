@@ -39,6 +39,7 @@ import numpy as np
 
 from config.load import ConfigError, load_vehicle
 from groundstation.controller_config import controller_factory
+from groundstation.core.depth_fusion import FusionParams
 from groundstation.core.types import ThrusterCommand
 from groundstation.loop import ControlLoop, LoopConfig
 from groundstation.recorder import Recorder
@@ -65,12 +66,13 @@ class SitlExperimentConfig:
     instance: int = 0
     sitl_params: dict[str, float] = field(default_factory=lambda: {"JS_GAIN_DEFAULT": 1.0})
     gains: str | None = None
+    fusion: dict[str, Any] = field(default_factory=dict)
 
 
 def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConfig:
     return LoopConfig(rate_hz=cfg.rate_hz, controller=controller, controllers=("pd", "rpd", "pid"),
                       trajectory=f"hold:{cfg.target_depth_m}:{10 * (cfg.settle_s + cfg.window_s)}",
-                      vehicle_id="sitl", vehicle_name=name,
+                      vehicle_id="sitl", vehicle_name=name, fusion=FusionParams(**cfg.fusion),
                       safety=SafetyConfig(stale_after_s=max(3.0 / cfg.rate_hz, 0.25)))
 
 
@@ -100,8 +102,8 @@ def _fly_ours(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make: A
         sampler.loop, sampler.phase, sampler.ref_depth_m = loop, "settle", cfg.target_depth_m
         stepper = _step_later(rig, sampler, cfg, cfg.settle_s)
         summary = loop.run(cfg.settle_s + cfg.window_s)
+        sampler.phase, sampler.loop = "done", None
         stepper.join()
-        sampler.loop = None
     if summary.final_state != "ARMED" or loop.failsafe_count:
         raise RuntimeError(f"{controller}: left ARMED ({loop.safety.reason}); see {log}")
     return {"ticks": summary.ticks, "missed_ticks": summary.missed, "log": log.name,
@@ -132,6 +134,7 @@ def _fly_althold(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make
         seq += 1
         link.send(ThrusterCommand(seq, neutral, -1, True))
         time.sleep(period)
+    sampler.phase = "done"
     stepper.join()
     ok, reason = link.request_mode("MANUAL", 3.0)
     if not ok:
@@ -147,6 +150,7 @@ def _stats(t: np.ndarray, err: np.ndarray, force: np.ndarray) -> dict[str, float
     f = force[np.isfinite(force)]
     return {"err_sd_m": float(np.std(e)), "err_rms_m": float(np.sqrt(np.mean(e**2))),
             "err_max_abs_m": float(np.max(np.abs(e))), "err_mean_m": float(np.mean(e)),
+            "err_max_dev_m": float(np.max(np.abs(e - e.mean()))),
             "force_sd_n": float(np.std(f)) if f.size else math.nan,
             "force_mean_n": float(np.mean(f)) if f.size else math.nan,
             "err_crossings_per_s": crossings / span if span and span > 0 else math.nan, "samples": int(e.size)}
@@ -248,6 +252,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
+    p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
+                   help="depth-fusion parameter (groundstation/core/depth_fusion.py FusionParams), e.g. mode=depth_only")
     p.add_argument("--out", default="out/sitl-experiment")
 
 
@@ -260,10 +266,11 @@ def run_from_args(args: argparse.Namespace) -> int:
         return 2
     try:
         extra = {k: float(v) for k, _, v in (s.partition("=") for s in args.sitl_param)}
+        fusion = {k: (v if k == "mode" else float(v)) for k, _, v in (s.partition("=") for s in args.fusion)}
         cfg = SitlExperimentConfig(vehicle=args.vehicle, controllers=tuple(args.controller or CONTROLLERS),
                                    target_depth_m=args.target_depth, buoyancy_n=args.buoyancy, step_n=args.step,
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,
-                                   instance=args.instance, gains=args.gains,
+                                   instance=args.instance, gains=args.gains, fusion=fusion,
                                    sitl_params={"JS_GAIN_DEFAULT": 1.0, **extra})
         results = run_sitl_experiment(cfg, Path(args.out))
     except (ConfigError, ValueError, RuntimeError, TimeoutError, FileNotFoundError) as err:

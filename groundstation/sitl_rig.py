@@ -3,8 +3,8 @@
 ``SitlRig`` starts ``run-sitl`` on a free UDP port (``SitlProcess``), opens
 the admin connection on its TCP port (``SitlAdmin``: parameters such as
 ``SIM_BUOYANCY``, modes, the simulator's true depth from ``SIM_STATE``) and
-the ground station's ``MavlinkLink`` (as system 200, with the EKF given an
-origin so LOCAL_POSITION_NED flows). ``Sampler`` records, at 50 Hz wall
+the ground station's ``MavlinkLink`` (as system 200; the EKF's vertical
+speed comes in GLOBAL_POSITION_INT). ``Sampler`` records, at 50 Hz wall
 time, what every experiment and calibration scores: true, measured and
 estimated depth, the vehicle's vertical speed, the heave force commanded by
 our loop and the heave force the firmware actually applies, computed from
@@ -32,9 +32,12 @@ from groundstation.core.params import VehicleParams
 SIM_ESC_ZONE_US = 25
 """SIM_Submarine gives no thrust for 1475 <= pwm <= 1525 (``calculate_forces``)."""
 SAMPLE_PERIOD_S = 0.02
+SITL_HOME = (33.810313, -118.39386, 0.0)
+"""run-sitl's --home. Not given to the EKF as its origin by default: with an origin the SITL's
+EKF starts using its simulated GPS and both our hold and ALT_HOLD got worse (measured)."""
 COLUMNS = ("t_s", "label", "phase", "mode", "ref_depth_m", "truth_depth_m", "depth_meas_m", "est_depth_m",
            "est_rate_m_s", "vehicle_rate_m_s", "force_cmd_n", "force_servo_n", "buoyancy_param_n",
-           "vehicle_rate_stamp_s")
+           "vehicle_rate_stamp_s", "truth_coarse_m")
 
 
 def free_udp_port() -> int:
@@ -77,7 +80,7 @@ class SitlRig:
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
         self.sitl = SitlProcess(self.port, instance, firmware_params, log_path=log)
-        options: dict[str, Any] = {"set_ekf_origin": True, "auto_disarm_after_s": None, **(link_options or {})}
+        options: dict[str, Any] = {"auto_disarm_after_s": None, **(link_options or {})}
         if log_dir is not None:
             options.setdefault("tlog_path", log_dir / "session.tlog")
         self.link: MavlinkLink | None = None
@@ -170,7 +173,8 @@ class Sampler:
                               self.rig.truth_depth(), t.depth_m if t else nan, est[0], est[1],
                               t.vehicle_depth_rate_m_s if t else nan, est[2],
                               servo_heave_force_n(self.rig.params, link.servo_pwm()), self.buoyancy_n,
-                              t.vehicle_depth_rate_stamp_s if t else nan))
+                              t.vehicle_depth_rate_stamp_s if t else nan,
+                              self.rig.admin.truth_coarse_m if self.rig.admin is not None else nan))
             next_t += SAMPLE_PERIOD_S
             self._stop.wait(max(0.0, next_t - time.monotonic()))
 

@@ -7,18 +7,22 @@ swung the heave force by 20 N. The vehicle's EKF fuses its IMU with the same
 sensor and reports its vertical speed (MAVLink LOCAL_POSITION_NED ``vz``, or
 GLOBAL_POSITION_INT ``vz``) at 50 Hz with millimetres per second of noise.
 
-``fused`` (a plain 2-state Kalman filter, constant-velocity model): state
-x = (z, z_dot), white-acceleration PSD ``q``::
+``fused`` is a complementary filter in the vehicle's own time: the depth
+rate is the vehicle's report as it is (no filtering, so no added lag for
+the derivative terms), the depth is that rate integrated (trapezoid between
+reports) and pulled towards each depth reading with the time constant
+``depth_time_constant_s``::
 
-    F = [[1, h], [0, 1]],   Q = q [[h^3/3, h^2/2], [h^2/2, h]]
-    depth reading:  H = [1, 0], R = depth_noise_m^2
-    vehicle rate:   H = [0, 1], R = rate_noise_m_s^2
+    z_hat(t) = z_hat(t0) + int v dt,     v = the vehicle's newest rate
+    on a reading z_m taken at t_m:  z_hat += (z_m + v (t - t_m) - z_hat) * min(1, dt_m / tau)
 
-Each measurement is fused at its own vehicle-clock stamp (the filter is
-predicted to it); one older than the filter's time (the two streams
-interleave) is brought forward along the current rate, its variance grown
-by the rate's uncertainty over that span. Everything is pure: state in,
-state out, explicit times, no clock.
+(dt_m the time since the previous reading; a reading older than the state
+is brought forward along the rate). It is the steady-state Kalman filter of
+z' = v_meas + w for readings much noisier than the rate: a long tau averages
+the 10 Hz, ~2 cm readings (sd / sqrt(2 tau f)) while the rate keeps fast
+motion. A single-model Kalman filter (z, z_dot) cannot do both: a small
+process noise that smooths the depth also low-passes the rate, and the
+lagging rate made the closed loop oscillate at 1-3 Hz on the firmware.
 
 ``DepthFusion`` is what the control loop holds. It runs the depth-only
 estimator of ``differentiator`` (its behaviour unchanged when the vehicle
@@ -43,83 +47,57 @@ FusionMode = Literal["auto", "depth_only"]
 
 @dataclass(frozen=True, slots=True)
 class FusionParams:
-    """Parameters of the fused filter.
+    """Parameters of the fused estimate.
 
     Attributes:
         mode: "auto" (fuse the vehicle's rate when it reports one) or "depth_only".
-        accel_psd_m2_s3: white-acceleration PSD q of the constant-velocity model, m^2/s^3.
-        depth_noise_m: standard deviation of one depth reading, m.
-        rate_noise_m_s: standard deviation of one vehicle rate report, m/s.
+        depth_time_constant_s: tau, how slowly the depth follows the readings, s.
         rate_timeout_s: a vehicle rate older (vehicle time) than this relative to
             the newest depth reading is not used; the depth-only estimate takes over.
     """
 
     mode: FusionMode = "auto"
-    accel_psd_m2_s3: float = 0.5
-    depth_noise_m: float = 0.02
-    rate_noise_m_s: float = 0.01
+    depth_time_constant_s: float = 3.0
     rate_timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
         if self.mode not in ("auto", "depth_only"):
             raise ValueError(f"fusion mode must be auto|depth_only, got {self.mode!r}")
-        for name in ("accel_psd_m2_s3", "depth_noise_m", "rate_noise_m_s", "rate_timeout_s"):
+        for name in ("depth_time_constant_s", "rate_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"fusion {name} must be finite and > 0, got {value}")
 
 
 class FusedState(NamedTuple):
-    """Filter state at vehicle time ``t_s``: (z, z_dot) and the covariance (p00, p01, p11)."""
+    """Estimate at vehicle time ``t_s``: depth, the rate in use, and the last depth reading's time."""
 
     depth_m: float
     depth_rate_m_s: float
-    p00: float
-    p01: float
-    p11: float
     t_s: float
+    reading_t_s: float
 
 
-def initial_fused(p: FusionParams, depth_m: float, rate_m_s: float, t_s: float) -> FusedState:
-    """State from a first depth reading and rate at ``t_s``."""
-    return FusedState(depth_m, rate_m_s, p.depth_noise_m**2, 0.0, p.rate_noise_m_s**2, t_s)
+def initial_fused(depth_m: float, rate_m_s: float, t_s: float) -> FusedState:
+    """State from a depth estimate and a first rate at ``t_s``."""
+    return FusedState(depth_m, rate_m_s, t_s, t_s)
 
 
-def predict_fused(p: FusionParams, s: FusedState, t_s: float) -> FusedState:
-    """Advance the state to vehicle time ``t_s`` (no-op if ``t_s`` is not later)."""
-    h = t_s - s.t_s
+def fuse_rate(s: FusedState, rate_m_s: float, stamp_s: float) -> FusedState:
+    """A new rate report at ``stamp_s``: integrate to it (trapezoid), then use it (older ones: kept as is)."""
+    h = stamp_s - s.t_s
     if h <= 0.0:
-        return s
-    q = p.accel_psd_m2_s3
-    p00 = s.p00 + 2.0 * h * s.p01 + h * h * s.p11 + q * h**3 / 3.0
-    p01 = s.p01 + h * s.p11 + q * h * h / 2.0
-    p11 = s.p11 + q * h
-    return FusedState(s.depth_m + h * s.depth_rate_m_s, s.depth_rate_m_s, p00, p01, p11, t_s)
+        return s._replace(depth_rate_m_s=rate_m_s)
+    return FusedState(s.depth_m + 0.5 * h * (s.depth_rate_m_s + rate_m_s), rate_m_s, stamp_s, s.reading_t_s)
 
 
 def fuse_depth(p: FusionParams, s: FusedState, depth_m: float, stamp_s: float) -> FusedState:
-    """Fuse one depth reading taken at vehicle time ``stamp_s``."""
-    s = predict_fused(p, s, stamp_s)
-    lag = s.t_s - stamp_s  # > 0: the reading is older than the state
-    z = depth_m + lag * s.depth_rate_m_s
-    r = p.depth_noise_m**2 + lag * lag * s.p11
-    innov = s.p00 + r
-    k0, k1 = s.p00 / innov, s.p01 / innov
-    resid = z - s.depth_m
-    return FusedState(s.depth_m + k0 * resid, s.depth_rate_m_s + k1 * resid,
-                      s.p00 - k0 * s.p00, s.p01 - k0 * s.p01, s.p11 - k1 * s.p01, s.t_s)
-
-
-def fuse_rate(p: FusionParams, s: FusedState, rate_m_s: float, stamp_s: float) -> FusedState:
-    """Fuse one vehicle depth-rate report made at vehicle time ``stamp_s``."""
-    s = predict_fused(p, s, stamp_s)
-    lag = s.t_s - stamp_s
-    r = p.rate_noise_m_s**2 + lag * p.accel_psd_m2_s3
-    innov = s.p11 + r
-    k0, k1 = s.p01 / innov, s.p11 / innov
-    resid = rate_m_s - s.depth_rate_m_s
-    return FusedState(s.depth_m + k0 * resid, s.depth_rate_m_s + k1 * resid,
-                      s.p00 - k0 * s.p01, s.p01 - k0 * s.p11, s.p11 - k1 * s.p11, s.t_s)
+    """A depth reading taken at ``stamp_s``: pull the estimate towards it (time constant tau)."""
+    if stamp_s > s.t_s:
+        s = s._replace(depth_m=s.depth_m + (stamp_s - s.t_s) * s.depth_rate_m_s, t_s=stamp_s)
+    aligned = depth_m + (s.t_s - stamp_s) * s.depth_rate_m_s
+    weight = min(1.0, max(0.0, stamp_s - s.reading_t_s) / p.depth_time_constant_s)
+    return s._replace(depth_m=s.depth_m + weight * (aligned - s.depth_m), reading_t_s=max(s.reading_t_s, stamp_s))
 
 
 class DepthFusion:
@@ -169,11 +147,11 @@ class DepthFusion:
             self.fused, self.using_vehicle_rate = None, False
             return
         if self.fused is None:
-            self.fused = initial_fused(self.fusion, self.depth_only.depth_m, rate, rate_stamp)
+            self.fused = initial_fused(self.depth_only.depth_m, rate, rate_stamp)
         elif new_depth:
             self.fused = fuse_depth(self.fusion, self.fused, t.depth_m, t.depth_stamp_s)
         if rate_stamp != self._rate_stamp:
-            self.fused = fuse_rate(self.fusion, self.fused, rate, rate_stamp)
+            self.fused = fuse_rate(self.fused, rate, rate_stamp)
             self._rate_stamp = rate_stamp
         self.using_vehicle_rate = True
 

@@ -77,12 +77,13 @@ def test_a_repeated_reading_is_used_once_and_a_stale_rate_falls_back() -> None:
     assert not depth_only.using_vehicle_rate and depth_only.depth_rate_m_s == 0.0
 
 
-def test_an_older_reading_is_brought_forward_along_the_rate() -> None:
-    p = FusionParams()
-    s = initial_fused(p, 1.0, 0.5, 10.0)
-    s = fuse_rate(p, s, 0.5, 10.2)  # the state is now at 10.2 s, z = 1.1
-    assert s.depth_m == pytest.approx(1.1, abs=1e-3)
-    late = fuse_depth(p, s, 1.05, 10.1)  # a reading from 10.1 s: 1.05 + 0.1 * 0.5 = 1.10 now
-    assert late.t_s == 10.2 and late.depth_m == pytest.approx(1.1, abs=2e-3)
-    with pytest.raises(ValueError, match="rate_noise_m_s"):
-        FusionParams(rate_noise_m_s=0.0)
+def test_rate_is_used_as_reported_and_readings_pull_the_depth_with_tau() -> None:
+    p = FusionParams(depth_time_constant_s=2.0)
+    s = initial_fused(1.0, 0.5, 10.0)
+    s = fuse_rate(s, 0.5, 10.2)  # integrated: z = 1.1 at 10.2 s, the rate unfiltered
+    assert (s.depth_m, s.depth_rate_m_s, s.t_s) == pytest.approx((1.1, 0.5, 10.2))
+    late = fuse_depth(p, s, 1.25, 10.1)  # a reading from 10.1 s: 1.25 + 0.1 * 0.5 = 1.30 now, weight 0.1 / 2
+    assert late.t_s == 10.2 and late.depth_m == pytest.approx(1.1 + 0.05 * 0.2)
+    assert fuse_rate(late, -0.3, 10.2).depth_rate_m_s == -0.3  # a new rate at once: no lag
+    with pytest.raises(ValueError, match="depth_time_constant_s"):
+        FusionParams(depth_time_constant_s=0.0)
