@@ -52,6 +52,8 @@ GCS_SYSTEM_ID = 200
 """Our default system id: not 255, which MAVProxy and QGroundControl use (set SYSID_MYGCS to it)."""
 GCS_COMPONENT_ID = A.MAV_COMP_ID_MISSIONPLANNER
 DEPTH_MESSAGES = ("SCALED_PRESSURE", "SCALED_PRESSURE2", "SCALED_PRESSURE3")
+FAILSAFE_TEXTS = {"pilot_failsafe": ("lost manual control",), "gcs_failsafe": ("gcs failsafe",)}
+"""STATUSTEXT words of ArduSub's pilot-input (``failsafe_pilot_input_check``) and GCS failsafes."""
 
 
 class MavlinkLink:
@@ -143,7 +145,9 @@ class MavlinkLink:
         self._last_depth_rx_s = -math.inf
         self._request_due, self._last_request_s = True, -math.inf
         self._next_hb_s = -math.inf
-        self._pilot_failsafe = False
+        self._vehicle_failsafe: str | None = None  # latched: the vehicle stopped obeying us on its own
+        self._flag = False  # the armed flag of the loop's last command
+        self._disarm_asked = False
         self._servo_pwm: tuple[int, ...] = ()
         self._rates = streams.RateMeter(r.name for r in self._requests)
         self.vehicle_params: dict[str, float] = {}
@@ -177,6 +181,9 @@ class MavlinkLink:
         """
         msg = self.encoder.encode(command.commands, command.armed)
         with self._cond:
+            if command.armed and not self._flag:  # a new engagement: forget the last vehicle failsafe
+                self._vehicle_failsafe, self._disarm_asked = None, False
+            self._flag = command.armed
             self._policy.on_command(command.armed, self._clock())
         self._send_pilot(msg)
 
@@ -188,7 +195,6 @@ class MavlinkLink:
             self._conn.send("rc_channels_override", target[0], target[1], *msg.fields())
         with self._cond:
             self._sent += 1
-            self._pilot_failsafe = False
 
     def request_arm(self, armed: bool, timeout_s: float = 2.0) -> tuple[bool, str]:
         """Arm (after switching to MANUAL) or disarm, waiting for the COMMAND_ACK."""
@@ -199,6 +205,8 @@ class MavlinkLink:
             ok, reason = self.request_mode("MANUAL", timeout_s / 2.0)
             if not ok:
                 return False, f"cannot enter MANUAL: {reason}"
+        with self._cond:
+            self._disarm_asked = not armed
         ok, reason = self._commands.call(A.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if armed else 0.0,),
                                          max(0.05, deadline - self._clock()))
         if ok:
@@ -217,6 +225,19 @@ class MavlinkLink:
             with self._cond:
                 self._mode = number
         return ok, reason
+
+    def setup_vehicle_signing(self, key: bytes) -> None:
+        """Store a MAVLink 2 signing key on the vehicle (SETUP_SIGNING; an all-zero key removes it).
+
+        Send it over a trusted link only: the key travels in clear. ArduPilot saves it
+        and signs from then on; it refuses unsigned packets on every port except its
+        first (SERIAL0, "assumed to be USB": ``accept_unsigned_callback``).
+        """
+        if len(key) != 32 or self._target is None:
+            raise LinkError("setup_vehicle_signing: need a 32-byte key and a vehicle heartbeat first")
+        stamp = int((time.time() - 1420070400) * 1e5)  # 10 us units since 2015-01-01, as MAVLink signs
+        self._conn.send("setup_signing", self._target[0], self._target[1], list(key), stamp)
+        self._count("setup_signing_sent")
 
     def stats(self) -> LinkStats:
         """Heartbeat liveness, sample rate and age, counters and per-reason detail."""
@@ -338,7 +359,10 @@ class MavlinkLink:
                 self._counts["contacts"] = self._counts.get("contacts", 0) + 1
                 self._assembler.expect_new_boot()
             self._last_hb_s = now
-            self._armed = bool(msg.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED)
+            armed = bool(msg.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self._armed and not armed and self._flag and not self._disarm_asked:
+                self._latch_failsafe("the vehicle disarmed itself")
+            self._armed = armed
             self._mode = int(msg.custom_mode)
             self._cond.notify_all()
         self._track_seq(src, msg.get_seq())
@@ -347,7 +371,7 @@ class MavlinkLink:
         now = self._clock()
         reboots = self._assembler.reboots
         with self._cond:
-            flags = VehicleFlags(self._armed, self._pilot_failsafe)
+            flags = VehicleFlags(self._armed, self._vehicle_failsafe is not None)
         out = self._assembler.on_depth(int(msg.time_boot_ms), float(msg.press_abs), now, flags)
         self._after_boot_check(reboots)
         if isinstance(out, str):
@@ -421,10 +445,20 @@ class MavlinkLink:
                 self._count("pilot_gains_from_vehicle")
 
     def _on_statustext(self, msg: Any) -> None:
-        if "lost manual control" in str(msg.text).lower():
+        text = str(msg.text).lower()
+        kind = next((k for k, words in FAILSAFE_TEXTS.items() if any(w in text for w in words)), None)
+        if kind is not None:
             with self._cond:
-                self._pilot_failsafe = True
-                self._counts["pilot_failsafe"] = self._counts.get("pilot_failsafe", 0) + 1
+                self._counts[kind] = self._counts.get(kind, 0) + 1
+                if self._flag:
+                    self._latch_failsafe(kind.replace("_", " "))
+
+    def _latch_failsafe(self, reason: str) -> None:
+        """Hold ``thrust_timeout`` in telemetry until the loop arms again (caller holds ``_cond``)."""
+        if self._vehicle_failsafe is None:
+            self._vehicle_failsafe = reason
+            self._counts["vehicle_failsafes"] = self._counts.get("vehicle_failsafes", 0) + 1
+            self._counts[f"vehicle_failsafe:{reason}"] = 1
 
     _handlers: dict[str, Callable[["MavlinkLink", Any], None]] = {
         "ATTITUDE": _on_attitude, "COMMAND_ACK": _on_ack, "SERVO_OUTPUT_RAW": _on_servo,

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import math
 import os
+import random
 import signal
+import socket
 import subprocess
 import tempfile
 import threading
@@ -54,6 +56,25 @@ def find_run_sitl() -> Path | None:
 def admin_port(instance: int) -> int:
     """SITL's second MAVLink port (TCP) of ``instance``."""
     return 5762 + 10 * instance
+
+
+def free_instance(exclude: tuple[int, ...] = ()) -> int:
+    """A SITL instance whose TCP ports (5760/5762 + 10 I) are free now (tried in random order).
+
+    Raises:
+        RuntimeError: all ten are taken.
+    """
+    for instance in random.sample(range(10), 10):
+        if instance in exclude:
+            continue
+        try:
+            for port in (5760 + 10 * instance, admin_port(instance)):
+                with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+                    sock.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        return instance
+    raise RuntimeError("no free ArduSub SITL instance: TCP ports 5760-5853 all taken")
 
 
 class SitlProcess:

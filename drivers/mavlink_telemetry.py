@@ -169,7 +169,9 @@ class TelemetryAssembler:
         if not math.isfinite(climb_m_s) or abs(climb_m_s) > MAX_VEHICLE_RATE_M_S:
             return "vfr_hud climb out of range"
         gvz, g_rx = self._global_vz
-        if now_s - g_rx > HUD_CHECK_S or abs(-climb_m_s - gvz) > HUD_TOLERANCE_M_S:
+        if now_s - g_rx > HUD_CHECK_S:
+            return None  # nothing to check it against (yet): not used
+        if abs(-climb_m_s - gvz) > HUD_TOLERANCE_M_S:
             return "vfr_hud climb disagrees with GLOBAL_POSITION_INT"  # (ArduPilot falls back to the baro's)
         stamp_s = self._boot_rx[0] + self._offset_s + max(0.0, now_s - self._boot_rx[1])
         north, east, pos_stamp, _, _ = self._nav

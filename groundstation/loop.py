@@ -156,6 +156,7 @@ class ControlLoop:
         self.stop_requested = threading.Event()
         self.started_s = clock()
         self._lockstep_seq = -1
+        self._engaged_s = -math.inf
 
     # ---- the tick -----------------------------------------------------------------
     def tick(self, telemetry: Telemetry | None, now_s: float, late_us: float = 0.0) -> None:
@@ -176,6 +177,9 @@ class ControlLoop:
     def _problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
         if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
+        if (telemetry is not None and self.safety.state == SafetyState.ARMED and telemetry.thrust_timeout
+                and not telemetry.vehicle_armed and telemetry.received_s > self._engaged_s + 0.2):
+            return "the vehicle disarmed itself (its own failsafe)"  # e.g. ArduSub's GCS / pilot-input failsafe
         if self.cfg.lockstep and telemetry is not None:
             # Lockstep time is the simulator's: each tick waits for the sample its previous
             # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
@@ -293,6 +297,7 @@ class ControlLoop:
     def _engage(self, bumpless: bool) -> None:
         meas = self.measurement()
         if not bumpless:
+            self._engaged_s = self.clock()
             self.controller.reset(meas, None)
             self.bumpless_offset_n = 0.0
             self.hold_ref = DepthReference(meas.depth_m)

@@ -70,16 +70,18 @@ class SitlRig:
         rate_hz: the control rate the link asks telemetry for.
         link_options: more ``MavlinkLink`` options.
         log_dir: where the firmware's console log and the .tlog go (None: temporary).
+        sitl_port: the UDP port the firmware sends to (default: the link's own; a test
+            puts a relay there).
     """
 
     def __init__(self, params: VehicleParams, instance: int = 0, sitl_params: Mapping[str, float] | None = None,
                  rate_hz: float = 50.0, link_options: Mapping[str, Any] | None = None,
-                 log_dir: Path | None = None) -> None:
+                 log_dir: Path | None = None, sitl_port: int | None = None) -> None:
         self.params = params
         self.port = free_udp_port()
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
-        self.sitl = SitlProcess(self.port, instance, firmware_params, log_path=log)
+        self.sitl = SitlProcess(sitl_port or self.port, instance, firmware_params, log_path=log)
         options: dict[str, Any] = {"auto_disarm_after_s": None, **(link_options or {})}
         if log_dir is not None:
             options.setdefault("tlog_path", log_dir / "session.tlog")

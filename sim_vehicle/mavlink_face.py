@@ -4,23 +4,32 @@ It speaks to a ground station the way ArduSub on a BlueROV2 does, so the
 MAVLink link can be tested without hardware:
 
 - HEARTBEAT at 1 Hz as MAV_TYPE_SUBMARINE / ArduPilot, with ArduSub's mode
-  numbers in ``custom_mode`` and the armed flag; SYS_STATUS at 1 Hz.
-- Streams nothing else until asked: MAV_CMD_SET_MESSAGE_INTERVAL turns on
-  SCALED_PRESSURE2 (the depth sensor: absolute pressure from the simulated
-  depth), SCALED_PRESSURE (the enclosure barometer), ATTITUDE, SCALED_IMU2
-  and SERVO_OUTPUT_RAW, sent from the simulator's new samples at the
+  numbers in ``custom_mode`` and the armed flag; SYS_STATUS at 2 Hz.
+- Streams as ArduSub 4.7 does (``mavlink_face_streams``): ATTITUDE,
+  SCALED_PRESSURE2 and VFR_HUD at its default rates before anyone asks;
+  MAV_CMD_SET_MESSAGE_INTERVAL sets any of SCALED_PRESSURE2 (the depth
+  sensor, read at 10 Hz and repeated between reads), SCALED_PRESSURE,
+  ATTITUDE, SCALED_IMU2, SERVO_OUTPUT_RAW, VFR_HUD and GLOBAL_POSITION_INT
+  (the EKF's vertical speed), sent from the simulator's samples at the
   requested intervals of simulated time (never faster than the samples).
 - PARAM_REQUEST_READ of ``BARO2_GND_PRESS`` (the depth sensor's surface
-  calibration, Pa), ``BARO1_GND_PRESS`` and ``SYSID_MYGCS``.
+  calibration, Pa), ``BARO1_GND_PRESS``, ``MAV_GCS_SYSID`` (ArduSub 4.7's
+  name; ``SYSID_MYGCS`` before 4.7 is not answered, as 4.7 does not),
+  ``JS_GAIN_DEFAULT``/``MIN``/``MAX``, ``JS_THR_GAIN``, ``FS_PILOT_TIMEOUT``,
+  ``FS_GCS_TIMEOUT``.
 - MAV_CMD_COMPONENT_ARM_DISARM (arms the simulator's ESCs), mode changes
   (MAV_CMD_DO_SET_MODE and SET_MODE), COMMAND_ACK addressed to the sender.
 - MANUAL_CONTROL and RC_CHANNELS_OVERRIDE only from the GCS system id
-  (ArduSub's SYSID_MYGCS) and addressed to this vehicle. They set RC channel
+  (ArduSub's MAV_GCS_SYSID) and addressed to this vehicle. They set RC channel
   overrides as ArduSub does; in MANUAL mode and armed, the "wrench" thrust path
   mixes RC 1-6 through the motor mixer, the "pwm" path passes RC channels
   straight to the servos (SERVOn_FUNCTION = RCINn).
-- Pilot-input failsafe: no pilot input for ``pilot_timeout_s`` while armed
-  sets RC 1-8 to neutral (zero thrust) and sends "Lost manual control".
+- Pilot-input failsafe (FS_PILOT_INPUT 2, ArduSub's default): no pilot input
+  for ``pilot_timeout_s`` (3 s) while armed sends "Lost manual control", sets
+  RC 1-8 to neutral and disarms (``pilot_failsafe_disarms=False``: neutral only).
+- GCS failsafe (FS_GCS_ENABLE 2): once the GCS system id was heard, nothing
+  from it (heartbeat, pilot input) for ``gcs_timeout_s`` (5 s) while armed
+  sends "GCS Failsafe" and disarms.
 - With a signing key, unsigned or badly signed packets are dropped and counted;
   malformed bytes are counted.
 
@@ -30,7 +39,6 @@ Only MANUAL mode is emulated: in other modes the thrusters stay neutral.
 from __future__ import annotations
 
 import math
-import select
 import threading
 import time
 from collections import deque
@@ -40,17 +48,19 @@ from typing import Any
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import Mixer, mix, mixer_from_allocation
 from drivers.mavlink_conn import A, MavConnection
+from drivers.mavlink_rx import ReceiveLoop
+from sim_vehicle.mavlink_face_streams import (
+    DEPTH_READING_HZ,
+    ENCLOSURE_HPA,
+    SIM_STREAMS,
+    WALL_STREAMS,
+    FaceStreams,
+    stream_message,
+)
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import Telemetry, ThrusterCommand
 
 DEFAULT_GCS_SYSID = 200
-STREAMED = {
-    A.MAVLINK_MSG_ID_SCALED_PRESSURE2: "depth", A.MAVLINK_MSG_ID_SCALED_PRESSURE: "baro",
-    A.MAVLINK_MSG_ID_ATTITUDE: "attitude", A.MAVLINK_MSG_ID_SCALED_IMU2: "imu",
-    A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "servo",
-}
-WALL_STREAMED = {A.MAVLINK_MSG_ID_HEARTBEAT: 1.0, A.MAVLINK_MSG_ID_SYS_STATUS: 1.0}
-ENCLOSURE_HPA = 1000.0
 REAPPLY_S = 0.1
 """Held outputs are re-applied this often (the simulator's ESC timeout is longer)."""
 
@@ -65,17 +75,20 @@ class MavlinkFace:
             station listening there) or ``udpin:0.0.0.0:14550``.
         signing_key: 32-byte MAVLink 2 key: sign everything, accept only signed.
         gcs_sysid: the only system id whose MANUAL_CONTROL / RC_CHANNELS_OVERRIDE
-            is obeyed (ArduSub's SYSID_MYGCS; ours defaults to 200).
+            is obeyed (ArduSub's MAV_GCS_SYSID; ours defaults to 200).
         sysid, compid: this vehicle's ids.
         thrust_path: ``"wrench"`` (motor mixer) or ``"pwm"`` (RC pass-through).
         params: vehicle parameters for the mixer (default ``sim.preset``).
         mixer: motor mixer (default: derived from the allocation).
         pilot_gains: JS_GAIN_DEFAULT / JS_THR_GAIN for MANUAL_CONTROL.
         passthrough_channels: RC channel per servo/thruster on the pwm path (default 1..n).
-        pilot_timeout_s: ArduSub FS_PILOT_TIMEOUT.
+        pilot_timeout_s: ArduSub FS_PILOT_TIMEOUT (3 s).
+        pilot_failsafe_disarms: FS_PILOT_INPUT 2 (disarm, ArduSub's default) or 1 (neutral only).
+        gcs_timeout_s: ArduSub FS_GCS_TIMEOUT (5 s); None: no GCS failsafe.
+        depth_reading_hz: depth-sensor read rate (ArduSub: 10 Hz); None: every simulator sample.
         surface_pressure_hpa, depth: pressure model of the depth sensor.
         start_disarmed: disable the simulator's ESCs at start, as ArduSub boots disarmed.
-        clock: monotonic wall clock (heartbeats, failsafe).
+        clock: monotonic wall clock (heartbeats, failsafes).
     """
 
     def __init__(self, sim: Any, url: str, *, signing_key: bytes | None = None,
@@ -83,6 +96,8 @@ class MavlinkFace:
                  thrust_path: str = "wrench", params: VehicleParams | None = None, mixer: Mixer | None = None,
                  pilot_gains: codec.PilotGains = codec.PilotGains(),
                  passthrough_channels: Sequence[int] | None = None, pilot_timeout_s: float = 3.0,
+                 pilot_failsafe_disarms: bool = True, gcs_timeout_s: float | None = 5.0,
+                 depth_reading_hz: float | None = DEPTH_READING_HZ,
                  surface_pressure_hpa: float = codec.STANDARD_ATMOSPHERE_HPA,
                  depth: codec.DepthConfig = codec.DepthConfig(), start_disarmed: bool = True,
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -100,33 +115,31 @@ class MavlinkFace:
         self._mixer, self._gains = mixer, pilot_gains
         self._channels = tuple(passthrough_channels) if passthrough_channels else tuple(range(1, self._n + 1))
         self._pilot_timeout_s, self._surface_hpa, self._depth_cfg = pilot_timeout_s, surface_pressure_hpa, depth
+        self._pilot_disarms, self._gcs_timeout_s = pilot_failsafe_disarms, gcs_timeout_s
         self._clock = clock
         self._state = threading.Lock()
         self._closed = False
         self._counts: dict[str, int] = {}
         self._rc: dict[int, int] = {}
         self._mode = codec.ARDUSUB_MODES["MANUAL"]
-        self._intervals: dict[int, float] = {}  # streamed on simulator samples, s of sim time
-        self._intervals_wall: dict[int, float] = {}  # HEARTBEAT, SYS_STATUS: s of wall time
-        self._next_due: dict[int, float] = {}
-        self._next_wall: dict[int, float] = {}
+        self._streams = FaceStreams(depth_reading_hz)
         self._boot_s: float | None = None
         self._last_input_s = -math.inf
+        self._last_gcs_s: float | None = None  # the GCS was never heard: no GCS failsafe yet
         self._failsafe = False
         self._servo = (codec.PWM_NEUTRAL_US,) * self._n
         self._cmd_seq = 0
         self._last_applied_s = -math.inf
         self._sample_sent_ns: int | None = None
         self._depth_seq = -1  # simulator seq of the newest depth message not yet answered
-        self._rx_ns = 0
-        self._last_sample: tuple[Telemetry, int] | None = None
+        self._last_sample: tuple[Telemetry, Any, int] | None = None
         self._latency_us: deque[float] = deque(maxlen=200_000)
         self._conn = MavConnection(url, sysid, compid, signing_key)  # shared by the receive and sim threads
         if start_disarmed:
             sim.set_armed(False)  # ArduSub boots disarmed
         sim.add_listener(self._on_sample)
-        self._thread = threading.Thread(target=self._run, name="mavlink-face", daemon=True)
-        self._thread.start()
+        self._rx = ReceiveLoop(self._conn, self._dispatch, self._periodic, self._count, clock,
+                               "mavlink-face").start()
 
     # ---- public ---------------------------------------------------------------------------------
     @property
@@ -162,7 +175,7 @@ class MavlinkFace:
                 remove(self._on_sample)
             except (KeyError, ValueError):
                 pass
-        self._thread.join(timeout=2.0)
+        self._rx.stop()
         self._conn.close()
 
     def __enter__(self) -> "MavlinkFace":
@@ -179,89 +192,52 @@ class MavlinkFace:
         if self._boot_s is None:
             self._boot_s = t_s
         boot_ms = int(round((t_s - self._boot_s) * 1000.0))
-        self._last_sample = (telemetry, boot_ms)
         with self._state:
-            due = [(m, iv) for m, iv in self._intervals.items()
-                   if t_s + min(1e-3, iv / 4.0) >= self._next_due.get(m, -math.inf)]  # tolerate float drift
-            for msg_id, iv in due:
-                nxt = self._next_due.get(msg_id, t_s) + iv
-                self._next_due[msg_id] = nxt if nxt > t_s else t_s + iv
-        if not due:
-            return
-        due.sort(key=lambda item: item[0] == A.MAVLINK_MSG_ID_SCALED_PRESSURE2)  # depth last: it completes a sample
-        self._send_stream([msg_id for msg_id, _ in due], telemetry, boot_ms)
+            self._last_sample = (telemetry, truth, boot_ms)
+            due = self._streams.due(t_s)
+            depth_m = self._streams.reading(telemetry, t_s)
+        if due:
+            self._send_stream(due, telemetry, truth, boot_ms, depth_m)
 
-    def _stream_message(self, msg_id: int, t: Telemetry, boot_ms: int) -> Any:
-        """The pymavlink message of one streamed id for sample ``t``."""
-        mav = self._conn.mav
-        kind = STREAMED[msg_id]
-        if kind == "depth":
-            press = codec.pressure_from_depth(t.depth_m, self._surface_hpa, self._depth_cfg)
-            return mav.scaled_pressure2_encode(boot_ms, press, press - self._surface_hpa, 1500)
-        if kind == "baro":
-            return mav.scaled_pressure_encode(boot_ms, ENCLOSURE_HPA, 0.0, 2500)
-        if kind == "attitude":
-            return mav.attitude_encode(boot_ms, t.roll_rad, t.pitch_rad, t.yaw_rad,
-                                       t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
-        if kind == "imu":
-            return mav.scaled_imu2_encode(boot_ms, *codec.imu_fields(t.roll_rad, t.pitch_rad, (
-                t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)))
-        servo = list(self._servo[:16]) + [0] * (16 - min(16, self._n))
-        return mav.servo_output_raw_encode(boot_ms * 1000 % 2**32, 0, *servo)
-
-    def _send_stream(self, msg_ids: Sequence[int], t: Telemetry, boot_ms: int) -> None:
+    def _send_stream(self, msg_ids: Sequence[int], t: Telemetry, truth: Any, boot_ms: int, depth_m: float) -> None:
         """Send the messages of one sample in one datagram (one wake-up of the receiver).
 
         MAVLink over UDP allows several packets per datagram; depth goes last so
         the sample is complete when the ground station reads it.
         """
-        self._conn.send_batch([self._stream_message(msg_id, t, boot_ms) for msg_id in msg_ids])
+        mav = self._conn.mav
+        self._conn.send_batch([stream_message(mav, SIM_STREAMS[m], t, truth, boot_ms, depth_m, self._servo,
+                                              self._surface_hpa, self._depth_cfg) for m in msg_ids])
         if A.MAVLINK_MSG_ID_SCALED_PRESSURE2 in msg_ids:
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()
                 self._depth_seq = t.seq
 
-    # ---- receive thread ------------------------------------------------------------------------
-    def _run(self) -> None:
-        while not self._closed:
-            try:
-                readable, _, _ = select.select([self._conn.fd], [], [], 0.05)
-            except (OSError, ValueError):
-                time.sleep(0.05)
-                continue
-            if readable:
-                self._drain()
-            self._periodic(self._clock())
-
-    def _drain(self) -> None:
-        for _ in range(256):
-            try:
-                msg = self._conn.recv()
-            except (OSError, ValueError) as err:
-                self._count(f"recv_error:{type(err).__name__}")
-                return
-            if msg is None:
-                return
-            self._rx_ns = time.perf_counter_ns()
-            self._dispatch(msg)
-
+    # ---- receive thread (``ReceiveLoop``) --------------------------------------------------------
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             self._count("bad_signature" if "signature" in str(getattr(msg, "reason", "")) else "malformed")
             return
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.gcs_sysid:
+            self._gcs_heard()
         handler = self._handlers.get(kind)
         if handler is not None:
             handler(self, msg)
 
+    def _gcs_heard(self) -> None:
+        with self._state:
+            self._last_gcs_s = self._clock()
+
     def _periodic(self, now: float) -> None:
-        for msg_id, default_s in WALL_STREAMED.items():
-            if now >= self._next_wall.get(msg_id, -math.inf):
-                self._next_wall[msg_id] = now + self._intervals_wall.get(msg_id, default_s)
-                self._send_wall(msg_id)
-        armed = bool(self.sim.armed)
-        if armed and not self._failsafe and now - self._last_input_s > self._pilot_timeout_s:
-            self._pilot_failsafe()
+        for msg_id in self._streams.wall_due(now):
+            self._send_wall(msg_id)
+        if bool(self.sim.armed) and not self._failsafe:
+            if now - self._last_input_s > self._pilot_timeout_s:
+                self._vehicle_failsafe("Lost manual control", "pilot_failsafes", self._pilot_disarms)
+            elif (self._gcs_timeout_s is not None and self._last_gcs_s is not None
+                  and now - self._last_gcs_s > self._gcs_timeout_s):
+                self._vehicle_failsafe("GCS Failsafe", "gcs_failsafes", True)
         if now - self._last_applied_s >= REAPPLY_S and not getattr(self.sim, "lockstep", False):
             self._apply(now)  # keep the ESC timeout fed while holding (real time only)
 
@@ -288,10 +264,12 @@ class MavlinkFace:
             ok = int(msg.param1) & A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and self._set_mode(int(msg.param2))
             result = A.MAV_RESULT_ACCEPTED if ok else A.MAV_RESULT_DENIED
         elif cmd == A.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(int(msg.param1), float(msg.param2))
-            if result == A.MAV_RESULT_ACCEPTED and float(msg.param2) >= 0:
+            with self._state:
+                ok = self._streams.set_interval(int(msg.param1), float(msg.param2))
+            result = A.MAV_RESULT_ACCEPTED if ok else A.MAV_RESULT_DENIED
+            if ok and float(msg.param2) >= 0:
                 self._send_now(int(msg.param1))
-        elif cmd == A.MAV_CMD_REQUEST_MESSAGE and (int(msg.param1) in WALL_STREAMED or int(msg.param1) in STREAMED):
+        elif cmd == A.MAV_CMD_REQUEST_MESSAGE and (int(msg.param1) in WALL_STREAMS or int(msg.param1) in SIM_STREAMS):
             self._send_now(int(msg.param1))
             result = A.MAV_RESULT_ACCEPTED
         else:
@@ -301,12 +279,15 @@ class MavlinkFace:
 
     def _send_now(self, msg_id: int) -> None:
         """Send one message at once with the newest sample (a simulator in lockstep waits for us)."""
-        if msg_id in WALL_STREAMED:
-            self._next_wall[msg_id] = -math.inf
+        if msg_id in WALL_STREAMS:
+            self._streams.send_wall_now(msg_id)
             return
         sample = self._last_sample
-        if sample is not None and msg_id in STREAMED:
-            self._send_stream([msg_id], sample[0], sample[1])
+        if sample is not None and msg_id in SIM_STREAMS:
+            t, truth, boot_ms = sample
+            with self._state:
+                depth_m = self._streams.reading(t, float(getattr(truth, "time_s", t.depth_stamp_s)))
+            self._send_stream([msg_id], t, truth, boot_ms, depth_m)
 
     def _arm(self, armed: bool) -> int:
         self.sim.set_armed(armed)
@@ -316,14 +297,14 @@ class MavlinkFace:
         self._count("arm" if armed else "disarm")
         if not getattr(self.sim, "lockstep", False):  # in lockstep every command advances time
             self._apply(self._clock())
-        self._next_wall[A.MAVLINK_MSG_ID_HEARTBEAT] = -math.inf  # report the new state at once
+        self._streams.send_wall_now(A.MAVLINK_MSG_ID_HEARTBEAT)  # report the new state at once
         return A.MAV_RESULT_ACCEPTED
 
     def _set_mode(self, number: int) -> bool:
         if number not in codec.ARDUSUB_MODES.values():
             return False
         self._mode = number
-        self._next_wall[A.MAVLINK_MSG_ID_HEARTBEAT] = -math.inf
+        self._streams.send_wall_now(A.MAVLINK_MSG_ID_HEARTBEAT)
         if not getattr(self.sim, "lockstep", False):
             self._apply(self._clock())
         return True
@@ -331,20 +312,6 @@ class MavlinkFace:
     def _on_set_mode(self, msg: Any) -> None:
         if msg.target_system == self.sysid and msg.base_mode & A.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self._set_mode(int(msg.custom_mode))
-
-    def _set_interval(self, msg_id: int, interval_us: float) -> int:
-        if msg_id in WALL_STREAMED:
-            self._intervals_wall[msg_id] = WALL_STREAMED[msg_id] if interval_us <= 0 else interval_us / 1e6
-            return A.MAV_RESULT_ACCEPTED
-        if msg_id not in STREAMED:
-            return A.MAV_RESULT_DENIED
-        with self._state:
-            if interval_us < 0:
-                self._intervals.pop(msg_id, None)
-            else:
-                self._intervals[msg_id] = 0.1 if interval_us == 0 else interval_us / 1e6
-            self._next_due.pop(msg_id, None)
-        return A.MAV_RESULT_ACCEPTED
 
     # ---- pilot input and outputs ---------------------------------------------------------------
     def _from_gcs(self, msg: Any, target: int) -> bool:
@@ -373,10 +340,10 @@ class MavlinkFace:
         self._pilot_input({c: v for c, v in updates.items() if v is not None})
 
     def _pilot_input(self, channels: dict[int, int]) -> None:
-        now_ns = self._rx_ns
+        now_ns = self._rx.received_ns
         with self._state:
             self._rc.update(channels)
-            self._last_input_s = self._clock()
+            self._last_input_s = self._last_gcs_s = self._clock()
             self._failsafe = False
             self._counts["pilot_inputs"] = self._counts.get("pilot_inputs", 0) + 1
             if self._sample_sent_ns is not None:
@@ -385,12 +352,16 @@ class MavlinkFace:
             answered, self._depth_seq = self._depth_seq, -1
         self._apply(self._clock(), answered)
 
-    def _pilot_failsafe(self) -> None:
+    def _vehicle_failsafe(self, text: str, counter: str, disarm: bool) -> None:
+        """ArduSub's pilot-input / GCS failsafe: the text, RC 1-8 neutral, and (FS_* = 2) disarm."""
         with self._state:
             self._failsafe = True
             self._rc.update({ch: codec.PWM_NEUTRAL_US for ch in range(1, 9)})
-            self._counts["pilot_failsafes"] = self._counts.get("pilot_failsafes", 0) + 1
-        self._conn.send("statustext", A.MAV_SEVERITY_CRITICAL, b"Lost manual control")
+            self._counts[counter] = self._counts.get(counter, 0) + 1
+        self._conn.send("statustext", A.MAV_SEVERITY_CRITICAL, text.encode())
+        if disarm:
+            self.sim.set_armed(False)
+            self._streams.send_wall_now(A.MAVLINK_MSG_ID_HEARTBEAT)
         if not getattr(self.sim, "lockstep", False):
             self._apply(self._clock())
 
@@ -423,13 +394,20 @@ class MavlinkFace:
         with self._state:
             self._counts[key] = self._counts.get(key, 0) + 1
 
+    def _params(self) -> dict[str, float]:
+        """The parameters the face answers, as ArduSub 4.7 names them."""
+        return {"BARO1_GND_PRESS": ENCLOSURE_HPA * 100.0, "BARO2_GND_PRESS": self._surface_hpa * 100.0,
+                "MAV_GCS_SYSID": float(self.gcs_sysid), "JS_GAIN_DEFAULT": self._gains.gain,
+                "JS_GAIN_MIN": min(0.25, self._gains.gain), "JS_GAIN_MAX": 1.0, "JS_THR_GAIN": self._gains.throttle_gain,
+                "FS_PILOT_TIMEOUT": self._pilot_timeout_s,
+                "FS_GCS_TIMEOUT": self._gcs_timeout_s if self._gcs_timeout_s is not None else 0.0}
+
     def _on_param_request_read(self, msg: Any) -> None:
         if msg.target_system != self.sysid:
             return
         name = msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)
         name = name.rstrip("\x00")
-        params = {"BARO1_GND_PRESS": ENCLOSURE_HPA * 100.0, "BARO2_GND_PRESS": self._surface_hpa * 100.0,
-                  "SYSID_MYGCS": float(self.gcs_sysid)}
+        params = self._params()
         if name not in params:
             return  # ArduPilot stays silent about unknown parameters
         index = list(params).index(name)
@@ -448,7 +426,7 @@ def add_cli_arguments(ap: Any) -> None:
                     help="how pilot input drives the thrusters: ArduSub mixing of RC 1-6 (wrench, default) "
                          "or RC pass-through per thruster (pwm)")
     ap.add_argument("--mavlink-gcs-sysid", type=int, default=DEFAULT_GCS_SYSID,
-                    help=f"only this system id may send pilot input, like ArduSub's SYSID_MYGCS "
+                    help=f"only this system id may send pilot input, like ArduSub's MAV_GCS_SYSID "
                          f"(default {DEFAULT_GCS_SYSID})")
     ap.add_argument("--mavlink-signing-key", metavar="FILE", default=None,
                     help="MAVLink 2 signing key file (or env RPD_MAVLINK_KEY): sign, accept only signed")

@@ -120,7 +120,8 @@ def test_link_is_a_vehicle_link_and_telemetry_flows_after_the_heartbeat() -> Non
         wait_for(lambda: len(link.servo_pwm()) == 16, what="SERVO_OUTPUT_RAW")
 
 
-def test_nothing_but_heartbeats_flows_before_the_link_asks() -> None:
+def test_before_the_link_asks_only_ardusubs_default_streams_flow() -> None:
+    """As ArduSub 4.7 on its SITL: heartbeats at 1 Hz, ATTITUDE ~10 Hz, SCALED_PRESSURE2 ~2 Hz, no SERVO_OUTPUT_RAW."""
     with vehicle() as sim:
         port = free_port(socket.SOCK_DGRAM)
         listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=201)
@@ -129,7 +130,14 @@ def test_nothing_but_heartbeats_flows_before_the_link_asks() -> None:
             hb = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
             assert hb is not None and hb.type == A.MAV_TYPE_SUBMARINE and hb.custom_mode == 19
             assert not hb.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED  # ArduSub boots disarmed
-            assert listener.recv_match(type="SCALED_PRESSURE2", blocking=True, timeout=0.5) is None
+            counts: dict[str, int] = {}
+            stop = time.monotonic() + 2.0
+            while time.monotonic() < stop:
+                msg = listener.recv_match(blocking=True, timeout=0.1)
+                if msg is not None:
+                    counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+            assert 8 <= counts.get("ATTITUDE", 0) <= 30 and 1 <= counts.get("SCALED_PRESSURE2", 0) <= 8
+            assert "SERVO_OUTPUT_RAW" not in counts and "SCALED_IMU2" not in counts
         finally:
             face.close()
             listener.close()
@@ -205,15 +213,37 @@ def test_commands_not_armed_are_neutral_and_a_low_flag_disarms_the_vehicle() -> 
         assert link.stats().detail["auto_disarm_requests"] >= 1
 
 
-def test_pilot_input_failsafe_zeroes_thrust_when_commands_stop() -> None:
-    with vehicle() as sim, face_and_link(sim, face_kw={"pilot_timeout_s": 0.3}) as (face, link):
+@pytest.mark.parametrize("disarms", [True, False])
+def test_pilot_input_failsafe_zeroes_thrust_when_commands_stop(disarms: bool) -> None:
+    """FS_PILOT_INPUT 2 (ArduSub's default, disarm) and 1 (neutral only)."""
+    face_kw = {"pilot_timeout_s": 0.3, "pilot_failsafe_disarms": disarms}
+    with vehicle() as sim, face_and_link(sim, face_kw=face_kw) as (face, link):
         first_sample(link)
         start = true_depth_m(sim)
         drive(link, DOWN, lambda: true_depth_m(sim) > start + 0.05)
         assert face.servo_pwm != (1500,) * 8
         wait_for(lambda: face.stats().get("pilot_failsafes", 0) >= 1, what="the pilot-input failsafe")
-        assert face.servo_pwm == (1500,) * 8 and sim.armed  # ArduSub neutralises, warn-only does not disarm
-        wait_for(lambda: link.latest().thrust_timeout, what="'Lost manual control' reported in telemetry")
+        wait_for(lambda: face.servo_pwm == (1500,) * 8, what="neutral outputs")
+        assert sim.armed is not disarms
+        wait_for(lambda: link.latest().thrust_timeout, what="'Lost manual control' latched in telemetry")
+        if disarms:
+            wait_for(lambda: not link.latest().vehicle_armed, what="the vehicle's own disarm in telemetry")
+        assert link.stats().detail["vehicle_failsafe:pilot failsafe"] == 1.0
+
+
+def test_gcs_failsafe_disarms_when_the_ground_station_falls_silent() -> None:
+    with vehicle() as sim, face_and_link(sim, face_kw={"gcs_timeout_s": 0.5, "pilot_timeout_s": 60.0},
+                                         link_kw={"source_system": 201}) as (face, link):
+        first_sample(link)  # our link is not the GCS here: a raw one with the GCS id arms, then falls silent
+        gcs = raw_sender(face_port(face), sysid=200)
+        try:
+            gcs.mav.heartbeat_send(A.MAV_TYPE_GCS, A.MAV_AUTOPILOT_INVALID, 0, 0, A.MAV_STATE_ACTIVE)
+            gcs.mav.command_long_send(1, 1, A.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            wait_for(lambda: sim.armed, what="armed by the GCS")
+            wait_for(lambda: face.stats().get("gcs_failsafes", 0) >= 1, 5.0, what="the GCS failsafe")
+            wait_for(lambda: not sim.armed and face.servo_pwm == (1500,) * 8, what="disarmed and neutral")
+        finally:
+            gcs.close()
 
 
 def test_rc_override_from_another_system_id_is_ignored() -> None:
@@ -254,7 +284,8 @@ def test_a_restarted_vehicle_is_asked_again_and_telemetry_recovers(gap_s: float)
         with MavlinkFace(sim, f"udpout:127.0.0.1:{port}"):  # a new boot: fresh socket, clock and streams
             after = link.wait_newer(link.latest().seq, 10.0)
             assert after is not None and after.depth_stamp_s > before.depth_stamp_s
-            assert link.stats().detail["telemetry_requests"] > requests
+            wait_for(lambda: link.stats().detail["telemetry_requests"] > requests, what="telemetry asked again")
+            wait_for(lambda: link.stats().detail["rate_hz:SCALED_PRESSURE2"] > 20, what="the asked-for rate back")
             assert link.stats().connected
 
 

@@ -156,7 +156,7 @@ def test_rpd_beats_pd_when_disturbed_over_mavlink(results: dict[tuple[str, str, 
 def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> None:
     port = free_port(socket.SOCK_DGRAM)
     args = ["--mavlink", f"udpout:127.0.0.1:{port}"]
-    safety = SafetyConfig(stale_after_s=0.1)
+    safety = SafetyConfig(stale_after_s=0.5)  # generous: a busy machine delays 50 Hz samples by 100+ ms
     cfg = LoopConfig(rate_hz=50.0, controller="pd", controllers=("pd", "rpd"), trajectory="hold:0.2",
                      vehicle_id="mavrt", safety=safety)
     sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()
@@ -166,7 +166,7 @@ def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> Non
             ok, reason = loop.arm_when_ready(15.0)
             assert ok, reason
             loop.run(loop.t_s + 1.0)
-            assert loop.safety.state.value == "ARMED"
+            assert loop.safety.state.value == "ARMED", loop.safety.reason
             sim.kill()
             loop.run(loop.t_s + 3.0)
             assert loop.safety.state.value == "FAILSAFE" and not link.stats().connected
@@ -175,13 +175,14 @@ def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> Non
             sim = SimProcess(vehicle=VEHICLE, vehicle_id="mavrt", seed=1, extra_args=args).start()
             fresh = wait_for(lambda: (t := link.latest()) is not None and t.seq > before.seq and t, 15.0,
                              what="telemetry from the restarted vehicle")
-            assert fresh.depth_stamp_s > before.depth_stamp_s and link.stats().connected
+            assert fresh.depth_stamp_s > before.depth_stamp_s
+            wait_for(lambda: link.stats().connected, 10.0, what="the restarted vehicle's heartbeat")
             loop.run(loop.t_s + 0.5)
             assert loop.safety.state.value == "FAILSAFE"  # left only by the operator's re-arm
             ok, reason = loop.handle("arm", {}, loop.clock())
             assert ok, reason
             loop.run(loop.t_s + 1.0)
-            assert loop.safety.state.value == "ARMED"
+            assert loop.safety.state.value == "ARMED", loop.safety.reason
             wait_for(lambda: link.stats().detail.get("vehicle_armed") == 1.0, 5.0, what="vehicle re-armed")
         finally:
             sim.stop()

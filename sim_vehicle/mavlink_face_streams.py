@@ -1,0 +1,143 @@
+"""What the simulator's MAVLink face streams, and when, the way ArduSub 4.7 does (measured on its SITL).
+
+- Default streams before anyone asks (ArduSub's stream rates on its
+  ground-station port): ATTITUDE 10 Hz, SCALED_PRESSURE2 2 Hz, VFR_HUD 10 Hz
+  (simulated time); HEARTBEAT 1 Hz and SYS_STATUS 2 Hz (wall time).
+  ``MAV_CMD_SET_MESSAGE_INTERVAL`` changes one (0 = its default, -1 = off).
+- The depth sensor is *read* at 10 Hz (``reading_hz``; ArduSub reads its
+  barometer at 10 Hz): SCALED_PRESSURE2 goes out at whatever rate is asked,
+  repeating the last reading between reads, as the firmware does.
+- The EKF's vertical speed: VFR_HUD ``climb`` (float, up) and
+  GLOBAL_POSITION_INT ``vz`` (cm/s, truncated toward zero like ArduPilot's
+  int16 cast) and ``relative_alt`` (mm), from the simulator's true vertical
+  speed (a perfect EKF). LOCAL_POSITION_NED is not sent: ArduSub sends it
+  only once the EKF has an origin, which a BlueROV2 without GPS lacks.
+
+``FaceStreams`` is plain bookkeeping (time passed in); the face sends.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from drivers import mavlink_codec as codec
+from drivers.mavlink_conn import A
+from groundstation.core.types import Telemetry
+
+SIM_STREAMS: dict[int, str] = {
+    A.MAVLINK_MSG_ID_SCALED_PRESSURE2: "depth", A.MAVLINK_MSG_ID_SCALED_PRESSURE: "baro",
+    A.MAVLINK_MSG_ID_ATTITUDE: "attitude", A.MAVLINK_MSG_ID_SCALED_IMU2: "imu",
+    A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "servo", A.MAVLINK_MSG_ID_VFR_HUD: "hud",
+    A.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global",
+}
+"""Messages sent from the simulator's samples (intervals in simulated time)."""
+WALL_STREAMS: dict[int, float] = {A.MAVLINK_MSG_ID_HEARTBEAT: 1.0, A.MAVLINK_MSG_ID_SYS_STATUS: 0.5}
+"""Messages sent on the wall clock, with their default intervals, s."""
+DEFAULT_INTERVALS_S: dict[int, float] = {
+    A.MAVLINK_MSG_ID_ATTITUDE: 0.1, A.MAVLINK_MSG_ID_SCALED_PRESSURE2: 0.5, A.MAVLINK_MSG_ID_VFR_HUD: 0.1,
+}
+"""Simulated-time streams on by default, s (ArduSub's SRn defaults as measured on its SITL)."""
+ENCLOSURE_HPA = 1000.0
+DEPTH_READING_HZ = 10.0
+
+
+def earth_down_speed(truth: Any) -> float:
+    """z_dot (m/s, + down) from the simulator's ground truth: third row of J(eta) nu."""
+    if truth is None or not hasattr(truth, "nu"):
+        return math.nan
+    _, _, _, roll, pitch, _ = truth.eta
+    u, v, w = truth.nu[:3]
+    return (-math.sin(pitch) * u + math.cos(pitch) * math.sin(roll) * v
+            + math.cos(pitch) * math.cos(roll) * w)
+
+
+class FaceStreams:
+    """Intervals, due times and the held depth reading of the face.
+
+    Args:
+        reading_hz: depth-sensor read rate (None: every simulator sample is a reading).
+        defaults: simulated-time streams on before anyone asks, {msg id: interval s}.
+    """
+
+    def __init__(self, reading_hz: float | None = DEPTH_READING_HZ,
+                 defaults: Mapping[int, float] | None = None) -> None:
+        self.reading_period_s = 1.0 / reading_hz if reading_hz else 0.0
+        self.defaults = dict(DEFAULT_INTERVALS_S if defaults is None else defaults)
+        self.intervals: dict[int, float] = dict(self.defaults)
+        self.wall_intervals: dict[int, float] = dict(WALL_STREAMS)
+        self._next_due: dict[int, float] = {}
+        self._next_wall: dict[int, float] = {}
+        self._reading: tuple[float, float] | None = None  # (depth m, sim time s) of the held reading
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else us. False: not streamable."""
+        if msg_id in WALL_STREAMS:
+            self.wall_intervals[msg_id] = WALL_STREAMS[msg_id] if interval_us <= 0 else interval_us / 1e6
+            return True
+        if msg_id not in SIM_STREAMS:
+            return False
+        if interval_us < 0 or (interval_us == 0 and msg_id not in self.defaults):
+            self.intervals.pop(msg_id, None)
+        else:
+            self.intervals[msg_id] = self.defaults[msg_id] if interval_us == 0 else interval_us / 1e6
+        self._next_due.pop(msg_id, None)
+        return True
+
+    def due(self, t_s: float) -> list[int]:
+        """Simulated-time streams due at ``t_s`` (depth last: it completes a ground-station sample)."""
+        out = []
+        for msg_id, iv in self.intervals.items():
+            if t_s + min(1e-3, iv / 4.0) >= self._next_due.get(msg_id, -math.inf):  # tolerate float drift
+                nxt = self._next_due.get(msg_id, t_s) + iv
+                self._next_due[msg_id] = nxt if nxt > t_s else t_s + iv
+                out.append(msg_id)
+        out.sort(key=lambda m: m == A.MAVLINK_MSG_ID_SCALED_PRESSURE2)
+        return out
+
+    def wall_due(self, now_s: float) -> list[int]:
+        """Wall-clock streams due at ``now_s``."""
+        out = []
+        for msg_id, iv in self.wall_intervals.items():
+            if now_s >= self._next_wall.get(msg_id, -math.inf):
+                self._next_wall[msg_id] = now_s + iv
+                out.append(msg_id)
+        return out
+
+    def send_wall_now(self, msg_id: int) -> None:
+        """Make a wall stream due at once (e.g. a heartbeat after an arm)."""
+        self._next_wall[msg_id] = -math.inf
+
+    def reading(self, t: Telemetry, t_s: float) -> float:
+        """The depth the sensor last read at sim time ``t_s`` (a new read every ``reading_period_s``)."""
+        held = self._reading
+        if held is None or t_s - held[1] >= self.reading_period_s - 1e-9 or t_s < held[1]:
+            held = self._reading = (t.depth_m, t_s)
+        return held[0]
+
+
+def stream_message(mav: Any, kind: str, t: Telemetry, truth: Any, boot_ms: int, depth_m: float,
+                   servo: tuple[int, ...], surface_hpa: float, cfg: codec.DepthConfig) -> Any:
+    """The pymavlink message of one streamed ``kind`` for a simulator sample."""
+    if kind == "depth":
+        press = codec.pressure_from_depth(depth_m, surface_hpa, cfg)
+        return mav.scaled_pressure2_encode(boot_ms, press, press - surface_hpa, 1500)
+    if kind == "baro":
+        return mav.scaled_pressure_encode(boot_ms, ENCLOSURE_HPA, 0.0, 2500)
+    if kind == "attitude":
+        return mav.attitude_encode(boot_ms, t.roll_rad, t.pitch_rad, t.yaw_rad,
+                                   t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)
+    if kind == "imu":
+        return mav.scaled_imu2_encode(boot_ms, *codec.imu_fields(t.roll_rad, t.pitch_rad, (
+            t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s)))
+    vz = earth_down_speed(truth)
+    vz = 0.0 if not math.isfinite(vz) else vz
+    if kind == "hud":
+        return mav.vfr_hud_encode(0.0, 0.0, int(math.degrees(t.yaw_rad)) % 360, 0, -depth_m, -vz)
+    if kind == "global":
+        z_true = float(truth.eta[2]) if truth is not None and hasattr(truth, "eta") else depth_m
+        return mav.global_position_int_encode(boot_ms, 0, 0, int(-z_true * 1000), int(-z_true * 1000),
+                                              0, 0, int(vz * 100.0), int(math.degrees(t.yaw_rad) * 100) % 36000)
+    padded = list(servo[:16]) + [0] * (16 - min(16, len(servo)))
+    return mav.servo_output_raw_encode(boot_ms * 1000 % 2**32, 0, *padded)
