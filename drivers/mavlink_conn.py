@@ -153,6 +153,16 @@ class MavConnection:
         with self._lock:
             getattr(self._conn.mav, f"{name}_send")(*fields)
 
+    def send_as(self, source_system: int, name: str, *fields: Any) -> None:
+        """``send`` with another source system id for this one message."""
+        with self._lock:
+            mav = self._conn.mav
+            own, mav.srcSystem = mav.srcSystem, source_system
+            try:
+                getattr(mav, f"{name}_send")(*fields)
+            finally:
+                mav.srcSystem = own
+
     def send_batch(self, messages: Sequence[Any]) -> None:
         """Send encoded messages in one datagram (MAVLink over UDP allows several per datagram)."""
         with self._lock:

@@ -229,12 +229,14 @@ class MavlinkLink:
     def setup_vehicle_signing(self, key: bytes) -> None:
         """Store a MAVLink 2 signing key on the vehicle (SETUP_SIGNING; an all-zero key removes it).
 
-        Send it over a trusted link only: the key travels in clear. ArduPilot saves it
-        and signs from then on; it refuses unsigned packets on every port except its
+        Send it over a trusted link only: the key travels in clear; the vehicle must be
+        disarmed. ArduPilot saves it and signs from then on; it refuses unsigned packets on every port except its
         first (SERIAL0, "assumed to be USB": ``accept_unsigned_callback``).
         """
         if len(key) != 32 or self._target is None:
             raise LinkError("setup_vehicle_signing: need a 32-byte key and a vehicle heartbeat first")
+        if self._armed:
+            raise LinkError("setup_vehicle_signing: disarm first (ArduPilot ignores SETUP_SIGNING while armed)")
         stamp = int((time.time() - 1420070400) * 1e5)  # 10 us units since 2015-01-01, as MAVLink signs
         self._conn.send("setup_signing", self._target[0], self._target[1], list(key), stamp)
         self._count("setup_signing_sent")

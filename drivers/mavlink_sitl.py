@@ -268,6 +268,10 @@ class SitlAdmin:
             self._cond.wait_for(lambda: command in self._acks, timeout_s)
             return self._acks.get(command)
 
+    def send(self, name: str, *fields: Any, source_system: int = ADMIN_SYSID) -> None:
+        """Send one message, as the admin system id or another (tests of the GCS id check)."""
+        self._conn.send_as(source_system, name, *fields)
+
     def truth(self) -> tuple[float, float, float]:
         """(true depth m, true depth rate m/s, local receive time s) of the newest SIM_STATE."""
         with self._cond:

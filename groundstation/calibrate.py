@@ -99,7 +99,7 @@ def _fly_steps(rig: SitlRig, sampler: Sampler, cfg: CalibrationConfig) -> list[d
     make, _ = controller_factory(params, cfg.vehicle, None)
     loop_cfg = LoopConfig(rate_hz=cfg.rate_hz, controller="pd", controllers=("pd",),
                           trajectory=f"hold:{cfg.depth_m}:100000", vehicle_id="cal", vehicle_name=params.name,
-                          safety=SafetyConfig(stale_after_s=0.25))
+                          safety=SafetyConfig(stale_after_s=1.0))
     loop = ControlLoop(link, params, make, loop_cfg)
     ok, reason = loop.arm_when_ready(15.0)
     if not ok:

@@ -72,13 +72,14 @@ class SitlRig:
         log_dir: where the firmware's console log and the .tlog go (None: temporary).
         sitl_port: the UDP port the firmware sends to (default: the link's own; a test
             puts a relay there).
+        port: the link's UDP port (default: a free one).
     """
 
     def __init__(self, params: VehicleParams, instance: int = 0, sitl_params: Mapping[str, float] | None = None,
                  rate_hz: float = 50.0, link_options: Mapping[str, Any] | None = None,
-                 log_dir: Path | None = None, sitl_port: int | None = None) -> None:
+                 log_dir: Path | None = None, sitl_port: int | None = None, port: int | None = None) -> None:
         self.params = params
-        self.port = free_udp_port()
+        self.port = port or free_udp_port()
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
         self.sitl = SitlProcess(sitl_port or self.port, instance, firmware_params, log_path=log)
