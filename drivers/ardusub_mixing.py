@@ -302,11 +302,3 @@ def wrench_to_axes(maps: Sequence[AxisForceMap], tau_body: ArrayLike) -> tuple[f
     if len(tau) != 6:
         raise ValueError(f"a body wrench has 6 components, got {len(tau)}")
     return tuple(m.input_from_force(AXIS_WRENCH_SIGN[a] * tau[AXIS_WRENCH_ROW[a]]) for a, m in enumerate(maps))
-
-
-def axes_to_wrench(maps: Sequence[AxisForceMap], axes: Sequence[float]) -> FloatArray:
-    """Body wrench the per-axis maps predict for pilot axes (cross-coupling ignored)."""
-    tau = np.zeros(6)
-    for a, m in enumerate(maps):
-        tau[AXIS_WRENCH_ROW[a]] = AXIS_WRENCH_SIGN[a] * m.force_from_input(float(axes[a]))
-    return tau

@@ -22,6 +22,7 @@ PURE_MODULES = [
     "config.load", "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing",
     "drivers.mavlink_output", "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
     "groundstation.core.pid", "groundstation.controller_config",
+    "groundstation.core.depth_fusion", "drivers.mavlink_streams", "drivers.ardusub_preset",
 ]
 
 
