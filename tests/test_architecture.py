@@ -153,7 +153,7 @@ def test_the_checker_sees_a_wrong_way_import(tmp_path: Path) -> None:
 PURE = sorted(m for m in MODULES if _layer(m) in ("groundstation.core", "groundstation.control",
                                                    "groundstation.config")) + [
     "drivers.wire", "drivers.mavlink_codec", "drivers.ardusub_mixing", "drivers.mavlink_output",
-    "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog",
+    "drivers.mavlink_telemetry", "drivers.mavlink_signing", "drivers.mavlink_tlog", "drivers.mavlink_streams",
     "groundstation.runtime.safety", "groundstation.runtime.tick", "groundstation.tools.metrics",
     "sim_vehicle.simulation", "sim_vehicle.inproc",
 ]

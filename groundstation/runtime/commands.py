@@ -14,7 +14,7 @@ import threading
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
-from groundstation.control.estimator import PoseEstimator
+from groundstation.control.depth_fusion import PoseEstimator
 from groundstation.control.reference import ReferencePlayer, TrajectoryError, parse_trajectory
 from groundstation.core.types import Telemetry
 from groundstation.runtime.safety import SafetyMonitor, SafetyState, Transition

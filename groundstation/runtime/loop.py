@@ -26,7 +26,8 @@ from typing import Any, Protocol
 from drivers.link import VehicleLink
 from groundstation.control import allocation
 from groundstation.control.allocation import AllocationResult
-from groundstation.control.estimator import DifferentiatorParams, PoseEstimator
+from groundstation.control.depth_fusion import FusionParams, PoseEstimator
+from groundstation.control.estimator import DifferentiatorParams
 from groundstation.control.interface import ControlOutput, Controller, PoseMeasurement, delivered_heave_n, heave_wrench
 from groundstation.control.reference import ReferencePlayer, parse_trajectory
 from groundstation.core.model import heave_params
@@ -79,6 +80,7 @@ class LoopConfig:
         start_trajectory: start the trajectory when armed (else hold).
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
+        fusion: fusing the vehicle's own depth rate when it reports one (``control.depth_fusion``).
         vehicle_id, vehicle_name: shown in the status.
     """
 
@@ -93,6 +95,7 @@ class LoopConfig:
     start_trajectory: bool = True
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
+    fusion: FusionParams = field(default_factory=FusionParams)
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
 
@@ -138,7 +141,7 @@ class ControlLoop:
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
         self.heave_mass_kg = heave_params(params).mass_kg
-        self.estimator = PoseEstimator(cfg.estimator)
+        self.estimator = PoseEstimator(cfg.estimator, cfg.fusion)
         self.reference = ReferencePlayer(cfg.trajectory, parse_trajectory(cfg.trajectory))
         self.stats = LatenessStats()
         self.tick_count = 0
@@ -151,6 +154,7 @@ class ControlLoop:
         self._next_status_s = 0.0
         self.stop_requested = threading.Event()
         self.started_s = clock()
+        self._engaged_s = -math.inf
         self._lockstep_seq = -1
 
     @property
@@ -204,6 +208,9 @@ class ControlLoop:
         """Why ``telemetry`` must not be used for control now, or None (``safety.telemetry_problem``)."""
         if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
+        if (telemetry is not None and self.safety.state == SafetyState.ARMED and telemetry.thrust_timeout
+                and not telemetry.vehicle_armed and telemetry.received_s > self._engaged_s + 0.2):
+            return "the vehicle disarmed itself (its own failsafe)"  # e.g. ArduSub's GCS / pilot-input failsafe
         if self.cfg.lockstep and telemetry is not None:
             # Lockstep time is the simulator's: each tick waits for the sample its previous
             # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
@@ -265,6 +272,7 @@ class ControlLoop:
         """
         meas = self.estimator.measurement()
         if not bumpless:
+            self._engaged_s = self.clock()
             self.controller.reset(meas, None)
             self.bumpless_offset_n = 0.0
             self.reference.set_hold(meas.depth_m)
