@@ -11,7 +11,7 @@ import pytest
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import ardusub_frame, mixer_from_allocation
-from groundstation.config.ardusub import load_ardusub_setup
+from groundstation.runtime.ardusub_setup import load_ardusub_setup
 from drivers.mavlink_streams import RateMeter, pilot_gains_from_params, stream_requests
 from drivers.mavlink_telemetry import TelemetryAssembler
 from groundstation.tools.calibrate import fit_quadratic, fit_steps, heave_map_toml
