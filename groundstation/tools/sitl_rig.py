@@ -170,7 +170,7 @@ class Sampler:
         while not self._stop.is_set():
             t = link.latest()
             loop = self.loop
-            est = (loop.estimator.depth_m, loop.estimator.depth_rate_m_s, loop.last_force_n) if loop else (nan,) * 3
+            est = (loop.estimator.depth.depth_m, loop.estimator.depth.depth_rate_m_s, loop.last_force_n) if loop else (nan,) * 3
             mode = link.stats().detail.get("mode", nan)
             self.rows.append((round(self.now_s(), 4), self.label, self.phase, mode, self.ref_depth_m,
                               self.rig.truth_depth(), t.depth_m if t else nan, est[0], est[1],
