@@ -164,7 +164,9 @@ def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
 
 def to_body(rot: Rows3, x: Sequence[float]) -> tuple[float, float, float]:
     """R^T x: an NED 3-vector in body axes (``rot`` from ``rotation_rows``)."""
-    return _mat3_t(rot, x[0], x[1], x[2])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    x0, x1, x2 = x[0], x[1], x[2]
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2)
 
 
 def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
