@@ -49,7 +49,7 @@ from groundstation.core.params import VehicleParams
 from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
 
 GCS_SYSTEM_ID = 200
-"""Our default system id: not 255, which MAVProxy and QGroundControl use (set SYSID_MYGCS to it)."""
+"""Our default system id: not 255, which MAVProxy and QGroundControl use (set MAV_GCS_SYSID to it)."""
 GCS_COMPONENT_ID = A.MAV_COMP_ID_MISSIONPLANNER
 DEPTH_MESSAGES = ("SCALED_PRESSURE", "SCALED_PRESSURE2", "SCALED_PRESSURE3")
 FAILSAFE_TEXTS = {"pilot_failsafe": ("lost manual control",), "gcs_failsafe": ("gcs failsafe",)}

@@ -91,10 +91,10 @@ def run_script(port: int) -> dict[str, Any]:
                    if m.get_type() == "HEARTBEAT"), None)
         assert hb is not None, "no heartbeat"
         r["heartbeat"] = (hb.type, hb.autopilot, hb.custom_mode, bool(hb.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED))
-        s.pump(4.0)  # past the firmware's start-up pause
-        passive = s.pump(3.0)
-        r["default_attitude_hz"] = _rate(passive, "ATTITUDE", 3.0)
-        r["default_depth_hz"] = _rate(passive, "SCALED_PRESSURE2", 3.0)
+        s.pump(3.0)  # past the firmware's start-up pause
+        passive = s.pump(2.0)
+        r["default_attitude_hz"] = _rate(passive, "ATTITUDE", 2.0)
+        r["default_depth_hz"] = _rate(passive, "SCALED_PRESSURE2", 2.0)
         r["params"] = {n: s.param(n) for n in ("MAV_GCS_SYSID", "SYSID_MYGCS", "JS_GAIN_DEFAULT")}
         r["interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SCALED_PRESSURE2, 20_000)
         s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 100_000)

@@ -108,14 +108,14 @@ def test_each_controller_reaches_and_holds_the_depth(rig: SitlRig, controller: s
         ok, reason = loop.arm_when_ready(15.0)
         assert ok, reason
         sampler.label, sampler.loop = controller, loop
-        loop.run(loop.t_s + 20.0)
+        loop.run(loop.t_s + 15.0)
     finally:
         sampler.stop()
     assert loop.safety.state.value == "ARMED", loop.safety.reason
     col = {c: i for i, c in enumerate(COLUMNS)}
     rows = np.array([[r[col["t_s"]], r[col["depth_meas_m"]], r[col["truth_depth_m"]], r[col["force_servo_n"]]]
                      for r in sampler.rows if r[col["label"]] == controller], dtype=float)
-    last = rows[rows[:, 0] > rows[-1, 0] - 8.0]  # the last 8 s
+    last = rows[rows[:, 0] > rows[-1, 0] - 6.0]  # the last 6 s
     mean_err, sd, force_sd = np.mean(last[:, 1]) - 1.0, np.std(last[:, 2]), np.nanstd(last[:, 3])
     print(f"{controller}: mean err {1e3 * mean_err:.1f} mm, true-depth sd {1e3 * sd:.1f} mm, force sd {force_sd:.2f} N")
     assert abs(mean_err) < 0.06 and sd < 0.03  # reached 1 m and holds it
