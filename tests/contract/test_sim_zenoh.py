@@ -130,8 +130,10 @@ def test_realtime_telemetry_comes_at_the_sensor_rates(rig_factory: Callable[...,
         samples = list(client.telemetry)
     depth_steps = stamp_steps([t.depth_stamp_s for t in samples])
     att_steps = stamp_steps([t.attitude_stamp_s for t in samples])
-    # sample spacing in simulated time: depth 50 Hz, attitude 100 Hz (a lost message doubles one gap)
-    assert depth_steps.count(0.02) >= 0.9 * len(depth_steps) and set(depth_steps) <= {0.02, 0.04, 0.06}
+    # sample spacing in simulated time: depth 50 Hz, attitude 100 Hz; a message dropped under load
+    # (the real-time policy) leaves a gap of whole sensor periods, never an off-grid stamp
+    assert depth_steps.count(0.02) >= 0.9 * len(depth_steps)
+    assert all(s > 0 and abs(s / 0.02 - round(s / 0.02)) < 1e-6 for s in depth_steps), sorted(set(depth_steps))
     assert att_steps.count(0.01) >= 0.9 * len(att_steps)
     # in order and never repeated; in real time the publisher drops rather than queues under
     # congestion (README), so on a loaded machine a seq may be missing: that is the design, not a fault
