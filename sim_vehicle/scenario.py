@@ -45,7 +45,7 @@ from groundstation.config.load import (
     CONFIG_DIR,
     ConfigError,
     check_keys,
-    read_toml,
+    read_toml_extending,
     require_number,
     require_string,
     require_vector,
@@ -252,7 +252,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
 def read_scenario_table(name_or_path: str | Path) -> tuple[dict[str, Any], Path]:
     """The merged (``extends`` resolved) TOML table of a scenario, and its path (the only I/O)."""
     path = resolve_scenario_path(name_or_path)
-    return _read_with_base(path, seen=()), path
+    return read_toml_extending(path, resolve_scenario_path, concat_keys=("disturbance",)), path
 
 
 def scenario_with(raw: Mapping[str, Any], path: str | Path, key: str, value: Any) -> Scenario:
@@ -264,35 +264,6 @@ def scenario_with(raw: Mapping[str, Any], path: str | Path, key: str, value: Any
         ConfigError: naming ``path`` and ``key`` (a path that does not exist, or an invalid value).
     """
     return parse_scenario(override_table(raw, key, value, path), path)
-
-
-def _read_with_base(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
-    raw = read_toml(path)
-    base = raw.get("extends")
-    if base is None:
-        return raw
-    if not isinstance(base, str) or not base.strip():
-        raise ConfigError(path, "extends", f"expected a scenario name or path, got {base!r}")
-    base_path = resolve_scenario_path(base)
-    if not base_path.is_absolute():
-        base_path = path.parent / base_path  # a relative path is relative to the including file
-    if base_path.resolve() in seen or base_path.resolve() == path.resolve():
-        raise ConfigError(path, "extends", f"circular extends through {base_path}")
-    merged = _merge(_read_with_base(base_path, (*seen, path.resolve())), raw)
-    merged.pop("extends", None)
-    return merged
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        if key == "disturbance" and isinstance(value, list):
-            out[key] = [*base.get(key, []), *value]
-        elif isinstance(value, dict) and isinstance(base.get(key), dict):
-            out[key] = _merge(base[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def parse_scenario(raw: Mapping[str, Any], path: str | Path) -> Scenario:

@@ -124,8 +124,7 @@ def read_toml_extending(
         raise ConfigError(path, "extends", f"expected a preset name or path, got {base!r}")
     base_path = Path(resolve(base))
     if not base_path.is_absolute():
-        relative = path.parent / base_path
-        base_path = relative if relative.exists() or not base_path.exists() else base_path
+        base_path = path.parent / base_path  # a relative path is relative to the including file
     if base_path.resolve() in _seen or base_path.resolve() == path.resolve():
         raise ConfigError(path, "extends", f"circular extends through {base_path}")
     base_doc = read_toml_extending(base_path, resolve, concat_keys, exclusive_groups, (*_seen, path.resolve()))
