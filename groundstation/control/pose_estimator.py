@@ -1,9 +1,9 @@
 """The loop's state estimate: the pose and its rate from each accepted telemetry sample (the "estimate" stage).
 
-* Depth and its rate: ``estimator.DepthRateEstimator`` on the depth samples,
-  fused once each, in the sensor's own time stamps (irregular or missing
-  samples are exact); ticks without a new sample keep the estimate of the last.
-  A stamp that goes backwards (a restarted vehicle clock) restarts it.
+* Depth and its rate: ``depth_fusion.DepthFusion``: the depth samples fused
+  once each, in the sensor's own time stamps (irregular or missing samples are
+  exact; a stamp that goes backwards restarts it), and the vehicle's own
+  vertical speed while it reports one (ArduSub's EKF).
 * Attitude from the vehicle's AHRS (roll, pitch, yaw of the newest sample).
   Yaw is made continuous (``frames.unwrap``: each sample the short way from the
   previous one), so the observer's sigma = eta_dot + Lambda eta (eq. 20) never
@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from groundstation.control.depth_fusion import DepthFusion, FusionParams
 from groundstation.control.estimator import DepthRateEstimator, DifferentiatorParams, predict
 from groundstation.control.interface import PoseMeasurement
 from groundstation.core import frames
@@ -53,18 +54,20 @@ class PoseEstimator:
 
     Args:
         params: the depth-rate estimator's parameters.
+        fusion: fusing the vehicle's own depth rate (``depth_fusion.FusionParams``).
         position: the position filter's settings.
     """
 
-    __slots__ = ("depth", "position", "_last_stamp_s", "_roll_rad", "_pitch_rad", "_yaw_rad", "_rates",
+    __slots__ = ("depth", "position", "_roll_rad", "_pitch_rad", "_yaw_rad", "_rates",
                  "_north", "_east", "_fix_stamp_s", "_now_s")
 
-    def __init__(self, params: DifferentiatorParams | None = None, position: PositionConfig | None = None) -> None:
-        self.depth = DepthRateEstimator(params)
+    def __init__(self, params: DifferentiatorParams | None = None, fusion: FusionParams | None = None,
+                 position: PositionConfig | None = None) -> None:
+        self.depth = DepthFusion(params, fusion)
         self.position = position or PositionConfig()
         self._north = DepthRateEstimator(self.position.filter)
         self._east = DepthRateEstimator(self.position.filter)
-        self._last_stamp_s = self._fix_stamp_s = self._now_s = math.nan
+        self._fix_stamp_s = self._now_s = math.nan
         self._roll_rad = self._pitch_rad = 0.0
         self._yaw_rad = math.nan
         self._rates = (0.0, 0.0, 0.0)
@@ -79,13 +82,7 @@ class PoseEstimator:
             else t.depth_stamp_s
         if t.has_position() and math.isfinite(t.position_stamp_s) and t.position_stamp_s != self._fix_stamp_s:
             self._fuse_fix(t.north_m, t.east_m, t.position_stamp_s)
-        if t.depth_stamp_s == self._last_stamp_s:
-            return
-        if math.isnan(self._last_stamp_s) or t.depth_stamp_s < self._last_stamp_s:
-            self.depth.reset(t.depth_m)  # first sample, or a restarted vehicle clock
-        else:
-            self.depth.update(t.depth_m, t.depth_stamp_s - self._last_stamp_s)
-        self._last_stamp_s = t.depth_stamp_s
+        self.depth.observe(t)
 
     def _fuse_fix(self, north_m: float, east_m: float, stamp_s: float) -> None:
         if math.isnan(self._fix_stamp_s) or stamp_s < self._fix_stamp_s:

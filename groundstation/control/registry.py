@@ -17,7 +17,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from groundstation.control import schema
+from groundstation.control import adrc, schema
 from groundstation.control.interface import Controller
 from groundstation.control.pd import PD_GAINS, PdGains
 from groundstation.control.pid import PidController, heave_thrust_capacity_n
@@ -114,6 +114,8 @@ REGISTRY: Mapping[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec("pid", "ArduSub's controllers scaled to the vehicle: AC_PosControl's depth cascade, "
                    "AC_AttitudeControl's angle P -> rate PID, AC_PosControl NE",
                    PID_ALL_GAINS, PidAllGains.of, default_pid_all_gains, _pid, AXIS_SETS),
+    ControllerSpec("adrc", "ADRC as ArduPilot's AC_ADRC: PD + model feed-forward + linear extended-state observer",
+                   adrc.ADRC_GAINS, adrc.AdrcGains.of, adrc.adrc_defaults, lambda p, g, a: adrc.build(p, g)),
 )}
 """Every controller the loop can run, by name."""
 
@@ -148,7 +150,7 @@ def gains_table(params: VehicleParams) -> str:
     for s in REGISTRY.values():
         defaults = s.defaults(params).as_dict()
         for g in s.gains:
-            axis = {"": "all", "x": "x, y"}.get(g.axis, g.axis)
+            axis = "all" if not g.axis else ("x, y" if "xy" in g.name else g.axis)
             cells = (s.name, f"`{g.name}`", axis, g.unit, g.range_text(), _fmt(defaults[g.name]), g.doc)
             lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(lines)

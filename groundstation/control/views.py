@@ -39,6 +39,11 @@ Vec = tuple[float, ...]
 ZERO6: Vec = (0.0,) * 6
 
 
+def heave_feedforward_n(hp: HeaveParams, accel_d: float, rate_d: float, rate_m_s: float) -> float:
+    """m_z z_dd_d + d(w) z_dot_d + g_z, N (eq. 9's feed-forward on heave, d(w) at the measured rate w)."""
+    return hp.mass_kg * accel_d + heave_damping_n_s_m(hp, rate_m_s) * rate_d + hp.restoring_n
+
+
 class HeaveEval(NamedTuple):
     """The heave model at one sample: feed-forward (one axis), the rate and the attitude seen."""
 
@@ -63,10 +68,8 @@ class HeaveView:
         self.hp = hp
 
     def evaluate(self, meas: PoseMeasurement, ref: PoseReference) -> HeaveEval:
-        hp, w = self.hp, meas.eta_dot[2]
-        d_w = heave_damping_n_s_m(hp, w)
-        ff = hp.mass_kg * ref.accel[2] + d_w * ref.rate[2] + hp.restoring_n
-        return HeaveEval((ff,), w, meas.eta[3], meas.eta[4])
+        w = meas.eta_dot[2]
+        return HeaveEval((heave_feedforward_n(self.hp, ref.accel[2], ref.rate[2], w),), w, meas.eta[3], meas.eta[4])
 
     def known(self, ev: HeaveEval, applied: float, lam: Sequence[float]) -> Vec:
         hp, w = self.hp, ev.rate_m_s

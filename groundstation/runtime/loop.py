@@ -25,6 +25,7 @@ from typing import Any, Protocol
 from drivers.link import VehicleLink
 from groundstation.control import allocation, pilot
 from groundstation.control.allocation import AllocationResult
+from groundstation.control.depth_fusion import FusionParams
 from groundstation.control.estimator import DifferentiatorParams
 from groundstation.control.interface import ControlOutput, Controller, PoseMeasurement, delivered_heave_n, heave_wrench
 from groundstation.control.pilot import PilotConfig, PilotHold, PilotSplit
@@ -95,6 +96,7 @@ class LoopConfig:
         pilot: scales and dead-man timeout of pilot input.
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
+        fusion: fusing the vehicle's own depth rate when it reports one (``control.depth_fusion``).
         vehicle_id, vehicle_name: shown in the status.
     """
 
@@ -112,6 +114,7 @@ class LoopConfig:
     pilot: PilotConfig = field(default_factory=PilotConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
+    fusion: FusionParams = field(default_factory=FusionParams)
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
 
@@ -149,7 +152,7 @@ class ControlLoop(Running):
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
         self.heave_mass_kg = heave_params(params).mass_kg
-        self.estimator = PoseEstimator(cfg.estimator)
+        self.estimator = PoseEstimator(cfg.estimator, cfg.fusion)
         self.reference = ReferencePlayer(cfg.trajectory, parse_pose_trajectory(
             cfg.trajectory, math.radians(cfg.turn_rate_deg_s)))
         self.pilot = PilotHold(cfg.pilot.timeout_s)
@@ -166,6 +169,7 @@ class ControlLoop(Running):
         self._next_status_s = 0.0
         self.stop_requested = threading.Event()
         self.started_s = clock()
+        self._engaged_s = -math.inf
         self._lockstep_seq = -1
 
     @property
@@ -229,6 +233,9 @@ class ControlLoop(Running):
         """Why ``telemetry`` must not be used now, or None (``safety.telemetry_problem``)."""
         if telemetry is not None and not self.link.connected:
             return "vehicle link lost"
+        if (telemetry is not None and self.safety.state == SafetyState.ARMED and telemetry.thrust_timeout
+                and not telemetry.vehicle_armed and telemetry.received_s > self._engaged_s + 0.2):
+            return "the vehicle disarmed itself (its own failsafe)"  # e.g. ArduSub's GCS / pilot-input failsafe
         if self.cfg.lockstep and telemetry is not None:
             # Lockstep time is the simulator's: each tick waits for the sample its previous
             # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
@@ -310,6 +317,7 @@ class ControlLoop(Running):
         """
         meas = self.estimator.measurement()
         if not bumpless:
+            self._engaged_s = self.clock()
             self.controller.reset(meas, None)
             self.offset_eta, self._bumpless_target = (0.0,) * 6, None
             self.reference.set_hold(meas.eta)

@@ -10,13 +10,17 @@ and rad in the metrics; the figures show angles in degrees.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from groundstation.runtime.recorder import read_log
+from groundstation.tools import runs
+from groundstation.tools.runs import case_key
 
 ANGLES = ("roll", "pitch", "yaw")
 COLOURS = {"pd": "tab:blue", "rpd": "tab:red", "pid": "tab:green"}
@@ -57,15 +61,6 @@ def axis_series(log: str | Path, axis: str) -> AxisSeries:
     return AxisSeries(f["t_s"] - f["t_s"][0], f[truth_c], f[ref_c], err, f[cmd_c])
 
 
-def axis_metrics(log: str | Path, axes: tuple[str, ...]) -> dict[str, dict[str, float]]:
-    """Per controlled axis: ``rmse`` and ``max_abs_err`` of the true pose (m or rad)."""
-    out = {}
-    for a in axes:
-        e = axis_series(log, a).error
-        out[a] = {"rmse": float(np.sqrt(np.mean(e ** 2))), "max_abs_err": float(np.max(np.abs(e)))}
-    return out
-
-
 def plot_axis(runs: Mapping[str, AxisSeries], axis: str, path: str | Path, title: str) -> Path:
     """Three panels for one axis: true value vs reference, error, command; every controller."""
     import matplotlib
@@ -101,3 +96,36 @@ def plot_axis(runs: Mapping[str, AxisSeries], axis: str, path: str | Path, title
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def axis_figures(vehicle: str, results: Sequence[Any], out_dir: Path, axes: tuple[str, ...]) -> None:
+    """A figure per controlled axis besides depth and per case point (``<case>-<axis>.png``), from the
+    first seed's logs."""
+    by_case: dict[str, dict[str, Path]] = {}
+    for r in results:
+        if r.log is not None:
+            by_case.setdefault(case_key(r.spec.case, r.spec.overrides), {})[r.spec.controller] = r.log
+    for key, logs in by_case.items():
+        safe = "".join(ch if ch.isalnum() or ch in "-_.=" else "_" for ch in key)
+        for a in axes:
+            if a != "z":
+                series = {c: axis_series(log, a) for c, log in logs.items()}
+                plot_axis(series, a, out_dir / f"{safe}-{a}.png", f"{Path(vehicle).stem}, {key}: {a}, error, command")
+
+
+def format_axes_table(results: dict[str, Any]) -> str:
+    """Per-axis RMSE of every controller (true pose; m for x, y, z, deg for the angles; mean over the seeds)."""
+    ctrls = results.get("controllers") or list(next(iter(results["cases"].values())))
+    axes = results["axes"].split(",")
+    lines = [f"Per-axis RMSE (true pose), {results['vehicle']}, axes {results['axes']}, "
+             f"trajectory {results['trajectory']}"]
+    for case, per in results["cases"].items():
+        lines.append(f"{case:<24}" + "".join(f"{c.upper():>12}" for c in ctrls))
+        for a in axes:
+            key = "rmse_z_m" if a == "z" else runs.AXIS_METRICS[a]
+            angle = a in ("roll", "pitch", "yaw")
+            cells = [per[c].get(key) for c in ctrls]
+            lines.append(f"  {a + (' [deg]' if angle else ' [m]'):<22}" + "".join(
+                f"{(math.degrees(v) if angle else v):>12.5f}" if isinstance(v, int | float) else f"{'-':>12}"
+                for v in cells))
+    return "\n".join(lines)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any, NamedTuple, Protocol
 
@@ -99,9 +99,12 @@ class TruthTracker:
 class ZenohCase:
     """A ``sim-vehicle --lockstep`` process for one scenario, reached over a zenoh session."""
 
-    def __init__(self, vehicle: str, scenario: str, vehicle_id: str, seed: int) -> None:
+    def __init__(self, vehicle: str, scenario: str, vehicle_id: str, seed: int,
+                 overrides: Mapping[str, Any] | None = None) -> None:
         self.vehicle_id = vehicle_id
-        self._sim = SimProcess(vehicle=vehicle, scenario=scenario, vehicle_id=vehicle_id, seed=seed, lockstep=True)
+        extra = [a for k, v in (overrides or {}).items() for a in ("--set", f"{k}={toml_value(v)}")]
+        self._sim = SimProcess(vehicle=vehicle, scenario=scenario, vehicle_id=vehicle_id, seed=seed, lockstep=True,
+                               extra_args=extra)
         self._session: Any = None
 
     def __enter__(self) -> ZenohCase:
@@ -146,8 +149,9 @@ class ZenohCase:
 class InprocCase:
     """The simulator for one scenario in this process (``InProcessLink``), in simulated time."""
 
-    def __init__(self, vehicle: str, scenario: str, vehicle_id: str, seed: int) -> None:
-        self._link = InProcessLink(load_vehicle(vehicle), load_scenario(scenario), seed=seed,
+    def __init__(self, vehicle: str, scenario: str, vehicle_id: str, seed: int,
+                 overrides: Mapping[str, Any] | None = None) -> None:
+        self._link = InProcessLink(load_vehicle(vehicle), load_scenario(scenario, overrides), seed=seed,
                                    control_period_s=SIM_PERIOD_S)
 
     def __enter__(self) -> InprocCase:
@@ -168,14 +172,28 @@ class InprocCase:
         yield Run(self._link, self._link.truth_depth, first, self._link.clock, self._link.truth_pose)
 
 
-def open_case(transport: str, vehicle: str, scenario: str, vehicle_id: str, seed: int) -> Case:
+def open_case(transport: str, vehicle: str, scenario: str, vehicle_id: str, seed: int,
+              overrides: Mapping[str, Any] | None = None) -> Case:
     """The simulated vehicle of one scenario over ``transport`` ("zenoh" or "inproc").
+
+    ``overrides``: dotted scenario keys and values (``sim-vehicle --set``, ``load_scenario``'s overrides).
 
     Raises:
         ValueError: an unknown transport.
     """
     if transport == "zenoh":
-        return ZenohCase(vehicle, scenario, vehicle_id, seed)
+        return ZenohCase(vehicle, scenario, vehicle_id, seed, overrides)
     if transport == "inproc":
-        return InprocCase(vehicle, scenario, vehicle_id, seed)
+        return InprocCase(vehicle, scenario, vehicle_id, seed, overrides)
     raise ValueError(f"transport {transport!r}: expected one of {', '.join(TRANSPORTS)}")
+
+
+def toml_value(v: Any) -> str:
+    """A scenario override's value as the TOML text ``sim-vehicle --set KEY=VALUE`` parses back exactly."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return "'" + v + "'"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)

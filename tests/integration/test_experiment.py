@@ -99,9 +99,9 @@ def test_the_multi_axis_case_scores_every_axis_and_draws_a_figure_per_axis(
     assert results["axes"] == "z,yaw" and results["trajectory"] == "paper+heading:5=90"
     runs = results["cases"]["disturbed_yaw"]
     for c in ("pd", "rpd"):
-        assert set(runs[c]["axes"]) == {"z", "yaw"} and runs[c]["axes"]["z"]["rmse"] == runs[c]["rmse_z_m"]
-        assert "kp_yaw_nm_rad" in results["gains"][c]
-    assert runs["rpd"]["axes"]["yaw"]["rmse"] < runs["pd"]["axes"]["yaw"]["rmse"]  # the yaw moment
+        assert runs[c]["rmse_yaw_rad"] > 0.0 and "rmse_roll_rad" not in runs[c]  # the controlled axes only
+        assert "rmse_yaw_rad" in runs[c]["stats"] and "kp_yaw_nm_rad" in results["gains"][c]
+    assert runs["rpd"]["rmse_yaw_rad"] < runs["pd"]["rmse_yaw_rad"]  # the yaw moment
     assert (tmp_path / "disturbed_yaw.png").stat().st_size > 0 and (tmp_path / "disturbed_yaw-yaw.png").stat().st_size > 0
     printed = capsys.readouterr().out
     assert "Per-axis RMSE" in printed and "yaw [deg]" in printed

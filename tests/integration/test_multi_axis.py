@@ -1,6 +1,6 @@
 """Multi-axis control against the shipped simulator in lockstep over zenoh (issue 11 acceptance).
 
-Every flight is the real control loop (``tools.experiment.fly_one``) against a
+Every flight is the real control loop (``tools.runs.fly``, the experiment's) against a
 ``sim-vehicle --lockstep`` process, scored on the simulator's true pose from
 its ``truth`` key as recorded in the run log. Lockstep makes each flight a
 function of the seed, so the comparisons below (RPD against PD, z,yaw against
@@ -21,7 +21,7 @@ from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
 from groundstation.core.frames import ssa
 from groundstation.runtime.recorder import read_log
-from groundstation.tools.experiment import fly_one
+from groundstation.tools import runs
 from groundstation.tools.transports import open_case
 
 VEHICLE = "leonard"
@@ -36,18 +36,22 @@ Flight = tuple[str, str, str, str, float]
 
 def fly(tmp_path: Path, scenario: str, flights: Sequence[Flight], seed: int = 3,
         turn_rate_deg_s: float = 20.0) -> dict[str, dict[str, np.ndarray]]:
-    """Each flight on one lockstep simulator of ``scenario`` (reset with ``seed`` before each);
+    """Each flight on a lockstep simulator of ``scenario`` over zenoh (reset with ``seed`` before each);
     returns, per label, the ARMED rows of its log as float columns (strings for ``axes``)."""
-    make, names = controller_factory(PARAMS, VEHICLE, None)
-    vid = f"mx{uuid.uuid4().hex[:6]}"
+    batches: list[list[Flight]] = [[]]
+    for f in flights:  # one simulator process per batch of distinct controllers (the log is per controller)
+        if any(f[1] == g[1] for g in batches[-1]):
+            batches.append([])
+        batches[-1].append(f)
     out = {}
-    with open_case("zenoh", VEHICLE, scenario, vid, seed) as case:
-        for label, controller, axes, trajectory, seconds in flights:
-            with case.run(RATE_HZ, seed) as run:
-                log = tmp_path / f"{label}.csv"
-                fly_one(run, PARAMS, make, controller, names, RATE_HZ, seconds, log, label, vid, axes, trajectory,
-                        turn_rate_deg_s)
-                out[label] = armed(log)
+    for batch in batches:
+        specs = [runs.RunSpec(VEHICLE, scenario, controller, seed, rate_hz=RATE_HZ, duration_s=seconds, axes=axes,
+                              trajectory=trajectory, turn_rate_deg_s=turn_rate_deg_s)
+                 for _, controller, axes, trajectory, seconds in batch]
+        logs = {f[1]: tmp_path / f"{f[0]}.csv" for f in batch}
+        for f, result in zip(batch, runs.fly(specs, "zenoh", logs)):
+            assert "failed" not in result.metrics, (f[0], result.metrics)
+            out[f[0]] = armed(logs[f[1]])
     return out
 
 
