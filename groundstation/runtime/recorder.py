@@ -41,7 +41,7 @@ OTHER_AXES: tuple[tuple[str, str, str], ...] = (
 
 AXIS_COLUMNS: tuple[tuple[str, str], ...] = (("axes", "-"),) + tuple(
     col for a, u, f in OTHER_AXES for col in (
-        (f"ref_{a}", u), (f"est_{a}", u), (f"err_{a}", u), (f"cmd_{a}", f), (f"dist_est_{a}", f"{u}/s^2"),
+        (f"ref_{a}", u), (f"est_{a}", u), (f"err_{a}", u), (f"tau_{a}", f), (f"dist_est_{a}", f"{u}/s^2"),
         (f"truth_{a}", u)))
 """Per tick, for each axis besides depth: reference, estimate, error (angles wrapped), the controller's
 earth-frame command, its observer's disturbance estimate and the simulator's true value (scoring only,

@@ -3,7 +3,7 @@
 Read from the run log (``runtime.recorder``): depth from ``truth_depth_m`` /
 ``ref_depth_m``, every other axis from ``truth_<axis>`` / ``ref_<axis>`` (the
 simulator's truth, scoring only) and the controller's earth-frame command
-``cmd_<axis>``. Angle errors take the short way (``frames.ssa``), so a
+``tau_<axis>``. Angle errors take the short way (``frames.ssa``), so a
 reference crossing +-180 deg scores what the vehicle really missed. Units: m
 and rad in the metrics; the figures show angles in degrees.
 """
@@ -40,7 +40,7 @@ class AxisSeries:
 def _columns(axis: str) -> tuple[str, str, str]:
     if axis == "z":
         return "truth_depth_m", "ref_depth_m", "heave_force_cmd_n"
-    return f"truth_{axis}", f"ref_{axis}", f"cmd_{axis}"
+    return f"truth_{axis}", f"ref_{axis}", f"tau_{axis}"
 
 
 def axis_series(log: str | Path, axis: str) -> AxisSeries:

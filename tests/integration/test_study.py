@@ -102,12 +102,13 @@ def test_tune_improves_its_cost_and_writes_gains_that_load(tmp_path: Path,
         assert key in text
     params = load_vehicle("leonard")
     make, _ = controller_factory(params, "leonard", path)  # the [tuning] table is skipped
-    assert make("pd", None).gains() == pytest.approx(gains)
+    shown = make("pd", None).gains()  # the gains of the active axes (depth): all of them in the file
+    assert shown == pytest.approx({k: gains[k] for k in shown})
     # the experiment flies them and says so
     assert main(["experiment", "--controller", "pd", "--gains", str(tmp_path), "--duration", "3", "--logs", "none",
                  "--out", str(tmp_path / "exp")]) == 0
     res = json.loads((tmp_path / "exp" / "results.json").read_text())
-    assert res["gains"]["pd"] == pytest.approx(gains)
+    assert res["gains"]["pd"] == pytest.approx({k: gains[k] for k in res["gains"]["pd"]}) and res["gains"]["pd"]
     assert res["gains_source"]["pd"]["tuned"] == str(path) and res["gains_source"]["pd"]["budget"] == 7
     assert main(["experiment", "--controller", "pd", "--duration", "3", "--logs", "none",
                  "--out", str(tmp_path / "exp2")]) == 0
