@@ -29,6 +29,8 @@ from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
 
 TRANSPORTS = ("zenoh", "inproc")
+RESET_ATTEMPTS = 3
+RESET_SAMPLE_TIMEOUT_S = 3.0
 LIVELINESS_TIMEOUT_S = 30.0
 SIM_PERIOD_S = 0.01
 """``sim-vehicle``'s default control period (its status before the experiment sets the rate's)."""
@@ -134,8 +136,15 @@ class ZenohCase:
                     raise RuntimeError(f"{self.vehicle_id}: the simulator's liveliness token never came")
                 time.sleep(0.005)
             sim_admin(self._session, self.vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
-            reply = sim_admin(self._session, self.vehicle_id, "reset", depth_m=0.0, seed=seed)
-            yield Run(link, truth, int(reply["status"]["next_seq"]), None)
+            # The reset's first sample can be published before the new subscription is routed
+            # to the simulator; then it never arrives. Reset again (same seed: the same state).
+            for _ in range(RESET_ATTEMPTS):
+                reply = sim_admin(self._session, self.vehicle_id, "reset", depth_m=0.0, seed=seed)
+                first_seq = int(reply["status"]["next_seq"])
+                got = link.wait_newer(first_seq - 1, RESET_SAMPLE_TIMEOUT_S)
+                if got is not None and got.seq == first_seq:
+                    break
+            yield Run(link, truth, first_seq, None)
         finally:
             link.close()
             truth.close()
