@@ -69,13 +69,22 @@ class LatenessStats:
             self._samples[self._next] = late_us
             self._next = (self._next + 1) % self._window
 
+    def samples(self) -> list[float]:
+        """The recent lateness samples (the window), us, in no particular order."""
+        return list(self._samples)
+
     def percentile(self, q: float) -> float:
         """The q-th percentile (0-100) of recent lateness, us (0 with no samples)."""
-        if not self._samples:
-            return 0.0
-        ordered = sorted(self._samples)
-        idx = min(len(ordered) - 1, max(0, math.ceil(q / 100.0 * len(ordered)) - 1))
-        return ordered[idx]
+        return percentile(self._samples, q)
+
+
+def percentile(samples: list[float], q: float) -> float:
+    """The q-th percentile (0-100) of ``samples`` by the nearest-rank rule (0 with no samples)."""
+    if not samples:
+        return 0.0
+    ordered = sorted(samples)
+    idx = min(len(ordered) - 1, max(0, math.ceil(q / 100.0 * len(ordered)) - 1))
+    return ordered[idx]
 
 
 @dataclass

@@ -39,7 +39,7 @@ from groundstation.control.interface import PoseMeasurement
 from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
-from groundstation.runtime.timing import freeze_gc, tune_process
+from groundstation.runtime.timing import freeze_gc, percentile, tune_process
 
 BENCH_LOOP_S = 10.0
 
@@ -92,7 +92,8 @@ def step_ratios(steps: dict[str, dict[str, float]]) -> dict[str, float]:
             "rpd_6dof_vs_z_6dof": steps["rpd_6dof"]["p50"] / path}
 
 
-def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z") -> dict[str, float]:
+def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z",
+               keep_samples: bool = False) -> dict[str, Any]:
     """The real-time loop at ``rate_hz`` on ``axes`` against a real-time simulator process over zenoh."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
@@ -110,21 +111,27 @@ def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str =
             s = loop.run(loop.t_s + seconds)
         finally:
             link.close()
-    return {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us, "max_late_us": s.max_late_us,
-            "missed": s.missed, "ticks": s.ticks}
+    out: dict[str, Any] = {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us,
+                           "max_late_us": s.max_late_us, "missed": s.missed, "ticks": s.ticks}
+    if keep_samples:
+        out["samples"] = loop.stats.samples()
+    return out
 
 
-def bench_loop_axes(seconds: float, rate_hz: float = 100.0) -> dict[str, Any]:
+def bench_loop_axes(seconds: float, rate_hz: float = 100.0, rounds: int = 4) -> dict[str, Any]:
     """Loop lateness at ``rate_hz`` with ``z,roll,pitch,yaw`` against ``z``, interleaved in the same run
-    (z, 4-axis, z, 4-axis; half the time each cell) so that a change of machine load hits both."""
-    cells: dict[str, list[dict[str, float]]] = {"z": [], "z,roll,pitch,yaw": []}
-    for _ in range(2):
+    (z, 4-axis, z, 4-axis, ...; ``rounds`` cells of ``seconds / rounds`` each) so that a change of machine
+    load hits both; the percentiles are over each configuration's pooled ticks."""
+    cells: dict[str, list[dict[str, Any]]] = {"z": [], "z,roll,pitch,yaw": []}
+    for _ in range(rounds):
         for axes in cells:
-            cells[axes].append(bench_loop(rate_hz, seconds / 2.0, axes=axes))
-    out: dict[str, Any] = {a: {"p99_late_us": max(c["p99_late_us"] for c in runs),
-                               "p50_late_us": float(np.median([c["p50_late_us"] for c in runs])),
-                               "missed": sum(c["missed"] for c in runs), "ticks": sum(c["ticks"] for c in runs)}
-                           for a, runs in cells.items()}
+            cells[axes].append(bench_loop(rate_hz, seconds / rounds, axes=axes, keep_samples=True))
+    out: dict[str, Any] = {}
+    for a, runs in cells.items():
+        pooled = [x for c in runs for x in c.pop("samples")]
+        out[a] = {"p99_late_us": percentile(pooled, 99), "p50_late_us": percentile(pooled, 50),
+                  "max_late_us": max(c["max_late_us"] for c in runs),
+                  "missed": sum(c["missed"] for c in runs), "ticks": sum(c["ticks"] for c in runs)}
     out["p99_ratio"] = out["z,roll,pitch,yaw"]["p99_late_us"] / out["z"]["p99_late_us"]
     return out
 
