@@ -49,7 +49,7 @@ class ZenohFace:
         """Put the telemetry sample, then the ground truth of the same step (same seq).
 
         Telemetry first: it is on the control loop's critical path; scorers pair the
-        truth with a sample by its seq (``groundstation.tools.experiment.TruthTracker``).
+        truth with a sample by its seq (``groundstation.tools.transports.TruthTracker``).
         """
         truth_pub, telemetry_pub = self._publishers[bool(self._sim.lockstep)]
         telemetry_pub.put(wire.encode_telemetry(telemetry, truth.time_s))
