@@ -1,7 +1,7 @@
 """``groundstation`` command line (design.md §10).
 
 With no arguments: the embedded default (simulated vehicle + control loop + TUI).
-Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``report``, ``bench``.
+Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``tradeoff``, ``report``, ``bench``.
 """
 
 from __future__ import annotations
@@ -102,6 +102,18 @@ def _add_study_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dir")
 
 
+def _add_tradeoff(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("tradeoff", help="tracking vs thrust activity as the loop's rate estimate is smoothed")
+    p.add_argument("--vehicle", action="append", default=None, help="preset (repeatable; default leonard)")
+    p.add_argument("--case", action="append", default=None, help="cases (repeatable; default nominal, waves)")
+    p.add_argument("--controller", action="append", default=None, help="default pd, rpd, pid, adrc")
+    p.add_argument("--seeds", default="1-3")
+    p.add_argument("--q", default="0.5,0.15,0.05", help="Kalman white-jerk PSDs to fly, m^2/s^5 (0.5 shipped)")
+    p.add_argument("--gains", default="shipped", help="shipped or DIR of tuned gains")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--out", default="out/tradeoff")
+
+
 def _add_tune(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tune", help="search a controller's gains on a case with CMA-ES -> a gains TOML")
     p.add_argument("--vehicle", default="leonard")
@@ -143,8 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--headless", action="store_true", help="embedded default: no TUI, print status lines")
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
-    for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_report,
-                _add_bench):
+    for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
+                _add_report, _add_bench):
         add(sub)
     return parser
 
@@ -178,6 +190,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.study_report import run_from_args as run_study_report
 
         return run_study_report(args)
+    if args.command == "tradeoff":
+        from groundstation.tools.tradeoff import run_from_args as run_tradeoff
+
+        return run_tradeoff(args)
     if args.command == "tune":
         from groundstation.tools.tune import run_from_args as run_tune
 

@@ -95,11 +95,13 @@ def test_the_installed_wheel_runs_both_commands_the_tui_and_reads_every_shipped_
         installed: Path, tmp_path: Path) -> None:
     assert "embedded default" in _run([str(installed / "groundstation"), "--help"], tmp_path).stdout
     assert "--lockstep" in _run([str(installed / "sim-vehicle"), "--help"], tmp_path).stdout
-    for sub in ("run", "tui", "experiment", "report", "bench"):
+    for sub in ("run", "tui", "experiment", "study", "study-report", "tune", "tradeoff", "report", "bench"):
         _run([str(installed / "groundstation"), sub, "--help"], tmp_path)
     found = json.loads(_run([str(installed / "python"), "-c", CHECK], tmp_path).stdout)
     shipped = sorted(p.stem for p in (ROOT / "config" / "vehicles").glob("*.toml"))
     assert found["presets"] == shipped
     assert found["scenarios"] == sorted(p.stem for p in (ROOT / "config" / "scenarios").glob("*.toml"))
-    assert all(g == ["pd", "pid", "rpd"] for g in found["gains"].values()), found["gains"]
+    from groundstation.control.registry import names
+
+    assert all(g == sorted(names()) for g in found["gains"].values()), found["gains"]
     assert sorted(found["gains"]) == sorted(p.stem for p in (ROOT / "config" / "controllers").glob("*.toml"))

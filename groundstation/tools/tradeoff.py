@@ -1,0 +1,110 @@
+"""``groundstation tradeoff``: tracking against thruster wear as the rate estimate is smoothed.
+
+Sensor noise reaches the thrusters through the depth rate: Kd e_dot in every
+law, and the observer's input in RPD. A practitioner's lever that leaves each
+law as it is, is a better rate estimate: the loop's constant-acceleration
+Kalman filter (``control.estimator``) with a smaller white-jerk PSD ``q``
+follows the depth more slowly and passes less noise. This command flies the
+same cases, controllers and seeds at several ``q`` (``--q 0.5,0.15,0.05``;
+0.5 m^2/s^5 is the shipped value) and plots, per case, each controller's mean
+RMSE against its mean thrust total variation, one point per ``q``
+(``OUT/tradeoff-<vehicle>.png``), with a Markdown table (``OUT/tradeoff.md``).
+The other levers are the gains themselves, chosen by ``groundstation tune``
+with the effort terms of its cost, and ADRC's ``feedback = "eso"`` (its own,
+slower, rate estimate).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from groundstation.config.load import ConfigError
+from groundstation.tools import stats
+from groundstation.tools.classes import expand_cases
+from groundstation.tools.experiment import Plan, run_plan
+from groundstation.tools.pool import JobError
+
+SHIPPED_Q = 0.5
+
+
+def parse_q(text: str) -> list[float]:
+    """``"0.5,0.15,0.05"`` -> floats > 0.
+
+    Raises:
+        ValueError: not a list of positive numbers.
+    """
+    try:
+        out = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--q: {text!r}: expected numbers like 0.5,0.15,0.05") from None
+    if not out or any(not q > 0 for q in out):
+        raise ValueError(f"--q: {text!r}: every value must be > 0")
+    return out
+
+
+def plot(vehicle: str, by_q: dict[float, dict[str, Any]], path: Path) -> Path:
+    """Mean RMSE (mm) against mean thrust TV (N/s), a line per controller through the q values, per case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from groundstation.tools.figures import COLOURS
+
+    first = next(iter(by_q.values()))
+    cases, ctrls = list(first["cases"]), list(first["controllers"])
+    fig, axes = plt.subplots(1, len(cases), figsize=(4.2 * len(cases), 3.6), squeeze=False, constrained_layout=True)
+    for ax, case in zip(axes[0], cases):
+        for c in ctrls:
+            xs = [by_q[q]["cases"][case][c]["thrust_tv_n_per_s"] for q in by_q]
+            ys = [by_q[q]["cases"][case][c]["rmse_z_m"] * 1e3 for q in by_q]
+            ax.plot(xs, ys, "o-", color=COLOURS.get(c), label=c.upper())
+            for q, x, y in zip(by_q, xs, ys):
+                ax.annotate(f"q={q:g}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
+        ax.set_xlabel("thrust total variation [N/s]")
+        ax.set_ylabel("depth RMSE [mm]")
+        ax.set_title(case)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{vehicle}: tracking vs thruster activity as the rate estimate is smoothed (q, m^2/s^5)")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """CLI entry: fly every q, write the figure and the table."""
+    out = Path(args.out)
+    try:
+        qs = parse_q(args.q)
+        lines = ["# Tracking against thruster activity (rate-estimate smoothing)", "",
+                 "| vehicle | case | controller | " + " | ".join(f"q={q:g}: RMSE mm / TV N/s" for q in qs) + " |",
+                 "|---|---|---|" + "---|" * len(qs)]
+        for vehicle in args.vehicle or ["leonard"]:
+            by_q: dict[float, dict[str, Any]] = {}
+            for q in qs:
+                plan = Plan(vehicles=[vehicle], cases=expand_cases(args.case or ["nominal", "waves"]),
+                            controllers=args.controller or ["pd", "rpd", "pid", "adrc"],
+                            seeds=stats.parse_seeds(args.seeds), estimator={"jerk_psd_m2_s5": q},
+                            gains_dir=None if args.gains == "shipped" else args.gains, logs="none")
+                by_q[q] = run_plan(plan, out / Path(vehicle).stem / f"q={q:g}", args.workers,
+                                   label=f"tradeoff {Path(vehicle).stem} q={q:g}")[vehicle]
+            plot(Path(vehicle).stem, by_q, out / f"tradeoff-{Path(vehicle).stem}.png")
+            first = by_q[qs[0]]
+            for case in first["cases"]:
+                for c in first["controllers"]:
+                    cells = [f"{by_q[q]['cases'][case][c]['rmse_z_m'] * 1e3:.2f} / "
+                             f"{by_q[q]['cases'][case][c]['thrust_tv_n_per_s']:.0f}" for q in qs]
+                    lines.append(f"| {Path(vehicle).stem} | {case} | {c} | " + " | ".join(cells) + " |")
+        (out / "tradeoff.md").write_text("\n".join(lines) + "\n")
+        (out / "tradeoff.json").write_text(json.dumps({"q": qs}, indent=2))
+    except (ConfigError, ValueError, RuntimeError, JobError) as err:
+        print(f"groundstation tradeoff: {err}", file=sys.stderr)
+        return 2
+    print("\n".join(lines))
+    print(f"figure(s) and table: {out}")
+    return 0
