@@ -17,9 +17,12 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, TextIO, TypeVar
 
@@ -119,11 +122,15 @@ class WorkerPool:
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(terminate=exc_type is not None)
 
-    def close(self) -> None:
+    def close(self, terminate: bool = False) -> None:
+        """Stop the workers: after their jobs, or at once (``terminate``: an error or a signal)."""
         if self._pool is not None:
+            if terminate:
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
@@ -181,10 +188,29 @@ def run_parallel(jobs: Sequence[J], work: Callable[[J], R], workers: int | None 
     workers = min(workers or default_workers(), max(1, len(jobs)))
     progress = Progress(label, sum(weight(j) for j in jobs), unit)
     try:
-        with WorkerPool(workers) as pool:
+        with stop_on_sigterm(), WorkerPool(workers) as pool:
             return pool.map(jobs, work, progress, weight, describe)
     finally:
         progress.close()
+
+
+@contextmanager
+def stop_on_sigterm() -> Iterator[None]:
+    """SIGTERM raises ``SystemExit`` in the main thread while inside, so the workers are stopped
+    (``WorkerPool``'s exit) instead of being left orphaned; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def _raise(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _call(work: Callable[[J], R], job: J, describe: Callable[[J], str]) -> R:

@@ -44,7 +44,7 @@ import numpy as np
 from groundstation.config.load import ConfigError, load_vehicle, read_toml
 from groundstation.control import registry
 from groundstation.tools import runs
-from groundstation.tools.pool import JobError, Progress, WorkerPool
+from groundstation.tools.pool import JobError, Progress, WorkerPool, stop_on_sigterm
 from groundstation.tools.runs import RunSpec
 
 DEFAULT_SEEDS = (1001,)
@@ -83,9 +83,15 @@ KNOBS: dict[str, tuple[Knob, ...]] = {
             Knob("observer_rad_s", _observer, lambda g: float(g["k1"]) / 2.0),
             Knob("mu1"), Knob("k_hat_max")),
     "pid": (Knob("pos_p_1_s"), Knob("vel_p_1_s"), Knob("accel_p_kg"), Knob("accel_i_kg_per_s")),
-    "adrc": (Knob("kp_n_m"), Knob("kd_n_s_m"), Knob("wo_rad_s"), Knob("b0_scale")),
+    "adrc": (Knob("kp_n_m"), Knob("kd_n_s_m"), Knob("wo_rad_s")),
 }
-"""What the search moves, per controller (every other gain stays as shipped)."""
+"""What the search moves, per controller (every other gain stays as shipped).
+
+The model's own numbers are not searched for any controller: RPD's m_z and
+ADRC's b0 = 1 / m_z (``b0_scale`` = 1) are the same knowledge, so the comparison
+stays one of observers. (Searched too, b0 dominated ADRC's search: x1.12 on b0
+alone raised its nominal RMSE from 1.0 to 6.7 mm, so no candidate of the first
+generations beat the start and the budget was spent there.)"""
 
 
 @dataclass(frozen=True)
@@ -189,7 +195,7 @@ def tune(setting: Setting, budget: int, sigma0: float = DEFAULT_SIGMA0, search_s
     progress = Progress(label, budget, "runs" if len(setting.seeds) == 1 else "evaluations")
     t0 = time.monotonic()
     try:
-        with WorkerPool(workers) as pool:
+        with stop_on_sigterm(), WorkerPool(workers) as pool:
             start = pool.map([(setting, search.gains([0.0] * n))], evaluate, progress)[0]
             best_u, best = [0.0] * n, start
             used, history = 1, [start["cost"]]
