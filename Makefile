@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 
 MAVPROXY := $(VENV)/.mavproxy
 
-.PHONY: run test bench experiment clean
+.PHONY: run test bench experiment study clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,9 @@ bench: $(STAMP)
 
 experiment: $(STAMP)
 	$(BIN)/groundstation experiment --vehicle leonard --case nominal --case disturbed --controller pd --controller rpd --controller pid --seed 1 --out out/experiment
+
+study: $(STAMP)
+	$(BIN)/groundstation study --tune 48 --out out/study
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
