@@ -94,6 +94,8 @@ def _add_study(sub: argparse._SubParsersAction) -> None:
     _experiment_options(p, "leonard, bluerov2_heavy", "heave", "pd, rpd, pid, adrc", "1-20")
     p.add_argument("--tune", type=int, default=None, metavar="BUDGET",
                    help="first tune every (vehicle, controller) on nominal with this many runs each, fly those gains")
+    p.add_argument("--fresh", action="store_true",
+                   help="fly every run again (default: reuse the runs already flown, kept in OUT/cache)")
     p.add_argument("--out", default="out/study")
 
 

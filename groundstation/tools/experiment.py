@@ -24,12 +24,14 @@ their source, the scenario of each case and the paper's table.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import pickle
 import math
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +71,7 @@ class Job:
     transport: str = "inproc"
     logs: Mapping[str, str | None] = field(default_factory=dict)
     keep_series: bool = False
+    cache_dir: str | None = None
 
     def __str__(self) -> str:
         s = self.specs[0]
@@ -76,9 +79,31 @@ class Job:
 
 
 def fly_job(job: Job) -> list[RunResult]:
-    """Fly every run of ``job`` (module level: it runs in the worker processes)."""
+    """Fly every run of ``job`` (module level: it runs in the worker processes).
+
+    With ``cache_dir`` (the study) a job's results are kept in a file named by a hash of the
+    job, and a job already flown is read back instead: an interrupted study resumes, and
+    adding seeds flies only the new ones. Runs are a function of the job, so this is exact
+    as long as the code is the same (``study --fresh`` starts over).
+    """
+    cached = _cache_path(job)
+    if cached is not None and cached.exists():
+        return pickle.loads(cached.read_bytes())
     logs = {c: Path(p) if p else None for c, p in job.logs.items()}
-    return runs.fly(job.specs, job.transport, logs, job.keep_series)
+    out = runs.fly(job.specs, job.transport, logs, job.keep_series)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(out))
+        tmp.replace(cached)
+    return out
+
+
+def _cache_path(job: Job) -> Path | None:
+    if job.cache_dir is None:
+        return None
+    key = replace(job, cache_dir=None, logs={}, transport="any")
+    return Path(job.cache_dir) / (hashlib.sha256(repr(key).encode()).hexdigest()[:24] + ".pkl")
 
 
 # ---------------------------------------------------------------------------- the plan
@@ -150,6 +175,7 @@ class Plan:
     duration_s: float = runs.DEFAULT_DURATION_S
     transport: str = "inproc"
     logs: str = "first"
+    cache_dir: str | None = None
 
     def out_dir(self, out: Path, vehicle: str) -> Path:
         """One vehicle: ``out`` itself; several: ``out/<vehicle>``."""
@@ -168,7 +194,7 @@ class Plan:
                     logs = {c: str(self.out_dir(out, vehicle) / _log_name(case_key(case, overrides), c, seed, first))
                             for c in self.controllers} if (self.logs == "all" or (self.logs == "first" and first)) \
                         else {}
-                    jobs.append(Job(specs, self.transport, logs, keep_series=first))
+                    jobs.append(Job(specs, self.transport, logs, keep_series=first, cache_dir=self.cache_dir))
         return jobs
 
 

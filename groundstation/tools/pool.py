@@ -1,8 +1,9 @@
 """Run independent jobs over the machine's cores, with a progress bar and an ETA.
 
 ``run_parallel(jobs, work, workers)`` calls the module-level function ``work``
-on every job in worker processes (``forkserver``: a clean interpreter per
-worker, nothing of the parent's threads or zenoh sessions inherited) and
+on every job in worker processes (forked while the parent has no other thread;
+otherwise from a ``forkserver``, so nothing of its threads or zenoh sessions is
+inherited) and
 returns the results in the jobs' order, so the outcome does not depend on
 which worker finished first. ``workers = 1`` runs them one after another in
 this process (no pool). A job that raises stops the rest and is re-raised as
@@ -106,6 +107,15 @@ class Progress:
             self._rich = None
 
 
+def _context() -> Any:
+    """``fork`` while this process has no other thread (fast, and the workers carry this process's
+    command line), else ``forkserver`` (a clean interpreter, nothing of those threads inherited)."""
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
 class WorkerPool:
     """Worker processes kept for several batches (``map``), e.g. the generations of a search.
 
@@ -116,8 +126,7 @@ class WorkerPool:
         self.workers = workers or default_workers()
         self._pool: ProcessPoolExecutor | None = None
         if self.workers > 1:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                             mp_context=multiprocessing.get_context("forkserver"))
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context())
 
     def __enter__(self) -> WorkerPool:
         return self

@@ -97,10 +97,16 @@ def run_from_args(args: argparse.Namespace) -> int:
         plan = Plan(vehicles=vehicles, cases=expand_cases(args.case or ["heave"]), controllers=controllers,
                     seeds=stats.parse_seeds(args.seeds) if args.seeds else [args.seed], sweeps=args.sweep or [],
                     gains_dir=gains_dir, estimator=parse_estimator(args.estimator or []), rate_hz=args.rate,
-                    duration_s=duration, transport=args.transport, logs=args.logs)
+                    duration_s=duration, transport=args.transport, logs=args.logs,
+                    cache_dir=None if args.fresh else str(out / "cache"))
+        from groundstation.tools.experiment import _cache_path
+
+        cached_at_start = sum(1 for j in plan.jobs(out) if (p := _cache_path(j)) is not None and p.exists())
         t0 = time.monotonic()
         run_plan(plan, out, args.workers, label="study")
-        meta.update(wall_s=round(time.monotonic() - t0, 1), runs=len(plan.jobs(out)) * len(controllers),
+        jobs = plan.jobs(out)
+        meta["runs_from_cache_at_start"] = cached_at_start * len(controllers)
+        meta.update(wall_s=round(time.monotonic() - t0, 1), runs=len(jobs) * len(controllers),
                     workers=args.workers or default_workers(), transport=plan.transport,
                     loadavg_end=_loadavg())
         if "leonard" in vehicles and args.duration is None:
