@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 
 MAVPROXY := $(VENV)/.mavproxy
 
-.PHONY: run test bench experiment experiment-multi clean
+.PHONY: run test bench experiment experiment-multi study clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,8 @@ experiment: $(STAMP)
 # paper's heave disturbance and a constant 1 N m yaw moment; per-axis RMSE and a figure per axis.
 experiment-multi: $(STAMP)
 	$(BIN)/groundstation experiment --vehicle leonard --case disturbed_yaw --axes z,yaw --trajectory "paper+heading:15=90,45=0" --controller pd --controller rpd --controller pid --seed 1 --out out/experiment-multi
+study: $(STAMP)
+	$(BIN)/groundstation study --tune 48 --out out/study
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -1,8 +1,9 @@
 """Run independent jobs over the machine's cores, with a progress bar and an ETA.
 
 ``run_parallel(jobs, work, workers)`` calls the module-level function ``work``
-on every job in worker processes (``forkserver``: a clean interpreter per
-worker, nothing of the parent's threads or zenoh sessions inherited) and
+on every job in worker processes (forked while the parent has no other thread;
+otherwise from a ``forkserver``, so nothing of its threads or zenoh sessions is
+inherited) and
 returns the results in the jobs' order, so the outcome does not depend on
 which worker finished first. ``workers = 1`` runs them one after another in
 this process (no pool). A job that raises stops the rest and is re-raised as
@@ -17,9 +18,12 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, TextIO, TypeVar
 
@@ -103,6 +107,15 @@ class Progress:
             self._rich = None
 
 
+def _context() -> Any:
+    """``fork`` while this process has no other thread (fast, and the workers carry this process's
+    command line), else ``forkserver`` (a clean interpreter, nothing of those threads inherited)."""
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
 class WorkerPool:
     """Worker processes kept for several batches (``map``), e.g. the generations of a search.
 
@@ -113,17 +126,20 @@ class WorkerPool:
         self.workers = workers or default_workers()
         self._pool: ProcessPoolExecutor | None = None
         if self.workers > 1:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers,
-                                             mp_context=multiprocessing.get_context("forkserver"))
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context())
 
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self.close(terminate=exc_type is not None)
 
-    def close(self) -> None:
+    def close(self, terminate: bool = False) -> None:
+        """Stop the workers: after their jobs, or at once (``terminate``: an error or a signal)."""
         if self._pool is not None:
+            if terminate:
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
@@ -181,10 +197,29 @@ def run_parallel(jobs: Sequence[J], work: Callable[[J], R], workers: int | None 
     workers = min(workers or default_workers(), max(1, len(jobs)))
     progress = Progress(label, sum(weight(j) for j in jobs), unit)
     try:
-        with WorkerPool(workers) as pool:
+        with stop_on_sigterm(), WorkerPool(workers) as pool:
             return pool.map(jobs, work, progress, weight, describe)
     finally:
         progress.close()
+
+
+@contextmanager
+def stop_on_sigterm() -> Iterator[None]:
+    """SIGTERM raises ``SystemExit`` in the main thread while inside, so the workers are stopped
+    (``WorkerPool``'s exit) instead of being left orphaned; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def _raise(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _call(work: Callable[[J], R], job: J, describe: Callable[[J], str]) -> R:
