@@ -480,6 +480,8 @@ class MavlinkLink:
         connected = now - self._last_hb_s < self._hb_timeout_s
         stalled = connected and now - max(self._last_depth_rx_s, self._last_request_s) > max(1.0, 20e-6 * self._period_us)
         if connected and (self._request_due or stalled) and now - self._last_request_s >= 0.5:
+            if stalled and not self._request_due:
+                self._count("stall_requests")  # depth stopped coming while heartbeats did (e.g. a quick reboot)
             self._request_telemetry(now)
         if connected:
             self._arm_step(now)

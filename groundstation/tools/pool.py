@@ -1,7 +1,7 @@
 """Run independent jobs over the machine's cores, with a progress bar and an ETA.
 
 ``run_parallel(jobs, work, workers)`` calls the module-level function ``work``
-on every job in worker processes (forked while the parent has no other thread;
+on every job in worker processes (forked while the parent has no other thread nor zenoh;
 otherwise from a ``forkserver``, so nothing of its threads or zenoh sessions is
 inherited) and
 returns the results in the jobs' order, so the outcome does not depend on
@@ -108,10 +108,12 @@ class Progress:
 
 
 def _context() -> Any:
-    """``fork`` while this process has no other thread (fast, and the workers carry this process's
-    command line), else ``forkserver`` (a clean interpreter, nothing of those threads inherited)."""
+    """``fork`` while this process has no other thread and has not loaded zenoh (fast, and the workers
+    carry this process's command line), else ``forkserver`` (a clean interpreter, nothing of those
+    threads inherited). zenoh's runtime threads are native, invisible to ``threading``: a pytest
+    process that had opened zenoh sessions earlier died of SIGSEGV when its pool forked (seen in CI)."""
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
+    if "fork" in methods and threading.active_count() == 1 and "zenoh" not in sys.modules:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 

@@ -103,7 +103,9 @@ def test_a_restarted_firmware_is_asked_again_and_recovered(relayed: tuple[SitlRi
     wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 25, 60.0,
                "the asked-for depth rate back", loop)
     after = link.stats().detail
-    signs = ("contacts", "reboots", "seq_resets")  # how the link noticed the new boot
+    # How the link noticed the new boot: a heartbeat gap, the clock going back, sequence numbers from 0,
+    # or (a restart quicker than the heartbeat timeout, seen on a loaded machine) depth that stopped coming.
+    signs = ("contacts", "reboots", "seq_resets", "stall_requests")
     assert sum(after.get(k, 0) for k in signs) > sum(before.get(k, 0) for k in signs), after
     ok, reason = False, ""
     deadline = time.monotonic() + 60.0
