@@ -58,7 +58,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
 
 def _add_identify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="fly an excitation and/or fit the heave model from a run; write a preset")
-    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log (CSV) to fit")
+    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log to fit: our CSV, or a MAVLink .tlog")
     p.add_argument("--fly", action="store_true", help="arm and fly the excitation under PD first (run options apply)")
     p.add_argument("--no-fit", action="store_true", help="with --fly: only fly and record")
     p.add_argument("--out", default=None, help="preset overlay to write (default LOG.identified.toml)")
@@ -68,6 +68,9 @@ def _add_identify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-speed", type=float, default=0.35, help="excitation: fastest depth rate, m/s (default 0.35)")
     p.add_argument("--fit-min-depth", type=float, default=0.3,
                    help="fit: ignore samples shallower than this, m (hull breaching; default 0.3)")
+    p.add_argument("--esc-zone-us", type=int, default=0,
+                   help="fit a .tlog: servo PWM within this of 1500 us gives no thrust (25 on ArduSub's SITL; "
+                        "default 0)")
     _run_options(p)
 
 

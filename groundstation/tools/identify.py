@@ -6,7 +6,8 @@ Two steps that also work alone:
   (``identify_excitation``) beside the log and flies it with the ``run``
   machinery under PD (armed, FAILSAFE and the depth envelope active), then
   fits the recorded run unless ``--no-fit``;
-- ``identify LOG --vehicle BASE``: fits a recorded run (``identify_fit``)
+- ``identify LOG --vehicle BASE``: fits a recorded run — our CSV, or a MAVLink
+  ``.tlog`` rebuilt from the vehicle's own messages (``identify_tlog``) — (``identify_fit``)
   and writes the overlay (``identify_preset``) and a fit-quality figure
   (measured vs predicted depth, and the residual).
 """
@@ -25,6 +26,7 @@ from groundstation.core.params import VehicleParams
 from groundstation.runtime.recorder import read_log
 from groundstation.tools.identify_excitation import ExcitationSpec, write_excitation_csv
 from groundstation.tools.identify_fit import HeaveData, HeaveFit, IdentifyError, fit_heave
+from groundstation.tools.identify_tlog import load_tlog_heave_data
 from groundstation.tools.identify_preset import overlay_toml, write_overlay
 
 _COLUMNS = ("t_s", "depth_meas_m", "heave_force_alloc_n")
@@ -84,10 +86,14 @@ def plot_fit(data: HeaveData, fit: HeaveFit, path: Path, title: str) -> Path:
 
 
 def identify_log(log: str | Path, vehicle: str, out: str | Path | None, keep_untrusted: bool = False,
-                 min_depth_m: float = 0.3) -> tuple[HeaveFit, Path, Path]:
-    """Fit a log, write the overlay and the figure; returns (fit, overlay path, figure path)."""
+                 min_depth_m: float = 0.3, esc_zone_us: int = 0) -> tuple[HeaveFit, Path, Path]:
+    """Fit a log (a run CSV, or a MAVLink ``.tlog``), write the overlay and the figure;
+    returns (fit, overlay path, figure path)."""
     base = load_vehicle(vehicle)
-    data = load_heave_data(log, base)
+    if Path(log).suffix == ".tlog":
+        data = load_tlog_heave_data(log, base, esc_zone_us=esc_zone_us)
+    else:
+        data = load_heave_data(log, base)
     fit = fit_heave(data, min_depth_m=min_depth_m)
     out_path = Path(out) if out else Path(log).with_suffix(".identified.toml")
     text = overlay_toml(fit, vehicle, base, str(log), keep_untrusted=keep_untrusted)
@@ -114,7 +120,12 @@ def excitation_spec(args: argparse.Namespace) -> ExcitationSpec:
 
 
 def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> tuple[int, Path]:
-    """Fly the excitation with the ``run`` entry point; returns (exit code, log path)."""
+    """Fly the excitation with the ``run`` entry point; returns (exit code, the log to fit).
+
+    Over MAVLink the log to fit is the ``.tlog``: it holds the thrust the vehicle's ESCs were
+    given (SERVO_OUTPUT_RAW), after the autopilot's input scaling and mixing, which the run CSV's
+    commanded force does not (a CSV fit of a run over our simulator's ArduSub face did not converge).
+    """
     spec = excitation_spec(args)
     log = Path(args.log) if args.log else Path("runs") / f"identify-{args.id}.csv"
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -122,7 +133,10 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
     duration = write_excitation_csv(str(profile), spec)
     run_args = argparse.Namespace(**{**vars(args), "trajectory": str(profile), "controller": "pd", "arm": True,
                                      "duration": duration, "log": str(log), "no_log": False})
-    return run(run_args), log
+    code = run(run_args)
+    if str(getattr(args, "link", "zenoh")).startswith("mavlink:"):
+        return code, Path(args.tlog) if getattr(args, "tlog", None) else log.with_suffix(".tlog")
+    return code, log
 
 
 def run_from_args(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> int:
@@ -138,7 +152,8 @@ def run_from_args(args: argparse.Namespace, run: Callable[[argparse.Namespace], 
         else:
             print("groundstation identify: give LOG to fit, or --fly to fly an excitation", file=sys.stderr)
             return 2
-        fit, out_path, figure = identify_log(log, args.vehicle, args.out, args.keep_untrusted, args.fit_min_depth)
+        fit, out_path, figure = identify_log(log, args.vehicle, args.out, args.keep_untrusted, args.fit_min_depth,
+                                              args.esc_zone_us)
     except (IdentifyError, ConfigError, ValueError) as err:
         print(f"groundstation identify: {err}", file=sys.stderr)
         return 2

@@ -8,8 +8,10 @@ the base preset on that plant.
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +125,49 @@ def test_the_identified_preset_tracks_the_paper_profile_better_than_the_base(flo
         ident = _rmse_paper(sim, f"cmi{controller}", str(flown["overlay"]), controller, tmp / f"id-{controller}.csv")
     print(f"{controller}: paper profile RMSE (measured depth) base {base:.5f} m, identified {ident:.5f} m")
     assert ident < base
+
+
+# ---- the same flight over MAVLink, fitted from the .tlog ------------------------------------------
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def flown_mavlink(flown: dict[str, Path]) -> dict[str, Path]:
+    """The excitation flown over MAVLink through the simulator's ArduSub face (lockstep), fitted from
+    its .tlog: the thrust the face's ESCs were given (SERVO_OUTPUT_RAW, 10 Hz), not our commanded force."""
+    tmp = flown["tmp"] / "mavlink"
+    tmp.mkdir()
+    port = _free_udp_port()
+    log = tmp / "fly.csv"
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idm", seed=1, lockstep=True,
+                    extra_args=["--mavlink", f"udpout:127.0.0.1:{port}"]) as sim:
+        done = _fly(sim, "idm", "identify", "--fly", "--vehicle", "leonard", "--log", str(log),
+                    "--link", f"mavlink:udpin:127.0.0.1:{port}")
+    assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
+    return {"tlog": log.with_suffix(".tlog"), "overlay": log.with_suffix(".identified.toml")}
+
+
+def test_a_tlog_fit_recovers_the_true_model_and_agrees_with_the_csv_fit(flown: dict[str, Path],
+                                                                       flown_mavlink: dict[str, Path]) -> None:
+    truth = heave_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))
+    tlog_fit = tomllib.loads(flown_mavlink["overlay"].read_text())["identification"]
+    csv_fit = tomllib.loads(flown["overlay"].read_text())["identification"]
+    assert tlog_fit["source"].startswith("identified from ") and ".tlog" in tlog_fit["source"]
+    expected = {"mass_kg": (truth.mass_kg, 0.10), "linear_damping_n_s_m": (truth.linear_damping_n_s_m, 0.10),
+                "quadratic_damping_n_s2_m2": (truth.quadratic_damping_n_s2_m2, 0.10),
+                "net_buoyancy_n": (truth.restoring_n, None)}
+    for name, (value, rel) in expected.items():
+        got, other = tlog_fit[name], csv_fit[name]
+        if rel is None:
+            assert got["value"] == pytest.approx(value, abs=0.3), name
+        else:
+            assert got["value"] == pytest.approx(value, rel=rel), name
+        lo, hi = got["ci95"]
+        assert lo <= value <= hi, (name, value, got)
+        # the two paths (zenoh CSV, MAVLink .tlog) agree within their combined 95 % intervals
+        half = ((hi - lo) ** 2 + (other["ci95"][1] - other["ci95"][0]) ** 2) ** 0.5 / 2.0
+        assert abs(got["value"] - other["value"]) <= half, (name, got, other)
