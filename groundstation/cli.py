@@ -68,6 +68,13 @@ def _add_identify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-speed", type=float, default=0.35, help="excitation: fastest depth rate, m/s (default 0.35)")
     p.add_argument("--fit-min-depth", type=float, default=0.3,
                    help="fit: ignore samples shallower than this, m (hull breaching; default 0.3)")
+    p.add_argument("--axis", choices=("heave", "yaw"), default="heave",
+                   help="axis to excite and fit (default heave; yaw flies heading turns with depth held, "
+                        "--axes z,yaw)")
+    p.add_argument("--yaw-center", type=float, default=0.0,
+                   help="yaw excitation: heading the turns swing about, deg (NED, default 0: north)")
+    p.add_argument("--max-yaw-rate", type=float, default=35.0,
+                   help="yaw excitation: fastest heading rate, deg/s (default 35)")
     p.add_argument("--esc-zone-us", type=int, default=0,
                    help="fit a .tlog: servo PWM within this of 1500 us gives no thrust (25 on ArduSub's SITL; "
                         "default 0)")

@@ -400,6 +400,23 @@ def heave_params(p: VehicleParams) -> HeaveParams:
     )
 
 
+def yaw_params(p: VehicleParams) -> HeaveParams:
+    """Reduce VehicleParams to the yaw axis in the one-axis form of ``HeaveParams``:
+    I_z - N_rdot (kg m^2, about the body origin), |N_r| (N m s/rad), |N_|r|r| (N m s^2/rad^2),
+    and no restoring moment (exact at level attitude with the other axes at rest)."""
+    return HeaveParams(
+        mass_kg=float(mass_matrix(p)[5, 5]),
+        linear_damping_n_s_m=float(p.linear_damping[5]),
+        quadratic_damping_n_s2_m2=float(p.quadratic_damping[5]),
+        restoring_n=0.0,
+    )
+
+
+def rigid_body_diagonal(p: VehicleParams, index: int) -> float:
+    """Entry ``index`` of M_RB's diagonal (kg or kg m^2): the part of M that is not added mass."""
+    return float(_rigid_body_mass(p)[index, index])
+
+
 def heave_damping_n_s_m(hp: HeaveParams, depth_rate_m_s: float) -> float:
     """d(w) = |Z_w| + |Z_|w|w|| |w|, N s/m: the heave entry of D(nu) (eq. 3) at w."""
     return hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)

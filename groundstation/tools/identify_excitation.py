@@ -108,3 +108,92 @@ def write_excitation_csv(path: str, spec: ExcitationSpec = ExcitationSpec()) -> 
         for t_s, z_m in points:
             fh.write(f"{t_s:.3f},{z_m:.4f}\n")
     return points[-1][0]
+
+
+@dataclass(frozen=True)
+class YawExcitationSpec:
+    """Bounds and shape of the yaw excitation, flown with depth held (``--axes z,yaw``).
+
+    Attributes:
+        depth_m: depth held throughout, m (fully submerged).
+        center_deg: heading the moves swing about, deg (NED: 0 north, 90 east).
+        span_deg: full-range moves go from ``center - span/2`` to ``center + span/2``, deg.
+        max_rate_deg_s: fastest heading rate of a move, deg/s.
+        speeds_fraction: peak rates of the full-range moves, as fractions of ``max_rate_deg_s``.
+        quick_span_deg: span of the quick moves, deg.
+        quick_durations_s: durations of the quick moves, s (shorter is faster).
+        hold_s: hold between moves, s.
+        descent_s: time to go from the surface to ``depth_m`` at the start (heading held at the centre), s.
+    """
+
+    depth_m: float = 0.8
+    center_deg: float = 0.0
+    span_deg: float = 90.0
+    max_rate_deg_s: float = 35.0
+    speeds_fraction: tuple[float, ...] = (0.3, 0.5, 0.75, 1.0)
+    quick_span_deg: float = 20.0
+    quick_durations_s: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1)
+    hold_s: float = 3.0
+    descent_s: float = 8.0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad field."""
+        if not self.depth_m > 0.0:
+            raise ValueError(f"depth_m must be > 0, got {self.depth_m}")
+        if not 0.0 < self.span_deg <= 300.0:
+            raise ValueError(f"span_deg must be in (0, 300], got {self.span_deg}")
+        if not self.max_rate_deg_s > 0.0:
+            raise ValueError(f"max_rate_deg_s must be > 0, got {self.max_rate_deg_s}")
+        for d in self.quick_durations_s:
+            if _PEAK_SPEED_PER_SPAN_RATE * self.quick_span_deg / d > self.max_rate_deg_s * 1.0001:
+                raise ValueError(f"quick move of {d} s exceeds max_rate_deg_s {self.max_rate_deg_s}")
+
+
+def yaw_excitation_waypoints(spec: YawExcitationSpec = YawExcitationSpec()) -> list[tuple[float, float, float]]:
+    """(t_s, depth_m, heading_deg) waypoints: descend holding the centre heading, then full-range
+    turns at several peak rates (the rate spread separates linear from quadratic damping), then
+    quick short turns (the inertia); each pair of equal headings is a hold."""
+    spec.validate()
+    lo, hi = spec.center_deg - spec.span_deg / 2.0, spec.center_deg + spec.span_deg / 2.0
+    z = spec.depth_m
+    t = spec.descent_s
+    points = [(0.0, 0.0, spec.center_deg), (t, z, spec.center_deg)]
+    t += spec.hold_s
+    points.append((t, z, spec.center_deg))
+    t += _PEAK_SPEED_PER_SPAN_RATE * (spec.span_deg / 2.0) / spec.max_rate_deg_s
+    heading = lo
+    points.append((t, z, heading))
+    for fraction in spec.speeds_fraction:
+        t += spec.hold_s
+        points.append((t, z, heading))
+        heading = hi if heading == lo else lo
+        t += _PEAK_SPEED_PER_SPAN_RATE * spec.span_deg / (fraction * spec.max_rate_deg_s)
+        points.append((t, z, heading))
+    t += spec.hold_s
+    points.append((t, z, heading))
+    t += _PEAK_SPEED_PER_SPAN_RATE * abs(spec.center_deg - heading) / spec.max_rate_deg_s
+    points.append((t, z, spec.center_deg))
+    up = True
+    for duration in spec.quick_durations_s:
+        for _ in range(2):
+            t += duration
+            points.append((t, z, spec.center_deg + (spec.quick_span_deg / 2 if up else -spec.quick_span_deg / 2)))
+            up = not up
+    t += 1.0
+    points.append((t, z, spec.center_deg))
+    t += spec.hold_s
+    points.append((t, z, spec.center_deg))
+    return points
+
+
+def write_yaw_excitation_csv(path: str, spec: YawExcitationSpec = YawExcitationSpec()) -> float:
+    """Write the yaw profile as a ``t_s,z_m,yaw_deg`` pose CSV; returns its duration, s."""
+    points = yaw_excitation_waypoints(spec)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("t_s,z_m,yaw_deg\n")
+        fh.write("# yaw identification excitation (groundstation identify --fly --axis yaw)\n")
+        fh.write(f"# depth {spec.depth_m} m, heading {spec.center_deg} +- {spec.span_deg / 2} deg, "
+                 f"max rate {spec.max_rate_deg_s} deg/s\n")
+        for t_s, z_m, yaw_deg in points:
+            fh.write(f"{t_s:.3f},{z_m:.4f},{yaw_deg:.3f}\n")
+    return points[-1][0]

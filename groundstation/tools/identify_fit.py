@@ -1,21 +1,26 @@
-"""Fit the heave model RPD needs from a recorded run: pure numpy/scipy, no I/O.
+"""Fit the one-axis model RPD needs from a recorded run: pure numpy/scipy, no I/O.
 
-The heave axis with roll and pitch near zero (design.md §6, the paper's eq. 1
-reduced to z) is
+An axis with the others near rest and roll and pitch near zero (design.md §6,
+the paper's eq. 1 reduced to one diagonal entry of M, D and g) is
 
-    m_z z_dd = tau_z - (d_lin + d_quad |z_dot|) z_dot - (B - W),    m_z = m - Z_wdot
+    m_a q_dd = tau_a - (d_lin + d_quad |q_dot|) q_dot - b_a
 
-with tau_z the thrusters' heave force (N, positive down) and B - W the net
-buoyancy (N, positive floats up). The fit estimates theta = (m_z, d_lin,
-d_quad, B - W) and the measurement delay in two steps:
+- heave (``HEAVE``): q = z (m, down), tau = the thrusters' earth heave force (N),
+  m_a = m - Z_wdot, b_a = B - W (N, positive floats up);
+- yaw (``YAW``): q = the heading psi (rad, unwrapped), tau = the thrusters' yaw
+  moment N (N m), m_a = I_z - N_rdot, b_a a constant yaw moment (N m: a tether's
+  twist, an asymmetric hull in a current; no restoring in yaw).
+
+The fit estimates theta = (m_a, d_lin, d_quad, b_a) and the measurement delay in two steps:
 
 1. Equation error on zero-phase smoothed signals (Savitzky-Golay derivatives of
    depth, the same smoothing on the force): a linear least-squares start.
 2. Output error by multiple shooting (``scipy.optimize.least_squares``): the
    run is cut into windows; each window is simulated from its own initial depth
-   and depth rate (free parameters) with the applied force, through the ONE
-   heave model of ``groundstation.core.model``; the residual is measured minus
-   simulated depth. Output error is unbiased under depth-sensor noise, which
+   and rate (free parameters) with the applied force, through the ONE
+   one-axis model of ``groundstation.core.model`` (``heave_acceleration``, whose
+   ``HeaveParams`` hold any axis' four numbers); the residual is measured minus
+   simulated position. Output error is unbiased under sensor noise, which
    biases step 1; the windows keep an open-loop integrator from drifting.
 
 Standard errors come from the Jacobian at the optimum (Gauss-Newton
@@ -25,8 +30,8 @@ sample several times and unmodelled effects (thruster deadband, lag) make
 neighbouring residuals alike, so there are fewer independent samples than
 ticks. 95 % intervals are +-1.96 standard errors.
 
-Samples shallower than ``min_depth_m`` are left out (where the hull breaches,
-buoyancy depends on depth and the model does not hold).
+For heave, samples shallower than ``min_depth_m`` are left out (where the hull
+breaches, buoyancy depends on depth and the model does not hold).
 """
 
 from __future__ import annotations
@@ -44,14 +49,60 @@ from groundstation.core.model import HeaveParams, heave_acceleration
 
 FloatArray = NDArray[np.float64]
 
-#: Parameter names of the heave fit, in the order of ``HeaveFit.values``.
-HEAVE_PARAMETERS = ("mass_kg", "linear_damping_n_s_m", "quadratic_damping_n_s2_m2", "net_buoyancy_n")
-UNITS = {"mass_kg": "kg", "linear_damping_n_s_m": "N s/m", "quadratic_damping_n_s2_m2": "N s^2/m^2",
-         "net_buoyancy_n": "N", "delay_s": "s"}
 #: Relative standard error above which a parameter is flagged as not to be trusted.
 TRUST_REL_STDERR = 0.10
-#: ... or, for the net buoyancy (which may be near zero), this absolute standard error, N.
-TRUST_ABS_STDERR_N = 0.3
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """What is fitted on one axis: names, units and the excitation the guard rails ask for.
+
+    Attributes:
+        axis: "heave" or "yaw" (the name in errors and in the overlay).
+        index: the axis' entry in the 6-vectors of the preset (2 heave, 5 yaw).
+        parameters: names of (m_a, d_lin, d_quad, b_a), in that order.
+        units: unit of each parameter, and of the delay.
+        position_unit / rate_unit / accel_unit / effort_unit: of q, q_dot, q_dd and tau.
+        min_span / min_speed_sd / min_top_speed / min_accel_sd: excitation needed
+            (span of q, sd and max of |q_dot|, sd of q_dd).
+        bias_trust_abs: absolute standard error below which b_a (which may be near 0) is trusted.
+        uses_min_depth: leave out samples shallower than ``min_depth_m`` (heave only).
+        solver_tol: least squares' ftol and xtol (the yaw fit's tiny residuals met 1e-10 only after
+            hundreds of evaluations, with the same estimates as at 1e-8).
+    """
+
+    axis: str
+    index: int
+    parameters: tuple[str, str, str, str]
+    units: dict[str, str]
+    position_unit: str
+    rate_unit: str
+    accel_unit: str
+    effort_unit: str
+    min_span: float
+    min_speed_sd: float
+    min_top_speed: float
+    min_accel_sd: float
+    bias_trust_abs: float
+    uses_min_depth: bool
+    solver_tol: float = 1e-10
+
+
+HEAVE = AxisSpec("heave", 2, ("mass_kg", "linear_damping_n_s_m", "quadratic_damping_n_s2_m2", "net_buoyancy_n"),
+                 {"mass_kg": "kg", "linear_damping_n_s_m": "N s/m", "quadratic_damping_n_s2_m2": "N s^2/m^2",
+                  "net_buoyancy_n": "N", "delay_s": "s"}, "m", "m/s", "m/s^2", "N",
+                 min_span=0.1, min_speed_sd=0.03, min_top_speed=0.15, min_accel_sd=0.02, bias_trust_abs=0.3,
+                 uses_min_depth=True)
+YAW = AxisSpec("yaw", 5, ("inertia_kg_m2", "linear_damping_n_m_s_rad", "quadratic_damping_n_m_s2_rad2",
+                          "yaw_moment_bias_n_m"),
+               {"inertia_kg_m2": "kg m^2", "linear_damping_n_m_s_rad": "N m s/rad",
+                "quadratic_damping_n_m_s2_rad2": "N m s^2/rad^2", "yaw_moment_bias_n_m": "N m", "delay_s": "s"},
+               "rad", "rad/s", "rad/s^2", "N m",
+               min_span=0.5, min_speed_sd=0.1, min_top_speed=0.4, min_accel_sd=0.1, bias_trust_abs=0.05,
+               uses_min_depth=False, solver_tol=1e-8)
+AXIS_SPECS = {"heave": HEAVE, "yaw": YAW}
+#: Parameter names of the heave fit (kept for callers that fit heave only).
+HEAVE_PARAMETERS = HEAVE.parameters
 
 
 class IdentifyError(ValueError):
@@ -63,20 +114,24 @@ class IdentifyError(ValueError):
 
 
 @dataclass(frozen=True)
-class HeaveData:
-    """The samples a heave fit uses, one per control tick.
+class AxisData:
+    """The samples a one-axis fit uses, one per control tick.
 
     Attributes:
         t_s: tick times, s, strictly increasing and evenly spaced.
-        depth_m: measured depth z, m, positive down (the sensor's value at the tick).
-        force_n: heave force the thrusters were commanded to deliver, earth frame, N, positive down.
+        position: the measured q at the tick (the sensor's value): depth z, m, positive down; or the
+            heading psi, rad, unwrapped (NED: positive turns from north to east).
+        effort: the force (heave, earth frame, N, positive down) or moment (yaw, N m) the thrusters
+            were commanded to deliver.
         thrust_time_constant_s: first-order lag of the thrusters, s (0: none).
+        axis: which axis (units, guard rails, names).
     """
 
     t_s: FloatArray
-    depth_m: FloatArray
-    force_n: FloatArray
+    position: FloatArray
+    effort: FloatArray
     thrust_time_constant_s: float = 0.0
+    axis: AxisSpec = HEAVE
 
     @property
     def dt_s(self) -> float:
@@ -86,21 +141,21 @@ class HeaveData:
 
 @dataclass(frozen=True)
 class Excitation:
-    """How much the run moved: what the guard rails judge.
+    """How much the run moved: what the guard rails judge (units of the axis: m or rad, per s, per s^2).
 
     Attributes:
         duration_s: length of the run, s.
-        depth_span_m: max - min smoothed depth, m.
-        speed_sd_m_s: standard deviation of the smoothed depth rate, m/s.
-        speed_max_m_s: largest |depth rate|, m/s.
-        accel_sd_m_s2: standard deviation of the smoothed acceleration, m/s^2.
+        span: max - min smoothed position.
+        speed_sd: standard deviation of the smoothed rate.
+        speed_max: largest |rate|.
+        accel_sd: standard deviation of the smoothed acceleration.
     """
 
     duration_s: float
-    depth_span_m: float
-    speed_sd_m_s: float
-    speed_max_m_s: float
-    accel_sd_m_s2: float
+    span: float
+    speed_sd: float
+    speed_max: float
+    accel_sd: float
 
 
 @dataclass(frozen=True)
@@ -120,31 +175,32 @@ class Estimate:
 
 
 @dataclass(frozen=True)
-class HeaveFit:
-    """The result of ``fit_heave``.
+class AxisFit:
+    """The result of ``fit_axis``.
 
     Attributes:
-        estimates: mass_kg (m + m_A), linear and quadratic damping, net buoyancy (B - W), delay_s.
+        axis: which axis.
+        estimates: the axis' four parameters (``axis.parameters``: for heave mass_kg = m + m_A,
+            linear and quadratic damping, net buoyancy B - W) and delay_s.
         excitation: what the run contained.
-        residual_rms_m: RMS of measured minus predicted depth, m.
-        predicted_depth_m: the model's depth at every tick (for the fit-quality figure), m.
+        residual_rms: RMS of measured minus predicted position (m or rad).
+        predicted_position: the model's position at every tick (for the fit-quality figure).
         initial: the equation-error start (same names, values only).
         window_s: multiple-shooting window, s.
     """
 
+    axis: AxisSpec
     estimates: dict[str, Estimate]
     excitation: Excitation
-    residual_rms_m: float
-    predicted_depth_m: FloatArray
+    residual_rms: float
+    predicted_position: FloatArray
     initial: dict[str, float]
     window_s: float
 
-    def heave_params(self) -> HeaveParams:
-        """The fitted heave model as the controller's ``HeaveParams``."""
-        v = {k: e.value for k, e in self.estimates.items()}
-        return HeaveParams(mass_kg=v["mass_kg"], linear_damping_n_s_m=v["linear_damping_n_s_m"],
-                           quadratic_damping_n_s2_m2=v["quadratic_damping_n_s2_m2"],
-                           restoring_n=v["net_buoyancy_n"])
+    def model_params(self) -> HeaveParams:
+        """The fitted one-axis model in the form the one-axis equation takes (``HeaveParams``)."""
+        m, d1, d2, b = (self.estimates[k].value for k in self.axis.parameters)
+        return HeaveParams(mass_kg=m, linear_damping_n_s_m=d1, quadratic_damping_n_s2_m2=d2, restoring_n=b)
 
     def untrusted(self) -> list[str]:
         """Names of the estimates whose intervals are too wide to trust."""
@@ -158,61 +214,62 @@ def _savgol_window(dt_s: float, seconds: float, n: int) -> int:
     return min(w, (n - 1) | 1 if n % 2 == 0 else n)
 
 
-def smoothed_states(data: HeaveData, window_s: float = 0.6) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Zero-phase smoothed depth, depth rate and acceleration (m, m/s, m/s^2)."""
+def smoothed_states(data: AxisData, window_s: float = 0.6) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Zero-phase smoothed position, rate and acceleration (m or rad, per s, per s^2)."""
     n, dt = len(data.t_s), data.dt_s
     w = _savgol_window(dt, window_s, n)
-    z = savgol_filter(data.depth_m, w, 3)
-    w_rate = savgol_filter(data.depth_m, w, 3, deriv=1, delta=dt)
-    acc = savgol_filter(data.depth_m, w, 3, deriv=2, delta=dt)
-    return z, w_rate, acc
+    q = savgol_filter(data.position, w, 3)
+    rate = savgol_filter(data.position, w, 3, deriv=1, delta=dt)
+    acc = savgol_filter(data.position, w, 3, deriv=2, delta=dt)
+    return q, rate, acc
 
 
-def excitation_of(data: HeaveData) -> Excitation:
-    """Summarise how much the run excites the heave axis."""
-    z, w, a = smoothed_states(data)
-    return Excitation(duration_s=float(data.t_s[-1] - data.t_s[0]), depth_span_m=float(np.ptp(z)),
-                      speed_sd_m_s=float(np.std(w)), speed_max_m_s=float(np.max(np.abs(w))),
-                      accel_sd_m_s2=float(np.std(a)))
+def excitation_of(data: AxisData) -> Excitation:
+    """Summarise how much the run excites the axis."""
+    q, w, a = smoothed_states(data)
+    return Excitation(duration_s=float(data.t_s[-1] - data.t_s[0]), span=float(np.ptp(q)),
+                      speed_sd=float(np.std(w)), speed_max=float(np.max(np.abs(w))), accel_sd=float(np.std(a)))
 
 
-def check_excitation(data: HeaveData, min_duration_s: float = 30.0) -> Excitation:
-    """Refuse a run that cannot identify the heave model, saying why.
+def check_excitation(data: AxisData, min_duration_s: float = 30.0) -> Excitation:
+    """Refuse a run that cannot identify the axis' model, saying which axis and why.
 
     Raises:
         IdentifyError: too short, no motion, no speed range for the two
-            damping terms, or no acceleration for the mass.
+            damping terms, or no acceleration for the mass (inertia).
     """
+    a = data.axis
     if len(data.t_s) < 100:
-        raise IdentifyError("heave", f"only {len(data.t_s)} armed ticks; need a run of at least {min_duration_s:.0f} s")
+        raise IdentifyError(a.axis, f"only {len(data.t_s)} armed ticks; need a run of at least {min_duration_s:.0f} s")
     ex = excitation_of(data)
-    hint = "fly an excitation with `groundstation identify --fly`"
+    hint = f"fly an excitation with `groundstation identify --fly --axis {a.axis}`"
+    pu, ru, au = a.position_unit, a.rate_unit, a.accel_unit
     if ex.duration_s < min_duration_s:
-        raise IdentifyError("heave", f"the run is {ex.duration_s:.1f} s long, need >= {min_duration_s:.0f} s; {hint}")
-    if ex.speed_sd_m_s < 0.03 or ex.depth_span_m < 0.1:
-        raise IdentifyError("heave", f"the vehicle hardly moved (depth span {ex.depth_span_m:.3f} m, depth-rate "
-                                     f"sd {ex.speed_sd_m_s:.3f} m/s; need >= 0.1 m and >= 0.03 m/s): a steady hold "
-                                     f"shows only the net buoyancy; {hint}")
-    if ex.speed_max_m_s < 0.15:
-        raise IdentifyError("heave", f"top speed {ex.speed_max_m_s:.3f} m/s < 0.15 m/s: linear and quadratic damping "
-                                     f"cannot be told apart; {hint}")
-    if ex.accel_sd_m_s2 < 0.02:
-        raise IdentifyError("heave", f"acceleration sd {ex.accel_sd_m_s2:.4f} m/s^2 < 0.02 m/s^2: the mass is not "
-                                     f"identifiable; {hint}")
-    if not (np.all(np.isfinite(data.depth_m)) and np.all(np.isfinite(data.force_n))):
-        raise IdentifyError("heave", "the run has non-finite depth or force samples")
+        raise IdentifyError(a.axis, f"the run is {ex.duration_s:.1f} s long, need >= {min_duration_s:.0f} s; {hint}")
+    if ex.speed_sd < a.min_speed_sd or ex.span < a.min_span:
+        raise IdentifyError(a.axis, f"the vehicle hardly moved (span {ex.span:.3f} {pu}, rate sd {ex.speed_sd:.3f} "
+                                    f"{ru}; need >= {a.min_span:g} {pu} and >= {a.min_speed_sd:g} {ru}): a steady hold "
+                                    f"shows only the constant term; {hint}")
+    if ex.speed_max < a.min_top_speed:
+        raise IdentifyError(a.axis, f"top speed {ex.speed_max:.3f} {ru} < {a.min_top_speed:g} {ru}: linear and "
+                                    f"quadratic damping cannot be told apart; {hint}")
+    if ex.accel_sd < a.min_accel_sd:
+        raise IdentifyError(a.axis, f"acceleration sd {ex.accel_sd:.4f} {au} < {a.min_accel_sd:g} {au}: the "
+                                    f"{a.parameters[0].split('_')[0]} is not identifiable; {hint}")
+    if not (np.all(np.isfinite(data.position)) and np.all(np.isfinite(data.effort))):
+        raise IdentifyError(a.axis, "the run has non-finite position or force samples")
     return ex
 
 
-def lagged_force(data: HeaveData) -> FloatArray:
+def lagged_force(data: AxisData) -> FloatArray:
     """The commanded force through the thrusters' first-order lag (exact for piecewise-constant input)."""
     tau = data.thrust_time_constant_s
     if tau <= 0.0:
-        return np.asarray(data.force_n, dtype=float)
+        return np.asarray(data.effort, dtype=float)
     alpha = 1.0 - math.exp(-data.dt_s / tau)
-    out = np.empty_like(data.force_n, dtype=float)
-    acc = float(data.force_n[0])
-    for i, f in enumerate(data.force_n):
+    out = np.empty_like(data.effort, dtype=float)
+    acc = float(data.effort[0])
+    for i, f in enumerate(data.effort):
         out[i] = acc
         acc += alpha * (float(f) - acc)
     return out
@@ -220,22 +277,22 @@ def lagged_force(data: HeaveData) -> FloatArray:
 
 # --------------------------------------------------------------------------- step 1: equation error
 
-def equation_error_fit(data: HeaveData) -> dict[str, float]:
+def equation_error_fit(data: AxisData) -> dict[str, float]:
     """Linear least squares of m a + d1 w + d2 |w| w + (B - W) = F on smoothed signals."""
     _, w, a = smoothed_states(data)
     n = len(data.t_s)
     force = savgol_filter(lagged_force(data), _savgol_window(data.dt_s, 0.6, n), 3)
     regressors = np.column_stack([a, w, np.abs(w) * w, np.ones_like(w)])
     theta, *_ = np.linalg.lstsq(regressors, force, rcond=None)
-    return dict(zip(HEAVE_PARAMETERS, map(float, theta)))
+    return dict(zip(data.axis.parameters, map(float, theta)))
 
 
 # --------------------------------------------------------------------------- step 2: output error
 
-def _windows(depth_m: FloatArray, per_window: int, min_depth_m: float) -> list[tuple[int, int]]:
-    """Consecutive windows of ``per_window`` ticks, all deeper than ``min_depth_m``."""
-    n = len(depth_m)
-    deep = depth_m >= min_depth_m
+def _windows(position: FloatArray, per_window: int, min_depth_m: float | None) -> list[tuple[int, int]]:
+    """Consecutive windows of ``per_window`` ticks, all deeper than ``min_depth_m`` (if given: heave)."""
+    n = len(position)
+    deep = position >= min_depth_m if min_depth_m is not None else np.ones(n, dtype=bool)
     out = []
     for s in range(0, n - per_window // 2, per_window):
         e = min(s + per_window, n)
@@ -246,9 +303,9 @@ def _windows(depth_m: FloatArray, per_window: int, min_depth_m: float) -> list[t
 
 def _simulate_windows(theta: FloatArray, inits: FloatArray, force: FloatArray, windows: list[tuple[int, int]],
                       dt_s: float, length: int) -> FloatArray:
-    """Depth of every window simulated from its own (z0, w0), as a (windows x length) array.
+    """Position of every window simulated from its own (q0, q_dot0), as a (windows x length) array.
 
-    Midpoint (RK2) steps of the one heave model, vectorised over the windows;
+    Midpoint (RK2) steps of the one one-axis model, vectorised over the windows;
     past a short window's end the values are padding, ignored by the caller.
     """
     hp = HeaveParams(mass_kg=float(theta[0]), linear_damping_n_s_m=float(theta[1]),
@@ -291,6 +348,8 @@ class _Problem:
     start: FloatArray
     dt_s: float
     fit_delay: bool
+    axis: str = "heave"
+    tol: float = 1e-10
 
     @property
     def n_glob(self) -> int:
@@ -298,7 +357,7 @@ class _Problem:
 
     def subset(self, keep: list[int]) -> "_Problem":
         return _Problem(self.force, self.depth, [self.windows[i] for i in keep], self.inits[keep], self.start,
-                        self.dt_s, self.fit_delay)
+                        self.dt_s, self.fit_delay, self.axis, self.tol)
 
 
 def _solve(pb: _Problem, start: FloatArray | None = None) -> tuple[object, NDArray[np.bool_]]:
@@ -323,9 +382,9 @@ def _solve(pb: _Problem, start: FloatArray | None = None) -> tuple[object, NDArr
     scale = np.concatenate([np.abs(pb.start[:n_glob]) + [1.0, 1.0, 1.0, 1.0, 0.01][:n_glob],
                             np.full(2 * n_w, 0.1)])
     sol = least_squares(residuals, x0, jac_sparsity=_sparsity(mask, n_glob), bounds=(lower, upper),
-                        x_scale=scale, method="trf", xtol=1e-10, ftol=1e-10, max_nfev=200)
+                        x_scale=scale, method="trf", xtol=pb.tol, ftol=pb.tol, max_nfev=200)
     if not sol.success and sol.status <= 0:
-        raise IdentifyError("heave", f"the fit did not converge: {sol.message}")
+        raise IdentifyError(pb.axis, f"the fit did not converge: {sol.message}")
     return sol, mask
 
 
@@ -345,41 +404,46 @@ def _jackknife_stderr(pb: _Problem, full: FloatArray, groups: int) -> FloatArray
     return np.sqrt((groups - 1) / groups * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
 
 
-def fit_heave(data: HeaveData, window_s: float = 4.0, fit_delay: bool = True, min_depth_m: float = 0.3,
-              jackknife_groups: int = 5) -> HeaveFit:
-    """Fit (m_z, d_lin, d_quad, B - W[, delay]) to a run; see the module docstring.
+def fit_axis(data: AxisData, window_s: float = 4.0, fit_delay: bool = True, min_depth_m: float = 0.3,
+             jackknife_groups: int = 5) -> AxisFit:
+    """Fit (m_a, d_lin, d_quad, b_a[, delay]) of ``data.axis`` to a run; see the module docstring.
 
     The standard error of each parameter is the larger of the residual-based
     one (``_stderr``) and the grouped jackknife's (``_jackknife_stderr``).
+    ``min_depth_m`` applies to heave only.
 
     Raises:
         IdentifyError: when ``check_excitation`` refuses the run or the fit fails.
     """
+    spec = data.axis
     excitation = check_excitation(data)
     dt = data.dt_s
     initial = equation_error_fit(data)
     force = lagged_force(data)
     per_window = max(20, int(round(window_s / dt)))
-    depth = np.asarray(data.depth_m, dtype=float)
-    windows = _windows(depth, per_window, min_depth_m)
+    position = np.asarray(data.position, dtype=float)
+    windows = _windows(position, per_window, min_depth_m if spec.uses_min_depth else None)
     if len(windows) < 2 * jackknife_groups:
-        raise IdentifyError("heave", f"only {len(windows)} windows of {window_s:g} s deeper than {min_depth_m:g} m "
-                                     f"(need {2 * jackknife_groups}); fly deeper or longer")
-    z_s, w_s, _ = smoothed_states(data)
+        where = f" deeper than {min_depth_m:g} m" if spec.uses_min_depth else ""
+        raise IdentifyError(spec.axis, f"only {len(windows)} windows of {window_s:g} s{where} "
+                                       f"(need {2 * jackknife_groups}); fly deeper or longer")
+    q_s, w_s, _ = smoothed_states(data)
     firsts = [s for s, _ in windows]
-    start = np.array([max(initial["mass_kg"], 1e-3), max(initial["linear_damping_n_s_m"], 0.0),
-                      max(initial["quadratic_damping_n_s2_m2"], 0.0), initial["net_buoyancy_n"], 0.01])
-    pb = _Problem(force, depth, windows, np.column_stack([z_s[firsts], w_s[firsts]]), start, dt, fit_delay)
+    m0, d10, d20, b0 = (initial[k] for k in spec.parameters)
+    start = np.array([max(m0, 1e-3), max(d10, 0.0), max(d20, 0.0), b0, 0.01])
+    pb = _Problem(force, position, windows, np.column_stack([q_s[firsts], w_s[firsts]]), start, dt, fit_delay,
+                  spec.axis, spec.solver_tol)
     sol, mask = _solve(pb)
     x = np.asarray(sol.x)  # type: ignore[attr-defined]
     stderr = np.maximum(_stderr(sol, pb.n_glob, mask), _jackknife_stderr(pb, x, jackknife_groups))
-    names = HEAVE_PARAMETERS + (("delay_s",) if fit_delay else ())
-    estimates = {name: _estimate(name, float(x[i]), float(stderr[i])) for i, name in enumerate(names)}
+    names = spec.parameters + (("delay_s",) if fit_delay else ())
+    estimates = {name: _estimate(spec, name, float(x[i]), float(stderr[i])) for i, name in enumerate(names)}
     length = max(e - s for s, e in windows)
-    predicted = _predicted(x, pb.n_glob, fit_delay, force, windows, dt, length, len(depth))
-    res = depth - predicted
-    return HeaveFit(estimates=estimates, excitation=excitation, residual_rms_m=float(np.sqrt(np.nanmean(res ** 2))),
-                    predicted_depth_m=predicted, initial=initial, window_s=window_s)
+    predicted = _predicted(x, pb.n_glob, fit_delay, force, windows, dt, length, len(position))
+    res = position - predicted
+    return AxisFit(axis=spec, estimates=estimates, excitation=excitation,
+                   residual_rms=float(np.sqrt(np.nanmean(res ** 2))), predicted_position=predicted,
+                   initial=initial, window_s=window_s)
 
 
 def _sparsity(mask: NDArray[np.bool_], n_glob: int) -> lil_matrix:
@@ -433,14 +497,14 @@ def _lag1_autocorrelation(res: FloatArray, mask: NDArray[np.bool_]) -> float:
     return min(max(rho, 0.0), 0.999)
 
 
-def _estimate(name: str, value: float, stderr: float) -> Estimate:
-    if name == "net_buoyancy_n":
-        trusted = stderr <= max(TRUST_ABS_STDERR_N, TRUST_REL_STDERR * abs(value))
+def _estimate(spec: AxisSpec, name: str, value: float, stderr: float) -> Estimate:
+    if name == spec.parameters[3]:  # the constant term may be near zero
+        trusted = stderr <= max(spec.bias_trust_abs, TRUST_REL_STDERR * abs(value))
     elif name == "delay_s":
         trusted = True
     else:
         trusted = value > 0.0 and stderr <= TRUST_REL_STDERR * value
-    return Estimate(name, value, stderr, UNITS[name], trusted)
+    return Estimate(name, value, stderr, spec.units[name], trusted)
 
 
 def _predicted(x: FloatArray, n_glob: int, fit_delay: bool, force: FloatArray, windows: list[tuple[int, int]],

@@ -1,11 +1,14 @@
-"""Write an identified heave model as a vehicle preset overlay (TOML that ``extends`` the base).
+"""Write an identified one-axis model as a vehicle preset overlay (TOML that ``extends`` the base).
 
-The overlay holds only what was identified: the net buoyancy (B - W) in
-``[vehicle]``, the heave entries of the three ``[hydrodynamics]`` vectors (the
-other axes copied from the base), and an ``[identification]`` table with
-every estimate's value, standard error, 95 % interval, unit and trust flag,
-the log it came from and the date. Every number carries its unit, interval and
+The overlay holds only what was identified: for heave the net buoyancy (B - W)
+in ``[vehicle]``; the axis' entries of the three ``[hydrodynamics]`` vectors
+(the other axes copied from the base); and an ``[identification]`` table with
+every estimate's value, standard error, 95 % interval, unit and trust flag, the
+log it came from and the date. Every number carries its unit, interval and
 source in a comment. ``config.load.load_vehicle`` reads it like any preset.
+A yaw fit's constant moment is a disturbance (a tether, a current on the hull),
+not a property of the vehicle: it is reported in ``[identification]`` only.
+To identify heave and yaw, fit the yaw run with the heave overlay as the base.
 
 Untrusted estimates (interval too wide, see ``identify_fit.TRUST_REL_STDERR``)
 keep the base's value unless ``keep_untrusted``; a physically impossible
@@ -17,11 +20,9 @@ from __future__ import annotations
 import datetime as _dt
 from pathlib import Path
 
-from groundstation.core.model import heave_params
+from groundstation.core.model import heave_params, rigid_body_diagonal, yaw_params
 from groundstation.core.params import VehicleParams
-from groundstation.tools.identify_fit import HeaveFit, IdentifyError
-
-HEAVE = 2  # index of heave (w, Z) in the 6-vectors
+from groundstation.tools.identify_fit import AxisFit, IdentifyError
 
 
 def _fmt(x: float) -> str:
@@ -32,36 +33,45 @@ def _vector(values: list[float]) -> str:
     return "[" + ", ".join(_fmt(v) for v in values) + "]"
 
 
-def overlay_values(fit: HeaveFit, base: VehicleParams, keep_untrusted: bool = False) -> dict[str, float]:
-    """The heave numbers the overlay will hold: fitted where trusted, the base's otherwise.
+def _base_values(fit: AxisFit, base: VehicleParams) -> dict[str, float]:
+    hp = heave_params(base) if fit.axis.axis == "heave" else yaw_params(base)
+    return dict(zip(fit.axis.parameters, (hp.mass_kg, hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2,
+                                          hp.restoring_n), strict=True))
+
+
+def overlay_values(fit: AxisFit, base: VehicleParams, keep_untrusted: bool = False) -> dict[str, float]:
+    """The axis' numbers the overlay will hold: fitted where trusted, the base's otherwise.
 
     Raises:
         IdentifyError: the fit implies a physically impossible vehicle.
     """
-    hp = heave_params(base)
-    base_values = {"mass_kg": hp.mass_kg, "linear_damping_n_s_m": hp.linear_damping_n_s_m,
-                   "quadratic_damping_n_s2_m2": hp.quadratic_damping_n_s2_m2, "net_buoyancy_n": hp.restoring_n}
+    spec = fit.axis
     out = {}
-    for name, base_value in base_values.items():
+    for name, base_value in _base_values(fit, base).items():
         est = fit.estimates[name]
         out[name] = est.value if (est.trusted or keep_untrusted) else base_value
-    if out["mass_kg"] <= base.mass_kg:
-        raise IdentifyError("heave", f"fitted m + m_A = {out['mass_kg']:.2f} kg is not above the preset's rigid-body "
-                                     f"mass {base.mass_kg:.2f} kg (added mass would be negative): check mass_kg "
-                                     f"(weigh the vehicle) or the thrust calibration")
-    for name in ("linear_damping_n_s_m", "quadratic_damping_n_s2_m2"):
+    mass_name = spec.parameters[0]
+    rigid = rigid_body_diagonal(base, spec.index)
+    if out[mass_name] <= rigid:
+        what = "mass_kg (weigh the vehicle)" if spec.axis == "heave" else "inertia_kg_m2"
+        raise IdentifyError(spec.axis, f"fitted {mass_name} = {out[mass_name]:.4g} {spec.units[mass_name]} is not "
+                                       f"above the preset's rigid-body value {rigid:.4g} (added mass would be "
+                                       f"negative): check {what} or the thrust calibration")
+    for name in spec.parameters[1:3]:
         if out[name] < 0.0:
-            raise IdentifyError("heave", f"fitted {name} = {out[name]:.3g} is negative")
+            raise IdentifyError(spec.axis, f"fitted {name} = {out[name]:.3g} is negative")
     return out
 
 
-def overlay_toml(fit: HeaveFit, base_ref: str, base: VehicleParams, log: str, date: str | None = None,
+def overlay_toml(fit: AxisFit, base_ref: str, base: VehicleParams, log: str, date: str | None = None,
                  keep_untrusted: bool = False) -> str:
     """The overlay's text; see the module docstring."""
+    spec, i = fit.axis, fit.axis.index
     date = date or _dt.date.today().isoformat()
     values = overlay_values(fit, base, keep_untrusted)
     source = f"identified from {log} on {date}"
     e = fit.estimates
+    mass_name, lin_name, quad_name, bias_name = spec.parameters
 
     def note(name: str) -> str:
         est = e[name]
@@ -70,36 +80,42 @@ def overlay_toml(fit: HeaveFit, base_ref: str, base: VehicleParams, log: str, da
         return f"{est.unit}, fitted {_fmt(est.value)}, 95 % [{_fmt(lo)}, {_fmt(hi)}]{kept}; {source}"
 
     added = [float(v) for v in base.added_mass]
-    added[HEAVE] = values["mass_kg"] - base.mass_kg
+    added[i] = values[mass_name] - rigid_body_diagonal(base, i)
     lin = [float(v) for v in base.linear_damping]
-    lin[HEAVE] = values["linear_damping_n_s_m"]
+    lin[i] = values[lin_name]
     quad = [float(v) for v in base.quadratic_damping]
-    quad[HEAVE] = values["quadratic_damping_n_s2_m2"]
+    quad[i] = values[quad_name]
+    rigid = "mass_kg" if spec.axis == "heave" else "M_RB's yaw entry (inertia about the body origin)"
+    unit = spec.position_unit if spec.position_unit != "m" else "mm"
+    scale = 1000.0 if unit == "mm" else 1.0
     lines = [
-        f"# {base.name} with its heave model identified by `groundstation identify` ({source}).",
+        f"# {base.name} with its {spec.axis} model identified by `groundstation identify` ({source}).",
         "# Only the identified numbers are here; everything else comes from the base preset.",
         f"# Fit: {fit.excitation.duration_s:.0f} s of armed ticks, output-error multiple shooting over "
-        f"{fit.window_s:g} s windows, residual RMS {fit.residual_rms_m * 1000:.2f} mm.",
+        f"{fit.window_s:g} s windows, residual RMS {fit.residual_rms * scale:.3g} {unit}.",
         f'extends = "{base_ref}"',
         "",
         "[vehicle]",
-        f'name = "{base.name}-identified"',
-        f'description = "{base.name}, heave identified from {Path(log).name} on {date}"',
-        f"net_buoyancy_n = {_fmt(values['net_buoyancy_n'])}    # B - W: {note('net_buoyancy_n')}",
+        f'name = "{base.name}-identified"' if not base.name.endswith("-identified") else f'name = "{base.name}"',
+        f'description = "{base.name}, {spec.axis} identified from {Path(log).name} on {date}"',
+    ]
+    if spec.axis == "heave":
+        lines.append(f"net_buoyancy_n = {_fmt(values[bias_name])}    # B - W: {note(bias_name)}")
+    lines += [
         "",
         "[hydrodynamics]",
-        "# order: surge, sway, heave, roll, pitch, yaw; only heave (index 2) identified, the rest from the base",
-        f"added_mass = {_vector(added)}    # heave: m + m_A - mass_kg, where m + m_A is {note('mass_kg')}",
-        f"linear_damping = {_vector(lin)}    # heave: {note('linear_damping_n_s_m')}",
-        f"quadratic_damping = {_vector(quad)}    # heave: {note('quadratic_damping_n_s2_m2')}",
+        f"# order: surge, sway, heave, roll, pitch, yaw; only {spec.axis} (index {i}) identified, the rest from the base",
+        f"added_mass = {_vector(added)}    # {spec.axis}: fitted total - {rigid}, the total being {note(mass_name)}",
+        f"linear_damping = {_vector(lin)}    # {spec.axis}: {note(lin_name)}",
+        f"quadratic_damping = {_vector(quad)}    # {spec.axis}: {note(quad_name)}",
         "",
         "[identification]",
         f'source = "{source}"',
         f'log = "{log}"',
         f'date = "{date}"',
-        'axis = "heave"',
+        f'axis = "{spec.axis}"',
         'method = "output error, multiple shooting (scipy.optimize.least_squares)"',
-        f"residual_rms_m = {_fmt(fit.residual_rms_m)}",
+        f"residual_rms = {_fmt(fit.residual_rms)}    # {spec.position_unit}",
     ]
     for name, est in e.items():
         lo, hi = est.interval

@@ -33,7 +33,7 @@ from pymavlink import mavutil
 from drivers.mavlink_codec import DepthConfig, depth_from_pressure, thrust_from_pwm
 from groundstation.core.frames import down_row
 from groundstation.core.params import VehicleParams
-from groundstation.tools.identify_fit import HeaveData, IdentifyError
+from groundstation.tools.identify_fit import HEAVE, AxisData, IdentifyError
 
 PWM_NEUTRAL_US = 1500
 SURFACE_WINDOW_S = 2.0
@@ -199,8 +199,8 @@ def _armed_stretch(sig: TlogSignals) -> tuple[float, float]:
 
 
 def load_tlog_heave_data(path: str | Path, params: VehicleParams, depth: DepthConfig = DepthConfig(),
-                         depth_message: str = "SCALED_PRESSURE2", esc_zone_us: int = 0) -> HeaveData:
-    """The armed part of a ``.tlog`` as ``HeaveData`` for ``params``' thrusters.
+                         depth_message: str = "SCALED_PRESSURE2", esc_zone_us: int = 0) -> AxisData:
+    """The armed part of a ``.tlog`` as heave ``AxisData`` for ``params``' thrusters.
 
     Args:
         path: the ``.tlog``.
@@ -235,4 +235,4 @@ def load_tlog_heave_data(path: str | Path, params: VehicleParams, depth: DepthCo
     servo = _held(grid, sig.servo.t_s, np.asarray(sig.servo.values, dtype=int))
     force = np.array([earth_heave_force_n(params, servo_thrusts_n(params, pwm, esc_zone_us), a[0], a[1])
                       for pwm, a in zip(servo, att, strict=True)])
-    return HeaveData(grid - grid[0], depth_m, force, params.thruster.time_constant_s)
+    return AxisData(grid - grid[0], depth_m, force, params.thruster.time_constant_s, HEAVE)

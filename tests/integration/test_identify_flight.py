@@ -19,7 +19,7 @@ import pytest
 
 from drivers.ports import free_endpoint
 from groundstation.config.load import load_vehicle
-from groundstation.core.model import heave_params
+from groundstation.core.model import heave_params, yaw_params
 from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.recorder import read_log
 from sim_vehicle.scenario import load_scenario
@@ -171,3 +171,34 @@ def test_a_tlog_fit_recovers_the_true_model_and_agrees_with_the_csv_fit(flown: d
         # the two paths (zenoh CSV, MAVLink .tlog) agree within their combined 95 % intervals
         half = ((hi - lo) ** 2 + (other["ci95"][1] - other["ci95"][0]) ** 2) ** 0.5 / 2.0
         assert abs(got["value"] - other["value"]) <= half, (name, got, other)
+
+
+# ---- yaw: heading turns with depth held (--axes z,yaw), fitted from the CSV ------------------------
+def test_yaw_fly_then_fit_recovers_the_true_yaw_model(flown: dict[str, Path]) -> None:
+    """The mismatch plant's yaw: inertia I_z - N_rdot x 1.15 on the added part, quadratic damping x 1.3,
+    no linear damping (leonard has none): the fit recovers inertia and quadratic damping within 10 %,
+    their intervals hold the truth, the linear term's interval holds 0 and the base's 0 is kept."""
+    tmp = flown["tmp"] / "yaw"
+    tmp.mkdir()
+    log = tmp / "yaw.csv"
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idy", seed=1,
+                    lockstep=True) as sim:
+        done = _fly(sim, "idy", "identify", "--fly", "--axis", "yaw", "--vehicle", "leonard",
+                    "--log", str(log))
+    assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
+    truth = yaw_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))
+    overlay = log.with_suffix(".identified.toml")
+    ident = tomllib.loads(overlay.read_text())["identification"]
+    assert ident["axis"] == "yaw"
+    for name, value in (("inertia_kg_m2", truth.mass_kg), ("quadratic_damping_n_m_s2_rad2",
+                                                          truth.quadratic_damping_n_s2_m2)):
+        assert ident[name]["value"] == pytest.approx(value, rel=0.10), name
+        lo, hi = ident[name]["ci95"]
+        assert lo <= value <= hi, (name, value, ident[name])
+    lo, hi = ident["linear_damping_n_m_s_rad"]["ci95"]
+    assert lo <= truth.linear_damping_n_s_m <= hi
+    got = yaw_params(load_vehicle(overlay))
+    assert got.mass_kg == pytest.approx(ident["inertia_kg_m2"]["value"], rel=1e-5)
+    assert got.quadratic_damping_n_s2_m2 == pytest.approx(ident["quadratic_damping_n_m_s2_rad2"]["value"], rel=1e-5)
+    assert heave_params(load_vehicle(overlay)) == heave_params(load_vehicle("leonard"))  # heave untouched

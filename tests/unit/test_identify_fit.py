@@ -13,7 +13,7 @@ from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.model import heave_params
 from groundstation.control.reference import waypoints
 from groundstation.tools.identify_excitation import ExcitationSpec, excitation_waypoints, write_excitation_csv
-from groundstation.tools.identify_fit import Estimate, Excitation, HeaveData, HeaveFit, IdentifyError, check_excitation
+from groundstation.tools.identify_fit import HEAVE, AxisData, AxisFit, Estimate, Excitation, IdentifyError, check_excitation
 from groundstation.tools.identify_preset import overlay_toml, overlay_values, write_overlay
 
 
@@ -50,11 +50,11 @@ def test_bad_excitation_bounds_are_refused() -> None:
         ExcitationSpec(max_speed_m_s=0.0).validate()
 
 
-def _hold_data(seconds: float = 60.0) -> HeaveData:
+def _hold_data(seconds: float = 60.0) -> AxisData:
     rng = np.random.default_rng(1)
     t = np.arange(0.0, seconds, 0.01)
     depth = 0.5 + rng.normal(0.0, 0.0015, t.size)
-    return HeaveData(t, depth, np.full(t.size, -3.0), 0.07)
+    return AxisData(t, depth, np.full(t.size, -3.0), 0.07)
 
 
 def test_a_steady_hold_is_refused_with_the_axis_and_the_reason() -> None:
@@ -67,16 +67,16 @@ def test_a_short_run_is_refused() -> None:
         check_excitation(_hold_data(0.5))
 
 
-def _fit(mass: float, lin: float, quad: float, nb: float, rel: float = 0.01) -> HeaveFit:
+def _fit(mass: float, lin: float, quad: float, nb: float, rel: float = 0.01) -> AxisFit:
     def est(name: str, v: float, unit: str) -> Estimate:
         return Estimate(name, v, abs(v) * rel, unit, rel <= 0.1)
 
-    return HeaveFit(
-        estimates={"mass_kg": est("mass_kg", mass, "kg"), "linear_damping_n_s_m": est("linear_damping_n_s_m", lin, "N s/m"),
+    return AxisFit(
+        axis=HEAVE, estimates={"mass_kg": est("mass_kg", mass, "kg"), "linear_damping_n_s_m": est("linear_damping_n_s_m", lin, "N s/m"),
                    "quadratic_damping_n_s2_m2": est("quadratic_damping_n_s2_m2", quad, "N s^2/m^2"),
                    "net_buoyancy_n": est("net_buoyancy_n", nb, "N"), "delay_s": est("delay_s", 0.02, "s")},
-        excitation=Excitation(90.0, 0.8, 0.1, 0.35, 0.2), residual_rms_m=0.0017,
-        predicted_depth_m=np.zeros(3), initial={}, window_s=4.0)
+        excitation=Excitation(90.0, 0.8, 0.1, 0.35, 0.2), residual_rms=0.0017,
+        predicted_position=np.zeros(3), initial={}, window_s=4.0)
 
 
 def test_the_overlay_loads_as_a_preset_with_the_identified_heave_model(tmp_path: Path) -> None:

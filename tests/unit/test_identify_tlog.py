@@ -79,10 +79,10 @@ def test_depth_and_force_are_rebuilt_from_the_vehicles_messages_while_armed(tmp_
     assert data.dt_s == pytest.approx(0.02, rel=1e-6)
     assert data.t_s[0] == 0.0 and 25.0 < data.t_s[-1] < 27.5  # armed from ~3 s (heartbeat) to the end
     t_vehicle = data.t_s + 3.0
-    assert np.max(np.abs(data.depth_m - np.array([_depth(t) for t in t_vehicle]))) < 2e-3
+    assert np.max(np.abs(data.position - np.array([_depth(t) for t in t_vehicle]))) < 2e-3
     want = [sum(float(PARAMS.allocation[2, i]) * thrust_from_pwm(PARAMS.thruster, p)
                 for i, p in enumerate(_pwm(math.floor(t * 10 + 1e-6) / 10)[:PARAMS.n_thrusters])) for t in t_vehicle]
-    assert np.allclose(data.force_n, want, atol=1e-9)
+    assert np.allclose(data.effort, want, atol=1e-9)
     assert data.thrust_time_constant_s == PARAMS.thruster.time_constant_s
 
 
