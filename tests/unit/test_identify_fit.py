@@ -130,3 +130,50 @@ def test_an_overlay_buoyancy_replaces_the_base_hydrostatics(tmp_path: Path) -> N
     got = load_vehicle(over)
     assert got.buoyancy_n - got.weight_n == pytest.approx(2.0)
     assert replace(got, buoyancy_n=0.0).mass_kg == load_vehicle("bluerov2_heavy").mass_kg
+
+
+def test_the_yaw_excitation_holds_depth_and_stays_inside_its_rate_bound() -> None:
+    from groundstation.control.pose_reference import load_pose_csv
+    from groundstation.tools.identify_excitation import YawExcitationSpec, write_yaw_excitation_csv
+
+    spec = YawExcitationSpec(depth_m=0.9, center_deg=30.0)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "yaw.csv"
+        duration = write_yaw_excitation_csv(str(path), spec)
+        traj = load_pose_csv(path).bind((0.0,) * 6)
+    t = np.arange(spec.descent_s, duration, 0.02)
+    samples = [traj.sample(x) for x in t]
+    yaw = np.degrees([s.pose[5] for s in samples])
+    rate = np.degrees([s.rate[5] for s in samples])
+    assert np.allclose([s.pose[2] for s in samples], 0.9)
+    assert yaw.min() == pytest.approx(30.0 - 45.0, abs=1e-6) and yaw.max() == pytest.approx(30.0 + 45.0, abs=1e-6)
+    assert np.abs(rate).max() <= spec.max_rate_deg_s * 1.0001 and np.abs(rate).max() >= 0.95 * spec.max_rate_deg_s
+    with pytest.raises(ValueError, match="max_rate_deg_s"):
+        YawExcitationSpec(max_rate_deg_s=10.0).validate()
+
+
+def test_a_yaw_fit_writes_the_yaw_entries_and_refuses_an_inertia_below_the_rigid_body() -> None:
+    from groundstation.core.model import rigid_body_diagonal, yaw_params
+    from groundstation.tools.identify_fit import YAW
+
+    base = load_vehicle("leonard")
+
+    def yaw_fit(inertia: float) -> AxisFit:
+        names = YAW.parameters
+        values = (inertia, 0.5, 6.0, 0.01)
+        est = {n: Estimate(n, v, abs(v) * 0.01, YAW.units[n], True) for n, v in zip(names, values)}
+        return AxisFit(axis=YAW, estimates=est, excitation=Excitation(80.0, 1.5, 0.2, 0.6, 0.3), residual_rms=0.009,
+                       predicted_position=np.zeros(3), initial={}, window_s=4.0)
+
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = write_overlay(Path(d) / "y.toml", overlay_toml(yaw_fit(2.5), "leonard", base, "yaw.csv"))
+        got = load_vehicle(path)
+    yp = yaw_params(got)
+    assert (yp.mass_kg, yp.linear_damping_n_s_m, yp.quadratic_damping_n_s2_m2) == pytest.approx((2.5, 0.5, 6.0))
+    assert heave_params(got) == heave_params(base) and got.buoyancy_n - got.weight_n == base.buoyancy_n - base.weight_n
+    with pytest.raises(IdentifyError, match="yaw: .*added mass would be negative"):
+        overlay_values(yaw_fit(0.9 * rigid_body_diagonal(base, 5)), base)
