@@ -8,8 +8,10 @@ the base preset on that plant.
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +19,7 @@ import pytest
 
 from drivers.ports import free_endpoint
 from groundstation.config.load import load_vehicle
-from groundstation.core.model import heave_params
+from groundstation.core.model import heave_params, yaw_params
 from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.recorder import read_log
 from sim_vehicle.scenario import load_scenario
@@ -123,3 +125,80 @@ def test_the_identified_preset_tracks_the_paper_profile_better_than_the_base(flo
         ident = _rmse_paper(sim, f"cmi{controller}", str(flown["overlay"]), controller, tmp / f"id-{controller}.csv")
     print(f"{controller}: paper profile RMSE (measured depth) base {base:.5f} m, identified {ident:.5f} m")
     assert ident < base
+
+
+# ---- the same flight over MAVLink, fitted from the .tlog ------------------------------------------
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def flown_mavlink(flown: dict[str, Path]) -> dict[str, Path]:
+    """The excitation flown over MAVLink through the simulator's ArduSub face (lockstep), fitted from
+    its .tlog: the thrust the face's ESCs were given (SERVO_OUTPUT_RAW, 10 Hz), not our commanded force."""
+    tmp = flown["tmp"] / "mavlink"
+    tmp.mkdir()
+    port = _free_udp_port()
+    log = tmp / "fly.csv"
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idm", seed=1, lockstep=True,
+                    extra_args=["--mavlink", f"udpout:127.0.0.1:{port}"]) as sim:
+        done = _fly(sim, "idm", "identify", "--fly", "--vehicle", "leonard", "--log", str(log),
+                    "--link", f"mavlink:udpin:127.0.0.1:{port}")
+    assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
+    return {"tlog": log.with_suffix(".tlog"), "overlay": log.with_suffix(".identified.toml")}
+
+
+def test_a_tlog_fit_recovers_the_true_model_and_agrees_with_the_csv_fit(flown: dict[str, Path],
+                                                                       flown_mavlink: dict[str, Path]) -> None:
+    truth = heave_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))
+    tlog_fit = tomllib.loads(flown_mavlink["overlay"].read_text())["identification"]
+    csv_fit = tomllib.loads(flown["overlay"].read_text())["identification"]
+    assert tlog_fit["source"].startswith("identified from ") and ".tlog" in tlog_fit["source"]
+    expected = {"mass_kg": (truth.mass_kg, 0.10), "linear_damping_n_s_m": (truth.linear_damping_n_s_m, 0.10),
+                "quadratic_damping_n_s2_m2": (truth.quadratic_damping_n_s2_m2, 0.10),
+                "net_buoyancy_n": (truth.restoring_n, None)}
+    for name, (value, rel) in expected.items():
+        got, other = tlog_fit[name], csv_fit[name]
+        if rel is None:
+            assert got["value"] == pytest.approx(value, abs=0.3), name
+        else:
+            assert got["value"] == pytest.approx(value, rel=rel), name
+        lo, hi = got["ci95"]
+        assert lo <= value <= hi, (name, value, got)
+        # the two paths (zenoh CSV, MAVLink .tlog) agree within their combined 95 % intervals
+        half = ((hi - lo) ** 2 + (other["ci95"][1] - other["ci95"][0]) ** 2) ** 0.5 / 2.0
+        assert abs(got["value"] - other["value"]) <= half, (name, got, other)
+
+
+# ---- yaw: heading turns with depth held (--axes z,yaw), fitted from the CSV ------------------------
+def test_yaw_fly_then_fit_recovers_the_true_yaw_model(flown: dict[str, Path]) -> None:
+    """The mismatch plant's yaw: inertia I_z - N_rdot x 1.15 on the added part, quadratic damping x 1.3,
+    no linear damping (leonard has none): the fit recovers inertia and quadratic damping within 10 %,
+    their intervals hold the truth, the linear term's interval holds 0 and the base's 0 is kept."""
+    tmp = flown["tmp"] / "yaw"
+    tmp.mkdir()
+    log = tmp / "yaw.csv"
+    with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idy", seed=1,
+                    lockstep=True) as sim:
+        done = _fly(sim, "idy", "identify", "--fly", "--axis", "yaw", "--vehicle", "leonard",
+                    "--log", str(log))
+    assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
+    truth = yaw_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))
+    overlay = log.with_suffix(".identified.toml")
+    ident = tomllib.loads(overlay.read_text())["identification"]
+    assert ident["axis"] == "yaw"
+    for name, value in (("inertia_kg_m2", truth.mass_kg), ("quadratic_damping_n_m_s2_rad2",
+                                                          truth.quadratic_damping_n_s2_m2)):
+        assert ident[name]["value"] == pytest.approx(value, rel=0.10), name
+        lo, hi = ident[name]["ci95"]
+        assert lo <= value <= hi, (name, value, ident[name])
+    lo, hi = ident["linear_damping_n_m_s_rad"]["ci95"]
+    assert lo <= truth.linear_damping_n_s_m <= hi
+    got = yaw_params(load_vehicle(overlay))
+    assert got.mass_kg == pytest.approx(ident["inertia_kg_m2"]["value"], rel=1e-5)
+    assert got.quadratic_damping_n_s2_m2 == pytest.approx(ident["quadratic_damping_n_m_s2_rad2"]["value"], rel=1e-5)
+    assert heave_params(load_vehicle(overlay)) == heave_params(load_vehicle("leonard"))  # heave untouched
