@@ -98,16 +98,23 @@ def excitation_waypoints(spec: ExcitationSpec = ExcitationSpec()) -> list[tuple[
     return points
 
 
+def _write_waypoints_csv(path: str, header: str, comments: list[str], points: list[tuple[float, ...]]) -> float:
+    """Write waypoints as a CSV for ``--trajectory`` (a header row, ``#`` comments, t with 3 decimals and
+    the other columns with 4); returns the last waypoint's time, s."""
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(header + "\n")
+        fh.writelines(f"# {c}\n" for c in comments)
+        for t_s, *values in points:
+            fh.write(",".join([f"{t_s:.3f}", *(f"{v:.4f}" for v in values)]) + "\n")
+    return points[-1][0]
+
+
 def write_excitation_csv(path: str, spec: ExcitationSpec = ExcitationSpec()) -> float:
     """Write the profile as a ``t_s,depth_m`` CSV; returns its duration, s."""
-    points = excitation_waypoints(spec)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("t_s,depth_m\n")
-        fh.write("# heave identification excitation (groundstation identify --fly)\n")
-        fh.write(f"# depth {spec.min_depth_m}..{spec.max_depth_m} m, max speed {spec.max_speed_m_s} m/s\n")
-        for t_s, z_m in points:
-            fh.write(f"{t_s:.3f},{z_m:.4f}\n")
-    return points[-1][0]
+    return _write_waypoints_csv(path, "t_s,depth_m", [
+        "heave identification excitation (groundstation identify --fly)",
+        f"depth {spec.min_depth_m}..{spec.max_depth_m} m, max speed {spec.max_speed_m_s} m/s"],
+        excitation_waypoints(spec))
 
 
 @dataclass(frozen=True)
@@ -188,12 +195,7 @@ def yaw_excitation_waypoints(spec: YawExcitationSpec = YawExcitationSpec()) -> l
 
 def write_yaw_excitation_csv(path: str, spec: YawExcitationSpec = YawExcitationSpec()) -> float:
     """Write the yaw profile as a ``t_s,z_m,yaw_deg`` pose CSV; returns its duration, s."""
-    points = yaw_excitation_waypoints(spec)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("t_s,z_m,yaw_deg\n")
-        fh.write("# yaw identification excitation (groundstation identify --fly --axis yaw)\n")
-        fh.write(f"# depth {spec.depth_m} m, heading {spec.center_deg} +- {spec.span_deg / 2} deg, "
-                 f"max rate {spec.max_rate_deg_s} deg/s\n")
-        for t_s, z_m, yaw_deg in points:
-            fh.write(f"{t_s:.3f},{z_m:.4f},{yaw_deg:.3f}\n")
-    return points[-1][0]
+    return _write_waypoints_csv(path, "t_s,z_m,yaw_deg", [
+        "yaw identification excitation (groundstation identify --fly --axis yaw)",
+        f"depth {spec.depth_m} m, heading {spec.center_deg} +- {spec.span_deg / 2} deg, "
+        f"max rate {spec.max_rate_deg_s} deg/s"], yaw_excitation_waypoints(spec))
