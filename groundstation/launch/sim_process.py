@@ -19,8 +19,8 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from drivers import wire
 from drivers.ports import free_endpoint
+from drivers.sim_admin import sim_admin  # noqa: F401 - re-exported for the tools and tests
 
 READY_MARK = "sim-vehicle ready"
 
@@ -125,17 +125,3 @@ def stop_process(proc: subprocess.Popen[Any] | None, grace_s: float = 5.0) -> in
             proc.kill()
             proc.wait(5.0)
     return proc.returncode
-
-
-def sim_admin(session: Any, vehicle_id: str, cmd: str, timeout_s: float = 5.0, **args: Any) -> dict[str, Any]:
-    """One simulator admin request; returns the reply, raises RuntimeError if refused or unanswered."""
-    replies = session.get(wire.key(vehicle_id, wire.SIM_ADMIN), payload=wire.encode_request(cmd, **args),
-                          timeout=timeout_s)
-    for reply in replies:
-        if reply.ok is None:
-            raise RuntimeError(f"sim admin {cmd}: error reply {reply.err.payload.to_string()}")
-        answer = wire.decode_json(reply.ok.payload.to_bytes())
-        if not answer.get("ok"):
-            raise RuntimeError(f"sim admin {cmd} refused: {answer.get('reason')}")
-        return answer
-    raise RuntimeError(f"sim admin {cmd}: no reply within {timeout_s} s")

@@ -19,6 +19,7 @@ from typing import Any
 
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
+from drivers.sim_admin import sim_admin
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
 from groundstation.config.gains import controller_factory, parse_gain_overrides
@@ -49,6 +50,22 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
         return open_mavlink_link(args.link[len("mavlink:"):], params=params, thrust_path=args.thrust_path,
                                  signing_key_file=args.signing_key, tlog_path=tlog, rate_hz=args.rate)
     raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")
+
+
+def match_simulator_period(session: Any, vehicle_id: str, period_s: float) -> str:
+    """Tell a lockstep simulator the loop's control period; returns "" or the problem.
+
+    In lockstep each command advances the simulator by *its* period (``sim-vehicle --period``,
+    0.01 s by default) while the loop's clock advances by 1 / ``--rate``: at any rate but 100 Hz
+    the simulated vehicle ran slower or faster than the loop's time (a 50 Hz run at half speed:
+    measured as a fourfold inertia by ``identify --axis yaw``). The loop sets it instead.
+    """
+    try:
+        sim_admin(session, vehicle_id, "lockstep", enabled=True, period_s=period_s)
+    except RuntimeError as err:
+        return f"could not set the simulator's control period to {period_s:g} s ({err}); lockstep needs the " \
+               f"shipped simulator (sim-vehicle --lockstep) for vehicle id {vehicle_id!r}"
+    return ""
 
 
 def _install_signal_handlers(loop: ControlLoop) -> None:
@@ -105,6 +122,11 @@ def run_from_args(args: argparse.Namespace) -> int:
             print(f"groundstation run: {err}", file=sys.stderr)
             return 2
         stack.callback(link.close)
+        if args.lockstep:
+            problem = match_simulator_period(session, args.id, period_s)
+            if problem:
+                print(f"groundstation run: --lockstep: {problem}", file=sys.stderr)
+                return 2
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
         recorder = Recorder(log_path, params.n_thrusters) if log_path else None

@@ -183,8 +183,8 @@ def test_yaw_fly_then_fit_recovers_the_true_yaw_model(flown: dict[str, Path]) ->
     log = tmp / "yaw.csv"
     with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idy", seed=1,
                     lockstep=True) as sim:
-        done = _fly(sim, "idy", "identify", "--fly", "--axis", "yaw", "--vehicle", "leonard",
-                    "--log", str(log))
+        done = _fly(sim, "idy", "identify", "--fly", "--axis", "yaw", "--vehicle", "leonard", "--rate", "50",
+                    "--log", str(log))  # 50 Hz: the rate ArduSub streams ATTITUDE at
     assert done.returncode == 0, done.stdout + done.stderr
     print(done.stdout)
     truth = yaw_params(load_scenario(flown["scenario"]).true_params(load_vehicle("leonard")))

@@ -188,3 +188,33 @@ def test_sigterm_leaves_a_complete_parseable_log(tmp_path: Path) -> None:
     assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
     assert len(text.splitlines()) == 3 + len(ticks)  # magic, units, header + every row complete
     assert "done ticks=" in out
+
+
+def test_a_lockstep_run_at_50_hz_sets_the_simulators_period_to_its_own(tmp_path: Path) -> None:
+    """`groundstation run --lockstep --rate 50` against `sim-vehicle --lockstep` (0.01 s per command by
+    default): the loop sets the simulator's period to 0.02 s, so simulated time and the loop's time
+    advance together (before, the vehicle ran at half speed in the log's time)."""
+    log = tmp_path / "run50.csv"
+    with SimProcess(vehicle_id="ls50", lockstep=True, seed=1) as sim:
+        out = subprocess.run(
+            [sys.executable, "-m", "groundstation.cli", "run", "--id", "ls50", "--connect", sim.endpoint,
+             "--listen", free_endpoint(), "--lockstep", "--rate", "50", "--arm", "--duration", "6",
+             "--trajectory", "hold:0.3", "--headless", "--log", str(log)],
+            capture_output=True, text=True, timeout=180)
+        assert out.returncode == 0, out.stdout + out.stderr
+        with open_session(connect=[sim.endpoint]) as admin:
+            status = sim_admin(admin, "ls50", "status")["status"]
+    assert status["control_period_s"] == pytest.approx(0.02)
+    cols = read_log(log)
+    ticks = len(cols["t_s"])
+    # simulated time (the simulator's clock) advanced as much as the loop's: 0.02 s per command
+    assert status["time_s"] == pytest.approx(float(cols["t_s"][-1]) - float(cols["t_s"][0]), abs=0.5), (status, ticks)
+
+
+def test_lockstep_without_a_simulator_is_refused_with_the_reason(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "groundstation.cli", "run", "--id", "nosim", "--connect", free_endpoint(),
+         "--listen", free_endpoint(), "--lockstep", "--duration", "1", "--no-log"],
+        capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "--lockstep: could not set the simulator's control period" in out.stderr
