@@ -51,6 +51,9 @@ FloatArray = NDArray[np.float64]
 
 #: Relative standard error above which a parameter is flagged as not to be trusted.
 TRUST_REL_STDERR = 0.10
+#: Cap on the output-error solver's function evaluations. Our simulator's runs converge in under 200;
+#: a .tlog of the real ArduSub firmware (10 Hz barometer, 2 cm noise, ESC dead zone) needed up to ~700.
+MAX_EVALUATIONS = 1000
 
 
 @dataclass(frozen=True)
@@ -382,7 +385,7 @@ def _solve(pb: _Problem, start: FloatArray | None = None) -> tuple[object, NDArr
     scale = np.concatenate([np.abs(pb.start[:n_glob]) + [1.0, 1.0, 1.0, 1.0, 0.01][:n_glob],
                             np.full(2 * n_w, 0.1)])
     sol = least_squares(residuals, x0, jac_sparsity=_sparsity(mask, n_glob), bounds=(lower, upper),
-                        x_scale=scale, method="trf", xtol=pb.tol, ftol=pb.tol, max_nfev=200)
+                        x_scale=scale, method="trf", xtol=pb.tol, ftol=pb.tol, max_nfev=MAX_EVALUATIONS)
     if not sol.success and sol.status <= 0:
         raise IdentifyError(pb.axis, f"the fit did not converge: {sol.message}")
     return sol, mask
