@@ -41,6 +41,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arm", action="store_true", help="arm at start (waits for telemetry) and run the trajectory")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds of loop time")
     p.add_argument("--log", default=None, help="per-tick CSV log path (default runs/<time>-<id>.csv)")
+    p.add_argument("--log-format", default="both", choices=("csv", "mcap", "both"),
+                   help="run log format: CSV, MCAP (Foxglove, PlotJuggler) or both, side by side (default both)")
     p.add_argument("--no-log", action="store_true", help="do not record")
     p.add_argument("--headless", action="store_true", help="print a one-line status every second")
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")

@@ -109,6 +109,11 @@ class Recorder:
         """Append the row of one tick record (``BASE_COLUMNS``, commands, events)."""
         self.write(r.t_s, row_values(r), r.command.commands, "; ".join(r.events))
 
+    def flush(self) -> None:
+        """Push the rows written so far to the OS."""
+        if self._file is not None:
+            self._file.flush()
+
     def close(self) -> None:
         """Flush and close (idempotent)."""
         if self._file is not None:

@@ -25,7 +25,7 @@ from groundstation.config.gains import controller_factory, parse_gain_overrides
 from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.operator import ZenohOperatorPort
-from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.run_log import RunLog, open_sinks
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import freeze_gc, tune_process
 
@@ -107,7 +107,11 @@ def run_from_args(args: argparse.Namespace) -> int:
         stack.callback(link.close)
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
-        recorder = Recorder(log_path, params.n_thrusters) if log_path else None
+        try:
+            recorder = RunLog(open_sinks(log_path, args.log_format, params.n_thrusters)) if log_path else None
+        except (OSError, ValueError) as err:
+            print(f"groundstation run: cannot open the log: {err}", file=sys.stderr)
+            return 2
         if recorder is not None:
             stack.callback(recorder.close)
 
@@ -120,7 +124,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
               f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
-              f"log={log_path}", flush=True)
+              f"log={','.join(map(str, recorder.paths)) if recorder else None}", flush=True)
         if args.arm:
             ok, reason = loop.arm_when_ready()
             if not ok:

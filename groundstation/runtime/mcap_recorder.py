@@ -1,0 +1,112 @@
+"""Per-tick run log in MCAP (Foxglove, PlotJuggler, ROS 2 tooling), beside or instead of the CSV.
+
+Written with the ``mcap`` library (mcap.dev): JSON messages with JSON Schemas
+on the topics of ``mcap_channels``, in zstd-compressed chunks. Crash-safe like
+the CSV: the chunk in progress is closed and flushed to the OS at least every
+``flush_interval_s`` of loop time (``Writer.flush``), so a killed run's file
+holds every message up to its last chunk; ``read_mcap_messages`` (in
+``groundstation.tools.logs``) reads such a file without its summary. ``close``
+(Ctrl-C, SIGTERM) writes the summary and the footer, which make it indexed.
+
+Log times are the run's wall-clock start plus its loop time (``t_s``), so the
+ticks are exactly ``1/rate`` apart in Foxglove's timeline even in lockstep.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from mcap.writer import CompressionType, Writer
+
+from groundstation.runtime.mcap_channels import (ALL_SCHEMAS, TOPIC_SCHEMA, channel_metadata, row_messages,
+                                                  tick_messages)
+from groundstation.runtime.tick import TickRecord
+
+PROFILE = ""
+"""MCAP profile: none (JSON messages are not a ROS profile)."""
+LIBRARY = "rpd-groundstation mcap log v1"
+
+
+class McapRecorder:
+    """Writes every tick's messages to ``path`` (a ``TickSink``).
+
+    Args:
+        path: the ``.mcap`` file (parent directories are created).
+        n_thrusters: number of thruster commands per tick.
+        flush_interval_s: close the chunk and flush when this much loop time has passed.
+        start_ns: UNIX time of loop time 0, ns (default: now).
+    """
+
+    def __init__(self, path: str | Path, n_thrusters: int, flush_interval_s: float = 0.1,
+                 start_ns: int | None = None) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file: BinaryIO | None = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library=LIBRARY)
+        schema_ids = {name: self._writer.register_schema(name, "jsonschema", json.dumps(s).encode())
+                      for name, s in ALL_SCHEMAS.items()}
+        self._channels = {topic: self._writer.register_channel(topic, "json", schema_ids[name],
+                                                               channel_metadata(topic))
+                          for topic, name in TOPIC_SCHEMA.items()}
+        self._writer.flush()  # header, schemas and channels reach the disk first
+        self._n = n_thrusters
+        self._flush_interval_s = flush_interval_s
+        self._last_flush_s = -math.inf
+        self._start_ns = time.time_ns() if start_ns is None else start_ns
+        self._seq = 0
+        self._rows = 0
+        self._dirty = False
+
+    @property
+    def rows(self) -> int:
+        """Ticks written so far."""
+        return self._rows
+
+    def write_tick(self, r: TickRecord) -> None:
+        """Append every message of one tick record."""
+        ns = self._start_ns + round(r.t_s * 1e9)
+        self._write(r.t_s, ns, tick_messages(r, self._n, ns))
+
+    def write_row(self, row: dict[str, Any]) -> None:
+        """Append one ``/tick`` row (a converted log: the channels a row alone gives)."""
+        t_s = float(row["t_s"])
+        ns = self._start_ns + round(t_s * 1e9)
+        self._write(t_s, ns, row_messages(row, ns))
+
+    def _write(self, t_s: float, ns: int, messages: Iterable[tuple[str, dict[str, Any]]]) -> None:
+        if self._file is None:
+            return
+        for topic, msg in messages:
+            self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns, sequence=self._seq,
+                                     data=json.dumps(msg, allow_nan=False, separators=(",", ":")).encode())
+            self._seq += 1
+        self._rows += 1
+        self._dirty = True
+        if t_s - self._last_flush_s >= self._flush_interval_s:
+            self.flush()
+            self._last_flush_s = t_s
+
+    def flush(self) -> None:
+        """Close the chunk in progress and push it to the OS."""
+        if self._file is not None and self._dirty:
+            self._writer.flush()
+            self._dirty = False
+
+    def close(self) -> None:
+        """Write the summary and footer and close (idempotent)."""
+        if self._file is not None:
+            self._writer.finish()
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
