@@ -173,6 +173,11 @@ class MavlinkLink:
         """Block until a sample with a seq other than ``seq`` arrives, or ``timeout_s`` passes."""
         return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)
 
+    @property
+    def tlog(self) -> Any:
+        """The ``.tlog`` writer of this link (``mavlink_tlog.TlogWriter``), or None."""
+        return self._conn.tlog
+
     def send(self, command: ThrusterCommand) -> None:
         """Send the thruster commands on the configured thrust path (a UDP write; never waits).
 

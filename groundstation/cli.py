@@ -1,7 +1,8 @@
 """``groundstation`` command line (design.md §10).
 
 With no arguments: the embedded default (simulated vehicle + control loop + TUI).
-Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``tradeoff``, ``report``, ``bench``.
+Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``tradeoff``, ``report``, ``convert``,
+``bench``, ``identify``.
 """
 
 from __future__ import annotations
@@ -166,9 +167,12 @@ def _add_tune(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="RMSE and figures from a recorded run")
-    p.add_argument("log")
+    p = sub.add_parser("report", help="RMSE and figures from a recorded run (.csv, .mcap or .tlog)")
+    p.add_argument("log", help="run log: PATH.csv, PATH.mcap or a MAVLink run's PATH.tlog")
     p.add_argument("--out", default=None, help="directory for the figure (default beside the log)")
+    p = sub.add_parser("convert", help="rewrite a run log in another format (.csv, .mcap; from .tlog too)")
+    p.add_argument("input", metavar="IN", help="run log: .csv, .mcap or .tlog")
+    p.add_argument("output", metavar="OUT", help="the new log: .csv or .mcap (the format follows the suffix)")
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
@@ -252,6 +256,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.report import run_from_args as run_report
 
         return run_report(args)
+    if args.command == "convert":
+        from groundstation.tools.report import convert_from_args
+
+        return convert_from_args(args)
     from groundstation.tools.bench import run_from_args as run_bench
 
     return run_bench(args)

@@ -26,6 +26,7 @@ from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.run_log import RunLog, open_sinks
+from groundstation.runtime.tlog_recorder import TlogTickWriter
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import freeze_gc, tune_process
 
@@ -108,7 +109,10 @@ def run_from_args(args: argparse.Namespace) -> int:
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
         try:
-            recorder = RunLog(open_sinks(log_path, args.log_format, params.n_thrusters)) if log_path else None
+            sinks = open_sinks(log_path, args.log_format, params.n_thrusters) if log_path else []
+            if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
+                sinks.append(TlogTickWriter(link.tlog))
+            recorder = RunLog(sinks) if sinks else None
         except (OSError, ValueError) as err:
             print(f"groundstation run: cannot open the log: {err}", file=sys.stderr)
             return 2

@@ -1,4 +1,10 @@
-"""``groundstation report LOG``: RMSE, maximum error, control effort and a figure."""
+"""``groundstation report LOG``: RMSE, maximum error, control effort and a figure.
+
+``LOG`` is a run in any format we record (``groundstation.tools.logs``): the
+CSV, the MCAP or, for a MAVLink run, its ``.tlog``; the same run gives the
+same metrics and figure from each (the ``.tlog`` keeps float32: ~7 digits).
+``groundstation convert IN OUT`` turns one format into another.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +17,8 @@ import numpy as np
 
 from groundstation.tools.figures import RunSeries, plot_runs
 from groundstation.tools.metrics import RunMetrics, compute_metrics
-from groundstation.runtime.recorder import read_log
+from groundstation.tools.logs import read_run, write_run
+from groundstation.tools.logs.columns import number
 
 
 SCORED_COLUMNS = ("t_s", "depth_meas_m", "truth_depth_m", "ref_depth_m", "ref_depth_rate_m_s", "heave_force_cmd_n")
@@ -23,11 +30,11 @@ def armed_columns(path: str | Path) -> tuple[dict[str, np.ndarray], list[str]]:
     Raises:
         ValueError: not a log, or no ARMED tick in it.
     """
-    cols = read_log(path)
+    cols = read_run(path)
     armed = np.array([s == "ARMED" for s in cols["state"]], dtype=bool)
     if not armed.any():
         raise ValueError(f"{path}: no ARMED ticks to analyse")
-    arrays = {k: np.array([float(v) for v in cols[k]], dtype=float)[armed] for k in SCORED_COLUMNS}
+    arrays = {k: np.array([number(v) for v in cols[k]], dtype=float)[armed] for k in SCORED_COLUMNS}
     return arrays, sorted({c for c, a in zip(cols["controller"], armed) if a})
 
 
@@ -57,4 +64,18 @@ def run_from_args(args: argparse.Namespace) -> int:
                        f"{Path(args.log).name}: {controller}")
     print(json.dumps({"log": str(args.log), "controller": controller, **metrics.as_dict(),
                       "figure": str(figure)}, indent=2))
+    return 0
+
+
+def convert_from_args(args: argparse.Namespace) -> int:
+    """``groundstation convert IN OUT``: rewrite a run log in the format of OUT's suffix."""
+    try:
+        if Path(args.output).resolve() == Path(args.input).resolve():
+            raise ValueError(f"{args.output}: the output would overwrite the input")
+        cols = read_run(args.input)
+        out = write_run(cols, args.output)
+    except (OSError, ValueError, KeyError) as err:
+        print(f"groundstation convert: {err}", file=sys.stderr)
+        return 2
+    print(f"groundstation convert: {args.input} -> {out} ({len(cols['t_s'])} ticks)")
     return 0
