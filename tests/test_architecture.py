@@ -8,8 +8,9 @@ Layers (README, "Architecture"), each importing only those it lists (and itself)
     drivers                vehicle links                            -> core
     sim_vehicle            the simulated vehicle                    -> core, config, drivers
     groundstation.runtime  the loop process                         -> core, control, config, drivers
-    groundstation.tui      the operator console                     -> core, control, drivers
-    groundstation.launch   starting processes                       -> config, drivers, tui
+    groundstation.client   the loop's client (scripts, TUI, tools)  -> core, drivers
+    groundstation.tui      the operator console                     -> core, control, drivers, client
+    groundstation.launch   starting processes                       -> config, drivers, client, tui
     groundstation.tools    experiment, reports, benchmarks          -> all but tui
     groundstation.cli      the command line                         -> anything
 
@@ -33,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("groundstation", "drivers", "sim_vehicle")
 
 ALL = {"groundstation.core", "groundstation.control", "groundstation.config", "drivers", "sim_vehicle",
-       "groundstation.runtime", "groundstation.tui", "groundstation.launch", "groundstation.tools"}
+       "groundstation.runtime", "groundstation.tui", "groundstation.launch", "groundstation.tools",
+       "groundstation.client"}
 ALLOWED: dict[str, set[str]] = {
     "groundstation.core": set(),
     "groundstation.control": {"groundstation.core"},
@@ -41,8 +43,9 @@ ALLOWED: dict[str, set[str]] = {
     "drivers": {"groundstation.core"},
     "sim_vehicle": {"groundstation.core", "groundstation.config", "drivers"},
     "groundstation.runtime": {"groundstation.core", "groundstation.control", "groundstation.config", "drivers"},
-    "groundstation.tui": {"groundstation.core", "groundstation.control", "drivers"},
-    "groundstation.launch": {"groundstation.config", "drivers", "groundstation.tui"},
+    "groundstation.client": {"groundstation.core", "drivers"},
+    "groundstation.tui": {"groundstation.core", "groundstation.control", "drivers", "groundstation.client"},
+    "groundstation.launch": {"groundstation.config", "drivers", "groundstation.client", "groundstation.tui"},
     "groundstation.tools": ALL - {"groundstation.tui"},
     "groundstation.cli": ALL,
 }

@@ -29,7 +29,7 @@ from typing import Any
 
 from drivers.ports import free_port
 from groundstation.launch.sim_process import SimProcess, stop_process
-from groundstation.tui.client import LoopClient
+from groundstation.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
 
 STATUS_TIMEOUT_S = 30.0

@@ -21,6 +21,7 @@ from typing import Any
 
 from drivers import wire
 from drivers.ports import free_endpoint
+from groundstation.client.sim import sim_request
 
 READY_MARK = "sim-vehicle ready"
 
@@ -128,14 +129,6 @@ def stop_process(proc: subprocess.Popen[Any] | None, grace_s: float = 5.0) -> in
 
 
 def sim_admin(session: Any, vehicle_id: str, cmd: str, timeout_s: float = 5.0, **args: Any) -> dict[str, Any]:
-    """One simulator admin request; returns the reply, raises RuntimeError if refused or unanswered."""
-    replies = session.get(wire.key(vehicle_id, wire.SIM_ADMIN), payload=wire.encode_request(cmd, **args),
-                          timeout=timeout_s)
-    for reply in replies:
-        if reply.ok is None:
-            raise RuntimeError(f"sim admin {cmd}: error reply {reply.err.payload.to_string()}")
-        answer = wire.decode_json(reply.ok.payload.to_bytes())
-        if not answer.get("ok"):
-            raise RuntimeError(f"sim admin {cmd} refused: {answer.get('reason')}")
-        return answer
-    raise RuntimeError(f"sim admin {cmd}: no reply within {timeout_s} s")
+    """One simulator admin request (``groundstation.client.sim_request``); raises RuntimeError
+    (``SimulatorError``) if refused or unanswered."""
+    return sim_request(session, vehicle_id, cmd, timeout_s, **args)

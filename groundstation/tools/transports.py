@@ -24,7 +24,8 @@ from drivers.link import VehicleLink
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
 from groundstation.config.load import load_vehicle
-from groundstation.launch.sim_process import SimProcess, sim_admin
+from groundstation.client import SimulatorClient
+from groundstation.launch.sim_process import SimProcess
 from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
 
@@ -125,7 +126,7 @@ class ZenohCase:
 
     def status(self) -> dict[str, Any]:
         """The simulator's ``sim/admin`` status."""
-        return dict(sim_admin(self._session, self.vehicle_id, "status")["status"])
+        return dict(SimulatorClient(self._session, self.vehicle_id).status()["status"])
 
     @contextmanager
     def run(self, rate_hz: float, seed: int) -> Iterator[Run]:
@@ -140,11 +141,12 @@ class ZenohCase:
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"{self.vehicle_id}: the simulator's liveliness token never came")
                 time.sleep(0.005)
-            sim_admin(self._session, self.vehicle_id, "lockstep", enabled=True, period_s=1.0 / rate_hz)
+            sim = SimulatorClient(self._session, self.vehicle_id)
+            sim.request("lockstep", enabled=True, period_s=1.0 / rate_hz)
             # The reset's first sample can be published before the new subscription is routed
             # to the simulator; then it never arrives. Reset again (same seed: the same state).
             for _ in range(RESET_ATTEMPTS):
-                reply = sim_admin(self._session, self.vehicle_id, "reset", depth_m=0.0, seed=seed)
+                reply = sim.reset(depth_m=0.0, seed=seed)
                 first_seq = int(reply["status"]["next_seq"])
                 got = link.wait_newer(first_seq - 1, RESET_SAMPLE_TIMEOUT_S)
                 if got is not None and got.seq == first_seq:

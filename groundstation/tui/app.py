@@ -22,7 +22,7 @@ from textual.screen import Screen
 from textual.widgets import Footer, Header, RichLog, Static
 
 from groundstation.tui import keys
-from groundstation.tui.client import LoopClient
+from groundstation.client import LoopClient
 from groundstation.tui.messages import CommandResult, LoopPresence, StatusUpdate
 from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
