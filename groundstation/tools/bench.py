@@ -40,6 +40,7 @@ from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, percentile, tune_process
+from groundstation.tools.progress import Progress
 
 BENCH_LOOP_S = 10.0
 
@@ -178,9 +179,22 @@ def bench_inproc_loop(seconds: float = 10.0) -> float:
 
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
-    """Gather every figure; write ``bench.json``; return it."""
+    """Gather every figure; write ``bench.json``; return it (progress on standard error)."""
+    with Progress("bench", BENCH_PARTS, "parts") as progress:
+        result = _run_bench(loop_seconds, quick, progress)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+BENCH_PARTS = 10
+"""The parts ``_run_bench`` measures, one progress unit each."""
+
+
+def _run_bench(loop_seconds: float, quick: bool, progress: Progress) -> dict[str, Any]:
     tuning = tune_process(realtime=True)
     result: dict[str, Any] = {"tuning": tuning, "step_us": bench_steps(5000 if quick else 20000)}
+    progress.advance()
     print("tuning:", ",".join(tuning) or "none", flush=True)
     result["ratios"] = {"step": step_ratios(result["step_us"])}
     print("step_us:", json.dumps(result["step_us"]), json.dumps(result["ratios"]["step"]), flush=True)
@@ -188,11 +202,14 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
     for rate, spin_us, label in ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"),
                                  (1000, 200.0, "1000_spin200us")):
         result["loop"][label] = bench_loop(float(rate), loop_seconds, spin_us)
+        progress.advance()
         print(f"loop {label}:", json.dumps(result["loop"][label]), flush=True)
     result["loop"]["axes"] = bench_loop_axes(loop_seconds)
+    progress.advance()
     result["ratios"]["loop_p99_4dof_vs_z"] = result["loop"]["axes"]["p99_ratio"]
     print("loop axes:", json.dumps(result["loop"]["axes"]), flush=True)
     zen = bench_zenoh_latency(3.0 if quick else 10.0)
+    progress.advance()
     result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
     try:
         from groundstation.tools.mavlink_bench import bench_mavlink_latency
@@ -200,15 +217,16 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]
         result["latency_us"]["mavlink_udp"] = bench_mavlink_latency(seconds=3.0 if quick else 10.0)
     except ImportError as err:
         result["latency_us"]["mavlink_udp"] = {"error": str(err)}
+    progress.advance()
     print("latency_us:", json.dumps(result["latency_us"]), flush=True)
     from sim_vehicle.bench import bench_rtf
 
     result["rtf"] = bench_rtf(quick=quick)
+    progress.advance()
     result["rtf"]["lockstep_loop_zenoh"] = zen["rtf"]
     result["rtf"]["inproc_loop"] = bench_inproc_loop(3.0 if quick else 10.0)
+    progress.advance()
     print("rtf:", json.dumps(result["rtf"]), flush=True)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
     return result
 
 

@@ -122,7 +122,11 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
     duration = write_excitation_csv(str(profile), spec)
     run_args = argparse.Namespace(**{**vars(args), "trajectory": str(profile), "controller": "pd", "arm": True,
                                      "duration": duration, "log": str(log), "no_log": False})
-    return run(run_args), log
+    from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
+    from groundstation.tools.progress import FollowLoop
+
+    with FollowLoop("identify flight", args.id, list(args.listen or [DEFAULT_LOOP_ENDPOINT]), duration):
+        return run(run_args), log
 
 
 def run_from_args(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> int:

@@ -9,9 +9,9 @@ which worker finished first. ``workers = 1`` runs them one after another in
 this process (no pool). A job that raises stops the rest and is re-raised as
 ``JobError`` naming it.
 
-Progress goes to standard error: a ``rich`` bar with done/total, elapsed time
-and ETA on a terminal; otherwise one plain line every ``line_every_s`` of wall
-time (and at the end), e.g. ``experiment: 40/160 runs (25%), 1m12s elapsed, ETA 3m36s``.
+Progress goes to standard error (``progress.Progress``): a ``rich`` bar with
+done/total, elapsed time and ETA on a terminal; otherwise a plain line every
+15 s (and at the end), e.g. ``experiment: 40/160 runs (25%), 1m12s elapsed, ETA 3m36s``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,9 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import Any, TextIO, TypeVar
+from typing import Any, TypeVar
+
+from groundstation.tools.progress import Progress
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -41,70 +43,6 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _clock(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
-
-
-class Progress:
-    """Done/total with elapsed time and ETA: a rich bar on a terminal, periodic lines otherwise.
-
-    Args:
-        label: what is being done ("experiment").
-        total: number of units (runs).
-        unit: their name in the lines.
-        stream: where to write (default standard error).
-        line_every_s: wall time between plain lines when not on a terminal.
-    """
-
-    def __init__(self, label: str, total: int, unit: str = "runs", stream: TextIO | None = None,
-                 line_every_s: float = 15.0) -> None:
-        self.label, self.total, self.unit = label, total, unit
-        self.stream = stream or sys.stderr
-        self.line_every_s = line_every_s
-        self.done = 0
-        self.t0 = time.monotonic()
-        self._next_line = self.t0 + line_every_s
-        self._rich: Any = None
-        self._task: Any = None
-        if self.stream.isatty():
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress as RichProgress
-            from rich.progress import TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-            self._rich = RichProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-                                      console=Console(file=self.stream), transient=False)
-            self._rich.start()
-            self._task = self._rich.add_task(f"{label} ({unit})", total=total)
-
-    def line(self) -> str:
-        """The plain progress line now."""
-        elapsed = time.monotonic() - self.t0
-        pct = 100.0 * self.done / self.total if self.total else 100.0
-        eta = elapsed * (self.total - self.done) / self.done if self.done else float("nan")
-        eta_text = _clock(eta) if eta == eta else "?"
-        return (f"{self.label}: {self.done}/{self.total} {self.unit} ({pct:.0f}%), "
-                f"{_clock(elapsed)} elapsed, ETA {eta_text}")
-
-    def advance(self, n: int = 1) -> None:
-        """``n`` more units done."""
-        self.done += n
-        if self._rich is not None:
-            self._rich.update(self._task, advance=n)
-            return
-        now = time.monotonic()
-        if now >= self._next_line or self.done >= self.total:
-            self._next_line = now + self.line_every_s
-            self.stream.write(self.line() + "\n")
-            self.stream.flush()
-
-    def close(self) -> None:
-        if self._rich is not None:
-            self._rich.stop()
-            self._rich = None
 
 
 def _context() -> Any:

@@ -8,6 +8,7 @@ the base preset on that plant.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -59,6 +60,8 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         hold = _fly(sim, "idt", "run", "--vehicle", "leonard", "--controller", "pd", "--trajectory", "hold:0.6",
                     "--arm", "--duration", "40", "--log", str(hold_log))
     assert done.returncode == 0, done.stdout + done.stderr
+    flown_s = [(int(a), int(b)) for a, b in re.findall(r"^identify flight: (\d+)/(\d+) s flown", done.stderr, re.M)]
+    assert flown_s and flown_s[-1][0] >= flown_s[-1][1] - 1, done.stderr  # progress, to the end of the flight
     assert hold.returncode == 0, hold.stdout + hold.stderr
     print(done.stdout)
     return {"scenario": scenario, "log": log, "overlay": tmp / "fly.identified.toml", "hold": hold_log, "tmp": tmp}
