@@ -175,6 +175,15 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument("output", metavar="OUT", help="the new log: .csv or .mcap (the format follows the suffix)")
 
 
+def _add_live_view(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("live-view", help="serve the loop's live status to Foxglove (WebSocket, read-only)")
+    p.add_argument("--id", default="rov1", help="the loop's vehicle id (default rov1)")
+    p.add_argument("--connect", action="append", default=None,
+                   help=f"the loop's zenoh endpoint (repeatable; default {DEFAULT_LOOP_ENDPOINT})")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
+
+
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="performance figures -> DIR/bench.json")
     p.add_argument("--out", default="out/bench")
@@ -201,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
     for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
-                _add_report, _add_bench, _add_identify, _add_firmware):
+                _add_report, _add_live_view, _add_bench, _add_identify, _add_firmware):
         add(sub)
     return parser
 
@@ -256,6 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.report import run_from_args as run_report
 
         return run_report(args)
+    if args.command == "live-view":
+        from groundstation.tools.live_view import run_from_args as run_live_view
+
+        return run_live_view(args)
     if args.command == "convert":
         from groundstation.tools.report import convert_from_args
 

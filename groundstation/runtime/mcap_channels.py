@@ -202,7 +202,8 @@ def _stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _pose(ns: int, eta: Sequence[float]) -> dict[str, Any]:
+def pose_in_frame(ns: int, eta: Sequence[float]) -> dict[str, Any]:
+    """A ``foxglove.PoseInFrame`` of pose ``eta`` (x, y, z, roll, pitch, yaw; NaN as 0) in frame ``ned``."""
     x, y, z, roll, pitch, yaw = (v if math.isfinite(v) else 0.0 for v in eta)
     qw, qx, qy, qz = _quat(roll, pitch, yaw)
     return {"timestamp": _stamp(ns), "frame_id": "ned",
@@ -246,8 +247,8 @@ def tick_messages(r: TickRecord, n_thrusters: int, ns: int) -> Iterator[tuple[st
                        "commands": finite(list(r.command.commands)), "heave_force_cmd_n": finite(r.heave_force_cmd_n),
                        "heave_force_alloc_n": finite(r.heave_force_alloc_n), "saturated": r.saturated,
                        "shortfall": finite(r.shortfall)}
-    yield "/pose", _pose(ns, est.eta)
-    yield "/pose_reference", _pose(ns, ref.pose)
+    yield "/pose", pose_in_frame(ns, est.eta)
+    yield "/pose_reference", pose_in_frame(ns, ref.pose)
     yield from event_messages(r.t_s, r.events, ns)
 
 
@@ -266,8 +267,8 @@ def row_messages(row: dict[str, Any], ns: int) -> Iterator[tuple[str, dict[str, 
     """The messages a ``/tick`` row alone gives (a converted log): itself, its poses and its events."""
     yield "/tick", row
     g = lambda k: row.get(k) if row.get(k) is not None else math.nan  # noqa: E731
-    yield "/pose", _pose(ns, (g("est_x"), g("est_y"), g("depth_est_m"), g("roll_rad"), g("pitch_rad"), g("yaw_rad")))
-    yield "/pose_reference", _pose(ns, (g("ref_x"), g("ref_y"), g("ref_depth_m"), g("ref_roll"), g("ref_pitch"),
+    yield "/pose", pose_in_frame(ns, (g("est_x"), g("est_y"), g("depth_est_m"), g("roll_rad"), g("pitch_rad"), g("yaw_rad")))
+    yield "/pose_reference", pose_in_frame(ns, (g("ref_x"), g("ref_y"), g("ref_depth_m"), g("ref_roll"), g("ref_pitch"),
                                         g("ref_yaw")))
     events = [e for e in str(row.get("event") or "").split("; ") if e]
     yield from event_messages(g("t_s"), events, ns)
