@@ -6,13 +6,16 @@ hands each record to every sink (the CSV ``recorder.Recorder``, the MCAP
 ``mcap_recorder.McapRecorder``). Each sink flushes at least every 0.1 s of loop
 time; the writer thread also flushes them whenever the queue has been idle
 for ``flush_interval_s`` (a stalled loop still leaves its last ticks on disk).
-``close`` drains the queue, then closes the sinks (Ctrl-C, SIGTERM).
+``close`` drains the queue, then closes the sinks (Ctrl-C, SIGTERM). Between
+records the thread releases the GIL (``time.sleep(0)``), so the loop thread
+waits at most one record's formatting for it, not Python's 5 ms switch interval.
 """
 
 from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -103,6 +106,7 @@ class RunLog:
                 break
             live = self._each(live, "write_tick", item)
             pending = True
+            time.sleep(0)  # hand the GIL to the control loop if it waits: it never waits a switch interval
         self._each(live, "close")
 
     def _each(self, sinks: list[LogSink], method: str, *args: Any) -> list[LogSink]:
