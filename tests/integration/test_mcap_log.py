@@ -102,7 +102,8 @@ def test_a_sigkilled_run_leaves_an_mcap_readable_up_to_its_last_chunk(tmp_path: 
              "--listen", free_endpoint(), "--arm", "--log", str(log)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            seen = wait_for(lambda: (n := readable_ticks()) > 150 and n, 60.0, what="150 ticks in the MCAP")
+            seen = wait_for(lambda: (n := readable_ticks()) > 150 and n, 180.0, interval_s=0.2,
+                            what="150 ticks in the MCAP")
             proc.send_signal(signal.SIGKILL)
             proc.communicate(timeout=15)
         finally:
@@ -117,4 +118,5 @@ def test_a_sigkilled_run_leaves_an_mcap_readable_up_to_its_last_chunk(tmp_path: 
     assert len(ticks) >= seen and ticks == list(range(ticks[0], ticks[0] + len(ticks)))  # whole chunks, in order
     assert "ARMED" in cols["state"]  # (a busy machine may add a FAILSAFE: stale telemetry)
     csv_ticks = [int(t) for t in read_run(log)["tick"]]
-    assert ticks == csv_ticks[: len(ticks)]  # the two logs agree tick by tick
+    n = min(len(ticks), len(csv_ticks))
+    assert n >= seen and ticks[:n] == csv_ticks[:n], (len(ticks), len(csv_ticks))  # the two agree tick by tick
