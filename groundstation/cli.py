@@ -61,7 +61,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
 
 def _add_identify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="fly an excitation and/or fit the heave model from a run; write a preset")
-    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log (CSV) to fit")
+    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log to fit (.csv, .mcap or a MAVLink run's .tlog)")
     p.add_argument("--fly", action="store_true", help="arm and fly the excitation under PD first (run options apply)")
     p.add_argument("--no-fit", action="store_true", help="with --fly: only fly and record")
     p.add_argument("--out", default=None, help="preset overlay to write (default LOG.identified.toml)")

@@ -22,7 +22,7 @@ import numpy as np
 
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.params import VehicleParams
-from groundstation.runtime.recorder import read_log
+from groundstation.tools.logs import read_run
 from groundstation.tools.identify_excitation import ExcitationSpec, write_excitation_csv
 from groundstation.tools.identify_fit import HeaveData, HeaveFit, IdentifyError, fit_heave
 from groundstation.tools.identify_preset import overlay_toml, write_overlay
@@ -37,7 +37,7 @@ def load_heave_data(log: str | Path, params: VehicleParams) -> HeaveData:
         IdentifyError: not a run log, a log of another vehicle (thruster count), or no armed ticks.
     """
     try:
-        cols = read_log(log)
+        cols = read_run(log)  # .csv, .mcap or a MAVLink run's .tlog
     except (OSError, ValueError) as err:
         raise IdentifyError("log", f"{log}: {err}") from None
     missing = [c for c in (*_COLUMNS, "state") if c not in cols]

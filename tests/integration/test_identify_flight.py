@@ -126,3 +126,11 @@ def test_the_identified_preset_tracks_the_paper_profile_better_than_the_base(flo
         ident = _rmse_paper(sim, f"cmi{controller}", str(flown["overlay"]), controller, tmp / f"id-{controller}.csv")
     print(f"{controller}: paper profile RMSE (measured depth) base {base:.5f} m, identified {ident:.5f} m")
     assert ident < base
+
+
+def test_the_mcap_of_the_same_flight_gives_the_same_fit(flown: dict[str, Path]) -> None:
+    mcap = flown["log"].with_suffix(".mcap")
+    out = flown["tmp"] / "from-mcap.toml"
+    done = _groundstation("identify", str(mcap), "--vehicle", "leonard", "--out", str(out))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert heave_params(load_vehicle(out)) == heave_params(load_vehicle(flown["overlay"]))
