@@ -68,6 +68,7 @@ def test_a_websocket_client_lists_the_channels_and_receives_the_status_at_its_ra
     t = [m["t_s"] for m in depth]
     assert t == sorted(t)
     rate_hz = (len(t) - 1) / (t[-1] - t[0])  # messages per second of the loop's time
+    print(f"live view: {len(t)} /depth messages at {rate_hz:.1f} Hz of loop time", {k: len(v) for k, v in got.items()})
     assert 15.0 <= rate_hz <= 21.0, rate_hz  # the status rate, 20 Hz (a busy machine may drop a few)
     assert depth[-1]["state"] in ("DISARMED", "FAILSAFE") and depth[-1]["controller"] == "rpd"
     assert got["/status"] and got["/status"][-1]["id"] == "lv"

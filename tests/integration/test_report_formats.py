@@ -62,6 +62,7 @@ def test_report_gives_the_same_metrics_from_the_csv_the_mcap_and_the_tlog(
         mavlink_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     reports = {fmt: _report(mavlink_run.with_suffix(f".{fmt}"), tmp_path / fmt, capsys)
                for fmt in ("csv", "mcap", "tlog")}
+    print({fmt: {k: r[k] for k in ("rmse_z_m", "controller")} for fmt, r in reports.items()})
     csv = reports["csv"]
     assert csv["controller"] == "pd+rpd" and 0.0 < csv["rmse_z_m"] < 0.05
     assert reports["mcap"]["rmse_z_m"] == csv["rmse_z_m"]  # lossless

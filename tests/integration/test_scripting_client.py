@@ -68,6 +68,7 @@ def test_the_example_script_arms_holds_switches_and_prints_the_rmse(loop_and_sim
                            "--connect", loop_ep, "--depth", "0.2", "--seconds", "5"],
                           capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
+    print(done.stdout)
     rmse = {m[0]: float(m[1]) for m in re.findall(r"^(\w+): hold 0\.20 m, RMSE ([\d.]+) mm", done.stdout, re.M)}
     assert set(rmse) == {"rpd", "pd"}, done.stdout
     assert 0.0 < rmse["rpd"] < 10.0 and rmse["rpd"] < rmse["pd"], rmse  # disturbed: PD keeps an offset
