@@ -1,7 +1,8 @@
 """``groundstation`` command line (design.md §10).
 
 With no arguments: the embedded default (simulated vehicle + control loop + TUI).
-Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``tradeoff``, ``report``, ``bench``.
+Subcommands: ``run``, ``tui``, ``experiment``, ``study``, ``study-report``, ``tune``, ``tradeoff``, ``report``, ``convert``,
+``bench``, ``identify``.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arm", action="store_true", help="arm at start (waits for telemetry) and run the trajectory")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds of loop time")
     p.add_argument("--log", default=None, help="per-tick CSV log path (default runs/<time>-<id>.csv)")
+    p.add_argument("--log-format", default="both", choices=("csv", "mcap", "both"),
+                   help="run log format: CSV, MCAP (Foxglove, PlotJuggler) or both, side by side (default both)")
     p.add_argument("--no-log", action="store_true", help="do not record")
     p.add_argument("--headless", action="store_true", help="print a one-line status every second")
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")
@@ -58,7 +61,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
 
 def _add_identify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("identify", help="fly an excitation and/or fit the heave model from a run; write a preset")
-    p.add_argument("log_file", nargs="?", metavar="LOG", help="run log to fit: our CSV, or a MAVLink .tlog")
+    p.add_argument("log_file", nargs="?", metavar="LOG",
+                   help="run log to fit: .csv, .mcap, or a MAVLink .tlog (ours or any ArduSub one)")
     p.add_argument("--fly", action="store_true", help="arm and fly the excitation under PD first (run options apply)")
     p.add_argument("--no-fit", action="store_true", help="with --fly: only fly and record")
     p.add_argument("--out", default=None, help="preset overlay to write (default LOG.identified.toml)")
@@ -174,9 +178,21 @@ def _add_tune(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="RMSE and figures from a recorded run")
-    p.add_argument("log")
+    p = sub.add_parser("report", help="RMSE and figures from a recorded run (.csv, .mcap or .tlog)")
+    p.add_argument("log", help="run log: PATH.csv, PATH.mcap or a MAVLink run's PATH.tlog")
     p.add_argument("--out", default=None, help="directory for the figure (default beside the log)")
+    p = sub.add_parser("convert", help="rewrite a run log in another format (.csv, .mcap; from .tlog too)")
+    p.add_argument("input", metavar="IN", help="run log: .csv, .mcap or .tlog")
+    p.add_argument("output", metavar="OUT", help="the new log: .csv or .mcap (the format follows the suffix)")
+
+
+def _add_live_view(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("live-view", help="serve the loop's live status to Foxglove (WebSocket, read-only)")
+    p.add_argument("--id", default="rov1", help="the loop's vehicle id (default rov1)")
+    p.add_argument("--connect", action="append", default=None,
+                   help=f"the loop's zenoh endpoint (repeatable; default {DEFAULT_LOOP_ENDPOINT})")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
@@ -205,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
     for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
-                _add_report, _add_bench, _add_identify, _add_firmware):
+                _add_report, _add_live_view, _add_bench, _add_identify, _add_firmware):
         add(sub)
     return parser
 
@@ -260,6 +276,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.tools.report import run_from_args as run_report
 
         return run_report(args)
+    if args.command == "live-view":
+        from groundstation.tools.live_view import run_from_args as run_live_view
+
+        return run_live_view(args)
+    if args.command == "convert":
+        from groundstation.tools.report import convert_from_args
+
+        return convert_from_args(args)
     from groundstation.tools.bench import run_from_args as run_bench
 
     return run_bench(args)

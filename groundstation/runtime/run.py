@@ -26,7 +26,8 @@ from groundstation.config.gains import controller_factory, parse_gain_overrides
 from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.operator import ZenohOperatorPort
-from groundstation.runtime.recorder import Recorder
+from groundstation.runtime.run_log import RunLog, open_sinks
+from groundstation.runtime.tlog_recorder import TlogTickWriter
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import freeze_gc, tune_process
 
@@ -129,7 +130,14 @@ def run_from_args(args: argparse.Namespace) -> int:
                 return 2
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
-        recorder = Recorder(log_path, params.n_thrusters) if log_path else None
+        try:
+            sinks = open_sinks(log_path, args.log_format, params.n_thrusters) if log_path else []
+            if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
+                sinks.append(TlogTickWriter(link.tlog))
+            recorder = RunLog(sinks) if sinks else None
+        except (OSError, ValueError) as err:
+            print(f"groundstation run: cannot open the log: {err}", file=sys.stderr)
+            return 2
         if recorder is not None:
             stack.callback(recorder.close)
 
@@ -142,7 +150,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
               f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
-              f"log={log_path}", flush=True)
+              f"log={','.join(map(str, recorder.paths)) if recorder else None}", flush=True)
         if args.arm:
             ok, reason = loop.arm_when_ready()
             if not ok:

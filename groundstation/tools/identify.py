@@ -25,11 +25,11 @@ import numpy as np
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.params import VehicleParams
 from groundstation.core.thruster import thrust_from_command
-from groundstation.runtime.recorder import read_log
 from groundstation.tools.identify_excitation import (ExcitationSpec, YawExcitationSpec, write_excitation_csv,
                                                      write_yaw_excitation_csv)
 from groundstation.tools.identify_fit import AXIS_SPECS, HEAVE, YAW, AxisData, AxisFit, IdentifyError, fit_axis
 from groundstation.tools.identify_preset import overlay_toml, write_overlay
+from groundstation.tools.logs import read_run
 from groundstation.tools.identify_tlog import load_tlog_heave_data
 
 
@@ -40,7 +40,7 @@ def _armed_columns(log: str | Path, params: VehicleParams, needed: tuple[str, ..
         IdentifyError: not a run log, a log of another vehicle (thruster count), or no armed ticks.
     """
     try:
-        cols = read_log(log)
+        cols = read_run(log)  # .csv, .mcap or a MAVLink run's .tlog
     except (OSError, ValueError) as err:
         raise IdentifyError("log", f"{log}: {err}") from None
     missing = [c for c in (*needed, "state") if c not in cols]
@@ -106,7 +106,9 @@ def plot_fit(data: AxisData, fit: AxisFit, path: Path, title: str) -> Path:
 
 
 def load_axis_data(log: str | Path, base: VehicleParams, axis: str, esc_zone_us: int = 0) -> AxisData:
-    """The samples of ``axis`` from a run CSV or (heave) a ``.tlog``."""
+    """The samples of ``axis`` from a run log (CSV or MCAP: the loop's records) or, for heave, a
+    ``.tlog``: there the vehicle's own messages (``identify_tlog``), the thrust its ESCs were given,
+    not the loop's commanded force (which a ``.tlog`` of ours also carries, see ``tools.logs``)."""
     if Path(log).suffix == ".tlog":
         if axis != "heave":
             raise IdentifyError(axis, "a .tlog fit is heave only so far: fit the run's CSV for yaw")
@@ -174,7 +176,11 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
         axes = "z"
     run_args = argparse.Namespace(**{**vars(args), "trajectory": str(profile), "controller": "pd", "arm": True,
                                      "duration": duration, "log": str(log), "no_log": False, "axes": axes})
-    code = run(run_args)
+    from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
+    from groundstation.tools.progress import FollowLoop
+
+    with FollowLoop("identify flight", args.id, list(args.listen or [DEFAULT_LOOP_ENDPOINT]), duration):
+        code = run(run_args)
     if args.axis == "heave" and str(getattr(args, "link", "zenoh")).startswith("mavlink:"):
         return code, Path(args.tlog) if getattr(args, "tlog", None) else log.with_suffix(".tlog")
     return code, log

@@ -23,9 +23,10 @@ only the longest armed stretch on one boot of the vehicle is kept.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pymavlink import mavutil
@@ -34,6 +35,7 @@ from drivers.mavlink_codec import DepthConfig, depth_from_pressure, thrust_from_
 from groundstation.core.frames import down_row
 from groundstation.core.params import VehicleParams
 from groundstation.tools.identify_fit import HEAVE, AxisData, IdentifyError
+from groundstation.tools.logs import tlog_log
 
 PWM_NEUTRAL_US = 1500
 SURFACE_WINDOW_S = 2.0
@@ -90,27 +92,25 @@ class TlogSignals:
     boots: int
 
 
-def _open(path: str | Path) -> object:
+def _messages(path: str | Path) -> Iterator[Any]:
+    """The file's messages (``tools.logs.tlog_log``), an unreadable file as ``IdentifyError``."""
     try:
-        return mavutil.mavlink_connection(str(path), robust_parsing=True)
+        yield from tlog_log.messages(path)
     except OSError as err:
         raise IdentifyError("log", f"{path}: {err}") from None
 
 
 def _submarine_sysid(path: str | Path) -> int | None:
     """The system id of the first submarine HEARTBEAT in the file (None: there is none)."""
-    conn = _open(path)
-    try:
-        while (msg := conn.recv_match(type="HEARTBEAT", blocking=False)) is not None:
-            if msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
-                return int(msg.get_srcSystem())
-    finally:
-        conn.close()
+    for msg in _messages(path):
+        if (msg.get_type() == "HEARTBEAT" and msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE
+                and msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID):
+            return int(msg.get_srcSystem())
     return None
 
 
 def read_tlog_signals(path: str | Path, depth_message: str = "SCALED_PRESSURE2", vehicle_sysid: int | None = None,
-                      ) -> TlogSignals:
+                  ) -> TlogSignals:
     """The vehicle's depth pressure, servo outputs, attitude and armed state from a ``.tlog``.
 
     Only the longest stretch on one boot is kept (a reboot resets ``time_boot_ms``). The vehicle is
@@ -124,7 +124,6 @@ def read_tlog_signals(path: str | Path, depth_message: str = "SCALED_PRESSURE2",
         vehicle_sysid = _submarine_sysid(path)
     if vehicle_sysid is None:
         raise IdentifyError("log", f"{path}: no HEARTBEAT of a submarine in it: not a .tlog of an ArduSub vehicle?")
-    conn = _open(path)
     boots: list[TlogSignals] = []
 
     def new_boot() -> TlogSignals:
@@ -134,41 +133,33 @@ def read_tlog_signals(path: str | Path, depth_message: str = "SCALED_PRESSURE2",
     cur = new_boot()
     last_t_s = -math.inf
     host_to_boot: float | None = None
-    try:
-        while True:
-            msg = conn.recv_match(blocking=False)
-            if msg is None:
-                break
-            kind = msg.get_type()
-            if kind == "BAD_DATA":
-                continue
-            if msg.get_srcSystem() != vehicle_sysid:
-                continue  # the ground station's own traffic, or another vehicle's
-            if kind == "HEARTBEAT":
-                if msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and host_to_boot is not None:
-                    cur.armed.add(msg._timestamp + host_to_boot, bool(msg.base_mode & _ARMED_FLAG))
-                continue
-            if kind == depth_message:
-                t = msg.time_boot_ms / 1000.0
-            elif kind == "ATTITUDE":
-                t = msg.time_boot_ms / 1000.0
-            elif kind == "SERVO_OUTPUT_RAW":
-                t = msg.time_usec / 1e6
-            else:
-                continue
-            if t < last_t_s - 1.0:  # the clock went back: the vehicle rebooted
-                cur = new_boot()
-                last_t_s = t
-            last_t_s = max(last_t_s, t)
-            host_to_boot = t - msg._timestamp
-            if kind == depth_message:
-                cur.pressure.add(t, float(msg.press_abs))
-            elif kind == "ATTITUDE":
-                cur.attitude.add(t, (float(msg.roll), float(msg.pitch)))
-            else:
-                cur.servo.add(t, tuple(int(getattr(msg, f"servo{i}_raw")) for i in range(1, 17)))
-    finally:
-        conn.close()
+    for msg in _messages(path):
+        kind = msg.get_type()
+        if msg.get_srcSystem() != vehicle_sysid:
+            continue  # the ground station's own traffic, or another vehicle's
+        if kind == "HEARTBEAT":
+            if msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and host_to_boot is not None:
+                cur.armed.add(msg._timestamp + host_to_boot, bool(msg.base_mode & _ARMED_FLAG))
+            continue
+        if kind == depth_message:
+            t = msg.time_boot_ms / 1000.0
+        elif kind == "ATTITUDE":
+            t = msg.time_boot_ms / 1000.0
+        elif kind == "SERVO_OUTPUT_RAW":
+            t = msg.time_usec / 1e6
+        else:
+            continue
+        if t < last_t_s - 1.0:  # the clock went back: the vehicle rebooted
+            cur = new_boot()
+            last_t_s = t
+        last_t_s = max(last_t_s, t)
+        host_to_boot = t - msg._timestamp
+        if kind == depth_message:
+            cur.pressure.add(t, float(msg.press_abs))
+        elif kind == "ATTITUDE":
+            cur.attitude.add(t, (float(msg.roll), float(msg.pitch)))
+        else:
+            cur.servo.add(t, tuple(int(getattr(msg, f"servo{i}_raw")) for i in range(1, 17)))
     best = max(boots, key=lambda b: len(b.pressure.t_s))
     if not best.pressure.t_s or not best.servo.t_s:
         raise IdentifyError("log", f"{path}: no {depth_message} and SERVO_OUTPUT_RAW from the submarine "

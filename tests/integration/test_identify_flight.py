@@ -9,6 +9,7 @@ the base preset on that plant.
 from __future__ import annotations
 
 import socket
+import re
 import subprocess
 import sys
 import tomllib
@@ -61,6 +62,8 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         hold = _fly(sim, "idt", "run", "--vehicle", "leonard", "--controller", "pd", "--trajectory", "hold:0.6",
                     "--arm", "--duration", "40", "--log", str(hold_log))
     assert done.returncode == 0, done.stdout + done.stderr
+    flown_s = [(int(a), int(b)) for a, b in re.findall(r"^identify flight: (\d+)/(\d+) s flown", done.stderr, re.M)]
+    assert flown_s and flown_s[-1][0] >= flown_s[-1][1] - 1, done.stderr  # progress, to the end of the flight
     assert hold.returncode == 0, hold.stdout + hold.stderr
     print(done.stdout)
     return {"scenario": scenario, "log": log, "overlay": tmp / "fly.identified.toml", "hold": hold_log, "tmp": tmp}
@@ -202,3 +205,9 @@ def test_yaw_fly_then_fit_recovers_the_true_yaw_model(flown: dict[str, Path]) ->
     assert got.mass_kg == pytest.approx(ident["inertia_kg_m2"]["value"], rel=1e-5)
     assert got.quadratic_damping_n_s2_m2 == pytest.approx(ident["quadratic_damping_n_m_s2_rad2"]["value"], rel=1e-5)
     assert heave_params(load_vehicle(overlay)) == heave_params(load_vehicle("leonard"))  # heave untouched
+def test_the_mcap_of_the_same_flight_gives_the_same_fit(flown: dict[str, Path]) -> None:
+    mcap = flown["log"].with_suffix(".mcap")
+    out = flown["tmp"] / "from-mcap.toml"
+    done = _groundstation("identify", str(mcap), "--vehicle", "leonard", "--out", str(out))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert heave_params(load_vehicle(out)) == heave_params(load_vehicle(flown["overlay"]))
