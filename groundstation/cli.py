@@ -174,6 +174,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="out/bench")
     p.add_argument("--quick", action="store_true", help="shorter runs (for a smoke check)")
     p.add_argument("--loop-seconds", type=float, default=None, help="seconds per loop-rate cell (default 10)")
+    p.add_argument("--rounds", type=int, default=2,
+                   help="anchor/figure pairs interleaved per figure (A B A B ...; default 2)")
+    p.add_argument("--no-tui", action="store_true", help="skip the TUI-beside-the-loop cells and memory")
 
 
 def _add_firmware(sub: argparse._SubParsersAction) -> None:

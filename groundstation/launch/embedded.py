@@ -7,6 +7,10 @@ sends zero thrust), then the simulator; SIGTERM, a grace period, then SIGKILL,
 so no process is left behind. The children also get SIGTERM if this process
 dies (``PR_SET_PDEATHSIG`` on Linux).
 
+Priorities (``launch.priority``): the loop runs with ``--realtime`` (SCHED_FIFO where
+the OS permits, else the normal scheduler) and the TUI lowers its own priority
+(nice +10) before it starts, so on a small machine the loop's deadlines come first.
+
 When standard output is not a terminal (or ``headless=True``) there is no TUI:
 the loop arms itself and runs the paper trajectory (it is a simulation), and a
 one-line status is printed every second, read from the loop's own status over
@@ -28,6 +32,7 @@ from types import FrameType
 from typing import Any
 
 from drivers.ports import free_port
+from groundstation.launch.priority import LOOP_ARGS, lower_priority
 from groundstation.launch.sim_process import SimProcess, stop_process
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
@@ -129,7 +134,7 @@ class EmbeddedSession:
                               output_path=self.run_dir / f"{self.prefix}-sim.txt").start()
         argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", self.vehicle,
                 "--id", self.vehicle_id, "--connect", self.sim.endpoint, "--listen", self.loop_endpoint,
-                "--log", str(self.log_path)]
+                "--log", str(self.log_path), *LOOP_ARGS]
         self.loop = ChildProcess(argv + (["--arm"] if self.arm else []),
                                  self.run_dir / f"{self.prefix}-loop.txt").start()
         return self
@@ -244,6 +249,7 @@ def run_embedded(vehicle: str = "leonard", scenario: str = "nominal", headless: 
 def _run_tui(session: EmbeddedSession) -> int:
     from groundstation.tui.app import make_app
 
+    lower_priority()  # before the app starts its threads: they inherit it (the loop's child is already running)
     app = make_app(session.vehicle_id, [session.loop_endpoint])
     previous = _install_stop_signals(lambda: app.exit(0))
     try:

@@ -11,7 +11,12 @@ not travel; its ratio to an anchor measured in the same run does (design.md
   receive style (callback subscriber, then a ``threading.Event``);
 - ``udp_rtt``: a MAVLink message to another process over UDP with pymavlink
   and back (MANUAL_CONTROL out, the echo's TIMESYNC back);
-- ``machine``: CPU model, cores, load average, Python and package versions.
+- ``cpu_work``: a fixed piece of pure-Python float arithmetic (the kind of code
+  a controller step and an RK4 step are), the anchor of compute figures
+  (controller step cost, real-time factors);
+- ``machine``: CPU model, cores, load average, Python and package versions;
+- ``process_sample``: a process's resident memory and CPU time (``/proc``), for
+  the memory and CPU-share figures.
 
 The echo ends of the two round trips run as ``python -m
 groundstation.tools.anchors zenoh-echo|udp-echo ...`` child processes.
@@ -41,18 +46,43 @@ def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
             "n": int(a.size)}
 
 
-def bare_loop(rate_hz: float, seconds: float, spin_us: float = 0.0) -> dict[str, float]:
-    """The product's ticker at ``rate_hz`` for ``seconds`` with an empty tick (lateness in us)."""
+def bare_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, keep_samples: bool = False) -> dict[str, Any]:
+    """The product's ticker at ``rate_hz`` for ``seconds`` with an empty tick (lateness in us);
+    ``keep_samples`` adds every tick's lateness (``samples``) for pooling over interleaved cells."""
     from groundstation.runtime.timing import LatenessStats, Ticker
 
-    stats = LatenessStats(window=max(4096, int(rate_hz * seconds)))
+    stats = LatenessStats(window=max(4096, int(rate_hz * seconds) + 1))
     ticker = Ticker(1.0 / rate_hz, spin_s=spin_us * 1e-6)
     end = ticker.start_s + seconds
     while ticker.next_s < end:
         _, late_us, missed = ticker.wait()
         stats.add(late_us, missed)
-    return {"p50_late_us": stats.percentile(50), "p99_late_us": stats.percentile(99),
-            "max_late_us": stats.max_late_us, "missed": stats.missed, "ticks": stats.ticks}
+    out: dict[str, Any] = {"p50_late_us": stats.percentile(50), "p99_late_us": stats.percentile(99),
+                           "max_late_us": stats.max_late_us, "missed": stats.missed, "ticks": stats.ticks}
+    if keep_samples:
+        out["samples"] = stats.samples()
+    return out
+
+
+CPU_WORK_ITERATIONS = 2000
+
+
+def cpu_work(repeats: int = 200) -> dict[str, float]:
+    """Time of a fixed pure-Python float workload (``CPU_WORK_ITERATIONS`` multiply-adds, a sqrt
+    and a sin each 16th), us per run: p50/p99 over ``repeats`` runs."""
+    import math
+
+    times: list[float] = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        x, v = 0.1, 0.0
+        for k in range(CPU_WORK_ITERATIONS):
+            v = 0.999 * v + 0.001 * (0.3 - x)
+            x = x + 0.01 * v
+            if not k & 15:
+                x += 1e-9 * math.sin(math.sqrt(abs(x) + 1.0))
+        times.append(time.perf_counter() - t0)
+    return _percentiles_us(times)
 
 
 def free_port() -> int:
@@ -82,7 +112,14 @@ def _stop(proc: subprocess.Popen[str]) -> None:
 
 
 def zenoh_rtt(n: int = 2000, payload_bytes: int = 100) -> dict[str, float]:
-    """Round trip of ``n`` messages to a zenoh echo process, us (p50/p99/max)."""
+    """Round trip of ``n`` messages to a zenoh echo process, us (p50/p99/max).
+
+    The product's settings on both ends: ``drivers.zenoh_session`` sessions (the echo listens like
+    the simulator, this end connects like the loop), express publishers with blocking congestion
+    control (the lockstep link's), callback subscribers; this end hands the reply to the waiting
+    thread with a ``threading.Event`` as the link hands telemetry to the loop."""
+    import zenoh
+
     from drivers.zenoh_session import open_session
 
     port = free_port()
@@ -91,7 +128,8 @@ def zenoh_rtt(n: int = 2000, payload_bytes: int = 100) -> dict[str, float]:
     try:
         with open_session(connect=[f"tcp/127.0.0.1:{port}"]) as session:
             sub = session.declare_subscriber("anchor/pong", lambda _s: got.set())
-            pub = session.declare_publisher("anchor/ping")
+            pub = session.declare_publisher("anchor/ping", express=True,
+                                            congestion_control=zenoh.CongestionControl.BLOCK)
             payload = bytes(payload_bytes)
             rtts: list[float] = []
             for i in range(n + 50):
@@ -155,17 +193,70 @@ def machine() -> dict[str, Any]:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
-    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "loadavg": list(os.getloadavg()),
-            "python": platform.python_version(), "platform": platform.platform(), "packages": versions}
+    try:
+        usable: int | None = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = None
+    return {"cpu": _cpu_model(), "cores": os.cpu_count(), "cores_usable": usable,
+            "loadavg": list(os.getloadavg()), "python": platform.python_version(),
+            "implementation": platform.python_implementation(), "platform": platform.platform(),
+            "packages": versions}
+
+
+def cpu_times() -> dict[str, float]:
+    """This machine's CPU time so far by kind, s (``/proc/stat``: user, nice, system, idle, iowait,
+    irq, softirq, steal); empty where unavailable. Two readings give the shares over an interval."""
+    names = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+    try:
+        with open("/proc/stat", encoding="utf-8") as fh:
+            fields = fh.readline().split()[1:1 + len(names)]
+        tick = os.sysconf("SC_CLK_TCK")
+        return {n: int(v) / tick for n, v in zip(names, fields)}
+    except (OSError, ValueError):
+        return {}
+
+
+def cpu_shares(before: dict[str, float], after: dict[str, float]) -> dict[str, float]:
+    """Each kind's share of the machine's CPU time between two ``cpu_times`` readings (0-1); ``steal``
+    is the time the hypervisor gave this VM's CPUs to others, ``busy`` everything but idle and iowait."""
+    delta = {k: after[k] - before.get(k, 0.0) for k in after}
+    total = sum(delta.values())
+    if total <= 0:
+        return {}
+    shares = {k: v / total for k, v in delta.items()}
+    shares["busy"] = 1.0 - shares.get("idle", 0.0) - shares.get("iowait", 0.0)
+    return shares
+
+
+def process_sample(pid: int | None = None) -> dict[str, float]:
+    """``{"rss_mb", "cpu_s"}`` of process ``pid`` (default this one) from ``/proc`` (Linux); NaN where
+    unavailable. ``cpu_s`` is user + system time; two samples give a CPU share over the interval."""
+    pid = os.getpid() if pid is None else pid
+    rss_mb = cpu_s = float("nan")
+    try:
+        with open(f"/proc/{pid}/status", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    rss_mb = int(line.split()[1]) / 1024.0
+                    break
+        with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        cpu_s = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    except (OSError, ValueError, IndexError):
+        pass
+    return {"rss_mb": rss_mb, "cpu_s": cpu_s}
 
 
 # --------------------------------------------------------------------------- echo ends (child processes)
 
 def _zenoh_echo(port: int) -> None:
+    import zenoh
+
     from drivers.zenoh_session import open_session
 
     with open_session(listen=[f"tcp/127.0.0.1:{port}"]) as session:
-        pub = session.declare_publisher("anchor/pong")
+        pub = session.declare_publisher("anchor/pong", express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK)
         sub = session.declare_subscriber("anchor/ping", lambda s: pub.put(s.payload.to_bytes()))
         print("ready", flush=True)
         try:

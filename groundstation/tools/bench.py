@@ -1,4 +1,11 @@
-"""``groundstation bench --out DIR``: every performance figure in one ``bench.json``.
+"""``groundstation bench --out DIR``: every performance figure in one ``bench.json``, each beside its anchor.
+
+A figure alone does not travel between machines (or between two hours of one
+busy machine); its ratio to an anchor measured in the same run does. So every
+figure is measured interleaved with its anchor (``groundstation.tools.anchors``:
+anchor, figure, anchor, figure ..., ``--rounds`` pairs) and written with it:
+``anchors`` holds the anchors, ``ratios`` every figure over its anchor, ``machine``
+what it ran on (CPU, cores, load average at start and end, Python, packages).
 
 Shape (design.md §10), medians and tails in microseconds:
 
@@ -17,6 +24,16 @@ Shape (design.md §10), medians and tails in microseconds:
   simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
   ``inproc_loop`` (the loop on the simulator in this process, ``InProcessLink``).
 
+Anchors and ratios (issue 14): ``loop[rate].bare`` / ``anchors.bare_loop`` and
+``loop[rate].ratio`` / ``ratios.loop_vs_bare`` (the bare loop on the same ticker
+with the simulator running, p50/p99/max and extra missed ticks);
+``latency_us.zenoh.zenoh_rtt`` / ``anchors.zenoh_rtt_us`` (a bare zenoh round trip
+between two processes with the product's session settings);
+``latency_us.mavlink_udp.udp_rtt`` / ``anchors.udp_rtt_us`` (a bare pymavlink UDP
+round trip); ``anchors.cpu_work_us`` (fixed pure-Python arithmetic) for the step
+costs; ``ratios.rtf`` (the loop's rtf over the simulator's alone); ``tui``
+(``bench_tui``: the loop at 100 Hz with and without the TUI) and ``memory``.
+
 Speed is measured here, never asserted in tests.
 """
 
@@ -24,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -40,8 +58,12 @@ from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, percentile, tune_process
+from groundstation.tools.anchors import cpu_shares, cpu_times, cpu_work, machine, zenoh_rtt
+from groundstation.tools.bench_loop import interleaved, median_cells, ratios
 
 BENCH_LOOP_S = 10.0
+LOOP_CELLS = ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"), (1000, 200.0, "1000_spin200us"))
+"""(rate Hz, pre-deadline spin us, label) of the loop cells."""
 
 
 def _percentiles(samples_us: list[float]) -> dict[str, float]:
@@ -177,36 +199,109 @@ def bench_inproc_loop(seconds: float = 10.0) -> float:
     return seconds / (time.perf_counter() - wall0)
 
 
-def run_bench(out_dir: Path, loop_seconds: float, quick: bool) -> dict[str, Any]:
-    """Gather every figure; write ``bench.json``; return it."""
+def bench_steps_anchored(n: int, rounds: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Controller step cost interleaved with the ``cpu_work`` anchor (A F A F ...): (``step_us``,
+    each the median over rounds of the cells' p50/p99; the anchor, the same over its cells)."""
+    cells, anchors = [], []
+    for _ in range(rounds):
+        anchors.append(cpu_work())
+        cells.append(bench_steps(n // rounds))
+    steps = {name: median_cells([c[name] for c in cells]) for name in cells[0]}
+    return steps, median_cells(anchors)
+
+
+def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, Any]:
+    """``latency_us.zenoh`` interleaved with the bare zenoh round trip (A F A F ...): the medians of the
+    cells' p50/p99 (``rtf`` the median lockstep rtf), ``zenoh_rtt`` the anchor's, ``ratio``."""
+    cells, anchors = [], []
+    for _ in range(rounds):
+        anchors.append(zenoh_rtt(rtt_n))
+        cells.append(bench_zenoh_latency(seconds / rounds))
+    out = median_cells(cells, ("p50", "p99", "rtf"))
+    out["zenoh_rtt"] = median_cells(anchors)
+    out["ratio"] = ratios(out, out["zenoh_rtt"])
+    out["rounds"] = [{"zenoh_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
+    return out
+
+
+def bench_loop_rates(seconds: float, rounds: int) -> dict[str, Any]:
+    """``loop``: each rate's figure (the loop) with its anchor (``bare``) and ``ratio`` beside it."""
+    out: dict[str, Any] = {}
+    for rate, spin_us, label in LOOP_CELLS:
+        cell = interleaved(float(rate), seconds, rounds, spin_us)
+        out[label] = {**{k: v for k, v in cell["loop"].items() if k != "cells"},
+                      "bare": cell["bare"], "ratio": cell["ratio"], "rounds": cell["rounds"]}
+        print(f"loop {label}:", json.dumps({k: v for k, v in out[label].items() if k != "rounds"}), flush=True)
+    return out
+
+
+def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
+    """The ``ratios`` block: every figure over its anchor of the same run (design.md §10)."""
+    loop, lat, rtf = result["loop"], result["latency_us"], result["rtf"]
+    r: dict[str, Any] = {"step": step_ratios(result["step_us"])}
+    cpu = result["anchors"]["cpu_work_us"]["p50"]
+    r["step_p50_vs_cpu_work"] = {k: v["p50"] / cpu for k, v in result["step_us"].items()}
+    r["loop_vs_bare"] = {label: loop[label]["ratio"] for *_, label in LOOP_CELLS}
+    r["loop_p99_vs_bare"] = {label: loop[label]["ratio"]["p99"] for label in r["loop_vs_bare"]}
+    r["loop_missed_minus_bare"] = {label: loop[label]["ratio"]["missed_minus_bare"] for label in r["loop_vs_bare"]}
+    r["loop_p99_4dof_vs_z"] = loop["axes"]["p99_ratio"]
+    r["zenoh_latency_vs_rtt"] = lat["zenoh"]["ratio"]
+    r["zenoh_latency_p50_vs_rtt"] = lat["zenoh"]["ratio"]["p50"]
+    mav = lat.get("mavlink_udp", {})
+    if "ratio" in mav:
+        r["mavlink_latency_vs_udp_rtt"] = mav["ratio"]
+    r["rtf"] = {"inproc_loop_vs_plant": rtf["inproc_loop"] / rtf["inproc"],
+                "lockstep_loop_vs_minimal_client": rtf["lockstep_loop_zenoh"] / rtf["lockstep_zenoh"]}
+    if "tui" in result:
+        r["tui"] = result["tui"]["ratio"]
+    return r
+
+
+def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, tui: bool = True) -> dict[str, Any]:
+    """Gather every figure beside its anchor, measured interleaved in this run; write ``bench.json``."""
     tuning = tune_process(realtime=True)
-    result: dict[str, Any] = {"tuning": tuning, "step_us": bench_steps(5000 if quick else 20000)}
-    print("tuning:", ",".join(tuning) or "none", flush=True)
-    result["ratios"] = {"step": step_ratios(result["step_us"])}
-    print("step_us:", json.dumps(result["step_us"]), json.dumps(result["ratios"]["step"]), flush=True)
-    result["loop"] = {}
-    for rate, spin_us, label in ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"),
-                                 (1000, 200.0, "1000_spin200us")):
-        result["loop"][label] = bench_loop(float(rate), loop_seconds, spin_us)
-        print(f"loop {label}:", json.dumps(result["loop"][label]), flush=True)
+    result: dict[str, Any] = {"tuning": tuning, "machine": machine(), "anchors": {}}
+    cpu0, wall0 = cpu_times(), time.monotonic()
+    rounds = max(1, rounds)
+    print("tuning:", ",".join(tuning) or "none", "machine:", json.dumps(result["machine"]), flush=True)
+    result["step_us"], result["anchors"]["cpu_work_us"] = bench_steps_anchored(5000 if quick else 20000, rounds)
+    print("step_us:", json.dumps(result["step_us"]), "cpu_work_us:", json.dumps(result["anchors"]["cpu_work_us"]),
+          flush=True)
+    result["loop"] = bench_loop_rates(loop_seconds, rounds)
+    result["anchors"]["bare_loop"] = {label: result["loop"][label]["bare"] for *_, label in LOOP_CELLS}
     result["loop"]["axes"] = bench_loop_axes(loop_seconds)
-    result["ratios"]["loop_p99_4dof_vs_z"] = result["loop"]["axes"]["p99_ratio"]
     print("loop axes:", json.dumps(result["loop"]["axes"]), flush=True)
-    zen = bench_zenoh_latency(3.0 if quick else 10.0)
-    result["latency_us"] = {"zenoh": {"p50": zen["p50"], "p99": zen["p99"]}}
+    rtt_n = 500 if quick else 2000
+    zen = bench_zenoh_anchored(3.0 if quick else 10.0, rounds, rtt_n)
+    result["latency_us"] = {"zenoh": {k: v for k, v in zen.items() if k != "rtf"}}
+    result["anchors"]["zenoh_rtt_us"] = zen["zenoh_rtt"]
     try:
         from groundstation.tools.mavlink_bench import bench_mavlink_latency
 
-        result["latency_us"]["mavlink_udp"] = bench_mavlink_latency(seconds=3.0 if quick else 10.0)
+        mav = bench_mavlink_latency(seconds=3.0 if quick else 10.0, rounds=rounds, rtt_n=rtt_n)
+        result["latency_us"]["mavlink_udp"] = mav
+        result["anchors"]["udp_rtt_us"] = mav["udp_rtt"]
     except ImportError as err:
         result["latency_us"]["mavlink_udp"] = {"error": str(err)}
-    print("latency_us:", json.dumps(result["latency_us"]), flush=True)
+    print("latency_us:", json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "rounds"}
+                                     for k, v in result["latency_us"].items()}), flush=True)
     from sim_vehicle.bench import bench_rtf
 
     result["rtf"] = bench_rtf(quick=quick)
     result["rtf"]["lockstep_loop_zenoh"] = zen["rtf"]
     result["rtf"]["inproc_loop"] = bench_inproc_loop(3.0 if quick else 10.0)
     print("rtf:", json.dumps(result["rtf"]), flush=True)
+    if tui:
+        from groundstation.tools.bench_tui import bench_tui
+
+        result["tui"] = bench_tui(cell_s=2.0 if quick else 10.0, rounds=rounds)
+        result["memory"] = result["tui"].pop("memory")
+        print("tui:", json.dumps({k: v for k, v in result["tui"].items() if k != "rounds"}), flush=True)
+    result["ratios"] = collect_ratios(result)
+    result["machine"]["loadavg_end"] = list(os.getloadavg())
+    result["machine"]["cpu_shares"] = cpu_shares(cpu0, cpu_times())
+    result["machine"]["bench_wall_s"] = time.monotonic() - wall0
+    print("ratios:", json.dumps(result["ratios"]), flush=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
     return result
@@ -216,7 +311,8 @@ def run_from_args(args: argparse.Namespace) -> int:
     """CLI entry."""
     loop_s = getattr(args, "loop_seconds", None) or (2.0 if args.quick else BENCH_LOOP_S)
     try:
-        run_bench(Path(args.out), loop_s, args.quick)
+        run_bench(Path(args.out), loop_s, args.quick, rounds=getattr(args, "rounds", None) or 2,
+                  tui=not getattr(args, "no_tui", False))
     except RuntimeError as err:
         print(f"groundstation bench: {err}", file=sys.stderr)
         return 2

@@ -212,20 +212,38 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = 
 
 
 def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
-                          mavproxy: bool | None = None) -> dict[str, Any]:
+                          mavproxy: bool | None = None, rounds: int = 2, rtt_n: int = 1000) -> dict[str, Any]:
     """``latency_us.mavlink_udp``: ``{"p50", "p99", "n", "sim_p50", "sim_p99", "pinned",
-    "realtime": {...}, "mavproxy": {...}}``, microseconds.
+    "udp_rtt", "ratio", "rounds", "realtime": {...}, "mavproxy": {...}}``, microseconds.
 
     The headline figures use a lockstep simulator, like ``latency_us.zenoh`` (the
-    simulator is idle while the command travels); ``realtime`` repeats it with
-    the simulator's physics running in real time beside its face.
+    simulator is idle while the command travels), interleaved with the bare
+    pymavlink UDP round trip (``anchors.udp_rtt``, ``rtt_n`` messages): anchor,
+    figure, anchor, figure ... ``rounds`` times, ``seconds / rounds`` each; each
+    figure is the median of its cells' percentiles, ``ratio`` figure / anchor.
+    ``realtime`` repeats it once with the simulator's physics running in real
+    time beside its face.
 
     Args:
         seconds: loop time measured per configuration.
         vehicle: preset.
         mavproxy: also measure through MAVProxy (None: when it is installed).
+        rounds: anchor/figure pairs of the headline figure.
+        rtt_n: round trips per anchor cell.
     """
-    result = _one_run(seconds, False, vehicle)
+    from groundstation.tools.anchors import udp_rtt
+    from groundstation.tools.bench_loop import median_cells, ratios
+
+    anchors, cells = [], []
+    for _ in range(max(1, rounds)):
+        anchors.append(udp_rtt(rtt_n))
+        cells.append(_one_run(seconds / max(1, rounds), False, vehicle))
+    result: dict[str, Any] = median_cells(cells, ("p50", "p99", "sim_p50", "sim_p99"))
+    result["n"] = sum(int(c["n"]) for c in cells)
+    result["pinned"] = cells[0]["pinned"]
+    result["udp_rtt"] = median_cells(anchors)
+    result["ratio"] = ratios(result, result["udp_rtt"])
+    result["rounds"] = [{"udp_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
     result["realtime"] = _one_run(seconds, False, vehicle, lockstep=False)
     available, why = mavproxy_available()
     if mavproxy is None:

@@ -1,0 +1,82 @@
+"""The bench's anchors and interleaved cells against the real parts (echo processes, the simulator, the
+TUI on a pseudo-terminal): their structure and counts. Speed is the bench's output, never asserted."""
+
+from __future__ import annotations
+
+import pytest
+
+from groundstation.tools.anchors import bare_loop, cpu_work, udp_rtt, zenoh_rtt
+from groundstation.tools.bench_loop import interleaved
+
+pytestmark = pytest.mark.slow
+
+
+def test_bare_loop_counts_every_tick_and_keeps_its_samples() -> None:
+    cell = bare_loop(200.0, 0.2, keep_samples=True)
+    assert cell["ticks"] + cell["missed"] >= 30  # 40 deadlines; a stall may skip some
+    assert len(cell["samples"]) == cell["ticks"]
+    assert 0.0 <= cell["p50_late_us"] <= cell["p99_late_us"] <= cell["max_late_us"]
+
+
+def test_cpu_work_times_each_run() -> None:
+    w = cpu_work(repeats=5)
+    assert w["n"] == 5 and 0.0 < w["p50"] <= w["max"]
+
+
+def test_zenoh_round_trip_through_an_echo_process() -> None:
+    rtt = zenoh_rtt(n=30)
+    assert rtt["n"] == 30 and 0.0 < rtt["p50"] <= rtt["p99"] <= rtt["max"]
+
+
+def test_mavlink_udp_round_trip_through_an_echo_process() -> None:
+    pytest.importorskip("pymavlink")
+    rtt = udp_rtt(n=30)
+    assert rtt["n"] >= 25 and 0.0 < rtt["p50"] <= rtt["max"]  # UDP: a datagram may be lost
+
+
+def test_loop_and_bare_loop_interleaved_with_the_simulator() -> None:
+    cell = interleaved(100.0, 0.6, rounds=2)
+    assert len(cell["rounds"]) == 2
+    for side in ("loop", "bare"):
+        assert cell[side]["cells"] == 2
+        assert cell[side]["ticks"] + cell[side]["missed"] >= 40  # 2 x 30 deadlines
+        assert all("samples" not in r[side] for r in cell["rounds"])
+    assert set(cell["ratio"]) == {"p50", "p99", "max", "missed_minus_bare"}
+
+
+def test_tui_beside_the_loop_cells_and_memory() -> None:
+    from groundstation.tools.bench_tui import CONFIGS, bench_tui
+
+    out = bench_tui(cell_s=0.5, rounds=1, memory_s=0.5)
+    for config in CONFIGS:
+        assert out[config]["ticks"] + out[config]["missed"] >= 30, config
+    for config in ("tui_plain", "tui_prio"):
+        assert out[config]["tui_cpu_share"] > 0.0  # the TUI ran and drew on its terminal
+        assert out["rounds"][0][config]["tui_bytes"] > 1000
+    assert set(out["ratio"]) == {"loop_p99_with_vs_without_tui_plain", "loop_p99_with_vs_without_tui_prio",
+                                 "loop_p99_with_tui_prio_vs_plain"}
+    for proc in ("loop", "sim", "tui"):
+        assert out["memory"][proc]["end_mb"] > 10.0
+
+
+def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "groundstation.cli", "bench", "--quick", "--loop-seconds", "0.3",
+                           "--rounds", "1", "--no-tui", "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    bench = json.loads((tmp_path / "bench.json").read_text())
+    assert {"cpu", "cores", "loadavg", "loadavg_end", "python", "packages", "cpu_shares"} <= set(bench["machine"])
+    for rate in ("100", "500", "1000", "1000_spin200us"):
+        assert {"p50_late_us", "p99_late_us", "max_late_us", "missed", "ticks", "bare", "ratio"} <= set(
+            bench["loop"][rate])
+        assert bench["anchors"]["bare_loop"][rate] == bench["loop"][rate]["bare"]
+        assert rate in bench["ratios"]["loop_p99_vs_bare"]
+    assert {"p50", "p99"} <= set(bench["anchors"]["zenoh_rtt_us"]) and "p50" in bench["anchors"]["udp_rtt_us"]
+    assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_vs_rtt"])
+    assert {"p50", "p99"} <= set(bench["ratios"]["mavlink_latency_vs_udp_rtt"])
+    assert {"inproc_loop_vs_plant", "lockstep_loop_vs_minimal_client"} <= set(bench["ratios"]["rtf"])
+    assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])

@@ -1,0 +1,52 @@
+"""How the bench combines interleaved cells and forms its ratios (pure functions; no timing asserted)."""
+
+from __future__ import annotations
+
+import math
+
+from groundstation.tools.anchors import cpu_shares, machine, process_sample
+from groundstation.tools.bench_loop import lateness_ratio, median_cells, pool, ratios, strip_samples
+
+
+def _cell(samples: list[float], missed: int) -> dict[str, object]:
+    return {"p50_late_us": 0.0, "p99_late_us": 0.0, "max_late_us": max(samples), "missed": missed,
+            "ticks": len(samples), "samples": samples}
+
+
+def test_pool_takes_percentiles_over_every_cells_ticks() -> None:
+    pooled = pool([_cell([1.0] * 99, 1), _cell([100.0] * 100 + [500.0], 2)])
+    assert pooled["ticks"] == 200 and pooled["missed"] == 3 and pooled["cells"] == 2
+    assert pooled["p50_late_us"] == 100.0  # the 100th of 200 ordered samples
+    assert pooled["p99_late_us"] == 100.0 and pooled["max_late_us"] == 500.0
+
+
+def test_lateness_ratio_is_figure_over_anchor_and_extra_missed() -> None:
+    fig = {"p50_late_us": 30.0, "p99_late_us": 300.0, "max_late_us": 900.0, "missed": 4}
+    bare = {"p50_late_us": 10.0, "p99_late_us": 100.0, "max_late_us": 0.0, "missed": 1}
+    r = lateness_ratio(fig, bare)
+    assert r == {"p50": 3.0, "p99": 3.0, "max": None, "missed_minus_bare": 3}
+
+
+def test_median_cells_and_ratios() -> None:
+    fig = median_cells([{"p50": 4.0, "p99": 9.0}, {"p50": 6.0, "p99": 7.0}, {"p50": 5.0, "p99": 8.0}])
+    assert fig == {"p50": 5.0, "p99": 8.0, "cells": 3}
+    assert ratios(fig, {"p50": 2.0, "p99": 0.0}) == {"p50": 2.5, "p99": None}
+
+
+def test_strip_samples_keeps_the_figures() -> None:
+    cell = _cell([1.0, 2.0], 0)
+    assert "samples" not in strip_samples(cell) and strip_samples(cell)["ticks"] == 2
+
+
+def test_machine_names_what_the_figures_ran_on() -> None:
+    m = machine()
+    assert m["cores"] >= 1 and len(m["loadavg"]) == 3 and m["python"].count(".") == 2
+    assert m["packages"]["numpy"] and "eclipse-zenoh" in m["packages"]
+
+
+def test_cpu_shares_sum_to_one_and_process_sample_reads_this_process() -> None:
+    shares = cpu_shares({"user": 1.0, "idle": 1.0, "steal": 0.0}, {"user": 3.0, "idle": 2.0, "steal": 1.0})
+    assert math.isclose(shares["user"] + shares["idle"] + shares["steal"], 1.0)
+    assert math.isclose(shares["busy"], 0.75)
+    me = process_sample()
+    assert me["rss_mb"] > 1.0 and me["cpu_s"] > 0.0
