@@ -4,7 +4,12 @@ Its own process; it only talks to the loop (``LoopClient``), never to the vehicl
 link, so closing or killing it never disturbs control (design.md §7). Status
 arrives on zenoh threads and is posted to the app (``post_message``, thread-safe);
 commands run in worker threads and every reply, ack or refusal, is shown.
-Widgets own their redraw timers (throttled, ~10 Hz); the app owns none.
+The app owns one frame clock (``refresh_hz``, default ``REFRESH_HZ``): each frame
+redraws the plots and panels that got new data, all inside one ``batch_update``,
+so the compositor paints once per frame rather than once per widget timer; the
+status feed (20 Hz) only stores data. Rendering is what the TUI spends its CPU
+on, and the control loop shares the machine (issue 14: ``groundstation bench``'s
+``tui`` figures).
 """
 
 from __future__ import annotations
@@ -36,6 +41,10 @@ DEFAULT_AXIS_SETS = ("z", "z,yaw", "z,roll,pitch,yaw", "all")
 HEADING_STEP_DEG = 5.0
 PILOT_LEVEL = 0.5
 """Stick deflection of one pilot key press (of 1)."""
+REFRESH_HZ = 4.0
+"""Default redraw rate of the plots and panels, frames per second. A 60 s plot window is ~220 braille
+dots wide (0.27 s a dot), so a faster frame moves nothing the eye can read; each frame costs CPU the
+control loop may need."""
 PILOT_TIMEOUT_S = 0.6
 """Dead-man timeout of a key press: the loop zeroes the stick unless the key repeats within it."""
 
@@ -48,6 +57,7 @@ class GroundStationApp(App[int]):
         client_factory: builds the client; the app opens it in a thread and closes it on exit.
         nudge_step_m: set-point change per nudge key press, m.
         window_s: width of the scrolling plots, s.
+        refresh_hz: redraw rate of the plots and panels (frames per second).
         target: how to name the loop in banners (default: from the client).
     """
 
@@ -59,8 +69,11 @@ class GroundStationApp(App[int]):
 
     def __init__(self, client: LoopClient | None = None, *,
                  client_factory: Callable[[], LoopClient] | None = None,
-                 nudge_step_m: float = 0.05, window_s: float = 60.0, target: str | None = None) -> None:
+                 nudge_step_m: float = 0.05, window_s: float = 60.0, target: str | None = None,
+                 refresh_hz: float = REFRESH_HZ) -> None:
         super().__init__()
+        self.refresh_hz = refresh_hz
+        self.frames = 0
         self._target_label = target
         if (client is None) == (client_factory is None):
             raise ValueError("give exactly one of client or client_factory")
@@ -86,20 +99,20 @@ class GroundStationApp(App[int]):
             with Vertical(id="plots"):
                 yield LinePlot([Series("depth", "green3"), Series("ref", "gold1")], title="Depth",
                                unit="m", window_s=self.window_s, min_span=0.1, invert_y=True,
-                               id="depth-plot")
+                               id="depth-plot", redraw_hz=None)
                 yield LinePlot([Series("heading", "deep_sky_blue1"), Series("ref", "gold1")], title="Heading",
                                unit="°", window_s=self.window_s, min_span=10.0, value_format="+.1f",
-                               id="heading-plot")
+                               id="heading-plot", redraw_hz=None)
                 yield LinePlot([Series("error", "orange_red1")], title="Tracking error", unit="m",
                                window_s=self.window_s, min_span=0.01, zero_line=True,
-                               id="error-plot")
+                               id="error-plot", redraw_hz=None)
             with Vertical(id="side"):
-                yield StatePanel(id="state")
-                yield ActuationPanel(id="actuation")
-                yield ObserverPanel(id="observer")
-                yield PosePanel(id="pose")
+                yield StatePanel(redraw_hz=None, id="state")
+                yield ActuationPanel(redraw_hz=None, id="actuation")
+                yield ObserverPanel(redraw_hz=None, id="observer")
+                yield PosePanel(redraw_hz=None, id="pose")
                 yield RichLog(max_lines=200, wrap=False, markup=False, id="events")
-        yield HealthPanel(id="health")
+        yield HealthPanel(redraw_hz=None, id="health")
         yield Static(f"[dim]ready — {keys.ARM_KEY} arms, {keys.ESTOP_KEY} is E-STOP, "
                      "ctrl+p lists every command[/]", id="cmdline")
         yield Footer()
@@ -130,7 +143,16 @@ class GroundStationApp(App[int]):
         self.events.can_focus = False  # the arrow keys nudge the set-point, they do not scroll
         self.footer = self.query_one(Footer)
         self._fit_footer(self.size.width)
+        self._framed = [self.depth_plot, self.heading_plot, self.error_plot, *self.panels]
+        self.set_interval(1.0 / self.refresh_hz, self._frame)
         self._attach()
+
+    def _frame(self) -> None:
+        """One frame: every plot and panel with new data re-renders, painted in one screen update."""
+        self.frames += 1
+        with self.batch_update():
+            for widget in self._framed:
+                widget.redraw_if_dirty()
 
     def on_resize(self, event: events.Resize) -> None:
         self._fit_footer(event.size.width)

@@ -108,3 +108,19 @@ def test_gain_form_reads_the_registry_schema_and_parses_typed_values() -> None:
     assert gain_text(schema["k_hat_max"], None) == "inf"  # the status JSON carries inf as null
     assert gain_text(schema["bumpless"], True) == "true" and gain_text(schema["kp_n_m"], 66.76) == "66.76"
     assert [g.name for g in schema_of("lqr", {"a": 1.0})] == ["a"]  # unknown controller: plain numbers
+
+
+def test_to_content_builds_what_textual_would_from_the_same_text() -> None:
+    from rich.text import Text
+    from textual.content import Content
+
+    from groundstation.tui.widgets.content import to_content
+
+    text = Text("state ", style="bold")
+    text.append("ARMED", style="bold black on green3")
+    text.append(" 12 µs", style="grey62")
+    ours, textuals = to_content(text), Content.from_rich_text(text)
+    assert ours.plain == textuals.plain
+    assert [(s.start, s.end) for s in ours.spans] == [(s.start, s.end) for s in textuals.spans]
+    assert ours.spans[1:] == textuals.spans[1:]  # the spans' styles, converted once and shared
+    assert to_content(text).spans[2].style is ours.spans[2].style

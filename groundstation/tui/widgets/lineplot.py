@@ -3,8 +3,10 @@
 No plotting dependency: each series is rasterised onto a dot grid, consecutive
 samples joined by straight segments, the y axis autoscaled over the visible
 window with labelled ticks, and the x axis labelled in seconds before "now".
-The widget owns its redraw timer (throttled, ~10 Hz) and only redraws when new
-data arrived, so a 20-100 Hz feed costs one render per tick at most.
+The widget redraws only when new data arrived, on its own throttled timer
+(``redraw_hz``, ~10 Hz) or, with ``redraw_hz=None``, when its owner calls
+``redraw_if_dirty`` (the app's one frame clock), so a 20-100 Hz feed costs one
+render per frame at most.
 """
 
 from __future__ import annotations
@@ -17,8 +19,11 @@ from dataclasses import dataclass
 
 from rich.style import Style
 from rich.text import Text
+from textual.content import Content
 from textual.timer import Timer
 from textual.widget import Widget
+
+from groundstation.tui.widgets.content import to_content
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -43,14 +48,15 @@ class LinePlot(Widget):
         min_span: smallest y range shown (keeps noise from filling the plot).
         invert_y: larger values lower on screen (depth, positive down).
         zero_line: draw a dim line at y = 0 when it is in range.
-        redraw_hz: redraw rate while data keeps arriving.
+        redraw_hz: redraw rate while data keeps arriving; None: no timer of its own, the owner
+            calls ``redraw_if_dirty`` once per frame.
     """
 
     DEFAULT_CSS = "LinePlot { height: 1fr; min-height: 4; }"
 
     def __init__(self, series: Sequence[Series], *, title: str = "", unit: str = "",
                  window_s: float = 60.0, min_span: float = 0.1, invert_y: bool = False,
-                 zero_line: bool = False, redraw_hz: float = 10.0, value_format: str = "+.3f",
+                 zero_line: bool = False, redraw_hz: float | None = 10.0, value_format: str = "+.3f",
                  id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
         self.series = tuple(series)
@@ -61,14 +67,15 @@ class LinePlot(Widget):
         self.min_span = min_span
         self.invert_y = invert_y
         self.zero_line = zero_line
-        self._redraw_period_s = 1.0 / redraw_hz
+        self._redraw_period_s = 1.0 / redraw_hz if redraw_hz else None
         self._samples: deque[tuple[float, tuple[float, ...]]] = deque()
         self._dirty = False
         self._timer: Timer | None = None
         self.redraws = 0
 
     def on_mount(self) -> None:
-        self._timer = self.set_interval(self._redraw_period_s, self._redraw_if_dirty)
+        if self._redraw_period_s is not None:
+            self._timer = self.set_interval(self._redraw_period_s, self.redraw_if_dirty)
         self._update_title()
 
     def _update_title(self) -> None:
@@ -110,7 +117,8 @@ class LinePlot(Widget):
         """The newest sample's values, or None."""
         return self._samples[-1][1] if self._samples else None
 
-    def _redraw_if_dirty(self) -> None:
+    def redraw_if_dirty(self) -> None:
+        """Redraw if a sample arrived since the last redraw (one frame)."""
         if self._dirty:
             self._dirty = False
             self.redraws += 1
@@ -119,7 +127,11 @@ class LinePlot(Widget):
 
     # ---- drawing ---------------------------------------------------------------
 
-    def render(self) -> Text:
+    def render(self) -> Content:
+        return to_content(self.render_text())
+
+    def render_text(self) -> Text:
+        """The plot as Rich text, sized to the widget."""
         width, height = self.content_size.width, self.content_size.height
         plot_w, plot_h = width - GUTTER, height - 1
         if plot_w < 4 or plot_h < 1:

@@ -1,8 +1,9 @@
 """Status panels: safety state, actuation, observer, link and loop health.
 
-Each panel keeps the newest status handed to ``show`` and re-renders on its own
-timer (10 Hz) only when something new arrived, so a 20-50 Hz status feed costs
-at most one render per panel per tick. Rendering reads the panel's size, so the
+Each panel keeps the newest status handed to ``show`` and re-renders only when
+something new arrived, on its own timer (``REDRAW_HZ``) or, with
+``redraw_hz=None``, when its owner calls ``redraw_if_dirty`` (the app's one frame
+clock), so a 20-50 Hz status feed costs at most one render per panel per frame. Rendering reads the panel's size, so the
 same panels work at 120x40 and 80x24.
 """
 
@@ -12,9 +13,11 @@ import math
 from typing import Any
 
 from rich.text import Text
+from textual.content import Content
 from textual.timer import Timer
 from textual.widget import Widget
 
+from groundstation.tui.widgets.content import to_content
 from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
@@ -30,8 +33,10 @@ class StatusPanel(Widget):
     DEFAULT_CSS = "StatusPanel { height: auto; }"
     REDRAW_HZ = 5.0
 
-    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+    def __init__(self, *, redraw_hz: float | None = REDRAW_HZ, id: str | None = None,
+                 classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
+        self.redraw_hz = redraw_hz
         self.status: dict[str, Any] | None = None
         self.drawn: dict[str, Any] | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
@@ -40,33 +45,35 @@ class StatusPanel(Widget):
         self._timer: Timer | None = None
 
     def on_mount(self) -> None:
-        self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self._redraw_if_dirty)
+        if self.redraw_hz:
+            self._timer = self.set_interval(1.0 / self.redraw_hz, self.redraw_if_dirty)
 
     def show(self, status: dict[str, Any]) -> None:
         """Keep the newest status; it is drawn at the next tick."""
         self.status = status
         self._dirty = True
 
-    def _redraw_if_dirty(self) -> None:
+    def redraw_if_dirty(self) -> None:
+        """Re-render if a status arrived since the last one (one frame)."""
         if self._dirty:
             self._dirty = False
             text = self._text()
             self._cache = (self.content_size.width, self.status, text)
-            self.refresh(layout=len(text.split()) != self._lines)  # re-layout only if the height changes
+            self.refresh(layout=text.plain.count("\n") + 1 != self._lines)  # re-layout only if the height changes
 
     def _text(self) -> Text:
         if self.status is None:
             return Text("no status yet", style="dim")
         return self.format(self.status, max(self.content_size.width, 10))
 
-    def render(self) -> Text:
+    def render(self) -> Content:
         width, status, text = self._cache
         if width != self.content_size.width or status is not self.status:
             text = self._text()
             self._cache = (self.content_size.width, self.status, text)
         self.drawn = self.status
-        self._lines = len(text.split())
-        return text
+        self._lines = text.plain.count("\n") + 1
+        return to_content(text)
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
