@@ -23,7 +23,11 @@ def tune_process(realtime: bool = False) -> list[str]:
     """Best-effort OS tuning for a control process; returns what was applied.
 
     Sets the timer slack to 1 ns (Linux prctl) and, if ``realtime``, SCHED_FIFO
-    priority 50. Anything the OS refuses is skipped (clean fallback).
+    priority 50 for the calling thread, with ``SCHED_RESET_ON_FORK``: the
+    processes it starts (a simulator, an echo, the TUI) and the threads it
+    creates later run on the normal scheduler rather than inherit the real-time
+    priority and compete with the loop at its own level. Anything the OS
+    refuses is skipped (clean fallback).
     """
     applied: list[str] = []
     try:
@@ -34,7 +38,8 @@ def tune_process(realtime: bool = False) -> list[str]:
         pass
     if realtime and hasattr(os, "sched_setscheduler"):
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+            policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+            os.sched_setscheduler(0, policy, os.sched_param(50))
             applied.append("SCHED_FIFO=50")
         except (PermissionError, OSError):
             pass

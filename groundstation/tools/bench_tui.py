@@ -116,7 +116,7 @@ def _set_loop_priority(prio: bool) -> None:
         return
     try:
         if prio:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+            os.sched_setscheduler(0, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(50))
         else:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (PermissionError, OSError):
