@@ -391,13 +391,14 @@ class ControlLoop(Running):
     def view(self) -> LoopView:
         """What the status shows besides the last tick: settings, modes, counters."""
         s, elapsed, ref = self.stats, self.clock() - self.started_s, self.reference
+        p50_late_us, p99_late_us = s.percentiles(50, 99)
         return LoopView(
             vehicle_id=self.cfg.vehicle_id, vehicle_name=self.cfg.vehicle_name or self.params.name,
             rate_hz=self.cfg.rate_hz, controllers=self.cfg.controllers, trajectory=ref.spec,
             trajectory_running=ref.running, trajectory_time_s=ref.time_s, gains=self.controller.gains(),
             link=self.link.stats(), ticks=s.ticks, missed=s.missed,
-            achieved_hz=s.ticks / elapsed if elapsed > 0 else 0.0, p50_late_us=s.percentile(50),
-            p99_late_us=s.percentile(99), max_late_us=s.max_late_us, alarm=self.alarm,
+            achieved_hz=s.ticks / elapsed if elapsed > 0 else 0.0, p50_late_us=p50_late_us,
+            p99_late_us=p99_late_us, max_late_us=s.max_late_us, alarm=self.alarm,
             log_path=log_path(self.recorder),
             heave_mass_kg=self.heave_mass_kg, has_position=self.estimator.has_position,
             axis_sets=AXIS_SET_NAMES)
