@@ -158,8 +158,28 @@ def bench_loop_axes(seconds: float, rate_hz: float = 100.0, rounds: int = 4) -> 
     return out
 
 
-def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
-    """Sample-out -> command-in latency over zenoh, measured by the simulator (loop in lockstep)."""
+class _TimedLoop(ControlLoop):
+    """The control loop, noting per tick where the latency goes on its side: the hand-off (the sample's
+    arrival in zenoh's callback thread -> the loop thread has it; the link stamps arrivals on the same
+    monotonic clock) and the tick itself (its estimate, law, allocation and the command's put)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.handoff_s: list[float] = []
+        self.tick_s: list[float] = []
+
+    def tick(self, telemetry: Any, now_s: float, late_us: float = 0.0) -> Any:
+        t0 = time.monotonic()
+        if telemetry is not None:
+            self.handoff_s.append(t0 - telemetry.received_s)
+        record = super().tick(telemetry, now_s, late_us)
+        self.tick_s.append(time.monotonic() - t0)
+        return record
+
+
+def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
+    """Sample-out -> command-in latency over zenoh, measured by the simulator (loop in lockstep), with the
+    loop's side of it: ``loop_handoff`` and ``loop_tick`` (p50/p99, us; ``_TimedLoop``)."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="lat", seed=1, lockstep=True) as sim, open_session(connect=[sim.endpoint]) as session:
@@ -167,8 +187,10 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
         try:
             cfg = LoopConfig(rate_hz=100.0, lockstep=True, controller="rpd", controllers=names,
                              trajectory="hold:0.3", vehicle_id="lat")
-            loop = ControlLoop(link, params, make, cfg)
+            loop = _TimedLoop(link, params, make, cfg)
             loop.arm_when_ready(10.0)
+            loop.handoff_s.clear()
+            loop.tick_s.clear()
             wall0 = time.perf_counter()
             loop.run(loop.t_s + seconds)
             wall = time.perf_counter() - wall0
@@ -177,7 +199,8 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, float]:
             link.close()
     lat = status.get("latency_us", {})
     return {"p50": float(lat.get("p50", float("nan"))), "p99": float(lat.get("p99", float("nan"))),
-            "rtf": seconds / wall}
+            "rtf": seconds / wall, "loop_handoff": _percentiles([x * 1e6 for x in loop.handoff_s]),
+            "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s])}
 
 
 def bench_inproc_loop(seconds: float = 10.0) -> float:
@@ -218,6 +241,8 @@ def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, A
         anchors.append(zenoh_rtt(rtt_n))
         cells.append(bench_zenoh_latency(seconds / rounds))
     out = median_cells(cells, ("p50", "p99", "rtf"))
+    for part in ("loop_handoff", "loop_tick"):
+        out[part] = median_cells([c[part] for c in cells])
     out["zenoh_rtt"] = median_cells(anchors)
     out["ratio"] = ratios(out, out["zenoh_rtt"])
     out["rounds"] = [{"zenoh_rtt": a, "latency": c} for a, c in zip(anchors, cells)]

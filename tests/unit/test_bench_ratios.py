@@ -50,3 +50,27 @@ def test_cpu_shares_sum_to_one_and_process_sample_reads_this_process() -> None:
     assert math.isclose(shares["busy"], 0.75)
     me = process_sample()
     assert me["rss_mb"] > 1.0 and me["cpu_s"] > 0.0
+
+
+def test_bench_table_puts_the_ratio_before_the_absolute_figure() -> None:
+    from groundstation.tools.bench_table import markdown
+
+    cell = {"p50_late_us": 60.0, "p99_late_us": 300.0, "max_late_us": 900.0, "missed": 2, "ticks": 998,
+            "bare": {"p50_late_us": 50.0, "p99_late_us": 100.0, "max_late_us": 450.0, "missed": 1},
+            "ratio": {"p50": 1.2, "p99": 3.0, "max": 2.0, "missed_minus_bare": 1}}
+    lat = {"p50": 600.0, "p99": 900.0, "zenoh_rtt": {"p50": 400.0, "p99": 600.0}, "udp_rtt": {"p50": 200.0, "p99": 300.0},
+           "ratio": {"p50": 1.5, "p99": 1.5}}
+    bench = {"loop": {"100": cell}, "latency_us": {"zenoh": lat},
+             "step_us": {k: {"p50": 5.0} for k in ("pd_1dof", "rpd_1dof", "rpd_6dof")},
+             "anchors": {"cpu_work_us": {"p50": 100.0}},
+             "ratios": {"step_p50_vs_cpu_work": {k: 0.05 for k in ("pd_1dof", "rpd_1dof", "rpd_6dof")},
+                        "rtf": {"inproc_loop_vs_plant": 0.5, "lockstep_loop_vs_minimal_client": 0.7}},
+             "rtf": {"inproc_loop": 30.0, "inproc": 60.0, "lockstep_loop_zenoh": 7.0, "lockstep_zenoh": 10.0},
+             "machine": {"cpu": "Test CPU", "cores": 2, "loadavg": [1.0, 1.0, 1.0], "loadavg_end": [2.0, 1.0, 1.0],
+                         "python": "3.11.7", "packages": {}, "cpu_shares": {"steal": 0.1, "idle": 0.2}},
+             "tuning": []}
+    md = markdown(bench)
+    row = next(line for line in md.splitlines() if line.startswith("| loop lateness at 100 Hz"))
+    assert row.index("3.00×") < row.index("300") and "+1 ticks" in row and "2 missed of 1000" in row
+    assert "| sample → command latency, zenoh (lockstep loop): p50 / p99 | 1.50× / 1.50× | 600 / 900 µs" in md
+    assert "Machine: Test CPU, 2 cores, load average 1.0 at start and 2.0 at end, steal 10 %" in md
