@@ -45,6 +45,11 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         out.append((f"{name}: p50 / p99", f"{_x(lat['ratio']['p50'])} / {_x(lat['ratio']['p99'])}",
                     f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
                     f"bare {'zenoh' if key == 'zenoh' else 'pymavlink UDP'} round trip {_us(a['p50'])} / {_us(a['p99'])} µs"))
+        if "loop_tick" in lat:
+            h, t = lat["loop_handoff"], lat["loop_tick"]
+            out.append(("… of it in the loop: hand-off from zenoh's thread / the tick, p50 (p99)",
+                        f"{_x(h['p50'] / a['p50'])} / {_x(t['p50'] / a['p50'])} of the round trip's p50",
+                        f"{_us(h['p50'])} ({_us(h['p99'])}) / {_us(t['p50'])} ({_us(t['p99'])}) µs", "—"))
     steps, cpu = b["step_us"], b["anchors"]["cpu_work_us"]["p50"]
     r = b["ratios"]["step_p50_vs_cpu_work"]
     out.append(("controller step p50: pd / rpd 1-DOF / rpd 6-DOF",
