@@ -107,11 +107,21 @@ class Progress:
             self._rich = None
 
 
+def _os_threads() -> int:
+    """Threads of this process, native ones included (zenoh's runtime threads outlive the sessions that
+    started them and are invisible to ``threading``; a child forked beside them hangs in ``zenoh.open``)."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
 def _context() -> Any:
-    """``fork`` while this process has no other thread (fast, and the workers carry this process's
-    command line), else ``forkserver`` (a clean interpreter, nothing of those threads inherited)."""
+    """``fork`` while this process has no other thread, native ones included (fast, and the workers
+    carry this process's command line), else ``forkserver`` (a clean interpreter, nothing of those
+    threads inherited)."""
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
+    if "fork" in methods and threading.active_count() == 1 and _os_threads() == 1:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
