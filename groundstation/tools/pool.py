@@ -45,13 +45,22 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _os_threads() -> int:
+    """Threads of this process, native ones included (zenoh's runtime threads outlive the sessions that
+    started them and are invisible to ``threading``; a child forked beside them hangs in ``zenoh.open``)."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
 def _context() -> Any:
-    """``fork`` while this process has no other thread and has not loaded zenoh (fast, and the workers
-    carry this process's command line), else ``forkserver`` (a clean interpreter, nothing of those
-    threads inherited). zenoh's runtime threads are native, invisible to ``threading``: a pytest
-    process that had opened zenoh sessions earlier died of SIGSEGV when its pool forked (seen in CI)."""
+    """``fork`` while this process has no other thread, native ones included, and has not loaded zenoh
+    (fast, and the workers carry this process's command line), else ``forkserver`` (a clean
+    interpreter, nothing of those threads inherited). Forked beside zenoh's native threads, a worker
+    hung in ``zenoh.open`` and a pytest process died of SIGSEGV (both seen on CI-like runs)."""
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1 and "zenoh" not in sys.modules:
+    if "fork" in methods and _os_threads() == 1 and "zenoh" not in sys.modules:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
