@@ -1,7 +1,7 @@
 """Run independent jobs over the machine's cores, with a progress bar and an ETA.
 
 ``run_parallel(jobs, work, workers)`` calls the module-level function ``work``
-on every job in worker processes (forked while the parent has no other thread nor zenoh;
+on every job in worker processes (forked while the parent has no other thread, native ones included;
 otherwise from a ``forkserver``, so nothing of its threads or zenoh sessions is
 inherited) and
 returns the results in the jobs' order, so the outcome does not depend on
@@ -55,12 +55,12 @@ def _os_threads() -> int:
 
 
 def _context() -> Any:
-    """``fork`` while this process has no other thread, native ones included, and has not loaded zenoh
-    (fast, and the workers carry this process's command line), else ``forkserver`` (a clean
-    interpreter, nothing of those threads inherited). Forked beside zenoh's native threads, a worker
-    hung in ``zenoh.open`` and a pytest process died of SIGSEGV (both seen on CI-like runs)."""
+    """``fork`` while this process has no other thread, native ones included (fast, and the workers
+    carry this process's command line), else ``forkserver`` (a clean interpreter, nothing of those
+    threads inherited). Forked beside zenoh's native threads, a worker hung in ``zenoh.open`` and a
+    pytest process died of SIGSEGV (both seen on CI-like runs)."""
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and _os_threads() == 1 and "zenoh" not in sys.modules:
+    if "fork" in methods and _os_threads() == 1:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
