@@ -188,6 +188,7 @@ class SitlAdmin:
         self.truth_down_m = math.nan
         self.truth_coarse_m = math.nan
         self.truth_vd_m_s = math.nan
+        self.truth_yaw_rad = math.nan
         self.truth_rx_s = -math.inf
         self.mode = -1
         self._truth_rate_hz = truth_rate_hz
@@ -211,6 +212,7 @@ class SitlAdmin:
                 else:
                     self.truth_down_m = coarse
                 self.truth_coarse_m, self.truth_vd_m_s, self.truth_rx_s = coarse, vd, now
+                self.truth_yaw_rad = float(msg.yaw)
         elif kind == "PARAM_VALUE":
             name = (msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)).rstrip("\x00")
             with self._cond:

@@ -2,8 +2,8 @@
 
 - ``stream_requests``: the MAV_CMD_SET_MESSAGE_INTERVAL requests of the link
   (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED, VFR_HUD and
-  GLOBAL_POSITION_INT at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW at
-  10 Hz; SYS_STATUS at 1 Hz). ArduSub sends at most about 50 Hz whatever is
+  GLOBAL_POSITION_INT at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW and
+  EKF_STATUS_REPORT at 10 Hz; SYS_STATUS at 1 Hz). ArduSub sends at most about 50 Hz whatever is
   asked; a lockstep simulator sends one depth message per control period.
 - ``RateMeter``: the rate each requested message actually arrives at,
   reported next to the requested one (``LinkStats.detail``).
@@ -53,6 +53,7 @@ def stream_requests(depth_message: str, rate_hz: float) -> tuple[StreamRequest, 
             StreamRequest("LOCAL_POSITION_NED", fast), StreamRequest("VFR_HUD", fast),
             StreamRequest("GLOBAL_POSITION_INT", fast),
             StreamRequest("SCALED_IMU2", slow), StreamRequest("SERVO_OUTPUT_RAW", slow),
+            StreamRequest("EKF_STATUS_REPORT", slow),
             StreamRequest("SYS_STATUS", 1_000_000))
 
 

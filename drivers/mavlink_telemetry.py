@@ -24,6 +24,13 @@ depth message, carrying the newest attitude. It
   cm/s, truncated to whole cm/s by ArduPilot's int16 cast: integrated, that
   truncation is a slow depth drift) -> ``vehicle_depth_rate_m_s``,
   ``north_m``, ``east_m`` with their stamps;
+- withholds that estimate while the vehicle's EKF_STATUS_REPORT says its
+  vertical velocity is not valid (``EKF_VELOCITY_VERT`` clear, or the filter
+  uninitialised). Measured on ArduSub 4.7 SITL: for ~2 s after boot the
+  speeds are the DCM's (0 while the vehicle moved at 0.4 m/s); the EKF
+  starts at ~3.7 s and its vertical speed is 0.1-0.4 m/s off for another
+  ~5 s, the flag clear, until it converges (flag set at ~9 s). A vehicle that
+  sends no EKF_STATUS_REPORT is trusted;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
   calls when the vehicle comes back after a heartbeat gap), and keeps the
@@ -49,6 +56,9 @@ after it (ArduSub reads at 10 Hz); later, a real sensor that read the same value
 LOCAL_POSITION_PREFERRED_S = 1.0
 """GLOBAL_POSITION_INT's vz is used only if no LOCAL_POSITION_NED came for this long."""
 MAX_VEHICLE_RATE_M_S = 20.0
+EKF_VELOCITY_VERT = 0x04
+EKF_UNINITIALIZED = 0x400
+"""EKF_STATUS_REPORT flags (MAVLink ESTIMATOR_STATUS_FLAGS): vertical velocity valid; filter not started."""
 HUD_CHECK_S = 0.2
 HUD_TOLERANCE_M_S = 0.02
 """VFR_HUD's climb is used only within this of GLOBAL_POSITION_INT's vz (cm/s, truncated) of the last
@@ -101,6 +111,7 @@ class TelemetryAssembler:
         self._global_vz = (math.nan, -math.inf)  # (vz m/s, local rx s) of the newest GLOBAL_POSITION_INT
         self._boot_rx: tuple[float, float] | None = None  # (vehicle time s, local rx s) of the newest stamp
         self.nav_source = ""
+        self.ekf_vz_valid: bool | None = None  # None: the vehicle sent no EKF_STATUS_REPORT yet
 
     def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
                  flags: VehicleFlags = VehicleFlags()) -> Telemetry | str:
@@ -137,6 +148,8 @@ class TelemetryAssembler:
         self.seq += 1
         roll, pitch, yaw, p, q, r = self._attitude
         north, east, pos_stamp, vz, vz_stamp = self._nav
+        if self.ekf_vz_valid is False:
+            vz = vz_stamp = math.nan
         return Telemetry(seq=self.seq, depth_m=depth_m, depth_stamp_s=stamp_s, roll_rad=roll,
                          pitch_rad=pitch, yaw_rad=yaw, roll_rate_rad_s=p, pitch_rate_rad_s=q,
                          yaw_rate_rad_s=r, attitude_stamp_s=self._attitude_stamp_s, received_s=now_s,
@@ -192,6 +205,10 @@ class TelemetryAssembler:
         self._nav = (math.nan, math.nan, math.nan, vz, stamp_s)
         self.nav_source = "GLOBAL_POSITION_INT"
         return None
+
+    def on_ekf_status(self, flags: int) -> None:
+        """EKF_STATUS_REPORT: the vehicle's speeds are used only while it says its vertical velocity is valid."""
+        self.ekf_vz_valid = bool(flags & EKF_VELOCITY_VERT) and not flags & EKF_UNINITIALIZED
 
     def on_attitude(self, time_boot_ms: int, values: Sequence[float], now_s: float) -> str | None:
         """Store ATTITUDE (roll, pitch, yaw, p, q, r); returns a reject reason or None."""

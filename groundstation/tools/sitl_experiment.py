@@ -44,7 +44,9 @@ from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
 from groundstation.runtime.safety import SafetyConfig
+from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.tools.sitl_rig import COLUMNS, Sampler, SitlRig
+from drivers.mavlink_sitl import free_instance
 
 CONTROLLERS = ("pd", "rpd", "pid", "althold")
 ALT_HOLD_CARRIER = "rpd"
@@ -62,11 +64,12 @@ class SitlExperimentConfig:
     settle_s: float = 25.0
     window_s: float = 25.0
     hold_s: float = 10.0
-    rate_hz: float = 50.0
-    instance: int = 0
+    rate_hz: float = 100.0
+    instance: int | None = None
     sitl_params: dict[str, float] = field(default_factory=lambda: {"JS_GAIN_DEFAULT": 1.0})
     gains: str | None = None
     fusion: dict[str, Any] = field(default_factory=dict)
+    wrench_mapping: str = "auto"
 
 
 def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConfig:
@@ -107,7 +110,7 @@ def _fly_ours(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make: A
     if summary.final_state != "ARMED" or loop.failsafe_count:
         raise RuntimeError(f"{controller}: left ARMED ({loop.safety.reason}); see {log}")
     return {"ticks": summary.ticks, "missed_ticks": summary.missed, "log": log.name,
-            "gains": loop.controller.gains_dict()}
+            "gains": loop.controller.gains()}
 
 
 def _fly_althold(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make: Any, log: Path) -> dict[str, Any]:
@@ -187,8 +190,10 @@ def run_sitl_experiment(cfg: SitlExperimentConfig, out_dir: Path) -> dict[str, A
             make(c, None)
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"config": asdict(cfg), "runs": {}}
-    with SitlRig(params, cfg.instance, {"SIM_BUOYANCY": cfg.buoyancy_n, **cfg.sitl_params}, cfg.rate_hz,
-                 log_dir=out_dir) as rig:
+    link_options = mavlink_link_options(cfg.vehicle, params, cfg.wrench_mapping)
+    instance = cfg.instance if cfg.instance is not None else free_instance()
+    with SitlRig(params, instance, {"SIM_BUOYANCY": cfg.buoyancy_n, **cfg.sitl_params}, cfg.rate_hz,
+                 link_options=link_options, log_dir=out_dir) as rig:
         rig.wait_ready()
         assert rig.admin is not None
         sampler = Sampler(rig)
@@ -226,11 +231,11 @@ def format_table(results: dict[str, Any]) -> str:
     cfg = results["config"]
     lines = [f"ArduSub SITL, {cfg['vehicle']}, hold {cfg['target_depth_m']} m, SIM_BUOYANCY "
              f"{cfg['buoyancy_n']} -> {cfg['buoyancy_n'] + cfg['step_n']} N (true depth)",
-             f"{'controller':<10}{'err sd mm':>11}{'err max mm':>12}{'force sd N':>12}{'vs ALT_HOLD':>13}"
+             f"{'controller':<10}{'err sd mm':>11}{'max dev mm':>12}{'force sd N':>12}{'vs ALT_HOLD':>13}"
              f"{'hold err sd':>13}{'hold F sd':>11}"]
     for c, r in results["runs"].items():
         s, h = r.get("step", {}), r.get("hold", {})
-        lines.append(f"{c:<10}{1e3 * s.get('err_sd_m', math.nan):>11.1f}{1e3 * s.get('err_max_abs_m', math.nan):>12.1f}"
+        lines.append(f"{c:<10}{1e3 * s.get('err_sd_m', math.nan):>11.1f}{1e3 * s.get('err_max_dev_m', math.nan):>12.1f}"
                      f"{s.get('force_sd_n', math.nan):>12.2f}{r.get('err_sd_vs_althold', math.nan):>13.2f}"
                      f"{1e3 * h.get('err_sd_m', math.nan):>13.1f}{h.get('force_sd_n', math.nan):>11.2f}")
     return "\n".join(lines)
@@ -247,8 +252,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=d.step_n, help="SIM_BUOYANCY step, N (default +15)")
     p.add_argument("--settle", type=float, default=d.settle_s, help="s holding before the step (default 25)")
     p.add_argument("--window", type=float, default=d.window_s, help="s scored after the step (default 25)")
-    p.add_argument("--rate", type=float, default=d.rate_hz, help="control rate, Hz (default 50)")
-    p.add_argument("--instance", type=int, default=d.instance, help="SITL instance 0..9 (default 0)")
+    p.add_argument("--rate", type=float, default=d.rate_hz,
+                   help="control rate and telemetry rate asked of the firmware, Hz (default 100)")
+    p.add_argument("--instance", type=int, default=d.instance, help="SITL instance 0..9 (default: a free one)")
+    p.add_argument("--wrench-mapping", default=d.wrench_mapping, choices=("auto", "mixer", "force_map"),
+                   help="force -> MANUAL_CONTROL (default auto: force_map if the preset holds a measured heave map)")
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
@@ -271,6 +279,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                                    target_depth_m=args.target_depth, buoyancy_n=args.buoyancy, step_n=args.step,
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,
                                    instance=args.instance, gains=args.gains, fusion=fusion,
+                                   wrench_mapping=args.wrench_mapping,
                                    sitl_params={"JS_GAIN_DEFAULT": 1.0, **extra})
         results = run_sitl_experiment(cfg, Path(args.out))
     except (ConfigError, ValueError, RuntimeError, TimeoutError, FileNotFoundError) as err:

@@ -26,12 +26,14 @@ from typing import Any
 
 from drivers.mavlink_codec import PWM_NEUTRAL_US, thrust_from_pwm
 from drivers.mavlink_link import MavlinkLink
-from drivers.mavlink_sitl import GCS_SYSID, SitlAdmin, SitlProcess
+from drivers.mavlink_sitl import GCS_SYSID, SitlAdmin, SitlProcess, free_instance
 from groundstation.core.params import VehicleParams
 
 SIM_ESC_ZONE_US = 25
 """SIM_Submarine gives no thrust for 1475 <= pwm <= 1525 (``calculate_forces``)."""
 SAMPLE_PERIOD_S = 0.02
+TRUTH_RATE_HZ = 50.0
+"""SIM_STATE rate the admin connection asks for (SitlAdmin's default)."""
 SITL_HOME = (33.810313, -118.39386, 0.0)
 """run-sitl's --home. Not given to the EKF as its origin by default: with an origin the SITL's
 EKF starts using its simulated GPS and both our hold and ALT_HOLD got worse (measured)."""
@@ -65,7 +67,8 @@ class SitlRig:
 
     Args:
         params: the vehicle preset the link and the loop use.
-        instance: SITL instance (0..9; its TCP ports move with it).
+        instance: SITL instance (0..9; its TCP ports move with it; None: a free one). If its
+            ports turn out taken at start, the rig moves to another free instance.
         sitl_params: extra firmware parameters (MAV_GCS_SYSID 200 is always set).
         rate_hz: the control rate the link asks telemetry for.
         link_options: more ``MavlinkLink`` options.
@@ -75,14 +78,15 @@ class SitlRig:
         port: the link's UDP port (default: a free one).
     """
 
-    def __init__(self, params: VehicleParams, instance: int = 0, sitl_params: Mapping[str, float] | None = None,
+    def __init__(self, params: VehicleParams, instance: int | None = None, sitl_params: Mapping[str, float] | None = None,
                  rate_hz: float = 50.0, link_options: Mapping[str, Any] | None = None,
                  log_dir: Path | None = None, sitl_port: int | None = None, port: int | None = None) -> None:
         self.params = params
         self.port = port or free_udp_port()
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
-        self.sitl = SitlProcess(sitl_port or self.port, instance, firmware_params, log_path=log)
+        self.sitl = SitlProcess(sitl_port or self.port, free_instance() if instance is None else instance,
+                                firmware_params, log_path=log)
         options: dict[str, Any] = {"auto_disarm_after_s": None, **(link_options or {})}
         if log_dir is not None:
             options.setdefault("tlog_path", log_dir / "session.tlog")
@@ -90,11 +94,37 @@ class SitlRig:
         self.admin: SitlAdmin | None = None
         try:
             self.link = MavlinkLink(f"udpin:127.0.0.1:{self.port}", params=params, rate_hz=rate_hz, **options)
-            self.sitl.start()
-            self.admin = SitlAdmin(instance)
+            self._start_firmware()
+            self.admin = SitlAdmin(self.sitl.instance)
         except Exception:
             self.close()
             raise
+
+    def _start_firmware(self, attempts: int = 4, timeout_s: float = 30.0) -> None:
+        """Start the firmware and wait until it holds its instance's TCP port (its log says so).
+
+        Another run may take the instance between ``free_instance`` and the firmware's bind
+        (the admin connection would then reach that other SITL): then retry on another free one.
+        """
+        for _ in range(attempts):
+            offset = self.sitl.log_path.stat().st_size if self.sitl.log_path.exists() else 0
+            self.sitl.start()
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                text = self.sitl.log_path.read_text(errors="replace")[offset:] if self.sitl.log_path.exists() else ""
+                if "bind failed" in text:
+                    break
+                if f"SERIAL1 on TCP port {self.sitl.admin_port}" in text:
+                    return
+                if not self.sitl.running:
+                    raise RuntimeError(f"ArduSub SITL exited at start (log {self.sitl.log_path})")
+                time.sleep(0.05)
+            else:
+                raise TimeoutError(f"ArduSub SITL did not open its TCP port within {timeout_s:.0f} s "
+                                   f"(log {self.sitl.log_path})")
+            self.sitl.stop()
+            self.sitl.instance = free_instance(exclude=(self.sitl.instance,))
+        raise RuntimeError(f"ArduSub SITL: no free instance after {attempts} attempts (log {self.sitl.log_path})")
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         """Wait for the heartbeat, telemetry with the EKF's vertical speed, and the truth stream.
@@ -108,17 +138,26 @@ class SitlRig:
             ("vehicle heartbeat", lambda: self.link is not None and self.link.connected),
             ("telemetry", lambda: self.link is not None and self.link.latest() is not None),
             ("the EKF's vertical speed", lambda: self._has_vehicle_rate()),
+            ("the EKF's vertical velocity valid (EKF_STATUS_REPORT)", lambda: self._ekf_ready()),
             ("SIM_STATE truth", lambda: self.admin is not None and math.isfinite(self.admin.truth()[0])),
         ]
+        asked = time.monotonic()
         for what, check in checks:
             while not check():
                 if time.monotonic() > deadline:
                     raise TimeoutError(f"ArduSub SITL: no {what} within {timeout_s:.0f} s (log {self.sitl.log_path})")
+                if what == "SIM_STATE truth" and time.monotonic() - asked > 2.0:
+                    self.admin.request_interval("SIM_STATE", TRUTH_RATE_HZ)  # asked while it was booting: again
+                    asked = time.monotonic()
                 time.sleep(0.05)
 
     def _has_vehicle_rate(self) -> bool:
         t = self.link.latest() if self.link is not None else None
         return t is not None and math.isfinite(t.vehicle_depth_rate_m_s)
+
+    def _ekf_ready(self) -> bool:
+        # ~9 s after boot on the SITL: until then its vertical speed is the DCM's, then 0.1-0.4 m/s off
+        return self.link is not None and self.link.stats().detail.get("ekf_vz_valid") == 1.0
 
     def truth_depth(self, seq: int = -1) -> float:
         """The simulator's newest true depth, m (the loop's ``truth_depth`` callback)."""

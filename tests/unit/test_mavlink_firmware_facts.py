@@ -70,6 +70,21 @@ def test_vehicle_vertical_speed_sources_in_order_of_preference() -> None:
     assert a.on_local_position(1100, math.nan, 0, 0, 0, 10.1) == "local position non-finite"
 
 
+def test_the_vehicle_speed_is_withheld_while_its_ekf_says_vertical_velocity_is_not_valid() -> None:
+    a = TelemetryAssembler(surface_pressure_hpa=1013.0)
+    assert a.on_global_position(900, 0, 9.9) is None  # ArduSub's DCM after boot: 0 while the vehicle moves
+    t = a.on_depth(1000, _press(1.0), 10.0)
+    assert t.vehicle_depth_rate_m_s == 0.0  # no EKF_STATUS_REPORT yet (or never, older firmware): trusted
+    a.on_ekf_status(0x400)  # EKF3 not initialised
+    t = a.on_depth(1100, _press(1.01), 10.1)
+    assert math.isnan(t.vehicle_depth_rate_m_s) and math.isnan(t.vehicle_depth_rate_stamp_s)
+    a.on_ekf_status(0x000)  # EKF running, vertical velocity not yet converged (measured: ~5 s)
+    assert math.isnan(a.on_depth(1200, _press(1.02), 10.2).vehicle_depth_rate_m_s)
+    a.on_ekf_status(0xA7)  # attitude, velocities, vertical position: valid
+    assert a.on_global_position(1250, 10, 10.25) is None
+    assert a.on_depth(1300, _press(1.03), 10.3).vehicle_depth_rate_m_s == pytest.approx(0.10)
+
+
 def test_the_sitl_preset_matches_ardusubs_vectored_frame_and_holds_its_heave_map() -> None:
     assert np.allclose(mixer_from_allocation(SITL.allocation).factors, ardusub_frame("vectored").factors)
     setup = load_ardusub_setup("ardusub_sitl")
