@@ -51,6 +51,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")
     p.add_argument("--thrust-path", default="wrench", choices=("wrench", "pwm"),
                    help="MAVLink only: MANUAL_CONTROL wrench or per-thruster PWM pass-through")
+    p.add_argument("--wrench-mapping", default="auto", choices=("auto", "mixer", "force_map"),
+                   help="MAVLink wrench path only: force -> pilot input by the inverse mixer, or by the preset's "
+                        "calibrated force map (auto: force_map if the preset holds a measured [ardusub.heave_map])")
     p.add_argument("--signing-key", default=None,
                    help="MAVLink only: file holding the 32-byte signing key (or env RPD_MAVLINK_KEY)")
     p.add_argument("--tlog", default=None, help="MAVLink only: .tlog path (default beside the log)")

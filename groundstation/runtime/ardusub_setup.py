@@ -3,6 +3,7 @@
     [ardusub]
     frame = "vectored"                    # AP_Motors6DOF factor table (FRAME_CONFIG)
     motor_directions = [1, 1, 1, 1, 1, 1] # MOT_n_DIRECTION
+    wrench_mapping = "force_map"          # optional: the link's mapping (default "auto", below)
     [ardusub.heave_map]                   # written by `groundstation calibrate`
     throttle = [-0.5, ..., 0.5]           # MANUAL-mode throttle axis (RC3 norm_input), measured steps
     force_up_n = [...]                    # measured force up (N) at each, buoyancy removed
@@ -10,7 +11,16 @@
     zone = 0.0625                         # |axis| with no thrust (ESC / SITL dead zone)
     method = "..."                        # how it was obtained (firmware, date, command)
 
-``heave_axis_map`` turns it into the ``AxisForceMap`` the link's "force_map"
+``mavlink_link_options`` is what ``groundstation run``, the experiments and
+the calibration give the MAVLink link for a preset: ArduSub's mixer of the
+frame and the wrench mapping. ``"auto"`` (the default; ``--wrench-mapping``
+or the table's ``wrench_mapping`` override it) picks ``"force_map"`` when the
+preset holds a heave map measured on the vehicle (it carries the thrusters'
+zero zone, which the preset's thruster curve may not) and ``"mixer"``
+otherwise (the command-space inverse of the mixer, exact when the preset's
+thrusters are the vehicle's).
+
+``HeaveMap.axis_map`` turns it into the ``AxisForceMap`` the link's "force_map"
 wrench path inverts: F = k a|a| for |a| > zone, 0 inside (the measured
 points are kept in the preset for reference; the fitted curve is what is
 used, so the map is monotonic and covers the full axis). The vehicle loader
@@ -29,6 +39,7 @@ import numpy as np
 
 from groundstation.config.load import ConfigError, read_toml, vehicle_path
 from drivers.ardusub_mixing import AXES, AxisForceMap, Mixer, ardusub_frame, calibrate_axis_maps
+from drivers.mavlink_output import WRENCH_MAPPINGS
 from groundstation.core.params import VehicleParams
 
 
@@ -58,6 +69,14 @@ class ArdusubSetup:
     frame: str | None = None
     motor_directions: tuple[float, ...] | None = None
     heave_map: HeaveMap | None = None
+    wrench_mapping: str = "auto"
+
+    def mapping(self, choice: str = "auto") -> str:
+        """The wrench mapping to use: ``choice`` unless "auto", then the table's, then by the heave map."""
+        for c in (choice, self.wrench_mapping):
+            if c != "auto":
+                return c
+        return "force_map" if self.heave_map is not None else "mixer"
 
     def mixer(self) -> Mixer | None:
         """ArduSub's mixer of this frame, or None (derive it from the allocation)."""
@@ -73,6 +92,27 @@ class ArdusubSetup:
         model = calibrate_axis_maps(mixer or mixer_from_allocation(params.allocation), params.allocation,
                                     params.thruster)
         return tuple(self.heave_map.axis_map() if axis == "throttle" else m for axis, m in zip(AXES, model))
+
+
+def mavlink_link_options(vehicle: str | Path, params: VehicleParams, wrench_mapping: str = "auto") -> dict[str, Any]:
+    """``MavlinkLink`` options for a preset: ``mixer``, ``wrench_mapping`` and, for "force_map", ``axis_maps``.
+
+    Raises:
+        ConfigError: a malformed ``[ardusub]`` table.
+        ValueError: an unknown mapping.
+    """
+    if wrench_mapping not in ("auto", *WRENCH_MAPPINGS):
+        raise ValueError(f"wrench mapping {wrench_mapping!r}: choose auto, {', '.join(WRENCH_MAPPINGS)}")
+    setup = load_ardusub_setup(vehicle)
+    mapping = setup.mapping(wrench_mapping)
+    options: dict[str, Any] = {"wrench_mapping": mapping}
+    if setup.mixer() is not None:
+        options["mixer"] = setup.mixer()
+    if mapping == "force_map":
+        maps = setup.axis_maps(params)
+        if maps is not None:
+            options["axis_maps"] = maps
+    return options
 
 
 def _numbers(table: Mapping[str, Any], key: str, path: Path) -> tuple[float, ...]:
@@ -101,6 +141,9 @@ def load_ardusub_setup(vehicle: str | Path) -> ArdusubSetup:
             ardusub_frame(str(frame), directions)
     except ValueError as err:
         raise ConfigError(path, "ardusub.frame", str(err)) from None
+    mapping = table.get("wrench_mapping", "auto")
+    if mapping not in ("auto", *WRENCH_MAPPINGS):
+        raise ConfigError(path, "ardusub.wrench_mapping", f"must be auto, {', '.join(WRENCH_MAPPINGS)}; got {mapping!r}")
     heave = table.get("heave_map")
     hm = None
     if heave is not None:
@@ -112,4 +155,4 @@ def load_ardusub_setup(vehicle: str | Path) -> ArdusubSetup:
         hm = HeaveMap(float(k), float(zone), _numbers(heave, "throttle", path), _numbers(heave, "force_up_n", path),
                       str(heave.get("method", "")))
     return ArdusubSetup(str(frame) if frame else None,
-                        tuple(float(d) for d in directions) if directions else None, hm)
+                        tuple(float(d) for d in directions) if directions else None, hm, str(mapping))

@@ -44,10 +44,15 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
         return ZenohLink(args.id, session=session, reliable=args.lockstep)
     if args.link.startswith("mavlink:"):
         from drivers.mavlink_link import open_mavlink_link
+        from groundstation.runtime.ardusub_setup import mavlink_link_options
 
         tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
+        try:
+            options = mavlink_link_options(args.vehicle, params, getattr(args, "wrench_mapping", "auto"))
+        except (ConfigError, ValueError) as err:
+            raise LinkError(f"mavlink link: {err}") from None
         return open_mavlink_link(args.link[len("mavlink:"):], params=params, thrust_path=args.thrust_path,
-                                 signing_key_file=args.signing_key, tlog_path=tlog, rate_hz=args.rate)
+                                 signing_key_file=args.signing_key, tlog_path=tlog, rate_hz=args.rate, **options)
     raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")
 
 
