@@ -22,6 +22,7 @@ import pytest
 from groundstation.config.load import load_vehicle
 from drivers.mavlink_sitl import find_run_sitl, free_instance
 from groundstation.config.gains import controller_factory
+from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.tools.sitl_rig import SitlRig
@@ -31,7 +32,8 @@ require_sitl = pytest.mark.skipif(RUN_SITL is None, reason="ArduSub SITL not fou
                                                           "(or RPD_ARDUSUB_RUN_SITL) is absent")
 VEHICLE = "ardusub_sitl"
 PARAMS = load_vehicle(VEHICLE)
-RATE_HZ = 50.0
+RATE_HZ = 100.0
+"""The control rate, and the telemetry rate asked of the firmware (it delivers 100 Hz: measured)."""
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +41,15 @@ def make_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[...,
     """Factory of ready firmware rigs (closed at the end of the module)."""
     rigs: list[SitlRig] = []
 
-    def make(**kw: Any) -> SitlRig:
-        rig = SitlRig(PARAMS, free_instance(), rate_hz=RATE_HZ, log_dir=tmp_path_factory.mktemp("sitl"), **kw)
+    def make(link_options: dict[str, Any] | None = None, **kw: Any) -> SitlRig:
+        options = {**mavlink_link_options(VEHICLE, PARAMS), **(link_options or {})}  # as `groundstation run`
+        rig = SitlRig(PARAMS, free_instance(), rate_hz=RATE_HZ, log_dir=tmp_path_factory.mktemp("sitl"),
+                      link_options=options, **kw)
         rigs.append(rig)
         rig.wait_ready(90.0)
         link = rig.link
         assert link is not None  # and the streams it asked for flowing (the firmware pauses while it boots)
-        wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 25, 60.0, "50 Hz depth messages")
+        wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 60.0, "100 Hz depth messages")
         return rig
 
     yield make
@@ -53,10 +57,13 @@ def make_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[...,
         rig.close()
 
 
-def make_loop(rig: SitlRig, controller: str = "rpd", depth_m: float = 1.0) -> ControlLoop:
-    """A real-time control loop holding ``depth_m`` over the rig's link, with the preset's gains."""
+def make_loop(rig: SitlRig, controller: str = "rpd", depth_m: float = 1.0, axes: str = "z",
+              heading: str = "") -> ControlLoop:
+    """A real-time control loop holding ``depth_m`` over the rig's link, with the preset's gains
+    (``axes`` under closed-loop control; ``heading``: e.g. "+heading:5=90" turns)."""
     make, names = controller_factory(PARAMS, VEHICLE, None)
-    cfg = LoopConfig(rate_hz=RATE_HZ, controller=controller, controllers=names, trajectory=f"hold:{depth_m}:3600",
+    cfg = LoopConfig(rate_hz=RATE_HZ, controller=controller, controllers=names,
+                     trajectory=f"hold:{depth_m}:3600{heading}", axes=axes, turn_rate_deg_s=20.0,
                      vehicle_id="fw", vehicle_name=PARAMS.name, safety=SafetyConfig(stale_after_s=1.0))
     assert rig.link is not None
     return ControlLoop(rig.link, PARAMS, make, cfg, truth_depth=rig.truth_depth)

@@ -43,19 +43,21 @@ def test_submarine_heartbeat_boots_disarmed_in_manual_with_our_gcs_id(rig: SitlR
 def test_requested_message_rates_are_delivered_and_reported(rig: SitlRig) -> None:
     link = rig.link
     assert link is not None
-    wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 25, 20.0, "the asked-for depth rate")
+    wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 20.0, "the asked-for depth rate")
     before, t0 = link.stats().detail["depth_readings"], time.monotonic()
     time.sleep(3.0)
     d = link.stats().detail
     readings_hz = (d["depth_readings"] - before) / (time.monotonic() - t0)
     print({k: round(v, 1) for k, v in d.items() if k.startswith(("rate_hz:", "requested_hz:"))},
           f"depth readings {readings_hz:.1f} Hz")
-    assert d["requested_hz:SCALED_PRESSURE2"] == 50.0 and d["requested_hz:ATTITUDE"] == 50.0
-    assert d["rate_hz:SCALED_PRESSURE2"] > 25 and d["rate_hz:ATTITUDE"] > 25 and d["rate_hz:GLOBAL_POSITION_INT"] > 25
+    assert d["requested_hz:SCALED_PRESSURE2"] == 100.0 and d["requested_hz:ATTITUDE"] == 100.0
+    assert d["rate_hz:SCALED_PRESSURE2"] > 50 and d["rate_hz:ATTITUDE"] > 50 and d["rate_hz:VFR_HUD"] > 50
+    assert d["rate_hz:GLOBAL_POSITION_INT"] > 50 and d["rate_hz:EKF_STATUS_REPORT"] > 5
     assert 3.0 < readings_hz < 15.0  # ArduSub reads the sensor at 10 Hz, whatever rate it sends at
     assert d["rate_hz:LOCAL_POSITION_NED"] == 0.0  # no EKF origin (no GPS): not sent
     t = link.latest()
     assert t is not None and math.isfinite(t.vehicle_depth_rate_m_s) and d["nav_source:VFR_HUD"] == 1.0
+    assert d["ekf_vz_valid"] == 1.0  # the rig waited for the EKF's vertical velocity to converge
 
 
 def test_arm_disarm_and_mode_changes_are_acknowledged(rig: SitlRig) -> None:
@@ -141,6 +143,30 @@ def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig) -> None:
     dev = np.array(depths) - np.mean(depths[-20:])
     print(f"rpd through +15 N: largest deviation {1e3 * np.max(np.abs(dev)):.1f} mm")
     assert np.max(np.abs(dev)) < 0.08
+
+
+def test_z_yaw_holds_depth_and_turns_the_heading_in_manual(rig: SitlRig) -> None:
+    """MANUAL mode carries the loop's heading control: the yaw axis (r) of MANUAL_CONTROL, mixed by ArduSub."""
+    assert rig.admin is not None and rig.link is not None
+    wait_until(lambda: math.isfinite(rig.admin.truth_yaw_rad) and rig.link.latest() is not None, 10.0, "a heading")
+    yaw0 = math.degrees(rig.link.latest().yaw_rad)
+    target = (yaw0 + 60.0 + 180.0) % 360.0 - 180.0
+    loop = make_loop(rig, "rpd", depth_m=1.0, axes="z,yaw", heading=f"+heading:6={target:.1f}")
+    ok, reason = loop.arm_when_ready(15.0)
+    assert ok, reason
+    rows = []
+    while loop.t_s < 22.0:
+        loop.run(loop.t_s + 0.1)
+        rows.append((loop.t_s, rig.truth_depth(), rig.admin.truth_yaw_rad, loop.last.telemetry.yaw_rad))
+    assert loop.safety.state.value == "ARMED", loop.safety.reason
+    t, depth, yaw_true, yaw_vehicle = (np.array(c) for c in zip(*rows))
+    turned = t > 16.0  # the 60 deg turn (3 s at 20 deg/s) is over by 9 s; the last 6 s
+    yaw_err = np.degrees(np.angle(np.exp(1j * (yaw_vehicle[turned] - math.radians(target)))))
+    true_turn = np.degrees(np.angle(np.exp(1j * (yaw_true[turned] - yaw_true[0]))))
+    print(f"z,yaw: heading error {np.mean(yaw_err):+.1f} deg (sd {np.std(yaw_err):.1f}), true turn "
+          f"{np.mean(true_turn):.1f} deg, true-depth sd {1e3 * np.std(depth[turned]):.1f} mm")
+    assert np.max(np.abs(yaw_err)) < 5.0 and abs(np.mean(true_turn) - 60.0) < 8.0  # turned and holds it
+    assert np.std(depth[turned]) < 0.03  # and the depth through it
 
 
 def test_the_tlog_holds_both_directions(rig: SitlRig) -> None:
