@@ -143,7 +143,8 @@ def load_ardusub_setup(vehicle: str | Path) -> ArdusubSetup:
         raise ConfigError(path, "ardusub.frame", str(err)) from None
     mapping = table.get("wrench_mapping", "auto")
     if mapping not in ("auto", *WRENCH_MAPPINGS):
-        raise ConfigError(path, "ardusub.wrench_mapping", f"must be auto, {', '.join(WRENCH_MAPPINGS)}; got {mapping!r}")
+        raise ConfigError(path, "ardusub.wrench_mapping",
+                          f"must be auto, {', '.join(WRENCH_MAPPINGS)}; got {mapping!r}")
     heave = table.get("heave_map")
     hm = None
     if heave is not None:

@@ -76,7 +76,8 @@ def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConf
     return LoopConfig(rate_hz=cfg.rate_hz, controller=controller, controllers=("pd", "rpd", "pid"),
                       trajectory=f"hold:{cfg.target_depth_m}:{10 * (cfg.settle_s + cfg.window_s)}",
                       vehicle_id="sitl", vehicle_name=name, fusion=FusionParams(**cfg.fusion),
-                      safety=SafetyConfig(stale_after_s=1.0))  # generous: SITL pauses on a busy machine
+                      # generous: the SITL pauses on a busy machine (1 s seen at load average 25)
+                      safety=SafetyConfig(stale_after_s=2.0))
 
 
 def _step_later(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, delay_s: float) -> threading.Thread:

@@ -64,7 +64,8 @@ def make_loop(rig: SitlRig, controller: str = "rpd", depth_m: float = 1.0, axes:
     make, names = controller_factory(PARAMS, VEHICLE, None)
     cfg = LoopConfig(rate_hz=RATE_HZ, controller=controller, controllers=names,
                      trajectory=f"hold:{depth_m}:3600{heading}", axes=axes, turn_rate_deg_s=20.0,
-                     vehicle_id="fw", vehicle_name=PARAMS.name, safety=SafetyConfig(stale_after_s=1.0))
+                     vehicle_id="fw", vehicle_name=PARAMS.name,
+                     safety=SafetyConfig(stale_after_s=2.0))  # generous: the SITL pauses under load
     assert rig.link is not None
     return ControlLoop(rig.link, PARAMS, make, cfg, truth_depth=rig.truth_depth)
 

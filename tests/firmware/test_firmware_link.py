@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from drivers.ardusub_mixing import mix
-from drivers.mavlink_conn import A, mavutil
+from drivers.mavlink_conn import mavutil
 from groundstation.core.types import ThrusterCommand
 from groundstation.tools.sitl_rig import COLUMNS, Sampler, SitlRig
-from tests.firmware.conftest import PARAMS, make_loop, require_sitl, wait_until
+from tests.firmware.conftest import make_loop, require_sitl, wait_until
 
 pytestmark = [require_sitl, pytest.mark.slow]
 
