@@ -262,7 +262,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
-                   help="depth-fusion parameter (groundstation/core/depth_fusion.py FusionParams), e.g. mode=depth_only")
+                   help="depth-fusion parameter (groundstation/control/depth_fusion.py FusionParams), e.g. mode=depth_only")
     p.add_argument("--out", default="out/sitl-experiment")
 
 

@@ -11,7 +11,8 @@ import pytest
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import ardusub_frame, mixer_from_allocation
-from groundstation.runtime.ardusub_setup import load_ardusub_setup
+from groundstation.runtime.ardusub_setup import load_ardusub_setup, mavlink_link_options
+from drivers.mavlink_link import MavlinkLink
 from drivers.mavlink_streams import RateMeter, pilot_gains_from_params, stream_requests
 from drivers.mavlink_telemetry import TelemetryAssembler
 from groundstation.tools.calibrate import fit_quadratic, fit_steps, heave_map_toml
@@ -105,6 +106,30 @@ def test_a_malformed_heave_map_names_file_and_key(tmp_path) -> None:  # type: ig
     path.write_text(text)
     with pytest.raises(ConfigError, match=r"ardusub\.heave_map\.quadratic_n"):
         load_ardusub_setup(str(path))
+
+
+def test_the_run_picks_the_wrench_mapping_from_the_preset(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    sitl = mavlink_link_options("ardusub_sitl", SITL)  # a measured heave map: force_map, with the frame's mixer
+    assert sitl["wrench_mapping"] == "force_map" and len(sitl["axis_maps"]) == 6 and "mixer" in sitl
+    link = MavlinkLink("udpin:127.0.0.1:0", params=SITL, **sitl)
+    try:  # 10 N up through the calibrated map: the throttle axis the measured curve needs, and upwards
+        k = load_ardusub_setup("ardusub_sitl").heave_map.quadratic_n
+        assert link.encoder.maps[3].input_from_force(10.0) == pytest.approx(math.sqrt(10.0 / k), rel=1e-2)
+        assert link.encoder.encode_wrench([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]).z > 600
+    finally:
+        link.close()
+    assert mavlink_link_options("ardusub_sitl", SITL, "mixer")["wrench_mapping"] == "mixer"
+    bluerov2 = load_vehicle("bluerov2")
+    assert mavlink_link_options("bluerov2", bluerov2) == {"wrench_mapping": "mixer"}  # nothing measured: mixer
+    with pytest.raises(ValueError, match="wrench mapping"):
+        mavlink_link_options("bluerov2", bluerov2, "guess")
+    text = open("config/vehicles/ardusub_sitl.toml").read().replace('frame = "vectored"',
+                                                                     'frame = "vectored"\nwrench_mapping = "mixer"')
+    (tmp_path / "mixer.toml").write_text(text)
+    assert mavlink_link_options(str(tmp_path / "mixer.toml"), SITL)["wrench_mapping"] == "mixer"  # the table's
+    (tmp_path / "bad.toml").write_text(text.replace('wrench_mapping = "mixer"', 'wrench_mapping = "best"'))
+    with pytest.raises(ConfigError, match=r"ardusub\.wrench_mapping"):
+        mavlink_link_options(str(tmp_path / "bad.toml"), SITL)
 
 
 def test_servo_heave_force_uses_the_zone_and_the_curve() -> None:
