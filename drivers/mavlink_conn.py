@@ -92,6 +92,9 @@ class MavConnection:
             raise LinkError(f"mavlink URL {url!r}: {err}") from None
         self._lock = threading.Lock()
         self.partial_frames_dropped = 0
+        self.peer_closed = False
+        if isinstance(self._conn, mavutil.mavtcp):  # pymavlink prints on every read after a TCP close
+            self._conn.handle_eof = self._conn.handle_disconnect = self._on_peer_closed
         self.tlog: TlogWriter | None = None
         try:
             if signing_key is not None:
@@ -122,8 +125,17 @@ class MavConnection:
         except (OSError, AttributeError, TypeError):
             return None
 
+    def _on_peer_closed(self) -> None:
+        self.peer_closed = True
+
     def recv(self) -> Any:
-        """The next parsed message (BAD_DATA included) or None when nothing is waiting."""
+        """The next parsed message (BAD_DATA included) or None when nothing is waiting.
+
+        Raises:
+            ConnectionError: the TCP peer closed the connection (the socket stays at EOF).
+        """
+        if self.peer_closed:
+            raise ConnectionError("the TCP peer closed the connection")
         with self._lock:
             self._drop_partial_frame()
             msg = self._conn.recv_msg()

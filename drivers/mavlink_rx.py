@@ -79,6 +79,7 @@ class ReceiveLoop:
                 msg = self._conn.recv()
             except (OSError, ValueError) as err:  # socket trouble or a parser corner case
                 self._on_error(f"recv_error:{type(err).__name__}")
+                self._stop.wait(WAIT_S)  # a socket stuck at EOF stays readable: do not spin on it
                 return
             if msg is None:
                 return
