@@ -3,8 +3,8 @@
 - ``stream_requests``: the MAV_CMD_SET_MESSAGE_INTERVAL requests of the link
   (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED, VFR_HUD and
   GLOBAL_POSITION_INT at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW and
-  EKF_STATUS_REPORT at 10 Hz; SYS_STATUS at 1 Hz). ArduSub sends at most about 50 Hz whatever is
-  asked; a lockstep simulator sends one depth message per control period.
+  EKF_STATUS_REPORT at 10 Hz; SYS_STATUS at 1 Hz); a lockstep simulator
+  sends one depth message per control period.
 - ``RateMeter``: the rate each requested message actually arrives at,
   reported next to the requested one (``LinkStats.detail``).
 - ``VehicleParams``-side facts read with PARAM_REQUEST_READ
@@ -12,10 +12,12 @@
   gain exactly as ``Sub::init_joystick`` derives it from JS_GAIN_DEFAULT,
   JS_GAIN_MIN, JS_GAIN_MAX and JS_THR_GAIN.
 
-Measured on ArduSub 4.7 SITL: it sends SCALED_PRESSURE2 at the requested
-rate (50 Hz asked, 49.7 Hz came) but reads the sensor at 10 Hz, so the value
-changes about 10 times a second; LOCAL_POSITION_NED comes only once the EKF
-has an origin (``SET_GPS_GLOBAL_ORIGIN``), GLOBAL_POSITION_INT always.
+Measured on ArduSub 4.7 SITL: it sends each message at the requested rate up
+to about 100 Hz (eight asked at 100 Hz: 99.9 Hz each; fifteen asked at 200 Hz:
+~118 Hz each, its send budget; 400 Hz is refused with MAV_RESULT_DENIED). It
+reads the pressure sensor at 10 Hz, so SCALED_PRESSURE2's value changes about
+10 times a second whatever the rate; LOCAL_POSITION_NED comes only once the
+EKF has an origin (``SET_GPS_GLOBAL_ORIGIN``), GLOBAL_POSITION_INT always.
 """
 
 from __future__ import annotations
