@@ -11,7 +11,8 @@ import pytest
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers import mavlink_codec as codec
 from drivers.ardusub_mixing import ardusub_frame, mixer_from_allocation
-from groundstation.runtime.ardusub_setup import load_ardusub_setup
+from groundstation.runtime.ardusub_setup import load_ardusub_setup, mavlink_link_options
+from drivers.mavlink_link import MavlinkLink
 from drivers.mavlink_streams import RateMeter, pilot_gains_from_params, stream_requests
 from drivers.mavlink_telemetry import TelemetryAssembler
 from groundstation.tools.calibrate import fit_quadratic, fit_steps, heave_map_toml
@@ -70,6 +71,21 @@ def test_vehicle_vertical_speed_sources_in_order_of_preference() -> None:
     assert a.on_local_position(1100, math.nan, 0, 0, 0, 10.1) == "local position non-finite"
 
 
+def test_the_vehicle_speed_is_withheld_while_its_ekf_says_vertical_velocity_is_not_valid() -> None:
+    a = TelemetryAssembler(surface_pressure_hpa=1013.0)
+    assert a.on_global_position(900, 0, 9.9) is None  # ArduSub's DCM after boot: 0 while the vehicle moves
+    t = a.on_depth(1000, _press(1.0), 10.0)
+    assert t.vehicle_depth_rate_m_s == 0.0  # no EKF_STATUS_REPORT yet (or never, older firmware): trusted
+    a.on_ekf_status(0x400)  # EKF3 not initialised
+    t = a.on_depth(1100, _press(1.01), 10.1)
+    assert math.isnan(t.vehicle_depth_rate_m_s) and math.isnan(t.vehicle_depth_rate_stamp_s)
+    a.on_ekf_status(0x000)  # EKF running, vertical velocity not yet converged (measured: ~5 s)
+    assert math.isnan(a.on_depth(1200, _press(1.02), 10.2).vehicle_depth_rate_m_s)
+    a.on_ekf_status(0xA7)  # attitude, velocities, vertical position: valid
+    assert a.on_global_position(1250, 10, 10.25) is None
+    assert a.on_depth(1300, _press(1.03), 10.3).vehicle_depth_rate_m_s == pytest.approx(0.10)
+
+
 def test_the_sitl_preset_matches_ardusubs_vectored_frame_and_holds_its_heave_map() -> None:
     assert np.allclose(mixer_from_allocation(SITL.allocation).factors, ardusub_frame("vectored").factors)
     setup = load_ardusub_setup("ardusub_sitl")
@@ -90,6 +106,30 @@ def test_a_malformed_heave_map_names_file_and_key(tmp_path) -> None:  # type: ig
     path.write_text(text)
     with pytest.raises(ConfigError, match=r"ardusub\.heave_map\.quadratic_n"):
         load_ardusub_setup(str(path))
+
+
+def test_the_run_picks_the_wrench_mapping_from_the_preset(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    sitl = mavlink_link_options("ardusub_sitl", SITL)  # a measured heave map: force_map, with the frame's mixer
+    assert sitl["wrench_mapping"] == "force_map" and len(sitl["axis_maps"]) == 6 and "mixer" in sitl
+    link = MavlinkLink("udpin:127.0.0.1:0", params=SITL, **sitl)
+    try:  # 10 N up through the calibrated map: the throttle axis the measured curve needs, and upwards
+        k = load_ardusub_setup("ardusub_sitl").heave_map.quadratic_n
+        assert link.encoder.maps[3].input_from_force(10.0) == pytest.approx(math.sqrt(10.0 / k), rel=1e-2)
+        assert link.encoder.encode_wrench([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]).z > 600
+    finally:
+        link.close()
+    assert mavlink_link_options("ardusub_sitl", SITL, "mixer")["wrench_mapping"] == "mixer"
+    bluerov2 = load_vehicle("bluerov2")
+    assert mavlink_link_options("bluerov2", bluerov2) == {"wrench_mapping": "mixer"}  # nothing measured: mixer
+    with pytest.raises(ValueError, match="wrench mapping"):
+        mavlink_link_options("bluerov2", bluerov2, "guess")
+    text = open("config/vehicles/ardusub_sitl.toml").read().replace('frame = "vectored"',
+                                                                     'frame = "vectored"\nwrench_mapping = "mixer"')
+    (tmp_path / "mixer.toml").write_text(text)
+    assert mavlink_link_options(str(tmp_path / "mixer.toml"), SITL)["wrench_mapping"] == "mixer"  # the table's
+    (tmp_path / "bad.toml").write_text(text.replace('wrench_mapping = "mixer"', 'wrench_mapping = "best"'))
+    with pytest.raises(ConfigError, match=r"ardusub\.wrench_mapping"):
+        mavlink_link_options(str(tmp_path / "bad.toml"), SITL)
 
 
 def test_servo_heave_force_uses_the_zone_and_the_curve() -> None:
