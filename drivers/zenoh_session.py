@@ -3,6 +3,12 @@
 Peer mode, multicast and gossip scouting off, explicit endpoints
 (ecosystem notes §2): the same code runs on one machine or several, peer to
 peer or through a router, with no change but the endpoints.
+
+Across machines, ``config_file`` names a zenoh JSON5 configuration holding the
+security settings (TLS / mTLS certificates, user-password authentication, access
+control): ``groundstation security-init`` writes one per identity
+(``groundstation.launch.security``); the mode, scouting and endpoints set here
+go on top of it.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ def session_config(
     connect: Sequence[str] = (),
     mode: str | None = None,
     lease_ms: int | None = None,
+    config_file: str | None = None,
 ) -> zenoh.Config:
     """A zenoh config with scouting off and the given endpoints.
 
@@ -35,6 +42,10 @@ def session_config(
             and a client connected straight to a listening peer works too.
         lease_ms: transport lease; set it on the side others watch (the vehicle, the loop) so a
             frozen process is noticed in about this time (default zenoh lease is 10 s).
+        config_file: a zenoh JSON5 file with the security settings (module docstring), or None.
+
+    Raises:
+        ValueError: the config file cannot be read or zenoh refuses it (the message names it).
     """
     if mode is None:
         mode = "peer" if listen else "client"
@@ -44,9 +55,19 @@ def session_config(
         "listen": {"endpoints": list(listen)},
         "connect": {"endpoints": list(connect)},
     }
-    if lease_ms is not None:
-        conf["transport"] = {"link": {"tx": {"lease": int(lease_ms)}}}
-    return zenoh.Config.from_json5(json.dumps(conf))
+    if config_file is None:
+        if lease_ms is not None:
+            conf["transport"] = {"link": {"tx": {"lease": int(lease_ms)}}}
+        return zenoh.Config.from_json5(json.dumps(conf))
+    try:
+        config = zenoh.Config.from_file(config_file)
+        for key, value in conf.items():
+            config.insert_json5(key, json.dumps(value))
+        if lease_ms is not None:
+            config.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
+    except (zenoh.ZError, OSError) as err:
+        raise ValueError(f"zenoh config {config_file}: {err}") from None
+    return config
 
 
 def open_session(
@@ -54,6 +75,7 @@ def open_session(
     connect: Sequence[str] = (),
     mode: str | None = None,
     lease_ms: int | None = None,
+    config_file: str | None = None,
 ) -> zenoh.Session:
     """Open a session with ``session_config``; the caller must ``close()`` it."""
-    return zenoh.open(session_config(listen, connect, mode, lease_ms))
+    return zenoh.open(session_config(listen, connect, mode, lease_ms, config_file))

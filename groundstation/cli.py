@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
+from groundstation.cli_checks import OneLineParser, check
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -46,6 +47,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")
     p.add_argument("--stale-after", type=float, default=None, metavar="S",
                    help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s))")
+    p.add_argument("--grace", type=float, default=0.5, metavar="S",
+                   help="a telemetry loss shorter than S s resumes by itself, holding the pose found; "
+                        "longer latches FAILSAFE until re-arm (0: every loss latches; default 0.5)")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")
@@ -54,6 +58,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", default=None,
                    help="MAVLink only: file holding the 32-byte signing key (or env RPD_MAVLINK_KEY)")
     p.add_argument("--tlog", default=None, help="MAVLink only: .tlog path (default beside the log)")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="zenoh security settings (TLS/mTLS, user-password, ACL) from groundstation security-init")
 
 
 def _add_identify(sub: argparse._SubParsersAction) -> None:
@@ -76,6 +82,21 @@ def _add_tui(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--id", default="rov1")
     p.add_argument("--connect", action="append", default=None,
                    help=f"zenoh endpoint of the control loop (default {DEFAULT_LOOP_ENDPOINT})")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="zenoh security settings (TLS/mTLS, user-password) from groundstation security-init")
+    p.add_argument("--name", default=None, help="operator name shown to the others (default user@host)")
+
+
+def _add_security(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("security-init", help="a CA, certificates, passwords and zenoh configs (mTLS + ACL)")
+    p.add_argument("dir", metavar="DIR", help="where to write them (created)")
+    p.add_argument("--operator", action="append", default=None, metavar="NAME",
+                   help="an identity that may command the loop (repeatable; default operator)")
+    p.add_argument("--watcher", action="append", default=None, metavar="NAME",
+                   help="an identity that may only watch (repeatable)")
+    p.add_argument("--host", action="append", default=None, metavar="HOST",
+                   help="DNS name or IP the certificates are valid for (repeatable; default localhost, 127.0.0.1)")
+    p.add_argument("--days", type=int, default=365, help="validity, days (default 365)")
 
 
 def _experiment_options(p: argparse.ArgumentParser, vehicles: str, cases: str, controllers: str,
@@ -186,7 +207,7 @@ def _add_firmware(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used by the docs and tests)."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="groundstation",
         description="RPD ground station. With no subcommand: simulated vehicle + control loop + TUI.")
     parser.add_argument("--vehicle", default="leonard", help="embedded default: vehicle preset")
@@ -195,14 +216,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
     for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
-                _add_report, _add_bench, _add_identify, _add_firmware):
+                _add_report, _add_bench, _add_identify, _add_firmware, _add_security):
         add(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``groundstation`` console script."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    check(parser, args)  # every option up front: one line naming it, exit 2
     if args.command is None:
         from groundstation.launch.embedded import run_embedded
 
@@ -216,7 +239,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "tui":
         from groundstation.tui.app import run_tui
 
-        return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT])
+        return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT], zenoh_config=args.zenoh_config,
+                       name=args.name)
+    if args.command == "security-init":
+        from groundstation.launch.security import run_from_args as run_security
+
+        return run_security(args)
     if args.command == "experiment":
         from groundstation.tools.experiment import run_from_args as run_experiment
 

@@ -1,10 +1,24 @@
 """The operator's commands to the control loop: one handler per command of ``wire.LOOP_COMMANDS``.
 
+Protocol (zenoh request/reply on ``auv/<id>/loop/command``; any client speaks it, the
+TUI's ``LoopClient`` is one): the request payload is JSON
+``{"v": 1, "cmd": CMD, "args": {...}, "client": ID, "name": NAME}`` (``drivers.wire``;
+the arguments of each CMD are listed at ``wire.LOOP_COMMANDS``). ``client`` is a random
+secret per client, ``name`` the operator shown to others (``user@host``); both are
+optional, a request without them counts as the anonymous client "". Exactly one reply,
+``{"v": 1, "ok": bool, "reason": str}``, answers every request, malformed ones too
+(``ok`` false, with the reason). One client at a time is in control
+(``runtime.control_lease``): ``take_control`` (``{"force": true}`` to take over),
+``release_control``; ``status`` and ``estop`` are obeyed from anyone. The status on
+``auv/<id>/loop/status`` says who is in control (``control``).
+
 Each handler checks its arguments, changes the loop's modes through the loop's
 own operations (``Operable``) and returns ``(accepted, reason)``, which the
 operator port sends back as the reply. A handler that raises ValueError,
 KeyError or TypeError on bad arguments is answered "bad request: ...".
-Handlers run on the loop's thread, between ticks, so they never race a tick.
+Handlers run on the loop's thread, between ticks, so they never race a tick; they
+must be cheap (bounded work): what is slow, reading and parsing a trajectory file,
+runs on ``loading.TrajectoryLoader``'s thread and is swapped in by ``use_reference``.
 """
 
 from __future__ import annotations
@@ -16,11 +30,11 @@ from typing import Any, Protocol
 
 from groundstation.control import pilot
 from groundstation.control.pose_estimator import PoseEstimator
-from groundstation.control.pose_reference import parse_pose_trajectory
-from groundstation.control.reference import TrajectoryError
 from groundstation.control.reference_player import ReferencePlayer
 from groundstation.core.frames import ssa
 from groundstation.core.types import AXES, AxisSet, Telemetry, parse_axes
+from groundstation.runtime.control_lease import Client, ControlLease
+from groundstation.runtime.loading import LoadedTrajectory, TrajectoryLoader
 from groundstation.runtime.safety import SafetyMonitor, SafetyState, Transition
 
 MAX_NUDGE_M = 1.0
@@ -35,6 +49,8 @@ class Operable(Protocol):
 
     safety: SafetyMonitor
     reference: ReferencePlayer
+    loader: TrajectoryLoader
+    lease: ControlLease
     estimator: PoseEstimator
     controller_name: str
     axes: AxisSet
@@ -68,14 +84,25 @@ Result = tuple[bool, str]
 Handler = Callable[[Operable, dict[str, Any], float], Result]
 
 
-def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float) -> Result:
-    """Apply one operator request; returns (accepted, reason)."""
+def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float, client: Client | None = None) -> Result:
+    """Apply one operator request from ``client`` (None: inside this process, no lease applies);
+    returns (accepted, reason). A watcher's command is refused with the holder's name."""
+    if cmd in ("take_control", "release_control"):
+        if client is None:
+            return False, f"{cmd} needs a client id (LoopClient sends one)"
+        if cmd == "release_control":
+            return loop.lease.release(client, now_s)
+        return loop.lease.take(client, args.get("force") is True, now_s)
     handler = HANDLERS.get(cmd)
     if handler is None:
         return False, f"unknown command {cmd!r}"
+    if client is not None:
+        refusal = loop.lease.check(client, cmd, now_s)
+        if refusal is not None:
+            return False, refusal
     try:
         return handler(loop, args, now_s)
-    except (ValueError, KeyError, TypeError) as err:
+    except (ValueError, KeyError, TypeError, OverflowError) as err:
         return False, f"bad request: {err}"
 
 
@@ -119,13 +146,26 @@ def set_gains(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
 
 
 def set_reference(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
+    """Load a trajectory: parsed off the loop thread (``loading.TrajectoryLoader``), swapped in
+    by ``use_reference`` at a later tick. A request through the operator port is answered
+    then; a direct call is answered now ("loading") and its outcome goes to the tick's events."""
     spec = str(args["trajectory"])
-    try:
-        trajectory = parse_pose_trajectory(spec, math.radians(loop.cfg.turn_rate_deg_s))
-    except (TrajectoryError, OSError) as err:
-        return False, str(err)
-    loop.reference.load(spec, trajectory)
-    return True, f"trajectory {spec} loaded (start it to run)"
+    loop.loader.submit(None, spec)
+    return True, f"loading trajectory {spec}"
+
+
+def use_reference(loop: Operable, done: LoadedTrajectory) -> Result:
+    """Swap in a trajectory the loader finished (on the loop thread; cheap).
+
+    Loading never moves the set-point: a running trajectory stops first and its pose is
+    held, a hold keeps its pose; ``start_trajectory`` plays the new one.
+    """
+    if done.trajectory is None:
+        return False, done.error
+    if loop.reference.running:
+        loop.reference.stop()
+    loop.reference.load(done.spec, done.trajectory)
+    return True, f"trajectory {done.spec} loaded (start it to run); holding {loop.reference.set_point_m:.3f} m"
 
 
 def start_trajectory(loop: Operable, args: dict[str, Any], now_s: float) -> Result:

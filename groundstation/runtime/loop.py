@@ -37,6 +37,8 @@ from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import AXES, AxisSet, Telemetry, ThrusterCommand, parse_axes
 from groundstation.runtime import commands
+from groundstation.runtime.control_lease import Client, ControlLease
+from groundstation.runtime.loading import TrajectoryLoader
 from groundstation.runtime.safety import SafetyConfig, SafetyMonitor, SafetyState, Transition, telemetry_problem
 from groundstation.runtime.status import LoopView, build_status
 from groundstation.runtime.tick import TickRecord, TickSink, before_first_tick
@@ -156,6 +158,8 @@ class ControlLoop(Running):
         self.reference = ReferencePlayer(cfg.trajectory, parse_pose_trajectory(
             cfg.trajectory, math.radians(cfg.turn_rate_deg_s)))
         self.pilot = PilotHold(cfg.pilot.timeout_s)
+        self.loader = TrajectoryLoader(cfg.turn_rate_deg_s)
+        self.lease = ControlLease()
         self.authority = {a: min(allocation.thrust_capacity(params, AXES.index(a))) for a in ("x", "y", "yaw")}
         self.stats = LatenessStats()
         self.tick_count = 0
@@ -198,7 +202,7 @@ class ControlLoop(Running):
         if problem is None and telemetry is not None:
             self.estimator.update(telemetry)
             problem = self.axes_problem(self.axes)
-        self.note(self.safety.update(problem))
+        self.note(self.safety.update(problem, now_s))
         estimate = self.estimator.measurement()
         out, force_n, wrench, piloted = self._control(estimate, now_s)
         alloc, delivered_n = self._allocate(force_n, wrench, estimate)
@@ -294,15 +298,26 @@ class ControlLoop(Running):
 
     # ---- modes the operator commands change (handlers: runtime.commands) -----------
     def note(self, tr: Transition | None) -> None:
-        """Record a safety transition; entering FAILSAFE stops the trajectory and raises the alarm."""
+        """Record a safety transition and act on it (policy: ``runtime.safety``).
+
+        Entering FAILSAFE stops the trajectory (it holds where it stopped) and raises the
+        alarm; a graced loss that ends (FAILSAFE -> ARMED without an operator) re-engages
+        the controller afresh, holding the pose it finds, and says so in the alarm; a
+        FAILSAFE that latches says that.
+        """
         if tr is None:
             return
         self._events.append(f"{tr.old.value}->{tr.new.value}: {tr.reason}")
         if tr.new == SafetyState.FAILSAFE:
-            self.failsafe_count += 1
+            if tr.old != SafetyState.FAILSAFE:
+                self.failsafe_count += 1
             if self.reference.running:  # the reference freezes: say so, and hold where it stopped
                 self.reference.stop()
             self.raise_alarm(f"FAILSAFE: {tr.reason}")
+        elif tr.old == SafetyState.FAILSAFE and tr.new == SafetyState.ARMED and tr.reason != "operator armed":
+            self.engage(bumpless=False)
+            z = self.estimator.measurement().eta[2]
+            self.raise_alarm(f"{tr.reason}, holding {z:.3f} m")
 
     def raise_alarm(self, text: str) -> None:
         """Show ``text`` in the operator's alarm banner until acknowledged."""
@@ -366,16 +381,33 @@ class ControlLoop(Running):
         self.pilot.set(sticks, now_s, timeout_s)
 
     def _drain_operator(self, now_s: float) -> None:
+        """Answer the operator's requests (bounded work); trajectory loads go to the loader and
+        are answered when it has finished, at a later tick."""
+        for done in self.loader.ready():
+            ok, reason = commands.use_reference(self, done)
+            self._events.append(f"operator set_reference: {'ok' if ok else 'refused'} {reason}")
+            if done.request is not None:
+                done.request.respond(ok, reason)
         if self.operator is None:
             return
         for req in self.operator.poll():
-            ok, reason = self.handle(req.cmd, req.args, now_s)
+            client = getattr(req, "client", None)
+            if req.cmd == "set_reference" and isinstance(req.args.get("trajectory"), str):
+                refusal = self.lease.check(client, req.cmd, now_s) if client is not None else None
+                if refusal is None:
+                    self.loader.submit(req, req.args["trajectory"])
+                    continue
+                req.respond(False, refusal)
+                continue
+            ok, reason = self.handle(req.cmd, req.args, now_s, client)
             self._events.append(f"operator {req.cmd}: {'ok' if ok else 'refused'} {reason}")
             req.respond(ok, reason)
 
-    def handle(self, cmd: str, args: dict[str, Any], now_s: float) -> tuple[bool, str]:
-        """Apply one operator request (``runtime.commands``); returns (accepted, reason)."""
-        return commands.handle(self, cmd, args, now_s)
+    def handle(self, cmd: str, args: dict[str, Any], now_s: float,
+               client: Client | None = None) -> tuple[bool, str]:
+        """Apply one operator request (``runtime.commands``) from ``client`` (None: this process);
+        returns (accepted, reason)."""
+        return commands.handle(self, cmd, args, now_s, client)
 
     # ---- status -------------------------------------------------------------------
     def _publish_status(self) -> None:
@@ -400,7 +432,11 @@ class ControlLoop(Running):
             p99_late_us=s.percentile(99), max_late_us=s.max_late_us, alarm=self.alarm,
             log_path=log_path(self.recorder),
             heave_mass_kg=self.heave_mass_kg, has_position=self.estimator.has_position,
-            axis_sets=AXIS_SET_NAMES)
+            axis_sets=AXIS_SET_NAMES, control=self.lease.view(self.clock()),
+            safety={"latched": self.safety.latched, "grace_s": self.cfg.safety.grace_s,
+                    "failsafes": self.failsafe_count, "dropouts": self.safety.dropouts,
+                    "latches": self.safety.latches},
+            operator={"rejected": getattr(self.operator, "rejected", 0)})
 
 def _body_of(wrench_eta: tuple[float, ...], meas: PoseMeasurement) -> tuple[float, ...]:
     """tau = J^T tau_eta at the measured attitude (heave alone: F_z R^T e_z)."""

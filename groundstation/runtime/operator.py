@@ -17,6 +17,7 @@ from typing import Any
 import zenoh
 
 from drivers import wire
+from groundstation.runtime.control_lease import Client, tag_of
 
 
 @dataclass
@@ -25,6 +26,7 @@ class ZenohRequest:
 
     cmd: str
     args: dict[str, Any]
+    client: Client | None = None
     done: threading.Event = field(default_factory=threading.Event)
     ok: bool = False
     reason: str = "no answer from the loop"
@@ -35,11 +37,21 @@ class ZenohRequest:
         self.done.set()
 
 
+def _client_of(obj: dict[str, Any]) -> Client:
+    """Who sent a request (``runtime.control_lease``): its ``client`` id and ``name`` (anonymous: "")."""
+    cid, name = obj.get("client", ""), obj.get("name", "")
+    if not isinstance(cid, str) or not isinstance(name, str) or len(cid) > 128 or len(name) > 128:
+        raise wire.WireError("client and name must be strings of at most 128 characters")
+    return Client(cid, name or (f"client {tag_of(cid)}" if cid else "anonymous"))
+
+
 class ZenohOperatorPort:
     """``OperatorPort`` on a zenoh session (the session is the caller's to close)."""
 
-    def __init__(self, session: zenoh.Session, vehicle_id: str, reply_timeout_s: float = 2.0) -> None:
+    def __init__(self, session: zenoh.Session, vehicle_id: str, reply_timeout_s: float = 2.0,
+                 load_timeout_s: float = 30.0) -> None:
         self._timeout = reply_timeout_s
+        self._load_timeout = load_timeout_s  # set_reference: answered once the file is parsed
         self._queue: queue.SimpleQueue[ZenohRequest] = queue.SimpleQueue()
         self._in_flight = 0
         self._idle = threading.Condition()
@@ -52,16 +64,17 @@ class ZenohOperatorPort:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
             cmd, args = wire.decode_request(payload, wire.LOOP_COMMANDS)
+            client = _client_of(wire.decode_json(payload))
         except wire.WireError as err:
             self.rejected += 1
             query.reply(query.key_expr, wire.encode_reply(False, f"rejected: {err}"))
             return
-        req = ZenohRequest(cmd, args)
+        req = ZenohRequest(cmd, args, client)
         with self._idle:
             self._in_flight += 1
         try:
             self._queue.put(req)
-            if not req.done.wait(self._timeout):
+            if not req.done.wait(self._load_timeout if cmd == "set_reference" else self._timeout):
                 req.reason = "the loop did not answer in time"
             query.reply(query.key_expr, wire.encode_reply(req.ok, req.reason))
         finally:

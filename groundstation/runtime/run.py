@@ -90,11 +90,13 @@ def run_from_args(args: argparse.Namespace) -> int:
     cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
                      vehicle_name=params.name, axes=",".join(axes), turn_rate_deg_s=args.turn_rate,
-                     safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1)))
+                     safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1),
+                                         grace_s=args.grace))
     with ExitStack() as stack:
         try:
             session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
-                                   connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000)
+                                   connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000,
+                                   config_file=args.zenoh_config)
         except Exception as err:
             print(f"groundstation run: cannot open zenoh session: {err}", file=sys.stderr)
             return 2

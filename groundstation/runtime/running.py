@@ -43,6 +43,7 @@ class Running:
     period_s: float
     started_s: float
     _lockstep_seq: int
+    loader: Any
 
     def run(self, duration_s: float | None = None) -> LoopSummary:
         """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
@@ -116,8 +117,9 @@ class Running:
         return False, reason
 
     def finish(self) -> None:
-        """Send zero thrust, disarmed (the last command of a session)."""
+        """Send zero thrust, disarmed (the last command of a session); stop the trajectory loader."""
         self._send_zero()
+        self.loader.close()
 
     def _send_zero(self) -> None:
         try:

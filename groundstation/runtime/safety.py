@@ -4,11 +4,25 @@ States:
 - ``DISARMED``: zero thrust, always. Left only by an explicit arm request with
   fresh, valid telemetry.
 - ``ARMED``: the controller drives the thrusters.
-- ``FAILSAFE``: entered from ARMED when telemetry is stale, invalid or the link is
-  lost, or the vehicle leaves the depth envelope. Thrust goes to the configured
-  failsafe action (neutral by default). Left only by a re-arm once telemetry is
-  fresh again (``auto_rearm`` leaves it by itself when telemetry returns — off by
-  default, as the operator should decide), or by a disarm.
+- ``FAILSAFE``: entered from ARMED at once when telemetry is stale, invalid or the
+  link is lost, or the vehicle leaves the envelope. Thrust goes to the configured
+  failsafe action (neutral by default) from that tick on.
+
+Recovery policy (README "Failsafe policy", beside ArduSub's):
+
+- a telemetry *loss* (no telemetry, a stale sample, the link's liveliness gone) is
+  graced: if good telemetry returns within ``grace_s`` of the FAILSAFE entry, the
+  monitor goes back to ARMED by itself ("resumed"; the loop then holds the pose it
+  finds, see ``loop.ControlLoop.note``). A loss that lasts longer *latches*;
+- everything else latches at once: non-finite telemetry, the depth or attitude
+  envelope, the vehicle disarming itself;
+- a latched FAILSAFE is left only by a re-arm once telemetry is fresh again
+  (``auto_rearm`` leaves it by itself — off by default, as the operator should
+  decide), or by a disarm.
+
+This mirrors ArduSub, whose GCS and pilot-input failsafes act only after a timeout
+(FS_GCS_TIMEOUT, FS_PILOT_TIMEOUT; seconds) and whose failsafe actions hold until
+the pilot acts again: one late sample must not end a mission, a real loss must.
 
 Every transition is returned as a ``Transition`` so the loop can record it.
 """
@@ -40,7 +54,8 @@ class SafetyConfig:
         max_abs_pitch_rad / max_abs_roll_rad: attitude envelope (Assumption 1 guard: < pi/2).
         failsafe_action: ``"neutral"`` (zero thrust) or ``"surface"`` (a gentle upward force).
         surface_force_n: upward force used by the surface action, N (> 0 means up).
-        auto_rearm: leave FAILSAFE automatically when telemetry is fresh again.
+        auto_rearm: leave even a latched FAILSAFE automatically when telemetry is fresh again.
+        grace_s: a telemetry loss shorter than this resumes by itself, s (0: every loss latches).
     """
 
     stale_after_s: float = 0.1
@@ -51,6 +66,7 @@ class SafetyConfig:
     failsafe_action: str = "neutral"
     surface_force_n: float = 5.0
     auto_rearm: bool = False
+    grace_s: float = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +76,15 @@ class Transition:
     old: SafetyState
     new: SafetyState
     reason: str
+
+
+LOSS_PROBLEMS = ("no telemetry", "telemetry stale", "vehicle link lost")
+"""How the problems a grace applies to begin (``telemetry_problem``, ``loop.telemetry_problem``)."""
+
+
+def is_loss(problem: str) -> bool:
+    """A loss of telemetry (graced), as opposed to bad telemetry or an envelope (latched at once)."""
+    return problem.startswith(LOSS_PROBLEMS)
 
 
 def telemetry_problem(t: Telemetry | None, now_s: float, cfg: SafetyConfig) -> str | None:
@@ -85,6 +110,13 @@ class SafetyMonitor:
         self.cfg = cfg
         self.state = SafetyState.DISARMED
         self.reason = "start-up"
+        self.latched = False
+        """In FAILSAFE: True once only a re-arm (or ``auto_rearm``) leaves it."""
+        self.failsafe_since_s = math.nan
+        self.dropouts = 0
+        """Graced losses that resumed by themselves."""
+        self.latches = 0
+        """FAILSAFEs that latched (a loss beyond the grace, or a problem that latches at once)."""
 
     def _go(self, new: SafetyState, reason: str) -> Transition | None:
         if new == self.state:
@@ -93,13 +125,44 @@ class SafetyMonitor:
         self.state, self.reason = new, reason
         return tr
 
-    def update(self, problem: str | None) -> Transition | None:
-        """Feed this tick's telemetry verdict (``telemetry_problem``)."""
+    def update(self, problem: str | None, now_s: float = math.nan) -> Transition | None:
+        """Feed this tick's telemetry verdict (``telemetry_problem``) at time ``now_s``, s.
+
+        Returns the transition: ARMED -> FAILSAFE (a new problem), FAILSAFE -> ARMED
+        (a graced loss over, or ``auto_rearm``), or FAILSAFE -> FAILSAFE when a graced
+        FAILSAFE latches (its reason says why).
+        """
         if problem is not None and self.state == SafetyState.ARMED:
-            return self._go(SafetyState.FAILSAFE, problem)
-        if problem is None and self.state == SafetyState.FAILSAFE and self.cfg.auto_rearm:
+            graced = is_loss(problem) and self.cfg.grace_s > 0.0
+            self.latched, self.failsafe_since_s = not graced, now_s
+            if not graced:
+                self.latches += 1
+                return self._go(SafetyState.FAILSAFE, problem)
+            return self._go(SafetyState.FAILSAFE, f"{problem}; resumes if it returns within {self.cfg.grace_s:g} s")
+        if self.state != SafetyState.FAILSAFE:
+            return None
+        if not self.latched:
+            lost_s = now_s - self.failsafe_since_s
+            if problem is None:
+                self.dropouts += 1
+                return self._go(SafetyState.ARMED, f"telemetry back after {lost_s * 1e3:.0f} ms: resumed")
+            if not is_loss(problem) or not lost_s <= self.cfg.grace_s:
+                self.latched = True
+                self.latches += 1
+                tr = Transition(SafetyState.FAILSAFE, SafetyState.FAILSAFE,
+                                f"latched: {problem}" + (f" for more than {self.cfg.grace_s:g} s"
+                                                         if is_loss(problem) else ""))
+                self.reason = tr.reason
+                return tr
+            return None
+        if problem is None and self.cfg.auto_rearm:
             return self._go(SafetyState.ARMED, "telemetry fresh again (auto re-arm)")
         return None
+
+    @property
+    def resumable(self) -> bool:
+        """In a graced FAILSAFE, which good telemetry ends by itself."""
+        return self.state == SafetyState.FAILSAFE and not self.latched
 
     def request_arm(self, problem: str | None) -> tuple[bool, str, Transition | None]:
         """Operator arm request; refused while telemetry is not usable."""
@@ -107,10 +170,12 @@ class SafetyMonitor:
             return False, f"cannot arm: {problem}", None
         if self.state == SafetyState.ARMED:
             return True, "already armed", None
+        self.latched = False
         return True, "armed", self._go(SafetyState.ARMED, "operator armed")
 
     def disarm(self, reason: str = "operator disarmed") -> Transition | None:
         """Disarm (always accepted)."""
+        self.latched = False
         return self._go(SafetyState.DISARMED, reason)
 
     @property

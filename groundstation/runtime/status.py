@@ -15,6 +15,9 @@ control: ``axes`` (the closed-loop axes), ``axis_sets`` (what ``set_axes`` accep
 error m / rad, command and disturbance (the observer's M_eta d_hat, or PID's integrator) N / N m),
 ``shortfall`` (commanded minus delivered body wrench [X, Y, Z, K, M, N]) and ``pilot``
 ({X_n, Y_n, N_nm, rates}: the pilot's open-loop wrench and set-point rates).
+Reliability (issue #15): ``control`` ({holder, tag, since_s, expires_in_s, previous, refused}: who is in
+control, ``runtime.control_lease``), ``safety`` ({latched, grace_s, failsafes, dropouts, latches}: the
+failsafe policy's counters, ``runtime.safety``) and ``operator`` ({rejected}: malformed requests).
 
 ``disturbance_est_n`` is the observer's disturbance estimate expressed as a
 force, ``m_z * d_hat`` (N, positive down): extra buoyancy shows as negative.
@@ -56,6 +59,9 @@ class LoopView:
     heave_mass_kg: float
     has_position: bool = False
     axis_sets: tuple[str, ...] = ()
+    control: dict[str, Any] | None = None
+    safety: dict[str, Any] | None = None
+    operator: dict[str, Any] | None = None
 
 
 def _finite(x: float) -> float | None:
@@ -147,6 +153,9 @@ def build_status(r: TickRecord, v: LoopView) -> dict[str, Any]:
         "ref_pose": _pose(r.reference.pose),
         "axis": axis_info(r),
         "shortfall": list(r.shortfall),
+        "control": v.control,
+        "safety": v.safety,
+        "operator": v.operator,
         "pilot": {"X_n": r.pilot.body_wrench[0], "Y_n": r.pilot.body_wrench[1], "N_nm": r.pilot.body_wrench[5],
                   "rates": list(r.pilot.rates)},
     })

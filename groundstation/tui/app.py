@@ -195,9 +195,29 @@ class GroundStationApp(App[int]):
         for panel in self.panels:
             panel.show(status)
         self.alarm_banner.show(status)
-        sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')}"
+        sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · {self.control_label(status)}"
         if sub_title != self.sub_title:  # the header re-renders on every change
             self.sub_title = sub_title
+
+    def control_label(self, status: dict[str, Any]) -> str:
+        """Who is in control, as the header shows it: "in control", "watching (NAME in control)"."""
+        info = status.get("control") or {}
+        holder = info.get("holder")
+        if holder is None:
+            return "nobody in control"
+        if self.client is not None and info.get("tag") == self.client.tag:
+            return "YOU are in control"
+        return f"watching ({holder} in control)"
+
+    def action_take_control(self) -> None:
+        """Take control over from another operator, after confirmation."""
+        holder = ((self.status or {}).get("control") or {}).get("holder")
+
+        def confirmed(yes: bool | None) -> None:
+            if yes:
+                self.send("take_control", force=True)
+        self.push_screen(ConfirmScreen(f"Take control from {holder or 'nobody'}? They can only watch then.",
+                                       "Take control"), confirmed)
 
     def _note_changes(self, old: dict[str, Any] | None, new: dict[str, Any]) -> None:
         """Log state, controller, trajectory and alarm changes in the events panel."""
@@ -208,6 +228,9 @@ class GroundStationApp(App[int]):
         if old and new.get("axes") != old.get("axes"):
             self._event(f"axes {','.join(old.get('axes') or [])} -> {','.join(new.get('axes') or [])}",
                         "deep_sky_blue1")
+        holder, old_holder = (new.get("control") or {}).get("holder"), (old.get("control") or {}).get("holder")
+        if old and holder != old_holder:
+            self._event(f"control: {old_holder or 'nobody'} -> {holder or 'nobody'}", "bold")
         if old and new.get("controller") != old.get("controller"):
             self._event(f"controller {old.get('controller')} -> {new.get('controller')}", "deep_sky_blue1")
         if old and new.get("trajectory_running") != old.get("trajectory_running"):
@@ -375,6 +398,8 @@ class GroundStationApp(App[int]):
         yield from super().get_system_commands(screen)
         for entry in keys.PALETTE:
             yield SystemCommand(entry.title, entry.help, _action_caller(self, entry.action))
+        yield SystemCommand("Take control", "become the operator in control (the others watch)",
+                            self.action_take_control)
         for name in (self.status or {}).get("controllers") or DEFAULT_CONTROLLERS:
             yield SystemCommand(f"Switch to {str(name).upper()}", "bumpless controller switch",
                                 _action_caller(self, f"set_controller({name!r})"))
@@ -391,17 +416,20 @@ def _float(value: Any) -> float:
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
 
 
-def make_app(vehicle_id: str, connect: Sequence[str], **options: Any) -> GroundStationApp:
+def make_app(vehicle_id: str, connect: Sequence[str], zenoh_config: str | None = None, name: str | None = None,
+             **options: Any) -> GroundStationApp:
     """The app attached to the loop of ``vehicle_id`` reachable at ``connect`` (tests reuse this).
 
-    ``options`` go to ``GroundStationApp`` (``nudge_step_m``, ``window_s``).
+    ``zenoh_config``: security settings (``drivers.zenoh_session``); ``name``: the operator's
+    name shown to the others. ``options`` go to ``GroundStationApp`` (``nudge_step_m``, ``window_s``).
     """
     options.setdefault("target", f"{vehicle_id} via {', '.join(connect)}")
-    return GroundStationApp(client_factory=lambda: LoopClient(vehicle_id, connect), **options)
+    return GroundStationApp(client_factory=lambda: LoopClient(vehicle_id, connect, zenoh_config=zenoh_config,
+                                                              name=name), **options)
 
 
-def run_tui(vehicle_id: str, connect: list[str]) -> int:
+def run_tui(vehicle_id: str, connect: list[str], zenoh_config: str | None = None, name: str | None = None) -> int:
     """``groundstation tui``: run the TUI in this terminal until the operator quits."""
-    app = make_app(vehicle_id, connect)
+    app = make_app(vehicle_id, connect, zenoh_config, name)
     app.run()
     return int(app.return_code or 0)

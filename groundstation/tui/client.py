@@ -13,6 +13,10 @@ check the loop's own status through a second client rather than the widgets.
 
 from __future__ import annotations
 
+import getpass
+import hashlib
+import secrets
+import socket
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -39,11 +43,16 @@ class LoopClient:
     """
 
     def __init__(self, vehicle_id: str, connect: Sequence[str], listen: Sequence[str] = (),
-                 request_timeout_s: float = 2.0) -> None:
+                 request_timeout_s: float = 2.0, name: str | None = None,
+                 zenoh_config: str | None = None) -> None:
         self.vehicle_id = vehicle_id
+        self.client_id = secrets.token_hex(16)  # secret: the status shows only its tag
+        self.name = name or f"{getpass.getuser()}@{socket.gethostname()}"
+        self.tag = hashlib.sha256(self.client_id.encode()).hexdigest()[:8]  # control_lease.tag_of
         self.connect = list(connect)
         self.listen = list(listen)
         self.request_timeout_s = request_timeout_s
+        self.zenoh_config = zenoh_config  # security settings (drivers.zenoh_session), or None
         self._status_key = wire.key(vehicle_id, wire.LOOP_STATUS)
         self._command_key = wire.key(vehicle_id, wire.LOOP_COMMAND)
         self._alive_key = wire.key(vehicle_id, wire.ALIVE_LOOP)
@@ -58,6 +67,7 @@ class LoopClient:
         self._on_presence: PresenceCallback | None = None
         self._session: zenoh.Session | None = None
         self._declared: list[Any] = []
+        self._renewer: threading.Thread | None = None
 
     # ---- lifecycle -----------------------------------------------------------
 
@@ -82,7 +92,7 @@ class LoopClient:
         return self
 
     def _open_once(self) -> None:
-        session = open_session(listen=self.listen, connect=self.connect)
+        session = open_session(listen=self.listen, connect=self.connect, config_file=self.zenoh_config)
         try:
             self._declared.append(session.declare_subscriber(self._status_key, self._status_sample))
             self._declared.append(session.liveliness().declare_subscriber(
@@ -92,9 +102,13 @@ class LoopClient:
             session.close()
             raise
         self._session = session
+        self._renewer = threading.Thread(target=self._renew, args=(session,), name="control-renew", daemon=True)
+        self._renewer.start()
 
     def close(self) -> None:
-        """Stop callbacks and close the session (safe to call twice)."""
+        """Give up control if this client holds it, stop callbacks and close the session (safe to call twice)."""
+        if self._session is not None and self.control()[0]:
+            self.request("release_control", timeout_s=1.0)
         self.set_listeners(None, None)
         session, self._session = self._session, None
         if session is None:
@@ -167,14 +181,35 @@ class LoopClient:
         if session is None:
             return False, "not connected (client closed)"
         timeout = self.request_timeout_s if timeout_s is None else timeout_s
+        payload = wire.encode_json({"cmd": cmd, "args": args, "client": self.client_id, "name": self.name})
         try:
-            replies = session.get(self._command_key, payload=wire.encode_request(cmd, **args),
-                                  timeout=timeout)
+            replies = session.get(self._command_key, payload=payload, timeout=timeout)
             for reply in replies:
                 return _parse_reply(reply)
         except (zenoh.ZError, ValueError, TypeError) as err:
             return False, f"request failed: {err}"
         return False, f"no reply from the control loop within {timeout:g} s"
+
+    # ---- one operator in control (runtime.control_lease) ----------------------
+
+    def control(self) -> tuple[bool, str | None]:
+        """(this client is in control, the name of whoever is) from the newest status."""
+        info = (self.latest() or {}).get("control") or {}
+        return info.get("tag") == self.tag, info.get("holder")
+
+    def take_control(self, force: bool = False) -> tuple[bool, str]:
+        """Take control (``force``: take it over from another operator; ask yours first)."""
+        return self.request("take_control", force=force)
+
+    def release_control(self) -> tuple[bool, str]:
+        return self.request("release_control")
+
+    def _renew(self, session: zenoh.Session, period_s: float = 1.0) -> None:
+        """While the status says this client is in control, renew the lease about every second."""
+        while self._session is session:
+            time.sleep(period_s)
+            if self._session is session and self.control()[0]:
+                self.request("take_control")
 
     # ---- zenoh callbacks (zenoh threads) ------------------------------------
 

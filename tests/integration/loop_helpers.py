@@ -25,7 +25,7 @@ from sim_vehicle.scenario import load_scenario
 def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *, vehicle: str = "leonard",
                  controller: str = "rpd", lockstep: bool = False, rate_hz: float = 100.0,
                  trajectory: str = "paper", operator: Any = None,
-                 stale_after_s: float | None = None) -> Iterator[ControlLoop]:
+                 stale_after_s: float | None = None, grace_s: float = 0.5) -> Iterator[ControlLoop]:
     """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after).
 
     ``stale_after_s`` defaults to the product's max(3 periods, 0.1 s).
@@ -37,7 +37,7 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
     rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
                      trajectory=trajectory, vehicle_id=vehicle_id,
-                     safety=SafetyConfig(stale_after_s=stale_after_s or max(3.0 / rate_hz, 0.1)))
+                     safety=SafetyConfig(stale_after_s=stale_after_s or max(3.0 / rate_hz, 0.1), grace_s=grace_s))
     try:
         yield ControlLoop(link, params, make, cfg, recorder=rec, operator=operator)
     finally:

@@ -1,0 +1,83 @@
+"""Every command-line option given a bad value exits 2 with one line naming the option, no traceback
+(issue #15): table-driven over the subcommands, through the real entry point."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from groundstation.cli import main
+
+BAD = [
+    # (argv, the option the line must name)
+    (["run", "--rate", "0"], "--rate"),
+    (["run", "--rate", "-5"], "--rate"),
+    (["run", "--rate", "nan"], "--rate"),
+    (["run", "--rate", "abc"], "--rate"),
+    (["run", "--rate", "5000"], "--rate"),
+    (["run", "--trajectory", "hold:abc"], "--trajectory"),
+    (["run", "--trajectory", "missing.csv"], "--trajectory"),
+    (["run", "--trajectory", "paper+spin:3"], "--trajectory"),
+    (["run", "--gain", "kp_n_m"], "--gain"),
+    (["run", "--gain", "nope=1"], "--gain"),
+    (["run", "--gain", "kp_n_m=abc"], "--gain"),
+    (["run", "--axes", "z,spin"], "--axes"),
+    (["run", "--axes", ""], "--axes"),
+    (["run", "--controller", "lqr"], "--controller"),
+    (["run", "--vehicle", "submarine"], "--vehicle"),
+    (["run", "--gains", "missing.toml"], "--gains"),
+    (["run", "--duration", "0"], "--duration"),
+    (["run", "--duration", "inf"], "--duration"),
+    (["run", "--stale-after", "-1"], "--stale-after"),
+    (["run", "--grace", "-0.1"], "--grace"),
+    (["run", "--turn-rate", "0"], "--turn-rate"),
+    (["run", "--spin-us", "-1"], "--spin-us"),
+    (["run", "--link", "serial"], "--link"),
+    (["run", "--signing-key", "missing.key"], "--signing-key"),
+    (["identify", "missing.csv"], "log_file"),
+    (["identify", "--fly", "--rate", "0"], "--rate"),
+    (["experiment", "--workers", "0"], "--workers"),
+    (["experiment", "--controller", "lqr"], "--controller"),
+    (["experiment", "--vehicle", "submarine"], "--vehicle"),
+    (["experiment", "--seeds", "x-y"], "--seeds"),
+    (["experiment", "--sweep", "current:1"], "--sweep"),
+    (["experiment", "--duration", "-1"], "--duration"),
+    (["experiment", "--rate", "nan"], "--rate"),
+    (["experiment", "--gains", "nowhere"], "--gains"),
+    (["study", "--seed", "-1"], "--seed"),
+    (["study", "--tune", "abc"], "--tune"),
+    (["study-report", "nowhere"], "dir"),
+    (["tune", "--controller", "pd", "--budget", "0"], "--budget"),
+    (["tune", "--controller", "pd", "--weight", "hf"], "--weight"),
+    (["tune", "--controller", "pd", "--sigma0", "0"], "--sigma0"),
+    (["tradeoff", "--q", "0.5,-1"], "--q"),
+    (["report", "missing.csv"], "log"),
+    (["bench", "--loop-seconds", "0"], "--loop-seconds"),
+    (["sitl-experiment", "--instance", "12"], "--instance"),
+    (["sitl-experiment", "--rate", "0"], "--rate"),
+    (["calibrate", "--depth", "-1"], "--depth"),
+    (["--duration", "-3"], "--duration"),
+]
+
+
+@pytest.mark.parametrize("argv,option", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_a_bad_value_exits_2_with_one_line_naming_the_option(argv: list[str], option: str,
+                                                             capsys: pytest.CaptureFixture[str],
+                                                             tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # relative "missing" files are missing; nothing is written in the repo
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0] and "Traceback" not in err, err
+
+
+def test_the_console_script_gives_no_traceback_for_the_issues_examples() -> None:
+    for argv in (["run", "--rate", "0"], ["run", "--trajectory", "hold:abc"]):
+        p = subprocess.run([sys.executable, "-m", "groundstation.cli", *argv], capture_output=True, text=True,
+                           timeout=120)
+        assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
