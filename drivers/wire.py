@@ -275,14 +275,25 @@ def decode_json(data: bytes) -> dict[str, Any]:
     if len(data) > MAX_JSON_BYTES:
         raise WireError(f"JSON payload of {len(data)} bytes exceeds {MAX_JSON_BYTES}")
     try:
-        obj = json.loads(data, parse_constant=_reject_constant)
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        obj = json.loads(data, parse_constant=_reject_constant, parse_float=_finite_float)
+    except WireError:
+        raise
+    except (UnicodeDecodeError, ValueError) as err:  # also ints beyond Python's 4300-digit limit
         raise WireError(f"not JSON: {err}") from None
+    except RecursionError:
+        raise WireError("JSON nested too deeply") from None
     if not isinstance(obj, dict):
         raise WireError("JSON payload must be an object")
     if obj.get("v") != VERSION:
         raise WireError(f"unsupported version {obj.get('v')!r} (this build speaks {VERSION})")
     return obj
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise WireError(f"non-finite JSON number {text[:20]}")
+    return value
 
 
 def _reject_constant(name: str) -> float:

@@ -4,7 +4,9 @@ Telemetry arrives on a zenoh callback thread, is validated with ``drivers.wire``
 and kept as the newest sample; the control loop reads it with ``latest()``,
 which never blocks. Malformed payloads are dropped and counted. The vehicle's
 liveliness token tells whether it is alive (a SIGKILLed simulator is seen in
-milliseconds, a frozen one within its 1 s lease).
+milliseconds, a frozen one within its 1 s lease). Samples are used in the order of
+their sequence numbers: a duplicate or a late (reordered) sample is dropped and
+counted (``stats().detail["reject:duplicate"]``, ``["reject:out_of_order"]``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ from drivers.zenoh_session import open_session
 from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
 
 RATE_WINDOW = 100
+
+REORDER_WINDOW = 100
+"""A sample at most this many seqs behind the newest is late (dropped, counted); further behind,
+the vehicle restarted its numbering (accepted)."""
 
 
 class ZenohLink:
@@ -63,6 +69,7 @@ class ZenohLink:
         self._sent = 0
         self._reject_reasons: dict[str, int] = {}
         self._alive = False
+        self._renumbered = False
         self._closed = False
         self._n_thrusters: int | None = None
         congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
@@ -85,6 +92,13 @@ class ZenohLink:
             return
         with self._cond:
             last = self._latest
+            if self._renumbered:  # the vehicle came back: its numbering starts again
+                self._renumbered, last = False, None
+            if last is not None and last.seq - REORDER_WINDOW <= t.seq <= last.seq:
+                # used in the order of their numbers: a duplicate or a late sample is never used
+                kind = "duplicate" if t.seq == last.seq else "out_of_order"
+                self._reject_reasons[kind] = self._reject_reasons.get(kind, 0) + 1
+                return
             if last is not None and t.seq > last.seq + 1:
                 self._dropped += t.seq - last.seq - 1
             self._latest = t
@@ -94,7 +108,9 @@ class ZenohLink:
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         with self._cond:
-            self._alive = sample.kind == zenoh.SampleKind.PUT
+            alive = sample.kind == zenoh.SampleKind.PUT
+            self._renumbered = self._renumbered or (alive and not self._alive and self._latest is not None)
+            self._alive = alive
             self._cond.notify_all()
 
     # -- VehicleLink ------------------------------------------------------------------

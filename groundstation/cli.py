@@ -87,6 +87,13 @@ def _add_tui(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", default=None, help="operator name shown to the others (default user@host)")
 
 
+def _add_fault_relay(sub: argparse._SubParsersAction) -> None:
+    from groundstation.launch.fault_relay import add_arguments
+
+    add_arguments(sub.add_parser("fault-relay", help="delay, jitter, loss, duplication, reordering, corruption "
+                                                     "between vehicle and loop (zenoh or MAVLink UDP)"))
+
+
 def _add_security(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("security-init", help="a CA, certificates, passwords and zenoh configs (mTLS + ACL)")
     p.add_argument("dir", metavar="DIR", help="where to write them (created)")
@@ -216,7 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, help="embedded default: stop after S seconds")
     sub = parser.add_subparsers(dest="command")
     for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
-                _add_report, _add_bench, _add_identify, _add_firmware, _add_security):
+                _add_report, _add_bench, _add_identify, _add_firmware, _add_security,
+                _add_fault_relay):
         add(sub)
     return parser
 
@@ -241,6 +249,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT], zenoh_config=args.zenoh_config,
                        name=args.name)
+    if args.command == "fault-relay":
+        from groundstation.launch.fault_relay import run_from_args as run_relay
+
+        return run_relay(args)
     if args.command == "security-init":
         from groundstation.launch.security import run_from_args as run_security
 

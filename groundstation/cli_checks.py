@@ -157,5 +157,13 @@ def check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         _run_specs(sub, args)
     elif args.command in ("experiment", "study", "tradeoff", "tune"):
         _study_specs(sub, args)
+    if args.command == "fault-relay":
+        from drivers.faults import parse_faults
+
+        for opt in ("up", "down"):
+            _try(sub, f"--{opt}", lambda o=opt: parse_faults(getattr(args, o)))
+        for opt in ("listen_port", "loop_port"):
+            if not 1 <= getattr(args, opt) <= 65535:
+                sub.error(f"argument --{opt.replace('_', '-')}: expected a port 1..65535, got {getattr(args, opt)}")
     if args.command in ("sitl-experiment", "calibrate") and not 0 <= args.instance <= 9:
         sub.error(f"argument --instance: expected 0..9, got {args.instance}")

@@ -60,6 +60,13 @@ BAD = [
     (["sitl-experiment", "--rate", "0"], "--rate"),
     (["calibrate", "--depth", "-1"], "--depth"),
     (["--duration", "-3"], "--duration"),
+    (["security-init", "out", "--days", "0"], "--days"),
+    (["fault-relay", "--up", "loss=200%"], "--up"),
+    (["fault-relay", "--down", "delay=abc"], "--down"),
+    (["fault-relay", "--up", "spin=1"], "--up"),
+    (["fault-relay", "--link", "udp", "--loop-port", "0"], "--loop-port"),
+    (["tui", "--zenoh-config", "missing.json5"], "--zenoh-config"),
+    (["run", "--zenoh-config", "missing.json5"], "--zenoh-config"),
 ]
 
 

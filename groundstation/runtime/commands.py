@@ -104,6 +104,8 @@ def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float, client:
         return handler(loop, args, now_s)
     except (ValueError, KeyError, TypeError, OverflowError) as err:
         return False, f"bad request: {err}"
+    except Exception as err:  # a defect in a handler must not end the loop: refuse, with the reason
+        return False, f"internal error ({type(err).__name__}: {err}); the request changed nothing it reached"
 
 
 def arm(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
