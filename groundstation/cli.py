@@ -87,6 +87,13 @@ def _add_tui(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", default=None, help="operator name shown to the others (default user@host)")
 
 
+def _add_soak(sub: argparse._SubParsersAction) -> None:
+    from groundstation.tools.soak import add_arguments
+
+    add_arguments(sub.add_parser("soak", help="hours of simulator + loop + client: missed ticks, lateness, "
+                                              "FAILSAFE, reconnects, memory, log rows per period"))
+
+
 def _add_fault_relay(sub: argparse._SubParsersAction) -> None:
     from groundstation.launch.fault_relay import add_arguments
 
@@ -224,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command")
     for add in (_add_run, _add_tui, _add_experiment, _add_study, _add_study_report, _add_tune, _add_tradeoff,
                 _add_report, _add_bench, _add_identify, _add_firmware, _add_security,
-                _add_fault_relay):
+                _add_fault_relay, _add_soak):
         add(sub)
     return parser
 
@@ -249,6 +256,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT], zenoh_config=args.zenoh_config,
                        name=args.name)
+    if args.command == "soak":
+        from groundstation.tools.soak import run_from_args as run_soak
+
+        return run_soak(args)
     if args.command == "fault-relay":
         from groundstation.launch.fault_relay import run_from_args as run_relay
 

@@ -61,6 +61,8 @@ BAD = [
     (["calibrate", "--depth", "-1"], "--depth"),
     (["--duration", "-3"], "--duration"),
     (["security-init", "out", "--days", "0"], "--days"),
+    (["soak", "--duration", "0"], "--duration"),
+    (["soak", "--duration", "60", "--report-every", "nan"], "--report-every"),
     (["fault-relay", "--up", "loss=200%"], "--up"),
     (["fault-relay", "--down", "delay=abc"], "--down"),
     (["fault-relay", "--up", "spin=1"], "--up"),

@@ -1,0 +1,336 @@
+"""``groundstation soak --duration S``: hours of operation, with the figures a user needs (issue #15).
+
+Runs the real-time simulator (its own process), the control loop (``groundstation run
+--arm``, its own process, logging every tick) and a headless TUI client (``LoopClient``:
+the status subscription and the operator requests the TUI makes: the paper profile is
+paper profile first, then the operator nudges the set-point 0.1 m down or up every
+``--cycle`` seconds). Beside them, for each report
+period, a bare-loop anchor (``anchors.bare_loop``: the same ticker with an empty tick,
+in its own process) measures what this machine does to any loop at that time.
+
+Per period (``--report-every``, default one hour) and in total: ticks run and missed
+(the loop's, from its status) against the anchor's missed ticks, lateness p99 (from the
+log's ``late_us`` of the period's ticks), FAILSAFE entries (latched, and transients that
+resumed), zenoh reconnects (the loop's liveliness as the client saw it, the vehicle
+link's ``connected`` as the loop reported it), the loop's resident memory at start and
+end and its slope (least squares over samples every 10 s, MB/h), log rows written
+against ticks, and the log's size. Written to ``OUT/soak.json`` and printed as a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from drivers.ports import free_port
+from groundstation.launch.embedded import ChildProcess
+from groundstation.launch.sim_process import SimProcess
+from groundstation.runtime.timing import percentile
+from groundstation.tui.client import LoopClient
+
+RSS_EVERY_S = 10.0
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of process ``pid``, MB (NaN when it is gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return math.nan
+
+
+def slope_per_hour(samples: list[tuple[float, float]]) -> float:
+    """Least-squares slope of (t s, value) samples, per hour (NaN with fewer than 3)."""
+    pts = [(t, v) for t, v in samples if math.isfinite(v)]
+    if len(pts) < 3:
+        return math.nan
+    n = len(pts)
+    mt, mv = sum(t for t, _ in pts) / n, sum(v for _, v in pts) / n
+    var = sum((t - mt) ** 2 for t, _ in pts)
+    return 3600.0 * sum((t - mt) * (v - mv) for t, v in pts) / var if var > 0 else math.nan
+
+
+class LogTail:
+    """Reads the rows a growing CSV log gained since the last call (complete lines only)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self._pos, self._partial = path, 0, b""
+        self.header: list[str] | None = None
+        self.rows = 0
+
+    def new_rows(self) -> list[list[str]]:
+        if not self.path.exists():
+            return []
+        with open(self.path, "rb") as f:
+            f.seek(self._pos)
+            data = f.read()
+            self._pos = f.tell()
+        lines = (self._partial + data).split(b"\n")
+        self._partial = lines.pop()
+        out = []
+        for raw in lines:
+            cells = raw.decode("utf-8", "replace").rstrip("\r").split(",")
+            if not cells or cells[0].startswith("#"):
+                continue
+            if self.header is None:
+                self.header = cells
+            elif cells != self.header and len(cells) > 3:
+                out.append(cells)
+        self.rows += len(out)
+        return out
+
+
+@dataclass
+class Period:
+    """One report period's figures."""
+
+    start_s: float
+    end_s: float
+    ticks: int = 0
+    missed: int = 0
+    anchor_ticks: int = 0
+    anchor_missed: int = 0
+    anchor_p99_late_us: float = math.nan
+    p99_late_us: float = math.nan
+    failsafes: int = 0
+    latched: int = 0
+    resumed: int = 0
+    loop_reconnects: int = 0
+    vehicle_reconnects: int = 0
+    rss_start_mb: float = math.nan
+    rss_end_mb: float = math.nan
+    rss_slope_mb_h: float = math.nan
+    rows_logged: int = 0
+    log_bytes: int = 0
+    rss: list[tuple[float, float]] = field(default_factory=list, repr=False)
+
+
+class Watch:
+    """What the headless client sees: status counters and reconnects (zenoh callback threads)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.status: dict[str, Any] = {}
+        self.loop_reconnects = 0
+        self.vehicle_reconnects = 0
+        self._alive: bool | None = None
+        self._vehicle: bool | None = None
+
+    def on_status(self, status: dict[str, Any]) -> None:
+        with self.lock:
+            connected = bool((status.get("link") or {}).get("connected"))
+            if self._vehicle is False and connected:
+                self.vehicle_reconnects += 1
+            self._vehicle, self.status = connected, status
+
+    def on_presence(self, alive: bool) -> None:
+        with self.lock:
+            if self._alive is False and alive:
+                self.loop_reconnects += 1
+            self._alive = alive
+
+    def snapshot(self) -> tuple[dict[str, Any], int, int]:
+        with self.lock:
+            return self.status, self.loop_reconnects, self.vehicle_reconnects
+
+
+def _anchor(rate_hz: float, seconds: float) -> subprocess.Popen[str]:
+    code = ("import json; from groundstation.tools.anchors import bare_loop; "
+            f"print(json.dumps(bare_loop({rate_hz!r}, {seconds!r})))")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def _anchor_result(proc: subprocess.Popen[str] | None) -> dict[str, float]:
+    if proc is None:
+        return {}
+    try:
+        out, _ = proc.communicate(timeout=60.0)
+        return json.loads(out.strip().splitlines()[-1])
+    except (subprocess.TimeoutExpired, ValueError, IndexError):
+        proc.kill()
+        return {}
+
+
+def run_soak(duration_s: float, out: Path, report_every_s: float = 3600.0, rate_hz: float = 100.0,
+             vehicle: str = "leonard", cycle_s: float = 80.0, quiet: bool = False,
+             loop_args: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Run the soak (module docstring); returns the report (also written to ``out/soak.json``).
+
+    ``loop_args``: more ``groundstation run`` options (e.g. ``--stale-after 0.2``).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    vid = f"soak{free_port() % 10000}"
+    log = out / "soak.csv"
+    loop_ep = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimProcess(vehicle, "nominal", vid, seed=1, output_path=out / "sim.txt").start()
+    loop = ChildProcess([sys.executable, "-m", "groundstation.cli", "run", "--vehicle", vehicle, "--id", vid,
+                         "--connect", sim.endpoint, "--listen", loop_ep, "--arm", "--trajectory", "paper",
+                         "--rate", f"{rate_hz:g}", "--log", str(log), "--headless", *loop_args],
+                        out / "loop.txt").start()
+    watch, tail = Watch(), LogTail(log)
+    client = LoopClient(vid, [loop_ep], name="soak-client")
+    periods: list[Period] = []
+    t0 = time.monotonic()
+    say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    try:
+        client.open(wait_s=60.0)
+        client.set_listeners(watch.on_status, watch.on_presence)
+        if client.wait_status(lambda s: s.get("state") == "ARMED", 60.0) is None:
+            raise RuntimeError(f"the loop did not arm; its output:\n{loop.tail()}")
+        client.take_control()
+        pid = loop.pid
+        assert pid is not None
+        next_cycle, nudges = time.monotonic() + cycle_s, 0
+        base_status, base_loop_rc, base_veh_rc = watch.snapshot()
+        prev = {"ticks": (base_status.get("loop") or {}).get("ticks", 0),
+                "missed": (base_status.get("loop") or {}).get("missed", 0),
+                "safety": dict(base_status.get("safety") or {}), "loop_rc": base_loop_rc, "veh_rc": base_veh_rc}
+        while time.monotonic() - t0 < duration_s:
+            start = time.monotonic() - t0
+            length = min(report_every_s, duration_s - start)
+            period = Period(start, start + length)
+            anchor = _anchor(rate_hz, max(1.0, length - 2.0))
+            late: list[float] = []
+            period.rss.append((start, rss_mb(pid)))
+            next_rss = time.monotonic() + RSS_EVERY_S
+            while time.monotonic() - t0 < period.end_s:
+                time.sleep(min(1.0, max(0.05, period.end_s - (time.monotonic() - t0))))
+                for row in tail.new_rows():
+                    late.append(_cell(tail.header, row, "late_us"))
+                if time.monotonic() >= next_rss:
+                    period.rss.append((time.monotonic() - t0, rss_mb(pid)))
+                    next_rss += RSS_EVERY_S
+                if time.monotonic() >= next_cycle:  # the operator moves the set-point, down then up
+                    nudges += 1
+                    client.request("nudge", delta_m=0.1 if nudges % 2 else -0.1)
+                    next_cycle += cycle_s
+                if not loop.running() or (sim.proc is not None and sim.proc.poll() is not None):
+                    raise RuntimeError(f"a process died; loop output:\n{loop.tail()}")
+            period.rss.append((time.monotonic() - t0, rss_mb(pid)))
+            status, loop_rc, veh_rc = watch.snapshot()
+            lp, sf = status.get("loop") or {}, status.get("safety") or {}
+            period.ticks, period.missed = lp.get("ticks", 0) - prev["ticks"], lp.get("missed", 0) - prev["missed"]
+            period.failsafes = sf.get("failsafes", 0) - prev["safety"].get("failsafes", 0)
+            period.latched = sf.get("latches", 0) - prev["safety"].get("latches", 0)
+            period.resumed = sf.get("dropouts", 0) - prev["safety"].get("dropouts", 0)
+            period.loop_reconnects, period.vehicle_reconnects = loop_rc - prev["loop_rc"], veh_rc - prev["veh_rc"]
+            prev = {"ticks": lp.get("ticks", 0), "missed": lp.get("missed", 0), "safety": dict(sf),
+                    "loop_rc": loop_rc, "veh_rc": veh_rc}
+            finite = [x for x in late if math.isfinite(x)]
+            period.p99_late_us = percentile(finite, 99) if finite else math.nan
+            period.rows_logged = len(late)
+            period.log_bytes = log.stat().st_size if log.exists() else 0
+            period.rss_start_mb, period.rss_end_mb = period.rss[0][1], period.rss[-1][1]
+            period.rss_slope_mb_h = slope_per_hour(period.rss)
+            a = _anchor_result(anchor)
+            period.anchor_ticks, period.anchor_missed = int(a.get("ticks", 0)), int(a.get("missed", 0))
+            period.anchor_p99_late_us = float(a.get("p99_late_us", math.nan))
+            periods.append(period)
+            say(_row(period))
+    finally:
+        final = _stop(client, loop, sim)
+    rows_total = tail.rows + len(tail.new_rows())
+    all_rss = [p for per in periods for p in per.rss]
+    report = {
+        "duration_s": time.monotonic() - t0, "rate_hz": rate_hz, "vehicle": vehicle,
+        "periods": [{k: v for k, v in asdict(p).items() if k != "rss"} for p in periods],
+        "total": {
+            "ticks": final.get("ticks"), "loop_args": list(loop_args), "rows_logged": rows_total,
+            "missed": sum(p.missed for p in periods),
+            "anchor_missed": sum(p.anchor_missed for p in periods),
+            "failsafes": sum(p.failsafes for p in periods), "latched": sum(p.latched for p in periods),
+            "resumed": sum(p.resumed for p in periods),
+            "loop_reconnects": sum(p.loop_reconnects for p in periods),
+            "vehicle_reconnects": sum(p.vehicle_reconnects for p in periods),
+            "rss_start_mb": all_rss[0][1] if all_rss else math.nan,
+            "rss_end_mb": all_rss[-1][1] if all_rss else math.nan,
+            "rss_slope_mb_h": slope_per_hour(all_rss),
+            "log_bytes": log.stat().st_size if log.exists() else 0, "final_state": final.get("state"),
+        },
+        "rss_samples": all_rss,
+    }
+    (out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
+    say(_total(report["total"]))
+    return report
+
+
+def _cell(header: list[str] | None, row: list[str], name: str) -> float:
+    try:
+        return float(row[header.index(name)]) if header else math.nan
+    except (ValueError, IndexError):
+        return math.nan
+
+
+def _stop(client: LoopClient, loop: ChildProcess, sim: SimProcess) -> dict[str, Any]:
+    """Shut the loop down through the operator interface; its last line gives ticks and state."""
+    final: dict[str, Any] = {}
+    try:
+        if client.latest() is not None:
+            client.request("shutdown", timeout_s=10.0)
+        deadline = time.monotonic() + 30.0
+        while loop.running() and time.monotonic() < deadline:
+            time.sleep(0.2)
+    finally:
+        client.close()
+        loop.stop()
+        sim.stop()
+    for line in loop.tail(40).splitlines():
+        if "done ticks=" in line:
+            for item in line.split():
+                key, _, value = item.partition("=")
+                if key in ("ticks", "missed"):
+                    final[key] = int(value)
+                elif key == "state":
+                    final["state"] = value
+    return final
+
+
+HEAD = (f"{'period':>13} {'ticks':>8} {'missed':>6} {'anchor':>6} {'p99 us':>7} {'anch p99':>8} {'FS':>3} "
+        f"{'latch':>5} {'resum':>5} {'reconn':>6} {'RSS MB':>13} {'MB/h':>6} {'rows':>8} {'log MB':>7}")
+
+
+def _row(p: Period) -> str:
+    return (f"{p.start_s:6.0f}-{p.end_s:<6.0f} {p.ticks:8d} {p.missed:6d} {p.anchor_missed:6d} {p.p99_late_us:7.0f} "
+            f"{p.anchor_p99_late_us:8.0f} {p.failsafes:3d} {p.latched:5d} {p.resumed:5d} "
+            f"{p.loop_reconnects + p.vehicle_reconnects:6d} {p.rss_start_mb:6.1f}->{p.rss_end_mb:<6.1f} "
+            f"{p.rss_slope_mb_h:6.2f} {p.rows_logged:8d} {p.log_bytes / 1e6:7.1f}")
+
+
+def _total(t: dict[str, Any]) -> str:
+    return (f"total: ticks {t['ticks']} rows logged {t['rows_logged']} missed {t['missed']} (anchor "
+            f"{t['anchor_missed']}) FAILSAFE {t['failsafes']} (latched {t['latched']}, resumed {t['resumed']}) "
+            f"reconnects loop {t['loop_reconnects']} vehicle {t['vehicle_reconnects']} RSS {t['rss_start_mb']:.1f}"
+            f" -> {t['rss_end_mb']:.1f} MB, slope {t['rss_slope_mb_h']:.2f} MB/h, log {t['log_bytes'] / 1e6:.1f} MB, "
+            f"final state {t['final_state']}")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--duration", type=float, required=True, help="how long to run, s")
+    p.add_argument("--report-every", type=float, default=3600.0, help="report period, s (default 3600)")
+    p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
+    p.add_argument("--vehicle", default="leonard")
+    p.add_argument("--cycle", type=float, default=80.0, help="nudge the set-point every S s (default 80)")
+    p.add_argument("--stale-after", type=float, default=None, metavar="S", help="the loop's --stale-after")
+    p.add_argument("--grace", type=float, default=None, metavar="S", help="the loop's --grace")
+    p.add_argument("--out", default="out/soak")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    print(HEAD, flush=True)
+    loop_args = [*(("--stale-after", str(args.stale_after)) if args.stale_after else ()),
+                 *(("--grace", str(args.grace)) if args.grace is not None else ())]
+    report = run_soak(args.duration, Path(args.out), args.report_every, args.rate, args.vehicle, args.cycle,
+                      loop_args=tuple(loop_args))
+    t = report["total"]
+    return 0 if t["final_state"] is not None else 1
