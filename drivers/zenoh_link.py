@@ -6,7 +6,7 @@ which never blocks. Malformed payloads are dropped and counted. The vehicle's
 liveliness token tells whether it is alive (a SIGKILLed simulator is seen in
 milliseconds, a frozen one within its 1 s lease). Samples are used in the order of
 their sequence numbers: a duplicate or a late (reordered) sample is dropped and
-counted (``stats().detail["reject:duplicate"]``, ``["reject:out_of_order"]``).
+counted (``stats().detail["late:duplicate"]``, ``["late:out_of_order"]``).
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ class ZenohLink:
         self._dropped = 0
         self._sent = 0
         self._reject_reasons: dict[str, int] = {}
+        self._late = {"duplicate": 0, "out_of_order": 0}
         self._alive = False
         self._renumbered = False
         self._closed = False
@@ -97,7 +98,7 @@ class ZenohLink:
             if last is not None and last.seq - REORDER_WINDOW <= t.seq <= last.seq:
                 # used in the order of their numbers: a duplicate or a late sample is never used
                 kind = "duplicate" if t.seq == last.seq else "out_of_order"
-                self._reject_reasons[kind] = self._reject_reasons.get(kind, 0) + 1
+                self._late[kind] += 1
                 return
             if last is not None and t.seq > last.seq + 1:
                 self._dropped += t.seq - last.seq - 1
@@ -151,7 +152,8 @@ class ZenohLink:
             return LinkStats(connected=self._alive, rate_hz=rate, sample_age_s=age,
                              received=self._received, rejected=self._rejected,
                              dropped=self._dropped, sent=self._sent,
-                             detail={f"reject:{k}": float(v) for k, v in self._reject_reasons.items()})
+                             detail={**{f"reject:{k}": float(v) for k, v in self._reject_reasons.items()},
+                                     **{f"late:{k}": float(v) for k, v in self._late.items()}})
 
     def close(self) -> None:
         """Undeclare everything and close the session if this link opened it."""

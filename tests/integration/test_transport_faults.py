@@ -60,7 +60,7 @@ def test_rpd_tracks_through_a_lossy_delayed_zenoh_path_and_goes_failsafe_when_it
     up = counters["telemetry"]
     assert up["lost"] > 0 and up["duplicated"] > 0 and up["reordered"] > 0
     assert counters["command"]["lost"] > 0
-    assert stats.detail.get("reject:duplicate", 0) > 0 and stats.detail.get("reject:out_of_order", 0) > 0
+    assert stats.detail.get("late:duplicate", 0) > 0 and stats.detail.get("late:out_of_order", 0) > 0
     cols = read_log(log)
     seqs = [int(s) for s, st in zip(cols["telemetry_seq"], cols["state"]) if st == "ARMED"]
     assert all(b >= a for a, b in zip(seqs, seqs[1:])), "a sample was used out of order"
@@ -99,7 +99,7 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
     print(f"zenoh corruption 30%: {counters['telemetry']['corrupted']} corrupted records, "
           f"{stats.rejected} rejected by the decoder (the rest decode as plausible values: no checksum)")
     reasons = {k for k in stats.detail if k.startswith("reject:")}
-    assert reasons - {"reject:duplicate", "reject:out_of_order"}, reasons
+    assert reasons - {"late:duplicate", "late:out_of_order"}, reasons
 
 
 def test_the_loop_survives_a_faulty_mavlink_udp_link_and_counts_the_corrupted_datagrams(tmp_path: Path) -> None:
