@@ -243,7 +243,7 @@ SIM_ADMIN_COMMANDS = ("status", "reset", "scenario", "pause", "resume", "seed", 
 LOOP_COMMANDS = (
     "arm", "disarm", "estop", "set_controller", "set_gains", "set_reference", "start_trajectory",
     "stop_trajectory", "hold", "nudge", "ack_alarm", "shutdown", "status", "set_axes", "pilot",
-    "take_control", "release_control",
+    "take_control", "release_control", "answer_takeover",
 )
 """Operator requests to the loop: ``{"v":1, "cmd": <one of these>, "args": {...}}``.
 
@@ -258,7 +258,8 @@ LOOP_COMMANDS = (
 - ``set_axes``: ``{"axes": "z"|"z,yaw"|"z,roll,pitch,yaw"|"all"}`` (bumpless; "all" needs a position fix).
 - ``pilot``: ``{"surge"|"sway"|"heave"|"yaw": float in [-1, 1], "timeout_s": float}``: open-loop input
   on the free axes, set-point moves on the closed-loop ones, back to zero after the dead-man timeout.
-- ``take_control`` (``{"force": true}``: take over from another client) / ``release_control``: the
+- ``take_control`` (``{"force": true}``: ask the holder to hand over) / ``answer_takeover``
+  (``{"allow": bool}``: the holder's answer) / ``release_control``: the
   single operator in control (``groundstation.runtime.control_lease``); the request's top-level
   ``client`` (secret id) and ``name`` say who asks.
 Reply: ``{"v":1, "ok": bool, "reason": str}`` (reason says why a request was refused).

@@ -8,9 +8,10 @@ secret per client, ``name`` the operator shown to others (``user@host``); both a
 optional, a request without them counts as the anonymous client "". Exactly one reply,
 ``{"v": 1, "ok": bool, "reason": str}``, answers every request, malformed ones too
 (``ok`` false, with the reason). One client at a time is in control
-(``runtime.control_lease``): ``take_control`` (``{"force": true}`` to take over),
+(``runtime.control_lease``): ``take_control`` (``{"force": true}`` asks the holder to
+hand over), ``answer_takeover`` (``{"allow": bool}``, the holder's answer),
 ``release_control``; ``status`` and ``estop`` are obeyed from anyone. The status on
-``auv/<id>/loop/status`` says who is in control (``control``).
+``auv/<id>/loop/status`` says who is in control and who asks (``control``).
 
 Each handler checks its arguments, changes the loop's modes through the loop's
 own operations (``Operable``) and returns ``(accepted, reason)``, which the
@@ -87,11 +88,13 @@ Handler = Callable[[Operable, dict[str, Any], float], Result]
 def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float, client: Client | None = None) -> Result:
     """Apply one operator request from ``client`` (None: inside this process, no lease applies);
     returns (accepted, reason). A watcher's command is refused with the holder's name."""
-    if cmd in ("take_control", "release_control"):
+    if cmd in ("take_control", "release_control", "answer_takeover"):
         if client is None:
             return False, f"{cmd} needs a client id (LoopClient sends one)"
         if cmd == "release_control":
             return loop.lease.release(client, now_s)
+        if cmd == "answer_takeover":
+            return loop.lease.answer(client, args.get("allow") is True, now_s)
         return loop.lease.take(client, args.get("force") is True, now_s)
     handler = HANDLERS.get(cmd)
     if handler is None:

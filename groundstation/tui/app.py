@@ -195,6 +195,7 @@ class GroundStationApp(App[int]):
         for panel in self.panels:
             panel.show(status)
         self.alarm_banner.show(status)
+        self._answer_takeover(status)
         sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · {self.control_label(status)}"
         if sub_title != self.sub_title:  # the header re-renders on every change
             self.sub_title = sub_title
@@ -210,14 +211,31 @@ class GroundStationApp(App[int]):
         return f"watching ({holder} in control)"
 
     def action_take_control(self) -> None:
-        """Take control over from another operator, after confirmation."""
+        """Ask to take control over from another operator, after confirmation (they are asked in turn)."""
         holder = ((self.status or {}).get("control") or {}).get("holder")
 
         def confirmed(yes: bool | None) -> None:
             if yes:
                 self.send("take_control", force=True)
-        self.push_screen(ConfirmScreen(f"Take control from {holder or 'nobody'}? They can only watch then.",
-                                       "Take control"), confirmed)
+        self.push_screen(ConfirmScreen(f"Take control from {holder or 'nobody'}? They are asked; they can "
+                                       "only watch then.", "Take control"), confirmed)
+
+    def _answer_takeover(self, status: dict[str, Any]) -> None:
+        """In control and someone asks for it: ask this operator, once per request."""
+        info = status.get("control") or {}
+        request = info.get("request")
+        if not request or self.client is None or info.get("tag") != self.client.tag:
+            return
+        key = (request.get("tag"), info.get("since_s"))
+        if key == getattr(self, "_asked", None):
+            return
+        self._asked = key
+
+        def answered(yes: bool | None) -> None:
+            self.send("answer_takeover", allow=bool(yes))
+        self.push_screen(ConfirmScreen(f"{request.get('by')} asks to take control (theirs in "
+                                       f"{request.get('in_s', 0):.0f} s without an answer). Hand over?",
+                                       "Hand over"), answered)
 
     def _note_changes(self, old: dict[str, Any] | None, new: dict[str, Any]) -> None:
         """Log state, controller, trajectory and alarm changes in the events panel."""

@@ -198,8 +198,12 @@ class LoopClient:
         return info.get("tag") == self.tag, info.get("holder")
 
     def take_control(self, force: bool = False) -> tuple[bool, str]:
-        """Take control (``force``: take it over from another operator; ask yours first)."""
+        """Take control (``force``: ask the operator in control to hand it over; ask yours first)."""
         return self.request("take_control", force=force)
+
+    def answer_takeover(self, allow: bool) -> tuple[bool, str]:
+        """In control: hand it over to the operator who asked, or refuse."""
+        return self.request("answer_takeover", allow=allow)
 
     def release_control(self) -> tuple[bool, str]:
         return self.request("release_control")

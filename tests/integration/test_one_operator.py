@@ -35,12 +35,16 @@ def test_a_second_clients_commands_are_refused_while_another_holds_control_but_i
                 wait_for(lambda: loop.safety.state.value == "DISARMED", 10.0, what="e-stop obeyed")
                 assert not bob.take_control()[0]
                 ok, reason = bob.take_control(force=True)
-                assert ok and "bob@shore in control" in reason
+                assert ok and "asked alice@ship" in reason
+                wait_for(lambda: ((alice.latest() or {}).get("control") or {}).get("request"), 10.0,
+                         what="alice to see bob's request")
+                ok, reason = alice.answer_takeover(True)
+                assert ok and "handed over to bob@shore" in reason
                 wait_for(lambda: bob.control()[0], 10.0, what="bob in control")
                 ok, reason = alice.request("arm")
                 assert not ok and "bob@shore is in control" in reason
                 status = bob.latest()
-                assert "taken over by bob@shore" in status["control"]["previous"]
+                assert "handed over to bob@shore" in status["control"]["previous"]
                 assert alice.client_id not in str(status) and bob.client_id not in str(status)
                 loop.lease.lease_s = 1e6  # this loop runs in simulated time, faster than the renewals
                 assert bob.take_control()[0]

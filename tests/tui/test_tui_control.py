@@ -33,6 +33,10 @@ async def test_the_tui_shows_who_is_in_control_refuses_as_a_watcher_estops_and_t
             app.action_take_control()
             await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="the take-over confirmation")
             await pilot.press("y")
+            await until(pilot, lambda: ((bob.latest() or {}).get("control") or {}).get("request"),
+                        what="bob to be asked")
+            ok, reason = bob.answer_takeover(True)  # bob's operator hands over
+            assert ok, reason
             await until(pilot, lambda: app.sub_title.endswith("YOU are in control"), what="the app in control")
             await until(pilot, lambda: bob.control() == (False, app.client.name), what="bob to see the take-over")
             ok, reason = bob.request("arm")
@@ -41,3 +45,10 @@ async def test_the_tui_shows_who_is_in_control_refuses_as_a_watcher_estops_and_t
             t0 = rig.observer.latest()["t_s"]
             await until(pilot, loop_says(rig, lambda s: s["t_s"] > t0 + 6.0), timeout_s=60.0, what="6 s")
             assert rig.fresh_status()["control"]["holder"] == app.client.name
+            # now bob asks: the app's operator is asked in turn, and hands over
+            ok, reason = bob.take_control(force=True)
+            assert ok and "asked" in reason
+            await until(pilot, lambda: isinstance(app.screen, ConfirmScreen), what="the hand-over question")
+            await pilot.press("y")
+            await until(pilot, lambda: bob.control()[0], what="bob in control again")
+            await until(pilot, lambda: "watching (bob@shore in control)" in app.sub_title, what="the indicator")

@@ -23,14 +23,36 @@ def test_estop_and_status_are_obeyed_from_anyone() -> None:
     assert lease.current(0.5) == A
 
 
-def test_taking_over_needs_force_and_the_previous_holder_is_named() -> None:
-    lease = ControlLease()
+def test_a_take_over_asks_the_holder_who_hands_over_or_refuses() -> None:
+    lease = ControlLease(confirm_s=10.0)
     lease.take(A, False, 0.0)
     ok, reason = lease.take(B, False, 1.0)
     assert not ok and "alice@ship" in reason and "force" in reason
-    ok, _ = lease.take(B, True, 1.0)
-    assert ok and lease.current(1.0) == B and "alice@ship" in lease.previous and "bob@shore" in lease.previous
-    assert lease.check(A, "arm", 1.1) is not None
+    ok, reason = lease.take(B, True, 1.0)
+    assert ok and "asked alice@ship" in reason and lease.current(1.0) == A
+    assert lease.view(1.0)["request"]["by"] == "bob@shore"
+    assert not lease.answer(B, True, 1.5)[0]  # only the holder answers
+    assert lease.answer(A, False, 2.0)[0] and lease.current(2.0) == A and "refused" in lease.previous
+    lease.take(A, False, 2.5)  # alice's client renews
+    lease.take(B, True, 3.0)
+    assert lease.answer(A, True, 3.5)[0] and lease.current(3.5) == B and "handed over" in lease.previous
+    assert lease.check(A, "arm", 3.6) is not None
+
+
+def test_an_unanswered_take_over_is_granted_after_the_confirmation_time() -> None:
+    lease = ControlLease(lease_s=3.0, confirm_s=10.0)
+    lease.take(A, False, 0.0)
+    lease.take(B, True, 1.0)
+    for t in (2.0, 4.0, 6.0, 8.0, 10.0):
+        lease.take(A, False, t)  # alice's client renews, her operator does not answer
+    assert lease.current(10.9) == A and lease.current(11.0) == B and "no answer" in lease.previous
+
+
+def test_release_hands_control_to_a_pending_request() -> None:
+    lease = ControlLease()
+    lease.take(A, False, 0.0)
+    lease.take(B, True, 0.5)
+    assert lease.release(A, 1.0)[0] and lease.current(1.0) == B
 
 
 def test_a_lease_not_renewed_lapses_and_a_renewal_keeps_it() -> None:
