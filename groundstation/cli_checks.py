@@ -114,6 +114,12 @@ def _study_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
 
     for vehicle in _values(getattr(args, "vehicle", None) or []):
         _try(parser, "--vehicle", lambda v=vehicle: load_vehicle(v))
+    if getattr(args, "case", None):
+        from groundstation.tools.classes import expand_cases
+        from sim_vehicle.scenario import load_scenario
+
+        for case in expand_cases(_values(args.case)):
+            _try(parser, "--case", lambda c=case: load_scenario(c))
     for name in _values(getattr(args, "controller", None) or []):
         if name not in CONTROLLERS:
             parser.error(f"argument --controller: unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
@@ -144,6 +150,25 @@ def _study_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
         parser.error(f"argument --gains: {args.gains}: expected 'shipped' or a directory of tuned gains")
 
 
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "serial")
+
+
+def _names(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Vehicle ids (a zenoh key chunk) and zenoh endpoints (``proto/address``)."""
+    for dest in ("id", "relayed_id"):
+        value = getattr(args, dest, None)
+        if isinstance(value, str) and (not value or any(c in value for c in "/*$?# ")):
+            parser.error(f"argument {_option(parser, dest)}: {value!r} must be non-empty, without / * $ ? # or spaces")
+    if getattr(args, "command", None) == "fault-relay" and args.link == "udp":
+        return
+    for dest in ("connect", "listen"):
+        for ep in getattr(args, dest, None) or []:
+            proto, sep, address = str(ep).partition("/")
+            if not sep or proto not in ENDPOINT_PROTOCOLS or not address:
+                parser.error(f"argument {_option(parser, dest)}: {ep!r} is not a zenoh endpoint "
+                             f"(PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447)")
+
+
 def check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Every check of the chosen subcommand (exits 2 with one line on the first bad value)."""
     sub = parser
@@ -153,6 +178,7 @@ def check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
                 sub = action.choices[args.command]
     _numbers(sub, args)
     _files(sub, args)
+    _names(sub, args)
     if args.command in ("run", "identify"):
         _run_specs(sub, args)
     elif args.command in ("experiment", "study", "tradeoff", "tune"):

@@ -48,6 +48,8 @@ BAD = [
     (["experiment", "--rate", "nan"], "--rate"),
     (["experiment", "--gains", "nowhere"], "--gains"),
     (["study", "--seed", "-1"], "--seed"),
+    (["experiment", "--case", "nope"], "--case"),
+    (["tune", "--controller", "pd", "--case", "nope"], "--case"),
     (["study", "--tune", "abc"], "--tune"),
     (["study-report", "nowhere"], "dir"),
     (["tune", "--controller", "pd", "--budget", "0"], "--budget"),
@@ -69,6 +71,11 @@ BAD = [
     (["fault-relay", "--link", "udp", "--loop-port", "0"], "--loop-port"),
     (["tui", "--zenoh-config", "missing.json5"], "--zenoh-config"),
     (["run", "--zenoh-config", "missing.json5"], "--zenoh-config"),
+    (["run", "--id", "a/b"], "--id"),
+    (["tui", "--id", ""], "--id"),
+    (["run", "--connect", "127.0.0.1:7447"], "--connect"),
+    (["tui", "--connect", "http/host:1"], "--connect"),
+    (["run", "--listen", "tcp/"], "--listen"),
 ]
 
 
