@@ -23,6 +23,10 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 DEFAULT_LOOP_ENDPOINT = "tcp/127.0.0.1:7448"
 """Where the control loop listens for the TUI and scripts by default."""
 
+runtime_started = False
+"""A session was opened in this process: zenoh's (Rust) runtime threads run from then on, so the
+process must not fork workers that use zenoh (``tools.pool`` then uses forkserver)."""
+
 
 def session_config(
     listen: Sequence[str] = (),
@@ -78,4 +82,6 @@ def open_session(
     config_file: str | None = None,
 ) -> zenoh.Session:
     """Open a session with ``session_config``; the caller must ``close()`` it."""
+    global runtime_started
+    runtime_started = True
     return zenoh.open(session_config(listen, connect, mode, lease_ms, config_file))

@@ -111,7 +111,10 @@ def _context() -> Any:
     """``fork`` while this process has no other thread (fast, and the workers carry this process's
     command line), else ``forkserver`` (a clean interpreter, nothing of those threads inherited)."""
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
+    # zenoh's runtime threads (Rust) outlive its sessions and are not Python threads: a fork after
+    # any session was opened in this process deadlocks or crashes the workers that use zenoh
+    zenoh_started = getattr(sys.modules.get("drivers.zenoh_session"), "runtime_started", False)
+    if "fork" in methods and threading.active_count() == 1 and not zenoh_started:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 

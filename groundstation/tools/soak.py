@@ -2,10 +2,10 @@
 
 Runs the real-time simulator (its own process), the control loop (``groundstation run
 --arm``, its own process, logging every tick) and a headless TUI client (``LoopClient``:
-the status subscription and the operator requests the TUI makes: the paper profile is
-paper profile first, then the operator nudges the set-point 0.1 m down or up every
-``--cycle`` seconds). Beside them, for each report
-period, a bare-loop anchor (``anchors.bare_loop``: the same ticker with an empty tick,
+the status subscription and the operator requests the TUI makes: it takes control, the
+loop flies the paper profile, then the client nudges the set-point 0.1 m down or up
+every ``--cycle`` seconds, and after a latched FAILSAFE it re-arms, as an operator
+would). Beside them, for each report period, a bare-loop anchor (``anchors.bare_loop``: the same ticker with an empty tick,
 in its own process) measures what this machine does to any loop at that time.
 
 Per period (``--report-every``, default one hour) and in total: ticks run and missed
@@ -113,6 +113,7 @@ class Period:
     rss_slope_mb_h: float = math.nan
     rows_logged: int = 0
     log_bytes: int = 0
+    rearms: int = 0
     rss: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
 
@@ -215,6 +216,10 @@ def run_soak(duration_s: float, out: Path, report_every_s: float = 3600.0, rate_
                     nudges += 1
                     client.request("nudge", delta_m=0.1 if nudges % 2 else -0.1)
                     next_cycle += cycle_s
+                status_now = watch.snapshot()[0]
+                if status_now.get("state") == "FAILSAFE" and (status_now.get("safety") or {}).get("latched"):
+                    if client.request("arm")[0]:  # the operator re-arms: the soak counts latches per hour
+                        period.rearms += 1
                 if not loop.running() or (sim.proc is not None and sim.proc.poll() is not None):
                     raise RuntimeError(f"a process died; loop output:\n{loop.tail()}")
             period.rss.append((time.monotonic() - t0, rss_mb(pid)))
@@ -250,7 +255,7 @@ def run_soak(duration_s: float, out: Path, report_every_s: float = 3600.0, rate_
             "missed": sum(p.missed for p in periods),
             "anchor_missed": sum(p.anchor_missed for p in periods),
             "failsafes": sum(p.failsafes for p in periods), "latched": sum(p.latched for p in periods),
-            "resumed": sum(p.resumed for p in periods),
+            "resumed": sum(p.resumed for p in periods), "rearms": sum(p.rearms for p in periods),
             "loop_reconnects": sum(p.loop_reconnects for p in periods),
             "vehicle_reconnects": sum(p.vehicle_reconnects for p in periods),
             "rss_start_mb": all_rss[0][1] if all_rss else math.nan,
@@ -297,19 +302,20 @@ def _stop(client: LoopClient, loop: ChildProcess, sim: SimProcess) -> dict[str, 
 
 
 HEAD = (f"{'period':>13} {'ticks':>8} {'missed':>6} {'anchor':>6} {'p99 us':>7} {'anch p99':>8} {'FS':>3} "
-        f"{'latch':>5} {'resum':>5} {'reconn':>6} {'RSS MB':>13} {'MB/h':>6} {'rows':>8} {'log MB':>7}")
+        f"{'latch':>5} {'resum':>5} {'rearm':>5} {'reconn':>6} {'RSS MB':>13} {'MB/h':>6} {'rows':>8} {'log MB':>7}")
 
 
 def _row(p: Period) -> str:
     return (f"{p.start_s:6.0f}-{p.end_s:<6.0f} {p.ticks:8d} {p.missed:6d} {p.anchor_missed:6d} {p.p99_late_us:7.0f} "
-            f"{p.anchor_p99_late_us:8.0f} {p.failsafes:3d} {p.latched:5d} {p.resumed:5d} "
+            f"{p.anchor_p99_late_us:8.0f} {p.failsafes:3d} {p.latched:5d} {p.resumed:5d} {p.rearms:5d} "
             f"{p.loop_reconnects + p.vehicle_reconnects:6d} {p.rss_start_mb:6.1f}->{p.rss_end_mb:<6.1f} "
             f"{p.rss_slope_mb_h:6.2f} {p.rows_logged:8d} {p.log_bytes / 1e6:7.1f}")
 
 
 def _total(t: dict[str, Any]) -> str:
     return (f"total: ticks {t['ticks']} rows logged {t['rows_logged']} missed {t['missed']} (anchor "
-            f"{t['anchor_missed']}) FAILSAFE {t['failsafes']} (latched {t['latched']}, resumed {t['resumed']}) "
+            f"{t['anchor_missed']}) FAILSAFE {t['failsafes']} (latched {t['latched']}, resumed {t['resumed']}, "
+            f"re-armed {t['rearms']}) "
             f"reconnects loop {t['loop_reconnects']} vehicle {t['vehicle_reconnects']} RSS {t['rss_start_mb']:.1f}"
             f" -> {t['rss_end_mb']:.1f} MB, slope {t['rss_slope_mb_h']:.2f} MB/h, log {t['log_bytes'] / 1e6:.1f} MB, "
             f"final state {t['final_state']}")
