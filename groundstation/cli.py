@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT
-from groundstation.cli_checks import OneLineParser, check
+from groundstation.tools.cli_checks import OneLineParser, check
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -88,7 +88,7 @@ def _add_tui(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_soak(sub: argparse._SubParsersAction) -> None:
-    from groundstation.tools.soak import add_arguments
+    from groundstation.launch.soak import add_arguments
 
     add_arguments(sub.add_parser("soak", help="hours of simulator + loop + client: missed ticks, lateness, "
                                               "FAILSAFE, reconnects, memory, log rows per period"))
@@ -257,7 +257,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_tui(args.id, args.connect or [DEFAULT_LOOP_ENDPOINT], zenoh_config=args.zenoh_config,
                        name=args.name)
     if args.command == "soak":
-        from groundstation.tools.soak import run_from_args as run_soak
+        from groundstation.launch.soak import run_from_args as run_soak
 
         return run_soak(args)
     if args.command == "fault-relay":

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from groundstation.tools.soak import LogTail, run_soak, slope_per_hour
+from groundstation.launch.soak import LogTail, run_soak, slope_per_hour
 
 pytestmark = pytest.mark.slow
 

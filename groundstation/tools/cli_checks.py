@@ -1,4 +1,4 @@
-"""Up-front checks of every command-line option: a bad value is one line naming the option, exit 2.
+"""Up-front checks of every command-line option (for ``groundstation.cli``): a bad value is one line naming the option, exit 2.
 
 ``OneLineParser`` replaces argparse's usage-plus-error with a single line
 (``groundstation run: error: argument --rate: must be > 0, got 0``). ``check``

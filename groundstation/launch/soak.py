@@ -33,7 +33,6 @@ from typing import Any
 from drivers.ports import free_port
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.sim_process import SimProcess
-from groundstation.runtime.timing import percentile
 from groundstation.tui.client import LoopClient
 
 RSS_EVERY_S = 10.0
@@ -233,7 +232,7 @@ def run_soak(duration_s: float, out: Path, report_every_s: float = 3600.0, rate_
             prev = {"ticks": lp.get("ticks", 0), "missed": lp.get("missed", 0), "safety": dict(sf),
                     "loop_rc": loop_rc, "veh_rc": veh_rc}
             finite = [x for x in late if math.isfinite(x)]
-            period.p99_late_us = percentile(finite, 99) if finite else math.nan
+            period.p99_late_us = _p99(finite)
             period.rows_logged = len(late)
             period.log_bytes = log.stat().st_size if log.exists() else 0
             period.rss_start_mb, period.rss_end_mb = period.rss[0][1], period.rss[-1][1]
@@ -268,6 +267,14 @@ def run_soak(duration_s: float, out: Path, report_every_s: float = 3600.0, rate_
     (out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
     say(_total(report["total"]))
     return report
+
+
+def _p99(samples: list[float]) -> float:
+    """The 99th percentile by the nearest-rank rule (as ``runtime.timing.percentile``), NaN if empty."""
+    if not samples:
+        return math.nan
+    ordered = sorted(samples)
+    return ordered[min(len(ordered) - 1, max(0, math.ceil(0.99 * len(ordered)) - 1))]
 
 
 def _cell(header: list[str] | None, row: list[str], name: str) -> float:
