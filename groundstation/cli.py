@@ -111,6 +111,8 @@ def _add_security(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", action="append", default=None, metavar="HOST",
                    help="DNS name or IP the certificates are valid for (repeatable; default localhost, 127.0.0.1)")
     p.add_argument("--days", type=int, default=365, help="validity, days (default 365)")
+    p.add_argument("--passwords", action="store_true",
+                   help="also user-password authentication (then on every link: the vehicle needs vehicle.json5)")
 
 
 def _experiment_options(p: argparse.ArgumentParser, vehicles: str, cases: str, controllers: str,

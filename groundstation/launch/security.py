@@ -5,8 +5,10 @@
 - ``ca.pem`` (and ``ca.key``: keep it offline), a certificate and key per identity:
   ``loop``, ``vehicle``, each ``--operator NAME`` and each ``--watcher NAME``,
   signed by that CA (the certificate's common name is the identity);
-- ``users.txt`` (user:password, one a line) and each identity's password, for
-  zenoh's user-password authentication as well (the two can be used together);
+- with ``--passwords``, ``users.txt`` (user:password, one a line) and each
+  identity's password, for zenoh's user-password authentication on top of TLS.
+  It then applies to every link of a session: the vehicle's zenoh must use
+  ``vehicle.json5`` too (a SITL without it cannot be reached);
 - one zenoh configuration per identity, ``NAME.json5``: TLS with mutual
   authentication against the CA, the identity's credentials and, for the loop,
   the access control list (ACL): only the operators may query ``loop/command``;
@@ -52,10 +54,16 @@ def loop_acl(operators: Sequence[str], watchers: Sequence[str], vehicles: Sequen
         vehicle_interfaces: network interfaces whose peers count as the vehicle (a SITL on
             the loopback; empty: only the vehicle's certificate or user name).
     """
-    vehicle_subjects = [{"id": "vehicle", "cert_common_names": list(vehicles), "usernames": list(vehicles)}]
+    # within one subject zenoh ANDs the kinds of attribute (a certificate name AND a user name):
+    # one subject per kind, so that either identifies the peer
+    def subjects(sid: str, names: Sequence[str]) -> list[dict[str, Any]]:
+        return [{"id": f"{sid}-cert", "cert_common_names": list(names)}, {"id": f"{sid}-user", "usernames": list(names)}]
+
+    vehicle_subjects = subjects("vehicle", vehicles)
     if vehicle_interfaces:
         vehicle_subjects.append({"id": "vehicle-iface", "interfaces": list(vehicle_interfaces)})
-    watch = sorted(set(operators) | set(watchers))
+    operator_subjects = subjects("operators", operators)
+    watcher_subjects = subjects("watchers", sorted(set(operators) | set(watchers)))
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -68,12 +76,10 @@ def loop_acl(operators: Sequence[str], watchers: Sequence[str], vehicles: Sequen
              "messages": VEHICLE_RULES, "key_exprs": ["auv/*/telemetry", "auv/*/command", "auv/*/truth",
                                                       "auv/*/alive/**", "auv/*/sim/**"]},
         ],
-        "subjects": [{"id": "operators", "cert_common_names": list(operators), "usernames": list(operators)},
-                     {"id": "watchers", "cert_common_names": watch, "usernames": watch},
-                     *vehicle_subjects],
-        "policies": [{"rules": ["command"], "subjects": ["operators"]},
-                     {"rules": ["watch"], "subjects": ["watchers"]},
-                     {"rules": ["vehicle"], "subjects": [s["id"] for s in vehicle_subjects]}],
+        "subjects": [*operator_subjects, *watcher_subjects, *vehicle_subjects],
+        "policies": [{"rules": ["command"], "subjects": [x["id"] for x in operator_subjects]},
+                     {"rules": ["watch"], "subjects": [x["id"] for x in watcher_subjects]},
+                     {"rules": ["vehicle"], "subjects": [x["id"] for x in vehicle_subjects]}],
     }
 
 
@@ -149,7 +155,7 @@ def _certificates(directory: Path, names: Sequence[str], hosts: Sequence[str], d
 
 def make_credentials(directory: Path, operators: Sequence[str] = ("operator",), watchers: Sequence[str] = (),
                      hosts: Sequence[str] = ("localhost", "127.0.0.1"), days: int = 365,
-                     vehicle_interfaces: Sequence[str] = ("lo",)) -> dict[str, Path]:
+                     vehicle_interfaces: Sequence[str] = ("lo",), passwords: bool = False) -> dict[str, Path]:
     """Write the CA, every identity's certificate, key and password, and its zenoh config (module docstring).
 
     Returns each identity's config path. Names must be distinct and plain (letters, digits, ``-_.@``).
@@ -159,16 +165,17 @@ def make_credentials(directory: Path, operators: Sequence[str] = ("operator",), 
         raise ValueError(f"identities must be distinct plain names (letters, digits, -_.@), got {names}")
     directory.mkdir(parents=True, exist_ok=True)
     _certificates(directory, names, hosts, days)
-    passwords = {n: secrets.token_urlsafe(18) for n in names}
+    secret = {n: secrets.token_urlsafe(18) for n in names} if passwords else {}
     users = directory / "users.txt"
-    users.write_text("".join(f"{n}:{p}\n" for n, p in passwords.items()))
-    users.chmod(0o600)
+    if passwords:
+        users.write_text("".join(f"{n}:{p}\n" for n, p in secret.items()))
+        users.chmod(0o600)
     acl = loop_acl(operators, watchers, ("vehicle",), vehicle_interfaces)
     out: dict[str, Path] = {}
     for name in names:
         loop = name == "loop"
-        conf = zenoh_security(directory, name, listens=loop or name == "vehicle", password=passwords[name],
-                              dictionary=users if loop else None, acl=acl if loop else None)
+        conf = zenoh_security(directory, name, listens=loop or name == "vehicle", password=secret.get(name),
+                              dictionary=users if loop and passwords else None, acl=acl if loop else None)
         path = directory / f"{name}.json5"
         path.write_text(json.dumps(conf, indent=2) + "\n")
         path.chmod(0o600)
@@ -179,7 +186,7 @@ def make_credentials(directory: Path, operators: Sequence[str] = ("operator",), 
 def run_from_args(args: Any) -> int:
     """``groundstation security-init DIR``."""
     paths = make_credentials(Path(args.dir), args.operator or ["operator"], args.watcher or [],
-                             args.host or ["localhost", "127.0.0.1"], args.days)
+                             args.host or ["localhost", "127.0.0.1"], args.days, passwords=args.passwords)
     for name, path in paths.items():
         print(f"{name:>12}: {path}")
     print(f"keep {Path(args.dir) / 'ca.key'} offline; give each identity only its own .json5, .pem, .key and ca.pem")

@@ -25,14 +25,17 @@ from sim_vehicle.scenario import load_scenario
 def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *, vehicle: str = "leonard",
                  controller: str = "rpd", lockstep: bool = False, rate_hz: float = 100.0,
                  trajectory: str = "paper", operator: Any = None,
-                 stale_after_s: float | None = None, grace_s: float = 0.5) -> Iterator[ControlLoop]:
+                 stale_after_s: float | None = None, grace_s: float = 0.5,
+                 session: Any = None) -> Iterator[ControlLoop]:
     """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after).
 
-    ``stale_after_s`` defaults to the product's max(3 periods, 0.1 s).
+    ``stale_after_s`` defaults to the product's max(3 periods, 0.1 s). ``session``: an open
+    session to use (the caller's to close) instead of one connected to ``endpoint``.
     """
     params = load_vehicle(vehicle)
     make, names = controller_factory(params, vehicle, None)
-    session = open_session(connect=[endpoint])
+    own = session is None
+    session = session if session is not None else open_session(connect=[endpoint])
     link = ZenohLink(vehicle_id, session=session, reliable=lockstep)
     rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
@@ -44,7 +47,8 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
         if rec is not None:
             rec.close()
         link.close()
-        session.close()
+        if own:
+            session.close()
 
 
 class LoopThread:

@@ -24,7 +24,7 @@ pytest.importorskip("cryptography")
 
 @pytest.fixture
 def secure_loop(tmp_path: Path):
-    creds = make_credentials(tmp_path / "creds", operators=["alice"], watchers=["bob"])
+    creds = make_credentials(tmp_path / "creds", operators=["alice"], watchers=["bob"], passwords=True)
     endpoint = f"tls/127.0.0.1:{free_port()}"
     with open_session(listen=[endpoint], config_file=str(creds["loop"])) as session:
         loop, _, _ = inproc_loop(trajectory="hold:0.3")
@@ -78,6 +78,37 @@ def test_a_peer_without_a_valid_certificate_or_password_cannot_connect(secure_lo
     with pytest.raises(zenoh.ZError):  # plain TCP to the TLS endpoint
         open_session(connect=[endpoint.replace("tls/", "tcp/")]).close()
     assert loop.safety.state.value == "DISARMED"
+
+
+def test_the_secured_loop_still_reaches_a_plain_sitl_on_the_loopback_and_flies(tmp_path: Path) -> None:
+    """The default credentials (mTLS + ACL, no passwords): the loop's session connects to an
+    unauthenticated simulator on 127.0.0.1 (the ACL's loopback vehicle) and arms on its telemetry;
+    an operator commands it over TLS."""
+    from groundstation.launch.sim_process import SimProcess
+    from tests.integration.loop_helpers import loop_against
+
+    creds = make_credentials(tmp_path / "creds", operators=["alice"])
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    sim = SimProcess(vehicle_id="sec", seed=2).start()
+    try:
+        with open_session(listen=[endpoint], connect=[sim.endpoint], config_file=str(creds["loop"])) as session:
+            operator = ZenohOperatorPort(session, "sec")
+            with loop_against(sim.endpoint, "sec", None, trajectory="hold:0.2", stale_after_s=1.0,
+                              operator=operator, session=session) as loop:
+                runner = LoopThread(loop).start()
+                try:
+                    with LoopClient("sec", [endpoint], name="alice",
+                                    zenoh_config=str(creds["alice"])).open(wait_s=10.0) as alice:
+                        wait_for(lambda: (alice.latest() or {}).get("link", {}).get("connected"), 20.0,
+                                 what="telemetry at the secured loop")
+                        ok, reason = alice.request("arm", timeout_s=10.0)
+                        assert ok, reason
+                        wait_for(lambda: loop.safety.state.value == "ARMED", 10.0, what="armed")
+                finally:
+                    runner.stop()
+                    operator.close()
+    finally:
+        sim.stop()
 
 
 def test_a_bad_config_file_is_named() -> None:
