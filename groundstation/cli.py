@@ -242,7 +242,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``groundstation`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    check(parser, args)  # every option up front: one line naming it, exit 2
+    try:
+        check(parser, args)  # every option up front: one line naming it, exit 2
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
     if args.command is None:
         from groundstation.launch.embedded import run_embedded
 

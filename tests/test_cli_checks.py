@@ -84,10 +84,12 @@ def test_a_bad_value_exits_2_with_one_line_naming_the_option(argv: list[str], op
                                                              capsys: pytest.CaptureFixture[str],
                                                              tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)  # relative "missing" files are missing; nothing is written in the repo
-    with pytest.raises(SystemExit) as exit_:
-        main(argv)
+    try:
+        code = main(argv)  # the up-front checks return 2
+    except SystemExit as exit_:  # argparse's own (a type or a choice) exits 2
+        code = exit_.code
     err = capsys.readouterr().err
-    assert exit_.value.code == 2
+    assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and option in lines[0] and "Traceback" not in err, err
 

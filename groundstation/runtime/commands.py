@@ -88,9 +88,7 @@ Handler = Callable[[Operable, dict[str, Any], float], Result]
 def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float, client: Client | None = None) -> Result:
     """Apply one operator request from ``client`` (None: inside this process, no lease applies);
     returns (accepted, reason). A watcher's command is refused with the holder's name."""
-    if cmd in ("take_control", "release_control", "answer_takeover"):
-        if client is None:
-            return False, f"{cmd} needs a client id (LoopClient sends one)"
+    if cmd in ("take_control", "release_control", "answer_takeover") and client is not None:
         if cmd == "release_control":
             return loop.lease.release(client, now_s)
         if cmd == "answer_takeover":
@@ -265,10 +263,17 @@ def status(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
     return True, loop.safety.state.value
 
 
+def _lease_command(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
+    """``take_control`` / ``answer_takeover`` / ``release_control`` without a client (``handle`` answers
+    them with one)."""
+    return False, "control commands need a client id (LoopClient sends one)"
+
+
 HANDLERS: dict[str, Handler] = {
     "arm": arm, "disarm": disarm, "estop": estop, "set_controller": set_controller, "set_gains": set_gains,
     "set_reference": set_reference, "start_trajectory": start_trajectory, "stop_trajectory": stop_trajectory,
     "hold": hold, "nudge": nudge, "ack_alarm": ack_alarm, "shutdown": shutdown, "status": status,
     "set_axes": set_axes, "pilot": pilot_input,
+    "take_control": _lease_command, "answer_takeover": _lease_command, "release_control": _lease_command,
 }
 """Every command the loop answers, by its wire name."""
