@@ -243,6 +243,7 @@ SIM_ADMIN_COMMANDS = ("status", "reset", "scenario", "pause", "resume", "seed", 
 LOOP_COMMANDS = (
     "arm", "disarm", "estop", "set_controller", "set_gains", "set_reference", "start_trajectory",
     "stop_trajectory", "hold", "nudge", "ack_alarm", "shutdown", "status", "set_axes", "pilot",
+    "take_control", "release_control", "answer_takeover",
 )
 """Operator requests to the loop: ``{"v":1, "cmd": <one of these>, "args": {...}}``.
 
@@ -257,6 +258,10 @@ LOOP_COMMANDS = (
 - ``set_axes``: ``{"axes": "z"|"z,yaw"|"z,roll,pitch,yaw"|"all"}`` (bumpless; "all" needs a position fix).
 - ``pilot``: ``{"surge"|"sway"|"heave"|"yaw": float in [-1, 1], "timeout_s": float}``: open-loop input
   on the free axes, set-point moves on the closed-loop ones, back to zero after the dead-man timeout.
+- ``take_control`` (``{"force": true}``: ask the holder to hand over) / ``answer_takeover``
+  (``{"allow": bool}``: the holder's answer) / ``release_control``: the
+  single operator in control (``groundstation.runtime.control_lease``); the request's top-level
+  ``client`` (secret id) and ``name`` say who asks.
 Reply: ``{"v":1, "ok": bool, "reason": str}`` (reason says why a request was refused).
 """
 
@@ -271,14 +276,25 @@ def decode_json(data: bytes) -> dict[str, Any]:
     if len(data) > MAX_JSON_BYTES:
         raise WireError(f"JSON payload of {len(data)} bytes exceeds {MAX_JSON_BYTES}")
     try:
-        obj = json.loads(data, parse_constant=_reject_constant)
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        obj = json.loads(data, parse_constant=_reject_constant, parse_float=_finite_float)
+    except WireError:
+        raise
+    except (UnicodeDecodeError, ValueError) as err:  # also ints beyond Python's 4300-digit limit
         raise WireError(f"not JSON: {err}") from None
+    except RecursionError:
+        raise WireError("JSON nested too deeply") from None
     if not isinstance(obj, dict):
         raise WireError("JSON payload must be an object")
     if obj.get("v") != VERSION:
         raise WireError(f"unsupported version {obj.get('v')!r} (this build speaks {VERSION})")
     return obj
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise WireError(f"non-finite JSON number {text[:20]}")
+    return value
 
 
 def _reject_constant(name: str) -> float:
