@@ -14,7 +14,7 @@ Channels (JSON, with JSON Schemas; SI units, NED):
   disturbance estimate (N), K_hat (N), saturation and the safety state.
 - ``/pose``, ``/pose_reference``: ``foxglove.PoseInFrame`` of the estimate and
   the reference (frame ``ned``).
-- ``/log``: ``foxglove.Log`` at each safety-state change and alarm.
+- ``/log``: ``foxglove.Log`` at each safety-state change and alarm, and the current state for a new subscriber.
 """
 
 from __future__ import annotations
@@ -69,8 +69,17 @@ class LiveView:
 
         self._foxglove = foxglove
         self.context = foxglove.Context()
+        from foxglove.websocket import ServerListener
+
+        view = self
+
+        class _OnSubscribe(ServerListener):  # type: ignore[misc]
+            def on_subscribe(self, client: Any, channel: Any) -> None:
+                if channel.topic == "/log":  # a new subscriber gets the current state with the next status
+                    view._last_state = None
+
         self.server = foxglove.start_server(name=f"rpd-groundstation {vehicle_id}", host=host, port=port,
-                                            capabilities=[], context=self.context)
+                                            capabilities=[], context=self.context, server_listener=_OnSubscribe())
         ch = foxglove.Channel
         self.channels = {
             "/status": ch("/status", schema=STATUS_SCHEMA, context=self.context),
