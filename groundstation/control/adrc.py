@@ -68,7 +68,7 @@ from groundstation.control.interface import (
     delivered_heave_n,
     heave_output,
 )
-from groundstation.control.pd import PD_GAINS, PdGains
+from groundstation.control.pd import PD_AXIS_GAINS, PdGains
 from groundstation.control.views import heave_feedforward_n
 from groundstation.control.schema import Gain
 from groundstation.control.tuning import pd_defaults
@@ -94,7 +94,7 @@ ADRC_OWN_GAINS: schema.Schema = (
 )
 """ADRC's own gains (the rest are the PD's)."""
 
-ADRC_GAINS: schema.Schema = schema.for_axes(PD_GAINS, HEAVE_ONLY) + ADRC_OWN_GAINS
+ADRC_GAINS: schema.Schema = schema.for_axes(PD_AXIS_GAINS, HEAVE_ONLY) + ADRC_OWN_GAINS
 """The heave ADRC's gains, flat: Kp, Kd and the observer's."""
 
 DEFAULT_WO_RAD_S = {"leonard": 6.0, "bluerov2": 6.0, "bluerov2_heavy": 6.0}

@@ -88,6 +88,9 @@ class LawGains:
         gamma: K_hat' = gamma ||e_dot|| (eq. 28).
         options: practical options (``rpd.RpdOptions``).
         observer: False for PD (eq. 9): no observer, no sign term, no bumpless start.
+        kd_filter_hz: cut-off of the first-order low-pass on e_dot in the Kd term, Hz (0: off). The
+            observer and the sign term keep the unfiltered rate. Exact discretisation at each step's dt:
+            e_f += (1 - exp(-2 pi f dt)) (e_dot - e_f), started at e_dot on engagement.
     """
 
     kp: Vec
@@ -96,6 +99,7 @@ class LawGains:
     gamma: float
     options: RpdOptions
     observer: bool = True
+    kd_filter_hz: float = 0.0
     lam: Vec = field(default=(), init=False, repr=False, compare=False)
     """Lambda per active axis (eq. 20), from ``eso`` (cached)."""
 
@@ -112,6 +116,7 @@ class LawState(NamedTuple):
         applied: the wrench applied since the last sample, in the view's form.
         last: the view's evaluation at the last sample (None: not engaged yet).
         bumpless: body wrench the first output should equal (None: none).
+        rate_f: the filtered e_dot of the Kd term (``LawGains.kd_filter_hz``; () before engagement).
     """
 
     sigma_hat: Vec
@@ -121,6 +126,7 @@ class LawState(NamedTuple):
     applied: Any
     last: Any
     bumpless: Vec | None
+    rate_f: Vec = ()
 
 
 def law_reset(g: LawGains, n: int, applied_body: Sequence[float] | None = None) -> LawState:
@@ -152,6 +158,11 @@ def law_step(view: ModelView, g: LawGains, s: LawState, meas: PoseMeasurement, r
         known = view.known(s.last, s.applied, lam)
         advance, eso, sh0, xh0, sg0 = sm_eso.advance, g.eso, s.sigma_hat, s.xi_hat, s.sigma
     e, e_dot, p_t, d_t, sigma, sigma_hat, xi = [], [], [], [], [], [], []
+    fc = g.kd_filter_hz
+    alpha = 1.0 - math.exp(-2.0 * math.pi * fc * max(dt_s, 0.0)) if fc > 0.0 and engaged else 0.0
+    if fc > 0.0 and not engaged:
+        alpha = 1.0  # engagement: the filter starts at the rate error
+    rate_f: list[float] = []
     for k, i in enumerate(idx):
         x, xd = eta[i], eta_dot[i]
         ek, vk = x - pose_d[i], xd - rate_d[i]
@@ -160,6 +171,9 @@ def law_step(view: ModelView, g: LawGains, s: LawState, meas: PoseMeasurement, r
         e.append(ek)
         e_dot.append(vk)
         p_t.append(-kp[k] * ek)
+        if alpha:
+            vk = s.rate_f[k] + alpha * (vk - s.rate_f[k]) if s.rate_f else vk
+            rate_f.append(vk)
         d_t.append(-kd[k] * vk)
         sig = xd + lam[k] * x  # eq. 20
         sigma.append(sig)
@@ -174,7 +188,8 @@ def law_step(view: ModelView, g: LawGains, s: LawState, meas: PoseMeasurement, r
         terms = tuple([AxisTerms(c, f, p, d, error=ek, error_rate=vk)
                        for c, f, p, d, ek, vk in zip(cmd, ff, p_t, d_t, e, e_dot)])
         body = view.to_body(ev, cmd)
-        return body, terms, LawState(s.sigma_hat, s.xi_hat, s.sigma, 0.0, view.commanded(ev, cmd, body), ev, None)
+        return body, terms, LawState(s.sigma_hat, s.xi_hat, s.sigma, 0.0, view.commanded(ev, cmd, body), ev, None,
+                                     tuple(rate_f))
     k_hat = _k_hat(g, s.k_hat, e_dot, dt_s) if engaged else s.k_hat
     phi = g.options.boundary_layer_m_s
     if phi > 0.0:
@@ -193,7 +208,7 @@ def law_step(view: ModelView, g: LawGains, s: LawState, meas: PoseMeasurement, r
         terms_l.append(AxisTerms(c, f, p, d, -mx, sg, x, ek, vk))
     body = view.to_body(ev, cmd)
     return body, tuple(terms_l), LawState(tuple(sigma_hat), tuple(xi), tuple(sigma), k_hat,
-                                          view.commanded(ev, cmd, body), ev, None)
+                                          view.commanded(ev, cmd, body), ev, None, tuple(rate_f))
 
 
 def _k_hat(g: LawGains, k_hat: float, e_dot: Sequence[float], dt_s: float) -> float:

@@ -57,8 +57,16 @@ def _axis_gains(axis: str) -> schema.Schema:
 PD_AXIS_ORDER = ("z", "x", "y", "roll", "pitch", "yaw")
 """The order of the per-axis gains in the schema (depth first, as it always was)."""
 
-PD_GAINS: schema.Schema = tuple(g for a in PD_AXIS_ORDER for g in _axis_gains(a))
-"""The PD's gains: Kp, Kd per pose axis."""
+D_FILTER_GAIN = Gain("kd_filter_hz", "Hz",
+                     "first-order low-pass on the rate error of the Kd term, every axis (0: off, eq. 9 as printed)",
+                     low=0.0)
+"""The practitioner's filtered derivative (as AC_PID's D filter): keeps rate noise off the thrusters."""
+
+PD_AXIS_GAINS: schema.Schema = tuple(g for a in PD_AXIS_ORDER for g in _axis_gains(a))
+"""Kp, Kd per pose axis (ADRC's law takes these; its D term closes on the observer's rate)."""
+
+PD_GAINS: schema.Schema = PD_AXIS_GAINS + (D_FILTER_GAIN,)
+"""The PD's gains: Kp, Kd per pose axis and the D-term filter."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,10 +76,13 @@ class PdGains:
     Attributes:
         kp: Kp diagonal, N/m (x, y, z) and N m/rad (roll, pitch, yaw), each > 0.
         kd: Kd diagonal, N s/m and N m s/rad, each >= 0.
+        kd_filter_hz: cut-off of the first-order low-pass on the rate error the Kd term uses, Hz
+            (0: unfiltered, the paper's law).
     """
 
     kp: Vec
     kd: Vec
+    kd_filter_hz: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("kp", "kd"):
@@ -79,6 +90,7 @@ class PdGains:
             if len(values) != 6:
                 raise ValueError(f"PD {name} must have six entries (eta order), got {len(values)}")
             object.__setattr__(self, name, values)
+        object.__setattr__(self, "kd_filter_hz", float(self.kd_filter_hz))
         schema.check(PD_GAINS, self.as_dict())
 
     @property
@@ -102,13 +114,15 @@ class PdGains:
             i = AXES.index(axis)
             kp, kd = gain_names(axis)
             out[kp], out[kd] = self.kp[i], self.kd[i]
+        out["kd_filter_hz"] = self.kd_filter_hz
         return out
 
     @staticmethod
     def of(values: Mapping[str, Any]) -> PdGains:
         """From a complete flat mapping (``schema.merge`` output)."""
         names = [gain_names(a) for a in AXES]
-        return PdGains(tuple(float(values[kp]) for kp, _ in names), tuple(float(values[kd]) for _, kd in names))
+        return PdGains(tuple(float(values[kp]) for kp, _ in names), tuple(float(values[kd]) for _, kd in names),
+                       float(values.get("kd_filter_hz", 0.0)))
 
     @staticmethod
     def uniform(kp: float, kd: float) -> PdGains:

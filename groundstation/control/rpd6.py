@@ -32,7 +32,8 @@ ControllerKind = Literal["pd", "rpd"]
 def law_gains(g: RpdGains, index: tuple[int, ...], observer: bool) -> LawGains:
     """The law's gains on the eta indices ``index`` (the observer's: x, y have their own)."""
     kp, kd = g.pd.on(index)
-    return LawGains(kp, kd, tuple(g.horizontal if i < 2 else g.eso for i in index), g.gamma, g.options, observer)
+    return LawGains(kp, kd, tuple(g.horizontal if i < 2 else g.eso for i in index), g.gamma, g.options, observer,
+                    g.pd.kd_filter_hz)
 
 
 def view_for(params: VehicleParams, axes: AxisSet) -> ModelViewLike:

@@ -77,15 +77,28 @@ def _observer(w: float) -> dict[str, float]:
     return {"k1": 2.0 * w, "k2": w * w}
 
 
+D_FILTER_START_HZ = 5.0
+"""Where the search of the PD / RPD D-term filter starts when the shipped gains have it off (0): 5 Hz,
+AC_PID's usual D / velocity-error filter and the shipped PID's ``vel_error_filter_hz``."""
+
+
+def _d_filter_start(g: Mapping[str, Any]) -> float:
+    return float(g["kd_filter_hz"]) or D_FILTER_START_HZ
+
+
 KNOBS: dict[str, tuple[Knob, ...]] = {
-    "pd": (Knob("kp_n_m"), Knob("kd_n_s_m")),
-    "rpd": (Knob("kp_n_m"), Knob("kd_n_s_m"),
+    "pd": (Knob("kp_n_m"), Knob("kd_n_s_m"), Knob("kd_filter_hz", start=_d_filter_start)),
+    "rpd": (Knob("kp_n_m"), Knob("kd_n_s_m"), Knob("kd_filter_hz", start=_d_filter_start),
             Knob("observer_rad_s", _observer, lambda g: float(g["k1"]) / 2.0),
             Knob("mu1"), Knob("k_hat_max")),
     "pid": (Knob("pos_p_1_s"), Knob("vel_p_1_s"), Knob("accel_p_kg"), Knob("accel_i_kg_per_s")),
     "adrc": (Knob("kp_n_m"), Knob("kd_n_s_m"), Knob("wo_rad_s")),
 }
 """What the search moves, per controller (every other gain stays as shipped).
+
+PD and RPD search their D-term filter (``kd_filter_hz``) from 5 Hz when it is shipped off,
+so their first candidate is the shipped gains with that filter; the PID's own filters are
+ArduSub's defaults and ADRC's D term closes on its observer's rate.
 
 The model's own numbers are not searched for any controller: RPD's m_z and
 ADRC's b0 = 1 / m_z (``b0_scale`` = 1) are the same knowledge, so the comparison

@@ -10,7 +10,7 @@ import pytest
 
 from groundstation.config.load import load_vehicle
 from groundstation.control.interface import PoseMeasurement
-from groundstation.control.pd import PD_GAINS, PdGains, gain_names
+from groundstation.control.pd import PD_AXIS_GAINS, PD_GAINS, PdGains, gain_names
 from groundstation.control.reference import paper_profile
 from groundstation.control.rpd6 import make_law_controller, pd_only
 from groundstation.control.tuning import rpd_defaults
@@ -84,7 +84,8 @@ def test_bad_heave_gains_are_rejected(kp: float, kd: float) -> None:
 
 def test_every_axis_has_its_gain_pair_and_depth_keeps_its_names() -> None:
     assert gain_names("z") == ("kp_n_m", "kd_n_s_m") and gain_names("yaw") == ("kp_yaw_nm_rad", "kd_yaw_nm_s_rad")
-    assert [g.axis for g in PD_GAINS[:2]] == ["z", "z"] and {g.axis for g in PD_GAINS} == set(AXES)
+    assert [g.axis for g in PD_GAINS[:2]] == ["z", "z"] and {g.axis for g in PD_AXIS_GAINS} == set(AXES)
+    assert [g.name for g in PD_GAINS if not g.axis] == ["kd_filter_hz"]  # shared by every axis
     g = PdGains(tuple(range(1, 7)), tuple(range(7, 13)))
     assert PdGains.of(g.as_dict()) == g and g.as_dict()["kp_pitch_nm_rad"] == 5.0
 
@@ -198,3 +199,47 @@ def test_six_dof_feedforward_tracks_a_moving_reference_on_the_nominal_model() ->
     g = PdGains(tuple((m * 1.0).tolist()), tuple((m * 2.0).tolist()))
     with_ff, without_ff = _six_dof_run(g, True), _six_dof_run(g, False)
     assert with_ff < 5e-3 and without_ff > 10.0 * with_ff
+
+
+# --------------------------------------------------------------------------- the filtered derivative
+
+
+def _filtered_pd(kd_filter_hz: float):
+    full = rpd_defaults(PARAMS)
+    gains = PdGains((50.0,) * 6, (100.0,) * 6, kd_filter_hz)
+    return make_law_controller("pd", PARAMS, pd_only(replace(full, pd=gains)), "z")
+
+
+def test_the_d_filter_off_is_the_unfiltered_law_and_on_is_a_first_order_low_pass() -> None:
+    ref = PoseReference.heave(DepthReference(0.3, 0.0, 0.0))
+    off, plain, on = _filtered_pd(0.0), _heave_pd(50.0, 100.0), _filtered_pd(2.0)
+    dt = 0.01
+    alpha = 1.0 - math.exp(-2.0 * math.pi * 2.0 * dt)
+    d_on = []
+    for k in range(60):  # a rate-error step at k = 1: the filtered D term follows 1 - (1 - alpha)^n
+        rate = 0.0 if k == 0 else 0.1
+        meas = PoseMeasurement.heave(0.3, rate)
+        a, b, c = (ctl.step(meas, ref, dt).heave for ctl in (off, plain, on))
+        assert (a.d_term, a.command) == (b.d_term, b.command)
+        assert c.error_rate == a.error_rate == rate  # the raw rate error is still reported
+        d_on.append(c.d_term)
+    expected = [-100.0 * 0.1 * (1.0 - (1.0 - alpha) ** n) for n in range(60)]
+    assert d_on == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_the_d_filter_cuts_rate_noise_in_the_d_term() -> None:
+    rng = np.random.default_rng(3)
+    ref = PoseReference.heave(DepthReference(0.3, 0.0, 0.0))
+    spread = {}
+    for fc in (0.0, 2.0):
+        ctl = _filtered_pd(fc)
+        terms = [ctl.step(PoseMeasurement.heave(0.3, float(v)), ref, 0.01).heave.d_term
+                 for v in rng.normal(0.0, 0.013, 2000)]
+        spread[fc] = float(np.std(terms[100:]))
+    # white rate noise through a 2 Hz first-order filter at 100 Hz: power x alpha / (2 - alpha) ~ 0.12
+    assert spread[2.0] < 0.4 * spread[0.0]
+
+
+def test_a_negative_d_filter_is_refused() -> None:
+    with pytest.raises(ValueError, match="kd_filter_hz"):
+        PdGains((1.0,) * 6, (1.0,) * 6, -1.0)

@@ -178,7 +178,7 @@ def test_non_finite_measurements_are_rejected_and_counted() -> None:
 def test_controllers_have_names_axes_and_gains_of_their_schema() -> None:
     pd, rpd = registry.make_controller("pd", PARAMS), registry.make_controller("rpd", PARAMS)
     assert (pd.name, rpd.name) == ("pd", "rpd") and pd.axes == rpd.axes == ("z",)
-    assert set(pd.gains()) == {"kp_n_m", "kd_n_s_m"}
+    assert set(pd.gains()) == {"kp_n_m", "kd_n_s_m", "kd_filter_hz"}
     heave_keys = [g.name for g in RPD_SPEC.gains if g.axis in ("", "z")]
     assert list(rpd.gains()) == heave_keys and rpd.gains()["gamma"] == RPD.gamma
     yaw = registry.make_controller("rpd", PARAMS, None, "z,yaw")
