@@ -140,6 +140,9 @@ def _add_tradeoff(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", action="append", default=None, help="default pd, rpd, pid, adrc")
     p.add_argument("--seeds", default="1-3")
     p.add_argument("--q", default="0.5,0.15,0.05", help="Kalman white-jerk PSDs to fly, m^2/s^5 (0.5 shipped)")
+    p.add_argument("--kd-filter", default=None, metavar="HZ,...",
+                   help="fly the PD/RPD D-term low-pass at these cut-offs instead (Hz, 0 = off), e.g. 0,5,2,1")
+    p.add_argument("--duration", type=float, default=None, help="shorten the profile (smoke runs)")
     p.add_argument("--gains", default="shipped", help="shipped or DIR of tuned gains")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--out", default="out/tradeoff")

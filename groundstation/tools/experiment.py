@@ -174,6 +174,8 @@ class Plan:
     sweeps: list[str] = field(default_factory=list)
     gains_dir: str | None = None
     estimator: dict[str, Any] = field(default_factory=dict)
+    gain_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per controller, gains over the shipped or tuned ones (``tradeoff --kd-filter``)."""
     rate_hz: float = 100.0
     duration_s: float = runs.DEFAULT_DURATION_S
     transport: str = "inproc"
@@ -200,7 +202,8 @@ class Plan:
             for case, overrides in case_points(self.cases, self.sweeps):
                 for seed in self.seeds:
                     first = seed == self.seeds[0]
-                    specs = tuple(RunSpec(vehicle, case, c, seed, gains[c], overrides, dict(self.estimator),
+                    specs = tuple(RunSpec(vehicle, case, c, seed, {**gains[c], **self.gain_overrides.get(c, {})},
+                                          overrides, dict(self.estimator),
                                           self.rate_hz, self.duration_s, self.axes, self.trajectory,
                                           self.turn_rate_deg_s) for c in self.controllers)
                     logs = {c: str(self.out_dir(out, vehicle) / _log_name(case_key(case, overrides), c, seed, first))

@@ -10,7 +10,9 @@ earlier. When leonard is in the study, the paper's Table I is also flown with
 the shipped gains and seed 1 (``OUT/table1/``), the reference the goals name.
 
 Writes ``OUT/<vehicle>/results.json``, ``OUT/study.json`` (the command, wall
-time, runs, workers, transport and the machine: not part of results.json, so
+time and CPU seconds (this process and its pool's workers, user + system) of
+the tuning and of the study, runs, workers, transport, load averages and the
+machine: not part of results.json, so
 results stay a function of the seeds) and ``OUT/report.md``.
 """
 
@@ -48,6 +50,14 @@ def machine() -> str:
     except OSError:
         pass
     return f"{cpu}, {default_workers()} cores, Python {platform.python_version()}"
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and its finished children (the pool's workers)."""
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _loadavg() -> list[float]:
@@ -89,10 +99,11 @@ def run_from_args(args: argparse.Namespace) -> int:
                                 "machine": machine(), "loadavg_start": _loadavg()}
         if args.tune:
             gains_dir = str(out / "tuned")
-            t0 = time.monotonic()
+            t0, c0 = time.monotonic(), _cpu_s()
             meta["tune_wall_s_by_pair"] = tune_all(vehicles, controllers, args.tune, Path(gains_dir), args.workers,
                                                    duration)
             meta["tune_wall_s"] = round(time.monotonic() - t0, 1)
+            meta["tune_cpu_s"] = round(_cpu_s() - c0, 1)
             meta["tune_budget"] = args.tune
         plan = Plan(vehicles=vehicles, cases=expand_cases(args.case or ["heave"]), controllers=controllers,
                     seeds=stats.parse_seeds(args.seeds) if args.seeds else [args.seed], sweeps=args.sweep or [],
@@ -102,11 +113,12 @@ def run_from_args(args: argparse.Namespace) -> int:
         from groundstation.tools.experiment import _cache_path
 
         cached_at_start = sum(1 for j in plan.jobs(out) if (p := _cache_path(j)) is not None and p.exists())
-        t0 = time.monotonic()
+        t0, c0 = time.monotonic(), _cpu_s()
         run_plan(plan, out, args.workers, label="study")
         jobs = plan.jobs(out)
         meta["runs_from_cache_at_start"] = cached_at_start * len(controllers)
-        meta.update(wall_s=round(time.monotonic() - t0, 1), runs=len(jobs) * len(controllers),
+        meta.update(wall_s=round(time.monotonic() - t0, 1), cpu_s=round(_cpu_s() - c0, 1),
+                    runs=len(jobs) * len(controllers),
                     workers=args.workers or default_workers(), transport=plan.transport,
                     loadavg_end=_loadavg())
         if "leonard" in vehicles and args.duration is None:

@@ -193,8 +193,11 @@ def check_goals(by_vehicle: Mapping[str, Mapping[str, Any]], table1: Mapping[str
         n = study.get("runs", 0)
         goals.append((f"the study finishes in ≤ {STUDY_WALL_GOAL_S // 60} minutes", study["wall_s"] <= STUDY_WALL_GOAL_S,
                       f"{study['wall_s'] / 60:.1f} min for {n} runs ({study['wall_s'] / max(n, 1):.2f} s per run "
-                      f"over {study.get('workers')} workers, transport {study.get('transport')}; "
-                      f"load average {study.get('loadavg_start')} at the start)"))
+                      f"over {study.get('workers')} workers, transport {study.get('transport')}"
+                      + (f"; {study['cpu_s']:.0f} CPU-s, {study['cpu_s'] / max(n, 1):.2f} per run"
+                         if "cpu_s" in study else "")
+                      + f"; load average {study.get('loadavg_start')} at the start, "
+                        f"{study.get('loadavg_end')} at the end)"))
     return goals
 
 
@@ -246,7 +249,10 @@ def write_report(root: Path) -> Path:
     if study is not None:
         lines += [f"Command: `{study.get('command', '')}`", "",
                   f"Machine: {study.get('machine', '')}; wall time {study.get('wall_s', 0) / 60:.1f} min for "
-                  f"{study.get('runs')} runs ({study.get('workers')} workers, transport {study.get('transport')}).", ""]
+                  f"{study.get('runs')} runs ({study.get('workers')} workers, transport {study.get('transport')}"
+                  + (f", {study['cpu_s']:.0f} CPU-s" if "cpu_s" in study else "") + ")"
+                  + (f"; tuning {study['tune_wall_s'] / 60:.1f} min" if "tune_wall_s" in study else "")
+                  + (f", {study['tune_cpu_s']:.0f} CPU-s" if "tune_cpu_s" in study else "") + ".", ""]
     any_res = next(iter(by_vehicle.values()))
     lines += [f"Profile: the paper's ({any_res['duration_s']:g} s), control at {any_res['rate_hz']:g} Hz; "
               f"seeds {_seed_text(any_res.get('seeds', [any_res['seed']]))}. Every controller of a class sees the "

@@ -9,9 +9,12 @@ same cases, controllers and seeds at several ``q`` (``--q 0.5,0.15,0.05``;
 0.5 m^2/s^5 is the shipped value) and plots, per case, each controller's mean
 RMSE against its mean thrust total variation, one point per ``q``
 (``OUT/tradeoff-<vehicle>.png``), with a Markdown table (``OUT/tradeoff.md``).
-The other levers are the gains themselves, chosen by ``groundstation tune``
-with the effort terms of its cost, and ADRC's ``feedback = "eso"`` (its own,
-slower, rate estimate).
+``--kd-filter 0,5,2,1`` flies the other practitioner's lever instead: the
+PD / RPD D-term low-pass (``kd_filter_hz``, 0 = off, the shipped value) at
+each cut-off, the estimator as shipped; controllers without it (PID, ADRC) fly
+their gains at every point, as references. The remaining levers are the gains
+themselves, chosen by ``groundstation tune`` with the effort terms of its cost,
+and ADRC's ``feedback = "eso"`` (its own, slower, rate estimate).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.config.load import ConfigError
-from groundstation.tools import stats
+from groundstation.tools import runs, stats
 from groundstation.tools.classes import expand_cases
 from groundstation.tools.experiment import Plan, run_plan
 from groundstation.tools.pool import JobError
@@ -31,8 +34,8 @@ from groundstation.tools.pool import JobError
 SHIPPED_Q = 0.5
 
 
-def parse_q(text: str) -> list[float]:
-    """``"0.5,0.15,0.05"`` -> floats > 0.
+def parse_q(text: str, option: str = "--q", zero_ok: bool = False) -> list[float]:
+    """``"0.5,0.15,0.05"`` -> floats > 0 (>= 0 with ``zero_ok``).
 
     Raises:
         ValueError: not a list of positive numbers.
@@ -40,13 +43,17 @@ def parse_q(text: str) -> list[float]:
     try:
         out = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise ValueError(f"--q: {text!r}: expected numbers like 0.5,0.15,0.05") from None
-    if not out or any(not q > 0 for q in out):
-        raise ValueError(f"--q: {text!r}: every value must be > 0")
+        raise ValueError(f"{option}: {text!r}: expected numbers like 0.5,0.15,0.05") from None
+    if not out or any(not (q >= 0 if zero_ok else q > 0) for q in out):
+        raise ValueError(f"{option}: {text!r}: every value must be {'>= 0' if zero_ok else '> 0'}")
     return out
 
 
-def plot(vehicle: str, by_q: dict[float, dict[str, Any]], path: Path) -> Path:
+D_FILTERED = ("pd", "rpd")
+"""Controllers with the D-term filter ``kd_filter_hz``."""
+
+
+def plot(vehicle: str, by_q: dict[float, dict[str, Any]], path: Path, lever: str = "q") -> Path:
     """Mean RMSE (mm) against mean thrust TV (N/s), a line per controller through the q values, per case."""
     import matplotlib
 
@@ -64,13 +71,15 @@ def plot(vehicle: str, by_q: dict[float, dict[str, Any]], path: Path) -> Path:
             ys = [by_q[q]["cases"][case][c]["rmse_z_m"] * 1e3 for q in by_q]
             ax.plot(xs, ys, "o-", color=COLOURS.get(c), label=c.upper())
             for q, x, y in zip(by_q, xs, ys):
-                ax.annotate(f"q={q:g}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
+                ax.annotate(f"{lever}={q:g}", (x, y), fontsize=6, xytext=(2, 2), textcoords="offset points")
         ax.set_xlabel("thrust total variation [N/s]")
         ax.set_ylabel("depth RMSE [mm]")
         ax.set_title(case)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(f"{vehicle}: tracking vs thruster activity as the rate estimate is smoothed (q, m^2/s^5)")
+    what = ("the rate estimate is smoothed (q, m^2/s^5)" if lever == "q"
+            else "the D term is low-passed (fc, Hz; 0 = off; PID and ADRC: reference)")
+    fig.suptitle(f"{vehicle}: tracking vs thruster activity as {what}")
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
@@ -80,20 +89,27 @@ def run_from_args(args: argparse.Namespace) -> int:
     """CLI entry: fly every q, write the figure and the table."""
     out = Path(args.out)
     try:
-        qs = parse_q(args.q)
-        lines = ["# Tracking against thruster activity (rate-estimate smoothing)", "",
-                 "| vehicle | case | controller | " + " | ".join(f"q={q:g}: RMSE mm / TV N/s" for q in qs) + " |",
-                 "|---|---|---|" + "---|" * len(qs)]
+        kd_filter = getattr(args, "kd_filter", None)
+        lever = "fc" if kd_filter else "q"
+        qs = parse_q(kd_filter, "--kd-filter", zero_ok=True) if kd_filter else parse_q(args.q)
+        title = "D-term low-pass, fc in Hz" if kd_filter else "rate-estimate smoothing"
+        lines = [f"# Tracking against thruster activity ({title})", "",
+                 "| vehicle | case | controller | " + " | ".join(f"{lever}={q:g}: RMSE mm / TV N/s" for q in qs)
+                 + " |", "|---|---|---|" + "---|" * len(qs)]
         for vehicle in args.vehicle or ["leonard"]:
             by_q: dict[float, dict[str, Any]] = {}
             for q in qs:
+                controllers = args.controller or ["pd", "rpd", "pid", "adrc"]
                 plan = Plan(vehicles=[vehicle], cases=expand_cases(args.case or ["nominal", "waves"]),
-                            controllers=args.controller or ["pd", "rpd", "pid", "adrc"],
-                            seeds=stats.parse_seeds(args.seeds), estimator={"jerk_psd_m2_s5": q},
-                            gains_dir=None if args.gains == "shipped" else args.gains, logs="none")
-                by_q[q] = run_plan(plan, out / Path(vehicle).stem / f"q={q:g}", args.workers,
-                                   label=f"tradeoff {Path(vehicle).stem} q={q:g}")[vehicle]
-            plot(Path(vehicle).stem, by_q, out / f"tradeoff-{Path(vehicle).stem}.png")
+                            controllers=controllers, seeds=stats.parse_seeds(args.seeds),
+                            estimator={} if kd_filter else {"jerk_psd_m2_s5": q},
+                            gain_overrides={c: {"kd_filter_hz": q} for c in controllers if c in D_FILTERED}
+                            if kd_filter else {},
+                            gains_dir=None if args.gains == "shipped" else args.gains, logs="none",
+                            duration_s=getattr(args, "duration", None) or runs.DEFAULT_DURATION_S)
+                by_q[q] = run_plan(plan, out / Path(vehicle).stem / f"{lever}={q:g}", args.workers,
+                                   label=f"tradeoff {Path(vehicle).stem} {lever}={q:g}")[vehicle]
+            plot(Path(vehicle).stem, by_q, out / f"tradeoff-{Path(vehicle).stem}.png", lever)
             first = by_q[qs[0]]
             for case in first["cases"]:
                 for c in first["controllers"]:
@@ -101,7 +117,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                              f"{by_q[q]['cases'][case][c]['thrust_tv_n_per_s']:.0f}" for q in qs]
                     lines.append(f"| {Path(vehicle).stem} | {case} | {c} | " + " | ".join(cells) + " |")
         (out / "tradeoff.md").write_text("\n".join(lines) + "\n")
-        (out / "tradeoff.json").write_text(json.dumps({"q": qs}, indent=2))
+        (out / "tradeoff.json").write_text(json.dumps({lever: qs}, indent=2))
     except (ConfigError, ValueError, RuntimeError, JobError) as err:
         print(f"groundstation tradeoff: {err}", file=sys.stderr)
         return 2

@@ -116,6 +116,17 @@ def test_tune_improves_its_cost_and_writes_gains_that_load(tmp_path: Path,
     assert shipped["gains_source"]["pd"] == "shipped" and shipped["gains"]["pd"] != res["gains"]["pd"]
 
 
+def test_tradeoff_flies_the_d_filter_and_it_calms_the_thrusters(tmp_path: Path) -> None:
+    assert main(["tradeoff", "--case", "nominal", "--controller", "pd", "--controller", "pid", "--seeds", "1",
+                 "--kd-filter", "0,2", "--duration", "12", "--workers", "2", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "tradeoff-leonard.png").stat().st_size > 0
+    assert "fc=0: RMSE mm / TV N/s" in (tmp_path / "tradeoff.md").read_text()
+    res = {fc: json.loads((tmp_path / "leonard" / f"fc={fc}" / "results.json").read_text())["cases"]["nominal"]
+           for fc in ("0", "2")}
+    assert res["2"]["pd"]["thrust_tv_n_per_s"] < 0.6 * res["0"]["pd"]["thrust_tv_n_per_s"]  # the noise through Kd
+    assert res["2"]["pid"] == res["0"]["pid"]  # the reference has no such filter: the same runs
+
+
 def test_the_experiment_refuses_a_missing_tuned_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["experiment", "--gains", str(tmp_path), "--controller", "adrc", "--out", str(tmp_path / "x")]) == 2
     assert "groundstation tune" in capsys.readouterr().err
