@@ -19,7 +19,8 @@ Units: N and N m, body axes (SNAME), NED earth frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,6 +55,14 @@ class Allocator:
     max_n: float
     thruster: ThrusterParams
     weights: FloatArray
+    matrix_rows: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+    pinv_rows: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # the same matrices as float rows: ``allocate`` runs every tick on six numbers, where numpy's
+        # per-call cost is most of the time
+        object.__setattr__(self, "matrix_rows", tuple(tuple(r) for r in np.asarray(self.matrix).tolist()))
+        object.__setattr__(self, "pinv_rows", tuple(tuple(r) for r in np.asarray(self.pinv).tolist()))
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,10 +126,10 @@ def thrust_capacity(params: VehicleParams, axis: int) -> tuple[float, float]:
     return pos, neg
 
 
-def _max_scale(base: FloatArray, extra: FloatArray, lo: float, hi: float) -> float:
+def _max_scale(base: list[float], extra: list[float], lo: float, hi: float) -> float:
     """Largest s in [0, 1] with lo <= base + s * extra <= hi (base must fit)."""
     scale = 1.0
-    for b_i, e_i in zip(base.tolist(), extra.tolist()):
+    for b_i, e_i in zip(base, extra):
         if e_i > 0.0:
             scale = min(scale, (hi - b_i) / e_i)
         elif e_i < 0.0:
@@ -128,8 +137,12 @@ def _max_scale(base: FloatArray, extra: FloatArray, lo: float, hi: float) -> flo
     return max(0.0, scale)
 
 
-def _fits(f: FloatArray, lo: float, hi: float, tol: float = 1e-9) -> bool:
-    return bool(np.all(f >= lo - tol) and np.all(f <= hi + tol))
+def _fits(f: list[float], lo: float, hi: float, tol: float = 1e-9) -> bool:
+    return min(f) >= lo - tol and max(f) <= hi + tol
+
+
+def _times(rows: tuple[tuple[float, ...], ...], x: list[float]) -> list[float]:
+    return [sum([r * v for r, v in zip(row, x)]) for row in rows]
 
 
 def allocate(
@@ -146,33 +159,44 @@ def allocate(
     Raises:
         ValueError: if the wrench is not six finite numbers.
     """
-    tau = np.asarray(tau_body, dtype=np.float64).reshape(6)
-    if not np.all(np.isfinite(tau)):
-        raise ValueError(f"allocation: non-finite wrench {tau.tolist()}")
+    tau = _six(tau_body)
+    if not all(map(math.isfinite, tau)):
+        raise ValueError(f"allocation: non-finite wrench {tau}")
     if priority is None:
-        prio = np.zeros(6)
-        prio[list(PRIORITY_AXES)] = tau[list(PRIORITY_AXES)]
+        prio = [0.0, 0.0, tau[2], tau[3], tau[4], tau[5]]  # PRIORITY_AXES
     else:
-        prio = np.asarray(priority, dtype=np.float64).reshape(6)
-    f_prio = a.pinv @ prio
-    f_rest = a.pinv @ (tau - prio)
+        prio = _six(priority)
+    f_prio = _times(a.pinv_rows, prio)
+    f_rest = _times(a.pinv_rows, [t - p for t, p in zip(tau, prio)])
     forces, rest_scale, saturated = _saturate(f_prio, f_rest, a.min_n, a.max_n)
-    achieved = a.matrix @ forces
-    commands = tuple(command_from_thrust(a.thruster, f) for f in forces.tolist())
-    shortfall = tau - achieved
-    return AllocationResult(forces, commands, achieved, saturated, float(shortfall[HEAVE]), rest_scale,
-                            tuple(shortfall.tolist()))
+    achieved = _times(a.matrix_rows, forces)
+    commands = tuple(command_from_thrust(a.thruster, f) for f in forces)
+    shortfall = tuple([t - x for t, x in zip(tau, achieved)])
+    return AllocationResult(np.array(forces), commands, np.array(achieved), saturated, shortfall[HEAVE], rest_scale,
+                            shortfall)
+
+
+def _six(x: ArrayLike) -> list[float]:
+    out = [float(v) for v in x] if type(x) is list or type(x) is tuple else \
+        np.asarray(x, dtype=np.float64).reshape(-1).tolist()
+    if len(out) != 6:
+        raise ValueError(f"allocation: expected a six-number wrench, got {len(out)}")
+    return out
+
+
+def _clip(f: list[float], lo: float, hi: float) -> list[float]:
+    return [lo if v < lo else hi if v > hi else v for v in f]
 
 
 def _saturate(
-    f_prio: FloatArray, f_rest: FloatArray, lo: float, hi: float
-) -> tuple[FloatArray, float, bool]:
+    f_prio: list[float], f_rest: list[float], lo: float, hi: float
+) -> tuple[list[float], float, bool]:
     """Scale the rest first, then the priority part, so that all forces fit."""
-    full = f_prio + f_rest
+    full = [p + r for p, r in zip(f_prio, f_rest)]
     if _fits(full, lo, hi):
         return full, 1.0, False
     if _fits(f_prio, lo, hi):
         alpha = _max_scale(f_prio, f_rest, lo, hi)
-        return np.clip(f_prio + alpha * f_rest, lo, hi), alpha, True
-    beta = _max_scale(np.zeros_like(f_prio), f_prio, lo, hi)
-    return np.clip(beta * f_prio, lo, hi), 0.0, True
+        return _clip([p + alpha * r for p, r in zip(f_prio, f_rest)], lo, hi), alpha, True
+    beta = _max_scale([0.0] * len(f_prio), f_prio, lo, hi)
+    return _clip([beta * p for p in f_prio], lo, hi), 0.0, True

@@ -326,7 +326,14 @@ def run_plan(plan: Plan, out: Path, workers: int | None = None, label: str = "ex
     jobs = plan.jobs(out)
     for v in plan.vehicles:
         plan.out_dir(out, v).mkdir(parents=True, exist_ok=True)
-    flown = run_parallel(jobs, fly_job, workers, label, weight=lambda j: len(j.specs), describe=str)
+    # flown seed by seed (every vehicle and case of seed 1, then of seed 2, ...), so an interrupted run
+    # leaves complete first seeds in the cache; the results keep the plan's order
+    order = sorted(range(len(jobs)), key=lambda i: (plan.seeds.index(jobs[i].specs[0].seed), i))
+    by_seed = run_parallel([jobs[i] for i in order], fly_job, workers, label, weight=lambda j: len(j.specs),
+                           describe=str)
+    flown: list[Any] = [None] * len(jobs)
+    for k, i in enumerate(order):
+        flown[i] = by_seed[k]
     results = [r for batch in flown for r in batch]
     by_vehicle: dict[str, dict] = {}
     for v in plan.vehicles:
