@@ -189,7 +189,11 @@ def check_goals(by_vehicle: Mapping[str, Mapping[str, Any]], table1: Mapping[str
         ok = nom <= TABLE1_RPD["nominal"] and dis <= TABLE1_RPD["disturbed"] and ratio >= TABLE1_PD_OVER_RPD
         goals.append(("Table I on leonard with the shipped gains: RPD ≤ 0.00095 / 0.0047 m, disturbed PD/RPD ≥ 17",
                       ok, f"RPD {nom:.5f} / {dis:.5f} m, disturbed PD/RPD {ratio:.1f} (seed {table1['seed']})"))
-    if study is not None and "wall_s" in study:
+    if study is not None and study.get("runs_from_cache_at_start"):
+        goals.append((f"the study finishes in ≤ {STUDY_WALL_GOAL_S // 60} minutes", False,
+                      f"not measured by this command: {study['runs_from_cache_at_start']} of its {study.get('runs')} "
+                      "runs came from the cache of an earlier (interrupted) run"))
+    elif study is not None and "wall_s" in study:
         n = study.get("runs", 0)
         goals.append((f"the study finishes in ≤ {STUDY_WALL_GOAL_S // 60} minutes", study["wall_s"] <= STUDY_WALL_GOAL_S,
                       f"{study['wall_s'] / 60:.1f} min for {n} runs ({study['wall_s'] / max(n, 1):.2f} s per run "

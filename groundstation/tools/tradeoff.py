@@ -78,8 +78,8 @@ def plot(vehicle: str, by_q: dict[float, dict[str, Any]], path: Path, lever: str
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     what = ("the rate estimate is smoothed (q, m^2/s^5)" if lever == "q"
-            else "the D term is low-passed (fc, Hz; 0 = off; PID and ADRC: reference)")
-    fig.suptitle(f"{vehicle}: tracking vs thruster activity as {what}")
+            else "the D term is low-passed (fc, Hz; 0: off)")
+    fig.suptitle(f"{vehicle}: tracking vs thruster activity as {what}", fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
