@@ -174,6 +174,8 @@ class Plan:
     sweeps: list[str] = field(default_factory=list)
     gains_dir: str | None = None
     estimator: dict[str, Any] = field(default_factory=dict)
+    gain_overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per controller, gains over the shipped or tuned ones (``tradeoff --kd-filter``)."""
     rate_hz: float = 100.0
     duration_s: float = runs.DEFAULT_DURATION_S
     transport: str = "inproc"
@@ -200,7 +202,8 @@ class Plan:
             for case, overrides in case_points(self.cases, self.sweeps):
                 for seed in self.seeds:
                     first = seed == self.seeds[0]
-                    specs = tuple(RunSpec(vehicle, case, c, seed, gains[c], overrides, dict(self.estimator),
+                    specs = tuple(RunSpec(vehicle, case, c, seed, {**gains[c], **self.gain_overrides.get(c, {})},
+                                          overrides, dict(self.estimator),
                                           self.rate_hz, self.duration_s, self.axes, self.trajectory,
                                           self.turn_rate_deg_s) for c in self.controllers)
                     logs = {c: str(self.out_dir(out, vehicle) / _log_name(case_key(case, overrides), c, seed, first))
@@ -323,7 +326,14 @@ def run_plan(plan: Plan, out: Path, workers: int | None = None, label: str = "ex
     jobs = plan.jobs(out)
     for v in plan.vehicles:
         plan.out_dir(out, v).mkdir(parents=True, exist_ok=True)
-    flown = run_parallel(jobs, fly_job, workers, label, weight=lambda j: len(j.specs), describe=str)
+    # flown seed by seed (every vehicle and case of seed 1, then of seed 2, ...), so an interrupted run
+    # leaves complete first seeds in the cache; the results keep the plan's order
+    order = sorted(range(len(jobs)), key=lambda i: (plan.seeds.index(jobs[i].specs[0].seed), i))
+    by_seed = run_parallel([jobs[i] for i in order], fly_job, workers, label, weight=lambda j: len(j.specs),
+                           describe=str)
+    flown: list[Any] = [None] * len(jobs)
+    for k, i in enumerate(order):
+        flown[i] = by_seed[k]
     results = [r for batch in flown for r in batch]
     by_vehicle: dict[str, dict] = {}
     for v in plan.vehicles:

@@ -189,12 +189,19 @@ def check_goals(by_vehicle: Mapping[str, Mapping[str, Any]], table1: Mapping[str
         ok = nom <= TABLE1_RPD["nominal"] and dis <= TABLE1_RPD["disturbed"] and ratio >= TABLE1_PD_OVER_RPD
         goals.append(("Table I on leonard with the shipped gains: RPD ≤ 0.00095 / 0.0047 m, disturbed PD/RPD ≥ 17",
                       ok, f"RPD {nom:.5f} / {dis:.5f} m, disturbed PD/RPD {ratio:.1f} (seed {table1['seed']})"))
-    if study is not None and "wall_s" in study:
+    if study is not None and study.get("runs_from_cache_at_start"):
+        goals.append((f"the study finishes in ≤ {STUDY_WALL_GOAL_S // 60} minutes", False,
+                      f"not measured by this command: {study['runs_from_cache_at_start']} of its {study.get('runs')} "
+                      "runs came from the cache of an earlier (interrupted) run"))
+    elif study is not None and "wall_s" in study:
         n = study.get("runs", 0)
         goals.append((f"the study finishes in ≤ {STUDY_WALL_GOAL_S // 60} minutes", study["wall_s"] <= STUDY_WALL_GOAL_S,
                       f"{study['wall_s'] / 60:.1f} min for {n} runs ({study['wall_s'] / max(n, 1):.2f} s per run "
-                      f"over {study.get('workers')} workers, transport {study.get('transport')}; "
-                      f"load average {study.get('loadavg_start')} at the start)"))
+                      f"over {study.get('workers')} workers, transport {study.get('transport')}"
+                      + (f"; {study['cpu_s']:.0f} CPU-s, {study['cpu_s'] / max(n, 1):.2f} per run"
+                         if "cpu_s" in study else "")
+                      + f"; load average {study.get('loadavg_start')} at the start, "
+                        f"{study.get('loadavg_end')} at the end)"))
     return goals
 
 
@@ -246,7 +253,10 @@ def write_report(root: Path) -> Path:
     if study is not None:
         lines += [f"Command: `{study.get('command', '')}`", "",
                   f"Machine: {study.get('machine', '')}; wall time {study.get('wall_s', 0) / 60:.1f} min for "
-                  f"{study.get('runs')} runs ({study.get('workers')} workers, transport {study.get('transport')}).", ""]
+                  f"{study.get('runs')} runs ({study.get('workers')} workers, transport {study.get('transport')}"
+                  + (f", {study['cpu_s']:.0f} CPU-s" if "cpu_s" in study else "") + ")"
+                  + (f"; tuning {study['tune_wall_s'] / 60:.1f} min" if "tune_wall_s" in study else "")
+                  + (f", {study['tune_cpu_s']:.0f} CPU-s" if "tune_cpu_s" in study else "") + ".", ""]
     any_res = next(iter(by_vehicle.values()))
     lines += [f"Profile: the paper's ({any_res['duration_s']:g} s), control at {any_res['rate_hz']:g} Hz; "
               f"seeds {_seed_text(any_res.get('seeds', [any_res['seed']]))}. Every controller of a class sees the "
