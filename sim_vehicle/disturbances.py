@@ -315,38 +315,6 @@ class WrenchSource:
             return list(body)
         return [a + b for a, b in zip(earth_to_body(roll_rad, pitch_rad, yaw_rad, earth), body)]
 
-    def split(self, t: float) -> tuple[list[float], list[float]]:
-        """(earth part, body part) of the wrench at ``t``, N / N m (``body_wrench`` before the rotation)."""
-        return self._constant or self.at(t)
-
-    def split_many(self, times_s: np.ndarray) -> np.ndarray:
-        """``split`` at each time, as rows [earth part, body part] (n, 12), for wrenches that need no stepping.
-
-        The sines vectorised over the times (numpy's sin: equal to ``split`` to rounding).
-
-        Raises:
-            RuntimeError: an active Gauss-Markov wrench (it must be stepped between samples).
-        """
-        if self._stepping:
-            raise RuntimeError("split_many: a Gauss-Markov wrench is active (step it and use split)")
-        n = len(times_s)
-        if self._constant is not None:
-            earth, body = self._constant
-            return np.tile(np.array(earth + body), (n, 1))
-        out = np.zeros((n, 12))
-        for i, d in self._active:
-            part = out[:, 6:] if d.frame == "body" else out[:, :6]
-            if d.kind == "force_sine":
-                part += np.outer(np.sin(2.0 * math.pi * d.frequency_hz * (times_s - d.start_s) + d.phase_rad),
-                                 d.amplitude)
-            elif d.kind == "force_sines":
-                for c in d.components:
-                    part += np.outer(np.sin(2.0 * math.pi * c.frequency_hz * (times_s - d.start_s) + c.phase_rad),
-                                     c.amplitude)
-            else:
-                part += np.asarray(self._value(i, d, 0.0), dtype=float)
-        return out
-
     def _value(self, i: int, d: Disturbance, t: float) -> Sequence[float]:
         kind = d.kind
         if kind == "force_step" or kind == "force_pulse":

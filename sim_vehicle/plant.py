@@ -57,10 +57,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from groundstation.core import model
-from groundstation.core.frames import SingularAttitudeError, kinematics
+from groundstation.core.frames import kinematics
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.thruster import thrust_from_command
-from sim_vehicle import compiled_rk4
 from sim_vehicle.disturbances import GaussMarkov, WrenchSource, gm_generator
 from sim_vehicle.scenario import Disturbance, Scenario
 from sim_vehicle.thrust_lag import ThrustLag
@@ -69,16 +68,10 @@ FloatArray = NDArray[np.float64]
 Rows = tuple[tuple[float, float, float], ...]
 _NEVER = 2**62
 """A step index never reached (no later disturbance boundary)."""
-_NO_WRENCH = np.zeros((0, 12))
-_NO_CURRENT = np.zeros((0, 3))
 
 
 class Plant:
     """Rigid-body plant of the simulated vehicle.
-
-    ``use_compiled`` (class attribute, default ``compiled_rk4.ENABLED``): step
-    through the compiled RK4 (``compiled_rk4.rk4_steps``); False keeps the
-    interpreted path (the reference it is tested against).
 
     Args:
         true_params: the plant's parameters at t = 0 (usually ``scenario.true_params(preset)``).
@@ -225,13 +218,8 @@ class Plant:
             self._integrate(n)
             steps -= n
 
-    use_compiled = compiled_rk4.ENABLED
-
     def _integrate(self, n: int) -> None:
         """``n`` steps inside which the active disturbances stay the same."""
-        if self.use_compiled:
-            self._integrate_compiled(n)
-            return
         kernel = None if self._has_current else self._kernel
         if kernel is None:
             for _ in range(n):
@@ -263,43 +251,6 @@ class Plant:
             new = _rk4_submerged(f, x, (t0 * i0, t1 * i1, t2 * i2, t3 * i3, t4 * i4, t5 * i5), h)
             self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
             self.step_index += 1
-
-    def _integrate_compiled(self, n: int) -> None:
-        """``_integrate`` through ``compiled_rk4.rk4_steps``: the held inputs of each step made here, as above."""
-        lag, dt, k0 = self._lag, self.dt_s, self.step_index
-        taus: list[list[float]] = []
-        wrenches: list[list[float]] | None = [] if self._forces else None
-        currents: list[list[float]] | None = [] if self._has_current else None
-        source = self._wrench
-        stepped = wrenches is not None and self._wrench_gm
-        for k in range(n):
-            if currents is not None:
-                if self._gm_active:
-                    self._step_currents()
-                currents.append(self._current)
-            if stepped:
-                source.step()
-                earth, body = source.split((k0 + k) * dt + 0.5 * dt)
-                wrenches.append(earth + body)  # type: ignore[union-attr]
-            lag.step()
-            taus.append(lag.tau)
-        if wrenches is None:
-            wrench_rows = _NO_WRENCH
-        elif stepped:
-            wrench_rows = np.array(wrenches)
-        else:  # sampled at each step's middle, as above, all at once
-            wrench_rows = source.split_many((np.arange(n) + k0) * dt + 0.5 * dt)
-        x = np.array(self._x)
-        held = np.zeros(6)
-        done = compiled_rk4.rk4_steps(x, self._constants, np.array(taus), wrench_rows,
-                                      np.array(currents) if currents else _NO_CURRENT, dt, held)
-        self._x = x.tolist()
-        self.step_index += done
-        if wrenches is not None:
-            self._held = held.tolist()
-        if done < n:
-            raise SingularAttitudeError(f"an RK4 stage of physics step {self.step_index} reached |pitch| >= "
-                                        "pi/2 - 1e-6: J(eta) is singular (Assumption 1)")
 
     def _rk4(self, t: float, x: list[float], h: float) -> list[float]:
         hh = 0.5 * h
@@ -392,7 +343,6 @@ class Plant:
         active = [d for d in self.scenario.disturbances if d.active(t)]
         self._params = _disturbed_params(self._base, active)
         self._kernel = model.diagonal_kernel(self._params)
-        self._constants = compiled_rk4.constants(self._params, self._hull_m)
         self._retarget()
         self._forces = self._wrench.activate(t)
         self._wrench_gm = self._wrench.stepping

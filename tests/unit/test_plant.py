@@ -250,8 +250,7 @@ def test_earth_force_is_rotated_into_the_body_and_a_body_moment_is_not() -> None
     assert (k, m, n) == (0.0, 0.0, 1.0)
 
 
-def test_wrench_steps_take_the_fast_kernel_and_equal_the_general_rk4(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(Plant, "use_compiled", False)  # the interpreted kernels (compiled: test_compiled_rk4)
+def test_wrench_steps_take_the_fast_kernel_and_equal_the_general_rk4() -> None:
     pulse = Disturbance(kind="force_pulse", start_s=0.0, end_s=1.0, wrench=(1.0, -2.0, 5.0, 0.1, 0.2, 0.3))
     fast = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
     fast.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
