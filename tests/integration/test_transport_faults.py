@@ -109,11 +109,15 @@ def test_the_loop_survives_a_faulty_mavlink_udp_link_and_counts_the_corrupted_da
     relay = UdpFaultRelay(relay_port, loop_port, parse_faults(faults + ",seed=4"), parse_faults(faults + ",seed=5"))
     sim = SimProcess(vehicle="leonard", vehicle_id="fm", seed=1,
                      extra_args=["--mavlink", f"udpout:127.0.0.1:{relay_port}"]).start()
+    # A lossy link on a real-time simulator, possibly on a loaded machine: the vehicle's 1 Hz heartbeat
+    # may miss two beats in a row (5 % loss, plus a CPU-starved simulator: seen in CI as "link lost for
+    # more than 0.5 s"), so the bounds are ArduSub's own: the GCS failsafe's 5 s heartbeat timeout and a
+    # 1 s grace. The subject is the faults: rejected, counted, never a crash or a latch.
     cfg = LoopConfig(rate_hz=50.0, controller="rpd", controllers=("pd", "rpd"), trajectory="hold:0.3",
-                     vehicle_id="fm", safety=SafetyConfig(stale_after_s=1.0))
+                     vehicle_id="fm", safety=SafetyConfig(stale_after_s=1.0, grace_s=1.0))
     try:
         with MavlinkLink(f"udpin:127.0.0.1:{loop_port}", params=params, rate_hz=50.0,
-                         heartbeat_timeout_s=2.5) as link:
+                         heartbeat_timeout_s=5.0) as link:
             rec = Recorder(tmp_path / "mav.csv", params.n_thrusters)
             loop = ControlLoop(link, params, lambda n, g, a="z": make_controller(n, params, g, a), cfg, recorder=rec)
             try:
