@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from groundstation.runtime.mcap_channels import (ALL_SCHEMAS, TOPIC_SCHEMA, channel_metadata, row_messages,
                                                   tick_messages)
@@ -47,7 +47,10 @@ class McapRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: BinaryIO | None = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        # Chunk indexes only: the writer keeps every chunk's index in memory for the summary, and with
+        # message indexes too that was ~1.3 kB per 0.1 s chunk (46 MB/h; a 30 min soak grew 33 MB/h).
+        # Chunk indexes alone are ~0.3 kB (11 MB/h); a 0.1 s chunk needs no index inside it.
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD, index_types=IndexType.CHUNK)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         schema_ids = {name: self._writer.register_schema(name, "jsonschema", json.dumps(s).encode())
                       for name, s in ALL_SCHEMAS.items()}
