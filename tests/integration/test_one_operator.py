@@ -15,6 +15,10 @@ def test_a_second_clients_commands_are_refused_while_another_holds_control_but_i
     endpoint = free_endpoint()
     with open_session(listen=[endpoint]) as session:
         loop, _, _ = inproc_loop(trajectory="hold:0.3")
+        # This loop runs in simulated time, many times faster than real time (more so on an idle machine,
+        # less on a busy one): a 3 s lease would lapse between two of a client's real-time requests
+        # (seen in CI: bob's command obeyed). The lapse has its own test in the lease's unit tests.
+        loop.lease.lease_s = 1e6
         loop.handle("disarm", {}, loop.clock())
         loop.operator = ZenohOperatorPort(session, "inproc")
         runner = LoopThread(loop).start()
@@ -46,7 +50,6 @@ def test_a_second_clients_commands_are_refused_while_another_holds_control_but_i
                 status = bob.latest()
                 assert "handed over to bob@shore" in status["control"]["previous"]
                 assert alice.client_id not in str(status) and bob.client_id not in str(status)
-                loop.lease.lease_s = 1e6  # this loop runs in simulated time, faster than the renewals
                 assert bob.take_control()[0]
             # bob's client closed: it released control, so a new client may command at once
             with LoopClient("inproc", [endpoint], name="carol").open(wait_s=10.0) as carol:
