@@ -59,7 +59,7 @@ from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, percentile, tune_process
 from groundstation.tools.anchors import cpu_shares, cpu_times, cpu_work, machine, zenoh_rtt
-from groundstation.tools.bench_loop import interleaved, median_cells, ratios
+from groundstation.tools.bench_loop import armed_loop, interleaved, median_cells, ratios
 from groundstation.tools.progress import Progress
 
 BENCH_LOOP_S = 10.0
@@ -118,22 +118,10 @@ def step_ratios(steps: dict[str, dict[str, float]]) -> dict[str, float]:
 def bench_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z",
                keep_samples: bool = False) -> dict[str, Any]:
     """The real-time loop at ``rate_hz`` on ``axes`` against a real-time simulator process over zenoh."""
-    params = load_vehicle("leonard")
-    make, names = controller_factory(params, "leonard", None)
-    with SimProcess(vehicle_id="bench", seed=1) as sim, open_session(connect=[sim.endpoint]) as session:
-        link = ZenohLink("bench", session=session)
-        try:
-            cfg = LoopConfig(rate_hz=rate_hz, controller="rpd", controllers=names, trajectory="hold:0.3",
-                             vehicle_id="bench", spin_us=spin_us, axes=axes)
-            loop = ControlLoop(link, params, make, cfg)
-            ok, reason = loop.arm_when_ready(10.0)
-            if not ok:
-                raise RuntimeError(f"bench loop {rate_hz} Hz: could not arm: {reason}")
-            loop.stats = type(loop.stats)()
-            freeze_gc()
-            s = loop.run(loop.t_s + seconds)
-        finally:
-            link.close()
+    with armed_loop(rate_hz, spin_us, axes) as loop:
+        loop.stats = type(loop.stats)()
+        freeze_gc()
+        s = loop.run(loop.t_s + seconds)
     out: dict[str, Any] = {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us,
                            "max_late_us": s.max_late_us, "missed": s.missed, "ticks": s.ticks}
     if keep_samples:

@@ -15,7 +15,8 @@ figures beside them.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from drivers.zenoh_link import ZenohLink
@@ -58,11 +59,10 @@ def strip_samples(cell: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in cell.items() if k != "samples"}
 
 
-def loop_and_bare(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z") -> tuple[
-        dict[str, Any], dict[str, Any]]:
-    """One round: the control loop at ``rate_hz`` on ``axes`` for ``seconds`` against a real-time
-    simulator, then the bare loop on the same ticker for ``seconds`` with that simulator still
-    running. Returns (figure cell, anchor cell), both with ``samples``."""
+@contextmanager
+def armed_loop(rate_hz: float, spin_us: float = 0.0, axes: str = "z") -> Iterator[ControlLoop]:
+    """RPD on leonard at ``rate_hz`` on ``axes``, armed, against a real-time simulator process over zenoh
+    (holding 0.3 m); the simulator, session and link are closed on exit."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="bench", seed=1) as sim, open_session(connect=[sim.endpoint]) as session:
@@ -74,16 +74,25 @@ def loop_and_bare(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: st
             ok, reason = loop.arm_when_ready(10.0)
             if not ok:
                 raise RuntimeError(f"bench loop {rate_hz:g} Hz: could not arm: {reason}")
-            freeze_gc()
-            loop.run(loop.t_s + WARMUP_S)
-            loop.stats = LatenessStats(window=int(rate_hz * seconds) + 16)
-            s = loop.run(loop.t_s + seconds)
-            figure = {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us, "max_late_us": s.max_late_us,
-                      "missed": s.missed, "ticks": s.ticks, "samples": loop.stats.samples()}
-            loop.finish()
-            anchor = bare_loop(rate_hz, seconds, spin_us, keep_samples=True)
+            yield loop
         finally:
             link.close()
+
+
+def loop_and_bare(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z") -> tuple[
+        dict[str, Any], dict[str, Any]]:
+    """One round: the control loop at ``rate_hz`` on ``axes`` for ``seconds`` against a real-time
+    simulator, then the bare loop on the same ticker for ``seconds`` with that simulator still
+    running. Returns (figure cell, anchor cell), both with ``samples``."""
+    with armed_loop(rate_hz, spin_us, axes) as loop:
+        freeze_gc()
+        loop.run(loop.t_s + WARMUP_S)
+        loop.stats = LatenessStats(window=int(rate_hz * seconds) + 16)
+        s = loop.run(loop.t_s + seconds)
+        figure = {"p50_late_us": s.p50_late_us, "p99_late_us": s.p99_late_us, "max_late_us": s.max_late_us,
+                  "missed": s.missed, "ticks": s.ticks, "samples": loop.stats.samples()}
+        loop.finish()
+        anchor = bare_loop(rate_hz, seconds, spin_us, keep_samples=True)
     return figure, anchor
 
 
