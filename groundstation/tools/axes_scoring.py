@@ -20,10 +20,10 @@ import numpy as np
 
 from groundstation.runtime.recorder import read_log
 from groundstation.tools import runs
+from groundstation.tools.figures import COLOURS, save_three_panels, three_panels
 from groundstation.tools.runs import case_key
 
 ANGLES = ("roll", "pitch", "yaw")
-COLOURS = {"pd": "tab:blue", "rpd": "tab:red", "pid": "tab:green"}
 
 
 @dataclass(frozen=True)
@@ -63,15 +63,10 @@ def axis_series(log: str | Path, axis: str) -> AxisSeries:
 
 def plot_axis(runs: Mapping[str, AxisSeries], axis: str, path: str | Path, title: str) -> Path:
     """Three panels for one axis: true value vs reference, error, command; every controller."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     angle = axis in ANGLES
     scale = 180.0 / np.pi if angle else 1.0
     unit = "deg" if angle else "m"
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    fig, ax = three_panels()
     first = next(iter(runs.values()))
     ref = np.unwrap(first.reference) if angle else first.reference
     ax[0].plot(first.t_s, ref * scale, "k--", lw=1.2, label="reference")
@@ -81,21 +76,10 @@ def plot_axis(runs: Mapping[str, AxisSeries], axis: str, path: str | Path, title
         ax[0].plot(r.t_s, truth * scale, color=colour, lw=1.0, label=name.upper())
         ax[1].plot(r.t_s, r.error * scale * (1.0 if angle else 1e3), color=colour, lw=0.8, label=name.upper())
         ax[2].plot(r.t_s, r.command, color=colour, lw=0.6, label=name.upper())
-    ax[0].set_ylabel(f"{axis} [{unit}]")
     if axis == "z":
         ax[0].invert_yaxis()
-    ax[1].set_ylabel(f"error [{'deg' if angle else 'mm'}]")
-    ax[2].set_ylabel(f"command [{'N m' if angle else 'N'}]")
-    ax[2].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    ax[0].set_title(title)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    labels = (f"{axis} [{unit}]", f"error [{'deg' if angle else 'mm'}]", f"command [{'N m' if angle else 'N'}]")
+    return save_three_panels(fig, ax, labels, title, path)
 
 
 def axis_figures(vehicle: str, results: Sequence[Any], out_dir: Path, axes: tuple[str, ...]) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,14 +26,36 @@ class RunSeries:
     heave_force_n: np.ndarray
 
 
-def plot_runs(runs: Mapping[str, RunSeries], path: str | Path, title: str) -> Path:
-    """Draw the three-panel figure for ``runs`` (name -> series) to ``path`` (PNG)."""
+def three_panels() -> tuple[Any, Any]:
+    """A figure of three panels sharing time (value vs reference, error, command), Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    return plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+
+
+def save_three_panels(fig: Any, axes: Any, labels: tuple[str, str, str], title: str, path: str | Path) -> Path:
+    """Label, grid and title the panels of :func:`three_panels`, write the PNG to ``path``, close it."""
+    import matplotlib.pyplot as plt
+
+    for ax, label in zip(axes, labels):
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_runs(runs: Mapping[str, RunSeries], path: str | Path, title: str) -> Path:
+    """Draw the three-panel figure for ``runs`` (name -> series) to ``path`` (PNG)."""
+    fig, axes = three_panels()
     first = next(iter(runs.values()))
     axes[0].plot(first.t_s, first.ref_depth_m, "k--", lw=1.2, label="reference")
     for name, r in runs.items():
@@ -40,17 +63,6 @@ def plot_runs(runs: Mapping[str, RunSeries], path: str | Path, title: str) -> Pa
         axes[0].plot(r.t_s, r.depth_m, color=colour, lw=1.0, label=name.upper())
         axes[1].plot(r.t_s, (r.depth_m - r.ref_depth_m) * 1e3, color=colour, lw=0.8, label=name.upper())
         axes[2].plot(r.t_s, r.heave_force_n, color=colour, lw=0.6, label=name.upper())
-    axes[0].set_ylabel("depth z [m] (down)")
     axes[0].invert_yaxis()
-    axes[1].set_ylabel("error z - z_d [mm]")
-    axes[2].set_ylabel("heave force tau_z [N]")
-    axes[2].set_xlabel("time [s]")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[0].set_title(title)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    labels = ("depth z [m] (down)", "error z - z_d [mm]", "heave force tau_z [N]")
+    return save_three_panels(fig, axes, labels, title, path)
