@@ -177,6 +177,9 @@ def _add_study(sub: argparse._SubParsersAction) -> None:
     _experiment_options(p, "leonard, bluerov2_heavy", "heave", "pd, rpd, pid, adrc", "1-20")
     p.add_argument("--tune", type=int, default=None, metavar="BUDGET",
                    help="first tune every (vehicle, controller) on nominal with this many runs each, fly those gains")
+    p.add_argument("--tune-case", action="append", default=None, metavar="CASE",
+                   help="with --tune: the case(s) tuned on, the same set for every controller (default nominal); "
+                        "repeat it to tune on the mean cost over a set")
     p.add_argument("--fresh", action="store_true",
                    help="fly every run again (default: reuse the runs already flown, kept in OUT/cache)")
     p.add_argument("--out", default="out/study")
@@ -206,7 +209,9 @@ def _add_tune(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tune", help="search a controller's gains on a case with CMA-ES -> a gains TOML")
     p.add_argument("--vehicle", default="leonard")
     p.add_argument("--controller", required=True, help="pd | rpd | pid | adrc")
-    p.add_argument("--case", default="nominal", help="the case tuned on (default nominal, as in the paper)")
+    p.add_argument("--case", action="append", default=None,
+                   help="the case tuned on (default nominal, as in the paper); repeat it to tune on the mean cost "
+                        "over a set of cases")
     p.add_argument("--budget", type=int, default=60, help="runs the search may fly, the same for every controller")
     p.add_argument("--seed", type=int, action="append", default=None,
                    help="seed(s) of the runs scored (repeatable; default 1001, outside the study's 1-20)")

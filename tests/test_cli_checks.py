@@ -51,6 +51,7 @@ BAD = [
     (["experiment", "--case", "nope"], "--case"),
     (["tune", "--controller", "pd", "--case", "nope"], "--case"),
     (["study", "--tune", "abc"], "--tune"),
+    (["study", "--tune", "4", "--tune-case", "nope"], "--tune-case"),
     (["study-report", "nowhere"], "dir"),
     (["tune", "--controller", "pd", "--budget", "0"], "--budget"),
     (["tune", "--controller", "pd", "--weight", "hf"], "--weight"),

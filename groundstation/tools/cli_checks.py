@@ -120,6 +120,10 @@ def _study_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
 
         for case in expand_cases(_values(args.case)):
             _try(parser, "--case", lambda c=case: load_scenario(c))
+    for case in _values(getattr(args, "tune_case", None) or []):
+        from sim_vehicle.scenario import load_scenario
+
+        _try(parser, "--tune-case", lambda c=case: load_scenario(c))
     for name in _values(getattr(args, "controller", None) or []):
         if name not in CONTROLLERS:
             parser.error(f"argument --controller: unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")

@@ -3,7 +3,8 @@
 Defaults: leonard and bluerov2_heavy, every class acting on depth
 (``classes.HEAVE_CLASSES``), PD, RPD, PID and ADRC, seeds 1-20, all in one
 pool of workers. With ``--tune N`` every (vehicle, controller) is first tuned
-on the nominal case with the same budget of N runs (``groundstation tune``,
+on the nominal case (or the set ``--tune-case`` names, the same for every
+controller) with the same budget of N runs (``groundstation tune``,
 files in ``OUT/tuned/``; an existing file is kept, so an interrupted study
 resumes), and the study flies those gains; ``--gains DIR`` flies gains tuned
 earlier. When leonard is in the study, the paper's Table I is also flown with
@@ -68,8 +69,9 @@ def _loadavg() -> list[float]:
 
 
 def tune_all(vehicles: list[str], controllers: list[str], budget: int, out: Path, workers: int | None,
-             duration_s: float) -> dict[str, float]:
-    """Tune every (vehicle, controller) without a file in ``out`` with the same budget; wall time per pair."""
+             duration_s: float, cases: tuple[str, ...] = ("nominal",)) -> dict[str, float]:
+    """Tune every (vehicle, controller) without a file in ``out`` with the same budget on the same ``cases``;
+    wall time per pair."""
     from groundstation.tools.tune import Setting, tune, write_gains
 
     walls: dict[str, float] = {}
@@ -78,7 +80,7 @@ def tune_all(vehicles: list[str], controllers: list[str], budget: int, out: Path
             if (out / f"{Path(v).stem}-{c}.toml").exists():
                 continue
             t0 = time.monotonic()
-            result = tune(Setting(v, c, duration_s=duration_s), budget, workers=workers,
+            result = tune(Setting(v, c, cases, duration_s=duration_s), budget, workers=workers,
                           label=f"tune {c} on {Path(v).stem}")
             write_gains(result, out)
             walls[f"{Path(v).stem}-{c}"] = round(time.monotonic() - t0, 1)
@@ -100,8 +102,12 @@ def run_from_args(args: argparse.Namespace) -> int:
         if args.tune:
             gains_dir = str(out / "tuned")
             t0, c0 = time.monotonic(), _cpu_s()
+            tune_cases = tuple(dict.fromkeys(args.tune_case or ["nominal"]))
+            for case in tune_cases:
+                runs.load_case(case)
             meta["tune_wall_s_by_pair"] = tune_all(vehicles, controllers, args.tune, Path(gains_dir), args.workers,
-                                                   duration)
+                                                   duration, tune_cases)
+            meta["tune_cases"] = list(tune_cases)
             meta["tune_wall_s"] = round(time.monotonic() - t0, 1)
             meta["tune_cpu_s"] = round(_cpu_s() - c0, 1)
             meta["tune_budget"] = args.tune

@@ -1,7 +1,7 @@
-"""``groundstation tune``: search a controller's gains on one case with CMA-ES, for a stated cost.
+"""``groundstation tune``: search a controller's gains on one case (or a set) with CMA-ES, for a stated cost.
 
 Fair tuning means the same rule for every controller: the same case (nominal,
-as in the paper), the same seeds (1001 by default: outside the study's 1-20,
+as in the paper; or the same set of cases, ``--case`` repeated), the same seeds (1001 by default: outside the study's 1-20,
 so no study seed is tuned on), the same cost, the same budget of flown runs
 and the same search space rule: each tuned gain in log scale within a factor
 10 of its shipped value (``KNOBS``; RPD's observer bandwidth wo sets k1 = 2 wo,
@@ -18,7 +18,9 @@ Cost of a run (lower is better; every term in mm-equivalents)::
 RMSE against the true depth over the whole profile; ``force_hf_power`` the
 heave command's power above 2 Hz (sensor noise and chattering); ``thrust_tv``
 the total variation of every thruster's commanded thrust per second (wear,
-heat). With several seeds J is their mean. A run that leaves ARMED (FAILSAFE,
+heat). With several seeds, or several cases, J is the mean over every
+(case, seed) run: a set of cases tunes for the average of them, the same set
+for every controller (the study's ``--tune-case``). A run that leaves ARMED (FAILSAFE,
 envelope) costs ``FAILED_COST``.
 
 The gains file (``OUT/<vehicle>-<controller>.toml``) holds the complete gains
@@ -113,11 +115,16 @@ class Setting:
 
     vehicle: str
     controller: str
-    case: str = "nominal"
+    cases: tuple[str, ...] = ("nominal",)
     seeds: tuple[int, ...] = DEFAULT_SEEDS
     weights: Mapping[str, float] = field(default_factory=lambda: dict(WEIGHTS))
     rate_hz: float = 100.0
     duration_s: float = runs.DEFAULT_DURATION_S
+
+
+def case_label(cases: Sequence[str]) -> str:
+    """The tuning set as one name: ``nominal``, or ``nominal+waves+tether_pull``."""
+    return "+".join(cases)
 
 
 def cost_terms(metrics: Mapping[str, Any], weights: Mapping[str, float]) -> dict[str, float]:
@@ -129,11 +136,11 @@ def cost_terms(metrics: Mapping[str, Any], weights: Mapping[str, float]) -> dict
 
 
 def evaluate(job: tuple[Setting, dict[str, Any]]) -> dict[str, float]:
-    """Mean cost terms of the gains over the setting's seeds (module level: runs in the workers)."""
+    """Mean cost terms of the gains over the setting's cases and seeds (module level: runs in the workers)."""
     setting, gains = job
     terms: list[dict[str, float]] = []
-    for seed in setting.seeds:
-        spec = RunSpec(setting.vehicle, setting.case, setting.controller, seed, gains,
+    for case, seed in [(c, s) for c in setting.cases for s in setting.seeds]:
+        spec = RunSpec(setting.vehicle, case, setting.controller, seed, gains,
                        rate_hz=setting.rate_hz, duration_s=setting.duration_s)
         try:
             metrics = runs.fly_inproc(spec).metrics
@@ -205,7 +212,7 @@ def tune(setting: Setting, budget: int, sigma0: float = DEFAULT_SIGMA0, search_s
     opts = {"bounds": [-SPAN_DECADES, SPAN_DECADES], "seed": search_seed, "verbose": -9,
             "maxfevals": max(1, budget - 1)}
     es = cma.CMAEvolutionStrategy([0.0] * n, sigma0, opts)
-    progress = Progress(label, budget, "runs" if len(setting.seeds) == 1 else "evaluations")
+    progress = Progress(label, budget, "runs" if len(setting.seeds) * len(setting.cases) == 1 else "evaluations")
     t0 = time.monotonic()
     try:
         with stop_on_sigterm(), WorkerPool(workers) as pool:
@@ -227,7 +234,8 @@ def tune(setting: Setting, budget: int, sigma0: float = DEFAULT_SIGMA0, search_s
     finally:
         progress.close()
     record = {
-        "vehicle": setting.vehicle, "controller": setting.controller, "case": setting.case,
+        "vehicle": setting.vehicle, "controller": setting.controller, "case": case_label(setting.cases),
+        "cases": list(setting.cases),
         "seeds": list(setting.seeds), "duration_s": setting.duration_s, "rate_hz": setting.rate_hz,
         "budget": budget, "evaluations": used, "cost": best["cost"], "terms": best,
         "start_cost": start["cost"], "start_terms": start,
@@ -327,10 +335,12 @@ def _weights(items: Sequence[str] | None) -> dict[str, float]:
 def run_from_args(args: argparse.Namespace) -> int:
     """CLI entry: tune, write the gains file, print the outcome."""
     try:
-        setting = Setting(args.vehicle, args.controller, args.case, tuple(args.seed or DEFAULT_SEEDS),
+        cases = tuple(dict.fromkeys(args.case or ["nominal"]))
+        setting = Setting(args.vehicle, args.controller, cases, tuple(args.seed or DEFAULT_SEEDS),
                           _weights(args.weight), args.rate,
                           args.duration if args.duration is not None else runs.DEFAULT_DURATION_S)
-        runs.load_case(setting.case)
+        for case in setting.cases:
+            runs.load_case(case)
         result = tune(setting, args.budget, args.sigma0 or DEFAULT_SIGMA0, args.search_seed, args.workers,
                       f"tune {args.controller} on {Path(args.vehicle).stem}")
         path = write_gains(result, Path(args.out))
@@ -338,7 +348,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         print(f"groundstation tune: {err}", file=sys.stderr)
         return 2
     s, b = result.start_terms, result.terms
-    print(f"{args.controller} on {args.vehicle}, {args.case}: cost {s['cost']:.4f} (shipped) -> {b['cost']:.4f} "
+    print(f"{args.controller} on {args.vehicle}, {case_label(setting.cases)}: cost {s['cost']:.4f} (shipped) -> {b['cost']:.4f} "
           f"after {result.evaluations} runs; RMSE {s['rmse_mm']:.3f} -> {b['rmse_mm']:.3f} mm")
     print(f"gains: {path}")
     return 0

@@ -146,3 +146,20 @@ def test_the_study_report_has_tables_box_plots_and_goals(two_seeds: tuple[Path, 
     assert "| nominal |" in text and "PD/RPD" in text and "## Goals" in text and "## Reading" in text
     for png in ("leonard-rmse.png", "leonard-thrust.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_tuning_on_a_set_of_cases_scores_the_mean_over_them(tmp_path: Path) -> None:
+    """``--case`` repeated: J is the mean over every (case, seed) run, flown on the shipped simulator."""
+    from groundstation.config.gains import gains_path_for, load_gains
+    from groundstation.tools.tune import Setting, evaluate
+
+    gains = load_gains(load_vehicle("leonard"), gains_path_for("leonard"))["rpd"].as_dict()
+    one = {c: evaluate((Setting("leonard", "rpd", (c,), duration_s=6.0), gains)) for c in ("nominal", "waves")}
+    both = evaluate((Setting("leonard", "rpd", ("nominal", "waves"), duration_s=6.0), gains))
+    assert one["waves"]["cost"] != pytest.approx(one["nominal"]["cost"], rel=0.05)  # the cases differ
+    for term in ("rmse_mm", "hf", "tv", "cost"):
+        assert both[term] == pytest.approx((one["nominal"][term] + one["waves"][term]) / 2, rel=1e-12)
+    assert main(["tune", "--vehicle", "leonard", "--controller", "pd", "--case", "nominal", "--case", "waves",
+                 "--budget", "3", "--duration", "5", "--workers", "1", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "leonard-pd.toml").read_text()
+    assert 'case = "nominal+waves"' in text and 'cases = ["nominal", "waves"]' in text
