@@ -58,11 +58,12 @@ from numpy.typing import NDArray
 
 from groundstation.core import model
 from groundstation.core.frames import kinematics
+from groundstation.core.jit import jit
 from groundstation.core.params import VehicleParams, with_disturbance
 from groundstation.core.thruster import thrust_from_command
 from sim_vehicle.disturbances import GaussMarkov, WrenchSource, gm_generator
 from sim_vehicle.scenario import Disturbance, Scenario
-from sim_vehicle.thrust_lag import ThrustLag
+from sim_vehicle.thrust_lag import SNAP_N, ThrustLag, lag_wrench
 
 FloatArray = NDArray[np.float64]
 Rows = tuple[tuple[float, float, float], ...]
@@ -231,26 +232,34 @@ class Plant:
                 self._x = self._rk4(self.time_s, self._x, self.dt_s)
                 self.step_index += 1
             return
-        lag, h, f = self._lag, self.dt_s, kernel.derivative
-        i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
-        x = self._x
+        lag, h, c = self._lag, self.dt_s, kernel.constants
         if self._forces:  # the held wrench joins the thrust in the applied acceleration
+            i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
+            x = tuple(self._x)
             for _ in range(n):
                 w0, w1, w2, w3, w4, w5 = self._hold_wrench()
                 lag.step()
                 t0, t1, t2, t3, t4, t5 = lag.tau
                 acc = ((t0 + w0) * i0, (t1 + w1) * i1, (t2 + w2) * i2, (t3 + w3) * i3, (t4 + w4) * i4,
                        (t5 + w5) * i5)
-                new = _rk4_submerged(f, x, acc, h)
-                self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
+                surfaced, x = rk4_submerged(c, x, acc, h)
+                if surfaced:
+                    x = tuple(self._rk4(self.time_s, list(x), h))
+                self._x = list(x)
                 self.step_index += 1
             return
-        for _ in range(n):
-            lag.step()
-            t0, t1, t2, t3, t4, t5 = lag.tau
-            new = _rk4_submerged(f, x, (t0 * i0, t1 * i1, t2 * i2, t3 * i3, t4 * i4, t5 * i5), h)
-            self._x = x = new if new is not None else self._rk4(self.time_s, x, h)
-            self.step_index += 1
+        while n > 0:  # thrust alone: the lag and RK4 together, compiled with [fast], until a stage surfaces
+            k, rate, spread, active, tau, target, delta = lag.progress()
+            x, done, k, active, tau, surfaced = integrate_submerged(
+                c, tuple(self._x), n, h, k, rate, spread, active, tau, target, delta, SNAP_N)
+            lag.advance_to(k, active, tau)
+            self._x = list(x)
+            self.step_index += done
+            n -= done
+            if surfaced:  # step ``done`` has its thrust already; it needs ``derivative`` (lost buoyancy)
+                self._x = self._rk4(self.time_s, self._x, h)
+                self.step_index += 1
+                n -= 1
 
     def _rk4(self, t: float, x: list[float], h: float) -> list[float]:
         hh = 0.5 * h
@@ -282,18 +291,30 @@ class Plant:
             return list(kernel.derivative(*x[3:], *acc))
         eta_dot, rot = kinematics(eta, nu)
         ext = self._external(t, eta, rot)
+        wrench = tuple(tau) if ext is None else tuple([a + b for a, b in zip(tau, ext)])
         if not self._has_current:
-            return eta_dot + model.body_acceleration(self._params, eta, nu, tau, ext).tolist()
+            return eta_dot + self._acceleration(eta, tuple(nu), wrench)
         cx, cy, cz = self._current
         v_c = [rot[0][i] * cx + rot[1][i] * cy + rot[2][i] * cz for i in range(3)]
-        nu_r = [nu[0] - v_c[0], nu[1] - v_c[1], nu[2] - v_c[2], nu[3], nu[4], nu[5]]
-        nu_dot = model.body_acceleration(self._params, eta, nu_r, tau, ext).tolist()
+        nu_r = (nu[0] - v_c[0], nu[1] - v_c[1], nu[2] - v_c[2], nu[3], nu[4], nu[5])
+        nu_dot = self._acceleration(eta, nu_r, wrench)
         p, q, r = nu[3], nu[4], nu[5]
         # d/dt (R^T V_c) = -omega x v_c
         nu_dot[0] -= q * v_c[2] - r * v_c[1]
         nu_dot[1] -= r * v_c[0] - p * v_c[2]
         nu_dot[2] -= p * v_c[1] - q * v_c[0]
         return eta_dot + nu_dot
+
+    def _acceleration(self, eta: list[float], nu: tuple[float, ...], wrench: tuple[float, ...]) -> list[float]:
+        """``model.body_acceleration`` on floats: the diagonal kernel when M is diagonal, else the general form."""
+        kernel, m = self._kernel, self._model
+        if kernel is not None:
+            i0, i1, i2, i3, i4, i5 = kernel.inverse_mass
+            w0, w1, w2, w3, w4, w5 = wrench
+            return list(kernel.derivative(eta[3], eta[4], eta[5], *nu, w0 * i0, w1 * i1, w2 * i2, w3 * i3,
+                                          w4 * i4, w5 * i5)[6:])
+        return list(model.general_acceleration(m.mass_rows, m.mass_inv_rows, m.damping_lin, m.damping_quad,
+                                               m.moments_wb, eta[3], eta[4], nu, wrench))
 
     # ------------------------------------------------------------------ disturbances
     @property
@@ -342,7 +363,8 @@ class Plant:
         """Recompute the active set at a schedule boundary (buoyancy, damping, currents, forces)."""
         active = [d for d in self.scenario.disturbances if d.active(t)]
         self._params = _disturbed_params(self._base, active)
-        self._kernel = model.diagonal_kernel(self._params)
+        self._model = model.prepare(self._params)
+        self._kernel = self._model.diagonal
         self._retarget()
         self._forces = self._wrench.activate(t)
         self._wrench_gm = self._wrench.stepping
@@ -379,43 +401,83 @@ class Plant:
         return total
 
 
-def _rk4_submerged(f: model.StateDerivative, x: list[float], acc: tuple[float, ...],
-                   h: float) -> list[float] | None:
-    """``Plant._rk4`` on the diagonal kernel ``f`` with no external wrench, on floats.
+_derivative = model.diagonal_derivative  # the model's diagonal kernel, compiled with [fast]
+_lag_wrench = lag_wrench
 
-    The same sums as ``_rk4`` over ``derivative`` (so the same result, bit for
-    bit), unrolled. Returns None if any stage is above the surface (z < 0),
-    where the lost buoyancy needs ``derivative``.
+
+@jit
+def rk4_submerged(c: tuple[float, ...], x: tuple[float, ...], acc: tuple[float, ...],
+                  h: float) -> tuple[bool, tuple[float, ...]]:
+    """One RK4 step of ``Plant._rk4`` on the diagonal kernel, on floats: (surfaced, new state).
+
+    ``c`` is the vehicle's ``DiagonalKernel.constants``, ``acc`` the applied
+    acceleration M^-1 (tau + external) held over the step. The same sums as
+    ``_rk4`` over ``derivative`` (so, interpreted, the same result bit for bit),
+    unrolled. If any stage is above the surface (z < 0), where the lost buoyancy
+    needs ``derivative``, it returns (True, x) unchanged.
     """
     X, Y, Z, f0, t0, s0, u0, v0, w0, p0, q0, r0 = x
     a0, a1, a2, a3, a4, a5 = acc
     hh = 0.5 * h
     if Z < 0.0:
-        return None
-    A0, A1, A2, A3, A4, A5, A6, A7, A8, A9, A10, A11 = f(
-        f0, t0, s0, u0, v0, w0, p0, q0, r0, a0, a1, a2, a3, a4, a5)
+        return True, x
+    A0, A1, A2, A3, A4, A5, A6, A7, A8, A9, A10, A11 = _derivative(
+        c, f0, t0, s0, u0, v0, w0, p0, q0, r0, a0, a1, a2, a3, a4, a5)
     if Z + hh * A2 < 0.0:
-        return None
-    B0, B1, B2, B3, B4, B5, B6, B7, B8, B9, B10, B11 = f(
-        f0 + hh * A3, t0 + hh * A4, s0 + hh * A5, u0 + hh * A6, v0 + hh * A7, w0 + hh * A8,
+        return True, x
+    B0, B1, B2, B3, B4, B5, B6, B7, B8, B9, B10, B11 = _derivative(
+        c, f0 + hh * A3, t0 + hh * A4, s0 + hh * A5, u0 + hh * A6, v0 + hh * A7, w0 + hh * A8,
         p0 + hh * A9, q0 + hh * A10, r0 + hh * A11, a0, a1, a2, a3, a4, a5)
     if Z + hh * B2 < 0.0:
-        return None
-    C0, C1, C2, C3, C4, C5, C6, C7, C8, C9, C10, C11 = f(
-        f0 + hh * B3, t0 + hh * B4, s0 + hh * B5, u0 + hh * B6, v0 + hh * B7, w0 + hh * B8,
+        return True, x
+    C0, C1, C2, C3, C4, C5, C6, C7, C8, C9, C10, C11 = _derivative(
+        c, f0 + hh * B3, t0 + hh * B4, s0 + hh * B5, u0 + hh * B6, v0 + hh * B7, w0 + hh * B8,
         p0 + hh * B9, q0 + hh * B10, r0 + hh * B11, a0, a1, a2, a3, a4, a5)
     if Z + h * C2 < 0.0:
-        return None
-    D0, D1, D2, D3, D4, D5, D6, D7, D8, D9, D10, D11 = f(
-        f0 + h * C3, t0 + h * C4, s0 + h * C5, u0 + h * C6, v0 + h * C7, w0 + h * C8,
+        return True, x
+    D0, D1, D2, D3, D4, D5, D6, D7, D8, D9, D10, D11 = _derivative(
+        c, f0 + h * C3, t0 + h * C4, s0 + h * C5, u0 + h * C6, v0 + h * C7, w0 + h * C8,
         p0 + h * C9, q0 + h * C10, r0 + h * C11, a0, a1, a2, a3, a4, a5)
     h6 = h / 6.0
-    return [X + h6 * (A0 + 2.0 * (B0 + C0) + D0), Y + h6 * (A1 + 2.0 * (B1 + C1) + D1),
-            Z + h6 * (A2 + 2.0 * (B2 + C2) + D2), f0 + h6 * (A3 + 2.0 * (B3 + C3) + D3),
-            t0 + h6 * (A4 + 2.0 * (B4 + C4) + D4), s0 + h6 * (A5 + 2.0 * (B5 + C5) + D5),
-            u0 + h6 * (A6 + 2.0 * (B6 + C6) + D6), v0 + h6 * (A7 + 2.0 * (B7 + C7) + D7),
-            w0 + h6 * (A8 + 2.0 * (B8 + C8) + D8), p0 + h6 * (A9 + 2.0 * (B9 + C9) + D9),
-            q0 + h6 * (A10 + 2.0 * (B10 + C10) + D10), r0 + h6 * (A11 + 2.0 * (B11 + C11) + D11)]
+    return False, (X + h6 * (A0 + 2.0 * (B0 + C0) + D0), Y + h6 * (A1 + 2.0 * (B1 + C1) + D1),
+                   Z + h6 * (A2 + 2.0 * (B2 + C2) + D2), f0 + h6 * (A3 + 2.0 * (B3 + C3) + D3),
+                   t0 + h6 * (A4 + 2.0 * (B4 + C4) + D4), s0 + h6 * (A5 + 2.0 * (B5 + C5) + D5),
+                   u0 + h6 * (A6 + 2.0 * (B6 + C6) + D6), v0 + h6 * (A7 + 2.0 * (B7 + C7) + D7),
+                   w0 + h6 * (A8 + 2.0 * (B8 + C8) + D8), p0 + h6 * (A9 + 2.0 * (B9 + C9) + D9),
+                   q0 + h6 * (A10 + 2.0 * (B10 + C10) + D10), r0 + h6 * (A11 + 2.0 * (B11 + C11) + D11))
+
+
+_rk4_step = rk4_submerged
+
+
+@jit
+def integrate_submerged(c: tuple[float, ...], x: tuple[float, ...], n: int, h: float, k: int, rate: float,
+                        spread_n: float, active: bool, tau: tuple[float, ...], tau_target: tuple[float, ...],
+                        tau_delta: tuple[float, ...], snap_n: float
+                        ) -> tuple[tuple[float, ...], int, int, bool, tuple[float, ...], bool]:
+    """Up to ``n`` steps of ``Plant.run`` with thrust alone: the lag (``lag_wrench``), then ``rk4_submerged``.
+
+    Args:
+        c: ``DiagonalKernel.constants``; its first six are 1 / M_ii.
+        x: the 12-state; h: the step, s.
+        k .. tau_delta: the lag's state (``ThrustLag.progress``); snap_n: ``thrust_lag.SNAP_N``.
+
+    Returns:
+        (x, steps done, k, active, tau, surfaced): when ``surfaced``, step ``steps done`` has
+        had its lag step (``tau``) but not its RK4 step, which the caller makes with
+        ``derivative`` (the lost buoyancy above the surface).
+    """
+    i0, i1, i2, i3, i4, i5 = c[0], c[1], c[2], c[3], c[4], c[5]
+    for i in range(n):
+        if active:
+            k += 1
+            active, tau = _lag_wrench(k, rate, spread_n, tau_target, tau_delta, snap_n)
+        t0, t1, t2, t3, t4, t5 = tau
+        surfaced, new = _rk4_step(c, x, (t0 * i0, t1 * i1, t2 * i2, t3 * i3, t4 * i4, t5 * i5), h)
+        if surfaced:
+            return x, i, k, active, tau, True
+        x = new
+    return x, n, k, active, tau, False
 
 
 def _disturbed_params(base: VehicleParams, active: list[Disturbance]) -> VehicleParams:

@@ -29,12 +29,14 @@ import math
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from groundstation.core.frames import skew
+from groundstation.core.jit import jit
 from groundstation.core.params import VehicleParams, frozen_array
 
 FloatArray = NDArray[np.float64]
@@ -66,11 +68,7 @@ class PreparedModel:
 
     def damping_coefficients(self, nu: Sequence[float]) -> tuple[float, ...]:
         """The diagonal of D(nu) = D_lin + diag(|nu|) D_quad: lin_i + quad_i |nu_i| (N s/m, N m s/rad)."""
-        l0, l1, l2, l3, l4, l5 = self.damping_lin
-        k0, k1, k2, k3, k4, k5 = self.damping_quad
-        n0, n1, n2, n3, n4, n5 = nu
-        return (l0 + k0 * abs(n0), l1 + k1 * abs(n1), l2 + k2 * abs(n2),
-                l3 + k3 * abs(n3), l4 + k4 * abs(n4), l5 + k5 * abs(n5))
+        return damping_diagonal(self.damping_lin, self.damping_quad, nu)
 
     def restoring(self, sin_roll: float, cos_roll: float, sin_pitch: float,
                   cos_pitch: float) -> tuple[float, ...]:
@@ -180,6 +178,15 @@ def damping(p: VehicleParams, nu: ArrayLike) -> FloatArray:
     return np.diag(p.linear_damping + p.quadratic_damping * np.abs(_vec6(nu)))
 
 
+def damping_diagonal(lin: Sequence[float], quad: Sequence[float], nu: Sequence[float]) -> tuple[float, ...]:
+    """The diagonal of D(nu) = D_lin + diag(|nu|) D_quad from its two diagonals: lin_i + quad_i |nu_i|."""
+    l0, l1, l2, l3, l4, l5 = lin
+    k0, k1, k2, k3, k4, k5 = quad
+    n0, n1, n2, n3, n4, n5 = nu
+    return (l0 + k0 * abs(n0), l1 + k1 * abs(n1), l2 + k2 * abs(n2),
+            l3 + k3 * abs(n3), l4 + k4 * abs(n4), l5 + k5 * abs(n5))
+
+
 def damping_force(p: VehicleParams, nu: Sequence[float]) -> tuple[float, ...]:
     """D(nu) nu, six floats (N, N m); it opposes the motion relative to the water."""
     return tuple([d * n for d, n in zip(prepare(p).damping_coefficients(nu), nu)])
@@ -256,7 +263,8 @@ def body_acceleration(
     if k is not None:
         im = k.inverse_mass
         return np.array(k.derivative(e[3], e[4], e[5], *n, *[ti * mi for ti, mi in zip(t, im)])[6:])
-    return np.array(_general_acceleration(d, e, n, t))
+    return np.array(general_acceleration(d.mass_rows, d.mass_inv_rows, d.damping_lin, d.damping_quad,
+                                         d.moments_wb, e[3], e[4], tuple(n), tuple(t)))
 
 
 def _floats(x: ArrayLike) -> list[float]:
@@ -270,14 +278,46 @@ def _floats(x: ArrayLike) -> list[float]:
     return out
 
 
-def _general_acceleration(d: PreparedModel, e: list[float], n: list[float], t: list[float]) -> list[float]:
-    """nu_dot for any symmetric M (M nu and M^-1 rhs as full 6x6 products)."""
-    a = [sum(m_ij * n_j for m_ij, n_j in zip(row, n)) for row in d.mass_rows]
-    cn = coriolis_times(a, n)
-    dn = d.damping_coefficients(n)
-    g = d.restoring(math.sin(e[3]), math.cos(e[3]), math.sin(e[4]), math.cos(e[4]))
-    rhs = [t[i] - cn[i] - dn[i] * n[i] - g[i] for i in range(6)]
-    return [sum(mi * ri for mi, ri in zip(row, rhs)) for row in d.mass_inv_rows]
+def times_rows(rows: Rows, x: Sequence[float]) -> tuple[float, ...]:
+    """A x for a 6x6 matrix given as six rows of six floats (``PreparedModel.mass_rows``)."""
+    x0, x1, x2, x3, x4, x5 = x
+    r0, r1, r2, r3, r4, r5 = rows
+    return (r0[0] * x0 + r0[1] * x1 + r0[2] * x2 + r0[3] * x3 + r0[4] * x4 + r0[5] * x5,
+            r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * x3 + r1[4] * x4 + r1[5] * x5,
+            r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3 + r2[4] * x4 + r2[5] * x5,
+            r3[0] * x0 + r3[1] * x1 + r3[2] * x2 + r3[3] * x3 + r3[4] * x4 + r3[5] * x5,
+            r4[0] * x0 + r4[1] * x1 + r4[2] * x2 + r4[3] * x3 + r4[4] * x4 + r4[5] * x5,
+            r5[0] * x0 + r5[1] * x1 + r5[2] * x2 + r5[3] * x3 + r5[4] * x4 + r5[5] * x5)
+
+
+# The same functions compiled for use inside compiled kernels (``core.jit``; themselves when not compiling).
+_times_rows_k = jit(times_rows)
+_coriolis_times_k = jit(coriolis_times)
+_damping_diagonal_k = jit(damping_diagonal)
+_gvect_k = jit(gvect)
+
+
+@jit
+def general_acceleration(mass_rows: Rows, mass_inv_rows: Rows, lin: tuple[float, ...], quad: tuple[float, ...],
+                         moments: tuple[float, float, float, float], phi: float, theta: float,
+                         nu: tuple[float, ...], tau: tuple[float, ...]) -> tuple[float, ...]:
+    """nu_dot = M^-1 (tau - C(nu) nu - D(nu) nu - g(eta)) (paper eq. 3) for any symmetric M, six floats.
+
+    Args:
+        mass_rows, mass_inv_rows: M and M^-1 as rows (``PreparedModel``).
+        lin, quad: D_lin's and D_quad's diagonals; moments: ``hydrostatic_moments``.
+        phi, theta: roll and pitch, rad; nu: body velocity (relative to the water), six floats.
+        tau: the applied body wrench (thrust plus external), N / N m.
+    """
+    a = _times_rows_k(mass_rows, nu)
+    cn = _coriolis_times_k(a, nu)
+    dn = _damping_diagonal_k(lin, quad, nu)
+    g = _gvect_k(moments, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta))
+    n0, n1, n2, n3, n4, n5 = nu
+    t0, t1, t2, t3, t4, t5 = tau
+    rhs = (t0 - cn[0] - dn[0] * n0 - g[0], t1 - cn[1] - dn[1] * n1 - g[1], t2 - cn[2] - dn[2] * n2 - g[2],
+           t3 - cn[3] - dn[3] * n3 - g[3], t4 - cn[4] - dn[4] * n4 - g[4], t5 - cn[5] - dn[5] * n5 - g[5])
+    return _times_rows_k(mass_inv_rows, rhs)
 
 
 # ---------------------------------------------------------------------------
@@ -292,12 +332,19 @@ class DiagonalKernel(NamedTuple):
 
     Attributes:
         inverse_mass: 1 / M_ii, six floats (kg^-1, kg^-1 m^-2).
-        derivative: the state derivative; its last six arguments are the
-            applied acceleration a = M^-1 (tau + external).
+        constants: ``KERNEL_CONSTANTS`` floats of the vehicle, the first argument of
+            ``diagonal_derivative`` (every constant already divided by M_ii).
+        derivative: ``diagonal_derivative`` with ``constants`` bound; its last six
+            arguments are the applied acceleration a = M^-1 (tau + external).
     """
 
     inverse_mass: tuple[float, ...]
+    constants: tuple[float, ...]
     derivative: StateDerivative
+
+
+KERNEL_CONSTANTS = 40
+"""Length of ``DiagonalKernel.constants``."""
 
 
 def _is_diagonal(mass: FloatArray) -> bool:
@@ -315,57 +362,67 @@ def diagonal_kernel(p: VehicleParams) -> DiagonalKernel | None:
     a 12-tuple out, because at this size an argument record or a numpy
     vector costs more than the arithmetic (the simulator calls it 4000 times
     per simulated second; about 1.5 us a call against 12 us for the general
-    path on numpy inputs).
+    path on numpy inputs). The function is ``diagonal_derivative`` (compiled
+    with the ``[fast]`` extra, ``core.jit``) with the vehicle's constants bound.
     """
     return prepare(p).diagonal
 
 
 def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
-    """Build the closure of ``diagonal_kernel`` (constants bound as cells)."""
+    """The constants of ``diagonal_derivative`` for ``p`` (see ``KERNEL_CONSTANTS``), bound to it."""
     m = np.diag(mass).tolist()
     m0, m1, m2, m3, m4, m5 = m
     i0, i1, i2, i3, i4, i5 = im = tuple(1.0 / mi for mi in m)
-    l0, l1, l2, l3, l4, l5 = (li / mi for li, mi in zip(p.linear_damping.tolist(), m))
-    k0, k1, k2, k3, k4, k5 = (ki / mi for ki, mi in zip(p.quadratic_damping.tolist(), m))
-    # C(nu) nu / M_ii for diagonal M (Fossen m2c with a = M nu); see _general_acceleration
-    c01, c02, c10, c12, c20, c21 = m1 * i0, m2 * i0, m0 * i1, m2 * i1, m0 * i2, m1 * i2
-    c3vw, c3qr = (m2 - m1) * i3, (m5 - m4) * i3
-    c4uw, c4pr = (m0 - m2) * i4, (m3 - m5) * i4
-    c5uv, c5pq = (m1 - m0) * i5, (m4 - m3) * i5
+    lin = tuple(li / mi for li, mi in zip(p.linear_damping.tolist(), m))
+    quad = tuple(ki / mi for ki, mi in zip(p.quadratic_damping.tolist(), m))
+    # C(nu) nu / M_ii for diagonal M (Fossen m2c with a = M nu); see general_acceleration
+    coriolis_c = (m1 * i0, m2 * i0, m0 * i1, m2 * i1, m0 * i2, m1 * i2,
+                  (m2 - m1) * i3, (m5 - m4) * i3, (m0 - m2) * i4, (m3 - m5) * i4, (m1 - m0) * i5, (m4 - m3) * i5)
     # g(eta) / M_ii (Fossen gvect, see PreparedModel.restoring)
     wb, mx, my, mz = _hydrostatic_moments(p)
-    g0, g1, g2 = wb * i0, wb * i1, wb * i2
-    g3c, g3s, g4s, g4c, g5s, g5t = my * i3, mz * i3, mz * i4, mx * i4, mx * i5, my * i5
-    sin, cos = math.sin, math.cos
+    restoring_c = (wb * i0, wb * i1, wb * i2, my * i3, mz * i3, mz * i4, mx * i4, mx * i5, my * i5)
+    off_axis = 1.0 if (mx != 0.0 or my != 0.0) else 0.0  # CG and CB not on one body z axis
+    constants = tuple(float(c) for c in (*im, *lin, *quad, *coriolis_c, *restoring_c, off_axis))
+    assert len(constants) == KERNEL_CONSTANTS
+    return DiagonalKernel(im, constants, partial(diagonal_derivative, constants))
 
-    off_axis = mx != 0.0 or my != 0.0  # CG and CB not on one body z axis
 
-    def derivative(phi: float, theta: float, psi: float, u: float, v: float, w: float,
-                   p: float, q: float, r: float, a0: float, a1: float, a2: float,
-                   a3: float, a4: float, a5: float) -> tuple[float, ...]:
-        sf, cf, st, ct, sp, cp = sin(phi), cos(phi), sin(theta), cos(theta), sin(psi), cos(psi)
-        # R(Theta) nu_1 = Rz(psi) [Ry(theta) Rx(phi) nu_1]; T(Theta) omega (Fossen Rzyx, Tzyx)
-        vw = sf * v + cf * w
-        bx, by = ct * u + st * vw, cf * v - sf * w
-        qr = sf * q + cf * r
-        ctsf, ctcf = ct * sf, ct * cf
-        dp = a3 - c3vw * v * w - c3qr * q * r - (l3 + k3 * abs(p)) * p - g3s * ctsf
-        dq = a4 - c4uw * u * w - c4pr * p * r - (l4 + k4 * abs(q)) * q - g4s * st
-        dr = a5 - c5uv * u * v - c5pq * p * q - (l5 + k5 * abs(r)) * r
-        if off_axis:
-            dp += g3c * ctcf
-            dq -= g4c * ctcf
-            dr += g5s * ctsf + g5t * st
-        return (
-            cp * bx - sp * by, sp * bx + cp * by, ct * vw - st * u,
-            p + qr * st / ct, cf * q - sf * r, qr / ct,
-            a0 + c01 * r * v - c02 * q * w - (l0 + k0 * abs(u)) * u - g0 * st,
-            a1 + c12 * p * w - c10 * r * u - (l1 + k1 * abs(v)) * v + g1 * ctsf,
-            a2 + c20 * q * u - c21 * p * v - (l2 + k2 * abs(w)) * w + g2 * ctcf,
-            dp, dq, dr,
-        )
+@jit
+def diagonal_derivative(c: tuple[float, ...], phi: float, theta: float, psi: float, u: float, v: float,
+                        w: float, p: float, q: float, r: float, a0: float, a1: float, a2: float,
+                        a3: float, a4: float, a5: float) -> tuple[float, ...]:
+    """d/dt [eta, nu] for a diagonal M (paper eqs. 1 and 3), twelve floats.
 
-    return DiagonalKernel(im, derivative)
+    Args:
+        c: the vehicle's ``DiagonalKernel.constants``.
+        phi, theta, psi: attitude, rad; u .. r: body velocity nu, m/s and rad/s.
+        a0 .. a5: applied acceleration M^-1 (tau + external), m/s^2 and rad/s^2.
+    """
+    (_i0, _i1, _i2, _i3, _i4, _i5, l0, l1, l2, l3, l4, l5, k0, k1, k2, k3, k4, k5,
+     c01, c02, c10, c12, c20, c21, c3vw, c3qr, c4uw, c4pr, c5uv, c5pq,
+     g0, g1, g2, g3c, g3s, g4s, g4c, g5s, g5t, off_axis) = c
+    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    sp, cp = math.sin(psi), math.cos(psi)
+    # R(Theta) nu_1 = Rz(psi) [Ry(theta) Rx(phi) nu_1]; T(Theta) omega (Fossen Rzyx, Tzyx)
+    vw = sf * v + cf * w
+    bx, by = ct * u + st * vw, cf * v - sf * w
+    qr = sf * q + cf * r
+    ctsf, ctcf = ct * sf, ct * cf
+    dp = a3 - c3vw * v * w - c3qr * q * r - (l3 + k3 * abs(p)) * p - g3s * ctsf
+    dq = a4 - c4uw * u * w - c4pr * p * r - (l4 + k4 * abs(q)) * q - g4s * st
+    dr = a5 - c5uv * u * v - c5pq * p * q - (l5 + k5 * abs(r)) * r
+    if off_axis != 0.0:
+        dp += g3c * ctcf
+        dq -= g4c * ctcf
+        dr += g5s * ctsf + g5t * st
+    return (
+        cp * bx - sp * by, sp * bx + cp * by, ct * vw - st * u,
+        p + qr * st / ct, cf * q - sf * r, qr / ct,
+        a0 + c01 * r * v - c02 * q * w - (l0 + k0 * abs(u)) * u - g0 * st,
+        a1 + c12 * p * w - c10 * r * u - (l1 + k1 * abs(v)) * v + g1 * ctsf,
+        a2 + c20 * q * u - c21 * p * v - (l2 + k2 * abs(w)) * w + g2 * ctcf,
+        dp, dq, dr,
+    )
 
 
 # ---------------------------------------------------------------------------

@@ -280,7 +280,10 @@ def test_diagonal_kernel_agrees_with_the_general_path_and_the_matrices(
             tau = rng.uniform(-60.0, 60.0, 6)
             reference = _matrix_acceleration(p, eta, nu, tau)
             scale = max(1.0, float(np.max(np.abs(reference))))
-            general = model._general_acceleration(model.prepare(p), eta.tolist(), nu.tolist(), tau.tolist())
+            d = model.prepare(p)
+            general = model.general_acceleration(d.mass_rows, d.mass_inv_rows, d.damping_lin, d.damping_quad,
+                                                 d.moments_wb, float(eta[3]), float(eta[4]), tuple(nu.tolist()),
+                                                 tuple(tau.tolist()))
             np.testing.assert_allclose(general, reference, rtol=0, atol=1e-12 * scale)
             np.testing.assert_allclose(model.body_acceleration(p, eta, nu, tau), reference, rtol=0,
                                        atol=1e-12 * scale)

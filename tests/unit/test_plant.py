@@ -10,6 +10,7 @@ import pytest
 from groundstation.config.load import load_vehicle
 from groundstation.core import frames, model
 from groundstation.core.params import ThrusterParams, VehicleParams
+from groundstation.core.jit import python_function
 from groundstation.core.thruster import thrust_from_command, thrust_lag_step
 from sim_vehicle.plant import Plant, kinematics
 from sim_vehicle.scenario import Disturbance, Scenario
@@ -346,6 +347,7 @@ def test_simulation_is_deterministic_for_a_seed() -> None:
 
 
 def test_fast_rk4_step_equals_the_general_rk4_bit_for_bit() -> None:
+    """Interpreted, the unrolled step is ``_rk4``'s sums bit for bit; compiled ([fast]) the same to rounding."""
     import sim_vehicle.plant as plant_module
 
     p = load_vehicle("leonard")
@@ -354,14 +356,19 @@ def test_fast_rk4_step_equals_the_general_rk4_bit_for_bit() -> None:
     plant.step()
     kernel = model.diagonal_kernel(plant.params)
     assert kernel is not None
+    interpreted = python_function(plant_module.rk4_submerged)
     rng = np.random.default_rng(11)
     for _ in range(50):
         x = [0.0, 0.0, 2.0, 0.0, 0.0, 0.0] + [0.0] * 6
         x[:6] = (np.array(x[:6]) + rng.uniform(-1.0, 1.0, 6)).tolist()
         x[6:] = rng.uniform(-1.5, 1.5, 6).tolist()
         acc = tuple(t * m for t, m in zip(plant.tau_body.tolist(), kernel.inverse_mass))
-        fast = plant_module._rk4_submerged(kernel.derivative, x, acc, plant.dt_s)
-        assert fast == plant._rk4(0.0, x, plant.dt_s)
+        general = plant._rk4(0.0, x, plant.dt_s)
+        surfaced, fast = interpreted(kernel.constants, tuple(x), acc, plant.dt_s)
+        assert not surfaced and list(fast) == general
+        surfaced, compiled = plant_module.rk4_submerged(kernel.constants, tuple(x), acc, plant.dt_s)
+        assert not surfaced
+        np.testing.assert_allclose(compiled, general, rtol=1e-13, atol=1e-15)
 
 
 def test_fast_rk4_leaves_surface_steps_to_the_general_path() -> None:
@@ -369,10 +376,11 @@ def test_fast_rk4_leaves_surface_steps_to_the_general_path() -> None:
 
     kernel = model.diagonal_kernel(box())
     assert kernel is not None
-    x = [0.0, 0.0, 0.0001, 0.0, 0.0, 0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0]  # rising through z = 0
-    assert plant_module._rk4_submerged(kernel.derivative, x, (0.0,) * 6, 0.001) is None
-    x[8] = 0.0
-    assert plant_module._rk4_submerged(kernel.derivative, x, (0.0,) * 6, 0.001) is not None
+    x = (0.0, 0.0, 0.0001, 0.0, 0.0, 0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0)  # rising through z = 0
+    for step in (plant_module.rk4_submerged, python_function(plant_module.rk4_submerged)):
+        assert step(kernel.constants, x, (0.0,) * 6, 0.001) == (True, x)
+        still = x[:8] + (0.0,) + x[9:]
+        assert step(kernel.constants, still, (0.0,) * 6, 0.001)[0] is False
 
 
 def test_off_centre_cg_plant_uses_the_general_model() -> None:
