@@ -290,6 +290,15 @@ class WrenchSource:
         return bool(self._active)
 
     @property
+    def earth_frame(self) -> bool:
+        """True when an active wrench is given in the earth frame (``body_wrench`` rotates it)."""
+        return self._has_earth
+
+    def parts(self, t: float) -> tuple[Sequence[float], Sequence[float]]:
+        """(earth wrench, body wrench) at ``t`` (the constant one when nothing active varies), N / N m."""
+        return self._constant or self.at(t)
+
+    @property
     def stepping(self) -> bool:
         """True when an active Gauss-Markov wrench must be stepped every physics step."""
         return bool(self._stepping)
@@ -310,7 +319,7 @@ class WrenchSource:
 
     def body_wrench(self, t: float, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
         """The wrench at ``t`` in body axes for the attitude given (the earth part rotated by R^T), N / N m."""
-        earth, body = self._constant or self.at(t)
+        earth, body = self.parts(t)
         if not self._has_earth:
             return list(body)
         return [a + b for a, b in zip(earth_to_body(roll_rad, pitch_rad, yaw_rad, earth), body)]

@@ -12,10 +12,10 @@ Every thruster has the same T and the allocation B is linear, so the body
 wrench obeys the same law, ``tau(k) = B target + B (start - target) exp(-k dt / T)``:
 one exponential and six multiply-adds per step, whatever the number of
 thrusters. When every thruster is within ``SNAP_N`` of its target the lag
-ends and thrust is the target exactly. ``lag_wrench`` is that law for one step
-(compiled with the ``[fast]`` extra, ``core.jit``): ``ThrustLag.step`` calls
-it, and so does the plant's compiled stepping (``plant.integrate_submerged``)
-on the state ``ThrustLag.progress`` hands over.
+ends and thrust is the target exactly. ``lag_wrench`` is that law for one step:
+``ThrustLag.step`` calls it, and so does the plant's stepping
+(``stepping.integrate``, compiled with the ``[fast]`` extra) on the state
+``ThrustLag.progress`` hands over.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from groundstation.core.jit import jit
+from groundstation.core.jit import jittable
 
 SNAP_N = 1e-9
 """Once every thruster is this close to its target thrust it is set to it (ends the lag work), N."""
@@ -98,14 +98,14 @@ class ThrustLag:
         return self._k, self._rate, self._spread_n, self.active, self.tau, self._tau_target, self._tau_delta
 
     def advance_to(self, k: int, active: bool, tau: tuple[float, ...]) -> None:
-        """Take the state after ``k`` steps computed outside (``plant.integrate_submerged``)."""
+        """Take the state after ``k`` steps computed outside (``stepping.integrate``)."""
         self._k, self.active, self.tau = k, active, tau
 
     def _decay(self) -> float:
         return math.exp(-self._k * self._rate) if self._k else 1.0
 
 
-@jit
+@jittable
 def lag_wrench(k: int, rate: float, spread_n: float, tau_target: tuple[float, ...], tau_delta: tuple[float, ...],
                snap_n: float) -> tuple[bool, tuple[float, ...]]:
     """The lag's body wrench ``k`` steps after a retarget: (still lagging, tau), N / N m.

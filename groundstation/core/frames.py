@@ -25,6 +25,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from groundstation.core.jit import jittable
+
 FloatArray = NDArray[np.float64]
 Vec = tuple[float, ...]
 Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
@@ -94,6 +96,7 @@ def cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
 # R(Theta) and T(Theta), written once
 
 
+@jittable
 def _rotation_rows(cphi: float, sphi: float, cth: float, sth: float, cpsi: float, spsi: float) -> Rows3:
     """R(Theta) = Rz(psi) Ry(theta) Rx(phi), body -> NED (Fossen Rzyx), as rows."""
     return (
@@ -103,6 +106,7 @@ def _rotation_rows(cphi: float, sphi: float, cth: float, sth: float, cpsi: float
     )
 
 
+@jittable
 def _down(cphi: float, sphi: float, cth: float, sth: float) -> tuple[float, float, float]:
     """R(Theta)'s third row, e_z^T R: it does not depend on yaw."""
     return (-sth, cth * sphi, cth * cphi)
@@ -114,6 +118,7 @@ def _transform_rows(cphi: float, sphi: float, cth: float, sth: float) -> Rows3:
     return ((1.0, sphi * tth, cphi * tth), (0.0, cphi, -sphi), (0.0, sphi / cth, cphi / cth))
 
 
+@jittable
 def rotation_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Rows3:
     """R(Theta) as three rows of floats (``R @ v_body`` is ``v`` in NED)."""
     return _rotation_rows(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad),
@@ -162,6 +167,7 @@ def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2, r20 * x0 + r21 * x1 + r22 * x2)
 
 
+@jittable
 def to_body(rot: Rows3, x: Sequence[float]) -> tuple[float, float, float]:
     """R^T x: an NED 3-vector in body axes (``rot`` from ``rotation_rows``)."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
@@ -169,6 +175,7 @@ def to_body(rot: Rows3, x: Sequence[float]) -> tuple[float, float, float]:
     return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2)
 
 
+@jittable
 def _euler_rates(sf: float, cf: float, st: float, ct: float, p: float, q: float,
                  r: float) -> tuple[float, float, float]:
     """T(Theta) [p, q, r]: the Euler-angle rates of body rates (T's rows, multiplied out)."""
@@ -259,15 +266,24 @@ def kinematics(eta: Sequence[float], nu: Sequence[float]) -> tuple[list[float], 
     Raises:
         SingularAttitudeError: within 1e-6 of |pitch| = pi/2 (Assumption 1).
     """
-    phi, theta, psi = eta[3], eta[4], eta[5]
+    theta = eta[4]
     if not abs(theta) < PITCH_LIMIT_RAD:
         check_pitch(theta)
+    u, v, w, p, q, r = nu
+    eta_dot, rot = body_kinematics(eta[3], theta, eta[5], u, v, w, p, q, r)
+    return list(eta_dot), rot
+
+
+@jittable
+def body_kinematics(phi: float, theta: float, psi: float, u: float, v: float, w: float, p: float, q: float,
+                    r: float) -> tuple[tuple[float, ...], Rows3]:
+    """(eta_dot = J(eta) nu, R(Theta) as rows) on floats, without the pitch check (``kinematics`` has it)."""
     cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
     rot = _rotation_rows(cf, sf, ct, st, math.cos(psi), math.sin(psi))
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
-    u, v, w, p, q, r = nu
-    return [r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
-            *_euler_rates(sf, cf, st, ct, p, q, r)], rot
+    e3, e4, e5 = _euler_rates(sf, cf, st, ct, p, q, r)
+    return (r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
+            e3, e4, e5), rot
 
 
 # ---------------------------------------------------------------------------

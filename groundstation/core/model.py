@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from groundstation.core.frames import skew
-from groundstation.core.jit import jit
+from groundstation.core.jit import jittable
 from groundstation.core.params import VehicleParams, frozen_array
 
 FloatArray = NDArray[np.float64]
@@ -178,6 +178,7 @@ def damping(p: VehicleParams, nu: ArrayLike) -> FloatArray:
     return np.diag(p.linear_damping + p.quadratic_damping * np.abs(_vec6(nu)))
 
 
+@jittable
 def damping_diagonal(lin: Sequence[float], quad: Sequence[float], nu: Sequence[float]) -> tuple[float, ...]:
     """The diagonal of D(nu) = D_lin + diag(|nu|) D_quad from its two diagonals: lin_i + quad_i |nu_i|."""
     l0, l1, l2, l3, l4, l5 = lin
@@ -192,6 +193,7 @@ def damping_force(p: VehicleParams, nu: Sequence[float]) -> tuple[float, ...]:
     return tuple([d * n for d, n in zip(prepare(p).damping_coefficients(nu), nu)])
 
 
+@jittable
 def coriolis_times(m_nu: Sequence[float], y: Sequence[float]) -> tuple[float, ...]:
     """C(nu) y for Fossen's m2c, given ``m_nu`` = M nu: [-S(a1) y2 ; -S(a1) y1 - S(a2) y2]
     with [a1; a2] = M nu (so C(nu) nu = [omega x a1 ; v x a1 + omega x a2])."""
@@ -215,6 +217,7 @@ def hydrostatic_moments(p: VehicleParams) -> tuple[float, float, float, float]:
     return prepare(p).moments_wb
 
 
+@jittable
 def gvect(moments: tuple[float, float, float, float], sin_roll: float, cos_roll: float,
           sin_pitch: float, cos_pitch: float) -> tuple[float, ...]:
     """g(eta) (Fossen's gvect) as six floats from ``hydrostatic_moments`` and the attitude's sines and cosines."""
@@ -278,6 +281,7 @@ def _floats(x: ArrayLike) -> list[float]:
     return out
 
 
+@jittable
 def times_rows(rows: Rows, x: Sequence[float]) -> tuple[float, ...]:
     """A x for a 6x6 matrix given as six rows of six floats (``PreparedModel.mass_rows``)."""
     x0, x1, x2, x3, x4, x5 = x
@@ -290,14 +294,7 @@ def times_rows(rows: Rows, x: Sequence[float]) -> tuple[float, ...]:
             r5[0] * x0 + r5[1] * x1 + r5[2] * x2 + r5[3] * x3 + r5[4] * x4 + r5[5] * x5)
 
 
-# The same functions compiled for use inside compiled kernels (``core.jit``; themselves when not compiling).
-_times_rows_k = jit(times_rows)
-_coriolis_times_k = jit(coriolis_times)
-_damping_diagonal_k = jit(damping_diagonal)
-_gvect_k = jit(gvect)
-
-
-@jit
+@jittable
 def general_acceleration(mass_rows: Rows, mass_inv_rows: Rows, lin: tuple[float, ...], quad: tuple[float, ...],
                          moments: tuple[float, float, float, float], phi: float, theta: float,
                          nu: tuple[float, ...], tau: tuple[float, ...]) -> tuple[float, ...]:
@@ -309,15 +306,15 @@ def general_acceleration(mass_rows: Rows, mass_inv_rows: Rows, lin: tuple[float,
         phi, theta: roll and pitch, rad; nu: body velocity (relative to the water), six floats.
         tau: the applied body wrench (thrust plus external), N / N m.
     """
-    a = _times_rows_k(mass_rows, nu)
-    cn = _coriolis_times_k(a, nu)
-    dn = _damping_diagonal_k(lin, quad, nu)
-    g = _gvect_k(moments, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta))
+    a = times_rows(mass_rows, nu)
+    cn = coriolis_times(a, nu)
+    dn = damping_diagonal(lin, quad, nu)
+    g = gvect(moments, math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta))
     n0, n1, n2, n3, n4, n5 = nu
     t0, t1, t2, t3, t4, t5 = tau
     rhs = (t0 - cn[0] - dn[0] * n0 - g[0], t1 - cn[1] - dn[1] * n1 - g[1], t2 - cn[2] - dn[2] * n2 - g[2],
            t3 - cn[3] - dn[3] * n3 - g[3], t4 - cn[4] - dn[4] * n4 - g[4], t5 - cn[5] - dn[5] * n5 - g[5])
-    return _times_rows_k(mass_inv_rows, rhs)
+    return times_rows(mass_inv_rows, rhs)
 
 
 # ---------------------------------------------------------------------------
@@ -362,8 +359,8 @@ def diagonal_kernel(p: VehicleParams) -> DiagonalKernel | None:
     a 12-tuple out, because at this size an argument record or a numpy
     vector costs more than the arithmetic (the simulator calls it 4000 times
     per simulated second; about 1.5 us a call against 12 us for the general
-    path on numpy inputs). The function is ``diagonal_derivative`` (compiled
-    with the ``[fast]`` extra, ``core.jit``) with the vehicle's constants bound.
+    path on numpy inputs). The function is ``diagonal_derivative`` with the
+    vehicle's constants bound; the simulator's compiled stepping (``core.jit``) calls it too.
     """
     return prepare(p).diagonal
 
@@ -387,7 +384,7 @@ def _diagonal_kernel(p: VehicleParams, mass: FloatArray) -> DiagonalKernel:
     return DiagonalKernel(im, constants, partial(diagonal_derivative, constants))
 
 
-@jit
+@jittable
 def diagonal_derivative(c: tuple[float, ...], phi: float, theta: float, psi: float, u: float, v: float,
                         w: float, p: float, q: float, r: float, a0: float, a1: float, a2: float,
                         a3: float, a4: float, a5: float) -> tuple[float, ...]:

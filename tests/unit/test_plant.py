@@ -12,7 +12,8 @@ from groundstation.core import frames, model
 from groundstation.core.params import ThrusterParams, VehicleParams
 from groundstation.core.jit import python_function
 from groundstation.core.thruster import thrust_from_command, thrust_lag_step
-from sim_vehicle.plant import Plant, kinematics
+from groundstation.core.frames import kinematics
+from sim_vehicle.plant import Plant
 from sim_vehicle.scenario import Disturbance, Scenario
 from sim_vehicle.simulation import Simulation
 
@@ -251,18 +252,27 @@ def test_earth_force_is_rotated_into_the_body_and_a_body_moment_is_not() -> None
     assert (k, m, n) == (0.0, 0.0, 1.0)
 
 
-def test_wrench_steps_take_the_fast_kernel_and_equal_the_general_rk4() -> None:
-    pulse = Disturbance(kind="force_pulse", start_s=0.0, end_s=1.0, wrench=(1.0, -2.0, 5.0, 0.1, 0.2, 0.3))
-    fast = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
-    fast.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
-    slow_x = list(fast.state_lists()[0] + fast.state_lists()[1])
-    fast.step()
-    # the same step through the general RK4 over derivative, with the wrench it held
-    slow = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
-    slow.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
-    slow._hold_wrench()
-    slow._lag.step()
-    assert slow._rk4(0.0, slow_x, slow.dt_s) == fast.state_lists()[0] + fast.state_lists()[1]
+def _textbook_rk4(plant: Plant, x: list[float]) -> list[float]:
+    """Classic RK4 over ``plant.derivative`` with the inputs it holds now."""
+    h = plant.dt_s
+    k1 = plant.derivative(0.0, x)
+    k2 = plant.derivative(0.0, [a + 0.5 * h * b for a, b in zip(x, k1)])
+    k3 = plant.derivative(0.0, [a + 0.5 * h * b for a, b in zip(x, k2)])
+    k4 = plant.derivative(0.0, [a + h * b for a, b in zip(x, k3)])
+    return [a + h / 6.0 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+
+
+def test_a_wrench_step_is_rk4_over_the_derivative_with_the_wrench_held() -> None:
+    pulse = Disturbance(kind="force_pulse", start_s=0.0, end_s=1.0, wrench=(1.0, -2.0, 5.0, 0.1, 0.2, 0.3),
+                        frame="body")
+    plant = Plant(box(net_buoyancy_n=0.5), Scenario(disturbances=(pulse,)), initial_depth_m=1.0)
+    plant.set_commands([0.1, 0.0, 0.3, 0.0, 0.0, 0.05])
+    for _ in range(5):
+        x = plant.state_lists()[0] + plant.state_lists()[1]
+        plant.step()
+        assert plant.external_wrench_body == pytest.approx((1.0, -2.0, 5.0, 0.1, 0.2, 0.3), rel=1e-15)
+        np.testing.assert_allclose(plant.state_lists()[0] + plant.state_lists()[1], _textbook_rk4(plant, x),
+                                   rtol=1e-14, atol=1e-15)
 
 
 def test_vehicle_drifts_with_a_constant_current() -> None:
@@ -346,41 +356,15 @@ def test_simulation_is_deterministic_for_a_seed() -> None:
 # ---------------------------------------------------------------- the float fast path
 
 
-def test_fast_rk4_step_equals_the_general_rk4_bit_for_bit() -> None:
-    """Interpreted, the unrolled step is ``_rk4``'s sums bit for bit; compiled ([fast]) the same to rounding."""
-    import sim_vehicle.plant as plant_module
-
-    p = load_vehicle("leonard")
-    plant = Plant(p, initial_depth_m=2.0)
-    plant.set_commands([0.4, -0.3, 0.2, 0.5, 0.1, -0.2])
-    plant.step()
-    kernel = model.diagonal_kernel(plant.params)
-    assert kernel is not None
-    interpreted = python_function(plant_module.rk4_submerged)
-    rng = np.random.default_rng(11)
-    for _ in range(50):
-        x = [0.0, 0.0, 2.0, 0.0, 0.0, 0.0] + [0.0] * 6
-        x[:6] = (np.array(x[:6]) + rng.uniform(-1.0, 1.0, 6)).tolist()
-        x[6:] = rng.uniform(-1.5, 1.5, 6).tolist()
-        acc = tuple(t * m for t, m in zip(plant.tau_body.tolist(), kernel.inverse_mass))
-        general = plant._rk4(0.0, x, plant.dt_s)
-        surfaced, fast = interpreted(kernel.constants, tuple(x), acc, plant.dt_s)
-        assert not surfaced and list(fast) == general
-        surfaced, compiled = plant_module.rk4_submerged(kernel.constants, tuple(x), acc, plant.dt_s)
-        assert not surfaced
-        np.testing.assert_allclose(compiled, general, rtol=1e-13, atol=1e-15)
-
-
-def test_fast_rk4_leaves_surface_steps_to_the_general_path() -> None:
-    import sim_vehicle.plant as plant_module
-
-    kernel = model.diagonal_kernel(box())
-    assert kernel is not None
-    x = (0.0, 0.0, 0.0001, 0.0, 0.0, 0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0)  # rising through z = 0
-    for step in (plant_module.rk4_submerged, python_function(plant_module.rk4_submerged)):
-        assert step(kernel.constants, x, (0.0,) * 6, 0.001) == (True, x)
-        still = x[:8] + (0.0,) + x[9:]
-        assert step(kernel.constants, still, (0.0,) * 6, 0.001)[0] is False
+def test_a_step_through_the_surface_is_rk4_over_the_derivative_with_the_lost_buoyancy() -> None:
+    plant = Plant(box(), initial_depth_m=0.0001)
+    plant.reset(depth_m=0.0001, nu=[0.0, 0.0, -0.5, 0.0, 0.1, 0.0])  # rising through z = 0, pitching
+    for _ in range(3):
+        x = plant.state_lists()[0] + plant.state_lists()[1]
+        plant.step()
+        np.testing.assert_allclose(plant.state_lists()[0] + plant.state_lists()[1], _textbook_rk4(plant, x),
+                                   rtol=1e-13, atol=1e-15)
+    assert plant.state_lists()[0][2] < 0.0
 
 
 def test_off_centre_cg_plant_uses_the_general_model() -> None:
