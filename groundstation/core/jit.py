@@ -13,8 +13,10 @@ comparisons. ``@jittable`` marks a small helper that Python callers keep
 calling as plain Python (no dispatch cost, e.g. from the controller's tick)
 and that compiled kernels can call too (numba's ``register_jitable``).
 
-Compiled and interpreted results agree to rounding (~1e-13 relative: libm's
-sin and cos, no fast-math), not bit for bit. Processes that never call a
+Compiled and interpreted results are the same IEEE operations in the same
+order (no fast-math, the same libm sin and cos): on this machine (x86-64,
+numba 0.68) they are equal bit for bit over every shipped scenario; the tests
+allow 1e-9 for other platforms. Processes that never call a
 ``@jit`` kernel (the TUI, a loop on a real vehicle) never import numba (~1 s
 and ~110 MB).
 
@@ -29,6 +31,7 @@ import importlib.metadata
 import importlib.util
 import os
 import threading
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -40,14 +43,26 @@ ENV = "GROUNDSTATION_JIT"
 def _available() -> bool:
     if os.environ.get(ENV, "1").strip() == "0":
         return False
-    return importlib.util.find_spec("numba") is not None
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError, AttributeError):  # e.g. sys.modules["numba"] = None
+        return False
 
 
 ENABLED: bool = _available()
 """True when ``@jit`` kernels are compiled (numba installed and not switched off)."""
 
-BACKEND: str = f"numba {importlib.metadata.version('numba')}" if ENABLED else "python"
-"""What runs the kernels: ``numba X.Y`` or ``python``."""
+def _backend() -> str:
+    if not ENABLED:
+        return "python"
+    try:
+        return f"numba {importlib.metadata.version('numba')}"
+    except importlib.metadata.PackageNotFoundError:
+        return "numba"
+
+
+BACKEND: str = _backend()
+"""What runs the kernels: ``numba X.Y`` or ``python`` (``python`` too if importing numba fails)."""
 
 _PENDING: list[Callable[..., Any]] = []
 _LOCK = threading.RLock()
@@ -55,12 +70,17 @@ _numba: Any = None
 
 
 def _load() -> Any:
-    """Import numba once and register the ``@jittable`` helpers with it."""
-    global _numba
+    """Import numba once and register the ``@jittable`` helpers with it (None if it cannot be imported)."""
+    global _numba, BACKEND
     with _LOCK:
         if _numba is None:
-            import numba
-            from numba.extending import register_jitable
+            try:
+                import numba
+                from numba.extending import register_jitable
+            except Exception as err:  # an installed but broken numba: run as Python, say why
+                warnings.warn(f"numba did not import ({err}); the simulator runs as pure Python", stacklevel=3)
+                BACKEND = "python"
+                return None
 
             for fn in _PENDING:
                 register_jitable(fn)
@@ -92,6 +112,9 @@ class _Kernel:
         with _LOCK:
             if self._compiled is None:
                 numba = _load()
+                if numba is None:
+                    self._compiled = self.py_func
+                    return self._compiled
                 names = self.py_func.__globals__
                 for name in self.py_func.__code__.co_names:
                     dep = names.get(name)
