@@ -3,7 +3,13 @@
 rtf = simulated seconds per wall second.
 
 - ``inproc``: the plant alone, in this process: 6-DOF RK4 at 1 kHz with the
-  sensors and the ESC logic, a new command for every thruster every 10 ms.
+  sensors and the ESC logic, a new command for every thruster every 10 ms;
+  its stepping compiled when the ``[fast]`` extra is installed (``kernels``
+  says which: ``numba X.Y`` or ``python``), timed after a warm-up (the
+  kernels' first call loads or compiles them).
+- ``inproc_python``: the same in a subprocess with ``GROUNDSTATION_JIT=0``
+  (the pure-Python stepping), right after: the anchor of ``inproc`` in the
+  same run (``ratios.rtf.inproc_vs_python``).
 - ``lockstep_zenoh``: the real ``sim-vehicle --lockstep`` process (1 kHz
   physics, 10 ms control period) and a minimal client in this process over a
   zenoh peer link on loopback: each telemetry sample is decoded and answered
@@ -15,6 +21,7 @@ rtf = simulated seconds per wall second.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import threading
@@ -22,6 +29,7 @@ import time
 from typing import Any
 
 from groundstation.config.load import load_vehicle
+from groundstation.core import jit
 from drivers import wire
 from drivers.ports import free_endpoint
 from groundstation.core.types import ThrusterCommand
@@ -39,7 +47,24 @@ def _commands(k: int, n: int) -> tuple[float, ...]:
 
 def rtf_inproc(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds: float = 3.0,
                seed: int = 1) -> float:
-    """Simulated seconds per wall second of the plant + sensors alone (6-DOF, 1 kHz)."""
+    """Simulated seconds per wall second of the plant + sensors alone (6-DOF, 1 kHz), after a 0.1 s warm-up."""
+    _fly(vehicle, scenario, 0.1, seed)
+    return _fly(vehicle, scenario, sim_seconds, seed)
+
+
+def rtf_inproc_python(vehicle: str = "leonard", scenario: str = "nominal", sim_seconds: float = 3.0,
+                      seed: int = 1) -> float:
+    """``rtf_inproc`` of the pure-Python stepping: in a subprocess with ``GROUNDSTATION_JIT=0``."""
+    code = (f"from sim_vehicle.bench import rtf_inproc; "
+            f"print(rtf_inproc({vehicle!r}, {scenario!r}, {float(sim_seconds)!r}, {int(seed)}))")
+    env = {**os.environ, jit.ENV: "0"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    if done.returncode != 0:
+        raise RuntimeError(f"pure-Python rtf run failed: {done.stderr.strip()[-500:]}")
+    return float(done.stdout.split()[-1])
+
+
+def _fly(vehicle: str, scenario: str, sim_seconds: float, seed: int) -> float:
     sim = Simulation(load_vehicle(vehicle), load_scenario(scenario), seed, PHYSICS_DT_S)
     sim.reset(depth_m=2.0)
     steps = int(round(PERIOD_S / PHYSICS_DT_S))
@@ -141,12 +166,15 @@ def rtf_lockstep_zenoh(vehicle: str = "leonard", scenario: str = "nominal", sim_
         session.close()
 
 
-def run_bench(vehicle: str = "leonard", sim_seconds: float = 3.0) -> dict[str, float]:
-    """``{"lockstep_zenoh": x, "inproc": y}`` (rtf, simulated s per wall s)."""
+def run_bench(vehicle: str = "leonard", sim_seconds: float = 3.0) -> dict[str, Any]:
+    """``{"lockstep_zenoh": x, "inproc": y, "inproc_python": z, "kernels": "numba X.Y" | "python"}``
+    (rtf, simulated s per wall s)."""
     return {"lockstep_zenoh": round(rtf_lockstep_zenoh(vehicle, sim_seconds=sim_seconds), 2),
-            "inproc": round(rtf_inproc(vehicle, sim_seconds=sim_seconds), 2)}
+            "inproc": round(rtf_inproc(vehicle, sim_seconds=sim_seconds), 2),
+            "inproc_python": round(rtf_inproc_python(vehicle, sim_seconds=sim_seconds), 2),
+            "kernels": jit.BACKEND}
 
 
-def bench_rtf(quick: bool = False, vehicle: str = "leonard") -> dict[str, float]:
+def bench_rtf(quick: bool = False, vehicle: str = "leonard") -> dict[str, Any]:
     """The ``rtf`` block for ``groundstation bench``: 1.5 s (quick) or 5 s of simulated time each."""
     return run_bench(vehicle, sim_seconds=1.5 if quick else 5.0)

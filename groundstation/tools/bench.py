@@ -21,8 +21,10 @@ Shape (design.md §10), medians and tails in microseconds:
   lockstep so the figure is the pipeline's latency, not the scheduling phase;
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
-  simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
-  ``inproc_loop`` (the loop on the simulator in this process, ``InProcessLink``).
+  simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
+  with the pure-Python stepping, in the same run), ``lockstep_loop_zenoh`` (the loop
+  in lockstep over zenoh) and ``inproc_loop`` (the loop on the simulator in this
+  process, ``InProcessLink``).
 
 Anchors and ratios (issue 14): ``loop[rate].bare`` / ``anchors.bare_loop`` and
 ``loop[rate].ratio`` / ``ratios.loop_vs_bare`` (the bare loop on the same ticker
@@ -31,7 +33,8 @@ with the simulator running, p50/p99/max and extra missed ticks);
 between two processes with the product's session settings);
 ``latency_us.mavlink_udp.udp_rtt`` / ``anchors.udp_rtt_us`` (a bare pymavlink UDP
 round trip); ``anchors.cpu_work_us`` (fixed pure-Python arithmetic) for the step
-costs; ``ratios.rtf`` (the loop's rtf over the simulator's alone); ``tui``
+costs; ``ratios.rtf`` (the loop's rtf over the simulator's alone, the compiled
+simulator's over the pure-Python one); ``tui``
 (``bench_tui``: the loop at 100 Hz with and without the TUI) and ``memory``.
 
 Speed is measured here, never asserted in tests.
@@ -265,6 +268,7 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     if "ratio" in mav:
         r["mavlink_latency_vs_udp_rtt"] = mav["ratio"]
     r["rtf"] = {"inproc_loop_vs_plant": rtf["inproc_loop"] / rtf["inproc"],
+                "inproc_vs_python": rtf["inproc"] / rtf["inproc_python"] if rtf.get("inproc_python") else None,
                 "lockstep_loop_vs_minimal_client": rtf["lockstep_loop_zenoh"] / rtf["lockstep_zenoh"]}
     if "tui" in result:
         r["tui"] = result["tui"]["ratio"]

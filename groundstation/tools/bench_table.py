@@ -59,6 +59,10 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     rtf, rr = b["rtf"], b["ratios"]["rtf"]
     out.append(("real-time factor, the loop on the in-process simulator", _x(rr["inproc_loop_vs_plant"]),
                 f"{rtf['inproc_loop']:.1f}×", f"the simulator alone (6-DOF, 1 kHz RK4) {rtf['inproc']:.1f}×"))
+    if rtf.get("inproc_python"):
+        out.append((f"real-time factor, the simulator alone, stepping by {rtf.get('kernels', '?')}",
+                    _x(rr["inproc_vs_python"]), f"{rtf['inproc']:.1f}×",
+                    f"the same, pure Python (GROUNDSTATION_JIT=0) {rtf['inproc_python']:.1f}×"))
     out.append(("real-time factor, the loop in lockstep over zenoh", _x(rr["lockstep_loop_vs_minimal_client"]),
                 f"{rtf['lockstep_loop_zenoh']:.1f}×", f"a minimal client in lockstep {rtf['lockstep_zenoh']:.1f}×"))
     tui = b.get("tui")

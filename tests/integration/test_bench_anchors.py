@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from groundstation.core import jit
 from groundstation.tools.anchors import bare_loop, cpu_work, udp_rtt, zenoh_rtt
 from groundstation.tools.bench_loop import interleaved
 
@@ -78,5 +79,7 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     assert {"p50", "p99"} <= set(bench["anchors"]["zenoh_rtt_us"]) and "p50" in bench["anchors"]["udp_rtt_us"]
     assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_vs_rtt"])
     assert {"p50", "p99"} <= set(bench["ratios"]["mavlink_latency_vs_udp_rtt"])
-    assert {"inproc_loop_vs_plant", "lockstep_loop_vs_minimal_client"} <= set(bench["ratios"]["rtf"])
+    assert {"inproc_loop_vs_plant", "lockstep_loop_vs_minimal_client", "inproc_vs_python"} <= set(
+        bench["ratios"]["rtf"])
+    assert bench["rtf"]["inproc_python"] > 0.0 and bench["rtf"]["kernels"] in ("python", jit.BACKEND)
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
