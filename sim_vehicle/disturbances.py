@@ -312,9 +312,10 @@ class WrenchSource:
         """(earth wrench, body wrench) at simulated time ``t``, N / N m, vec6 each."""
         earth, body = [0.0] * 6, [0.0] * 6
         for i, d in self._active:
-            acc = body if d.frame == "body" else earth
-            for k, w in enumerate(self._value(i, d, t)):
-                acc[k] += w
+            if d.frame == "body":
+                body = [a + w for a, w in zip(body, self._value(i, d, t))]
+            else:
+                earth = [a + w for a, w in zip(earth, self._value(i, d, t))]
         return earth, body
 
     def body_wrench(self, t: float, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
@@ -335,8 +336,7 @@ class WrenchSource:
             out = [0.0] * 6
             for c in d.components:
                 gain = math.sin(2.0 * math.pi * c.frequency_hz * (t - d.start_s) + c.phase_rad)
-                for k in range(6):
-                    out[k] += c.amplitude[k] * gain
+                out = [o + a * gain for o, a in zip(out, c.amplitude)]
             return out
         gm = self._gm.get(i)
         return d.wrench if gm is None else [m + x for m, x in zip(d.wrench, gm.value)]

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import replace
 from typing import Any
 
 from drivers.link import LinkError
@@ -97,7 +96,7 @@ class InProcessLink:
         seq = self._seq
         self._seq += 1
         self._truth.append(self._sim.truth(seq))
-        self._latest = replace(self._sim.telemetry(seq), received_s=self._sim.time_s)
+        self._latest = self._sim.telemetry(seq, received_s=self._sim.time_s)
         self._received += 1
 
     # ------------------------------------------------------------------ VehicleLink

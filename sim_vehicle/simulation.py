@@ -12,6 +12,7 @@ first command), like an ESC whose input stopped.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 from drivers.wire import GroundTruth
@@ -137,8 +138,11 @@ class Simulation:
         """The physics step at which the next sensor sample will be published."""
         return self.sensors.next_output_step(self.step_index)
 
-    def telemetry(self, seq: int) -> Telemetry:
-        """The latest sensor values as a telemetry record numbered ``seq`` (position NaN without a fix)."""
+    def telemetry(self, seq: int, received_s: float = math.nan) -> Telemetry:
+        """The latest sensor values as a telemetry record numbered ``seq`` (position NaN without a fix).
+
+        ``received_s``: the record's receive time, for a link that hands it over directly (``InProcessLink``).
+        """
         d, a, fix = self.sensors.depth, self.sensors.attitude, self.sensors.position
         position = {} if fix is None else {"north_m": fix.north_m, "east_m": fix.east_m,
                                             "position_stamp_s": fix.stamp_s}
@@ -147,7 +151,7 @@ class Simulation:
             roll_rad=a.roll_rad, pitch_rad=a.pitch_rad, yaw_rad=a.yaw_rad,
             roll_rate_rad_s=a.roll_rate_rad_s, pitch_rate_rad_s=a.pitch_rate_rad_s,
             yaw_rate_rad_s=a.yaw_rate_rad_s, attitude_stamp_s=a.stamp_s,
-            vehicle_armed=self.armed, thrust_timeout=self._timed_out, **position,
+            vehicle_armed=self.armed, thrust_timeout=self._timed_out, received_s=received_s, **position,
         )
 
     def truth(self, seq: int) -> GroundTruth:
