@@ -49,7 +49,8 @@ are computed here in Python, a row per step.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -240,7 +241,7 @@ class Plant:
                 rows.append(tuple(self._current))
             currents = stepping.table(rows, 3)
         k, rate, spread, active, tau, target, delta = self._lag.progress()
-        x, done, k, active, tau, held = stepping.integrate(
+        x, done, k, active, tau, held = _integrate_kernel()(
             self._constants, tuple(self._x), n, h, k, rate, spread, active, tau, target, delta, SNAP_N,
             self._no_wrench if wrenches is None else wrenches, self._wrench.earth_frame,
             self._no_current if currents is None else currents, self._has_current, tuple(self._held))
@@ -317,6 +318,18 @@ class Plant:
             part = gm.value if gm is not None else (0.0, 0.0, 0.0)
             total = [s + v + g for s, v, g in zip(total, d.velocity_m_s, part)]
         return total
+
+
+def _integrate_kernel() -> Callable[..., Any]:
+    """``stepping.integrate``, as its numba dispatcher once compiled (one Python call less per run of steps)."""
+    global _KERNEL
+    if _KERNEL is None:
+        kernel = stepping.integrate
+        _KERNEL = kernel.dispatcher() if hasattr(kernel, "dispatcher") else kernel
+    return _KERNEL
+
+
+_KERNEL: Callable[..., Any] | None = None
 
 
 def _disturbed_params(base: VehicleParams, active: list[Disturbance]) -> VehicleParams:
