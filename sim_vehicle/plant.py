@@ -100,6 +100,7 @@ class Plant:
         self._wrench = WrenchSource(self.scenario.disturbances, self.dt_s, seed)
         self._no_wrench, self._no_current = stepping.empty_table(12), stepping.empty_table(3)
         self.reset(seed=seed, depth_m=initial_depth_m)
+        self._integrate(0)  # loads (or, the first time, compiles) the stepping kernel now, not in the first step
 
     # ------------------------------------------------------------------ state
     def reset(self, seed: int | None = None, depth_m: float = 0.0,
