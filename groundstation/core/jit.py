@@ -5,7 +5,9 @@ and numba's ``nopython`` mode run the same way (floats, ints, bools, tuples,
 ``math``, ``for`` over ``range``; no lists, no numpy scalars, no keywords).
 With numba installed and ``GROUNDSTATION_JIT`` not ``0``, the first call
 imports numba, compiles the function (``numba.njit(cache=True)``, kept on
-disk, so later processes load it in ~0.1 s) and every later call runs the
+disk under ``~/.cache/rpd-groundstation/numba-<digest of the kernels' source>``
+unless ``NUMBA_CACHE_DIR`` is set, so later processes load it in ~0.3 s) and
+every later call runs the
 compiled code; otherwise the function runs as written. So there is one
 implementation of each equation: the source under the decorator is what runs,
 compiled or interpreted, and ``python_function`` gives the interpreted one for
@@ -27,12 +29,15 @@ Settings:
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib.metadata
 import importlib.util
 import os
+import tempfile
 import threading
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -65,6 +70,8 @@ BACKEND: str = _backend()
 """What runs the kernels: ``numba X.Y`` or ``python`` (``python`` too if importing numba fails)."""
 
 _PENDING: list[Callable[..., Any]] = []
+_SOURCES: set[str] = set()
+"""Files defining ``@jit`` / ``@jittable`` functions: their contents key the on-disk cache (``_cache_dir``)."""
 _LOCK = threading.RLock()
 _numba: Any = None
 
@@ -85,14 +92,46 @@ def _load() -> Any:
             for fn in _PENDING:
                 register_jitable(fn)
             _PENDING.clear()
+            if not os.environ.get("NUMBA_CACHE_DIR"):
+                numba.config.CACHE_DIR = _cache_dir()
             _numba = numba
         return _numba
+
+
+def _cache_dir() -> str:
+    """Where compiled kernels are kept: a folder named by a digest of every kernel source file.
+
+    numba's own cache checks only the timestamp of the compiled function's file, not of the
+    functions it calls in other files (``model.py`` under ``stepping.integrate``): keyed by
+    all of them, an edit anywhere compiles afresh instead of loading stale code.
+    """
+    digest = hashlib.sha256()
+    for path in sorted(_SOURCES):
+        try:
+            digest.update(path.encode() + b"\0" + Path(path).read_bytes())
+        except OSError:
+            digest.update(path.encode())
+    roots = []
+    try:
+        roots.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rpd-groundstation")
+    except RuntimeError:  # no home directory
+        pass
+    roots.append(Path(tempfile.gettempdir()) / f"rpd-groundstation-{getattr(os, 'getuid', lambda: 0)()}")
+    for root in roots:
+        folder = root / f"numba-{digest.hexdigest()[:16]}"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            return str(folder)
+        except OSError:
+            continue
+    return ""
 
 
 class _Kernel:
     """A ``@jit`` function: compiled on its first call (see the module docstring)."""
 
     def __init__(self, fn: Callable[..., Any]) -> None:
+        _SOURCES.add(fn.__code__.co_filename)
         self.py_func = fn
         self._compiled: Any = None
         functools.update_wrapper(self, fn)
@@ -120,7 +159,10 @@ class _Kernel:
                     dep = names.get(name)
                     if isinstance(dep, _Kernel):
                         names[name] = dep.dispatcher()
-                self._compiled = numba.njit(cache=True, nogil=True)(self.py_func)
+                try:
+                    self._compiled = numba.njit(cache=True, nogil=True)(self.py_func)
+                except RuntimeError:  # no writable cache location (read-only install and home): compile per process
+                    self._compiled = numba.njit(cache=False, nogil=True)(self.py_func)
             return self._compiled
 
 
@@ -135,6 +177,7 @@ def jittable(fn: F) -> F:
     """``fn`` unchanged for Python callers, and callable from ``@jit`` kernels when compiling."""
     if ENABLED:
         with _LOCK:
+            _SOURCES.add(fn.__code__.co_filename)
             if _numba is None:
                 _PENDING.append(fn)
             else:

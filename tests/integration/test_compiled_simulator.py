@@ -73,3 +73,15 @@ def test_table_one_is_what_the_pure_python_simulator_gave() -> None:
     for (case, controller), rmse_m in TABLE_I_M.items():
         got = fly_inproc(RunSpec("leonard", case, controller, 1)).metrics["rmse_z_m"]
         assert got == pytest.approx(rmse_m, rel=1e-9), (case, controller)
+
+
+def test_the_kernel_cache_is_keyed_by_every_kernel_source() -> None:
+    """numba checks only the compiled function's own file; the cache folder's digest covers the rest."""
+    if not jit.ENABLED:
+        pytest.skip("numba is not installed (the [fast] extra): nothing is compiled or cached")
+    import sim_vehicle.stepping  # noqa: F401  (registers the kernels)
+
+    names = {Path(p).name for p in jit._SOURCES}
+    assert {"model.py", "frames.py", "stepping.py", "thrust_lag.py"} <= names
+    folder = jit._cache_dir()
+    assert Path(folder).is_dir() and Path(folder).name.startswith("numba-")
