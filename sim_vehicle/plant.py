@@ -5,7 +5,7 @@ depth of the body origin, positive down) and body velocity ``nu = [u, v, w, p,
 q, r]``. Each physics step integrates
 
     eta_dot = J(eta) nu                                   (paper eq. 1)
-    nu_dot  = body_acceleration(true params, eta, nu_r, tau, external) + current term
+    nu_dot  = body acceleration (eq. 3; true params, nu_r, tau + external) + current term
 
 with classic RK4 (``groundstation.core.model`` is the one model; the plant adds
 only what the controller's model does not know):
@@ -21,7 +21,7 @@ only what the controller's model does not know):
   z = -hull_height_m (1 - W / B), a few millimetres above the surface.
 - current: the model sees the relative velocity ``nu_r = nu - [R^T V_c, 0]``
   (Fossen's irrotational current, constant over a step) in its damping and
-  Coriolis terms (``model.body_acceleration``); ``d/dt (R^T V_c) =
+  Coriolis terms (``stepping.state_derivative``); ``d/dt (R^T V_c) =
   -omega x (R^T V_c)`` is added back so the state stays the absolute velocity.
   Its Gauss-Markov part (``disturbances.GaussMarkov``) is stepped once per
   physics step and held over it.
