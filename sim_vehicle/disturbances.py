@@ -290,6 +290,15 @@ class WrenchSource:
         return bool(self._active)
 
     @property
+    def earth_frame(self) -> bool:
+        """True when an active wrench is given in the earth frame (``body_wrench`` rotates it)."""
+        return self._has_earth
+
+    def parts(self, t: float) -> tuple[Sequence[float], Sequence[float]]:
+        """(earth wrench, body wrench) at ``t`` (the constant one when nothing active varies), N / N m."""
+        return self._constant or self.at(t)
+
+    @property
     def stepping(self) -> bool:
         """True when an active Gauss-Markov wrench must be stepped every physics step."""
         return bool(self._stepping)
@@ -303,14 +312,15 @@ class WrenchSource:
         """(earth wrench, body wrench) at simulated time ``t``, N / N m, vec6 each."""
         earth, body = [0.0] * 6, [0.0] * 6
         for i, d in self._active:
-            acc = body if d.frame == "body" else earth
-            for k, w in enumerate(self._value(i, d, t)):
-                acc[k] += w
+            if d.frame == "body":
+                body = [a + w for a, w in zip(body, self._value(i, d, t))]
+            else:
+                earth = [a + w for a, w in zip(earth, self._value(i, d, t))]
         return earth, body
 
     def body_wrench(self, t: float, roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[float]:
         """The wrench at ``t`` in body axes for the attitude given (the earth part rotated by R^T), N / N m."""
-        earth, body = self._constant or self.at(t)
+        earth, body = self.parts(t)
         if not self._has_earth:
             return list(body)
         return [a + b for a, b in zip(earth_to_body(roll_rad, pitch_rad, yaw_rad, earth), body)]
@@ -326,8 +336,7 @@ class WrenchSource:
             out = [0.0] * 6
             for c in d.components:
                 gain = math.sin(2.0 * math.pi * c.frequency_hz * (t - d.start_s) + c.phase_rad)
-                for k in range(6):
-                    out[k] += c.amplitude[k] * gain
+                out = [o + a * gain for o, a in zip(out, c.amplitude)]
             return out
         gm = self._gm.get(i)
         return d.wrench if gm is None else [m + x for m, x in zip(d.wrench, gm.value)]
