@@ -15,13 +15,18 @@ key                        kind       payload                     direction
 ``alive/loop``             liveliness token                       control loop
 =========================  =========  ==========================  =====================
 
-Binary payloads are little-endian ``struct`` records with a 8-byte header
-``magic u8 (0xA5) | version u8 (1) | kind u8 | flags u8 | seq u32``; telemetry
-with ``FLAG_HAS_POSITION`` carries a position block after its 88-byte base
-record (receivers accept both lengths; the flag says which). JSON
-payloads are objects with ``"v": 1``. Decoders raise ``WireError`` with the
-reason on anything malformed, truncated, of the wrong version, non-finite or
-out of range; receivers drop such messages and count them.
+Binary payloads (record format version 2) are little-endian ``struct`` records
+with a 8-byte header ``magic u8 (0xA5) | version u8 (2) | kind u8 | flags u8 |
+seq u32`` and a 4-byte trailer, ``crc32 u32``: the CRC-32 (``zlib.crc32``, the
+IEEE 802.3 polynomial) of every byte before it. Telemetry with
+``FLAG_HAS_POSITION`` carries a position block after its 88-byte base record
+(92 bytes with the trailer, 116 with the position; receivers accept both
+lengths; the flag says which). Version 1 (the same records without the
+trailer) is refused: a record whose bytes were changed on the way must not be
+flown. JSON payloads are objects with ``"v": 1`` (unchanged). Decoders raise
+``WireError`` with the reason on anything malformed, truncated, of the wrong
+version, failing its checksum (``ChecksumError``), non-finite or out of range;
+receivers drop such messages and count them.
 """
 
 from __future__ import annotations
@@ -29,12 +34,16 @@ from __future__ import annotations
 import json
 import math
 import struct
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
 from groundstation.core.types import Telemetry, ThrusterCommand
 
 VERSION = 1
+"""Version of the JSON payloads (``"v"``)."""
+RECORD_VERSION = 2
+"""Version of the binary records: 2 adds the CRC-32 trailer (version 1 had none)."""
 MAGIC = 0xA5
 KIND_TELEMETRY = 1
 KIND_COMMAND = 2
@@ -55,12 +64,14 @@ MAX_ABS_VELOCITY = 100.0
 MAX_JSON_BYTES = 65536
 
 _HEADER = struct.Struct("<BBBBI")
+_CRC = struct.Struct("<I")
+CRC_SIZE = _CRC.size
 # time_s, depth_m, depth_stamp_s, roll, pitch, yaw, p, q, r, attitude_stamp_s
 _TELEMETRY = struct.Struct("<BBBBI10d")
 # optional block after the base record when FLAG_HAS_POSITION: north_m, east_m, position_stamp_s
 _POSITION = struct.Struct("<3d")
-TELEMETRY_SIZE = _TELEMETRY.size
-TELEMETRY_WITH_POSITION_SIZE = _TELEMETRY.size + _POSITION.size
+TELEMETRY_SIZE = _TELEMETRY.size + CRC_SIZE
+TELEMETRY_WITH_POSITION_SIZE = _TELEMETRY.size + _POSITION.size + CRC_SIZE
 # telemetry_seq (i64), n_thrusters (u8), then n doubles
 _COMMAND_HEAD = struct.Struct("<BBBBIqB")
 # time_s, eta(6), nu(6), heave force applied (N), n_thrusters, then n thrust forces
@@ -69,6 +80,23 @@ _TRUTH_HEAD = struct.Struct("<BBBBI14dB")
 
 class WireError(ValueError):
     """A payload could not be decoded; ``str(err)`` is the reason."""
+
+
+class ChecksumError(WireError):
+    """A binary record's CRC-32 trailer does not match its bytes (changed on the way)."""
+
+
+def with_crc(body: bytes) -> bytes:
+    """``body`` (a record without its trailer) followed by its CRC-32 trailer."""
+    return bytes(body) + _CRC.pack(zlib.crc32(body))
+
+
+def _check_crc(data: bytes) -> None:
+    """Raise ``ChecksumError`` unless the last 4 bytes are the CRC-32 of the others (length checked first)."""
+    (crc, ) = _CRC.unpack_from(data, len(data) - CRC_SIZE)
+    computed = zlib.crc32(memoryview(data)[: len(data) - CRC_SIZE])
+    if crc != computed:
+        raise ChecksumError(f"checksum mismatch: CRC-32 0x{crc:08x}, computed 0x{computed:08x}")
 
 
 def key(vehicle_id: str, leaf: str) -> str:
@@ -115,12 +143,12 @@ def _check_header(data: bytes, kind: int, min_len: int) -> tuple[int, int]:
     magic, version, got_kind, flags, seq = _HEADER.unpack_from(data)
     if magic != MAGIC:
         raise WireError(f"bad magic 0x{magic:02x}")
-    if version != VERSION:
-        raise WireError(f"unsupported version {version} (this build speaks {VERSION})")
+    if version != RECORD_VERSION:
+        raise WireError(f"unsupported record version {version} (this build speaks {RECORD_VERSION})")
     if got_kind != kind:
         raise WireError(f"wrong kind {got_kind}, expected {kind}")
-    if len(data) < min_len:
-        raise WireError(f"truncated: {len(data)} bytes, need {min_len}")
+    if len(data) < min_len + CRC_SIZE:
+        raise WireError(f"truncated: {len(data)} bytes, need {min_len + CRC_SIZE}")
     return flags, seq
 
 
@@ -136,27 +164,28 @@ def encode_telemetry(t: Telemetry, time_s: float) -> bytes:
     """Pack a telemetry sample (``time_s`` = vehicle clock at publication).
 
     A sample with a position fix (``t.has_position()``) sets ``FLAG_HAS_POSITION``
-    and appends the position block (112 bytes); without one it is the 88-byte
-    record every version-1 receiver reads.
+    and appends the position block (116 bytes); without one it is the 92-byte
+    base record; both end with the CRC-32 trailer.
     """
     position = t.has_position()
     flags = ((FLAG_ARMED if t.vehicle_armed else 0) | (FLAG_THRUST_TIMEOUT if t.thrust_timeout else 0)
              | (FLAG_HAS_POSITION if position else 0))
     base = _TELEMETRY.pack(
-        MAGIC, VERSION, KIND_TELEMETRY, flags, t.seq & 0xFFFFFFFF,
+        MAGIC, RECORD_VERSION, KIND_TELEMETRY, flags, t.seq & 0xFFFFFFFF,
         time_s, t.depth_m, t.depth_stamp_s, t.roll_rad, t.pitch_rad, t.yaw_rad,
         t.roll_rate_rad_s, t.pitch_rate_rad_s, t.yaw_rate_rad_s, t.attitude_stamp_s,
     )
-    return base + _POSITION.pack(t.north_m, t.east_m, t.position_stamp_s) if position else base
+    return with_crc(base + _POSITION.pack(t.north_m, t.east_m, t.position_stamp_s) if position else base)
 
 
 def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
-    """Unpack and validate a telemetry sample (88 bytes, or 112 with a position fix); raises ``WireError``."""
+    """Unpack and validate a telemetry sample (92 bytes, or 116 with a position fix); raises ``WireError``."""
     flags, _ = _check_header(data, KIND_TELEMETRY, _TELEMETRY.size)
     size = TELEMETRY_WITH_POSITION_SIZE if flags & FLAG_HAS_POSITION else TELEMETRY_SIZE
     if len(data) != size:
         with_or_not = "with" if flags & FLAG_HAS_POSITION else "without"
         raise WireError(f"telemetry {with_or_not} the position flag must be {size} bytes, got {len(data)}")
+    _check_crc(data)
     (_, _, _, flags, seq, time_s, depth, depth_stamp, roll, pitch, yaw, p, q, r,
      att_stamp) = _TELEMETRY.unpack_from(data)
     _check_finite("time_s", (time_s, depth_stamp, att_stamp), 1.0e9)
@@ -182,9 +211,9 @@ def encode_command(c: ThrusterCommand) -> bytes:
     n = len(c.commands)
     if not 0 < n <= MAX_THRUSTERS:
         raise WireError(f"thruster count {n} not in 1..{MAX_THRUSTERS}")
-    head = _COMMAND_HEAD.pack(MAGIC, VERSION, KIND_COMMAND, FLAG_ARMED if c.armed else 0,
+    head = _COMMAND_HEAD.pack(MAGIC, RECORD_VERSION, KIND_COMMAND, FLAG_ARMED if c.armed else 0,
                               c.seq & 0xFFFFFFFF, c.telemetry_seq, n)
-    return head + struct.pack(f"<{n}d", *c.commands)
+    return with_crc(head + struct.pack(f"<{n}d", *c.commands))
 
 
 def decode_command(data: bytes, expected_thrusters: int | None = None) -> ThrusterCommand:
@@ -195,8 +224,10 @@ def decode_command(data: bytes, expected_thrusters: int | None = None) -> Thrust
         raise WireError(f"thruster count {n} not in 1..{MAX_THRUSTERS}")
     if expected_thrusters is not None and n != expected_thrusters:
         raise WireError(f"{n} thruster commands for a vehicle with {expected_thrusters}")
-    if len(data) != _COMMAND_HEAD.size + 8 * n:
-        raise WireError(f"command with {n} thrusters must be {_COMMAND_HEAD.size + 8 * n} bytes, got {len(data)}")
+    if len(data) != _COMMAND_HEAD.size + 8 * n + CRC_SIZE:
+        raise WireError(f"command with {n} thrusters must be {_COMMAND_HEAD.size + 8 * n + CRC_SIZE} bytes, "
+                        f"got {len(data)}")
+    _check_crc(data)
     commands = struct.unpack_from(f"<{n}d", data, _COMMAND_HEAD.size)
     _check_finite("commands", commands, MAX_ABS_COMMAND)
     return ThrusterCommand(seq=seq, commands=commands, telemetry_seq=telemetry_seq,
@@ -206,9 +237,9 @@ def decode_command(data: bytes, expected_thrusters: int | None = None) -> Thrust
 def encode_truth(g: GroundTruth) -> bytes:
     """Pack a ground-truth sample."""
     n = len(g.thrust_n)
-    head = _TRUTH_HEAD.pack(MAGIC, VERSION, KIND_TRUTH, 0, g.seq & 0xFFFFFFFF, g.time_s,
+    head = _TRUTH_HEAD.pack(MAGIC, RECORD_VERSION, KIND_TRUTH, 0, g.seq & 0xFFFFFFFF, g.time_s,
                             *g.eta, *g.nu, g.heave_force_n, n)
-    return head + struct.pack(f"<{n}d", *g.thrust_n)
+    return with_crc(head + struct.pack(f"<{n}d", *g.thrust_n))
 
 
 def decode_truth(data: bytes) -> GroundTruth:
@@ -216,8 +247,9 @@ def decode_truth(data: bytes) -> GroundTruth:
     _, seq = _check_header(data, KIND_TRUTH, _TRUTH_HEAD.size)
     fields = _TRUTH_HEAD.unpack_from(data)
     time_s, eta, nu, heave, n = fields[5], fields[6:12], fields[12:18], fields[18], fields[19]
-    if n > MAX_THRUSTERS or len(data) != _TRUTH_HEAD.size + 8 * n:
+    if n > MAX_THRUSTERS or len(data) != _TRUTH_HEAD.size + 8 * n + CRC_SIZE:
         raise WireError(f"truth with {n} thrusters has wrong length {len(data)}")
+    _check_crc(data)
     thrust = struct.unpack_from(f"<{n}d", data, _TRUTH_HEAD.size)
     _check_finite("time_s", (time_s,), 1.0e9)
     _check_finite("eta", eta, MAX_ABS_POSITION_M)

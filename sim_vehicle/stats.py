@@ -14,6 +14,7 @@ from drivers.wire import MAX_ABS_COMMAND
 from groundstation.core.types import ThrusterCommand
 
 _CATEGORIES = (
+    ("checksum", ("checksum",)),
     ("truncated", ("truncated",)),
     ("bad_magic", ("magic",)),
     ("wrong_version", ("version",)),

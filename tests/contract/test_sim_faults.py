@@ -97,16 +97,16 @@ def command(values: tuple[float, ...] = VERTICALS_DOWN, seq: int = 1, armed: boo
 
 def with_value(value: float) -> bytes:
     """A well-formed header and length around a value that encode_command itself would carry."""
-    good = bytearray(command())
+    good = bytearray(command()[:-wire.CRC_SIZE])
     struct.pack_into("<d", good, len(good) - 8, value)
-    return bytes(good)
+    return wire.with_crc(good)
 
 
 def malformed_payloads() -> list[bytes]:
     rng = np.random.default_rng(3)
     good = command()
     wrong_version = bytearray(good)
-    wrong_version[1] = wire.VERSION + 1
+    wrong_version[1] = wire.RECORD_VERSION + 1
     wrong_magic = bytearray(good)
     wrong_magic[0] = 0x00
     telemetry = wire.encode_telemetry(Telemetry(seq=1, depth_m=0.1, depth_stamp_s=0.0), 0.0)
@@ -115,6 +115,9 @@ def malformed_payloads() -> list[bytes]:
     payloads += [bytes(wrong_version), bytes(wrong_magic), telemetry, good + b"\x00", b""]
     payloads += [with_value(v) for v in (math.nan, math.inf, -math.inf, 1e300, -1e300, 1.5)]
     payloads += [command((0.1,) * 5), command((0.1,) * 7)]
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x10  # one bit changed on the way: the CRC-32 trailer no longer matches
+    payloads.append(bytes(flipped))
     return payloads
 
 
@@ -127,7 +130,7 @@ def test_malformed_commands_are_counted_and_never_reach_the_plant(served: tuple[
                       what=f"{len(payloads)} rejects")
     rejects = status["rejects"]
     for category in ("truncated", "wrong_version", "bad_magic", "wrong_kind", "non_finite", "out_of_range",
-                     "thruster_count", "wrong_length"):
+                     "thruster_count", "wrong_length", "checksum"):
         assert rejects.get(f"zenoh:{category}", 0) >= 1, (category, rejects)
     assert status["commands_received"] == 0 and status["fault"] == ""
     seq_before = peer.latest().seq

@@ -85,7 +85,7 @@ def test_no_position_sensor_means_nan_and_the_88_byte_record(
     sub = zenoh_peer(connect=[ep]).declare_subscriber(wire.key("rov1", wire.TELEMETRY),
                                                      lambda sample: sizes.put(len(sample.payload.to_bytes())))
     try:
-        assert {sizes.get(timeout=15.0) for _ in range(20)} == {wire.TELEMETRY_SIZE}  # today's 88-byte record
+        assert {sizes.get(timeout=15.0) for _ in range(20)} == {wire.TELEMETRY_SIZE}  # the 92-byte record (no fix)
     finally:
         sub.undeclare()
 
@@ -104,7 +104,11 @@ def test_link_rejects_and_counts_bad_position_blocks_and_accepts_old_records(
         flag_without_block[3] |= wire.FLAG_HAS_POSITION
         nan_north = bytearray(with_fix)
         nan_north[88:96] = b"\x00\x00\x00\x00\x00\x00\xf8\x7f"  # NaN
-        bad = [truncated, bytes(flag_without_block), bytes(nan_north)]
+        flag_without_block = bytearray(wire.with_crc(flag_without_block[:-wire.CRC_SIZE]))
+        nan_north = bytearray(wire.with_crc(nan_north[:-wire.CRC_SIZE]))  # well-formed, carrying a NaN
+        flipped = bytearray(with_fix)
+        flipped[40] ^= 0x04  # one bit changed on the way
+        bad = [truncated, bytes(flag_without_block), bytes(nan_north), bytes(flipped)]
 
         def put_until(predicate: Callable[[], bool], payload: bytes, what: str) -> None:
             def attempt() -> bool:
@@ -120,13 +124,13 @@ def test_link_rejects_and_counts_bad_position_blocks_and_accepts_old_records(
             put_until(lambda: link.stats().rejected > before, payload, "a reject")
         assert link.latest().seq == 1  # nothing malformed replaced the good sample
         old = wire.encode_telemetry(Telemetry(seq=5, depth_m=0.25, depth_stamp_s=2.0, attitude_stamp_s=2.0), 2.0)
-        assert len(old) == 88
-        put_until(lambda: link.latest().seq == 5, old, "an 88-byte record")
+        assert len(old) == wire.TELEMETRY_SIZE == 92
+        put_until(lambda: link.latest().seq == 5, old, "a record without a fix")
         assert not link.latest().has_position()
         reasons = {k for k in link.stats().detail if k.startswith("reject:")}
-        assert reasons == {"reject:telemetry with the position flag must be 112 bytes, got 100",
-                           "reject:telemetry with the position flag must be 112 bytes, got 88",
-                           "reject:position_m"}
+        assert reasons == {"reject:telemetry with the position flag must be 116 bytes, got 100",
+                           "reject:telemetry with the position flag must be 116 bytes, got 92",
+                           "reject:position_m", "reject:checksum mismatch"}
 
 
 def test_admin_scenario_takes_overrides_and_names_a_bad_key(zenoh_peer: Callable[..., Any]) -> None:

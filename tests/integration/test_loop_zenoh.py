@@ -158,12 +158,15 @@ def test_garbage_and_nan_telemetry_are_rejected_counted_and_failsafe(tmp_path: P
                    wire.encode_telemetry(Telemetry(1000, math.inf, 1.0), 1.0),
                    wire.encode_telemetry(Telemetry(1001, 1e9, 1.0), 1.0)]
             bad.append(bytes([0xA5, 9]) + bad[3][2:])  # wrong version
+            flipped = bytearray(wire.encode_telemetry(Telemetry(1002, 0.5, 1.0), 1.0))
+            flipped[20] ^= 0x01  # a valid sample with one bit changed: refused by its CRC-32
+            bad.append(bytes(flipped))
             t_end = time.monotonic() + 0.6
             while time.monotonic() < t_end:
                 for payload in bad:
                     vehicle.put(key, payload)
                 time.sleep(0.01)
-            wait_for(lambda: loop.link.stats().rejected >= 7, 5.0, what="rejects counted")
+            wait_for(lambda: loop.link.stats().rejected >= 8, 5.0, what="rejects counted")
             assert loop.safety.state == SafetyState.FAILSAFE and "stale" in loop.safety.reason
             assert loop.link.latest().depth_m == 0.1  # nothing bad was accepted
             runner.stop()

@@ -73,9 +73,9 @@ def test_rpd_tracks_through_a_lossy_delayed_zenoh_path_and_goes_failsafe_when_it
 
 
 def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_loop(tmp_path: Path) -> None:
-    """zenoh's TCP and TLS links protect integrity, so corruption here is a faulty sender's: the
-    binary records carry no checksum, and a flip the decoder cannot see (a plausible value) passes;
-    header, size, range and non-finite damage is rejected and counted."""
+    """Corruption between the vehicle and the loop (a faulty sender or bridge: zenoh's TCP and TLS links
+    protect integrity themselves): every binary record carries a CRC-32 (record format v2), so every
+    flipped bit is rejected and counted, none is used, even one that would decode to plausible values."""
     sim = SimProcess(vehicle_id="fc", seed=6).start()
     relay_endpoint = free_endpoint()
     try:
@@ -95,11 +95,12 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
         assert sim.proc is not None and sim.proc.poll() is None, "the simulator crashed on corrupted commands"
     finally:
         sim.stop()
-    assert counters["telemetry"]["corrupted"] > 100 and stats.rejected > 0
-    print(f"zenoh corruption 30%: {counters['telemetry']['corrupted']} corrupted records, "
-          f"{stats.rejected} rejected by the decoder (the rest decode as plausible values: no checksum)")
-    reasons = {k for k in stats.detail if k.startswith("reject:")}
-    assert reasons - {"late:duplicate", "late:out_of_order"}, reasons
+    corrupted = counters["telemetry"]["corrupted"]
+    print(f"zenoh corruption 30%: {corrupted} corrupted records, {stats.rejected} rejected by the decoder "
+          f"({dict(stats.detail)})")
+    assert corrupted > 100 and stats.detail.get("reject:checksum mismatch", 0) > 0
+    # every corrupted record is refused (the counters were read just after the link's: a few in flight)
+    assert corrupted - 5 <= stats.rejected <= corrupted
 
 
 def test_the_loop_survives_a_faulty_mavlink_udp_link_and_counts_the_corrupted_datagrams(tmp_path: Path) -> None:

@@ -1,15 +1,17 @@
-"""Telemetry on the wire: the 88-byte record, the position block behind FLAG_HAS_POSITION, rejects."""
+"""Telemetry on the wire: the 92-byte record (88 + CRC-32), the position block behind FLAG_HAS_POSITION, rejects."""
 
 from __future__ import annotations
 
 import math
 import struct
+import zlib
+from collections.abc import Callable
 from dataclasses import replace
 
 import pytest
 
 from drivers import wire
-from groundstation.core.types import Telemetry
+from groundstation.core.types import Telemetry, ThrusterCommand
 
 BASE = Telemetry(seq=7, depth_m=0.31, depth_stamp_s=12.34, roll_rad=0.01, pitch_rad=-0.02, yaw_rad=1.5,
                  roll_rate_rad_s=0.003, pitch_rate_rad_s=-0.004, yaw_rate_rad_s=0.05, attitude_stamp_s=12.345,
@@ -17,14 +19,15 @@ BASE = Telemetry(seq=7, depth_m=0.31, depth_stamp_s=12.34, roll_rad=0.01, pitch_
 WITH_FIX = replace(BASE, north_m=3.25, east_m=-1.5, position_stamp_s=12.2)
 
 
-def test_without_a_fix_the_record_is_the_88_bytes_of_schema_v1() -> None:
+def test_without_a_fix_the_record_is_88_bytes_and_its_crc32() -> None:
     data = wire.encode_telemetry(BASE, 12.36)
-    assert len(data) == wire.TELEMETRY_SIZE == 88
+    assert len(data) == wire.TELEMETRY_SIZE == 92
     assert data[3] & wire.FLAG_HAS_POSITION == 0
-    # the exact v1 layout: header + 10 float64, as a receiver built before the position block reads it
-    fields = struct.unpack("<BBBBI10d", data)
-    assert fields[:5] == (wire.MAGIC, 1, wire.KIND_TELEMETRY, wire.FLAG_ARMED, 7)
-    assert fields[5:] == (12.36, 0.31, 12.34, 0.01, -0.02, 1.5, 0.003, -0.004, 0.05, 12.345)
+    # the exact record format v2 layout: header + 10 float64, then the CRC-32 of those 88 bytes
+    fields = struct.unpack("<BBBBI10dI", data)
+    assert fields[:5] == (wire.MAGIC, 2, wire.KIND_TELEMETRY, wire.FLAG_ARMED, 7)
+    assert fields[5:15] == (12.36, 0.31, 12.34, 0.01, -0.02, 1.5, 0.003, -0.004, 0.05, 12.345)
+    assert fields[15] == zlib.crc32(data[:88])
     t = wire.decode_telemetry(data, received_s=1.0)
     assert not t.has_position() and math.isnan(t.position_stamp_s)
     assert (t.depth_m, t.yaw_rad, t.received_s, t.vehicle_armed) == (0.31, 1.5, 1.0, True)
@@ -32,20 +35,48 @@ def test_without_a_fix_the_record_is_the_88_bytes_of_schema_v1() -> None:
 
 def test_a_fix_rides_in_a_position_block_and_round_trips() -> None:
     data = wire.encode_telemetry(WITH_FIX, 12.36)
-    assert len(data) == wire.TELEMETRY_WITH_POSITION_SIZE == 112
+    assert len(data) == wire.TELEMETRY_WITH_POSITION_SIZE == 116
     assert data[3] == wire.FLAG_ARMED | wire.FLAG_HAS_POSITION
     base = wire.encode_telemetry(BASE, 12.36)
-    assert data[:3] == base[:3] and data[4:88] == base[4:]  # the v1 record, then the block
+    assert data[:3] == base[:3] and data[4:88] == base[4:88]  # the base record, then the block, then the CRC
     t = wire.decode_telemetry(data)
     assert (t.north_m, t.east_m, t.position_stamp_s) == (3.25, -1.5, 12.2)
     assert t.has_position() and t.depth_m == 0.31 and t.attitude_stamp_s == 12.345
 
 
-def test_old_88_byte_telemetry_from_another_sender_still_decodes() -> None:
-    old = struct.pack("<BBBBI10d", 0xA5, 1, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
-    t = wire.decode_telemetry(old)
+def test_a_record_of_format_v2_from_another_sender_decodes() -> None:
+    body = struct.pack("<BBBBI10d", 0xA5, 2, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
+    t = wire.decode_telemetry(body + struct.pack("<I", zlib.crc32(body)))
     assert (t.seq, t.depth_m, t.thrust_timeout, t.vehicle_armed) == (99, 2.0, True, False)
     assert not t.has_position()
+
+
+def test_a_version_1_record_without_a_checksum_is_refused() -> None:
+    old = struct.pack("<BBBBI10d", 0xA5, 1, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
+    with pytest.raises(wire.WireError, match="unsupported record version 1"):
+        wire.decode_telemetry(old)
+
+
+@pytest.mark.parametrize("encode", [
+    lambda: wire.encode_telemetry(BASE, 12.36), lambda: wire.encode_telemetry(WITH_FIX, 12.36),
+    lambda: wire.encode_command(ThrusterCommand(5, (0.1, -0.2, 0.3, 0.0, 0.0, 1.0), 4, True)),
+    lambda: wire.encode_truth(wire.GroundTruth(3, 1.0, (0.0,) * 6, (0.0,) * 6, 1.5, (0.5,) * 6)),
+])
+def test_every_flipped_bit_of_a_binary_record_is_refused(encode: Callable[[], bytes]) -> None:
+    data = encode()
+    decode = {wire.KIND_TELEMETRY: wire.decode_telemetry, wire.KIND_COMMAND: wire.decode_command,
+              wire.KIND_TRUTH: wire.decode_truth}[data[2]]
+    decode(data)  # the record as sent decodes
+    checksum_refusals = 0
+    for bit in range(8 * len(data)):
+        bad = bytearray(data)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(wire.WireError) as err:
+            decode(bytes(bad))
+        checksum_refusals += isinstance(err.value, wire.ChecksumError)
+    # bits of the header (magic, version, kind, flags: a position flag changes the length) and of a
+    # command's thruster count fail their own checks first; every other bit fails the checksum
+    assert checksum_refusals >= 8 * (len(data) - 8) - 8
 
 
 def with_flags(data: bytes, flags: int) -> bytes:
@@ -57,16 +88,16 @@ def with_flags(data: bytes, flags: int) -> bytes:
 def with_position_value(index: int, value: float) -> bytes:
     out = bytearray(wire.encode_telemetry(WITH_FIX, 12.36))
     struct.pack_into("<d", out, 88 + 8 * index, value)
-    return bytes(out)
+    return wire.with_crc(out[:-wire.CRC_SIZE])  # a well-formed record carrying a bad value
 
 
 @pytest.mark.parametrize(
     ("payload", "reason"),
     [
-        (with_flags(wire.encode_telemetry(BASE, 1.0), wire.FLAG_HAS_POSITION), "with the position flag must be 112"),
-        (with_flags(wire.encode_telemetry(WITH_FIX, 1.0), 0), "without the position flag must be 88"),
-        (wire.encode_telemetry(WITH_FIX, 1.0)[:100], "must be 112 bytes, got 100"),
-        (wire.encode_telemetry(WITH_FIX, 1.0) + b"\x00", "must be 112 bytes, got 113"),
+        (with_flags(wire.encode_telemetry(BASE, 1.0), wire.FLAG_HAS_POSITION), "with the position flag must be 116"),
+        (with_flags(wire.encode_telemetry(WITH_FIX, 1.0), 0), "without the position flag must be 92"),
+        (wire.encode_telemetry(WITH_FIX, 1.0)[:100], "must be 116 bytes, got 100"),
+        (wire.encode_telemetry(WITH_FIX, 1.0) + b"\x00", "must be 116 bytes, got 117"),
         (with_position_value(0, math.nan), "position_m: non-finite"),
         (with_position_value(1, math.inf), "position_m: non-finite"),
         (with_position_value(1, 2.0e5), "position_m: 200000.0 out of range"),
@@ -80,4 +111,4 @@ def test_malformed_position_blocks_are_rejected_with_the_reason(payload: bytes, 
 
 def test_a_fix_without_finite_coordinates_is_not_sent() -> None:
     half = replace(BASE, north_m=1.0, position_stamp_s=3.0)
-    assert len(wire.encode_telemetry(half, 0.0)) == 88
+    assert len(wire.encode_telemetry(half, 0.0)) == wire.TELEMETRY_SIZE
