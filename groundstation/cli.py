@@ -45,6 +45,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", default=None, help="per-tick CSV log path (default runs/<time>-<id>.csv)")
     p.add_argument("--log-format", default="both", choices=("csv", "mcap", "both"),
                    help="run log format: CSV, MCAP (Foxglove, PlotJuggler) or both, side by side (default both)")
+    p.add_argument("--log-segment", type=float, default=600.0, metavar="S",
+                   help="start a new MCAP segment (PATH.001.mcap, ...) every S s of loop time: bounded "
+                        "memory; the log tools read the set as one (default 600)")
     p.add_argument("--no-log", action="store_true", help="do not record")
     p.add_argument("--headless", action="store_true", help="print a one-line status every second")
     p.add_argument("--lockstep", action="store_true", help="run in lockstep with a simulated vehicle")

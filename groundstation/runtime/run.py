@@ -138,7 +138,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
         try:
-            sinks = open_sinks(log_path, args.log_format, params.n_thrusters) if log_path else []
+            sinks = (open_sinks(log_path, args.log_format, params.n_thrusters,
+                                 getattr(args, "log_segment", None))
+                     if log_path else [])
             if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
                 sinks.append(TlogTickWriter(link.tlog))
             recorder = RunLog(sinks) if sinks else None

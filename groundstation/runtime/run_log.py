@@ -49,12 +49,17 @@ def log_paths(path: str | Path, fmt: str) -> list[Path]:
     return [stem.with_suffix(f".{ext}") for ext in ("csv", "mcap") if fmt in (ext, "both")]
 
 
-def open_sinks(path: str | Path, fmt: str, n_thrusters: int) -> list[LogSink]:
-    """The sinks of ``log_paths`` (opened: their headers are on disk)."""
-    from groundstation.runtime.mcap_recorder import McapRecorder
+def open_sinks(path: str | Path, fmt: str, n_thrusters: int, mcap_segment_s: float | None = None) -> list[LogSink]:
+    """The sinks of ``log_paths`` (opened: their headers are on disk).
+
+    Args:
+        mcap_segment_s: loop time per MCAP segment, s (default ``mcap_recorder.SEGMENT_S``).
+    """
+    from groundstation.runtime.mcap_recorder import SEGMENT_S, McapRecorder
     from groundstation.runtime.recorder import Recorder
 
-    return [Recorder(p, n_thrusters) if p.suffix == ".csv" else McapRecorder(p, n_thrusters)
+    seg = SEGMENT_S if mcap_segment_s is None else mcap_segment_s
+    return [Recorder(p, n_thrusters) if p.suffix == ".csv" else McapRecorder(p, n_thrusters, segment_s=seg)
             for p in log_paths(path, fmt)]
 
 
@@ -83,8 +88,8 @@ class RunLog:
 
     @property
     def paths(self) -> list[Path]:
-        """Every file written."""
-        return [s.path for s in self.sinks]
+        """Every file written (each segment of a rotated MCAP)."""
+        return [p for s in self.sinks for p in getattr(s, "paths", [s.path])]
 
     def write_tick(self, r: TickRecord) -> None:
         """Queue one record (never blocks, never touches a file)."""

@@ -19,7 +19,7 @@ from typing import Any, NoReturn
 
 POSITIVE = {"rate", "duration", "turn_rate", "stale_after", "loop_seconds", "workers", "budget", "sigma0",
             "max_speed", "max_depth", "settle", "window", "target_depth", "step_s", "reply_timeout",
-            "report_every", "days", "cycle"}
+            "report_every", "days", "cycle", "log_segment"}
 """Options (argparse dests) that must be > 0."""
 
 NON_NEGATIVE = {"spin_us", "seed", "search_seed", "min_depth", "fit_min_depth", "instance", "grace", "depth"}

@@ -2,7 +2,10 @@
 
 ``messages`` streams the file record by record (the ``mcap`` library's
 ``StreamReader``), so a file without its summary and footer, cut off by a
-kill in the middle of a chunk, is read up to its last whole chunk.
+kill in the middle of a chunk, is read up to its last whole chunk. A rotated
+log (``runtime.mcap_recorder``: ``PATH``, then ``STEM.001.mcap``, ...) is read
+as one: ``segments`` lists its files, ``messages`` and ``read`` go through them
+in order.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from groundstation.runtime.mcap_recorder import McapRecorder
+from groundstation.runtime.mcap_recorder import McapRecorder, segment_path
 from groundstation.runtime.recorder import COLUMNS
 from groundstation.tools.logs.columns import Columns, n_thrusters, ticks, typed
 
@@ -24,24 +27,47 @@ TICK_TOPIC = "/tick"
 
 
 class McapContents:
-    """What ``messages`` found besides the messages: schemas, channels, whether the file is complete."""
+    """What ``messages`` found besides the messages: schemas, channels, whether the log is complete."""
 
     def __init__(self) -> None:
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.complete = False
+        """Every segment's footer was read (the run closed its log)."""
+        self.segments: list[Path] = []
+        """The files read, in order."""
+
+
+def segments(path: str | Path) -> list[Path]:
+    """The files of the (possibly rotated) log ``path``: ``path``, then ``STEM.001.mcap``, ... while they exist."""
+    out = [Path(path)]
+    while (nxt := segment_path(path, len(out))).exists():
+        out.append(nxt)
+    return out
 
 
 def messages(path: str | Path, contents: McapContents | None = None) -> Iterator[tuple[Channel, Message]]:
-    """Every (channel, message) of an MCAP file in file order, up to its last readable record.
+    """Every (channel, message) of an MCAP log in file order, segment after segment, up to the last
+    readable record (a killed run's last segment ends at its last whole chunk).
 
     Args:
-        contents: filled with the schemas and channels met, and ``complete`` (the footer was read).
+        contents: filled with the schemas and channels met, the segments read, and ``complete``.
 
     Raises:
         ValueError: not an MCAP file.
     """
     info = contents if contents is not None else McapContents()
+    complete = True
+    for seg in segments(path):
+        info.complete = False
+        yield from _segment_messages(seg, info)
+        info.segments.append(seg)
+        complete = complete and info.complete
+    info.complete = complete
+
+
+def _segment_messages(path: Path, info: McapContents) -> Iterator[tuple[Channel, Message]]:
+    """The messages of one MCAP file (``messages``); sets ``info.complete`` when its footer is read."""
     with open(path, "rb") as f:
         reader = StreamReader(f, emit_chunks=True, record_size_limit=1 << 30)
         records = reader.records
@@ -82,7 +108,7 @@ def _one(record: Any, info: McapContents) -> Iterator[tuple[Channel, Message]]:
 
 
 def read(path: str | Path) -> Columns:
-    """The columns of an MCAP run log (its ``/tick`` channel).
+    """The columns of an MCAP run log (its ``/tick`` channel; every segment of a rotated log).
 
     Raises:
         ValueError: not an MCAP file, or no ``/tick`` channel in it.
