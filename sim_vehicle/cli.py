@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--disarmed", action="store_true", help="start with the ESCs disabled")
     ap.add_argument("--mavlink", metavar="URL", help="also expose the ArduSub-like MAVLink face, "
                                                      "e.g. udpout:127.0.0.1:14550")
+    ap.add_argument("--realtime", action="store_true",
+                    help="run every thread (physics, publishing, zenoh I/O) at SCHED_FIFO 40 where permitted: "
+                         "a busy machine does not delay the telemetry (the loop's tick is at 50)")
     ap.add_argument("--bench", action="store_true", help="print rtf.inproc and rtf.lockstep_zenoh as JSON")
     from sim_vehicle.mavlink_face import add_cli_arguments
 
@@ -97,6 +100,11 @@ def _serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    tuning = "normal"
+    if args.realtime:  # before any thread starts: zenoh's, the physics and the publisher inherit it
+        from drivers.realtime import SIM_PRIORITY, inherited_fifo
+
+        tuning = inherited_fifo(SIM_PRIORITY)
     try:
         session = open_session(listen=listen, connect=args.connect, mode=mode, lease_ms=LEASE_MS)
     except Exception as err:  # zenoh raises its own error type on bad endpoints
@@ -116,7 +124,8 @@ def _serve(args: argparse.Namespace) -> int:
             print(f"sim-vehicle ready id={args.vehicle_id} listen={','.join(listen) or '-'} "
                   f"connect={','.join(args.connect) or '-'} mode={mode} vehicle={preset.name} "
                   f"scenario={scenario.name} "
-                  f"clock={'lockstep' if args.lockstep else 'realtime'} seed={args.seed}", flush=True)
+                  f"clock={'lockstep' if args.lockstep else 'realtime'} seed={args.seed} "
+                  f"scheduling={tuning.replace(' ', '_')}", flush=True)
             while not stop.wait(0.2):
                 pass
         finally:

@@ -8,7 +8,8 @@ so no process is left behind. The children also get SIGTERM if this process
 dies (``PR_SET_PDEATHSIG`` on Linux).
 
 Priorities (``launch.priority``): the loop runs with ``--realtime`` (SCHED_FIFO where
-the OS permits, else the normal scheduler) and the TUI lowers its own priority
+the OS permits, else the normal scheduler), the simulator too (below the loop: its
+telemetry is what the loop waits for) and the TUI lowers its own priority
 (nice +10) before it starts, so on a small machine the loop's deadlines come first.
 
 When standard output is not a terminal (or ``headless=True``) there is no TUI:
@@ -32,7 +33,7 @@ from types import FrameType
 from typing import Any
 
 from drivers.ports import free_port
-from groundstation.launch.priority import LOOP_ARGS, lower_priority
+from groundstation.launch.priority import LOOP_ARGS, SIM_ARGS, lower_priority
 from groundstation.launch.sim_process import SimProcess, stop_process
 from groundstation.client import LoopClient
 from groundstation.tui.widgets.fmt import get, num
@@ -130,7 +131,7 @@ class EmbeddedSession:
     def start(self) -> EmbeddedSession:
         """Start the simulator (waits for its ready line), then the loop."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.sim = SimProcess(self.vehicle, self.scenario, self.vehicle_id,
+        self.sim = SimProcess(self.vehicle, self.scenario, self.vehicle_id, extra_args=list(SIM_ARGS),
                               output_path=self.run_dir / f"{self.prefix}-sim.txt").start()
         argv = [sys.executable, "-m", "groundstation.cli", "run", "--vehicle", self.vehicle,
                 "--id", self.vehicle_id, "--connect", self.sim.endpoint, "--listen", self.loop_endpoint,

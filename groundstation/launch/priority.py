@@ -6,7 +6,9 @@ are the only ones that matter. So the embedded default asks for:
 
 - the loop: ``groundstation run --realtime`` (``timing.tune_process``: SCHED_FIFO 50
   where permitted, else the normal scheduler: a clean fallback, printed in its
-  ``tuning=`` line);
+  ``tuning=`` line; its other threads (zenoh I/O, log writer) at 45, ``drivers.realtime``);
+- the simulator (the vehicle's stand-in: its telemetry is what the loop waits
+  for): ``sim-vehicle --realtime``, every thread at SCHED_FIFO 40;
 - the TUI: ``lower_priority`` (nice +``TUI_NICE``, always permitted on POSIX) before
   the app starts its threads, so every TUI thread inherits it (on Linux a nice
   value is per thread, and new threads take their creator's).
@@ -24,6 +26,9 @@ TUI_NICE = 10
 
 LOOP_ARGS = ("--realtime",)
 """What the embedded default adds to ``groundstation run`` (the loop above everything else)."""
+
+SIM_ARGS = ("--realtime",)
+"""What the embedded default (and ``groundstation soak``) add to ``sim-vehicle``."""
 
 
 def lower_priority(increment: int = TUI_NICE) -> str:

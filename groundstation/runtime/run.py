@@ -19,6 +19,7 @@ from typing import Any
 
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
+from drivers.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
 from drivers.sim_admin import sim_admin
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
@@ -116,6 +117,9 @@ def run_from_args(args: argparse.Namespace) -> int:
                      safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1),
                                          grace_s=args.grace))
     with ExitStack() as stack:
+        # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
+        # writer, the status publisher) at SCHED_FIFO 45: none holds the GIL while the machine's load preempts it
+        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if args.realtime else ""
         try:
             session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
                                    connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000,
@@ -156,6 +160,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
         _install_signal_handlers(loop)
         tuned = tune_process(args.realtime)
+        if threads_tuning.startswith("SCHED_FIFO="):
+            tuned.append(f"threads_{threads_tuning}")
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
               f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "

@@ -18,11 +18,16 @@ def test_a_short_soak_reports_every_figure_and_logs_every_tick(tmp_path: Path) -
     # a loaded CI machine may starve the simulator: a margin on the staleness bound (the soak's subject
     # here is the report, not the failsafe)
     report = run_soak(24.0, tmp_path, report_every_s=12.0, cycle_s=5.0, quiet=True,
-                      loop_args=("--stale-after", "1.0"))
+                      loop_args=("--stale-after", "1.0", "--log-segment", "5"), lower_client=False)
     assert json.loads((tmp_path / "soak.json").read_text())["total"] == report["total"]
     total, periods = report["total"], report["periods"]
     assert len(periods) == 2 and total["final_state"] in ("ARMED", "FAILSAFE", "DISARMED")
     assert total["ticks"] > 0 and total["rows_logged"] >= total["ticks"], "a tick was not logged"
+    # the rotated MCAP set read back: every tick exactly once (5 s segments: several files)
+    assert total["mcap_segments"] >= 3 and total["mcap_ticks"] >= total["ticks"] and total["mcap_complete"]
+    assert total["mcap_duplicate_ticks"] == 0 and total["mcap_missing_ticks"] == 0
+    assert report["priority"] == "embedded" and report["scheduling"]["loop"]  # the threads' schedulers, counted
+    assert math.isfinite(total["load_mean"]) and total["mcap_bytes"] > 0
     assert sum(p["ticks"] for p in periods) > 0
     for p in periods:
         assert p["rows_logged"] > 0 and p["log_bytes"] > 0 and math.isfinite(p["rss_start_mb"])

@@ -37,3 +37,32 @@ def test_the_embedded_loop_asks_for_real_time_and_says_what_it_got(tmp_path: Pat
             assert policy == os.SCHED_FIFO
         else:  # refused: the clean fallback, the normal scheduler, and the line says so
             assert policy == os.SCHED_OTHER
+
+
+@pytest.mark.slow
+def test_every_thread_on_the_telemetry_path_is_real_time_in_the_embedded_default(tmp_path: Path) -> None:
+    """The simulator (every thread SCHED_FIFO 40) and the loop (tick 50, every other thread 45: zenoh's I/O,
+    which runs the telemetry callback, and the log writer, so none holds the GIL while the load preempts it)."""
+    from drivers.realtime import LOOP_THREADS_PRIORITY, SIM_PRIORITY, thread_policies
+
+    with EmbeddedSession(vehicle_id="prio2", run_dir=tmp_path) as session:
+        assert session.loop is not None and session.sim is not None and session.sim.proc is not None
+        assert "--realtime" in session.sim.argv
+        line = wait_for(lambda: next((x for x in session.loop.tail(50).splitlines() if "tuning=" in x), None),
+                        timeout_s=60.0, what="the loop's start-up line")
+        if "SCHED_FIFO=50" not in line:
+            pytest.skip(f"SCHED_FIFO refused on this machine: {line}")
+        assert f"threads_SCHED_FIFO={LOOP_THREADS_PRIORITY}" in line
+        assert f"scheduling=SCHED_FIFO={SIM_PRIORITY}" in "\n".join(session.sim.output)
+        fifo = os.SCHED_FIFO
+        reset = getattr(os, "SCHED_RESET_ON_FORK", 0)
+        sim = thread_policies(session.sim.proc.pid)
+        normal = [n for n, v in sim.items() if v != (fifo, SIM_PRIORITY)]
+        assert sim[f"{session.sim.proc.pid} python"] == (fifo, SIM_PRIORITY) and len(sim) >= 8, sim
+        assert len(normal) <= 1, sim  # numpy's BLAS pool, started at import: it holds no GIL
+        loop_pid = session.loop.pid
+        assert loop_pid is not None
+        loop = {name: (policy & ~reset, prio) for name, (policy, prio) in thread_policies(loop_pid).items()}
+        assert loop[f"{loop_pid} python"] == (fifo, 50)  # the tick
+        zenoh = {n: v for n, v in loop.items() if n.split()[1].startswith(("rx-", "tx-", "net-", "acc-", "app-"))}
+        assert zenoh and all(v == (fifo, LOOP_THREADS_PRIORITY) for v in zenoh.values()), loop
