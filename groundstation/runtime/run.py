@@ -84,8 +84,10 @@ def _install_signal_handlers(loop: ControlLoop) -> None:
         signal.signal(signal.SIGTERM, stop)
 
 
-def _headless_printer(loop: ControlLoop, stop: threading.Event) -> threading.Thread:
+def _headless_printer(loop: ControlLoop, stop: threading.Event, realtime: bool = False) -> threading.Thread:
     def show() -> None:
+        if realtime:  # like the loop's other threads: preempted while holding the GIL, it would stop the tick
+            inherited_fifo(LOOP_THREADS_PRIORITY)
         while not stop.wait(1.0):
             st = loop.status()
             print(f"t={st['t_s']:7.2f}s {st['state']:<9} {st['controller']:<3} ref={st['ref_depth_m']:.3f} "
@@ -172,7 +174,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                 print(f"groundstation run: could not arm: {reason}", file=sys.stderr)
         printer_stop = threading.Event()
         if args.headless:
-            _headless_printer(loop, printer_stop)
+            _headless_printer(loop, printer_stop, args.realtime)
         freeze_gc()
         try:
             summary = loop.run(args.duration)
