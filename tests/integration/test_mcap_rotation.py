@@ -3,15 +3,18 @@ back as one log holding every tick exactly once, and a SIGKILL mid-segment read 
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 
 from drivers.ports import free_endpoint
+from groundstation.cli import main
 from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.mcap_recorder import McapRecorder, segment_path
 from groundstation.runtime.run_log import RunLog, open_sinks
@@ -55,6 +58,25 @@ def test_a_rotated_run_reads_back_as_every_tick_exactly_once_from_valid_segments
     contents = mcap_log.McapContents()
     assert sum(1 for _ in mcap_log.messages(tmp_path / "run.mcap", contents)) > 7 * len(ticks)
     assert contents.complete and contents.segments == segments
+
+
+def test_report_and_convert_read_a_rotated_set_as_one_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    loop, _, _ = inproc_loop("leonard", "disturbed", "rpd")
+    log = RunLog(open_sinks(tmp_path / "run.csv", "both", loop.params.n_thrusters, mcap_segment_s=1.0))
+    loop.recorder = log
+    loop.run(3.5)
+    log.close()
+    assert len(mcap_log.segments(tmp_path / "run.mcap")) == 4
+    reports = {}
+    for fmt in ("csv", "mcap"):
+        assert main(["report", str(tmp_path / f"run.{fmt}"), "--out", str(tmp_path / fmt)]) == 0
+        reports[fmt] = json.loads(capsys.readouterr().out)
+    floats = {k: v for k, v in reports["csv"].items() if isinstance(v, float)}
+    assert floats and all(reports["mcap"][k] == v for k, v in floats.items())  # the same run, to the bit
+    assert main(["convert", str(tmp_path / "run.mcap"), str(tmp_path / "back.csv")]) == 0
+    back, original = read_run(tmp_path / "back.csv"), read_run(tmp_path / "run.csv")
+    for name, values in original.items():
+        assert [str(v) for v in back[name]] == [str(v) for v in values], name
 
 
 def test_a_new_log_removes_the_later_segments_of_an_older_one(tmp_path: Path) -> None:
