@@ -320,32 +320,49 @@ def _policies(pid: int | None) -> dict[str, int]:
     return counts
 
 
-def _mcap_bytes(log: Path) -> int:
-    from groundstation.tools.logs.mcap_log import segments
+def _mcap_files(log: Path) -> list[Path]:
+    """The MCAP segments beside the CSV ``log``: ``STEM.mcap``, ``STEM.001.mcap``, ... (the naming of
+    ``runtime.mcap_recorder.segment_path``; this layer does not import the runtime)."""
+    first = log.with_suffix(".mcap")
+    return sorted(first.parent.glob(f"{first.stem}.[0-9][0-9][0-9].mcap")) if first.exists() else []
 
+
+def _mcap_bytes(log: Path) -> int:
     mcap = log.with_suffix(".mcap")
-    return sum(p.stat().st_size for p in segments(mcap)) if mcap.exists() else 0
+    return sum(p.stat().st_size for p in [mcap, *_mcap_files(log)] if p.exists())
+
+
+_READBACK = """
+import json, sys
+from groundstation.tools.logs.mcap_log import McapContents, messages
+contents, ticks = McapContents(), []
+try:
+    for channel, message in messages(sys.argv[1], contents):
+        if channel.topic == "/tick":
+            ticks.append(int(json.loads(message.data)["tick"]))
+except ValueError as err:
+    print(json.dumps({"mcap_error": str(err)}))
+    sys.exit(0)
+distinct = set(ticks)
+print(json.dumps({"mcap_segments": len(contents.segments), "mcap_ticks": len(ticks),
+                  "mcap_duplicate_ticks": len(ticks) - len(distinct),
+                  "mcap_missing_ticks": (max(distinct) - min(distinct) + 1 - len(distinct)) if distinct else 0,
+                  "mcap_complete": contents.complete}))
+"""
 
 
 def _mcap_readback(log: Path) -> dict[str, Any]:
-    """The MCAP set read back: segments, ticks, ticks appearing more than once, gaps in the tick numbers."""
-    from groundstation.tools.logs.mcap_log import McapContents, messages
-
+    """The MCAP set read back (``tools.logs.mcap_log``, in a child process: its memory and CPU are not the
+    soak's): segments, ticks, ticks appearing more than once, gaps in the tick numbers."""
     mcap = log.with_suffix(".mcap")
     if not mcap.exists():
         return {}
-    contents, ticks = McapContents(), []
     try:
-        for channel, message in messages(mcap, contents):
-            if channel.topic == "/tick":
-                ticks.append(int(json.loads(message.data)["tick"]))
-    except ValueError as err:
-        return {"mcap_error": str(err)}
-    distinct = set(ticks)
-    return {"mcap_segments": len(contents.segments), "mcap_ticks": len(ticks),
-            "mcap_duplicate_ticks": len(ticks) - len(distinct),
-            "mcap_missing_ticks": (max(distinct) - min(distinct) + 1 - len(distinct)) if distinct else 0,
-            "mcap_complete": contents.complete}
+        done = subprocess.run([sys.executable, "-c", _READBACK, str(mcap)], capture_output=True, text=True,
+                              timeout=1800.0)
+        return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+    except (subprocess.TimeoutExpired, ValueError, IndexError) as err:
+        return {"mcap_error": f"read-back failed: {err}"}
 
 
 def _p99(samples: list[float]) -> float:
