@@ -19,6 +19,7 @@ from typing import Any
 
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
+from drivers.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
 from drivers.sim_admin import sim_admin
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
@@ -83,8 +84,10 @@ def _install_signal_handlers(loop: ControlLoop) -> None:
         signal.signal(signal.SIGTERM, stop)
 
 
-def _headless_printer(loop: ControlLoop, stop: threading.Event) -> threading.Thread:
+def _headless_printer(loop: ControlLoop, stop: threading.Event, realtime: bool = False) -> threading.Thread:
     def show() -> None:
+        if realtime:  # like the loop's other threads: preempted while holding the GIL, it would stop the tick
+            inherited_fifo(LOOP_THREADS_PRIORITY)
         while not stop.wait(1.0):
             st = loop.status()
             print(f"t={st['t_s']:7.2f}s {st['state']:<9} {st['controller']:<3} ref={st['ref_depth_m']:.3f} "
@@ -116,6 +119,9 @@ def run_from_args(args: argparse.Namespace) -> int:
                      safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1),
                                          grace_s=args.grace))
     with ExitStack() as stack:
+        # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
+        # writer, the status publisher) at SCHED_FIFO 45: none holds the GIL while the machine's load preempts it
+        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if args.realtime else ""
         try:
             session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
                                    connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000,
@@ -138,7 +144,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         operator = ZenohOperatorPort(session, args.id)
         stack.callback(operator.close)
         try:
-            sinks = open_sinks(log_path, args.log_format, params.n_thrusters) if log_path else []
+            sinks = (open_sinks(log_path, args.log_format, params.n_thrusters,
+                                 getattr(args, "log_segment", None))
+                     if log_path else [])
             if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
                 sinks.append(TlogTickWriter(link.tlog))
             recorder = RunLog(sinks) if sinks else None
@@ -154,6 +162,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
         _install_signal_handlers(loop)
         tuned = tune_process(args.realtime)
+        if threads_tuning.startswith("SCHED_FIFO="):
+            tuned.append(f"threads_{threads_tuning}")
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
               f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "
@@ -164,7 +174,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                 print(f"groundstation run: could not arm: {reason}", file=sys.stderr)
         printer_stop = threading.Event()
         if args.headless:
-            _headless_printer(loop, printer_stop)
+            _headless_printer(loop, printer_stop, args.realtime)
         freeze_gc()
         try:
             summary = loop.run(args.duration)
