@@ -16,14 +16,17 @@ from collections import deque
 from itertools import groupby
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
+from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
 from textual.content import Content
+from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content
+from groundstation.tui.widgets.content import to_content, to_strips
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -72,6 +75,9 @@ class LinePlot(Widget):
         self._dirty = False
         self._timer: Timer | None = None
         self.redraws = 0
+        self._strips: tuple[tuple[int, object] | None, list[Strip]] = (None, [])
+        self._styles: tuple[Style | None, list[Style], Style] = (None, [], Style())
+        self._bins: _Bins | None = None  # the samples binned per dot column (built at the first draw)
 
     def on_mount(self) -> None:
         if self._redraw_period_s is not None:
@@ -96,16 +102,20 @@ class LinePlot(Widget):
     def push(self, t_s: float, values: Sequence[float]) -> None:
         """Append one sample (time in s, one value per series; NaN leaves a gap)."""
         if self._samples and t_s < self._samples[-1][0]:
-            self._samples.clear()  # the loop restarted: its clock went back
-        self._samples.append((t_s, tuple(float(v) for v in values)))
+            self.clear()  # the loop restarted: its clock went back
+        sample = (t_s, tuple(float(v) for v in values))
+        self._samples.append(sample)
         horizon = t_s - self.window_s * 1.05
         while self._samples and self._samples[0][0] < horizon:
             self._samples.popleft()
+        if self._bins is not None:
+            self._bins.add(*sample)
         self._dirty = True
 
     def clear(self) -> None:
         """Forget all samples."""
         self._samples.clear()
+        self._bins = None
         self._dirty = True
 
     @property
@@ -132,6 +142,24 @@ class LinePlot(Widget):
 
     def render_text(self) -> Text:
         """The plot as Rich text, sized to the widget."""
+        drawn = self._draw()
+        return drawn if isinstance(drawn, Text) else self._to_text(*drawn)
+
+    def render_line(self, y: int) -> Strip:
+        """One row of the plot (Textual's line API): the rows are built once per frame, as segments
+        straight from the dot grid (``_to_strips``), not through ``render``'s ``Content``."""
+        size = self.content_size
+        if self._strips[0] != (self.redraws, size):
+            drawn = self._draw()
+            base = self.visual_style.rich_style
+            strips = to_strips(drawn, self.app.console, size.width, base) if isinstance(drawn, Text) \
+                else self._to_strips(*drawn, base)
+            self._strips = ((self.redraws, size), strips)
+        strips = self._strips[1]
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(size.width, self.visual_style.rich_style)
+
+    def _draw(self) -> Text | tuple[_Canvas, float, float, int]:
+        """The rasterised window (canvas, y range, plot width), or the text to show instead."""
         width, height = self.content_size.width, self.content_size.height
         plot_w, plot_h = width - GUTTER, height - 1
         if plot_w < 4 or plot_h < 1:
@@ -139,45 +167,80 @@ class LinePlot(Widget):
         if not self._samples:
             return Text("waiting for data…", style="dim")
         t_end = self._samples[-1][0]
-        lo, hi = self._y_range(t_end)
+        lo, hi = self._y_range(t_end, plot_w * 2)
         canvas = _Canvas(plot_w, plot_h, len(self.series) + 1)
         self._rasterise(canvas, t_end, lo, hi)
-        return self._to_text(canvas, lo, hi, plot_w)
+        return canvas, lo, hi, plot_w
 
-    def _y_range(self, t_end: float) -> tuple[float, float]:
-        t0 = t_end - self.window_s
-        vals = [v for t, vs in self._samples if t >= t0 for v in vs if math.isfinite(v)]
-        if not vals:
+    def _to_strips(self, canvas: _Canvas, lo: float, hi: float, plot_w: int, base: Style) -> list[Strip]:
+        """The same rows as ``_to_text``, as strips of segments over ``base`` (the widget's colours)."""
+        if self._styles[0] is not base:  # built once per theme, not once per frame
+            self._styles = (base, [base + Style(color=s.color) for s in self.series] + [base + Style(color="grey37")],
+                            base + Style(color="grey62"))
+        _, styles, axis_style = self._styles
+        blank = base
+        labels = _y_labels(lo, hi, canvas.height, self.invert_y)
+        strips = []
+        for row in range(canvas.height):
+            segments = [Segment(labels[row].rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
+                                else " " * (GUTTER - 1) + "│", axis_style)]
+            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
+                chars = "".join(char for char, _ in run)
+                segments.append(Segment(" " * len(chars), blank) if layer < 0 else Segment(chars, styles[layer]))
+            strips.append(Strip(segments))
+        strips.append(Strip([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)]))
+        return strips
+
+    def _binned(self, dots_w: int) -> _Bins:
+        """The samples binned one bin per dot column of a ``dots_w`` wide grid (re-binned on a resize)."""
+        bin_s = self.window_s / max(1, dots_w - 1)
+        if self._bins is None or self._bins.bin_s != bin_s:
+            self._bins = _Bins(bin_s, len(self.series), self.window_s * 1.05)
+            for t, vs in self._samples:
+                self._bins.add(t, vs)
+        return self._bins
+
+    def _y_range(self, t_end: float, dots_w: int) -> tuple[float, float]:
+        """The y range shown: the visible window's values with a margin, at least ``min_span``."""
+        bins = self._binned(dots_w)
+        first = bins.index_of(t_end) - (dots_w - 1)
+        lo = min((e[2] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
+        hi = max((e[3] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
+        if not math.isfinite(lo):
             return -self.min_span / 2, self.min_span / 2
-        lo, hi = min(vals), max(vals)
         span = max(hi - lo, self.min_span)
         mid = (hi + lo) / 2
         return mid - span * 0.55, mid + span * 0.55
 
     def _rasterise(self, canvas: _Canvas, t_end: float, lo: float, hi: float) -> None:
-        t0 = t_end - self.window_s
+        """Each series onto the dot grid from its bins: in each dot column a vertical run over the
+        column's samples (min to max), joined to the previous column's last sample; a NaN breaks the
+        line. The same dots as joining every sample (1200 a minute at 20 Hz) for ~1/8 of the work."""
         dots_w, dots_h = canvas.width * 2, canvas.height * 4
+        bins = self._binned(dots_w)
+        x0 = bins.index_of(t_end) - (dots_w - 1)
+        scale = (dots_h - 1) / (hi - lo)
 
-        def to_dot(t: float, v: float) -> tuple[float, float]:
-            x = (t - t0) / self.window_s * (dots_w - 1)
-            frac = (v - lo) / (hi - lo)
-            y = frac * (dots_h - 1) if self.invert_y else (1.0 - frac) * (dots_h - 1)
-            return x, y
+        def to_y(v: float) -> float:
+            return (v - lo) * scale if self.invert_y else (hi - v) * scale
 
         if self.zero_line and lo < 0.0 < hi:
-            _, y0 = to_dot(t0, 0.0)
+            y0 = round(to_y(0.0))
             for x in range(0, dots_w, 2):
-                canvas.dot(x, round(y0), len(self.series))
+                canvas.dot(x, y0, len(self.series))
+        margin = -round(dots_w * 0.05)
         for layer in reversed(range(len(self.series))):
             prev: tuple[float, float] | None = None
-            for t, vs in self._samples:
-                v = vs[layer] if layer < len(vs) else math.nan
-                if t < t0 - self.window_s * 0.05 or not math.isfinite(v):
-                    prev = None
+            for index, entries in bins.items:
+                x = index - x0
+                e = entries[layer]
+                if x < margin or e is None:
                     continue
-                point = to_dot(t, v)
-                canvas.segment(prev or point, point, layer)
-                prev = point
+                first, last, low, high, joined = e
+                if joined and prev is not None:
+                    canvas.segment(prev, (x, to_y(first)), layer)
+                canvas.segment((x, to_y(low)), (x, to_y(high)), layer)
+                prev = (x, to_y(last))
 
     def _to_text(self, canvas: _Canvas, lo: float, hi: float, plot_w: int) -> Text:
         styles = [Style(color=s.color) for s in self.series] + [Style(color="grey37")]
@@ -196,6 +259,45 @@ class LinePlot(Widget):
         out.append(" " * (GUTTER - 1) + "└", style="grey62")
         out.append(_x_axis(plot_w, self.window_s), style="grey62")
         return out
+
+
+class _Bins:
+    """Samples aggregated per time bin of ``bin_s`` (one dot column): per series the first, last,
+    lowest and highest finite value and whether the first one joins the sample before it (no NaN
+    between), kept for ``keep_s``."""
+
+    def __init__(self, bin_s: float, n_series: int, keep_s: float) -> None:
+        self.bin_s, self.n, self.keep_s = bin_s, n_series, keep_s
+        self.items: deque[tuple[int, list[list[Any] | None]]] = deque()
+        self._broken = [True] * n_series  # nothing before the first sample to join to
+
+    def index_of(self, t_s: float) -> int:
+        """The bin of time ``t_s``."""
+        return math.floor(t_s / self.bin_s)
+
+    def add(self, t_s: float, values: Sequence[float]) -> None:
+        index = self.index_of(t_s)
+        if not self.items or self.items[-1][0] != index:
+            self.items.append((index, [None] * self.n))
+            horizon = index - self.keep_s / self.bin_s
+            while self.items and self.items[0][0] < horizon:
+                self.items.popleft()
+        entries = self.items[-1][1]
+        for i in range(self.n):
+            v = values[i] if i < len(values) else math.nan
+            if not math.isfinite(v):
+                self._broken[i] = True
+                continue
+            e = entries[i]
+            if e is None:
+                entries[i] = [v, v, v, v, not self._broken[i]]
+            else:
+                e[1] = v
+                if v < e[2]:
+                    e[2] = v
+                elif v > e[3]:
+                    e[3] = v
+            self._broken[i] = False
 
 
 class _Canvas:

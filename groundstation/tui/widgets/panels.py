@@ -14,10 +14,11 @@ from typing import Any
 
 from rich.text import Text
 from textual.content import Content
+from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content
+from groundstation.tui.widgets.content import to_content, to_strips
 from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
@@ -41,6 +42,7 @@ class StatusPanel(Widget):
         self.drawn: dict[str, Any] | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
         self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
+        self._strips: tuple[Text | None, int, list[Strip]] = (None, -1, [])
         self._dirty = False
         self._timer: Timer | None = None
 
@@ -66,14 +68,27 @@ class StatusPanel(Widget):
             return Text("no status yet", style="dim")
         return self.format(self.status, max(self.content_size.width, 10))
 
-    def render(self) -> Content:
+    def _current_text(self) -> Text:
+        """The text of the newest status at the current width (formatted once per status and width)."""
         width, status, text = self._cache
         if width != self.content_size.width or status is not self.status:
             text = self._text()
             self._cache = (self.content_size.width, self.status, text)
         self.drawn = self.status
         self._lines = text.plain.count("\n") + 1
-        return to_content(text)
+        return text
+
+    def render(self) -> Content:
+        return to_content(self._current_text())
+
+    def render_line(self, y: int) -> Strip:
+        """One line of the panel (Textual's line API: ``content.to_strips``, built once per frame)."""
+        text = self._current_text()
+        width = self.content_size.width
+        if self._strips[0] is not text or self._strips[1] != width:
+            self._strips = (text, width, to_strips(text, self.app.console, width, self.visual_style.rich_style))
+        strips = self._strips[2]
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(width, self.visual_style.rich_style)
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
