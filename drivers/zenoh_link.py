@@ -7,6 +7,11 @@ liveliness token tells whether it is alive (a SIGKILLed simulator is seen in
 milliseconds, a frozen one within its 1 s lease). Samples are used in the order of
 their sequence numbers: a duplicate or a late (reordered) sample is dropped and
 counted (``stats().detail["late:duplicate"]``, ``["late:out_of_order"]``).
+
+``set_sample_hook`` lets a lockstep loop tick on the sample, on the receiving
+thread, instead of being woken for it (``runtime.running``): measured by the bench
+(``latency_us.zenoh``), the wake-up of a second thread was a quarter of the
+sample-to-command latency.
 """
 
 from __future__ import annotations
@@ -73,6 +78,7 @@ class ZenohLink:
         self._renumbered = False
         self._closed = False
         self._n_thrusters: int | None = None
+        self._hook: Any = None
         congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
         self._pub = self._session.declare_publisher(
             wire.key(vehicle_id, wire.COMMAND), express=True, congestion_control=congestion)
@@ -106,6 +112,9 @@ class ZenohLink:
             self._received += 1
             self._arrivals.append(now)
             self._cond.notify_all()
+            hook = self._hook
+        if hook is not None:
+            hook(t)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         with self._cond:
@@ -132,6 +141,15 @@ class ZenohLink:
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
         """Block until a sample other than ``seq`` arrives, or ``timeout_s`` passes."""
         return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)
+
+    def set_sample_hook(self, hook: Any) -> None:
+        """Call ``hook(sample)`` on the receiving thread after each accepted sample (None: stop).
+
+        The hook runs after the sample is the newest one (``latest``), outside the link's lock; it
+        must not block for long (it holds up the next sample) and must not raise.
+        """
+        with self._cond:
+            self._hook = hook
 
     def send(self, command: ThrusterCommand) -> None:
         """Publish thruster commands (express; dropped under congestion unless ``reliable``)."""

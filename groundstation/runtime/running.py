@@ -9,6 +9,8 @@ arming once telemetry is usable, and the run's summary.
 from __future__ import annotations
 
 import math
+import os
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,13 +69,25 @@ class Running:
             self.tick(self.link.latest(), self.clock(), late_us)
 
     def _run_lockstep(self, n_ticks: float) -> None:
-        """Each tick uses the sample the previous command produced (run() may be called in chunks)."""
+        """Each tick uses the sample the previous command produced (run() may be called in chunks).
+
+        On a link that offers ``set_sample_hook`` (zenoh) the tick runs on the link's receiving
+        thread as the sample arrives (``OnSample``); otherwise this thread waits for each sample.
+        Either way a tick with no sample (None: FAILSAFE) follows ``lockstep_timeout_s`` without one.
+        """
+        if hasattr(self.link, "set_sample_hook"):
+            OnSample(self, n_ticks).run()
+            return
         while self.tick_count < n_ticks and not self.stop_requested.is_set():
             telemetry = self.link.wait_newer(self._lockstep_seq, self.cfg.lockstep_timeout_s)
-            self.stats.add(0.0, 0)
-            self.tick(telemetry, self.clock())
-            if telemetry is not None:
-                self._lockstep_seq = telemetry.seq
+            self.lockstep_tick(telemetry)
+
+    def lockstep_tick(self, telemetry: Any) -> None:
+        """One lockstep tick on ``telemetry`` (None: none came in time)."""
+        self.stats.add(0.0, 0)
+        self.tick(telemetry, self.clock())
+        if telemetry is not None:
+            self._lockstep_seq = telemetry.seq
 
     def expect_lockstep_sample(self, seq: int, timeout_s: float = 5.0) -> bool:
         """Lockstep: make sample ``seq`` (announced by a simulator reset) the next one used.
@@ -132,6 +146,91 @@ class Running:
         s = self.stats
         return LoopSummary(s.ticks, s.missed, s.percentile(50), s.percentile(99), s.max_late_us,
                            self.safety.state.value, log_path(self.recorder))
+
+
+class OnSample:
+    """Lockstep ticks run on the link's receiving thread, each as its sample arrives.
+
+    The hand-off of a sample from the receiving thread to the loop thread (a condition variable's
+    wake-up, then the GIL) was measured by the bench at about a quarter of the sample-to-command
+    latency over zenoh; ticking where the sample is decoded removes it. The loop thread only
+    waits: it ticks a sample that was already there when the run started, a tick with no sample
+    when none comes in ``lockstep_timeout_s``, and re-raises what a tick on the other thread raised.
+    One lock keeps ticks one at a time; a sample whose seq was already used is not used again.
+    The receiving thread gets the loop thread's scheduling policy (SCHED_FIFO where it was granted).
+    """
+
+    def __init__(self, loop: Any, n_ticks: float) -> None:
+        self.loop, self.n_ticks = loop, n_ticks
+        self.cond = threading.Condition()
+        self.error: BaseException | None = None
+        self.policy = _thread_policy()
+        self._tuned: set[int] = set()
+        self.closed = False
+        self.last_tick_s = 0.0
+
+    def done(self) -> bool:
+        return self.loop.tick_count >= self.n_ticks or self.loop.stop_requested.is_set() or self.error is not None
+
+    def on_sample(self, telemetry: Any) -> None:
+        """The link's hook (its receiving thread): tick on this sample unless it was used or the run is over."""
+        ident = threading.get_ident()
+        if ident not in self._tuned:
+            self._tuned.add(ident)
+            _set_thread_policy(self.policy)
+        with self.cond:
+            if self.closed or self.done() or telemetry.seq == self.loop._lockstep_seq:
+                return
+            try:
+                self.loop.lockstep_tick(telemetry)
+                self.last_tick_s = self.loop.clock()
+            except BaseException as err:  # re-raised on the loop thread
+                self.error = err
+            if self.done():  # the loop thread is woken only at the end, not at every tick
+                self.cond.notify_all()
+
+    def run(self) -> None:
+        loop, timeout_s = self.loop, self.loop.cfg.lockstep_timeout_s
+        self.last_tick_s = loop.clock()
+        loop.link.set_sample_hook(self.on_sample)
+        try:
+            with self.cond:
+                while not self.done():
+                    latest = loop.link.latest()
+                    if latest is not None and latest.seq != loop._lockstep_seq:
+                        loop.lockstep_tick(latest)  # there before the hook, or between two checks
+                        self.last_tick_s = loop.clock()
+                        continue
+                    remaining = self.last_tick_s + timeout_s - loop.clock()
+                    if remaining > 0:
+                        self.cond.wait(remaining)
+                    elif not self.done():
+                        loop.lockstep_tick(None)  # nothing came in time
+                        self.last_tick_s = loop.clock()
+        finally:
+            loop.link.set_sample_hook(None)
+            with self.cond:  # waits for a tick in progress; a hook call still on its way ticks no more
+                self.closed = True
+        if self.error is not None:
+            raise self.error
+
+
+def _thread_policy() -> tuple[int, int] | None:
+    """This thread's scheduling policy and priority, or None where unavailable."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
+def _set_thread_policy(policy: tuple[int, int] | None) -> None:
+    """Give the calling thread ``policy`` (best effort: refused or unavailable leaves it as it is)."""
+    if policy is None or policy[0] == getattr(os, "SCHED_OTHER", 0):
+        return
+    try:
+        os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
+    except (AttributeError, OSError):
+        pass
 
 
 def log_path(sink: Any) -> str | None:
