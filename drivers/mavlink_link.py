@@ -171,6 +171,12 @@ class MavlinkLink(VehicleMessages):
         """Block until a sample with a seq other than ``seq`` arrives, or ``timeout_s`` passes."""
         return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)
 
+    def set_sample_hook(self, hook: Any) -> None:
+        """Call ``hook(sample)`` on the receiving thread after each accepted sample (None: stop); as
+        ``ZenohLink.set_sample_hook``: a lockstep loop ticks on the sample (``runtime.running.OnSample``)."""
+        with self._cond:
+            self._sample_hook = hook
+
     @property
     def tlog(self) -> Any:
         """The ``.tlog`` writer of this link (``mavlink_tlog.TlogWriter``), or None."""

@@ -123,6 +123,9 @@ class VehicleMessages:
             self._arrivals.append(now)
             self._last_depth_rx_s = now
             self._cond.notify_all()
+            hook = getattr(self, "_sample_hook", None)
+        if hook is not None:  # a lockstep loop ticks on the sample, on this thread (``set_sample_hook``)
+            hook(out)
 
     def _on_attitude(self, msg: Any) -> None:
         reboots = self._assembler.reboots

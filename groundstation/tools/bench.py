@@ -18,7 +18,13 @@ Shape (design.md §10), medians and tails in microseconds:
   the process asks for timer slack 1 ns and SCHED_FIFO (``tuning`` says what it got);
 - ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
   command computed from N, measured by the simulator, with the loop in
-  lockstep so the figure is the pipeline's latency, not the scheduling phase;
+  lockstep so the figure is the pipeline's latency, not the scheduling phase
+  (the loop ticks on the sample, on zenoh's receiving thread: ``runtime.running.OnSample``);
+  ``hops`` is the loop's side of it per tick (``receive``: zenoh's callback -> the
+  tick starts; ``compute``: -> the command's send; ``send``: encoding and put;
+  ``after_send``: the record and status, off the path) and ``breakdown`` the p50
+  split into those hops and ``outside_loop`` (the rest: the simulator and zenoh
+  both ways), each over the bare round trip's p50;
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
@@ -41,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -148,27 +155,48 @@ def bench_loop_axes(seconds: float, rate_hz: float = 100.0, rounds: int = 4) -> 
 
 
 class _TimedLoop(ControlLoop):
-    """The control loop, noting per tick where the latency goes on its side: the hand-off (the sample's
-    arrival in zenoh's callback thread -> the loop thread has it; the link stamps arrivals on the same
-    monotonic clock) and the tick itself (its estimate, law, allocation and the command's put)."""
+    """The control loop, noting per lockstep tick where the latency goes on its side, on the link's
+    monotonic clock: ``receive`` (the sample's arrival in zenoh's callback -> the tick starts: decoding,
+    checks and, without the on-sample tick, the hand-off to the loop thread), ``compute`` (the tick's
+    start -> the command's ``send``: operator requests, estimate, reference, law, allocation), ``send``
+    (encoding and ``put``) and ``after_send`` (the record and the status: off the latency path).
+    ``handoff_s`` and ``tick_s`` are the older split (receive; the whole tick)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.handoff_s: list[float] = []
-        self.tick_s: list[float] = []
+        self.hops: dict[str, list[float]] = {k: [] for k in ("receive", "compute", "send", "after_send")}
+        self.handoff_s, self.tick_s = self.hops["receive"], []
+        self._send_s = (math.nan, math.nan)
+        link_send = self.link.send
+
+        def timed_send(command: Any) -> None:
+            t0 = time.monotonic()
+            link_send(command)
+            self._send_s = (t0, time.monotonic())
+        self.link.send = timed_send  # type: ignore[method-assign]
+
+    def clear_hops(self) -> None:
+        for hop in self.hops.values():
+            hop.clear()
+        self.tick_s.clear()
 
     def tick(self, telemetry: Any, now_s: float, late_us: float = 0.0) -> Any:
         t0 = time.monotonic()
-        if telemetry is not None:
-            self.handoff_s.append(t0 - telemetry.received_s)
         record = super().tick(telemetry, now_s, late_us)
-        self.tick_s.append(time.monotonic() - t0)
+        t1 = time.monotonic()
+        if telemetry is not None:
+            sent0, sent1 = self._send_s
+            for hop, dt in (("receive", t0 - telemetry.received_s), ("compute", sent0 - t0),
+                            ("send", sent1 - sent0), ("after_send", t1 - sent1)):
+                self.hops[hop].append(dt)
+            self.tick_s.append(t1 - t0)
         return record
 
 
 def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
     """Sample-out -> command-in latency over zenoh, measured by the simulator (loop in lockstep), with the
-    loop's side of it: ``loop_handoff`` and ``loop_tick`` (p50/p99, us; ``_TimedLoop``)."""
+    loop's side of it per hop (``hops``: p50/p99 us of ``_TimedLoop``'s hops; ``loop_handoff`` and
+    ``loop_tick`` as before)."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="lat", seed=1, lockstep=True) as sim, open_session(connect=[sim.endpoint]) as session:
@@ -178,8 +206,7 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
                              trajectory="hold:0.3", vehicle_id="lat")
             loop = _TimedLoop(link, params, make, cfg)
             loop.arm_when_ready(10.0)
-            loop.handoff_s.clear()
-            loop.tick_s.clear()
+            loop.clear_hops()
             wall0 = time.perf_counter()
             loop.run(loop.t_s + seconds)
             wall = time.perf_counter() - wall0
@@ -189,7 +216,26 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
     lat = status.get("latency_us", {})
     return {"p50": float(lat.get("p50", float("nan"))), "p99": float(lat.get("p99", float("nan"))),
             "rtf": seconds / wall, "loop_handoff": _percentiles([x * 1e6 for x in loop.handoff_s]),
-            "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s])}
+            "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s]),
+            "hops": {k: _percentiles([x * 1e6 for x in v]) for k, v in loop.hops.items()}}
+
+
+LATENCY_HOPS = ("receive", "compute", "send")
+"""The loop's hops on the sample -> command path (``after_send`` is off it)."""
+
+
+def latency_breakdown(lat: dict[str, Any], rtt: dict[str, Any]) -> dict[str, Any]:
+    """Where the p50 latency goes, each part in us and over the bare round trip's p50: the loop's hops
+    (medians over the cells of each hop's p50) and ``outside_loop``, the p50 latency minus them (the
+    simulator's encoding and its command callback, and zenoh both ways: what the round trip also has).
+    A difference of medians, not the median of per-sample differences: read it as a split, not a
+    distribution."""
+    a = float(rtt["p50"])
+    parts = {hop: float(lat["hops"][hop]["p50"]) for hop in LATENCY_HOPS}
+    parts["outside_loop"] = float(lat["p50"]) - sum(parts.values())
+    out: dict[str, Any] = {k: {"p50_us": v, "vs_rtt_p50": v / a if a > 0 else None} for k, v in parts.items()}
+    out["after_send"] = {"p50_us": float(lat["hops"]["after_send"]["p50"]), "on_path": False}
+    return out
 
 
 def bench_inproc_loop(seconds: float = 10.0) -> float:
@@ -232,8 +278,10 @@ def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, A
     out = median_cells(cells, ("p50", "p99", "rtf"))
     for part in ("loop_handoff", "loop_tick"):
         out[part] = median_cells([c[part] for c in cells])
+    out["hops"] = {hop: median_cells([c["hops"][hop] for c in cells]) for hop in cells[0]["hops"]}
     out["zenoh_rtt"] = median_cells(anchors)
     out["ratio"] = ratios(out, out["zenoh_rtt"])
+    out["breakdown"] = latency_breakdown(out, out["zenoh_rtt"])
     out["rounds"] = [{"zenoh_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
     return out
 
@@ -261,6 +309,9 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     r["loop_p99_4dof_vs_z"] = loop["axes"]["p99_ratio"]
     r["zenoh_latency_vs_rtt"] = lat["zenoh"]["ratio"]
     r["zenoh_latency_p50_vs_rtt"] = lat["zenoh"]["ratio"]["p50"]
+    if "breakdown" in lat["zenoh"]:
+        r["zenoh_latency_parts_vs_rtt_p50"] = {k: v["vs_rtt_p50"] for k, v in lat["zenoh"]["breakdown"].items()
+                                               if "vs_rtt_p50" in v}
     mav = lat.get("mavlink_udp", {})
     if "ratio" in mav:
         r["mavlink_latency_vs_udp_rtt"] = mav["ratio"]
