@@ -111,8 +111,12 @@ def _stop(proc: subprocess.Popen[str]) -> None:
         proc.wait()
 
 
-def zenoh_rtt(n: int = 2000, payload_bytes: int = 100) -> dict[str, float]:
+def zenoh_rtt(n: int = 2000, payload_bytes: int = 100, gap_s: float = 0.0) -> dict[str, float]:
     """Round trip of ``n`` messages to a zenoh echo process, us (p50/p99/max).
+
+    ``gap_s``: idle time between one reply and the next ping (0: back to back). With a gap like
+    the product's between samples (a lockstep simulator steps its physics between them), both ends'
+    threads go to sleep between messages as the product's do, and each message pays the wake-ups.
 
     The product's settings on both ends: ``drivers.zenoh_session`` sessions (the echo listens like
     the simulator, this end connects like the loop), express publishers with blocking congestion
@@ -134,6 +138,8 @@ def zenoh_rtt(n: int = 2000, payload_bytes: int = 100) -> dict[str, float]:
             rtts: list[float] = []
             for i in range(n + 50):
                 got.clear()
+                if gap_s > 0:
+                    time.sleep(gap_s)
                 t0 = time.perf_counter()
                 pub.put(payload)
                 if not got.wait(2.0):

@@ -24,7 +24,11 @@ Shape (design.md §10), medians and tails in microseconds:
   tick starts; ``compute``: -> the command's send; ``send``: encoding and put;
   ``after_send``: the record and status, off the path) and ``breakdown`` the p50
   split into those hops and ``outside_loop`` (the rest: the simulator and zenoh
-  both ways), each over the bare round trip's p50;
+  both ways), each over the bare round trip's p50; ``zenoh_rtt_paced`` is the same
+  round trip with the product's idle time between messages (``gap_us``: the
+  figure cell's wall time per tick minus its latency, the simulator's physics),
+  so both ends' threads sleep and wake per message as the product's do
+  (``ratio_paced``, ``breakdown_paced``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone), ``lockstep_loop_zenoh`` (the loop in lockstep over zenoh) and
@@ -214,7 +218,10 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
         finally:
             link.close()
     lat = status.get("latency_us", {})
-    return {"p50": float(lat.get("p50", float("nan"))), "p99": float(lat.get("p99", float("nan"))),
+    ticks = max(1, len(loop.tick_s))
+    p50 = float(lat.get("p50", float("nan")))
+    return {"p50": p50, "p99": float(lat.get("p99", float("nan"))),
+            "gap_us": max(0.0, wall / ticks * 1e6 - p50) if math.isfinite(p50) else 0.0,
             "rtf": seconds / wall, "loop_handoff": _percentiles([x * 1e6 for x in loop.handoff_s]),
             "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s]),
             "hops": {k: _percentiles([x * 1e6 for x in v]) for k, v in loop.hops.items()}}
@@ -271,18 +278,23 @@ def bench_steps_anchored(n: int, rounds: int) -> tuple[dict[str, Any], dict[str,
 def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, Any]:
     """``latency_us.zenoh`` interleaved with the bare zenoh round trip (A F A F ...): the medians of the
     cells' p50/p99 (``rtf`` the median lockstep rtf), ``zenoh_rtt`` the anchor's, ``ratio``."""
-    cells, anchors = [], []
+    cells, anchors, paced = [], [], []
     for _ in range(rounds):
         anchors.append(zenoh_rtt(rtt_n))
         cells.append(bench_zenoh_latency(seconds / rounds))
-    out = median_cells(cells, ("p50", "p99", "rtf"))
+        paced.append(zenoh_rtt(rtt_n, gap_s=cells[-1]["gap_us"] * 1e-6))
+        paced[-1]["gap_us"] = cells[-1]["gap_us"]
+    out = median_cells(cells, ("p50", "p99", "rtf", "gap_us"))
     for part in ("loop_handoff", "loop_tick"):
         out[part] = median_cells([c[part] for c in cells])
     out["hops"] = {hop: median_cells([c["hops"][hop] for c in cells]) for hop in cells[0]["hops"]}
     out["zenoh_rtt"] = median_cells(anchors)
     out["ratio"] = ratios(out, out["zenoh_rtt"])
+    out["zenoh_rtt_paced"] = median_cells(paced, ("p50", "p99", "gap_us"))
+    out["ratio_paced"] = ratios(out, out["zenoh_rtt_paced"])
     out["breakdown"] = latency_breakdown(out, out["zenoh_rtt"])
-    out["rounds"] = [{"zenoh_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
+    out["breakdown_paced"] = latency_breakdown(out, out["zenoh_rtt_paced"])
+    out["rounds"] = [{"zenoh_rtt": a, "latency": c, "zenoh_rtt_paced": p} for a, c, p in zip(anchors, cells, paced)]
     return out
 
 
@@ -309,6 +321,8 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     r["loop_p99_4dof_vs_z"] = loop["axes"]["p99_ratio"]
     r["zenoh_latency_vs_rtt"] = lat["zenoh"]["ratio"]
     r["zenoh_latency_p50_vs_rtt"] = lat["zenoh"]["ratio"]["p50"]
+    if "ratio_paced" in lat["zenoh"]:
+        r["zenoh_latency_vs_paced_rtt"] = lat["zenoh"]["ratio_paced"]
     if "breakdown" in lat["zenoh"]:
         r["zenoh_latency_parts_vs_rtt_p50"] = {k: v["vs_rtt_p50"] for k, v in lat["zenoh"]["breakdown"].items()
                                                if "vs_rtt_p50" in v}

@@ -28,6 +28,15 @@ def test_zenoh_round_trip_through_an_echo_process() -> None:
     assert rtt["n"] == 30 and 0.0 < rtt["p50"] <= rtt["p99"] <= rtt["max"]
 
 
+def test_paced_zenoh_round_trip_waits_between_messages() -> None:
+    import time
+
+    t0 = time.monotonic()
+    rtt = zenoh_rtt(n=30, gap_s=0.01)
+    assert rtt["n"] == 30 and 0.0 < rtt["p50"] <= rtt["p99"] <= rtt["max"]
+    assert time.monotonic() - t0 >= 80 * 0.01  # warm-up and counted messages, each after the gap
+
+
 def test_mavlink_udp_round_trip_through_an_echo_process() -> None:
     pytest.importorskip("pymavlink")
     rtt = udp_rtt(n=30)
@@ -77,6 +86,13 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
         assert rate in bench["ratios"]["loop_p99_vs_bare"]
     assert {"p50", "p99"} <= set(bench["anchors"]["zenoh_rtt_us"]) and "p50" in bench["anchors"]["udp_rtt_us"]
     assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_vs_rtt"])
+    zen = bench["latency_us"]["zenoh"]
+    assert {"receive", "compute", "send", "after_send"} <= set(zen["hops"])
+    assert zen["hops"]["compute"]["p50"] > 0.0  # every lockstep tick was timed
+    parts = zen["breakdown"]
+    assert sum(parts[k]["p50_us"] for k in ("receive", "compute", "send", "outside_loop")) == pytest.approx(zen["p50"])
+    assert {"p50", "p99", "gap_us"} <= set(zen["zenoh_rtt_paced"]) and {"p50", "p99"} <= set(zen["ratio_paced"])
+    assert set(bench["ratios"]["zenoh_latency_parts_vs_rtt_p50"]) == {"receive", "compute", "send", "outside_loop"}
     assert {"p50", "p99"} <= set(bench["ratios"]["mavlink_latency_vs_udp_rtt"])
     assert {"inproc_loop_vs_plant", "lockstep_loop_vs_minimal_client"} <= set(bench["ratios"]["rtf"])
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
