@@ -65,7 +65,10 @@ class TrajectoryLoader:
         self._jobs.put((request, spec))
 
     def ready(self) -> list[LoadedTrajectory]:
-        """Loads finished since the last call (never blocks)."""
+        """Loads finished since the last call (never blocks; nothing to do, the common case, costs
+        one comparison on the tick's path)."""
+        if not self.pending:
+            return []
         out: list[LoadedTrajectory] = []
         while True:
             try:

@@ -83,7 +83,10 @@ class ZenohOperatorPort:
                 self._idle.notify_all()
 
     def poll(self) -> list[ZenohRequest]:
-        """Requests that arrived since the last poll (never blocks)."""
+        """Requests that arrived since the last poll (never blocks; none, the common case, costs no
+        exception on the tick's path)."""
+        if self._queue.empty():
+            return []
         out: list[ZenohRequest] = []
         while True:
             try:

@@ -95,7 +95,8 @@ class LinePlot(Widget):
             title.append("—" if value is None else format(value, self.value_format), style="bold")
         if self.unit:
             title.append(f" {self.unit}")
-        self.border_title = title
+        if self.border_title is None or title.plain != getattr(self.border_title, "plain", None):
+            self.border_title = title  # a new title repaints the border
 
     # ---- data ------------------------------------------------------------------
 

@@ -60,7 +60,12 @@ class StatusPanel(Widget):
         if self._dirty:
             self._dirty = False
             text = self._text()
+            old = self._cache[2]
             self._cache = (self.content_size.width, self.status, text)
+            if text.plain == old.plain and text.spans == old.spans and self._strips[0] is old:
+                self._strips = (text, *self._strips[1:])  # the same on screen: no repaint
+                self.drawn = self.status
+                return
             self.refresh(layout=text.plain.count("\n") + 1 != self._lines)  # re-layout only if the height changes
 
     def _text(self) -> Text:
