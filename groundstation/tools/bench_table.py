@@ -45,7 +45,19 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         out.append((f"{name}: p50 / p99", f"{_x(lat['ratio']['p50'])} / {_x(lat['ratio']['p99'])}",
                     f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
                     f"bare {'zenoh' if key == 'zenoh' else 'pymavlink UDP'} round trip {_us(a['p50'])} / {_us(a['p99'])} µs"))
-        if "loop_tick" in lat:
+        paced = lat.get("zenoh_rtt_paced")
+        if paced and "ratio_paced" in lat:
+            out.append((f"the same against a paced round trip ({paced['gap_us'] / 1e3:.1f} ms idle between messages, "
+                        "as the product's)", f"{_x(lat['ratio_paced']['p50'])} / {_x(lat['ratio_paced']['p99'])}",
+                        f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
+                        f"paced bare zenoh round trip {_us(paced['p50'])} / {_us(paced['p99'])} µs"))
+        parts = lat.get("breakdown")
+        if parts:
+            names = ("receive", "compute", "send", "outside_loop")
+            out.append(("… p50 split: loop receive (decode) / compute / send (encode, put) / outside the loop",
+                        " / ".join(_x(parts[k]["vs_rtt_p50"]) for k in names) + " of the round trip's p50",
+                        " / ".join(_us(parts[k]["p50_us"]) for k in names) + " µs", "—"))
+        elif "loop_tick" in lat:
             h, t = lat["loop_handoff"], lat["loop_tick"]
             out.append(("… of it in the loop: hand-off from zenoh's thread / the tick, p50 (p99)",
                         f"{_x(h['p50'] / a['p50'])} / {_x(t['p50'] / a['p50'])} of the round trip's p50",

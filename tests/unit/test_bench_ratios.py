@@ -74,3 +74,27 @@ def test_bench_table_puts_the_ratio_before_the_absolute_figure() -> None:
     assert row.index("3.00×") < row.index("300") and "+1 ticks" in row and "2 missed of 1000" in row
     assert "| sample → command latency, zenoh (lockstep loop): p50 / p99 | 1.50× / 1.50× | 600 / 900 µs" in md
     assert "Machine: Test CPU, 2 cores, load average 1.0 at start and 2.0 at end, steal 10 %" in md
+
+
+def test_latency_breakdown_splits_the_p50_and_the_table_shows_it_beside_the_paced_anchor() -> None:
+    from groundstation.tools.bench import latency_breakdown
+    from groundstation.tools.bench_table import rows
+
+    hops = {"receive": {"p50": 40.0}, "compute": {"p50": 100.0}, "send": {"p50": 20.0}, "after_send": {"p50": 15.0}}
+    lat = {"p50": 600.0, "p99": 900.0, "hops": hops, "zenoh_rtt": {"p50": 200.0, "p99": 600.0},
+           "ratio": {"p50": 3.0, "p99": 1.5}, "zenoh_rtt_paced": {"p50": 400.0, "p99": 800.0, "gap_us": 900.0},
+           "ratio_paced": {"p50": 1.5, "p99": 1.125}}
+    lat["breakdown"] = parts = latency_breakdown(lat, lat["zenoh_rtt"])
+    assert parts["outside_loop"]["p50_us"] == 440.0 and parts["compute"]["vs_rtt_p50"] == 0.5
+    assert parts["after_send"]["on_path"] is False and "vs_rtt_p50" not in parts["after_send"]
+    bench = {"loop": {}, "latency_us": {"zenoh": lat},
+             "step_us": {k: {"p50": 5.0} for k in ("pd_1dof", "rpd_1dof", "rpd_6dof")},
+             "anchors": {"cpu_work_us": {"p50": 100.0}},
+             "ratios": {"step_p50_vs_cpu_work": {k: 0.05 for k in ("pd_1dof", "rpd_1dof", "rpd_6dof")},
+                        "rtf": {"inproc_loop_vs_plant": 0.5, "lockstep_loop_vs_minimal_client": 0.7}},
+             "rtf": {"inproc_loop": 30.0, "inproc": 60.0, "lockstep_loop_zenoh": 7.0, "lockstep_zenoh": 10.0}}
+    table = {name: (ratio, absolute, anchor) for name, ratio, absolute, anchor in rows(bench)}
+    paced = next(v for k, v in table.items() if k.startswith("the same against a paced round trip (0.9 ms"))
+    assert paced == ("1.50× / 1.12×", "600 / 900 µs", "paced bare zenoh round trip 400 / 800 µs")
+    split = next(v for k, v in table.items() if k.startswith("… p50 split"))
+    assert split[0] == "0.20× / 0.50× / 0.10× / 2.20× of the round trip's p50" and split[1] == "40 / 100 / 20 / 440 µs"
