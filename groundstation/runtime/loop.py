@@ -8,7 +8,8 @@
 the recorder and the status consume. The loop owns time: real time on absolute
 deadlines (``timing.Ticker``), or lockstep with a simulator (each tick waits
 for the telemetry the previous command produced, so a run goes as fast as the
-simulator answers). It never waits on the operator: requests are drained once
+simulator answers; on a link with a receive hook the tick runs on the sample,
+on the link's receiving thread: ``running.OnSample``). It never waits on the operator: requests are drained once
 per tick from the operator port (their handlers are ``runtime.commands``) and
 status is handed to it without blocking.
 """
