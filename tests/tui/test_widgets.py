@@ -124,3 +124,27 @@ def test_to_content_builds_what_textual_would_from_the_same_text() -> None:
     assert [(s.start, s.end) for s in ours.spans] == [(s.start, s.end) for s in textuals.spans]
     assert ours.spans[1:] == textuals.spans[1:]  # the spans' styles, converted once and shared
     assert to_content(text).spans[2].style is ours.spans[2].style
+
+
+class OneSeriesApp(App[None]):
+    def compose(self) -> ComposeResult:
+        yield LinePlot([Series("a", "green")], window_s=10.0, redraw_hz=None, id="plot")
+
+
+@pytest.mark.asyncio
+async def test_line_plot_bins_draw_a_flat_line_with_a_gap_where_the_values_were_nan() -> None:
+    app = OneSeriesApp()
+    async with app.run_test(size=(60, 12)):
+        plot = app.query_one(LinePlot)
+        for i in range(201):  # 20 Hz for 10 s; NaN from 4 s to 6 s
+            t = i * 0.05
+            plot.push(t, (math.nan if 4.0 <= t < 6.0 else 1.0,))
+        plot.redraw_if_dirty()
+        rows = [line[8:] for line in plot.render().plain.splitlines()[:-1]]  # past the y-axis gutter
+        drawn = [r for r in rows if _braille_cells(r) > 0]
+        assert len(drawn) == 1  # one flat line on one row
+        cells = drawn[0]
+        width = len(cells.rstrip())
+        filled = [BRAILLE_BASE < ord(ch) <= BRAILLE_BASE + 0xFF for ch in cells[:width]]
+        assert all(filled[: int(width * 0.35)]) and all(filled[int(width * 0.65):])  # 0-3.5 s and 6.5-10 s
+        assert not any(filled[int(width * 0.45): int(width * 0.55)])  # nothing across the NaN stretch
