@@ -154,8 +154,9 @@ def zenoh_rtt(n: int = 2000, payload_bytes: int = 100, gap_s: float = 0.0) -> di
     return _percentiles_us(rtts)
 
 
-def udp_rtt(n: int = 2000) -> dict[str, float]:
-    """Round trip of ``n`` MAVLink messages to a pymavlink echo process over UDP, us."""
+def udp_rtt(n: int = 2000, gap_s: float = 0.0) -> dict[str, float]:
+    """Round trip of ``n`` MAVLink messages to a pymavlink echo process over UDP, us; ``gap_s`` idle
+    between one reply and the next message, as ``zenoh_rtt``'s."""
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
@@ -167,6 +168,8 @@ def udp_rtt(n: int = 2000) -> dict[str, float]:
                                          dialect="ardupilotmega")
         gcs.port.settimeout(2.0)
         for i in range(n + 50):
+            if gap_s > 0:
+                time.sleep(gap_s)
             t0 = time.perf_counter()
             gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
             msg = gcs.recv_match(type="TIMESYNC", blocking=True, timeout=2.0)

@@ -329,6 +329,8 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     mav = lat.get("mavlink_udp", {})
     if "ratio" in mav:
         r["mavlink_latency_vs_udp_rtt"] = mav["ratio"]
+    if "ratio_paced" in mav:
+        r["mavlink_latency_vs_paced_udp_rtt"] = mav["ratio_paced"]
     r["rtf"] = {"inproc_loop_vs_plant": rtf["inproc_loop"] / rtf["inproc"],
                 "lockstep_loop_vs_minimal_client": rtf["lockstep_loop_zenoh"] / rtf["lockstep_zenoh"]}
     if "tui" in result:

@@ -45,12 +45,13 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         out.append((f"{name}: p50 / p99", f"{_x(lat['ratio']['p50'])} / {_x(lat['ratio']['p99'])}",
                     f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
                     f"bare {'zenoh' if key == 'zenoh' else 'pymavlink UDP'} round trip {_us(a['p50'])} / {_us(a['p99'])} µs"))
-        paced = lat.get("zenoh_rtt_paced")
+        paced = lat.get("zenoh_rtt_paced" if key == "zenoh" else "udp_rtt_paced")
         if paced and "ratio_paced" in lat:
             out.append((f"the same against a paced round trip ({paced['gap_us'] / 1e3:.1f} ms idle between messages, "
                         "as the product's)", f"{_x(lat['ratio_paced']['p50'])} / {_x(lat['ratio_paced']['p99'])}",
                         f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
-                        f"paced bare zenoh round trip {_us(paced['p50'])} / {_us(paced['p99'])} µs"))
+                        f"paced bare {'zenoh' if key == 'zenoh' else 'pymavlink UDP'} round trip "
+                        f"{_us(paced['p50'])} / {_us(paced['p99'])} µs"))
         parts = lat.get("breakdown")
         if parts:
             names = ("receive", "compute", "send", "outside_loop")

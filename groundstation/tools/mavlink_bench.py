@@ -194,7 +194,9 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = 
                 raise RuntimeError(f"mavlink latency bench: could not arm: {reason}")
             tune_process()
             freeze_gc()  # as ``groundstation run`` does
+            wall0 = time.monotonic()
             loop.run(loop.t_s + seconds)
+            wall_per_tick_us = (time.monotonic() - wall0) / max(1.0, seconds * cfg.rate_hz) * 1e6
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=10.0)
         lat = json.loads(out.strip().splitlines()[-1])
@@ -208,13 +210,16 @@ def _one_run(seconds: float, via_mavproxy: bool, vehicle: str, lockstep: bool = 
             router.stop()
     face, sim = lat["face"], lat["sim"]
     return {"p50": float(face["p50"]), "p99": float(face["p99"]), "n": int(face["n"]),
+            "gap_us": max(0.0, wall_per_tick_us - float(face["p50"])),
             "sim_p50": float(sim["p50"]), "sim_p99": float(sim["p99"]), "pinned": sim_cpu is not None}
 
 
 def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
                           mavproxy: bool | None = None, rounds: int = 2, rtt_n: int = 1000) -> dict[str, Any]:
     """``latency_us.mavlink_udp``: ``{"p50", "p99", "n", "sim_p50", "sim_p99", "pinned",
-    "udp_rtt", "ratio", "rounds", "realtime": {...}, "mavproxy": {...}}``, microseconds.
+    "udp_rtt", "ratio", "udp_rtt_paced", "ratio_paced", "gap_us", "rounds", "realtime": {...},
+    "mavproxy": {...}}``, microseconds. ``udp_rtt_paced``: the same round trip with the figure
+    cell's idle time between messages (``gap_us``), as ``latency_us.zenoh.zenoh_rtt_paced``.
 
     The headline figures use a lockstep simulator, like ``latency_us.zenoh`` (the
     simulator is idle while the command travels), interleaved with the bare
@@ -234,16 +239,19 @@ def bench_mavlink_latency(seconds: float = 10.0, vehicle: str = "leonard",
     from groundstation.tools.anchors import udp_rtt
     from groundstation.tools.bench_loop import median_cells, ratios
 
-    anchors, cells = [], []
+    anchors, cells, paced = [], [], []
     for _ in range(max(1, rounds)):
         anchors.append(udp_rtt(rtt_n))
         cells.append(_one_run(seconds / max(1, rounds), False, vehicle))
-    result: dict[str, Any] = median_cells(cells, ("p50", "p99", "sim_p50", "sim_p99"))
+        paced.append({**udp_rtt(rtt_n, gap_s=cells[-1]["gap_us"] * 1e-6), "gap_us": cells[-1]["gap_us"]})
+    result: dict[str, Any] = median_cells(cells, ("p50", "p99", "sim_p50", "sim_p99", "gap_us"))
     result["n"] = sum(int(c["n"]) for c in cells)
     result["pinned"] = cells[0]["pinned"]
     result["udp_rtt"] = median_cells(anchors)
     result["ratio"] = ratios(result, result["udp_rtt"])
-    result["rounds"] = [{"udp_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
+    result["udp_rtt_paced"] = median_cells(paced, ("p50", "p99", "gap_us"))
+    result["ratio_paced"] = ratios(result, result["udp_rtt_paced"])
+    result["rounds"] = [{"udp_rtt": a, "latency": c, "udp_rtt_paced": p} for a, c, p in zip(anchors, cells, paced)]
     result["realtime"] = _one_run(seconds, False, vehicle, lockstep=False)
     available, why = mavproxy_available()
     if mavproxy is None:

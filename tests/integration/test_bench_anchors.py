@@ -94,5 +94,7 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     assert {"p50", "p99", "gap_us"} <= set(zen["zenoh_rtt_paced"]) and {"p50", "p99"} <= set(zen["ratio_paced"])
     assert set(bench["ratios"]["zenoh_latency_parts_vs_rtt_p50"]) == {"receive", "compute", "send", "outside_loop"}
     assert {"p50", "p99"} <= set(bench["ratios"]["mavlink_latency_vs_udp_rtt"])
+    mav = bench["latency_us"]["mavlink_udp"]
+    assert {"p50", "p99", "gap_us"} <= set(mav["udp_rtt_paced"]) and {"p50", "p99"} <= set(mav["ratio_paced"])
     assert {"inproc_loop_vs_plant", "lockstep_loop_vs_minimal_client"} <= set(bench["ratios"]["rtf"])
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
