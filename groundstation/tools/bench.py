@@ -18,7 +18,17 @@ Shape (design.md §10), medians and tails in microseconds:
   the process asks for timer slack 1 ns and SCHED_FIFO (``tuning`` says what it got);
 - ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
   command computed from N, measured by the simulator, with the loop in
-  lockstep so the figure is the pipeline's latency, not the scheduling phase;
+  lockstep so the figure is the pipeline's latency, not the scheduling phase
+  (the loop ticks on the sample, on zenoh's receiving thread: ``runtime.running.OnSample``);
+  ``hops`` is the loop's side of it per tick (``receive``: zenoh's callback -> the
+  tick starts; ``compute``: -> the command's send; ``send``: encoding and put;
+  ``after_send``: the record and status, off the path) and ``breakdown`` the p50
+  split into those hops and ``outside_loop`` (the rest: the simulator and zenoh
+  both ways), each over the bare round trip's p50; ``zenoh_rtt_paced`` is the same
+  round trip with the product's idle time between messages (``gap_us``: the
+  figure cell's wall time per tick minus its latency, the simulator's physics),
+  so both ends' threads sleep and wake per message as the product's do
+  (``ratio_paced``, ``breakdown_paced``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
@@ -44,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -151,27 +162,48 @@ def bench_loop_axes(seconds: float, rate_hz: float = 100.0, rounds: int = 4) -> 
 
 
 class _TimedLoop(ControlLoop):
-    """The control loop, noting per tick where the latency goes on its side: the hand-off (the sample's
-    arrival in zenoh's callback thread -> the loop thread has it; the link stamps arrivals on the same
-    monotonic clock) and the tick itself (its estimate, law, allocation and the command's put)."""
+    """The control loop, noting per lockstep tick where the latency goes on its side, on the link's
+    monotonic clock: ``receive`` (the sample's arrival in zenoh's callback -> the tick starts: decoding,
+    checks and, without the on-sample tick, the hand-off to the loop thread), ``compute`` (the tick's
+    start -> the command's ``send``: operator requests, estimate, reference, law, allocation), ``send``
+    (encoding and ``put``) and ``after_send`` (the record and the status: off the latency path).
+    ``handoff_s`` and ``tick_s`` are the older split (receive; the whole tick)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.handoff_s: list[float] = []
-        self.tick_s: list[float] = []
+        self.hops: dict[str, list[float]] = {k: [] for k in ("receive", "compute", "send", "after_send")}
+        self.handoff_s, self.tick_s = self.hops["receive"], []
+        self._send_s = (math.nan, math.nan)
+        link_send = self.link.send
+
+        def timed_send(command: Any) -> None:
+            t0 = time.monotonic()
+            link_send(command)
+            self._send_s = (t0, time.monotonic())
+        self.link.send = timed_send  # type: ignore[method-assign]
+
+    def clear_hops(self) -> None:
+        for hop in self.hops.values():
+            hop.clear()
+        self.tick_s.clear()
 
     def tick(self, telemetry: Any, now_s: float, late_us: float = 0.0) -> Any:
         t0 = time.monotonic()
-        if telemetry is not None:
-            self.handoff_s.append(t0 - telemetry.received_s)
         record = super().tick(telemetry, now_s, late_us)
-        self.tick_s.append(time.monotonic() - t0)
+        t1 = time.monotonic()
+        if telemetry is not None:
+            sent0, sent1 = self._send_s
+            for hop, dt in (("receive", t0 - telemetry.received_s), ("compute", sent0 - t0),
+                            ("send", sent1 - sent0), ("after_send", t1 - sent1)):
+                self.hops[hop].append(dt)
+            self.tick_s.append(t1 - t0)
         return record
 
 
 def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
     """Sample-out -> command-in latency over zenoh, measured by the simulator (loop in lockstep), with the
-    loop's side of it: ``loop_handoff`` and ``loop_tick`` (p50/p99, us; ``_TimedLoop``)."""
+    loop's side of it per hop (``hops``: p50/p99 us of ``_TimedLoop``'s hops; ``loop_handoff`` and
+    ``loop_tick`` as before)."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
     with SimProcess(vehicle_id="lat", seed=1, lockstep=True) as sim, open_session(connect=[sim.endpoint]) as session:
@@ -181,8 +213,7 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
                              trajectory="hold:0.3", vehicle_id="lat")
             loop = _TimedLoop(link, params, make, cfg)
             loop.arm_when_ready(10.0)
-            loop.handoff_s.clear()
-            loop.tick_s.clear()
+            loop.clear_hops()
             wall0 = time.perf_counter()
             loop.run(loop.t_s + seconds)
             wall = time.perf_counter() - wall0
@@ -190,9 +221,31 @@ def bench_zenoh_latency(seconds: float = 10.0) -> dict[str, Any]:
         finally:
             link.close()
     lat = status.get("latency_us", {})
-    return {"p50": float(lat.get("p50", float("nan"))), "p99": float(lat.get("p99", float("nan"))),
+    ticks = max(1, len(loop.tick_s))
+    p50 = float(lat.get("p50", float("nan")))
+    return {"p50": p50, "p99": float(lat.get("p99", float("nan"))),
+            "gap_us": max(0.0, wall / ticks * 1e6 - p50) if math.isfinite(p50) else 0.0,
             "rtf": seconds / wall, "loop_handoff": _percentiles([x * 1e6 for x in loop.handoff_s]),
-            "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s])}
+            "loop_tick": _percentiles([x * 1e6 for x in loop.tick_s]),
+            "hops": {k: _percentiles([x * 1e6 for x in v]) for k, v in loop.hops.items()}}
+
+
+LATENCY_HOPS = ("receive", "compute", "send")
+"""The loop's hops on the sample -> command path (``after_send`` is off it)."""
+
+
+def latency_breakdown(lat: dict[str, Any], rtt: dict[str, Any]) -> dict[str, Any]:
+    """Where the p50 latency goes, each part in us and over the bare round trip's p50: the loop's hops
+    (medians over the cells of each hop's p50) and ``outside_loop``, the p50 latency minus them (the
+    simulator's encoding and its command callback, and zenoh both ways: what the round trip also has).
+    A difference of medians, not the median of per-sample differences: read it as a split, not a
+    distribution."""
+    a = float(rtt["p50"])
+    parts = {hop: float(lat["hops"][hop]["p50"]) for hop in LATENCY_HOPS}
+    parts["outside_loop"] = float(lat["p50"]) - sum(parts.values())
+    out: dict[str, Any] = {k: {"p50_us": v, "vs_rtt_p50": v / a if a > 0 else None} for k, v in parts.items()}
+    out["after_send"] = {"p50_us": float(lat["hops"]["after_send"]["p50"]), "on_path": False}
+    return out
 
 
 def bench_inproc_loop(seconds: float = 10.0) -> float:
@@ -228,16 +281,23 @@ def bench_steps_anchored(n: int, rounds: int) -> tuple[dict[str, Any], dict[str,
 def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, Any]:
     """``latency_us.zenoh`` interleaved with the bare zenoh round trip (A F A F ...): the medians of the
     cells' p50/p99 (``rtf`` the median lockstep rtf), ``zenoh_rtt`` the anchor's, ``ratio``."""
-    cells, anchors = [], []
+    cells, anchors, paced = [], [], []
     for _ in range(rounds):
         anchors.append(zenoh_rtt(rtt_n))
         cells.append(bench_zenoh_latency(seconds / rounds))
-    out = median_cells(cells, ("p50", "p99", "rtf"))
+        paced.append(zenoh_rtt(rtt_n, gap_s=cells[-1]["gap_us"] * 1e-6))
+        paced[-1]["gap_us"] = cells[-1]["gap_us"]
+    out = median_cells(cells, ("p50", "p99", "rtf", "gap_us"))
     for part in ("loop_handoff", "loop_tick"):
         out[part] = median_cells([c[part] for c in cells])
+    out["hops"] = {hop: median_cells([c["hops"][hop] for c in cells]) for hop in cells[0]["hops"]}
     out["zenoh_rtt"] = median_cells(anchors)
     out["ratio"] = ratios(out, out["zenoh_rtt"])
-    out["rounds"] = [{"zenoh_rtt": a, "latency": c} for a, c in zip(anchors, cells)]
+    out["zenoh_rtt_paced"] = median_cells(paced, ("p50", "p99", "gap_us"))
+    out["ratio_paced"] = ratios(out, out["zenoh_rtt_paced"])
+    out["breakdown"] = latency_breakdown(out, out["zenoh_rtt"])
+    out["breakdown_paced"] = latency_breakdown(out, out["zenoh_rtt_paced"])
+    out["rounds"] = [{"zenoh_rtt": a, "latency": c, "zenoh_rtt_paced": p} for a, c, p in zip(anchors, cells, paced)]
     return out
 
 
@@ -264,9 +324,16 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     r["loop_p99_4dof_vs_z"] = loop["axes"]["p99_ratio"]
     r["zenoh_latency_vs_rtt"] = lat["zenoh"]["ratio"]
     r["zenoh_latency_p50_vs_rtt"] = lat["zenoh"]["ratio"]["p50"]
+    if "ratio_paced" in lat["zenoh"]:
+        r["zenoh_latency_vs_paced_rtt"] = lat["zenoh"]["ratio_paced"]
+    if "breakdown" in lat["zenoh"]:
+        r["zenoh_latency_parts_vs_rtt_p50"] = {k: v["vs_rtt_p50"] for k, v in lat["zenoh"]["breakdown"].items()
+                                               if "vs_rtt_p50" in v}
     mav = lat.get("mavlink_udp", {})
     if "ratio" in mav:
         r["mavlink_latency_vs_udp_rtt"] = mav["ratio"]
+    if "ratio_paced" in mav:
+        r["mavlink_latency_vs_paced_udp_rtt"] = mav["ratio_paced"]
     r["rtf"] = {"inproc_loop_vs_plant": rtf["inproc_loop"] / rtf["inproc"],
                 "inproc_vs_python": rtf["inproc"] / rtf["inproc_python"] if rtf.get("inproc_python") else None,
                 "lockstep_loop_vs_minimal_client": rtf["lockstep_loop_zenoh"] / rtf["lockstep_zenoh"]}
