@@ -28,7 +28,11 @@ lagging rate made the closed loop oscillate at 1-3 Hz on the firmware.
 estimator of ``control.estimator`` (its behaviour unchanged when the vehicle
 reports no rate: the zenoh simulator) and, while fresh vehicle rates come
 (``Telemetry.vehicle_depth_rate_m_s``), the fused filter, whose estimate it
-then reports. ``mode = "depth_only"`` ignores vehicle rates.
+then reports. ``mode = "depth_only"`` ignores vehicle rates. ``mode = "model"``
+runs the model-based Kalman filter of ``control.heave_kalman`` instead (the
+heave force the loop applied at the previous tick drives its prediction; the
+depth readings and, while fresh, the vehicle's rates correct it); it needs the
+preset's heave model (``heave``) and works with or without vehicle rates.
 
 Units: m (depth, positive down), m/s, s.
 """
@@ -40,9 +44,12 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from groundstation.control.estimator import DepthRateEstimator, DiffState, DifferentiatorParams
+from groundstation.control.heave_kalman import HeaveKalman, HeaveKalmanParams
+from groundstation.core.model import HeaveParams
 from groundstation.core.types import Telemetry
 
-FusionMode = Literal["auto", "depth_only"]
+FusionMode = Literal["auto", "depth_only", "model"]
+FUSION_MODES = ("auto", "depth_only", "model")
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,19 +57,23 @@ class FusionParams:
     """Parameters of the fused estimate.
 
     Attributes:
-        mode: "auto" (fuse the vehicle's rate when it reports one) or "depth_only".
+        mode: "auto" (fuse the vehicle's rate when it reports one: the complementary
+            filter), "depth_only", or "model" (``heave_kalman``: the applied force,
+            the depth readings and the vehicle's rate).
         depth_time_constant_s: tau, how slowly the depth follows the readings, s.
         rate_timeout_s: a vehicle rate older (vehicle time) than this relative to
             the newest depth reading is not used; the depth-only estimate takes over.
+        kalman: the model-based filter's noise model (mode "model").
     """
 
     mode: FusionMode = "auto"
     depth_time_constant_s: float = 3.0
     rate_timeout_s: float = 0.5
+    kalman: HeaveKalmanParams = HeaveKalmanParams()
 
     def __post_init__(self) -> None:
-        if self.mode not in ("auto", "depth_only"):
-            raise ValueError(f"fusion mode must be auto|depth_only, got {self.mode!r}")
+        if self.mode not in FUSION_MODES:
+            raise ValueError(f"fusion mode must be {'|'.join(FUSION_MODES)}, got {self.mode!r}")
         for name in ("depth_time_constant_s", "rate_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -109,12 +120,20 @@ class DepthFusion:
     Args:
         params: the depth-only estimator's parameters (``differentiator``).
         fusion: the fused filter's parameters.
+        heave: the nominal heave model (needed by mode "model").
+
+    Raises:
+        ValueError: mode "model" without a heave model.
     """
 
-    def __init__(self, params: DifferentiatorParams | None = None, fusion: FusionParams | None = None) -> None:
+    def __init__(self, params: DifferentiatorParams | None = None, fusion: FusionParams | None = None,
+                 heave: HeaveParams | None = None) -> None:
         self.depth_only = DepthRateEstimator(params)
         self.params = self.depth_only.params
         self.fusion = fusion if fusion is not None else FusionParams()
+        if self.fusion.mode == "model" and heave is None:
+            raise ValueError("fusion mode 'model' needs the vehicle's heave model")
+        self.kalman = HeaveKalman(self.fusion.kalman, heave) if self.fusion.mode == "model" and heave else None
         self.fused: FusedState | None = None
         self._depth_stamp = math.nan
         self._rate_stamp = math.nan
@@ -129,9 +148,17 @@ class DepthFusion:
         """Re-initialise at ``depth_m`` with ``rate_m_s`` (the fused filter restarts on the next rate)."""
         self.depth_only.reset(depth_m, rate_m_s)
         self.fused, self.using_vehicle_rate = None, False
+        if self.kalman is not None:
+            self.kalman.reset()
 
-    def observe(self, t: Telemetry) -> None:
-        """Take the new readings of one sample, each once, in its own stamps."""
+    def observe(self, t: Telemetry, applied_heave_n: float = 0.0) -> None:
+        """Take the new readings of one sample, each once, in its own stamps.
+
+        Args:
+            t: the sample.
+            applied_heave_n: the earth heave force the loop applied since the previous
+                sample, N (+ down); only mode "model" uses it.
+        """
         new_depth = t.depth_stamp_s != self._depth_stamp
         if new_depth:
             if math.isnan(self._depth_stamp) or t.depth_stamp_s < self._depth_stamp:
@@ -141,8 +168,11 @@ class DepthFusion:
                 self.depth_only.update(t.depth_m, t.depth_stamp_s - self._depth_stamp)
             self._depth_stamp = t.depth_stamp_s
         rate, rate_stamp = t.vehicle_depth_rate_m_s, t.vehicle_depth_rate_stamp_s
-        fresh = (self.fusion.mode == "auto" and math.isfinite(rate) and math.isfinite(rate_stamp)
+        fresh = (self.fusion.mode != "depth_only" and math.isfinite(rate) and math.isfinite(rate_stamp)
                  and abs(self._depth_stamp - rate_stamp) < self.fusion.rate_timeout_s)
+        if self.kalman is not None:
+            self._observe_model(t, new_depth, fresh, applied_heave_n)
+            return
         if not fresh:
             self.fused, self.using_vehicle_rate = None, False
             return
@@ -155,12 +185,52 @@ class DepthFusion:
             self._rate_stamp = rate_stamp
         self.using_vehicle_rate = True
 
+    def _observe_model(self, t: Telemetry, new_depth: bool, fresh: bool, force_n: float) -> None:
+        """Mode "model": the Kalman filter of ``heave_kalman`` takes the sample's new readings."""
+        kf = self.kalman
+        assert kf is not None
+        rate, rate_stamp = t.vehicle_depth_rate_m_s, t.vehicle_depth_rate_stamp_s
+        if kf.state is None:
+            kf.start(t.depth_m, rate if fresh else 0.0, t.depth_stamp_s)
+            new_depth = False  # the start took this reading
+        if new_depth:
+            kf.depth(t.depth_m, t.depth_stamp_s, force_n)
+        if fresh and rate_stamp != self._rate_stamp:
+            kf.rate(rate, rate_stamp, force_n)
+            self._rate_stamp = rate_stamp
+        self.using_vehicle_rate = fresh
+
     @property
     def depth_m(self) -> float:
         """Current depth estimate, m (NaN before the first sample)."""
+        if self.kalman is not None and self.kalman.state is not None:
+            return self.kalman.state.depth_m
         return self.fused.depth_m if self.fused is not None else self.depth_only.depth_m
 
     @property
     def depth_rate_m_s(self) -> float:
         """Current depth-rate estimate, m/s (NaN before the first sample)."""
+        if self.kalman is not None and self.kalman.state is not None:
+            return self.kalman.state.depth_rate_m_s
         return self.fused.depth_rate_m_s if self.fused is not None else self.depth_only.depth_rate_m_s
+
+
+def fusion_params(values: dict[str, object]) -> FusionParams:
+    """FusionParams from flat KEY=VALUE settings: ``mode``, FusionParams' own numbers, and the
+    model filter's (``heave_kalman.HeaveKalmanParams`` fields, e.g. ``force_psd``).
+
+    Raises:
+        ValueError: an unknown key or a refused value (naming it).
+    """
+    own = {"mode", "depth_time_constant_s", "rate_timeout_s"}
+    kalman_keys = set(HeaveKalmanParams.__dataclass_fields__)
+    top: dict[str, object] = {}
+    kalman: dict[str, float] = {}
+    for key, value in values.items():
+        if key in own:
+            top[key] = value if key == "mode" else float(value)  # type: ignore[arg-type]
+        elif key in kalman_keys:
+            kalman[key] = float(value)  # type: ignore[arg-type]
+        else:
+            raise ValueError(f"fusion key {key!r}: expected one of {', '.join(sorted(own | kalman_keys))}")
+    return FusionParams(**top, kalman=HeaveKalmanParams(**kalman))  # type: ignore[arg-type]

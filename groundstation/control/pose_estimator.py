@@ -29,6 +29,7 @@ from groundstation.control.depth_fusion import DepthFusion, FusionParams
 from groundstation.control.estimator import DepthRateEstimator, DifferentiatorParams, predict
 from groundstation.control.interface import PoseMeasurement
 from groundstation.core import frames
+from groundstation.core.model import HeaveParams
 from groundstation.core.types import Telemetry
 
 POSITION_FILTER = DifferentiatorParams(jerk_psd_m2_s5=0.02, meas_noise_m=0.02, initial_rate_std_m_s=0.05,
@@ -56,14 +57,15 @@ class PoseEstimator:
         params: the depth-rate estimator's parameters.
         fusion: fusing the vehicle's own depth rate (``depth_fusion.FusionParams``).
         position: the position filter's settings.
+        heave: the nominal heave model (the depth fusion's mode "model" needs it).
     """
 
     __slots__ = ("depth", "position", "_roll_rad", "_pitch_rad", "_yaw_rad", "_rates",
                  "_north", "_east", "_fix_stamp_s", "_now_s")
 
     def __init__(self, params: DifferentiatorParams | None = None, fusion: FusionParams | None = None,
-                 position: PositionConfig | None = None) -> None:
-        self.depth = DepthFusion(params, fusion)
+                 position: PositionConfig | None = None, heave: HeaveParams | None = None) -> None:
+        self.depth = DepthFusion(params, fusion, heave)
         self.position = position or PositionConfig()
         self._north = DepthRateEstimator(self.position.filter)
         self._east = DepthRateEstimator(self.position.filter)
@@ -72,8 +74,9 @@ class PoseEstimator:
         self._yaw_rad = math.nan
         self._rates = (0.0, 0.0, 0.0)
 
-    def update(self, t: Telemetry) -> None:
-        """Take one accepted sample."""
+    def update(self, t: Telemetry, applied_heave_n: float = 0.0) -> None:
+        """Take one accepted sample; ``applied_heave_n``: the earth heave force applied since the
+        previous one, N (the model-based depth filter's input)."""
         self._roll_rad, self._pitch_rad = t.roll_rad, t.pitch_rad
         self._yaw_rad = t.yaw_rad if math.isnan(self._yaw_rad) else frames.unwrap(self._yaw_rad, t.yaw_rad)
         self._rates = frames.euler_rates(t.roll_rad, t.pitch_rad, t.roll_rate_rad_s, t.pitch_rate_rad_s,
@@ -82,7 +85,7 @@ class PoseEstimator:
             else t.depth_stamp_s
         if t.has_position() and math.isfinite(t.position_stamp_s) and t.position_stamp_s != self._fix_stamp_s:
             self._fuse_fix(t.north_m, t.east_m, t.position_stamp_s)
-        self.depth.observe(t)
+        self.depth.observe(t, applied_heave_n)
 
     def _fuse_fix(self, north_m: float, east_m: float, stamp_s: float) -> None:
         if math.isnan(self._fix_stamp_s) or stamp_s < self._fix_stamp_s:

@@ -154,7 +154,7 @@ class ControlLoop(Running):
         self.safety = SafetyMonitor(cfg.safety)
         self.allocator = allocation.make_allocator(params)
         self.heave_mass_kg = heave_params(params).mass_kg
-        self.estimator = PoseEstimator(cfg.estimator, cfg.fusion)
+        self.estimator = PoseEstimator(cfg.estimator, cfg.fusion, heave=heave_params(params))
         self.reference = ReferencePlayer(cfg.trajectory, parse_pose_trajectory(
             cfg.trajectory, math.radians(cfg.turn_rate_deg_s)))
         self.pilot = PilotHold(cfg.pilot.timeout_s)
@@ -200,7 +200,7 @@ class ControlLoop(Running):
         self._drain_operator(now_s)
         problem = self.telemetry_problem(telemetry, now_s)
         if problem is None and telemetry is not None:
-            self.estimator.update(telemetry)
+            self.estimator.update(telemetry, self.last.heave_force_alloc_n)  # the force of the previous tick
             problem = self.axes_problem(self.axes)
         self.note(self.safety.update(problem, now_s))
         estimate = self.estimator.measurement()

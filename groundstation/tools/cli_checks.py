@@ -191,5 +191,6 @@ def check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
         for opt in ("listen_port", "loop_port"):
             if not 1 <= getattr(args, opt) <= 65535:
                 sub.error(f"argument --{opt.replace('_', '-')}: expected a port 1..65535, got {getattr(args, opt)}")
-    if args.command in ("sitl-experiment", "calibrate") and not 0 <= args.instance <= 9:
+    if (args.command in ("sitl-experiment", "calibrate") and args.instance is not None
+            and not 0 <= args.instance <= 9):  # None: a free instance
         sub.error(f"argument --instance: expected 0..9, got {args.instance}")

@@ -39,7 +39,7 @@ import numpy as np
 
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.config.gains import controller_factory
-from groundstation.control.depth_fusion import FusionParams
+from groundstation.control.depth_fusion import fusion_params
 from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
@@ -75,7 +75,7 @@ class SitlExperimentConfig:
 def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConfig:
     return LoopConfig(rate_hz=cfg.rate_hz, controller=controller, controllers=("pd", "rpd", "pid"),
                       trajectory=f"hold:{cfg.target_depth_m}:{10 * (cfg.settle_s + cfg.window_s)}",
-                      vehicle_id="sitl", vehicle_name=name, fusion=FusionParams(**cfg.fusion),
+                      vehicle_id="sitl", vehicle_name=name, fusion=fusion_params(cfg.fusion),
                       # generous: the SITL pauses on a busy machine (1 s seen at load average 25)
                       safety=SafetyConfig(stale_after_s=2.0))
 
@@ -262,7 +262,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
-                   help="depth-fusion parameter (groundstation/control/depth_fusion.py FusionParams), e.g. mode=depth_only")
+                   help="depth estimate (groundstation/control/depth_fusion.py fusion_params): mode=auto|depth_only|model "
+                        "and the filters' numbers, e.g. force_psd=4 (repeatable)")
     p.add_argument("--out", default="out/sitl-experiment")
 
 
@@ -276,6 +277,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         extra = {k: float(v) for k, _, v in (s.partition("=") for s in args.sitl_param)}
         fusion = {k: (v if k == "mode" else float(v)) for k, _, v in (s.partition("=") for s in args.fusion)}
+        fusion_params(fusion)  # refuse a bad key before the firmware starts
         cfg = SitlExperimentConfig(vehicle=args.vehicle, controllers=tuple(args.controller or CONTROLLERS),
                                    target_depth_m=args.target_depth, buoyancy_n=args.buoyancy, step_n=args.step,
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,
