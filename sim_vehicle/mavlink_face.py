@@ -10,8 +10,10 @@ MAVLink link can be tested without hardware:
   MAV_CMD_SET_MESSAGE_INTERVAL sets any of SCALED_PRESSURE2 (the depth
   sensor, read at 10 Hz and repeated between reads), SCALED_PRESSURE,
   ATTITUDE, SCALED_IMU2, SERVO_OUTPUT_RAW, VFR_HUD and GLOBAL_POSITION_INT
-  (the EKF's vertical speed), sent from the simulator's samples at the
-  requested intervals of simulated time (never faster than the samples).
+  (the EKF's vertical speed) and EKF_STATUS_REPORT (3 Hz by default, with
+  the firmware's start-up flags: ``mavlink_face_streams.EkfTimeline``), sent
+  from the simulator's samples at the requested intervals of simulated time
+  (never faster than the samples).
 - PARAM_REQUEST_READ of ``BARO2_GND_PRESS`` (the depth sensor's surface
   calibration, Pa), ``BARO1_GND_PRESS``, ``MAV_GCS_SYSID`` (ArduSub 4.7's
   name; ``SYSID_MYGCS`` before 4.7 is not answered, as 4.7 does not),
@@ -54,6 +56,7 @@ from sim_vehicle.mavlink_face_streams import (
     ENCLOSURE_HPA,
     SIM_STREAMS,
     WALL_STREAMS,
+    EkfTimeline,
     FaceStreams,
     stream_message,
 )
@@ -88,6 +91,8 @@ class MavlinkFace:
         depth_reading_hz: depth-sensor read rate (ArduSub: 10 Hz); None: every simulator sample.
         surface_pressure_hpa, depth: pressure model of the depth sensor.
         start_disarmed: disable the simulator's ESCs at start, as ArduSub boots disarmed.
+        ekf: when EKF_STATUS_REPORT says the EKF started and converged (simulated time after
+            the first sample; default: the firmware's, measured).
         clock: monotonic wall clock (heartbeats, failsafes).
     """
 
@@ -100,7 +105,7 @@ class MavlinkFace:
                  depth_reading_hz: float | None = DEPTH_READING_HZ,
                  surface_pressure_hpa: float = codec.STANDARD_ATMOSPHERE_HPA,
                  depth: codec.DepthConfig = codec.DepthConfig(), start_disarmed: bool = True,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 ekf: EkfTimeline = EkfTimeline(), clock: Callable[[], float] = time.monotonic) -> None:
         if thrust_path not in ("wrench", "pwm"):
             raise ValueError(f"thrust_path {thrust_path!r} not in ('wrench', 'pwm')")
         self.sim, self.thrust_path, self.gcs_sysid, self.sysid = sim, thrust_path, gcs_sysid, sysid
@@ -116,7 +121,7 @@ class MavlinkFace:
         self._channels = tuple(passthrough_channels) if passthrough_channels else tuple(range(1, self._n + 1))
         self._pilot_timeout_s, self._surface_hpa, self._depth_cfg = pilot_timeout_s, surface_pressure_hpa, depth
         self._pilot_disarms, self._gcs_timeout_s = pilot_failsafe_disarms, gcs_timeout_s
-        self._clock = clock
+        self._clock, self._ekf = clock, ekf
         self._state = threading.Lock()
         self._closed = False
         self._counts: dict[str, int] = {}
@@ -207,7 +212,7 @@ class MavlinkFace:
         """
         mav = self._conn.mav
         self._conn.send_batch([stream_message(mav, SIM_STREAMS[m], t, truth, boot_ms, depth_m, self._servo,
-                                              self._surface_hpa, self._depth_cfg) for m in msg_ids])
+                                              self._surface_hpa, self._depth_cfg, self._ekf) for m in msg_ids])
         if A.MAVLINK_MSG_ID_SCALED_PRESSURE2 in msg_ids:
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()

@@ -12,6 +12,14 @@
   int16 cast) and ``relative_alt`` (mm), from the simulator's true vertical
   speed (a perfect EKF). LOCAL_POSITION_NED is not sent: ArduSub sends it
   only once the EKF has an origin, which a BlueROV2 without GPS lacks.
+- EKF_STATUS_REPORT (3 Hz by default, as ArduSub 4.7 SITL sends it) with the
+  firmware's start-up sequence in simulated time since the face's first
+  sample (``EkfTimeline``): flags 0x400 (``EKF_UNINITIALIZED``) while its EKF
+  starts, then 0 (nothing valid yet), then 0xA7 (attitude, horizontal and
+  vertical velocity, absolute vertical position, constant-position mode: what
+  the firmware reports once converged, without GPS), with the variances of
+  that state as measured. The ground station uses the vehicle's vertical
+  speed only once the flags say it is valid.
 
 ``FaceStreams`` is plain bookkeeping (time passed in); the face sends.
 """
@@ -20,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from drivers import mavlink_codec as codec
@@ -30,17 +39,47 @@ SIM_STREAMS: dict[int, str] = {
     A.MAVLINK_MSG_ID_SCALED_PRESSURE2: "depth", A.MAVLINK_MSG_ID_SCALED_PRESSURE: "baro",
     A.MAVLINK_MSG_ID_ATTITUDE: "attitude", A.MAVLINK_MSG_ID_SCALED_IMU2: "imu",
     A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "servo", A.MAVLINK_MSG_ID_VFR_HUD: "hud",
-    A.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global",
+    A.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global", A.MAVLINK_MSG_ID_EKF_STATUS_REPORT: "ekf",
 }
 """Messages sent from the simulator's samples (intervals in simulated time)."""
 WALL_STREAMS: dict[int, float] = {A.MAVLINK_MSG_ID_HEARTBEAT: 1.0, A.MAVLINK_MSG_ID_SYS_STATUS: 0.5}
 """Messages sent on the wall clock, with their default intervals, s."""
 DEFAULT_INTERVALS_S: dict[int, float] = {
     A.MAVLINK_MSG_ID_ATTITUDE: 0.1, A.MAVLINK_MSG_ID_SCALED_PRESSURE2: 0.5, A.MAVLINK_MSG_ID_VFR_HUD: 0.1,
+    A.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0 / 3.0,
 }
 """Simulated-time streams on by default, s (ArduSub's SRn defaults as measured on its SITL)."""
 ENCLOSURE_HPA = 1000.0
 DEPTH_READING_HZ = 10.0
+EKF_UNINITIALIZED = 0x400
+EKF_CONVERGED = (A.EKF_ATTITUDE | A.EKF_VELOCITY_HORIZ | A.EKF_VELOCITY_VERT | A.EKF_POS_VERT_ABS
+                 | A.EKF_CONST_POS_MODE)
+"""0xA7: the flags ArduSub 4.7 SITL reports once its EKF has converged (no GPS)."""
+EKF_VARIANCES = (0.0, 1e-4, 0.02, 0.02, 0.0)
+"""velocity, pos_horiz, pos_vert, compass, terrain variances of a converged EKF (orders measured on the SITL:
+velocity 0, horizontal 1e-4..5e-4, vertical 0.002..0.04, compass 0.002..0.1)."""
+
+
+@dataclass(frozen=True, slots=True)
+class EkfTimeline:
+    """When the face's EKF_STATUS_REPORT flags change, s of simulated time after the first sample.
+
+    Measured on ArduSub 4.7 SITL (EKF_STATUS_REPORT at 3 Hz, time from its first heartbeat):
+    0x400 until ~4.5 s, 0 at ~5 s, 0xA7 from ~6 s on.
+
+    Attributes:
+        started_s: the filter leaves "uninitialised" (flags 0x400 -> 0).
+        valid_s: the filter has converged (flags -> 0xA7); 0 with ``started_s`` 0: valid at once.
+    """
+
+    started_s: float = 4.5
+    valid_s: float = 6.0
+
+    def flags(self, since_boot_s: float) -> int:
+        """The flags at ``since_boot_s`` after boot."""
+        if since_boot_s < self.started_s:
+            return EKF_UNINITIALIZED
+        return EKF_CONVERGED if since_boot_s >= self.valid_s else 0
 
 
 def earth_down_speed(truth: Any) -> float:
@@ -118,8 +157,11 @@ class FaceStreams:
 
 
 def stream_message(mav: Any, kind: str, t: Telemetry, truth: Any, boot_ms: int, depth_m: float,
-                   servo: tuple[int, ...], surface_hpa: float, cfg: codec.DepthConfig) -> Any:
+                   servo: tuple[int, ...], surface_hpa: float, cfg: codec.DepthConfig,
+                   ekf: EkfTimeline = EkfTimeline()) -> Any:
     """The pymavlink message of one streamed ``kind`` for a simulator sample."""
+    if kind == "ekf":
+        return mav.ekf_status_report_encode(ekf.flags(boot_ms / 1000.0), *EKF_VARIANCES)
     if kind == "depth":
         press = codec.pressure_from_depth(depth_m, surface_hpa, cfg)
         return mav.scaled_pressure2_encode(boot_ms, press, press - surface_hpa, 1500)

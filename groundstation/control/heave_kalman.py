@@ -68,12 +68,12 @@ class HeaveKalmanParams:
         max_step_s: longest single prediction step, s (longer gaps are split).
     """
 
-    accel_psd: float = 0.001
-    force_psd: float = 0.3
+    accel_psd: float = 0.003
+    force_psd: float = 0.33
     depth_noise_m: float = 0.0115
-    track_error_sd_m: float = 0.002
+    track_error_sd_m: float = 0.0002
     track_error_time_s: float = 1.0
-    track_drift_psd: float = 1e-8
+    track_drift_psd: float = 2e-6
     track_noise_m: float = 0.0002
     initial_rate_sd_m_s: float = 0.1
     initial_force_sd_n: float = 10.0
