@@ -3,7 +3,9 @@
 The same script (plain pymavlink, as a ground station) runs against both and
 reports what it saw: the heartbeat, the default streams, parameters by their
 4.7 names, the interval request and the rate it gets (and how often the depth
-reading really changes), arming, the servo outputs for a set of MANUAL_CONTROL
+reading really changes), EKF_STATUS_REPORT (its default and requested
+rates, the flags' start-up sequence, which gates the ground station's use of
+the vehicle's vertical speed, and the flags once converged), arming, the servo outputs for a set of MANUAL_CONTROL
 inputs (input scaling and mixing), a mode change, and the pilot-input
 failsafe's timing and action. The reports must agree; rates within a band.
 """
@@ -95,10 +97,13 @@ def run_script(port: int) -> dict[str, Any]:
         passive = s.pump(2.0)
         r["default_attitude_hz"] = _rate(passive, "ATTITUDE", 2.0)
         r["default_depth_hz"] = _rate(passive, "SCALED_PRESSURE2", 2.0)
+        r["default_ekf_hz"] = _rate(passive, "EKF_STATUS_REPORT", 2.0)
         r["params"] = {n: s.param(n) for n in ("MAV_GCS_SYSID", "SYSID_MYGCS", "JS_GAIN_DEFAULT")}
         r["interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SCALED_PRESSURE2, 20_000)
         s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 100_000)
+        r["ekf_interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 100_000)
         fast = s.pump(3.0)
+        r["ekf_hz"] = _rate(fast, "EKF_STATUS_REPORT", 3.0)
         depth = [m.press_abs for m in fast if m.get_type() == "SCALED_PRESSURE2"]
         r["depth_hz"] = len(depth) / 3.0
         r["readings_hz"] = sum(1 for a, b in zip(depth, depth[1:]) if a != b) / 3.0
@@ -130,6 +135,11 @@ def run_script(port: int) -> dict[str, Any]:
                 disarmed_at = round(t - quiet_from, 1)
         r["pilot_failsafe"] = texts
         r["disarmed_after_s"] = disarmed_at
+        ekf = [m for _, m in s.heard if m.get_type() == "EKF_STATUS_REPORT"]
+        r["ekf_flags_seen"] = [f for i, f in enumerate(m.flags for m in ekf) if i == 0 or f != ekf[i - 1].flags]
+        last = ekf[-1] if ekf else None
+        r["ekf_converged"] = (last.flags, last.velocity_variance == 0.0, 0.0 < last.pos_vert_variance < 0.1) \
+            if last is not None else None
     finally:
         s.conn.close()
     return r
@@ -152,8 +162,8 @@ def reports() -> dict[str, dict[str, Any]]:
 
 def test_the_face_reports_what_the_firmware_reports(reports: dict[str, dict[str, Any]]) -> None:
     fw, face = reports["firmware"], reports["face"]
-    for key in ("heartbeat", "params", "interval_ack", "arm_ack", "servo", "mode_ack", "mode_seen",
-                "armed_before_quiet"):
+    for key in ("heartbeat", "params", "interval_ack", "ekf_interval_ack", "arm_ack", "servo", "mode_ack",
+                "mode_seen", "armed_before_quiet", "ekf_converged"):
         assert face[key] == fw[key], key
     assert fw["heartbeat"] == (A.MAV_TYPE_SUBMARINE, A.MAV_AUTOPILOT_ARDUPILOTMEGA, 19, False)
     assert fw["params"]["MAV_GCS_SYSID"] == 200.0 and fw["params"]["SYSID_MYGCS"] is None
@@ -162,9 +172,20 @@ def test_the_face_reports_what_the_firmware_reports(reports: dict[str, dict[str,
 def test_rates_and_failsafe_timing_agree(reports: dict[str, dict[str, Any]]) -> None:
     fw, face = reports["firmware"], reports["face"]
     for key, low, high in (("default_attitude_hz", 5, 15), ("default_depth_hz", 1, 4), ("depth_hz", 35, 60),
-                           ("readings_hz", 0, 12)):
+                           ("readings_hz", 0, 12), ("default_ekf_hz", 1.5, 4.5), ("ekf_hz", 7, 12)):
         assert low <= fw[key] <= high and low <= face[key] <= high, (key, fw[key], face[key])
     assert fw["readings_hz"] >= 6  # the firmware's noisy readings change at about 10 Hz
     for rep in (fw, face):
         assert rep["pilot_failsafe"] is not None and 2.0 <= rep["pilot_failsafe"][0] <= 6.0
         assert rep["disarmed_after_s"] is not None and 2.0 <= rep["disarmed_after_s"] <= 7.0
+
+
+def test_ekf_status_flags_start_up_as_the_firmwares(reports: dict[str, dict[str, Any]]) -> None:
+    """Uninitialised (0x400), then nothing valid (0), then converged (0xA7) and never back, on both;
+    the script may join after the first of them."""
+    fw, face = reports["firmware"], reports["face"]
+    assert fw["ekf_converged"] == (0xA7, True, True)
+    for rep in (fw, face):
+        seen = rep["ekf_flags_seen"]
+        assert seen and seen[-1] == 0xA7, seen
+        assert seen == [f for f in (0x400, 0, 0xA7) if f in seen], seen  # in that order, each once
