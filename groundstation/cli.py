@@ -53,6 +53,10 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grace", type=float, default=0.5, metavar="S",
                    help="a telemetry loss shorter than S s resumes by itself, holding the pose found; "
                         "longer latches FAILSAFE until re-arm (0: every loss latches; default 0.5)")
+    p.add_argument("--fusion", action="append", default=None, metavar="KEY=VALUE",
+                   help="depth estimate (groundstation/control/depth_fusion.py): mode=auto (the vehicle's rate "
+                        "fused when it reports one; default) | depth_only | model (heave-model Kalman filter fed "
+                        "the applied force), and the filters' numbers, e.g. force_psd=0.3 (repeatable)")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")

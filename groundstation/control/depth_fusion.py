@@ -234,3 +234,25 @@ def fusion_params(values: dict[str, object]) -> FusionParams:
         else:
             raise ValueError(f"fusion key {key!r}: expected one of {', '.join(sorted(own | kalman_keys))}")
     return FusionParams(**top, kalman=HeaveKalmanParams(**kalman))  # type: ignore[arg-type]
+
+
+def fusion_from_items(items: list[str]) -> FusionParams:
+    """FusionParams from command-line items ``["mode=model", "force_psd=0.5"]`` (``fusion_params``).
+
+    Raises:
+        ValueError: not KEY=VALUE, an unknown key, a value that is not a number, or a refused one.
+    """
+    values: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"{item!r}: expected KEY=VALUE")
+        key, value = key.strip(), value.strip()
+        if key != "mode":
+            try:
+                values[key] = float(value)
+            except ValueError:
+                raise ValueError(f"fusion {key}: must be a number, got {value!r}") from None
+        else:
+            values[key] = value
+    return fusion_params(values)

@@ -23,6 +23,7 @@ from drivers.sim_admin import sim_admin
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
 from groundstation.config.gains import controller_factory, parse_gain_overrides
+from groundstation.control.depth_fusion import fusion_from_items
 from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.operator import ZenohOperatorPort
@@ -113,6 +114,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
                      vehicle_name=params.name, axes=",".join(axes), turn_rate_deg_s=args.turn_rate,
+                     fusion=fusion_from_items(args.fusion or []),
                      safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1),
                                          grace_s=args.grace))
     with ExitStack() as stack:

@@ -132,6 +132,10 @@ def _study_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
 
         for item in args.sweep:
             _try(parser, "--sweep", lambda i=item: parse_sweep(i))
+    if getattr(args, "fusion", None):
+        from groundstation.control.depth_fusion import fusion_from_items
+
+        _try(parser, "--fusion", lambda: fusion_from_items(args.fusion))
     if getattr(args, "estimator", None):
         from groundstation.tools.experiment import parse_estimator
 

@@ -277,7 +277,6 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         extra = {k: float(v) for k, _, v in (s.partition("=") for s in args.sitl_param)}
         fusion = {k: (v if k == "mode" else float(v)) for k, _, v in (s.partition("=") for s in args.fusion)}
-        fusion_params(fusion)  # refuse a bad key before the firmware starts
         cfg = SitlExperimentConfig(vehicle=args.vehicle, controllers=tuple(args.controller or CONTROLLERS),
                                    target_depth_m=args.target_depth, buoyancy_n=args.buoyancy, step_n=args.step,
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,

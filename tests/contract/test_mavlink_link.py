@@ -9,6 +9,7 @@ import os
 import socket
 import time
 from collections.abc import Iterator
+import math
 from contextlib import contextmanager
 from typing import Any
 
@@ -118,6 +119,27 @@ def test_link_is_a_vehicle_link_and_telemetry_flows_after_the_heartbeat() -> Non
         assert st.detail["telemetry_requests"] >= 1 and st.detail["mode"] == 19  # MANUAL
         assert st.detail["surface_source:vehicle BARO2_GND_PRESS"] == 1.0
         wait_for(lambda: len(link.servo_pwm()) == 16, what="SERVO_OUTPUT_RAW")
+
+
+def test_the_faces_ekf_speed_is_used_only_once_its_ekf_status_says_valid() -> None:
+    """The face sends EKF_STATUS_REPORT with the firmware's start-up flags (0x400, 0, then 0xA7; here at
+    2 s and 4 s of the face's time): the link withholds the vertical speed until they say valid."""
+    from sim_vehicle.mavlink_face_streams import EkfTimeline
+
+    seen: list[tuple[float, float]] = []  # (vehicle time of the depth reading s, vehicle speed m/s)
+
+    def valid_speed() -> bool:
+        t = link.latest()
+        if t is not None and (not seen or t.depth_stamp_s != seen[-1][0]):
+            seen.append((t.depth_stamp_s, t.vehicle_depth_rate_m_s))
+        return bool(seen) and math.isfinite(seen[-1][1])
+
+    with vehicle() as sim, face_and_link(sim, face_kw={"ekf": EkfTimeline(started_s=2.0, valid_s=4.0)}) as (_, link):
+        first_sample(link)
+        wait_for(valid_speed, 20.0, interval_s=0.005, what="the vehicle speed once the face's EKF says valid")
+    withheld = [stamp for stamp, rate in seen if math.isnan(rate)]
+    used = [stamp for stamp, rate in seen if math.isfinite(rate)]
+    assert withheld and max(withheld) < 4.5 and min(used) >= 3.9, seen  # 0.1 s: the report's own 3 Hz
 
 
 def test_before_the_link_asks_only_ardusubs_default_streams_flow() -> None:

@@ -15,6 +15,7 @@ import pytest
 
 from drivers.ardusub_mixing import mix
 from drivers.mavlink_conn import mavutil
+from groundstation.control.depth_fusion import FusionParams
 from groundstation.core.types import ThrusterCommand
 from groundstation.tools.sitl_rig import COLUMNS, Sampler, SitlRig
 from tests.firmware.conftest import make_loop, require_sitl, wait_until
@@ -124,25 +125,37 @@ def test_each_controller_reaches_and_holds_the_depth(rig: SitlRig, controller: s
     assert force_sd < 6.0  # no limit cycle (24 N sd before the fused depth rate)
 
 
-def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig) -> None:
+@pytest.mark.parametrize("fusion", ["auto", "model"])
+def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) -> None:
+    """With the complementary filter (default) and with the heave-model Kalman filter fed the applied
+    force (``--fusion mode=model``): back at the depth, no limit cycle."""
     assert rig.admin is not None
-    loop = make_loop(rig, "rpd", depth_m=1.0)
+    loop = make_loop(rig, "rpd", depth_m=1.0, fusion=FusionParams(mode=fusion))  # type: ignore[arg-type]
+    if fusion == "model":
+        assert loop.estimator.depth.kalman is not None
     ok, reason = loop.arm_when_ready(15.0)
     assert ok, reason
     loop.run(loop.t_s + 8.0)
-    depths = []
+    depths: list[float] = []
+    forces: list[float] = []
+    estimates: list[float] = []
     try:
         rig.admin.set_param("SIM_BUOYANCY", 16.0)
         end = loop.t_s + 10.0
         while loop.t_s < end:
             loop.run(loop.t_s + 0.1)
             depths.append(rig.truth_depth())
+            forces.append(loop.last_force_n)
+            estimates.append(loop.estimator.measurement().eta[2])
     finally:
         rig.admin.set_param("SIM_BUOYANCY", 1.0)
     assert loop.safety.state.value == "ARMED", loop.safety.reason
     dev = np.array(depths) - np.mean(depths[-20:])
-    print(f"rpd through +15 N: largest deviation {1e3 * np.max(np.abs(dev)):.1f} mm")
+    force = np.array(forces[-50:])
+    print(f"rpd ({fusion}) through +15 N: largest deviation {1e3 * np.max(np.abs(dev)):.1f} mm, "
+          f"force sd over the last 5 s {np.std(force):.2f} N")
     assert np.max(np.abs(dev)) < 0.08
+    assert abs(np.mean(estimates[-20:]) - 1.0) < 0.02 and np.std(force) < 3.0  # back, and no limit cycle
 
 
 def test_z_yaw_holds_depth_and_turns_the_heading_in_manual(rig: SitlRig) -> None:

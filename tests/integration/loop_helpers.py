@@ -17,6 +17,7 @@ from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.tick import TickRecord
+from groundstation.control.depth_fusion import FusionParams
 from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
 
@@ -26,7 +27,7 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
                  controller: str = "rpd", lockstep: bool = False, rate_hz: float = 100.0,
                  trajectory: str = "paper", operator: Any = None,
                  stale_after_s: float | None = None, grace_s: float = 0.5,
-                 session: Any = None) -> Iterator[ControlLoop]:
+                 session: Any = None, fusion: FusionParams | None = None) -> Iterator[ControlLoop]:
     """A ControlLoop on its own zenoh session connected to ``endpoint`` (everything closed after).
 
     ``stale_after_s`` defaults to the product's max(3 periods, 0.1 s). ``session``: an open
@@ -40,7 +41,8 @@ def loop_against(endpoint: str, vehicle_id: str, log_path: Path | None = None, *
     rec = Recorder(log_path, params.n_thrusters) if log_path is not None else None
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=lockstep, controller=controller, controllers=names,
                      trajectory=trajectory, vehicle_id=vehicle_id,
-                     safety=SafetyConfig(stale_after_s=stale_after_s or max(3.0 / rate_hz, 0.1), grace_s=grace_s))
+                     safety=SafetyConfig(stale_after_s=stale_after_s or max(3.0 / rate_hz, 0.1), grace_s=grace_s),
+                     fusion=fusion or FusionParams())
     try:
         yield ControlLoop(link, params, make, cfg, recorder=rec, operator=operator)
     finally:

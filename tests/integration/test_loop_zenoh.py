@@ -14,6 +14,7 @@ import pytest
 
 from drivers import wire
 from drivers.zenoh_session import open_session
+from groundstation.control.depth_fusion import FusionParams
 from groundstation.core.types import Telemetry
 from groundstation.tools.report import armed_columns, metrics_of
 from groundstation.runtime.recorder import read_log
@@ -47,6 +48,25 @@ def test_lockstep_loop_tracks_the_paper_profile(controller: str, tmp_path: Path)
     assert rmse < 0.01 and max_err < 0.03, (rmse, max_err)
     cols = read_log(log)
     assert abs(float(cols["depth_meas_m"][-1]) - 0.2) < 0.02
+
+
+def test_the_model_depth_filter_flies_the_paper_profile_over_zenoh(tmp_path: Path) -> None:
+    """Depth fusion mode "model" (opt-in): the heave-model Kalman filter fed the applied force, on the
+    simulator's 50 Hz depth alone (no vehicle rate over zenoh): the same tracking bound as the default."""
+    with SimProcess(vehicle_id="lsm", lockstep=True, seed=3) as sim:
+        log = tmp_path / "rpd-model.csv"
+        with loop_against(sim.endpoint, "lsm", log, controller="rpd", lockstep=True,
+                          fusion=FusionParams(mode="model")) as loop:
+            with open_session(connect=[sim.endpoint]) as admin:
+                sim_admin(admin, "lsm", "lockstep", enabled=True, period_s=0.01)
+            ok, reason = loop.arm_when_ready(10.0)
+            assert ok, reason
+            assert loop.estimator.depth.kalman is not None
+            summary = loop.run(45.0)
+            assert loop.estimator.depth.kalman.state is not None
+    assert summary.final_state == "ARMED" and summary.missed == 0
+    rmse, max_err = _armed_metrics(log)
+    assert rmse < 0.01 and max_err < 0.03, (rmse, max_err)
 
 
 @pytest.mark.slow

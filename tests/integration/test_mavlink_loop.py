@@ -34,6 +34,7 @@ import pytest
 
 from groundstation.config.load import load_vehicle
 from drivers.mavlink_link import MavlinkLink
+from groundstation.control.depth_fusion import FusionParams
 from groundstation.control.registry import make_controller
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.tools.metrics import compute_metrics
@@ -97,12 +98,14 @@ def _gains() -> Any:
     return PilotGains(gain=1.0)  # JS_GAIN_DEFAULT = 1: MANUAL_CONTROL reaches the full axis
 
 
-def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "paper") -> dict[str, float]:
+def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "paper",
+        fusion: FusionParams | None = None) -> dict[str, float]:
     """One lockstep run of ``trajectory``; RMSE of true and measured depth over the ARMED ticks."""
     with lockstep_rig(path, case) as (sim, link, truth):
         cfg = LoopConfig(rate_hz=RATE_HZ, lockstep=True, controller=controller, controllers=("pd", "rpd"),
                          trajectory=trajectory, vehicle_id="mav", vehicle_name=PARAMS.name,
-                         safety=SafetyConfig(stale_after_s=1.0))  # lockstep: fresh by construction
+                         safety=SafetyConfig(stale_after_s=1.0),  # lockstep: fresh by construction
+                         fusion=fusion or FusionParams())
         with Recorder(log, PARAMS.n_thrusters) as rec:
             loop = ControlLoop(link, PARAMS, factory, cfg, recorder=rec, truth_depth=truth)
             ok, reason = loop.arm_when_ready(10.0)
@@ -133,6 +136,9 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str, st
             out[path, controller, "nominal"] = fly(path, controller, "nominal", d / f"{path}-{controller}.csv")
     for controller in ("pd", "rpd"):
         out["wrench", controller, "disturbed"] = fly("wrench", controller, "disturbed", d / f"dist-{controller}.csv")
+    model = FusionParams(mode="model")
+    out["wrench", "rpd", "disturbed-model"] = fly("wrench", "rpd", "disturbed", d / "dist-rpd-model.csv",
+                                                  fusion=model)
     for key, value in out.items():
         print(key, {k: round(v, 5) for k, v in value.items()})
     return out
@@ -150,6 +156,16 @@ def test_paper_profile_over_mavlink(results: dict[tuple[str, str, str], dict[str
 def test_rpd_beats_pd_when_disturbed_over_mavlink(results: dict[tuple[str, str, str], dict[str, float]]) -> None:
     pd_, rpd = results["wrench", "pd", "disturbed"], results["wrench", "rpd", "disturbed"]
     assert rpd["rmse_true_m"] < 0.5 * pd_["rmse_true_m"]
+
+
+def test_the_model_depth_filter_over_mavlink_uses_the_faces_ekf_speed_and_tracks(
+        results: dict[tuple[str, str, str], dict[str, float]]) -> None:
+    """Depth fusion mode "model" over the face (10 Hz depth, the EKF speed once EKF_STATUS_REPORT says
+    valid), through the disturbed case: within the default estimator's bound of the PD comparison."""
+    rpd, model, pd_ = (results["wrench", c, k] for c, k in (("rpd", "disturbed"), ("rpd", "disturbed-model"),
+                                                           ("pd", "disturbed")))
+    assert model["ticks"] > 0.95 * 70.0 * RATE_HZ
+    assert model["rmse_true_m"] < 0.5 * pd_["rmse_true_m"] and model["rmse_true_m"] < 2.0 * rpd["rmse_true_m"]
 
 
 # ---- a real-time simulator process: killed, then restarted -------------------------------------
