@@ -190,6 +190,7 @@ class DepthFusion:
         kf = self.kalman
         assert kf is not None
         rate, rate_stamp = t.vehicle_depth_rate_m_s, t.vehicle_depth_rate_stamp_s
+        kf.with_rate = fresh
         if kf.state is None:
             kf.start(t.depth_m, rate if fresh else 0.0, t.depth_stamp_s)
             new_depth = False  # the start took this reading

@@ -39,7 +39,7 @@ clocks (``HeaveKalman`` holds the newest state for the loop). Units SI.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -55,7 +55,13 @@ class HeaveKalmanParams:
 
     Attributes:
         accel_psd: white acceleration noise on w_dot, (m/s^2)^2/s.
-        force_psd: random-walk rate of the unknown heave force d, N^2/s.
+        force_psd: random-walk rate of the unknown heave force d while the vehicle reports
+            its rate, N^2/s. Large: the vehicle's IMU-fed rate sees a disturbance at once,
+            the model only once d has moved, and a d slower than the rate made RPD's step
+            response worse on the firmware (17 mm against 11 mm largest error after a
+            +15 N buoyancy step at 0.33 N^2/s).
+        force_psd_without_rate: the same without the vehicle's rate (depth readings only:
+            the model is then the only source of the rate), N^2/s.
         depth_noise_m: sd of one depth reading, m (the SITL's uniform +-2 cm: 11.5 mm).
         track_error_sd_m: sd of e, the error of the vehicle's integrated rate (a
             first-order Gauss-Markov process), m (measured on ArduSub SITL's EKF: ~2 mm).
@@ -68,8 +74,9 @@ class HeaveKalmanParams:
         max_step_s: longest single prediction step, s (longer gaps are split).
     """
 
-    accel_psd: float = 0.003
-    force_psd: float = 0.33
+    accel_psd: float = 0.01
+    force_psd: float = 1000.0
+    force_psd_without_rate: float = 4.0
     depth_noise_m: float = 0.0115
     track_error_sd_m: float = 0.0002
     track_error_time_s: float = 1.0
@@ -80,7 +87,7 @@ class HeaveKalmanParams:
     max_step_s: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("accel_psd", "force_psd", "depth_noise_m", "track_error_sd_m", "track_error_time_s",
+        for name in ("accel_psd", "force_psd", "force_psd_without_rate", "depth_noise_m", "track_error_sd_m", "track_error_time_s",
                      "track_drift_psd", "track_noise_m", "initial_rate_sd_m_s", "initial_force_sd_n",
                      "max_step_s"):
             value = getattr(self, name)
@@ -188,6 +195,10 @@ class HeaveKalman:
 
     def __init__(self, params: HeaveKalmanParams, heave: HeaveParams) -> None:
         self.params, self.heave = params, heave
+        self._without_rate = replace(params, force_psd=params.force_psd_without_rate)
+        self.with_rate = False
+        """The vehicle's rate is coming (set by the caller): d moves at ``force_psd``, else at
+        ``force_psd_without_rate``."""
         self.state: KalmanState | None = None
         self._track: tuple[float, float, float] | None = None  # (integrated rate m, last rate m/s, its stamp s)
 
@@ -204,7 +215,7 @@ class HeaveKalman:
         """A depth reading taken at ``stamp_s``; ``force_n``: the heave force applied since the state's time."""
         assert self.state is not None
         if stamp_s > self.state.t_s:
-            self.state = predict(self.params, self.heave, self.state, force_n, stamp_s)
+            self.state = predict(self._process(), self.heave, self.state, force_n, stamp_s)
         self.state = update_depth(self.params, self.state, depth_m, stamp_s)
 
     def rate(self, rate_m_s: float, stamp_s: float, force_n: float) -> None:
@@ -219,10 +230,13 @@ class HeaveKalman:
                 return
             self._track = (total + 0.5 * (stamp_s - last_stamp) * (last_rate + rate_m_s), rate_m_s, stamp_s)
         if stamp_s > self.state.t_s:
-            self.state = predict(self.params, self.heave, self.state, force_n, stamp_s)
+            self.state = predict(self._process(), self.heave, self.state, force_n, stamp_s)
         self.state = update_track(self.params, self.state, self._track[0])
 
     def advance(self, t_s: float, force_n: float) -> None:
         """Bring the estimate to ``t_s`` without a reading (no rate report: the model alone)."""
         assert self.state is not None
-        self.state = predict(self.params, self.heave, self.state, force_n, t_s)
+        self.state = predict(self._process(), self.heave, self.state, force_n, t_s)
+
+    def _process(self) -> HeaveKalmanParams:
+        return self.params if self.with_rate else self._without_rate
