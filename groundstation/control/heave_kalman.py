@@ -61,7 +61,10 @@ class HeaveKalmanParams:
             response worse on the firmware (17 mm against 11 mm largest error after a
             +15 N buoyancy step at 0.33 N^2/s).
         force_psd_without_rate: the same without the vehicle's rate (depth readings only:
-            the model is then the only source of the rate), N^2/s.
+            the model is then the only source of the rate), N^2/s. Over the simulator's
+            MAVLink face (10 Hz depth, no speed for the EKF's first 6 s), the paper's
+            disturbed profile: 21 mm RMSE in those 6 s at 4 N^2/s, 15 mm at 100 (the
+            depth-only differentiator of ``estimator``: 11 mm).
         depth_noise_m: sd of one depth reading, m (the SITL's uniform +-2 cm: 11.5 mm).
         track_error_sd_m: sd of e, the error of the vehicle's integrated rate (a
             first-order Gauss-Markov process), m (measured on ArduSub SITL's EKF: ~2 mm).
@@ -76,7 +79,7 @@ class HeaveKalmanParams:
 
     accel_psd: float = 0.01
     force_psd: float = 1000.0
-    force_psd_without_rate: float = 4.0
+    force_psd_without_rate: float = 100.0
     depth_noise_m: float = 0.0115
     track_error_sd_m: float = 0.0002
     track_error_time_s: float = 1.0
