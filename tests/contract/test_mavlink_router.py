@@ -14,7 +14,7 @@ import pytest
 from groundstation.tools.mavlink_bench import MavproxyRouter, mavproxy_available
 from drivers.mavlink_link import MavlinkLink
 from sim_vehicle.mavlink_face import MavlinkFace
-from tests.conftest import free_port
+from tests.conftest import free_port, wait_for
 from tests.contract.test_mavlink_link import DOWN, KEY, drive, first_sample, true_depth_m, vehicle
 
 pytestmark = pytest.mark.mavproxy
@@ -42,7 +42,9 @@ def test_control_through_a_mavproxy_router(router_ports: tuple[int, int], key: b
         drive(link, DOWN, lambda: true_depth_m(sim) > start + 0.1, what="a dive through MAVProxy")
         assert link._target is not None and link._target[0] == 1
         if key is not None:
-            assert face.stats().get("bad_signature", 0) >= 1  # MAVProxy's own unsigned traffic, refused
+            # MAVProxy's own unsigned traffic (its 1 Hz heartbeat), refused: it may come after the dive
+            wait_for(lambda: face.stats().get("bad_signature", 0) >= 1, 15.0,
+                     what="MAVProxy's unsigned traffic refused by the signing vehicle")
             assert face.stats()["signing_good"] > 10
         assert link.request_arm(False, 5.0) == (True, "accepted") and not sim.armed
 
