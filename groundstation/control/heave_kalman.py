@@ -1,36 +1,44 @@
-"""Model-based depth estimate: a Kalman filter on (z, w, d) driven by the heave force applied.
+"""Model-based depth estimate: a Kalman filter driven by the heave force the loop applied.
 
 Why: on ArduSub the depth sensor is read at 10 Hz with ~1 cm noise and the
-firmware's EKF reports a vertical speed with correlated errors of a few mm/s;
-the complementary filter of ``depth_fusion`` integrates that speed as it is,
-so its depth drifts with the speed's error between the (heavily averaged)
-readings. The loop also knows the force it applied: through the heave model
-(design.md §6, ``core.model.heave_acceleration``, the one heave equation
-the controllers and the simulator use) that force predicts the motion, and
-the filter weighs the three sources by their noise.
+firmware's EKF reports a vertical speed whose error (~3 mm/s) is correlated
+over ~0.4 s; the complementary filter of ``depth_fusion`` integrates that
+speed as it is. The loop also knows the force it applied: through the heave
+model (design.md §2 eq. 3 reduced to heave as in §6:
+``core.model.heave_acceleration``, the one heave equation the controllers and
+the simulator use) that force predicts the motion, and the filter weighs the
+sources by their noise. Measured on the firmware (docs/hardware-mavlink.md):
+it estimates as well as the complementary filter and no better, so it is
+opt-in (``depth_fusion`` mode "model").
 
 State (vehicle time, NED, z positive down):
 
-    x = [z, w, d]       depth (m), depth rate w = z_dot (m/s), unknown heave force d (N)
+    x = [z, w, d, e, c]   depth (m), depth rate w = z_dot (m/s), unknown heave force d (N),
+                          the error e (m) and the offset c (m) of the vehicle's integrated rate
 
-Process (design.md eq. 31 with the thruster force u the loop applied, eq. 3 reduced to heave):
+Process (u the earth heave force the loop applied at the previous tick):
 
     z_dot = w
     w_dot = heave_acceleration(hp, w, u, d) + n_a     = (u + d - d(w) w - g_z) / m_z + n_a
     d_dot = n_d
+    e_dot = -e / tau_e + n_e      (first-order Gauss-Markov, sd ``track_error_sd_m``)
+    c_dot = n_c
 
 with white noises of spectral densities ``accel_psd`` ((m/s^2)^2/s: the model's
-error, unmodelled thrust dynamics) and ``force_psd`` (N^2/s: how fast the
-disturbance may change). The mean is propagated with the model (midpoint
-rule, steps of at most ``max_step_s``); the covariance with the model's
-Jacobian (an extended Kalman filter; the drag is the only nonlinearity).
+error), ``force_psd`` (N^2/s: how fast the disturbance may change; while no
+vehicle rate comes, ``force_psd_without_rate``) and ``track_drift_psd``
+(m^2/s). The mean is propagated with the model (midpoint rule, steps of at
+most ``max_step_s``); the covariance with the model's Jacobian (an extended
+Kalman filter; the drag is the only nonlinearity).
 
 Measurements:
 
 * a depth reading z_m taken at t_m <= t (the state's time):
   z_m = z(t) - w (t - t_m) + v_z,  var(v_z) = ``depth_noise_m``^2;
-* the vehicle's rate w_m at its stamp (the state is first brought to it):
-  w_m = w + v_w,  var(v_w) = ``rate_noise_m_s``^2.
+* the vehicle's rate, integrated between its reports (trapezoid) since the
+  filter started, I = z + e + c + v_I,  var(v_I) = ``track_noise_m``^2 (the
+  integral, not the rate itself: its error is correlated, and bounded over
+  seconds, which a white rate noise would misstate).
 
 Everything is plain math on immutable states, with explicit times and no
 clocks (``HeaveKalman`` holds the newest state for the loop). Units SI.
