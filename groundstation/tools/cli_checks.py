@@ -132,10 +132,6 @@ def _study_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
 
         for item in args.sweep:
             _try(parser, "--sweep", lambda i=item: parse_sweep(i))
-    if getattr(args, "fusion", None):
-        from groundstation.control.depth_fusion import fusion_from_items
-
-        _try(parser, "--fusion", lambda: fusion_from_items(args.fusion))
     if getattr(args, "estimator", None):
         from groundstation.tools.experiment import parse_estimator
 
@@ -183,6 +179,10 @@ def check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     _numbers(sub, args)
     _files(sub, args)
     _names(sub, args)
+    if getattr(args, "fusion", None):  # run, identify, sitl-experiment
+        from groundstation.control.depth_fusion import fusion_from_items
+
+        _try(sub, "--fusion", lambda: fusion_from_items(args.fusion))
     if args.command in ("run", "identify"):
         _run_specs(sub, args)
     elif args.command in ("experiment", "study", "tradeoff", "tune"):
