@@ -130,7 +130,9 @@ def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) 
     """With the complementary filter (default) and with the heave-model Kalman filter fed the applied
     force (``--fusion mode=model``): back at the depth, no limit cycle."""
     assert rig.admin is not None
-    loop = make_loop(rig, "rpd", depth_m=1.0, fusion=FusionParams(mode=fusion))  # type: ignore[arg-type]
+    # grace 3 s: on a loaded machine the SITL's heartbeat has gone missing for ~3 s (the link then
+    # reports it lost); that is not this test's subject (the failsafe tests are), so it resumes
+    loop = make_loop(rig, "rpd", depth_m=1.0, fusion=FusionParams(mode=fusion), grace_s=3.0)  # type: ignore[arg-type]
     if fusion == "model":
         assert loop.estimator.depth.kalman is not None
     ok, reason = loop.arm_when_ready(15.0)
