@@ -70,6 +70,8 @@ class SitlExperimentConfig:
     gains: str | None = None
     fusion: dict[str, Any] = field(default_factory=dict)
     wrench_mapping: str = "auto"
+    scheduling: str = "normal"
+    """How the run was scheduled (recorded, not acted on here): ``normal``, or what ``--realtime`` got."""
 
 
 def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConfig:
@@ -264,6 +266,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
                    help="depth estimate (groundstation/control/depth_fusion.py fusion_params): mode=auto|depth_only|model "
                         "and the filters' numbers, e.g. force_psd=4 (repeatable)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run this process's threads and the firmware it starts on SCHED_FIFO (where permitted): "
+                        "on a busy shared machine the firmware and the loop are then not starved, as on a vehicle "
+                        "with its own processor (the outcome is recorded in results.json)")
     p.add_argument("--out", default="out/sitl-experiment")
 
 
@@ -274,6 +280,12 @@ def run_from_args(args: argparse.Namespace) -> int:
     if find_run_sitl() is None:
         print("groundstation sitl-experiment: ArduSub SITL not found (../shared/ardusub/run-sitl)", file=sys.stderr)
         return 2
+    scheduling = "normal"
+    if args.realtime:  # before any thread or the firmware starts: all of them inherit it
+        from drivers.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
+
+        scheduling = inherited_fifo(LOOP_THREADS_PRIORITY)
+        print(f"groundstation sitl-experiment: --realtime: {scheduling}", file=sys.stderr)
     try:
         extra = {k: float(v) for k, _, v in (s.partition("=") for s in args.sitl_param)}
         fusion = {k: (v if k == "mode" else float(v)) for k, _, v in (s.partition("=") for s in args.fusion)}
@@ -281,7 +293,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                                    target_depth_m=args.target_depth, buoyancy_n=args.buoyancy, step_n=args.step,
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,
                                    instance=args.instance, gains=args.gains, fusion=fusion,
-                                   wrench_mapping=args.wrench_mapping,
+                                   wrench_mapping=args.wrench_mapping, scheduling=scheduling,
                                    sitl_params={"JS_GAIN_DEFAULT": 1.0, **extra})
         results = run_sitl_experiment(cfg, Path(args.out))
     except (ConfigError, ValueError, RuntimeError, TimeoutError, FileNotFoundError) as err:
