@@ -110,3 +110,31 @@ def inproc_loop(vehicle: str = "leonard", scenario: str = "nominal", controller:
 def truth_rmse_m(rows: list[TickRecord]) -> float:
     """RMSE of the simulator's true depth against the reference over ``rows``, m."""
     return math.sqrt(sum((r.truth_depth_m - r.reference.depth_m) ** 2 for r in rows) / len(rows))
+
+
+def sigkill_run_when(vehicle_id: str, seed: int, extra_args: list[str], ready: Any, what: str,
+                     interval_s: float = 0.2) -> Any:
+    """A ``groundstation run --arm`` process against a real simulator, SIGKILLed once ``ready()`` returns a
+    true value (polled every ``interval_s``, up to 180 s); returns that value. Asserts the kill ended it."""
+    import signal
+    import subprocess
+    import sys
+
+    from drivers.ports import free_endpoint
+    from groundstation.launch.sim_process import SimProcess
+    from tests.conftest import wait_for
+
+    with SimProcess(vehicle_id=vehicle_id, seed=seed) as sim:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "groundstation.cli", "run", "--id", vehicle_id, "--connect", sim.endpoint,
+             "--listen", free_endpoint(), "--arm", *extra_args],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            seen = wait_for(ready, 180.0, interval_s=interval_s, what=what)
+            proc.send_signal(signal.SIGKILL)
+            proc.communicate(timeout=15)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    return seen

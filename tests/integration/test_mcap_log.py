@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 from types import SimpleNamespace
@@ -13,13 +10,10 @@ from types import SimpleNamespace
 import jsonschema
 from mcap.reader import make_reader
 
-from drivers.ports import free_endpoint
-from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.mcap_channels import ALL_SCHEMAS, TOPIC_SCHEMA
 from groundstation.runtime.run_log import RunLog, log_paths, open_sinks
 from groundstation.tools.logs import mcap_log, read_run
-from tests.conftest import wait_for
-from tests.integration.loop_helpers import inproc_loop
+from tests.integration.loop_helpers import inproc_loop, sigkill_run_when
 
 
 class QueuedRequests:
@@ -96,20 +90,8 @@ def test_a_sigkilled_run_leaves_an_mcap_readable_up_to_its_last_chunk(tmp_path: 
         except ValueError:  # header written, no tick yet
             return 0
 
-    with SimProcess(vehicle_id="kl", seed=3) as sim:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "groundstation.cli", "run", "--id", "kl", "--connect", sim.endpoint,
-             "--listen", free_endpoint(), "--arm", "--log", str(log)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        try:
-            seen = wait_for(lambda: (n := readable_ticks()) > 150 and n, 180.0, interval_s=0.2,
-                            what="150 ticks in the MCAP")
-            proc.send_signal(signal.SIGKILL)
-            proc.communicate(timeout=15)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-    assert proc.returncode == -signal.SIGKILL
+    seen = sigkill_run_when("kl", 3, ["--log", str(log)], lambda: (n := readable_ticks()) > 150 and n,
+                            "150 ticks in the MCAP")
     contents = mcap_log.McapContents()
     list(mcap_log.messages(mcap, contents))
     assert not contents.complete  # no footer: the process had no chance to finish the file

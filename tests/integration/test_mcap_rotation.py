@@ -4,23 +4,17 @@ back as one log holding every tick exactly once, and a SIGKILL mid-segment read 
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 
-from drivers.ports import free_endpoint
 from groundstation.cli import main
-from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.mcap_recorder import McapRecorder, segment_path
 from groundstation.runtime.run_log import RunLog, open_sinks
 from groundstation.tools.logs import mcap_log, read_run
-from tests.conftest import wait_for
-from tests.integration.loop_helpers import inproc_loop
+from tests.integration.loop_helpers import inproc_loop, sigkill_run_when
 
 
 def _indexed_ticks(path: Path) -> int:
@@ -110,20 +104,9 @@ def test_a_sigkill_mid_segment_leaves_a_rotated_log_readable_to_its_last_flush(t
         except ValueError:  # header written, no tick yet
             return 0, 0
 
-    with SimProcess(vehicle_id="rk", seed=5) as sim:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "groundstation.cli", "run", "--id", "rk", "--connect", sim.endpoint,
-             "--listen", free_endpoint(), "--arm", "--log", str(log), "--log-segment", "1"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        try:
-            seen = wait_for(lambda: (r := readable())[0] >= 3 and r[1] % 100 > 20 and r, 180.0, interval_s=0.05,
-                            what="a third MCAP segment, part written")
-            proc.send_signal(signal.SIGKILL)
-            proc.communicate(timeout=15)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-    assert proc.returncode == -signal.SIGKILL
+    seen = sigkill_run_when("rk", 5, ["--log", str(log), "--log-segment", "1"],
+                            lambda: (r := readable())[0] >= 3 and r[1] % 100 > 20 and r,
+                            "a third MCAP segment, part written", interval_s=0.05)
     contents = mcap_log.McapContents()
     list(mcap_log.messages(mcap, contents))
     assert not contents.complete and len(contents.segments) >= 3  # the last segment has no footer
