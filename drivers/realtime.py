@@ -72,3 +72,22 @@ def thread_policies(pid: int | None = None) -> dict[str, tuple[int, int]]:
         except OSError:
             continue
     return out
+
+
+def thread_policy() -> tuple[int, int] | None:
+    """The calling thread's scheduling policy and priority, or None where unavailable."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
+def set_thread_policy(policy: tuple[int, int] | None) -> None:
+    """Give the calling thread ``policy`` from :func:`thread_policy` (best effort: None, refused or
+    unavailable leaves it as it is)."""
+    if policy is None:
+        return
+    try:
+        os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
+    except (AttributeError, OSError):
+        pass

@@ -14,6 +14,7 @@ import threading
 from dataclasses import dataclass
 from typing import Any
 
+from drivers.realtime import set_thread_policy, thread_policy
 from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.timing import Ticker
 
@@ -164,7 +165,7 @@ class OnSample:
         self.loop, self.n_ticks = loop, n_ticks
         self.cond = threading.Condition()
         self.error: BaseException | None = None
-        self.policy = _thread_policy()
+        self.policy = thread_policy()
         self._tuned: set[int] = set()
         self.closed = False
         self.last_tick_s = 0.0
@@ -177,7 +178,8 @@ class OnSample:
         ident = threading.get_ident()
         if ident not in self._tuned:
             self._tuned.add(ident)
-            _set_thread_policy(self.policy)
+            if self.policy is not None and self.policy[0] != getattr(os, "SCHED_OTHER", 0):
+                set_thread_policy(self.policy)  # raise the receiving thread to the loop's; never lower it
         with self.cond:
             if self.closed or self.done() or telemetry.seq == self.loop._lockstep_seq:
                 return
@@ -213,24 +215,6 @@ class OnSample:
                 self.closed = True
         if self.error is not None:
             raise self.error
-
-
-def _thread_policy() -> tuple[int, int] | None:
-    """This thread's scheduling policy and priority, or None where unavailable."""
-    try:
-        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
-    except (AttributeError, OSError):
-        return None
-
-
-def _set_thread_policy(policy: tuple[int, int] | None) -> None:
-    """Give the calling thread ``policy`` (best effort: refused or unavailable leaves it as it is)."""
-    if policy is None or policy[0] == getattr(os, "SCHED_OTHER", 0):
-        return
-    try:
-        os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
-    except (AttributeError, OSError):
-        pass
 
 
 def log_path(sink: Any) -> str | None:

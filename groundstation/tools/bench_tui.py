@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.ports import free_endpoint
+from drivers.realtime import set_thread_policy, thread_policy
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
 from groundstation.config.gains import controller_factory
@@ -197,7 +198,7 @@ def bench_tui(cell_s: float = 10.0, rounds: int = 2, rate_hz: float = 100.0,
     make, names = controller_factory(params, "leonard", None)
     endpoint = free_endpoint()
     cells: dict[str, list[dict[str, Any]]] = {c: [] for c in CONFIGS}
-    policy = _policy()
+    policy = thread_policy()
     _set_loop_priority(False)  # the simulator and zenoh's threads start on the normal scheduler, as embedded
     with tempfile.TemporaryDirectory(prefix="bench-tui-") as tmp, \
             SimProcess(vehicle_id=VEHICLE_ID, seed=1) as sim, \
@@ -221,7 +222,7 @@ def bench_tui(cell_s: float = 10.0, rounds: int = 2, rate_hz: float = 100.0,
             memory = _memory(bench, sim.proc.pid, memory_s)
             loop.finish()
         finally:
-            _restore_policy(policy)
+            set_thread_policy(policy)
             recorder.close()
             operator.close()
             link.close()
@@ -234,21 +235,6 @@ def bench_tui(cell_s: float = 10.0, rounds: int = 2, rate_hz: float = 100.0,
     out["rounds"] = [{c: strip_samples(cells[c][i]) for c in CONFIGS} for i in range(max(1, rounds))]
     out["memory"] = memory
     return out
-
-
-def _policy() -> tuple[int, int] | None:
-    try:
-        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
-    except (AttributeError, OSError):
-        return None
-
-
-def _restore_policy(policy: tuple[int, int] | None) -> None:
-    if policy is not None:
-        try:
-            os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
-        except OSError:
-            pass
 
 
 def _div(a: float, b: float) -> float | None:
