@@ -149,6 +149,13 @@ class VehicleMessages:
         if problem is not None:
             self._reject(problem)
 
+    def _on_imu(self, msg: Any) -> None:
+        reboots = self._assembler.reboots
+        problem = self._assembler.on_imu(int(msg.time_usec), (msg.xacc, msg.yacc, msg.zacc), self._clock())
+        self._after_boot_check(reboots)
+        if problem is not None:
+            self._reject(problem)
+
     def _on_vfr_hud(self, msg: Any) -> None:
         problem = self._assembler.on_vfr_hud(float(msg.climb), self._clock())
         if problem is not None:
@@ -207,7 +214,7 @@ class VehicleMessages:
         "ATTITUDE": _on_attitude, "COMMAND_ACK": _on_ack, "SERVO_OUTPUT_RAW": _on_servo,
         "STATUSTEXT": _on_statustext, "PARAM_VALUE": _on_param,
         "LOCAL_POSITION_NED": _on_local_position, "GLOBAL_POSITION_INT": _on_global_position,
-        "VFR_HUD": _on_vfr_hud, "EKF_STATUS_REPORT": _on_ekf_status,
+        "VFR_HUD": _on_vfr_hud, "EKF_STATUS_REPORT": _on_ekf_status, "HIGHRES_IMU": _on_imu,
     }
 
     # ---- periodic work (receive thread) ---------------------------------------------------------

@@ -1,8 +1,8 @@
 """What the link asks an ArduSub vehicle for, and what it measures of what comes (pure).
 
 - ``stream_requests``: the MAV_CMD_SET_MESSAGE_INTERVAL requests of the link
-  (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED, VFR_HUD and
-  GLOBAL_POSITION_INT at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW and
+  (depth message, ATTITUDE, the EKF's LOCAL_POSITION_NED, VFR_HUD,
+  GLOBAL_POSITION_INT and the IMU's HIGHRES_IMU at the control rate; SCALED_IMU2, SERVO_OUTPUT_RAW and
   EKF_STATUS_REPORT at 10 Hz; SYS_STATUS at 1 Hz); a lockstep simulator
   sends one depth message per control period.
 - ``RateMeter``: the rate each requested message actually arrives at,
@@ -53,7 +53,7 @@ def stream_requests(depth_message: str, rate_hz: float) -> tuple[StreamRequest, 
     slow = max(fast, 100_000)
     return (StreamRequest(depth_message, fast), StreamRequest("ATTITUDE", fast),
             StreamRequest("LOCAL_POSITION_NED", fast), StreamRequest("VFR_HUD", fast),
-            StreamRequest("GLOBAL_POSITION_INT", fast),
+            StreamRequest("GLOBAL_POSITION_INT", fast), StreamRequest("HIGHRES_IMU", fast),
             StreamRequest("SCALED_IMU2", slow), StreamRequest("SERVO_OUTPUT_RAW", slow),
             StreamRequest("EKF_STATUS_REPORT", slow),
             StreamRequest("SYS_STATUS", 1_000_000))

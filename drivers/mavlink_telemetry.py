@@ -31,6 +31,11 @@ depth message, carrying the newest attitude. It
   starts at ~3.7 s and its vertical speed is 0.1-0.4 m/s off for another
   ~5 s, the flag clear, until it converges (flag set at ~9 s). A vehicle that
   sends no EKF_STATUS_REPORT is trusted;
+- integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD),
+  rotated to the earth frame with the newest ATTITUDE and gravity removed,
+  into ``imu_velocity_down_m_s`` (trapezoid in the IMU's own ``time_usec``;
+  an interval longer than ``IMU_GAP_S`` is not integrated), so the loop sees
+  what the IMU measured however many messages fell between two ticks;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
   calls when the vehicle comes back after a heartbeat gap), and keeps the
@@ -59,6 +64,11 @@ MAX_VEHICLE_RATE_M_S = 20.0
 EKF_VELOCITY_VERT = 0x04
 EKF_UNINITIALIZED = 0x400
 """EKF_STATUS_REPORT flags (MAVLink ESTIMATOR_STATUS_FLAGS): vertical velocity valid; filter not started."""
+IMU_GAP_S = 0.25
+"""Two IMU samples further apart than this are not integrated across (the filter sees the gap too)."""
+MAX_SPECIFIC_FORCE_M_S2 = 160.0
+"""An IMU sample with a larger specific force (about 16 g, an accelerometer's range) is rejected."""
+GRAVITY_M_S2 = 9.80665
 HUD_CHECK_S = 0.2
 HUD_TOLERANCE_M_S = 0.02
 """VFR_HUD's climb is used only within this of GLOBAL_POSITION_INT's vz (cm/s, truncated) of the last
@@ -112,6 +122,7 @@ class TelemetryAssembler:
         self._boot_rx: tuple[float, float] | None = None  # (vehicle time s, local rx s) of the newest stamp
         self.nav_source = ""
         self.ekf_vz_valid: bool | None = None  # None: the vehicle sent no EKF_STATUS_REPORT yet
+        self._imu = (math.nan, math.nan, math.nan)  # (integrated down velocity, stamp s, last a_down)
 
     def on_depth(self, time_boot_ms: int, press_abs_hpa: float, now_s: float,
                  flags: VehicleFlags = VehicleFlags()) -> Telemetry | str:
@@ -155,7 +166,33 @@ class TelemetryAssembler:
                          yaw_rate_rad_s=r, attitude_stamp_s=self._attitude_stamp_s, received_s=now_s,
                          vehicle_armed=flags.armed, thrust_timeout=flags.thrust_timeout,
                          north_m=north, east_m=east, position_stamp_s=pos_stamp,
-                         vehicle_depth_rate_m_s=vz, vehicle_depth_rate_stamp_s=vz_stamp)
+                         vehicle_depth_rate_m_s=vz, vehicle_depth_rate_stamp_s=vz_stamp,
+                         imu_velocity_down_m_s=self._imu[0], imu_stamp_s=self._imu[1])
+
+    def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
+        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
+
+        a_down = R(roll, pitch) f . e_down + g (third row of the ZYX rotation; yaw does not enter).
+        Returns a reject reason or None.
+        """
+        fx, fy, fz = (float(v) for v in accel_body_m_s2)
+        if not all(math.isfinite(v) and abs(v) <= MAX_SPECIFIC_FORCE_M_S2 for v in (fx, fy, fz)):
+            return "imu out of range"
+        self.note_boot_time(int(time_usec) // 1000, now_s)
+        stamp_s = time_usec / 1e6 + self._offset_s
+        roll, pitch = self._attitude[0], self._attitude[1]
+        cp = math.cos(pitch)
+        a_down = -math.sin(pitch) * fx + math.sin(roll) * cp * fy + math.cos(roll) * cp * fz + GRAVITY_M_S2
+        v, t_prev, a_prev = self._imu
+        if math.isnan(t_prev):
+            self._imu = (0.0, stamp_s, a_down)
+        elif stamp_s <= t_prev:
+            return "imu stale"
+        elif stamp_s - t_prev > IMU_GAP_S:
+            self._imu = (v, stamp_s, a_down)
+        else:
+            self._imu = (v + 0.5 * (stamp_s - t_prev) * (a_prev + a_down), stamp_s, a_down)
+        return None
 
     def on_local_position(self, time_boot_ms: int, north_m: float, east_m: float, down_m: float,
                           vz_m_s: float, now_s: float) -> str | None:

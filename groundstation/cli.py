@@ -59,7 +59,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fusion", action="append", default=None, metavar="KEY=VALUE",
                    help="depth estimate (groundstation/control/depth_fusion.py): mode=auto (the vehicle's rate "
                         "fused when it reports one; default) | depth_only | model (heave-model Kalman filter fed "
-                        "the applied force), and the filters' numbers, e.g. force_psd=0.3 (repeatable)")
+                        "the applied force) | imu (Kalman filter on the vehicle's HIGHRES_IMU acceleration; auto "
+                        "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable)")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")

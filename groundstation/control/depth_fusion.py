@@ -33,6 +33,10 @@ runs the model-based Kalman filter of ``control.heave_kalman`` instead (the
 heave force the loop applied at the previous tick drives its prediction; the
 depth readings and, while fresh, the vehicle's rates correct it); it needs the
 preset's heave model (``heave``) and works with or without vehicle rates.
+``mode = "imu"`` runs the IMU-aided Kalman filter of ``control.imu_depth_kalman``
+while fresh IMU samples come (``Telemetry.imu_velocity_down_m_s``), with the
+vehicle's rate as a further, loosely weighted measurement, and the mode
+"auto" estimate otherwise (the zenoh simulator and our MAVLink face send no IMU).
 
 Units: m (depth, positive down), m/s, s.
 """
@@ -44,12 +48,14 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from groundstation.control.estimator import DepthRateEstimator, DiffState, DifferentiatorParams
+from groundstation.control import imu_depth_kalman as imu_kf
 from groundstation.control.heave_kalman import HeaveKalman, HeaveKalmanParams
+from groundstation.control.imu_depth_kalman import ImuKalmanParams, ImuKalmanState
 from groundstation.core.model import HeaveParams
 from groundstation.core.types import Telemetry
 
-FusionMode = Literal["auto", "depth_only", "model"]
-FUSION_MODES = ("auto", "depth_only", "model")
+FusionMode = Literal["auto", "depth_only", "model", "imu"]
+FUSION_MODES = ("auto", "depth_only", "model", "imu")
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,17 +65,20 @@ class FusionParams:
     Attributes:
         mode: "auto" (fuse the vehicle's rate when it reports one: the complementary
             filter), "depth_only", or "model" (``heave_kalman``: the applied force,
-            the depth readings and the vehicle's rate).
+            the depth readings and the vehicle's rate), or "imu" (``imu_depth_kalman``:
+            the IMU, the depth readings and the vehicle's rate; "auto" without an IMU).
         depth_time_constant_s: tau, how slowly the depth follows the readings, s.
         rate_timeout_s: a vehicle rate older (vehicle time) than this relative to
             the newest depth reading is not used; the depth-only estimate takes over.
         kalman: the model-based filter's noise model (mode "model").
+        imu: the IMU-aided filter's noise model (mode "imu").
     """
 
     mode: FusionMode = "auto"
     depth_time_constant_s: float = 3.0
     rate_timeout_s: float = 0.5
     kalman: HeaveKalmanParams = HeaveKalmanParams()
+    imu: ImuKalmanParams = ImuKalmanParams()
 
     def __post_init__(self) -> None:
         if self.mode not in FUSION_MODES:
@@ -138,6 +147,9 @@ class DepthFusion:
         self._depth_stamp = math.nan
         self._rate_stamp = math.nan
         self.using_vehicle_rate = False
+        self.imu_state: ImuKalmanState | None = None
+        self._imu_v = (math.nan, math.nan)  # (integrated velocity, stamp) of the last IMU sample taken
+        self.using_imu = False
 
     @property
     def state(self) -> DiffState | None:
@@ -148,6 +160,7 @@ class DepthFusion:
         """Re-initialise at ``depth_m`` with ``rate_m_s`` (the fused filter restarts on the next rate)."""
         self.depth_only.reset(depth_m, rate_m_s)
         self.fused, self.using_vehicle_rate = None, False
+        self.imu_state, self._imu_v, self.using_imu = None, (math.nan, math.nan), False
         if self.kalman is not None:
             self.kalman.reset()
 
@@ -173,6 +186,8 @@ class DepthFusion:
         if self.kalman is not None:
             self._observe_model(t, new_depth, fresh, applied_heave_n)
             return
+        if self.fusion.mode == "imu" and self._observe_imu(t, new_depth, fresh):
+            return
         if not fresh:
             self.fused, self.using_vehicle_rate = None, False
             return
@@ -184,6 +199,33 @@ class DepthFusion:
             self.fused = fuse_rate(self.fused, rate, rate_stamp)
             self._rate_stamp = rate_stamp
         self.using_vehicle_rate = True
+
+    def _observe_imu(self, t: Telemetry, new_depth: bool, fresh: bool) -> bool:
+        """Mode "imu": the IMU-aided filter takes the sample; False (not used) without fresh IMU samples."""
+        p = self.fusion.imu
+        v, stamp = t.imu_velocity_down_m_s, t.imu_stamp_s
+        if not (math.isfinite(v) and math.isfinite(stamp)
+                and abs(stamp - self._depth_stamp) < self.fusion.rate_timeout_s):
+            self.imu_state, self._imu_v, self.using_imu = None, (math.nan, math.nan), False
+            return False
+        s = self.imu_state
+        if s is None:
+            rate = t.vehicle_depth_rate_m_s if fresh else self.depth_only.depth_rate_m_s
+            s = imu_kf.start(p, self.depth_only.depth_m, rate if math.isfinite(rate) else 0.0, stamp)
+            new_depth = False  # the start took this reading
+        elif stamp != self._imu_v[1]:
+            v0, t0 = self._imu_v
+            gap = stamp - t0 > p.imu_gap_s or not math.isfinite(v0)
+            s = imu_kf.predict(p, s, 0.0 if gap else v - v0, stamp,
+                               imu_kf.NO_IMU_ACCEL_PSD if gap else p.accel_psd)
+        self._imu_v = (v, stamp)
+        if new_depth:
+            s = imu_kf.depth(p, s, t.depth_m, t.depth_stamp_s)
+        if fresh and t.vehicle_depth_rate_stamp_s != self._rate_stamp:
+            s = imu_kf.rate(p, s, t.vehicle_depth_rate_m_s)
+            self._rate_stamp = t.vehicle_depth_rate_stamp_s
+        self.imu_state, self.using_imu, self.using_vehicle_rate = s, True, fresh
+        return True
 
     def _observe_model(self, t: Telemetry, new_depth: bool, fresh: bool, force_n: float) -> None:
         """Mode "model": the Kalman filter of ``heave_kalman`` takes the sample's new readings."""
@@ -206,6 +248,8 @@ class DepthFusion:
         """Current depth estimate, m (NaN before the first sample)."""
         if self.kalman is not None and self.kalman.state is not None:
             return self.kalman.state.depth_m
+        if self.using_imu and self.imu_state is not None:
+            return self.imu_state.depth_m
         return self.fused.depth_m if self.fused is not None else self.depth_only.depth_m
 
     @property
@@ -213,28 +257,35 @@ class DepthFusion:
         """Current depth-rate estimate, m/s (NaN before the first sample)."""
         if self.kalman is not None and self.kalman.state is not None:
             return self.kalman.state.depth_rate_m_s
+        if self.using_imu and self.imu_state is not None:
+            return self.imu_state.depth_rate_m_s
         return self.fused.depth_rate_m_s if self.fused is not None else self.depth_only.depth_rate_m_s
 
 
 def fusion_params(values: dict[str, object]) -> FusionParams:
     """FusionParams from flat KEY=VALUE settings: ``mode``, FusionParams' own numbers, and the
-    model filter's (``heave_kalman.HeaveKalmanParams`` fields, e.g. ``force_psd``).
+    model filter's (``heave_kalman.HeaveKalmanParams`` fields, e.g. ``force_psd``) and the
+    IMU filter's (``imu_depth_kalman.ImuKalmanParams`` fields prefixed ``imu_``, e.g. ``imu_accel_psd``).
 
     Raises:
         ValueError: an unknown key or a refused value (naming it).
     """
     own = {"mode", "depth_time_constant_s", "rate_timeout_s"}
     kalman_keys = set(HeaveKalmanParams.__dataclass_fields__)
+    imu_keys = {f"imu_{k}" for k in ImuKalmanParams.__dataclass_fields__}
     top: dict[str, object] = {}
     kalman: dict[str, float] = {}
+    imu: dict[str, float] = {}
     for key, value in values.items():
         if key in own:
             top[key] = value if key == "mode" else float(value)  # type: ignore[arg-type]
         elif key in kalman_keys:
             kalman[key] = float(value)  # type: ignore[arg-type]
+        elif key in imu_keys:
+            imu[key.removeprefix("imu_")] = float(value)  # type: ignore[arg-type]
         else:
-            raise ValueError(f"fusion key {key!r}: expected one of {', '.join(sorted(own | kalman_keys))}")
-    return FusionParams(**top, kalman=HeaveKalmanParams(**kalman))  # type: ignore[arg-type]
+            raise ValueError(f"fusion key {key!r}: expected one of {', '.join(sorted(own | kalman_keys | imu_keys))}")
+    return FusionParams(**top, kalman=HeaveKalmanParams(**kalman), imu=ImuKalmanParams(**imu))  # type: ignore[arg-type]
 
 
 def fusion_from_items(items: list[str]) -> FusionParams:

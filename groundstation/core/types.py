@@ -71,6 +71,12 @@ class Telemetry:
         vehicle_depth_rate_m_s: the vehicle's own estimate of z_dot, m/s,
             positive down (e.g. ArduSub's EKF vz); NaN when not reported.
         vehicle_depth_rate_stamp_s: vehicle time of that estimate, s.
+        imu_velocity_down_m_s: the vehicle's IMU acceleration, rotated to the earth
+            frame with gravity removed (down component, NED), integrated in the
+            vehicle's time from an arbitrary origin, m/s: a running delta-velocity
+            (its differences between two samples are what the IMU measured, however
+            many IMU messages fell between two ticks); NaN when not reported.
+        imu_stamp_s: vehicle time of the newest IMU sample in that integral, s.
     """
 
     seq: int
@@ -91,6 +97,8 @@ class Telemetry:
     position_stamp_s: float = NAN
     vehicle_depth_rate_m_s: float = NAN
     vehicle_depth_rate_stamp_s: float = NAN
+    imu_velocity_down_m_s: float = NAN
+    imu_stamp_s: float = NAN
 
     def has_position(self) -> bool:
         """True when the sample carries a finite horizontal position fix."""

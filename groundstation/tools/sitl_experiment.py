@@ -264,8 +264,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
-                   help="depth estimate (groundstation/control/depth_fusion.py fusion_params): mode=auto|depth_only|model "
-                        "and the filters' numbers, e.g. force_psd=4 (repeatable)")
+                   help="depth estimate (groundstation/control/depth_fusion.py fusion_params): mode=auto|depth_only|model|imu "
+                        "and the filters' numbers, e.g. force_psd=4, imu_accel_psd=1e-8 (repeatable)")
     p.add_argument("--realtime", action="store_true",
                    help="run this process's threads and the firmware it starts on SCHED_FIFO (where permitted): "
                         "on a busy shared machine the firmware and the loop are then not starved, as on a vehicle "

@@ -125,10 +125,11 @@ def test_each_controller_reaches_and_holds_the_depth(rig: SitlRig, controller: s
     assert force_sd < 6.0  # no limit cycle (24 N sd before the fused depth rate)
 
 
-@pytest.mark.parametrize("fusion", ["auto", "model"])
+@pytest.mark.parametrize("fusion", ["auto", "model", "imu"])
 def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) -> None:
-    """With the complementary filter (default) and with the heave-model Kalman filter fed the applied
-    force (``--fusion mode=model``): back at the depth, no limit cycle."""
+    """With the complementary filter (default), the heave-model Kalman filter fed the applied
+    force (``--fusion mode=model``) and the IMU-aided filter on the firmware's HIGHRES_IMU
+    (``--fusion mode=imu``): back at the depth, no limit cycle."""
     assert rig.admin is not None
     # grace 3 s: on a loaded machine the SITL's heartbeat has gone missing for ~3 s (the link then
     # reports it lost); that is not this test's subject (the failsafe tests are), so it resumes
@@ -141,6 +142,7 @@ def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) 
     depths: list[float] = []
     forces: list[float] = []
     estimates: list[float] = []
+    imu_used: list[bool] = []
     try:
         rig.admin.set_param("SIM_BUOYANCY", 16.0)
         end = loop.t_s + 10.0
@@ -149,9 +151,14 @@ def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) 
             depths.append(rig.truth_depth())
             forces.append(loop.last_force_n)
             estimates.append(loop.estimator.measurement().eta[2])
+            if fusion == "imu":
+                imu_used.append(loop.estimator.depth.using_imu)
     finally:
         rig.admin.set_param("SIM_BUOYANCY", 1.0)
     assert loop.safety.state.value == "ARMED", loop.safety.reason
+    if fusion == "imu":  # the firmware streams HIGHRES_IMU at the control rate and the filter took it
+        assert rig.link is not None and rig.link.stats().detail.get("rate_hz:HIGHRES_IMU", 0.0) > 20.0
+        assert np.mean(imu_used) > 0.9
     dev = np.array(depths) - np.mean(depths[-20:])
     force = np.array(forces[-50:])
     print(f"rpd ({fusion}) through +15 N: largest deviation {1e3 * np.max(np.abs(dev)):.1f} mm, "

@@ -1,0 +1,145 @@
+"""Depth and depth rate from the depth sensor and the vehicle's IMU: a three-state Kalman filter (pure).
+
+Why: on ArduSub the depth sensor is read at 10 Hz with ~1.2 cm of white noise
+per reading (the shipped SITL); the EKF's vertical speed the complementary
+filter of ``depth_fusion`` integrates carries ~3.5 mm/s of error, so that
+filter cannot average the readings for longer than ~3 s and its depth is
+~2 mm from the truth. The IMU measures the acceleration itself: on the SITL,
+integrated twice over 10 s it stays within 0.1 mm of the true motion once a
+constant bias is removed. With it the filter can average the readings for
+much longer while the rate follows the motion at once (no added lag for the
+derivative and observer terms, eqs. 9, 25, 27).
+
+State x = (z, w, b): depth (m, down), depth rate (m/s), and the bias of the
+IMU's earth-down acceleration (m/s^2; on the SITL ~0.011 m/s^2 from the
+accelerometer calibration offsets and scale). Between IMU samples, with the
+measured velocity increment dv over dt (``Telemetry.imu_velocity_down_m_s``
+differences)::
+
+    w+ = w + dv - b dt,   z+ = z + dt (w + w+) / 2,   b+ = b
+    F = [[1, dt, -dt^2/2], [0, 1, -dt], [0, 0, 1]]
+    Q = accel_psd [[dt^3/3, dt^2/2, 0], [dt^2/2, dt, 0], [0, 0, 0]] + diag(0, 0, bias_psd dt)
+
+A depth reading z_m taken at t_m <= t is brought forward along the rate
+(y = z_m + (t - t_m) w - z, H = (1, t - t_m, 0)); the vehicle's own vertical
+speed, when given, corrects w with variance ``rate_var``. Without fresh IMU
+samples the filter predicts with dv = 0 and the process noise of
+``no_imu_accel_psd`` (the loop then normally uses the complementary filter:
+``depth_fusion``).
+
+Units: m, m/s, m/s^2, s (vehicle time).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+
+@dataclass(frozen=True, slots=True)
+class ImuKalmanParams:
+    """Noise model of the IMU-aided filter.
+
+    Attributes:
+        depth_sd_m: standard deviation of one depth reading, m.
+        accel_psd: power spectral density of the IMU's acceleration error, (m/s^2)^2 / Hz.
+        bias_psd: random walk of the acceleration bias, (m/s^2)^2 / s.
+        rate_var: variance of the vehicle's own vertical speed, (m/s)^2 (inf: not used).
+        initial_bias_sd: bias uncertainty at the start, m/s^2.
+        imu_gap_s: an IMU stamp step longer than this is a gap (no increment used across it), s.
+    """
+
+    depth_sd_m: float = 0.012
+    accel_psd: float = 1e-8
+    bias_psd: float = 1e-9
+    rate_var: float = 1e-4
+    initial_bias_sd: float = 0.05
+    imu_gap_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("depth_sd_m", "accel_psd", "rate_var", "initial_bias_sd", "imu_gap_s"):
+            value = getattr(self, name)
+            if not (value > 0.0 and not math.isnan(value)):
+                raise ValueError(f"imu filter {name} must be > 0, got {value}")
+        if not (self.bias_psd >= 0.0 and math.isfinite(self.bias_psd)):
+            raise ValueError(f"imu filter bias_psd must be finite and >= 0, got {self.bias_psd}")
+
+
+NO_IMU_ACCEL_PSD = 1.0
+"""Process noise while no IMU sample comes ((m/s^2)^2/Hz): the rate then follows the readings."""
+
+
+class ImuKalmanState(NamedTuple):
+    """Estimate at vehicle time ``t_s`` and its covariance (row-major 3x3)."""
+
+    depth_m: float
+    depth_rate_m_s: float
+    bias_m_s2: float
+    t_s: float
+    p: tuple[float, ...]
+
+
+def start(p: ImuKalmanParams, depth_m: float, rate_m_s: float, t_s: float) -> ImuKalmanState:
+    """State on the first reading: the reading's depth, the given rate, no bias."""
+    r = p.depth_sd_m * p.depth_sd_m
+    return ImuKalmanState(depth_m, rate_m_s, 0.0, t_s,
+                          (r, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0, p.initial_bias_sd ** 2))
+
+
+def predict(p: ImuKalmanParams, s: ImuKalmanState, dv_m_s: float, t_s: float, accel_psd: float) -> ImuKalmanState:
+    """Advance to ``t_s`` with the IMU's velocity increment ``dv_m_s`` over the interval."""
+    dt = t_s - s.t_s
+    if dt <= 0.0:
+        return s
+    z, w, b = s.depth_m, s.depth_rate_m_s, s.bias_m_s2
+    w_new = w + dv_m_s - b * dt
+    z_new = z + 0.5 * dt * (w + w_new)
+    p00, p01, p02, _, p11, p12, _, _, p22 = s.p
+    h = -0.5 * dt * dt
+    # F P F^T, F = [[1, dt, h], [0, 1, -dt], [0, 0, 1]]
+    a00 = p00 + dt * p01 + h * p02
+    a01 = p01 + dt * p11 + h * p12
+    a02 = p02 + dt * p12 + h * p22
+    a11 = p11 - dt * p12
+    a12 = p12 - dt * p22
+    n00 = a00 + dt * a01 + h * a02
+    n01 = a01 - dt * a02
+    n11 = a11 - dt * a12
+    q = accel_psd
+    n00 += q * dt ** 3 / 3.0
+    n01 += q * dt * dt / 2.0
+    n11 += q * dt
+    n22 = p22 + p.bias_psd * dt
+    return ImuKalmanState(z_new, w_new, b, t_s, (n00, n01, a02, n01, n11, a12, a02, a12, n22))
+
+
+def _correct(s: ImuKalmanState, h: tuple[float, float, float], y: float, r: float) -> ImuKalmanState:
+    """Scalar measurement update: innovation ``y``, row ``h``, variance ``r`` (Joseph-free, symmetric)."""
+    P = s.p
+    ph = (P[0] * h[0] + P[1] * h[1] + P[2] * h[2],
+          P[3] * h[0] + P[4] * h[1] + P[5] * h[2],
+          P[6] * h[0] + P[7] * h[1] + P[8] * h[2])
+    sv = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
+    if not sv > 0.0:
+        return s
+    k = (ph[0] / sv, ph[1] / sv, ph[2] / sv)
+    newp = tuple(P[3 * i + j] - k[i] * ph[j] for i in range(3) for j in range(3))
+    sym = (newp[0], 0.5 * (newp[1] + newp[3]), 0.5 * (newp[2] + newp[6]),
+           0.5 * (newp[1] + newp[3]), newp[4], 0.5 * (newp[5] + newp[7]),
+           0.5 * (newp[2] + newp[6]), 0.5 * (newp[5] + newp[7]), newp[8])
+    return ImuKalmanState(s.depth_m + k[0] * y, s.depth_rate_m_s + k[1] * y, s.bias_m_s2 + k[2] * y, s.t_s, sym)
+
+
+def depth(p: ImuKalmanParams, s: ImuKalmanState, depth_m: float, stamp_s: float) -> ImuKalmanState:
+    """A depth reading taken at ``stamp_s`` (at most the state's time: brought forward along w)."""
+    lag = max(0.0, s.t_s - stamp_s)
+    y = depth_m + lag * s.depth_rate_m_s - s.depth_m
+    return _correct(s, (1.0, -lag, 0.0), y, p.depth_sd_m * p.depth_sd_m)
+
+
+def rate(p: ImuKalmanParams, s: ImuKalmanState, rate_m_s: float) -> ImuKalmanState:
+    """The vehicle's own vertical speed (at the state's time)."""
+    if math.isinf(p.rate_var):
+        return s
+    return _correct(s, (0.0, 1.0, 0.0), rate_m_s - s.depth_rate_m_s, p.rate_var)
