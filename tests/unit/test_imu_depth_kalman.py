@@ -65,8 +65,8 @@ def test_the_imu_filter_beats_the_complementary_filter_on_depth_and_rate() -> No
     assert imu["imu"].all()
     sd = {name: (np.std(r["depth_err"]), np.std(r["rate_err"])) for name, r in (("imu", imu), ("auto", shipped))}
     print({k: (f"{1e3 * a:.2f} mm", f"{1e3 * b:.2f} mm/s") for k, (a, b) in sd.items()})
-    assert sd["imu"][0] < 0.9 * sd["auto"][0]  # 2.4 vs 2.8 mm here
-    assert sd["imu"][1] < 0.5 * sd["auto"][1]  # 0.8 vs 3.2 mm/s here
+    assert sd["imu"][0] < 0.75 * sd["auto"][0]  # 1.6 vs 2.8 mm here
+    assert sd["imu"][1] < 0.5 * sd["auto"][1]  # 0.5 vs 3.2 mm/s here
     assert sd["imu"][0] < 0.003  # well below one reading's 11.5 mm sd
     # the 15 N step at 30 s: the IMU sees it at once, the rate does not lag
     after = (imu["t"] > 30.0) & (imu["t"] < 32.0)
