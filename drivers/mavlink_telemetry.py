@@ -52,6 +52,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers import mavlink_codec as codec
+from groundstation.core import frames
 from groundstation.core.types import Telemetry
 
 REBOOT_BACKSTEP_MS = 1000
@@ -172,7 +173,7 @@ class TelemetryAssembler:
     def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
         """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
 
-        a_down = R(roll, pitch) f . e_down + g (third row of the ZYX rotation; yaw does not enter).
+        a_down = e_down^T R(roll, pitch) f + g (``frames.down_row``; yaw does not enter).
         Returns a reject reason or None.
         """
         fx, fy, fz = (float(v) for v in accel_body_m_s2)
@@ -180,9 +181,8 @@ class TelemetryAssembler:
             return "imu out of range"
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
-        roll, pitch = self._attitude[0], self._attitude[1]
-        cp = math.cos(pitch)
-        a_down = -math.sin(pitch) * fx + math.sin(roll) * cp * fy + math.cos(roll) * cp * fz + GRAVITY_M_S2
+        d0, d1, d2 = frames.down_row(self._attitude[0], self._attitude[1])
+        a_down = d0 * fx + d1 * fy + d2 * fz + GRAVITY_M_S2
         v, t_prev, a_prev = self._imu
         if math.isnan(t_prev):
             self._imu = (0.0, stamp_s, a_down)

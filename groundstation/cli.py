@@ -61,6 +61,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
                         "fused when it reports one; default) | depth_only | model (heave-model Kalman filter fed "
                         "the applied force) | imu (Kalman filter on the vehicle's HIGHRES_IMU acceleration; auto "
                         "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable)")
+    p.add_argument("--actuation-delay", type=float, default=0.0, metavar="S",
+                   help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
+                        "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)")
     p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")

@@ -201,6 +201,7 @@ class MavlinkFace:
             self._last_sample = (telemetry, truth, boot_ms)
             due = self._streams.due(t_s)
             depth_m = self._streams.reading(telemetry, t_s)
+            self._streams.accelerometer(truth, t_s)
         if due:
             self._send_stream(due, telemetry, truth, boot_ms, depth_m)
 
@@ -211,8 +212,10 @@ class MavlinkFace:
         the sample is complete when the ground station reads it.
         """
         mav = self._conn.mav
+        force = self._streams.specific_force
         self._conn.send_batch([stream_message(mav, SIM_STREAMS[m], t, truth, boot_ms, depth_m, self._servo,
-                                              self._surface_hpa, self._depth_cfg, self._ekf) for m in msg_ids])
+                                              self._surface_hpa, self._depth_cfg, self._ekf, force)
+                               for m in msg_ids])
         if A.MAVLINK_MSG_ID_SCALED_PRESSURE2 in msg_ids:
             with self._state:
                 self._sample_sent_ns = time.perf_counter_ns()

@@ -12,6 +12,11 @@
   int16 cast) and ``relative_alt`` (mm), from the simulator's true vertical
   speed (a perfect EKF). LOCAL_POSITION_NED is not sent: ArduSub sends it
   only once the EKF has an origin, which a BlueROV2 without GPS lacks.
+- HIGHRES_IMU (only when asked, as ArduSub): the accelerometer's specific
+  force in body axes, from the simulator's true earth-frame velocity
+  differenced between consecutive samples (so its integral is exactly the
+  true velocity change), minus gravity, rotated to the body frame; gyro
+  from the body rates.
 - EKF_STATUS_REPORT (3 Hz by default, as ArduSub 4.7 SITL sends it) with the
   firmware's start-up sequence in simulated time since the face's first
   sample (``EkfTimeline``): flags 0x400 (``EKF_UNINITIALIZED``) while its EKF
@@ -33,13 +38,19 @@ from typing import Any
 
 from drivers import mavlink_codec as codec
 from drivers.mavlink_conn import A
+from groundstation.core import frames
 from groundstation.core.types import Telemetry
+
+GRAVITY_M_S2 = 9.80665
+AT_REST = (0.0, 0.0, -GRAVITY_M_S2)
+"""Specific force of a level vehicle at rest, body FRD, m/s^2."""
 
 SIM_STREAMS: dict[int, str] = {
     A.MAVLINK_MSG_ID_SCALED_PRESSURE2: "depth", A.MAVLINK_MSG_ID_SCALED_PRESSURE: "baro",
     A.MAVLINK_MSG_ID_ATTITUDE: "attitude", A.MAVLINK_MSG_ID_SCALED_IMU2: "imu",
     A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: "servo", A.MAVLINK_MSG_ID_VFR_HUD: "hud",
     A.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global", A.MAVLINK_MSG_ID_EKF_STATUS_REPORT: "ekf",
+    A.MAVLINK_MSG_ID_HIGHRES_IMU: "highres",
 }
 """Messages sent from the simulator's samples (intervals in simulated time)."""
 WALL_STREAMS: dict[int, float] = {A.MAVLINK_MSG_ID_HEARTBEAT: 1.0, A.MAVLINK_MSG_ID_SYS_STATUS: 0.5}
@@ -82,6 +93,14 @@ class EkfTimeline:
         return EKF_CONVERGED if since_boot_s >= self.valid_s else 0
 
 
+def earth_velocity(truth: Any) -> tuple[float, float, float] | None:
+    """The simulator's true velocity in NED, m/s (J(eta) nu, linear part), or None without truth."""
+    if truth is None or not hasattr(truth, "nu"):
+        return None
+    roll, pitch, yaw = (float(a) for a in truth.eta[3:6])
+    return frames.rotate(frames.attitude(roll, pitch, yaw), [float(v) for v in truth.nu[:3]])
+
+
 def earth_down_speed(truth: Any) -> float:
     """z_dot (m/s, + down) from the simulator's ground truth: third row of J(eta) nu."""
     if truth is None or not hasattr(truth, "nu"):
@@ -109,6 +128,9 @@ class FaceStreams:
         self._next_due: dict[int, float] = {}
         self._next_wall: dict[int, float] = {}
         self._reading: tuple[float, float] | None = None  # (depth m, sim time s) of the held reading
+        self._velocity: tuple[float, tuple[float, float, float]] | None = None  # (sim time, NED velocity)
+        self.specific_force: tuple[float, float, float] = AT_REST
+        """The accelerometer's newest reading (``accelerometer``), body FRD, m/s^2."""
 
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else us. False: not streamable."""
@@ -148,6 +170,23 @@ class FaceStreams:
         """Make a wall stream due at once (e.g. a heartbeat after an arm)."""
         self._next_wall[msg_id] = -math.inf
 
+    def accelerometer(self, truth: Any, t_s: float) -> tuple[float, float, float]:
+        """Specific force at sample ``t_s``: the true NED velocity's change since the previous sample
+        over the interval, minus gravity, in body axes (kept in ``specific_force``)."""
+        v = earth_velocity(truth)
+        prev = self._velocity
+        if v is None:
+            return self.specific_force
+        self._velocity = (t_s, v)
+        if prev is None or not t_s > prev[0]:
+            return self.specific_force
+        dt = t_s - prev[0]
+        a = tuple((v[i] - prev[1][i]) / dt for i in range(3))
+        roll, pitch, yaw = (float(x) for x in truth.eta[3:6])
+        rot = frames.rotation_rows(roll, pitch, yaw)
+        self.specific_force = frames.to_body(rot, (a[0], a[1], a[2] - GRAVITY_M_S2))
+        return self.specific_force
+
     def reading(self, t: Telemetry, t_s: float) -> float:
         """The depth the sensor last read at sim time ``t_s`` (a new read every ``reading_period_s``)."""
         held = self._reading
@@ -158,8 +197,13 @@ class FaceStreams:
 
 def stream_message(mav: Any, kind: str, t: Telemetry, truth: Any, boot_ms: int, depth_m: float,
                    servo: tuple[int, ...], surface_hpa: float, cfg: codec.DepthConfig,
-                   ekf: EkfTimeline = EkfTimeline()) -> Any:
+                   ekf: EkfTimeline = EkfTimeline(), specific_force: tuple[float, float, float] = AT_REST) -> Any:
     """The pymavlink message of one streamed ``kind`` for a simulator sample."""
+    if kind == "highres":
+        fx, fy, fz = specific_force
+        return mav.highres_imu_encode(boot_ms * 1000, fx, fy, fz, t.roll_rate_rad_s, t.pitch_rate_rad_s,
+                                      t.yaw_rate_rad_s, 0.0, 0.0, 0.0, codec.pressure_from_depth(
+                                          depth_m, surface_hpa, cfg), 0.0, 0.0, 15.0, 0b1_1100_0111_1111)
     if kind == "ekf":
         return mav.ekf_status_report_encode(ekf.flags(boot_ms / 1000.0), *EKF_VARIANCES)
     if kind == "depth":

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -100,6 +101,10 @@ class LoopConfig:
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
         fusion: fusing the vehicle's own depth rate when it reports one (``control.depth_fusion``).
+        actuation_delay_s: how long a command takes to act on the vehicle (link, autopilot,
+            thrusters), s: the controller's observer is told the wrench delivered this long ago
+            as the one applied over each interval (eqs. 25-26's G tau), rounded to whole ticks;
+            0 (default): the one just delivered.
         vehicle_id, vehicle_name: shown in the status.
     """
 
@@ -118,8 +123,13 @@ class LoopConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
     fusion: FusionParams = field(default_factory=FusionParams)
+    actuation_delay_s: float = 0.0
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.actuation_delay_s) and 0.0 <= self.actuation_delay_s <= 1.0):
+            raise ValueError(f"actuation_delay_s must be in [0, 1] s, got {self.actuation_delay_s}")
 
 
 class ControlLoop(Running):
@@ -148,6 +158,9 @@ class ControlLoop(Running):
         self.truth_pose = truth_pose
         self.clock, self.sleep = clock, sleep
         self.period_s = 1.0 / cfg.rate_hz
+        self._applied_line: deque[tuple[float, ...]] = deque(
+            maxlen=1 + int(round(cfg.actuation_delay_s / self.period_s)))
+        """The wrenches delivered over the last ticks (newest last): the observer gets the oldest."""
         self._make_controller = make_controller
         self.controller_name = cfg.controller
         self.axes = parse_axes(cfg.axes)
@@ -289,13 +302,20 @@ class ControlLoop(Running):
         """Thruster forces for the wrench (None: thrust off), and the earth heave force they deliver."""
         if self.safety.state == SafetyState.DISARMED or force_n == 0.0:
             if self.safety.state == SafetyState.ARMED:
-                self.controller.notify_applied((0.0,) * 6, False)
+                self.controller.notify_applied(self._delayed((0.0,) * 6), False)
             return None, 0.0
         result = allocation.allocate(self.allocator, wrench)
         applied = tuple(result.achieved_wrench.tolist())
         if self.safety.state == SafetyState.ARMED:
-            self.controller.notify_applied(applied, result.saturated)
+            self.controller.notify_applied(self._delayed(applied), result.saturated)
         return result, delivered_heave_n(applied, estimate.eta[3], estimate.eta[4])
+
+    def _delayed(self, applied: tuple[float, ...]) -> tuple[float, ...]:
+        """The wrench that acts over this interval: the one delivered ``actuation_delay_s`` ago
+        (before that many ticks have passed since engagement, the oldest one kept)."""
+        line = self._applied_line
+        line.append(applied)
+        return line[0]
 
     # ---- modes the operator commands change (handlers: runtime.commands) -----------
     def note(self, tr: Transition | None) -> None:
@@ -332,6 +352,7 @@ class ControlLoop(Running):
         ARMED) starts it at the wrench being applied.
         """
         meas = self.estimator.measurement()
+        self._applied_line.clear()
         if not bumpless:
             self._engaged_s = self.clock()
             self.controller.reset(meas, None)

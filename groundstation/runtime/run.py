@@ -117,7 +117,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     cfg = LoopConfig(rate_hz=args.rate, lockstep=args.lockstep, spin_us=args.spin_us, controller=args.controller,
                      controllers=controllers, trajectory=args.trajectory, vehicle_id=args.id,
                      vehicle_name=params.name, axes=",".join(axes), turn_rate_deg_s=args.turn_rate,
-                     fusion=fusion_from_items(args.fusion or []),
+                     fusion=fusion_from_items(args.fusion or []), actuation_delay_s=args.actuation_delay,
                      safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1),
                                          grace_s=args.grace))
     with ExitStack() as stack:

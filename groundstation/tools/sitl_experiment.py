@@ -70,6 +70,7 @@ class SitlExperimentConfig:
     gains: str | None = None
     fusion: dict[str, Any] = field(default_factory=dict)
     wrench_mapping: str = "auto"
+    actuation_delay_s: float = 0.0
     scheduling: str = "normal"
     """How the run was scheduled (recorded, not acted on here): ``normal``, or what ``--realtime`` got."""
 
@@ -78,6 +79,7 @@ def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConf
     return LoopConfig(rate_hz=cfg.rate_hz, controller=controller, controllers=("pd", "rpd", "pid"),
                       trajectory=f"hold:{cfg.target_depth_m}:{10 * (cfg.settle_s + cfg.window_s)}",
                       vehicle_id="sitl", vehicle_name=name, fusion=fusion_params(cfg.fusion),
+                      actuation_delay_s=cfg.actuation_delay_s,
                       # generous: the SITL pauses on a busy machine (1 s seen at load average 25)
                       safety=SafetyConfig(stale_after_s=2.0))
 
@@ -263,6 +265,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument("--sitl-param", action="append", default=[], metavar="NAME=VALUE",
                    help="extra firmware parameter (repeatable; default JS_GAIN_DEFAULT=1)")
+    p.add_argument("--actuation-delay", type=float, default=0.0, metavar="S",
+                   help="the loop's actuation delay (groundstation run --actuation-delay), s (default 0)")
     p.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
                    help="depth estimate (groundstation/control/depth_fusion.py fusion_params): mode=auto|depth_only|model|imu "
                         "and the filters' numbers, e.g. force_psd=4, imu_accel_psd=1e-8 (repeatable)")
@@ -294,6 +298,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                                    settle_s=args.settle, window_s=args.window, rate_hz=args.rate,
                                    instance=args.instance, gains=args.gains, fusion=fusion,
                                    wrench_mapping=args.wrench_mapping, scheduling=scheduling,
+                                   actuation_delay_s=args.actuation_delay,
                                    sitl_params={"JS_GAIN_DEFAULT": 1.0, **extra})
         results = run_sitl_experiment(cfg, Path(args.out))
     except (ConfigError, ValueError, RuntimeError, TimeoutError, FileNotFoundError) as err:

@@ -93,14 +93,15 @@ class Records:
 
 
 def inproc_loop(vehicle: str = "leonard", scenario: str = "nominal", controller: str = "rpd", seed: int = 1,
-                trajectory: str = "paper", rate_hz: float = 100.0) -> tuple[ControlLoop, InProcessLink, Records]:
+                trajectory: str = "paper", rate_hz: float = 100.0,
+                actuation_delay_s: float = 0.0) -> tuple[ControlLoop, InProcessLink, Records]:
     """A ControlLoop on the shipped simulator in this process (lockstep, simulated time), armed."""
     params = load_vehicle(vehicle)
     make, names = controller_factory(params, vehicle, None)
     link = InProcessLink(params, load_scenario(scenario), seed=seed, control_period_s=1.0 / rate_hz)
     records = Records()
     cfg = LoopConfig(rate_hz=rate_hz, lockstep=True, controller=controller, controllers=names,
-                     trajectory=trajectory, vehicle_id="inproc")
+                     trajectory=trajectory, vehicle_id="inproc", actuation_delay_s=actuation_delay_s)
     loop = ControlLoop(link, params, make, cfg, recorder=records, truth_depth=link.truth_depth, clock=link.clock)
     ok, reason = loop.arm_when_ready(10.0)
     assert ok, reason

@@ -114,6 +114,7 @@ def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "pap
         assert summary.final_state == "ARMED", summary
         stats = link.stats()
         assert stats.detail.get("reject:depth stale", 0) == 0 and stats.connected
+        imu_used = float(loop.estimator.depth.using_imu)
     cols = read_log(log)
     armed = np.array([s == "ARMED" for s in cols["state"]])
     col = {k: np.array([float(v) for v in cols[k]])[armed]
@@ -124,7 +125,7 @@ def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "pap
     meas = compute_metrics(col["depth_meas_m"], col["ref_depth_m"], col["ref_depth_rate_m_s"],
                            col["heave_force_cmd_n"], dt)
     return {"rmse_true_m": true.rmse_z_m, "rmse_meas_m": meas.rmse_z_m, "max_err_m": true.max_abs_err_z_m,
-            "ticks": float(armed.sum())}
+            "ticks": float(armed.sum()), "imu_used": imu_used}
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +140,8 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str, st
     model = FusionParams(mode="model")
     out["wrench", "rpd", "disturbed-model"] = fly("wrench", "rpd", "disturbed", d / "dist-rpd-model.csv",
                                                   fusion=model)
+    out["wrench", "rpd", "disturbed-imu"] = fly("wrench", "rpd", "disturbed", d / "dist-rpd-imu.csv",
+                                                fusion=FusionParams(mode="imu"))
     for key, value in out.items():
         print(key, {k: round(v, 5) for k, v in value.items()})
     return out
@@ -168,6 +171,19 @@ def test_the_model_depth_filter_over_mavlink_uses_the_faces_ekf_speed_and_tracks
                                                            ("pd", "disturbed")))
     assert model["ticks"] > 0.95 * 70.0 * RATE_HZ
     assert model["rmse_true_m"] < 0.5 * pd_["rmse_true_m"] and model["rmse_true_m"] < 2.5 * rpd["rmse_true_m"]
+
+
+def test_the_imu_depth_filter_over_mavlink_takes_the_faces_highres_imu_and_tracks(
+        results: dict[tuple[str, str, str], dict[str, float]]) -> None:
+    """Depth fusion mode "imu" over the face: HIGHRES_IMU (asked at the control rate, the simulator's
+    true acceleration) integrated by the link, 10 Hz depth readings; through the disturbed case RPD
+    tracks at least as well as with the default complementary filter (which rests on the face's
+    perfect EKF speed here) and halves PD's error."""
+    rpd, imu, pd_ = (results["wrench", c, k] for c, k in (("rpd", "disturbed"), ("rpd", "disturbed-imu"),
+                                                         ("pd", "disturbed")))
+    assert imu["imu_used"] == 1.0
+    assert imu["ticks"] > 0.95 * 70.0 * RATE_HZ
+    assert imu["rmse_true_m"] < 0.5 * pd_["rmse_true_m"] and imu["rmse_true_m"] < 1.5 * rpd["rmse_true_m"]
 
 
 # ---- a real-time simulator process: killed, then restarted -------------------------------------
