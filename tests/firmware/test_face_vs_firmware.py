@@ -3,7 +3,8 @@
 The same script (plain pymavlink, as a ground station) runs against both and
 reports what it saw: the heartbeat, the default streams, parameters by their
 4.7 names, the interval request and the rate it gets (and how often the depth
-reading really changes), EKF_STATUS_REPORT (its default and requested
+reading really changes), HIGHRES_IMU (off until asked, then the specific force at rest),
+EKF_STATUS_REPORT (its default and requested
 rates, the flags' start-up sequence, which gates the ground station's use of
 the vehicle's vertical speed, and the flags once converged), arming, the servo outputs for a set of MANUAL_CONTROL
 inputs (input scaling and mixing), a mode change, and the pilot-input
@@ -98,12 +99,17 @@ def run_script(port: int) -> dict[str, Any]:
         r["default_attitude_hz"] = _rate(passive, "ATTITUDE", 2.0)
         r["default_depth_hz"] = _rate(passive, "SCALED_PRESSURE2", 2.0)
         r["default_ekf_hz"] = _rate(passive, "EKF_STATUS_REPORT", 2.0)
+        r["default_highres_imu_hz"] = _rate(passive, "HIGHRES_IMU", 2.0)
         r["params"] = {n: s.param(n) for n in ("MAV_GCS_SYSID", "SYSID_MYGCS", "JS_GAIN_DEFAULT")}
         r["interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SCALED_PRESSURE2, 20_000)
         s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 100_000)
         r["ekf_interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 100_000)
+        r["imu_interval_ack"] = s.command(A.MAV_CMD_SET_MESSAGE_INTERVAL, A.MAVLINK_MSG_ID_HIGHRES_IMU, 20_000)
         fast = s.pump(3.0)
         r["ekf_hz"] = _rate(fast, "EKF_STATUS_REPORT", 3.0)
+        r["highres_imu_hz"] = _rate(fast, "HIGHRES_IMU", 3.0)
+        imu = [m for m in fast if m.get_type() == "HIGHRES_IMU"]
+        r["imu_at_rest"] = tuple(sum(getattr(m, k) for m in imu) / max(1, len(imu)) for k in ("xacc", "yacc", "zacc"))
         depth = [m.press_abs for m in fast if m.get_type() == "SCALED_PRESSURE2"]
         r["depth_hz"] = len(depth) / 3.0
         r["readings_hz"] = sum(1 for a, b in zip(depth, depth[1:]) if a != b) / 3.0
@@ -162,7 +168,8 @@ def reports() -> dict[str, dict[str, Any]]:
 
 def test_the_face_reports_what_the_firmware_reports(reports: dict[str, dict[str, Any]]) -> None:
     fw, face = reports["firmware"], reports["face"]
-    for key in ("heartbeat", "params", "interval_ack", "ekf_interval_ack", "arm_ack", "servo", "mode_ack",
+    for key in ("heartbeat", "params", "interval_ack", "ekf_interval_ack", "imu_interval_ack", "arm_ack", "servo",
+                "mode_ack",
                 "mode_seen", "armed_before_quiet", "ekf_converged"):
         assert face[key] == fw[key], key
     assert fw["heartbeat"] == (A.MAV_TYPE_SUBMARINE, A.MAV_AUTOPILOT_ARDUPILOTMEGA, 19, False)
@@ -172,12 +179,20 @@ def test_the_face_reports_what_the_firmware_reports(reports: dict[str, dict[str,
 def test_rates_and_failsafe_timing_agree(reports: dict[str, dict[str, Any]]) -> None:
     fw, face = reports["firmware"], reports["face"]
     for key, low, high in (("default_attitude_hz", 5, 15), ("default_depth_hz", 1, 4), ("depth_hz", 35, 60),
-                           ("readings_hz", 0, 12), ("default_ekf_hz", 1.5, 4.5), ("ekf_hz", 7, 12)):
+                           ("readings_hz", 0, 12), ("default_ekf_hz", 1.5, 4.5), ("ekf_hz", 7, 12),
+                           ("default_highres_imu_hz", 0, 0), ("highres_imu_hz", 35, 60)):
         assert low <= fw[key] <= high and low <= face[key] <= high, (key, fw[key], face[key])
     assert fw["readings_hz"] >= 6  # the firmware's noisy readings change at about 10 Hz
     for rep in (fw, face):
         assert rep["pilot_failsafe"] is not None and 2.0 <= rep["pilot_failsafe"][0] <= 6.0
         assert rep["disarmed_after_s"] is not None and 2.0 <= rep["disarmed_after_s"] <= 7.0
+
+
+def test_highres_imu_at_rest_reads_gravity_on_both(reports: dict[str, dict[str, Any]]) -> None:
+    """Not sent until asked; floating still and level, the specific force is -g on the body z axis."""
+    for rep in (reports["firmware"], reports["face"]):
+        fx, fy, fz = rep["imu_at_rest"]
+        assert abs(fz + 9.80665) < 0.3 and abs(fx) < 0.3 and abs(fy) < 0.3, rep["imu_at_rest"]
 
 
 def test_ekf_status_flags_start_up_as_the_firmwares(reports: dict[str, dict[str, Any]]) -> None:
