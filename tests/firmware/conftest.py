@@ -59,18 +59,20 @@ def make_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[...,
 
 
 def make_loop(rig: SitlRig, controller: str = "rpd", depth_m: float = 1.0, axes: str = "z",
-              heading: str = "", fusion: FusionParams | None = None, grace_s: float | None = None) -> ControlLoop:
+              heading: str = "", fusion: FusionParams | None = None, grace_s: float | None = None,
+              gains: str | None = None, actuation_delay_s: float = 0.0) -> ControlLoop:
     """A real-time control loop holding ``depth_m`` over the rig's link, with the preset's gains
     (``axes`` under closed-loop control; ``heading``: e.g. "+heading:5=90" turns; ``fusion``: the
     depth estimate, default the complementary filter; ``grace_s``: a link loss shorter than this
-    resumes by itself, default the product's)."""
-    make, names = controller_factory(PARAMS, VEHICLE, None)
+    resumes by itself, default the product's; ``gains``: a gains file instead of the preset's;
+    ``actuation_delay_s``: ``LoopConfig.actuation_delay_s``)."""
+    make, names = controller_factory(PARAMS, VEHICLE, gains)
     cfg = LoopConfig(rate_hz=RATE_HZ, controller=controller, controllers=names,
                      trajectory=f"hold:{depth_m}:3600{heading}", axes=axes, turn_rate_deg_s=20.0,
                      vehicle_id="fw", vehicle_name=PARAMS.name,
                      safety=SafetyConfig(stale_after_s=2.0,  # generous: the SITL pauses under load
                                          **({} if grace_s is None else {"grace_s": grace_s})),
-                     fusion=fusion or FusionParams())
+                     fusion=fusion or FusionParams(), actuation_delay_s=actuation_delay_s)
     assert rig.link is not None
     return ControlLoop(rig.link, PARAMS, make, cfg, truth_depth=rig.truth_depth)
 

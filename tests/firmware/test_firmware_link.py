@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from groundstation.control.depth_fusion import FusionParams
 from groundstation.core.types import ThrusterCommand
 from groundstation.tools.sitl_rig import COLUMNS, Sampler, SitlRig
 from tests.firmware.conftest import make_loop, require_sitl, wait_until
+
+REPO = Path(__file__).resolve().parents[2]
 
 pytestmark = [require_sitl, pytest.mark.slow]
 
@@ -129,11 +132,15 @@ def test_each_controller_reaches_and_holds_the_depth(rig: SitlRig, controller: s
 def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) -> None:
     """With the complementary filter (default), the heave-model Kalman filter fed the applied
     force (``--fusion mode=model``) and the IMU-aided filter on the firmware's HIGHRES_IMU
-    (``--fusion mode=imu``): back at the depth, no limit cycle."""
+    (``--fusion mode=imu``, flown as shipped for it: ``ardusub_sitl_imu.toml`` and
+    ``--actuation-delay 0.03``): back at the depth, no limit cycle."""
     assert rig.admin is not None
     # grace 3 s: on a loaded machine the SITL's heartbeat has gone missing for ~3 s (the link then
     # reports it lost); that is not this test's subject (the failsafe tests are), so it resumes
-    loop = make_loop(rig, "rpd", depth_m=1.0, fusion=FusionParams(mode=fusion), grace_s=3.0)  # type: ignore[arg-type]
+    imu = fusion == "imu"  # the configuration shipped for it: its gains file and the firmware's 30 ms
+    loop = make_loop(rig, "rpd", depth_m=1.0, fusion=FusionParams(mode=fusion), grace_s=3.0,  # type: ignore[arg-type]
+                     gains=str(REPO / "config" / "controllers" / "ardusub_sitl_imu.toml") if imu else None,
+                     actuation_delay_s=0.03 if imu else 0.0)
     if fusion == "model":
         assert loop.estimator.depth.kalman is not None
     ok, reason = loop.arm_when_ready(15.0)
