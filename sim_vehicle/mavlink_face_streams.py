@@ -93,14 +93,6 @@ class EkfTimeline:
         return EKF_CONVERGED if since_boot_s >= self.valid_s else 0
 
 
-def earth_velocity(truth: Any) -> tuple[float, float, float] | None:
-    """The simulator's true velocity in NED, m/s (J(eta) nu, linear part), or None without truth."""
-    if truth is None or not hasattr(truth, "nu"):
-        return None
-    roll, pitch, yaw = (float(a) for a in truth.eta[3:6])
-    return frames.rotate(frames.attitude(roll, pitch, yaw), [float(v) for v in truth.nu[:3]])
-
-
 def earth_down_speed(truth: Any) -> float:
     """z_dot (m/s, + down) from the simulator's ground truth: third row of J(eta) nu."""
     if truth is None or not hasattr(truth, "nu"):
@@ -173,18 +165,16 @@ class FaceStreams:
     def accelerometer(self, truth: Any, t_s: float) -> tuple[float, float, float]:
         """Specific force at sample ``t_s``: the true NED velocity's change since the previous sample
         over the interval, minus gravity, in body axes (kept in ``specific_force``)."""
-        v = earth_velocity(truth)
-        prev = self._velocity
-        if v is None:
+        if truth is None or not hasattr(truth, "nu"):
             return self.specific_force
-        self._velocity = (t_s, v)
+        att = frames.attitude(*(float(x) for x in truth.eta[3:6]))
+        v = frames.rotate(att, [float(x) for x in truth.nu[:3]])  # J(eta) nu, linear part: NED velocity
+        prev, self._velocity = self._velocity, (t_s, v)
         if prev is None or not t_s > prev[0]:
             return self.specific_force
         dt = t_s - prev[0]
-        a = tuple((v[i] - prev[1][i]) / dt for i in range(3))
-        roll, pitch, yaw = (float(x) for x in truth.eta[3:6])
-        rot = frames.rotation_rows(roll, pitch, yaw)
-        self.specific_force = frames.to_body(rot, (a[0], a[1], a[2] - GRAVITY_M_S2))
+        a = [(v[i] - prev[1][i]) / dt for i in range(3)]
+        self.specific_force = frames.to_body(att.rot, (a[0], a[1], a[2] - GRAVITY_M_S2))
         return self.specific_force
 
     def reading(self, t: Telemetry, t_s: float) -> float:
