@@ -69,7 +69,6 @@ IMU_GAP_S = 0.25
 """Two IMU samples further apart than this are not integrated across (the filter sees the gap too)."""
 MAX_SPECIFIC_FORCE_M_S2 = 160.0
 """An IMU sample with a larger specific force (about 16 g, an accelerometer's range) is rejected."""
-GRAVITY_M_S2 = 9.80665
 HUD_CHECK_S = 0.2
 HUD_TOLERANCE_M_S = 0.02
 """VFR_HUD's climb is used only within this of GLOBAL_POSITION_INT's vz (cm/s, truncated) of the last
@@ -182,7 +181,7 @@ class TelemetryAssembler:
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
         d0, d1, d2 = frames.down_row(self._attitude[0], self._attitude[1])
-        a_down = d0 * fx + d1 * fy + d2 * fz + GRAVITY_M_S2
+        a_down = d0 * fx + d1 * fy + d2 * fz + codec.GRAVITY_M_S2
         v, t_prev, a_prev = self._imu
         if math.isnan(t_prev):
             self._imu = (0.0, stamp_s, a_down)

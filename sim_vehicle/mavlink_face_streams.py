@@ -41,8 +41,7 @@ from drivers.mavlink_conn import A
 from groundstation.core import frames
 from groundstation.core.types import Telemetry
 
-GRAVITY_M_S2 = 9.80665
-AT_REST = (0.0, 0.0, -GRAVITY_M_S2)
+AT_REST = (0.0, 0.0, -codec.GRAVITY_M_S2)
 """Specific force of a level vehicle at rest, body FRD, m/s^2."""
 
 SIM_STREAMS: dict[int, str] = {
@@ -174,7 +173,7 @@ class FaceStreams:
             return self.specific_force
         dt = t_s - prev[0]
         a = [(v[i] - prev[1][i]) / dt for i in range(3)]
-        self.specific_force = frames.to_body(att.rot, (a[0], a[1], a[2] - GRAVITY_M_S2))
+        self.specific_force = frames.to_body(att.rot, (a[0], a[1], a[2] - codec.GRAVITY_M_S2))
         return self.specific_force
 
     def reading(self, t: Telemetry, t_s: float) -> float:

@@ -36,7 +36,8 @@ preset's heave model (``heave``) and works with or without vehicle rates.
 ``mode = "imu"`` runs the IMU-aided Kalman filter of ``control.imu_depth_kalman``
 while fresh IMU samples come (``Telemetry.imu_velocity_down_m_s``), with the
 vehicle's rate as a further, loosely weighted measurement, and the mode
-"auto" estimate otherwise (the zenoh simulator and our MAVLink face send no IMU).
+"auto" estimate otherwise (the zenoh simulator sends no IMU; the MAVLink link
+integrates ArduSub's HIGHRES_IMU, and our simulator's MAVLink face sends it).
 
 Units: m (depth, positive down), m/s, s.
 """
@@ -47,8 +48,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
-from groundstation.control.estimator import DepthRateEstimator, DiffState, DifferentiatorParams
 from groundstation.control import imu_depth_kalman as imu_kf
+from groundstation.control.estimator import DepthRateEstimator, DiffState, DifferentiatorParams
 from groundstation.control.heave_kalman import HeaveKalman, HeaveKalmanParams
 from groundstation.control.imu_depth_kalman import ImuKalmanParams, ImuKalmanState
 from groundstation.core.model import HeaveParams

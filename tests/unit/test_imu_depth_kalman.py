@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from drivers.mavlink_telemetry import GRAVITY_M_S2, IMU_GAP_S, TelemetryAssembler
+from drivers.mavlink_codec import GRAVITY_M_S2
+from drivers.mavlink_telemetry import IMU_GAP_S, TelemetryAssembler
 from groundstation.config.load import load_vehicle
 from groundstation.control import imu_depth_kalman as kf
 from groundstation.control.depth_fusion import DepthFusion, FusionParams, fusion_from_items
