@@ -163,7 +163,11 @@ class FaceStreams:
 
     def accelerometer(self, truth: Any, t_s: float) -> tuple[float, float, float]:
         """Specific force at sample ``t_s``: the true NED velocity's change since the previous sample
-        over the interval, minus gravity, in body axes (kept in ``specific_force``)."""
+        over the interval, minus gravity, in body axes (kept in ``specific_force``). Only while
+        HIGHRES_IMU is streamed: otherwise nothing is computed and the next reading starts afresh."""
+        if A.MAVLINK_MSG_ID_HIGHRES_IMU not in self.intervals:
+            self._velocity = None
+            return self.specific_force
         if truth is None or not hasattr(truth, "nu"):
             return self.specific_force
         att = frames.attitude(*(float(x) for x in truth.eta[3:6]))

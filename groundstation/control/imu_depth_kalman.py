@@ -19,16 +19,9 @@ differences)::
     w+ = w + dv - b dt,   z+ = z + dt (w + w+) / 2,   b+ = b
     F = [[1, dt, -dt^2/2], [0, 1, -dt], [0, 0, 1]]
     Q = accel_psd [[dt^3/3, dt^2/2, 0], [dt^2/2, dt, 0], [0, 0, 0]] + diag(0, 0, bias_psd dt)
-        + (increment_sd dv)^2 [[dt^2/4, dt/2, 0], [dt/2, 1, 0], [0, 0, 0]]
-
-The last term is an error proportional to the increment itself (the
-accelerometer's scale, and the IMU's and the readings' time stamps, which
-matter while the vehicle accelerates): during a dive the filter trusts the
-IMU less, so the dive's large accelerations do not corrupt the bias; at a
-hold it vanishes.
 
 A depth reading z_m taken at t_m <= t is brought forward along the rate
-(y = z_m + (t - t_m) w - z, H = (1, t - t_m, 0)); the vehicle's own vertical
+(y = z_m + (t - t_m) w - z: the reading measures z - (t - t_m) w, H = (1, -(t - t_m), 0)); the vehicle's own vertical
 speed, when given, corrects w with variance ``rate_var + (rate_rel_sd w)^2``:
 the EKF's speed lags a fast motion (on the SITL it was 0.1 m/s off in a
 dive at 0.4 m/s), so while the vehicle moves fast the filter leans on its
@@ -57,7 +50,6 @@ class ImuKalmanParams:
         bias_psd: random walk of the acceleration bias, (m/s^2)^2 / s.
         rate_var: variance of the vehicle's own vertical speed, (m/s)^2 (inf: not used).
         rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed).
-        increment_sd: relative error of an IMU velocity increment (scale, timing), 1.
         initial_bias_sd: bias uncertainty at the start, m/s^2.
         imu_gap_s: an IMU stamp step longer than this is a gap (no increment used across it), s.
     """
@@ -67,7 +59,6 @@ class ImuKalmanParams:
     bias_psd: float = 1e-9
     rate_var: float = 1e-4
     rate_rel_sd: float = 1.0
-    increment_sd: float = 0.0
     initial_bias_sd: float = 0.05
     imu_gap_s: float = 0.25
 
@@ -76,7 +67,7 @@ class ImuKalmanParams:
             value = getattr(self, name)
             if not (value > 0.0 and not math.isnan(value)):
                 raise ValueError(f"imu filter {name} must be > 0, got {value}")
-        for name in ("bias_psd", "increment_sd", "rate_rel_sd"):
+        for name in ("bias_psd", "rate_rel_sd"):
             value = getattr(self, name)
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"imu filter {name} must be finite and >= 0, got {value}")
@@ -123,10 +114,9 @@ def predict(p: ImuKalmanParams, s: ImuKalmanState, dv_m_s: float, t_s: float, ac
     n01 = a01 - dt * a02
     n11 = a11 - dt * a12
     q = accel_psd
-    qv = (p.increment_sd * dv_m_s) ** 2
-    n00 += q * dt ** 3 / 3.0 + qv * dt * dt / 4.0
-    n01 += q * dt * dt / 2.0 + qv * dt / 2.0
-    n11 += q * dt + qv
+    n00 += q * dt ** 3 / 3.0
+    n01 += q * dt * dt / 2.0
+    n11 += q * dt
     n22 = p22 + p.bias_psd * dt
     return ImuKalmanState(z_new, w_new, b, t_s, (n00, n01, a02, n01, n11, a12, a02, a12, n22))
 

@@ -160,16 +160,15 @@ def test_the_link_refuses_bad_imu_samples_and_skips_gaps() -> None:
 
 def test_predict_is_the_kalman_propagation_f_p_ft_plus_q() -> None:
     """The hand-expanded covariance step equals F P F^T + Q written out with numpy."""
-    p = kf.ImuKalmanParams(increment_sd=0.05)
+    p = kf.ImuKalmanParams(bias_psd=1e-6)
     a = np.random.default_rng(1).normal(size=(3, 3))
     p0 = a @ a.T
     s = kf.ImuKalmanState(1.0, 0.1, 0.01, 0.0, tuple(p0.ravel()))
     dt, dv = 0.013, 0.02
     s2 = kf.predict(p, s, dv, dt, p.accel_psd)
     f = np.array([[1.0, dt, -dt * dt / 2], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
-    qv = (p.increment_sd * dv) ** 2
     q = (p.accel_psd * np.array([[dt ** 3 / 3, dt ** 2 / 2, 0], [dt ** 2 / 2, dt, 0], [0, 0, 0]])
-         + np.diag([0.0, 0.0, p.bias_psd * dt]) + qv * np.array([[dt * dt / 4, dt / 2, 0], [dt / 2, 1, 0], [0, 0, 0]]))
+         + np.diag([0.0, 0.0, p.bias_psd * dt]))
     np.testing.assert_allclose(np.array(s2.p).reshape(3, 3), f @ p0 @ f.T + q, atol=1e-15)
     assert s2.depth_rate_m_s == pytest.approx(0.1 + dv - 0.01 * dt)
     assert s2.depth_m == pytest.approx(1.0 + dt * (0.1 + s2.depth_rate_m_s) / 2)
