@@ -52,18 +52,21 @@ def parse_url(url: str) -> tuple[str, int | None]:
     return url, None
 
 
-def _holds_whole_frame(data: bytes) -> bool:
-    """True if ``data`` contains a complete MAVLink 1 or 2 frame after some (skippable) junk."""
-    for i, byte in enumerate(data):
-        if byte == 0xFD and i + 3 <= len(data):  # v2: 10-byte header + payload + CRC (+13 signature)
-            size = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-        elif byte == 0xFE and i + 2 <= len(data):  # v1: 6-byte header + payload + CRC
-            size = 8 + data[i + 1]
-        else:
-            continue
-        if len(data) - i >= size:
-            return True
-    return False
+def _next_frame_is_whole(data: bytes) -> bool:
+    """True unless ``data`` starts with a MAVLink frame that it does not hold to its end.
+
+    pymavlink parses one frame at a time from the front: a byte that is not a start marker is
+    one BAD_DATA, a frame is taken whole (good or bad CRC) once its declared length is there, and
+    a frame shorter than that makes it wait for, and glue on, the next bytes. Only the next
+    frame counts: a later marker in the same bytes is not reached until this one is used.
+    """
+    if not data:
+        return True
+    if data[0] == 0xFD:  # v2: 10-byte header + payload + CRC (+13 signature)
+        return len(data) >= 3 and len(data) >= 12 + data[1] + (13 if data[2] & 0x01 else 0)
+    if data[0] == 0xFE:  # v1: 6-byte header + payload + CRC
+        return len(data) >= 2 and len(data) >= 8 + data[1]
+    return True
 
 
 class MavConnection:
@@ -137,28 +140,39 @@ class MavConnection:
         if self.peer_closed:
             raise ConnectionError("the TCP peer closed the connection")
         with self._lock:
-            self._drop_partial_frame()
-            msg = self._conn.recv_msg()
+            msg = self._recv_udp() if isinstance(self._conn, mavutil.mavudp) else self._conn.recv_msg()
             if msg is not None and self.tlog is not None and msg.get_type() != "BAD_DATA":
                 self.tlog.write_message(msg)
         return msg
 
-    def _drop_partial_frame(self) -> None:
-        """UDP: a frame never spans datagrams, so a truncated frame left over from the last
-        datagram is junk. pymavlink would glue it to the next datagram and lose that one's
-        first message too; drop it instead (counted in ``partial_frames_dropped``).
+    def _recv_udp(self) -> Any:
+        """pymavlink's ``recv_msg`` for UDP, keeping datagram boundaries (a frame never spans two).
 
-        Whole frames still buffered (several messages in one datagram) are kept.
+        pymavlink reads a datagram on every call and appends it to what is buffered, so bytes of
+        a truncated frame swallow the next datagram's first message. Here a new datagram is read
+        only once the buffer is used up, and a truncated frame at the front of the buffer is junk:
+        it is dropped (counted in ``partial_frames_dropped``). Several whole frames in one
+        datagram are parsed one per call.
         """
-        if not isinstance(self._conn, mavutil.mavudp):
-            return
-        mav = self._conn.mav
-        rest = bytes(mav.buf[mav.buf_index:])
-        if not rest or _holds_whole_frame(rest):
-            return
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        self.partial_frames_dropped += 1
+        conn = self._conn
+        conn.pre_message()
+        while True:
+            mav = conn.mav
+            if mav.buf_len() and not _next_frame_is_whole(bytes(mav.buf[mav.buf_index:])):
+                mav.buf, mav.buf_index = bytearray(), 0
+                mav.expected_length = A.HEADER_LEN_V1 + 2  # as pymavlink starts a frame
+                self.partial_frames_dropped += 1
+            data = b""
+            if not mav.buf_len():
+                data = conn.recv()
+                if not data:
+                    return None
+                if conn.first_byte:
+                    conn.auto_mavlink_version(data)
+            msg = mav.parse_char(data)
+            if msg:
+                conn.post_message(msg)
+                return msg
 
     def send(self, name: str, *fields: Any) -> None:
         """Send one message, e.g. ``send("heartbeat", type, autopilot, ...)`` (``<name>_send``)."""

@@ -352,3 +352,36 @@ def test_tlog_holds_both_directions_and_opens_with_pymavlink(tmp_path: Any) -> N
     assert seen.get(("HEARTBEAT", 200), 0) >= 1 and seen.get(("MANUAL_CONTROL", 200), 0) >= 2  # sent
     assert seen.get(("COMMAND_LONG", 200), 0) >= 5 and seen.get(("COMMAND_ACK", 1), 0) >= 5
     assert stamps == sorted(stamps) and abs(stamps[-1] - time.time()) < 60
+
+
+def test_a_truncated_frame_at_a_datagrams_end_never_swallows_the_next_datagram() -> None:
+    """Over UDP a frame never spans datagrams. A datagram that ends in a truncated frame (even one
+    followed by bytes that look like a short frame's header) must not eat the next datagram's message."""
+    from drivers.mavlink_conn import MavConnection
+
+    port = free_port(socket.SOCK_DGRAM)
+    rx = MavConnection(f"udpin:127.0.0.1:{port}", 255, 190)
+    try:
+        frame = raw_frame()
+        truncated = (
+            b"\xfd\x09",  # a header and nothing more
+            bytes([0xFD, 200, 0, 0xFD, 1, 0]) + bytes(20),  # 200 bytes declared, a 13-byte "frame" behind it
+            frame[:-1],  # a real frame short of its last byte
+            b"\x00junk" + frame + bytes([0xFE, 40, 1]),  # junk, a whole frame, then a v1 header cut short
+        )
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            for junk in truncated:
+                tx.sendto(junk, ("127.0.0.1", port))
+                tx.sendto(frame, ("127.0.0.1", port))
+            got: list[str] = []
+            deadline = time.monotonic() + 10.0
+            while got.count("HEARTBEAT") < 5 and time.monotonic() < deadline:
+                msg = rx.recv()
+                if msg is None:
+                    time.sleep(0.01)
+                else:
+                    got.append(msg.get_type())
+        assert got.count("HEARTBEAT") == 5, got  # the four after each junk datagram and the one inside the last
+        assert rx.partial_frames_dropped == 4
+    finally:
+        rx.close()

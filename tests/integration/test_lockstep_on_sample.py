@@ -57,10 +57,13 @@ def test_each_sample_is_ticked_once_on_the_receiving_thread_and_a_dead_simulator
             sim.proc.kill()  # no sample will come: each tick then waits the lockstep timeout (1 s)
             sim.proc.wait(10.0)
             before = loop.tick_count
-            summary = loop.run(loop.t_s + 0.02)  # two more ticks
-            assert loop.tick_count == before + 2 and summary.final_state == "FAILSAFE"
+            summary = loop.run(loop.t_s + 0.03)  # three more ticks
+            assert loop.tick_count == before + 3 and summary.final_state == "FAILSAFE"
             late = [r for r, _ in sink.ticks if r.tick >= before]
-            assert late and all(r.telemetry is None for r in late) and late[-1].state == "FAILSAFE"
+            # the answer to the last command may have arrived before the kill: it is ticked, once
+            answered = [r.telemetry.seq for r in late if r.telemetry is not None]
+            assert answered in ([], [seqs[-1] + 1]), answered
+            assert all(r.telemetry is None for r in late[len(answered):]) and late[-1].state == "FAILSAFE"
         finally:
             ctx.__exit__(None, None, None)
 

@@ -297,11 +297,14 @@ def test_link_urls() -> None:
         parse_url("http://vehicle")
 
 
-def test_a_truncated_udp_frame_is_junk_but_whole_batched_frames_are_kept() -> None:
-    from drivers.mavlink_conn import _holds_whole_frame, mavutil
+def test_only_the_next_frame_decides_whether_the_buffer_holds_a_whole_one() -> None:
+    from drivers.mavlink_conn import _next_frame_is_whole, mavutil
 
     mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = bytes(mav.heartbeat_encode(12, 3, 0, 19, 3).pack(mav))
-    assert _holds_whole_frame(frame) and _holds_whole_frame(b"\x00junk" + frame)
-    assert not _holds_whole_frame(b"\xfd\x09") and not _holds_whole_frame(frame[:-1])
-    assert not _holds_whole_frame(b"\x00garbage\xff")
+    assert _next_frame_is_whole(frame) and _next_frame_is_whole(frame + frame[:5])
+    assert _next_frame_is_whole(b"\x00junk" + frame[:-1])  # the junk is parsed first, without a read
+    assert not _next_frame_is_whole(b"\xfd\x09") and not _next_frame_is_whole(frame[:-1])
+    # a start marker declaring 200 bytes, then a short frame's header: pymavlink waits on the first one
+    assert not _next_frame_is_whole(bytes([0xFD, 200, 0, 0xFD, 1, 0]) + bytes(20))
+    assert not _next_frame_is_whole(bytes([0xFE, 9]))
