@@ -2,12 +2,13 @@
 
 Its own process; it only talks to the loop (``LoopClient``), never to the vehicle
 link, so closing or killing it never disturbs control (design.md §7). Status
-arrives on zenoh threads and is posted to the app (``post_message``, thread-safe);
-commands run in worker threads and every reply, ack or refusal, is shown.
-The app owns one frame clock (``refresh_hz``, default ``REFRESH_HZ``): each frame
-redraws the plots and panels that got new data, all inside one ``batch_update``,
-so the compositor paints once per frame rather than once per widget timer; the
-status feed (20 Hz) only stores data. Rendering is what the TUI spends its CPU
+arrives on zenoh threads and is queued (``_inbox``: a bounded deque, no wake-up of
+the app per status); commands run in worker threads and every reply, ack or
+refusal, is posted to the app and shown. The app owns one frame clock
+(``refresh_hz``, default ``REFRESH_HZ``): each frame takes the queued statuses in
+order (plots get every sample, events every change), then redraws the plots and
+panels that got new data, all inside one ``batch_update``, so the compositor
+paints once per frame, and only the lines that changed. Rendering is what the TUI spends its CPU
 on, and the control loop shares the machine (issue 14: ``groundstation bench``'s
 ``tui`` figures).
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -28,7 +30,7 @@ from textual.widgets import Footer, Header, RichLog, Static
 
 from groundstation.tui import keys
 from groundstation.client import LoopClient
-from groundstation.tui.messages import CommandResult, LoopPresence, StatusUpdate
+from groundstation.tui.messages import CommandResult, LoopPresence
 from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
 from groundstation.tui.widgets.lineplot import LinePlot, Series
@@ -45,6 +47,8 @@ REFRESH_HZ = 4.0
 """Default redraw rate of the plots and panels, frames per second. A 60 s plot window is ~220 braille
 dots wide (0.27 s a dot), so a faster frame moves nothing the eye can read; each frame costs CPU the
 control loop may need."""
+INBOX_MAX = 256
+"""Statuses queued between two frames at most (12 s of the 20 Hz feed); the oldest go if the app stalls."""
 PILOT_TIMEOUT_S = 0.6
 """Dead-man timeout of a key press: the loop zeroes the stick unless the key repeats within it."""
 
@@ -82,6 +86,8 @@ class GroundStationApp(App[int]):
         self.nudge_step_m = nudge_step_m
         self.window_s = window_s
         self.status: dict[str, Any] | None = None
+        self._inbox: deque[dict[str, Any]] = deque(maxlen=INBOX_MAX)  # appended on zenoh's threads
+        self._newest: dict[str, Any] | None = None  # the newest status received (maybe not drawn yet)
         self.results: list[CommandResult] = []
         self.footer: Footer | None = None
         self._lifecycle = threading.Lock()
@@ -148,8 +154,11 @@ class GroundStationApp(App[int]):
         self._attach()
 
     def _frame(self) -> None:
-        """One frame: every plot and panel with new data re-renders, painted in one screen update."""
+        """One frame: the queued statuses are taken, then every plot and panel with new data re-renders,
+        painted in one screen update."""
         self.frames += 1
+        while self._inbox:
+            self._take_status(self._inbox.popleft())
         with self.batch_update():
             for widget in self._framed:
                 widget.redraw_if_dirty()
@@ -186,7 +195,16 @@ class GroundStationApp(App[int]):
         self.post_message(CommandResult("connect", True, self._target()))
 
     def _post_status(self, status: dict[str, Any]) -> None:
-        self.post_message(StatusUpdate(status))
+        """zenoh's thread: queue the status for the next frame (``deque.append`` is thread-safe)."""
+        self._inbox.append(status)
+        self._newest = status
+
+    def newest_status(self) -> dict[str, Any]:
+        """The newest status received, drawn or not yet: what a key acts on (``{}`` before the first).
+
+        ``status`` is the one the screen shows, up to a frame older: a key pressed twice in one
+        frame must act on what the loop already did (the second "c" after a switch)."""
+        return self._newest or self.status or {}
 
     def _post_presence(self, alive: bool) -> None:
         self.post_message(LoopPresence(alive))
@@ -206,8 +224,9 @@ class GroundStationApp(App[int]):
 
     # ---- incoming --------------------------------------------------------------
 
-    def on_status_update(self, message: StatusUpdate) -> None:
-        status, previous = message.status, self.status
+    def _take_status(self, status: dict[str, Any]) -> None:
+        """One status, in arrival order: events for what changed, plots, panels, banners, header."""
+        previous = self.status
         self.status = status
         self._note_changes(previous, status)
         self.lost_banner.note_status()
@@ -234,7 +253,7 @@ class GroundStationApp(App[int]):
 
     def action_take_control(self) -> None:
         """Ask to take control over from another operator, after confirmation (they are asked in turn)."""
-        holder = ((self.status or {}).get("control") or {}).get("holder")
+        holder = (self.newest_status().get("control") or {}).get("holder")
 
         def confirmed(yes: bool | None) -> None:
             if yes:
@@ -348,7 +367,7 @@ class GroundStationApp(App[int]):
                 self.send("arm")
             else:
                 self.cmdline.update("[dim]arm cancelled[/]")
-        vehicle = (self.status or {}).get("id") or (self.client.vehicle_id if self.client else "?")
+        vehicle = self.newest_status().get("id") or (self.client.vehicle_id if self.client else "?")
         self.push_screen(ConfirmScreen(f"Arm {vehicle}? The thrusters will run.", "Arm"), confirmed)
 
     def action_disarm(self) -> None:
@@ -356,7 +375,7 @@ class GroundStationApp(App[int]):
 
     def action_cycle_controller(self) -> None:
         """Switch to the next controller the loop lists (pd -> rpd -> pid -> pd)."""
-        status = self.status or {}
+        status = self.newest_status()
         names = list(status.get("controllers") or DEFAULT_CONTROLLERS)
         active = status.get("controller")
         nxt = names[(names.index(active) + 1) % len(names)] if active in names else names[0]
@@ -367,7 +386,7 @@ class GroundStationApp(App[int]):
 
     def action_toggle_trajectory(self) -> None:
         """Stop the running trajectory, or (re)load the paper's and start it."""
-        status = self.status or {}
+        status = self.newest_status()
         if status.get("trajectory_running"):
             self.send("stop_trajectory")
         elif status.get("trajectory") == PAPER_TRAJECTORY:
@@ -395,7 +414,7 @@ class GroundStationApp(App[int]):
 
     def action_cycle_axes(self) -> None:
         """Switch to the next axis set the loop lists (bumpless; "all" needs a position fix)."""
-        status = self.status or {}
+        status = self.newest_status()
         sets = list(status.get("axis_sets") or DEFAULT_AXIS_SETS)
         active = ",".join(status.get("axes") or ["z"])
         nxt = sets[(sets.index(active) + 1) % len(sets)] if active in sets else sets[0]
@@ -417,7 +436,7 @@ class GroundStationApp(App[int]):
 
     def action_edit_gains(self) -> None:
         """Open the gains form for the active controller; send only what changed."""
-        status = self.status or {}
+        status = self.newest_status()
         gains = dict(status.get("gains") or {})
 
         def done(changed: dict[str, Any] | None) -> None:
@@ -440,10 +459,10 @@ class GroundStationApp(App[int]):
             yield SystemCommand(entry.title, entry.help, _action_caller(self, entry.action))
         yield SystemCommand("Take control", "become the operator in control (the others watch)",
                             self.action_take_control)
-        for name in (self.status or {}).get("controllers") or DEFAULT_CONTROLLERS:
+        for name in self.newest_status().get("controllers") or DEFAULT_CONTROLLERS:
             yield SystemCommand(f"Switch to {str(name).upper()}", "bumpless controller switch",
                                 _action_caller(self, f"set_controller({name!r})"))
-        for axes in (self.status or {}).get("axis_sets") or DEFAULT_AXIS_SETS:
+        for axes in self.newest_status().get("axis_sets") or DEFAULT_AXIS_SETS:
             yield SystemCommand(f"Axes {axes}", "closed-loop axes (bumpless; all needs a position fix)",
                                 _action_caller(self, f"set_axes({axes!r})"))
 

@@ -1,7 +1,7 @@
 """Textual messages the ground-station TUI passes between its parts.
 
-``StatusUpdate`` and ``LoopPresence`` are posted from zenoh's callback threads
-(``post_message`` is thread-safe, ecosystem notes §5); ``CommandResult`` from the
+``LoopPresence`` is posted from zenoh's callback threads (``post_message`` is
+thread-safe, ecosystem notes §5; statuses are queued, not posted: ``app._inbox``); ``CommandResult`` from the
 worker thread that waited for the loop's reply. None of them ever blocks the sender.
 """
 
@@ -11,20 +11,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from textual.message import Message
-
-
-@dataclass
-class StatusUpdate(Message):
-    """A new control-loop status arrived (wire schema ``loop/status``, ``"v": 1``).
-
-    Consecutive updates coalesce: only the newest is handled when the app falls behind.
-    """
-
-    status: dict[str, Any] = field(default_factory=dict)
-
-    def can_replace(self, message: Message) -> bool:
-        """A newer status supersedes an older one still in the queue."""
-        return isinstance(message, StatusUpdate)
 
 
 @dataclass

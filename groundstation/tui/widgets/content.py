@@ -17,8 +17,10 @@ from rich.style import Style as RichStyle
 from rich.text import Text
 from textual._context import active_app
 from textual.content import Content, Span
+from textual.geometry import Region
 from textual.strip import Strip
 from textual.style import Style
+from textual.widget import Widget
 
 CACHE_MAX = 1024
 _cache: dict[tuple[Any, int], tuple[Style, Any]] = {}
@@ -108,3 +110,45 @@ def _crop_lines(lines: list[list[Segment]], width: int, ellipsis: bool) -> list[
                 strip = strip.crop(0, width)
         strips.append(strip)
     return strips
+
+
+def repaint_changed_lines(widget: Widget, old: list[Strip] | None, new: list[Strip]) -> int:
+    """Mark dirty only the content lines of ``widget`` whose strip changed from ``old`` to ``new``;
+    the number of lines marked.
+
+    ``Widget.refresh()`` marks every line of a widget dirty, and the compositor then re-renders
+    each one through the widget's style cache (borders, padding, colour filters): measured with
+    py-spy in the bench's TUI cell, two thirds of the TUI's CPU (issue 14). Most rows of a plot
+    (empty ones) and of a panel (labels) are the same from one frame to the next. With no
+    ``old`` or a different line count, the whole widget is refreshed.
+    """
+    if old is None or len(old) != len(new):
+        widget.refresh()
+        return len(new)
+    width = widget.content_size.width
+    marked, start = 0, None
+    for y, (was, now) in enumerate([*zip(old, new), (None, None)]):
+        same = was is None or was == now
+        if not same and start is None:
+            start = y
+        elif same and start is not None:
+            widget.refresh(Region(0, start, width, y - start))
+            marked += y - start
+            start = None
+    return marked
+
+
+def set_border_title(widget: Widget, title: Text) -> None:
+    """Set ``widget``'s border title, repainting only its top border row.
+
+    Textual's ``border_title`` setter refreshes the whole widget; a plot whose title carries the
+    newest values would then repaint every row each frame. Where the widget is mounted and the
+    installed Textual keeps the title where this function expects it, the title is stored the
+    way the setter stores it and only the border row is marked dirty; otherwise the setter is used.
+    """
+    if not widget.is_mounted or getattr(widget, "_border_title", None) is None:
+        widget.border_title = title
+        return
+    widget._border_title = widget.render_str(to_content(title)).expand_tabs(4).split()[0]
+    offset = widget.content_offset
+    widget.refresh(Region(-offset.x, -offset.y, widget.outer_size.width, 1))

@@ -26,7 +26,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content, to_strips
+from groundstation.tui.widgets.content import repaint_changed_lines, set_border_title, to_content, to_strips
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -75,9 +75,11 @@ class LinePlot(Widget):
         self._dirty = False
         self._timer: Timer | None = None
         self.redraws = 0
-        self._strips: tuple[tuple[int, object] | None, list[Strip]] = (None, [])
+        self.repainted_lines = 0  # rows marked dirty by the last redraw
+        self._strips: tuple[tuple[object, Style] | None, list[Strip]] = (None, [])  # (size, base style), rows
         self._styles: tuple[Style | None, list[Style], Style] = (None, [], Style())
         self._bins: _Bins | None = None  # the samples binned per dot column (built at the first draw)
+        self._title_plain: str | None = None
 
     def on_mount(self) -> None:
         if self._redraw_period_s is not None:
@@ -95,8 +97,9 @@ class LinePlot(Widget):
             title.append("—" if value is None else format(value, self.value_format), style="bold")
         if self.unit:
             title.append(f" {self.unit}")
-        if self.border_title is None or title.plain != getattr(self.border_title, "plain", None):
-            self.border_title = title  # a new title repaints the border
+        if title.plain != self._title_plain:
+            self._title_plain = title.plain
+            set_border_title(self, title)  # repaints the border row only
 
     # ---- data ------------------------------------------------------------------
 
@@ -134,7 +137,10 @@ class LinePlot(Widget):
             self._dirty = False
             self.redraws += 1
             self._update_title()
-            self.refresh()
+            key = self._strips_key()
+            old = self._strips[1] if self._strips[0] == key else None
+            self._strips = (key, self._build_strips())
+            self.repainted_lines = repaint_changed_lines(self, old, self._strips[1])  # rows that changed only
 
     # ---- drawing ---------------------------------------------------------------
 
@@ -149,15 +155,21 @@ class LinePlot(Widget):
     def render_line(self, y: int) -> Strip:
         """One row of the plot (Textual's line API): the rows are built once per frame, as segments
         straight from the dot grid (``_to_strips``), not through ``render``'s ``Content``."""
-        size = self.content_size
-        if self._strips[0] != (self.redraws, size):
-            drawn = self._draw()
-            base = self.visual_style.rich_style
-            strips = to_strips(drawn, self.app.console, size.width, base) if isinstance(drawn, Text) \
-                else self._to_strips(*drawn, base)
-            self._strips = ((self.redraws, size), strips)
+        key = self._strips_key()
+        if self._strips[0] != key:  # a new size or theme: Textual repaints it all
+            self._strips = (key, self._build_strips())
         strips = self._strips[1]
-        return strips[y] if 0 <= y < len(strips) else Strip.blank(size.width, self.visual_style.rich_style)
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, key[1])
+
+    def _strips_key(self) -> tuple[object, Style]:
+        return self.content_size, self.visual_style.rich_style
+
+    def _build_strips(self) -> list[Strip]:
+        """The rows for the current samples and size, over the widget's colours."""
+        drawn = self._draw()
+        base = self.visual_style.rich_style
+        return to_strips(drawn, self.app.console, self.content_size.width, base) if isinstance(drawn, Text) \
+            else self._to_strips(*drawn, base)
 
     def _draw(self) -> Text | tuple[_Canvas, float, float, int]:
         """The rasterised window (canvas, y range, plot width), or the text to show instead."""

@@ -18,7 +18,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content, to_strips
+from groundstation.tui.widgets.content import repaint_changed_lines, to_content, to_strips
 from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
@@ -66,7 +66,14 @@ class StatusPanel(Widget):
                 self._strips = (text, *self._strips[1:])  # the same on screen: no repaint
                 self.drawn = self.status
                 return
-            self.refresh(layout=text.plain.count("\n") + 1 != self._lines)  # re-layout only if the height changes
+            if text.plain.count("\n") + 1 != self._lines:  # a new height needs a new layout
+                self.refresh(layout=True)
+                return
+            width = self.content_size.width
+            before = self._strips[2] if self._strips[1] == width else None
+            self._strips = (text, width, to_strips(text, self.app.console, width, self.visual_style.rich_style))
+            self.drawn = self.status
+            repaint_changed_lines(self, before, self._strips[2])  # only the lines that changed
 
     def _text(self) -> Text:
         if self.status is None:

@@ -1,0 +1,82 @@
+"""The TUI repaints only the lines that changed (issue 14: its CPU), and the terminal still shows
+what a full repaint would: every byte the app writes goes through a terminal emulator (pyte), and
+the screen it holds after minutes of partial updates from a real loop flying the paper trajectory
+is compared with the same screen after every widget was repainted whole."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+import pyte
+
+from groundstation.tui.app import GroundStationApp, make_app
+from groundstation.tui.widgets.lineplot import LinePlot
+from tests.tui.conftest import Rig, until
+from tests.tui.test_tui_loop import attached, loop_says
+
+pytestmark = pytest.mark.slow
+
+SIZE = (120, 40)
+
+
+class Terminal:
+    """A pyte screen fed with what the app would write to a terminal.
+
+    ``run_test``'s headless driver makes the app skip its output altogether; the driver is given
+    a subclass that says it is not headless and hands every write to the emulator instead."""
+
+    def __init__(self, app: GroundStationApp) -> None:
+        self.screen = pyte.Screen(*SIZE)
+        self.stream = pyte.Stream(self.screen)
+        self.bytes = 0
+        terminal = self
+        driver: Any = app._driver
+        base = type(driver)
+
+        class Recording(base):  # type: ignore[valid-type, misc]
+            @property
+            def is_headless(self) -> bool:
+                return False
+
+            def write(self, data: str) -> None:
+                terminal.bytes += len(data)
+                terminal.stream.feed(data)
+
+        driver.__class__ = Recording
+
+    def rows(self) -> list[str]:
+        return list(self.screen.display)
+
+
+@pytest.mark.asyncio
+async def test_partial_repaints_leave_the_terminal_as_a_full_repaint_would(rig: Rig) -> None:
+    app = make_app(rig.vehicle_id, [rig.loop_endpoint], window_s=20.0)
+    async with app.run_test(size=SIZE) as pilot:
+        term = Terminal(app)
+        app.screen.refresh()  # a full paint into the emulator to start from
+        await attached(pilot, app)
+        await pilot.press("a", "y")
+        await until(pilot, loop_says(rig, lambda s: s["state"] == "ARMED"), what="arming")
+        await until(pilot, loop_says(rig, lambda s: s["trajectory_running"] and s["trajectory_time_s"] > 6.0),
+                    timeout_s=30.0, what="6 s of the paper trajectory (the descent: every plot moving)")
+        plots = list(app.query(LinePlot))
+        assert all(p.redraws > 10 for p in plots)
+        assert any(0 < p.repainted_lines < p.content_size.height for p in plots), \
+            [p.repainted_lines for p in plots]  # partial repaints did happen
+
+        assert app.client is not None
+        app.client.set_listeners(None, None)  # no more data: the screen stays as it is
+        frames = app.frames
+        await until(pilot, lambda: app.frames >= frames + 2, what="two frames without data")
+        partial = term.rows()
+
+        for widget in app.screen.walk_children():
+            widget.refresh()
+        before = term.bytes
+        await until(pilot, lambda: term.bytes > before and app.frames >= frames + 3, what="a full repaint")
+        await pilot.pause(0.1)
+        full = term.rows()
+        changed = [(y, a, b) for y, (a, b) in enumerate(zip(partial, full)) if a != b]
+        assert not changed, "\n".join(f"row {y}:\n  partial {a!r}\n  full    {b!r}" for y, a, b in changed[:5])
+        await pilot.press("x")
