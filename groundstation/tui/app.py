@@ -47,6 +47,10 @@ REFRESH_HZ = 4.0
 """Default redraw rate of the plots and panels, frames per second. A 60 s plot window is ~220 braille
 dots wide (0.27 s a dot), so a faster frame moves nothing the eye can read; each frame costs CPU the
 control loop may need."""
+PLOT_EVERY = 2
+"""The plots redraw every this many frames (2 Hz at ``REFRESH_HZ``): a plot moves by whole characters,
+one every 0.55 s for a 60 s window on 110 columns, so each of its redraws shows one move; the panels'
+numbers redraw every frame."""
 INBOX_MAX = 256
 """Statuses queued between two frames at most (12 s of the 20 Hz feed); the oldest go if the app stalls."""
 PILOT_TIMEOUT_S = 0.6
@@ -99,7 +103,7 @@ class GroundStationApp(App[int]):
 
     def compose(self) -> ComposeResult:
         yield Header()
-        yield LoopLostBanner(self._target(), id="lost")
+        yield LoopLostBanner(self._target(), check_hz=None, id="lost")  # checked each frame
         yield AlarmBanner(keys.ACK_KEY, id="alarm")
         with Horizontal(id="main"):
             with Vertical(id="plots"):
@@ -149,7 +153,7 @@ class GroundStationApp(App[int]):
         self.events.can_focus = False  # the arrow keys nudge the set-point, they do not scroll
         self.footer = self.query_one(Footer)
         self._fit_footer(self.size.width)
-        self._framed = [self.depth_plot, self.heading_plot, self.error_plot, *self.panels]
+        self._plots = [self.depth_plot, self.heading_plot, self.error_plot]
         self.set_interval(1.0 / self.refresh_hz, self._frame)
         self._attach()
 
@@ -159,9 +163,13 @@ class GroundStationApp(App[int]):
         self.frames += 1
         while self._inbox:
             self._take_status(self._inbox.popleft())
+        self.lost_banner.check()
         with self.batch_update():
-            for widget in self._framed:
-                widget.redraw_if_dirty()
+            for panel in self.panels:
+                panel.redraw_if_dirty()
+            if self.frames % PLOT_EVERY == 0:
+                for plot in self._plots:
+                    plot.redraw_if_dirty()
 
     def on_resize(self, event: events.Resize) -> None:
         self._fit_footer(event.size.width)

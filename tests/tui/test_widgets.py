@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from textual.app import App, ComposeResult
 
 from groundstation.config.load import load_vehicle
@@ -148,3 +150,35 @@ async def test_line_plot_bins_draw_a_flat_line_with_a_gap_where_the_values_were_
         filled = [BRAILLE_BASE < ord(ch) <= BRAILLE_BASE + 0xFF for ch in cells[:width]]
         assert all(filled[: int(width * 0.35)]) and all(filled[int(width * 0.65):])  # 0-3.5 s and 6.5-10 s
         assert not any(filled[int(width * 0.45): int(width * 0.55)])  # nothing across the NaN stretch
+
+
+_STYLES = ["bold", "grey62", "bold black on green3", "italic", "red3", "reverse", "dim"]
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.sampled_from(["ab", "c", "\n", "xyz ", "µs", "—"]), min_size=1, max_size=12),
+       st.lists(st.tuples(st.integers(0, 30), st.integers(0, 30), st.sampled_from(_STYLES)), max_size=8),
+       st.sampled_from([None, "bold", "grey62"]), st.integers(3, 40))
+def test_to_strips_cells_match_richs_own_rendering_of_the_text(
+        words: list[str], spans: list[tuple[int, int, str]], style: str | None, width: int) -> None:
+    """Overlapping spans (a later one over an earlier one), the text's own style, several lines, each line
+    cropped or padded to the width."""
+    from rich.console import Console
+    from rich.segment import Segment
+    from rich.text import Text
+
+    from groundstation.tui.widgets.content import to_strips
+
+    text = Text("".join(words), style=style or "", no_wrap=True, overflow="crop")
+    for a, b, sp in spans:
+        text.stylize(sp, min(a, b), max(a, b))
+    console = Console(width=width, color_system="truecolor", legacy_windows=False)
+    lines = [line for line in console.render_lines(text, console.options.update(width=width), pad=True)]
+
+    def cells(segments: list[Segment]) -> list[tuple[str, object]]:
+        return [(ch, seg.style or None) for seg in segments if not seg.control for ch in seg.text]
+
+    ours = to_strips(text, console, width)
+    assert len(ours) == len(lines)
+    for strip, line in zip(ours, lines):
+        assert cells(list(strip)) == cells(line)

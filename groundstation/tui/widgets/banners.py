@@ -48,21 +48,25 @@ class AlarmBanner(Static):
 class LoopLostBanner(Static):
     """Says loudly when the control loop is gone (liveliness lost or status stale).
 
-    Owns a 4 Hz timer that checks the age of the newest status.
+    Checks the age of the newest status on a timer of its own (``check_hz``) or, with
+    ``check_hz=None``, when its owner calls ``check`` (the app's frame clock).
     """
 
     DEFAULT_CSS = "LoopLostBanner { display: none; }"
 
-    def __init__(self, target: str, stale_after_s: float = 1.0, *, id: str | None = None) -> None:
+    def __init__(self, target: str, stale_after_s: float = 1.0, *, check_hz: float | None = 4.0,
+                 id: str | None = None) -> None:
         super().__init__(id=id)
         self.target = target
         self.stale_after_s = stale_after_s
+        self.check_hz = check_hz
         self.alive: bool | None = None
         self._last_status_s: float | None = None
         self._timer: Timer | None = None
 
     def on_mount(self) -> None:
-        self._timer = self.set_interval(0.25, self.check)
+        if self.check_hz:
+            self._timer = self.set_interval(1.0 / self.check_hz, self.check)
         self.check()
 
     def note_status(self) -> None:

@@ -66,22 +66,47 @@ def to_strips(text: Text, console: Any, width: int, base: RichStyle | None = Non
     base = base or RichStyle.null()
     plain, spans = text.plain, [sp for sp in text.spans if sp.end > sp.start]
     under = _rich_style(text.style, base, console) if text.style else base
-    # Rich's rule: a later span's style goes over an earlier one's where they overlap
+    # Rich's rule: a later span's style goes over an earlier one's where they overlap. One sweep over
+    # the cut points keeps the spans covering each piece (in their order), not a scan of all spans.
     cuts = sorted({0, len(plain), *(sp.start for sp in spans), *(sp.end for sp in spans)})
+    starts: dict[int, list[int]] = {}
+    for i, sp in enumerate(spans):
+        starts.setdefault(sp.start, []).append(i)
+    active: list[int] = []
     lines: list[list[Segment]] = [[]]
     for a, b in zip(cuts, cuts[1:]):
         if b > len(plain):
             break
+        if active:
+            active = [i for i in active if spans[i].end > a]
+        if a in starts:
+            active = sorted(active + starts[a])
         style = under
-        for sp in spans:
-            if sp.start <= a and sp.end >= b:
-                style = _rich_style(sp.style, style, console)
+        for i in active:
+            style = _rich_style(spans[i].style, style, console)
         for k, part in enumerate(plain[a:b].split("\n")):
             if k:
                 lines.append([])
             if part:
                 lines[-1].append(Segment(part, style))
-    return _crop_lines(lines, width, text.overflow == "ellipsis")
+    return _crop_lines(lines, width, text.overflow == "ellipsis", base)
+
+
+_strip_cache: dict[tuple[Any, ...], Strip] = {}
+
+
+def strip_of(segments: list[Segment], cell_length: int | None = None) -> Strip:
+    """The ``Strip`` of these segments: the same object for the same segments while cached, so an
+    unchanged line costs no new strip (each builds two caches of its own) and compares by identity
+    in ``repaint_changed_lines``. ``cell_length``: the segments' width when the caller knows it
+    (measuring braille costs Rich a lookup per character)."""
+    key = tuple(segments)
+    strip = _strip_cache.get(key)
+    if strip is None:
+        if len(_strip_cache) >= CACHE_MAX:
+            _strip_cache.clear()
+        strip = _strip_cache[key] = Strip(segments, cell_length)
+    return strip
 
 
 _rich_cache: dict[tuple[Any, RichStyle], RichStyle] = {}
@@ -99,15 +124,26 @@ def _rich_style(style: str | RichStyle, under: RichStyle, console: Any) -> RichS
     return hit
 
 
-def _crop_lines(lines: list[list[Segment]], width: int, ellipsis: bool) -> list[Strip]:
+def _crop_lines(lines: list[list[Segment]], width: int, ellipsis: bool, pad: RichStyle) -> list[Strip]:
+    """Each line as a strip of exactly ``width`` cells: cropped (with an ellipsis if asked), or padded
+    with ``pad``'s blank, so Textual keeps the strip as it is instead of building a padded copy."""
     strips: list[Strip] = []
     for segments in lines:
-        strip = Strip(segments)
-        if strip.cell_length > width:
-            if ellipsis and width > 1:
-                strip = Strip.join([strip.crop(0, width - 1), Strip([Segment("…", segments[-1].style)])])
-            else:
-                strip = strip.crop(0, width)
+        key = (width, ellipsis, pad, *segments)
+        strip = _strip_cache.get(key)
+        if strip is None:
+            strip = Strip(segments)
+            length = strip.cell_length
+            if length > width:
+                if ellipsis and width > 1:
+                    strip = Strip.join([strip.crop(0, width - 1), Strip([Segment("…", segments[-1].style)])])
+                else:
+                    strip = strip.crop(0, width)
+            elif length < width:
+                strip = Strip([*segments, Segment(" " * (width - length), pad)], width)
+            if len(_strip_cache) >= CACHE_MAX:
+                _strip_cache.clear()
+            _strip_cache[key] = strip
         strips.append(strip)
     return strips
 
@@ -126,16 +162,17 @@ def repaint_changed_lines(widget: Widget, old: list[Strip] | None, new: list[Str
         widget.refresh()
         return len(new)
     width = widget.content_size.width
-    marked, start = 0, None
+    regions, start = [], None
     for y, (was, now) in enumerate([*zip(old, new), (None, None)]):
-        same = was is None or was == now
+        same = was is None or was is now or was == now
         if not same and start is None:
             start = y
         elif same and start is not None:
-            widget.refresh(Region(0, start, width, y - start))
-            marked += y - start
+            regions.append(Region(0, start, width, y - start))
             start = None
-    return marked
+    if regions:
+        widget.refresh(*regions)  # one call: one dirty-mark and one idle check for the widget
+    return sum(r.height for r in regions)
 
 
 def set_border_title(widget: Widget, title: Text) -> None:

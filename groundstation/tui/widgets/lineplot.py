@@ -26,7 +26,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import repaint_changed_lines, set_border_title, to_content, to_strips
+from groundstation.tui.widgets.content import repaint_changed_lines, set_border_title, strip_of, to_content, to_strips
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -76,7 +76,7 @@ class LinePlot(Widget):
         self._timer: Timer | None = None
         self.redraws = 0
         self.repainted_lines = 0  # rows marked dirty by the last redraw
-        self._strips: tuple[tuple[object, Style] | None, list[Strip]] = (None, [])  # (size, base style), rows
+        self._strips: list[Strip] | None = None  # the rows on screen; None after a resize or a style change
         self._styles: tuple[Style | None, list[Style], Style] = (None, [], Style())
         self._bins: _Bins | None = None  # the samples binned per dot column (built at the first draw)
         self._title_plain: str | None = None
@@ -137,10 +137,17 @@ class LinePlot(Widget):
             self._dirty = False
             self.redraws += 1
             self._update_title()
-            key = self._strips_key()
-            old = self._strips[1] if self._strips[0] == key else None
-            self._strips = (key, self._build_strips())
-            self.repainted_lines = repaint_changed_lines(self, old, self._strips[1])  # rows that changed only
+            old, self._strips = self._strips, self._build_strips()
+            self.repainted_lines = repaint_changed_lines(self, old, self._strips)  # rows that changed only
+
+    def on_resize(self) -> None:
+        self._strips = None  # rows for the new size, repainted whole
+        self.refresh()
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()
+        self._strips = None  # a new theme or class: new colours, repainted whole
+        self.refresh()
 
     # ---- drawing ---------------------------------------------------------------
 
@@ -155,14 +162,10 @@ class LinePlot(Widget):
     def render_line(self, y: int) -> Strip:
         """One row of the plot (Textual's line API): the rows are built once per frame, as segments
         straight from the dot grid (``_to_strips``), not through ``render``'s ``Content``."""
-        key = self._strips_key()
-        if self._strips[0] != key:  # a new size or theme: Textual repaints it all
-            self._strips = (key, self._build_strips())
-        strips = self._strips[1]
-        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, key[1])
-
-    def _strips_key(self) -> tuple[object, Style]:
-        return self.content_size, self.visual_style.rich_style
+        if self._strips is None:
+            self._strips = self._build_strips()
+        strips = self._strips
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, self.visual_style.rich_style)
 
     def _build_strips(self) -> list[Strip]:
         """The rows for the current samples and size, over the widget's colours."""
@@ -200,8 +203,9 @@ class LinePlot(Widget):
             for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
                 chars = "".join(char for char, _ in run)
                 segments.append(Segment(" " * len(chars), blank) if layer < 0 else Segment(chars, styles[layer]))
-            strips.append(Strip(segments))
-        strips.append(Strip([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)]))
+            strips.append(strip_of(segments, GUTTER + canvas.width))  # braille and box characters: one cell each
+        strips.append(strip_of([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)],
+                               GUTTER + plot_w))
         return strips
 
     def _binned(self, dots_w: int) -> _Bins:
@@ -216,7 +220,7 @@ class LinePlot(Widget):
     def _y_range(self, t_end: float, dots_w: int) -> tuple[float, float]:
         """The y range shown: the visible window's values with a margin, at least ``min_span``."""
         bins = self._binned(dots_w)
-        first = bins.index_of(t_end) - (dots_w - 1)
+        first = _first_column(bins.index_of(t_end), dots_w)
         lo = min((e[2] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
         hi = max((e[3] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
         if not math.isfinite(lo):
@@ -231,7 +235,7 @@ class LinePlot(Widget):
         line. The same dots as joining every sample (1200 a minute at 20 Hz) for ~1/8 of the work."""
         dots_w, dots_h = canvas.width * 2, canvas.height * 4
         bins = self._binned(dots_w)
-        x0 = bins.index_of(t_end) - (dots_w - 1)
+        x0 = _first_column(bins.index_of(t_end), dots_w)
         scale = (dots_h - 1) / (hi - lo)
 
         def to_y(v: float) -> float:
@@ -338,6 +342,14 @@ class _Canvas:
         """(character, layer) per cell; layer -1 for an empty cell."""
         return [(chr(BRAILLE_BASE + bits), layer if bits else -1)
                 for bits, layer in zip(self._bits[y], self._layer[y])]
+
+
+def _first_column(newest_bin: int, dots_w: int) -> int:
+    """The bin at the window's left edge: the newest bin at the right edge, the window moved by whole
+    characters (two dot columns), so between two moves a new sample changes only the last character
+    column, and a frame repaints only the rows it touches (``content.repaint_changed_lines``)."""
+    first = newest_bin - (dots_w - 1)
+    return first + first % 2
 
 
 def _y_labels(lo: float, hi: float, rows: int, invert_y: bool) -> dict[int, str]:

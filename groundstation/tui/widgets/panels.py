@@ -42,7 +42,7 @@ class StatusPanel(Widget):
         self.drawn: dict[str, Any] | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
         self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
-        self._strips: tuple[Text | None, int, list[Strip]] = (None, -1, [])
+        self._strips: list[Strip] | None = None  # the lines on screen; None after a resize or a style change
         self._dirty = False
         self._timer: Timer | None = None
 
@@ -56,24 +56,31 @@ class StatusPanel(Widget):
         self._dirty = True
 
     def redraw_if_dirty(self) -> None:
-        """Re-render if a status arrived since the last one (one frame)."""
+        """Re-render if a status arrived since the last one (one frame): only the lines that changed."""
         if self._dirty:
             self._dirty = False
+            width = self.content_size.width
             text = self._text()
             old = self._cache[2]
-            self._cache = (self.content_size.width, self.status, text)
-            if text.plain == old.plain and text.spans == old.spans and self._strips[0] is old:
-                self._strips = (text, *self._strips[1:])  # the same on screen: no repaint
-                self.drawn = self.status
-                return
+            self._cache = (width, self.status, text)
+            self.drawn = self.status
+            if text.plain == old.plain and text.spans == old.spans and self._strips is not None:
+                return  # the same on screen: no repaint
             if text.plain.count("\n") + 1 != self._lines:  # a new height needs a new layout
+                self._strips = None
                 self.refresh(layout=True)
                 return
-            width = self.content_size.width
-            before = self._strips[2] if self._strips[1] == width else None
-            self._strips = (text, width, to_strips(text, self.app.console, width, self.visual_style.rich_style))
-            self.drawn = self.status
-            repaint_changed_lines(self, before, self._strips[2])  # only the lines that changed
+            before, self._strips = self._strips, to_strips(text, self.app.console, width, self.visual_style.rich_style)
+            repaint_changed_lines(self, before, self._strips)
+
+    def on_resize(self) -> None:
+        self._strips = None  # lines for the new width, repainted whole
+        self.refresh()
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()
+        self._strips = None  # a new theme or class: new colours, repainted whole
+        self.refresh()
 
     def _text(self) -> Text:
         if self.status is None:
@@ -95,12 +102,11 @@ class StatusPanel(Widget):
 
     def render_line(self, y: int) -> Strip:
         """One line of the panel (Textual's line API: ``content.to_strips``, built once per frame)."""
-        text = self._current_text()
-        width = self.content_size.width
-        if self._strips[0] is not text or self._strips[1] != width:
-            self._strips = (text, width, to_strips(text, self.app.console, width, self.visual_style.rich_style))
-        strips = self._strips[2]
-        return strips[y] if 0 <= y < len(strips) else Strip.blank(width, self.visual_style.rich_style)
+        if self._strips is None:
+            text = self._current_text()
+            self._strips = to_strips(text, self.app.console, self.content_size.width, self.visual_style.rich_style)
+        strips = self._strips
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, self.visual_style.rich_style)
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
