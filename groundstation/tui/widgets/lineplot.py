@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import groupby
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -200,8 +199,7 @@ class LinePlot(Widget):
         for row in range(canvas.height):
             segments = [Segment(labels[row].rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
                                 else " " * (GUTTER - 1) + "│", axis_style)]
-            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
-                chars = "".join(char for char, _ in run)
+            for layer, chars in canvas.runs(row):
                 segments.append(Segment(" " * len(chars), blank) if layer < 0 else Segment(chars, styles[layer]))
             strips.append(strip_of(segments, GUTTER + canvas.width))  # braille and box characters: one cell each
         strips.append(strip_of([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)],
@@ -266,8 +264,7 @@ class LinePlot(Widget):
         for row in range(canvas.height):
             out.append(labels.get(row, "").rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
                        else " " * (GUTTER - 1) + "│", style="grey62")
-            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
-                chars = "".join(char for char, _ in run)
+            for layer, chars in canvas.runs(row):
                 if layer < 0:
                     out.append(" " * len(chars))
                 else:
@@ -333,15 +330,41 @@ class _Canvas:
         self._layer[cy][cx] = min(self._layer[cy][cx], layer)
 
     def segment(self, a: tuple[float, float], b: tuple[float, float], layer: int) -> None:
+        if round(a[0]) == round(b[0]):  # a column's run (most of a plot): the dots straight down
+            self.column(round(a[0]), round(a[1]), round(b[1]), layer)
+            return
         steps = max(1, int(max(abs(b[0] - a[0]), abs(b[1] - a[1]))))
         for i in range(steps + 1):
             f = i / steps
             self.dot(round(a[0] + (b[0] - a[0]) * f), round(a[1] + (b[1] - a[1]) * f), layer)
 
-    def row(self, y: int) -> list[tuple[str, int]]:
-        """(character, layer) per cell; layer -1 for an empty cell."""
-        return [(chr(BRAILLE_BASE + bits), layer if bits else -1)
-                for bits, layer in zip(self._bits[y], self._layer[y])]
+    def column(self, x: int, y_a: int, y_b: int, layer: int) -> None:
+        """The dots of column ``x`` from ``y_a`` to ``y_b`` (either way round), those on the grid."""
+        if not 0 <= x < self.width * 2:
+            return
+        lo, hi = max(0, min(y_a, y_b)), min(self.height * 4 - 1, max(y_a, y_b))
+        cx, bits = x // 2, _DOT_BITS[x % 2]
+        for y in range(lo, hi + 1):
+            cy = y // 4
+            self._bits[cy][cx] |= bits[y % 4]
+            if layer < self._layer[cy][cx]:
+                self._layer[cy][cx] = layer
+
+    def runs(self, y: int) -> list[tuple[int, str]]:
+        """Row ``y`` as runs of (layer, characters) of one layer each; layer -1 for empty cells."""
+        out: list[tuple[int, str]] = []
+        chars: list[str] = []
+        current = None
+        for bits, layer in zip(self._bits[y], self._layer[y]):
+            cell_layer = layer if bits else -1
+            if cell_layer != current:
+                if chars:
+                    out.append((current, "".join(chars)))  # type: ignore[arg-type]
+                chars, current = [], cell_layer
+            chars.append(chr(BRAILLE_BASE + bits))
+        if chars:
+            out.append((current, "".join(chars)))  # type: ignore[arg-type]
+        return out
 
 
 def _first_column(newest_bin: int, dots_w: int) -> int:

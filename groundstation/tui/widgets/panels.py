@@ -44,6 +44,7 @@ class StatusPanel(Widget):
         self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
         self._strips: list[Strip] | None = None  # the lines on screen; None after a resize or a style change
         self._dirty = False
+        self._calls = 0
         self._timer: Timer | None = None
 
     def on_mount(self) -> None:
@@ -55,8 +56,19 @@ class StatusPanel(Widget):
         self.status = status
         self._dirty = True
 
+    EVERY = 1
+    """Redraw at most every this many calls of ``redraw_if_dirty`` (frames), unless ``urgent`` changed."""
+
+    def urgent(self, status: dict[str, Any]) -> Any:
+        """What must be shown at once even between ``EVERY`` frames (compared with the drawn status's)."""
+        return None
+
     def redraw_if_dirty(self) -> None:
         """Re-render if a status arrived since the last one (one frame): only the lines that changed."""
+        self._calls += 1
+        if self._dirty and self.EVERY > 1 and self._calls % self.EVERY and self.status is not None \
+                and self.drawn is not None and self.urgent(self.status) == self.urgent(self.drawn):
+            return  # not this frame: nothing urgent changed
         if self._dirty:
             self._dirty = False
             width = self.content_size.width
@@ -236,7 +248,16 @@ def axis_lines(status: dict[str, Any]) -> Text:
 
 
 class HealthPanel(StatusPanel):
-    """Link health, loop timing and the run log path, one line each."""
+    """Link health, loop timing and the run log path, one line each.
+
+    Counters and timing statistics, read at a glance: redrawn every fourth frame (1 Hz at the app's
+    default), at once when the link goes up or down or a reject, drop or missed tick is counted."""
+
+    EVERY = 4
+
+    def urgent(self, status: dict[str, Any]) -> Any:
+        link, loop = status.get("link") or {}, status.get("loop") or {}
+        return (link.get("connected"), link.get("rejected"), link.get("dropped"), loop.get("missed"))
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         out = Text(no_wrap=True, overflow="ellipsis")
