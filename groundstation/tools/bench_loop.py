@@ -4,7 +4,8 @@ For each rate the bench alternates a *figure* cell (the real control loop, RPD o
 ``hold:0.3``, against a real-time simulator process over zenoh) and an *anchor*
 cell (``anchors.bare_loop``: the same ``Ticker`` with an empty tick, while the
 same simulator keeps running beside it), ``rounds`` times: F A F A ... so a change
-of machine load hits both. Percentiles are over each side's pooled ticks; missed
+of machine load hits both. The loop's threads are scheduled as ``groundstation
+run --realtime`` schedules them (``_session_as_run_realtime``). Percentiles are over each side's pooled ticks; missed
 ticks and tick counts are summed. ``ratio`` is figure / anchor (p50, p99, max)
 and ``missed_minus_bare`` the extra missed ticks. Each figure cell starts after
 ``WARMUP_S`` of uncounted ticks.
@@ -15,10 +16,12 @@ figures beside them.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+from drivers.realtime import LOOP_THREADS_PRIORITY, inherited_fifo, set_thread_policy, thread_policy
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
 from groundstation.config.gains import controller_factory
@@ -65,7 +68,7 @@ def armed_loop(rate_hz: float, spin_us: float = 0.0, axes: str = "z") -> Iterato
     (holding 0.3 m); the simulator, session and link are closed on exit."""
     params = load_vehicle("leonard")
     make, names = controller_factory(params, "leonard", None)
-    with SimProcess(vehicle_id="bench", seed=1) as sim, open_session(connect=[sim.endpoint]) as session:
+    with SimProcess(vehicle_id="bench", seed=1) as sim, _session_as_run_realtime(sim.endpoint) as session:
         link = ZenohLink("bench", session=session)
         try:
             cfg = LoopConfig(rate_hz=rate_hz, controller="rpd", controllers=names, trajectory="hold:0.3",
@@ -77,6 +80,24 @@ def armed_loop(rate_hz: float, spin_us: float = 0.0, axes: str = "z") -> Iterato
             yield loop
         finally:
             link.close()
+
+
+@contextmanager
+def _session_as_run_realtime(endpoint: str) -> Iterator[Any]:
+    """The loop's zenoh session opened as ``groundstation run --realtime`` opens it: when this thread
+    is on SCHED_FIFO (the bench's ``tune_process``), zenoh's threads, which decode each sample
+    holding the GIL, start at ``LOOP_THREADS_PRIORITY`` (``drivers.realtime``) instead of on the
+    normal scheduler, where the machine's load could preempt them with the GIL held and stop the
+    tick (a priority inversion the product does not have). The thread keeps its own policy."""
+    policy = thread_policy()
+    if policy is not None and policy[0] & ~getattr(os, "SCHED_RESET_ON_FORK", 0) == getattr(os, "SCHED_FIFO", -1):
+        inherited_fifo(LOOP_THREADS_PRIORITY)
+    try:
+        session = open_session(connect=[endpoint])
+    finally:
+        set_thread_policy(policy)
+    with session:
+        yield session
 
 
 def loop_and_bare(rate_hz: float, seconds: float, spin_us: float = 0.0, axes: str = "z") -> tuple[

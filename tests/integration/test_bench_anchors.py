@@ -3,6 +3,8 @@ TUI on a pseudo-terminal): their structure and counts. Speed is the bench's outp
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from groundstation.core import jit
@@ -103,3 +105,41 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
         bench["ratios"]["rtf"])
     assert bench["rtf"]["inproc_python"] > 0.0 and bench["rtf"]["kernels"] in ("python", jit.BACKEND)
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
+
+
+def test_the_bench_loop_opens_its_session_as_run_realtime_does() -> None:
+    """On a SCHED_FIFO bench thread, zenoh's threads of the loop's session start at the loop's other
+    threads' priority (as ``groundstation run --realtime``), and the bench thread keeps its own policy.
+    In a fresh process: zenoh's thread pools are per process, and this one already has them."""
+    import json
+    import subprocess
+    import sys
+
+    from drivers.ports import free_endpoint
+    from drivers.realtime import LOOP_THREADS_PRIORITY
+    from drivers.zenoh_session import open_session
+
+    script = (
+        "import json, os, sys\n"
+        "from drivers.realtime import thread_policies\n"
+        "from groundstation.runtime.timing import tune_process\n"
+        "from groundstation.tools.bench_loop import _session_as_run_realtime\n"
+        "if 'SCHED_FIFO=50' not in tune_process(realtime=True):\n"
+        "    print(json.dumps({'skip': 'SCHED_FIFO refused on this machine'})); sys.exit(0)\n"
+        "mine = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority\n"
+        "with _session_as_run_realtime(sys.argv[1]):\n"
+        "    threads = thread_policies()\n"
+        "    kept = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == mine\n"
+        "print(json.dumps({'threads': threads, 'kept': kept}))\n")
+    endpoint = free_endpoint()
+    with open_session(listen=[endpoint]):  # the simulator's side
+        out = subprocess.run([sys.executable, "-c", script, endpoint], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    seen = json.loads(out.stdout.strip().splitlines()[-1])
+    if "skip" in seen:
+        pytest.skip(seen["skip"])
+    zenoh = {n: v for n, v in seen["threads"].items() if n.split()[1].startswith(("rx-", "tx-", "net-", "acc-", "app-"))}
+    reset = getattr(os, "SCHED_RESET_ON_FORK", 0)
+    assert zenoh and all((v[0] & ~reset, v[1]) == (os.SCHED_FIFO, LOOP_THREADS_PRIORITY) for v in zenoh.values()), \
+        seen["threads"]
+    assert seen["kept"] is True
