@@ -6,6 +6,11 @@ console's theme stack and building a new Textual ``Style`` from it: measured
 with py-spy, a third of the TUI's CPU (issue 14). Our styles are a handful of
 fixed strings ("grey62", "bold green3", ...), so ``to_content`` converts them
 through a cache: the same ``Content``, built with shared style objects.
+
+The widgets draw through Textual's line API: ``to_strips`` makes one ``Strip`` per
+line (cached per line: ``strip_of``), and ``repaint_changed_lines`` /
+``set_border_title`` mark dirty only the lines (and the title row) that changed
+since the last frame, so Textual's compositor re-renders those alone (issue 14).
 """
 
 from __future__ import annotations

@@ -6,7 +6,9 @@ window with labelled ticks, and the x axis labelled in seconds before "now".
 The widget redraws only when new data arrived, on its own throttled timer
 (``redraw_hz``, ~10 Hz) or, with ``redraw_hz=None``, when its owner calls
 ``redraw_if_dirty`` (the app's one frame clock), so a 20-100 Hz feed costs one
-render per frame at most.
+render per frame at most; a redraw repaints only the rows that changed, and the
+window moves by whole characters so that between two moves only the last column
+does (``_first_column``).
 """
 
 from __future__ import annotations
