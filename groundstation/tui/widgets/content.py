@@ -6,6 +6,11 @@ console's theme stack and building a new Textual ``Style`` from it: measured
 with py-spy, a third of the TUI's CPU (issue 14). Our styles are a handful of
 fixed strings ("grey62", "bold green3", ...), so ``to_content`` converts them
 through a cache: the same ``Content``, built with shared style objects.
+
+The widgets draw through Textual's line API: ``to_strips`` makes one ``Strip`` per
+line (cached per line: ``strip_of``), and ``repaint_changed_lines`` /
+``set_border_title`` mark dirty only the lines (and the title row) that changed
+since the last frame, so Textual's compositor re-renders those alone (issue 14).
 """
 
 from __future__ import annotations
@@ -17,8 +22,10 @@ from rich.style import Style as RichStyle
 from rich.text import Text
 from textual._context import active_app
 from textual.content import Content, Span
+from textual.geometry import Region
 from textual.strip import Strip
 from textual.style import Style
+from textual.widget import Widget
 
 CACHE_MAX = 1024
 _cache: dict[tuple[Any, int], tuple[Style, Any]] = {}
@@ -64,22 +71,47 @@ def to_strips(text: Text, console: Any, width: int, base: RichStyle | None = Non
     base = base or RichStyle.null()
     plain, spans = text.plain, [sp for sp in text.spans if sp.end > sp.start]
     under = _rich_style(text.style, base, console) if text.style else base
-    # Rich's rule: a later span's style goes over an earlier one's where they overlap
+    # Rich's rule: a later span's style goes over an earlier one's where they overlap. One sweep over
+    # the cut points keeps the spans covering each piece (in their order), not a scan of all spans.
     cuts = sorted({0, len(plain), *(sp.start for sp in spans), *(sp.end for sp in spans)})
+    starts: dict[int, list[int]] = {}
+    for i, sp in enumerate(spans):
+        starts.setdefault(sp.start, []).append(i)
+    active: list[int] = []
     lines: list[list[Segment]] = [[]]
     for a, b in zip(cuts, cuts[1:]):
         if b > len(plain):
             break
+        if active:
+            active = [i for i in active if spans[i].end > a]
+        if a in starts:
+            active = sorted(active + starts[a])
         style = under
-        for sp in spans:
-            if sp.start <= a and sp.end >= b:
-                style = _rich_style(sp.style, style, console)
+        for i in active:
+            style = _rich_style(spans[i].style, style, console)
         for k, part in enumerate(plain[a:b].split("\n")):
             if k:
                 lines.append([])
             if part:
                 lines[-1].append(Segment(part, style))
-    return _crop_lines(lines, width, text.overflow == "ellipsis")
+    return _crop_lines(lines, width, text.overflow == "ellipsis", base)
+
+
+_strip_cache: dict[tuple[Any, ...], Strip] = {}
+
+
+def strip_of(segments: list[Segment], cell_length: int | None = None) -> Strip:
+    """The ``Strip`` of these segments: the same object for the same segments while cached, so an
+    unchanged line costs no new strip (each builds two caches of its own) and compares by identity
+    in ``repaint_changed_lines``. ``cell_length``: the segments' width when the caller knows it
+    (measuring braille costs Rich a lookup per character)."""
+    key = tuple(segments)
+    strip = _strip_cache.get(key)
+    if strip is None:
+        if len(_strip_cache) >= CACHE_MAX:
+            _strip_cache.clear()
+        strip = _strip_cache[key] = Strip(segments, cell_length)
+    return strip
 
 
 _rich_cache: dict[tuple[Any, RichStyle], RichStyle] = {}
@@ -97,14 +129,68 @@ def _rich_style(style: str | RichStyle, under: RichStyle, console: Any) -> RichS
     return hit
 
 
-def _crop_lines(lines: list[list[Segment]], width: int, ellipsis: bool) -> list[Strip]:
+def _crop_lines(lines: list[list[Segment]], width: int, ellipsis: bool, pad: RichStyle) -> list[Strip]:
+    """Each line as a strip of exactly ``width`` cells: cropped (with an ellipsis if asked), or padded
+    with ``pad``'s blank, so Textual keeps the strip as it is instead of building a padded copy."""
     strips: list[Strip] = []
     for segments in lines:
-        strip = Strip(segments)
-        if strip.cell_length > width:
-            if ellipsis and width > 1:
-                strip = Strip.join([strip.crop(0, width - 1), Strip([Segment("…", segments[-1].style)])])
-            else:
-                strip = strip.crop(0, width)
+        key = (width, ellipsis, pad, *segments)
+        strip = _strip_cache.get(key)
+        if strip is None:
+            strip = Strip(segments)
+            length = strip.cell_length
+            if length > width:
+                if ellipsis and width > 1:
+                    strip = Strip.join([strip.crop(0, width - 1), Strip([Segment("…", segments[-1].style)])])
+                else:
+                    strip = strip.crop(0, width)
+            elif length < width:
+                strip = Strip([*segments, Segment(" " * (width - length), pad)], width)
+            if len(_strip_cache) >= CACHE_MAX:
+                _strip_cache.clear()
+            _strip_cache[key] = strip
         strips.append(strip)
     return strips
+
+
+def repaint_changed_lines(widget: Widget, old: list[Strip] | None, new: list[Strip]) -> int:
+    """Mark dirty only the content lines of ``widget`` whose strip changed from ``old`` to ``new``;
+    the number of lines marked.
+
+    ``Widget.refresh()`` marks every line of a widget dirty, and the compositor then re-renders
+    each one through the widget's style cache (borders, padding, colour filters): measured with
+    py-spy in the bench's TUI cell, two thirds of the TUI's CPU (issue 14). Most rows of a plot
+    (empty ones) and of a panel (labels) are the same from one frame to the next. With no
+    ``old`` or a different line count, the whole widget is refreshed.
+    """
+    if old is None or len(old) != len(new):
+        widget.refresh()
+        return len(new)
+    width = widget.content_size.width
+    regions, start = [], None
+    for y, (was, now) in enumerate([*zip(old, new), (None, None)]):
+        same = was is None or was is now or was == now
+        if not same and start is None:
+            start = y
+        elif same and start is not None:
+            regions.append(Region(0, start, width, y - start))
+            start = None
+    if regions:
+        widget.refresh(*regions)  # one call: one dirty-mark and one idle check for the widget
+    return sum(r.height for r in regions)
+
+
+def set_border_title(widget: Widget, title: Text) -> None:
+    """Set ``widget``'s border title, repainting only its top border row.
+
+    Textual's ``border_title`` setter refreshes the whole widget; a plot whose title carries the
+    newest values would then repaint every row each frame. Where the widget is mounted and the
+    installed Textual keeps the title where this function expects it, the title is stored the
+    way the setter stores it and only the border row is marked dirty; otherwise the setter is used.
+    """
+    if not widget.is_mounted or getattr(widget, "_border_title", None) is None:
+        widget.border_title = title
+        return
+    widget._border_title = widget.render_str(to_content(title)).expand_tabs(4).split()[0]
+    offset = widget.content_offset
+    widget.refresh(Region(-offset.x, -offset.y, widget.outer_size.width, 1))

@@ -6,14 +6,15 @@ window with labelled ticks, and the x axis labelled in seconds before "now".
 The widget redraws only when new data arrived, on its own throttled timer
 (``redraw_hz``, ~10 Hz) or, with ``redraw_hz=None``, when its owner calls
 ``redraw_if_dirty`` (the app's one frame clock), so a 20-100 Hz feed costs one
-render per frame at most.
+render per frame at most; a redraw repaints only the rows that changed, and the
+window moves by whole characters so that between two moves only the last column
+does (``_first_column``).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from itertools import groupby
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -26,7 +27,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content, to_strips
+from groundstation.tui.widgets.content import repaint_changed_lines, set_border_title, strip_of, to_content, to_strips
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -75,9 +76,11 @@ class LinePlot(Widget):
         self._dirty = False
         self._timer: Timer | None = None
         self.redraws = 0
-        self._strips: tuple[tuple[int, object] | None, list[Strip]] = (None, [])
+        self.repainted_lines = 0  # rows marked dirty by the last redraw
+        self._strips: list[Strip] | None = None  # the rows on screen; None after a resize or a style change
         self._styles: tuple[Style | None, list[Style], Style] = (None, [], Style())
         self._bins: _Bins | None = None  # the samples binned per dot column (built at the first draw)
+        self._title_plain: str | None = None
 
     def on_mount(self) -> None:
         if self._redraw_period_s is not None:
@@ -95,8 +98,9 @@ class LinePlot(Widget):
             title.append("—" if value is None else format(value, self.value_format), style="bold")
         if self.unit:
             title.append(f" {self.unit}")
-        if self.border_title is None or title.plain != getattr(self.border_title, "plain", None):
-            self.border_title = title  # a new title repaints the border
+        if title.plain != self._title_plain:
+            self._title_plain = title.plain
+            set_border_title(self, title)  # repaints the border row only
 
     # ---- data ------------------------------------------------------------------
 
@@ -134,7 +138,17 @@ class LinePlot(Widget):
             self._dirty = False
             self.redraws += 1
             self._update_title()
-            self.refresh()
+            old, self._strips = self._strips, self._build_strips()
+            self.repainted_lines = repaint_changed_lines(self, old, self._strips)  # rows that changed only
+
+    def on_resize(self) -> None:
+        self._strips = None  # rows for the new size, repainted whole
+        self.refresh()
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()
+        self._strips = None  # a new theme or class: new colours, repainted whole
+        self.refresh()
 
     # ---- drawing ---------------------------------------------------------------
 
@@ -149,15 +163,17 @@ class LinePlot(Widget):
     def render_line(self, y: int) -> Strip:
         """One row of the plot (Textual's line API): the rows are built once per frame, as segments
         straight from the dot grid (``_to_strips``), not through ``render``'s ``Content``."""
-        size = self.content_size
-        if self._strips[0] != (self.redraws, size):
-            drawn = self._draw()
-            base = self.visual_style.rich_style
-            strips = to_strips(drawn, self.app.console, size.width, base) if isinstance(drawn, Text) \
-                else self._to_strips(*drawn, base)
-            self._strips = ((self.redraws, size), strips)
-        strips = self._strips[1]
-        return strips[y] if 0 <= y < len(strips) else Strip.blank(size.width, self.visual_style.rich_style)
+        if self._strips is None:
+            self._strips = self._build_strips()
+        strips = self._strips
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, self.visual_style.rich_style)
+
+    def _build_strips(self) -> list[Strip]:
+        """The rows for the current samples and size, over the widget's colours."""
+        drawn = self._draw()
+        base = self.visual_style.rich_style
+        return to_strips(drawn, self.app.console, self.content_size.width, base) if isinstance(drawn, Text) \
+            else self._to_strips(*drawn, base)
 
     def _draw(self) -> Text | tuple[_Canvas, float, float, int]:
         """The rasterised window (canvas, y range, plot width), or the text to show instead."""
@@ -185,11 +201,11 @@ class LinePlot(Widget):
         for row in range(canvas.height):
             segments = [Segment(labels[row].rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
                                 else " " * (GUTTER - 1) + "│", axis_style)]
-            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
-                chars = "".join(char for char, _ in run)
+            for layer, chars in canvas.runs(row):
                 segments.append(Segment(" " * len(chars), blank) if layer < 0 else Segment(chars, styles[layer]))
-            strips.append(Strip(segments))
-        strips.append(Strip([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)]))
+            strips.append(strip_of(segments, GUTTER + canvas.width))  # braille and box characters: one cell each
+        strips.append(strip_of([Segment(" " * (GUTTER - 1) + "└" + _x_axis(plot_w, self.window_s), axis_style)],
+                               GUTTER + plot_w))
         return strips
 
     def _binned(self, dots_w: int) -> _Bins:
@@ -204,7 +220,7 @@ class LinePlot(Widget):
     def _y_range(self, t_end: float, dots_w: int) -> tuple[float, float]:
         """The y range shown: the visible window's values with a margin, at least ``min_span``."""
         bins = self._binned(dots_w)
-        first = bins.index_of(t_end) - (dots_w - 1)
+        first = _first_column(bins.index_of(t_end), dots_w)
         lo = min((e[2] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
         hi = max((e[3] for i, es in bins.items if i >= first for e in es if e is not None), default=math.nan)
         if not math.isfinite(lo):
@@ -219,7 +235,7 @@ class LinePlot(Widget):
         line. The same dots as joining every sample (1200 a minute at 20 Hz) for ~1/8 of the work."""
         dots_w, dots_h = canvas.width * 2, canvas.height * 4
         bins = self._binned(dots_w)
-        x0 = bins.index_of(t_end) - (dots_w - 1)
+        x0 = _first_column(bins.index_of(t_end), dots_w)
         scale = (dots_h - 1) / (hi - lo)
 
         def to_y(v: float) -> float:
@@ -250,8 +266,7 @@ class LinePlot(Widget):
         for row in range(canvas.height):
             out.append(labels.get(row, "").rjust(GUTTER - 1)[: GUTTER - 1] + "┤" if row in labels
                        else " " * (GUTTER - 1) + "│", style="grey62")
-            for layer, run in groupby(canvas.row(row), key=lambda cell: cell[1]):
-                chars = "".join(char for char, _ in run)
+            for layer, chars in canvas.runs(row):
                 if layer < 0:
                     out.append(" " * len(chars))
                 else:
@@ -317,15 +332,49 @@ class _Canvas:
         self._layer[cy][cx] = min(self._layer[cy][cx], layer)
 
     def segment(self, a: tuple[float, float], b: tuple[float, float], layer: int) -> None:
+        if round(a[0]) == round(b[0]):  # a column's run (most of a plot): the dots straight down
+            self.column(round(a[0]), round(a[1]), round(b[1]), layer)
+            return
         steps = max(1, int(max(abs(b[0] - a[0]), abs(b[1] - a[1]))))
         for i in range(steps + 1):
             f = i / steps
             self.dot(round(a[0] + (b[0] - a[0]) * f), round(a[1] + (b[1] - a[1]) * f), layer)
 
-    def row(self, y: int) -> list[tuple[str, int]]:
-        """(character, layer) per cell; layer -1 for an empty cell."""
-        return [(chr(BRAILLE_BASE + bits), layer if bits else -1)
-                for bits, layer in zip(self._bits[y], self._layer[y])]
+    def column(self, x: int, y_a: int, y_b: int, layer: int) -> None:
+        """The dots of column ``x`` from ``y_a`` to ``y_b`` (either way round), those on the grid."""
+        if not 0 <= x < self.width * 2:
+            return
+        lo, hi = max(0, min(y_a, y_b)), min(self.height * 4 - 1, max(y_a, y_b))
+        cx, bits = x // 2, _DOT_BITS[x % 2]
+        for y in range(lo, hi + 1):
+            cy = y // 4
+            self._bits[cy][cx] |= bits[y % 4]
+            if layer < self._layer[cy][cx]:
+                self._layer[cy][cx] = layer
+
+    def runs(self, y: int) -> list[tuple[int, str]]:
+        """Row ``y`` as runs of (layer, characters) of one layer each; layer -1 for empty cells."""
+        out: list[tuple[int, str]] = []
+        chars: list[str] = []
+        current = None
+        for bits, layer in zip(self._bits[y], self._layer[y]):
+            cell_layer = layer if bits else -1
+            if cell_layer != current:
+                if chars:
+                    out.append((current, "".join(chars)))  # type: ignore[arg-type]
+                chars, current = [], cell_layer
+            chars.append(chr(BRAILLE_BASE + bits))
+        if chars:
+            out.append((current, "".join(chars)))  # type: ignore[arg-type]
+        return out
+
+
+def _first_column(newest_bin: int, dots_w: int) -> int:
+    """The bin at the window's left edge: the newest bin at the right edge, the window moved by whole
+    characters (two dot columns), so between two moves a new sample changes only the last character
+    column, and a frame repaints only the rows it touches (``content.repaint_changed_lines``)."""
+    first = newest_bin - (dots_w - 1)
+    return first + first % 2
 
 
 def _y_labels(lo: float, hi: float, rows: int, invert_y: bool) -> dict[int, str]:

@@ -18,7 +18,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import to_content, to_strips
+from groundstation.tui.widgets.content import repaint_changed_lines, to_content, to_strips
 from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
@@ -42,8 +42,9 @@ class StatusPanel(Widget):
         self.drawn: dict[str, Any] | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
         self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
-        self._strips: tuple[Text | None, int, list[Strip]] = (None, -1, [])
+        self._strips: list[Strip] | None = None  # the lines on screen; None after a resize or a style change
         self._dirty = False
+        self._calls = 0
         self._timer: Timer | None = None
 
     def on_mount(self) -> None:
@@ -55,18 +56,43 @@ class StatusPanel(Widget):
         self.status = status
         self._dirty = True
 
+    EVERY = 1
+    """Redraw at most every this many calls of ``redraw_if_dirty`` (frames), unless ``urgent`` changed."""
+
+    def urgent(self, status: dict[str, Any]) -> Any:
+        """What must be shown at once even between ``EVERY`` frames (compared with the drawn status's)."""
+        return None
+
     def redraw_if_dirty(self) -> None:
-        """Re-render if a status arrived since the last one (one frame)."""
+        """Re-render if a status arrived since the last one (one frame): only the lines that changed."""
+        self._calls += 1
+        if self._dirty and self.EVERY > 1 and self._calls % self.EVERY and self.status is not None \
+                and self.drawn is not None and self.urgent(self.status) == self.urgent(self.drawn):
+            return  # not this frame: nothing urgent changed
         if self._dirty:
             self._dirty = False
+            width = self.content_size.width
             text = self._text()
             old = self._cache[2]
-            self._cache = (self.content_size.width, self.status, text)
-            if text.plain == old.plain and text.spans == old.spans and self._strips[0] is old:
-                self._strips = (text, *self._strips[1:])  # the same on screen: no repaint
-                self.drawn = self.status
+            self._cache = (width, self.status, text)
+            self.drawn = self.status
+            if text.plain == old.plain and text.spans == old.spans and self._strips is not None:
+                return  # the same on screen: no repaint
+            if text.plain.count("\n") + 1 != self._lines:  # a new height needs a new layout
+                self._strips = None
+                self.refresh(layout=True)
                 return
-            self.refresh(layout=text.plain.count("\n") + 1 != self._lines)  # re-layout only if the height changes
+            before, self._strips = self._strips, to_strips(text, self.app.console, width, self.visual_style.rich_style)
+            repaint_changed_lines(self, before, self._strips)
+
+    def on_resize(self) -> None:
+        self._strips = None  # lines for the new width, repainted whole
+        self.refresh()
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()
+        self._strips = None  # a new theme or class: new colours, repainted whole
+        self.refresh()
 
     def _text(self) -> Text:
         if self.status is None:
@@ -88,12 +114,11 @@ class StatusPanel(Widget):
 
     def render_line(self, y: int) -> Strip:
         """One line of the panel (Textual's line API: ``content.to_strips``, built once per frame)."""
-        text = self._current_text()
-        width = self.content_size.width
-        if self._strips[0] is not text or self._strips[1] != width:
-            self._strips = (text, width, to_strips(text, self.app.console, width, self.visual_style.rich_style))
-        strips = self._strips[2]
-        return strips[y] if 0 <= y < len(strips) else Strip.blank(width, self.visual_style.rich_style)
+        if self._strips is None:
+            text = self._current_text()
+            self._strips = to_strips(text, self.app.console, self.content_size.width, self.visual_style.rich_style)
+        strips = self._strips
+        return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, self.visual_style.rich_style)
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
@@ -223,7 +248,16 @@ def axis_lines(status: dict[str, Any]) -> Text:
 
 
 class HealthPanel(StatusPanel):
-    """Link health, loop timing and the run log path, one line each."""
+    """Link health, loop timing and the run log path, one line each.
+
+    Counters and timing statistics, read at a glance: redrawn every fourth frame (1 Hz at the app's
+    default), at once when the link goes up or down or a reject, drop or missed tick is counted."""
+
+    EVERY = 4
+
+    def urgent(self, status: dict[str, Any]) -> Any:
+        link, loop = status.get("link") or {}, status.get("loop") or {}
+        return (link.get("connected"), link.get("rejected"), link.get("dropped"), loop.get("missed"))
 
     def format(self, status: dict[str, Any], width: int) -> Text:
         out = Text(no_wrap=True, overflow="ellipsis")
