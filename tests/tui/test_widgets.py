@@ -182,3 +182,20 @@ def test_to_strips_cells_match_richs_own_rendering_of_the_text(
     assert len(ours) == len(lines)
     for strip, line in zip(ours, lines):
         assert cells(list(strip)) == cells(line)
+
+
+@pytest.mark.asyncio
+async def test_a_resized_plot_draws_rows_of_its_new_width_and_repaints_only_changed_rows_after() -> None:
+    app = PlotApp()
+    async with app.run_test(size=(60, 16)) as pilot:
+        plot = app.query_one(LinePlot)
+        for i in range(100):
+            plot.push(i * 0.05, (0.3, 0.3))
+        await pilot.pause(0.3)
+        assert plot.render_line(0).cell_length == plot.content_size.width
+        await pilot.resize_terminal(90, 20)
+        await pilot.pause(0.3)
+        assert plot.render_line(0).cell_length == plot.content_size.width > 60  # rebuilt for the new size
+        plot.push(5.0, (0.3, 0.3))  # the same value: at most the last column's row changes
+        await pilot.pause(0.3)
+        assert plot.repainted_lines <= 2, plot.repainted_lines

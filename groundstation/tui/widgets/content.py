@@ -180,6 +180,29 @@ def repaint_changed_lines(widget: Widget, old: list[Strip] | None, new: list[Str
     return sum(r.height for r in regions)
 
 
+class ChangedLines:
+    """Mixin of a ``Widget`` that draws through ``render_line`` from a list of strips kept in
+    ``_strips`` (the lines on screen): ``show_strips`` puts new ones on screen, repainting only the
+    lines that changed; a resize or a style change (theme, class) drops them, and the widget is
+    repainted whole from freshly built ones (``render_line`` builds them when ``_strips`` is None)."""
+
+    _strips: list[Strip] | None = None
+
+    def show_strips(self, new: list[Strip]) -> int:
+        """Put ``new`` on screen; the number of lines marked dirty (``repaint_changed_lines``)."""
+        old, self._strips = self._strips, new
+        return repaint_changed_lines(self, old, new)  # type: ignore[arg-type]
+
+    def on_resize(self) -> None:
+        self._strips = None
+        self.refresh()  # type: ignore[attr-defined]
+
+    def notify_style_update(self) -> None:
+        super().notify_style_update()  # type: ignore[misc]
+        self._strips = None
+        self.refresh()  # type: ignore[attr-defined]
+
+
 def set_border_title(widget: Widget, title: Text) -> None:
     """Set ``widget``'s border title, repainting only its top border row.
 

@@ -27,7 +27,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import repaint_changed_lines, set_border_title, strip_of, to_content, to_strips
+from groundstation.tui.widgets.content import ChangedLines, set_border_title, strip_of, to_content, to_strips
 
 BRAILLE_BASE = 0x2800
 # dot bit for (column 0..1, row 0..3) inside one braille cell
@@ -43,7 +43,7 @@ class Series:
     color: str
 
 
-class LinePlot(Widget):
+class LinePlot(ChangedLines, Widget):
     """Scrolling line plot of several series sharing one time axis.
 
     Args:
@@ -77,7 +77,6 @@ class LinePlot(Widget):
         self._timer: Timer | None = None
         self.redraws = 0
         self.repainted_lines = 0  # rows marked dirty by the last redraw
-        self._strips: list[Strip] | None = None  # the rows on screen; None after a resize or a style change
         self._styles: tuple[Style | None, list[Style], Style] = (None, [], Style())
         self._bins: _Bins | None = None  # the samples binned per dot column (built at the first draw)
         self._title_plain: str | None = None
@@ -138,17 +137,7 @@ class LinePlot(Widget):
             self._dirty = False
             self.redraws += 1
             self._update_title()
-            old, self._strips = self._strips, self._build_strips()
-            self.repainted_lines = repaint_changed_lines(self, old, self._strips)  # rows that changed only
-
-    def on_resize(self) -> None:
-        self._strips = None  # rows for the new size, repainted whole
-        self.refresh()
-
-    def notify_style_update(self) -> None:
-        super().notify_style_update()
-        self._strips = None  # a new theme or class: new colours, repainted whole
-        self.refresh()
+            self.repainted_lines = self.show_strips(self._build_strips())  # the rows that changed only
 
     # ---- drawing ---------------------------------------------------------------
 

@@ -18,7 +18,7 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
-from groundstation.tui.widgets.content import repaint_changed_lines, to_content, to_strips
+from groundstation.tui.widgets.content import ChangedLines, to_content, to_strips
 from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
 
 STATE_STYLES = {
@@ -28,7 +28,7 @@ STATE_STYLES = {
 }
 
 
-class StatusPanel(Widget):
+class StatusPanel(ChangedLines, Widget):
     """Base: throttled rendering of the newest status (``format`` does the work)."""
 
     DEFAULT_CSS = "StatusPanel { height: auto; }"
@@ -42,7 +42,6 @@ class StatusPanel(Widget):
         self.drawn: dict[str, Any] | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
         self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
-        self._strips: list[Strip] | None = None  # the lines on screen; None after a resize or a style change
         self._dirty = False
         self._calls = 0
         self._timer: Timer | None = None
@@ -82,17 +81,7 @@ class StatusPanel(Widget):
                 self._strips = None
                 self.refresh(layout=True)
                 return
-            before, self._strips = self._strips, to_strips(text, self.app.console, width, self.visual_style.rich_style)
-            repaint_changed_lines(self, before, self._strips)
-
-    def on_resize(self) -> None:
-        self._strips = None  # lines for the new width, repainted whole
-        self.refresh()
-
-    def notify_style_update(self) -> None:
-        super().notify_style_update()
-        self._strips = None  # a new theme or class: new colours, repainted whole
-        self.refresh()
+            self.show_strips(to_strips(text, self.app.console, width, self.visual_style.rich_style))
 
     def _text(self) -> Text:
         if self.status is None:
