@@ -1,8 +1,9 @@
 """Textual messages the ground-station TUI passes between its parts.
 
 ``LoopPresence`` is posted from zenoh's callback threads (``post_message`` is
-thread-safe, ecosystem notes §5; statuses are queued, not posted: ``app._inbox``); ``CommandResult`` from the
-worker thread that waited for the loop's reply. None of them ever blocks the sender.
+thread-safe, ecosystem notes §5; statuses are queued for the next frame instead,
+``app._inbox``), ``CommandResult`` from the worker thread that waited for the
+loop's reply. None of them ever blocks the sender.
 """
 
 from __future__ import annotations
