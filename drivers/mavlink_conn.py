@@ -52,20 +52,22 @@ def parse_url(url: str) -> tuple[str, int | None]:
     return url, None
 
 
-def _next_frame_is_whole(data: bytes) -> bool:
-    """True unless ``data`` starts with a MAVLink frame that it does not hold to its end.
+def _next_frame_is_whole(data: bytes | bytearray, start: int = 0) -> bool:
+    """True unless ``data[start:]`` starts with a MAVLink frame that it does not hold to its end.
 
     pymavlink parses one frame at a time from the front: a byte that is not a start marker is
     one BAD_DATA, a frame is taken whole (good or bad CRC) once its declared length is there, and
     a frame shorter than that makes it wait for, and glue on, the next bytes. Only the next
     frame counts: a later marker in the same bytes is not reached until this one is used.
     """
-    if not data:
+    left = len(data) - start
+    if left <= 0:
         return True
-    if data[0] == 0xFD:  # v2: 10-byte header + payload + CRC (+13 signature)
-        return len(data) >= 3 and len(data) >= 12 + data[1] + (13 if data[2] & 0x01 else 0)
-    if data[0] == 0xFE:  # v1: 6-byte header + payload + CRC
-        return len(data) >= 2 and len(data) >= 8 + data[1]
+    marker = data[start]
+    if marker == 0xFD:  # v2: 10-byte header + payload + CRC (+13 signature)
+        return left >= 3 and left >= 12 + data[start + 1] + (13 if data[start + 2] & 0x01 else 0)
+    if marker == 0xFE:  # v1: 6-byte header + payload + CRC
+        return left >= 2 and left >= 8 + data[start + 1]
     return True
 
 
@@ -158,7 +160,7 @@ class MavConnection:
         conn.pre_message()
         while True:
             mav = conn.mav
-            if mav.buf_len() and not _next_frame_is_whole(bytes(mav.buf[mav.buf_index:])):
+            if mav.buf_len() and not _next_frame_is_whole(mav.buf, mav.buf_index):
                 mav.buf, mav.buf_index = bytearray(), 0
                 mav.expected_length = A.HEADER_LEN_V1 + 2  # as pymavlink starts a frame
                 self.partial_frames_dropped += 1

@@ -308,3 +308,7 @@ def test_only_the_next_frame_decides_whether_the_buffer_holds_a_whole_one() -> N
     # a start marker declaring 200 bytes, then a short frame's header: pymavlink waits on the first one
     assert not _next_frame_is_whole(bytes([0xFD, 200, 0, 0xFD, 1, 0]) + bytes(20))
     assert not _next_frame_is_whole(bytes([0xFE, 9]))
+    # from an offset into the buffer, as the receiver reads it (no copy of the rest)
+    buffered = bytearray(frame + frame[:-1])
+    assert _next_frame_is_whole(buffered, 0) and not _next_frame_is_whole(buffered, len(frame))
+    assert _next_frame_is_whole(buffered, len(buffered))
