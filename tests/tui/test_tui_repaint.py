@@ -62,8 +62,8 @@ async def test_partial_repaints_leave_the_terminal_as_a_full_repaint_would(rig: 
                     timeout_s=30.0, what="6 s of the paper trajectory (the descent: every plot moving)")
         plots = list(app.query(LinePlot))
         assert all(p.redraws > 10 for p in plots)
-        assert any(0 < p.repainted_lines < p.content_size.height for p in plots), \
-            [p.repainted_lines for p in plots]  # partial repaints did happen
+        await until(pilot, lambda: any(0 < p.repainted_lines < p.content_size.height for p in plots),
+                    what="a partial repaint of a plot")  # partial repaints do happen
 
         assert app.client is not None
         app.client.set_listeners(None, None)  # no more data: the screen stays as it is

@@ -186,16 +186,21 @@ def test_to_strips_cells_match_richs_own_rendering_of_the_text(
 
 @pytest.mark.asyncio
 async def test_a_resized_plot_draws_rows_of_its_new_width_and_repaints_only_changed_rows_after() -> None:
+    from tests.tui.conftest import until
+
     app = PlotApp()
     async with app.run_test(size=(60, 16)) as pilot:
         plot = app.query_one(LinePlot)
         for i in range(100):
             plot.push(i * 0.05, (0.3, 0.3))
-        await pilot.pause(0.3)
+        await until(pilot, lambda: plot.redraws >= 1, what="the first redraw")
         assert plot.render_line(0).cell_length == plot.content_size.width
         await pilot.resize_terminal(90, 20)
-        await pilot.pause(0.3)
-        assert plot.render_line(0).cell_length == plot.content_size.width > 60  # rebuilt for the new size
+        await until(pilot, lambda: plot.content_size.width > 60, what="the new layout")
+        # rebuilt for the new size once the widget has its Resize event (no new sample needed)
+        await until(pilot, lambda: plot.render_line(0).cell_length == plot.content_size.width,
+                    what="rows of the new width")
+        redraws = plot.redraws
         plot.push(5.0, (0.3, 0.3))  # the same value: at most the last column's row changes
-        await pilot.pause(0.3)
+        await until(pilot, lambda: plot.redraws > redraws, what="the redraw of the new sample")
         assert plot.repainted_lines <= 2, plot.repainted_lines
