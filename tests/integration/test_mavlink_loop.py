@@ -75,6 +75,12 @@ class TruthTap:
         return self.depth_m
 
 
+LOCKSTEP_TIMEOUT_S = 10.0
+"""These tests are about tracking, not the lockstep timeout: the in-process simulator, its face and the loop
+share this process, and with a CPU-bound process beside the suite a sample took over the default 1 s to
+come (a graced "no telemetry" FAILSAFE, then a hold that stopped the trajectory being scored)."""
+
+
 @contextmanager
 def lockstep_rig(path: str, case: str) -> Iterator[tuple[SimVehicle, MavlinkLink, TruthTap]]:
     port = free_port(socket.SOCK_DGRAM)
@@ -105,6 +111,7 @@ def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "pap
         cfg = LoopConfig(rate_hz=RATE_HZ, lockstep=True, controller=controller, controllers=("pd", "rpd"),
                          trajectory=trajectory, vehicle_id="mav", vehicle_name=PARAMS.name,
                          safety=SafetyConfig(stale_after_s=1.0),  # lockstep: fresh by construction
+                         lockstep_timeout_s=LOCKSTEP_TIMEOUT_S,
                          fusion=fusion or FusionParams())
         with Recorder(log, PARAMS.n_thrusters) as rec:
             loop = ControlLoop(link, PARAMS, factory, cfg, recorder=rec, truth_depth=truth)

@@ -20,7 +20,7 @@ from groundstation.core.frames import ssa
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.recorder import Recorder, read_log
 from groundstation.runtime.safety import SafetyConfig
-from tests.integration.test_mavlink_loop import PARAMS, RATE_HZ, factory, lockstep_rig
+from tests.integration.test_mavlink_loop import LOCKSTEP_TIMEOUT_S, PARAMS, RATE_HZ, factory, lockstep_rig
 
 pytestmark = pytest.mark.slow
 TURNS = "paper:45+heading:12=90,27=0"
@@ -43,7 +43,8 @@ class PoseTap:
 def _loop(link: Any, tap: PoseTap, rec: Recorder, axes: str, trajectory: str) -> ControlLoop:
     cfg = LoopConfig(rate_hz=RATE_HZ, lockstep=True, controller="rpd", controllers=("pd", "rpd"),
                      trajectory=trajectory, vehicle_id="mav", vehicle_name=PARAMS.name, axes=axes,
-                     turn_rate_deg_s=20.0, safety=SafetyConfig(stale_after_s=1.0))
+                     turn_rate_deg_s=20.0, safety=SafetyConfig(stale_after_s=1.0),
+                     lockstep_timeout_s=LOCKSTEP_TIMEOUT_S)
     loop = ControlLoop(link, PARAMS, factory, cfg, recorder=rec, truth_pose=tap)
     ok, reason = loop.arm_when_ready(10.0)
     assert ok, reason
