@@ -9,7 +9,11 @@ depth message, carrying the newest attitude. It
   ``await_surface_s`` after the first depth message, calibrates it from the
   first readings (the vehicle must then be at the surface);
 - rejects stale, out-of-range, non-finite and implausibly fast depth samples
-  and invalid attitude, with a reason;
+  and invalid attitude, with a reason; a depth message that repeats the last
+  one exactly (same ``time_boot_ms``, same pressure) is a ``duplicate`` and
+  gives no sample (a vehicle answering a repeated stream request sends its
+  newest message again; a lockstep loop must not tick it twice), one whose
+  boot time is older than the last one's is ``stale`` (out of order);
 - knows that ArduSub reads its pressure sensor at 10 Hz but sends
   SCALED_PRESSURE2 at the requested rate, repeating the last reading: a
   message carrying exactly the pressure of the previous one (within
@@ -114,6 +118,7 @@ class TelemetryAssembler:
         self._last_rx_s: float | None = None
         self._new_boot_possible = False
         self._reading: tuple[float, int, float] | None = None  # (press_abs, time_boot_ms, stamp_s) of the reading
+        self._last_depth_msg: tuple[int, float] | None = None  # (time_boot_ms, press_abs) of the last one used
         self.depth_readings = 0
         self._nav = (math.nan, math.nan, math.nan, math.nan, math.nan)  # north, east, stamp, vz, vz stamp
         self._local_rx_s = -math.inf
@@ -139,11 +144,15 @@ class TelemetryAssembler:
         if surface is None:
             return "calibrating"
         stamp_s = time_boot_ms / 1000.0 + self._offset_s
+        last = self._last_depth_msg
+        if last is not None and time_boot_ms <= last[0]:
+            return "depth duplicate" if time_boot_ms == last[0] and press_abs_hpa == last[1] else "depth stale"
         prev = self._prev
         reading = self._reading
         if (prev is not None and reading is not None and press_abs_hpa == reading[0]
                 and reading[1] < time_boot_ms and stamp_s - reading[2] < REPEAT_HOLD_S):
             self._last_rx_s = now_s  # the same reading again: same stamp, fresh telemetry
+            self._last_depth_msg = (int(time_boot_ms), press_abs_hpa)
             return self._sample(prev[1], prev[0], now_s, flags)
         depth_m = codec.depth_from_pressure(press_abs_hpa, surface, self.cfg)
         problem = codec.depth_problem(depth_m, stamp_s, prev[1] if prev else None,
@@ -152,6 +161,7 @@ class TelemetryAssembler:
             return f"depth {problem}"
         self._prev, self._last_rx_s = (stamp_s, depth_m), now_s
         self._reading = (press_abs_hpa, int(time_boot_ms), stamp_s)
+        self._last_depth_msg = (int(time_boot_ms), press_abs_hpa)
         self.depth_readings += 1
         return self._sample(depth_m, stamp_s, now_s, flags)
 
@@ -276,7 +286,7 @@ class TelemetryAssembler:
         self.reboots += 1
         gap_s = max(0.0, now_s - self._last_rx_s) if self._last_rx_s is not None else 0.0
         self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s  # _boot_rx is the new boot's time
-        self._prev = self._reading = None
+        self._prev = self._reading = self._last_depth_msg = None
         self._nav = (math.nan,) * 5
         return True
 

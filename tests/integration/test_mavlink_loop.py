@@ -121,6 +121,9 @@ def fly(path: str, controller: str, case: str, log: Path, trajectory: str = "pap
         assert summary.final_state == "ARMED", summary
         stats = link.stats()
         assert stats.detail.get("reject:depth stale", 0) == 0 and stats.connected
+        # a depth stall over 1 s (a loaded machine) re-requests the streams; the face answers with its newest
+        # sample again, which the link drops as a duplicate: at most one per request
+        assert stats.detail.get("reject:depth duplicate", 0) <= stats.detail.get("stall_requests", 0)
         imu_used = float(loop.estimator.depth.using_imu)
     cols = read_log(log)
     armed = np.array([s == "ARMED" for s in cols["state"]])
@@ -194,6 +197,23 @@ def test_the_imu_depth_filter_over_mavlink_takes_the_faces_highres_imu_and_track
 
 
 # ---- a real-time simulator process: killed, then restarted -------------------------------------
+def test_a_stalled_lockstep_sample_re_requested_is_dropped_as_a_duplicate_not_ticked_twice() -> None:
+    """A lockstep simulator waits for a command; with none for over 1 s the link takes the depth stream for
+    stalled and asks again, and the face answers with its newest sample again (as the firmware sends its
+    newest message on a request). The link drops it as a duplicate: no second sample, nothing stale."""
+    with lockstep_rig("wrench", "nominal") as (sim, link, truth):
+        first = wait_for(link.latest, 10.0, what="the first lockstep sample")
+
+        def answered() -> bool:
+            d = link.stats().detail
+            return d.get("stall_requests", 0) >= 1 and d.get("reject:depth duplicate", 0) >= 1
+
+        wait_for(answered, 10.0, what="a stall request answered with the same sample")
+        stats = link.stats()
+        assert link.latest() == first and stats.received == 1
+        assert stats.detail.get("reject:depth stale", 0) == 0
+
+
 def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> None:
     port = free_port(socket.SOCK_DGRAM)
     args = ["--mavlink", f"udpout:127.0.0.1:{port}"]

@@ -159,10 +159,23 @@ def test_samples_after_calibration_carry_depth_attitude_and_flags() -> None:
 def test_stale_and_implausible_depth_are_rejected_with_a_reason() -> None:
     a = TelemetryAssembler(surface_pressure_hpa=1013.0)
     assert not isinstance(a.on_depth(1000, _press(1.0), 1.0), str)
-    assert a.on_depth(1000, _press(1.0), 1.01) == "depth stale"
+    assert a.on_depth(1000, _press(1.01), 1.01) == "depth stale"
     assert a.on_depth(1010, _press(3.0), 1.02) == "depth implausible rate"
     assert a.on_depth(1020, math.nan, 1.03) == "depth non-finite"
     assert a.on_attitude(1030, (0, 0, 0, 0, 0, math.inf), 1.04) == "attitude non-finite"
+
+
+def test_a_repeated_depth_message_is_a_duplicate_and_gives_no_second_sample() -> None:
+    a = TelemetryAssembler(surface_pressure_hpa=1013.0)
+    first = a.on_depth(1000, _press(1.0), 1.0)
+    assert not isinstance(first, str)
+    assert a.on_depth(1000, _press(1.0), 1.3) == "depth duplicate"  # the vehicle sent its newest message again
+    repeat = a.on_depth(1020, _press(1.0), 1.32)  # the next message, same 10 Hz reading: a sample, same stamp
+    assert not isinstance(repeat, str) and repeat.depth_stamp_s == first.depth_stamp_s
+    assert a.on_depth(1020, _press(1.0), 1.33) == "depth duplicate"  # a duplicate of a repeat too
+    assert a.on_depth(1010, _press(1.0), 1.34) == "depth stale"  # older than the last message: out of order
+    t = a.on_depth(1040, _press(1.01), 1.35)
+    assert not isinstance(t, str) and t.seq == repeat.seq + 1 and t.depth_stamp_s == pytest.approx(1.04)
 
 
 def test_a_submerged_start_falls_back_to_standard_atmosphere() -> None:
