@@ -30,11 +30,26 @@ normal: numpy's BLAS worker pool, which spins when woken and holds no GIL.) The 
 the rest of the machine. Refused (no privilege, not Linux): nothing changes and
 the reason is returned. Measured: ``groundstation soak --priority embedded``
 against ``--priority normal`` (README, Soak).
+
+``WakeupLatencyRequest`` is the other half of a real-time setup, the one
+``cyclictest`` takes by default: a Linux PM QoS request on
+``/dev/cpu_dma_latency`` that no CPU sleeps in an idle state slower to leave
+than ``max_us`` (0: the idle loop polls). A loop that blocks between its
+events otherwise pays the idle state's exit and the cold caches that follow at
+every wake-up; on this 2-core VM (cpuidle driver ``haltpoll``, halt-polling
+off) a 5 us decode took 36 us after a 1 ms sleep and 9 us with the request
+held, and the zenoh sample -> command latency fell from ~570 to ~240 us
+(README, Benchmarks). The request lasts while the file is open and the kernel
+drops it when the process ends however it ends (SIGKILL too), so nothing is
+left behind. The price: idle CPUs spin (power, heat; on a VM, host time).
+``groundstation run --realtime`` holds it; the bench holds it for the whole run
+so that anchors and figures are measured alike.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 
 LOOP_THREADS_PRIORITY = 45
 """SCHED_FIFO priority of the loop process's threads besides the tick (below the tick's 50)."""
@@ -91,3 +106,57 @@ def set_thread_policy(policy: tuple[int, int] | None) -> None:
         os.sched_setscheduler(0, policy[0], os.sched_param(policy[1]))
     except (AttributeError, OSError):
         pass
+
+
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+"""Linux PM QoS device: write an int32 (us) and keep the file open to hold the request."""
+
+
+class WakeupLatencyRequest:
+    """Hold a Linux PM QoS wake-up latency request of ``max_us`` (0: idle CPUs poll) while open.
+
+    ``status`` says what happened: ``"cpu_dma_latency=0us"`` when held, else why not (no such device,
+    no permission); refusal never raises. Use as a context manager or call ``close``.
+    """
+
+    def __init__(self, max_us: int = 0, path: str = CPU_DMA_LATENCY) -> None:
+        self.max_us, self.path = int(max_us), path
+        self._fd: int | None = None
+        self.status = "cpu_dma_latency not requested"
+
+    @property
+    def held(self) -> bool:
+        """The request is in force."""
+        return self._fd is not None
+
+    def acquire(self) -> str:
+        """Open the device and write the request; returns ``status``."""
+        if self._fd is not None:
+            return self.status
+        try:
+            fd = os.open(self.path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+        except OSError as err:
+            self.status = f"cpu_dma_latency refused: {err.strerror or err}"
+            return self.status
+        try:
+            os.write(fd, struct.pack("=i", self.max_us))
+        except OSError as err:
+            os.close(fd)
+            self.status = f"cpu_dma_latency refused: {err.strerror or err}"
+            return self.status
+        self._fd = fd
+        self.status = f"cpu_dma_latency={self.max_us}us"
+        return self.status
+
+    def close(self) -> None:
+        """Release the request (the kernel restores the default)."""
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
+
+    def __enter__(self) -> "WakeupLatencyRequest":
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

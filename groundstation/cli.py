@@ -64,7 +64,8 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--actuation-delay", type=float, default=0.0, metavar="S",
                    help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
                         "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)")
-    p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO scheduling (needs privileges)")
+    p.add_argument("--realtime", action="store_true",
+                   help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges)")
     p.add_argument("--spin-us", type=float, default=0.0,
                    help="busy-wait this long before each deadline for lower jitter (costs CPU; default 0)")
     p.add_argument("--thrust-path", default="wrench", choices=("wrench", "pwm"),

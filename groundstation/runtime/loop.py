@@ -219,11 +219,12 @@ class ControlLoop(Running):
         self.note(self.safety.update(problem, now_s))
         estimate = self.estimator.measurement()
         out, force_n, wrench, piloted = self._control(estimate, now_s)
-        alloc, delivered_n = self._allocate(force_n, wrench, estimate)
+        alloc = self._allocate(force_n, wrench)
         command = ThrusterCommand(self.tick_count, alloc.commands if alloc is not None else
                                   (0.0,) * self.params.n_thrusters, telemetry.seq if telemetry is not None else -1,
                                   alloc is not None)
-        self.link.send(command)
+        self.link.send(command)  # the sample -> command path ends here: what follows is bookkeeping
+        delivered_n = self._applied(alloc, estimate)
         truth = self.truth_pose(telemetry.seq) if self.truth_pose is not None and telemetry is not None else None
         self.last = record = TickRecord(
             self.tick_count, self.t_s, round(late_us, 1), telemetry,
@@ -297,18 +298,23 @@ class ControlLoop(Running):
             force = -self.cfg.safety.surface_force_n
         return None, force, heave_wrench(force, roll, pitch), pilot.NONE
 
-    def _allocate(self, force_n: float, wrench: tuple[float, ...],
-                  estimate: PoseMeasurement) -> tuple[AllocationResult | None, float]:
-        """Thruster forces for the wrench (None: thrust off), and the earth heave force they deliver."""
+    def _allocate(self, force_n: float, wrench: tuple[float, ...]) -> AllocationResult | None:
+        """Thruster forces for the wrench (None: thrust off)."""
         if self.safety.state == SafetyState.DISARMED or force_n == 0.0:
+            return None
+        return allocation.allocate(self.allocator, wrench)
+
+    def _applied(self, alloc: AllocationResult | None, estimate: PoseMeasurement) -> float:
+        """After the send: tell the controller what was applied (the SM-ESO's input u, eq. 26, through the
+        actuation delay) and return the earth heave force the thrusters deliver, N."""
+        if alloc is None:
             if self.safety.state == SafetyState.ARMED:
                 self.controller.notify_applied(self._delayed((0.0,) * 6), False)
-            return None, 0.0
-        result = allocation.allocate(self.allocator, wrench)
-        applied = tuple(result.achieved_wrench.tolist())
+            return 0.0
+        applied = tuple(alloc.achieved_wrench.tolist())
         if self.safety.state == SafetyState.ARMED:
-            self.controller.notify_applied(self._delayed(applied), result.saturated)
-        return result, delivered_heave_n(applied, estimate.eta[3], estimate.eta[4])
+            self.controller.notify_applied(self._delayed(applied), alloc.saturated)
+        return delivered_heave_n(applied, estimate.eta[3], estimate.eta[4])
 
     def _delayed(self, applied: tuple[float, ...]) -> tuple[float, ...]:
         """The wrench that acts over this interval: the one delivered ``actuation_delay_s`` ago

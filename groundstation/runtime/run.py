@@ -19,7 +19,7 @@ from typing import Any
 
 from groundstation.config.load import ConfigError, load_vehicle
 from drivers.link import LinkError, VehicleLink
-from drivers.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
+from drivers.realtime import LOOP_THREADS_PRIORITY, WakeupLatencyRequest, inherited_fifo
 from drivers.sim_admin import sim_admin
 from drivers.zenoh_session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh_session import DEFAULT_LOOP_ENDPOINT, open_session
@@ -124,6 +124,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
         # writer, the status publisher) at SCHED_FIFO 45: none holds the GIL while the machine's load preempts it
         threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if args.realtime else ""
+        # --realtime: idle CPUs wake at once (PM QoS, as cyclictest asks); released when the process ends
+        wakeup = stack.enter_context(WakeupLatencyRequest(0)) if args.realtime else None
         try:
             session = open_session(listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
                                    connect=args.connect or [DEFAULT_VEHICLE_ENDPOINT], lease_ms=1000,
@@ -166,6 +168,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         tuned = tune_process(args.realtime)
         if threads_tuning.startswith("SCHED_FIFO="):
             tuned.append(f"threads_{threads_tuning}")
+        if wakeup is not None and wakeup.held:
+            tuned.append(wakeup.status)
         print(f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
               f"axes={','.join(axes)} "
               f"rate={args.rate:g}Hz link={args.link} lockstep={args.lockstep} tuning={','.join(tuned) or 'none'} "

@@ -11,6 +11,11 @@ not travel; its ratio to an anchor measured in the same run does (design.md
   receive style (callback subscriber, then a ``threading.Event``);
 - ``udp_rtt``: a MAVLink message to another process over UDP with pymavlink
   and back (MANUAL_CONTROL out, the echo's TIMESYNC back);
+- ``zenoh_responder``: the product's own pipeline with no control tick in it:
+  the shipped simulator in lockstep, answered by a callback that decodes each
+  telemetry sample and sends a zero command for it (the wire codec both ways,
+  the simulator's publish and its command callback, its physics between
+  samples). Over it, the loop's latency is what the tick itself costs;
 - ``cpu_work``: a fixed piece of pure-Python float arithmetic (the kind of code
   a controller step and an RK4 step are), the anchor of compute figures
   (controller step cost, real-time factors);
@@ -152,6 +157,45 @@ def zenoh_rtt(n: int = 2000, payload_bytes: int = 100, gap_s: float = 0.0) -> di
     if not rtts:
         raise RuntimeError("zenoh anchor: no round trip completed")
     return _percentiles_us(rtts)
+
+
+def zenoh_responder(seconds: float = 5.0, vehicle: str = "leonard") -> dict[str, float]:
+    """Sample -> command latency of the shipped simulator in lockstep (measured by it, as the loop's is)
+    answered by a minimal responder: decode the sample, encode a zero command for its seq, put. us
+    (p50/p99/max, ``n`` commands). The same session settings and publisher as ``ZenohLink``'s lockstep
+    use; the answer runs on zenoh's receiving thread as the loop's lockstep tick does (``OnSample``)."""
+    import zenoh
+
+    from drivers import wire
+    from drivers.sim_admin import sim_admin
+    from drivers.zenoh_session import open_session
+    from groundstation.config.load import load_vehicle
+    from groundstation.core.types import ThrusterCommand
+    from groundstation.launch.sim_process import SimProcess
+
+    zeros = (0.0,) * load_vehicle(vehicle).n_thrusters
+    answered = [0]
+    with SimProcess(vehicle=vehicle, vehicle_id="anchor", seed=1, lockstep=True) as sim, \
+            open_session(connect=[sim.endpoint]) as session:
+        pub = session.declare_publisher(wire.key("anchor", wire.COMMAND), express=True,
+                                        congestion_control=zenoh.CongestionControl.BLOCK)
+
+        def answer(sample: Any) -> None:
+            t = wire.decode_telemetry(sample.payload.to_bytes(), received_s=time.monotonic())
+            pub.put(wire.encode_command(ThrusterCommand(answered[0], zeros, t.seq, False)))
+            answered[0] += 1
+
+        sub = session.declare_subscriber(wire.key("anchor", wire.TELEMETRY), answer)
+        deadline = time.monotonic() + 10.0
+        while answered[0] == 0 and time.monotonic() < deadline:  # a lockstep simulator answers a command
+            pub.put(wire.encode_command(ThrusterCommand(0, zeros, -1, False)))
+            time.sleep(0.1)
+        time.sleep(seconds)
+        latency = sim_admin(session, "anchor", "status")["status"].get("latency_us", {})
+        sub.undeclare()
+    if not answered[0] or "p50" not in latency:
+        raise RuntimeError("zenoh responder anchor: the simulator was not answered")
+    return {k: float(latency[k]) for k in ("p50", "p99", "max") if k in latency} | {"n": answered[0]}
 
 
 def udp_rtt(n: int = 2000, gap_s: float = 0.0) -> dict[str, float]:

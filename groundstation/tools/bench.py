@@ -15,7 +15,9 @@ Shape (design.md §10), medians and tails in microseconds:
   ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
   (10 s; the issue suggests 60 s — pass ``--loop-seconds 60`` for that), plus
   ``1000_spin200us`` (the same with a 200 us busy-wait before each deadline);
-  the process asks for timer slack 1 ns and SCHED_FIFO (``tuning`` says what it got);
+  the process asks for timer slack 1 ns, SCHED_FIFO and, for the whole run (anchors
+  too), a 0 us CPU wake-up latency (``drivers.realtime.WakeupLatencyRequest``, as
+  ``groundstation run --realtime`` holds it; ``tuning`` says what it got);
 - ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
   command computed from N, measured by the simulator, with the loop in
   lockstep so the figure is the pipeline's latency, not the scheduling phase
@@ -28,7 +30,11 @@ Shape (design.md §10), medians and tails in microseconds:
   round trip with the product's idle time between messages (``gap_us``: the
   figure cell's wall time per tick minus its latency, the simulator's physics),
   so both ends' threads sleep and wake per message as the product's do
-  (``ratio_paced``, ``breakdown_paced``);
+  (``ratio_paced``, ``breakdown_paced``); ``responder`` is the same simulator
+  answered by a minimal decode -> zero command -> put responder
+  (``anchors.zenoh_responder``: the pipeline with no tick, ``ratio_vs_responder``
+  the tick's cost on it); ``without_wakeup_request`` one more pair (round trip,
+  latency) with the run's PM QoS request released (``with_over_without``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
@@ -64,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from groundstation.config.load import load_vehicle
+from drivers.realtime import WakeupLatencyRequest
 from drivers.zenoh_link import ZenohLink
 from drivers.zenoh_session import open_session
 from groundstation.config.gains import controller_factory
@@ -72,7 +79,7 @@ from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, percentile, tune_process
-from groundstation.tools.anchors import cpu_shares, cpu_times, cpu_work, machine, zenoh_rtt
+from groundstation.tools.anchors import cpu_shares, cpu_times, cpu_work, machine, zenoh_responder, zenoh_rtt
 from groundstation.tools.bench_loop import armed_loop, interleaved, median_cells, ratios
 from groundstation.tools.progress import Progress
 
@@ -278,15 +285,20 @@ def bench_steps_anchored(n: int, rounds: int) -> tuple[dict[str, Any], dict[str,
     return steps, median_cells(anchors)
 
 
-def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, Any]:
-    """``latency_us.zenoh`` interleaved with the bare zenoh round trip (A F A F ...): the medians of the
-    cells' p50/p99 (``rtf`` the median lockstep rtf), ``zenoh_rtt`` the anchor's, ``ratio``."""
-    cells, anchors, paced = [], [], []
+def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int,
+                         wakeup: WakeupLatencyRequest | None = None) -> dict[str, Any]:
+    """``latency_us.zenoh`` interleaved with its anchors (A F A F ...): the medians of the cells' p50/p99
+    (``rtf`` the median lockstep rtf); ``zenoh_rtt`` the bare round trip's, ``ratio``; ``zenoh_rtt_paced``
+    (``ratio_paced``); ``responder`` the same simulator answered with no tick (``anchors.zenoh_responder``),
+    ``ratio_vs_responder``. With ``wakeup`` held, ``without_wakeup_request`` is one more pair (the bare
+    round trip and the loop's latency) with the request released for it: what the request is worth."""
+    cells, anchors, paced, responders = [], [], [], []
     for _ in range(rounds):
         anchors.append(zenoh_rtt(rtt_n))
         cells.append(bench_zenoh_latency(seconds / rounds))
         paced.append(zenoh_rtt(rtt_n, gap_s=cells[-1]["gap_us"] * 1e-6))
         paced[-1]["gap_us"] = cells[-1]["gap_us"]
+        responders.append(zenoh_responder(max(1.0, seconds / rounds)))
     out = median_cells(cells, ("p50", "p99", "rtf", "gap_us"))
     for part in ("loop_handoff", "loop_tick"):
         out[part] = median_cells([c[part] for c in cells])
@@ -295,9 +307,21 @@ def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int) -> dict[str, A
     out["ratio"] = ratios(out, out["zenoh_rtt"])
     out["zenoh_rtt_paced"] = median_cells(paced, ("p50", "p99", "gap_us"))
     out["ratio_paced"] = ratios(out, out["zenoh_rtt_paced"])
+    out["responder"] = median_cells(responders)
+    out["ratio_vs_responder"] = ratios(out, out["responder"])
     out["breakdown"] = latency_breakdown(out, out["zenoh_rtt"])
     out["breakdown_paced"] = latency_breakdown(out, out["zenoh_rtt_paced"])
-    out["rounds"] = [{"zenoh_rtt": a, "latency": c, "zenoh_rtt_paced": p} for a, c, p in zip(anchors, cells, paced)]
+    out["rounds"] = [{"zenoh_rtt": a, "latency": c, "zenoh_rtt_paced": p, "responder": r}
+                     for a, c, p, r in zip(anchors, cells, paced, responders)]
+    if wakeup is not None and wakeup.held:
+        wakeup.close()
+        try:
+            rtt, lat = zenoh_rtt(rtt_n), bench_zenoh_latency(seconds / rounds)
+        finally:
+            wakeup.acquire()
+        out["without_wakeup_request"] = {"p50": lat["p50"], "p99": lat["p99"], "zenoh_rtt": rtt,
+                                         "ratio": ratios(lat, rtt),
+                                         "with_over_without": {q: out[q] / lat[q] for q in ("p50", "p99")}}
     return out
 
 
@@ -326,6 +350,11 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     r["zenoh_latency_p50_vs_rtt"] = lat["zenoh"]["ratio"]["p50"]
     if "ratio_paced" in lat["zenoh"]:
         r["zenoh_latency_vs_paced_rtt"] = lat["zenoh"]["ratio_paced"]
+    if "ratio_vs_responder" in lat["zenoh"]:
+        r["zenoh_latency_vs_responder"] = lat["zenoh"]["ratio_vs_responder"]
+    if "without_wakeup_request" in lat["zenoh"]:
+        r["zenoh_latency_with_over_without_wakeup_request"] = lat["zenoh"]["without_wakeup_request"][
+            "with_over_without"]
     if "breakdown" in lat["zenoh"]:
         r["zenoh_latency_parts_vs_rtt_p50"] = {k: v["vs_rtt_p50"] for k, v in lat["zenoh"]["breakdown"].items()
                                                if "vs_rtt_p50" in v}
@@ -358,6 +387,17 @@ def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, 
 
 def _run_bench(loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress) -> dict[str, Any]:
     tuning = tune_process(realtime=True)
+    wakeup = WakeupLatencyRequest(0)  # held for the whole run: anchors and figures alike
+    if wakeup.acquire().startswith("cpu_dma_latency="):
+        tuning.append(wakeup.status)
+    try:
+        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup)
+    finally:
+        wakeup.close()
+
+
+def _run_bench_parts(loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress,
+                     tuning: list[str], wakeup: WakeupLatencyRequest) -> dict[str, Any]:
     result: dict[str, Any] = {"tuning": tuning, "machine": machine(), "anchors": {}}
     cpu0, wall0 = cpu_times(), time.monotonic()
     rounds = max(1, rounds)
@@ -373,9 +413,10 @@ def _run_bench(loop_seconds: float, quick: bool, rounds: int, tui: bool, progres
     print("loop axes:", json.dumps(result["loop"]["axes"]), flush=True)
     progress.advance()
     rtt_n = 500 if quick else 2000
-    zen = bench_zenoh_anchored(3.0 if quick else 10.0, rounds, rtt_n)
+    zen = bench_zenoh_anchored(3.0 if quick else 10.0, rounds, rtt_n, wakeup)
     result["latency_us"] = {"zenoh": {k: v for k, v in zen.items() if k != "rtf"}}
     result["anchors"]["zenoh_rtt_us"] = zen["zenoh_rtt"]
+    result["anchors"]["zenoh_responder_us"] = zen["responder"]
     progress.advance()
     try:
         from groundstation.tools.mavlink_bench import bench_mavlink_latency

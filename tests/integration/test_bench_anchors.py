@@ -40,6 +40,13 @@ def test_paced_zenoh_round_trip_waits_between_messages() -> None:
     assert time.monotonic() - t0 >= 80 * 0.01  # warm-up and counted messages, each after the gap
 
 
+def test_the_responder_anchor_answers_the_shipped_simulator_in_lockstep() -> None:
+    from groundstation.tools.anchors import zenoh_responder
+
+    out = zenoh_responder(0.5)
+    assert out["n"] > 10 and 0.0 < out["p50"] <= out["p99"] <= out["max"]
+
+
 def test_mavlink_udp_round_trip_through_an_echo_process() -> None:
     pytest.importorskip("pymavlink")
     rtt = udp_rtt(n=30)
@@ -98,6 +105,15 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     assert sum(parts[k]["p50_us"] for k in ("receive", "compute", "send", "outside_loop")) == pytest.approx(zen["p50"])
     assert {"p50", "p99", "gap_us"} <= set(zen["zenoh_rtt_paced"]) and {"p50", "p99"} <= set(zen["ratio_paced"])
     assert set(bench["ratios"]["zenoh_latency_parts_vs_rtt_p50"]) == {"receive", "compute", "send", "outside_loop"}
+    assert bench["anchors"]["zenoh_responder_us"] == zen["responder"] and zen["responder"]["p50"] > 0.0
+    assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_vs_responder"])
+    from drivers.realtime import CPU_DMA_LATENCY
+
+    if "cpu_dma_latency=0us" in bench["tuning"]:  # held for the run, released for one more pair
+        assert {"p50", "p99"} <= set(zen["without_wakeup_request"]["with_over_without"])
+        assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_with_over_without_wakeup_request"])
+    else:
+        assert "without_wakeup_request" not in zen and not os.access(CPU_DMA_LATENCY, os.W_OK)
     assert {"p50", "p99"} <= set(bench["ratios"]["mavlink_latency_vs_udp_rtt"])
     mav = bench["latency_us"]["mavlink_udp"]
     assert {"p50", "p99", "gap_us"} <= set(mav["udp_rtt_paced"]) and {"p50", "p99"} <= set(mav["ratio_paced"])

@@ -37,6 +37,14 @@ def test_the_embedded_loop_asks_for_real_time_and_says_what_it_got(tmp_path: Pat
             assert policy == os.SCHED_FIFO
         else:  # refused: the clean fallback, the normal scheduler, and the line says so
             assert policy == os.SCHED_OTHER
+        from drivers.realtime import CPU_DMA_LATENCY
+
+        if os.access(CPU_DMA_LATENCY, os.R_OK | os.W_OK):  # the loop holds idle CPUs to a 0 us wake-up
+            assert "cpu_dma_latency=0us" in line
+            with open(CPU_DMA_LATENCY, "rb") as f:
+                assert int.from_bytes(f.read(4), sys.byteorder, signed=True) == 0
+        else:
+            assert "cpu_dma_latency" not in line
 
 
 @pytest.mark.slow
