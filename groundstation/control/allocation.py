@@ -55,14 +55,13 @@ class Allocator:
     max_n: float
     thruster: ThrusterParams
     weights: FloatArray
-    matrix_rows: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
-    pinv_rows: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+    pinv_priority: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        # the same matrices as float rows: ``allocate`` runs every tick on six numbers, where numpy's
-        # per-call cost is most of the time
-        object.__setattr__(self, "matrix_rows", tuple(tuple(r) for r in np.asarray(self.matrix).tolist()))
-        object.__setattr__(self, "pinv_rows", tuple(tuple(r) for r in np.asarray(self.pinv).tolist()))
+        # pinv restricted to the priority axes (the X and Y columns zeroed): f_prio = pinv_priority @ tau
+        keep = np.zeros(6)
+        keep[list(PRIORITY_AXES)] = 1.0
+        object.__setattr__(self, "pinv_priority", np.ascontiguousarray(np.asarray(self.pinv) * keep[None, :]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,10 +140,6 @@ def _fits(f: list[float], lo: float, hi: float, tol: float = 1e-9) -> bool:
     return min(f) >= lo - tol and max(f) <= hi + tol
 
 
-def _times(rows: tuple[tuple[float, ...], ...], x: list[float]) -> list[float]:
-    return [sum([r * v for r, v in zip(row, x)]) for row in rows]
-
-
 def allocate(
     a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = None
 ) -> AllocationResult:
@@ -162,18 +157,19 @@ def allocate(
     tau = _six(tau_body)
     if not all(map(math.isfinite, tau)):
         raise ValueError(f"allocation: non-finite wrench {tau}")
-    if priority is None:
-        prio = [0.0, 0.0, tau[2], tau[3], tau[4], tau[5]]  # PRIORITY_AXES
+    t = np.array(tau)
+    f_full = a.pinv @ t  # one 6 x n product: numpy's call costs less than the sums on floats here
+    full = f_full.tolist()
+    if _fits(full, a.min_n, a.max_n):
+        forces_arr, forces, rest_scale, saturated = f_full, full, 1.0, False
     else:
-        prio = _six(priority)
-    f_prio = _times(a.pinv_rows, prio)
-    f_rest = _times(a.pinv_rows, [t - p for t, p in zip(tau, prio)])
-    forces, rest_scale, saturated = _saturate(f_prio, f_rest, a.min_n, a.max_n)
-    achieved = _times(a.matrix_rows, forces)
-    commands = tuple(command_from_thrust(a.thruster, f) for f in forces)
-    shortfall = tuple([t - x for t, x in zip(tau, achieved)])
-    return AllocationResult(np.array(forces), commands, np.array(achieved), saturated, shortfall[HEAVE], rest_scale,
-                            shortfall)
+        f_prio = (a.pinv_priority @ t if priority is None else a.pinv @ np.array(_six(priority))).tolist()
+        forces, rest_scale, saturated = _saturate(f_prio, [f - q for f, q in zip(full, f_prio)], a.min_n, a.max_n)
+        forces_arr = np.array(forces)
+    achieved = a.matrix @ forces_arr
+    commands = tuple([command_from_thrust(a.thruster, f) for f in forces])
+    shortfall = tuple([x - y for x, y in zip(tau, achieved.tolist())])
+    return AllocationResult(forces_arr, commands, achieved, saturated, shortfall[HEAVE], rest_scale, shortfall)
 
 
 def _six(x: ArrayLike) -> list[float]:

@@ -19,6 +19,10 @@ not travel; its ratio to an anchor measured in the same run does (design.md
 - ``cpu_work``: a fixed piece of pure-Python float arithmetic (the kind of code
   a controller step and an RK4 step are), the anchor of compute figures
   (controller step cost, real-time factors);
+- ``work_after_sleep``: one telemetry decode (``wire.decode_telemetry``, ~5 us
+  hot) timed right after a sleep of 0, 0.3, 1 and 5 ms: what waking costs the
+  first Python that runs (idle states, cold caches), the reason a loop that
+  blocks between samples runs its tick slower than the same tick back to back;
 - ``machine``: CPU model, cores, load average, Python and package versions;
 - ``process_sample``: a process's resident memory and CPU time (``/proc``), for
   the memory and CPU-share figures.
@@ -157,6 +161,32 @@ def zenoh_rtt(n: int = 2000, payload_bytes: int = 100, gap_s: float = 0.0) -> di
     if not rtts:
         raise RuntimeError("zenoh anchor: no round trip completed")
     return _percentiles_us(rtts)
+
+
+SLEEP_GAPS_S = (0.0, 0.0003, 0.001, 0.005)
+
+
+def work_after_sleep(n: int = 1000, gaps_s: tuple[float, ...] = SLEEP_GAPS_S) -> dict[str, float]:
+    """p50 us of one ``wire.decode_telemetry`` right after ``time.sleep(gap)``, per gap (keys: the gap in
+    us, "0" back to back)."""
+    from drivers import wire
+    from groundstation.core.types import Telemetry
+
+    sample = Telemetry(seq=1, depth_m=1.0, depth_stamp_s=1.0, roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
+                       roll_rate_rad_s=0.0, pitch_rate_rad_s=0.0, yaw_rate_rad_s=0.0, attitude_stamp_s=1.0,
+                       received_s=1.0)
+    data = wire.encode_telemetry(sample, 1.0)
+    out: dict[str, float] = {}
+    for gap in gaps_s:
+        times = []
+        for _ in range(n):
+            if gap > 0.0:
+                time.sleep(gap)
+            t0 = time.perf_counter()
+            wire.decode_telemetry(data, 1.0)
+            times.append(time.perf_counter() - t0)
+        out[f"{gap * 1e6:.0f}"] = float(np.percentile(np.asarray(times) * 1e6, 50))
+    return out
 
 
 def zenoh_responder(seconds: float = 5.0, vehicle: str = "leonard") -> dict[str, float]:

@@ -17,7 +17,8 @@ Shape (design.md §10), medians and tails in microseconds:
   ``1000_spin200us`` (the same with a 200 us busy-wait before each deadline);
   the process asks for timer slack 1 ns, SCHED_FIFO and, for the whole run (anchors
   too), a 0 us CPU wake-up latency (``drivers.realtime.WakeupLatencyRequest``, as
-  ``groundstation run --realtime`` holds it; ``tuning`` says what it got);
+  ``groundstation run --realtime`` holds it; ``tuning`` says what it got;
+  ``anchors.work_after_sleep_us`` is what waking costs, ``held`` and ``without`` it);
 - ``latency_us.zenoh``: simulator publishes telemetry seq N -> receives the
   command computed from N, measured by the simulator, with the loop in
   lockstep so the figure is the pipeline's latency, not the scheduling phase
@@ -79,7 +80,8 @@ from groundstation.core.types import DepthReference, PoseReference
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.timing import freeze_gc, percentile, tune_process
-from groundstation.tools.anchors import cpu_shares, cpu_times, cpu_work, machine, zenoh_responder, zenoh_rtt
+from groundstation.tools.anchors import (cpu_shares, cpu_times, cpu_work, machine, work_after_sleep,
+                                         zenoh_responder, zenoh_rtt)
 from groundstation.tools.bench_loop import armed_loop, interleaved, median_cells, ratios
 from groundstation.tools.progress import Progress
 
@@ -325,6 +327,20 @@ def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int,
     return out
 
 
+def wakeup_effect(wakeup: WakeupLatencyRequest, n: int) -> dict[str, Any]:
+    """``anchors.work_after_sleep_us``: ``work_after_sleep`` as the run is (``held`` or ``without``
+    the wake-up request) and, when the request is held, once more with it released for the cell."""
+    if not wakeup.held:
+        return {"without": work_after_sleep(n)}
+    held = work_after_sleep(n)
+    wakeup.close()
+    try:
+        released = work_after_sleep(n)
+    finally:
+        wakeup.acquire()
+    return {"held": held, "without": released}
+
+
 def bench_loop_rates(seconds: float, rounds: int) -> dict[str, Any]:
     """``loop``: each rate's figure (the loop) with its anchor (``bare``) and ``ratio`` beside it."""
     out: dict[str, Any] = {}
@@ -402,6 +418,8 @@ def _run_bench_parts(loop_seconds: float, quick: bool, rounds: int, tui: bool, p
     cpu0, wall0 = cpu_times(), time.monotonic()
     rounds = max(1, rounds)
     print("tuning:", ",".join(tuning) or "none", "machine:", json.dumps(result["machine"]), flush=True)
+    result["anchors"]["work_after_sleep_us"] = wakeup_effect(wakeup, 100 if quick else 1000)
+    print("work_after_sleep_us:", json.dumps(result["anchors"]["work_after_sleep_us"]), flush=True)
     result["step_us"], result["anchors"]["cpu_work_us"] = bench_steps_anchored(5000 if quick else 20000, rounds)
     print("step_us:", json.dumps(result["step_us"]), "cpu_work_us:", json.dumps(result["anchors"]["cpu_work_us"]),
           flush=True)

@@ -52,6 +52,18 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
                         f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
                         f"paced bare {'zenoh' if key == 'zenoh' else 'pymavlink UDP'} round trip "
                         f"{_us(paced['p50'])} / {_us(paced['p99'])} µs"))
+        resp = lat.get("responder")
+        if resp and "ratio_vs_responder" in lat:
+            rr = lat["ratio_vs_responder"]
+            out.append(("the same against the simulator answered with no tick (`responder`)",
+                        f"{_x(rr['p50'])} / {_x(rr['p99'])}", f"{_us(lat['p50'])} / {_us(lat['p99'])} µs",
+                        f"minimal responder {_us(resp['p50'])} / {_us(resp['p99'])} µs"))
+        off = lat.get("without_wakeup_request")
+        if off:
+            out.append(("the same with the wake-up request released (one more pair, same run)",
+                        f"{_x(off['ratio']['p50'])} / {_x(off['ratio']['p99'])} of its round trip",
+                        f"{_us(off['p50'])} / {_us(off['p99'])} µs",
+                        f"bare zenoh round trip {_us(off['zenoh_rtt']['p50'])} / {_us(off['zenoh_rtt']['p99'])} µs"))
         parts = lat.get("breakdown")
         if parts:
             names = ("receive", "compute", "send", "outside_loop")
@@ -63,6 +75,14 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
             out.append(("… of it in the loop: hand-off from zenoh's thread / the tick, p50 (p99)",
                         f"{_x(h['p50'] / a['p50'])} / {_x(t['p50'] / a['p50'])} of the round trip's p50",
                         f"{_us(h['p50'])} ({_us(h['p99'])}) / {_us(t['p50'])} ({_us(t['p99'])}) µs", "—"))
+    sleep = b["anchors"].get("work_after_sleep_us")
+    if sleep:
+        gaps = ("0", "300", "1000", "5000")
+        held = sleep.get("held")
+        out.append(("one telemetry decode after a sleep of 0 / 0.3 / 1 / 5 ms" + (", wake-up request held" if held else ""),
+                    " / ".join(_x(held[g] / held["0"]) for g in gaps) + " of back to back" if held else "—",
+                    (" / ".join(_us(held[g]) for g in gaps) + " µs") if held else "—",
+                    "without the request: " + " / ".join(f"{sleep['without'][g]:.1f}" for g in gaps) + " µs"))
     steps, cpu = b["step_us"], b["anchors"]["cpu_work_us"]["p50"]
     r = b["ratios"]["step_p50_vs_cpu_work"]
     out.append(("controller step p50: pd / rpd 1-DOF / rpd 6-DOF",

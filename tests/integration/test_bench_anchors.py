@@ -109,7 +109,9 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_vs_responder"])
     from drivers.realtime import CPU_DMA_LATENCY
 
+    assert set(bench["anchors"]["work_after_sleep_us"]["without"]) == {"0", "300", "1000", "5000"}
     if "cpu_dma_latency=0us" in bench["tuning"]:  # held for the run, released for one more pair
+        assert set(bench["anchors"]["work_after_sleep_us"]["held"]) == {"0", "300", "1000", "5000"}
         assert {"p50", "p99"} <= set(zen["without_wakeup_request"]["with_over_without"])
         assert {"p50", "p99"} <= set(bench["ratios"]["zenoh_latency_with_over_without_wakeup_request"])
     else:
