@@ -37,9 +37,9 @@ against ``--priority normal`` (README, Soak).
 than ``max_us`` (0: the idle loop polls). A loop that blocks between its
 events otherwise pays the idle state's exit and the cold caches that follow at
 every wake-up; on this 2-core VM (cpuidle driver ``haltpoll``, halt-polling
-off) a 5 us decode took 36 us after a 1 ms sleep and 9 us with the request
-held, and the zenoh sample -> command latency fell from ~570 to ~240 us
-(README, Benchmarks). The request lasts while the file is open and the kernel
+off) a 5 us decode took 47 us after a 1 ms sleep and 9 us with the request
+held, and the zenoh sample -> command latency fell from 687 to 244 us p50 in
+one bench run (README, Benchmarks). The request lasts while the file is open and the kernel
 drops it when the process ends however it ends (SIGKILL too), so nothing is
 left behind. The price: idle CPUs spin (power, heat; on a VM, host time).
 ``groundstation run --realtime`` holds it; the bench holds it for the whole run
