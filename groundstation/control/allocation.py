@@ -157,13 +157,14 @@ def allocate(
     tau = _six(tau_body)
     if not all(map(math.isfinite, tau)):
         raise ValueError(f"allocation: non-finite wrench {tau}")
+    prio = None if priority is None else np.array(_six(priority))
     t = np.array(tau)
     f_full = a.pinv @ t  # one 6 x n product: numpy's call costs less than the sums on floats here
     full = f_full.tolist()
     if _fits(full, a.min_n, a.max_n):
         forces_arr, forces, rest_scale, saturated = f_full, full, 1.0, False
     else:
-        f_prio = (a.pinv_priority @ t if priority is None else a.pinv @ np.array(_six(priority))).tolist()
+        f_prio = (a.pinv_priority @ t if prio is None else a.pinv @ prio).tolist()
         forces, rest_scale, saturated = _saturate(f_prio, [f - q for f, q in zip(full, f_prio)], a.min_n, a.max_n)
         forces_arr = np.array(forces)
     achieved = a.matrix @ forces_arr
