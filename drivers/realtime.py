@@ -50,6 +50,8 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 LOOP_THREADS_PRIORITY = 45
 """SCHED_FIFO priority of the loop process's threads besides the tick (below the tick's 50)."""
@@ -153,6 +155,19 @@ class WakeupLatencyRequest:
         fd, self._fd = self._fd, None
         if fd is not None:
             os.close(fd)
+
+    @contextmanager
+    def released(self) -> Iterator[None]:
+        """Release the request for the ``with`` block, then take it again (nothing when not held): a
+        measurement without it inside a run that holds it."""
+        if self._fd is None:
+            yield
+            return
+        self.close()
+        try:
+            yield
+        finally:
+            self.acquire()
 
     def __enter__(self) -> "WakeupLatencyRequest":
         self.acquire()

@@ -210,18 +210,23 @@ def zenoh_responder(seconds: float = 5.0, vehicle: str = "leonard") -> dict[str,
         pub = session.declare_publisher(wire.key("anchor", wire.COMMAND), express=True,
                                         congestion_control=zenoh.CongestionControl.BLOCK)
 
+        stopping = threading.Event()
+
         def answer(sample: Any) -> None:
+            if stopping.is_set():
+                return
             t = wire.decode_telemetry(sample.payload.to_bytes(), received_s=time.monotonic())
-            pub.put(wire.encode_command(ThrusterCommand(answered[0], zeros, t.seq, False)))
+            try:
+                pub.put(wire.encode_command(ThrusterCommand(answered[0], zeros, t.seq, False)))
+            except zenoh.ZError:  # the session is closing under a sample still in flight
+                return
             answered[0] += 1
 
         sub = session.declare_subscriber(wire.key("anchor", wire.TELEMETRY), answer)
-        deadline = time.monotonic() + 10.0
-        while answered[0] == 0 and time.monotonic() < deadline:  # a lockstep simulator answers a command
-            pub.put(wire.encode_command(ThrusterCommand(0, zeros, -1, False)))
-            time.sleep(0.1)
+        sim_admin(session, "anchor", "reset")  # publishes the starting sample now that we listen
         time.sleep(seconds)
         latency = sim_admin(session, "anchor", "status")["status"].get("latency_us", {})
+        stopping.set()
         sub.undeclare()
     if not answered[0] or "p50" not in latency:
         raise RuntimeError("zenoh responder anchor: the simulator was not answered")

@@ -316,11 +316,8 @@ def bench_zenoh_anchored(seconds: float, rounds: int, rtt_n: int,
     out["rounds"] = [{"zenoh_rtt": a, "latency": c, "zenoh_rtt_paced": p, "responder": r}
                      for a, c, p, r in zip(anchors, cells, paced, responders)]
     if wakeup is not None and wakeup.held:
-        wakeup.close()
-        try:
+        with wakeup.released():
             rtt, lat = zenoh_rtt(rtt_n), bench_zenoh_latency(seconds / rounds)
-        finally:
-            wakeup.acquire()
         out["without_wakeup_request"] = {"p50": lat["p50"], "p99": lat["p99"], "zenoh_rtt": rtt,
                                          "ratio": ratios(lat, rtt),
                                          "with_over_without": {q: out[q] / lat[q] for q in ("p50", "p99")}}
@@ -333,11 +330,8 @@ def wakeup_effect(wakeup: WakeupLatencyRequest, n: int) -> dict[str, Any]:
     if not wakeup.held:
         return {"without": work_after_sleep(n)}
     held = work_after_sleep(n)
-    wakeup.close()
-    try:
+    with wakeup.released():
         released = work_after_sleep(n)
-    finally:
-        wakeup.acquire()
     return {"held": held, "without": released}
 
 
