@@ -34,6 +34,7 @@ also imported in a fresh interpreter and ``sys.modules`` is inspected
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -226,3 +227,58 @@ def test_pure_module_loads_no_io_library(module: str) -> None:
 def test_control_loop_does_not_load_the_tui() -> None:
     loaded = _loaded_after_import("groundstation.runtime.loop")
     assert "textual" not in loaded and "matplotlib" not in loaded
+
+
+PYMAVLINK_MODULE = "drivers.mavlink.connection"
+"""The one module that imports pymavlink; the rest of the project goes through its names."""
+
+
+def _third_party_imports(path: Path) -> set[str]:
+    """The top-level names of every ``import`` in ``path`` (anywhere in the file)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module.split(".")[0])
+    return out
+
+
+def test_one_module_imports_pymavlink() -> None:
+    files = [p for pkg in (*PACKAGES, "tests") for p in sorted((ROOT / pkg).rglob("*.py"))]
+    importers = sorted(
+        str(p.relative_to(ROOT))
+        for p in files
+        if "pymavlink" in _third_party_imports(p) and _module_name(p) != PYMAVLINK_MODULE
+    )
+    assert not importers, (
+        f"pymavlink imported outside {PYMAVLINK_MODULE} (use its A, mavutil(), mavlink_connection): {importers}"
+    )
+
+
+def test_importing_the_links_changes_no_environment_and_loads_no_mavutil() -> None:
+    """No import-time side effect: ``os.environ`` as it was, pymavlink's ``mavutil`` not loaded until a connection;
+    the connection, once made, speaks MAVLink 2."""
+    modules = sorted(
+        m
+        for m in MODULES
+        if m.startswith(("drivers", "sim_vehicle.mavlink_face")) or m.startswith("groundstation.logs.tlog")
+    )
+    code = (
+        "import os, sys\n"
+        "before = dict(os.environ)\n"
+        f"for m in {modules!r}: __import__(m)\n"
+        "changed = sorted(k for k in set(before) | set(os.environ) if before.get(k) != os.environ.get(k))\n"
+        "print('changed', changed)\n"
+        "print('mavutil', 'pymavlink.mavutil' in sys.modules)\n"
+        "from drivers.mavlink.connection import mavlink_connection\n"
+        "conn = mavlink_connection('udpin:127.0.0.1:0')\n"
+        "print('wire', conn.WIRE_PROTOCOL_VERSION, conn.mav.__module__)\n"
+        "conn.close()\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAVLINK")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    assert "changed []" in out.stdout, out.stdout
+    assert "mavutil False" in out.stdout, out.stdout
+    assert "wire 2.0 pymavlink.dialects.v20.ardupilotmega" in out.stdout, out.stdout

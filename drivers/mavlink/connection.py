@@ -1,8 +1,16 @@
 """One pymavlink connection, safe to share between a receive thread and senders.
 
-The only module that imports pymavlink (for the link and the simulator's face):
-MAVLink 2 (``MAVLINK20=1`` is set before the import) and the ardupilotmega
-dialect. pymavlink's parser and packer share state (sequence number, signing
+The only module that imports pymavlink: everything else in the project reaches
+it through the names here (``A``, ``MavConnection``, ``mavlink_connection``,
+``mavutil``). MAVLink 2 and the ardupilotmega dialect: ``A`` is pymavlink's
+generated MAVLink 2 ardupilotmega module, which has no side effect when imported.
+``mavutil`` is imported only when a connection is made; there, as pymavlink asks,
+``MAVLINK20=1`` (MAVLink 2) and ``MAVLINK_DIALECT`` (if unset: ardupilotmega)
+are set in the environment before ``pymavlink.mavutil`` loads, and the dialect is
+named to ``mavutil.mavlink_connection``. Importing this module changes nothing
+in ``os.environ``.
+
+pymavlink's parser and packer share state (sequence number, signing
 timestamp), so every receive and send goes through one lock; each holds it
 for a few tens of microseconds. Signing is installed with the fixes of
 ``mavlink_signing``; a ``.tlog`` of both directions is kept if asked.
@@ -14,20 +22,46 @@ import os
 import threading
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
-os.environ["MAVLINK20"] = "1"  # must precede the pymavlink import: selects the MAVLink 2 dialects
-from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as _ardupilotmega
 
-if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # pymavlink was imported before us without MAVLINK20
-    mavutil.set_dialect("ardupilotmega")
+from drivers.link import LinkError
+from drivers.mavlink.signing import SigningKeyError, install_signing, signing_counters
+from drivers.mavlink.tlog import TlogWriter
 
-from drivers.link import LinkError  # noqa: E402
-from drivers.mavlink.signing import SigningKeyError, install_signing, signing_counters  # noqa: E402
-from drivers.mavlink.tlog import TlogWriter  # noqa: E402
+A: Any = _ardupilotmega
+"""The ardupilotmega MAVLink 2 dialect module (message ids, enums, constants, message classes)."""
 
-A: Any = mavutil.mavlink
-"""The ardupilotmega MAVLink 2 dialect module (message ids, enums, constants)."""
+DIALECT = "ardupilotmega"
+
+
+def mavutil() -> ModuleType:
+    """pymavlink's ``mavutil``, speaking MAVLink 2 in the ardupilotmega dialect.
+
+    Imported on the first call, with ``MAVLINK20=1`` and ``MAVLINK_DIALECT`` (kept if
+    set, else ardupilotmega) in the environment before it loads: pymavlink reads both
+    when it picks its dialect module. If something imported ``mavutil`` earlier without
+    them, its dialect is set again here (``mavutil.set_dialect``).
+    """
+    os.environ["MAVLINK20"] = "1"
+    os.environ.setdefault("MAVLINK_DIALECT", DIALECT)
+    from pymavlink import mavutil as module
+
+    if module.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+        module.set_dialect(DIALECT)
+    return module
+
+
+def mavlink_connection(device: str, **kwargs: Any) -> Any:
+    """A plain pymavlink connection (``mavutil.mavlink_connection``) in MAVLink 2, ardupilotmega.
+
+    For a ``.tlog`` file, a bench's bare round trip or a test's raw peer; the link and the
+    simulator's face use ``MavConnection``.
+    """
+    return mavutil().mavlink_connection(device, dialect=kwargs.pop("dialect", DIALECT), **kwargs)
+
 
 _SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")
 
@@ -100,13 +134,14 @@ class MavConnection:
             kwargs: dict[str, Any] = {"source_system": source_system, "source_component": source_component}
             if baud is not None:
                 kwargs["baud"] = baud
-            self._conn = mavutil.mavlink_connection(device, **kwargs)
+            self._conn = mavlink_connection(device, **kwargs)
         except (OSError, ValueError) as err:
             raise LinkError(f"mavlink URL {url!r}: {err}") from None
         self._lock = threading.Lock()
+        self._udp = isinstance(self._conn, mavutil().mavudp)
         self.partial_frames_dropped = 0
         self.peer_closed = False
-        if isinstance(self._conn, mavutil.mavtcp):  # pymavlink prints on every read after a TCP close
+        if isinstance(self._conn, mavutil().mavtcp):  # pymavlink prints on every read after a TCP close
             self._conn.handle_eof = self._conn.handle_disconnect = self._on_peer_closed
         self.tlog: TlogWriter | None = None
         try:
@@ -150,7 +185,7 @@ class MavConnection:
         if self.peer_closed:
             raise ConnectionError("the TCP peer closed the connection")
         with self._lock:
-            msg = self._recv_udp() if isinstance(self._conn, mavutil.mavudp) else self._conn.recv_msg()
+            msg = self._recv_udp() if self._udp else self._conn.recv_msg()
             if msg is not None and self.tlog is not None and msg.get_type() != "BAD_DATA":
                 self.tlog.write_message(msg)
         return msg

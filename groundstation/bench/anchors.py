@@ -263,16 +263,13 @@ def zenoh_responder(seconds: float = 5.0, vehicle: str = "leonard") -> dict[str,
 def udp_rtt(n: int = 2000, gap_s: float = 0.0) -> dict[str, float]:
     """Round trip of ``n`` MAVLink messages to a pymavlink echo process over UDP, us; ``gap_s`` idle
     between one reply and the next message, as ``zenoh_rtt``'s."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
+    from drivers.mavlink.connection import mavlink_connection
 
     port = free_port()
     proc = _echo("udp-echo", port)
     rtts: list[float] = []
     try:
-        gcs = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=200, source_component=190, dialect="ardupilotmega"
-        )
+        gcs = mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=200, source_component=190)
         gcs.port.settimeout(2.0)
         for i in range(n + 50):
             if gap_s > 0:
@@ -391,12 +388,9 @@ def _zenoh_echo(port: int) -> None:
 
 
 def _udp_echo(port: int) -> None:
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
+    from drivers.mavlink.connection import mavlink_connection
 
-    veh = mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{port}", source_system=1, source_component=1, dialect="ardupilotmega"
-    )
+    veh = mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
     print("ready", flush=True)
     while True:
         msg = veh.recv_match(blocking=True, timeout=1.0)

@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink import mavutil
 
 from drivers.mavlink.codec import DepthConfig, depth_from_pressure, thrust_from_pwm
+from drivers.mavlink.connection import A
 from groundstation.core.frames import down_row
 from groundstation.core.params import VehicleParams
 from groundstation.identify.fit import HEAVE, AxisData, IdentifyError
@@ -40,7 +40,7 @@ from groundstation.logs import tlog_log
 PWM_NEUTRAL_US = 1500
 SURFACE_WINDOW_S = 2.0
 """The surface pressure is the median of the depth samples in the first this-many seconds before arming."""
-_ARMED_FLAG = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+_ARMED_FLAG = A.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 def servo_thrusts_n(params: VehicleParams, pwms: Sequence[int], zone_us: int = 0) -> list[float]:
@@ -105,8 +105,8 @@ def _submarine_sysid(path: str | Path) -> int | None:
     for msg in _messages(path):
         if (
             msg.get_type() == "HEARTBEAT"
-            and msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE
-            and msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID
+            and msg.type == A.MAV_TYPE_SUBMARINE
+            and msg.autopilot != A.MAV_AUTOPILOT_INVALID
         ):
             return int(msg.get_srcSystem())
     return None
@@ -144,7 +144,7 @@ def read_tlog_signals(
         if msg.get_srcSystem() != vehicle_sysid:
             continue  # the ground station's own traffic, or another vehicle's
         if kind == "HEARTBEAT":
-            if msg.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and host_to_boot is not None:
+            if msg.type == A.MAV_TYPE_SUBMARINE and host_to_boot is not None:
                 cur.armed.add(msg._timestamp + host_to_boot, bool(msg.base_mode & _ARMED_FLAG))
             continue
         if kind == depth_message:

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from drivers.mavlink.connection import mavutil
+from drivers.mavlink.connection import mavlink_connection
 from groundstation.control import registry
 from groundstation.core.types import AXES
 from groundstation.logs.columns import Columns
@@ -28,7 +28,7 @@ def messages(path: str | Path) -> Iterator[Any]:
     """Every parsed message of a ``.tlog``, in order (its ``_timestamp``: the UNIX receive time, s)."""
     if not Path(path).is_file():
         raise OSError(f"{path}: no such file")
-    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", robust_parsing=True)
+    conn = mavlink_connection(str(path), robust_parsing=True)
     try:
         while True:
             msg = conn.recv_msg()

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from drivers.mavlink.connection import A, mavutil
+from drivers.mavlink.connection import A, mavlink_connection
 from drivers.mavlink.link import MavlinkLink
 from groundstation.config.load import load_vehicle
 from groundstation.core.params import VehicleParams
@@ -91,7 +91,7 @@ def drive(
 
 def raw_sender(to_port: int, sysid: int, key: bytes | None = None) -> Any:
     """A pymavlink connection sending to a UDP port (a rogue or second ground station)."""
-    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{to_port}", source_system=sysid, source_component=190)
+    conn = mavlink_connection(f"udpout:127.0.0.1:{to_port}", source_system=sysid, source_component=190)
     if key is not None:
         conn.setup_signing(key, sign_outgoing=True)
     return conn
@@ -154,7 +154,7 @@ def test_before_the_link_asks_only_ardusubs_default_streams_flow() -> None:
     """As ArduSub 4.7 on its SITL: heartbeats at 1 Hz, ATTITUDE ~10 Hz, SCALED_PRESSURE2 ~2 Hz, no SERVO_OUTPUT_RAW."""
     with vehicle() as sim:
         port = free_port(socket.SOCK_DGRAM)
-        listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=201)
+        listener = mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=201)
         face = MavlinkFace(sim, f"udpout:127.0.0.1:{port}")
         try:
             hb = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
@@ -358,7 +358,7 @@ def test_tlog_holds_both_directions_and_opens_with_pymavlink(tmp_path: Any) -> N
         first_sample(link)
         start = true_depth_m(sim)
         drive(link, DOWN, lambda: true_depth_m(sim) > start + 0.02)
-    log = mavutil.mavlink_connection(str(path))
+    log = mavlink_connection(str(path))
     seen: dict[tuple[str, int], int] = {}
     stamps = []
     while (m := log.recv_match()) is not None:

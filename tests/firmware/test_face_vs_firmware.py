@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 from drivers.ardusub.sitl import SitlProcess, free_instance
-from drivers.mavlink.connection import A, mavutil
+from drivers.mavlink.connection import A, mavlink_connection
 from groundstation.launch.sim_process import SimProcess
 from tests.conftest import free_port
 from tests.firmware.conftest import require_sitl
@@ -41,7 +41,7 @@ class Script:
     """A ground station (system 200) scripted step by step; every message it hears is kept."""
 
     def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=200, source_component=190)
+        self.conn = mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=200, source_component=190)
         self.heard: list[tuple[float, Any]] = []
         self._hb = 0.0
         self.manual: dict[str, int] | None = None

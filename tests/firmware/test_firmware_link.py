@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from drivers.ardusub.mixing import mix
-from drivers.mavlink.connection import mavutil
+from drivers.mavlink.connection import mavlink_connection
 from groundstation.control.estimation.depth_fusion import FusionParams
 from groundstation.core.types import ThrusterCommand
 from groundstation.firmware.rig import COLUMNS, Sampler, SitlRig
@@ -230,7 +230,7 @@ def test_the_tlog_holds_both_directions(rig: SitlRig) -> None:
     path = link._conn.tlog.path if link._conn.tlog is not None else None
     assert path is not None
     link._conn.flush_tlog()
-    log = mavutil.mavlink_connection(str(path))
+    log = mavlink_connection(str(path))
     seen: set[tuple[str, int]] = set()
     last_stamp = 0.0
     while (msg := log.recv_match(type=["HEARTBEAT", "MANUAL_CONTROL", "COMMAND_ACK", "SCALED_PRESSURE2"])) is not None:

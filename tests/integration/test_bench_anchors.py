@@ -48,7 +48,6 @@ def test_the_responder_anchor_answers_the_shipped_simulator_in_lockstep() -> Non
 
 
 def test_mavlink_udp_round_trip_through_an_echo_process() -> None:
-    pytest.importorskip("pymavlink")
     rtt = udp_rtt(n=30)
     assert rtt["n"] >= 25 and 0.0 < rtt["p50"] <= rtt["max"]  # UDP: a datagram may be lost
 

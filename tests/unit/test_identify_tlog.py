@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pymavlink.dialects.v20 import ardupilotmega as A
 
 from drivers.mavlink.codec import DepthConfig, pressure_from_depth, thrust_from_pwm
+from drivers.mavlink.connection import A
 from drivers.mavlink.tlog import TlogWriter
 from groundstation.config.load import load_vehicle
 from groundstation.identify.fit import IdentifyError

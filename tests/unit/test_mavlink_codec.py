@@ -308,9 +308,9 @@ def test_link_urls() -> None:
 
 
 def test_only_the_next_frame_decides_whether_the_buffer_holds_a_whole_one() -> None:
-    from drivers.mavlink.connection import _next_frame_is_whole, mavutil
+    from drivers.mavlink.connection import A, _next_frame_is_whole
 
-    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = A.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = bytes(mav.heartbeat_encode(12, 3, 0, 19, 3).pack(mav))
     assert _next_frame_is_whole(frame) and _next_frame_is_whole(frame + frame[:5])
     assert _next_frame_is_whole(b"\x00junk" + frame[:-1])  # the junk is parsed first, without a read
