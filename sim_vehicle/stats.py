@@ -11,6 +11,7 @@ import threading
 from collections import OrderedDict, deque
 
 from drivers.zenoh.wire import MAX_ABS_COMMAND
+from groundstation.core.percentiles import percentiles
 from groundstation.core.types import ThrusterCommand
 
 _CATEGORIES = (
@@ -105,8 +106,8 @@ class LatencyStats:
     def summary(self) -> dict[str, float]:
         """``{"p50", "p99", "max", "n"}`` in microseconds (NaN-free: zeros when empty)."""
         with self._lock:
-            data = sorted(self._samples)
+            data = list(self._samples)
         if not data:
             return {"p50": 0.0, "p99": 0.0, "max": 0.0, "n": 0}
-        pick = lambda q: data[min(len(data) - 1, int(q * (len(data) - 1) + 0.5))]  # noqa: E731
-        return {"p50": pick(0.5), "p99": pick(0.99), "max": data[-1], "n": len(data)}
+        p50, p99 = percentiles(data, 50, 99)
+        return {"p50": p50, "p99": p99, "max": max(data), "n": len(data)}

@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import socket
 import subprocess
 import sys
 import threading
@@ -44,19 +43,16 @@ import time
 from importlib import metadata
 from typing import Any
 
-import numpy as np
+from drivers.host.ports import free_port
+from groundstation.core.percentiles import percentile, percentiles
 
 PACKAGES = ("numpy", "eclipse-zenoh", "pymavlink", "textual", "scipy", "matplotlib")
 
 
 def _percentiles_us(samples_s: list[float]) -> dict[str, float]:
-    a = np.asarray(samples_s) * 1e6
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(a.max()),
-        "n": int(a.size),
-    }
+    us = [s * 1e6 for s in samples_s]
+    p50, p99 = percentiles(us, 50, 99)
+    return {"p50": p50, "p99": p99, "max": max(us), "n": len(us)}
 
 
 def bare_loop(rate_hz: float, seconds: float, spin_us: float = 0.0, keep_samples: bool = False) -> dict[str, Any]:
@@ -101,13 +97,6 @@ def cpu_work(repeats: int = 200) -> dict[str, float]:
                 x += 1e-9 * math.sin(math.sqrt(abs(x) + 1.0))
         times.append(time.perf_counter() - t0)
     return _percentiles_us(times)
-
-
-def free_port() -> int:
-    """A free TCP/UDP port on loopback (ephemeral, chosen by the OS)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _echo(kind: str, port: int) -> subprocess.Popen[str]:
@@ -209,7 +198,7 @@ def work_after_sleep(n: int = 1000, gaps_s: tuple[float, ...] = SLEEP_GAPS_S) ->
             t0 = time.perf_counter()
             wire.decode_telemetry(data, 1.0)
             times.append(time.perf_counter() - t0)
-        out[f"{gap * 1e6:.0f}"] = float(np.percentile(np.asarray(times) * 1e6, 50))
+        out[f"{gap * 1e6:.0f}"] = percentile([t * 1e6 for t in times], 50)
     return out
 
 

@@ -27,9 +27,10 @@ from drivers.zenoh.session import open_session
 from groundstation.bench.anchors import bare_loop
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
+from groundstation.core.percentiles import percentile
 from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.loop import ControlLoop, LoopConfig
-from groundstation.runtime.timing import LatenessStats, freeze_gc, percentile
+from groundstation.runtime.timing import LatenessStats, freeze_gc
 
 LATENESS_KEYS = ("p50_late_us", "p99_late_us", "max_late_us")
 WARMUP_S = 1.0

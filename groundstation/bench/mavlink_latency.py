@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.host.ports import free_port
+from groundstation.core.percentiles import percentiles
 
 ROUTER_STARTUP_S = 15.0
 
@@ -140,11 +141,8 @@ def _controllers(params: Any, vehicle: str) -> tuple[Any, tuple[str, ...]]:
 
 
 def _percentiles(samples: list[float]) -> dict[str, float]:
-    data = sorted(samples)
-    if not data:
-        return {"p50": float("nan"), "p99": float("nan"), "n": 0}
-    pick = lambda q: data[min(len(data) - 1, int(q * (len(data) - 1) + 0.5))]  # noqa: E731
-    return {"p50": pick(0.5), "p99": pick(0.99), "n": len(data)}
+    p50, p99 = percentiles(samples, 50, 99, empty=float("nan"))
+    return {"p50": p50, "p99": p99, "n": len(samples)}
 
 
 def serve_vehicle(url: str, vehicle: str, lockstep: bool = True) -> None:

@@ -68,8 +68,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from drivers.host.realtime import WakeupLatencyRequest
 from drivers.zenoh.link import ZenohLink
 from drivers.zenoh.session import open_session
@@ -87,10 +85,11 @@ from groundstation.bench.loop_lateness import armed_loop, interleaved, median_ce
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
 from groundstation.control.interface import PoseMeasurement
+from groundstation.core.percentiles import percentile, percentiles
 from groundstation.core.types import DepthReference, PoseReference
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.loop import ControlLoop, LoopConfig
-from groundstation.runtime.timing import freeze_gc, percentile, tune_process
+from groundstation.runtime.timing import freeze_gc, tune_process
 
 BENCH_LOOP_S = 10.0
 LOOP_CELLS = ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"), (1000, 200.0, "1000_spin200us"))
@@ -98,8 +97,8 @@ LOOP_CELLS = ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"), (1000, 
 
 
 def _percentiles(samples_us: list[float]) -> dict[str, float]:
-    a = np.asarray(samples_us)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
+    p50, p99 = percentiles(samples_us, 50, 99)
+    return {"p50": p50, "p99": p99}
 
 
 def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:

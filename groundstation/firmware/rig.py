@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.ardusub.sitl import GCS_SYSID, SitlAdmin, SitlProcess, free_instance
+from drivers.host.ports import free_port
 from drivers.mavlink.codec import PWM_NEUTRAL_US, thrust_from_pwm
 from drivers.mavlink.link import MavlinkLink
 from groundstation.core.params import VehicleParams
@@ -54,13 +55,6 @@ COLUMNS = (
     "vehicle_rate_stamp_s",
     "truth_coarse_m",
 )
-
-
-def free_udp_port() -> int:
-    """A free UDP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def servo_heave_force_n(params: VehicleParams, pwms: Sequence[int], zone_us: int = SIM_ESC_ZONE_US) -> float:
@@ -104,7 +98,7 @@ class SitlRig:
         port: int | None = None,
     ) -> None:
         self.params = params
-        self.port = port or free_udp_port()
+        self.port = port or free_port(socket.SOCK_DGRAM)
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
         self.sitl = SitlProcess(

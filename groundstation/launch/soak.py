@@ -43,6 +43,7 @@ from typing import Any
 
 from drivers.host.ports import free_port
 from drivers.host.realtime import thread_policies
+from groundstation.core.percentiles import percentile
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.priority import LOOP_ARGS, SIM_ARGS, lower_priority
 from groundstation.launch.sim_process import SimProcess
@@ -425,11 +426,8 @@ def _mcap_readback(log: Path) -> dict[str, Any]:
 
 
 def _p99(samples: list[float]) -> float:
-    """The 99th percentile by the nearest-rank rule (as ``runtime.timing.percentile``), NaN if empty."""
-    if not samples:
-        return math.nan
-    ordered = sorted(samples)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(0.99 * len(ordered)) - 1))]
+    """The 99th percentile (nearest rank, ``core.percentiles``), NaN if empty."""
+    return percentile(samples, 99, empty=math.nan)
 
 
 def _cell(header: list[str] | None, row: list[str], name: str) -> float:

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import ctypes
 import gc
-import math
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+
+from groundstation.core.percentiles import percentile, percentiles
+
+__all__ = ["LatenessStats", "Ticker", "freeze_gc", "percentile", "percentiles", "tune_process"]
 
 PR_SET_TIMERSLACK = 29
 
@@ -79,26 +82,12 @@ class LatenessStats:
         return list(self._samples)
 
     def percentile(self, q: float) -> float:
-        """The q-th percentile (0-100) of recent lateness, us (0 with no samples)."""
+        """The q-th percentile (0-100) of recent lateness, us, nearest rank (0 with no samples)."""
         return percentile(self._samples, q)
 
     def percentiles(self, *qs: float) -> tuple[float, ...]:
         """Several percentiles of recent lateness from one sort (the status asks for p50 and p99)."""
         return percentiles(self._samples, *qs)
-
-
-def percentile(samples: list[float], q: float) -> float:
-    """The q-th percentile (0-100) of ``samples`` by the nearest-rank rule (0 with no samples)."""
-    return percentiles(samples, q)[0]
-
-
-def percentiles(samples: list[float], *qs: float) -> tuple[float, ...]:
-    """The ``qs``-th percentiles (0-100) of ``samples`` by the nearest-rank rule, one sort (0s with no samples)."""
-    if not samples:
-        return (0.0,) * len(qs)
-    ordered = sorted(samples)
-    n = len(ordered)
-    return tuple(ordered[min(n - 1, max(0, math.ceil(q / 100.0 * n) - 1))] for q in qs)
 
 
 @dataclass

@@ -11,15 +11,17 @@ SETUP_SIGNING and enforced. Tests run in file order on one firmware.
 
 from __future__ import annotations
 
+import socket
 import time
 from collections.abc import Iterator
 
 import pytest
 
 from drivers.ardusub.sitl import SitlAdmin
+from drivers.host.ports import free_port
 from drivers.mavlink.connection import A
 from drivers.mavlink.link import MavlinkLink
-from groundstation.firmware.rig import SitlRig, free_udp_port
+from groundstation.firmware.rig import SitlRig
 from groundstation.runtime.loop import ControlLoop
 from tests.firmware.conftest import PARAMS, UdpRelay, make_loop, require_sitl, wait_until
 
@@ -30,7 +32,7 @@ MANUAL_CONTROL = A.MAVLINK_MSG_ID_MANUAL_CONTROL
 
 @pytest.fixture(scope="module")
 def relayed(make_rig) -> Iterator[tuple[SitlRig, UdpRelay]]:  # type: ignore[no-untyped-def]
-    link_port = free_udp_port()
+    link_port = free_port(socket.SOCK_DGRAM)
     relay = UdpRelay(link_port)
     try:
         yield make_rig(port=link_port, sitl_port=relay.port), relay

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.host.ports import free_endpoint
+from drivers.host.ports import free_endpoint, free_port
 from groundstation.config.load import load_vehicle
 from groundstation.core.model import heave_params, yaw_params
 from groundstation.launch.sim_process import SimProcess
@@ -167,19 +167,13 @@ def test_the_identified_preset_tracks_the_paper_profile_better_than_the_base(
 
 
 # ---- the same flight over MAVLink, fitted from the .tlog ------------------------------------------
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def flown_mavlink(flown: dict[str, Path]) -> dict[str, Path]:
     """The excitation flown over MAVLink through the simulator's ArduSub face (lockstep), fitted from
     its .tlog: the thrust the face's ESCs were given (SERVO_OUTPUT_RAW, 10 Hz), not our commanded force."""
     tmp = flown["tmp"] / "mavlink"
     tmp.mkdir()
-    port = _free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     log = tmp / "fly.csv"
     with SimProcess(
         vehicle="leonard",
