@@ -1,33 +1,15 @@
-"""Shared fixtures: free loopback endpoints, real zenoh peers, waiting helpers.
+"""Shared fixtures: free loopback endpoints, real zenoh peers (helpers to import: ``tests.helpers``).
 
 Everything here talks to 127.0.0.1 only, with multicast and gossip scouting off.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Iterator
-from typing import TypeVar
 
 import pytest
 
-from drivers.host.ports import free_endpoint, free_port  # noqa: F401 (re-exported for the tests)
-
-T = TypeVar("T")
-
-
-def wait_for(
-    predicate: Callable[[], T], timeout_s: float = 10.0, interval_s: float = 0.01, what: str = "condition"
-) -> T:
-    """Poll ``predicate`` until it returns something truthy; fail the test on timeout."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(interval_s)
+from drivers.host.ports import free_endpoint
 
 
 @pytest.fixture

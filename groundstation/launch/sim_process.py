@@ -77,6 +77,9 @@ class SimProcess:
         self.proc: subprocess.Popen[str] | None = None
         self.output: deque[str] = deque(maxlen=200)
         self.output_path = output_path
+        self.ready_line = ""
+        """The simulator's ready line (its id, vehicle, scenario and endpoint), once started."""
+        self._drainer: threading.Thread | None = None
 
     def start(self) -> SimProcess:
         """Launch and wait for the ready line; raises RuntimeError with the output on failure."""
@@ -97,7 +100,9 @@ class SimProcess:
                 if line:
                     self.output.append(line.rstrip())
                     if READY_MARK in line:
-                        threading.Thread(target=self._drain, name="sim-output", daemon=True).start()
+                        self.ready_line = line.rstrip()
+                        self._drainer = threading.Thread(target=self._drain, name="sim-output", daemon=True)
+                        self._drainer.start()
                         return self
             if self.proc.poll() is not None:
                 break
@@ -127,8 +132,10 @@ class SimProcess:
             self.proc.wait(5)
 
     def stop(self, grace_s: float = 5.0) -> int | None:
-        """SIGTERM, wait, then SIGKILL; returns the exit code."""
+        """SIGTERM, wait, then SIGKILL; returns the exit code (its last output read into ``output``)."""
         code = stop_process(self.proc, grace_s)
+        if self._drainer is not None:
+            self._drainer.join(timeout=2.0)  # the pipe is at its end once the process has exited
         if self.proc is not None and self.proc.stdout is not None:
             self.proc.stdout.close()
         return code

@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from drivers.host.ports import free_port
 from drivers.mavlink.connection import A, mavlink_connection
 from drivers.mavlink.link import MavlinkLink
 from groundstation.config.load import load_vehicle
@@ -23,7 +24,7 @@ from groundstation.core.types import ThrusterCommand
 from sim_vehicle.mavlink_face import MavlinkFace
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_port, wait_for
+from tests.helpers import wait_for
 
 HEAVY: VehicleParams = load_vehicle("bluerov2_heavy")
 KEY = bytes(range(1, 33))

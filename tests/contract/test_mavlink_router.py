@@ -11,11 +11,12 @@ import socket
 
 import pytest
 
+from drivers.host.ports import free_port
 from drivers.mavlink.link import MavlinkLink
 from groundstation.bench.mavlink_latency import MavproxyRouter, mavproxy_available
 from sim_vehicle.mavlink_face import MavlinkFace
-from tests.conftest import free_port, wait_for
 from tests.contract.test_mavlink_link import DOWN, KEY, drive, first_sample, true_depth_m, vehicle
+from tests.helpers import wait_for
 
 pytestmark = pytest.mark.mavproxy
 AVAILABLE, WHY = mavproxy_available()

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import socket
 
+from drivers.host.ports import free_port
 from drivers.mavlink.link import MavlinkLink
-from tests.conftest import free_port, wait_for
 from tests.contract.test_mavlink_link import (
     DOWN,
     HEAVY,
@@ -20,6 +20,7 @@ from tests.contract.test_mavlink_link import (
     true_depth_m,
     vehicle,
 )
+from tests.helpers import wait_for
 
 
 def test_both_sides_keyed_control_works_and_every_packet_is_signed() -> None:

@@ -17,13 +17,14 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.link import ZenohLink
 from groundstation.config.load import load_vehicle
 from groundstation.core.types import ThrusterCommand
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 
 DOWN = (0.0, 0.0, 0.0, 0.6, 0.6, 0.6)
 

@@ -10,26 +10,26 @@ from __future__ import annotations
 import json
 import math
 import os
-import queue
 import signal
 import struct
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.link import ZenohLink
 from groundstation.config.load import load_vehicle
 from groundstation.core.types import Telemetry, ThrusterCommand
+from groundstation.launch.sim_process import SimProcess
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 
 VERTICALS_DOWN = (0.0, 0.0, 0.0, 0.6, 0.6, 0.6)
 
@@ -209,49 +209,12 @@ def test_disarmed_commands_give_zero_thrust(served: tuple[SimVehicle, Peer]) -> 
 # ---------------------------------------------------------------- the real process
 
 
-class SimProcess:
-    """``python -m sim_vehicle.cli`` on a free endpoint, with its stdout read on a thread."""
-
-    def __init__(self, vehicle_id: str, *extra: str) -> None:
-        self.endpoint = free_endpoint()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_vehicle.cli", "--listen", self.endpoint, "--id", vehicle_id, *extra],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line)
-
-    def wait_ready(self, timeout_s: float = 30.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                assert self.proc.poll() is None, f"sim-vehicle exited: {self.proc.stderr.read()}"  # type: ignore[union-attr]
-                continue
-            if line.startswith("sim-vehicle ready"):
-                return line
-        pytest.fail("sim-vehicle did not print its ready line")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait(timeout=10)
-
-
 @pytest.fixture
 def process_and_link() -> Iterator[tuple[SimProcess, ZenohLink]]:
-    sim = SimProcess("proc1")
+    sim = SimProcess(vehicle_id="proc1").start()
     link = None
     try:
-        assert "id=proc1" in sim.wait_ready()
+        assert "id=proc1" in sim.ready_line
         link = ZenohLink("proc1", connect=[sim.endpoint])
         wait_for(lambda: link.stats().connected and link.latest() is not None, 15.0, what="link up")
         yield sim, link
@@ -286,10 +249,9 @@ def test_frozen_simulator_is_seen_lost_after_its_lease(process_and_link: tuple[S
 
 def test_sigterm_exits_cleanly(process_and_link: tuple[SimProcess, ZenohLink]) -> None:
     sim, link = process_and_link
-    sim.proc.send_signal(signal.SIGTERM)
-    assert sim.proc.wait(timeout=15) == 0
+    assert sim.stop(grace_s=15.0) == 0  # SIGTERM
     wait_for(lambda: not link.stats().connected, 5.0, what="liveliness token withdrawn")
-    assert "Traceback" not in sim.proc.stderr.read()  # type: ignore[union-attr]
+    assert "Traceback" not in "\n".join(sim.output)
 
 
 def test_cli_reports_a_bad_scenario_file_and_exits_2(tmp_path: Any) -> None:

@@ -11,20 +11,20 @@ import math
 import queue
 import subprocess
 import sys
-import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.link import ZenohLink
 from groundstation.config.load import load_vehicle
 from groundstation.core.types import Telemetry
+from groundstation.launch.sim_process import SimProcess
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 
 
 @pytest.fixture
@@ -179,48 +179,11 @@ def test_admin_scenario_takes_overrides_and_names_a_bad_key(zenoh_peer: Callable
         sim.close()
 
 
-class SimProcess:
-    """``python -m sim_vehicle.cli`` on a free endpoint, its stdout read on a thread."""
-
-    def __init__(self, *extra: str) -> None:
-        self.endpoint = free_endpoint()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_vehicle.cli", "--listen", self.endpoint, *extra],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.put(line)
-
-    def wait_ready(self, timeout_s: float = 30.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                assert self.proc.poll() is None, f"sim-vehicle exited: {self.proc.stderr.read()}"  # type: ignore[union-attr]
-                continue
-            if line.startswith("sim-vehicle ready"):
-                return line
-        pytest.fail("sim-vehicle did not print its ready line")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        self.proc.wait(timeout=15)
-
-
 def test_the_process_serves_a_shipped_class_with_a_set_override() -> None:
-    sim = SimProcess("--scenario", "current_station", "--set", "sensors.position.rate_hz=10")
+    sim = SimProcess(scenario="current_station", extra_args=["--set", "sensors.position.rate_hz=10"]).start()
     link = None
     try:
-        assert "scenario=current_station" in sim.wait_ready()
+        assert "scenario=current_station" in sim.ready_line
         link = ZenohLink("rov1", connect=[sim.endpoint])
         fixes = position_stamps(link, 5)
         steps = {round(b.position_stamp_s - a.position_stamp_s, 6) for a, b in zip(fixes, fixes[1:])}

@@ -14,12 +14,13 @@ from typing import Any
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from groundstation.config.load import load_vehicle
 from groundstation.core.types import Telemetry, ThrusterCommand
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 
 VERTICALS_DOWN = (0.0, 0.0, 0.0, 0.6, 0.6, 0.6)  # leonard: T4-T6 push down on a positive command
 

@@ -13,7 +13,6 @@ import math
 import select
 import socket
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -27,6 +26,7 @@ from groundstation.firmware.rig import SitlRig
 from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
+from tests.helpers import wait_for
 
 RUN_SITL = find_run_sitl()
 require_sitl = pytest.mark.skipif(
@@ -57,7 +57,9 @@ def make_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[...,
         rig.wait_ready(90.0)
         link = rig.link
         assert link is not None  # and the streams it asked for flowing (the firmware pauses while it boots)
-        wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 60.0, "100 Hz depth messages")
+        wait_for(
+            lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 60.0, what="100 Hz depth messages"
+        )
         return rig
 
     yield make
@@ -102,19 +104,9 @@ def make_loop(
     return ControlLoop(rig.link, PARAMS, make, cfg, truth_depth=rig.truth_depth)
 
 
-def wait_until(predicate: Callable[[], Any], timeout_s: float, what: str, loop: ControlLoop | None = None) -> Any:
-    """Poll (or run ``loop`` in 0.2 s chunks) until ``predicate()`` is truthy; fail after ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
-        if loop is not None:
-            loop.run(loop.t_s + 0.2)
-        else:
-            time.sleep(0.02)
+def run_on(loop: ControlLoop) -> Callable[[], None]:
+    """For ``wait_for(..., between=run_on(loop))``: run the real-time loop on for 0.2 s between polls."""
+    return lambda: loop.run(loop.t_s + 0.2)
 
 
 def frames(datagram: bytes) -> list[bytes]:

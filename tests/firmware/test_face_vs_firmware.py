@@ -20,9 +20,9 @@ from typing import Any
 import pytest
 
 from drivers.ardusub.sitl import SitlProcess, free_instance
+from drivers.host.ports import free_port
 from drivers.mavlink.connection import A, mavlink_connection
 from groundstation.launch.sim_process import SimProcess
-from tests.conftest import free_port
 from tests.firmware.conftest import require_sitl
 
 pytestmark = [require_sitl, pytest.mark.slow]

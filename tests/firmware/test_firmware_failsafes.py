@@ -23,7 +23,8 @@ from drivers.mavlink.connection import A
 from drivers.mavlink.link import MavlinkLink
 from groundstation.firmware.rig import SitlRig
 from groundstation.runtime.loop import ControlLoop
-from tests.firmware.conftest import PARAMS, UdpRelay, make_loop, require_sitl, wait_until
+from tests.firmware.conftest import PARAMS, UdpRelay, make_loop, require_sitl, run_on
+from tests.helpers import wait_for
 
 pytestmark = [require_sitl, pytest.mark.slow]
 KEY = bytes(range(7, 39))
@@ -46,11 +47,11 @@ def loop(relayed: tuple[SitlRig, UdpRelay]) -> ControlLoop:
     lp = make_loop(rig, "pd", depth_m=0.6)
     ok, reason = lp.arm_when_ready(30.0)
     assert ok, reason
-    wait_until(
+    wait_for(
         lambda: rig.link is not None and rig.link.stats().detail["vehicle_armed"] == 1.0,
         30.0,
-        "the vehicle armed by the link",
-        lp,
+        what="the vehicle armed by the link",
+        between=run_on(lp),
     )
     return lp
 
@@ -61,7 +62,12 @@ def _fail_then_recover(rig: SitlRig, relay: UdpRelay, loop: ControlLoop, drop: s
     assert loop.safety.state.value == "ARMED", loop.safety.reason
     relay.drop = drop
     try:
-        wait_until(lambda: loop.safety.state.value == "FAILSAFE", 30.0, "the loop's FAILSAFE", loop)
+        wait_for(
+            lambda: loop.safety.state.value == "FAILSAFE",
+            30.0,
+            what="the loop's FAILSAFE",
+            between=run_on(loop),
+        )
     finally:
         relay.drop = set()
     detail = rig.link.stats().detail
@@ -72,11 +78,11 @@ def _fail_then_recover(rig: SitlRig, relay: UdpRelay, loop: ControlLoop, drop: s
     assert loop.safety.state.value == "FAILSAFE"  # left only by the operator's re-arm
     ok, reason = loop.handle("arm", {}, loop.clock())
     assert ok, reason
-    wait_until(
+    wait_for(
         lambda: rig.link is not None and rig.link.stats().detail["vehicle_armed"] == 1.0,
         30.0,
-        "the vehicle armed again",
-        loop,
+        what="the vehicle armed again",
+        between=run_on(loop),
     )
     loop.run(loop.t_s + 1.0)
     assert loop.safety.state.value == "ARMED", loop.safety.reason
@@ -107,16 +113,24 @@ def test_a_restarted_firmware_is_asked_again_and_recovered(
     rig.admin.close()
     rig.admin = None
     rig.sitl.restart()  # a new boot: parameters reloaded, streams and clock reset
-    wait_until(lambda: loop.safety.state.value == "FAILSAFE", 30.0, "FAILSAFE while the vehicle is gone", loop)
+    wait_for(
+        lambda: loop.safety.state.value == "FAILSAFE",
+        30.0,
+        what="FAILSAFE while the vehicle is gone",
+        between=run_on(loop),
+    )
     rig.admin = SitlAdmin(rig.sitl.instance)
-    wait_until(
+    wait_for(
         lambda: link.stats().detail["telemetry_requests"] > before["telemetry_requests"],
         60.0,
-        "telemetry asked for again",
-        loop,
+        what="telemetry asked for again",
+        between=run_on(loop),
     )
-    wait_until(
-        lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 25, 60.0, "the asked-for depth rate back", loop
+    wait_for(
+        lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 25,
+        60.0,
+        what="the asked-for depth rate back",
+        between=run_on(loop),
     )
     after = link.stats().detail
     # How the link noticed the new boot: a heartbeat gap, the clock going back, sequence numbers from 0,
@@ -129,7 +143,12 @@ def test_a_restarted_firmware_is_asked_again_and_recovered(
         ok, reason = loop.handle("arm", {}, loop.clock())
         loop.run(loop.t_s + 0.5)
     assert ok, reason
-    wait_until(lambda: link.stats().detail["vehicle_armed"] == 1.0, 30.0, "the restarted vehicle armed", loop)
+    wait_for(
+        lambda: link.stats().detail["vehicle_armed"] == 1.0,
+        30.0,
+        what="the restarted vehicle armed",
+        between=run_on(loop),
+    )
     loop.run(loop.t_s + 2.0)
     assert loop.safety.state.value == "ARMED", loop.safety.reason
     loop.handle("disarm", {}, loop.clock())
@@ -142,7 +161,7 @@ def test_setup_signing_is_then_enforced(relayed: tuple[SitlRig, UdpRelay]) -> No
     assert link is not None and rig.admin is not None
     if link.stats().detail["vehicle_armed"]:
         assert link.request_arm(False, 5.0)[0]
-        wait_until(lambda: link.stats().detail["vehicle_armed"] == 0.0, 10.0, "disarmed")
+        wait_for(lambda: link.stats().detail["vehicle_armed"] == 0.0, 10.0, what="disarmed")
     link.setup_vehicle_signing(KEY)
     rig.admin.close()  # frees the firmware's second port (TCP, SERIAL1), where signing is enforced
     rig.admin = None
@@ -152,7 +171,7 @@ def test_setup_signing_is_then_enforced(relayed: tuple[SitlRig, UdpRelay]) -> No
         assert unsigned.request_arm(True, 3.0)[0] is False  # but the vehicle ignores it
     with MavlinkLink(url, params=PARAMS, auto_arm=False, signing_key=KEY) as signed:
         assert signed.wait_connected(30.0)
-        wait_until(lambda: signed.request_arm(True, 3.0) == (True, "accepted"), 30.0, "a signed arm accepted")
+        wait_for(lambda: signed.request_arm(True, 3.0) == (True, "accepted"), 30.0, what="a signed arm accepted")
         d = signed.stats().detail
         assert d["signing_good"] > 5 and d.get("reject:bad_signature", 0) == 0
         assert signed.request_arm(False, 3.0) == (True, "accepted")

@@ -19,7 +19,8 @@ from drivers.mavlink.connection import mavlink_connection
 from groundstation.control.estimation.depth_fusion import FusionParams
 from groundstation.core.types import ThrusterCommand
 from groundstation.firmware.rig import COLUMNS, Sampler, SitlRig
-from tests.firmware.conftest import make_loop, require_sitl, wait_until
+from tests.firmware.conftest import make_loop, require_sitl
+from tests.helpers import wait_for
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -36,7 +37,7 @@ def test_submarine_heartbeat_boots_disarmed_in_manual_with_our_gcs_id(rig: SitlR
     assert link is not None and link.connected
     d = link.stats().detail
     assert d["mode"] == 19 and d["vehicle_armed"] == 0.0  # MANUAL, disarmed
-    wait_until(lambda: "param:MAV_GCS_SYSID" in link.stats().detail, 10.0, "MAV_GCS_SYSID read back")
+    wait_for(lambda: "param:MAV_GCS_SYSID" in link.stats().detail, 10.0, what="MAV_GCS_SYSID read back")
     d = link.stats().detail
     assert d["param:MAV_GCS_SYSID"] == 200.0  # from the EXTRA.parm the rig wrote
     assert "param:SYSID_MYGCS" not in d  # the 4.1-4.5 name does not exist in 4.7
@@ -47,7 +48,7 @@ def test_submarine_heartbeat_boots_disarmed_in_manual_with_our_gcs_id(rig: SitlR
 def test_requested_message_rates_are_delivered_and_reported(rig: SitlRig) -> None:
     link = rig.link
     assert link is not None
-    wait_until(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 20.0, "the asked-for depth rate")
+    wait_for(lambda: link.stats().detail.get("rate_hz:SCALED_PRESSURE2", 0) > 50, 20.0, what="the asked-for depth rate")
     before, t0 = link.stats().detail["depth_readings"], time.monotonic()
     time.sleep(3.0)
     d = link.stats().detail
@@ -69,25 +70,25 @@ def test_requested_message_rates_are_delivered_and_reported(rig: SitlRig) -> Non
 def test_arm_disarm_and_mode_changes_are_acknowledged(rig: SitlRig) -> None:
     link = rig.link
     assert link is not None
-    wait_until(
+    wait_for(
         lambda: link.request_arm(True, 3.0) == (True, "accepted"),
         30.0,
-        "an accepted arm (pre-arm checks pass ~1 s after boot)",
+        what="an accepted arm (pre-arm checks pass ~1 s after boot)",
     )
-    wait_until(lambda: link.stats().detail["vehicle_armed"] == 1.0, 10.0, "armed in the heartbeat")
+    wait_for(lambda: link.stats().detail["vehicle_armed"] == 1.0, 10.0, what="armed in the heartbeat")
     assert link.request_mode("ALT_HOLD", 5.0) == (True, "accepted")
-    wait_until(lambda: link.stats().detail["mode"] == 2.0, 10.0, "ALT_HOLD in the heartbeat")
+    wait_for(lambda: link.stats().detail["mode"] == 2.0, 10.0, what="ALT_HOLD in the heartbeat")
     assert link.request_mode("MANUAL", 5.0) == (True, "accepted")
-    wait_until(lambda: link.stats().detail["mode"] == 19.0, 10.0, "MANUAL in the heartbeat")
+    wait_for(lambda: link.stats().detail["mode"] == 19.0, 10.0, what="MANUAL in the heartbeat")
     assert link.request_mode("NO_SUCH_MODE")[0] is False
     assert link.request_arm(False, 5.0) == (True, "accepted")
-    wait_until(lambda: link.stats().detail["vehicle_armed"] == 0.0, 10.0, "disarmed in the heartbeat")
+    wait_for(lambda: link.stats().detail["vehicle_armed"] == 0.0, 10.0, what="disarmed in the heartbeat")
 
 
 def test_pilot_input_is_obeyed_from_our_gcs_id_only(rig: SitlRig) -> None:
     link, admin = rig.link, rig.admin
     assert link is not None and admin is not None
-    wait_until(lambda: link.request_arm(True, 3.0)[0], 30.0, "armed")
+    wait_for(lambda: link.request_arm(True, 3.0)[0], 30.0, what="armed")
 
     def push(sysid: int) -> tuple[int, ...]:
         if link.stats().detail["vehicle_armed"] != 1.0:  # e.g. disarmed by its pilot-input failsafe meanwhile
@@ -99,11 +100,11 @@ def test_pilot_input_is_obeyed_from_our_gcs_id_only(rig: SitlRig) -> None:
 
     assert push(250)[4:6] == (1500, 1500)  # not MAV_GCS_SYSID: ignored ...
     assert link.stats().detail["vehicle_armed"] == 1.0  # ... by an armed vehicle
-    wait_until(lambda: push(200)[4] > 1600, 30.0, "the same input obeyed from MAV_GCS_SYSID 200")
-    wait_until(
+    wait_for(lambda: push(200)[4] > 1600, 30.0, what="the same input obeyed from MAV_GCS_SYSID 200")
+    wait_for(
         lambda: admin.send("manual_control", 1, 0, 0, 500, 0, 0, source_system=200) or link.servo_pwm()[4] == 1500,
         10.0,
-        "neutral again",
+        what="neutral again",
     )
     down = mix(link.encoder.mixer, (0.0, 0.0, 0.0, -0.3, 0.0, 0.0))  # throttle axis -0.3 from our link
 
@@ -112,7 +113,7 @@ def test_pilot_input_is_obeyed_from_our_gcs_id_only(rig: SitlRig) -> None:
         s = link.servo_pwm()
         return len(s) > 5 and s[4] > 1600 and s[5] > 1600
 
-    wait_until(pushed, 10.0, "our MANUAL_CONTROL reaching the vertical thrusters")
+    wait_for(pushed, 10.0, what="our MANUAL_CONTROL reaching the vertical thrusters")
     link.send(ThrusterCommand(2, (0.0,) * 6, -1, True))
 
 
@@ -201,7 +202,7 @@ def test_rpd_holds_through_a_15_newton_buoyancy_step(rig: SitlRig, fusion: str) 
 def test_z_yaw_holds_depth_and_turns_the_heading_in_manual(rig: SitlRig) -> None:
     """MANUAL mode carries the loop's heading control: the yaw axis (r) of MANUAL_CONTROL, mixed by ArduSub."""
     assert rig.admin is not None and rig.link is not None
-    wait_until(lambda: math.isfinite(rig.admin.truth_yaw_rad) and rig.link.latest() is not None, 10.0, "a heading")
+    wait_for(lambda: math.isfinite(rig.admin.truth_yaw_rad) and rig.link.latest() is not None, 10.0, what="a heading")
     yaw0 = math.degrees(rig.link.latest().yaw_rad)
     target = (yaw0 + 60.0 + 180.0) % 360.0 - 180.0
     loop = make_loop(rig, "rpd", depth_m=1.0, axes="z,yaw", heading=f"+heading:6={target:.1f}")

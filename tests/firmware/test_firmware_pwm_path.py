@@ -14,7 +14,8 @@ import pytest
 from drivers.mavlink.codec import pwm_from_command
 from groundstation.core.types import ThrusterCommand
 from groundstation.firmware.rig import COLUMNS, Sampler, SitlRig
-from tests.firmware.conftest import PARAMS, make_loop, require_sitl, wait_until
+from tests.firmware.conftest import PARAMS, make_loop, require_sitl
+from tests.helpers import wait_for
 
 pytestmark = [require_sitl, pytest.mark.slow]
 
@@ -29,7 +30,7 @@ def rig(make_rig) -> SitlRig:  # type: ignore[no-untyped-def]
 def test_each_thruster_gets_its_own_pwm(rig: SitlRig) -> None:
     link = rig.link
     assert link is not None
-    wait_until(lambda: link.request_arm(True, 3.0)[0], 30.0, "armed with pass-through outputs")
+    wait_for(lambda: link.request_arm(True, 3.0)[0], 30.0, what="armed with pass-through outputs")
     commands = (0.3, -0.2, 0.1, -0.4, 0.25, -0.15)
 
     def outputs_follow() -> bool:
@@ -37,13 +38,13 @@ def test_each_thruster_gets_its_own_pwm(rig: SitlRig) -> None:
         pwm = link.servo_pwm()
         return len(pwm) >= 6 and all(abs(p - pwm_from_command(c)) <= 2 for p, c in zip(pwm, commands))
 
-    wait_until(outputs_follow, 10.0, "servo n = 1500 + 400 u_n for every thruster")
+    wait_for(outputs_follow, 10.0, what="servo n = 1500 + 400 u_n for every thruster")
     print("servo outputs", link.servo_pwm()[:6], "for", [pwm_from_command(c) for c in commands])
     link.send(ThrusterCommand(2, (0.0,) * 6, -1, False))
-    wait_until(
+    wait_for(
         lambda: link.send(ThrusterCommand(3, (0.0,) * 6, -1, False)) or link.servo_pwm()[:6] == (1500,) * 6,
         10.0,
-        "neutral when the loop is not armed",
+        what="neutral when the loop is not armed",
     )
     assert link.request_arm(False, 5.0)[0]
 

@@ -154,7 +154,7 @@ def sigkill_run_when(
 
     from drivers.host.ports import free_endpoint
     from groundstation.launch.sim_process import SimProcess
-    from tests.conftest import wait_for
+    from tests.helpers import wait_for
 
     with SimProcess(vehicle_id=vehicle_id, seed=seed) as sim:
         proc = subprocess.Popen(

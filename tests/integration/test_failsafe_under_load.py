@@ -16,7 +16,7 @@ import pytest
 
 from groundstation.launch.sim_process import SimProcess
 from groundstation.logs.csv_recorder import read_log
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 pytestmark = pytest.mark.slow

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.session import open_session
 from groundstation.analysis.log_report import armed_columns, metrics_of
@@ -21,7 +22,7 @@ from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.logs.csv_recorder import read_log
 from groundstation.runtime.safety import SafetyState
 from groundstation.runtime.timing import freeze_gc, tune_process
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 SWITCH_BOUND_N = 2.0

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from drivers.host.ports import free_port
 from drivers.mavlink.link import MavlinkLink
 from groundstation.analysis.metrics import compute_metrics
 from groundstation.config.load import load_vehicle
@@ -44,7 +45,7 @@ from groundstation.runtime.safety import SafetyConfig
 from sim_vehicle.mavlink_face import MavlinkFace
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_port, wait_for
+from tests.helpers import wait_for
 
 pytestmark = pytest.mark.slow
 VEHICLE = "leonard"
@@ -288,7 +289,7 @@ def test_groundstation_run_over_mavlink_against_sim_vehicle(tmp_path: Path) -> N
     import subprocess
     import sys
 
-    from tests.conftest import free_endpoint
+    from drivers.host.ports import free_endpoint
 
     port = free_port(socket.SOCK_DGRAM)
     log = tmp_path / "run.csv"

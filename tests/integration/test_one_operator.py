@@ -3,11 +3,12 @@ the shipped simulator: a watcher's arm is refused with the reason, its e-stop is
 
 from __future__ import annotations
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.session import open_session
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.tui.client import LoopClient
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, inproc_loop
 
 

@@ -11,11 +11,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.session import open_session
 from groundstation.launch.sim_process import SimProcess
 from groundstation.runtime.operator import ZenohOperatorPort
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 pytestmark = pytest.mark.slow

@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh.session import open_session
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.logs.csv_recorder import read_log
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.safety import SafetyState
 from groundstation.tui.client import LoopClient
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, inproc_loop, loop_against
 
 CSV = "t_s,z_m\n0,0.3\n5,0.8\n10,0.8\n"

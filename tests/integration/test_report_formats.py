@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from drivers.host.ports import free_port
 from drivers.mavlink.link import MavlinkLink
 from groundstation.cli import main
 from groundstation.logs import tlog_log
@@ -20,7 +21,6 @@ from groundstation.runtime.safety import SafetyConfig
 from sim_vehicle.mavlink_face import MavlinkFace
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_port
 from tests.integration.test_mavlink_loop import PARAMS, RATE_HZ, TruthTap, _gains, factory
 
 

@@ -13,6 +13,7 @@ import pytest
 
 from drivers.faults.injection import FaultConfig, FaultModel, parse_faults
 from drivers.faults.relay import UdpFaultRelay, ZenohFaultRelay
+from drivers.host.ports import free_endpoint, free_port
 from drivers.mavlink.link import MavlinkLink
 from drivers.zenoh.session import open_session
 from groundstation.config.load import load_vehicle
@@ -21,7 +22,7 @@ from groundstation.launch.sim_process import SimProcess
 from groundstation.logs.csv_recorder import Recorder, read_log
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
-from tests.conftest import free_endpoint, free_port, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 pytestmark = pytest.mark.slow

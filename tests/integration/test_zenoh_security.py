@@ -16,7 +16,7 @@ from drivers.zenoh.session import open_session
 from groundstation.launch.security import make_credentials
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.tui.client import LoopClient
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, inproc_loop
 
 pytest.importorskip("cryptography")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import sys
-import time
 import uuid
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ from drivers.host.ports import free_port
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.sim_process import SimProcess
 from groundstation.tui.client import LoopClient
+from tests import helpers
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "out" / "tui"  # review these SVGs (gitignored)
 STATUS_TIMEOUT_S = 30.0
@@ -120,23 +120,16 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
 
 
 async def until(pilot: Any, predicate: Callable[[], Any], timeout_s: float = 15.0, what: str = "condition") -> Any:
-    """Let the app run until ``predicate()`` is truthy; fail the test on timeout.
+    """Let the app run until ``predicate()`` is truthy (``tests.helpers.until``); fail the test on timeout.
 
     The failure message carries the app's command replies, to tell a refusal from a hang.
     """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            replies = [(r.cmd, r.ok, r.reason) for r in getattr(pilot.app, "results", [])]
-            status = getattr(pilot.app, "status", None)
-            pytest.fail(
-                f"timed out after {timeout_s} s waiting for {what}; replies {replies}; "
-                f"last status seen by the app: {_brief(status)}"
-            )
-        await pilot.pause(0.05)
+
+    def detail() -> str:
+        replies = [(r.cmd, r.ok, r.reason) for r in getattr(pilot.app, "results", [])]
+        return f"replies {replies}; last status seen by the app: {_brief(getattr(pilot.app, 'status', None))}"
+
+    return await helpers.until(predicate, pilot.pause, timeout_s, what, detail)
 
 
 async def status_in_thread(

@@ -8,11 +8,12 @@ from typing import Any
 import pytest
 import zenoh
 
+from drivers.host.ports import free_endpoint
 from groundstation.tui.app import make_app
 from groundstation.tui.client import LoopClient
 from groundstation.tui.widgets.banners import LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.tui.conftest import Rig, until
 
 

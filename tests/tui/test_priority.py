@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from groundstation.launch.embedded import EmbeddedSession
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 
 
 def test_the_tui_lowers_its_own_priority_and_its_threads_inherit_it() -> None:

@@ -16,10 +16,10 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
 
+from tests.helpers import wait_for
 from tests.tui.conftest import Rig
 
 pytestmark = pytest.mark.slow
@@ -75,25 +75,15 @@ def start_tui(rig: Rig) -> PtyProcess:
         [sys.executable, "-m", "groundstation.cli", "tui", "--id", rig.vehicle_id, "--connect", rig.loop_endpoint]
     )
     try:
-        wait_until(
+        wait_for(
             lambda: "RPD ground station" in tui.output() and "DISARMED" in tui.output(),
             30.0,
-            "the TUI process to show the loop's state",
+            what="the TUI process to show the loop's state",
         )
     except BaseException:
         tui.close()
         raise
     return tui
-
-
-def wait_until(predicate: Any, timeout_s: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def lose_tui_once(rig: Rig, how: str) -> None:
@@ -192,7 +182,7 @@ def test_embedded_default_stops_everything_on_sigterm(tmp_path: Path) -> None:
         assert len(children) >= 2, "".join(seen)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
-        wait_until(lambda: not [pid for pid in children if _alive(pid)], 10.0, "the children to exit")
+        wait_for(lambda: not [pid for pid in children if _alive(pid)], 10.0, what="the children to exit")
     finally:
         if proc.poll() is None:
             proc.kill()
