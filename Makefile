@@ -12,7 +12,7 @@ MAVPROXY := $(VENV)/.mavproxy
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,fast]'
+	$(BIN)/pip install --quiet -e '.[test,fast,analysis]'
 	touch $(STAMP)
 
 # MAVProxy headless (for the router test), without its 1 GB of GUI dependencies

@@ -11,7 +11,8 @@ Layers (docs, "Architecture"), each importing only those it lists (and itself):
     groundstation.runtime   the loop process                          -> core, control, config, drivers, logs
     groundstation.client    the loop's client (scripts, TUI, tools)   -> core, drivers
     groundstation.tui       the operator console                      -> core, control, drivers, client
-    groundstation.launch    starting processes                        -> core, config, drivers, client, tui
+    groundstation.cli.values  argument value types (argparse type=)   -> core, control, config, drivers
+    groundstation.launch    starting processes                        -> core, config, drivers, client, tui, cli.values
     groundstation.foxglove  live status and layouts for Foxglove      -> core, drivers, client, logs
     groundstation.analysis  scored runs, metrics, statistics, figures -> the loop's layers, sim_vehicle, launch
     groundstation.firmware  the real ArduSub firmware rigged          -> the loop's layers, sim_vehicle, analysis
@@ -20,7 +21,8 @@ Layers (docs, "Architecture"), each importing only those it lists (and itself):
     groundstation.study     experiment, study, tuning, trade-off      -> as analysis, and analysis
     groundstation.cli       the command line                          -> anything
 
-The offline tools (analysis and above) may use the loop's layers; nothing
+The offline tools (analysis and above) may use the loop's layers and ``cli.values`` (each
+command's ``add_arguments`` may use the value types); nothing
 below them imports them, and none of them imports the TUI but through
 ``launch``.
 
@@ -53,7 +55,8 @@ LOOP = {
     "groundstation.runtime",
     "groundstation.client",
 }
-OFFLINE = LOOP | {"sim_vehicle", "groundstation.launch"}
+VALUES = "groundstation.cli.values"
+OFFLINE = LOOP | {"sim_vehicle", "groundstation.launch", VALUES}
 ALLOWED: dict[str, set[str]] = {
     "groundstation.core": set(),
     "groundstation.control": {"groundstation.core"},
@@ -70,12 +73,14 @@ ALLOWED: dict[str, set[str]] = {
     },
     "groundstation.client": {"groundstation.core", "drivers"},
     "groundstation.tui": {"groundstation.core", "groundstation.control", "drivers", "groundstation.client"},
+    VALUES: {"groundstation.core", "groundstation.control", "groundstation.config", "drivers"},
     "groundstation.launch": {
         "groundstation.core",
         "groundstation.config",
         "drivers",
         "groundstation.client",
         "groundstation.tui",
+        VALUES,
     },
     "groundstation.foxglove": {"groundstation.core", "drivers", "groundstation.client", "groundstation.logs"},
     "groundstation.analysis": OFFLINE,

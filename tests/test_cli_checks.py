@@ -1,8 +1,9 @@
-"""Every command-line option given a bad value exits 2 with one line naming the option, no traceback
-(issue #15): table-driven over the subcommands, through the real entry point."""
+"""Every command-line option given a bad value exits 2 with one line naming the option, no traceback:
+table-driven over the subcommands, through the real entry point."""
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,8 @@ from pathlib import Path
 import pytest
 
 from groundstation.cli import main
+from groundstation.cli.commands import COMMANDS, Command
+from groundstation.cli.values import positive_int
 
 BAD = [
     # (argv, the option the line must name)
@@ -39,7 +42,7 @@ BAD = [
     (["run", "--spin-us", "-1"], "--spin-us"),
     (["run", "--link", "serial"], "--link"),
     (["run", "--signing-key", "missing.key"], "--signing-key"),
-    (["identify", "missing.csv"], "log_file"),
+    (["identify", "missing.csv"], "LOG"),  # the positional by its name in the usage line
     (["identify", "--fly", "--rate", "0"], "--rate"),
     (["experiment", "--workers", "0"], "--workers"),
     (["experiment", "--controller", "lqr"], "--controller"),
@@ -104,3 +107,54 @@ def test_the_console_script_gives_no_traceback_for_the_issues_examples() -> None
             [sys.executable, "-m", "groundstation.cli", *argv], capture_output=True, text=True, timeout=120
         )
         assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_the_loop_s_options_reach_the_command_typed() -> None:
+    """Each value is parsed once, by the CLI: ``run`` gets the loaded preset, the axis set, the depth
+    estimate's parameters, the controller's typed overrides and the gains file's controllers."""
+    from groundstation.cli.parser import parse
+    from groundstation.cli.values import VehiclePreset
+    from groundstation.control.estimation.depth_fusion import FusionParams
+
+    argv = ["run", "--axes", "z,yaw", "--fusion", "mode=model", "--fusion", "force_psd=0.5", "--gain", "kp_n_m=80"]
+    args, command = parse(argv)
+    assert command is not None and command.name == "run"
+    assert isinstance(args.vehicle, VehiclePreset) and args.vehicle.name == "leonard"
+    assert args.vehicle.params.name == "leonard" and args.axes == ("z", "yaw")
+    assert isinstance(args.fusion, FusionParams) and args.fusion.mode == "model"
+    assert args.fusion.kalman.force_psd == 0.5
+    assert args.gain == {"kp_n_m": 80.0} and args.rate == 100.0
+    make, names = args.controller_factory
+    assert "rpd" in names and make("rpd", args.gain, args.axes) is not None
+
+
+def _greet_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--times", type=positive_int, default=1)
+
+
+def _greet(args: argparse.Namespace) -> int:
+    print("hello " * args.times, end="")
+    return 0
+
+
+def test_a_subcommand_is_one_registration(capsys: pytest.CaptureFixture[str]) -> None:
+    """A command registered with one ``Command`` entry gets its options, the checks and the one-line errors."""
+    greet = Command("greet", "say hello", f"{__name__}:_greet_options", f"{__name__}:_greet")
+    assert main(["greet", "--times", "2"], [*COMMANDS, greet]) == 0
+    assert capsys.readouterr().out == "hello hello "
+    assert main(["greet", "--times", "0"], [*COMMANDS, greet]) == 2
+    assert capsys.readouterr().err.strip() == "groundstation greet: error: argument --times: must be > 0, got 0"
+
+
+def test_an_offline_command_without_its_extra_says_which_to_install_in_one_line(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without scipy, cma and matplotlib, ``study`` names the ``analysis`` extra (the wheel test
+    checks the same in a real environment without them)."""
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "cma" else find_spec(name, *a))
+    assert main(["study"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "'analysis' extra" in lines[0] and "cma" in lines[0], lines

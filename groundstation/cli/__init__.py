@@ -1,5 +1,9 @@
-"""``groundstation`` command line: ``main`` is the entry point of the ``groundstation`` script."""
+"""``groundstation`` command line: ``main`` is the entry point of the ``groundstation`` script.
 
-from groundstation.cli.commands import main
+``commands`` registers the subcommands, ``values`` holds the argument value types, the
+``*_options`` modules add each command's options, ``parser`` parses and dispatches.
+"""
 
-__all__ = ["main"]
+from groundstation.cli.parser import build_parser, main
+
+__all__ = ["build_parser", "main"]

@@ -1,5 +1,5 @@
 """``python -m groundstation.cli``: the ``groundstation`` command."""
 
-from groundstation.cli.commands import main
+from groundstation.cli.parser import main
 
 raise SystemExit(main())

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from drivers.ardusub.sitl import free_instance
+from groundstation.cli import values
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.control.estimation.depth_fusion import fusion_params
@@ -285,7 +286,7 @@ def format_table(results: dict[str, Any]) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``groundstation sitl-experiment``."""
     d = SitlExperimentConfig()
-    p.add_argument("--vehicle", default=d.vehicle, help=f"preset the loop flies with (default {d.vehicle})")
+    p.add_argument("--vehicle", default=d.vehicle, type=values.vehicle_name, help=f"preset the loop flies with (default {d.vehicle})")
     p.add_argument(
         "--controller",
         action="append",
@@ -293,25 +294,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=CONTROLLERS,
         help="pd | rpd | pid | althold (repeatable; default all four)",
     )
-    p.add_argument("--target-depth", type=float, default=d.target_depth_m, help="m (default 1.0)")
-    p.add_argument("--buoyancy", type=float, default=d.buoyancy_n, help="SIM_BUOYANCY before the step, N (default 1)")
-    p.add_argument("--step", type=float, default=d.step_n, help="SIM_BUOYANCY step, N (default +15)")
-    p.add_argument("--settle", type=float, default=d.settle_s, help="s holding before the step (default 25)")
-    p.add_argument("--window", type=float, default=d.window_s, help="s scored after the step (default 25)")
+    p.add_argument("--target-depth", type=values.positive, default=d.target_depth_m, help="m (default 1.0)")
+    p.add_argument("--buoyancy", type=values.finite, default=d.buoyancy_n, help="SIM_BUOYANCY before the step, N (default 1)")
+    p.add_argument("--step", type=values.finite, default=d.step_n, help="SIM_BUOYANCY step, N (default +15)")
+    p.add_argument("--settle", type=values.positive, default=d.settle_s, help="s holding before the step (default 25)")
+    p.add_argument("--window", type=values.positive, default=d.window_s, help="s scored after the step (default 25)")
     p.add_argument(
         "--rate",
-        type=float,
+        type=values.positive,
         default=d.rate_hz,
         help="control rate and telemetry rate asked of the firmware, Hz (default 100)",
     )
-    p.add_argument("--instance", type=int, default=d.instance, help="SITL instance 0..9 (default: a free one)")
+    p.add_argument("--instance", type=values.int_in(0, 9), default=d.instance, help="SITL instance 0..9 (default: a free one)")
     p.add_argument(
         "--wrench-mapping",
         default=d.wrench_mapping,
         choices=("auto", "mixer", "force_map"),
         help="force -> MANUAL_CONTROL (default auto: force_map if the preset holds a measured heave map)",
     )
-    p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
+    p.add_argument("--gains", default=None, type=values.existing_file, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
     p.add_argument(
         "--sitl-param",
         action="append",
@@ -321,7 +322,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--actuation-delay",
-        type=float,
+        type=values.non_negative,
         default=0.0,
         metavar="S",
         help="the loop's actuation delay (groundstation run --actuation-delay), s (default 0)",
@@ -330,6 +331,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--fusion",
         action="append",
         default=[],
+        type=values.fusion_item,
         metavar="KEY=VALUE",
         help="depth estimate (control/estimation/depth_fusion.py fusion_params): mode=auto|depth_only|model|imu "
         "and the filters' numbers, e.g. force_psd=4, imu_accel_psd=1e-8 (repeatable)",

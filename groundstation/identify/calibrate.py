@@ -45,6 +45,7 @@ import numpy as np
 
 from drivers.ardusub.mixing import AXES, mix
 from drivers.mavlink import codec
+from groundstation.cli import values
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import ConfigError, load_vehicle, vehicle_path
 from groundstation.core.types import ThrusterCommand
@@ -313,10 +314,10 @@ def run_calibration(cfg: CalibrationConfig, out_dir: Path) -> dict[str, Any]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``groundstation calibrate``."""
     d = CalibrationConfig()
-    p.add_argument("--vehicle", default=d.vehicle, help=f"preset (its heave mass is used; default {d.vehicle})")
-    p.add_argument("--depth", type=float, default=d.depth_m, help="m, where the steps start (default 1.5)")
-    p.add_argument("--step", type=float, default=d.step_s, help="s per step (default 1.5)")
-    p.add_argument("--instance", type=int, default=d.instance, help="SITL instance 0..9 (default 0)")
+    p.add_argument("--vehicle", default=d.vehicle, type=values.vehicle_name, help=f"preset (its heave mass is used; default {d.vehicle})")
+    p.add_argument("--depth", type=values.non_negative, default=d.depth_m, help="m, where the steps start (default 1.5)")
+    p.add_argument("--step", type=values.positive, default=d.step_s, help="s per step (default 1.5)")
+    p.add_argument("--instance", type=values.int_in(0, 9), default=d.instance, help="SITL instance 0..9 (default 0)")
     p.add_argument("--write-preset", action="store_true", help="store the fitted map in the preset file")
     p.add_argument("--out", default="out/calibrate")
 

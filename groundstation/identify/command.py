@@ -25,6 +25,7 @@ import numpy as np
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.params import VehicleParams
 from groundstation.core.thruster import thrust_from_command
+from groundstation.core.types import parse_axes
 from groundstation.identify.excitation import (
     ExcitationSpec,
     YawExcitationSpec,
@@ -202,7 +203,7 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
             "duration": duration,
             "log": str(log),
             "no_log": False,
-            "axes": axes,
+            "axes": parse_axes(axes),
         }
     )
     from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT
@@ -229,7 +230,7 @@ def run_from_args(args: argparse.Namespace, run: Callable[[argparse.Namespace], 
             print("groundstation identify: give LOG to fit, or --fly to fly an excitation", file=sys.stderr)
             return 2
         fit, out_path, figure = identify_log(
-            log, args.vehicle, args.out, args.keep_untrusted, args.fit_min_depth, args.esc_zone_us, args.axis
+            log, args.vehicle.name, args.out, args.keep_untrusted, args.fit_min_depth, args.esc_zone_us, args.axis
         )
     except (IdentifyError, ConfigError, ValueError) as err:
         print(f"groundstation identify: {err}", file=sys.stderr)

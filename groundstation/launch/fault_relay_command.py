@@ -14,25 +14,29 @@ import signal
 import threading
 from typing import Any
 
-from drivers.faults.injection import parse_faults
 from drivers.faults.relay import UdpFaultRelay, ZenohFaultRelay
+from groundstation.cli import values
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", choices=("zenoh", "udp"), default="zenoh")
-    p.add_argument("--up", default="", help="vehicle -> loop faults, e.g. delay=50ms,jitter=10ms,loss=10%%,reorder=1%%")
-    p.add_argument("--down", default="", help="loop -> vehicle faults (same form)")
-    p.add_argument("--id", default="rov1", help="zenoh: the vehicle's id")
-    p.add_argument("--relayed-id", default=None, help="zenoh: the id the loop uses (default <id>-relayed)")
-    p.add_argument("--connect", action="append", default=None, help="zenoh: the vehicle's endpoint")
-    p.add_argument("--listen", action="append", default=None, help="zenoh: the endpoint the loop connects to")
-    p.add_argument("--listen-port", type=int, default=14551, help="udp: the port the vehicle sends to")
-    p.add_argument("--loop-port", type=int, default=14550, help="udp: the loop's udpin port")
-    p.add_argument("--report-every", type=float, default=5.0, help="print the counters every S seconds")
+    p.add_argument("--up", default="", type=values.faults("--up"), help="vehicle -> loop faults, e.g. delay=50ms,jitter=10ms,loss=10%%,reorder=1%%")
+    p.add_argument("--down", default="", type=values.faults("--down"), help="loop -> vehicle faults (same form)")
+    p.add_argument("--id", default="rov1", type=values.vehicle_id, help="zenoh: the vehicle's id")
+    p.add_argument("--relayed-id", default=None, type=values.vehicle_id, help="zenoh: the id the loop uses (default <id>-relayed)")
+    p.add_argument(
+        "--connect", action="append", default=None, type=values.endpoint, help="zenoh: the vehicle's endpoint"
+    )
+    p.add_argument(
+        "--listen", action="append", default=None, type=values.endpoint, help="zenoh: the endpoint the loop connects to"
+    )
+    p.add_argument("--listen-port", type=values.port, default=14551, help="udp: the port the vehicle sends to")
+    p.add_argument("--loop-port", type=values.port, default=14550, help="udp: the loop's udpin port")
+    p.add_argument("--report-every", type=values.positive, default=5.0, help="print the counters every S seconds")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
-    up, down = parse_faults(args.up), parse_faults(args.down)
+    up, down = args.up, args.down  # parsed by the option's type
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

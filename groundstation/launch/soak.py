@@ -43,6 +43,7 @@ from typing import Any
 
 from drivers.host.ports import free_port
 from drivers.host.realtime import thread_policies
+from groundstation.cli import values
 from groundstation.core.percentiles import percentile
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.priority import LOOP_ARGS, SIM_ARGS, lower_priority
@@ -492,13 +493,13 @@ def _total(t: dict[str, Any]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--duration", type=float, required=True, help="how long to run, s")
-    p.add_argument("--report-every", type=float, default=3600.0, help="report period, s (default 3600)")
-    p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
-    p.add_argument("--vehicle", default="leonard")
-    p.add_argument("--cycle", type=float, default=80.0, help="nudge the set-point every S s (default 80)")
-    p.add_argument("--stale-after", type=float, default=None, metavar="S", help="the loop's --stale-after")
-    p.add_argument("--grace", type=float, default=None, metavar="S", help="the loop's --grace")
+    p.add_argument("--duration", type=values.positive, required=True, help="how long to run, s")
+    p.add_argument("--report-every", type=values.positive, default=3600.0, help="report period, s (default 3600)")
+    p.add_argument("--rate", type=values.rate_hz, default=100.0, help="control rate, Hz (default 100)")
+    p.add_argument("--vehicle", default="leonard", type=values.vehicle_name)
+    p.add_argument("--cycle", type=values.positive, default=80.0, help="nudge the set-point every S s (default 80)")
+    p.add_argument("--stale-after", type=values.positive, default=None, metavar="S", help="the loop's --stale-after")
+    p.add_argument("--grace", type=values.non_negative, default=None, metavar="S", help="the loop's --grace")
     p.add_argument(
         "--priority",
         choices=PRIORITIES,

@@ -1,5 +1,10 @@
 """``groundstation run``: builds the control-loop process from its options and runs it.
 
+The options come parsed and checked (``groundstation.cli.loop_options``): ``args.vehicle`` has
+the preset's name and parameters, ``args.axes`` is an axis set, ``args.fusion`` the depth
+estimate's parameters, ``args.gain`` the controller's typed overrides and
+``args.controller_factory`` the gains file's ``(make, names)``.
+
 Wiring only: the vehicle link (zenoh or MAVLink), the operator port on zenoh,
 the recorder, signal handling (Ctrl-C and SIGTERM stop the loop and close the
 log), OS timing tuning and the garbage-collector freeze.
@@ -22,10 +27,8 @@ from drivers.link import LinkError, VehicleLink
 from drivers.zenoh.session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
 from drivers.zenoh.sim_admin import sim_admin
-from groundstation.config.gains import controller_factory, parse_gain_overrides
-from groundstation.config.load import ConfigError, load_vehicle
-from groundstation.control.estimation.depth_fusion import fusion_from_items
-from groundstation.core.types import HEAVE_ONLY, parse_axes
+from groundstation.config.load import ConfigError
+from groundstation.core.types import HEAVE_ONLY
 from groundstation.logs.sinks import RunLog, open_sinks
 from groundstation.logs.tlog_recorder import TlogTickWriter
 from groundstation.runtime.loop import ControlLoop, LoopConfig
@@ -51,7 +54,7 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
 
         tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
         try:
-            options = mavlink_link_options(args.vehicle, params, getattr(args, "wrench_mapping", "auto"))
+            options = mavlink_link_options(args.vehicle.name, params, getattr(args, "wrench_mapping", "auto"))
         except (ConfigError, ValueError) as err:
             raise LinkError(f"mavlink link: {err}") from None
         return open_mavlink_link(
@@ -114,12 +117,11 @@ def _headless_printer(loop: ControlLoop, stop: threading.Event, realtime: bool =
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run the control loop until --duration, shutdown, Ctrl-C or SIGTERM. Returns an exit code."""
+    params = args.vehicle.params
+    make_controller, controllers = args.controller_factory
+    overrides, axes = args.gain, args.axes
     try:
-        params = load_vehicle(args.vehicle)
-        make_controller, controllers = controller_factory(params, args.vehicle, args.gains)
-        overrides = parse_gain_overrides(args.gain, args.controller)
-        axes = parse_axes(args.axes)
-        make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
+        make_controller(args.controller, overrides, axes)  # identify --fly flies PD: build it once now
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
@@ -136,7 +138,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         vehicle_name=params.name,
         axes=",".join(axes),
         turn_rate_deg_s=args.turn_rate,
-        fusion=fusion_from_items(args.fusion or []),
+        fusion=args.fusion,
         actuation_delay_s=args.actuation_delay,
         safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
     )

@@ -358,7 +358,12 @@ def read_tuned(path: Path, controller: str) -> tuple[dict[str, Any], dict[str, A
     return dict(raw[controller]), summary
 
 
-def _weights(items: Sequence[str] | None) -> dict[str, float]:
+def parse_weights(items: Sequence[str] | None) -> dict[str, float]:
+    """``["hf=2", "tv=0.5"]`` -> the cost weights (the defaults for the terms not given).
+
+    Raises:
+        ConfigError: not TERM=W, an unknown term, or a weight that is not finite and >= 0.
+    """
     out = dict(WEIGHTS)
     for item in items or []:
         key, sep, value = item.partition("=")
@@ -383,7 +388,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             args.controller,
             cases,
             tuple(args.seed or DEFAULT_SEEDS),
-            _weights(args.weight),
+            parse_weights(args.weight),
             args.rate,
             args.duration if args.duration is not None else runs.DEFAULT_DURATION_S,
         )
