@@ -286,7 +286,12 @@ def format_table(results: dict[str, Any]) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``groundstation sitl-experiment``."""
     d = SitlExperimentConfig()
-    p.add_argument("--vehicle", default=d.vehicle, type=values.vehicle_name, help=f"preset the loop flies with (default {d.vehicle})")
+    p.add_argument(
+        "--vehicle",
+        default=d.vehicle,
+        type=values.vehicle_name,
+        help=f"preset the loop flies with (default {d.vehicle})",
+    )
     p.add_argument(
         "--controller",
         action="append",
@@ -295,7 +300,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="pd | rpd | pid | althold (repeatable; default all four)",
     )
     p.add_argument("--target-depth", type=values.positive, default=d.target_depth_m, help="m (default 1.0)")
-    p.add_argument("--buoyancy", type=values.finite, default=d.buoyancy_n, help="SIM_BUOYANCY before the step, N (default 1)")
+    p.add_argument(
+        "--buoyancy", type=values.finite, default=d.buoyancy_n, help="SIM_BUOYANCY before the step, N (default 1)"
+    )
     p.add_argument("--step", type=values.finite, default=d.step_n, help="SIM_BUOYANCY step, N (default +15)")
     p.add_argument("--settle", type=values.positive, default=d.settle_s, help="s holding before the step (default 25)")
     p.add_argument("--window", type=values.positive, default=d.window_s, help="s scored after the step (default 25)")
@@ -305,14 +312,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=d.rate_hz,
         help="control rate and telemetry rate asked of the firmware, Hz (default 100)",
     )
-    p.add_argument("--instance", type=values.int_in(0, 9), default=d.instance, help="SITL instance 0..9 (default: a free one)")
+    p.add_argument(
+        "--instance", type=values.int_in(0, 9), default=d.instance, help="SITL instance 0..9 (default: a free one)"
+    )
     p.add_argument(
         "--wrench-mapping",
         default=d.wrench_mapping,
         choices=("auto", "mixer", "force_map"),
         help="force -> MANUAL_CONTROL (default auto: force_map if the preset holds a measured heave map)",
     )
-    p.add_argument("--gains", default=None, type=values.existing_file, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
+    p.add_argument(
+        "--gains",
+        default=None,
+        type=values.existing_file,
+        help="controller gains TOML (default config/controllers/<vehicle>.toml)",
+    )
     p.add_argument(
         "--sitl-param",
         action="append",

@@ -314,8 +314,15 @@ def run_calibration(cfg: CalibrationConfig, out_dir: Path) -> dict[str, Any]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``groundstation calibrate``."""
     d = CalibrationConfig()
-    p.add_argument("--vehicle", default=d.vehicle, type=values.vehicle_name, help=f"preset (its heave mass is used; default {d.vehicle})")
-    p.add_argument("--depth", type=values.non_negative, default=d.depth_m, help="m, where the steps start (default 1.5)")
+    p.add_argument(
+        "--vehicle",
+        default=d.vehicle,
+        type=values.vehicle_name,
+        help=f"preset (its heave mass is used; default {d.vehicle})",
+    )
+    p.add_argument(
+        "--depth", type=values.non_negative, default=d.depth_m, help="m, where the steps start (default 1.5)"
+    )
     p.add_argument("--step", type=values.positive, default=d.step_s, help="s per step (default 1.5)")
     p.add_argument("--instance", type=values.int_in(0, 9), default=d.instance, help="SITL instance 0..9 (default 0)")
     p.add_argument("--write-preset", action="store_true", help="store the fitted map in the preset file")

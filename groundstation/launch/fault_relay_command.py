@@ -20,10 +20,17 @@ from groundstation.cli import values
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", choices=("zenoh", "udp"), default="zenoh")
-    p.add_argument("--up", default="", type=values.faults("--up"), help="vehicle -> loop faults, e.g. delay=50ms,jitter=10ms,loss=10%%,reorder=1%%")
+    p.add_argument(
+        "--up",
+        default="",
+        type=values.faults("--up"),
+        help="vehicle -> loop faults, e.g. delay=50ms,jitter=10ms,loss=10%%,reorder=1%%",
+    )
     p.add_argument("--down", default="", type=values.faults("--down"), help="loop -> vehicle faults (same form)")
     p.add_argument("--id", default="rov1", type=values.vehicle_id, help="zenoh: the vehicle's id")
-    p.add_argument("--relayed-id", default=None, type=values.vehicle_id, help="zenoh: the id the loop uses (default <id>-relayed)")
+    p.add_argument(
+        "--relayed-id", default=None, type=values.vehicle_id, help="zenoh: the id the loop uses (default <id>-relayed)"
+    )
     p.add_argument(
         "--connect", action="append", default=None, type=values.endpoint, help="zenoh: the vehicle's endpoint"
     )
