@@ -1,4 +1,4 @@
-"""Issue 6 acceptance: the TUI drives a real control loop flying a real simulated vehicle.
+"""The TUI drives a real control loop flying a real simulated vehicle.
 
 Every effect of a key press is checked in the loop's own status, read by an
 independent ``LoopClient`` (``rig.observer``), not only in the widgets.
@@ -15,6 +15,7 @@ from groundstation.tui.app import GroundStationApp, make_app
 from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
 from groundstation.tui.widgets.dialogs import ConfirmScreen, GainsScreen
 from groundstation.tui.widgets.panels import StatePanel
+from tests import helpers
 from tests.tui.conftest import SCREENSHOTS, Rig, until
 
 pytestmark = pytest.mark.slow
@@ -28,6 +29,21 @@ def loop_says(rig: Rig, predicate: Any) -> Any:
         return status is not None and bool(predicate(status))
 
     return check
+
+
+async def holding_key(pilot: Any, key: str, predicate: Any, what: str, timeout_s: float = 15.0) -> Any:
+    """Press ``key`` every 0.1 s, as a held key repeats, until ``predicate()`` holds.
+
+    The loop is watched while the key is held: its dead-man centres the stick ``PILOT_TIMEOUT_S``
+    after the last press arrives, so looking only after a fixed number of presses misses the
+    stick whenever a loaded machine delays this process by more than that after the last one.
+    """
+
+    async def press_and_pause(interval_s: float) -> None:
+        await pilot.press(key)
+        await pilot.pause(0.1)
+
+    return await helpers.until(predicate, press_and_pause, timeout_s, what)
 
 
 def shown_state(app: GroundStationApp) -> str | None:
@@ -238,10 +254,9 @@ async def test_axes_heading_nudges_and_pilot_keys_reach_the_loop_and_show_at_120
             loop_says(rig, lambda s: abs(_deg_apart(s["ref_pose"]["yaw_rad"], before) - 10.0) < 0.01),
             what="the heading set-point 10 deg to starboard",
         )
-        for _ in range(8):  # a held key: repeated presses inside the dead-man timeout
-            await pilot.press("w")
-            await pilot.pause(0.1)
-        await until(pilot, loop_says(rig, lambda s: s["pilot"]["X_n"] > 1.0), what="open-loop surge from the pilot")
+        await holding_key(
+            pilot, "w", loop_says(rig, lambda s: s["pilot"]["X_n"] > 1.0), "open-loop surge from the pilot"
+        )
         await until(
             pilot,
             loop_says(rig, lambda s: s["pilot"]["X_n"] == 0.0),
@@ -255,6 +270,7 @@ async def test_axes_heading_nudges_and_pilot_keys_reach_the_loop_and_show_at_120
         assert "position" in last_result(app, "set_axes").reason
         seq = rig.fresh_status()["seq"]
         await until(pilot, lambda: drawn_since(app, seq), what="panels drawn")
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
         app.save_screenshot(filename="multi_axis_120x40.svg", path=str(SCREENSHOTS))
         assert "hdg" in str(app.query_one("#pose").render()) and app.heading_plot.sample_count > 0
 
