@@ -29,6 +29,7 @@ from textual.screen import Screen
 from textual.widgets import Footer, Header, RichLog, Static
 
 from groundstation.client import LoopClient
+from groundstation.client.status import LoopStatus
 from groundstation.tui import keys
 from groundstation.tui.messages import CommandResult, LoopPresence
 from groundstation.tui.widgets.banners import AlarmBanner, LoopLostBanner
@@ -53,6 +54,8 @@ one every 0.55 s for a 60 s window on 110 columns, so each of its redraws shows 
 numbers redraw every frame."""
 INBOX_MAX = 256
 """Statuses queued between two frames at most (12 s of the 20 Hz feed); the oldest go if the app stalls."""
+NO_STATUS = LoopStatus.of({})
+"""What the keys act on before the first status (no controllers, axes or gains listed)."""
 PILOT_TIMEOUT_S = 0.6
 """Dead-man timeout of a key press: the loop zeroes the stick unless the key repeats within it."""
 
@@ -95,9 +98,9 @@ class GroundStationApp(App[int]):
         self._client_factory = client_factory
         self.nudge_step_m = nudge_step_m
         self.window_s = window_s
-        self.status: dict[str, Any] | None = None
-        self._inbox: deque[dict[str, Any]] = deque(maxlen=INBOX_MAX)  # appended on zenoh's threads
-        self._newest: dict[str, Any] | None = None  # the newest status received (maybe not drawn yet)
+        self.status: LoopStatus | None = None
+        self._inbox: deque[LoopStatus] = deque(maxlen=INBOX_MAX)  # appended on zenoh's threads
+        self._newest: LoopStatus | None = None  # the newest status received (maybe not drawn yet)
         self.results: list[CommandResult] = []
         self.footer: Footer | None = None
         self._lifecycle = threading.Lock()
@@ -235,17 +238,18 @@ class GroundStationApp(App[int]):
             client.set_listeners(self._post_status, self._post_presence)
         self.post_message(CommandResult("connect", True, self._target()))
 
-    def _post_status(self, status: dict[str, Any]) -> None:
-        """zenoh's thread: queue the status for the next frame (``deque.append`` is thread-safe)."""
+    def _post_status(self, record: dict[str, Any]) -> None:
+        """zenoh's thread: type the status and queue it for the next frame (``deque.append`` is thread-safe)."""
+        status = LoopStatus.of(record)
         self._inbox.append(status)
         self._newest = status
 
-    def newest_status(self) -> dict[str, Any]:
-        """The newest status received, drawn or not yet: what a key acts on (``{}`` before the first).
+    def newest_status(self) -> LoopStatus:
+        """The newest status received, drawn or not yet: what a key acts on (an empty one before the first).
 
         ``status`` is the one the screen shows, up to a frame older: a key pressed twice in one
         frame must act on what the loop already did (the second "c" after a switch)."""
-        return self._newest or self.status or {}
+        return self._newest or self.status or NO_STATUS
 
     def _post_presence(self, alive: bool) -> None:
         self.post_message(LoopPresence(alive))
@@ -265,36 +269,35 @@ class GroundStationApp(App[int]):
 
     # ---- incoming --------------------------------------------------------------
 
-    def _take_status(self, status: dict[str, Any]) -> None:
+    def _take_status(self, status: LoopStatus) -> None:
         """One status, in arrival order: events for what changed, plots, panels, banners, header."""
         previous = self.status
         self.status = status
         self._note_changes(previous, status)
         self.lost_banner.note_status()
-        t_s = _float(status.get("t_s"))
-        if t_s == t_s:  # not NaN
-            self._plot(t_s, status)
+        if math.isfinite(status.t_s):
+            self._plot(status.t_s, status)
         for panel in self.panels:
             panel.show(status)
         self.alarm_banner.show(status)
         self._answer_takeover(status)
-        sub_title = f"{status.get('id', '?')} · {status.get('vehicle', '?')} · {self.control_label(status)}"
+        sub_title = f"{status.vehicle_id or '?'} · {status.vehicle or '?'} · {self.control_label(status)}"
         if sub_title != self.sub_title:  # the header re-renders on every change
             self.sub_title = sub_title
 
-    def control_label(self, status: dict[str, Any]) -> str:
+    def control_label(self, status: LoopStatus) -> str:
         """Who is in control, as the header shows it: "in control", "watching (NAME in control)"."""
-        info = status.get("control") or {}
-        holder = info.get("holder")
-        if holder is None:
+        lease = status.control
+        if lease is None or lease.holder is None:
             return "nobody in control"
-        if self.client is not None and info.get("tag") == self.client.tag:
+        if self.client is not None and lease.tag == self.client.tag:
             return "YOU are in control"
-        return f"watching ({holder} in control)"
+        return f"watching ({lease.holder} in control)"
 
     def action_take_control(self) -> None:
         """Ask to take control over from another operator, after confirmation (they are asked in turn)."""
-        holder = (self.newest_status().get("control") or {}).get("holder")
+        lease = self.newest_status().control
+        holder = lease.holder if lease is not None else None
 
         def confirmed(yes: bool | None) -> None:
             if yes:
@@ -307,13 +310,13 @@ class GroundStationApp(App[int]):
             confirmed,
         )
 
-    def _answer_takeover(self, status: dict[str, Any]) -> None:
+    def _answer_takeover(self, status: LoopStatus) -> None:
         """In control and someone asks for it: ask this operator, once per request."""
-        info = status.get("control") or {}
-        request = info.get("request")
-        if not request or self.client is None or info.get("tag") != self.client.tag:
+        lease = status.control
+        request = lease.request if lease is not None else None
+        if lease is None or request is None or self.client is None or lease.tag != self.client.tag:
             return
-        key = (request.get("tag"), info.get("since_s"))
+        key = (request.tag, lease.since_s)
         if key == getattr(self, "_asked", None):
             return
         self._asked = key
@@ -323,48 +326,46 @@ class GroundStationApp(App[int]):
 
         self.push_screen(
             ConfirmScreen(
-                f"{request.get('by')} asks to take control (theirs in "
-                f"{request.get('in_s', 0):.0f} s without an answer). Hand over?",
+                f"{request.by} asks to take control (theirs in "
+                f"{request.in_s if math.isfinite(request.in_s) else 0:.0f} s without an answer). Hand over?",
                 "Hand over",
             ),
             answered,
         )
 
-    def _note_changes(self, old: dict[str, Any] | None, new: dict[str, Any]) -> None:
+    def _note_changes(self, old: LoopStatus | None, new: LoopStatus) -> None:
         """Log state, controller, trajectory and alarm changes in the events panel."""
-        old = old or {}
-        if new.get("state") != old.get("state"):
-            self._event(
-                f"{new.get('state')}: {new.get('reason') or ''}",
-                "bold red3" if new.get("state") == "FAILSAFE" else "bold",
-            )
-        if old and new.get("axes") != old.get("axes"):
-            self._event(
-                f"axes {','.join(old.get('axes') or [])} -> {','.join(new.get('axes') or [])}", "deep_sky_blue1"
-            )
-        holder, old_holder = (new.get("control") or {}).get("holder"), (old.get("control") or {}).get("holder")
-        if old and holder != old_holder:
+        if old is None or new.state != old.state:
+            self._event(f"{new.state}: {new.reason}", "bold red3" if new.state == "FAILSAFE" else "bold")
+        if old is None:
+            if new.alarm is not None:
+                self._event(f"ALARM {new.alarm.text}", "bold red3")
+            return
+        if new.axes != old.axes:
+            self._event(f"axes {','.join(old.axes)} -> {','.join(new.axes)}", "deep_sky_blue1")
+        holder = new.control.holder if new.control is not None else None
+        old_holder = old.control.holder if old.control is not None else None
+        if holder != old_holder:
             self._event(f"control: {old_holder or 'nobody'} -> {holder or 'nobody'}", "bold")
-        if old and new.get("controller") != old.get("controller"):
-            self._event(f"controller {old.get('controller')} -> {new.get('controller')}", "deep_sky_blue1")
-        if old and new.get("trajectory_running") != old.get("trajectory_running"):
-            verb = "started" if new.get("trajectory_running") else "stopped"
-            self._event(f"trajectory {new.get('trajectory')} {verb}", "")
-        alarm, old_alarm = new.get("alarm"), old.get("alarm")
-        if isinstance(alarm, dict) and (not isinstance(old_alarm, dict) or alarm.get("text") != old_alarm.get("text")):
-            self._event(f"ALARM {alarm.get('text')}", "bold red3")
+        if new.controller != old.controller:
+            self._event(f"controller {old.controller} -> {new.controller}", "deep_sky_blue1")
+        if new.trajectory_running != old.trajectory_running:
+            verb = "started" if new.trajectory_running else "stopped"
+            self._event(f"trajectory {new.trajectory} {verb}", "")
+        if new.alarm is not None and (old.alarm is None or new.alarm.text != old.alarm.text):
+            self._event(f"ALARM {new.alarm.text}", "bold red3")
 
     def _event(self, text: str, style: str) -> None:
-        t_s = _float((self.status or {}).get("t_s"))
-        stamp = Text(f"{t_s:7.1f} " if t_s == t_s else "      - ", style="grey50")
+        t_s = self.status.t_s if self.status is not None else math.nan
+        stamp = Text(f"{t_s:7.1f} " if math.isfinite(t_s) else "      - ", style="grey50")
         self.events.write(stamp + Text(text, style=style))
 
-    def _plot(self, t_s: float, status: dict[str, Any]) -> None:
-        self.depth_plot.push(t_s, (_float(status.get("depth_m")), _float(status.get("ref_depth_m"))))
-        self.error_plot.push(t_s, (_float(status.get("error_m")),))
-        pose, ref = status.get("pose") or {}, status.get("ref_pose") or {}
+    def _plot(self, t_s: float, status: LoopStatus) -> None:
+        self.depth_plot.push(t_s, (status.depth_m, status.ref_depth_m))
+        self.error_plot.push(t_s, (status.error_m,))
+        pose, ref = status.pose, status.ref_pose
         self._heading_deg = unwrap_deg(self._heading_deg, pose.get("yaw_rad"))  # the short way: no 360° jumps
-        controlled = "yaw" in (status.get("axes") or [])
+        controlled = "yaw" in status.axes
         self._ref_heading_deg = (
             unwrap_deg(
                 self._heading_deg if not math.isfinite(self._ref_heading_deg) else self._ref_heading_deg,
@@ -429,7 +430,7 @@ class GroundStationApp(App[int]):
             else:
                 self.cmdline.update("[dim]arm cancelled[/]")
 
-        vehicle = self.newest_status().get("id") or (self.client.vehicle_id if self.client else "?")
+        vehicle = self.newest_status().vehicle_id or (self.client.vehicle_id if self.client else "?")
         self.push_screen(ConfirmScreen(f"Arm {vehicle}? The thrusters will run.", "Arm"), confirmed)
 
     def action_disarm(self) -> None:
@@ -438,8 +439,8 @@ class GroundStationApp(App[int]):
     def action_cycle_controller(self) -> None:
         """Switch to the next controller the loop lists (pd -> rpd -> pid -> pd)."""
         status = self.newest_status()
-        names = list(status.get("controllers") or DEFAULT_CONTROLLERS)
-        active = status.get("controller")
+        names = list(status.controllers or DEFAULT_CONTROLLERS)
+        active = status.controller
         nxt = names[(names.index(active) + 1) % len(names)] if active in names else names[0]
         self.send("set_controller", name=nxt)
 
@@ -449,9 +450,9 @@ class GroundStationApp(App[int]):
     def action_toggle_trajectory(self) -> None:
         """Stop the running trajectory, or (re)load the paper's and start it."""
         status = self.newest_status()
-        if status.get("trajectory_running"):
+        if status.trajectory_running:
             self.send("stop_trajectory")
-        elif status.get("trajectory") == PAPER_TRAJECTORY:
+        elif status.trajectory == PAPER_TRAJECTORY:
             self.send("start_trajectory")
         else:
             self.send_chain([("set_reference", {"trajectory": PAPER_TRAJECTORY}), ("start_trajectory", {})])
@@ -476,8 +477,8 @@ class GroundStationApp(App[int]):
     def action_cycle_axes(self) -> None:
         """Switch to the next axis set the loop lists (bumpless; "all" needs a position fix)."""
         status = self.newest_status()
-        sets = list(status.get("axis_sets") or DEFAULT_AXIS_SETS)
-        active = ",".join(status.get("axes") or ["z"])
+        sets = list(status.axis_sets or DEFAULT_AXIS_SETS)
+        active = ",".join(status.axes)
         nxt = sets[(sets.index(active) + 1) % len(sets)] if active in sets else sets[0]
         self.send("set_axes", axes=nxt)
 
@@ -497,7 +498,7 @@ class GroundStationApp(App[int]):
     def action_edit_gains(self) -> None:
         """Open the gains form for the active controller; send only what changed."""
         status = self.newest_status()
-        gains = dict(status.get("gains") or {})
+        gains = dict(status.gains)
 
         def done(changed: dict[str, Any] | None) -> None:
             if changed:
@@ -505,7 +506,7 @@ class GroundStationApp(App[int]):
             else:
                 self.cmdline.update("[dim]gains unchanged[/]")
 
-        self.push_screen(GainsScreen(str(status.get("controller", "?")), gains), done)
+        self.push_screen(GainsScreen(status.controller or "?", gains), done)
 
     def action_quit_and_stop(self) -> None:
         """Ask, then shut the control loop down and quit once it acknowledged."""
@@ -523,13 +524,13 @@ class GroundStationApp(App[int]):
         yield SystemCommand(
             "Take control", "become the operator in control (the others watch)", self.action_take_control
         )
-        for name in self.newest_status().get("controllers") or DEFAULT_CONTROLLERS:
+        for name in self.newest_status().controllers or DEFAULT_CONTROLLERS:
             yield SystemCommand(
                 f"Switch to {str(name).upper()}",
                 "bumpless controller switch",
                 _action_caller(self, f"set_controller({name!r})"),
             )
-        for axes in self.newest_status().get("axis_sets") or DEFAULT_AXIS_SETS:
+        for axes in self.newest_status().axis_sets or DEFAULT_AXIS_SETS:
             yield SystemCommand(
                 f"Axes {axes}",
                 "closed-loop axes (bumpless; all needs a position fix)",
@@ -539,10 +540,6 @@ class GroundStationApp(App[int]):
 
 def _action_caller(app: App[Any], action: str) -> Callable[[], Any]:
     return lambda: app.run_action(action)
-
-
-def _float(value: Any) -> float:
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
 
 
 def make_app(

@@ -18,6 +18,7 @@ from typing import Any
 import pytest
 
 from drivers.host.ports import free_port
+from groundstation.client.status import LoopStatus
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.sim_process import SimProcess
 from groundstation.tui.client import LoopClient
@@ -60,9 +61,11 @@ class Rig:
         return self.status(after_seq=latest["seq"] if latest else None, what="a fresh status")
 
 
-def _brief(status: dict[str, Any] | None) -> str:
+def _brief(status: dict[str, Any] | LoopStatus | None) -> str:
     if status is None:
         return "none"
+    if isinstance(status, LoopStatus):  # what the app holds
+        status = status.raw
     keys = ("t_s", "seq", "state", "reason", "controller", "trajectory", "trajectory_running", "alarm")
     return str({k: status.get(k) for k in keys} | {"link": status.get("link"), "loop": status.get("loop")})
 

@@ -49,7 +49,7 @@ async def holding_key(pilot: Any, key: str, predicate: Any, what: str, timeout_s
 def shown_state(app: GroundStationApp) -> str | None:
     """The safety state the operator sees (the state panel's last drawn status)."""
     status = app.query_one(StatePanel).drawn
-    return None if status is None else status.get("state")
+    return None if status is None else status.state
 
 
 async def attached(pilot: Any, app: GroundStationApp) -> None:
@@ -62,7 +62,7 @@ async def attached(pilot: Any, app: GroundStationApp) -> None:
 
 def drawn_since(app: GroundStationApp, seq: int) -> bool:
     """Every panel has drawn a status at least as new as ``seq`` (for a consistent screenshot)."""
-    return all(p.drawn is not None and p.drawn.get("seq", -1) >= seq for p in app.panels)
+    return all(p.drawn is not None and p.drawn.seq >= seq for p in app.panels)
 
 
 def last_result(app: GroundStationApp, cmd: str) -> Any:

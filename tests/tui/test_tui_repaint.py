@@ -65,7 +65,7 @@ async def test_partial_repaints_leave_the_terminal_as_a_full_repaint_would(rig: 
             what="6 s of the paper trajectory (the descent: every plot moving)",
         )
         plots = list(app.query(LinePlot))
-        assert all(p.redraws > 10 for p in plots)
+        await until(pilot, lambda: all(p.redraws > 10 for p in plots), what="ten redraws of every plot")
         await until(
             pilot,
             lambda: any(0 < p.repainted_lines < p.content_size.height for p in plots),
@@ -74,8 +74,15 @@ async def test_partial_repaints_leave_the_terminal_as_a_full_repaint_would(rig: 
 
         assert app.client is not None
         app.client.set_listeners(None, None)  # no more data: the screen stays as it is
+        app.lost_banner.check = lambda: None  # nor the "loop lost" banner (due after 2.5 s without a status)
         frames = app.frames
         await until(pilot, lambda: app.frames >= frames + 2, what="two frames without data")
+        await until(  # the health panel draws every fourth frame: wait for it to show what it holds
+            pilot,
+            lambda: all(p.drawn is p.status for p in app.panels) and not any(p._dirty for p in plots),
+            what="every panel and plot drawn with the last data",
+        )
+        frames = app.frames
         partial = term.rows()
 
         for widget in app.screen.walk_children():

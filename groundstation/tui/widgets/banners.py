@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import time
-from typing import Any
 
 from rich.text import Text
 from textual.timer import Timer
 from textual.widgets import Static
 
+from groundstation.client.status import Alarm, LoopStatus
 from groundstation.tui.widgets.fmt import num
 
 
@@ -20,23 +20,22 @@ class AlarmBanner(Static):
     def __init__(self, ack_key: str, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.ack_key = ack_key
-        self.alarm: dict[str, Any] | None = None
+        self.alarm: Alarm | None = None
 
-    def show(self, status: dict[str, Any]) -> None:
+    def show(self, status: LoopStatus) -> None:
         """Update from a status; hides once the alarm is acked or cleared."""
-        alarm = status.get("alarm")
-        alarm = alarm if isinstance(alarm, dict) else None
+        alarm = status.alarm
         if alarm == self.alarm:
             return
         self.alarm = alarm
-        active = alarm is not None and not alarm.get("acked", False)
+        active = alarm is not None and not alarm.acked
         self.display = active
         if active:
             text = Text(no_wrap=True, overflow="ellipsis")
             text.append(" ⚠ ALARM ", style="bold white on red3")
             text.append(f" [{self.ack_key}] ack ", style="bold black on white")
-            text.append(f" {alarm.get('text', '')}", style="bold")
-            text.append(f"  since t={num(alarm.get('since_s'), '.1f', 's')}")
+            text.append(f" {alarm.text}", style="bold")
+            text.append(f"  since t={num(alarm.since_s, '.1f', 's')}")
             self.update(text)
 
     @property

@@ -1,5 +1,7 @@
 """Status panels: safety state, actuation, observer, link and loop health.
 
+They read the typed ``LoopStatus`` (``groundstation.client.status``), never the record's keys.
+
 Each panel keeps the newest status handed to ``show`` and re-renders only when
 something new arrived, on its own timer (``REDRAW_HZ``) or, with
 ``redraw_hz=None``, when its owner calls ``redraw_if_dirty`` (the app's one frame
@@ -18,8 +20,9 @@ from textual.strip import Strip
 from textual.timer import Timer
 from textual.widget import Widget
 
+from groundstation.client.status import LoopStatus
 from groundstation.tui.widgets.content import ChangedLines, to_content, to_strips
-from groundstation.tui.widgets.fmt import DASH, count, deg, get, num, shorten_path
+from groundstation.tui.widgets.fmt import DASH, count, deg, num, shorten_path
 
 STATE_STYLES = {
     "ARMED": "bold black on green3",
@@ -39,10 +42,10 @@ class StatusPanel(ChangedLines, Widget):
     ) -> None:
         super().__init__(id=id, classes=classes)
         self.redraw_hz = redraw_hz
-        self.status: dict[str, Any] | None = None
-        self.drawn: dict[str, Any] | None = None  # the status on screen now
+        self.status: LoopStatus | None = None
+        self.drawn: LoopStatus | None = None  # the status on screen now
         self._lines = 1  # height of the last render (a change needs a new layout)
-        self._cache: tuple[int, dict[str, Any] | None, Text] = (-1, None, Text(""))
+        self._cache: tuple[int, LoopStatus | None, Text] = (-1, None, Text(""))
         self._dirty = False
         self._calls = 0
         self._timer: Timer | None = None
@@ -51,7 +54,7 @@ class StatusPanel(ChangedLines, Widget):
         if self.redraw_hz:
             self._timer = self.set_interval(1.0 / self.redraw_hz, self.redraw_if_dirty)
 
-    def show(self, status: dict[str, Any]) -> None:
+    def show(self, status: LoopStatus) -> None:
         """Keep the newest status; it is drawn at the next tick."""
         self.status = status
         self._dirty = True
@@ -59,7 +62,7 @@ class StatusPanel(ChangedLines, Widget):
     EVERY = 1
     """Redraw at most every this many calls of ``redraw_if_dirty`` (frames), unless ``urgent`` changed."""
 
-    def urgent(self, status: dict[str, Any]) -> Any:
+    def urgent(self, status: LoopStatus) -> Any:
         """What must be shown at once even between ``EVERY`` frames (compared with the drawn status's)."""
         return None
 
@@ -116,7 +119,7 @@ class StatusPanel(ChangedLines, Widget):
         strips = self._strips
         return strips[y] if 0 <= y < len(strips) else Strip.blank(self.content_size.width, self.visual_style.rich_style)
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
+    def format(self, status: LoopStatus, width: int) -> Text:
         """Render ``status`` into ``width`` columns."""
         raise NotImplementedError
 
@@ -124,12 +127,12 @@ class StatusPanel(ChangedLines, Widget):
 class StatePanel(StatusPanel):
     """Safety state (DISARMED / ARMED / FAILSAFE) with the reason, controller, trajectory."""
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
-        state = str(status.get("state", DASH))
+    def format(self, status: LoopStatus, width: int) -> Text:
+        state = status.state or DASH
         out = Text(no_wrap=True, overflow="ellipsis")
         out.append(f" {state} ".center(width), style=STATE_STYLES.get(state, "reverse"))
         out.append("\n")
-        out.append(str(status.get("reason") or ""), style="italic")
+        out.append(status.reason, style="italic")
         out.append("\n")
         out.append_text(_controller_line(status))
         out.append("\n")
@@ -137,9 +140,9 @@ class StatePanel(StatusPanel):
         return out
 
 
-def _controller_line(status: dict[str, Any]) -> Text:
-    active = status.get("controller")
-    names = status.get("controllers") or ([active] if active else [])
+def _controller_line(status: LoopStatus) -> Text:
+    active = status.controller
+    names = status.controllers or ((active,) if active else ())
     line = Text("ctrl ", style="grey62")
     for name in names:
         if name == active:
@@ -149,11 +152,11 @@ def _controller_line(status: dict[str, Any]) -> Text:
     return line
 
 
-def _trajectory_line(status: dict[str, Any]) -> Text:
+def _trajectory_line(status: LoopStatus) -> Text:
     line = Text("traj ", style="grey62")
-    line.append(str(status.get("trajectory") or DASH), style="bold")
-    if status.get("trajectory_running"):
-        line.append(f"  ▶ {num(status.get('trajectory_time_s'), '.1f', 's')}", style="green3")
+    line.append(status.trajectory or DASH, style="bold")
+    if status.trajectory_running:
+        line.append(f"  ▶ {num(status.trajectory_time_s, '.1f', 's')}", style="green3")
     else:
         line.append("  ■ held", style="gold1")
     return line
@@ -162,8 +165,8 @@ def _trajectory_line(status: dict[str, Any]) -> Text:
 class ActuationPanel(StatusPanel):
     """Per-thruster command bars (-1..1), two thrusters a line, and the heave force."""
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
-        commands = [c for c in status.get("commands") or [] if isinstance(c, (int, float))]
+    def format(self, status: LoopStatus, width: int) -> Text:
+        commands = [c for c in status.commands if math.isfinite(c)]
         out = Text(no_wrap=True, overflow="crop")
         half = max((width - 1) // 2, 12)
         for i, cmd in enumerate(commands):
@@ -174,8 +177,8 @@ class ActuationPanel(StatusPanel):
         if len(commands) % 2:
             out.append("\n")
         out.append("heave ", style="grey62")
-        out.append(num(status.get("heave_force_n"), "+7.2f", "N"), style="bold")
-        if status.get("saturated"):
+        out.append(num(status.heave_force_n, "+7.2f", "N"), style="bold")
+        if status.saturated:
             out.append("  SAT", style="bold white on dark_orange3")
         return out
 
@@ -201,28 +204,28 @@ def bar(value: float, width: int) -> Text:
 class ObserverPanel(StatusPanel):
     """What the SM-ESO sees (disturbance in N), the adaptive gain K̂, and the RPD terms."""
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
-        info = status.get("info") or {}
+    def format(self, status: LoopStatus, width: int) -> Text:
+        info = status.info
         out = Text(no_wrap=True, overflow="crop")
         out.append("dist ", style="grey62")
-        out.append(num(status.get("disturbance_est_n"), "+.2f", "N"), style="bold magenta")
+        out.append(num(status.disturbance_est_n, "+.2f", "N"), style="bold magenta")
         out.append("   K_hat ", style="grey62")
-        out.append(num(status.get("k_hat"), ".4f"), style="bold")
+        out.append(num(status.k_hat, ".4f"), style="bold")
         out.append("\nerr  ", style="grey62")
-        out.append(num(status.get("error_m"), "+.3f", "m"), style="bold")
+        out.append(num(status.error_m, "+.3f", "m"), style="bold")
         out.append("  rate ", style="grey62")
-        out.append(num(status.get("depth_rate_m_s"), "+.3f", "m/s"))
+        out.append(num(status.depth_rate_m_s, "+.3f", "m/s"))
         terms = (
-            ("ff", "feedforward_n"),
-            ("P", "p_term_n"),
-            ("D", "d_term_n"),
-            ("dist", "disturbance_term_n"),
-            ("sgn", "sign_term_n"),
+            ("ff", info.feedforward_n),
+            ("P", info.p_term_n),
+            ("D", info.d_term_n),
+            ("dist", info.disturbance_term_n),
+            ("sgn", info.sign_term_n),
         )
-        for i, (label, key) in enumerate(terms):
+        for i, (label, value) in enumerate(terms):
             out.append("\n" if i % 3 == 0 else " ")
             out.append(f"{label} ", style="grey62")
-            out.append(num(info.get(key), "+.2f"))
+            out.append(num(value, "+.2f"))
         out.append(" N", style="grey62")
         out.append_text(axis_lines(status))
         return out
@@ -231,20 +234,19 @@ class ObserverPanel(StatusPanel):
 ANGLES = ("roll", "pitch", "yaw")
 
 
-def axis_lines(status: dict[str, Any]) -> Text:
+def axis_lines(status: LoopStatus) -> Text:
     """One line per controlled axis besides depth: error and the observer's disturbance estimate."""
     out = Text(no_wrap=True, overflow="crop")
-    info = status.get("axis") or {}
     for name in ("x", "y", "roll", "pitch", "yaw"):
-        a = info.get(name)
-        if not isinstance(a, dict):
+        a = status.axis.get(name)
+        if a is None:
             continue
         angle = name in ANGLES
         out.append(f"\n{name[:5]:<5} ", style="grey62")
         out.append("err ", style="grey62")
-        out.append(deg(a.get("error"), "+5.1f") if angle else num(a.get("error"), "+.3f", "m"), style="bold")
+        out.append(deg(a.error, "+5.1f") if angle else num(a.error, "+.3f", "m"), style="bold")
         out.append(" dist ", style="grey62")
-        out.append(num(a.get("disturbance"), "+.2f", "N·m" if angle else "N"), style="bold magenta")
+        out.append(num(a.disturbance, "+.2f", "N·m" if angle else "N"), style="bold magenta")
     return out
 
 
@@ -256,53 +258,51 @@ class HealthPanel(StatusPanel):
 
     EVERY = 4
 
-    def urgent(self, status: dict[str, Any]) -> Any:
-        link, loop = status.get("link") or {}, status.get("loop") or {}
-        return (link.get("connected"), link.get("rejected"), link.get("dropped"), loop.get("missed"))
+    def urgent(self, status: LoopStatus) -> Any:
+        link = status.link
+        return (link.connected, link.rejected, link.dropped, status.loop.missed)
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
+    def format(self, status: LoopStatus, width: int) -> Text:
         out = Text(no_wrap=True, overflow="ellipsis")
         out.append_text(_link_line(status))
         out.append("\n")
         out.append_text(_loop_line(status))
         out.append("\n")
         out.append("log  ", style="bold grey62")
-        path = status.get("log_path")
+        path = status.log_path
         out.append(shorten_path(str(path), width - 5) if path else "not recording", style="" if path else "dim")
         return out
 
 
-def _link_line(status: dict[str, Any]) -> Text:
-    link = status.get("link") or {}
-    up = bool(link.get("connected"))
+def _link_line(status: LoopStatus) -> Text:
+    link = status.link
+    up = link.connected
     line = Text("link ", style="bold grey62")
     line.append("● up  " if up else "● DOWN  ", style="green3" if up else "bold red3")
-    age = get(link, "sample_age_s")
-    age_ms = age * 1e3 if isinstance(age, (int, float)) and not isinstance(age, bool) else None
     fields = (
-        ("rate", num(link.get("rate_hz"), ".1f", "Hz")),
-        ("age", num(age_ms, ".0f", "ms")),
-        ("rx", count(link.get("received"))),
-        ("tx", count(link.get("sent"))),
-        ("rej", count(link.get("rejected"))),
-        ("drop", count(link.get("dropped"))),
+        ("rate", num(link.rate_hz, ".1f", "Hz")),
+        ("age", num(link.sample_age_s * 1e3, ".0f", "ms")),
+        ("rx", count(link.received)),
+        ("tx", count(link.sent)),
+        ("rej", count(link.rejected)),
+        ("drop", count(link.dropped)),
     )
     _append_fields(line, fields, warn={"rej", "drop"})
     return line
 
 
-def _loop_line(status: dict[str, Any]) -> Text:
-    loop = status.get("loop") or {}
+def _loop_line(status: LoopStatus) -> Text:
+    loop = status.loop
     line = Text("loop ", style="bold grey62")
-    rate = f"{num(loop.get('achieved_hz'), '.1f')}/{num(loop.get('rate_hz'), '.0f')} Hz"
+    rate = f"{num(loop.achieved_hz, '.1f')}/{num(loop.rate_hz, '.0f')} Hz"
     fields = (
-        ("t", num(status.get("t_s"), ".1f", "s")),
+        ("t", num(status.t_s, ".1f", "s")),
         ("rate", rate),
-        ("late p50", num(loop.get("p50_late_us"), ".0f")),
-        ("p99", num(loop.get("p99_late_us"), ".0f")),
-        ("max", num(loop.get("max_late_us"), ".0f", "µs")),
-        ("missed", count(loop.get("missed"))),
-        ("ticks", count(loop.get("ticks"))),
+        ("late p50", num(loop.p50_late_us, ".0f")),
+        ("p99", num(loop.p99_late_us, ".0f")),
+        ("max", num(loop.max_late_us, ".0f", "µs")),
+        ("missed", count(loop.missed)),
+        ("ticks", count(loop.ticks)),
     )
     _append_fields(line, fields, warn={"missed"})
     return line

@@ -12,23 +12,24 @@ from typing import Any
 
 from rich.text import Text
 
-from groundstation.tui.widgets.fmt import deg, get, num
+from groundstation.client.status import LoopStatus
+from groundstation.tui.widgets.fmt import deg, num
 from groundstation.tui.widgets.panels import StatusPanel
 
 
 class PosePanel(StatusPanel):
     """Axes, attitude, heading (with its reference), x/y when there is a fix, and the pilot."""
 
-    def format(self, status: dict[str, Any], width: int) -> Text:
+    def format(self, status: LoopStatus, width: int) -> Text:
         out = Text(no_wrap=True, overflow="crop")
-        axes = status.get("axes") or ["z"]
+        axes = status.axes
         out.append("axes ", style="grey62")
         for name in ("x", "y", "z", "roll", "pitch", "yaw"):
             on = name in axes
             out.append(name, style="bold black on deep_sky_blue1" if on else "grey42")
             out.append(" ")
         out.append("\n")
-        pose, ref = status.get("pose") or {}, status.get("ref_pose") or {}
+        pose, ref = status.pose, status.ref_pose
         out.append("rll ", style="grey62")
         out.append(deg(pose.get("roll_rad")), style="bold")
         out.append(" ptc ", style="grey62")
@@ -38,21 +39,15 @@ class PosePanel(StatusPanel):
         out.append(" ref ", style="grey62")
         out.append(deg(ref.get("yaw_rad")) if "yaw" in axes else "free", style="gold1")
         out.append("\nx,y ", style="grey62")
-        if status.get("has_position"):
+        if status.has_position:
             out.append(f"{num(pose.get('x_m'), '+.2f')} {num(pose.get('y_m'), '+.2f')} m", style="bold")
         else:
             out.append("no position fix", style="dim")
-        pilot = status.get("pilot") or {}
-        rates = pilot.get("rates") or [0.0] * 6
-        moving = any(
-            isinstance(v, (int, float)) and v
-            for v in list(rates) + [pilot.get("X_n"), pilot.get("Y_n"), pilot.get("N_nm")]
-        )
+        pilot = status.pilot
         out.append("\npilot ", style="grey62")
-        if moving:
+        if pilot.active:
             out.append(
-                f"X {num(pilot.get('X_n'), '+.0f')} Y {num(pilot.get('Y_n'), '+.0f')} N "
-                f"N {num(pilot.get('N_nm'), '+.1f')} N·m",
+                f"X {num(pilot.x_n, '+.0f')} Y {num(pilot.y_n, '+.0f')} N N {num(pilot.n_nm, '+.1f')} N·m",
                 style="bold green3",
             )
         else:
@@ -68,10 +63,3 @@ def unwrap_deg(previous: float, angle_rad: Any) -> float:
     if not math.isfinite(previous):
         return d
     return previous + ((d - previous + 180.0) % 360.0 - 180.0)
-
-
-def shortfall_text(status: dict[str, Any]) -> str:
-    """The largest shortfall of the allocation, when the thrusters saturate."""
-    s = get(status, "shortfall") or []
-    vals = [abs(v) for v in s if isinstance(v, (int, float))]
-    return f"short {max(vals):.1f}" if vals and max(vals) > 1e-6 else ""
