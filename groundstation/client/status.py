@@ -219,7 +219,8 @@ class LoopStatus:
         control: who is in control (None from a loop without the lease).
         safety: the failsafe policy's counters (``latched``, ``grace_s``, ``failsafes``, ...).
         operator_rejected: malformed operator requests rejected.
-        alarm: the alarm banner, or None.
+        alarm: the alarm banner as the record holds it (``{text, since_s, acked}``), or None;
+            ``alarm_info`` the same typed.
         log_path: the run log.
         raw: the whole record as received (every field of ``runtime.status``).
     """
@@ -244,7 +245,7 @@ class LoopStatus:
     gains: dict[str, Any]
     pose: Pose
     ref_pose: Pose
-    alarm: Alarm | None
+    alarm: dict[str, Any] | None
     log_path: str | None
     vehicle_id: str = ""
     vehicle: str = ""
@@ -262,6 +263,11 @@ class LoopStatus:
     safety: dict[str, Any] = field(default_factory=dict)
     operator_rejected: int = 0
     raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def alarm_info(self) -> Alarm | None:
+        """The alarm banner, typed (None without one)."""
+        return Alarm.of(self.alarm)
 
     @property
     def armed(self) -> bool:
@@ -295,7 +301,7 @@ class LoopStatus:
             gains=dict(r.get("gains") or {}),
             pose=_pose(r.get("pose")),
             ref_pose=_pose(r.get("ref_pose")),
-            alarm=Alarm.of(r.get("alarm")),
+            alarm=dict(r["alarm"]) if isinstance(r.get("alarm"), Mapping) else None,
             log_path=r.get("log_path"),
             vehicle_id=str(r.get("id") or ""),
             vehicle=str(r.get("vehicle") or ""),

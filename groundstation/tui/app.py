@@ -338,8 +338,8 @@ class GroundStationApp(App[int]):
         if old is None or new.state != old.state:
             self._event(f"{new.state}: {new.reason}", "bold red3" if new.state == "FAILSAFE" else "bold")
         if old is None:
-            if new.alarm is not None:
-                self._event(f"ALARM {new.alarm.text}", "bold red3")
+            if (alarm := new.alarm_info) is not None:
+                self._event(f"ALARM {alarm.text}", "bold red3")
             return
         if new.axes != old.axes:
             self._event(f"axes {','.join(old.axes)} -> {','.join(new.axes)}", "deep_sky_blue1")
@@ -352,8 +352,9 @@ class GroundStationApp(App[int]):
         if new.trajectory_running != old.trajectory_running:
             verb = "started" if new.trajectory_running else "stopped"
             self._event(f"trajectory {new.trajectory} {verb}", "")
-        if new.alarm is not None and (old.alarm is None or new.alarm.text != old.alarm.text):
-            self._event(f"ALARM {new.alarm.text}", "bold red3")
+        alarm, old_alarm = new.alarm_info, old.alarm_info
+        if alarm is not None and (old_alarm is None or alarm.text != old_alarm.text):
+            self._event(f"ALARM {alarm.text}", "bold red3")
 
     def _event(self, text: str, style: str) -> None:
         t_s = self.status.t_s if self.status is not None else math.nan

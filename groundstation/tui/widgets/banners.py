@@ -24,7 +24,7 @@ class AlarmBanner(Static):
 
     def show(self, status: LoopStatus) -> None:
         """Update from a status; hides once the alarm is acked or cleared."""
-        alarm = status.alarm
+        alarm = status.alarm_info
         if alarm == self.alarm:
             return
         self.alarm = alarm
