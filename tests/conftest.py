@@ -1,15 +1,45 @@
-"""Shared fixtures: free loopback endpoints, real zenoh peers (helpers to import: ``tests.helpers``).
+"""Shared fixtures: free loopback endpoints, real zenoh peers (helpers to import: ``tests.helpers``);
+the groups the parallel suite keeps together.
 
 Everything here talks to 127.0.0.1 only, with multicast and gossip scouting off.
+
+In parallel (``pytest -n 2 --dist loadgroup``, as ``make test`` runs it) each worker takes whole
+groups: by default a test module is one group, so its module fixtures (a firmware boot, an
+identification flight) are set up once; every test against the ArduSub firmware is one group
+(one firmware at a time); the test that loads every CPU with busy processes is a group of its
+own. Ports are the OS's free ones and firmware instances are chosen free
+(``drivers.ardusub.sitl.free_instance``), so two workers never share one.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 
 from drivers.host.ports import free_endpoint
+
+TESTS = Path(__file__).resolve().parent
+GROUPS = {"firmware": "firmware", "integration/test_failsafe_under_load.py": "cpu-load"}
+"""Test paths (a folder or a module, relative to tests/) kept in one group, and the group's name."""
+
+
+def group_of(path: Path) -> str:
+    """The parallel suite's group of the test module at ``path`` (its own path unless ``GROUPS`` names it)."""
+    relative = path.resolve().relative_to(TESTS).as_posix()
+    for prefix, group in GROUPS.items():
+        if relative == prefix or relative.startswith(prefix + "/"):
+            return group
+    return relative
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test in its group (``xdist_group``; without pytest-xdist the mark is inert)."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(group_of(item.path)))
 
 
 @pytest.fixture

@@ -119,3 +119,45 @@ def test_the_installed_wheel_runs_both_commands_the_tui_and_reads_every_shipped_
 
     assert all(g == sorted(registry.names()) for g in found["gains"].values()), found["gains"]
     assert set(found["gains"]) <= {p.stem for p in (ROOT / "config" / "controllers").glob("*.toml")}
+
+
+@pytest.fixture(scope="module")
+def core_only(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh venv with the wheel and its core dependencies only (``pip install WHEEL``, no extras)."""
+    work = tmp_path_factory.mktemp("core-only")
+    src = work / "src"
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "*.egg-info", "out", "runs", "__pycache__", ".pytest_cache"
+        ),
+    )
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(work / "dist"), str(src)], work)
+    wheel = next((work / "dist").glob("rpd_groundstation-*.whl"))
+    env_dir = work / "venv"
+    venv.EnvBuilder(with_pip=True).create(env_dir)
+    _run([str(env_dir / "bin" / "python"), "-m", "pip", "install", "--quiet", str(wheel)], work, timeout_s=900.0)
+    return env_dir / "bin"
+
+
+@pytest.mark.slow
+def test_without_extras_the_loop_the_links_and_the_tui_run_and_the_study_names_its_extra(
+    core_only: Path, tmp_path: Path
+) -> None:
+    """``pip install`` with no extra: no scipy, cma or matplotlib; ``run --help``, a short headless run of
+    simulator + loop and the TUI's import work; ``study`` says which extra to install, in one line, exit 2."""
+    python = str(core_only / "python")
+    absent = "import importlib.util as u; print([m for m in ('scipy', 'cma', 'matplotlib') if u.find_spec(m)])"
+    assert _run([python, "-c", absent], tmp_path).stdout.strip() == "[]"
+    assert "--lockstep" in _run([str(core_only / "groundstation"), "run", "--help"], tmp_path).stdout
+    run = _run([str(core_only / "groundstation"), "--headless", "--duration", "3"], tmp_path, timeout_s=300.0)
+    assert "ARMED" in run.stdout, run.stdout
+    _run([python, "-c", "from groundstation.tui.app import GroundStationApp, make_app"], tmp_path)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    study = subprocess.run(
+        [str(core_only / "groundstation"), "study"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    lines = study.stderr.strip().splitlines()
+    assert study.returncode == 2 and len(lines) == 1, study.stderr
+    assert "'analysis' extra" in lines[0] and "pip install" in lines[0] and "Traceback" not in study.stderr
