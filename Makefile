@@ -7,7 +7,12 @@ STAMP  := $(VENV)/.installed
 
 MAVPROXY := $(VENV)/.mavproxy
 
-.PHONY: run test lint bench experiment experiment-multi study clean
+.PHONY: run test test-fast lint typecheck bench experiment experiment-multi study clean
+
+# The suite in parallel: one worker per core of a CI machine (2), each taking whole groups
+# (a test module, or every firmware test: tests/conftest.py). PYTEST_WORKERS=0 runs it serially.
+PYTEST_WORKERS ?= 2
+PARALLEL := $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,13 +29,21 @@ $(MAVPROXY): $(STAMP)
 run: $(STAMP)
 	$(BIN)/groundstation
 
-test: $(STAMP) $(MAVPROXY) lint
-	$(BIN)/python -m pytest
+test: $(STAMP) $(MAVPROXY) lint typecheck
+	$(BIN)/python -m pytest $(PARALLEL)
+
+# The quick loop while developing: unit, contract, architecture and command-line tests.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest $(PARALLEL) -q tests/unit tests/contract tests/test_architecture.py tests/test_cli_checks.py
 
 # Static checks: ruff's lint and its formatter (configured in pyproject.toml).
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# Static types (mypy, configured in pyproject.toml: the loop's packages).
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/groundstation bench --out out/bench

@@ -152,15 +152,11 @@ def test_bad_settings_are_refused_with_the_key() -> None:
     assert isinstance(HeaveKalman(p.kalman, HEAVE), HeaveKalman)
 
 
-def test_the_command_line_refuses_a_bad_fusion_setting_with_its_key(
-    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_the_command_line_refuses_a_bad_fusion_setting_with_its_key(capsys: pytest.CaptureFixture[str]) -> None:
     """`--fusion` on run and sitl-experiment: one line naming the option and the key, exit 2, before
     anything starts; sitl-experiment without --instance passes its checks (a free instance)."""
-    import argparse
-
-    from groundstation.cli import checks as cli_checks
     from groundstation.cli import main
+    from groundstation.cli.parser import parse
 
     for argv, key in (
         (["run", "--fusion", "mode=bad", "--no-log"], "mode"),
@@ -170,14 +166,6 @@ def test_the_command_line_refuses_a_bad_fusion_setting_with_its_key(
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert "argument --fusion" in err and key in err, err
-    seen: list[argparse.Namespace] = []
-    real = cli_checks.check
-
-    def spy(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-        real(parser, args)
-        seen.append(args)
-        raise SystemExit(0)  # checked: stop before the firmware would start
-
-    monkeypatch.setattr("groundstation.cli.commands.check", spy)
-    assert main(["sitl-experiment", "--fusion", "mode=model"]) == 0
-    assert seen and seen[0].instance is None
+    args, command = parse(["sitl-experiment", "--fusion", "mode=model"])  # checked, the firmware not started
+    assert command is not None and command.name == "sitl-experiment"
+    assert args.instance is None and args.fusion == ["mode=model"]
