@@ -30,7 +30,7 @@ class OneLineParser(argparse.ArgumentParser):
 def load(target: str) -> Callable[..., Any]:
     """The function named ``"module:function"``."""
     module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+    return getattr(importlib.import_module(module), name)
 
 
 def build_parser(commands: Sequence[Command] = COMMANDS) -> OneLineParser:
@@ -53,7 +53,7 @@ def subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentPa
     """The parser of subcommand ``name``."""
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
-            return action.choices[name]  # type: ignore[no-any-return]
+            return action.choices[name]
     raise KeyError(name)
 
 

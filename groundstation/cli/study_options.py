@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from functools import partial
 
 from groundstation.cli import values
 from groundstation.cli.values import _checked
@@ -32,7 +33,7 @@ def case(option: str) -> Callable[[str], str]:
         from sim_vehicle.scenario import load_scenario
 
         for name in expand_cases([text]):
-            _checked(lambda n=name: load_scenario(n), option)
+            _checked(partial(load_scenario, name), option)
         return text
 
     parse.__name__ = "case"

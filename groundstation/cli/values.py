@@ -179,7 +179,7 @@ def axes(text: str) -> tuple[str, ...]:
     """Closed-loop axes (``z``, ``z,yaw``, ``all``, ...) -> an ``AxisSet`` in eta order."""
     from groundstation.core.types import parse_axes
 
-    return _checked(lambda: parse_axes(text), "--axes")  # type: ignore[no-any-return]
+    return _checked(lambda: parse_axes(text), "--axes")
 
 
 def gain_item(text: str) -> tuple[str, str]:

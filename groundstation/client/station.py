@@ -109,7 +109,8 @@ class GroundStation:
     def statuses(self, timeout_s: float = 10.0) -> Iterator[LoopStatus]:
         """Each new status as it comes (20 Hz; a slow reader skips to the newest); ends after ``timeout_s``
         without one."""
-        seq = self.client.latest().get("seq", -1) if self.client.latest() else -1
+        latest = self.client.latest()
+        seq = latest.get("seq", -1) if latest else -1
         while True:
             s = self.client.wait_status(timeout_s=timeout_s, after_seq=seq)
             if s is None:

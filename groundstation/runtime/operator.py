@@ -12,12 +12,15 @@ from __future__ import annotations
 import queue
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
 from drivers.zenoh import wire
 from groundstation.runtime.control_lease import Client, tag_of
+
+if TYPE_CHECKING:
+    from groundstation.runtime.loop import PendingRequest
 
 
 @dataclass
@@ -83,12 +86,12 @@ class ZenohOperatorPort:
                 self._in_flight -= 1
                 self._idle.notify_all()
 
-    def poll(self) -> list[ZenohRequest]:
+    def poll(self) -> list[PendingRequest]:
         """Requests that arrived since the last poll (never blocks; none, the common case, costs no
         exception on the tick's path)."""
         if self._queue.empty():
             return []
-        out: list[ZenohRequest] = []
+        out: list[PendingRequest] = []
         while True:
             try:
                 out.append(self._queue.get_nowait())

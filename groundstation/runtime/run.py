@@ -178,8 +178,9 @@ def run_from_args(args: argparse.Namespace) -> int:
                 if log_path
                 else []
             )
-            if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
-                sinks.append(TlogTickWriter(link.tlog))
+            tlog = getattr(link, "tlog", None)
+            if sinks and tlog is not None:  # MAVLink: the loop's ticks in its .tlog too
+                sinks.append(TlogTickWriter(tlog))
             recorder = RunLog(sinks) if sinks else None
         except (OSError, ValueError) as err:
             print(f"groundstation run: cannot open the log: {err}", file=sys.stderr)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -47,6 +48,11 @@ class Running:
     started_s: float
     _lockstep_seq: int
     loader: Any
+    clock: Callable[[], float]
+    sleep: Callable[[float], None]
+    stop_requested: threading.Event
+    tick: Callable[..., Any]
+    handle: Callable[..., tuple[bool, str]]
 
     def run(self, duration_s: float | None = None) -> LoopSummary:
         """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
