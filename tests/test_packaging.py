@@ -7,7 +7,10 @@ built, installed with ``--no-deps`` into a new venv (its third-party
 dependencies are taken from this environment through a path entry, so no
 download is needed beyond the build backend), and exercised from a directory
 outside the checkout: both console scripts, the TUI app, and every shipped
-preset, scenario and gains file, read from the installed copy.
+preset, scenario and gains file, read from the installed copy. A second venv
+installs the wheel as ``pip install`` does, with its core dependencies from the
+package index and no extra: the loop, the links and the TUI run there, and the
+offline tools name the extra they need.
 """
 
 from __future__ import annotations
@@ -47,10 +50,10 @@ def _run(argv: list[str], cwd: Path, timeout_s: float = 300.0) -> subprocess.Com
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A fresh venv with the wheel installed; returns its bin directory."""
-    work = tmp_path_factory.mktemp("packaging")
-    # from a clean copy: setuptools would reuse a stale build/ of the checkout, hiding a missing package
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The wheel, built from a clean copy of the checkout (setuptools would reuse a stale build/ of
+    the checkout, hiding a missing package)."""
+    work = tmp_path_factory.mktemp("wheel")
     src = work / "src"
     shutil.copytree(
         ROOT,
@@ -60,7 +63,13 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ),
     )
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(work / "dist"), str(src)], work)
-    wheel = next((work / "dist").glob("rpd_groundstation-*.whl"))
+    return next((work / "dist").glob("rpd_groundstation-*.whl"))
+
+
+@pytest.fixture(scope="module")
+def installed(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh venv with the wheel installed; returns its bin directory."""
+    work = tmp_path_factory.mktemp("packaging")
     env_dir = work / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     site = Path(
@@ -122,19 +131,9 @@ def test_the_installed_wheel_runs_both_commands_the_tui_and_reads_every_shipped_
 
 
 @pytest.fixture(scope="module")
-def core_only(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def core_only(wheel: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A fresh venv with the wheel and its core dependencies only (``pip install WHEEL``, no extras)."""
     work = tmp_path_factory.mktemp("core-only")
-    src = work / "src"
-    shutil.copytree(
-        ROOT,
-        src,
-        ignore=shutil.ignore_patterns(
-            ".git", ".venv", "build", "*.egg-info", "out", "runs", "__pycache__", ".pytest_cache"
-        ),
-    )
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(work / "dist"), str(src)], work)
-    wheel = next((work / "dist").glob("rpd_groundstation-*.whl"))
     env_dir = work / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     _run([str(env_dir / "bin" / "python"), "-m", "pip", "install", "--quiet", str(wheel)], work, timeout_s=900.0)
