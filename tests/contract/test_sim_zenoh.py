@@ -151,7 +151,8 @@ def test_realtime_telemetry_comes_at_the_sensor_rates(rig_factory: Callable[...,
     assert all(b.seq > a.seq for a, b in zip(samples, samples[1:]))
     # real time never runs ahead of the wall clock
     assert samples[-1].attitude_stamp_s <= elapsed_wall + 0.05
-    assert sim.stats()["telemetry_published"] >= len(samples)
+    # the simulator counts a sample once it is out: the subscriber may hold it a moment before the count
+    wait_for(lambda: sim.stats()["telemetry_published"] >= len(samples), 10.0, what="every sample counted")
 
 
 def test_truth_pairs_with_telemetry_by_seq(rig_factory: Callable[..., Rig]) -> None:

@@ -97,7 +97,11 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
                     runner = LoopThread(loop).start()
                     wait_for(lambda: loop.t_s > 8.0, 120.0, interval_s=0.1, what="8 s of loop time")
                     runner.stop()
-                    stats = loop.link.stats()
+                    # the relay still forwards: the records it corrupted before this count reach the link after it
+                    before = relay.counters()["telemetry"]["corrupted"]
+                    stats = wait_for(
+                        lambda: (s := loop.link.stats()).rejected >= before - 5 and s, 30.0, what="records in flight"
+                    )
                     counters = relay.counters()
             finally:
                 relay.close()
@@ -110,8 +114,8 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
         f"({dict(stats.detail)})"
     )
     assert corrupted > 100 and stats.detail.get("reject:checksum mismatch", 0) > 0
-    # every corrupted record is refused (the counters were read just after the link's: a few in flight)
-    assert corrupted - 5 <= stats.rejected <= corrupted
+    # every corrupted record is refused (a few may be dropped on the way under load), and nothing else is
+    assert before - 5 <= stats.rejected <= corrupted
 
 
 def test_the_loop_survives_a_faulty_mavlink_udp_link_and_counts_the_corrupted_datagrams(tmp_path: Path) -> None:
