@@ -21,15 +21,24 @@ import pytest
 from drivers.host.ports import free_endpoint
 
 TESTS = Path(__file__).resolve().parent
-GROUPS = {"firmware": "firmware", "integration/test_failsafe_under_load.py": "cpu-load"}
-"""Test paths (a folder or a module, relative to tests/) kept in one group, and the group's name."""
+GROUPS = {
+    "firmware": "firmware",
+    "integration/test_failsafe_under_load.py": "cpu-load",
+    # the module's lockstep profiles are one fixture; its three live-link tests need none of it
+    "integration/test_mavlink_loop.py::test_a_stalled": "mavlink-live",
+    "integration/test_mavlink_loop.py::test_vehicle_killed": "mavlink-live",
+    "integration/test_mavlink_loop.py::test_groundstation_run": "mavlink-live",
+}
+"""Tests (a folder, a module, or a module's tests by name prefix, relative to tests/) kept in one group."""
 
 
-def group_of(path: Path) -> str:
-    """The parallel suite's group of the test module at ``path`` (its own path unless ``GROUPS`` names it)."""
+def group_of(path: Path, name: str = "") -> str:
+    """The parallel suite's group of test ``name`` in the module at ``path`` (the module's path unless
+    ``GROUPS`` names it)."""
     relative = path.resolve().relative_to(TESTS).as_posix()
     for prefix, group in GROUPS.items():
-        if relative == prefix or relative.startswith(prefix + "/"):
+        module, _, test = prefix.partition("::")
+        if (relative == module or relative.startswith(module + "/")) and name.startswith(test):
             return group
     return relative
 
@@ -39,7 +48,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if not config.pluginmanager.hasplugin("xdist"):
         return
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(group_of(item.path)))
+        item.add_marker(pytest.mark.xdist_group(group_of(item.path, item.name)))
 
 
 @pytest.fixture
