@@ -29,8 +29,11 @@ $(MAVPROXY): $(STAMP)
 run: $(STAMP)
 	$(BIN)/groundstation
 
+# The real-time tests (the ArduSub firmware, the CPU-load test, sensor rates: tests/conftest.py)
+# run after the parallel part, one at a time, so the suite's other tests never starve them.
 test: $(STAMP) $(MAVPROXY) lint typecheck
-	$(BIN)/python -m pytest $(PARALLEL)
+	$(BIN)/python -m pytest $(PARALLEL) -m "not realtime"
+	$(BIN)/python -m pytest -m realtime
 
 # The quick loop while developing: unit, contract, architecture and command-line tests.
 test-fast: $(STAMP)

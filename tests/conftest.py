@@ -7,7 +7,8 @@ In parallel (``pytest -n 2 --dist loadgroup``, as ``make test`` runs it) each wo
 groups: by default a test module is one group, so its module fixtures (a firmware boot, an
 identification flight) are set up once; every test against the ArduSub firmware is one group
 (one firmware at a time); the test that loads every CPU with busy processes is a group of its
-own. Ports are the OS's free ones and firmware instances are chosen free
+own. The real-time tests (``REALTIME``) are left to a serial run after the parallel one
+(``make test``). Ports are the OS's free ones and firmware instances are chosen free
 (``drivers.ardusub.sitl.free_instance``), so two workers never share one.
 """
 
@@ -31,24 +32,34 @@ GROUPS = {
 }
 """Tests (a folder, a module, or a module's tests by name prefix, relative to tests/) kept in one group."""
 
+REALTIME = ("firmware", "integration/test_failsafe_under_load.py", "contract/test_sim_zenoh.py::test_realtime")
+"""Tests that fly in real time against a clock they do not own (the ArduSub firmware, CPU-bound processes
+started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them after the parallel part,
+one at a time, so the suite's own other tests never starve them."""
+
+
+def _matches(prefix: str, relative: str, name: str) -> bool:
+    module, _, test = prefix.partition("::")
+    return (relative == module or relative.startswith(module + "/")) and name.startswith(test)
+
 
 def group_of(path: Path, name: str = "") -> str:
     """The parallel suite's group of test ``name`` in the module at ``path`` (the module's path unless
     ``GROUPS`` names it)."""
     relative = path.resolve().relative_to(TESTS).as_posix()
-    for prefix, group in GROUPS.items():
-        module, _, test = prefix.partition("::")
-        if (relative == module or relative.startswith(module + "/")) and name.startswith(test):
-            return group
-    return relative
+    return next((group for prefix, group in GROUPS.items() if _matches(prefix, relative, name)), relative)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Every test in its group (``xdist_group``; without pytest-xdist the mark is inert)."""
-    if not config.pluginmanager.hasplugin("xdist"):
-        return
+    """Every test in its group (``xdist_group``; without pytest-xdist the mark is inert), the real-time
+    ones marked ``realtime``."""
+    xdist = config.pluginmanager.hasplugin("xdist")
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(group_of(item.path, item.name)))
+        relative = item.path.resolve().relative_to(TESTS).as_posix()
+        if any(_matches(prefix, relative, item.name) for prefix in REALTIME):
+            item.add_marker(pytest.mark.realtime)
+        if xdist:
+            item.add_marker(pytest.mark.xdist_group(group_of(item.path, item.name)))
 
 
 @pytest.fixture
