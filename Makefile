@@ -8,12 +8,17 @@ STAMP  := $(VENV)/.installed
 
 MAVPROXY := $(VENV)/.mavproxy
 
-.PHONY: run test lint docs docs-generate bench experiment experiment-multi study clean
+.PHONY: run test test-fast lint typecheck docs docs-generate bench experiment experiment-multi study clean
+
+# The suite in parallel: one worker per core of a CI machine (2), each taking whole groups
+# (a test module, or every firmware test: tests/conftest.py). PYTEST_WORKERS=0 runs it serially.
+PYTEST_WORKERS ?= 2
+PARALLEL := $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,fast,docs,cluster]'
+	$(BIN)/pip install --quiet -e '.[test,fast,analysis,docs,cluster]'
 	touch $(STAMP)
 
 # MAVProxy headless (for the router test), without its 1 GB of GUI dependencies
@@ -25,13 +30,24 @@ $(MAVPROXY): $(STAMP)
 run: $(STAMP)
 	$(BIN)/groundstation
 
-test: $(STAMP) $(MAVPROXY) lint docs
-	$(BIN)/python -m pytest
+# The real-time tests (the ArduSub firmware, the CPU-load test, sensor rates: tests/conftest.py)
+# run after the parallel part, one at a time, so the suite's other tests never starve them.
+test: $(STAMP) $(MAVPROXY) lint typecheck docs
+	$(BIN)/python -m pytest $(PARALLEL) -m "not realtime"
+	$(BIN)/python -m pytest -m realtime
+
+# The quick loop while developing: unit, contract, architecture and command-line tests.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest $(PARALLEL) -q tests/unit tests/contract tests/test_architecture.py tests/test_cli_checks.py
 
 # Static checks: ruff's lint and its formatter (configured in pyproject.toml).
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# Static types (mypy, configured in pyproject.toml: the loop's packages).
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 # The documentation site (MkDocs, Material) into site/; --strict: a broken link or anchor, or a
 # page missing from the navigation, fails the build.

@@ -1,33 +1,65 @@
-"""Shared fixtures: free loopback endpoints, real zenoh peers, waiting helpers.
+"""Shared fixtures: free loopback endpoints, real zenoh peers (helpers to import: ``tests.helpers``);
+the groups the parallel suite keeps together.
 
 Everything here talks to 127.0.0.1 only, with multicast and gossip scouting off.
+
+In parallel (``pytest -n 2 --dist loadgroup``, as ``make test`` runs it) each worker takes whole
+groups: by default a test module is one group, so its module fixtures (a firmware boot, an
+identification flight) are set up once; every test against the ArduSub firmware is one group
+(one firmware at a time); the test that loads every CPU with busy processes is a group of its
+own. The real-time tests (``REALTIME``) are left to a serial run after the parallel one
+(``make test``). Ports are the OS's free ones and firmware instances are chosen free
+(``drivers.ardusub.sitl.free_instance``), so two workers never share one.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Iterator
-from typing import TypeVar
+from pathlib import Path
 
 import pytest
 
-from drivers.host.ports import free_endpoint, free_port  # noqa: F401 (re-exported for the tests)
+from drivers.host.ports import free_endpoint
 
-T = TypeVar("T")
+TESTS = Path(__file__).resolve().parent
+GROUPS = {
+    "firmware": "firmware",
+    "integration/test_failsafe_under_load.py": "cpu-load",
+    # the module's lockstep profiles are one fixture; its three live-link tests need none of it
+    "integration/test_mavlink_loop.py::test_a_stalled": "mavlink-live",
+    "integration/test_mavlink_loop.py::test_vehicle_killed": "mavlink-live",
+    "integration/test_mavlink_loop.py::test_groundstation_run": "mavlink-live",
+}
+"""Tests (a folder, a module, or a module's tests by name prefix, relative to tests/) kept in one group."""
+
+REALTIME = ("firmware", "integration/test_failsafe_under_load.py", "contract/test_sim_zenoh.py::test_realtime")
+"""Tests that fly in real time against a clock they do not own (the ArduSub firmware, CPU-bound processes
+started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them after the parallel part,
+one at a time, so the suite's own other tests never starve them."""
 
 
-def wait_for(
-    predicate: Callable[[], T], timeout_s: float = 10.0, interval_s: float = 0.01, what: str = "condition"
-) -> T:
-    """Poll ``predicate`` until it returns something truthy; fail the test on timeout."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(interval_s)
+def _matches(prefix: str, relative: str, name: str) -> bool:
+    module, _, test = prefix.partition("::")
+    return (relative == module or relative.startswith(module + "/")) and name.startswith(test)
+
+
+def group_of(path: Path, name: str = "") -> str:
+    """The parallel suite's group of test ``name`` in the module at ``path`` (the module's path unless
+    ``GROUPS`` names it)."""
+    relative = path.resolve().relative_to(TESTS).as_posix()
+    return next((group for prefix, group in GROUPS.items() if _matches(prefix, relative, name)), relative)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test in its group (``xdist_group``; without pytest-xdist the mark is inert), the real-time
+    ones marked ``realtime``."""
+    xdist = config.pluginmanager.hasplugin("xdist")
+    for item in items:
+        relative = item.path.resolve().relative_to(TESTS).as_posix()
+        if any(_matches(prefix, relative, item.name) for prefix in REALTIME):
+            item.add_marker(pytest.mark.realtime)
+        if xdist:
+            item.add_marker(pytest.mark.xdist_group(group_of(item.path, item.name)))
 
 
 @pytest.fixture

@@ -165,7 +165,7 @@ def test_the_architecture_page_has_the_layers_the_test_enforces() -> None:
     assert table, "the layers markers are missing"
     layers = re.findall(r"^\| `([\w.]+)` \|", table.group(1), re.M)
     assert sorted(layers) == sorted(ALLOWED), "docs/development/architecture.md lists other layers"
-    short = {k: k.rpartition(".")[2] for k in ALLOWED}
+    short = {k: k.removeprefix("groundstation.") for k in ALLOWED}
     for row in re.findall(r"^\| `([\w.]+)` \| [^|]+ \| ([^|]+) \|$", table.group(1), re.M):
         layer, listed = row
         if "loop's layers" in listed or listed.strip() in ("anything", "nothing of the project"):
@@ -196,7 +196,7 @@ DEV_LOG = [
 
 def _out_folders() -> set[str]:
     """The output folders a user is told about: the commands' defaults and the Makefile's."""
-    from groundstation.cli.commands import build_parser
+    from groundstation.cli.parser import build_parser
 
     found = set(re.findall(r"\bout/[\w-]+", (ROOT / "Makefile").read_text()))
     stack = [build_parser()]

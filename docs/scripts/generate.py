@@ -6,7 +6,7 @@
 Pages written (each says at its top that it is generated):
 
 - ``reference/cli.md``: every command and option, from the argument parsers
-  (``groundstation.cli.commands.build_parser`` and ``sim_vehicle.cli.build_parser``);
+  (``groundstation.cli.parser.build_parser`` and ``sim_vehicle.cli.build_parser``);
 - ``reference/gains.md``: every controller's gains, from the registry
   (``groundstation.control.registry.gains_table``);
 - ``reference/log-columns.md``: the run log's columns and units, from the CSV recorder
@@ -68,7 +68,7 @@ def _usage(parser: argparse.ArgumentParser) -> list[str]:
 def cli_page() -> str:
     """Every command of ``groundstation`` and ``sim-vehicle`` with its options."""
     os.environ["COLUMNS"] = "100"  # argparse wraps the usage to the terminal: fix it
-    from groundstation.cli.commands import build_parser
+    from groundstation.cli.parser import build_parser
     from sim_vehicle.cli import build_parser as sim_parser
 
     parser = build_parser()

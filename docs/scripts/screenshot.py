@@ -80,7 +80,7 @@ async def capture(out: Path, seconds: float = 25.0) -> Path:
                     seq = newest()["seq"]
                     await _until(
                         pilot,
-                        lambda: all(p.drawn is not None and p.drawn.get("seq", -1) >= seq for p in app.panels),
+                        lambda: all(p.drawn is not None and p.drawn.seq >= seq for p in app.panels),
                         STATUS_TIMEOUT_S,
                         "every panel to draw",
                     )

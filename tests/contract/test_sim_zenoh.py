@@ -14,12 +14,13 @@ from typing import Any
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from groundstation.config.load import load_vehicle
 from groundstation.core.types import Telemetry, ThrusterCommand
 from sim_vehicle.scenario import load_scenario
 from sim_vehicle.server import SimVehicle
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 
 VERTICALS_DOWN = (0.0, 0.0, 0.0, 0.6, 0.6, 0.6)  # leonard: T4-T6 push down on a positive command
 
@@ -150,7 +151,8 @@ def test_realtime_telemetry_comes_at_the_sensor_rates(rig_factory: Callable[...,
     assert all(b.seq > a.seq for a, b in zip(samples, samples[1:]))
     # real time never runs ahead of the wall clock
     assert samples[-1].attitude_stamp_s <= elapsed_wall + 0.05
-    assert sim.stats()["telemetry_published"] >= len(samples)
+    # the simulator counts a sample once it is out: the subscriber may hold it a moment before the count
+    wait_for(lambda: sim.stats()["telemetry_published"] >= len(samples), 10.0, what="every sample counted")
 
 
 def test_truth_pairs_with_telemetry_by_seq(rig_factory: Callable[..., Rig]) -> None:

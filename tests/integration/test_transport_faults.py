@@ -13,6 +13,7 @@ import pytest
 
 from drivers.faults.injection import FaultConfig, FaultModel, parse_faults
 from drivers.faults.relay import UdpFaultRelay, ZenohFaultRelay
+from drivers.host.ports import free_endpoint, free_port
 from drivers.mavlink.link import MavlinkLink
 from drivers.zenoh.session import open_session
 from groundstation.config.load import load_vehicle
@@ -21,7 +22,7 @@ from groundstation.launch.sim_process import SimProcess
 from groundstation.logs.csv_recorder import Recorder, read_log
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
-from tests.conftest import free_endpoint, free_port, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 pytestmark = pytest.mark.slow
@@ -96,7 +97,11 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
                     runner = LoopThread(loop).start()
                     wait_for(lambda: loop.t_s > 8.0, 120.0, interval_s=0.1, what="8 s of loop time")
                     runner.stop()
-                    stats = loop.link.stats()
+                    # the relay still forwards: the records it corrupted before this count reach the link after it
+                    before = relay.counters()["telemetry"]["corrupted"]
+                    stats = wait_for(
+                        lambda: (s := loop.link.stats()).rejected >= before - 5 and s, 30.0, what="records in flight"
+                    )
                     counters = relay.counters()
             finally:
                 relay.close()
@@ -109,8 +114,8 @@ def test_corrupted_zenoh_records_are_rejected_and_counted_and_never_crash_the_lo
         f"({dict(stats.detail)})"
     )
     assert corrupted > 100 and stats.detail.get("reject:checksum mismatch", 0) > 0
-    # every corrupted record is refused (the counters were read just after the link's: a few in flight)
-    assert corrupted - 5 <= stats.rejected <= corrupted
+    # every corrupted record is refused (a few may be dropped on the way under load), and nothing else is
+    assert before - 5 <= stats.rejected <= corrupted
 
 
 def test_the_loop_survives_a_faulty_mavlink_udp_link_and_counts_the_corrupted_datagrams(tmp_path: Path) -> None:
