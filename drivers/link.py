@@ -65,6 +65,25 @@ class VehicleLink(Protocol):
     def __exit__(self, *exc: object) -> None: ...
 
 
+SampleHook = Callable[[Telemetry], None]
+"""Called with each accepted sample, on the link's receiving thread."""
+
+
+@runtime_checkable
+class SampleHookLink(Protocol):
+    """A link that can run a hook on each sample as it is received (zenoh, MAVLink; the in-process
+    simulator has no receiving thread and does not): a lockstep loop then ticks where the sample
+    is decoded (``groundstation.runtime.running.OnSample``)."""
+
+    def set_sample_hook(self, hook: SampleHook | None) -> None:
+        """Call ``hook(sample)`` on the receiving thread after each accepted sample (None: stop).
+
+        The hook runs once the sample is the newest one (``latest``), outside the link's lock; it
+        must not block for long (it holds up the next sample) and must not raise.
+        """
+        ...
+
+
 def wait_for_other_sample(
     cond: threading.Condition,
     latest: Callable[[], Telemetry | None],

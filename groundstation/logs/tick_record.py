@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from groundstation.control.allocation import AllocationResult
-from groundstation.control.interface import IDLE, AxisTerms, ControlOutput, PoseMeasurement
+from groundstation.control.interface import IDLE, ZERO6, AxisTerms, ControlOutput, PoseMeasurement, delivered_heave_n
 from groundstation.control.pilot import NONE, PilotSplit
 from groundstation.core.types import HEAVE_ONLY, AxisSet, PoseReference, Telemetry, ThrusterCommand
 
@@ -35,8 +35,9 @@ class TickRecord:
         estimate: the state estimate the controller saw (pose and its rate; NaN without a source).
         reference: the pose reference of this tick (the last one used when not armed).
         control: the controller's output, or None when it did not run (not ARMED).
-        heave_force_cmd_n: earth heave force commanded, N: the controller's plus the
-            bumpless offset, or the failsafe action's, or 0.
+        wrench_cmd_body: the body wrench [X, Y, Z, K, M, N] sent to the allocation, N / N m: the
+            controller's plus the bumpless offset and the pilot's share, or the failsafe action's;
+            zeros when thrust was off.
         allocation: the allocation of the commanded wrench, or None when thrust was off.
         heave_force_alloc_n: earth heave force the allocation delivers, N.
         command: the thruster command sent.
@@ -59,7 +60,7 @@ class TickRecord:
     estimate: PoseMeasurement
     reference: PoseReference
     control: ControlOutput | None
-    heave_force_cmd_n: float
+    wrench_cmd_body: tuple[float, ...]
     allocation: AllocationResult | None
     heave_force_alloc_n: float
     command: ThrusterCommand
@@ -67,6 +68,19 @@ class TickRecord:
     axes: AxisSet = HEAVE_ONLY
     pilot: PilotSplit = NONE
     truth_pose: tuple[float, ...] = (math.nan,) * 6
+
+    @property
+    def heave_force_cmd_n(self) -> float:
+        """Earth heave force of the commanded wrench, e_z^T R f, N (positive down; 0 with thrust off)."""
+        if self.allocation is None:
+            return 0.0
+        eta = self.estimate.eta
+        return delivered_heave_n(self.wrench_cmd_body, eta[3], eta[4])
+
+    @property
+    def thrust_on(self) -> bool:
+        """The thrusters were driven at this tick (ARMED, or a FAILSAFE that surfaces)."""
+        return self.allocation is not None
 
     @property
     def heave(self) -> AxisTerms:
@@ -102,21 +116,21 @@ class TickSink(Protocol):
 def before_first_tick(controller: str, n_thrusters: int, reason: str) -> TickRecord:
     """The record the status shows before the loop has ticked."""
     return TickRecord(
-        0,
-        0.0,
-        0.0,
-        None,
-        math.nan,
-        math.nan,
-        "DISARMED",
-        reason,
-        controller,
-        PoseMeasurement.heave(math.nan, math.nan),
-        PoseReference.hold((0.0,) * 6),
-        None,
-        0.0,
-        None,
-        0.0,
-        ThrusterCommand(-1, (0.0,) * n_thrusters),
-        (),
+        tick=0,
+        t_s=0.0,
+        late_us=0.0,
+        telemetry=None,
+        telemetry_age_s=math.nan,
+        truth_depth_m=math.nan,
+        state="DISARMED",
+        reason=reason,
+        controller=controller,
+        estimate=PoseMeasurement.heave(math.nan, math.nan),
+        reference=PoseReference.hold(ZERO6),
+        control=None,
+        wrench_cmd_body=ZERO6,
+        allocation=None,
+        heave_force_alloc_n=0.0,
+        command=ThrusterCommand(-1, (0.0,) * n_thrusters),
+        events=(),
     )

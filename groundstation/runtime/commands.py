@@ -66,11 +66,11 @@ class Operable(Protocol):
 
     def problem(self, telemetry: Telemetry | None, now_s: float) -> str | None: ...
 
-    def note(self, tr: Transition | None) -> None: ...
+    def note(self, tr: Transition | None, now_s: float) -> None: ...
 
     def raise_alarm(self, text: str) -> None: ...
 
-    def engage(self, bumpless: bool) -> None: ...
+    def engage(self, now_s: float) -> None: ...
 
     def use_controller(self, name: str, gains: Mapping[str, Any] | None) -> None: ...
 
@@ -113,19 +113,19 @@ def arm(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
     """Arm on fresh, valid telemetry; a fresh engagement of the controller."""
     ok, reason, tr = loop.safety.request_arm(loop.problem(loop.latest_telemetry(), now_s))
     if tr is not None:
-        loop.note(tr)
-        loop.engage(bumpless=False)
+        loop.note(tr, now_s)
+        loop.engage(now_s)
     return ok, reason
 
 
 def disarm(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    loop.note(loop.safety.disarm())
+    loop.note(loop.safety.disarm(), now_s)
     loop.reference.halt()
     return True, "disarmed"
 
 
 def estop(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    loop.note(loop.safety.disarm("E-STOP"))
+    loop.note(loop.safety.disarm("E-STOP"), now_s)
     loop.reference.halt()
     loop.raise_alarm("E-STOP: thrust zero, disarmed")
     return True, "e-stop: thrust zero, disarmed"

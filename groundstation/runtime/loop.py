@@ -20,9 +20,9 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from drivers.link import VehicleLink
 from groundstation.control import allocation, pilot
@@ -30,7 +30,15 @@ from groundstation.control.allocation import AllocationResult
 from groundstation.control.estimation.depth_fusion import FusionParams
 from groundstation.control.estimation.depth_rate import DifferentiatorParams
 from groundstation.control.estimation.pose_estimator import PoseEstimator
-from groundstation.control.interface import Controller, ControlOutput, PoseMeasurement, delivered_heave_n, heave_wrench
+from groundstation.control.interface import (
+    ZERO6,
+    Controller,
+    ControlOutput,
+    PoseMeasurement,
+    Vec,
+    delivered_heave_n,
+    heave_wrench,
+)
 from groundstation.control.pilot import PilotConfig, PilotHold, PilotSplit
 from groundstation.control.reference.player import ReferencePlayer
 from groundstation.control.reference.pose_profiles import parse_pose_trajectory
@@ -54,26 +62,61 @@ AXIS_SET_NAMES = ("z", "z,yaw", "z,roll,pitch,yaw", "all")
 """The axis sets the operator may choose (``set_axes``)."""
 
 NEEDS_POSITION = ("x", "y")
-
-NAN6 = (math.nan,) * 6
 """Axes that can only be controlled with a position fix."""
+
+NAN6: Vec = (math.nan,) * 6
 
 
 class PendingRequest(Protocol):
-    """An operator request waiting for the loop's answer."""
+    """An operator request waiting for the loop's answer.
+
+    Attributes:
+        cmd, args: the command and its arguments (``drivers.zenoh.wire``).
+        client: who sent it (``runtime.control_lease``), or None from inside this process (no lease applies).
+    """
 
     cmd: str
     args: dict[str, Any]
+    client: Client | None
 
     def respond(self, ok: bool, reason: str) -> None: ...
 
 
 class OperatorPort(Protocol):
-    """Where operator requests come from and status goes to (zenoh in production)."""
+    """Where operator requests come from and status goes to (zenoh in production).
 
-    def poll(self) -> list[PendingRequest]: ...
+    Attributes:
+        rejected: malformed requests refused before they reached the loop (shown in the status).
+    """
+
+    rejected: int
+
+    def poll(self) -> Sequence[PendingRequest]: ...
 
     def publish_status(self, status: dict[str, Any]) -> None: ...
+
+
+class ControlStep(NamedTuple):
+    """The control stage's result: what the allocation gets and what the tick's record keeps.
+
+    Attributes:
+        output: the controller's step, or None when it did not run (not ARMED).
+        wrench_body: the body wrench to allocate [X, Y, Z, K, M, N], N / N m: the controller's plus
+            the bumpless offset and the pilot's open-loop share, or the failsafe action's.
+        thrust_on: drive the thrusters with ``wrench_body`` (ARMED, or a FAILSAFE that surfaces);
+            False: thrust off (DISARMED, or a FAILSAFE whose action is neutral). Never inferred
+            from the wrench: an ARMED step that asks for nothing on one axis still drives the others.
+        pilot: the pilot's share: open-loop wrench on the free axes, set-point rates on the others.
+    """
+
+    output: ControlOutput | None
+    wrench_body: Vec
+    thrust_on: bool
+    pilot: PilotSplit
+
+
+THRUST_OFF = ControlStep(None, ZERO6, False, pilot.NONE)
+"""The control stage's result when the thrusters must not run."""
 
 
 ControllerFactory = Callable[[str, Mapping[str, Any] | None, AxisSet], Controller]
@@ -188,7 +231,8 @@ class ControlLoop(Running):
         self.stats = LatenessStats()
         self.tick_count = 0
         self.t_s = 0.0
-        self.offset_eta: tuple[float, ...] = (0.0,) * 6
+        self.offset_eta: Vec = ZERO6
+        self._zero_commands: tuple[float, ...] = (0.0,) * params.n_thrusters
         self._bumpless_target: tuple[float, ...] | None = None
         self.alarm: dict[str, Any] | None = None
         self.failsafe_count = 0
@@ -226,44 +270,40 @@ class ControlLoop(Running):
         if problem is None and telemetry is not None:
             self.estimator.update(telemetry, self.last.heave_force_alloc_n)  # the force of the previous tick
             problem = self.axes_problem(self.axes)
-        self.note(self.safety.update(problem, now_s))
+        self.note(self.safety.update(problem, now_s), now_s)
         estimate = self.estimator.measurement()
-        out, force_n, wrench, piloted = self._control(estimate, now_s)
-        alloc = self._allocate(force_n, wrench)
+        step = self._control(estimate, now_s)
+        alloc = allocation.allocate(self.allocator, step.wrench_body) if step.thrust_on else None
         command = ThrusterCommand(
             self.tick_count,
-            alloc.commands if alloc is not None else (0.0,) * self.params.n_thrusters,
+            alloc.commands if alloc is not None else self._zero_commands,
             telemetry.seq if telemetry is not None else -1,
             alloc is not None,
         )
         self.link.send(command)  # the sample -> command path ends here: what follows is bookkeeping
         delivered_n = self._applied(alloc, estimate)
-        truth = self.truth_pose(telemetry.seq) if self.truth_pose is not None and telemetry is not None else None
+        truth_pose, truth_depth_m = self._truth(telemetry)
         self.last = record = TickRecord(
-            self.tick_count,
-            self.t_s,
-            round(late_us, 1),
-            telemetry,
-            (now_s - telemetry.received_s) if telemetry is not None else math.nan,
-            truth[2]
-            if truth is not None
-            else (
-                self.truth_depth(telemetry.seq) if self.truth_depth is not None and telemetry is not None else math.nan
-            ),
-            self.safety.state.value,
-            self.safety.reason,
-            self.controller_name,
-            estimate,
-            self.reference.last,
-            out,
-            force_n,
-            alloc,
-            delivered_n,
-            command,
-            tuple(self._events),
-            self.axes,
-            piloted,
-            truth if truth is not None else NAN6,
+            tick=self.tick_count,
+            t_s=self.t_s,
+            late_us=round(late_us, 1),
+            telemetry=telemetry,
+            telemetry_age_s=(now_s - telemetry.received_s) if telemetry is not None else math.nan,
+            truth_depth_m=truth_depth_m,
+            state=self.safety.state.value,
+            reason=self.safety.reason,
+            controller=self.controller_name,
+            estimate=estimate,
+            reference=self.reference.last,
+            control=step.output,
+            wrench_cmd_body=step.wrench_body,
+            allocation=alloc,
+            heave_force_alloc_n=delivered_n,
+            command=command,
+            events=tuple(self._events),
+            axes=self.axes,
+            pilot=step.pilot,
+            truth_pose=truth_pose,
         )
         self._events.clear()
         if self.recorder is not None:
@@ -272,6 +312,17 @@ class ControlLoop(Running):
         self.tick_count += 1
         self.t_s += self.period_s
         return record
+
+    def _truth(self, telemetry: Telemetry | None) -> tuple[tuple[float, ...], float]:
+        """The simulator's true pose and depth of ``telemetry`` (scoring only): (NaN6, NaN) without them."""
+        if telemetry is None:
+            return NAN6, math.nan
+        if self.truth_pose is not None:
+            pose = self.truth_pose(telemetry.seq)
+            return pose, pose[2]
+        if self.truth_depth is not None:
+            return NAN6, self.truth_depth(telemetry.seq)
+        return NAN6, math.nan
 
     def problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
         """Why the loop must not control now with ``telemetry``, or None: a telemetry problem
@@ -308,13 +359,9 @@ class ControlLoop(Running):
             )
         return None
 
-    def _control(
-        self, estimate: PoseMeasurement, now_s: float
-    ) -> tuple[ControlOutput | None, float, tuple[float, ...], PilotSplit]:
-        """The controller's step when ARMED (else the failsafe action or nothing): (its output,
-        the earth heave force commanded with the bumpless offset, N; the body wrench to allocate;
-        the pilot's share: open-loop wrench on the free axes, set-point rates on the others)."""
-        roll, pitch = self.estimator.attitude
+    def _control(self, estimate: PoseMeasurement, now_s: float) -> ControlStep:
+        """The control stage: the controller's step when ARMED (with the bumpless offset and the
+        pilot's share), the failsafe action in FAILSAFE, thrust off otherwise."""
         if self.safety.state == SafetyState.ARMED:
             sticks = self.pilot.at(now_s)
             piloted = pilot.split(sticks, self.axes, estimate.eta[5], self.authority, self.cfg.pilot)
@@ -332,17 +379,11 @@ class ControlLoop(Running):
                 wrench = tuple(a + b for a, b in zip(wrench, _body_of(self.offset_eta, estimate)))
             if piloted is not pilot.NONE:
                 wrench = tuple(a + b for a, b in zip(wrench, piloted.body_wrench))
-            return out, out.heave.command + self.offset_eta[2], wrench, piloted
-        force = 0.0
+            return ControlStep(out, wrench, True, piloted)
         if self.safety.state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
-            force = -self.cfg.safety.surface_force_n
-        return None, force, heave_wrench(force, roll, pitch), pilot.NONE
-
-    def _allocate(self, force_n: float, wrench: tuple[float, ...]) -> AllocationResult | None:
-        """Thruster forces for the wrench (None: thrust off)."""
-        if self.safety.state == SafetyState.DISARMED or force_n == 0.0:
-            return None
-        return allocation.allocate(self.allocator, wrench)
+            roll, pitch = self.estimator.attitude
+            return ControlStep(None, heave_wrench(-self.cfg.safety.surface_force_n, roll, pitch), True, pilot.NONE)
+        return THRUST_OFF
 
     def _applied(self, alloc: AllocationResult | None, estimate: PoseMeasurement) -> float:
         """After the send: tell the controller what was applied (the SM-ESO's input u, eq. 26, through the
@@ -364,13 +405,13 @@ class ControlLoop(Running):
         return line[0]
 
     # ---- modes the operator commands change (handlers: runtime.commands) -----------
-    def note(self, tr: Transition | None) -> None:
+    def note(self, tr: Transition | None, now_s: float) -> None:
         """Record a safety transition and act on it (policy: ``runtime.safety``).
 
         Entering FAILSAFE stops the trajectory (it holds where it stopped) and raises the
         alarm; a graced loss that ends (FAILSAFE -> ARMED without an operator) re-engages
         the controller afresh, holding the pose it finds, and says so in the alarm; a
-        FAILSAFE that latches says that.
+        FAILSAFE that latches says that. ``now_s``: the time of the tick or request that caused it.
         """
         if tr is None:
             return
@@ -382,7 +423,7 @@ class ControlLoop(Running):
                 self.reference.stop()
             self.raise_alarm(f"FAILSAFE: {tr.reason}")
         elif tr.old == SafetyState.FAILSAFE and tr.new == SafetyState.ARMED and tr.reason != "operator armed":
-            self.engage(bumpless=False)
+            self.engage(now_s)
             z = self.estimator.measurement().eta[2]
             self.raise_alarm(f"{tr.reason}, holding {z:.3f} m")
 
@@ -390,25 +431,28 @@ class ControlLoop(Running):
         """Show ``text`` in the operator's alarm banner until acknowledged."""
         self.alarm = {"text": text, "since_s": self.t_s, "acked": False}
 
-    def engage(self, bumpless: bool) -> None:
-        """(Re)engage the active controller.
+    def engage(self, now_s: float) -> None:
+        """Engage the active controller afresh (arm, or a graced loss that ended) at ``now_s``.
 
-        A fresh engagement (arm) restarts it, holds the depth it finds and, on the first
-        arm only, starts the trajectory. A bumpless one (a switch or new gains while
-        ARMED) starts it at the wrench being applied.
+        It restarts, holds the pose it finds and, on the first arm only, starts the trajectory.
         """
         meas = self.estimator.measurement()
         self._applied_line.clear()
-        if not bumpless:
-            self._engaged_s = self.clock()
-            self.controller.reset(meas, None)
-            self.offset_eta, self._bumpless_target = (0.0,) * 6, None
-            self.reference.set_hold(meas.eta)
-            if self.cfg.start_trajectory and not self.reference.started:
-                self.reference.start(meas.eta)  # first arm only: a re-arm holds the pose it finds
-            return
-        applied = tuple(self.last.allocation.achieved_wrench.tolist()) if self.last.allocation else (0.0,) * 6
-        target = tuple(a - p for a, p in zip(applied, self.last.pilot.body_wrench))  # the pilot's share goes on
+        self._engaged_s = now_s
+        self.controller.reset(meas, None)
+        self.offset_eta, self._bumpless_target = ZERO6, None
+        self.reference.set_hold(meas.eta)
+        if self.cfg.start_trajectory and not self.reference.started:
+            self.reference.start(meas.eta)  # first arm only: a re-arm holds the pose it finds
+
+    def _engage_bumpless(self) -> None:
+        """Re-engage the active controller while ARMED (a switch, new gains, new axes), starting at
+        the wrench being applied."""
+        meas = self.estimator.measurement()
+        self._applied_line.clear()
+        last = self.last
+        applied = tuple(last.allocation.achieved_wrench.tolist()) if last.allocation is not None else ZERO6
+        target = tuple(a - p for a, p in zip(applied, last.pilot.body_wrench))  # the pilot's share goes on
         self.controller.reset(meas, target)
         # Controllers with state (RPD, PID) start at ``target`` by themselves; a stateless one
         # (PD), or an axis that leaves closed-loop control, cannot, so whatever its first step
@@ -425,7 +469,7 @@ class ControlLoop(Running):
         self.controller = self._make_controller(name, gains, self.axes)
         self.controller_name = name
         if self.safety.state == SafetyState.ARMED:
-            self.engage(bumpless=True)
+            self._engage_bumpless()
 
     def use_axes(self, axes: AxisSet) -> None:
         """Close the loop on ``axes`` with the active controller (its current gains), bumpless when
@@ -442,7 +486,7 @@ class ControlLoop(Running):
         self.controller, self.axes = controller, axes
         self.reference.rehold(joining, self.estimator.measurement().eta)
         if self.safety.state == SafetyState.ARMED:
-            self.engage(bumpless=True)
+            self._engage_bumpless()
 
     def set_pilot(self, sticks: pilot.Sticks, now_s: float, timeout_s: float | None) -> None:
         """New pilot input, held until its dead-man timeout."""
@@ -459,7 +503,7 @@ class ControlLoop(Running):
         if self.operator is None:
             return
         for req in self.operator.poll():
-            client = getattr(req, "client", None)
+            client = req.client
             if req.cmd == "set_reference" and isinstance(req.args.get("trajectory"), str):
                 refusal = self.lease.check(client, req.cmd, now_s) if client is not None else None
                 if refusal is None:
@@ -520,7 +564,7 @@ class ControlLoop(Running):
                 "dropouts": self.safety.dropouts,
                 "latches": self.safety.latches,
             },
-            operator={"rejected": getattr(self.operator, "rejected", 0)},
+            operator={"rejected": self.operator.rejected if self.operator is not None else 0},
         )
 
 

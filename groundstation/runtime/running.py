@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from drivers.host.realtime import set_thread_policy, thread_policy
+from drivers.link import SampleHookLink
 from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.timing import Ticker
 
@@ -72,11 +73,12 @@ class Running:
     def _run_lockstep(self, n_ticks: float) -> None:
         """Each tick uses the sample the previous command produced (run() may be called in chunks).
 
-        On a link that offers ``set_sample_hook`` (zenoh) the tick runs on the link's receiving
-        thread as the sample arrives (``OnSample``); otherwise this thread waits for each sample.
+        On a link that offers a sample hook (``drivers.link.SampleHookLink``: zenoh, MAVLink) the
+        tick runs on the link's receiving thread as the sample arrives (``OnSample``); otherwise
+        this thread waits for each sample.
         Either way a tick with no sample (None: FAILSAFE) follows ``lockstep_timeout_s`` without one.
         """
-        if hasattr(self.link, "set_sample_hook"):
+        if isinstance(self.link, SampleHookLink):
             OnSample(self, n_ticks).run()
             return
         while self.tick_count < n_ticks and not self.stop_requested.is_set():

@@ -23,10 +23,13 @@ class QueuedRequests:
     def __init__(self) -> None:
         self.pending: list[SimpleNamespace] = []
         self.answers: list[tuple[str, bool]] = []
+        self.rejected = 0
 
     def ask(self, cmd: str, **args: object) -> None:
         self.pending.append(
-            SimpleNamespace(cmd=cmd, args=args, respond=lambda ok, reason, c=cmd: self.answers.append((c, ok)))
+            SimpleNamespace(
+                cmd=cmd, args=args, client=None, respond=lambda ok, reason, c=cmd: self.answers.append((c, ok))
+            )
         )
 
     def poll(self) -> list[SimpleNamespace]:
