@@ -37,6 +37,10 @@ Shape (design.md §10), medians and tails in microseconds:
   the tick's cost on it); ``without_wakeup_request`` one more pair (round trip,
   latency) with the run's PM QoS request released (``with_over_without``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
+- ``trajectory_load``: a 23 MB waypoint file loaded mid-run (``set_reference``) into the
+  loop as ``groundstation run`` starts it, with and without ``--realtime``, beside the same
+  run's unloaded window (``groundstation.bench.trajectory_load``: ``missed_minus_unloaded``,
+  ``failsafes``, ``set_point_kept`` per run and the worst of each mode);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
   with the pure-Python stepping, in the same run), ``lockstep_loop_zenoh`` (the loop
@@ -431,30 +435,37 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     }
     if "tui" in result:
         r["tui"] = result["tui"]["ratio"]
+    if "trajectory_load" in result:
+        r["trajectory_load_missed_minus_unloaded"] = {
+            mode: worst["missed_minus_unloaded"] for mode, worst in result["trajectory_load"]["worst"].items()
+        }
     return r
 
 
-BENCH_PARTS = 7
-"""The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, rtf, TUI), one progress unit each."""
+BENCH_PARTS = 8
+"""The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, trajectory load, rtf, TUI), one
+progress unit each."""
 
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, tui: bool = True) -> dict[str, Any]:
     """Gather every figure beside its anchor, measured interleaved in this run; write ``bench.json``
     (progress with an ETA on standard error)."""
-    with Progress("bench", BENCH_PARTS, "parts") as progress:
-        result = _run_bench(loop_seconds, quick, rounds, tui, progress)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with Progress("bench", BENCH_PARTS, "parts") as progress:
+        result = _run_bench(loop_seconds, quick, rounds, tui, progress, out_dir)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
     return result
 
 
-def _run_bench(loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress) -> dict[str, Any]:
+def _run_bench(
+    loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress, out_dir: Path
+) -> dict[str, Any]:
     tuning = tune_process(realtime=True)
     wakeup = WakeupLatencyRequest(0)  # held for the whole run: anchors and figures alike
     if wakeup.acquire().startswith("cpu_dma_latency="):
         tuning.append(wakeup.status)
     try:
-        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup)
+        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup, out_dir)
     finally:
         wakeup.close()
 
@@ -467,6 +478,7 @@ def _run_bench_parts(
     progress: Progress,
     tuning: list[str],
     wakeup: WakeupLatencyRequest,
+    out_dir: Path,
 ) -> dict[str, Any]:
     result: dict[str, Any] = {"tuning": tuning, "machine": machine(), "anchors": {}}
     cpu0, wall0 = cpu_times(), time.monotonic()
@@ -509,6 +521,12 @@ def _run_bench_parts(
         json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "rounds"} for k, v in result["latency_us"].items()}),
         flush=True,
     )
+    from groundstation.bench.trajectory_load import bench_trajectory_load
+
+    result["trajectory_load"] = bench_trajectory_load(out_dir, rounds=1 if quick else rounds)
+    (out_dir / "waypoints-23MB.csv").unlink(missing_ok=True)
+    print("trajectory_load:", json.dumps(result["trajectory_load"]["worst"]), flush=True)
+    progress.advance()
     from sim_vehicle.bench import bench_rtf
 
     result["rtf"] = bench_rtf(quick=quick)

@@ -19,7 +19,7 @@ operator port sends back as the reply. A handler that raises ValueError,
 KeyError or TypeError on bad arguments is answered "bad request: ...".
 Handlers run on the loop's thread, between ticks, so they never race a tick; they
 must be cheap (bounded work): what is slow, reading and parsing a trajectory file,
-runs on ``loading.TrajectoryLoader``'s thread and is swapped in by ``use_reference``.
+runs in ``loading.TrajectoryLoader``'s worker process and is swapped in by ``use_reference``.
 """
 
 from __future__ import annotations

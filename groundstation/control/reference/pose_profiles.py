@@ -24,7 +24,6 @@ header row; without a header, two columns are (t, depth) and three are
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,8 +34,8 @@ from groundstation.control.reference.depth_profiles import (
     Trajectory,
     TrajectoryError,
     parse_trajectory,
-    waypoints,
 )
+from groundstation.control.reference.waypoint_table import WaypointTable, read_waypoint_csv
 from groundstation.core.frames import ssa
 from groundstation.core.types import AXES, PoseReference
 
@@ -45,6 +44,9 @@ DEFAULT_TURN_RATE_RAD_S = math.radians(10.0)
 
 MIN_TURN_S = 1.0
 """Shortest heading turn, s."""
+
+AxisProfile = Trajectory | WaypointTable
+"""One axis of a pose trajectory: moves (a depth spec, a heading profile) or a waypoint file's rows."""
 
 _PEAK = 1.875
 """Peak rate of the quintic blend over its mean rate (30 tau^2 (1 - tau)^2 at tau = 1/2)."""
@@ -108,14 +110,14 @@ class PoseTrajectory:
         duration_s: nominal length, s.
     """
 
-    depth: Trajectory | None
-    axes: Mapping[int, Trajectory] = field(default_factory=dict)
+    depth: AxisProfile | None
+    axes: Mapping[int, AxisProfile] = field(default_factory=dict)
     heading: HeadingProfile | None = None
     duration_s: float = 60.0
 
     def bind(self, start: Sequence[float]) -> BoundPose:
         """The trajectory with every unprofiled axis holding ``start`` (NaN: 0)."""
-        profiles: list[Trajectory | None] = [None] * 6
+        profiles: list[AxisProfile | None] = [None] * 6
         profiles[2] = self.depth
         for i, t in self.axes.items():
             profiles[i] = t
@@ -130,7 +132,7 @@ class PoseTrajectory:
 class BoundPose:
     """A pose trajectory bound to its start: ``sample(t)`` is a pure function of time."""
 
-    profiles: tuple[Trajectory | None, ...]
+    profiles: tuple[AxisProfile | None, ...]
     hold: tuple[float, ...]
 
     def sample(self, t_s: float) -> PoseReference:
@@ -193,7 +195,7 @@ def parse_pose_trajectory(
         heading = parse_heading(turns, turn_rate_rad_s)
     if base == "hold":
         out = hold_pose(duration_s or 60.0)
-    elif base.lower().endswith(".csv"):
+    elif csv_path_of(base) is not None:
         out = load_pose_csv(base)
     else:
         out = depth_only(parse_trajectory(base, duration_s))
@@ -204,108 +206,25 @@ def parse_pose_trajectory(
     return PoseTrajectory(out.depth, out.axes, heading, out.duration_s)
 
 
-_COLUMNS = {
-    "t_s": None,
-    "z_m": 2,
-    "depth_m": 2,
-    "x_m": 0,
-    "y_m": 1,
-    "roll_rad": 3,
-    "pitch_rad": 4,
-    "yaw_rad": 5,
-    "roll_deg": 3,
-    "pitch_deg": 4,
-    "yaw_deg": 5,
-}
+def csv_path_of(spec: str) -> str | None:
+    """The waypoint file a trajectory spec names (its part before "+" ends with .csv), or None."""
+    base = spec.strip().partition("+")[0].strip()
+    return base if base.lower().endswith(".csv") else None
 
 
 def load_pose_csv(path: str | Path) -> PoseTrajectory:
     """Waypoints (t, z, yaw[, x, y, roll, pitch]) from a CSV: be at each pose at its time.
 
     Between waypoints each axis blends by minimum jerk over the whole interval
-    (``reference.waypoints``); angles go the short way between consecutive rows.
+    (``reference.waypoints``); angles go the short way between consecutive rows. The rows
+    are kept as arrays (``waypoint_table``: a file of millions of rows is a few arrays).
 
     Raises:
         TrajectoryError: naming the file, the line and the reason.
     """
-    path = Path(path)
-    try:
-        rows = [
-            r
-            for r in csv.reader(path.read_text(encoding="utf-8").splitlines())
-            if r and "".join(r).strip() and not r[0].lstrip().startswith("#")
-        ]
-    except OSError as exc:
-        raise TrajectoryError(f"{path}: cannot read waypoints: {exc.strerror or exc}") from exc
-    if not rows:
-        raise TrajectoryError(f"{path}: no waypoints (expected rows 't_s, z_m[, yaw_rad, ...]')")
-    header = _header(path, rows[0])
-    body = rows[1:] if header is not None else rows
-    names = header or (["t_s", "z_m"] if len(rows[0]) == 2 else ["t_s", "z_m", "yaw_rad"][: len(rows[0])])
-    if header is None and len(rows[0]) > 3:
-        raise TrajectoryError(f"{path}:1: more than 3 columns need a header naming them (t_s, z_m, yaw_deg, ...)")
-    values = [_row(path, n, r, len(names)) for n, r in enumerate(body, start=2 if header else 1)]
-    if not values:
-        raise TrajectoryError(f"{path}: no waypoints after the header")
-    axes: dict[int, Trajectory] = {}
-    depth = None
-    for c, name in enumerate(names[1:], start=1):
-        i = _COLUMNS[name]
-        assert i is not None
-        scale = math.pi / 180.0 if name.endswith("_deg") else 1.0
-        points = [(v[0], v[c] * scale) for v in values]
-        if i >= 3:
-            points = _unwrapped(points)
-        try:
-            traj = waypoints(points)
-        except TrajectoryError as exc:
-            raise TrajectoryError(f"{path}: {exc}") from None
-        if i == 2:
-            depth = traj
-        else:
-            axes[i] = traj
-    return PoseTrajectory(depth, axes, None, values[-1][0])
-
-
-def _header(path: Path, row: list[str]) -> list[str] | None:
-    """The column names of a header row, or None when the first row is data."""
-    try:
-        [float(x) for x in row]
-        return None
-    except ValueError:
-        pass
-    names = [x.strip() for x in row]
-    if len(names) == 2 and any(n not in _COLUMNS for n in names):
-        return ["t_s", "z_m"]  # a (t, depth) file with a header of its own words
-    unknown = [n for n in names if n not in _COLUMNS]
-    if unknown or names[0] != "t_s" or ("z_m" not in names and "depth_m" not in names):
-        raise TrajectoryError(
-            f"{path}:1: header {','.join(names)!r}: expected t_s, z_m, then any of "
-            f"{', '.join(k for k in _COLUMNS if k not in ('t_s', 'z_m', 'depth_m'))}"
-        )
-    if len({_COLUMNS[n] for n in names[1:]}) != len(names) - 1:
-        raise TrajectoryError(f"{path}:1: header names an axis twice")
-    return names
-
-
-def _row(path: Path, lineno: int, row: list[str], n: int) -> list[float]:
-    if len(row) != n:
-        raise TrajectoryError(f"{path}:{lineno}: expected {n} columns, got {len(row)}")
-    try:
-        out = [float(x) for x in row]
-    except ValueError:
-        raise TrajectoryError(f"{path}:{lineno}: not a number: {','.join(row)!r}") from None
-    if not all(math.isfinite(x) for x in out):
-        raise TrajectoryError(f"{path}:{lineno}: non-finite value in {','.join(row)!r}")
-    return out
-
-
-def _unwrapped(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """Angles made continuous: each step from the previous one the short way."""
-    out = [points[0]]
-    for t, a in points[1:]:
-        out.append((t, out[-1][1] + ssa(a - out[-1][1])))
-    return out
+    axes, duration_s = read_waypoint_csv(path)
+    depth = axes.pop(2, None)
+    return PoseTrajectory(depth, axes, None, duration_s)
 
 
 def axis_index(name: str) -> int:
