@@ -40,7 +40,7 @@ Shape (design.md §10), medians and tails in microseconds:
 - ``trajectory_load``: a 23 MB waypoint file loaded mid-run (``set_reference``) into the
   loop as ``groundstation run`` starts it, with and without ``--realtime``, beside the same
   run's unloaded window (``groundstation.bench.trajectory_load``: ``missed_minus_unloaded``,
-  ``failsafes``, ``set_point_kept`` per run and the worst of each mode);
+  ``failsafes``, ``set_point_kept`` per run and the worst of each mode; 1.5 MB with ``--quick``);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
   with the pure-Python stepping, in the same run), ``lockstep_loop_zenoh`` (the loop
@@ -442,6 +442,9 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     return r
 
 
+QUICK_WAYPOINT_ROWS = 100_000
+"""Rows of the trajectory-load file with ``--quick`` (1.5 MB instead of 23 MB)."""
+
 BENCH_PARTS = 8
 """The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, trajectory load, rtf, TUI), one
 progress unit each."""
@@ -521,10 +524,11 @@ def _run_bench_parts(
         json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "rounds"} for k, v in result["latency_us"].items()}),
         flush=True,
     )
-    from groundstation.bench.trajectory_load import bench_trajectory_load
+    from groundstation.bench.trajectory_load import ROWS_23MB, bench_trajectory_load
 
-    result["trajectory_load"] = bench_trajectory_load(out_dir, rounds=1 if quick else rounds)
-    (out_dir / "waypoints-23MB.csv").unlink(missing_ok=True)
+    result["trajectory_load"] = bench_trajectory_load(
+        out_dir, rounds=1 if quick else rounds, rows=QUICK_WAYPOINT_ROWS if quick else ROWS_23MB
+    )
     print("trajectory_load:", json.dumps(result["trajectory_load"]["worst"]), flush=True)
     progress.advance()
     from sim_vehicle.bench import bench_rtf

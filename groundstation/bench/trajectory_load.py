@@ -128,15 +128,20 @@ def _window(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def bench_trajectory_load(folder: Path, rounds: int = 2) -> dict[str, Any]:
+def bench_trajectory_load(folder: Path, rounds: int = 2, rows: int = ROWS_23MB) -> dict[str, Any]:
     """``trajectory_load``: ``rounds`` runs with and without ``--realtime`` (interleaved), each run's
-    figure beside its own unloaded anchor; the worst of each mode's runs in ``worst``."""
-    csv = write_waypoints(folder / "waypoints-23MB.csv")
+    figure beside its own unloaded anchor; the worst of each mode's runs in ``worst``. The file
+    (``rows`` rows, written in ``folder``) is removed after."""
+    csv = write_waypoints(folder / "trajectory-load-waypoints.csv", rows)
     runs: list[dict[str, Any]] = []
-    for _ in range(max(1, rounds)):
-        for realtime in (False, True):
-            runs.append(load_mid_run(csv, realtime))
-    out: dict[str, Any] = {"file_bytes": csv.stat().st_size, "rows": ROWS_23MB, "runs": runs, "worst": {}}
+    try:
+        for _ in range(max(1, rounds)):
+            for realtime in (False, True):
+                runs.append(load_mid_run(csv, realtime))
+        size = csv.stat().st_size
+    finally:
+        csv.unlink(missing_ok=True)
+    out: dict[str, Any] = {"file_bytes": size, "rows": rows, "runs": runs, "worst": {}}
     for mode, realtime in (("normal", False), ("realtime", True)):
         mine = [r for r in runs if r["realtime"] is realtime]
         out["worst"][mode] = {

@@ -144,6 +144,12 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     )
     assert bench["rtf"]["inproc_python"] > 0.0 and bench["rtf"]["kernels"] in ("python", jit.BACKEND)
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
+    load = bench["trajectory_load"]
+    assert [r["realtime"] for r in load["runs"]] == [False, True] and set(load["worst"]) == {"normal", "realtime"}
+    for run in load["runs"]:
+        assert run["answer"]["ok"] and run["unloaded"]["ticks"] > 0 and run["loading"]["ticks"] > 0, run
+    assert set(bench["ratios"]["trajectory_load_missed_minus_unloaded"]) == {"normal", "realtime"}
+    assert not list(tmp_path.glob("*.csv"))  # the waypoint file is removed
 
 
 def test_the_bench_loop_opens_its_session_as_run_realtime_does() -> None:
