@@ -14,19 +14,24 @@ together). The result reports the achieved wrench and the shortfall on every
 axis (commanded minus achieved).
 Forces are then mapped to commands in [-1, 1] by the inverse thruster curve.
 
+``allocate_into`` is the whole computation on floats, ``@jit`` (``core.jit``):
+compiled with the ``[fast]`` extra, the same source as Python without it.
+
 Units: N and N m, body axes (SNAME), NED earth frame.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from groundstation.core import jit as jit_mode
+from groundstation.core.jit import jit, jittable
 from groundstation.core.params import ThrusterParams, VehicleParams
-from groundstation.core.thruster import command_from_thrust, thrust_limits
+from groundstation.core.thruster import curve_command, thrust_limits
 
 FloatArray = NDArray[np.float64]
 
@@ -47,6 +52,8 @@ class Allocator:
         min_n, max_n: per-thruster thrust limits, N (min negative).
         thruster: curve used to turn forces into commands.
         weights: vec6 axis weights used in ``pinv``.
+        pinv_priority: ``pinv`` with the X and Y columns zeroed: the forces of the priority part.
+        constants: everything ``allocate_into`` needs, flat (``allocation_constants``).
     """
 
     matrix: FloatArray
@@ -56,35 +63,89 @@ class Allocator:
     thruster: ThrusterParams
     weights: FloatArray
     pinv_priority: FloatArray = field(init=False, repr=False)
+    constants: Any = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         # pinv restricted to the priority axes (the X and Y columns zeroed): f_prio = pinv_priority @ tau
         keep = np.zeros(6)
         keep[list(PRIORITY_AXES)] = 1.0
         object.__setattr__(self, "pinv_priority", np.ascontiguousarray(np.asarray(self.pinv) * keep[None, :]))
+        object.__setattr__(self, "constants", allocation_constants(self))
+
+    @property
+    def n_thrusters(self) -> int:
+        """Thruster count n."""
+        return int(self.matrix.shape[1])
 
 
-@dataclass(frozen=True, eq=False)
-class AllocationResult:
-    """Outcome of one allocation.
+def allocation_constants(a: Allocator) -> Any:
+    """The allocator as ``allocate_into`` takes it: [n, min_n, max_n, the curve's max forward, max
+    reverse, deadband and exponent, pinv (n x 6, rows), pinv_priority (n x 6), B (6 x n, rows)]
+    (a float array when the kernels are compiled, else a tuple)."""
+    tp = a.thruster
+    head = (a.matrix.shape[1], a.min_n, a.max_n, tp.max_forward_n, tp.max_reverse_n, tp.deadband, tp.exponent)
+    flat = [float(v) for v in head]
+    for m in (a.pinv, a.pinv_priority, a.matrix):
+        flat.extend(np.asarray(m, dtype=np.float64).reshape(-1).tolist())
+    return np.array(flat, dtype=np.float64) if jit_mode.ENABLED else tuple(flat)
+
+
+class AllocationResult(NamedTuple):
+    """Outcome of one allocation: the kernel's output as it wrote it, each figure read from it.
 
     Attributes:
-        forces_n: thrust per thruster, N, within the limits.
-        commands: normalised command per thruster, in [-1, 1].
-        achieved_wrench: B @ forces_n, body wrench, N / N m.
+        values: ``allocate_into``'s output: forces [0, n), commands [n, 2n), achieved wrench
+            [2n, 2n + 6), shortfall [2n + 6, 2n + 12) (a float array when compiled, else a list).
+        n: the thruster count.
         saturated: a thruster limit forced the wrench to be reduced.
-        heave_shortfall_n: commanded minus achieved body heave force Z, N.
         rest_scale: factor applied to the non-priority wrench (1 = all of it).
-        shortfall: commanded minus achieved body wrench on every axis [X, Y, Z, K, M, N].
     """
 
-    forces_n: FloatArray
-    commands: tuple[float, ...]
-    achieved_wrench: FloatArray
+    values: Any
+    n: int
     saturated: bool
-    heave_shortfall_n: float
     rest_scale: float
-    shortfall: tuple[float, ...] = (0.0,) * 6
+
+    @property
+    def forces_n(self) -> FloatArray:
+        """Thrust per thruster, N, within the limits."""
+        return np.asarray(self.values[: self.n], dtype=np.float64)
+
+    @property
+    def commands(self) -> tuple[float, ...]:
+        """Normalised command per thruster, in [-1, 1]."""
+        n = self.n
+        return tuple(_floats(self.values[n : 2 * n]))
+
+    @property
+    def achieved_wrench(self) -> FloatArray:
+        """B @ forces_n, body wrench, N / N m."""
+        n = self.n
+        return np.asarray(self.values[2 * n : 2 * n + 6], dtype=np.float64)
+
+    @property
+    def shortfall(self) -> tuple[float, ...]:
+        """Commanded minus achieved body wrench on every axis [X, Y, Z, K, M, N]."""
+        n = self.n
+        return tuple(_floats(self.values[2 * n + 6 : 2 * n + 12]))
+
+    @property
+    def heave_shortfall_n(self) -> float:
+        """Commanded minus achieved body heave force Z, N."""
+        return float(self.values[2 * self.n + 6 + HEAVE])
+
+    def __eq__(self, other: object) -> bool:  # a record of one allocation: the same one, not equal floats
+        return self is other
+
+    def __ne__(self, other: object) -> bool:
+        return self is not other
+
+    __hash__ = object.__hash__  # type: ignore[assignment]
+
+
+def _floats(values: Any) -> list[float]:
+    """A slice of the output as Python floats."""
+    return values.tolist() if isinstance(values, np.ndarray) else list(values)
 
 
 def make_allocator(params: VehicleParams, weights: ArrayLike | None = None, rcond: float = 1e-9) -> Allocator:
@@ -123,23 +184,8 @@ def thrust_capacity(params: VehicleParams, axis: int) -> tuple[float, float]:
     return pos, neg
 
 
-def _max_scale(base: list[float], extra: list[float], lo: float, hi: float) -> float:
-    """Largest s in [0, 1] with lo <= base + s * extra <= hi (base must fit)."""
-    scale = 1.0
-    for b_i, e_i in zip(base, extra):
-        if e_i > 0.0:
-            scale = min(scale, (hi - b_i) / e_i)
-        elif e_i < 0.0:
-            scale = min(scale, (lo - b_i) / e_i)
-    return max(0.0, scale)
-
-
-def _fits(f: list[float], lo: float, hi: float, tol: float = 1e-9) -> bool:
-    return min(f) >= lo - tol and max(f) <= hi + tol
-
-
 def allocate(a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = None) -> AllocationResult:
-    """Thruster forces and commands for a body wrench, depth and attitude kept first.
+    """Thruster forces and commands for a body wrench, depth and attitude kept first (``allocate_into``).
 
     Args:
         a: the vehicle's allocator.
@@ -150,23 +196,18 @@ def allocate(a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = Non
     Raises:
         ValueError: if the wrench is not six finite numbers.
     """
-    tau = _six(tau_body)
-    if not all(map(math.isfinite, tau)):
-        raise ValueError(f"allocation: non-finite wrench {tau}")
-    prio = None if priority is None else np.array(_six(priority))
-    t = np.array(tau)
-    f_full = a.pinv @ t  # one 6 x n product: numpy's call costs less than the sums on floats here
-    full = f_full.tolist()
-    if _fits(full, a.min_n, a.max_n):
-        forces_arr, forces, rest_scale, saturated = f_full, full, 1.0, False
+    tau = tau_body if type(tau_body) is tuple and len(tau_body) == 6 else _six(tau_body)
+    t0, t1, t2, t3, t4, t5 = tau
+    n = a.n_thrusters
+    out = np.empty(2 * n + 12) if jit_mode.ENABLED else [0.0] * (2 * n + 12)
+    if priority is None:
+        done = allocate_into(a.constants, t0, t1, t2, t3, t4, t5, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, out)
     else:
-        f_prio = (a.pinv_priority @ t if prio is None else a.pinv @ prio).tolist()
-        forces, rest_scale, saturated = _saturate(f_prio, [f - q for f, q in zip(full, f_prio)], a.min_n, a.max_n)
-        forces_arr = np.array(forces)
-    achieved = a.matrix @ forces_arr
-    commands = tuple([command_from_thrust(a.thruster, f) for f in forces])
-    shortfall = tuple([x - y for x, y in zip(tau, achieved.tolist())])
-    return AllocationResult(forces_arr, commands, achieved, saturated, shortfall[HEAVE], rest_scale, shortfall)
+        p0, p1, p2, p3, p4, p5 = _six(priority)
+        done = allocate_into(a.constants, t0, t1, t2, t3, t4, t5, True, p0, p1, p2, p3, p4, p5, out)
+    if done < 0.0:
+        raise ValueError(f"allocation: non-finite wrench {list(tau)}")
+    return AllocationResult(out, n, done < 1.0, done)
 
 
 def _six(x: ArrayLike) -> list[float]:
@@ -180,17 +221,123 @@ def _six(x: ArrayLike) -> list[float]:
     return out
 
 
-def _clip(f: list[float], lo: float, hi: float) -> list[float]:
-    return [lo if v < lo else hi if v > hi else v for v in f]
+FIT_TOL = 1e-9
+"""A force this far beyond a limit still fits, N (rounding of the pseudo-inverse)."""
 
 
-def _saturate(f_prio: list[float], f_rest: list[float], lo: float, hi: float) -> tuple[list[float], float, bool]:
-    """Scale the rest first, then the priority part, so that all forces fit."""
-    full = [p + r for p, r in zip(f_prio, f_rest)]
-    if _fits(full, lo, hi):
-        return full, 1.0, False
-    if _fits(f_prio, lo, hi):
-        alpha = _max_scale(f_prio, f_rest, lo, hi)
-        return _clip([p + alpha * r for p, r in zip(f_prio, f_rest)], lo, hi), alpha, True
-    beta = _max_scale([0.0] * len(f_prio), f_prio, lo, hi)
-    return _clip([beta * p for p in f_prio], lo, hi), 0.0, True
+@jit
+def allocate_into(
+    c: Any,
+    t0: float,
+    t1: float,
+    t2: float,
+    t3: float,
+    t4: float,
+    t5: float,
+    has_priority: bool,
+    p0: float,
+    p1: float,
+    p2: float,
+    p3: float,
+    p4: float,
+    p5: float,
+    out: Any,
+) -> float:
+    """The allocation (module docstring) into ``out``: forces [0, n), commands [n, 2n), the achieved
+    wrench B f [2n, 2n + 6), the shortfall tau - B f [2n + 6, 2n + 12); returns the scale of the
+    non-priority part: 1 when no thruster saturated (a saturated allocation always scales it below
+    1), or -1 for a wrench that is not finite.
+
+    Args:
+        c: ``allocation_constants``; t0 .. t5: the body wrench tau.
+        has_priority, p0 .. p5: the part of tau to keep when saturating (else Z, K, M, N of tau).
+    """
+    if not (t0 - t0 == 0.0 and t1 - t1 == 0.0 and t2 - t2 == 0.0 and t3 - t3 == 0.0 and t4 - t4 == 0.0):
+        return -1.0
+    if not t5 - t5 == 0.0:
+        return -1.0
+    n = int(c[0])
+    lo, hi = c[1], c[2]
+    pinv, prio_rows, b_rows = 7, 7 + 6 * n, 7 + 12 * n
+    fits = True
+    for i in range(n):  # f = pinv tau
+        o = pinv + 6 * i
+        f = c[o] * t0 + c[o + 1] * t1 + c[o + 2] * t2 + c[o + 3] * t3 + c[o + 4] * t4 + c[o + 5] * t5
+        out[i] = f
+        if f < lo - FIT_TOL or f > hi + FIT_TOL:
+            fits = False
+    saturated, rest_scale = False, 1.0
+    if not fits:
+        # the priority part's forces in out[n, 2n), the rest's in out[2n, 3n) is not needed: rest = full - prio
+        for i in range(n):
+            if has_priority:
+                o = pinv + 6 * i
+                q = c[o] * p0 + c[o + 1] * p1 + c[o + 2] * p2 + c[o + 3] * p3 + c[o + 4] * p4 + c[o + 5] * p5
+            else:
+                o = prio_rows + 6 * i
+                q = c[o] * t0 + c[o + 1] * t1 + c[o + 2] * t2 + c[o + 3] * t3 + c[o + 4] * t4 + c[o + 5] * t5
+            out[n + i] = q
+        saturated, rest_scale = _saturate(out, n, lo, hi)
+    for i in range(n):
+        out[n + i] = curve_command(c[3], c[4], c[5], c[6], out[i])
+    tau = (t0, t1, t2, t3, t4, t5)
+    for k in range(6):  # achieved = B f, shortfall = tau - B f
+        o = b_rows + n * k
+        s = 0.0
+        for i in range(n):
+            s += c[o + i] * out[i]
+        out[2 * n + k] = s
+        out[2 * n + 6 + k] = tau[k] - s
+    return rest_scale if saturated else 1.0
+
+
+@jittable
+def _saturate(out: Any, n: int, lo: float, hi: float) -> tuple[bool, float]:
+    """Forces that fit (into out[0, n)) from the full ones (out[0, n)) and the priority part's
+    (out[n, 2n)): the rest gives way first, scaled by the largest alpha in [0, 1] that fits; only if
+    the priority part alone does not fit is it scaled too. Returns (saturated, rest scale)."""
+    full_fits, prio_fits = True, True
+    for i in range(n):
+        prio = out[n + i]
+        rest = out[i] - prio
+        full = prio + rest
+        out[i] = rest  # out[0, n) holds the rest from here on
+        if full < lo - FIT_TOL or full > hi + FIT_TOL:
+            full_fits = False
+        if prio < lo - FIT_TOL or prio > hi + FIT_TOL:
+            prio_fits = False
+    if full_fits:
+        for i in range(n):
+            out[i] = out[n + i] + out[i]
+        return False, 1.0
+    if prio_fits:
+        alpha = _max_scale(out, n, 1.0, lo, hi)
+        for i in range(n):
+            out[i] = _clip(out[n + i] + alpha * out[i], lo, hi)
+        return True, alpha
+    for i in range(n):  # the rest goes; the priority part becomes what is scaled
+        out[i] = out[n + i]
+        out[n + i] = 0.0
+    beta = _max_scale(out, n, 0.0, lo, hi)
+    for i in range(n):
+        out[i] = _clip(beta * out[i], lo, hi)
+    return True, 0.0
+
+
+@jittable
+def _max_scale(out: Any, n: int, base_weight: float, lo: float, hi: float) -> float:
+    """Largest s in [0, 1] with lo <= base + s * extra <= hi, base = base_weight * out[n + i] and
+    extra = out[i] (base must fit)."""
+    scale = 1.0
+    for i in range(n):
+        b, e = base_weight * out[n + i], out[i]
+        if e > 0.0:
+            scale = min(scale, (hi - b) / e)
+        elif e < 0.0:
+            scale = min(scale, (lo - b) / e)
+    return max(0.0, scale)
+
+
+@jittable
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v

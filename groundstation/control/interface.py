@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple, Protocol
 
 from groundstation.core.frames import down_row
+from groundstation.core.jit import jittable
 from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference
 
 Vec = tuple[float, ...]
@@ -117,26 +118,27 @@ IDLE = AxisTerms()
 
 
 class TermsByColumn(Sequence[AxisTerms]):
-    """Per-axis terms kept as the law computed them, one six-float column per field of
-    ``AxisTerms`` (eta order); the ``AxisTerms`` of an axis is made when it is read, so a
-    multi-axis step does not pay for records nobody looks at.
+    """Per-axis terms kept as the law's kernel wrote them: after the six floats of the body wrench,
+    one six-float column per field of ``AxisTerms`` (eta order); the ``AxisTerms`` of an axis is
+    made when it is read, so a step does not pay for records nobody looks at.
 
     Args:
-        columns: nine six-float vectors, in the order of ``AxisTerms``'s fields.
+        flat: the kernel's output (``rpd_law.TERMS`` floats: a float array, or a list).
         picks: the eta indices of the axes this sequence holds, in order.
     """
 
-    __slots__ = ("_columns", "_picks")
+    __slots__ = ("_flat", "_picks")
 
-    def __init__(self, columns: tuple[Sequence[float], ...], picks: tuple[int, ...]) -> None:
-        self._columns, self._picks = columns, picks
+    def __init__(self, flat: Sequence[float], picks: tuple[int, ...]) -> None:
+        self._flat, self._picks = flat, picks
 
     def __len__(self) -> int:
         return len(self._picks)
 
     def __getitem__(self, k: int) -> AxisTerms:  # type: ignore[override]
-        i = self._picks[k]
-        return AxisTerms(*[c[i] for c in self._columns])
+        o = 6 + self._picks[k]
+        values = self._flat[o : o + 54 : 6]
+        return AxisTerms(*(values.tolist() if hasattr(values, "tolist") else values))
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Sequence) and tuple(self) == tuple(other)
@@ -172,12 +174,14 @@ class ControlOutput(NamedTuple):
         return self.axis("z")
 
 
+@jittable
 def heave_wrench(force_n: float, roll_rad: float, pitch_rad: float) -> Vec:
     """Body wrench J^T [0, 0, F_z, 0, 0, 0] = F_z R^T e_z (no moments) of an earth heave force."""
     r0, r1, r2 = down_row(roll_rad, pitch_rad)
     return (r0 * force_n, r1 * force_n, r2 * force_n, 0.0, 0.0, 0.0)
 
 
+@jittable
 def delivered_heave_n(wrench_body: Sequence[float], roll_rad: float, pitch_rad: float) -> float:
     """The earth-frame heave force e_z^T R f of a body wrench, N, positive down."""
     r0, r1, r2 = down_row(roll_rad, pitch_rad)

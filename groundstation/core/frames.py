@@ -53,6 +53,7 @@ def check_pitch(pitch_rad: float) -> None:
         )
 
 
+@jittable
 def ssa(angle_rad: float) -> float:
     """Smallest signed angle: wrap ``angle_rad`` into [-pi, pi).
 
@@ -87,6 +88,7 @@ def skew(v3: ArrayLike) -> FloatArray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+@jittable
 def cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
     """a x b for 3-vectors of floats."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
@@ -112,6 +114,7 @@ def _down(cphi: float, sphi: float, cth: float, sth: float) -> tuple[float, floa
     return (-sth, cth * sphi, cth * cphi)
 
 
+@jittable
 def _transform_rows(cphi: float, sphi: float, cth: float, sth: float) -> Rows3:
     """T(Theta) with Theta_dot = T [p, q, r] (Fossen Tzyx), as rows."""
     tth = sth / cth
@@ -131,6 +134,7 @@ def rotation_rows(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Rows3:
     )
 
 
+@jittable
 def down_row(roll_rad: float, pitch_rad: float) -> tuple[float, float, float]:
     """The third row of R(Theta): e_z^T R, the NED-down component of a body vector (yaw-free)."""
     return _down(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad))
@@ -161,11 +165,18 @@ def attitude(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Attitude:
     """
     if not abs(pitch_rad) < PITCH_LIMIT_RAD:
         check_pitch(pitch_rad)
+    return attitude_of(roll_rad, pitch_rad, yaw_rad)
+
+
+@jittable
+def attitude_of(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Attitude:
+    """``attitude`` without the pitch check (the caller has made it: compiled kernels return a code)."""
     cf, sf, ct, st = math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad)
     rot = _rotation_rows(cf, sf, ct, st, math.cos(yaw_rad), math.sin(yaw_rad))
     return Attitude(rot, _transform_rows(cf, sf, ct, st), sf, cf, st, ct)
 
 
+@jittable
 def rotate(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     """R x: a body 3-vector in NED."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
@@ -200,6 +211,7 @@ def euler_rates(roll_rad: float, pitch_rad: float, p: float, q: float, r: float)
     return _euler_rates(math.sin(roll_rad), math.cos(roll_rad), math.sin(pitch_rad), math.cos(pitch_rad), p, q, r)
 
 
+@jittable
 def unwrap(previous_rad: float, angle_rad: float) -> float:
     """``angle_rad`` moved by whole turns to lie within pi of ``previous_rad`` (the short way from it):
     a continuous angle from wrapped samples."""
@@ -210,6 +222,7 @@ def unwrap(previous_rad: float, angle_rad: float) -> float:
 # about ten of them per step, and at this size a call costs more than the arithmetic.
 
 
+@jittable
 def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J x = [R x_lin ; T x_ang] (eq. 1: eta_dot = J nu), six floats."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
@@ -226,6 +239,7 @@ def j_times(a: Attitude, x: Sequence[float]) -> Vec:
     )
 
 
+@jittable
 def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J^T x = [R^T x_lin ; T^T x_ang]: the body wrench of an earth-frame wrench (tau = J^T tau_eta)."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
@@ -241,6 +255,7 @@ def jt_times(a: Attitude, x: Sequence[float]) -> Vec:
     )
 
 
+@jittable
 def j_inv_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J^-1 x = [R^T x_lin ; T^-1 x_ang], T^-1 = [[1, 0, -st], [0, cf, ct sf], [0, -sf, ct cf]]."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
@@ -256,11 +271,14 @@ def j_inv_times(a: Attitude, x: Sequence[float]) -> Vec:
     )
 
 
+@jittable
 def t_inv_times(a: Attitude, x: Sequence[float]) -> tuple[float, float, float]:
     """T^-1 x for three Euler rates (the angular half of ``j_inv_times``)."""
-    return j_inv_times(a, (0.0, 0.0, 0.0, x[0], x[1], x[2]))[3:]  # type: ignore[return-value]
+    j = j_inv_times(a, (0.0, 0.0, 0.0, x[0], x[1], x[2]))
+    return (j[3], j[4], j[5])
 
 
+@jittable
 def j_inv_t_times(a: Attitude, x: Sequence[float]) -> Vec:
     """J^-T x = [R x_lin ; T^-T x_ang]: the earth-frame wrench of a body wrench."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.rot
@@ -276,6 +294,7 @@ def j_inv_t_times(a: Attitude, x: Sequence[float]) -> Vec:
     )
 
 
+@jittable
 def t_dot_entries(a: Attitude, roll_rate: float, pitch_rate: float) -> Vec:
     """d/dt T(Theta) for Euler rates (phi_dot, theta_dot): its entries (0,1), (0,2), (1,1),
     (1,2), (2,1), (2,2) (the first column is zero)."""
@@ -291,6 +310,7 @@ def t_dot_entries(a: Attitude, roll_rate: float, pitch_rate: float) -> Vec:
     )
 
 
+@jittable
 def t_dot_times(t_dot: Vec, y1: float, y2: float) -> tuple[float, float, float]:
     """T_dot y for y = [y0, y1, y2] (T_dot's first column is zero, so y0 does not enter)."""
     t01, t02, t11, t12, t21, t22 = t_dot

@@ -582,7 +582,13 @@ def rigid_body_diagonal(p: VehicleParams, index: int) -> float:
 
 def heave_damping_n_s_m(hp: HeaveParams, depth_rate_m_s: float) -> float:
     """d(w) = |Z_w| + |Z_|w|w|| |w|, N s/m: the heave entry of D(nu) (eq. 3) at w."""
-    return hp.linear_damping_n_s_m + hp.quadratic_damping_n_s2_m2 * abs(depth_rate_m_s)
+    return heave_damping(hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2, depth_rate_m_s)
+
+
+@jittable
+def heave_damping(linear_n_s_m: float, quadratic_n_s2_m2: float, depth_rate_m_s: float) -> float:
+    """``heave_damping_n_s_m`` on the two coefficients' floats."""
+    return linear_n_s_m + quadratic_n_s2_m2 * abs(depth_rate_m_s)
 
 
 def heave_damping_force_n(hp: HeaveParams, depth_rate_m_s: float) -> float:

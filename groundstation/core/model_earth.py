@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from groundstation.core import frames, model
 from groundstation.core.frames import Attitude, SingularAttitudeError
+from groundstation.core.jit import jittable
 from groundstation.core.model import PreparedModel
 from groundstation.core.params import VehicleParams
 
@@ -115,7 +116,7 @@ def earth_terms(
     accel_d: Sequence[float],
     d_hat: Sequence[float],
 ) -> EarthEval:
-    """The nominal earth-frame terms of eqs. 2, 9, 25 and 27 at one measured state.
+    """The nominal earth-frame terms of eqs. 2, 9, 25 and 27 at one measured state (``earth_terms_of``).
 
     Args:
         m: the nominal model, ``model.prepare(nominal params)``.
@@ -126,38 +127,81 @@ def earth_terms(
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
     """
+    _check(eta)
+    ff, disturbance, drift, jdot_nu, nu, att = earth_terms_of(
+        m.mass_rows,
+        m.damping_lin,
+        m.damping_quad,
+        m.moments_wb,
+        _six(eta),
+        _six(eta_dot),
+        _six(rate_d),
+        _six(accel_d),
+        _six(d_hat),
+    )
+    return EarthEval(ff, disturbance, drift, jdot_nu, nu, att)
+
+
+def _six(x: Sequence[float]) -> Vec:
+    return tuple([float(v) for v in x])
+
+
+def _check(eta: Sequence[float]) -> None:
     try:
-        att = frames.attitude(float(eta[3]), float(eta[4]), float(eta[5]))
+        frames.check_pitch(float(eta[4]))
     except SingularAttitudeError as err:
         raise SingularAttitudeError(f"{err}: the 6-DOF controller refuses to run there") from None
-    ed = list(map(float, eta_dot))
-    nu = frames.j_inv_times(att, ed)
+
+
+@jittable
+def earth_terms_of(
+    rows: model.Rows,
+    lin: Vec,
+    quad: Vec,
+    moments: tuple[float, float, float, float],
+    eta: Vec,
+    eta_dot: Vec,
+    rate_d: Vec,
+    accel_d: Vec,
+    d_hat: Vec,
+) -> tuple[Vec, Vec, Vec, Vec, Vec, Attitude]:
+    """``earth_terms`` on floats for any symmetric M (its rows), the pitch already checked:
+    (feed-forward, M_eta d_hat, drift_body, J_dot nu, nu, attitude)."""
+    att = frames.attitude_of(eta[3], eta[4], eta[5])
+    nu = frames.j_inv_times(att, eta_dot)
     nu_d = frames.j_inv_times(att, rate_d)
     nu_a = frames.j_inv_times(att, accel_d)
-    t_dot = frames.t_dot_entries(att, ed[3], ed[4])  # Euler rates = T omega = eta_dot[3:]
+    t_dot = frames.t_dot_entries(att, eta_dot[3], eta_dot[4])  # Euler rates = T omega = eta_dot[3:]
     # J^-1 J_dot nu_d = [omega x nu_d1 ; T^-1 T_dot nu_d2] and J_dot nu = [R (omega x nu_1) ; T_dot omega]
-    q = frames.cross(nu[3:], nu_d[:3]) + frames.t_inv_times(att, frames.t_dot_times(t_dot, nu_d[4], nu_d[5]))
-    jdot_nu = frames.rotate(att, frames.cross(nu[3:], nu[:3])) + frames.t_dot_times(t_dot, nu[4], nu[5])
-    m_nu = m.times_mass(nu)
+    w0, w1, w2 = frames.cross((nu[3], nu[4], nu[5]), (nu_d[0], nu_d[1], nu_d[2]))
+    v0, v1, v2 = frames.t_inv_times(att, frames.t_dot_times(t_dot, nu_d[4], nu_d[5]))
+    r0, r1, r2 = frames.rotate(att, frames.cross((nu[3], nu[4], nu[5]), (nu[0], nu[1], nu[2])))
+    j3, j4, j5 = frames.t_dot_times(t_dot, nu[4], nu[5])
+    q = (w0, w1, w2, v0, v1, v2)
+    jdot_nu = (r0, r1, r2, j3, j4, j5)
+    m_nu = model.times_rows(rows, nu)
+    lhs = (nu_a[0] - q[0], nu_a[1] - q[1], nu_a[2] - q[2], nu_a[3] - q[3], nu_a[4] - q[4], nu_a[5] - q[5])
     b_ff, drift = _ff_and_drift(
-        m,
+        lin,
+        quad,
         nu,
         nu_d,
-        m.times_mass([x - y for x, y in zip(nu_a, q)]),
+        model.times_rows(rows, lhs),
         model.coriolis_times(m_nu, nu_d),
         model.coriolis_times(m_nu, nu),
-        model.gvect(m.moments_wb, att.sf, att.cf, att.st, att.ct),
+        model.gvect(moments, att.sf, att.cf, att.st, att.ct),
     )
-    disturbance = frames.j_inv_t_times(att, m.times_mass(frames.j_inv_times(att, d_hat)))
-    return EarthEval(frames.j_inv_t_times(att, b_ff), disturbance, drift, jdot_nu, nu, att)
+    disturbance = frames.j_inv_t_times(att, model.times_rows(rows, frames.j_inv_times(att, d_hat)))
+    return frames.j_inv_t_times(att, b_ff), disturbance, drift, jdot_nu, nu, att
 
 
-def _ff_and_drift(m: PreparedModel, nu: Vec, nu_d: Vec, m_lhs: Vec, c_nd: Vec, c_n: Vec, g: Vec) -> tuple[Vec, Vec]:
+@jittable
+def _ff_and_drift(lin: Vec, quad: Vec, nu: Vec, nu_d: Vec, m_lhs: Vec, c_nd: Vec, c_n: Vec, g: Vec) -> tuple[Vec, Vec]:
     """Body feed-forward M lhs + C(nu) nu_d + D(nu) nu_d + g and drift -(C(nu) nu + D(nu) nu + g).
 
     Written out for the six axes (a comprehension costs three times more).
     """
-    d0, d1, d2, d3, d4, d5 = m.damping_coefficients(nu)
+    d0, d1, d2, d3, d4, d5 = model.damping_diagonal(lin, quad, nu)
     n0, n1, n2, n3, n4, n5 = nu
     v0, v1, v2, v3, v4, v5 = nu_d
     b0, b1, b2, b3, b4, b5 = m_lhs
@@ -203,23 +247,54 @@ class EarthFast(NamedTuple):
 def earth_fast(
     m: PreparedModel, eta: Sequence[float], eta_dot: Sequence[float], rate_d: Sequence[float], accel_d: Sequence[float]
 ) -> EarthFast:
-    """``earth_terms`` without the disturbance product, written out for a diagonal M.
-
-    The same products as ``earth_terms`` (J^-1, J_dot, C(nu), D(nu), g(eta)) in one
-    function on local floats: a six-axis control step calls it once per tick, and at
-    this size the calls and tuples of the composed form cost more than the arithmetic.
-    A non-diagonal M (CG off the body origin) takes the composed form.
+    """``earth_terms`` without the disturbance product (``earth_fast_of``).
 
     Raises:
         SingularAttitudeError: if |pitch| >= pi/2 - 1e-6 (Assumption 1).
     """
-    if m.mass_diag is None:
-        ev = earth_terms(m, eta, eta_dot, rate_d, accel_d, (0.0,) * 6)
-        return EarthFast(ev.feedforward, ev.drift_body, ev.jdot_nu, ev.attitude)
-    try:
-        att = frames.attitude(float(eta[3]), float(eta[4]), float(eta[5]))
-    except SingularAttitudeError as err:
-        raise SingularAttitudeError(f"{err}: the 6-DOF controller refuses to run there") from None
+    _check(eta)
+    ff, drift, jdot_nu, att = earth_fast_of(
+        m.mass_diag is not None,
+        m.mass_diag or _ZERO6,
+        m.mass_rows,
+        m.damping_lin,
+        m.damping_quad,
+        m.moments_wb,
+        _six(eta),
+        _six(eta_dot),
+        _six(rate_d),
+        _six(accel_d),
+    )
+    return EarthFast(ff, drift, jdot_nu, att)
+
+
+_ZERO6: Vec = (0.0,) * 6
+
+
+@jittable
+def earth_fast_of(
+    diagonal: bool,
+    diag: Vec,
+    rows: model.Rows,
+    lin: Vec,
+    quad: Vec,
+    moments: tuple[float, float, float, float],
+    eta: Vec,
+    eta_dot: Vec,
+    rate_d: Vec,
+    accel_d: Vec,
+) -> tuple[Vec, Vec, Vec, Attitude]:
+    """(feed-forward, drift_body, J_dot nu, attitude) at one measured state, the pitch already checked.
+
+    For a diagonal M (``diag``) the same products as ``earth_terms_of`` (J^-1, J_dot, C(nu), D(nu),
+    g(eta)) written out on local floats: a six-axis control step makes them once per tick, and
+    at this size the calls and tuples of the composed form cost more than the arithmetic. Any
+    other M (CG off the body origin, ``rows``) takes the composed form.
+    """
+    if not diagonal:
+        ff_, _, drift_, jdot_, _, att_ = earth_terms_of(rows, lin, quad, moments, eta, eta_dot, rate_d, accel_d, _ZERO6)
+        return ff_, drift_, jdot_, att_
+    att = frames.attitude_of(eta[3], eta[4], eta[5])
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
     sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
     xd, yd, zd, fd, td, pd = eta_dot
@@ -246,10 +321,10 @@ def earth_fast(
         t11 * q + t12 * r,
         t21 * q + t22 * r,
     )
-    m0, m1, m2, m3, m4, m5 = m.mass_diag
+    m0, m1, m2, m3, m4, m5 = diag
     n0, n1, n2, n3, n4, n5 = m0 * u, m1 * v, m2 * w, m3 * p, m4 * q, m5 * r  # M nu, for C(nu) (Fossen m2c)
-    d0, d1, d2, d3, d4, d5 = m.damping_coefficients((u, v, w, p, q, r))
-    g0, g1, g2, g3, g4, g5 = m.restoring(sf, cf, st, ct)
+    d0, d1, d2, d3, d4, d5 = model.damping_diagonal(lin, quad, (u, v, w, p, q, r))
+    g0, g1, g2, g3, g4, g5 = model.gvect(moments, sf, cf, st, ct)
     b0 = m0 * (ua - q0) + (qd * n2 - rd * n1) + d0 * ud + g0
     b1 = m1 * (va - q1) + (rd * n0 - pd_ * n2) + d1 * vd + g1
     b2 = m2 * (wa - q2) + (pd_ * n1 - qd * n0) + d2 * wd + g2
@@ -272,20 +347,23 @@ def earth_fast(
         cf * b4 - sf * b5,
         ct * sf * b4 + ct * cf * b5 - st * b3,
     )
-    return EarthFast(ff, drift, jdot_nu, att)
+    return ff, drift, jdot_nu, att
 
 
 def earth_mass_times(m: PreparedModel, att: Attitude, x: Sequence[float]) -> Vec:
-    """M_eta x = J^-T M J^-1 x (paper eq. 2) at the attitude ``att``, six floats.
+    """M_eta x = J^-T M J^-1 x (paper eq. 2) at the attitude ``att``, six floats (``earth_mass_times_of``)."""
+    return earth_mass_times_of(m.mass_diag is not None, m.mass_diag or _ZERO6, m.mass_rows, att, _six(x))
 
-    Written out for a diagonal M (one call per control step, for the disturbance
-    term M_eta d_hat of eq. 27); the composed products otherwise.
-    """
-    if m.mass_diag is None:
-        return frames.j_inv_t_times(att, m.times_mass(frames.j_inv_times(att, x)))
+
+@jittable
+def earth_mass_times_of(diagonal: bool, diag: Vec, rows: model.Rows, att: Attitude, x: Vec) -> Vec:
+    """M_eta x for M's diagonal (``diagonal``) or its rows: written out for a diagonal M (one call
+    per control step, for the disturbance term M_eta d_hat of eq. 27), the composed products otherwise."""
+    if not diagonal:
+        return frames.j_inv_t_times(att, model.times_rows(rows, frames.j_inv_times(att, x)))
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
     sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
-    m0, m1, m2, m3, m4, m5 = m.mass_diag
+    m0, m1, m2, m3, m4, m5 = diag
     x0, x1, x2, x3, x4, x5 = x
     b0 = m0 * (r00 * x0 + r10 * x1 + r20 * x2)  # M R^T x_lin
     b1 = m1 * (r01 * x0 + r11 * x1 + r21 * x2)
@@ -306,16 +384,31 @@ def earth_mass_times(m: PreparedModel, att: Attitude, x: Sequence[float]) -> Vec
 def earth_acceleration(m: PreparedModel, ev: EarthFast, tau_body: Sequence[float]) -> Vec:
     """eta_dd = J M^-1 (tau + drift_body) + J_dot nu: the model's earth-frame acceleration under
     the body wrench ``tau_body`` at the state of ``ev`` (eq. 18's F + G tau_eta), six floats."""
-    att = ev.attitude
-    if m.mass_inv_diag is None:
-        acc = frames.j_times(att, m.solve_mass([a + d for a, d in zip(tau_body, ev.drift_body)]))
-        return tuple([a + j for a, j in zip(acc, ev.jdot_nu)])
+    return earth_acceleration_of(
+        m.mass_inv_diag is not None,
+        m.mass_inv_diag or _ZERO6,
+        m.mass_inv_rows,
+        ev.attitude,
+        ev.drift_body,
+        ev.jdot_nu,
+        _six(tau_body),
+    )
+
+
+@jittable
+def earth_acceleration_of(
+    diagonal: bool, inv_diag: Vec, inv_rows: model.Rows, att: Attitude, drift: Vec, jdot_nu: Vec, tau: Vec
+) -> Vec:
+    """``earth_acceleration`` for M^-1's diagonal (``diagonal``) or its rows."""
+    t0, t1, t2, t3, t4, t5 = tau
+    d0, d1, d2, d3, d4, d5 = drift
+    j0, j1, j2, j3, j4, j5 = jdot_nu
+    if not diagonal:
+        acc = frames.j_times(att, model.times_rows(inv_rows, (t0 + d0, t1 + d1, t2 + d2, t3 + d3, t4 + d4, t5 + d5)))
+        return (acc[0] + j0, acc[1] + j1, acc[2] + j2, acc[3] + j3, acc[4] + j4, acc[5] + j5)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = att.rot
     sf, cf, st, ct = att.sf, att.cf, att.st, att.ct
-    i0, i1, i2, i3, i4, i5 = m.mass_inv_diag
-    t0, t1, t2, t3, t4, t5 = tau_body
-    d0, d1, d2, d3, d4, d5 = ev.drift_body
-    j0, j1, j2, j3, j4, j5 = ev.jdot_nu
+    i0, i1, i2, i3, i4, i5 = inv_diag
     a0, a1, a2 = i0 * (t0 + d0), i1 * (t1 + d1), i2 * (t2 + d2)
     p, q, r = i3 * (t3 + d3), i4 * (t4 + d4), i5 * (t5 + d5)
     sq_cr = sf * q + cf * r  # T [p, q, r]

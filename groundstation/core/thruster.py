@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+from groundstation.core.jit import jittable
 from groundstation.core.params import ThrusterParams
 
 
@@ -58,11 +59,17 @@ def command_from_thrust(tp: ThrusterParams, force_n: float) -> float:
         ValueError: if ``force_n`` is not finite.
     """
     f = _finite(force_n, "thrust")
+    return curve_command(tp.max_forward_n, tp.max_reverse_n, tp.deadband, tp.exponent, f)
+
+
+@jittable
+def curve_command(max_forward_n: float, max_reverse_n: float, deadband: float, exponent: float, f: float) -> float:
+    """``command_from_thrust`` on the curve's floats (a finite ``f``, N): what the allocation kernel calls."""
     if f == 0.0:
         return 0.0
-    limit = tp.max_forward_n if f > 0.0 else tp.max_reverse_n
+    limit = max_forward_n if f > 0.0 else max_reverse_n
     fraction = min(1.0, abs(f) / limit)
-    magnitude = tp.deadband + (1.0 - tp.deadband) * fraction ** (1.0 / tp.exponent)
+    magnitude = deadband + (1.0 - deadband) * fraction ** (1.0 / exponent)
     return math.copysign(min(1.0, magnitude), f)
 
 

@@ -42,10 +42,10 @@ from groundstation.control.interface import (
 from groundstation.control.pilot import PilotConfig, PilotHold, PilotSplit
 from groundstation.control.reference.player import ReferencePlayer
 from groundstation.control.reference.pose_profiles import parse_pose_trajectory
-from groundstation.core import frames
+from groundstation.core import frames, jit
 from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import AXES, AxisSet, Telemetry, ThrusterCommand, parse_axes
+from groundstation.core.types import AXES, AxisSet, PoseReference, Telemetry, ThrusterCommand, parse_axes
 from groundstation.logs.tick_record import TickRecord, TickSink, before_first_tick
 from groundstation.runtime import commands
 from groundstation.runtime.control_lease import Client, ControlLease
@@ -243,6 +243,24 @@ class ControlLoop(Running):
         self.started_s = clock()
         self._engaged_s = -math.inf
         self._lockstep_seq = -1
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Run each stage's compiled kernels once on throwaway state (``core.jit``: compiled, or loaded
+        from the disk cache, here rather than at the first tick); nothing of the loop's own changes."""
+        if not jit.ENABLED:
+            return
+        meas = PoseMeasurement((0.0,) * 6, (0.0,) * 6)
+        hold = PoseReference.hold((0.0,) * 6)
+        for name in self.cfg.controllers:
+            try:
+                controller = self._make_controller(name, None, self.axes)
+            except ValueError:  # a controller without these axes: it cannot be selected on them
+                continue
+            controller.reset(meas, ZERO6)
+            controller.step(meas, hold, self.period_s)
+            controller.notify_applied(ZERO6, False)
+        allocation.allocate(self.allocator, ZERO6)
 
     @property
     def controllers(self) -> tuple[str, ...]:

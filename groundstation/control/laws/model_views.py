@@ -12,28 +12,26 @@ tau = J^T tau_eta. Two views:
   loop's ``--axes z``. Its earth heave force reaches the body as F_z R^T e_z.
 * ``EarthView``: the full earth-frame model (eq. 2) for any axis set; the
   active axes' terms come out of the coupled six-axis model
-  (``model_earth.earth_fast``). Rates it has no
+  (``model_earth.earth_fast_of``). Rates it has no
   source for (x, y without a position fix) are taken as zero inside the model
   terms, and the reference's rate and acceleration of the inactive axes are
   ignored, so an axis under no control never feeds forward into another.
+
+A view is the model's floats for the law's kernel (``constants``, read by
+``rpd_law.law_kernel``, which evaluates them) and the check of a measurement
+(``usable``).
 
 Symbols: eta = [x, y, z, roll, pitch, yaw], nu the body velocity, J = J(eta).
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-from typing import NamedTuple
-
-import numpy as np
-
-from groundstation.control.interface import PoseMeasurement, delivered_heave_n, heave_wrench
-from groundstation.core import frames, model
-from groundstation.core.model import HeaveParams, heave_damping_force_n, heave_damping_n_s_m
-from groundstation.core.model_earth import EarthFast, earth_acceleration, earth_fast, earth_mass_times
+from groundstation.control.interface import PoseMeasurement
+from groundstation.core import model
+from groundstation.core.jit import jittable
+from groundstation.core.model import HeaveParams, heave_damping
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, PoseReference, parse_axes
+from groundstation.core.types import AXES, HEAVE_ONLY, AxisSet, parse_axes
 
 Vec = tuple[float, ...]
 ZERO6: Vec = (0.0,) * 6
@@ -41,23 +39,49 @@ ZERO6: Vec = (0.0,) * 6
 
 def heave_feedforward_n(hp: HeaveParams, accel_d: float, rate_d: float, rate_m_s: float) -> float:
     """m_z z_dd_d + d(w) z_dot_d + g_z, N (eq. 9's feed-forward on heave, d(w) at the measured rate w)."""
-    return hp.mass_kg * accel_d + heave_damping_n_s_m(hp, rate_m_s) * rate_d + hp.restoring_n
+    return heave_feedforward(
+        hp.mass_kg, hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2, hp.restoring_n, accel_d, rate_d, rate_m_s
+    )
 
 
-class HeaveEval(NamedTuple):
-    """The heave model at one sample: feed-forward (one axis), the rate and the attitude seen."""
+@jittable
+def heave_feedforward(
+    mass_kg: float, lin: float, quad: float, restoring_n: float, accel_d: float, rate_d: float, rate_m_s: float
+) -> float:
+    """``heave_feedforward_n`` on the heave model's floats (m_z, |Z_w|, |Z_|w|w||, g_z)."""
+    return mass_kg * accel_d + heave_damping(lin, quad, rate_m_s) * rate_d + restoring_n
 
-    feedforward: tuple[float]
-    rate_m_s: float
-    roll_rad: float
-    pitch_rad: float
+
+V_KIND = 0
+"""The view's constants: its kind first (0 heave, 1 earth frame)."""
+V_HEAVE = 1
+"""Then the heave model: m_z, |Z_w|, |Z_|w|w||, g_z (zeros in an earth-frame view's)."""
+V_EARTH = 5
+"""Then the earth-frame model (``earth_floats``; zeros in a heave view's)."""
+EARTH_FLOATS = 101
+"""Length of ``earth_floats``: the diagonal flag, M's diagonal and rows, M^-1's diagonal and rows,
+D_lin, D_quad, the hydrostatic moments."""
+
+
+def earth_floats(m: model.PreparedModel) -> list[float]:
+    """The nominal model's floats the law's kernel reads (``rpd_law._earth_model``)."""
+    diag = m.mass_diag or (0.0,) * 6
+    inv_diag = m.mass_inv_diag or (0.0,) * 6
+    out = [1.0 if m.mass_diag is not None else 0.0, *diag]
+    out += [x for row in m.mass_rows for x in row]
+    out += [*inv_diag]
+    out += [x for row in m.mass_inv_rows for x in row]
+    out += [*m.damping_lin, *m.damping_quad, *m.moments_wb]
+    assert len(out) == EARTH_FLOATS
+    return [float(x) for x in out]
 
 
 class HeaveView:
     """The heave reduction of the model (design.md §6) on the axis set ``z``.
 
     feed-forward m_z z_dd_d + d(w) z_dot_d + g_z (d(w) at the measured rate w);
-    known acceleration -(d(w) w + g_z) / m_z + lam w + F / m_z; M_eta = m_z.
+    known acceleration -(d(w) w + g_z) / m_z + lam w + F / m_z; M_eta = m_z; the
+    earth heave force reaches the body as F_z R^T e_z (``rpd_law.law_kernel``).
     """
 
     axes: AxisSet = HEAVE_ONLY
@@ -67,112 +91,41 @@ class HeaveView:
     def __init__(self, hp: HeaveParams) -> None:
         self.hp = hp
 
-    def evaluate(self, meas: PoseMeasurement, ref: PoseReference) -> HeaveEval:
-        w = meas.eta_dot[2]
-        return HeaveEval((heave_feedforward_n(self.hp, ref.accel[2], ref.rate[2], w),), w, meas.eta[3], meas.eta[4])
-
-    def known(self, ev: HeaveEval, applied: float, lam: Sequence[float]) -> Vec:
-        hp, w = self.hp, ev.rate_m_s
-        drift = -(heave_damping_force_n(hp, w) + hp.restoring_n) / hp.mass_kg + lam[0] * w
-        return (drift + applied / hp.mass_kg,)
-
-    def mass_times(self, ev: HeaveEval, xi: Sequence[float]) -> Vec:
-        return (self.hp.mass_kg * xi[0],)
-
-    def mass_solve(self, ev: HeaveEval, y: Sequence[float]) -> Vec:
-        return (y[0] / self.hp.mass_kg,)
-
-    def to_body(self, ev: HeaveEval, tau_eta: Sequence[float]) -> Vec:
-        return heave_wrench(tau_eta[0], ev.roll_rad, ev.pitch_rad)
-
-    def applied(self, ev: HeaveEval, body: Sequence[float]) -> float:
-        applied_n = delivered_heave_n(body, ev.roll_rad, ev.pitch_rad)
-        return applied_n if math.isfinite(applied_n) else math.nan
-
-    def commanded(self, ev: HeaveEval, tau_eta: Sequence[float], body: Vec) -> float:
-        return tau_eta[0]
-
-    def earth(self, ev: HeaveEval, body: Sequence[float]) -> Vec:
-        return (delivered_heave_n(body, ev.roll_rad, ev.pitch_rad),)
+    def constants(self) -> list[float]:
+        """The kind (0) and the heave model, then zeros for the earth-frame part."""
+        hp = self.hp
+        return [0.0, hp.mass_kg, hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2, hp.restoring_n] + [
+            0.0
+        ] * EARTH_FLOATS
 
     def usable(self, meas: PoseMeasurement) -> bool:
         z, w = meas.eta[2], meas.eta_dot[2]
         return z - z == 0.0 and w - w == 0.0  # both finite
 
 
-class EarthViewEval(NamedTuple):
-    """The earth-frame model at one sample: feed-forward on A, the model terms, eta_dot used."""
-
-    feedforward: Vec
-    terms: EarthFast
-    eta_dot: Vec
-
-
 class EarthView:
-    """The full earth-frame model (eq. 2) on any axis set (``core.model_earth.earth_terms``).
+    """The full earth-frame model (eq. 2) on any axis set (``core.model_earth.earth_fast_of``).
+
+    Rates it has no source for (x, y without a position fix) are taken as zero inside
+    the model terms, and the reference's rate and acceleration of the inactive axes
+    are ignored, so an axis under no control never feeds forward into another.
 
     Args:
         params: the nominal vehicle parameters.
         axes: the active axes ("z,yaw", ("z", "yaw"), "all", ...).
     """
 
-    __slots__ = ("axes", "index", "model", "_rate_mask", "_all", "_need", "_free")
+    __slots__ = ("axes", "index", "model", "_need")
 
     def __init__(self, params: VehicleParams, axes: str | AxisSet) -> None:
         self.axes = parse_axes(axes)
         self.index = tuple(AXES.index(a) for a in self.axes)
         self.model = model.prepare(params)
-        self._rate_mask = tuple(1.0 if i in self.index else 0.0 for i in range(6))
-        self._all = len(self.index) == 6
         self._need = tuple(sorted(set(self.index) | {3, 4, 5}))  # the attitude is always needed (J)
-        self._free = tuple(i for i in range(6) if i not in self.index)
 
-    def _embed(self, values: Sequence[float]) -> list[float]:
-        out = [0.0] * 6
-        for k, i in enumerate(self.index):
-            out[i] = values[k]
-        return out
-
-    def _select(self, values: Sequence[float]) -> Vec:
-        return tuple([values[i] for i in self.index])
-
-    def evaluate(self, meas: PoseMeasurement, ref: PoseReference) -> EarthViewEval:
-        rate, accel = ref.rate, ref.accel
-        if any([rate[i] or accel[i] for i in self._free]):
-            m = self._rate_mask
-            rate = [a * b for a, b in zip(m, ref.rate)]
-            accel = [a * b for a, b in zip(m, ref.accel)]
-        eta_dot = meas.eta_dot
-        if not sum(eta_dot) - sum(eta_dot) == 0.0:  # a rate without a source: zero in the model terms
-            eta_dot = tuple([v if v - v == 0.0 else 0.0 for v in eta_dot])
-        ev = earth_fast(self.model, meas.eta, eta_dot, rate, accel)
-        ff = ev.feedforward
-        return EarthViewEval(ff if self._all else tuple([ff[i] for i in self.index]), ev, eta_dot)
-
-    def known(self, ev: EarthViewEval, applied: Sequence[float], lam: Sequence[float]) -> Vec:
-        eta_dd, eta_dot = earth_acceleration(self.model, ev.terms, applied), ev.eta_dot
-        return tuple([eta_dd[i] + lk * eta_dot[i] for lk, i in zip(lam, self.index)])
-
-    def mass_times(self, ev: EarthViewEval, xi: Sequence[float]) -> Vec:
-        full = earth_mass_times(self.model, ev.terms.attitude, self._embed(xi))
-        return tuple([full[i] for i in self.index])
-
-    def mass_solve(self, ev: EarthViewEval, y: Sequence[float]) -> Vec:
-        n = len(self.index)
-        block = np.array([self.mass_times(ev, [1.0 if c == k else 0.0 for c in range(n)]) for k in range(n)]).T
-        return tuple(np.linalg.solve(block, np.asarray(y, dtype=float)).tolist())
-
-    def to_body(self, ev: EarthViewEval, tau_eta: Sequence[float]) -> Vec:
-        return frames.jt_times(ev.terms.attitude, self._embed(tau_eta))
-
-    def applied(self, ev: EarthViewEval, body: Sequence[float]) -> Vec:
-        return tuple([float(x) for x in body])
-
-    def commanded(self, ev: EarthViewEval, tau_eta: Sequence[float], body: Vec) -> Vec:
-        return body
-
-    def earth(self, ev: EarthViewEval, body: Sequence[float]) -> Vec:
-        return self._select(frames.j_inv_t_times(ev.terms.attitude, body))
+    def constants(self) -> list[float]:
+        """The kind (1), zeros for the heave part, then the earth-frame model (``earth_floats``)."""
+        return [1.0, 0.0, 0.0, 0.0, 0.0, *earth_floats(self.model)]
 
     def usable(self, meas: PoseMeasurement) -> bool:
         eta, eta_dot = meas.eta, meas.eta_dot
@@ -181,4 +134,4 @@ class EarthView:
 
 
 ModelViewLike = HeaveView | EarthView
-"""Either model view (both satisfy ``law.ModelView``)."""
+"""Either model view (both satisfy ``rpd_law.ModelView``)."""

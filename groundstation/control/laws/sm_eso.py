@@ -24,8 +24,9 @@ takes the new sigma. Two discretisations:
   set-valued sgn; the discrete sliding motion is exact (s = 0 held without
   chattering) and Xi_hat does not chatter at steady state.
 
-One axis at a time: ``advance`` (plain floats) is the observer step of every
-axis of every controller (``control.laws.rpd_law``); the caller supplies ``known_accel``.
+One axis at a time: ``eso_advance`` (plain floats, ``@jittable``: compiled kernels
+call it) is the observer step of every axis of every controller (``control.laws.rpd_law``,
+``adrc``); the caller supplies ``known_accel``.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from typing import Literal, NamedTuple
 
 from groundstation.control import schema
 from groundstation.control.schema import Gain
-from groundstation.core.model import HeaveParams, heave_damping_force_n
+from groundstation.core.jit import jittable
+from groundstation.core.model import HeaveParams, heave_damping
 
 Scheme = Literal["explicit", "implicit"]
 SCHEMES = ("explicit", "implicit")
@@ -141,8 +143,7 @@ def update(g: SmEsoGains, s: EsoState, sigma_new: float, known_accel: float, dt_
 def advance(
     g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma: float, sigma_new: float, known_accel: float, dt_s: float
 ) -> tuple[float, float]:
-    """``update`` on plain floats: (sigma_hat, Xi_hat) at the new sample (the one observer step
-    every axis of every controller uses).
+    """``update`` on plain floats: (sigma_hat, Xi_hat) at the new sample (``eso_advance``).
 
     Args:
         g: gains of this axis.
@@ -151,18 +152,32 @@ def advance(
         known_accel: F + lam x2 + G tau_eta over the interval.
         dt_s: interval, s (<= 0: the estimates are kept).
     """
+    return eso_advance(
+        g.k1, g.k2, g.mu1, g.mu2, g.scheme == "implicit", sigma_hat, xi_hat, sigma, sigma_new, known_accel, dt_s
+    )
+
+
+@jittable
+def eso_advance(
+    k1: float,
+    k2: float,
+    mu1: float,
+    mu2: float,
+    implicit: bool,
+    sigma_hat: float,
+    xi_hat: float,
+    sigma: float,
+    sigma_new: float,
+    known_accel: float,
+    dt_s: float,
+) -> tuple[float, float]:
+    """One observer step on floats, the one every axis of every controller uses (the gains of
+    ``SmEsoGains``, ``implicit`` for its scheme; see ``advance``)."""
     if dt_s <= 0.0:
         return sigma_hat, xi_hat
-    return _step(g, sigma_hat, xi_hat, sigma, sigma_new, known_accel, dt_s)
-
-
-def _step(
-    g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma: float, sigma_new: float, known_accel: float, h: float
-) -> tuple[float, float]:
-    """(sigma_hat, xi_hat) after one interval h > 0 (see ``update``)."""
-    if g.scheme == "explicit":  # phi1, phi2 inlined (hot path): one sqrt
+    h = dt_s
+    if not implicit:  # phi1, phi2 inlined (hot path): one sqrt
         err = sigma_hat - sigma
-        mu1, mu2 = g.mu1, g.mu2
         root = math.sqrt(abs(err))
         if err < 0.0:
             root, sgn = -root, -1.0
@@ -170,12 +185,21 @@ def _step(
             sgn = 1.0 if err > 0.0 else 0.0
         p1 = mu1 * root + mu2 * err
         p2 = 0.5 * mu1 * mu1 * sgn + 1.5 * mu1 * mu2 * root + mu2 * mu2 * err
-        return sigma_hat + h * (known_accel + xi_hat - g.k1 * p1), xi_hat - h * g.k2 * p2
-    return _implicit(g, sigma_hat, xi_hat, sigma_new, known_accel, h)
+        return sigma_hat + h * (known_accel + xi_hat - k1 * p1), xi_hat - h * k2 * p2
+    return _implicit(k1, k2, mu1, mu2, sigma_hat, xi_hat, sigma_new, known_accel, h)
 
 
+@jittable
 def _implicit(
-    g: SmEsoGains, sigma_hat: float, xi_hat: float, sigma_new: float, known_accel: float, h: float
+    k1: float,
+    k2: float,
+    mu1: float,
+    mu2: float,
+    sigma_hat: float,
+    xi_hat: float,
+    sigma_new: float,
+    known_accel: float,
+    h: float,
 ) -> tuple[float, float]:
     """Backward Euler in s: s+ + h k1 phi1(s+) + h^2 k2 phi2(s+) = a, closed form.
 
@@ -186,7 +210,6 @@ def _implicit(
     A r^2 + B r - (|a| - C) = 0.
     """
     a = sigma_hat + h * (known_accel + xi_hat) - sigma_new
-    k1, k2, mu1, mu2 = g.k1, g.k2, g.mu1, g.mu2
     c_sgn = 0.5 * h * h * k2 * mu1 * mu1
     if a == 0.0:
         err = root = sgn = 0.0
@@ -214,5 +237,12 @@ def heave_sigma(g: SmEsoGains, depth_m: float, depth_rate_m_s: float) -> float:
 
 def heave_drift(g: SmEsoGains, hp: HeaveParams, depth_rate_m_s: float) -> float:
     """F + lam x2 for heave: -(d(w) w + g_z) / m_z + lam w, m/s^2 (G = 1 / m_z)."""
-    w = depth_rate_m_s
-    return -(heave_damping_force_n(hp, w) + hp.restoring_n) / hp.mass_kg + g.lam * w
+    return heave_known_drift(
+        hp.mass_kg, hp.linear_damping_n_s_m, hp.quadratic_damping_n_s2_m2, hp.restoring_n, g.lam, depth_rate_m_s
+    )
+
+
+@jittable
+def heave_known_drift(mass_kg: float, lin: float, quad: float, restoring_n: float, lam: float, w: float) -> float:
+    """``heave_drift`` on the heave model's floats (m_z, |Z_w|, |Z_|w|w||, g_z) and Lambda."""
+    return -(heave_damping(lin, quad, w) * w + restoring_n) / mass_kg + lam * w
