@@ -59,7 +59,57 @@ def trajectories(seconds: float) -> dict[str, list[list[float]]]:
     return {name: trajectory("leonard", name, seconds) for name in SCENARIOS}
 
 
+LOOP_CASES = (
+    ("leonard", "disturbed", "rpd", "z", "paper"),
+    ("leonard", "nominal", "pd", "z", "paper"),
+    ("leonard", "nominal", "pid", "z", "paper"),
+    ("leonard", "nominal", "adrc", "z", "paper"),
+    ("leonard", "current_station", "rpd", "all", "hold"),
+    ("leonard", "disturbed_yaw", "rpd", "z,yaw", "paper+heading:3=90"),
+    ("leonard", "disturbed_yaw", "pid", "z,yaw", "paper+heading:3=90"),
+    ("bluerov2_heavy", "waves", "rpd", "z,roll,pitch,yaw", "paper"),
+)
+"""(vehicle, scenario, controller, axes, trajectory) of the closed-loop runs: every law, both model views."""
+
+
+def loop_run(
+    vehicle: str, scenario: str, controller: str, axes: str, trajectory: str, seconds: float
+) -> list[list[float]]:
+    """Every ARMED tick of the control loop on the shipped simulator in this process (lockstep, seed 2):
+    the thruster commands, the commanded body wrench, the estimate and the true pose."""
+    from groundstation.config.gains import controller_factory
+    from groundstation.runtime.loop import ControlLoop, LoopConfig
+    from sim_vehicle.inproc import InProcessLink
+
+    params = load_vehicle(vehicle)
+    make, names = controller_factory(params, vehicle, None)
+    link = InProcessLink(params, early(load_scenario(scenario)), seed=2)
+    rows: list[list[float]] = []
+
+    class Rows:
+        def write_tick(self, r) -> None:  # type: ignore[no-untyped-def]
+            if r.state == "ARMED":
+                rows.append([*r.command.commands, *r.wrench_cmd_body, *r.estimate.eta[2:], *r.truth_pose])
+
+    cfg = LoopConfig(lockstep=True, controller=controller, controllers=names, trajectory=trajectory, axes=axes)
+    loop = ControlLoop(link, params, make, cfg, recorder=Rows(), truth_pose=link.truth_pose, clock=link.clock)
+    ok, reason = loop.arm_when_ready(10.0)
+    if not ok:
+        raise RuntimeError(f"{vehicle}/{scenario}/{controller}/{axes}: {reason}")
+    loop.run(seconds)
+    return rows
+
+
+def loop_runs(seconds: float) -> dict[str, list[list[float]]]:
+    """``loop_run`` of every ``LOOP_CASES`` entry, by "vehicle/scenario/controller/axes"."""
+    return {"/".join(case[:4]): loop_run(*case, seconds) for case in LOOP_CASES}
+
+
 if __name__ == "__main__":
     from groundstation.core import jit
 
-    print(json.dumps({"backend": jit.BACKEND, "runs": trajectories(float(sys.argv[1]))}))
+    seconds = float(sys.argv[1])
+    out = {"backend": jit.BACKEND, "runs": trajectories(seconds)} if sys.argv[2:] != ["loop"] else {}
+    if sys.argv[2:] == ["loop"]:
+        out = {"backend": jit.BACKEND, "loops": loop_runs(seconds)}
+    print(json.dumps(out))

@@ -1,10 +1,12 @@
-"""The simulator's compiled stepping (the ``[fast]`` extra, numba) against its pure-Python fallback.
+"""The compiled simulator and control tick (the ``[fast]`` extra, numba) against their pure-Python fallback.
 
 One implementation runs both ways (``groundstation.core.jit``): these tests fly
 the shipped simulator in this process (compiled when numba is installed) and in
 a subprocess where numba cannot be imported, and hold the two to ~1e-9 over
-every shipped scenario, and the paper's Table I (leonard, seed 1, in process)
-to the figures the interpreted code gave before the kernels were compiled.
+every shipped scenario; the closed loop (the estimate, every law on both model
+views, the allocation) the same way; and the paper's Table I (leonard, seed 1,
+in process) to the figures the interpreted code gave before the kernels were
+compiled.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import pytest
 
 from groundstation.analysis.runs import RunSpec, fly_inproc
 from groundstation.core import jit
-from tests.integration.backend_runs import SCENARIOS, trajectories
+from tests.integration.backend_runs import LOOP_CASES, SCENARIOS, loop_runs, trajectories
 
 ROOT = Path(__file__).resolve().parents[2]
 SECONDS = 8.0  # the scenarios' timed disturbances act from 2 s (backend_runs.early)
@@ -35,16 +37,16 @@ TABLE_I_M = {  # RMSE of the true depth, m: leonard, seed 1, as the pure-Python 
 }
 
 HIDE_NUMBA = (
-    "import sys, runpy; sys.modules['numba'] = None; sys.argv = ['backend_runs', '{s}']; "
+    "import sys, runpy; sys.modules['numba'] = None; sys.argv = ['backend_runs', '{s}'{extra}]; "
     "runpy.run_module('tests.integration.backend_runs', run_name='__main__')"
 )
 
 
-def _pure_python_runs(seconds: float) -> dict:
+def _pure_python_runs(seconds: float, extra: str = "") -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop(jit.ENV, None)
     done = subprocess.run(
-        [sys.executable, "-c", HIDE_NUMBA.format(s=seconds)],
+        [sys.executable, "-c", HIDE_NUMBA.format(s=seconds, extra=extra)],
         cwd=ROOT,
         env=env,
         capture_output=True,
@@ -69,6 +71,23 @@ def test_compiled_and_pure_python_stepping_agree_over_every_shipped_scenario() -
         assert np.all(np.isfinite(a)), name
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=name)
         assert np.ptp(a[:, 2]) > 0.05, name  # the depth moved: the runs exercise the dynamics
+
+
+@pytest.mark.slow
+def test_the_compiled_tick_flies_the_closed_loop_as_the_pure_python_one() -> None:
+    """Every law on both model views, the estimate and the allocation: the same commands tick by tick."""
+    if not jit.ENABLED:
+        pytest.skip("numba is not installed (the [fast] extra): only the pure-Python tick exists here")
+    seconds = 6.0
+    pure = _pure_python_runs(seconds, ", 'loop'")
+    assert pure["backend"] == "python"
+    compiled = loop_runs(seconds)
+    assert sorted(pure["loops"]) == sorted(compiled) and len(compiled) == len(LOOP_CASES)
+    for name, rows in compiled.items():
+        a, b = np.array(rows), np.array(pure["loops"][name])
+        assert a.shape == b.shape and a.shape[0] > 0.9 * seconds * 100, name
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=name)
+        assert np.ptp(a[:, 0]) > 0.01, name  # the thrusters moved: the runs exercise the laws
 
 
 def test_numba_switched_off_by_the_environment_runs_as_python() -> None:

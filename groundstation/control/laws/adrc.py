@@ -59,22 +59,30 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from groundstation.control import schema
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
     PoseMeasurement,
+    TermsByColumn,
     Vec,
     delivered_heave_n,
     heave_output,
+    heave_wrench,
 )
 from groundstation.control.laws.default_gains import pd_defaults
-from groundstation.control.laws.model_views import heave_feedforward_n
+from groundstation.control.laws.model_views import heave_feedforward
 from groundstation.control.laws.pd_gains import PD_AXIS_GAINS, PdGains
+from groundstation.control.laws.rpd_law import terms_buffer
+from groundstation.control.laws.sm_eso import heave_known_drift
 from groundstation.control.schema import Gain
-from groundstation.core.model import HeaveParams, heave_damping_force_n, heave_params
+from groundstation.core import jit as jit_mode
+from groundstation.core.jit import jit, jittable
+from groundstation.core.model import HeaveParams, heave_params
 from groundstation.core.params import VehicleParams
-from groundstation.core.types import HEAVE_ONLY, DepthReference, PoseReference
+from groundstation.core.types import HEAVE_ONLY, PoseReference
 
 FEEDBACK = ("eso", "estimator")
 
@@ -181,6 +189,7 @@ def adrc_defaults(params: VehicleParams) -> AdrcGains:
     return AdrcGains(pd_defaults(params), DEFAULT_WO_RAD_S.get(params.name, 6.0))
 
 
+@jittable
 def fal(e: float, alpha: float, delta: float) -> float:
     """Han's fal(e, alpha, delta): linear e / delta^(1-alpha) within delta, |e|^alpha sgn(e) beyond."""
     if abs(e) <= delta:
@@ -189,7 +198,7 @@ def fal(e: float, alpha: float, delta: float) -> float:
 
 
 class AdrcState(NamedTuple):
-    """Observer state between steps.
+    """Observer state between steps (``AdrcController.state``; the kernel keeps it as floats, ``A_*``).
 
     Attributes:
         z1: depth estimate, m.
@@ -198,7 +207,7 @@ class AdrcState(NamedTuple):
         e: z1 - y at the last sample, m (the explicit scheme's correction).
         known_accel: a_known at the last sample, m/s^2.
         applied_force_n: earth heave force applied since the last sample, N.
-        engaged: False until the first step after ``adrc_reset``.
+        engaged: False until the first step after a reset.
         bumpless_force_n: the force the first output should equal (NaN: none).
     """
 
@@ -212,64 +221,93 @@ class AdrcState(NamedTuple):
     bumpless_force_n: float
 
 
-def adrc_reset(g: AdrcGains, applied_force_n: float = math.nan) -> AdrcState:
+A_Z1, A_Z2, A_Z3, A_E, A_KNOWN, A_APPLIED, A_ENGAGED, A_BUMPLESS = range(8)
+"""The kernel's state: the fields of ``AdrcState`` in order (engaged 1 or 0)."""
+
+K_MASS, K_LIN, K_QUAD, K_RESTORING, K_KP, K_KD, K_WO, K_B0_SCALE, K_DELTA, K_ESO, K_MODEL = range(11)
+"""The kernel's constants: the heave model, the gains, feedback on the ESO (1) and the model terms (1)."""
+
+
+def adrc_constants(hp: HeaveParams, g: AdrcGains) -> Any:
+    """The heave model and the gains as ``adrc_kernel`` takes them (an array when compiled, else a tuple)."""
+    flat = (
+        hp.mass_kg,
+        hp.linear_damping_n_s_m,
+        hp.quadratic_damping_n_s2_m2,
+        hp.restoring_n,
+        g.pd.kp_n_m,
+        g.pd.kd_n_s_m,
+        g.wo_rad_s,
+        g.b0_scale,
+        g.delta_m,
+        1.0 if g.feedback == "eso" else 0.0,
+        1.0 if g.model_terms else 0.0,
+    )
+    values = tuple(float(x) for x in flat)
+    return np.array(values, dtype=np.float64) if jit_mode.ENABLED else values
+
+
+def adrc_state(g: AdrcGains, applied_force_n: float = math.nan) -> Any:
     """State for (re)engagement; the next step initialises the observer on its sample."""
-    target = applied_force_n if g.bumpless else math.nan
-    return AdrcState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, target)
+    st: Any = np.zeros(8) if jit_mode.ENABLED else [0.0] * 8
+    st[A_BUMPLESS] = applied_force_n if g.bumpless else math.nan
+    return st
 
 
-def known_accel_m_s2(hp: HeaveParams, g: AdrcGains, depth_rate_m_s: float) -> float:
+@jittable
+def known_accel(c: Any, depth_rate_m_s: float) -> float:
     """a_known = -(d(w) w + g_z) / m_z, the model's drift (0 without model terms), m/s^2."""
-    if not g.model_terms:
+    if c[K_MODEL] == 0.0:
         return 0.0
-    return -(heave_damping_force_n(hp, depth_rate_m_s) + hp.restoring_n) / hp.mass_kg
+    return heave_known_drift(c[K_MASS], c[K_LIN], c[K_QUAD], c[K_RESTORING], 0.0, depth_rate_m_s)
 
 
-def eso_advance(g: AdrcGains, b0: float, s: AdrcState, dt_s: float) -> tuple[float, float, float]:
-    """(z1, z2, z3) one explicit-Euler interval ``dt_s`` on from ``s`` (module docstring)."""
-    wo, e = g.wo_rad_s, s.e
-    z1 = s.z1 + dt_s * (s.z2 - 3.0 * wo * e)
-    z2 = s.z2 + dt_s * (s.z3 - 3.0 * wo * wo * fal(e, 0.5, g.delta_m) + s.known_accel + b0 * s.applied_force_n)
-    z3 = s.z3 - dt_s * wo * wo * wo * fal(e, 0.25, g.delta_m)
-    return z1, z2, z3
-
-
-def adrc_heave_step(
-    hp: HeaveParams, g: AdrcGains, s: AdrcState, depth_m: float, depth_rate_m_s: float, ref: DepthReference, dt_s: float
-) -> tuple[AxisTerms, AdrcState]:
-    """One heave ADRC step. NED: force positive down, N.
-
-    Args:
-        hp: nominal heave parameters.
-        g: gains.
-        s: state from the previous step (or ``adrc_reset``).
-        depth_m, depth_rate_m_s: the loop's estimate of z and z_dot (m, m/s).
-        ref: desired z_d, z_dot_d, z_dd_d.
-        dt_s: time since the previous step, s.
-
-    Returns:
-        (the terms: ``command`` the earth heave force, N, ``disturbance_est`` z3; new state).
-    """
-    b0 = g.b0_scale / hp.mass_kg
-    if s.engaged and dt_s > 0.0:
-        z1, z2, z3 = eso_advance(g, b0, s, dt_s)
-    elif s.engaged:
-        z1, z2, z3 = s.z1, s.z2, s.z3
+@jit
+def adrc_kernel(
+    c: Any,
+    st: Any,
+    depth_m: float,
+    depth_rate_m_s: float,
+    z_d: float,
+    rate_d: float,
+    accel_d: float,
+    roll_rad: float,
+    pitch_rad: float,
+    dt_s: float,
+    out: Any,
+) -> None:
+    """One heave ADRC step (module docstring): the observer advanced over the last interval, then the
+    law. Writes the body wrench and the heave terms into ``out`` (``rpd_law.TERMS`` layout: ``command``
+    the earth heave force, N, positive down; ``disturbance_est`` z3) and advances ``st``."""
+    mass, wo, delta = c[K_MASS], c[K_WO], c[K_DELTA]
+    b0 = c[K_B0_SCALE] / mass
+    engaged = st[A_ENGAGED] != 0.0
+    if engaged and dt_s > 0.0:  # explicit Euler over the interval, with the previous sample's e
+        e = st[A_E]
+        z1 = st[A_Z1] + dt_s * (st[A_Z2] - 3.0 * wo * e)
+        z2 = st[A_Z2] + dt_s * (st[A_Z3] - 3.0 * wo * wo * fal(e, 0.5, delta) + st[A_KNOWN] + b0 * st[A_APPLIED])
+        z3 = st[A_Z3] - dt_s * wo * wo * wo * fal(e, 0.25, delta)
+    elif engaged:
+        z1, z2, z3 = st[A_Z1], st[A_Z2], st[A_Z3]
     else:
         z1, z2, z3 = depth_m, depth_rate_m_s, 0.0
-    y, w = (z1, z2) if g.feedback == "eso" else (depth_m, depth_rate_m_s)
-    e, e_dot = y - ref.depth_m, w - ref.depth_rate_m_s  # eq. 9 on heave (the PD's law, ADRC's feedback)
-    ff = heave_feedforward_n(hp, ref.depth_accel_m_s2, ref.depth_rate_m_s, w)
-    p_term, d_term = -g.pd.kp_n_m * e, -g.pd.kd_n_s_m * e_dot
-    if not g.model_terms:
-        ff = hp.mass_kg * ref.depth_accel_m_s2
-    if not s.engaged and s.bumpless_force_n == s.bumpless_force_n:  # not NaN: start at the applied force
-        z3 = b0 * (ff + p_term + d_term - s.bumpless_force_n)
+    y, w = (z1, z2) if c[K_ESO] != 0.0 else (depth_m, depth_rate_m_s)
+    e_z, e_dot = y - z_d, w - rate_d  # eq. 9 on heave (the PD's law, ADRC's feedback)
+    ff = heave_feedforward(mass, c[K_LIN], c[K_QUAD], c[K_RESTORING], accel_d, rate_d, w)
+    p_term, d_term = -c[K_KP] * e_z, -c[K_KD] * e_dot
+    if c[K_MODEL] == 0.0:
+        ff = mass * accel_d
+    bumpless = st[A_BUMPLESS]
+    if not engaged and bumpless == bumpless:  # not NaN: start at the applied force
+        z3 = b0 * (ff + p_term + d_term - bumpless)
     dist_term = -z3 / b0
     force = ff + p_term + d_term + dist_term
-    terms = AxisTerms(force, ff, p_term, d_term, dist_term, 0.0, z3, e, e_dot)
-    state = AdrcState(z1, z2, z3, z1 - depth_m, known_accel_m_s2(hp, g, depth_rate_m_s), force, True, math.nan)
-    return terms, state
+    i = 2
+    out[6 + i], out[12 + i], out[18 + i], out[24 + i], out[30 + i] = force, ff, p_term, d_term, dist_term
+    out[36 + i], out[42 + i], out[48 + i], out[54 + i] = 0.0, z3, e_z, e_dot
+    out[0], out[1], out[2], out[3], out[4], out[5] = heave_wrench(force, roll_rad, pitch_rad)
+    st[A_Z1], st[A_Z2], st[A_Z3], st[A_E] = z1, z2, z3, z1 - depth_m
+    st[A_KNOWN], st[A_APPLIED], st[A_ENGAGED], st[A_BUMPLESS] = known_accel(c, depth_rate_m_s), force, 1.0, math.nan
 
 
 class AdrcController:
@@ -280,24 +318,32 @@ class AdrcController:
     force the observer assumes was applied over the last tick (anti-windup by
     construction, as AC_ADRC feeds back its limited output). A non-finite
     measurement is rejected (counted in ``rejected``) and the previous output repeated.
+    The step is ``adrc_kernel`` (``core.jit``).
     """
 
     name = "adrc"
     axes = HEAVE_ONLY
-    __slots__ = ("hp", "adrc_gains", "state", "rejected", "_last", "_saturated", "_attitude")
+    __slots__ = ("hp", "adrc_gains", "rejected", "_constants", "_st", "_last", "_saturated", "_attitude")
 
     def __init__(self, hp: HeaveParams, gains: AdrcGains) -> None:
         self.hp, self.adrc_gains = hp, gains
-        self.state = adrc_reset(gains)
+        self._constants = adrc_constants(hp, gains)
+        self._st = adrc_state(gains)
         self.rejected = 0
         self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
         self._saturated = False
         self._attitude = (0.0, 0.0)
 
+    @property
+    def state(self) -> AdrcState:
+        """The observer's state between steps (for displays and tests)."""
+        v = [float(x) for x in self._st]
+        return AdrcState(v[0], v[1], v[2], v[3], v[4], v[5], v[6] != 0.0, v[7])
+
     def reset(self, meas: PoseMeasurement, applied_body: Vec | None) -> None:
         """Restart the observer (bumpless to the heave force of ``applied_body`` if given)."""
         target = math.nan if applied_body is None else delivered_heave_n(applied_body, meas.eta[3], meas.eta[4])
-        self.state = adrc_reset(self.adrc_gains, target)
+        self._st = adrc_state(self.adrc_gains, target)
         self._saturated = False
 
     def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
@@ -305,18 +351,32 @@ class AdrcController:
         if not meas.finite_on(self.axes):
             self.rejected += 1
             return self._last
-        terms, self.state = adrc_heave_step(
-            self.hp, self.adrc_gains, self.state, meas.depth_m, meas.depth_rate_m_s, ref.depth(), dt_s
+        eta, eta_dot = meas.eta, meas.eta_dot
+        roll, pitch = float(eta[3]), float(eta[4])
+        out = terms_buffer()
+        adrc_kernel(
+            self._constants,
+            self._st,
+            float(eta[2]),
+            float(eta_dot[2]),
+            float(ref.pose[2]),
+            float(ref.rate[2]),
+            float(ref.accel[2]),
+            roll,
+            pitch,
+            float(dt_s),
+            out,
         )
-        self._attitude = (meas.eta[3], meas.eta[4])
-        self._last = heave_output(terms, meas, 0.0, self._saturated)
+        self._attitude = (roll, pitch)
+        body = tuple(out[:6].tolist()) if jit_mode.ENABLED else tuple(out[:6])
+        self._last = ControlOutput(body, HEAVE_ONLY, TermsByColumn(out, (2,)), 0.0, self._saturated)
         return self._last
 
     def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
         """Feed the delivered heave force to the observer."""
         applied_n = delivered_heave_n(applied_body, *self._attitude)
         if math.isfinite(applied_n):
-            self.state = self.state._replace(applied_force_n=applied_n)
+            self._st[A_APPLIED] = applied_n
         self._saturated = saturated
 
     def gains(self) -> dict[str, Any]:
