@@ -20,15 +20,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
+
+from groundstation.core.jit import jittable
 
 _TWO_PI = 2.0 * math.pi
 
 
+@jittable
 def lowpass_alpha(dt_s: float, hz: float) -> float:
     """ArduPilot's ``calc_lowpass_alpha_dt``; 1 (no filter) for hz <= 0."""
     return dt_s / (dt_s + 1.0 / (_TWO_PI * hz)) if hz > 0.0 else 1.0
 
 
+@jittable
 def filtered(
     reset: bool, err: float, der: float, error: float, alpha_err: float, alpha_der: float, dt_s: float
 ) -> tuple[float, float]:
@@ -43,6 +48,7 @@ def filtered(
     return low, der + alpha_der * ((low - err) / dt_s - der)
 
 
+@jittable
 def clamp(x: float, bound: float) -> float:
     """x bounded to [-bound, bound]."""
     return min(bound, max(-bound, x))
@@ -66,22 +72,94 @@ class AcPidGains:
     error_hz: float = 0.0
     d_hz: float = 0.0
 
+    def floats(self) -> tuple[float, ...]:
+        """(p, i, d, imax, target_hz, error_hz, d_hz): what ``ac_pid_update`` takes."""
+        return (self.p, self.i, self.d, self.imax, self.target_hz, self.error_hz, self.d_hz)
+
+
+P_TARGET, P_ERROR, P_DERIVATIVE, P_INTEGRATOR, P_FRESH, P_DT, P_ALPHA_T, P_ALPHA_E, P_ALPHA_D = range(9)
+PID_STATE = 9
+"""One AC_PID's state in a float sequence: the filtered target, error and derivative, the integrator,
+fresh (1 after a reset), the period the alphas are for, the three alphas."""
+
+
+@jittable
+def ac_pid_reset(st: Any, o: int) -> None:
+    """Integrator 0, filters restarted at the next update (ArduPilot ``reset_I`` + ``reset_filter``)."""
+    st[o + P_TARGET] = st[o + P_ERROR] = st[o + P_DERIVATIVE] = st[o + P_INTEGRATOR] = 0.0
+    st[o + P_FRESH] = 1.0
+    st[o + P_DT] = math.nan
+
+
+@jittable
+def ac_pid_update(
+    g: tuple[float, ...],
+    st: Any,
+    o: int,
+    target: float,
+    measurement: float,
+    dt_s: float,
+    limit: bool,
+    has_set: bool,
+    set_output: float,
+) -> tuple[float, float, float]:
+    """One period of the AC_PID whose state is ``st[o:o + PID_STATE]``: (P, I, D); their sum is the output.
+
+    Args:
+        g: ``AcPidGains.floats()``.
+        target, measurement: the set-point and the measured value.
+        dt_s: period, s (> 0).
+        limit: the output saturated last period (the integrator may only shrink).
+        has_set, set_output: make this update's output ``set_output`` (bumpless start).
+    """
+    p_gain, i_gain, d_gain, imax, target_hz, error_hz, d_hz = g
+    if dt_s != st[o + P_DT]:
+        st[o + P_DT] = dt_s
+        st[o + P_ALPHA_T] = lowpass_alpha(dt_s, target_hz)
+        st[o + P_ALPHA_E] = lowpass_alpha(dt_s, error_hz)
+        st[o + P_ALPHA_D] = lowpass_alpha(dt_s, d_hz)
+    fresh = st[o + P_FRESH] != 0.0
+    if fresh or target_hz <= 0.0:
+        st[o + P_TARGET] = target
+    else:
+        st[o + P_TARGET] += st[o + P_ALPHA_T] * (target - st[o + P_TARGET])
+    error, derivative = filtered(
+        fresh,
+        st[o + P_ERROR],
+        st[o + P_DERIVATIVE],
+        st[o + P_TARGET] - measurement,
+        st[o + P_ALPHA_E],
+        st[o + P_ALPHA_D],
+        dt_s,
+    )
+    st[o + P_ERROR], st[o + P_DERIVATIVE], st[o + P_FRESH] = error, derivative, 0.0
+    p, d = p_gain * error, d_gain * derivative
+    if has_set:
+        st[o + P_INTEGRATOR] = clamp(set_output - p - d, imax)
+    elif not limit or st[o + P_INTEGRATOR] * error < 0.0:  # shrink-only while limited
+        st[o + P_INTEGRATOR] = clamp(st[o + P_INTEGRATOR] + error * i_gain * dt_s, imax)
+    return p, st[o + P_INTEGRATOR], d
+
 
 class AcPid:
-    """The state of one AC_PID (``update`` once per control period)."""
+    """One AC_PID (``update`` once per control period; the equations are ``ac_pid_update``)."""
 
-    __slots__ = ("g", "target", "error", "derivative", "integrator", "fresh", "_dt_s", "_alphas")
+    __slots__ = ("g", "st", "_g")
 
     def __init__(self, g: AcPidGains) -> None:
         self.g = g
-        self._dt_s = math.nan
-        self._alphas = (1.0, 1.0, 1.0)
+        self._g = g.floats()
+        self.st = [0.0] * PID_STATE
         self.reset()
 
     def reset(self) -> None:
         """Integrator 0, filters restarted at the next update (ArduPilot ``reset_I`` + ``reset_filter``)."""
-        self.target = self.error = self.derivative = self.integrator = 0.0
-        self.fresh = True
+        ac_pid_reset(self.st, 0)
+
+    @property
+    def integrator(self) -> float:
+        """I, output units."""
+        return self.st[P_INTEGRATOR]
 
     def update(
         self, target: float, measurement: float, dt_s: float, limit: bool, set_output: float | None = None
@@ -94,26 +172,6 @@ class AcPid:
             limit: the output saturated last period (the integrator may only shrink).
             set_output: make this update's output this value (bumpless start), or None.
         """
-        g = self.g
-        if dt_s != self._dt_s:
-            self._dt_s = dt_s
-            self._alphas = (
-                lowpass_alpha(dt_s, g.target_hz),
-                lowpass_alpha(dt_s, g.error_hz),
-                lowpass_alpha(dt_s, g.d_hz),
-            )
-        a_t, a_e, a_d = self._alphas
-        if self.fresh or g.target_hz <= 0.0:
-            self.target = target
-        else:
-            self.target += a_t * (target - self.target)
-        self.error, self.derivative = filtered(
-            self.fresh, self.error, self.derivative, self.target - measurement, a_e, a_d, dt_s
+        return ac_pid_update(
+            self._g, self.st, 0, target, measurement, dt_s, limit, set_output is not None, set_output or 0.0
         )
-        self.fresh = False
-        p, d = g.p * self.error, g.d * self.derivative
-        if set_output is not None:
-            self.integrator = clamp(set_output - p - d, g.imax)
-        elif not limit or self.integrator * self.error < 0.0:  # shrink-only while limited
-            self.integrator = clamp(self.integrator + self.error * g.i * dt_s, g.imax)
-        return p, self.integrator, d

@@ -73,18 +73,33 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
 
+import numpy as np
+
 from groundstation.control import schema
 from groundstation.control.allocation import thrust_capacity
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
     PoseMeasurement,
+    TermsByColumn,
     Vec,
     delivered_heave_n,
     heave_output,
+    heave_wrench,
 )
-from groundstation.control.laws.ac_pid import AcPid, AcPidGains, clamp, filtered, lowpass_alpha
+from groundstation.control.laws.ac_pid import (
+    PID_STATE,
+    AcPidGains,
+    ac_pid_reset,
+    ac_pid_update,
+    clamp,
+    filtered,
+    lowpass_alpha,
+)
+from groundstation.control.laws.rpd_law import terms_buffer
 from groundstation.control.schema import Gain
+from groundstation.core import jit as jit_mode
+from groundstation.core.jit import jit, jittable
 from groundstation.core.model import HeaveParams, heave_params
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import HEAVE_ONLY, PoseReference
@@ -241,6 +256,7 @@ def default_pid_gains(
     )
 
 
+@jittable
 def sqrt_controller(error: float, p: float, second_order_limit: float, dt_s: float) -> float:
     """ArduPilot's ``sqrt_controller`` (AP_Math/control.cpp): P near zero, sqrt beyond.
 
@@ -262,8 +278,125 @@ def sqrt_controller(error: float, p: float, second_order_limit: float, dt_s: flo
     return min(bound, max(-bound, out))
 
 
+GAIN_ORDER = tuple(f.name for f in fields(PidGains))
+"""The gains in ``pid_constants`` (``PidGains``' fields in order)."""
+G_ACCEL_DIFF_FILTER_HZ = GAIN_ORDER.index("accel_diff_filter_hz")
+G_ACCEL_MAX_M_S2 = GAIN_ORDER.index("accel_max_m_s2")
+G_HOVER_FORCE_N = GAIN_ORDER.index("hover_force_n")
+G_POS_P_1_S = GAIN_ORDER.index("pos_p_1_s")
+G_SPEED_MAX_M_S = GAIN_ORDER.index("speed_max_m_s")
+G_VEL_D = GAIN_ORDER.index("vel_d")
+G_VEL_D_FILTER_HZ = GAIN_ORDER.index("vel_d_filter_hz")
+G_VEL_ERROR_FILTER_HZ = GAIN_ORDER.index("vel_error_filter_hz")
+G_VEL_I_1_S2 = GAIN_ORDER.index("vel_i_1_s2")
+G_VEL_IMAX_M_S2 = GAIN_ORDER.index("vel_imax_m_s2")
+G_VEL_P_1_S = GAIN_ORDER.index("vel_p_1_s")
+K_MAX_FORCE, K_MASS = len(GAIN_ORDER), len(GAIN_ORDER) + 1
+K_ACCEL = len(GAIN_ORDER) + 2
+"""Then the output bound, m_z, and the accel AC_PID's gains (``AcPidGains.floats``)."""
+
+D_PREV_RATE, D_RESET, D_BUMPLESS, D_VEL_ERR, D_VEL_DER, D_VEL_I, D_ACC_MEAS, D_LIMITED, D_LIMIT_DIR = range(9)
+D_DT, D_ALPHA_DIFF, D_ALPHA_VEL_E, D_ALPHA_VEL_D, D_ROLL, D_PITCH = range(9, 15)
+D_ACCEL = 15
+"""The kernel's state: the cascade's, then the accel AC_PID's (``ac_pid.PID_STATE`` floats)."""
+STATE_SIZE = D_ACCEL + PID_STATE
+
+
+def pid_constants(gains: PidGains, heave: HeaveParams, max_force_n: float) -> Any:
+    """The gains, the bound, m_z and the accel AC_PID as ``pid_kernel`` takes them."""
+    accel = AcPidGains(
+        gains.accel_p_kg,
+        gains.accel_i_kg_per_s,
+        gains.accel_d_kg_s,
+        gains.accel_imax_n,
+        0.0,
+        gains.accel_error_filter_hz,
+        gains.accel_d_filter_hz,
+    )
+    flat = [float(getattr(gains, name)) for name in GAIN_ORDER] + [max_force_n, heave.mass_kg, *accel.floats()]
+    values = tuple(float(x) for x in flat)
+    return np.array(values, dtype=np.float64) if jit_mode.ENABLED else values
+
+
+@jittable
+def _accel_gains(c: Any) -> tuple[float, ...]:
+    o = K_ACCEL
+    return (c[o], c[o + 1], c[o + 2], c[o + 3], c[o + 4], c[o + 5], c[o + 6])
+
+
+@jit
+def pid_kernel(
+    c: Any,
+    st: Any,
+    z: float,
+    w: float,
+    z_d: float,
+    rate_d: float,
+    accel_d: float,
+    roll_rad: float,
+    pitch_rad: float,
+    dt_s: float,
+    out: Any,
+) -> None:
+    """One control period of the cascade (module docstring): the heave force (N, positive down) as a body
+    wrench and its terms into ``out`` (``rpd_law.TERMS`` layout); advances ``st``."""
+    if dt_s != st[D_DT]:  # filter coefficients for this period (recomputed only when dt changes)
+        st[D_DT] = dt_s
+        st[D_ALPHA_DIFF] = lowpass_alpha(dt_s, c[G_ACCEL_DIFF_FILTER_HZ])
+        st[D_ALPHA_VEL_E] = lowpass_alpha(dt_s, c[G_VEL_ERROR_FILTER_HZ])
+        st[D_ALPHA_VEL_D] = lowpass_alpha(dt_s, c[G_VEL_D_FILTER_HZ])
+    reset = st[D_RESET] != 0.0
+    v_corr = sqrt_controller(z_d - z, c[G_POS_P_1_S], c[G_ACCEL_MAX_M_S2], dt_s)
+    vel_target = clamp(v_corr, c[G_SPEED_MAX_M_S]) + rate_d
+    # the stand-in for ArduSub's IMU vertical acceleration: the depth rate differenced and filtered
+    raw = (w - st[D_PREV_RATE]) / dt_s
+    st[D_PREV_RATE] = w
+    if reset:
+        st[D_ACC_MEAS] = raw
+    else:
+        st[D_ACC_MEAS] += st[D_ALPHA_DIFF] * (raw - st[D_ACC_MEAS])
+    accel_meas = st[D_ACC_MEAS]
+    # AC_PID_Basic on the velocity error: the acceleration correction, m/s^2
+    vel_err, vel_der = filtered(
+        reset, st[D_VEL_ERR], st[D_VEL_DER], vel_target - w, st[D_ALPHA_VEL_E], st[D_ALPHA_VEL_D], dt_s
+    )
+    st[D_VEL_ERR], st[D_VEL_DER] = vel_err, vel_der
+    vel_i = c[G_VEL_I_1_S2]
+    if vel_i > 0.0:
+        if st[D_LIMIT_DIR] * vel_err <= 0.0:  # may not grow toward the saturated side
+            st[D_VEL_I] = clamp(st[D_VEL_I] + vel_err * vel_i * dt_s, c[G_VEL_IMAX_M_S2])
+    else:
+        st[D_VEL_I] = 0.0
+    accel_target = c[G_VEL_P_1_S] * vel_err + st[D_VEL_I] + c[G_VEL_D] * vel_der + accel_d
+    hover = c[G_HOVER_FORCE_N]
+    bumpless = st[D_BUMPLESS]
+    st[D_BUMPLESS] = math.nan
+    p_n, i_n, d_n = ac_pid_update(
+        _accel_gains(c),
+        st,
+        D_ACCEL,
+        accel_target,
+        accel_meas,
+        dt_s,
+        st[D_LIMITED] != 0.0,
+        bumpless == bumpless,
+        bumpless - hover,
+    )
+    st[D_RESET] = 0.0
+    force = hover + p_n + i_n + d_n
+    output = clamp(force, c[K_MAX_FORCE])
+    limited = output != force
+    st[D_LIMITED] = 1.0 if limited else 0.0
+    st[D_LIMIT_DIR] = math.copysign(1.0, force) if limited else 0.0
+    i = 2
+    out[6 + i], out[12 + i], out[18 + i], out[24 + i], out[30 + i] = output, hover, p_n, d_n, i_n
+    out[36 + i], out[42 + i], out[48 + i], out[54 + i] = 0.0, -i_n / c[K_MASS], z - z_d, w - rate_d
+    out[0], out[1], out[2], out[3], out[4], out[5] = heave_wrench(output, roll_rad, pitch_rad)
+    st[D_ROLL], st[D_PITCH] = roll_rad, pitch_rad
+
+
 class PidController:
-    """ArduSub-style cascaded depth hold behind the controller interface.
+    """ArduSub-style cascaded depth hold behind the controller interface (the step is ``pid_kernel``).
 
     ``reset`` on every engagement, then ``step`` once per control period and
     ``notify_applied`` with what the allocation delivered. A non-finite
@@ -280,26 +413,7 @@ class PidController:
     name = "pid"
     axes = HEAVE_ONLY
 
-    __slots__ = (
-        "pid_gains",
-        "heave",
-        "max_force_n",
-        "rejected",
-        "_last",
-        "_prev_rate",
-        "_reset_filters",
-        "_bumpless_n",
-        "_vel_err",
-        "_vel_der",
-        "_vel_i",
-        "_acc_meas",
-        "_accel",
-        "_limited",
-        "_limit_dir",
-        "_dt_s",
-        "_alphas",
-        "_meas",
-    )
+    __slots__ = ("pid_gains", "heave", "max_force_n", "rejected", "_last", "_constants", "_st")
 
     def __init__(self, gains: PidGains, heave: HeaveParams, max_force_n: float) -> None:
         if not (math.isfinite(max_force_n) and max_force_n > 0.0):
@@ -309,20 +423,9 @@ class PidController:
         self.max_force_n = float(max_force_n)
         self.rejected = 0
         self._last = heave_output(AxisTerms(), PoseMeasurement.heave(0.0, 0.0))
-        self._dt_s = math.nan
-        self._alphas: tuple[float, ...] = (1.0,) * 5
-        self._meas = PoseMeasurement.heave(0.0, 0.0)
-        self._accel = AcPid(
-            AcPidGains(
-                gains.accel_p_kg,
-                gains.accel_i_kg_per_s,
-                gains.accel_d_kg_s,
-                gains.accel_imax_n,
-                0.0,
-                gains.accel_error_filter_hz,
-                gains.accel_d_filter_hz,
-            )
-        )
+        self._constants = pid_constants(gains, heave, self.max_force_n)
+        self._st: Any = np.zeros(STATE_SIZE) if jit_mode.ENABLED else [0.0] * STATE_SIZE
+        self._st[D_DT] = math.nan
         self.reset(None, None)
 
     def reset(self, meas: PoseMeasurement | None, applied_body: Vec | None) -> None:
@@ -337,17 +440,16 @@ class PidController:
                 equals that wrench's (bounded by ``accel_imax_n``, as
                 ``AC_PID::set_integrator``).
         """
+        st = self._st
         rate = meas.depth_rate_m_s if meas is not None else 0.0
-        self._prev_rate = rate if math.isfinite(rate) else 0.0
-        self._reset_filters = True
-        self._bumpless_n = math.nan
+        st[D_PREV_RATE] = rate if math.isfinite(rate) else 0.0
+        st[D_RESET] = 1.0
+        st[D_BUMPLESS] = math.nan
         if applied_body is not None and meas is not None:
-            self._bumpless_n = delivered_heave_n(applied_body, meas.eta[3], meas.eta[4])
-        self._vel_err = self._vel_der = self._vel_i = 0.0
-        self._acc_meas = 0.0
-        self._accel.reset()
-        self._limited = False
-        self._limit_dir = 0.0
+            st[D_BUMPLESS] = delivered_heave_n(applied_body, meas.eta[3], meas.eta[4])
+        st[D_VEL_ERR] = st[D_VEL_DER] = st[D_VEL_I] = st[D_ACC_MEAS] = 0.0
+        ac_pid_reset(st, D_ACCEL)
+        st[D_LIMITED] = st[D_LIMIT_DIR] = 0.0
 
     def step(self, meas: PoseMeasurement, ref: PoseReference, dt_s: float) -> ControlOutput:
         """One control period: the heave force (N, positive down) as a body wrench, and its terms.
@@ -357,79 +459,28 @@ class PidController:
         """
         if not (dt_s > 0.0 and dt_s < math.inf):
             raise ValueError(f"dt_s must be finite and > 0, got {dt_s}")
-        z, w = meas.depth_m, meas.depth_rate_m_s
-        zd, wd, ad = ref.pose[2], ref.rate[2], ref.accel[2]
+        eta = meas.eta
+        z, w = float(eta[2]), float(meas.eta_dot[2])
+        zd, wd, ad = float(ref.pose[2]), float(ref.rate[2]), float(ref.accel[2])
         if not math.isfinite(z + w + zd + wd + ad):
             self.rejected += 1
             return self._last
-        if dt_s != self._dt_s:
-            self._set_dt(dt_s)
-        g = self.pid_gains
-        vel_target = clamp(sqrt_controller(zd - z, g.pos_p_1_s, g.accel_max_m_s2, dt_s), g.speed_max_m_s) + wd
-        accel_meas = self._measure_accel(w, dt_s)
-        accel_target = self._velocity_pid(vel_target - w, dt_s) + ad
-        bumpless = None if self._bumpless_n != self._bumpless_n else self._bumpless_n - g.hover_force_n
-        self._bumpless_n = math.nan
-        p_n, i_n, d_n = self._accel.update(accel_target, accel_meas, dt_s, self._limited, bumpless)
-        self._reset_filters = False
-        force = g.hover_force_n + p_n + i_n + d_n
-        out = clamp(force, self.max_force_n)
-        self._limited = out != force
-        self._limit_dir = math.copysign(1.0, force) if self._limited else 0.0
-        terms = AxisTerms(
-            command=out,
-            feedforward=g.hover_force_n,
-            p_term=p_n,
-            d_term=d_n,
-            disturbance_term=i_n,
-            disturbance_est=-i_n / self.heave.mass_kg,
-            error=z - zd,
-            error_rate=w - wd,
-        )
-        self._meas = meas
-        self._last = heave_output(terms, meas, saturated=self._limited)
+        out = terms_buffer()
+        pid_kernel(self._constants, self._st, z, w, zd, wd, ad, float(eta[3]), float(eta[4]), float(dt_s), out)
+        body = tuple(out[:6].tolist()) if jit_mode.ENABLED else tuple(out[:6])
+        limited = self._st[D_LIMITED] != 0.0
+        self._last = ControlOutput(body, HEAVE_ONLY, TermsByColumn(out, (2,)), 0.0, bool(limited))
         return self._last
-
-    def _set_dt(self, dt_s: float) -> None:
-        """Filter coefficients for this period (recomputed only when dt changes)."""
-        g = self.pid_gains
-        self._dt_s = dt_s
-        self._alphas = tuple(
-            lowpass_alpha(dt_s, hz) for hz in (g.accel_diff_filter_hz, g.vel_error_filter_hz, g.vel_d_filter_hz)
-        )
-
-    def _measure_accel(self, rate_m_s: float, dt_s: float) -> float:
-        """The stand-in for ArduSub's IMU vertical acceleration, m/s^2: the backward
-        difference of the depth rate, filtered at ``accel_diff_filter_hz``."""
-        raw = (rate_m_s - self._prev_rate) / dt_s
-        self._prev_rate = rate_m_s
-        if self._reset_filters:
-            self._acc_meas = raw
-        else:
-            self._acc_meas += self._alphas[0] * (raw - self._acc_meas)
-        return self._acc_meas
-
-    def _velocity_pid(self, error: float, dt_s: float) -> float:
-        """AC_PID_Basic: acceleration correction for a velocity error, m/s^2."""
-        g = self.pid_gains
-        self._vel_err, self._vel_der = filtered(
-            self._reset_filters, self._vel_err, self._vel_der, error, self._alphas[1], self._alphas[2], dt_s
-        )
-        if g.vel_i_1_s2 > 0.0:
-            if self._limit_dir * self._vel_err <= 0.0:  # may not grow toward the saturated side
-                self._vel_i = clamp(self._vel_i + self._vel_err * g.vel_i_1_s2 * dt_s, g.vel_imax_m_s2)
-        else:
-            self._vel_i = 0.0
-        return g.vel_p_1_s * self._vel_err + self._vel_i + g.vel_d * self._vel_der
 
     def notify_applied(self, applied_body: Vec, saturated: bool) -> None:
         """What the allocation delivered and whether it saturated (anti-windup).
 
         The limit flag for the next step is this OR the controller's own clamp.
         """
-        if saturated and not self._limited:
-            self._limited = True
-            self._limit_dir = math.copysign(1.0, delivered_heave_n(applied_body, self._meas.eta[3], self._meas.eta[4]))
+        st = self._st
+        if saturated and st[D_LIMITED] == 0.0:
+            st[D_LIMITED] = 1.0
+            st[D_LIMIT_DIR] = math.copysign(1.0, delivered_heave_n(applied_body, st[D_ROLL], st[D_PITCH]))
 
     def gains(self) -> dict[str, Any]:
         """The gains (``PID_GAINS``) as plain floats; the output bound is the vehicle's, not a gain."""
