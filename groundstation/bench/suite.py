@@ -10,6 +10,11 @@ what it ran on (CPU, cores, load average at start and end, Python, packages).
 Shape (design.md §10), medians and tails in microseconds:
 
 - ``step_us``: controller step cost, p50/p99 of ``pd_1dof``, ``rpd_1dof``, ``rpd_6dof``;
+- ``tick_us``: the control loop's tick in process, back to back, from its start to the
+  command's send (``compute``) and without the send (``whole``), on ``--axes z`` and
+  ``all``, compiled and with ``GROUNDSTATION_JIT=0`` (``python``, a subprocess of the same
+  run), ``ratio`` compiled over Python; ``study_cpu_s``: CPU seconds of one study run per
+  controller, the same two ways (``groundstation.bench.tick_cost``);
 - ``loop``: lateness of the real-time control loop against the real-time
   simulator over zenoh at 100, 500 and 1000 Hz (``p50_late_us``, ``p99_late_us``,
   ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
@@ -435,6 +440,9 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     }
     if "tui" in result:
         r["tui"] = result["tui"]["ratio"]
+    if "tick_us" in result:
+        r["tick_compiled_vs_python"] = result["tick_us"]["ratio"]
+        r["study_cpu_compiled_vs_python"] = result["study_cpu_s"]["ratio"]
     if "trajectory_load" in result:
         r["trajectory_load_missed_minus_unloaded"] = {
             mode: worst["missed_minus_unloaded"] for mode, worst in result["trajectory_load"]["worst"].items()
@@ -445,9 +453,9 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
 QUICK_WAYPOINT_ROWS = 100_000
 """Rows of the trajectory-load file with ``--quick`` (1.5 MB instead of 23 MB)."""
 
-BENCH_PARTS = 8
-"""The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, trajectory load, rtf, TUI), one
-progress unit each."""
+BENCH_PARTS = 9
+"""The parts ``run_bench`` measures (steps, the tick, loop rates, axes, zenoh, MAVLink, trajectory load, rtf,
+TUI), one progress unit each."""
 
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, tui: bool = True) -> dict[str, Any]:
@@ -497,6 +505,11 @@ def _run_bench_parts(
         json.dumps(result["anchors"]["cpu_work_us"]),
         flush=True,
     )
+    progress.advance()
+    from groundstation.bench.tick_cost import bench_tick
+
+    result.update(bench_tick(ticks=1000 if quick else 5000, study_s=10.0 if quick else 70.0))
+    print("tick_us:", json.dumps(result["tick_us"]["ratio"]), "study_cpu_s:", json.dumps(result["study_cpu_s"]))
     progress.advance()
     result["loop"] = bench_loop_rates(loop_seconds, rounds)
     result["anchors"]["bare_loop"] = {label: result["loop"][label]["bare"] for *_, label in LOOP_CELLS}

@@ -144,6 +144,11 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     )
     assert bench["rtf"]["inproc_python"] > 0.0 and bench["rtf"]["kernels"] in ("python", jit.BACKEND)
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
+    for axes in ("z", "all"):
+        for backend in ("compiled", "python"):
+            assert bench["tick_us"][backend][axes]["compute"]["p50"] > 0.0
+        assert set(bench["ratios"]["tick_compiled_vs_python"][axes]) == {"compute", "whole"}
+    assert set(bench["study_cpu_s"]["compiled"]) == {"pd", "rpd", "pid", "adrc"}
     load = bench["trajectory_load"]
     assert [r["realtime"] for r in load["runs"]] == [False, True] and set(load["worst"]) == {"normal", "realtime"}
     for run in load["runs"]:

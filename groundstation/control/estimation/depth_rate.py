@@ -20,14 +20,19 @@ when a depth sample arrives, ``predict`` on a control tick without one.
 
 ``tests/unit/test_differentiator.py`` compares the three on a noisy sine.
 
+``diff_kernel`` is all three on floats, ``@jit`` (``core.jit``): one call into
+compiled code per sample with the ``[fast]`` extra, the same source as Python without it.
+
 Units: depth m (positive down), rate m/s, time s.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
+
+from groundstation.core.jit import jit, jittable
 
 DifferentiatorKind = Literal["kalman", "levant", "fd_lowpass"]
 
@@ -82,6 +87,10 @@ class DifferentiatorParams:
     lowpass_tau_s: float = 0.3
     initial_rate_std_m_s: float = 0.05
     initial_accel_std_m_s2: float = 0.1
+    kernel_args: tuple[int, float, float, float, float, float, float] = field(
+        default=(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), init=False, repr=False, compare=False
+    )
+    """The kind's code and the parameters as ``diff_kernel`` takes them first (set from the fields)."""
 
     def __post_init__(self) -> None:
         if self.kind not in ("kalman", "levant", "fd_lowpass"):
@@ -99,6 +108,7 @@ class DifferentiatorParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"differentiator {name} must be finite and > 0, got {value}")
+        object.__setattr__(self, "kernel_args", _kernel_args(self))
 
 
 def initial_state(p: DifferentiatorParams, depth_m: float, rate_m_s: float = 0.0) -> DiffState:
@@ -109,39 +119,28 @@ def initial_state(p: DifferentiatorParams, depth_m: float, rate_m_s: float = 0.0
     return DiffState(depth_m, rate_m_s, 0.0, r, 0.0, 0.0, v, 0.0, a, depth_m, 0.0)
 
 
+KIND_CODES = {"kalman": 0, "levant": 1, "fd_lowpass": 2}
+"""``DifferentiatorParams.kind`` as ``diff_kernel`` takes it."""
+
+
+def _kernel_args(p: DifferentiatorParams) -> tuple[int, float, float, float, float, float, float]:
+    """The kind's code and the parameters ``diff_kernel`` takes first."""
+    return (
+        KIND_CODES[p.kind],
+        p.jerk_psd_m2_s5,
+        p.meas_noise_m,
+        p.lipschitz_m_s2,
+        p.lambda0,
+        p.lambda1,
+        p.lowpass_tau_s,
+    )
+
+
 def predict(p: DifferentiatorParams, s: DiffState, dt_s: float) -> DiffState:
     """Advance ``dt_s`` without a new sample (extrapolate; Kalman: grow P)."""
     if dt_s <= 0.0:
         return s
-    since = s.since_sample_s + dt_s
-    if p.kind != "kalman":
-        z = s.anchor_m + since * s.depth_rate_m_s
-        return s._replace(depth_m=z, since_sample_s=since)
-    return _kalman_predict(p.jerk_psd_m2_s5, s, dt_s)
-
-
-def _kalman_predict(q: float, s: DiffState, h: float) -> DiffState:
-    """x+ = F x, P+ = F P F^T + Q for the constant-acceleration model (white jerk q)."""
-    h2 = 0.5 * h * h
-    r00 = s.p00 + h * s.p01 + h2 * s.p02
-    r01 = s.p01 + h * s.p11 + h2 * s.p12
-    r02 = s.p02 + h * s.p12 + h2 * s.p22
-    r11 = s.p11 + h * s.p12
-    r12 = s.p12 + h * s.p22
-    qh = q * h
-    return DiffState(
-        s.depth_m + h * s.depth_rate_m_s + h2 * s.accel_m_s2,
-        s.depth_rate_m_s + h * s.accel_m_s2,
-        s.accel_m_s2,
-        r00 + h * r01 + h2 * r02 + qh * h**4 / 20.0,
-        r01 + h * r02 + qh * h**3 / 8.0,
-        r02 + qh * h * h / 6.0,
-        r11 + h * r12 + qh * h * h / 3.0,
-        r12 + qh * h / 2.0,
-        s.p22 + qh,
-        s.anchor_m,
-        s.since_sample_s + h,
-    )
+    return DiffState._make(diff_kernel(*p.kernel_args, *s, 0.0, float(dt_s), False))
 
 
 def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -> DiffState:
@@ -150,35 +149,109 @@ def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -
     ``dt_s`` may vary from call to call (irregular sensor timing). A
     non-positive ``dt_s`` fuses the sample at the current time.
     """
-    if p.kind == "kalman":
-        return _kalman_update(p, predict(p, s, dt_s), depth_m)
-    span = s.since_sample_s + max(dt_s, 0.0)
-    if p.kind == "levant":
-        return _levant_update(p, s, depth_m, span)
-    return _fd_update(p, s, depth_m, span)
+    return DiffState._make(diff_kernel(*p.kernel_args, *s, float(depth_m), float(dt_s), True))
 
 
-def _kalman_update(p: DifferentiatorParams, s: DiffState, depth_m: float) -> DiffState:
+State = tuple[float, float, float, float, float, float, float, float, float, float, float]
+"""``DiffState``'s fields as floats."""
+
+
+@jit
+def diff_kernel(
+    kind: int,
+    q: float,
+    meas_noise_m: float,
+    lipschitz_m_s2: float,
+    lambda0: float,
+    lambda1: float,
+    lowpass_tau_s: float,
+    s0: float,
+    s1: float,
+    s2: float,
+    s3: float,
+    s4: float,
+    s5: float,
+    s6: float,
+    s7: float,
+    s8: float,
+    s9: float,
+    s10: float,
+    depth_m: float,
+    dt_s: float,
+    sample: bool,
+) -> State:
+    """``predict`` (``sample`` False) or ``update`` on the fields of a ``DiffState`` (kind: ``KIND_CODES``)."""
+    s = (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10)
+    if not sample:
+        return _predict(kind, q, s, dt_s)
+    if kind == 0:
+        return _kalman_update(meas_noise_m, _predict(kind, q, s, dt_s), depth_m)
+    span = s10 + max(dt_s, 0.0)
+    if kind == 1:
+        return _levant_update(lipschitz_m_s2, lambda0, lambda1, s, depth_m, span)
+    return _fd_update(lowpass_tau_s, s, depth_m, span)
+
+
+@jittable
+def _predict(kind: int, q: float, s: State, dt_s: float) -> State:
+    if dt_s <= 0.0:
+        return s
+    since = s[10] + dt_s
+    if kind != 0:
+        return (s[9] + since * s[1], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], since)
+    return _kalman_predict(q, s, dt_s)
+
+
+@jittable
+def _kalman_predict(q: float, s: State, h: float) -> State:
+    """x+ = F x, P+ = F P F^T + Q for the constant-acceleration model (white jerk q)."""
+    z, v, a, p00, p01, p02, p11, p12, p22, anchor, since = s
+    h2 = 0.5 * h * h
+    r00 = p00 + h * p01 + h2 * p02
+    r01 = p01 + h * p11 + h2 * p12
+    r02 = p02 + h * p12 + h2 * p22
+    r11 = p11 + h * p12
+    r12 = p12 + h * p22
+    qh = q * h
+    return (
+        z + h * v + h2 * a,
+        v + h * a,
+        a,
+        r00 + h * r01 + h2 * r02 + qh * (h * h * h * h) / 20.0,
+        r01 + h * r02 + qh * (h * h * h) / 8.0,
+        r02 + qh * h * h / 6.0,
+        r11 + h * r12 + qh * h * h / 3.0,
+        r12 + qh * h / 2.0,
+        p22 + qh,
+        anchor,
+        since + h,
+    )
+
+
+@jittable
+def _kalman_update(meas_noise_m: float, s: State, depth_m: float) -> State:
     """Measurement update with H = [1, 0, 0], R = meas_noise^2."""
-    innov_var = s.p00 + p.meas_noise_m * p.meas_noise_m
-    k0, k1, k2 = s.p00 / innov_var, s.p01 / innov_var, s.p02 / innov_var
-    resid = depth_m - s.depth_m
-    return DiffState(
-        s.depth_m + k0 * resid,
-        s.depth_rate_m_s + k1 * resid,
-        s.accel_m_s2 + k2 * resid,
-        s.p00 - k0 * s.p00,
-        s.p01 - k0 * s.p01,
-        s.p02 - k0 * s.p02,
-        s.p11 - k1 * s.p01,
-        s.p12 - k1 * s.p02,
-        s.p22 - k2 * s.p02,
+    z, v, a, p00, p01, p02, p11, p12, p22, _, _ = s
+    innov_var = p00 + meas_noise_m * meas_noise_m
+    k0, k1, k2 = p00 / innov_var, p01 / innov_var, p02 / innov_var
+    resid = depth_m - z
+    return (
+        z + k0 * resid,
+        v + k1 * resid,
+        a + k2 * resid,
+        p00 - k0 * p00,
+        p01 - k0 * p01,
+        p02 - k0 * p02,
+        p11 - k1 * p01,
+        p12 - k1 * p02,
+        p22 - k2 * p02,
         depth_m,
         0.0,
     )
 
 
-def _levant_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: float) -> DiffState:
+@jittable
+def _levant_update(lip: float, lambda0: float, lambda1: float, s: State, depth_m: float, h: float) -> State:
     """Implicit Euler of the super-twisting differentiator, solved in closed form.
 
     One step over the whole sample interval h (predicts do not move the
@@ -188,31 +261,30 @@ def _levant_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: flo
     is the positive root of r^2 + c r - (|a| - b) = 0.
     """
     if h <= 0.0:
-        return s._replace(depth_m=depth_m, anchor_m=depth_m, since_sample_s=0.0)
-    lip = p.lipschitz_m_s2
-    a = s.anchor_m + h * s.depth_rate_m_s - depth_m
-    b = h * h * p.lambda0 * lip
+        return (depth_m, s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], depth_m, 0.0)
+    a = s[9] + h * s[1] - depth_m
+    b = h * h * lambda0 * lip
     if abs(a) <= b:
         err, sgn = 0.0, a / b
     else:
-        c = h * p.lambda1 * math.sqrt(lip)
+        c = h * lambda1 * math.sqrt(lip)
         excess = abs(a) - b
         root = 2.0 * excess / (c + math.sqrt(c * c + 4.0 * excess))
         sgn = 1.0 if a > 0.0 else -1.0
         err = sgn * root * root
-    rate = s.depth_rate_m_s - h * p.lambda0 * lip * sgn
-    return DiffState(depth_m + err, rate, anchor_m=depth_m + err)
+    rate = s[1] - h * lambda0 * lip * sgn
+    return (depth_m + err, rate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, depth_m + err, 0.0)
 
 
-def _fd_update(p: DifferentiatorParams, s: DiffState, depth_m: float, h: float) -> DiffState:
+@jittable
+def _fd_update(lowpass_tau_s: float, s: State, depth_m: float, h: float) -> State:
     """Baseline: finite difference over the sample interval, first-order low-pass."""
-    span = h
-    if span <= 0.0:
-        return s._replace(depth_m=depth_m, anchor_m=depth_m, since_sample_s=0.0)
-    raw_rate = (depth_m - s.anchor_m) / span
-    alpha = span / (p.lowpass_tau_s + span)
-    rate = s.depth_rate_m_s + alpha * (raw_rate - s.depth_rate_m_s)
-    return DiffState(depth_m, rate, anchor_m=depth_m)
+    if h <= 0.0:
+        return (depth_m, s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], depth_m, 0.0)
+    raw_rate = (depth_m - s[9]) / h
+    alpha = h / (lowpass_tau_s + h)
+    rate = s[1] + alpha * (raw_rate - s[1])
+    return (depth_m, rate, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, depth_m, 0.0)
 
 
 class DepthRateEstimator:
