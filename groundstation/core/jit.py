@@ -19,8 +19,17 @@ Compiled and interpreted results are the same IEEE operations in the same
 order (no fast-math, the same libm sin and cos): on this machine (x86-64,
 numba 0.68) they are equal bit for bit over every shipped scenario; the tests
 allow 1e-9 for other platforms. Processes that never call a
-``@jit`` kernel (the TUI, a loop on a real vehicle) never import numba (~1 s
-and ~110 MB).
+``@jit`` kernel (the TUI) never import numba (~1 s and ~110 MB); the control
+loop calls its kernels once when it is built (``ControlLoop._warm_up``), so the
+compile or the cache load happens before its first tick.
+
+Kernels: the simulator's stepping (``sim_vehicle.stepping``) and the control
+tick's stages: ``control.allocation.allocate_into``, ``control.laws.rpd_law.law_kernel``
+(PD and RPD on both model views), ``control.laws.pid_depth.pid_kernel``,
+``control.laws.adrc.adrc_kernel``, ``control.estimation.depth_rate.diff_kernel``.
+Each takes its constants and its state as flat float arrays (tuples or lists
+when interpreted) and updates the state in place or returns floats, so one
+call per stage and tick crosses into compiled code.
 
 Settings:
     GROUNDSTATION_JIT=0: never compile (the pure-Python path, as without numba).

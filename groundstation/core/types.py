@@ -105,20 +105,19 @@ class Telemetry:
         return math.isfinite(self.north_m) and math.isfinite(self.east_m)
 
     def is_finite(self) -> bool:
-        """True when every measurement the loop uses is a finite number."""
-        return all(
-            math.isfinite(v)
-            for v in (
-                self.depth_m,
-                self.depth_stamp_s,
-                self.roll_rad,
-                self.pitch_rad,
-                self.yaw_rad,
-                self.roll_rate_rad_s,
-                self.pitch_rate_rad_s,
-                self.yaw_rate_rad_s,
-            )
+        """True when every measurement the loop uses is a finite number (checked every tick: one sum,
+        which is finite only when each term is; inf - inf and NaN are not 0)."""
+        total = (
+            self.depth_m
+            + self.depth_stamp_s
+            + self.roll_rad
+            + self.pitch_rad
+            + self.yaw_rad
+            + self.roll_rate_rad_s
+            + self.pitch_rate_rad_s
+            + self.yaw_rate_rad_s
         )
+        return total - total == 0.0
 
 
 @dataclass(frozen=True, slots=True)

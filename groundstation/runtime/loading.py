@@ -104,6 +104,7 @@ class TrajectoryLoader:
         self._done: queue.SimpleQueue[LoadedTrajectory] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._worker: _Worker | None = None
+        self._closed = False
         self._policy = thread_policy()
         """The scheduling of the thread that made the loop (the loop's other threads': ``drivers.host.realtime``)."""
         self.pending = 0
@@ -112,11 +113,14 @@ class TrajectoryLoader:
     def worker_pid(self) -> int | None:
         """The worker process's pid while it runs (None before a file was loaded, or after ``close``)."""
         worker = self._worker
-        return worker.proc.pid if worker is not None and worker.alive() else None
+        if self._closed or worker is None:
+            return None
+        return worker.proc.pid if worker.alive() else None
 
     def submit(self, request: Any, spec: str) -> None:
         """Queue a load (returns at once; the result comes out of ``ready``)."""
         if self._thread is None:
+            self._closed = False
             self._thread = threading.Thread(target=self._work, name="trajectory-loader", daemon=True)
             self._thread.start()
         self.pending += 1
@@ -138,6 +142,7 @@ class TrajectoryLoader:
     def close(self) -> None:
         """Stop the loader's thread and its worker process, dropping a load in progress (idempotent;
         returns at once: the thread reaps the worker)."""
+        self._closed = True
         if self._thread is not None:
             self._jobs.put(None)
             self._thread = None

@@ -27,6 +27,7 @@ from typing import Any, NamedTuple, Protocol
 from drivers.link import VehicleLink
 from groundstation.control import allocation, pilot
 from groundstation.control.allocation import AllocationResult
+from groundstation.control.estimation import depth_rate
 from groundstation.control.estimation.depth_fusion import FusionParams
 from groundstation.control.estimation.depth_rate import DifferentiatorParams
 from groundstation.control.estimation.pose_estimator import PoseEstimator
@@ -261,6 +262,8 @@ class ControlLoop(Running):
             controller.step(meas, hold, self.period_s)
             controller.notify_applied(ZERO6, False)
         allocation.allocate(self.allocator, ZERO6)
+        est = self.cfg.estimator
+        depth_rate.update(est, depth_rate.initial_state(est, 0.0), 0.0, self.period_s)
 
     @property
     def controllers(self) -> tuple[str, ...]:

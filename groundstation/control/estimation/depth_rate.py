@@ -140,7 +140,8 @@ def predict(p: DifferentiatorParams, s: DiffState, dt_s: float) -> DiffState:
     """Advance ``dt_s`` without a new sample (extrapolate; Kalman: grow P)."""
     if dt_s <= 0.0:
         return s
-    return DiffState._make(diff_kernel(*p.kernel_args, *s, 0.0, float(dt_s), False))
+    # a handful of products: the jittable function as Python costs less than a call into compiled code
+    return DiffState._make(_predict(p.kernel_args[0], p.jerk_psd_m2_s5, s, float(dt_s)))
 
 
 def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -> DiffState:

@@ -18,15 +18,14 @@ tau = J^T tau_eta. Two views:
   ignored, so an axis under no control never feeds forward into another.
 
 A view is the model's floats for the law's kernel (``constants``, read by
-``rpd_law.law_kernel``, which evaluates them) and the check of a measurement
-(``usable``).
+``rpd_law.law_kernel``, which evaluates them and checks that a measurement has what
+the view needs).
 
 Symbols: eta = [x, y, z, roll, pitch, yaw], nu the body velocity, J = J(eta).
 """
 
 from __future__ import annotations
 
-from groundstation.control.interface import PoseMeasurement
 from groundstation.core import model
 from groundstation.core.jit import jittable
 from groundstation.core.model import HeaveParams, heave_damping
@@ -98,10 +97,6 @@ class HeaveView:
             0.0
         ] * EARTH_FLOATS
 
-    def usable(self, meas: PoseMeasurement) -> bool:
-        z, w = meas.eta[2], meas.eta_dot[2]
-        return z - z == 0.0 and w - w == 0.0  # both finite
-
 
 class EarthView:
     """The full earth-frame model (eq. 2) on any axis set (``core.model_earth.earth_fast_of``).
@@ -115,22 +110,16 @@ class EarthView:
         axes: the active axes ("z,yaw", ("z", "yaw"), "all", ...).
     """
 
-    __slots__ = ("axes", "index", "model", "_need")
+    __slots__ = ("axes", "index", "model")
 
     def __init__(self, params: VehicleParams, axes: str | AxisSet) -> None:
         self.axes = parse_axes(axes)
         self.index = tuple(AXES.index(a) for a in self.axes)
         self.model = model.prepare(params)
-        self._need = tuple(sorted(set(self.index) | {3, 4, 5}))  # the attitude is always needed (J)
 
     def constants(self) -> list[float]:
         """The kind (1), zeros for the heave part, then the earth-frame model (``earth_floats``)."""
         return [1.0, 0.0, 0.0, 0.0, 0.0, *earth_floats(self.model)]
-
-    def usable(self, meas: PoseMeasurement) -> bool:
-        eta, eta_dot = meas.eta, meas.eta_dot
-        x = sum([eta[i] for i in self._need]) + sum([eta_dot[i] for i in self.index])
-        return x - x == 0.0  # every needed value finite (inf - inf and NaN are not 0)
 
 
 ModelViewLike = HeaveView | EarthView

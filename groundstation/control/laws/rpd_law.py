@@ -73,9 +73,6 @@ class ModelView(Protocol):
     def constants(self) -> list[float]:
         """The view's part of ``law_constants`` (``model_views``: kind, then its model's floats)."""
 
-    def usable(self, meas: PoseMeasurement) -> bool:
-        """The measurement has every value this view needs."""
-
 
 @dataclass(frozen=True)
 class LawGains:
@@ -241,11 +238,21 @@ def law_kernel(
 
     Writes the body wrench tau = J^T tau_eta and the per-axis terms into ``out`` (``TERMS``) and
     advances ``st`` (the commanded wrench recorded as applied; ``law_applied`` corrects it).
-    Returns 0, or 1 at |pitch| >= pi/2 - 1e-6 (Assumption 1: nothing written).
+    Returns 0; 2 for a measurement the view cannot use (NaN or inf on an active axis, or, on the
+    earth-frame view, in the attitude); 1 at |pitch| >= pi/2 - 1e-6 (Assumption 1). Nothing is
+    written then.
     """
     eta, eta_dot, pose_d, rate_d, accel_d = _f6(eta), _f6(eta_dot), _f6(pose_d), _f6(rate_d), _f6(accel_d)
     n = int(c[C_N])
     earth = c[C_VIEW] != 0.0
+    needed = 0.0
+    for i in range(6):
+        if c[C_ACTIVE + i] != 0.0:
+            needed += eta[i] + eta_dot[i]
+        elif earth and i > 2:  # the attitude is always needed (J)
+            needed += eta[i]
+    if not needed - needed == 0.0:  # every needed value finite (inf - inf and NaN are not 0)
+        return 2
     observer = c[C_OBSERVER] != 0.0
     engaged = st[S_ENGAGED] != 0.0
     observe = observer and engaged
@@ -618,16 +625,17 @@ class LawController:
         Raises:
             SingularAttitudeError: at |pitch| >= pi/2 - 1e-6 (Assumption 1) on the earth-frame view.
         """
-        if not self.view.usable(meas):
-            self.rejected += 1
-            return self._last
         if ref is None:
             if self._hold is None:
                 self._hold = PoseReference.hold(tuple(0.0 if x != x else x for x in meas.eta))
             ref = self._hold
         out = terms_buffer()
         eta = meas.eta
-        if law_kernel(self._constants, self._st, eta, meas.eta_dot, ref.pose, ref.rate, ref.accel, dt_s, out):
+        code = law_kernel(self._constants, self._st, eta, meas.eta_dot, ref.pose, ref.rate, ref.accel, dt_s, out)
+        if code == 2:
+            self.rejected += 1
+            return self._last
+        if code:
             frames.check_pitch(eta[4])
             raise SingularAttitudeError(f"pitch {eta[4]!r} rad: the 6-DOF controller refuses to run there")
         body = tuple(out[:6].tolist()) if jit_mode.ENABLED else tuple(out[:6])
