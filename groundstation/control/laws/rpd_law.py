@@ -200,25 +200,28 @@ def _earth_model(c: Any) -> Any:
     earth view (``model_views.V_EARTH``; zeros in a heave view's constants)."""
     o = C_VIEW + views.V_EARTH
     diagonal = c[o] != 0.0
+    rows = _NO_ROWS if diagonal else _rows(c, o + 7)  # a diagonal M needs only its diagonals
+    inv_rows = _NO_ROWS if diagonal else _rows(c, o + 49)
     return (
         diagonal,
         _six(c, o + 1),
-        _rows(c, o + 7),
+        rows,
         _six(c, o + 43),
-        _rows(c, o + 49),
+        inv_rows,
         _six(c, o + 85),
         _six(c, o + 91),
         (c[o + 97], c[o + 98], c[o + 99], c[o + 100]),
     )
 
 
+_NO_ROWS = ((0.0,) * 6,) * 6
+
+
 @jittable
 def _store_attitude(st: Any, att: frames.Attitude) -> None:
+    """R's rows and the sines and cosines of roll and pitch (T follows from them)."""
     o = S_LAST
-    for r in range(3):
-        for k in range(3):
-            st[o + 3 * r + k] = att.rot[r][k]
-            st[o + 9 + 3 * r + k] = att.t_mat[r][k]
+    (st[o], st[o + 1], st[o + 2]), (st[o + 3], st[o + 4], st[o + 5]), (st[o + 6], st[o + 7], st[o + 8]) = att.rot
     st[o + 18], st[o + 19], st[o + 20], st[o + 21] = att.sf, att.cf, att.st, att.ct
 
 
@@ -226,8 +229,8 @@ def _store_attitude(st: Any, att: frames.Attitude) -> None:
 def _stored_attitude(st: Any) -> frames.Attitude:
     o = S_LAST
     rot = (_three(st, o), _three(st, o + 3), _three(st, o + 6))
-    t_mat = (_three(st, o + 9), _three(st, o + 12), _three(st, o + 15))
-    return frames.Attitude(rot, t_mat, st[o + 18], st[o + 19], st[o + 20], st[o + 21])
+    sf, cf, sth, cth = st[o + 18], st[o + 19], st[o + 20], st[o + 21]
+    return frames.Attitude(rot, frames._transform_rows(cf, sf, cth, sth), sf, cf, sth, cth)
 
 
 @jit
@@ -259,8 +262,8 @@ def law_kernel(
     # the view at this sample: feed-forward on each eta index, and (earth) the model terms
     ff = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     w = eta_dot[2]
-    diagonal, diag, rows, inv_diag, inv_rows, lin, quad, moments = _earth_model(c)
     if earth:
+        diagonal, diag, rows, inv_diag, inv_rows, lin, quad, moments = _earth_model(c)
         if not abs(eta[4]) < PITCH_LIMIT_RAD:
             return 1
         rate, accel = rate_d, accel_d
