@@ -662,6 +662,3 @@ class LawController:
 def axis_index(axes: AxisSet) -> tuple[int, ...]:
     """eta indices of an axis set."""
     return tuple(AXES.index(a) for a in axes)
-
-
-__all__ = ["LawController", "LawGains", "LawState", "ModelView", "axis_index", "law_constants", "law_kernel", "views"]
