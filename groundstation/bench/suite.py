@@ -10,6 +10,11 @@ what it ran on (CPU, cores, load average at start and end, Python, packages).
 Shape (docs/design.md §10), medians and tails in microseconds:
 
 - ``step_us``: controller step cost, p50/p99 of ``pd_1dof``, ``rpd_1dof``, ``rpd_6dof``;
+- ``tick_us``: the control loop's tick in process, back to back, from its start to the
+  command's send (``compute``) and without the send (``whole``), on ``--axes z`` and
+  ``all``, compiled and with ``GROUNDSTATION_JIT=0`` (``python``, a subprocess of the same
+  run), ``ratio`` compiled over Python; ``study_cpu_s``: CPU seconds of one study run per
+  controller, the same two ways (``groundstation.bench.tick_cost``);
 - ``loop``: lateness of the real-time control loop against the real-time
   simulator over zenoh at 100, 500 and 1000 Hz (``p50_late_us``, ``p99_late_us``,
   ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
@@ -37,6 +42,10 @@ Shape (docs/design.md §10), medians and tails in microseconds:
   the tick's cost on it); ``without_wakeup_request`` one more pair (round trip,
   latency) with the run's PM QoS request released (``with_over_without``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
+- ``trajectory_load``: a 23 MB waypoint file loaded mid-run (``set_reference``) into the
+  loop as ``groundstation run`` starts it, with and without ``--realtime``, beside the same
+  run's unloaded window (``groundstation.bench.trajectory_load``: ``missed_minus_unloaded``,
+  ``failsafes``, ``set_point_kept`` per run and the worst of each mode; 1.5 MB with ``--quick``);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
   with the pure-Python stepping, in the same run), ``lockstep_loop_zenoh`` (the loop
@@ -430,30 +439,43 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     }
     if "tui" in result:
         r["tui"] = result["tui"]["ratio"]
+    if "tick_us" in result:
+        r["tick_compiled_vs_python"] = result["tick_us"]["ratio"]
+        r["study_cpu_compiled_vs_python"] = result["study_cpu_s"]["ratio"]
+    if "trajectory_load" in result:
+        r["trajectory_load_missed_minus_unloaded"] = {
+            mode: worst["missed_minus_unloaded"] for mode, worst in result["trajectory_load"]["worst"].items()
+        }
     return r
 
 
-BENCH_PARTS = 7
-"""The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, rtf, TUI), one progress unit each."""
+QUICK_WAYPOINT_ROWS = 100_000
+"""Rows of the trajectory-load file with ``--quick`` (1.5 MB instead of 23 MB)."""
+
+BENCH_PARTS = 9
+"""The parts ``run_bench`` measures (steps, the tick, loop rates, axes, zenoh, MAVLink, trajectory load, rtf,
+TUI), one progress unit each."""
 
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, tui: bool = True) -> dict[str, Any]:
     """Gather every figure beside its anchor, measured interleaved in this run; write ``bench.json``
     (progress with an ETA on standard error)."""
-    with Progress("bench", BENCH_PARTS, "parts") as progress:
-        result = _run_bench(loop_seconds, quick, rounds, tui, progress)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with Progress("bench", BENCH_PARTS, "parts") as progress:
+        result = _run_bench(loop_seconds, quick, rounds, tui, progress, out_dir)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
     return result
 
 
-def _run_bench(loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress) -> dict[str, Any]:
+def _run_bench(
+    loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress, out_dir: Path
+) -> dict[str, Any]:
     tuning = tune_process(realtime=True)
     wakeup = WakeupLatencyRequest(0)  # held for the whole run: anchors and figures alike
     if wakeup.acquire().startswith("cpu_dma_latency="):
         tuning.append(wakeup.status)
     try:
-        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup)
+        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup, out_dir)
     finally:
         wakeup.close()
 
@@ -466,6 +488,7 @@ def _run_bench_parts(
     progress: Progress,
     tuning: list[str],
     wakeup: WakeupLatencyRequest,
+    out_dir: Path,
 ) -> dict[str, Any]:
     result: dict[str, Any] = {"tuning": tuning, "machine": machine(), "anchors": {}}
     cpu0, wall0 = cpu_times(), time.monotonic()
@@ -481,6 +504,11 @@ def _run_bench_parts(
         json.dumps(result["anchors"]["cpu_work_us"]),
         flush=True,
     )
+    progress.advance()
+    from groundstation.bench.tick_cost import bench_tick
+
+    result.update(bench_tick(ticks=1000 if quick else 5000, study_s=10.0 if quick else 70.0))
+    print("tick_us:", json.dumps(result["tick_us"]["ratio"]), "study_cpu_s:", json.dumps(result["study_cpu_s"]))
     progress.advance()
     result["loop"] = bench_loop_rates(loop_seconds, rounds)
     result["anchors"]["bare_loop"] = {label: result["loop"][label]["bare"] for *_, label in LOOP_CELLS}
@@ -508,6 +536,13 @@ def _run_bench_parts(
         json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "rounds"} for k, v in result["latency_us"].items()}),
         flush=True,
     )
+    from groundstation.bench.trajectory_load import ROWS_23MB, bench_trajectory_load
+
+    result["trajectory_load"] = bench_trajectory_load(
+        out_dir, rounds=1 if quick else rounds, rows=QUICK_WAYPOINT_ROWS if quick else ROWS_23MB
+    )
+    print("trajectory_load:", json.dumps(result["trajectory_load"]["worst"]), flush=True)
+    progress.advance()
     from sim_vehicle.bench import bench_rtf
 
     result["rtf"] = bench_rtf(quick=quick)
