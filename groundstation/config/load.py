@@ -307,6 +307,7 @@ _BUOYANCY_KEYS = ("displaced_volume_m3", "buoyancy_n", "net_buoyancy_n")
 _HYDRO_KEYS = ("added_mass", "linear_damping", "quadratic_damping")
 _THRUSTER_MODEL_KEYS = ("description", "max_forward_n", "max_reverse_n", "deadband", "time_constant_s", "exponent")
 _TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation", "identification", "ardusub")
+_TOP_KEYS += ("reference",)  # the limits of a depth change: config.reference
 HEAVE_TOLERANCE = 1e-6
 
 

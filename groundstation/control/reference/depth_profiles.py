@@ -64,6 +64,12 @@ class Move:
         dur = self.duration_s
         return DepthReference(self.from_m + delta * shape, delta * slope / dur, delta * curve / (dur * dur))
 
+    def peaks(self) -> tuple[float, float, float]:
+        """Largest |rate|, |acceleration| and |jerk| of the blend: 1.875, 10 / sqrt(3) and 60 times
+        |delta| / T, / T^2, / T^3 (m/s, m/s^2, m/s^3)."""
+        delta, dur = abs(self.to_m - self.from_m), self.duration_s
+        return 1.875 * delta / dur, 10.0 / math.sqrt(3.0) * delta / (dur * dur), 60.0 * delta / dur**3
+
 
 @dataclass(frozen=True, slots=True)
 class Trajectory:
@@ -95,6 +101,10 @@ class Trajectory:
         object.__setattr__(self, "_starts", tuple(m.start_s for m in self.moves))
 
     _starts: tuple[float, ...] = field(default=(), init=False, repr=False, compare=False)
+
+    def move_index(self, t_s: float) -> int:
+        """Index of the last move started at ``t_s`` (-1 before the first); it may have ended."""
+        return bisect.bisect_right(self._starts, t_s) - 1
 
     def sample(self, t_s: float) -> DepthReference:
         """Reference (z_d, z_dot_d, z_ddot_d) at time ``t_s`` (s)."""
