@@ -192,6 +192,15 @@ class MavlinkLink(VehicleMessages):
         """Newest accepted sample, or None before the first one. Never blocks."""
         return self._latest
 
+    @property
+    def vehicle_not_ready(self) -> str | None:
+        """What the vehicle itself is not ready with for a dive (one line), or None (cheap: an arm
+        request waiting for readiness asks every tick): its EKF's vertical velocity while the
+        vehicle's EKF_STATUS_REPORT says it is not valid (the speeds are withheld meanwhile)."""
+        if self._assembler.ekf_vz_valid is False:
+            return "the vehicle's EKF (its EKF_STATUS_REPORT says the vertical velocity is not valid yet)"
+        return None
+
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:
         """Block until a sample with a seq other than ``seq`` arrives, or ``timeout_s`` passes."""
         return wait_for_other_sample(self._cond, self.latest, seq, timeout_s, self._clock, lambda: self._closed)

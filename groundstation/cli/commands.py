@@ -119,6 +119,15 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)",
     )
     p.add_argument(
+        "--reference",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a limit of every depth change (groundstation/control/reference/shaper.py) over the "
+        "preset's [reference] table: speed_down_m_s, speed_up_m_s, accel_m_s2, jerk_m_s3 (repeatable; "
+        "refused when it would saturate the vertical thrusters)",
+    )
+    p.add_argument(
         "--realtime",
         action="store_true",
         help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges)",

@@ -118,7 +118,7 @@ def _fly_ours(
             raise RuntimeError(f"{controller}: could not arm: {reason}")
         sampler.loop, sampler.phase, sampler.ref_depth_m = loop, "settle", cfg.target_depth_m
         stepper = _step_later(rig, sampler, cfg, cfg.settle_s)
-        summary = loop.run(cfg.settle_s + cfg.window_s)
+        summary = loop.run(loop.t_s + cfg.settle_s + cfg.window_s)  # from the arming on
         sampler.phase, sampler.loop = "done", None
         stepper.join()
     if summary.final_state != "ARMED" or loop.failsafe_count:
@@ -138,7 +138,7 @@ def _fly_althold(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make
         if not ok:
             raise RuntimeError(f"althold: could not arm: {reason}")
         sampler.loop, sampler.phase, sampler.ref_depth_m = loop, "approach", cfg.target_depth_m
-        loop.run(cfg.settle_s / 2.0)
+        loop.run(loop.t_s + cfg.settle_s / 2.0)
         sampler.loop = None
     ok, reason = link.request_mode("ALT_HOLD", 3.0)
     if not ok:

@@ -66,6 +66,8 @@ class Operable(Protocol):
 
     def problem(self, telemetry: Telemetry | None, now_s: float) -> str | None: ...
 
+    def readiness(self, telemetry: Telemetry | None) -> str | None: ...
+
     def note(self, tr: Transition | None) -> None: ...
 
     def raise_alarm(self, text: str) -> None: ...
@@ -110,8 +112,14 @@ def handle(loop: Operable, cmd: str, args: dict[str, Any], now_s: float, client:
 
 
 def arm(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    """Arm on fresh, valid telemetry; a fresh engagement of the controller."""
-    ok, reason, tr = loop.safety.request_arm(loop.problem(loop.latest_telemetry(), now_s))
+    """Arm on fresh, valid telemetry; a fresh engagement of the controller. While what a dive
+    needs is not ready (``loop.readiness``: the vehicle's own arming, its EKF, the depth estimate)
+    the request is accepted and deferred, its reason saying what it waits for; the loop arms when
+    it is ready, or says why it did not (``safety.SafetyMonitor``)."""
+    telemetry = loop.latest_telemetry()
+    problem = loop.problem(telemetry, now_s)
+    not_ready = loop.readiness(telemetry) if problem is None else None
+    ok, reason, tr = loop.safety.request_arm(problem, not_ready, now_s)
     if tr is not None:
         loop.note(tr)
         loop.engage(bumpless=False)

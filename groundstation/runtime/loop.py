@@ -32,8 +32,10 @@ from groundstation.control.estimation.depth_rate import DifferentiatorParams
 from groundstation.control.estimation.pose_estimator import PoseEstimator
 from groundstation.control.interface import Controller, ControlOutput, PoseMeasurement, delivered_heave_n, heave_wrench
 from groundstation.control.pilot import PilotConfig, PilotHold, PilotSplit
+from groundstation.control.reference.limits import default_limits
 from groundstation.control.reference.player import ReferencePlayer
 from groundstation.control.reference.pose_profiles import parse_pose_trajectory
+from groundstation.control.reference.shaper import ShaperLimits
 from groundstation.core import frames
 from groundstation.core.model import heave_params
 from groundstation.core.params import VehicleParams
@@ -101,6 +103,9 @@ class LoopConfig:
         safety: limits and failsafe policy.
         estimator: depth-rate estimator parameters.
         fusion: fusing the vehicle's own depth rate when it reports one (``control.estimation.depth_fusion``).
+        reference_limits: the speed, acceleration and jerk limits every depth change is shaped
+            with (``control.reference.shaper``; a preset's ``[reference]`` table: ``config.reference``);
+            None: the vehicle's defaults from its thrust margin (``control.reference.limits``).
         actuation_delay_s: how long a command takes to act on the vehicle (link, autopilot,
             thrusters), s: the controller's observer is told the wrench delivered this long ago
             as the one applied over each interval (eqs. 25-26's G tau), rounded to whole ticks;
@@ -123,6 +128,7 @@ class LoopConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
     fusion: FusionParams = field(default_factory=FusionParams)
+    reference_limits: ShaperLimits | None = None
     actuation_delay_s: float = 0.0
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
@@ -179,7 +185,9 @@ class ControlLoop(Running):
         self.heave_mass_kg = heave_params(params).mass_kg
         self.estimator = PoseEstimator(cfg.estimator, cfg.fusion, heave=heave_params(params))
         self.reference = ReferencePlayer(
-            cfg.trajectory, parse_pose_trajectory(cfg.trajectory, math.radians(cfg.turn_rate_deg_s))
+            cfg.trajectory,
+            parse_pose_trajectory(cfg.trajectory, math.radians(cfg.turn_rate_deg_s)),
+            cfg.reference_limits or default_limits(params),
         )
         self.pilot = PilotHold(cfg.pilot.timeout_s)
         self.loader = TrajectoryLoader(cfg.turn_rate_deg_s)
@@ -198,6 +206,8 @@ class ControlLoop(Running):
         self.stop_requested = threading.Event()
         self.started_s = clock()
         self._engaged_s = -math.inf
+        self._vehicle_armed_s = -math.inf
+        """Local time the vehicle was first seen armed (-inf: armed all along; NaN: seen disarmed)."""
         self._lockstep_seq = -1
 
     @property
@@ -226,7 +236,8 @@ class ControlLoop(Running):
         if problem is None and telemetry is not None:
             self.estimator.update(telemetry, self.last.heave_force_alloc_n)  # the force of the previous tick
             problem = self.axes_problem(self.axes)
-        self.note(self.safety.update(problem, now_s))
+        not_ready = self.readiness(telemetry) if self.safety.arming else None
+        self.note_arming(self.safety.update(problem, now_s, not_ready))
         estimate = self.estimator.measurement()
         out, force_n, wrench, piloted = self._control(estimate, now_s)
         alloc = self._allocate(force_n, wrench)
@@ -234,7 +245,7 @@ class ControlLoop(Running):
             self.tick_count,
             alloc.commands if alloc is not None else (0.0,) * self.params.n_thrusters,
             telemetry.seq if telemetry is not None else -1,
-            alloc is not None,
+            alloc is not None or self.safety.arming,  # a deferred arm: neutral, but the vehicle arms
         )
         self.link.send(command)  # the sample -> command path ends here: what follows is bookkeeping
         delivered_n = self._applied(alloc, estimate)
@@ -298,6 +309,33 @@ class ControlLoop(Running):
             # age of a sample says nothing and must not make a run non-deterministic.
             now_s = telemetry.received_s
         return telemetry_problem(telemetry, now_s, self.cfg.safety)
+
+    def readiness(self, telemetry: Telemetry | None) -> str | None:
+        """What a dive still waits for (an arm request is deferred until none: ``safety``), or None.
+
+        In order: the vehicle arming itself (it is asked to by the loop's commands while the
+        request waits) and its motors spooling up (``SafetyConfig.spool_s`` after it first says
+        armed; a vehicle that was armed all along, as the simulator, does not wait); what the
+        link says the vehicle is not ready with (``vehicle_not_ready``: ArduSub's EKF); the
+        depth estimate (``PoseEstimator.readiness``: a fused estimate agreeing with the depth sensor).
+        """
+        if telemetry is None:
+            return None  # no telemetry is a problem of its own (``telemetry_problem``)
+        if not telemetry.vehicle_armed:
+            self._vehicle_armed_s = math.nan
+            return "the vehicle to arm"
+        if math.isnan(self._vehicle_armed_s):
+            self._vehicle_armed_s = telemetry.received_s
+        spool_s = self.cfg.safety.spool_s
+        if telemetry.received_s - self._vehicle_armed_s < spool_s:
+            return f"the vehicle's motors to spool up ({spool_s:g} s after it armed)"
+        return getattr(self.link, "vehicle_not_ready", None) or self.estimator.readiness()
+
+    def note_arming(self, tr: Transition | None) -> None:
+        """``note`` a safety transition; a deferred arm request that is granted engages the controller."""
+        self.note(tr)
+        if tr is not None and tr.new == SafetyState.ARMED and tr.reason == "operator armed":
+            self.engage(bumpless=False)
 
     def axes_problem(self, axes: AxisSet) -> str | None:
         """Why ``axes`` cannot be controlled now (x, y without a position fix), or None."""
@@ -403,7 +441,7 @@ class ControlLoop(Running):
             self._engaged_s = self.clock()
             self.controller.reset(meas, None)
             self.offset_eta, self._bumpless_target = (0.0,) * 6, None
-            self.reference.set_hold(meas.eta)
+            self.reference.engage_at(meas.eta)
             if self.cfg.start_trajectory and not self.reference.started:
                 self.reference.start(meas.eta)  # first arm only: a re-arm holds the pose it finds
             return

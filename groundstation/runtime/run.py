@@ -24,6 +24,7 @@ from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
 from drivers.zenoh.sim_admin import sim_admin
 from groundstation.config.gains import controller_factory, parse_gain_overrides
 from groundstation.config.load import ConfigError, load_vehicle
+from groundstation.config.reference import reference_items, reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_from_items
 from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.logs.sinks import RunLog, open_sinks
@@ -120,6 +121,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         overrides = parse_gain_overrides(args.gain, args.controller)
         axes = parse_axes(args.axes)
         make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
+        limits = reference_limits(args.vehicle, params, reference_items(getattr(args, "reference", None) or []))
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
@@ -138,6 +140,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         turn_rate_deg_s=args.turn_rate,
         fusion=fusion_from_items(args.fusion or []),
         actuation_delay_s=args.actuation_delay,
+        reference_limits=limits,
         safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
     )
     with ExitStack() as stack:

@@ -109,11 +109,21 @@ class Running:
     def arm_when_ready(self, timeout_s: float = 10.0) -> tuple[bool, str]:
         """Wait for usable telemetry, run one disarmed tick to prime the estimator, then arm.
 
-        Used by ``--arm`` and the experiment. Returns the arm request's (accepted, reason).
+        Used by ``--arm`` and the experiment. Returns the arm request's (accepted, reason); a
+        request the loop defers (what a dive needs is not ready yet: ``loop.readiness``) is
+        followed, ticking, until it is granted or given up (``SafetyConfig.arm_wait_s``).
         """
         deadline = self.clock() + timeout_s
         reason = "no telemetry"
         while self.clock() < deadline and not self.stop_requested.is_set():
+            if self.safety.arming:  # deferred: tick until it is granted or given up
+                self._tick_waiting()
+                if self.safety.state.value == "ARMED":
+                    return True, "armed"
+                if not self.safety.arming:
+                    return False, self.safety.reason
+                deadline = max(deadline, self.clock() + 1.0)  # the request's own wait bounds it
+                continue
             if self.cfg.lockstep:
                 t = self.link.wait_newer(self._lockstep_seq, min(0.5, self.cfg.lockstep_timeout_s))
                 if t is None:
@@ -125,11 +135,22 @@ class Running:
             if t is not None:
                 self.tick(t, self.clock())
                 ok, reason = self.handle("arm", {}, self.clock())
-                if ok:
+                if ok and not self.safety.arming:
                     return ok, reason
             if not self.cfg.lockstep:
                 self.sleep(self.period_s)
         return False, reason
+
+    def _tick_waiting(self) -> None:
+        """One tick while an arm request waits (on the next sample in lockstep, else on the clock)."""
+        if self.cfg.lockstep:
+            t = self.link.wait_newer(self._lockstep_seq, self.cfg.lockstep_timeout_s)
+            if t is not None:
+                self._lockstep_seq = t.seq
+        else:
+            self.sleep(self.period_s)
+            t = self.link.latest()
+        self.tick(t, self.clock())
 
     def finish(self) -> None:
         """Send zero thrust, disarmed (the last command of a session); stop the trajectory loader."""

@@ -2,7 +2,13 @@
 
 States:
 - ``DISARMED``: zero thrust, always. Left only by an explicit arm request with
-  fresh, valid telemetry.
+  fresh, valid telemetry. An arm request while what a dive needs is not ready
+  yet (the vehicle's own arming and its motors' spool-up, its navigation
+  filter, the loop's depth estimate: ``loop.ControlLoop.readiness``) is
+  *deferred*: the monitor stays DISARMED, ``arming`` says so and its reason
+  says what it waits for, in one line; it arms at the first tick everything is
+  ready ("operator armed"), or gives up after ``arm_wait_s`` saying what was
+  not ready. A disarm, or a telemetry problem, cancels it.
 - ``ARMED``: the controller drives the thrusters.
 - ``FAILSAFE``: entered from ARMED at once when telemetry is stale, invalid or the
   link is lost, or the vehicle leaves the envelope. Thrust goes to the configured
@@ -56,6 +62,10 @@ class SafetyConfig:
         surface_force_n: upward force used by the surface action, N (> 0 means up).
         auto_rearm: leave even a latched FAILSAFE automatically when telemetry is fresh again.
         grace_s: a telemetry loss shorter than this resumes by itself, s (0: every loss latches).
+        arm_wait_s: how long a deferred arm request waits for what is not ready, s.
+        spool_s: after the vehicle reports itself armed, how long its motors take to give thrust, s
+            (ArduPilot's MOT_SPOOL_TIME default, 0.5 s; measured on ArduSub 4.7 SITL: the servo
+            outputs follow the command 0.4-0.6 s after its arming).
     """
 
     stale_after_s: float = 0.1
@@ -67,6 +77,8 @@ class SafetyConfig:
     surface_force_n: float = 5.0
     auto_rearm: bool = False
     grace_s: float = 0.5
+    arm_wait_s: float = 30.0
+    spool_s: float = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +129,9 @@ class SafetyMonitor:
         """Graced losses that resumed by themselves."""
         self.latches = 0
         """FAILSAFEs that latched (a loss beyond the grace, or a problem that latches at once)."""
+        self.arming = False
+        """An arm request waits for what is not ready (the state is DISARMED meanwhile)."""
+        self.arming_since_s = math.nan
 
     def _go(self, new: SafetyState, reason: str) -> Transition | None:
         if new == self.state:
@@ -125,13 +140,17 @@ class SafetyMonitor:
         self.state, self.reason = new, reason
         return tr
 
-    def update(self, problem: str | None, now_s: float = math.nan) -> Transition | None:
-        """Feed this tick's telemetry verdict (``telemetry_problem``) at time ``now_s``, s.
+    def update(self, problem: str | None, now_s: float = math.nan, not_ready: str | None = None) -> Transition | None:
+        """Feed this tick's telemetry verdict (``telemetry_problem``) at time ``now_s``, s, and, while
+        an arm request waits, what is not ready yet (``not_ready``, None: all ready).
 
         Returns the transition: ARMED -> FAILSAFE (a new problem), FAILSAFE -> ARMED
         (a graced loss over, or ``auto_rearm``), or FAILSAFE -> FAILSAFE when a graced
-        FAILSAFE latches (its reason says why).
+        FAILSAFE latches (its reason says why); DISARMED -> ARMED when a deferred arm
+        request finds everything ready, DISARMED -> DISARMED when it is cancelled or gives up.
         """
+        if self.arming:
+            return self._arming(problem, now_s, not_ready)
         if problem is not None and self.state == SafetyState.ARMED:
             graced = is_loss(problem) and self.cfg.grace_s > 0.0
             self.latched, self.failsafe_since_s = not graced, now_s
@@ -166,17 +185,45 @@ class SafetyMonitor:
         """In a graced FAILSAFE, which good telemetry ends by itself."""
         return self.state == SafetyState.FAILSAFE and not self.latched
 
-    def request_arm(self, problem: str | None) -> tuple[bool, str, Transition | None]:
-        """Operator arm request; refused while telemetry is not usable."""
+    def request_arm(
+        self, problem: str | None, not_ready: str | None = None, now_s: float = math.nan
+    ) -> tuple[bool, str, Transition | None]:
+        """Operator arm request; refused while telemetry is not usable, deferred while ``not_ready``
+        names what a dive still waits for (``update`` arms when it is ready)."""
         if problem is not None:
             return False, f"cannot arm: {problem}", None
         if self.state == SafetyState.ARMED:
             return True, "already armed", None
+        if not_ready is not None:
+            if not self.arming:
+                self.arming, self.arming_since_s = True, now_s
+            self.reason = f"arming: waiting for {not_ready}"
+            return True, self.reason, None
         self.latched = False
+        self.arming = False
         return True, "armed", self._go(SafetyState.ARMED, "operator armed")
 
+    def _arming(self, problem: str | None, now_s: float, not_ready: str | None) -> Transition | None:
+        """A deferred arm request this tick: armed when all is ready, cancelled by a problem or the wait."""
+        if problem is not None or now_s - self.arming_since_s > self.cfg.arm_wait_s:
+            why = problem if problem is not None else f"{not_ready} after {self.cfg.arm_wait_s:g} s"
+            self.arming = False
+            tr = Transition(self.state, self.state, f"not armed: {why}")
+            self.reason = tr.reason
+            return tr
+        if not_ready is not None:
+            self.reason = f"arming: waiting for {not_ready}"
+            return None
+        self.arming, self.latched = False, False
+        return self._go(SafetyState.ARMED, "operator armed")
+
     def disarm(self, reason: str = "operator disarmed") -> Transition | None:
-        """Disarm (always accepted)."""
+        """Disarm (always accepted); a waiting arm request is cancelled."""
+        if self.arming:
+            self.arming = False
+            if self.state == SafetyState.DISARMED:
+                self.reason = reason
+                return Transition(self.state, self.state, f"{reason}: arming cancelled")
         self.latched = False
         return self._go(SafetyState.DISARMED, reason)
 

@@ -126,7 +126,7 @@ def fly(
             loop = ControlLoop(link, PARAMS, factory, cfg, recorder=rec, truth_depth=truth)
             ok, reason = loop.arm_when_ready(10.0)
             assert ok, reason
-            summary = loop.run(70.0 if trajectory == "paper" else 10.0)
+            summary = loop.run(loop.t_s + (70.0 if trajectory == "paper" else 10.0))  # from the arming on
         assert summary.final_state == "ARMED", summary
         stats = link.stats()
         assert stats.detail.get("reject:depth stale", 0) == 0 and stats.connected
@@ -276,6 +276,9 @@ def test_vehicle_killed_means_failsafe_and_a_restarted_one_is_recovered() -> Non
             assert loop.safety.state.value == "FAILSAFE"  # left only by the operator's re-arm
             ok, reason = loop.handle("arm", {}, loop.clock())
             assert ok, reason
+            # the restarted vehicle's EKF and the depth estimate settle first: the request waits for them
+            while loop.safety.arming:
+                loop.run(loop.t_s + 0.2)
             loop.run(loop.t_s + 1.0)
             assert loop.safety.state.value == "ARMED", loop.safety.reason
             wait_for(lambda: link.stats().detail.get("vehicle_armed") == 1.0, 5.0, what="vehicle re-armed")

@@ -65,7 +65,7 @@ def test_z_yaw_tracks_the_depth_and_heading_profile_over_mavlink(path: str, tmp_
     log = tmp_path / f"{path}.csv"
     with lockstep_rig(path, "yaw_moment") as (sim, link, _), Recorder(log, PARAMS.n_thrusters) as rec:
         loop = _loop(link, PoseTap(sim), rec, "z,yaw", TURNS)
-        summary = loop.run(45.0)
+        summary = loop.run(loop.t_s + 45.0)  # from the arming on
     assert summary.final_state == "ARMED"
     cols = read_log(log)
     armed = np.array([s == "ARMED" for s in cols["state"]])

@@ -262,6 +262,20 @@ class DepthFusion:
         return self.fused.depth_m if self.fused is not None else self.depth_only.depth_m
 
     @property
+    def is_fused(self) -> bool:
+        """The estimate leans on more than the depth readings (the vehicle's speed, its IMU, the model)."""
+        return (self.kalman is not None and self.kalman.state is not None) or self.using_imu or self.fused is not None
+
+    @property
+    def estimate_t_s(self) -> float:
+        """The vehicle time the estimate is at, s (the newest rate or IMU stamp fused; else the depth's)."""
+        if self.kalman is not None and self.kalman.state is not None:
+            return self.kalman.state.t_s
+        if self.using_imu and self.imu_state is not None:
+            return self.imu_state.t_s
+        return self.fused.t_s if self.fused is not None else self._depth_stamp
+
+    @property
     def depth_rate_m_s(self) -> float:
         """Current depth-rate estimate, m/s (NaN before the first sample)."""
         if self.kalman is not None and self.kalman.state is not None:

@@ -4,6 +4,9 @@
   once each, in the sensor's own time stamps (irregular or missing samples are
   exact; a stamp that goes backwards restarts it), and the vehicle's own
   vertical speed while it reports one (ArduSub's EKF).
+* Whether it can be trusted yet (``readiness``): a fused depth estimate must
+  agree with the depth readings (``settling.SettlingMonitor``) before an arm
+  request is granted.
 * Attitude from the vehicle's AHRS (roll, pitch, yaw of the newest sample).
   Yaw is made continuous (``frames.unwrap``: each sample the short way from the
   previous one), so the observer's sigma = eta_dot + Lambda eta (eq. 20) never
@@ -27,6 +30,7 @@ from dataclasses import dataclass, field
 
 from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
 from groundstation.control.estimation.depth_rate import DepthRateEstimator, DifferentiatorParams, predict
+from groundstation.control.estimation.settling import SettlingMonitor
 from groundstation.control.interface import PoseMeasurement
 from groundstation.core import frames
 from groundstation.core.model import HeaveParams
@@ -72,6 +76,7 @@ class PoseEstimator:
         "_east",
         "_fix_stamp_s",
         "_now_s",
+        "settling",
     )
 
     def __init__(
@@ -89,6 +94,8 @@ class PoseEstimator:
         self._roll_rad = self._pitch_rad = 0.0
         self._yaw_rad = math.nan
         self._rates = (0.0, 0.0, 0.0)
+        self.settling = SettlingMonitor()
+        """How far the depth readings are from the fused depth estimate (``readiness``)."""
 
     def update(self, t: Telemetry, applied_heave_n: float = 0.0) -> None:
         """Take one accepted sample; ``applied_heave_n``: the earth heave force applied since the
@@ -101,7 +108,16 @@ class PoseEstimator:
         self._now_s = max(t.depth_stamp_s, t.attitude_stamp_s) if math.isfinite(t.attitude_stamp_s) else t.depth_stamp_s
         if t.has_position() and math.isfinite(t.position_stamp_s) and t.position_stamp_s != self._fix_stamp_s:
             self._fuse_fix(t.north_m, t.east_m, t.position_stamp_s)
-        self.depth.observe(t, applied_heave_n)
+        d = self.depth
+        d.observe(t, applied_heave_n)
+        self.settling.note(t.depth_m, t.depth_stamp_s, d.depth_m, d.depth_rate_m_s, d.estimate_t_s, d.is_fused)
+
+    def readiness(self) -> str | None:
+        """What the depth estimate still waits for before a dive may rely on it (one line), or None:
+        a first sample, and a fused estimate that agrees with the depth sensor (``settling``)."""
+        if math.isnan(self.depth.depth_m):
+            return "a depth reading"
+        return self.settling.problem(self.depth.is_fused)
 
     def _fuse_fix(self, north_m: float, east_m: float, stamp_s: float) -> None:
         if math.isnan(self._fix_stamp_s) or stamp_s < self._fix_stamp_s:
