@@ -78,7 +78,10 @@ class MavlinkLink(VehicleMessages):
         tlog_path: write all traffic to this .tlog.
         depth_message: SCALED_PRESSURE2 (ArduSub's Bar30) or SCALED_PRESSURE/3.
         depth, surface_pressure_hpa, surface_samples: depth from pressure
-            (``TelemetryAssembler``). None asks the vehicle for its own surface
+            (``TelemetryAssembler``). ``depth`` None (default): the limits of
+            ``DepthConfig()`` and the vehicle's own water (its BARO_SPEC_GRAV, read at
+            connection; fresh water until it answers), so that our depth is the
+            vehicle's. ``surface_pressure_hpa`` None asks the vehicle for its own surface
             calibration (``BARO2_GND_PRESS`` for SCALED_PRESSURE2) and, if it does
             not answer within 1 s, averages the first readings (the vehicle must
             then be at the surface).
@@ -109,7 +112,7 @@ class MavlinkLink(VehicleMessages):
         allow_unsigned_ids: Sequence[int] = (),
         tlog_path: str | Path | None = None,
         depth_message: str = "SCALED_PRESSURE2",
-        depth: codec.DepthConfig = codec.DepthConfig(),
+        depth: codec.DepthConfig | None = None,
         surface_pressure_hpa: float | None = None,
         surface_samples: int = 10,
         rate_hz: float = 50.0,
@@ -143,11 +146,14 @@ class MavlinkLink(VehicleMessages):
         self._depth_msg = depth_message
         self._period_us = int(round(1e6 / rate_hz))
         self._gains_from_vehicle = pilot_gains is None
+        self._water_from_vehicle = depth is None
         self._origin = ekf_origin
         self._requests = streams.stream_requests(depth_message, rate_hz)
         self._hb_timeout_s = heartbeat_timeout_s
         self._target_wanted = target_system
-        self._assembler = TelemetryAssembler(depth, surface_pressure_hpa, surface_samples, await_surface_s=1.0)
+        self._assembler = TelemetryAssembler(
+            depth or codec.DepthConfig(), surface_pressure_hpa, surface_samples, await_surface_s=1.0
+        )
         self._surface_param = f"BARO{DEPTH_MESSAGES.index(depth_message) + 1}_GND_PRESS"
         self._param_names = streams.params_to_read(self._surface_param)
         self._init_state()
@@ -301,6 +307,7 @@ class MavlinkLink(VehicleMessages):
                 mode=float(self._mode),
                 surface_pressure_hpa=surface if surface is not None else math.nan,
                 surface_pressure_assumed=float(self._assembler.surface_assumed),
+                water_density_kg_m3=self._assembler.cfg.water_density_kg_m3,
             )
             detail["surface_source:" + (self._assembler.surface_source or "pending")] = 1.0
             detail.update({f"rate_hz:{k}": v for k, v in self._rates.rates_hz(now).items()})

@@ -184,6 +184,9 @@ class VehicleMessages:
         if name == self._surface_param:
             ok = self._assembler.set_surface(value / 100.0, f"vehicle {self._surface_param}")
             self._count("surface_from_vehicle" if ok else "surface_param_ignored")
+        elif name == streams.SPECIFIC_GRAVITY_PARAM and self._water_from_vehicle:
+            ok = self._assembler.set_specific_gravity(value)
+            self._count("water_from_vehicle" if ok else "water_param_ignored")
         elif name in streams.PILOT_GAIN_PARAMS and self._gains_from_vehicle:
             gains = streams.pilot_gains_from_params(params)
             if gains is not None and gains != self.encoder.gains:

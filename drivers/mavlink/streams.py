@@ -65,9 +65,13 @@ def stream_requests(depth_message: str, rate_hz: float) -> tuple[StreamRequest, 
     )
 
 
+SPECIFIC_GRAVITY_PARAM = "BARO_SPEC_GRAV"
+"""ArduSub's water setting: its depth is (ground pressure - pressure) / (9800 Pa/m x this), 1.0 fresh, 1.024 sea."""
+
+
 def params_to_read(surface_param: str) -> tuple[str, ...]:
     """Parameters the link reads from the vehicle at (re)connection."""
-    return (surface_param, *PILOT_GAIN_PARAMS, *GCS_SYSID_PARAMS)
+    return (surface_param, SPECIFIC_GRAVITY_PARAM, *PILOT_GAIN_PARAMS, *GCS_SYSID_PARAMS)
 
 
 def pilot_gains_from_params(values: Mapping[str, float]) -> codec.PilotGains | None:

@@ -4,6 +4,10 @@
 and ATTITUDE into ``Telemetry`` samples for the loop: one sample per accepted
 depth message, carrying the newest attitude. It
 
+- converts pressure to depth with the water density of the caller's
+  ``DepthConfig``, or as the vehicle itself does once its BARO_SPEC_GRAV is
+  known (``set_specific_gravity``: sea water is 2.4 % denser than fresh, so a
+  depth from the wrong water is that much off; the SITL simulates sea water);
 - takes the surface pressure from the caller (a fixed value, or the vehicle's
   own ``BAROn_GND_PRESS`` the link reads at connection); if none has come
   ``await_surface_s`` after the first depth message, calibrates it from the
@@ -51,6 +55,7 @@ Sample numbers (``Telemetry.seq``) are local and strictly increasing.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -60,6 +65,8 @@ from groundstation.core import frames
 from groundstation.core.types import Telemetry
 
 REBOOT_BACKSTEP_MS = 1000
+ARDUSUB_PA_PER_M = 9800.0
+"""Pressure per metre of depth in ArduSub's own depth (AP_Baro, water sensors), times BARO_SPEC_GRAV."""
 REPEAT_HOLD_S = 0.35
 """A pressure equal to the last one is a repeat of that reading if it came less than this
 after it (ArduSub reads at 10 Hz); later, a real sensor that read the same value again."""
@@ -313,6 +320,15 @@ class TelemetryAssembler:
         self._offset_s += (last - time_boot_ms) / 1000.0 + gap_s  # _boot_rx is the new boot's time
         self._prev = self._reading = self._last_depth_msg = None
         self._nav = (math.nan,) * 5
+        return True
+
+    def set_specific_gravity(self, specific_gravity: float) -> bool:
+        """Convert pressure to depth as the vehicle does (ArduSub's BARO_SPEC_GRAV: 9800 Pa per metre
+        times it), so that our depth and the vehicle's agree; False (nothing changed) outside 0.9..1.1."""
+        if not (math.isfinite(specific_gravity) and 0.9 <= specific_gravity <= 1.1):
+            return False
+        density = ARDUSUB_PA_PER_M * specific_gravity / self.cfg.gravity_m_s2
+        self.cfg = dataclasses.replace(self.cfg, water_density_kg_m3=density)
         return True
 
     def set_surface(self, press_hpa: float, source: str) -> bool:

@@ -8,7 +8,7 @@ States:
   *deferred*: the monitor stays DISARMED, ``arming`` says so and its reason
   says what it waits for, in one line; it arms at the first tick everything is
   ready ("operator armed"), or gives up after ``arm_wait_s`` saying what was
-  not ready. A disarm, or a telemetry problem, cancels it.
+  not ready. A disarm, or a telemetry problem other than a loss, cancels it.
 - ``ARMED``: the controller drives the thrusters.
 - ``FAILSAFE``: entered from ARMED at once when telemetry is stale, invalid or the
   link is lost, or the vehicle leaves the envelope. Thrust goes to the configured
@@ -204,7 +204,11 @@ class SafetyMonitor:
         return True, "armed", self._go(SafetyState.ARMED, "operator armed")
 
     def _arming(self, problem: str | None, now_s: float, not_ready: str | None) -> Transition | None:
-        """A deferred arm request this tick: armed when all is ready, cancelled by a problem or the wait."""
+        """A deferred arm request this tick: armed when all is ready, cancelled by a problem that is not a
+        loss (a loss keeps it waiting) or by the wait."""
+        if problem is not None and is_loss(problem) and not now_s - self.arming_since_s > self.cfg.arm_wait_s:
+            self.reason = f"arming: waiting for telemetry ({problem})"
+            return None
         if problem is not None or now_s - self.arming_since_s > self.cfg.arm_wait_s:
             why = problem if problem is not None else f"{not_ready} after {self.cfg.arm_wait_s:g} s"
             self.arming = False

@@ -36,14 +36,15 @@ def test_the_default_acceleration_is_half_the_shared_margin_over_the_heave_mass_
     assert limits.jerk_m_s3 == 5.0  # PSC_JERK_Z
 
 
-def test_the_table_sets_limits_and_missing_keys_keep_the_defaults(tmp_path: Path) -> None:
+def test_the_table_sets_limits_an_overlay_keeps_the_base_ones_and_no_table_keeps_the_defaults(tmp_path: Path) -> None:
     f = tmp_path / "v.toml"
     f.write_text('extends = "bluerov2"\n[reference]\naccel_m_s2 = 0.2\nsource = "a test"\n')
     params = load_vehicle(f)
     limits = reference_limits(f, params)
-    base = default_limits(params)
-    assert limits.accel_m_s2 == 0.2 and limits.speed_down_m_s == base.speed_down_m_s
+    assert limits.accel_m_s2 == 0.2 and limits.speed_down_m_s == reference_limits("bluerov2", params).speed_down_m_s
     assert reference_limits(f, params, {"jerk_m_s3": 1.5}).jerk_m_s3 == 1.5
+    leonard = load_vehicle("leonard")  # no [reference] table: the thrust margin's limits
+    assert reference_limits("leonard", leonard) == default_limits(leonard)
 
 
 @pytest.mark.parametrize(

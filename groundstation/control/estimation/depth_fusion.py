@@ -52,6 +52,7 @@ from groundstation.control.estimation import imu_depth_kalman as imu_kf
 from groundstation.control.estimation.depth_rate import DepthRateEstimator, DifferentiatorParams, DiffState
 from groundstation.control.estimation.heave_kalman import HeaveKalman, HeaveKalmanParams
 from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams, ImuKalmanState
+from groundstation.control.estimation.settling import SpeedAgreement
 from groundstation.core.model import HeaveParams
 from groundstation.core.types import Telemetry
 
@@ -155,6 +156,8 @@ class DepthFusion:
         self.imu_state: ImuKalmanState | None = None
         self._imu_v = (math.nan, math.nan)  # (integrated velocity, stamp) of the last IMU sample taken
         self.using_imu = False
+        self.agreement = SpeedAgreement()
+        """The vehicle's speed is fused only once it agrees with the depth readings (``settling``)."""
 
     @property
     def state(self) -> DiffState | None:
@@ -186,11 +189,18 @@ class DepthFusion:
                 self.depth_only.update(t.depth_m, t.depth_stamp_s - self._depth_stamp)
             self._depth_stamp = t.depth_stamp_s
         rate, rate_stamp = t.vehicle_depth_rate_m_s, t.vehicle_depth_rate_stamp_s
+        if self.fusion.mode != "depth_only" and math.isfinite(rate) and math.isfinite(rate_stamp):
+            self.agreement.note_speed(rate, rate_stamp)  # trusted once it agrees with the readings
+            if new_depth:
+                self.agreement.note_reading(t.depth_m, t.depth_stamp_s)
+        elif self.agreement.seen:
+            self.agreement.reset()
         fresh = (
             self.fusion.mode != "depth_only"
             and math.isfinite(rate)
             and math.isfinite(rate_stamp)
             and abs(self._depth_stamp - rate_stamp) < self.fusion.rate_timeout_s
+            and self.agreement.agreed
         )
         if self.kalman is not None:
             self._observe_model(t, new_depth, fresh, applied_heave_n)
@@ -260,6 +270,13 @@ class DepthFusion:
         if self.using_imu and self.imu_state is not None:
             return self.imu_state.depth_m
         return self.fused.depth_m if self.fused is not None else self.depth_only.depth_m
+
+    def readiness(self) -> str | None:
+        """What the estimate's inputs wait for (one line), or None: a vehicle speed that has not yet
+        agreed with the depth readings (``settling.SpeedAgreement``) is not fused meanwhile."""
+        if self.fusion.mode == "depth_only" or self.agreement.agreed or not self.agreement.seen:
+            return None
+        return self.agreement.problem()
 
     @property
     def is_fused(self) -> bool:

@@ -114,10 +114,11 @@ class PoseEstimator:
 
     def readiness(self) -> str | None:
         """What the depth estimate still waits for before a dive may rely on it (one line), or None:
-        a first sample, and a fused estimate that agrees with the depth sensor (``settling``)."""
+        a first sample, a vehicle speed that agrees with the depth readings (until then it is not fused),
+        and a fused estimate that agrees with them (``settling``)."""
         if math.isnan(self.depth.depth_m):
             return "a depth reading"
-        return self.settling.problem(self.depth.is_fused)
+        return self.depth.readiness() or self.settling.problem(self.depth.is_fused)
 
     def _fuse_fix(self, north_m: float, east_m: float, stamp_s: float) -> None:
         if math.isnan(self._fix_stamp_s) or stamp_s < self._fix_stamp_s:
