@@ -204,7 +204,7 @@ class MavlinkLink(VehicleMessages):
         request waiting for readiness asks every tick): its EKF's vertical velocity while the
         vehicle's EKF_STATUS_REPORT says it is not valid (the speeds are withheld meanwhile)."""
         if self._assembler.ekf_vz_valid is False:
-            return "the vehicle's EKF (its EKF_STATUS_REPORT says the vertical velocity is not valid yet)"
+            return "the vehicle's EKF (its vertical velocity is not valid yet)"
         return None
 
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:

@@ -328,7 +328,7 @@ class ControlLoop(Running):
             self._vehicle_armed_s = telemetry.received_s
         spool_s = self.cfg.safety.spool_s
         if telemetry.received_s - self._vehicle_armed_s < spool_s:
-            return f"the vehicle's motors to spool up ({spool_s:g} s after it armed)"
+            return f"the vehicle's motors (spool-up, {spool_s:g} s)"
         return getattr(self.link, "vehicle_not_ready", None) or self.estimator.readiness()
 
     def note_arming(self, tr: Transition | None) -> None:
@@ -557,6 +557,7 @@ class ControlLoop(Running):
                 "failsafes": self.failsafe_count,
                 "dropouts": self.safety.dropouts,
                 "latches": self.safety.latches,
+                "arming": self.safety.arming,
             },
             operator={"rejected": getattr(self.operator, "rejected", 0)},
         )

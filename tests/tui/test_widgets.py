@@ -215,3 +215,16 @@ async def test_a_resized_plot_draws_rows_of_its_new_width_and_repaints_only_chan
         plot.push(5.0, (0.3, 0.3))  # the same value: at most the last column's row changes
         await until(pilot, lambda: plot.redraws > redraws, what="the redraw of the new sample")
         assert plot.repainted_lines <= 2, plot.repainted_lines
+
+
+def test_the_state_panel_shows_the_whole_of_what_a_waiting_arm_request_waits_for() -> None:
+    from groundstation.tui.widgets.panels import StatePanel
+
+    reason = (
+        "arming: waiting for the vehicle's vertical speed (+3.7 cm/s off the depth sensor, "
+        "at most 0.5: its EKF is converging)"
+    )
+    text = StatePanel().format({"state": "DISARMED", "reason": reason, "controller": "rpd"}, 40)
+    lines = text.plain.split("\n")
+    assert lines[0].strip() == "DISARMED" and all(len(line) <= 40 for line in lines)
+    assert " ".join(lines[1:-2]) == reason  # wrapped, not cut

@@ -72,9 +72,9 @@ def test_the_vehicles_speed_is_trusted_only_once_it_agrees_with_the_depth_readin
     assert a.agreed is agrees
     if not agrees:
         assert a.drift_m_s == pytest.approx(bias, abs=0.006)
-        assert f"agree with the depth sensor (drifting {100 * a.drift_m_s:+.1f} cm/s" in a.problem()
+        assert f"vertical speed ({100 * a.drift_m_s:+.1f} cm/s off the depth sensor" in a.problem()
     a.reset()
-    assert not a.agreed and not a.seen and "checked" in a.problem()
+    assert not a.agreed and not a.seen and "(checked 0.0 of 4 s)" in a.problem()
 
 
 def sample(seq: int, t: float, depth_m: float, rate: float = math.nan) -> Telemetry:
@@ -94,7 +94,7 @@ def test_a_biased_vehicle_speed_is_not_fused_and_arming_waits_for_it() -> None:
     for k in range(80):  # 8 s at rest, the vehicle's speed 3 cm/s off
         est.update(sample(k, 0.1 * k, 0.5 + rng.normal(0.0, 0.02), 0.03))
     assert not est.depth.using_vehicle_rate and not est.depth.is_fused
-    assert "agree with the depth sensor" in est.readiness()
+    assert "off the depth sensor" in est.readiness() and "EKF is converging" in est.readiness()
     est2 = PoseEstimator(fusion=FusionParams())
     for k in range(120):  # 12 s, the speed right: fused after the check, settled 3 s later
         est2.update(sample(k, 0.1 * k, 0.5 + rng.normal(0.0, 0.02), 0.0))
@@ -112,10 +112,10 @@ def test_the_settling_monitor_names_the_offset_of_a_fused_estimate() -> None:
     m = SettlingMonitor()
     for k in range(60):
         m.note(0.52, 0.1 * k, 0.50, 0.0, 0.1 * k, fused=True)  # the readings 2 cm deeper than the estimate
-    assert m.fused_s == pytest.approx(5.9) and "+2.0 cm" in m.problem(True)
+    assert m.fused_s == pytest.approx(5.9) and "(+2.0 cm off the depth sensor" in m.problem(True)
     assert m.problem(False) is None
     m.note(0.5, 7.0, 0.5, 0.0, 7.0, fused=False)
-    assert "settle (fused 0.0" in m.problem(True)
+    assert "(settling, 0.0 of 3 s)" in m.problem(True)
 
 
 def test_depth_is_computed_in_the_vehicles_own_water() -> None:

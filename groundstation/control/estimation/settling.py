@@ -86,11 +86,11 @@ class SettlingMonitor:
             return None
         p = self.params
         if math.isnan(self.since_s) or self.fused_s < p.min_fused_s:
-            return f"the depth estimate to settle (fused {self.fused_s:.1f} of {p.min_fused_s:g} s)"
+            return f"the depth estimate (settling, {self.fused_s:.1f} of {p.min_fused_s:g} s)"
         if abs(self.mean_m) > p.tolerance_m:
             return (
-                f"the depth estimate to agree with the depth sensor ({100.0 * self.mean_m:+.1f} cm, "
-                f"at most {100.0 * p.tolerance_m:g} cm: the vehicle's vertical speed or IMU is still converging)"
+                f"the depth estimate ({100.0 * self.mean_m:+.1f} cm off the depth sensor, "
+                f"at most {100.0 * p.tolerance_m:g} cm)"
             )
         return None
 
@@ -182,12 +182,8 @@ class SpeedAgreement:
             return None
         span = 0.0 if math.isnan(self._t0) else self._t_last - self._t0
         if span < self.params.min_span_s or math.isnan(self.drift_m_s):
-            return (
-                f"the vehicle's vertical speed to be checked against the depth sensor "
-                f"({span:.1f} of {self.params.min_span_s:g} s)"
-            )
+            return f"the vehicle's vertical speed (checked {span:.1f} of {self.params.min_span_s:g} s)"
         return (
-            f"the vehicle's vertical speed to agree with the depth sensor (drifting "
-            f"{100.0 * self.drift_m_s:+.1f} cm/s, at most {100.0 * self.params.tolerance_m_s:g}: "
-            f"its EKF is still converging)"
+            f"the vehicle's vertical speed ({100.0 * self.drift_m_s:+.1f} cm/s off the depth sensor, "
+            f"at most {100.0 * self.params.tolerance_m_s:g}: its EKF is converging)"
         )

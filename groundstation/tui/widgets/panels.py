@@ -10,6 +10,7 @@ same panels work at 120x40 and 80x24.
 from __future__ import annotations
 
 import math
+import textwrap
 from typing import Any
 
 from rich.text import Text
@@ -129,7 +130,8 @@ class StatePanel(StatusPanel):
         out = Text(no_wrap=True, overflow="ellipsis")
         out.append(f" {state} ".center(width), style=STATE_STYLES.get(state, "reverse"))
         out.append("\n")
-        out.append(str(status.get("reason") or ""), style="italic")
+        # the reason whole, over as many lines as it takes (what a waiting arm request waits for)
+        out.append("\n".join(textwrap.wrap(str(status.get("reason") or ""), max(width, 10))), style="italic")
         out.append("\n")
         out.append_text(_controller_line(status))
         out.append("\n")
