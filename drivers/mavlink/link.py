@@ -202,9 +202,14 @@ class MavlinkLink(VehicleMessages):
     def vehicle_not_ready(self) -> str | None:
         """What the vehicle itself is not ready with for a dive (one line), or None (cheap: an arm
         request waiting for readiness asks every tick): its EKF's vertical velocity while the
-        vehicle's EKF_STATUS_REPORT says it is not valid (the speeds are withheld meanwhile)."""
-        if self._assembler.ekf_vz_valid is False:
+        vehicle's EKF_STATUS_REPORT says it is not valid (the speeds are withheld meanwhile), and
+        that speed in the telemetry once it says it is."""
+        ekf = self._assembler.ekf_vz_valid
+        if ekf is False:
             return "the vehicle's EKF (its vertical velocity is not valid yet)"
+        latest = self._latest
+        if ekf and latest is not None and not math.isfinite(latest.vehicle_depth_rate_m_s):
+            return "the vehicle's vertical speed (its EKF says valid; none received yet)"
         return None
 
     def wait_newer(self, seq: int, timeout_s: float) -> Telemetry | None:

@@ -36,6 +36,7 @@ from groundstation.analysis.figures import RunSeries
 from groundstation.analysis.metrics import compute_metrics, thrust_metrics
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
+from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_rate import DifferentiatorParams
 from groundstation.core.params import VehicleParams
 from groundstation.core.thruster import thrust_from_command
@@ -221,6 +222,7 @@ def _loop_config(spec: RunSpec, names: tuple[str, ...], params: VehicleParams, v
         axes=spec.axes,
         turn_rate_deg_s=spec.turn_rate_deg_s,
         estimator=replace(DifferentiatorParams(), **dict(spec.estimator)),
+        reference_limits=reference_limits(spec.vehicle, params),
     )
 
 

@@ -148,7 +148,9 @@ class GroundStation:
         return reason
 
     def arm(self) -> str:
-        """Arm (refused without fresh telemetry); arming starts the loaded trajectory."""
+        """Arm (refused without fresh telemetry); arming starts the loaded trajectory. While what a
+        dive needs is not ready (the vehicle's own arming, its EKF, the depth estimate) the loop accepts
+        and defers it, its answer saying "arming: waiting for ...": ``wait_until(lambda s: s.armed)``."""
         return self.command("arm")
 
     def disarm(self) -> str:
@@ -181,7 +183,10 @@ class GroundStation:
         return self.command("stop_trajectory")
 
     def hold(self, depth_m: float | None = None) -> str:
-        """Hold ``depth_m``, or the pose measured now."""
+        """Hold ``depth_m``, or the pose measured now. The loop reaches a new depth along its shaped
+        reference (the vehicle's speed, acceleration and jerk limits: ``docs/depth-changes.md``), from
+        where its reference is, so the answer comes at once and the vehicle arrives seconds later:
+        ``wait_until(lambda s: abs(s.error_m) < 0.01)`` waits for it."""
         return self.command("hold", depth_m=depth_m) if depth_m is not None else self.command("hold")
 
     def nudge(self, axis: str = "z", delta: float = 0.0) -> str:

@@ -40,6 +40,7 @@ import numpy as np
 from drivers.ardusub.sitl import free_instance
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import ConfigError, load_vehicle
+from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.types import ThrusterCommand
 from groundstation.firmware.rig import COLUMNS, Sampler, SitlRig
@@ -84,6 +85,7 @@ def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConf
         vehicle_id="sitl",
         vehicle_name=name,
         fusion=fusion_params(cfg.fusion),
+        reference_limits=reference_limits(cfg.vehicle, load_vehicle(cfg.vehicle)),
         actuation_delay_s=cfg.actuation_delay_s,
         # generous: the SITL pauses on a busy machine (1 s seen at load average 25)
         safety=SafetyConfig(stale_after_s=2.0),

@@ -191,7 +191,8 @@ def stop_trajectory(loop: Operable, args: dict[str, Any], now_s: float) -> Resul
 
 
 def hold(loop: Operable, args: dict[str, Any], now_s: float) -> Result:
-    """Hold a depth (``depth_m``), or the pose measured now (no arguments): hold-current-pose."""
+    """Hold a depth (``depth_m``), or the pose measured now (no arguments): hold-current-pose. A new
+    depth is reached along the shaped reference from where it is (``control.reference.player``)."""
     if "depth_m" in args:
         depth = float(args["depth_m"])
         if not math.isfinite(depth):
