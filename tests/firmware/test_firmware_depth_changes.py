@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -63,14 +64,24 @@ def truth_of(depth_m: float, surface_hpa: float) -> float:
 
 class Ticks:
     """The loop's tick records (``TickSink``): (loop time, true depth, reference depth, saturated,
-    reason, stalled: the newest sample older than ``STALL_S`` or the tick that late)."""
+    reason, stalled). Stalled: the newest sample older than ``STALL_S``, the tick that late, or the
+    firmware's clock (its ATTITUDE stamps) fallen that much further behind ours within half a second
+    (the simulation paused, starved of CPU)."""
 
     def __init__(self) -> None:
         self.rows: list[tuple[float, float, float, bool, str, bool]] = []
+        self._lags: deque[tuple[float, float]] = deque()
 
     def write_tick(self, r: TickRecord) -> None:
         saturated = bool(r.allocation.saturated) if r.allocation is not None else False
         stalled = not r.telemetry_age_s <= STALL_S or r.late_us > STALL_S * 1e6
+        tel = r.telemetry
+        if tel is not None and math.isfinite(tel.attitude_stamp_s):
+            lag = tel.received_s - tel.attitude_stamp_s
+            while self._lags and self._lags[0][0] < tel.received_s - 0.5:
+                self._lags.popleft()
+            stalled = stalled or any(lag - earlier > STALL_S for _, earlier in self._lags)
+            self._lags.append((tel.received_s, lag))
         self.rows.append((r.t_s, r.truth_depth_m, r.reference.pose[2], saturated, r.reason, stalled))
 
 

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from groundstation.config.load import load_vehicle
-from groundstation.config.reference import reference_limits
 from tests.integration.loop_helpers import inproc_loop
 
 VEHICLE = "bluerov2"
@@ -21,8 +19,9 @@ def track(rows: list, since_tick: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_holds_and_nudges_are_shaped_within_the_vehicles_limits_and_never_saturate() -> None:
-    limits = reference_limits(VEHICLE, load_vehicle(VEHICLE))
     loop, _, records = inproc_loop(VEHICLE, "nominal", "rpd", trajectory="hold:0.6:600")
+    limits = loop.reference.limits  # the vehicle's defaults, from its thrust margin
+    assert limits is not None
     dt = loop.period_s
     loop.run(loop.t_s + 8.0)  # the hold at arming: from the surface to 0.6 m
     start = loop.tick_count
@@ -40,6 +39,6 @@ def test_holds_and_nudges_are_shaped_within_the_vehicles_limits_and_never_satura
     assert np.abs(np.diff(z)).max() <= max(limits.speed_down_m_s, limits.speed_up_m_s) * dt * (1 + 1e-9)
     assert z[0] < 0.1 and z.max() < 1.4  # from where the vehicle was; turned back before 1.4 m
     assert not any(r.saturated for r in records.rows if r.state == "ARMED")
-    assert z[-1] == 1.1 and abs(truth[-100:].mean() - 1.1) < 0.01  # the depth asked, held
+    assert z[-1] == 1.4 - 0.3 and abs(truth[-100:].mean() - 1.1) < 0.01  # exactly the depth asked, held
     after, _ = track(records.rows, start)
     assert after[0, 0] == 0.6  # the hold while holding started from the hold, not from a step
