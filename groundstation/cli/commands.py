@@ -125,7 +125,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="a limit of every depth change (groundstation/control/reference/shaper.py) over the "
         "preset's [reference] table: speed_down_m_s, speed_up_m_s, accel_m_s2, jerk_m_s3 (repeatable; "
-        "refused when it would saturate the vertical thrusters)",
+        "refused when it would saturate the vertical thrusters); off: depth changes are steps",
     )
     p.add_argument(
         "--realtime",

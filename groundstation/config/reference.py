@@ -13,7 +13,9 @@ Limits whose feed-forward force (``limits.peak_force_n``: the heave mass times
 the acceleration plus the drag at full speed) is more than the vertical
 thrusters have left over the buoyancy offset are refused: such a depth change
 saturates them. ``--reference KEY=VALUE`` (``reference_items``) overrides a
-table's values on the command line, checked the same way. A file that
+table's values on the command line, checked the same way; ``--reference off`` flies depth
+changes as steps and trajectories exactly as given (what ``groundstation identify --fly`` does
+for its excitation, designed for the vehicle by its own limits). A file that
 ``extends`` another takes the base's table key by key (``load.read_toml_extending``).
 """
 
@@ -100,6 +102,8 @@ def reference_items(items: Iterable[str]) -> dict[str, float]:
     """
     out: dict[str, float] = {}
     for item in items:
+        if item.strip() == "off":  # no shaping at all (``LoopConfig.shape_depth_changes``): not a limit
+            continue
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep:

@@ -203,6 +203,7 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
             "log": str(log),
             "no_log": False,
             "axes": axes,
+            "reference": ["off"],  # the excitation is flown as designed (its own speed limit), not shaped
         }
     )
     from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT

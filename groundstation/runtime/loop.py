@@ -106,6 +106,8 @@ class LoopConfig:
         reference_limits: the speed, acceleration and jerk limits every depth change is shaped
             with (``control.reference.shaper``; a preset's ``[reference]`` table: ``config.reference``);
             None: the vehicle's defaults from its thrust margin (``control.reference.limits``).
+        shape_depth_changes: False: depth changes are steps and trajectories are flown exactly as
+            given (an identification's excitation, designed for the vehicle by its own tool).
         actuation_delay_s: how long a command takes to act on the vehicle (link, autopilot,
             thrusters), s: the controller's observer is told the wrench delivered this long ago
             as the one applied over each interval (eqs. 25-26's G tau), rounded to whole ticks;
@@ -129,6 +131,7 @@ class LoopConfig:
     estimator: DifferentiatorParams = field(default_factory=DifferentiatorParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     reference_limits: ShaperLimits | None = None
+    shape_depth_changes: bool = True
     actuation_delay_s: float = 0.0
     vehicle_id: str = "rov1"
     vehicle_name: str = ""
@@ -187,7 +190,7 @@ class ControlLoop(Running):
         self.reference = ReferencePlayer(
             cfg.trajectory,
             parse_pose_trajectory(cfg.trajectory, math.radians(cfg.turn_rate_deg_s)),
-            cfg.reference_limits or default_limits(params),
+            (cfg.reference_limits or default_limits(params)) if cfg.shape_depth_changes else None,
         )
         self.pilot = PilotHold(cfg.pilot.timeout_s)
         self.loader = TrajectoryLoader(cfg.turn_rate_deg_s)

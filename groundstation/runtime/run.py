@@ -121,7 +121,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         overrides = parse_gain_overrides(args.gain, args.controller)
         axes = parse_axes(args.axes)
         make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
-        limits = reference_limits(args.vehicle, params, reference_items(getattr(args, "reference", None) or []))
+        items = getattr(args, "reference", None) or []
+        shaped = "off" not in items
+        limits = reference_limits(args.vehicle, params, reference_items(items)) if shaped else None
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
@@ -141,6 +143,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         fusion=fusion_from_items(args.fusion or []),
         actuation_delay_s=args.actuation_delay,
         reference_limits=limits,
+        shape_depth_changes=shaped,
         safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
     )
     with ExitStack() as stack:
@@ -214,7 +217,8 @@ def run_from_args(args: argparse.Namespace) -> int:
             _headless_printer(loop, printer_stop, args.realtime)
         freeze_gc()
         try:
-            summary = loop.run(args.duration)
+            # the time an arm request waited for the vehicle does not count against the duration
+            summary = loop.run(args.duration + loop.arm_wait_s if args.duration is not None else None)
         finally:
             loop.finish()
         printer_stop.set()

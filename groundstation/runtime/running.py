@@ -47,6 +47,8 @@ class Running:
     started_s: float
     _lockstep_seq: int
     loader: Any
+    arm_wait_s: float = 0.0
+    """Loop time ``arm_when_ready`` spent on a deferred arm request (what the vehicle was not ready with), s."""
 
     def run(self, duration_s: float | None = None) -> LoopSummary:
         """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
@@ -118,6 +120,7 @@ class Running:
         while self.clock() < deadline and not self.stop_requested.is_set():
             if self.safety.arming:  # deferred: tick until it is granted or given up
                 self._tick_waiting()
+                self.arm_wait_s += self.period_s
                 if self.safety.state.value == "ARMED":
                     return True, "armed"
                 if not self.safety.arming:

@@ -127,6 +127,8 @@ def test_a_restarted_firmware_is_asked_again_and_recovered(
         ok, reason = loop.handle("arm", {}, loop.clock())
         loop.run(loop.t_s + 0.5)
     assert ok, reason
+    # granted once the restarted vehicle is ready (its EKF, its speed against the depth sensor)
+    wait_until(lambda: loop.safety.state.value == "ARMED", 60.0, "the deferred arm granted", loop)
     wait_until(lambda: link.stats().detail["vehicle_armed"] == 1.0, 30.0, "the restarted vehicle armed", loop)
     loop.run(loop.t_s + 2.0)
     assert loop.safety.state.value == "ARMED", loop.safety.reason

@@ -207,10 +207,11 @@ def test_z_yaw_holds_depth_and_turns_the_heading_in_manual(rig: SitlRig) -> None
     loop = make_loop(rig, "rpd", depth_m=1.0, axes="z,yaw", heading=f"+heading:6={target:.1f}")
     ok, reason = loop.arm_when_ready(15.0)
     assert ok, reason
+    armed_s = loop.t_s  # the trajectory's clock starts at the arming
     rows = []
-    while loop.t_s < 22.0:
+    while loop.t_s < armed_s + 22.0:
         loop.run(loop.t_s + 0.1)
-        rows.append((loop.t_s, rig.truth_depth(), rig.admin.truth_yaw_rad, loop.last.telemetry.yaw_rad))
+        rows.append((loop.t_s - armed_s, rig.truth_depth(), rig.admin.truth_yaw_rad, loop.last.telemetry.yaw_rad))
     assert loop.safety.state.value == "ARMED", loop.safety.reason
     t, depth, yaw_true, yaw_vehicle = (np.array(c) for c in zip(*rows))
     turned = t > 16.0  # the 60 deg turn (3 s at 20 deg/s) is over by 9 s; the last 6 s

@@ -70,6 +70,8 @@ def flown(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "pd",
             "--trajectory",
             "hold:0.6",
+            "--reference",
+            "off",  # the dive to the hold as a step: the log is the hold (a shaped dive is some excitation)
             "--arm",
             "--duration",
             "40",
