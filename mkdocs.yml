@@ -71,6 +71,7 @@ nav:
       - Failsafes: ardusub/failsafes.md
       - Troubleshooting: ardusub/troubleshooting.md
   - Guides:
+      - Depth changes and arming: guides/depth-changes.md
       - Multi-axis control: guides/multi-axis.md
       - Scripting client: guides/scripting.md
       - Logs and Foxglove: guides/logs-foxglove.md

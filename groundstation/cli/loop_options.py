@@ -103,7 +103,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         type=values.positive,
         default=None,
         metavar="S",
-        help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s))",
+        help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s; 0.3 s over MAVLink))",
     )
     p.add_argument(
         "--grace",
@@ -130,6 +130,15 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
         "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)",
+    )
+    p.add_argument(
+        "--reference",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a limit of every depth change (groundstation/control/reference/shaper.py) over the "
+        "preset's [reference] table: speed_down_m_s, speed_up_m_s, accel_m_s2, jerk_m_s3 (repeatable; "
+        "refused when it would saturate the vertical thrusters); off: depth changes are steps",
     )
     p.add_argument(
         "--realtime",
@@ -247,6 +256,7 @@ def add_tui_options(p: argparse.ArgumentParser) -> None:
 def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``run`` / ``identify``: the checks between options, and their typed results (module docstring)."""
     from groundstation.config.gains import controller_factory, parse_gain_overrides
+    from groundstation.config.reference import reference_items, reference_limits
     from groundstation.control.estimation.depth_fusion import FusionParams
     from groundstation.control.reference.pose_profiles import parse_pose_trajectory
 
@@ -266,6 +276,13 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         checked("--trajectory", lambda: parse_pose_trajectory(args.trajectory, math.radians(args.turn_rate)))
     if args.fusion is None:
         args.fusion = FusionParams()
+    items = args.reference or []
+    args.shape_depth_changes = "off" not in items
+    args.reference_limits = (
+        checked("--reference", lambda: reference_limits(preset.name, preset.params, reference_items(items)))
+        if args.shape_depth_changes
+        else None
+    )
     args.controller_factory = (make, names)
 
 

@@ -204,6 +204,8 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
             "log": str(log),
             "no_log": False,
             "axes": parse_axes(axes),
+            "reference_limits": None,  # the excitation is flown as designed (its own speed limit), not shaped
+            "shape_depth_changes": False,
         }
     )
     from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT

@@ -37,6 +37,18 @@ from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import freeze_gc, tune_process
 
 
+STALE_AFTER_S = {"zenoh": 0.1, "mavlink": 0.3}
+"""The least ``--stale-after`` by link, s: an ArduSub vehicle's telemetry pauses for 90-135 ms now
+and then (measured on its SITL at 100 Hz, early after boot and later), which at 0.1 s would be a
+FAILSAFE; the simulator over zenoh does not."""
+
+
+def default_stale_after_s(link: str, period_s: float) -> float:
+    """``--stale-after`` when not given: three control periods, at least ``STALE_AFTER_S`` of the link."""
+    kind = "mavlink" if link.startswith("mavlink:") else "zenoh"
+    return max(3 * period_s, STALE_AFTER_S[kind])
+
+
 def default_log_path(vehicle_id: str) -> Path:
     """``runs/<UTC time>-<id>.csv`` in the working directory."""
     return Path("runs") / f"{datetime.utcnow():%Y%m%dT%H%M%S}-{vehicle_id}.csv"
@@ -140,7 +152,11 @@ def run_from_args(args: argparse.Namespace) -> int:
         turn_rate_deg_s=args.turn_rate,
         fusion=args.fusion,
         actuation_delay_s=args.actuation_delay,
-        safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
+        reference_limits=args.reference_limits,
+        shape_depth_changes=args.shape_depth_changes,
+        safety=SafetyConfig(
+            stale_after_s=args.stale_after or default_stale_after_s(args.link, period_s), grace_s=args.grace
+        ),
     )
     with ExitStack() as stack:
         # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
@@ -214,7 +230,8 @@ def run_from_args(args: argparse.Namespace) -> int:
             _headless_printer(loop, printer_stop, args.realtime)
         freeze_gc()
         try:
-            summary = loop.run(args.duration)
+            # the time an arm request waited for the vehicle does not count against the duration
+            summary = loop.run(args.duration + loop.arm_wait_s if args.duration is not None else None)
         finally:
             loop.finish()
         printer_stop.set()

@@ -143,6 +143,13 @@ def test_a_restarted_firmware_is_asked_again_and_recovered(
         ok, reason = loop.handle("arm", {}, loop.clock())
         loop.run(loop.t_s + 0.5)
     assert ok, reason
+    # granted once the restarted vehicle is ready (its EKF, its speed against the depth sensor)
+    wait_for(
+        lambda: loop.safety.state.value == "ARMED",
+        60.0,
+        what="the deferred arm granted",
+        between=run_on(loop),
+    )
     wait_for(
         lambda: link.stats().detail["vehicle_armed"] == 1.0,
         30.0,

@@ -74,11 +74,16 @@ def test_every_thread_on_the_telemetry_path_is_real_time_in_the_embedded_default
         reset = getattr(os, "SCHED_RESET_ON_FORK", 0)
         sim = thread_policies(session.sim.proc.pid)
         normal = [n for n, v in sim.items() if v != (fifo, SIM_PRIORITY)]
-        assert sim[f"{session.sim.proc.pid} python"] == (fifo, SIM_PRIORITY) and len(sim) >= 8, sim
+        assert _main_thread(sim, session.sim.proc.pid) == (fifo, SIM_PRIORITY) and len(sim) >= 8, sim
         assert len(normal) <= 1, sim  # numpy's BLAS pool, started at import: it holds no GIL
         loop_pid = session.loop.pid
         assert loop_pid is not None
         loop = {name: (policy & ~reset, prio) for name, (policy, prio) in thread_policies(loop_pid).items()}
-        assert loop[f"{loop_pid} python"] == (fifo, 50)  # the tick
+        assert _main_thread(loop, loop_pid) == (fifo, 50)  # the tick
         zenoh = {n: v for n, v in loop.items() if n.split()[1].startswith(("rx-", "tx-", "net-", "acc-", "app-"))}
         assert zenoh and all(v == (fifo, LOOP_THREADS_PRIORITY) for v in zenoh.values()), loop
+
+
+def _main_thread(policies: dict[str, tuple[int, int]], pid: int) -> tuple[int, int] | None:
+    """The policy of a process's main thread (its thread id is the pid; its name the executable's)."""
+    return next((v for name, v in policies.items() if name.split()[0] == str(pid)), None)

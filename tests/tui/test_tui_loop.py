@@ -218,7 +218,7 @@ async def test_killing_the_simulator_shows_failsafe_alarm_and_refused_arm_reason
         await until(pilot, lambda: shown_state(app) == "FAILSAFE", what="the TUI to show FAILSAFE")
         await until(pilot, lambda: app.query_one(AlarmBanner).active, what="the alarm banner")
         reason = rig.observer.latest()["reason"]
-        assert reason and reason in str(app.query_one(StatePanel).render())
+        assert reason and reason in " ".join(str(app.query_one(StatePanel).render()).split())  # wrapped whole
         seq = rig.observer.latest()["seq"]
         await until(pilot, lambda: drawn_since(app, seq), what="the panels to draw the FAILSAFE status")
         SCREENSHOTS.mkdir(parents=True, exist_ok=True)

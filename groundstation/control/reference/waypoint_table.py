@@ -82,6 +82,17 @@ class WaypointTable:
         """The value before the first waypoint."""
         return float(self.values[0])
 
+    def move_index(self, t_s: float) -> int:
+        """Index of the last move started at ``t_s`` (the interval from row i to row i + 1; -1 before
+        the first); it may have ended (after the last row, the last move), as ``Trajectory.move_index``."""
+        i = int(np.searchsorted(self.times_s, t_s, side="right")) - 1
+        return min(i, len(self.times_s) - 2)
+
+    def move(self, i: int) -> Move:
+        """The move from row ``i`` to row ``i + 1`` (the one ``sample`` plays over that interval)."""
+        t0, t1 = float(self.times_s[i]), float(self.times_s[i + 1])
+        return Move(t0, t1 - t0, float(self.values[i]), float(self.values[i + 1]))
+
     def sample(self, t_s: float) -> DepthReference:
         """Reference (value, rate, acceleration) at ``t_s`` (s)."""
         times, values = self.times_s, self.values
