@@ -36,7 +36,6 @@ from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import freeze_gc, tune_process
 
-
 STALE_AFTER_S = {"zenoh": 0.1, "mavlink": 0.3}
 """The least ``--stale-after`` by link, s: an ArduSub vehicle's telemetry pauses for 90-135 ms now
 and then (measured on its SITL at 100 Hz, early after boot and later), which at 0.1 s would be a
