@@ -43,7 +43,8 @@ def main() -> int:
     with GroundStation.connect(args.id, args.connect) as gs:
         gs.set_reference(f"hold:{args.depth}")
         print("arm:", gs.arm())
-        gs.wait_until(lambda s: s.armed and abs(s.error_m) < 0.01, timeout_s=120)  # at the hold
+        # the dive is shaped (the vehicle's speed and acceleration limits): wait until it is there
+        gs.wait_until(lambda s: s.armed and s.ref_depth_m == args.depth and abs(s.error_m) < 0.01, timeout_s=120)
         for name in args.controllers.split(","):
             print(f"{name}:", gs.set_controller(name))
             rmse, n = rmse_over(gs, args.seconds)

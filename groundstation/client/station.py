@@ -185,9 +185,9 @@ class GroundStation:
 
     def hold(self, depth_m: float | None = None) -> str:
         """Hold ``depth_m``, or the pose measured now. The loop reaches a new depth along its shaped
-        reference (the vehicle's speed, acceleration and jerk limits: ``docs/depth-changes.md``), from
+        reference (the vehicle's speed, acceleration and jerk limits: ``docs/guides/depth-changes.md``), from
         where its reference is, so the answer comes at once and the vehicle arrives seconds later:
-        ``wait_until(lambda s: abs(s.error_m) < 0.01)`` waits for it."""
+        ``wait_until(lambda s: abs(s.depth_m - depth_m) < 0.01)`` waits for it."""
         return self.command("hold", depth_m=depth_m) if depth_m is not None else self.command("hold")
 
     def nudge(self, axis: str = "z", delta: float = 0.0) -> str:

@@ -37,7 +37,8 @@ from groundstation.logs.tick_record import TickRecord
 from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
-from tests.firmware.conftest import require_sitl, wait_until
+from tests.firmware.conftest import require_sitl
+from tests.helpers import wait_for
 
 pytestmark = [require_sitl, pytest.mark.slow]
 
@@ -134,7 +135,7 @@ def test_the_first_dive_after_boot_and_a_half_metre_change_are_shaped_and_settle
                 pytest.fail("no SIM_STATE truth from the firmware within 60 s")
             admin.request_interval("SIM_STATE", 50.0)
             time.sleep(0.3)
-        wait_until(lambda: link.latest() is not None, 60.0, "telemetry")
+        wait_for(lambda: link.latest() is not None, 60.0, what="telemetry")
         cfg = LoopConfig(
             rate_hz=100.0,
             controller="rpd",

@@ -209,23 +209,25 @@ def test_a_tlog_fit_recovers_the_true_model_and_agrees_with_the_csv_fit(
     tlog_fit = tomllib.loads(flown_mavlink["overlay"].read_text())["identification"]
     csv_fit = tomllib.loads(flown["overlay"].read_text())["identification"]
     assert tlog_fit["source"].startswith("identified from ") and ".tlog" in tlog_fit["source"]
+    # The .tlog's thrust is the servo outputs at 10 Hz, each held until the next: the mass and the
+    # damping come out a few per cent off (1-2 % low mass, damping 3-5 % either way, varying with the
+    # flight's timing), a bias its 95 % interval (noise only) does not cover; the net buoyancy, a
+    # constant, is unbiased.
     expected = {
-        "mass_kg": (truth.mass_kg, 0.10),
-        "linear_damping_n_s_m": (truth.linear_damping_n_s_m, 0.10),
-        "quadratic_damping_n_s2_m2": (truth.quadratic_damping_n_s2_m2, 0.10),
+        "mass_kg": (truth.mass_kg, 0.05),
+        "linear_damping_n_s_m": (truth.linear_damping_n_s_m, 0.07),
+        "quadratic_damping_n_s2_m2": (truth.quadratic_damping_n_s2_m2, 0.07),
         "net_buoyancy_n": (truth.restoring_n, None),
     }
     for name, (value, rel) in expected.items():
         got, other = tlog_fit[name], csv_fit[name]
-        if rel is None:
-            assert got["value"] == pytest.approx(value, abs=0.3), name
-        else:
-            assert got["value"] == pytest.approx(value, rel=rel), name
         lo, hi = got["ci95"]
-        assert lo <= value <= hi, (name, value, got)
-        # the two paths (zenoh CSV, MAVLink .tlog) agree within their combined 95 % intervals
-        half = ((hi - lo) ** 2 + (other["ci95"][1] - other["ci95"][0]) ** 2) ** 0.5 / 2.0
-        assert abs(got["value"] - other["value"]) <= half, (name, got, other)
+        if rel is None:
+            assert got["value"] == pytest.approx(value, abs=0.1), name
+            assert lo <= value <= hi, (name, value, got)
+        else:  # within the bias allowance of the truth, and of the CSV fit of the same plant
+            assert got["value"] == pytest.approx(value, rel=rel), (name, value, got)
+            assert got["value"] == pytest.approx(other["value"], rel=rel), (name, got, other)
 
 
 # ---- yaw: heading turns with depth held (--axes z,yaw), fitted from the CSV ------------------------

@@ -78,7 +78,9 @@ def test_z_yaw_tracks_the_depth_and_heading_profile_over_mavlink(path: str, tmp_
     f = {k: v[seen] for k, v in f.items()}
     depth_rmse = float(np.sqrt(np.mean((f["truth_depth_m"] - f["ref_depth_m"]) ** 2)))
     yaw_err = np.array([ssa(e) for e in f["truth_yaw"] - f["ref_yaw"]])
-    assert np.max(np.abs(f["ref_yaw"])) == pytest.approx(math.radians(90.0))
+    # the reference heading is continuous (unwrapped from the heading found at arming): 90 deg is reached
+    # as itself or a turn away from it, whichever the vehicle's heading at arming makes the short way
+    assert np.max(np.abs([ssa(y) for y in f["ref_yaw"]])) == pytest.approx(math.radians(90.0))
     assert depth_rmse < 0.01 and float(np.sqrt(np.mean(yaw_err**2))) < math.radians(3.0), (
         depth_rmse,
         math.degrees(float(np.sqrt(np.mean(yaw_err**2)))),

@@ -61,7 +61,8 @@ def test_the_client_arms_switches_sets_gains_and_waits_for_conditions(
         assert isinstance(first, LoopStatus) and first.state == "DISARMED" and "rpd" in first.controllers
         assert gs.sim.status()["status"]["lockstep"] is True  # the simulator, through the same session
         gs.arm()
-        s = gs.wait_until(lambda s: s.armed and abs(s.error_m) < 0.01, timeout_s=120)
+        # the dive to the hold is shaped: at the hold once the depth is there, the reference with it
+        s = gs.wait_until(lambda s: s.armed and abs(s.depth_m - 0.2) < 0.01 and s.ref_depth_m == 0.2, timeout_s=120)
         assert s.controller == "rpd" and s.ref_depth_m == pytest.approx(0.2)
         gs.set_controller("pd")
         gs.set_gains(kp_n_m=80.0)

@@ -13,7 +13,7 @@ import pytest
 
 from groundstation.control.reference.pose_profiles import load_pose_csv
 from groundstation.runtime.loading import LoadedTrajectory, TrajectoryLoader
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 
 
 def _next(loader: TrajectoryLoader, timeout_s: float = 60.0) -> LoadedTrajectory:
