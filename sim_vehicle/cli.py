@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenario",
         default="nominal",
         help="a preset in config/scenarios/ (nominal, disturbed, waves, payload_drop, ...; "
-        "README 'Disturbance classes') or PATH.toml (default nominal)",
+        "docs/guides/configuration.md) or PATH.toml (default nominal)",
     )
     ap.add_argument(
         "--set",

@@ -101,7 +101,7 @@ class SitlProcess:
     ) -> None:
         script = run_sitl or find_run_sitl()
         if script is None:
-            raise FileNotFoundError("ArduSub SITL not found: ../shared/ardusub/run-sitl (or RPD_ARDUSUB_RUN_SITL)")
+            raise FileNotFoundError("ArduSub SITL not found: set RPD_ARDUSUB_RUN_SITL to its run-sitl wrapper")
         if not 0 <= instance <= 9:
             raise ValueError(f"SITL instance must be 0..9, got {instance}")
         self.script, self.port, self.instance = script, int(port), int(instance)

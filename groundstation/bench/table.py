@@ -174,7 +174,7 @@ def rows(b: dict[str, Any]) -> list[tuple[str, str, str, str]]:
         )
         out.append(
             (
-                "the same, both on the normal scheduler (embedded before issue 14)",
+                "the same, both on the normal scheduler (the TUI not real-time)",
                 _x(t["loop_p99_with_vs_without_tui_plain"]),
                 f"{_us(tui['tui_plain']['p99_late_us'])} µs with, {_us(tui['none_plain']['p99_late_us'])} µs without",
                 f"TUI CPU {100 * tui['tui_plain'].get('tui_cpu_share', float('nan')):.1f} % of a core",

@@ -367,7 +367,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     from drivers.ardusub.sitl import find_run_sitl
 
     if find_run_sitl() is None:
-        print("groundstation sitl-experiment: ArduSub SITL not found (../shared/ardusub/run-sitl)", file=sys.stderr)
+        print(
+            "groundstation sitl-experiment: ArduSub SITL not found: set RPD_ARDUSUB_RUN_SITL to its run-sitl wrapper",
+            file=sys.stderr,
+        )
         return 2
     scheduling = "normal"
     if args.realtime:  # before any thread or the firmware starts: all of them inherit it

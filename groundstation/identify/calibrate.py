@@ -334,7 +334,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     from drivers.ardusub.sitl import find_run_sitl
 
     if find_run_sitl() is None:
-        print("groundstation calibrate: ArduSub SITL not found (../shared/ardusub/run-sitl)", file=sys.stderr)
+        print(
+            "groundstation calibrate: ArduSub SITL not found: set RPD_ARDUSUB_RUN_SITL to its run-sitl wrapper",
+            file=sys.stderr,
+        )
         return 2
     cfg = CalibrationConfig(vehicle=args.vehicle, depth_m=args.depth, step_s=args.step, instance=args.instance)
     try:

@@ -186,6 +186,8 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
     commanded force does not (a CSV fit of a run over our simulator's ArduSub face did not converge).
     """
     log = Path(args.log) if args.log else Path("runs") / f"identify-{args.axis}-{args.id}.csv"
+    if not log.suffix:  # as ``run --log PATH`` names it: PATH.csv
+        log = log.with_suffix(".csv")
     log.parent.mkdir(parents=True, exist_ok=True)
     profile = log.with_suffix(".excitation.csv")
     if args.axis == "yaw":

@@ -30,7 +30,7 @@ from tests.helpers import wait_for
 
 RUN_SITL = find_run_sitl()
 require_sitl = pytest.mark.skipif(
-    RUN_SITL is None, reason="ArduSub SITL not found: ../shared/ardusub/run-sitl (or RPD_ARDUSUB_RUN_SITL) is absent"
+    RUN_SITL is None, reason="ArduSub SITL not found: set RPD_ARDUSUB_RUN_SITL to its run-sitl wrapper"
 )
 VEHICLE = "ardusub_sitl"
 PARAMS = load_vehicle(VEHICLE)

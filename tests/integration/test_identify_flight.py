@@ -237,8 +237,19 @@ def test_yaw_fly_then_fit_recovers_the_true_yaw_model(flown: dict[str, Path]) ->
     tmp.mkdir()
     log = tmp / "yaw.csv"
     with SimProcess(vehicle="leonard", scenario=str(flown["scenario"]), vehicle_id="idy", seed=1, lockstep=True) as sim:
-        done = _fly(
-            sim, "idy", "identify", "--fly", "--axis", "yaw", "--vehicle", "leonard", "--rate", "50", "--log", str(log)
+        done = _fly(  # --log without a suffix names yaw.csv, as run's does
+            sim,
+            "idy",
+            "identify",
+            "--fly",
+            "--axis",
+            "yaw",
+            "--vehicle",
+            "leonard",
+            "--rate",
+            "50",
+            "--log",
+            str(tmp / "yaw"),
         )  # 50 Hz: the rate ArduSub streams ATTITUDE at
     assert done.returncode == 0, done.stdout + done.stderr
     print(done.stdout)
