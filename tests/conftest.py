@@ -14,6 +14,7 @@ own. The real-time tests (``REALTIME``) are left to a serial run after the paral
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -22,6 +23,11 @@ import pytest
 from drivers.host.ports import free_endpoint
 
 TESTS = Path(__file__).resolve().parent
+FIRMWARE_BESIDE_CHECKOUT = TESTS.parent.parent / "shared" / "ardusub" / "run-sitl"
+"""Where the development and CI machines keep the ArduSub SITL firmware: the firmware tests use it
+unless ``RPD_ARDUSUB_RUN_SITL`` names another (``drivers.ardusub.sitl.find_run_sitl``)."""
+if FIRMWARE_BESIDE_CHECKOUT.is_file():
+    os.environ.setdefault("RPD_ARDUSUB_RUN_SITL", str(FIRMWARE_BESIDE_CHECKOUT))
 GROUPS = {
     "firmware": "firmware",
     "integration/test_failsafe_under_load.py": "cpu-load",

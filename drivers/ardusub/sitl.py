@@ -16,8 +16,8 @@ comes in whole centimetres, so the true depth is its vertical speed (exact)
 integrated and pulled to that altitude over ``TRUTH_BLEND_S``. It never sends
 heartbeats, so it cannot keep the GCS failsafe quiet.
 
-``find_run_sitl`` finds the script from ``RPD_ARDUSUB_RUN_SITL``, or where the project's
-development machines and CI keep it.
+``find_run_sitl`` finds the script from ``RPD_ARDUSUB_RUN_SITL`` (the test suite sets it where the
+firmware is installed beside the checkout).
 """
 
 from __future__ import annotations
@@ -38,7 +38,6 @@ from typing import Any, TextIO
 from drivers.mavlink.connection import A, MavConnection
 from drivers.mavlink.receive_loop import ReceiveLoop
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 ADMIN_SYSID = 250
 """The admin connection's system id: not MAV_GCS_SYSID, so the firmware takes no pilot input from it."""
 GCS_SYSID = 200
@@ -47,10 +46,10 @@ TRUTH_BLEND_S = 3.0
 
 
 def find_run_sitl() -> Path | None:
-    """``run-sitl`` from ``RPD_ARDUSUB_RUN_SITL`` or the development machines' copy, or None if absent."""
+    """``run-sitl`` from ``RPD_ARDUSUB_RUN_SITL``, or None if it is not set or not an executable file."""
     env = os.environ.get("RPD_ARDUSUB_RUN_SITL")
-    path = Path(env) if env else REPO_ROOT.parent / "shared" / "ardusub" / "run-sitl"
-    return path if path.is_file() and os.access(path, os.X_OK) else None
+    path = Path(env) if env else None
+    return path if path is not None and path.is_file() and os.access(path, os.X_OK) else None
 
 
 def admin_port(instance: int) -> int:
