@@ -122,7 +122,11 @@ def _run_specs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Non
     if args.controller not in names:
         parser.error(f"argument --controller: unknown controller {args.controller!r}; choose from {', '.join(names)}")
     _try(parser, "--gain", lambda: parse_gain_overrides(args.gain, args.controller))
-    _try(parser, "--axes", lambda: parse_axes(args.axes))
+    if args.axes is not None:
+        _try(parser, "--axes", lambda: parse_axes(args.axes))
+    from groundstation.config.flight import resolve_flight
+
+    _try(parser, "--vehicle", lambda: resolve_flight(args.vehicle, args.link, {"axes": args.axes}))
     if getattr(args, "trajectory", None) is not None:
         _try(parser, "--trajectory", lambda: parse_pose_trajectory(args.trajectory, math.radians(args.turn_rate)))
 

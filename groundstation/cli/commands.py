@@ -39,7 +39,12 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         help=f"zenoh endpoint for the TUI and scripts (repeatable; default {DEFAULT_LOOP_ENDPOINT})",
     )
     p.add_argument("--controller", default="rpd", help="pd | rpd | pid | adrc (default rpd)")
-    p.add_argument("--gains", default=None, help="controller gains TOML (default config/controllers/<vehicle>.toml)")
+    p.add_argument(
+        "--gains",
+        default=None,
+        help="controller gains TOML (default: the preset's [control] gains on a MAVLink link, "
+        "else config/controllers/<vehicle>.toml)",
+    )
     p.add_argument(
         "--gain",
         action="append",
@@ -49,8 +54,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--axes",
-        default="z",
-        help="closed-loop axes: z | z,yaw | z,roll,pitch,yaw | all (all needs a position fix; default z)",
+        default=None,
+        help="closed-loop axes: z | z,yaw | z,roll,pitch,yaw | all (all needs a position fix; "
+        "default: the preset's [control] axes on a MAVLink link, else z)",
     )
     p.add_argument(
         "--trajectory",
@@ -108,20 +114,23 @@ def _run_options(p: argparse.ArgumentParser) -> None:
         help="depth estimate (groundstation/control/estimation/depth_fusion.py): mode=auto (the vehicle's rate "
         "fused when it reports one; default) | depth_only | model (heave-model Kalman filter fed "
         "the applied force) | imu (Kalman filter on the vehicle's HIGHRES_IMU acceleration; auto "
-        "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable)",
+        "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable; "
+        "over the preset's [estimator] on a MAVLink link)",
     )
     p.add_argument(
         "--actuation-delay",
         type=float,
-        default=0.0,
+        default=None,
         metavar="S",
         help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
-        "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)",
+        "delivered this long ago (default: the preset's [link] actuation_delay_s on a MAVLink link, else 0)",
     )
     p.add_argument(
         "--realtime",
-        action="store_true",
-        help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges; "
+        "default: on for a MAVLink link unless the preset's [link] realtime says otherwise, off on zenoh)",
     )
     p.add_argument(
         "--spin-us",

@@ -46,13 +46,27 @@ def gains_path_for(vehicle: str) -> Path | None:
     return path if path.exists() else None
 
 
-def load_gains(params: VehicleParams, path: Path | None) -> dict[str, GainsRecord]:
-    """Gains of every registered controller for ``params``: built-in defaults, then the file's tables."""
+def load_gains(
+    params: VehicleParams,
+    path: Path | None,
+    inline: Mapping[str, Mapping[str, Any]] | None = None,
+    inline_where: str = "[gains]",
+) -> dict[str, GainsRecord]:
+    """Gains of every registered controller for ``params``: built-in defaults, then the file's tables,
+    then ``inline`` tables (a preset's ``[gains.CONTROLLER]``, ``config.flight``) over them."""
     gains = {name: spec.defaults(params) for name, spec in registry.REGISTRY.items()}
-    if path is None:
-        return gains
-    where = str(path)
-    for table, values in read_toml(path).items():
+    tables: list[tuple[str, Mapping[str, Any]]] = []
+    if path is not None:
+        tables += [(str(path), read_toml(path))]
+    if inline:
+        tables += [(inline_where, inline)]
+    for where, doc in tables:
+        _apply_tables(gains, doc, where)
+    return gains
+
+
+def _apply_tables(gains: dict[str, GainsRecord], doc: Mapping[str, Any], where: str) -> None:
+    for table, values in doc.items():
         if table == TUNING_TABLE:
             continue
         if table not in registry.REGISTRY:
@@ -63,7 +77,6 @@ def load_gains(params: VehicleParams, path: Path | None) -> dict[str, GainsRecor
             gains[table] = registry.REGISTRY[table].resolve(values, gains[table].as_dict(), where)
         except GainsError as err:
             raise ConfigError(where, f"{table}.{err.key}", err.reason) from None
-    return gains
 
 
 def parse_gain_overrides(items: Iterable[str], controller: str) -> dict[str, Any]:
@@ -92,7 +105,10 @@ def parse_gain_overrides(items: Iterable[str], controller: str) -> dict[str, Any
 
 
 def controller_factory(
-    params: VehicleParams, vehicle: str, gains_path: str | Path | None
+    params: VehicleParams,
+    vehicle: str,
+    gains_path: str | Path | None,
+    inline: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[MakeController, tuple[str, ...]]:
     """A factory ``make(name, overrides)`` building registered controllers with the vehicle's gains.
 
@@ -100,6 +116,7 @@ def controller_factory(
         params: nominal vehicle parameters.
         vehicle: the preset name or path given on the command line (finds the gains file).
         gains_path: explicit gains TOML, or None for ``config/controllers/<vehicle>.toml``.
+        inline: gains tables over the file's (a preset's ``[gains.*]``, ``config.flight``).
 
     Returns:
         The factory and the names it accepts.
@@ -108,7 +125,7 @@ def controller_factory(
         ConfigError: the gains file is invalid (names file, key and reason).
     """
     path = Path(gains_path) if gains_path is not None else gains_path_for(vehicle)
-    loaded = load_gains(params, path)
+    loaded = load_gains(params, path, inline, f"{vehicle} [gains]")
 
     def make(name: str, overrides: Mapping[str, Any] | None = None, axes: str | AxisSet = HEAVE_ONLY) -> Controller:
         try:

@@ -13,7 +13,8 @@ Vehicle file schema (see the presets for annotated examples):
     [vehicle]        name, mass_kg, inertia_kg_m2 (3 = diagonal, or 3x3), cog_m, cob_m,
                      exactly one of displaced_volume_m3 | buoyancy_n | net_buoyancy_n,
                      optional weight_n (default m g), gravity_m_s2 (9.81),
-                     water_density_kg_m3 (1000), description
+                     water_density_kg_m3 (1000), description,
+                     optional max_depth_m (the vehicle's rated depth, m; ``depth_rating_m``)
     [hydrodynamics]  added_mass, linear_damping, quadratic_damping: 6 magnitudes >= 0
     [thruster_model] max_forward_n, max_reverse_n, deadband, time_constant_s,
                      optional exponent (2), description
@@ -21,6 +22,8 @@ Vehicle file schema (see the presets for annotated examples):
                      (thrust on the vehicle for a positive command; normalised on load)
     [allocation]     optional: matrix = 6 rows x n thrusters; then [[thrusters]]
                      carry only a name and the geometry is not used
+    [control], [gains], [estimator], [link]
+                     optional: how the vehicle is flown over its own link (``config.flight``)
 """
 
 from __future__ import annotations
@@ -302,15 +305,32 @@ _VEHICLE_KEYS = (
     "inertia_kg_m2",
     "cog_m",
     "cob_m",
+    "max_depth_m",
 )
 _BUOYANCY_KEYS = ("displaced_volume_m3", "buoyancy_n", "net_buoyancy_n")
 _HYDRO_KEYS = ("added_mass", "linear_damping", "quadratic_damping")
 _THRUSTER_MODEL_KEYS = ("description", "max_forward_n", "max_reverse_n", "deadband", "time_constant_s", "exponent")
-_TOP_KEYS = ("vehicle", "hydrodynamics", "thruster_model", "thrusters", "allocation", "identification", "ardusub")
+_TOP_KEYS = (
+    "vehicle",
+    "hydrodynamics",
+    "thruster_model",
+    "thrusters",
+    "allocation",
+    "identification",
+    "commission",
+    "ardusub",
+    "control",
+    "gains",
+    "estimator",
+    "link",
+)
+"""Top-level tables of a vehicle file; ``[control]``, ``[gains]``, ``[estimator]`` and ``[link]`` (how the
+vehicle is flown over its own link) are read by ``config.flight``, ``[ardusub]`` by ``runtime.ardusub_setup``,
+``[identification]`` and ``[commission]`` are provenance."""
 HEAVE_TOLERANCE = 1e-6
 
 
-def _vehicle_ref(name_or_path: str) -> Path:
+def vehicle_ref(name_or_path: str) -> Path:
     """An ``extends`` value: a preset name, else a path (not checked here)."""
     return VEHICLES_DIR / f"{name_or_path}.toml" if name_or_path in list_vehicles() else Path(name_or_path)
 
@@ -343,13 +363,14 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
         ConfigError: naming the file, the key and the reason.
     """
     path = vehicle_path(name_or_path)
-    doc = read_toml_extending(path, _vehicle_ref, exclusive_groups=(("vehicle", _BUOYANCY_KEYS),))
+    doc = read_toml_extending(path, vehicle_ref, exclusive_groups=(("vehicle", _BUOYANCY_KEYS),))
     check_keys(doc, _TOP_KEYS, path, required=("vehicle", "hydrodynamics", "thruster_model", "thrusters"))
     vehicle = require_table(doc, "vehicle", path)
     hydro = require_table(doc, "hydrodynamics", path)
     check_keys(vehicle, _VEHICLE_KEYS, path, "vehicle")
     check_keys(hydro, _HYDRO_KEYS, path, "hydrodynamics", required=_HYDRO_KEYS)
     mass_kg = require_number(vehicle, "mass_kg", path, "vehicle", positive=True)
+    require_number(vehicle, "max_depth_m", path, "vehicle", default=math.inf, positive=True)
     weight_n, buoyancy_n = _hydrostatics(vehicle, mass_kg, path)
     names, allocation = _thrusters(doc, path)
     params = VehicleParams(
@@ -367,6 +388,14 @@ def load_vehicle(name_or_path: str | Path) -> VehicleParams:
     )
     _check_mass_matrix(params, path)
     return params
+
+
+def depth_rating_m(name_or_path: str | Path) -> float:
+    """The vehicle's rated depth ``[vehicle] max_depth_m`` (through ``extends``), m; inf if the preset has none."""
+    path = vehicle_path(name_or_path)
+    doc = read_toml_extending(path, vehicle_ref, exclusive_groups=(("vehicle", _BUOYANCY_KEYS),))
+    vehicle = doc.get("vehicle", {})
+    return require_number(vehicle, "max_depth_m", path, "vehicle", default=math.inf, positive=True)
 
 
 def _hydrostatics(vehicle: Mapping[str, Any], mass_kg: float, path: Path) -> tuple[float, float]:

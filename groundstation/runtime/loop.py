@@ -386,6 +386,10 @@ class ControlLoop(Running):
             z = self.estimator.measurement().eta[2]
             self.raise_alarm(f"{tr.reason}, holding {z:.3f} m")
 
+    def log_event(self, text: str) -> None:
+        """Record ``text`` in the next tick's events (the run log's ``event`` column), e.g. the run's settings."""
+        self._events.append(text)
+
     def raise_alarm(self, text: str) -> None:
         """Show ``text`` in the operator's alarm banner until acknowledged."""
         self.alarm = {"text": text, "since_s": self.t_s, "acked": False}

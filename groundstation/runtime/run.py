@@ -3,6 +3,11 @@
 Wiring only: the vehicle link (zenoh or MAVLink), the operator port on zenoh,
 the recorder, signal handling (Ctrl-C and SIGTERM stop the loop and close the
 log), OS timing tuning and the garbage-collector freeze.
+
+On a MAVLink link the settings a preset carries (``config.flight``: axes,
+gains, the depth estimate, the actuation delay, the link's wrench mapping and
+rates, real-time scheduling) are the defaults and the flags override them; the
+start-up output and the log's first event say where each setting came from.
 """
 
 from __future__ import annotations
@@ -22,9 +27,10 @@ from drivers.link import LinkError, VehicleLink
 from drivers.zenoh.session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
 from drivers.zenoh.sim_admin import sim_admin
+from groundstation.config.flight import FlightSettings, resolve_flight
 from groundstation.config.gains import controller_factory, parse_gain_overrides
 from groundstation.config.load import ConfigError, load_vehicle
-from groundstation.control.estimation.depth_fusion import fusion_from_items
+from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.types import HEAVE_ONLY, parse_axes
 from groundstation.logs.sinks import RunLog, open_sinks
 from groundstation.logs.tlog_recorder import TlogTickWriter
@@ -39,7 +45,31 @@ def default_log_path(vehicle_id: str) -> Path:
     return Path("runs") / f"{datetime.utcnow():%Y%m%dT%H%M%S}-{vehicle_id}.csv"
 
 
-def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Path | None) -> VehicleLink:
+def flight_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The run options a preset may default, as given on the command line (None: not given)."""
+    mapping = getattr(args, "wrench_mapping", "auto")
+    return {
+        "axes": getattr(args, "axes", None),
+        "fusion": getattr(args, "fusion", None) or None,
+        "actuation_delay_s": getattr(args, "actuation_delay", None),
+        "gains": getattr(args, "gains", None),
+        "wrench_mapping": None if mapping in (None, "auto") else mapping,
+        "realtime": getattr(args, "realtime", None),
+    }
+
+
+def flight_settings(args: argparse.Namespace) -> FlightSettings:
+    """The run's settings: flags over the preset's (on a MAVLink link) over the built-in defaults.
+
+    Raises:
+        ConfigError: a bad preset table or flag.
+    """
+    return resolve_flight(args.vehicle, args.link, flight_flags(args), bool(getattr(args, "lockstep", False)))
+
+
+def open_link(
+    args: argparse.Namespace, session: Any, params: Any, log_path: Path | None, settings: FlightSettings | None = None
+) -> VehicleLink:
     """The vehicle link named by ``--link``."""
     if args.link == "zenoh":
         from drivers.zenoh.link import ZenohLink
@@ -50,8 +80,9 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
         from groundstation.runtime.ardusub_setup import mavlink_link_options
 
         tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
+        settings = settings or flight_settings(args)
         try:
-            options = mavlink_link_options(args.vehicle, params, getattr(args, "wrench_mapping", "auto"))
+            options = mavlink_link_options(args.vehicle, params, settings.wrench_mapping)
         except (ConfigError, ValueError) as err:
             raise LinkError(f"mavlink link: {err}") from None
         return open_mavlink_link(
@@ -60,7 +91,7 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
             thrust_path=args.thrust_path,
             signing_key_file=args.signing_key,
             tlog_path=tlog,
-            rate_hz=args.rate,
+            rate_hz=settings.telemetry_rate_hz or args.rate,
             **options,
         )
     raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")
@@ -116,13 +147,18 @@ def run_from_args(args: argparse.Namespace) -> int:
     """Run the control loop until --duration, shutdown, Ctrl-C or SIGTERM. Returns an exit code."""
     try:
         params = load_vehicle(args.vehicle)
-        make_controller, controllers = controller_factory(params, args.vehicle, args.gains)
+        settings = flight_settings(args)
+        make_controller, controllers = controller_factory(
+            params, args.vehicle, settings.gains_file, settings.inline_gains
+        )
         overrides = parse_gain_overrides(args.gain, args.controller)
-        axes = parse_axes(args.axes)
+        axes = parse_axes(settings.axes)
         make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
+        fusion = fusion_params(settings.fusion)
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
+    realtime = settings.realtime
     log_path = None if args.no_log else Path(args.log) if args.log else default_log_path(args.id)
     period_s = 1.0 / args.rate
     cfg = LoopConfig(
@@ -136,16 +172,16 @@ def run_from_args(args: argparse.Namespace) -> int:
         vehicle_name=params.name,
         axes=",".join(axes),
         turn_rate_deg_s=args.turn_rate,
-        fusion=fusion_from_items(args.fusion or []),
-        actuation_delay_s=args.actuation_delay,
+        fusion=fusion,
+        actuation_delay_s=settings.actuation_delay_s,
         safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
     )
     with ExitStack() as stack:
         # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
         # writer, the status publisher) at SCHED_FIFO 45: none holds the GIL while the machine's load preempts it
-        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if args.realtime else ""
+        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if realtime else ""
         # --realtime: idle CPUs wake at once (PM QoS, as cyclictest asks); released when the process ends
-        wakeup = stack.enter_context(WakeupLatencyRequest(0)) if args.realtime else None
+        wakeup = stack.enter_context(WakeupLatencyRequest(0)) if realtime else None
         try:
             session = open_session(
                 listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
@@ -158,7 +194,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             return 2
         stack.callback(session.close)
         try:
-            link = open_link(args, session, params, log_path)
+            link = open_link(args, session, params, log_path, settings)
         except LinkError as err:
             print(f"groundstation run: {err}", file=sys.stderr)
             return 2
@@ -190,11 +226,18 @@ def run_from_args(args: argparse.Namespace) -> int:
 
         loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
         _install_signal_handlers(loop)
-        tuned = tune_process(args.realtime)
+        tuned = tune_process(realtime)
         if threads_tuning.startswith("SCHED_FIFO="):
             tuned.append(f"threads_{threads_tuning}")
         if wakeup is not None and wakeup.held:
             tuned.append(wakeup.status)
+        if realtime and not any(t.startswith("SCHED_FIFO") for t in tuned):
+            print(
+                "groundstation run: real-time scheduling refused by the OS (needs CAP_SYS_NICE or an rtprio "
+                "limit); the loop runs on the normal scheduler",
+                file=sys.stderr,
+                flush=True,
+            )
         print(
             f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
             f"axes={','.join(axes)} "
@@ -202,13 +245,15 @@ def run_from_args(args: argparse.Namespace) -> int:
             f"log={','.join(map(str, recorder.paths)) if recorder else None}",
             flush=True,
         )
+        print(f"groundstation run: settings: {settings.header()}", flush=True)
+        loop.log_event(f"settings: {settings.header()}")
         if args.arm:
             ok, reason = loop.arm_when_ready()
             if not ok:
                 print(f"groundstation run: could not arm: {reason}", file=sys.stderr)
         printer_stop = threading.Event()
         if args.headless:
-            _headless_printer(loop, printer_stop, args.realtime)
+            _headless_printer(loop, printer_stop, realtime)
         freeze_gc()
         try:
             summary = loop.run(args.duration)
