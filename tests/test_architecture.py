@@ -18,6 +18,7 @@ Layers (docs, "Architecture"), each importing only those it lists (and itself):
     groundstation.identify  identification and calibration            -> as firmware, and firmware
     groundstation.bench     performance figures beside anchors        -> as analysis, and analysis
     groundstation.study     experiment, study, tuning, trade-off      -> as analysis, and analysis
+    groundstation.commission  an ArduSub vehicle measured, tuned, verified -> as identify, and identify, study
     groundstation.cli       the command line                          -> anything
 
 The offline tools (analysis and above) may use the loop's layers; nothing
@@ -82,6 +83,8 @@ ALLOWED: dict[str, set[str]] = {
     "groundstation.identify": OFFLINE | {"groundstation.analysis", "groundstation.firmware"},
     "groundstation.bench": OFFLINE | {"groundstation.analysis"},
     "groundstation.study": OFFLINE | {"groundstation.analysis"},
+    "groundstation.commission": OFFLINE
+    | {"groundstation.analysis", "groundstation.firmware", "groundstation.identify", "groundstation.study"},
 }
 ALL = set(ALLOWED)
 ALLOWED["groundstation.cli"] = ALL

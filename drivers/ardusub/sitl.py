@@ -18,6 +18,13 @@ heartbeats, so it cannot keep the GCS failsafe quiet.
 
 ``find_run_sitl`` resolves the script relative to the repository
 (``../shared/ardusub/run-sitl``) or from ``RPD_ARDUSUB_RUN_SITL``.
+
+Frames: ``run-sitl`` flies SIM_Submarine's ``vectored`` model (the BlueROV2,
+six thrusters). ``SitlProcess(model="vectored_6dof")`` (the BlueROV2 Heavy,
+eight thrusters; ``FRAME_CONFIG 2`` is added to its parameters) starts the
+``ardusub`` binary beside the script the same way ``run-sitl`` does, with
+that ``--model``: a fresh working folder, the stock parameter files, then
+ours. ``MODELS`` maps each model to its ArduSub frame and thruster count.
 """
 
 from __future__ import annotations
@@ -44,6 +51,12 @@ ADMIN_SYSID = 250
 GCS_SYSID = 200
 TRUTH_BLEND_S = 3.0
 """Time constant pulling the integrated true speed to SIM_STATE's centimetre altitude, s."""
+MODELS = {"vectored": ("vectored", 1, 6), "vectored_6dof": ("vectored_6dof", 2, 8)}
+"""SIM_Submarine model -> (ArduSub frame name, FRAME_CONFIG, thrusters)."""
+SITL_HOME = "33.810313,-118.39386,0,270"
+"""run-sitl's --home (lat, lon, alt, heading)."""
+STOCK_PARAMS = ("sub.parm", "sitl-bluerov2.parm")
+"""The parameter files beside the firmware that run-sitl loads before the caller's."""
 
 
 def find_run_sitl() -> Path | None:
@@ -77,6 +90,30 @@ def free_instance(exclude: tuple[int, ...] = ()) -> int:
     raise RuntimeError("no free ArduSub SITL instance: TCP ports 5760-5853 all taken")
 
 
+class TrueDepth:
+    """The simulator's true depth from SIM_STATE: its altitude is in whole centimetres but its vertical
+    speed is exact, so the depth is the speed integrated and pulled to the altitude over ``TRUTH_BLEND_S``.
+    ``update`` takes one SIM_STATE (``alt`` m up, ``vd`` m/s down) received at ``now_s`` (monotonic)."""
+
+    def __init__(self) -> None:
+        self.depth_m = math.nan
+        self.coarse_m = math.nan
+        self.vd_m_s = math.nan
+        self.yaw_rad = math.nan
+        self.rx_s = -math.inf
+
+    def update(self, alt_m: float, vd_m_s: float, yaw_rad: float, now_s: float) -> None:
+        """Fold in one SIM_STATE."""
+        coarse = -float(alt_m)
+        if math.isfinite(self.depth_m) and now_s - self.rx_s < 1.0:
+            dt = now_s - self.rx_s
+            z = self.depth_m + 0.5 * (vd_m_s + self.vd_m_s) * dt
+            self.depth_m = z + (coarse - z) * min(1.0, dt / TRUTH_BLEND_S)
+        else:
+            self.depth_m = coarse
+        self.coarse_m, self.vd_m_s, self.rx_s, self.yaw_rad = coarse, float(vd_m_s), now_s, float(yaw_rad)
+
+
 class SitlProcess:
     """One ArduSub SITL firmware process.
 
@@ -86,9 +123,11 @@ class SitlProcess:
         params: parameters written to an EXTRA.parm loaded after the stock files.
         log_path: the firmware's console output (default: a temporary file).
         run_sitl: the script (default ``find_run_sitl()``).
+        model: SIM_Submarine's model, a key of ``MODELS`` (default ``vectored``, what run-sitl flies).
 
     Raises:
         FileNotFoundError: no ``run-sitl``.
+        ValueError: an unknown model or instance.
     """
 
     def __init__(
@@ -98,16 +137,22 @@ class SitlProcess:
         params: Mapping[str, float] | None = None,
         log_path: Path | None = None,
         run_sitl: Path | None = None,
+        model: str = "vectored",
     ) -> None:
         script = run_sitl or find_run_sitl()
         if script is None:
             raise FileNotFoundError("ArduSub SITL not found: ../shared/ardusub/run-sitl (or RPD_ARDUSUB_RUN_SITL)")
         if not 0 <= instance <= 9:
             raise ValueError(f"SITL instance must be 0..9, got {instance}")
-        self.script, self.port, self.instance = script, int(port), int(instance)
+        if model not in MODELS:
+            raise ValueError(f"SITL model {model!r}: choose from {', '.join(MODELS)}")
+        self.script, self.port, self.instance, self.model = script, int(port), int(instance), model
         self._dir = tempfile.TemporaryDirectory(prefix="rpd-sitl-")
         self.parm_path = Path(self._dir.name) / "extra.parm"
-        self.parm_path.write_text("".join(f"{k} {float(v):g}\n" for k, v in (params or {}).items()))
+        params = dict(params or {})
+        if model != "vectored":
+            params.setdefault("FRAME_CONFIG", float(MODELS[model][1]))
+        self.parm_path.write_text("".join(f"{k} {float(v):g}\n" for k, v in params.items()))
         self.log_path = log_path or Path(self._dir.name) / "sitl.log"
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: TextIO | None = None
@@ -123,11 +168,32 @@ class SitlProcess:
         if self.running:
             return self
         self._log = open(self.log_path, "a")  # noqa: SIM115 - closed in stop()
+        cwd = None
+        if self.model == "vectored":
+            argv = [str(self.script), str(self.port), str(self.instance), str(self.parm_path)]
+        else:  # run-sitl's own command with another --model, in a fresh folder of ours
+            here = self.script.parent
+            cwd = Path(tempfile.mkdtemp(prefix="run-", dir=self._dir.name))
+            defaults = ",".join([*(str(here / f) for f in STOCK_PARAMS), str(self.parm_path)])
+            argv = [
+                str(here / "ardusub"),
+                "-w",
+                "--model",
+                self.model,
+                "--speedup",
+                "1",
+                f"-I{self.instance}",
+                "--home",
+                SITL_HOME,
+                "--defaults",
+                defaults,
+                "--serial0",
+                f"udpclient:127.0.0.1:{self.port}",
+                "--serial2",
+                "none:2",
+            ]
         self._proc = subprocess.Popen(
-            [str(self.script), str(self.port), str(self.instance), str(self.parm_path)],
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=cwd
         )
         self.starts += 1
         return self
@@ -194,6 +260,7 @@ class SitlAdmin:
                     raise
                 time.sleep(0.2)
         self._cond = threading.Condition()
+        self._truth = TrueDepth()
         self._params: dict[str, float] = {}
         self._acks: dict[int, int] = {}
         self.truth_down_m = math.nan
@@ -212,19 +279,11 @@ class SitlAdmin:
     def _dispatch(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "SIM_STATE":
-            now = time.monotonic()
-            coarse, vd = -float(msg.alt), float(msg.vd)
             with self._cond:
-                # SIM_STATE.alt is the true altitude (home at 0 m) but in whole centimetres; vd is exact.
-                # The depth is their complementary blend: integrated vd, pulled to alt over TRUTH_BLEND_S.
-                if math.isfinite(self.truth_down_m) and now - self.truth_rx_s < 1.0:
-                    dt = now - self.truth_rx_s
-                    z = self.truth_down_m + 0.5 * (vd + self.truth_vd_m_s) * dt
-                    self.truth_down_m = z + (coarse - z) * min(1.0, dt / TRUTH_BLEND_S)
-                else:
-                    self.truth_down_m = coarse
-                self.truth_coarse_m, self.truth_vd_m_s, self.truth_rx_s = coarse, vd, now
-                self.truth_yaw_rad = float(msg.yaw)
+                t = self._truth
+                t.update(float(msg.alt), float(msg.vd), float(msg.yaw), time.monotonic())
+                self.truth_down_m, self.truth_coarse_m, self.truth_vd_m_s = t.depth_m, t.coarse_m, t.vd_m_s
+                self.truth_rx_s, self.truth_yaw_rad = t.rx_s, t.yaw_rad
         elif kind == "PARAM_VALUE":
             name = (msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)).rstrip("\x00")
             with self._cond:

@@ -174,6 +174,10 @@ class MavlinkLink(VehicleMessages):
         self._servo_pwm: tuple[int, ...] = ()
         self._rates = streams.RateMeter(r.name for r in self._requests)
         self.vehicle_params: dict[str, float] = {}
+        self._watched_params: set[str] = set()
+        self._listeners: dict[str, list[Callable[[Any], None]]] = {}
+        self._extra_requests: dict[str, streams.StreamRequest] = {}
+        self._streams_restored = False
         self._origin_sent_s = -math.inf
         self._received = self._rejected = self._sent = 0
 
@@ -221,6 +225,17 @@ class MavlinkLink(VehicleMessages):
             self._policy.on_command(command.armed, self._clock())
         self._send_pilot(msg)
 
+    def send_sticks(self, x: int = 0, y: int = 0, z: int = 500, r: int = 0) -> None:
+        """One MANUAL_CONTROL as a pilot's joystick gives it (x, y, r in -1000..1000, z 0..1000 with 500
+        neutral), for ArduSub's own modes (ALT_HOLD); the loop's arming policy is not involved."""
+
+        def clip(v: float, lo: int, hi: int) -> int:
+            return int(min(hi, max(lo, round(v))))
+
+        self._send_pilot(
+            ManualControl(clip(x, -1000, 1000), clip(y, -1000, 1000), clip(z, 0, 1000), clip(r, -1000, 1000), 0, 0)
+        )
+
     def _send_pilot(self, msg: PilotMessage) -> None:
         target = self._target or (1, 1)
         if isinstance(msg, ManualControl):
@@ -230,12 +245,13 @@ class MavlinkLink(VehicleMessages):
         with self._cond:
             self._sent += 1
 
-    def request_arm(self, armed: bool, timeout_s: float = 2.0) -> tuple[bool, str]:
-        """Arm (after switching to MANUAL) or disarm, waiting for the COMMAND_ACK."""
+    def request_arm(self, armed: bool, timeout_s: float = 2.0, keep_mode: bool = False) -> tuple[bool, str]:
+        """Arm (after switching to MANUAL, unless ``keep_mode``: e.g. armed in ALT_HOLD as a pilot does)
+        or disarm, waiting for the COMMAND_ACK."""
         if not self.connected:
             return False, "no vehicle heartbeat"
         deadline = self._clock() + timeout_s
-        if armed and self._mode != MANUAL_MODE:
+        if armed and self._mode != MANUAL_MODE and not keep_mode:
             ok, reason = self.request_mode("MANUAL", timeout_s / 2.0)
             if not ok:
                 return False, f"cannot enter MANUAL: {reason}"
@@ -261,6 +277,75 @@ class MavlinkLink(VehicleMessages):
             with self._cond:
                 self._mode = number
         return ok, reason
+
+    # ---- the vehicle's parameters and streams (commissioning, checks) ------------------------------
+    def read_param(self, name: str, timeout_s: float = 3.0) -> float | None:
+        """A vehicle parameter's value (PARAM_REQUEST_READ, asked again every 0.5 s), None if unanswered."""
+        with self._cond:
+            self._watched_params.add(name)
+            self.vehicle_params.pop(name, None)
+        deadline = self._clock() + timeout_s
+        while True:
+            target = self._target or (1, 1)
+            self._conn.send("param_request_read", target[0], target[1], name.encode(), -1)
+            with self._cond:
+                self._cond.wait_for(
+                    lambda: name in self.vehicle_params or self._closed,
+                    max(0.0, min(0.5, deadline - self._clock())),
+                )
+                if name in self.vehicle_params:
+                    return self.vehicle_params[name]
+            if self._clock() >= deadline or self._closed:
+                return None
+
+    def set_param(self, name: str, value: float, timeout_s: float = 3.0) -> bool:
+        """PARAM_SET until the vehicle reports ``value`` back (every 0.5 s); True once it does."""
+        with self._cond:
+            self._watched_params.add(name)
+        deadline = self._clock() + timeout_s
+        while True:
+            with self._cond:
+                self.vehicle_params.pop(name, None)
+            target = self._target or (1, 1)
+            self._conn.send("param_set", target[0], target[1], name.encode(), float(value), A.MAV_PARAM_TYPE_REAL32)
+            with self._cond:
+                self._cond.wait_for(
+                    lambda: name in self.vehicle_params or self._closed,
+                    max(0.0, min(0.5, deadline - self._clock())),
+                )
+                got = self.vehicle_params.get(name)
+            if got is not None and math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6):
+                return True
+            if self._clock() >= deadline or self._closed:
+                return False
+
+    def add_listener(self, message: str, callback: Callable[[Any], None]) -> None:
+        """Call ``callback(msg)`` on the receive thread for every ``message`` from the vehicle (keep it short)."""
+        with self._cond:
+            self._listeners.setdefault(message, []).append(callback)
+
+    def request_stream(self, message: str, rate_hz: float) -> None:
+        """Ask the vehicle for one more message at ``rate_hz`` (again with the link's own requests)."""
+        request = streams.StreamRequest(message, int(round(1e6 / rate_hz)))
+        with self._cond:
+            self._extra_requests[message] = request
+            self._rates.add(message)
+        msg_id = getattr(A, f"MAVLINK_MSG_ID_{message}")
+        self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(request.interval_us)))
+
+    def requested_streams(self) -> tuple[str, ...]:
+        """Every message whose interval this link set on the vehicle."""
+        with self._cond:
+            return tuple(r.name for r in self._requests) + tuple(self._extra_requests)
+
+    def restore_streams(self) -> None:
+        """Give the vehicle back its own stream rates (MAV_CMD_SET_MESSAGE_INTERVAL 0: its default) and stop
+        asking; the link then sees only what the vehicle streams by default."""
+        with self._cond:
+            self._streams_restored = True
+        for name in self.requested_streams():
+            msg_id = getattr(A, f"MAVLINK_MSG_ID_{name}")
+            self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), 0.0))
 
     def setup_vehicle_signing(self, key: bytes) -> None:
         """Store a MAVLink 2 signing key on the vehicle (SETUP_SIGNING; an all-zero key removes it).
@@ -295,7 +380,9 @@ class MavlinkLink(VehicleMessages):
             )
             detail["surface_source:" + (self._assembler.surface_source or "pending")] = 1.0
             detail.update({f"rate_hz:{k}": v for k, v in self._rates.rates_hz(now).items()})
-            detail.update({f"requested_hz:{r.name}": r.rate_hz for r in self._requests})
+            detail.update(
+                {f"requested_hz:{r.name}": r.rate_hz for r in (*self._requests, *self._extra_requests.values())}
+            )
             detail.update({f"param:{k}": v for k, v in self.vehicle_params.items()})
             detail.update(
                 depth_readings=float(self._assembler.depth_readings),

@@ -42,6 +42,10 @@ class VehicleMessages:
     _target_wanted: int | None
     _latest: Telemetry | None
     vehicle_params: dict[str, float]
+    _watched_params: set[str]
+    _listeners: dict[str, list[Callable[[Any], None]]]
+    _extra_requests: dict[str, streams.StreamRequest]
+    _streams_restored: bool
 
     # ---- receive thread (``ReceiveLoop``) -------------------------------------------------------
     def _dispatch(self, msg: Any) -> None:
@@ -65,6 +69,8 @@ class VehicleMessages:
         handler = self._handlers.get(kind)
         if handler is not None:
             handler(self, msg)
+        for listener in self._listeners.get(kind, ()):
+            listener(msg)
 
     def _track_seq(self, src: tuple[int, int], seq: int) -> None:
         with self._cond:
@@ -175,12 +181,13 @@ class VehicleMessages:
 
     def _on_param(self, msg: Any) -> None:
         name = (msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)).rstrip("\x00")
-        if name not in self._param_names:
+        if name not in self._param_names and name not in self._watched_params:
             return
         value = float(msg.param_value)
         with self._cond:
             self.vehicle_params[name] = value
             params = dict(self.vehicle_params)
+            self._cond.notify_all()
         if name == self._surface_param:
             ok = self._assembler.set_surface(value / 100.0, f"vehicle {self._surface_param}")
             self._count("surface_from_vehicle" if ok else "surface_param_ignored")
@@ -231,6 +238,8 @@ class VehicleMessages:
         if self._target is None:
             return
         connected = now - self._last_hb_s < self._hb_timeout_s
+        if self._streams_restored:
+            return  # the vehicle's own stream rates are back: ask nothing more (``restore_streams``)
         stalled = connected and now - max(self._last_depth_rx_s, self._last_request_s) > max(
             1.0, 20e-6 * self._period_us
         )
@@ -271,7 +280,7 @@ class VehicleMessages:
         for name in self._param_names:
             if name != self._surface_param or self._assembler.surface_hpa is None:
                 self._conn.send("param_request_read", self._target[0], self._target[1], name.encode(), -1)
-        for req in self._requests:
+        for req in (*self._requests, *self._extra_requests.values()):
             msg_id = getattr(A, f"MAVLINK_MSG_ID_{req.name}")
             self._commands.send(A.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), float(req.interval_us)))
 

@@ -92,7 +92,12 @@ class RateMeter:
     """Arrival rates of named messages over the last ``window`` arrivals (thread-confined)."""
 
     def __init__(self, names: Iterable[str], window: int = 64) -> None:
+        self._window = window
         self._arrivals: dict[str, deque[float]] = {n: deque(maxlen=window) for n in names}
+
+    def add(self, name: str) -> None:
+        """Watch one more message (no-op if watched already)."""
+        self._arrivals.setdefault(name, deque(maxlen=self._window))
 
     def note(self, name: str, now_s: float) -> None:
         """Count one arrival of ``name`` (ignored if not watched)."""

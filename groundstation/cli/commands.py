@@ -480,6 +480,17 @@ def _add_firmware(sub: argparse._SubParsersAction) -> None:
     add_calibrate(sub.add_parser("calibrate", help="fit heave force against MANUAL_CONTROL on an ArduSub vehicle"))
 
 
+def _add_commission(sub: argparse._SubParsersAction) -> None:
+    from groundstation.commission.command import add_arguments
+
+    add_arguments(
+        sub.add_parser(
+            "commission",
+            help="check, measure, identify, tune on a twin and verify an ArduSub vehicle -> DIR/<name>.toml",
+        )
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (also used by the docs and tests)."""
     parser = OneLineParser(
@@ -504,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_bench,
         _add_identify,
         _add_firmware,
+        _add_commission,
         _add_security,
         _add_fault_relay,
         _add_soak,
@@ -570,6 +582,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.study.tune import run_from_args as run_tune
 
         return run_tune(args)
+    if args.command == "commission":
+        from groundstation.commission.command import run_from_args as run_commission
+
+        return run_commission(args)
     if args.command in ("sitl-experiment", "calibrate"):
         from groundstation.firmware import sitl_experiment
         from groundstation.identify import calibrate

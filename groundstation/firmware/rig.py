@@ -63,8 +63,14 @@ def free_udp_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def servo_heave_force_n(params: VehicleParams, pwms: Sequence[int], zone_us: int = SIM_ESC_ZONE_US) -> float:
-    """Body heave force Z (N, + down) the thrusters make at these servo PWMs (preset curve, zero zone)."""
+def servo_heave_force_n(
+    params: VehicleParams,
+    pwms: Sequence[int],
+    zone_us: int = SIM_ESC_ZONE_US,
+    directions: Sequence[float] | None = None,
+) -> float:
+    """Body heave force Z (N, + down) the thrusters make at these servo PWMs (preset curve, zero zone;
+    ``directions``: -1 where the preset counts a motor the other way round)."""
     if len(pwms) < params.n_thrusters:
         return math.nan
     total = 0.0
@@ -72,7 +78,8 @@ def servo_heave_force_n(params: VehicleParams, pwms: Sequence[int], zone_us: int
         pwm = int(pwms[i])
         if abs(pwm - PWM_NEUTRAL_US) <= zone_us or not 1000 < pwm < 2000:
             continue
-        total += float(params.allocation[2, i]) * thrust_from_pwm(params.thruster, pwm)
+        d = float(directions[i]) if directions is not None else 1.0
+        total += float(params.allocation[2, i]) * thrust_from_pwm(params.thruster, pwm, d)
     return total
 
 
@@ -90,6 +97,7 @@ class SitlRig:
         sitl_port: the UDP port the firmware sends to (default: the link's own; a test
             puts a relay there).
         port: the link's UDP port (default: a free one).
+        model: SIM_Submarine's model (``drivers.ardusub.sitl.MODELS``: vectored, vectored_6dof).
     """
 
     def __init__(
@@ -102,13 +110,18 @@ class SitlRig:
         log_dir: Path | None = None,
         sitl_port: int | None = None,
         port: int | None = None,
+        model: str = "vectored",
     ) -> None:
         self.params = params
         self.port = port or free_udp_port()
         firmware_params = {"MAV_GCS_SYSID": float(GCS_SYSID), **(sitl_params or {})}
         log = log_dir / "sitl.log" if log_dir is not None else None
         self.sitl = SitlProcess(
-            sitl_port or self.port, free_instance() if instance is None else instance, firmware_params, log_path=log
+            sitl_port or self.port,
+            free_instance() if instance is None else instance,
+            firmware_params,
+            log_path=log,
+            model=model,
         )
         options: dict[str, Any] = {"auto_disarm_after_s": None, **(link_options or {})}
         if log_dir is not None:

@@ -11,8 +11,12 @@ not a property of the vehicle: it is reported in ``[identification]`` only.
 To identify heave and yaw, fit the yaw run with the heave overlay as the base.
 
 Untrusted estimates (interval too wide, see ``identify_fit.TRUST_REL_STDERR``)
-keep the base's value unless ``keep_untrusted``; a physically impossible
-preset (m + m_A below the rigid-body mass, negative damping) is refused.
+keep the base's value unless ``keep_untrusted``; negative damping is refused.
+A fitted total m + m_A below the preset's rigid-body mass (the added mass would
+be negative) says that the preset's mass is wrong, not the fit: heave control
+needs only the total, so the overlay writes the fitted total as the mass
+(``[vehicle] mass_kg``; for yaw the inertia's z entry) with no added mass on
+that axis, and says so (``rigid_body_note``).
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ def overlay_values(fit: AxisFit, base: VehicleParams, keep_untrusted: bool = Fal
     """The axis' numbers the overlay will hold: fitted where trusted, the base's otherwise.
 
     Raises:
-        IdentifyError: the fit implies a physically impossible vehicle.
+        IdentifyError: the fit implies a physically impossible vehicle (negative total or damping).
     """
     spec = fit.axis
     out = {}
@@ -56,19 +60,30 @@ def overlay_values(fit: AxisFit, base: VehicleParams, keep_untrusted: bool = Fal
         est = fit.estimates[name]
         out[name] = est.value if (est.trusted or keep_untrusted) else base_value
     mass_name = spec.parameters[0]
-    rigid = rigid_body_diagonal(base, spec.index)
-    if out[mass_name] <= rigid:
-        what = "mass_kg (weigh the vehicle)" if spec.axis == "heave" else "inertia_kg_m2"
-        raise IdentifyError(
-            spec.axis,
-            f"fitted {mass_name} = {out[mass_name]:.4g} {spec.units[mass_name]} is not "
-            f"above the preset's rigid-body value {rigid:.4g} (added mass would be "
-            f"negative): check {what} or the thrust calibration",
-        )
+    if out[mass_name] <= 0.0:
+        raise IdentifyError(spec.axis, f"fitted {mass_name} = {out[mass_name]:.4g} is not positive")
     for name in spec.parameters[1:3]:
         if out[name] < 0.0:
             raise IdentifyError(spec.axis, f"fitted {name} = {out[name]:.3g} is negative")
     return out
+
+
+def rigid_body_note(fit: AxisFit, base: VehicleParams, values: dict[str, float]) -> str:
+    """ "" when the fitted total is above the preset's rigid-body value, else the sentence saying the
+    preset's mass (inertia) is wrong and what the overlay writes instead."""
+    spec = fit.axis
+    mass_name = spec.parameters[0]
+    rigid = rigid_body_diagonal(base, spec.index)
+    if values[mass_name] > rigid:
+        return ""
+    what = "mass_kg" if spec.axis == "heave" else "yaw inertia (inertia_kg_m2, z)"
+    unit = spec.units[mass_name]
+    return (
+        f"the preset's {what} {rigid:.4g} {unit} is above the fitted total {values[mass_name]:.4g} {unit} "
+        f"(m + m_A): the preset's {'mass' if spec.axis == 'heave' else 'inertia'} is wrong (weigh the vehicle); "
+        f"the fitted total is written as the {'mass' if spec.axis == 'heave' else 'inertia'}, with no added "
+        f"{'mass' if spec.axis == 'heave' else 'inertia'} on this axis"
+    )
 
 
 def overlay_toml(
@@ -89,7 +104,8 @@ def overlay_toml(
         return f"{est.unit}, fitted {_fmt(est.value)}, 95 % [{_fmt(lo)}, {_fmt(hi)}]{kept}; {source}"
 
     added = [float(v) for v in base.added_mass]
-    added[i] = values[mass_name] - rigid_body_diagonal(base, i)
+    wrong_rigid = rigid_body_note(fit, base, values)
+    added[i] = 0.0 if wrong_rigid else values[mass_name] - rigid_body_diagonal(base, i)
     lin = [float(v) for v in base.linear_damping]
     lin[i] = values[lin_name]
     quad = [float(v) for v in base.quadratic_damping]
@@ -108,6 +124,12 @@ def overlay_toml(
         f'name = "{base.name}-identified"' if not base.name.endswith("-identified") else f'name = "{base.name}"',
         f'description = "{base.name}, {spec.axis} identified from {Path(log).name} on {date}"',
     ]
+    if wrong_rigid and spec.axis == "heave":
+        lines.append(f"mass_kg = {_fmt(values[mass_name])}    # kg: {wrong_rigid}")
+    elif wrong_rigid:
+        inertia = [float(base.inertia_kg_m2[k, k]) for k in range(3)]
+        inertia[2] += values[mass_name] - rigid_body_diagonal(base, i)
+        lines.append(f"inertia_kg_m2 = {_vector(inertia)}    # kg m^2 (diagonal): {wrong_rigid}")
     if spec.axis == "heave":
         lines.append(f"net_buoyancy_n = {_fmt(values[bias_name])}    # B - W: {note(bias_name)}")
     lines += [
@@ -127,6 +149,8 @@ def overlay_toml(
         'method = "output error, multiple shooting (scipy.optimize.least_squares)"',
         f"residual_rms = {_fmt(fit.residual_rms)}    # {spec.position_unit}",
     ]
+    if wrong_rigid:
+        lines.append(f"note = {_quote(wrong_rigid)}")
     for name, est in e.items():
         lo, hi = est.interval
         lines += [
@@ -139,6 +163,10 @@ def overlay_toml(
             f"trusted = {'true' if est.trusted else 'false'}",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _quote(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def write_overlay(path: str | Path, text: str) -> Path:

@@ -34,7 +34,7 @@ from pymavlink import mavutil
 from drivers.mavlink.codec import DepthConfig, depth_from_pressure, thrust_from_pwm
 from groundstation.core.frames import down_row
 from groundstation.core.params import VehicleParams
-from groundstation.identify.fit import HEAVE, AxisData, IdentifyError
+from groundstation.identify.fit import HEAVE, YAW, AxisData, IdentifyError
 from groundstation.logs import tlog_log
 
 PWM_NEUTRAL_US = 1500
@@ -43,14 +43,20 @@ SURFACE_WINDOW_S = 2.0
 _ARMED_FLAG = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
-def servo_thrusts_n(params: VehicleParams, pwms: Sequence[int], zone_us: int = 0) -> list[float]:
+def servo_thrusts_n(
+    params: VehicleParams, pwms: Sequence[int], zone_us: int = 0, directions: Sequence[float] | None = None
+) -> list[float]:
     """Per-thruster steady-state thrust, N, at these servo PWMs (preset curve; no thrust within
-    ``zone_us`` of neutral or outside 1000..2000 us, as ArduSub's SITL ESCs)."""
+    ``zone_us`` of neutral or outside 1000..2000 us, as ArduSub's SITL ESCs), in the preset's sense.
+
+    ``directions``: per thruster, -1 where the preset counts it the other way round from the vehicle's
+    motor (its positive command is the motor's negative output; ``commission.checks.allocation_flips``)."""
     out = []
     for i in range(params.n_thrusters):
         pwm = int(pwms[i])
         idle = abs(pwm - PWM_NEUTRAL_US) <= zone_us or not 1000 < pwm < 2000
-        out.append(0.0 if idle else thrust_from_pwm(params.thruster, pwm))
+        d = float(directions[i]) if directions is not None else 1.0
+        out.append(0.0 if idle else thrust_from_pwm(params.thruster, pwm, d))
     return out
 
 
@@ -80,9 +86,10 @@ class TlogSignals:
     Attributes:
         pressure: (t, absolute pressure hPa) of the depth message.
         servo: (t, PWM tuple) of SERVO_OUTPUT_RAW.
-        attitude: (t, (roll, pitch) rad) of ATTITUDE.
+        attitude: (t, (roll, pitch, yaw) rad) of ATTITUDE.
         armed: (t, bool) of the vehicle's HEARTBEAT.
         boots: how many times the vehicle's clock went back (a reboot starts a new boot).
+        boot_minus_unix_s: vehicle time minus the file's UNIX time stamp (the newest message's), s.
     """
 
     pressure: _Series
@@ -90,6 +97,7 @@ class TlogSignals:
     attitude: _Series
     armed: _Series
     boots: int
+    boot_minus_unix_s: float = math.nan
 
 
 def _messages(path: str | Path) -> Iterator[Any]:
@@ -160,10 +168,11 @@ def read_tlog_signals(
             last_t_s = t
         last_t_s = max(last_t_s, t)
         host_to_boot = t - msg._timestamp
+        cur.boot_minus_unix_s = host_to_boot
         if kind == depth_message:
             cur.pressure.add(t, float(msg.press_abs))
         elif kind == "ATTITUDE":
-            cur.attitude.add(t, (float(msg.roll), float(msg.pitch)))
+            cur.attitude.add(t, (float(msg.roll), float(msg.pitch), float(msg.yaw)))
         else:
             cur.servo.add(t, tuple(int(getattr(msg, f"servo{i}_raw")) for i in range(1, 17)))
     best = max(boots, key=lambda b: len(b.pressure.t_s))
@@ -182,18 +191,55 @@ def _held(t_grid: np.ndarray, t_s: list[float], values: np.ndarray, tolerance_s:
     return values[np.clip(idx, 0, len(t_s) - 1)]
 
 
-def _armed_stretch(sig: TlogSignals) -> tuple[float, float]:
-    """(start, end) vehicle time of the longest armed stretch."""
-    best, start = (0.0, 0.0), None
+def _armed_stretch(sig: TlogSignals, window: tuple[float, float] | None = None) -> tuple[float, float]:
+    """(start, end) vehicle time of the longest armed stretch (inside ``window``, vehicle time, if given)."""
+    stretches, start = [], None
     for t, armed in zip(sig.armed.t_s, sig.armed.values, strict=True):
         if armed and start is None:
             start = t
         elif not armed and start is not None:
-            best = max(best, (start, t), key=lambda s: s[1] - s[0])
+            stretches.append((start, t))
             start = None
     if start is not None:
-        best = max(best, (start, sig.armed.t_s[-1]), key=lambda s: s[1] - s[0])
-    return best
+        stretches.append((start, sig.armed.t_s[-1]))
+    if window is not None:
+        stretches = [(max(a, window[0]), min(b, window[1])) for a, b in stretches]
+    return max(stretches, key=lambda s: s[1] - s[0], default=(0.0, 0.0))
+
+
+def _window(sig: TlogSignals, window_unix_s: tuple[float, float] | None) -> tuple[float, float] | None:
+    if window_unix_s is None:
+        return None
+    return (window_unix_s[0] + sig.boot_minus_unix_s, window_unix_s[1] + sig.boot_minus_unix_s)
+
+
+def load_tlog_yaw_data(
+    path: str | Path,
+    params: VehicleParams,
+    esc_zone_us: int = 0,
+    window_unix_s: tuple[float, float] | None = None,
+    grid_period_s: float = 0.02,
+    directions: Sequence[float] | None = None,
+) -> AxisData:
+    """The armed part of a ``.tlog`` as yaw ``AxisData``: the AHRS heading (ATTITUDE yaw, unwrapped, rad)
+    and the body yaw moment the ESCs' PWM made (each motor's thrust through the preset curve and the zero
+    zone, times the allocation's N row), on an even grid of ``grid_period_s`` in the vehicle's time.
+
+    Raises:
+        IdentifyError: no vehicle data or never armed.
+    """
+    sig = read_tlog_signals(path)
+    start, end = _armed_stretch(sig, _window(sig, window_unix_s))
+    if end - start <= 0.0 or not sig.attitude.t_s:
+        raise IdentifyError("log", f"{path}: the vehicle was never armed in it, or sent no ATTITUDE")
+    grid = np.arange(start, end, grid_period_s)
+    att = _held(grid, sig.attitude.t_s, np.asarray(sig.attitude.values, dtype=float))
+    servo = _held(grid, sig.servo.t_s, np.asarray(sig.servo.values, dtype=int))
+    n_row = np.asarray(params.allocation[5], dtype=float)
+    moment = np.array(
+        [float(np.asarray(servo_thrusts_n(params, pwm, esc_zone_us, directions)) @ n_row) for pwm in servo]
+    )
+    return AxisData(grid - grid[0], np.unwrap(att[:, 2]), moment, params.thruster.time_constant_s, YAW)
 
 
 def load_tlog_heave_data(
@@ -202,6 +248,9 @@ def load_tlog_heave_data(
     depth: DepthConfig = DepthConfig(),
     depth_message: str = "SCALED_PRESSURE2",
     esc_zone_us: int = 0,
+    window_unix_s: tuple[float, float] | None = None,
+    grid_period_s: float | None = None,
+    directions: Sequence[float] | None = None,
 ) -> AxisData:
     """The armed part of a ``.tlog`` as heave ``AxisData`` for ``params``' thrusters.
 
@@ -211,34 +260,39 @@ def load_tlog_heave_data(
         depth: water density and gravity for pressure -> depth.
         depth_message: the message carrying the depth sensor's pressure.
         esc_zone_us: PWM half-width around neutral that gives no thrust (25 on ArduSub's SITL, 0 in ours).
+        window_unix_s: only this stretch of the file's UNIX time (one flight of a longer session).
+        grid_period_s: the grid's period (default the depth message's: a 100 Hz stream of 10 Hz
+            readings is ten samples per reading; 0.05 s keeps the readings and fits much faster).
+        directions: per thruster, -1 where the preset counts the motor the other way round.
 
     Raises:
         IdentifyError: no vehicle data, never armed, or no surface samples before arming.
     """
     sig = read_tlog_signals(path, depth_message)
-    start, end = _armed_stretch(sig)
+    start, end = _armed_stretch(sig, _window(sig, window_unix_s))
     if end - start <= 0.0:
         raise IdentifyError("log", f"{path}: the vehicle was never armed in it")
     t_p = np.asarray(sig.pressure.t_s)
     press = np.asarray(sig.pressure.values, dtype=float)
-    surface = press[(t_p < start) & (t_p >= t_p[0]) & (t_p <= min(start, t_p[0] + SURFACE_WINDOW_S))]
+    first_armed = next((t for t, a in zip(sig.armed.t_s, sig.armed.values, strict=True) if a), start)
+    surface = press[(t_p < first_armed) & (t_p >= t_p[0]) & (t_p <= min(first_armed, t_p[0] + SURFACE_WINDOW_S))]
     if surface.size == 0:
         raise IdentifyError("log", f"{path}: no {depth_message} before the vehicle armed, so no surface pressure")
     surface_hpa = float(np.median(surface))
     inside = t_p[(t_p >= start) & (t_p <= end)]
     if inside.size < 2:
         raise IdentifyError("log", f"{path}: no depth samples while armed")
-    dt = float(np.median(np.diff(inside)))
+    dt = grid_period_s or float(np.median(np.diff(inside)))
     grid = np.arange(inside[0], inside[-1], dt)
     depth_m = np.array([depth_from_pressure(p, surface_hpa, depth) for p in _held(grid, sig.pressure.t_s, press)])
     if not sig.attitude.t_s:
-        att = np.zeros((grid.size, 2))
+        att = np.zeros((grid.size, 3))
     else:
         att = _held(grid, sig.attitude.t_s, np.asarray(sig.attitude.values, dtype=float))
     servo = _held(grid, sig.servo.t_s, np.asarray(sig.servo.values, dtype=int))
     force = np.array(
         [
-            earth_heave_force_n(params, servo_thrusts_n(params, pwm, esc_zone_us), a[0], a[1])
+            earth_heave_force_n(params, servo_thrusts_n(params, pwm, esc_zone_us, directions), a[0], a[1])
             for pwm, a in zip(servo, att, strict=True)
         ]
     )

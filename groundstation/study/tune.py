@@ -166,9 +166,13 @@ def evaluate(job: tuple[Setting, dict[str, Any]]) -> dict[str, float]:
 
 
 class Search:
-    """The knobs of one controller in CMA-ES coordinates u = log10(value / shipped)."""
+    """The knobs of one controller in CMA-ES coordinates u = log10(value / shipped).
 
-    def __init__(self, setting: Setting) -> None:
+    ``start``: gains over the shipped ones to start from (and span the search around), e.g.
+    commissioning's gains scaled to a fitted model.
+    """
+
+    def __init__(self, setting: Any, start: Mapping[str, Any] | None = None) -> None:
         params = load_vehicle(setting.vehicle)
         self.spec = registry.spec(setting.controller, "--controller")
         if setting.controller not in KNOBS:
@@ -176,7 +180,8 @@ class Search:
         self.knobs = KNOBS[setting.controller]
         from groundstation.config.gains import gains_path_for, load_gains
 
-        self.shipped = load_gains(params, gains_path_for(setting.vehicle))[setting.controller].as_dict()
+        shipped = load_gains(params, gains_path_for(setting.vehicle))[setting.controller].as_dict()
+        self.shipped = {**shipped, **dict(start or {})}
         self.x0 = [k.shipped(self.shipped) for k in self.knobs]
         for k, x in zip(self.knobs, self.x0):
             if not (math.isfinite(x) and x > 0.0):
@@ -211,14 +216,20 @@ class TuneResult:
 
 
 def tune(
-    setting: Setting,
+    setting: Any,
     budget: int,
     sigma0: float = DEFAULT_SIGMA0,
     search_seed: int = 1,
     workers: int | None = None,
     label: str = "tune",
+    evaluate_fn: Callable[[Any], dict[str, float]] = evaluate,
+    start: Mapping[str, Any] | None = None,
 ) -> TuneResult:
     """Search ``setting`` with CMA-ES for ``budget`` evaluations (the shipped gains first).
+
+    ``evaluate_fn`` scores one ``(setting, gains)`` job (module level: it runs in the workers;
+    default ``evaluate``, the simulator's cases; ``commission.twin.evaluate``, a twin);
+    ``start`` the gains to start from over the shipped ones (``Search``).
 
     Raises:
         ValueError: budget < 1 or a controller without a declared search space.
@@ -228,7 +239,7 @@ def tune(
 
     if budget < 1:
         raise ValueError(f"--budget must be >= 1, got {budget}")
-    search = Search(setting)
+    search = Search(setting, start)
     n = len(search.knobs)
     opts = {
         "bounds": [-SPAN_DECADES, SPAN_DECADES],
@@ -241,13 +252,13 @@ def tune(
     t0 = time.monotonic()
     try:
         with stop_on_sigterm(), WorkerPool(workers) as pool:
-            start = pool.map([(setting, search.gains([0.0] * n))], evaluate, progress)[0]
-            best_u, best = [0.0] * n, start
-            used, history = 1, [start["cost"]]
+            first = pool.map([(setting, search.gains([0.0] * n))], evaluate_fn, progress)[0]
+            best_u, best = [0.0] * n, first
+            used, history = 1, [first["cost"]]
             while used < budget:
                 xs = es.ask()
                 take = xs[: budget - used]
-                terms = pool.map([(setting, search.gains(x)) for x in take], evaluate, progress)
+                terms = pool.map([(setting, search.gains(x)) for x in take], evaluate_fn, progress)
                 used += len(take)
                 for x, t in zip(take, terms):
                     if t["cost"] < best["cost"]:
@@ -270,8 +281,8 @@ def tune(
         "evaluations": used,
         "cost": best["cost"],
         "terms": best,
-        "start_cost": start["cost"],
-        "start_terms": start,
+        "start_cost": first["cost"],
+        "start_terms": first,
         "weights": dict(setting.weights),
         "cost_formula": "rmse_z/1mm + w_hf*sqrt(force_hf_power)/1N + w_tv*thrust_tv/(100 N/s)",
         "optimiser": f"CMA-ES (cma {cma.__version__})",
@@ -284,7 +295,7 @@ def tune(
         "history_best_cost": history,
         "wall_s": round(time.monotonic() - t0, 1),
     }
-    return TuneResult(search.gains(best_u), best, start, used, history, record)
+    return TuneResult(search.gains(best_u), best, first, used, history, record)
 
 
 # ---------------------------------------------------------------------------- the gains file

@@ -124,8 +124,21 @@ def test_untrusted_estimates_keep_the_base_value() -> None:
 
 def test_a_physically_impossible_preset_is_never_written() -> None:
     base = load_vehicle("leonard")
-    with pytest.raises(IdentifyError, match="added mass would be negative"):
-        overlay_values(_fit(base.mass_kg - 1.0, 60.0, 350.0, 5.5), base)
+    with pytest.raises(IdentifyError, match="quadratic_damping_n_s2_m2 = -350 is negative"):
+        overlay_values(_fit(75.0, 60.0, -350.0, 5.5), base)
+
+
+def test_a_total_below_the_preset_mass_is_written_and_says_the_mass_is_wrong(tmp_path: Path) -> None:
+    """The fitted m + m_A below the preset's mass: written as the mass (no added mass), not refused."""
+    base = load_vehicle("leonard")
+    fit = _fit(base.mass_kg - 3.0, 60.0, 350.0, 5.5)
+    path = write_overlay(tmp_path / "light.toml", overlay_toml(fit, "leonard", base, "run.csv"))
+    text = path.read_text()
+    assert "the preset's mass is wrong" in text and "weigh the vehicle" in text
+    got = load_vehicle(path)
+    assert got.mass_kg == pytest.approx(base.mass_kg - 3.0) and got.added_mass[2] == 0.0
+    assert heave_params(got).mass_kg == pytest.approx(base.mass_kg - 3.0)
+    assert heave_params(got).restoring_n == pytest.approx(5.5)
 
 
 def test_extends_errors_name_the_file_and_key(tmp_path: Path) -> None:
@@ -203,5 +216,8 @@ def test_a_yaw_fit_writes_the_yaw_entries_and_refuses_an_inertia_below_the_rigid
     yp = yaw_params(got)
     assert (yp.mass_kg, yp.linear_damping_n_s_m, yp.quadratic_damping_n_s2_m2) == pytest.approx((2.5, 0.5, 6.0))
     assert heave_params(got) == heave_params(base) and got.buoyancy_n - got.weight_n == base.buoyancy_n - base.weight_n
-    with pytest.raises(IdentifyError, match="yaw: .*added mass would be negative"):
-        overlay_values(yaw_fit(0.9 * rigid_body_diagonal(base, 5)), base)
+    light = 0.9 * rigid_body_diagonal(base, 5)
+    with tempfile.TemporaryDirectory() as d:
+        path = write_overlay(Path(d) / "y.toml", overlay_toml(yaw_fit(light), "leonard", base, "yaw.csv"))
+        assert "the preset's inertia is wrong" in path.read_text()
+        assert yaw_params(load_vehicle(path)).mass_kg == pytest.approx(light)

@@ -1,0 +1,738 @@
+"""``groundstation commission --vehicle BASE --link URL --out DIR``: the stages in order, resumable, safe.
+
+``run_commission`` flies the stages of ``groundstation.commission`` on one
+``VehicleSession``, keeping every stage's result in ``DIR/commission.json`` as
+soon as it is done (a second run reuses them; ``--fresh`` flies everything
+again), with a progress bar and ETA over the whole plan. Bad input is one line
+each and nothing is flown: a vehicle that does not answer, a preset for
+another frame, a link without IMU, a depth range outside the vehicle's limits.
+Whatever ends it (done, an abort, the e-stop, Ctrl-C, SIGTERM) the session's
+``close`` disarms the vehicle and puts back every parameter it changed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from drivers.host.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
+from drivers.mavlink.link import GCS_SYSTEM_ID
+from groundstation.analysis.progress import Progress
+from groundstation.commission import checks, measure, model, twin, verify, write
+from groundstation.commission.flights import FlightPlan, Flights, pd_gains
+from groundstation.commission.vehicle import CommissionAbort, VehicleSession
+from groundstation.config.flight import resolve_flight
+from groundstation.config.gains import controller_factory, load_gains
+from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
+from groundstation.control.estimation.depth_fusion import fusion_params
+from groundstation.core.model import heave_params, yaw_params
+from groundstation.identify.fit import IdentifyError
+from groundstation.runtime.ardusub_setup import mavlink_link_options
+from groundstation.runtime.loop import LoopConfig
+from groundstation.runtime.safety import SafetyConfig
+from groundstation.runtime.timing import tune_process
+
+STATE_FILE = "commission.json"
+PLAN_S = {"checks": 15, "measure": 75, "identify": 170, "tune": 90, "verify": 220}
+"""About how long each stage takes, s (the progress bar's ETA)."""
+IMU_PSD_FLOOR = 1e-8
+"""The smallest IMU noise PSD the estimator is given ((m/s^2)^2/Hz): the SITL's near-perfect accelerometer."""
+WC_YAW_RAD_S = 2.0
+"""The commissioned yaw gains: PD at this bandwidth on the fitted yaw inertia (as the yaw excitation flew)."""
+START_WC_RAD_S = 6.0
+START_WO_RAD_S = 20.0
+"""Where the search of RPD's and PD's heave gains starts on the fitted mass: the best configuration measured
+on ArduSub's SITL (``ardusub_sitl_imu.toml``: PD wc 6 rad/s, observer 20 rad/s)."""
+RIVALS = ("pd", "pid")
+SERVO_RATE_HZ = 50.0
+"""SERVO_OUTPUT_RAW rate asked for while commissioning (the heave and yaw fits read it; the link's own is 10 Hz)."""
+
+
+class Say:
+    """One-line messages on standard error, prefixed."""
+
+    def __call__(self, text: str) -> None:
+        sys.stderr.write(f"groundstation commission: {text}\n")
+        sys.stderr.flush()
+
+
+say = Say()
+
+
+def _load_state(path: Path, base: str, fresh: bool) -> dict[str, Any]:
+    if fresh or not path.is_file():
+        return {}
+    state = json.loads(path.read_text())
+    return state if state.get("base") == base else {}
+
+
+def _save(path: Path, state: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(state, indent=1, default=float))
+    tmp.replace(path)
+
+
+class PlanProgress:
+    """The progress bar over the plan's seconds, advanced by a thread from the stage being flown."""
+
+    def __init__(self, stages: list[str]) -> None:
+        self.stages = stages
+        self.total = sum(PLAN_S[s] for s in stages)
+        self.progress = Progress("commission", self.total, "s of the plan")
+        self.done = 0.0
+        self.stage = ""
+        self.t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="commission-progress", daemon=True)
+        self._thread.start()
+
+    def start(self, stage: str) -> None:
+        if self.stage:
+            self.done += PLAN_S.get(self.stage, 0)
+        self.stage, self.t0 = stage, time.monotonic()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0):
+            now = min(time.monotonic() - self.t0, 0.95 * PLAN_S.get(self.stage, 0))
+            self.progress.set(self.done + now)
+
+    def close(self, complete: bool) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        if complete:
+            self.progress.set(self.total)
+        self.progress.close()
+
+
+def _start_gains(controller: str, params: Any) -> dict[str, Any]:
+    """The search's start: for PD and RPD the best configuration measured on the SITL, on the fitted mass."""
+    m, iz = heave_params(params).mass_kg, yaw_params(params).mass_kg
+    yaw = {"kp_yaw_nm_rad": iz * WC_YAW_RAD_S**2, "kd_yaw_nm_s_rad": 2.0 * iz * WC_YAW_RAD_S}
+    pd = {"kp_n_m": m * START_WC_RAD_S**2, "kd_n_s_m": 2.0 * m * START_WC_RAD_S, "kd_filter_hz": 0.0, **yaw}
+    if controller == "pd":
+        return pd
+    if controller == "rpd":
+        wo = START_WO_RAD_S
+        return {**pd, "k1": 2.0 * wo, "k2": wo * wo, "mu1": 0.05, "gamma": 0.1, "k_hat_max": 0.5}
+    return {}
+
+
+def _flip_note(fc: checks.FrameCheck, params: Any) -> str:
+    if not fc.flipped:
+        return f"frame {fc.frame}, MOT_n_DIRECTION {list(fc.directions)}: every thruster as the preset has it"
+    names = ", ".join(params.thruster_names[i] for i in fc.flipped)
+    return (
+        f"frame {fc.frame}, MOT_n_DIRECTION {list(fc.directions)}: the preset counts thrusters {names} the other "
+        "way round (their positive command is the motor's negative output): harmless, the link's mixer comes "
+        "from the preset's allocation"
+    )
+
+
+def _checks(session: VehicleSession, args: argparse.Namespace, base: Any, state: dict[str, Any]) -> dict[str, Any]:
+    """Link and frame checks; raises ``CommissionAbort`` with every problem (nothing flown)."""
+    link = session.link
+    facts = checks.gather_facts(link, have_key=session.signing_key is not None, ekf_s=args.ekf_timeout)
+    problems = checks.link_problems(facts, args.link, GCS_SYSTEM_ID, args.set_gcs_sysid)
+    fc, frame_problems = checks.frame_check(facts, base, args.vehicle) if facts.heartbeat else (None, [])
+    problems += frame_problems
+    if facts.heartbeat:
+        problems += checks.depth_problems(args.min_depth, args.max_depth, depth_rating_m(args.vehicle), facts.fence)
+    if problems:
+        raise CommissionAbort("\n".join(problems))
+    notes = []
+    if checks.sysid_fix_needed(facts, GCS_SYSTEM_ID):
+        session.guard.change(facts.gcs_param, GCS_SYSTEM_ID)
+        notes.append(
+            f"{facts.gcs_param} was {facts.gcs_sysid:.0f}: set to {GCS_SYSTEM_ID} for the command, put back at the end"
+        )
+    rates = ", ".join(
+        f"{k} {facts.delivered_hz.get(k, 0):.0f}/{facts.requested_hz.get(k, 0):.0f} Hz" for k in checks.CHECKED_STREAMS
+    )
+    notes += [
+        f"heartbeat from the vehicle; streams delivered/asked: {rates}",
+        f"EKF vertical velocity valid; HIGHRES_IMU present; {facts.gcs_param} {GCS_SYSTEM_ID} pilots",
+        "signing: "
+        + (
+            "on (the vehicle signs, we sign)"
+            if facts.vehicle_signs and facts.have_key
+            else "off (anyone on this network can command the vehicle: see docs/hardware-mavlink.md, Signing)"
+        ),
+    ]
+    assert fc is not None
+    notes.append(_flip_note(fc, base))
+    if facts.sitl:
+        notes.append(
+            "the vehicle is a simulator (SITL): scored on its true depth (SIM_STATE), buoyancy steps by SIM_BUOYANCY"
+        )
+    return {
+        "notes": notes,
+        "frame": fc.frame,
+        "motor_directions": list(fc.directions),
+        "flipped": list(fc.flipped),
+        "sitl": facts.sitl,
+        "gcs_param": facts.gcs_param,
+    }
+
+
+def _measure(flights: Flights, base: Any, short: bool) -> dict[str, Any]:
+    rest = flights.rest(3.0 if short else 5.0)
+    loop = flights.dive_and_hold(8.0 if short else 12.0)
+    hold_rows = flights.session.rows_in("hold")
+    depth = measure.depth_noise(hold_rows)
+    edges = flights.pulses(loop, 2 if short else 4)
+    delays = measure.actuation_delay(flights.session.rows, edges)
+    good = sorted(d for d in delays if math.isfinite(d))
+    if not good:
+        raise CommissionAbort("actuation delay: no throttle pulse showed in the IMU (are the thrusters on?)")
+    zone_windows = flights.zone(loop)
+    zone_us = measure.zero_zone(zone_windows)
+    flown = flights.steps(loop)
+    steps = measure.step_forces([(lv, flights.session.rows_in(ph)) for lv, ph in flown])
+    imu_hold = measure.imu_noise([flights.session.rows_in(ph) for _, ph in flown])
+    zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
+    tmap = measure.thrust_map(steps, zone_axis)
+    tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
+    return {
+        "imu_bias_m_s2": rest.bias_m_s2,
+        "imu_sd_m_s2": rest.sd_m_s2,
+        "imu_hold_sd_m_s2": imu_hold.sd_m_s2,
+        "imu_interval_s": imu_hold.interval_s,
+        "imu_accel_psd": max(IMU_PSD_FLOOR, imu_hold.psd),
+        "depth_sd_m": depth.sd_m,
+        "depth_rate_hz": depth.rate_hz,
+        "depth_offset_ekf_m": depth.offset_ekf_m,
+        "depth_offset_truth_m": depth.offset_truth_m,
+        "actuation_delays_s": delays,
+        "actuation_delay_s": good[len(good) // 2],
+        "zone_windows": [(w.level, w.accel_change_m_s2, w.noise_m_s2) for w in zone_windows],
+        "zone_us": zone_us if math.isfinite(zone_us) else 0.0,
+        "zone_measured": math.isfinite(zone_us),
+        "step_levels": list(steps.levels),
+        "step_force_per_kg": list(steps.force_per_mass),
+        "step_drag_per_kg": steps.drag_per_mass,
+        "k_up_n": tf.k_up_n,
+        "k_down_n": tf.k_down_n,
+        "max_forward_n": tf.max_forward_n,
+        "max_reverse_n": tf.max_reverse_n,
+        "steps_mass_kg": tf.mass_kg,
+        "steps_drag_n_s2_m2": tf.drag_n_s2_m2,
+        "thrust_anchor": tf.anchor,
+    }
+
+
+def _thrusters_file(out: Path, base_ref: str, base: Any, m: dict[str, Any]) -> Path:
+    tf = model.ThrusterFit(
+        m["max_forward_n"],
+        m["max_reverse_n"],
+        m["k_up_n"],
+        m["k_down_n"],
+        m["steps_mass_kg"],
+        m["steps_drag_n_s2_m2"],
+        m["zone_us"],
+        m["thrust_anchor"],
+    )
+    path = out / "flights" / "thrusters.toml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(model.thruster_overlay(base_ref, base, tf, 0.0))
+    return path
+
+
+def _identify(
+    flights: Flights, out: Path, thrusters: Path, args: argparse.Namespace, state: dict[str, Any]
+) -> dict[str, Any]:
+    ident = dict(state.get("identify", {}))
+    if "heave_window" not in ident:
+        t0, t1, _ = flights.heave_excitation()
+        ident["heave_window"] = [t0, t1]
+        state["identify"] = ident
+    if "yaw_window" not in ident:
+        t0, t1, _ = flights.yaw_excitation()
+        ident["yaw_window"] = [t0, t1]
+        state["identify"] = ident
+    return ident
+
+
+def _fit_job(job: tuple[str, Any]) -> Any:
+    """One fit in a worker process (module level): ("heave" | "yaw", its arguments)."""
+    kind, a = job
+    try:
+        return kind, (model.fit_heave(*a) if kind == "heave" else model.fit_yaw(*a)), None
+    except IdentifyError as err:
+        return kind, None, str(err)
+
+
+def _fits(
+    out: Path,
+    thrusters: Path,
+    state: dict[str, Any],
+    args: argparse.Namespace,
+    base: Any,
+    meanwhile: Callable[[], None],
+) -> tuple[Any, Any]:
+    """The heave and yaw fits, in two processes while ``meanwhile`` runs (the vehicle surfacing);
+    ``CommissionAbort`` when one fails its guards."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ident, m = state["identify"], state["measure"]
+    tlog = Path(ident["tlog"])
+    dirs = model.flip_directions(base.n_thrusters, state["checks"]["flipped"])
+    jobs = [
+        ("heave", (tlog, thrusters, tuple(ident["heave_window"]), m["zone_us"], args.min_depth, dirs)),
+        ("yaw", (tlog, thrusters, tuple(ident["yaw_window"]), m["zone_us"], dirs)),
+    ]
+    ctx = multiprocessing.get_context(
+        "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    )
+    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+        futures = [pool.submit(_fit_job, job) for job in jobs]
+        meanwhile()
+        done = {kind: (fit, err) for kind, fit, err in (f.result() for f in futures)}
+    for kind in ("heave", "yaw"):
+        if done[kind][1] is not None:
+            raise CommissionAbort(f"the {kind} fit failed its guards: {done[kind][1]}")
+    return done["heave"][0], done["yaw"][0]
+
+
+def _twin_sensors(m: dict[str, Any], rate_hz: float) -> twin.TwinSensors:
+    return twin.TwinSensors(
+        depth_rate_hz=m["depth_rate_hz"] if math.isfinite(m["depth_rate_hz"]) else 10.0,
+        depth_noise_m=m["depth_sd_m"],
+        imu_bias_m_s2=m["imu_bias_m_s2"],
+        imu_psd=m["imu_accel_psd"],
+        delay_ticks=max(0, int(round(m["actuation_delay_s"] * rate_hz))),
+    )
+
+
+def _estimator(m: dict[str, Any]) -> dict[str, Any]:
+    return {"mode": "imu", "imu_accel_psd": float(m["imu_accel_psd"]), "imu_depth_sd_m": float(m["depth_sd_m"])}
+
+
+def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """RPD and its rivals tuned on the twin with the same budget; returns each one's gains and costs."""
+    from groundstation.study.tune import tune as cma_tune
+
+    sensors = _twin_sensors(m, args.rate)
+    depth = 0.5 * (args.min_depth + args.max_depth)
+    cases = twin.write_twin_files(out / "twin", sensors, depth)
+    names = ("hold", "step", "change") if args.short else tuple(cases)
+    params = load_vehicle(preset)
+    results: dict[str, Any] = {"cases": list(names), "budget": args.budget, "controllers": {}}
+    for controller in ("rpd", *args.rivals):
+        setting = twin.TwinSetting(
+            vehicle=str(preset),
+            controller=controller,
+            cases=names,
+            case_specs=tuple(cases.values()),
+            sensors=sensors,
+            depth_m=depth,
+            fusion=_estimator(m),
+            actuation_delay_s=m["actuation_delay_s"],
+            rate_hz=args.rate,
+        )
+        res = cma_tune(
+            setting,
+            args.budget,
+            workers=args.workers,
+            label=f"tune {controller} on the twin",
+            evaluate_fn=twin.evaluate,
+            start=_start_gains(controller, params),
+        )
+        results["controllers"][controller] = {
+            "gains": res.gains,
+            "cost": res.terms["cost"],
+            "rmse_mm": res.terms["rmse_mm"],
+            "start_cost": res.start_terms["cost"],
+            "evaluations": res.evaluations,
+        }
+    return results
+
+
+def _write_preset(
+    path: Path,
+    args: argparse.Namespace,
+    base: Any,
+    state: dict[str, Any],
+    heave: Any,
+    yaw: Any,
+    gains: dict[str, Any],
+    gains_source: str,
+) -> None:
+    m, chk = state["measure"], state["checks"]
+    zone = int(round(m["zone_us"]))
+    k_mean = 0.5 * (m["k_up_n"] + m["k_down_n"])
+    ardusub: dict[str, Any] = {}
+    if not chk["flipped"]:
+        ardusub = {"frame": chk["frame"], "motor_directions": [int(d) for d in chk["motor_directions"]]}
+    ardusub["heave_map"] = {
+        "quadratic_n": round(k_mean, 3),
+        "zone": zone / measure.PWM_PER_AXIS_US,
+        "method": f"groundstation commission: throttle steps, F_up = k a|a|, k up {m['k_up_n']:.2f} N, down "
+        f"{m['k_down_n']:.2f} N ({m['thrust_anchor']})",
+    }
+    sources = {
+        "thrusters": f"throttle steps; {m['thrust_anchor']}",
+        "ardusub.frame": "FRAME_CONFIG read from the vehicle",
+        "ardusub.motor_directions": "MOT_n_DIRECTION read from the vehicle",
+        "axes": "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
+        "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
+        "estimator.imu_accel_psd": f"IMU noise in a hold, {m['imu_hold_sd_m_s2']:.3g} m/s^2 every "
+        f"{m['imu_interval_s']:.3g} s (floor {IMU_PSD_FLOOR:g})",
+        "estimator.imu_depth_sd_m": f"depth reading noise at a hold ({m['depth_rate_hz']:.1f} Hz readings)",
+        "link.actuation_delay_s": f"median of {len(m['actuation_delays_s'])} throttle pulses, "
+        "command -> half-way IMU response",
+        "link.esc_zone_us": "small throttle inputs either side of neutral"
+        if m.get("zone_measured")
+        else "not resolved: 0 kept",
+        "link.realtime": "a loop on a real link runs real time",
+    }
+    axes = "z,roll,pitch,yaw" if chk["frame"] == "vectored_6dof" and args.heavy_attitude else "z,yaw"
+    commission = {
+        "base": args.vehicle,
+        "link": args.link,
+        "imu_bias_m_s2": m["imu_bias_m_s2"],
+        "imu_rest_sd_m_s2": m["imu_sd_m_s2"],
+        "depth_offset_ekf_m": m["depth_offset_ekf_m"],
+        "depth_offset_truth_m": m["depth_offset_truth_m"],
+        "actuation_delays_s": [float(d) for d in m["actuation_delays_s"]],
+        "steps_mass_kg": m["steps_mass_kg"],
+        "k_up_n": m["k_up_n"],
+        "k_down_n": m["k_down_n"],
+        "thrusters_flipped": [base.thruster_names[i] for i in chk["flipped"]],
+    }
+    text = write.preset_text(
+        name=args.name,
+        base_ref=args.vehicle if args.vehicle in list_vehicles() else str(vehicle_path(args.vehicle).resolve()),
+        base=base,
+        heave=heave,
+        yaw=yaw,
+        thrusters={
+            "description": f"measured by groundstation commission: u|u| beyond a {zone} us zero zone",
+            "max_forward_n": m["max_forward_n"],
+            "max_reverse_n": m["max_reverse_n"],
+        },
+        ardusub=ardusub,
+        estimator=_estimator(m),
+        link={"actuation_delay_s": round(float(m["actuation_delay_s"]), 3), "esc_zone_us": zone, "realtime": True},
+        axes=axes,
+        gains=gains,
+        gains_source=gains_source,
+        commission=commission,
+        sources=sources,
+    )
+    path.write_text(text)
+
+
+def _verify(session: VehicleSession, preset: Path, args: argparse.Namespace, state: dict[str, Any]) -> dict[str, Any]:
+    """The written preset flown as ``run`` flies it, then ALT_HOLD as a pilot; scored."""
+    params = load_vehicle(preset)
+    settings = resolve_flight(preset, args.link, {})
+    tlog = _next_tlog(Path(args.out))
+    session.switch_vehicle(
+        params, mavlink_link_options(preset, params, settings.wrench_mapping), str(tlog.relative_to(Path(args.out)))
+    )
+    make, names = controller_factory(params, str(preset), settings.gains_file, settings.inline_gains)
+    plan = verify.VerifyPlan(depth_m=args.verify_depth or 0.5 * (args.min_depth + args.max_depth))
+    if args.short:
+        plan = verify.VerifyPlan(plan.depth_m, 0.3, 12.0, 6.0, 10.0, plan.step_n, 3.0, 10.0, 5.0)
+    cfg = LoopConfig(
+        rate_hz=args.rate,
+        controller="rpd",
+        controllers=names,
+        trajectory=f"hold:{plan.depth_m}",
+        axes=settings.axes,
+        vehicle_id=args.id,
+        vehicle_name=params.name,
+        fusion=fusion_params(settings.fusion),
+        actuation_delay_s=settings.actuation_delay_s,
+        safety=SafetyConfig(stale_after_s=0.5, max_depth_m=args.max_depth + 0.6),
+    )
+    sitl = bool(state["checks"].get("sitl"))
+    buoyancy = session.link.read_param("SIM_BUOYANCY") if sitl else None
+    loop = session.make_loop(make, cfg)
+    loop.log_event(f"settings: {settings.header()}")
+    verify.fly_ours(session, loop, plan, buoyancy)
+    verify.surface(session)
+    verify.fly_althold(session, plan, buoyancy)
+    zone = int(state["measure"]["zone_us"])
+    scores = verify.score_all(session, params, zone, plan, sitl)
+    scores["plan"] = plan.__dict__
+    scores["settings"] = settings.header()
+    return scores
+
+
+def run_commission(args: argparse.Namespace) -> int:
+    """The command (module docstring); returns an exit code."""
+    out = Path(args.out)
+    args.name = args.name or f"{Path(args.vehicle).stem}-commissioned"
+    args.rivals = tuple(r for r in (args.rivals.split(",") if isinstance(args.rivals, str) else args.rivals) if r)
+    try:
+        base = load_vehicle(args.vehicle)
+        rating = depth_rating_m(args.vehicle)
+    except ConfigError as err:
+        say(str(err))
+        return 2
+    problems = checks.depth_problems(args.min_depth, args.max_depth, rating, {})
+    if problems:
+        for p in problems:
+            say(p)
+        return 2
+    state_path = out / STATE_FILE
+    state = _load_state(state_path, args.vehicle, args.fresh)
+    state.update(base=args.vehicle, link=args.link, name=args.name, date=_dt.date.today().isoformat())
+    state.setdefault("timing", {})
+    if args.realtime:  # before any thread starts: the link's and zenoh's threads inherit it
+        got = inherited_fifo(LOOP_THREADS_PRIORITY)
+        if not got.startswith("SCHED_FIFO"):
+            say(f"real-time scheduling refused by the OS ({got}); flying on the normal scheduler")
+    operator, zsession = _operator(args)
+    try:
+        session = VehicleSession(
+            args.link.removeprefix("mavlink:"),
+            base,
+            out,
+            rate_hz=args.rate,
+            link_options=mavlink_link_options(args.vehicle, base, "auto"),
+            signing_key_file=args.signing_key,
+            operator=operator,
+            tlog_path=_next_tlog(out),
+        )
+    except Exception as err:  # noqa: BLE001 - a bad URL or key: one line
+        say(f"cannot open the link {args.link}: {err}")
+        _close_operator(operator, zsession)
+        return 2
+    handlers = _install_signals(session)
+    stages = [s for s in PLAN_S if not (s in state and s != "checks")]
+    progress = PlanProgress(stages)
+    code = 1
+    try:
+        code = _stages(session, args, base, state, state_path, progress, out)
+    except CommissionAbort as err:
+        for line in str(err).splitlines():
+            say(line)
+        code = 2 if "checks" not in state else 3
+    finally:
+        progress.close(code == 0 and "verify" in state)
+        problems = session.close()
+        for p in problems:
+            say(f"could not restore: {p}")
+        _restore_signals(handlers)
+        _close_operator(operator, zsession)
+        _save(state_path, state)
+    return code
+
+
+def _stages(
+    session: VehicleSession,
+    args: argparse.Namespace,
+    base: Any,
+    state: dict[str, Any],
+    state_path: Path,
+    progress: PlanProgress,
+    out: Path,
+) -> int:
+    def timed(name: str, fn: Callable[[], Any]) -> Any:
+        progress.start(name)
+        t0 = time.monotonic()
+        result = fn()
+        state["timing"][name] = round(time.monotonic() - t0, 1)
+        return result
+
+    base_ref = args.vehicle if args.vehicle in list_vehicles() else str(vehicle_path(args.vehicle).resolve())
+    state["checks"] = timed("checks", lambda: _checks(session, args, base, state))
+    _save(state_path, state)
+    if state["checks"]["sitl"]:
+        session.enable_truth()
+    session.remember_mode()
+    session.link.request_stream("SERVO_OUTPUT_RAW", SERVO_RATE_HZ)  # the fits read the ESCs' PWM
+    tuned = tune_process(args.realtime)
+    say(f"checks passed ({', '.join(tuned) or 'normal scheduling'}); e-stop: groundstation tui --id {args.id}")
+    flights = Flights(
+        session, base, args.vehicle, FlightPlan(args.min_depth, args.max_depth, args.rate, short=args.short), out
+    )
+    if "measure" not in state:
+        state["measure"] = timed("measure", lambda: _measure(flights, base, args.short))
+        _save(state_path, state)
+        _say_measure(state["measure"])
+    thrusters = _thrusters_file(out, base_ref, base, state["measure"])
+    if "fits" not in state.get("identify", {}):
+        state.setdefault("identify", {})
+        if "tlog" not in state["identify"]:
+            state["identify"]["tlog"] = str(session.link.tlog.path) if session.link.tlog is not None else ""
+
+        def identify_stage() -> None:
+            _identify(flights, out, thrusters, args, state)
+            session.link._conn.flush_tlog()
+
+        timed("identify", identify_stage)
+    heave, yaw = _fits(out, thrusters, state, args, base, lambda: verify.surface(session))
+    state["identify"]["heave"] = model.fit_summary(heave)
+    state["identify"]["yaw"] = model.fit_summary(yaw)
+    state["identify"]["fits"] = True
+    _save(state_path, state)
+    _say_fit(heave, yaw, base)
+    preset = out / f"{args.name}.toml"
+    start = {c: _start_gains(c, base) for c in ("rpd", "pd")}
+    _write_preset(preset, args, base, state, heave, yaw, start, "the search's start (not yet tuned)")
+    if "tune" not in state:  # the vehicle floats at the surface, disarmed, while the twin is searched
+        state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
+        _save(state_path, state)
+    gains = {c: _gains_table(c, r["gains"]) for c, r in state["tune"]["controllers"].items()}
+    _write_preset(
+        preset, args, base, state, heave, yaw, gains, f"tuned on the twin ({state['tune']['budget']} runs each)"
+    )
+    say(f"wrote {preset}")
+    if not args.no_verify:
+        state["verify"] = timed("verify", lambda: _verify(session, preset, args, state))
+        _save(state_path, state)
+    (out / "report.md").write_text(write.report_text(state, preset))
+    say(f"wrote {out / 'report.md'}")
+    ver = state.get("verify", {})
+    if "step_ratio" in ver or "hold_ratio" in ver:
+        key = "step" if "step_ratio" in ver else "hold"
+        say(
+            f"verified: {key} depth sd ours {ver['ours'][key]['depth_sd_mm']:.2f} mm, ALT_HOLD "
+            f"{ver['alt'][key]['depth_sd_mm']:.2f} mm ({ver[f'{key}_ratio']:.2f}x, {ver['depth_source']})"
+        )
+    return 0
+
+
+def _gains_table(controller: str, gains: dict[str, Any]) -> dict[str, Any]:
+    """The tuned gains as a preset table (plain numbers and flags)."""
+    return {k: (float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v) for k, v in gains.items()}
+
+
+def _say_measure(m: dict[str, Any]) -> None:
+    say(
+        f"measured: IMU bias {m['imu_bias_m_s2']:+.4f} m/s^2, noise {m['imu_hold_sd_m_s2']:.4f} m/s^2 (hold); "
+        f"depth noise {1e3 * m['depth_sd_m']:.1f} mm at {m['depth_rate_hz']:.1f} Hz; actuation delay "
+        f"{1e3 * m['actuation_delay_s']:.0f} ms; zero zone {m['zone_us']:.0f} us; heave thrust up "
+        f"{m['k_up_n']:.1f} N / down {m['k_down_n']:.1f} N at full throttle"
+    )
+
+
+def _say_fit(heave: Any, yaw: Any, base: Any) -> None:
+    e = heave.estimates
+    say(
+        f"heave: m + m_A {e['mass_kg'].value:.3f} kg [{e['mass_kg'].interval[0]:.3f}, {e['mass_kg'].interval[1]:.3f}], "
+        f"B - W {e['net_buoyancy_n'].value:.3f} N, drag {e['linear_damping_n_s_m'].value:.2f} N s/m + "
+        f"{e['quadratic_damping_n_s2_m2'].value:.1f} N s^2/m^2"
+    )
+    if e["mass_kg"].value <= base.mass_kg + base.added_mass[2] and e["mass_kg"].value <= base.mass_kg:
+        say(
+            f"the preset's mass_kg {base.mass_kg:g} kg is above the fitted total {e['mass_kg'].value:.3f} kg: "
+            "the preset's mass is wrong (weigh the vehicle); the fitted total is written as its mass"
+        )
+    y = yaw.estimates
+    say(
+        f"yaw: I_z - N_r {y['inertia_kg_m2'].value:.4f} kg m^2, "
+        f"drag {y['quadratic_damping_n_m_s2_rad2'].value:.3f} N m s^2/rad^2"
+    )
+
+
+def _next_tlog(out: Path) -> Path:
+    """``DIR/flights/session-N.tlog``, N one more than the last (a resumed run keeps the earlier ones)."""
+    folder = out / "flights"
+    folder.mkdir(parents=True, exist_ok=True)
+    n = 1 + max(
+        (int(p.stem.split("-")[-1]) for p in folder.glob("session-*.tlog") if p.stem.split("-")[-1].isdigit()),
+        default=0,
+    )
+    return folder / f"session-{n}.tlog"
+
+
+def _operator(args: argparse.Namespace) -> tuple[Any, Any]:
+    """A zenoh operator port for the TUI's e-stop (None if zenoh cannot open: then Ctrl-C only)."""
+    from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
+    from groundstation.runtime.operator import ZenohOperatorPort
+
+    try:
+        zs = open_session(
+            listen=args.listen or [DEFAULT_LOOP_ENDPOINT], connect=[], lease_ms=1000, config_file=args.zenoh_config
+        )
+    except Exception as err:  # noqa: BLE001
+        say(f"no operator port (the TUI's e-stop): {err}; Ctrl-C stops the command")
+        return None, None
+    return ZenohOperatorPort(zs, args.id), zs
+
+
+def _close_operator(operator: Any, zsession: Any) -> None:
+    if operator is not None:
+        operator.close()
+    if zsession is not None:
+        zsession.close()
+
+
+def _install_signals(session: VehicleSession) -> dict[int, Any]:
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        session.abort("Ctrl-C" if signum == signal.SIGINT else "SIGTERM")
+
+    return {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _restore_signals(handlers: dict[int, Any]) -> None:
+    for s, h in handlers.items():
+        signal.signal(s, h)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``groundstation commission``."""
+    p.add_argument("--vehicle", required=True, help="the base preset: name or PATH.toml (e.g. bluerov2)")
+    p.add_argument("--link", required=True, help="mavlink:URL of the vehicle (e.g. mavlink:udpin:0.0.0.0:14550)")
+    p.add_argument("--out", required=True, help="DIR for the preset, the report, the logs and the resume state")
+    p.add_argument("--name", default=None, help="the written preset's name (default BASE-commissioned)")
+    p.add_argument("--min-depth", type=float, default=0.6, help="shallowest depth flown, m (default 0.6)")
+    p.add_argument("--max-depth", type=float, default=1.6, help="deepest depth flown, m (default 1.6)")
+    p.add_argument(
+        "--verify-depth", type=float, default=None, help="depth of the verification hold, m (default mid-range)"
+    )
+    p.add_argument("--rate", type=float, default=100.0, help="control and telemetry rate, Hz (default 100)")
+    p.add_argument(
+        "--budget", type=int, default=16, help="runs each controller's search may fly on the twin (default 16)"
+    )
+    p.add_argument(
+        "--rivals", default=",".join(RIVALS), help="controllers tuned beside RPD, same budget (default pd,pid)"
+    )
+    p.add_argument("--workers", type=int, default=None, help="the twin's parallel runs (default: the machine's cores)")
+    p.add_argument(
+        "--set-gcs-sysid", action="store_true", help="set MAV_GCS_SYSID to ours for the command (put back at the end)"
+    )
+    p.add_argument("--signing-key", default=None, help="MAVLink signing key file (or env RPD_MAVLINK_KEY)")
+    p.add_argument("--ekf-timeout", type=float, default=45.0, help="how long to wait for the EKF, s (default 45)")
+    p.add_argument("--id", default="rov1", help="operator id for groundstation tui (default rov1)")
+    p.add_argument("--listen", action="append", default=None, help="zenoh endpoint for the TUI (default the loop's)")
+    p.add_argument("--zenoh-config", default=None, metavar="FILE", help="zenoh security settings")
+    p.add_argument(
+        "--realtime", action=argparse.BooleanOptionalAction, default=True, help="real-time scheduling (default on)"
+    )
+    p.add_argument("--short", action="store_true", help="a short variant (fewer, shorter parts: checks in CI)")
+    p.add_argument("--fresh", action="store_true", help="fly every stage again (default: reuse DIR/commission.json)")
+    p.add_argument("--no-verify", action="store_true", help="skip the verification flights")
+    p.add_argument(
+        "--heavy-attitude", action="store_true", help="vectored_6dof: default axes z,roll,pitch,yaw (else z,yaw)"
+    )
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """CLI entry."""
+    if not str(args.link).startswith("mavlink:"):
+        say(f"--link {args.link!r}: expected mavlink:URL (commissioning flies a vehicle over MAVLink)")
+        return 2
+    return run_commission(args)
+
+
+__all__ = ["add_arguments", "load_gains", "pd_gains", "run_commission", "run_from_args"]

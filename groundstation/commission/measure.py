@@ -1,0 +1,285 @@
+"""What commissioning measures, from the recorded samples (pure numpy; the flying is ``flights``).
+
+Each function takes the ``vehicle.Row`` samples of one phase and returns plain
+numbers, SI units:
+
+- ``imu_noise``: the IMU's vertical acceleration at rest (gravity removed,
+  earth frame, as the link integrates HIGHRES_IMU by trapezoids): its bias
+  (mean), its white-noise sd from the first differences (a slow true motion
+  hardly shows there) and the power spectral density the IMU-aided filter
+  takes (``imu_accel_psd`` = sd^2 x the sample interval);
+- ``depth_noise``: the depth readings at a hold (each 10 Hz reading once, by
+  its vehicle stamp): their noise sd (first differences / sqrt 2), and their
+  offset from the vehicle's EKF depth and, in SITL, from the true depth;
+- ``actuation_delay``: for each open-loop throttle edge, the time from the
+  command being sent to the IMU's vertical acceleration being half-way to its
+  new level at the loop (link, autopilot, motors, the IMU's own filter and the
+  way back: what the loop's ``actuation_delay_s`` stands for);
+- ``zero_zone``: the largest small throttle input that moved nothing (the ESCs'
+  zero-thrust zone), in microseconds of servo PWM;
+- ``step_forces``: the net heave force per unit mass of each open-loop throttle
+  step, from the IMU's velocity change, with the drag (module ``calibrate``'s
+  integrated heave equation, divided by the mass):
+  ``dv = f_k dt - d int v|v| dt``, v the EKF's speed at the step's start plus
+  the IMU's change; and ``thrust_map``: ``F_up = c a|a|`` per direction.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from groundstation.commission.vehicle import Row
+
+PWM_PER_AXIS_US = 400.0
+"""Servo microseconds per unit of ArduSub's throttle axis (1500 + 400 u)."""
+
+
+def _imu_accel(rows: Sequence[Row]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(host time, vehicle time, vertical acceleration m/s^2) at each new IMU stamp."""
+    t_host, t_veh, acc = [], [], []
+    prev_v, prev_s = math.nan, math.nan
+    for r in rows:
+        v, s = r.telemetry.imu_velocity_down_m_s, r.telemetry.imu_stamp_s
+        if not (math.isfinite(v) and math.isfinite(s)):
+            continue
+        if math.isfinite(prev_s) and s > prev_s:
+            t_host.append(r.t_s)
+            t_veh.append(s)
+            acc.append((v - prev_v) / (s - prev_s))
+        if not math.isfinite(prev_s) or s > prev_s:
+            prev_v, prev_s = v, s
+    return np.asarray(t_host), np.asarray(t_veh), np.asarray(acc)
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """The IMU's vertical acceleration at rest."""
+
+    bias_m_s2: float
+    sd_m_s2: float
+    psd: float
+    samples: int
+    interval_s: float
+
+
+def imu_noise(rows: Sequence[Row] | Sequence[Sequence[Row]], skip_s: float = 0.2) -> ImuNoise:
+    """Bias, white-noise sd and PSD of the IMU's vertical acceleration (see the module docstring).
+
+    ``rows``: one window's samples, or several windows (e.g. constant open-loop throttle steps:
+    the thrusters run, so their vibration counts, while the command does not move; the first
+    ``skip_s`` of each is left out).
+
+    Raises:
+        ValueError: fewer than 50 IMU samples.
+    """
+    windows = [rows] if not rows or isinstance(rows[0], Row) else rows
+    diffs, accel, dts = [], [], []
+    for w in windows:
+        _, t, a = _imu_accel(w)  # type: ignore[arg-type]
+        if len(windows) > 1 and t.size:
+            keep = t >= t[0] + skip_s
+            t, a = t[keep], a[keep]
+        if a.size > 2:
+            diffs.append(np.diff(a))
+            accel.append(a)
+            dts.append(np.diff(t))
+    n = sum(a.size for a in accel)
+    if n < 50:
+        raise ValueError(f"only {n} IMU samples: is HIGHRES_IMU streaming?")
+    dt = float(np.median(np.concatenate(dts)))
+    # the link integrates the IMU by trapezoids, so each acceleration seen is the mean of two samples: for a
+    # white noise of sd s, its first differences have sd s / sqrt(2) (not s sqrt(2))
+    sd = float(np.std(np.concatenate(diffs)) * math.sqrt(2.0))
+    return ImuNoise(float(np.mean(np.concatenate(accel))), sd, sd * sd * dt, int(n), dt)
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """The depth readings at a hold."""
+
+    sd_m: float
+    readings: int
+    rate_hz: float
+    offset_ekf_m: float
+    offset_truth_m: float
+
+
+def depth_noise(rows: Sequence[Row]) -> DepthNoise:
+    """Noise sd, rate and offsets of the depth readings (see the module docstring).
+
+    Raises:
+        ValueError: fewer than 20 distinct readings.
+    """
+    seen: dict[float, Row] = {}
+    for r in rows:
+        seen.setdefault(r.telemetry.depth_stamp_s, r)
+    readings = [seen[k] for k in sorted(seen)]
+    if len(readings) < 20:
+        raise ValueError(f"only {len(readings)} depth readings at the hold")
+    z = np.array([r.telemetry.depth_m for r in readings])
+    stamps = np.array(sorted(seen))
+    ekf = np.array([r.ekf_depth_m for r in readings])
+    truth = np.array([r.truth_m for r in readings])
+    sd = float(np.std(np.diff(z)) / math.sqrt(2.0))
+    rate = (len(stamps) - 1) / float(stamps[-1] - stamps[0]) if stamps[-1] > stamps[0] else math.nan
+    off_ekf = float(np.nanmean(z - ekf)) if np.isfinite(ekf).any() else math.nan
+    off_truth = float(np.nanmean(z - truth)) if np.isfinite(truth).any() else math.nan
+    return DepthNoise(sd, len(readings), rate, off_ekf, off_truth)
+
+
+def actuation_delay(
+    rows: Sequence[Row], edges: Sequence[float], pre_s: float = 0.15, plateau_s: tuple[float, float] = (0.15, 0.3)
+) -> list[float]:
+    """Command -> half-way IMU response times, s, one per edge (host send times); NaN where unclear."""
+    t, _, a = _imu_accel(rows)
+    out = []
+    for t0 in edges:
+        before = a[(t >= t0 - pre_s) & (t < t0)]
+        after = a[(t >= t0 + plateau_s[0]) & (t < t0 + plateau_s[1])]
+        if before.size < 3 or after.size < 3:
+            out.append(math.nan)
+            continue
+        base, level = float(np.median(before)), float(np.median(after))
+        noise = float(np.std(before)) + 1e-6
+        if abs(level - base) < 3.0 * noise:
+            out.append(math.nan)
+            continue
+        half = base + 0.5 * (level - base)
+        sel = (t >= t0) & (t < t0 + plateau_s[1])
+        ts, xs = t[sel], a[sel]
+        crossed = np.nonzero((xs - half) * np.sign(level - base) >= 0.0)[0]
+        if crossed.size == 0:
+            out.append(math.nan)
+            continue
+        k = int(crossed[0])
+        if k == 0:
+            out.append(float(ts[0] - t0))
+            continue
+        # linear interpolation between the samples either side of the half-way level
+        x0, x1 = xs[k - 1], xs[k]
+        frac = (half - x0) / (x1 - x0) if x1 != x0 else 1.0
+        out.append(float(ts[k - 1] + frac * (ts[k] - ts[k - 1]) - t0))
+    return out
+
+
+@dataclass(frozen=True)
+class ZoneWindow:
+    """One small open-loop throttle input and the acceleration change it caused."""
+
+    level: float
+    accel_change_m_s2: float
+    noise_m_s2: float
+
+
+def window_accel(rows: Sequence[Row], skip_s: float = 0.25) -> tuple[float, float]:
+    """Mean vertical acceleration over a window's samples (the first ``skip_s`` left out) and its sd."""
+    t, _, a = _imu_accel(rows)
+    if t.size == 0:
+        return math.nan, math.nan
+    sel = t >= t[0] + skip_s
+    x = a[sel] if sel.sum() >= 3 else a
+    return float(np.mean(x)), float(np.std(x) / math.sqrt(max(1, x.size)))
+
+
+def zero_zone(windows: Sequence[ZoneWindow], min_change_m_s2: float = 0.01) -> float:
+    """The zero-thrust zone's half-width, us: between the largest level that moved nothing and the
+    smallest that moved the vehicle (NaN if every level moved it or none did)."""
+    moved = {}
+    for w in windows:
+        threshold = max(min_change_m_s2, 4.0 * w.noise_m_s2)
+        moved.setdefault(abs(w.level), []).append(abs(w.accel_change_m_s2) > threshold)
+    levels = sorted(moved)
+    still = [lv for lv in levels if not any(moved[lv])]
+    moving = [lv for lv in levels if all(moved[lv])]
+    if not still or not moving:
+        return math.nan
+    lo = max(still)
+    hi = min([lv for lv in moving if lv > lo], default=math.nan)
+    return 0.5 * (lo + hi) * PWM_PER_AXIS_US if math.isfinite(hi) else math.nan
+
+
+@dataclass(frozen=True)
+class StepForces:
+    """Net heave force per unit mass of each throttle step (+ down), and the drag per unit mass."""
+
+    levels: tuple[float, ...]
+    force_per_mass: tuple[float, ...]
+    drag_per_mass: float
+    residual_m_s: float
+
+
+def step_forces(steps: Sequence[tuple[float, Sequence[Row]]], skip_s: float = 0.1) -> StepForces:
+    """Least squares of ``dv = f_k dt - d int v|v| dt`` over every step (vehicle time, IMU velocity).
+
+    Args:
+        steps: (throttle level, the step's samples) in flying order.
+
+    Raises:
+        ValueError: a step with too few IMU samples.
+    """
+    rows_a, rows_b = [], []
+    n = len(steps)
+    for k, (_level, rows) in enumerate(steps):
+        pts = [
+            (r.telemetry.imu_stamp_s, r.telemetry.imu_velocity_down_m_s, r.telemetry.vehicle_depth_rate_m_s)
+            for r in rows
+            if math.isfinite(r.telemetry.imu_stamp_s) and math.isfinite(r.telemetry.imu_velocity_down_m_s)
+        ]
+        uniq: dict[float, tuple[float, float]] = {}
+        for s, v, w in pts:
+            uniq.setdefault(s, (v, w))
+        ts = np.array(sorted(uniq))
+        if ts.size < 10:
+            raise ValueError(f"throttle step {k}: only {ts.size} IMU samples")
+        ts = ts[ts >= ts[0] + skip_s]
+        vi = np.array([uniq[s][0] for s in ts])
+        w0 = uniq[ts[0]][1]
+        v = (w0 if math.isfinite(w0) else 0.0) + (vi - vi[0])
+        vv = v * np.abs(v)
+        integral = np.concatenate([[0.0], np.cumsum(0.5 * (vv[1:] + vv[:-1]) * np.diff(ts))])
+        for i in range(1, ts.size):
+            row = np.zeros(n + 1)
+            row[k], row[-1] = ts[i] - ts[0], -integral[i]
+            rows_a.append(row)
+            rows_b.append(v[i] - v[0])
+    a, b = np.array(rows_a), np.array(rows_b)
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    resid = float(np.sqrt(np.mean((b - a @ sol) ** 2)))
+    return StepForces(tuple(float(s[0]) for s in steps), tuple(map(float, sol[:-1])), float(sol[-1]), resid)
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """Up-force per unit mass against the throttle axis a: ``c_up a|a|`` (a > 0), ``c_down a|a|`` (a < 0)."""
+
+    c_up_per_kg: float
+    c_down_per_kg: float
+    neutral_force_per_kg: float
+    points: tuple[tuple[float, float], ...]
+
+
+def thrust_map(forces: StepForces, zone: float) -> ThrustMap:
+    """Fit the two directions of the heave thrust map from the steps (outside the zone ``zone``, axis units).
+
+    Raises:
+        ValueError: no neutral step, or a direction without steps.
+    """
+    neutral = [f for lv, f in zip(forces.levels, forces.force_per_mass) if lv == 0.0]
+    if not neutral:
+        raise ValueError("the throttle steps need a neutral one (the net buoyancy)")
+    f0 = float(np.mean(neutral))
+    pts = tuple((lv, -(f - f0)) for lv, f in zip(forces.levels, forces.force_per_mass) if lv != 0.0)
+
+    def fit(sign: float) -> float:
+        sel = [(a, u) for a, u in pts if a * sign > zone]
+        if not sel:
+            raise ValueError(f"no throttle step {'up' if sign > 0 else 'down'} outside the zero zone")
+        x = np.array([a * abs(a) for a, _ in sel])
+        y = np.array([u for _, u in sel])
+        return float(x @ y / (x @ x))
+
+    return ThrustMap(fit(1.0), fit(-1.0), f0, pts)

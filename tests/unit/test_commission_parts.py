@@ -1,0 +1,187 @@
+"""The pure parts of ``groundstation commission``: checks, measurements, the thruster scale, the twin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drivers.ardusub.mixing import ardusub_frame
+from groundstation.commission import checks, measure, model
+from groundstation.commission.twin import TwinLink, TwinSensors
+from groundstation.commission.vehicle import Row
+from groundstation.config.load import load_vehicle
+from groundstation.core.types import Telemetry, ThrusterCommand
+from sim_vehicle.scenario import Scenario
+
+
+def test_the_frame_check_finds_flipped_thrusters_and_other_frames() -> None:
+    sitl, blue, heavy = (load_vehicle(v) for v in ("ardusub_sitl", "bluerov2", "bluerov2_heavy"))
+    assert checks.allocation_flips(sitl.allocation, ardusub_frame("vectored").factors) == ((), ())
+    assert checks.allocation_flips(blue.allocation, ardusub_frame("vectored").factors) == ((0, 1, 2, 3), ())
+    # the Heavy preset's signs are ArduSub's with MOT_1..8_DIRECTION -1,-1,-1,-1,-1,1,1,-1 (its header)
+    dirs = (-1, -1, -1, -1, -1, 1, 1, -1)
+    assert checks.allocation_flips(heavy.allocation, ardusub_frame("vectored_6dof", dirs).factors) == ((), ())
+    facts = checks.LinkFacts(heartbeat=True, frame_config=2.0, motor_functions={n: n for n in range(1, 9)})
+    fc, problems = checks.frame_check(facts, blue, "bluerov2")
+    assert fc is None and len(problems) == 1
+    assert "a preset for another frame" in problems[0] and "start from bluerov2_heavy" in problems[0]
+    facts = checks.LinkFacts(heartbeat=True, frame_config=1.0, motor_functions={n: n for n in range(1, 7)})
+    fc, problems = checks.frame_check(facts, blue, "bluerov2")
+    assert problems == [] and fc is not None and fc.flipped == (0, 1, 2, 3)
+    _, problems = checks.frame_check(checks.LinkFacts(heartbeat=True, frame_config=5.0), blue, "bluerov2")
+    assert "FRAME_CONFIG 5 (simplerov_4)" in problems[0]
+
+
+def _good_facts() -> checks.LinkFacts:
+    return checks.LinkFacts(
+        heartbeat=True,
+        requested_hz={n: 100.0 for n in checks.CHECKED_STREAMS},
+        delivered_hz={n: 99.0 for n in checks.CHECKED_STREAMS},
+        imu=True,
+        ekf_ready=True,
+        gcs_sysid=200.0,
+    )
+
+
+def test_each_link_problem_is_one_line_with_what_to_set() -> None:
+    url = "mavlink:udpin:127.0.0.1:1"
+    assert checks.link_problems(_good_facts(), url) == []
+    assert "no HEARTBEAT" in checks.link_problems(checks.LinkFacts(), url)[0]
+    cases = {
+        "imu": ("a link without IMU", lambda f: setattr(f, "imu", False)),
+        "ekf": ("wait for the EKF", lambda f: setattr(f, "ekf_ready", False)),
+        "sysid": ("set MAV_GCS_SYSID 200", lambda f: setattr(f, "gcs_sysid", 255.0)),
+        "signing": ("--signing-key", lambda f: setattr(f, "vehicle_signs", True)),
+        "stream": (
+            "SCALED_PRESSURE2: asked for 100 Hz, delivered 2.0 Hz",
+            lambda f: f.delivered_hz.update(SCALED_PRESSURE2=2.0),
+        ),
+    }
+    for name, (words, spoil) in cases.items():
+        facts = _good_facts()
+        spoil(facts)
+        problems = checks.link_problems(facts, url)
+        assert len(problems) == 1 and words in problems[0] and "\n" not in problems[0], name
+    facts = _good_facts()
+    facts.gcs_sysid = 255.0
+    assert checks.link_problems(facts, url, set_gcs_sysid=True) == []
+
+
+def test_a_depth_range_outside_the_vehicle_is_refused() -> None:
+    assert checks.depth_problems(0.6, 1.6, 100.0, {}) == []
+    assert "rated 100 m" in checks.depth_problems(0.6, 150.0, 100.0, {})[0]
+    assert "hull breaches" in checks.depth_problems(0.1, 1.0, 100.0, {})[0]
+    assert "need 0 <= --min-depth < --max-depth" in checks.depth_problems(2.0, 1.0, 100.0, {})[0]
+    fence = {"FENCE_ENABLE": 1.0, "FENCE_TYPE": 1.0, "FENCE_ALT_MIN": -1.2}
+    assert "depth fence" in checks.depth_problems(0.6, 1.6, 100.0, fence)[0]
+
+
+def _rows(t: np.ndarray, accel: np.ndarray, depth: np.ndarray | None = None, phase: str = "p") -> list[Row]:
+    """Samples whose IMU integral has acceleration ``accel`` (one IMU sample per row)."""
+    v = np.concatenate([[0.0], np.cumsum(0.5 * (accel[1:] + accel[:-1]) * np.diff(t))])
+    depth = depth if depth is not None else np.zeros_like(t)
+    return [
+        Row(
+            float(ti),
+            phase,
+            math.nan,
+            Telemetry(
+                i,
+                float(z),
+                float(ti),
+                imu_velocity_down_m_s=float(vi),
+                imu_stamp_s=float(ti),
+                vehicle_depth_rate_m_s=0.0,
+            ),
+            float(z) - 0.01,
+            float(z) + 0.06,
+        )
+        for i, (ti, vi, z) in enumerate(zip(t, v, depth))
+    ]
+
+
+def test_imu_and_depth_noise_are_measured_from_the_samples() -> None:
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 10.0, 0.01)
+    rows = _rows(t, 0.02 + 0.05 * rng.standard_normal(t.size))
+    imu = measure.imu_noise(rows)
+    assert imu.bias_m_s2 == pytest.approx(0.02, abs=0.01)
+    assert imu.sd_m_s2 == pytest.approx(0.05, rel=0.15)
+    assert imu.psd == pytest.approx(imu.sd_m_s2**2 * 0.01, rel=0.01)
+    # 10 Hz readings, each repeated at 100 Hz, 12 mm noise about 1.0 m
+    readings = 1.0 + 0.012 * rng.standard_normal(100)
+    depth = np.repeat(readings, 10)
+    stamp_rows = [
+        Row(
+            r.t_s,
+            "h",
+            math.nan,
+            Telemetry(r.telemetry.seq, float(z), float(np.floor(r.t_s * 10) / 10)),
+            float(z) - 0.01,
+            float(z) + 0.06,
+        )
+        for r, z in zip(rows, depth)
+    ]
+    d = measure.depth_noise(stamp_rows)
+    assert d.readings == 100 and d.rate_hz == pytest.approx(10.0, rel=0.02)
+    assert d.sd_m == pytest.approx(0.012, rel=0.2)
+    assert d.offset_ekf_m == pytest.approx(0.01) and d.offset_truth_m == pytest.approx(-0.06)
+
+
+def test_the_actuation_delay_is_the_half_way_response_time() -> None:
+    t = np.arange(0.0, 3.0, 0.01)
+    edges = [1.0, 2.0]
+    accel = np.where((t >= 1.035) & (t < 2.035), 0.3, 0.0)  # acts 35 ms after the command
+    delays = measure.actuation_delay(_rows(t, accel), edges, plateau_s=(0.1, 0.3))
+    assert delays == pytest.approx([0.035, 0.035], abs=0.011)
+
+
+def test_the_zero_zone_lies_between_the_still_and_the_moving_inputs() -> None:
+    windows = [
+        measure.ZoneWindow(s * us / 400.0, (0.05 if us > 25 else 0.0) * s, 0.001)
+        for us in (15, 22, 30, 38)
+        for s in (1, -1)
+    ]
+    assert measure.zero_zone(windows) == pytest.approx(26.0)
+    assert math.isnan(measure.zero_zone([measure.ZoneWindow(0.05, 0.1, 0.001)]))
+
+
+def test_step_forces_recover_force_per_mass_and_drag() -> None:
+    """Simulated steps of m v' = F - D v|v| come back as F/m and D/m (the thrust map then per direction)."""
+    m, drag, k = 10.5, 69.0, 103.0
+    steps = []
+    for level in (0.0, 0.2, -0.2, 0.3, -0.3):
+        force = -k * level * abs(level) - 0.63  # + down; throttle up pushes up; the net buoyancy floats it
+        t = np.arange(0.0, 1.2, 0.01)
+        v = np.zeros_like(t)
+        for i in range(1, t.size):
+            v[i] = v[i - 1] + 0.01 * (force - drag * v[i - 1] * abs(v[i - 1])) / m
+        accel = np.gradient(v, t)
+        steps.append((level, _rows(t, accel)))
+    sf = measure.step_forces(steps, skip_s=0.0)
+    assert sf.drag_per_mass == pytest.approx(drag / m, rel=0.05)
+    tmap = measure.thrust_map(sf, 0.06)
+    assert tmap.c_up_per_kg == pytest.approx(k / m, rel=0.03) and tmap.c_down_per_kg == pytest.approx(k / m, rel=0.03)
+    fit = model.thruster_model(load_vehicle("bluerov2"), tmap, sf, 25.0)
+    assert fit.mass_kg == pytest.approx(2 * 51.5 / (k / m), rel=0.03)  # scaled by the base's forward thrust
+    assert fit.max_forward_n == pytest.approx(fit.max_reverse_n, rel=0.05)
+
+
+def test_the_twin_link_delays_commands_and_reports_an_imu() -> None:
+    params = load_vehicle("ardusub_sitl")
+    link = TwinLink(params, Scenario(), seed=1, control_period_s=0.01, sensors=TwinSensors(delay_ticks=3), rng_seed=1)
+    link.reset(depth_m=1.0, seed=1)
+    push = ThrusterCommand(0, (0.0, 0.0, 0.0, 0.0, 0.8, 0.8), -1, True)  # both verticals down hard
+    first = link.latest()
+    assert first is not None and math.isfinite(first.imu_velocity_down_m_s)
+    v0 = first.imu_velocity_down_m_s
+    for k in range(3):
+        link.send(push)
+        t = link.latest()
+        assert t is not None and t.imu_velocity_down_m_s - v0 < 0.002, k  # not acting yet (buoyancy only)
+    for _ in range(5):
+        link.send(push)
+    t = link.latest()
+    assert t is not None and t.imu_velocity_down_m_s - v0 > 0.05
