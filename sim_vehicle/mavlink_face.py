@@ -455,7 +455,17 @@ class MavlinkFace:
             "JS_THR_GAIN": self._gains.throttle_gain,
             "FS_PILOT_TIMEOUT": self._pilot_timeout_s,
             "FS_GCS_TIMEOUT": self._gcs_timeout_s if self._gcs_timeout_s is not None else 0.0,
+            **self._frame_params(),
         }
+
+    def _frame_params(self) -> dict[str, float]:
+        """FRAME_CONFIG (1 for six thrusters, 2 for eight: ArduSub's BlueROV2 frames), SERVOn_FUNCTION
+        Motor1..n and MOT_n_DIRECTION 1, as a stock vehicle with the preset's thruster count answers."""
+        frame = {6: 1.0, 8: 2.0}.get(self._n)
+        if frame is None:
+            return {}
+        servos = {f"SERVO{i}_FUNCTION": float(32 + i) for i in range(1, self._n + 1)}
+        return {"FRAME_CONFIG": frame, **servos, **{f"MOT_{i}_DIRECTION": 1.0 for i in range(1, self._n + 1)}}
 
     def _on_param_request_read(self, msg: Any) -> None:
         if msg.target_system != self.sysid:

@@ -298,6 +298,30 @@ class MavlinkLink(VehicleMessages):
             if self._clock() >= deadline or self._closed:
                 return None
 
+    def read_params(self, names: Sequence[str], timeout_s: float = 3.0) -> dict[str, float]:
+        """Several parameters at once (all asked together, the missing ones again every 0.5 s); the ones the
+        vehicle answered within ``timeout_s`` (ArduPilot stays silent about a parameter it does not have)."""
+        with self._cond:
+            self._watched_params.update(names)
+            for name in names:
+                self.vehicle_params.pop(name, None)
+        deadline = self._clock() + timeout_s
+        while True:
+            with self._cond:
+                missing = [n for n in names if n not in self.vehicle_params]
+            if not missing or self._clock() >= deadline or self._closed:
+                break
+            target = self._target or (1, 1)
+            for name in missing:
+                self._conn.send("param_request_read", target[0], target[1], name.encode(), -1)
+            with self._cond:
+                self._cond.wait_for(
+                    lambda: all(n in self.vehicle_params for n in names) or self._closed,
+                    max(0.0, min(0.5, deadline - self._clock())),
+                )
+        with self._cond:
+            return {n: self.vehicle_params[n] for n in names if n in self.vehicle_params}
+
     def set_param(self, name: str, value: float, timeout_s: float = 3.0) -> bool:
         """PARAM_SET until the vehicle reports ``value`` back (every 0.5 s); True once it does."""
         with self._cond:

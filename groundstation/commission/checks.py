@@ -45,6 +45,8 @@ MOTOR_FUNCTIONS = range(33, 41)
 MIN_DELIVERED = 0.5
 """A stream delivered at less than this fraction of the rate asked is a problem."""
 CHECKED_STREAMS = ("SCALED_PRESSURE2", "ATTITUDE", "HIGHRES_IMU", "GLOBAL_POSITION_INT")
+SITL_PARAM = "SIM_BUOYANCY"
+"""A parameter only ArduSub's simulator has: the vehicle is SITL when it answers it."""
 
 
 @dataclass
@@ -101,20 +103,19 @@ def gather_facts(
         if value is not None:
             facts.gcs_sysid, facts.gcs_param = value, name
             break
-    facts.frame_config = link.read_param("FRAME_CONFIG")
-    for n in range(1, 17):
-        fn = link.read_param(f"SERVO{n}_FUNCTION", 1.5)
-        if fn is not None and int(fn) in MOTOR_FUNCTIONS:
-            facts.motor_functions[n] = int(fn) - 32
+    servos = [f"SERVO{n}_FUNCTION" for n in range(1, 17)]
+    motors = [f"MOT_{m}_DIRECTION" for m in range(1, 9)]
+    fence = ["FENCE_ENABLE", "FENCE_TYPE", "FENCE_ALT_MIN"]
+    values = link.read_params(["FRAME_CONFIG", *servos, *motors, *fence, SITL_PARAM], 3.0)
+    facts.frame_config = values.get("FRAME_CONFIG")
+    for n, name in enumerate(servos, start=1):
+        if name in values and int(values[name]) in MOTOR_FUNCTIONS:
+            facts.motor_functions[n] = int(values[name]) - 32
     for motor in sorted(facts.motor_functions.values()):
-        d = link.read_param(f"MOT_{motor}_DIRECTION", 1.5)
-        if d is not None:
-            facts.motor_directions[motor] = d
-    facts.sitl = link.read_param("SIM_BUOYANCY", 1.5) is not None
-    for name in ("FENCE_ENABLE", "FENCE_TYPE", "FENCE_ALT_MIN"):
-        value = link.read_param(name, 1.0)
-        if value is not None:
-            facts.fence[name] = value
+        if f"MOT_{motor}_DIRECTION" in values:
+            facts.motor_directions[motor] = values[f"MOT_{motor}_DIRECTION"]
+    facts.sitl = SITL_PARAM in values
+    facts.fence = {k: values[k] for k in fence if k in values}
     return facts
 
 

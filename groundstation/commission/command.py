@@ -13,14 +13,16 @@ Whatever ends it (done, an abort, the e-stop, Ctrl-C, SIGTERM) the session's
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import json
 import math
+import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -36,6 +38,7 @@ from groundstation.config.gains import controller_factory, load_gains
 from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.model import heave_params, yaw_params
+from groundstation.core.types import parse_axes
 from groundstation.identify.fit import IdentifyError
 from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.runtime.loop import LoopConfig
@@ -43,7 +46,7 @@ from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import tune_process
 
 STATE_FILE = "commission.json"
-PLAN_S = {"checks": 15, "measure": 75, "identify": 170, "tune": 90, "verify": 220}
+PLAN_S = {"checks": 15, "measure": 85, "identify": 80, "identify-yaw": 65, "tune": 150, "verify": 200}
 """About how long each stage takes, s (the progress bar's ETA)."""
 IMU_PSD_FLOOR = 1e-8
 """The smallest IMU noise PSD the estimator is given ((m/s^2)^2/Hz): the SITL's near-perfect accelerometer."""
@@ -54,6 +57,9 @@ START_WO_RAD_S = 20.0
 """Where the search of RPD's and PD's heave gains starts on the fitted mass: the best configuration measured
 on ArduSub's SITL (``ardusub_sitl_imu.toml``: PD wc 6 rad/s, observer 20 rad/s)."""
 RIVALS = ("pd", "pid")
+FRAME_AXES = {"vectored": "z,yaw", "vectored_6dof": "z,roll,pitch,yaw"}
+"""The axes the loop closes by default on each frame: every one its allocation reaches (the vectored
+frame has no pitch authority; x, y need a position fix). ArduSub's MANUAL stabilises none of them."""
 SERVO_RATE_HZ = 50.0
 """SERVO_OUTPUT_RAW rate asked for while commissioning (the heave and yaw fits read it; the link's own is 10 Hz)."""
 
@@ -84,31 +90,37 @@ def _save(path: Path, state: dict[str, Any]) -> None:
 
 
 class PlanProgress:
-    """The progress bar over the plan's seconds, advanced by a thread from the stage being flown."""
+    """The progress bar over the plan's seconds, advanced by a thread from the stage being flown; it
+    appears once the checks have passed (a refused vehicle gets its one line, nothing else)."""
 
     def __init__(self, stages: list[str]) -> None:
         self.stages = stages
         self.total = sum(PLAN_S[s] for s in stages)
-        self.progress = Progress("commission", self.total, "s of the plan")
+        self.progress: Progress | None = None
         self.done = 0.0
         self.stage = ""
         self.t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="commission-progress", daemon=True)
-        self._thread.start()
 
     def start(self, stage: str) -> None:
         if self.stage:
             self.done += PLAN_S.get(self.stage, 0)
         self.stage, self.t0 = stage, time.monotonic()
+        if self.progress is None and stage != "checks":
+            self.progress = Progress("commission", self.total, "s of the plan")
+            self._thread.start()
 
     def _run(self) -> None:
         while not self._stop.wait(1.0):
             now = min(time.monotonic() - self.t0, 0.95 * PLAN_S.get(self.stage, 0))
-            self.progress.set(self.done + now)
+            if self.progress is not None:
+                self.progress.set(self.done + now)
 
     def close(self, complete: bool) -> None:
         self._stop.set()
+        if self.progress is None:
+            return
         self._thread.join(timeout=2.0)
         if complete:
             self.progress.set(self.total)
@@ -248,21 +260,6 @@ def _thrusters_file(out: Path, base_ref: str, base: Any, m: dict[str, Any]) -> P
     return path
 
 
-def _identify(
-    flights: Flights, out: Path, thrusters: Path, args: argparse.Namespace, state: dict[str, Any]
-) -> dict[str, Any]:
-    ident = dict(state.get("identify", {}))
-    if "heave_window" not in ident:
-        t0, t1, _ = flights.heave_excitation()
-        ident["heave_window"] = [t0, t1]
-        state["identify"] = ident
-    if "yaw_window" not in ident:
-        t0, t1, _ = flights.yaw_excitation()
-        ident["yaw_window"] = [t0, t1]
-        state["identify"] = ident
-    return ident
-
-
 def _fit_job(job: tuple[str, Any]) -> Any:
     """One fit in a worker process (module level): ("heave" | "yaw", its arguments)."""
     kind, a = job
@@ -272,37 +269,48 @@ def _fit_job(job: tuple[str, Any]) -> Any:
         return kind, None, str(err)
 
 
-def _fits(
-    out: Path,
-    thrusters: Path,
-    state: dict[str, Any],
-    args: argparse.Namespace,
-    base: Any,
-    meanwhile: Callable[[], None],
-) -> tuple[Any, Any]:
-    """The heave and yaw fits, in two processes while ``meanwhile`` runs (the vehicle surfacing);
-    ``CommissionAbort`` when one fails its guards."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
+def _fit_args(
+    kind: str, thrusters: Path, state: dict[str, Any], args: argparse.Namespace, base: Any
+) -> tuple[Any, ...]:
     ident, m = state["identify"], state["measure"]
     tlog = Path(ident["tlog"])
     dirs = model.flip_directions(base.n_thrusters, state["checks"]["flipped"])
-    jobs = [
-        ("heave", (tlog, thrusters, tuple(ident["heave_window"]), m["zone_us"], args.min_depth, dirs)),
-        ("yaw", (tlog, thrusters, tuple(ident["yaw_window"]), m["zone_us"], dirs)),
-    ]
-    ctx = multiprocessing.get_context(
-        "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    )
-    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
-        futures = [pool.submit(_fit_job, job) for job in jobs]
-        meanwhile()
-        done = {kind: (fit, err) for kind, fit, err in (f.result() for f in futures)}
-    for kind in ("heave", "yaw"):
-        if done[kind][1] is not None:
-            raise CommissionAbort(f"the {kind} fit failed its guards: {done[kind][1]}")
-    return done["heave"][0], done["yaw"][0]
+    if kind == "heave":
+        return (tlog, thrusters, tuple(ident["heave_window"]), m["zone_us"], args.min_depth, dirs)
+    return (tlog, thrusters, tuple(ident["yaw_window"]), m["zone_us"], dirs)
+
+
+def _fit_result(future: Any) -> Any:
+    """The fit, or ``CommissionAbort`` when it failed its guards."""
+    kind, fit, err = future.result()
+    if err is not None:
+        raise CommissionAbort(f"the {kind} fit failed its guards: {err}")
+    return fit
+
+
+@contextlib.contextmanager
+def _fit_pool() -> Iterator[Any]:
+    """Two worker processes for the fits, below the loop and the vehicle's own software (nice 10). On an
+    abort they are stopped at once (the vehicle is made safe first, not after a fit has finished)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    pool = ProcessPoolExecutor(max_workers=2, mp_context=ctx, initializer=os.nice, initargs=(10,))
+    try:
+        yield pool
+    except BaseException:
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _flush_tlog(session: VehicleSession) -> None:
+    if session.link.tlog is not None:
+        session.link.tlog.flush()
 
 
 def _twin_sensors(m: dict[str, Any], rate_hz: float) -> twin.TwinSensors:
@@ -385,7 +393,9 @@ def _write_preset(
         "thrusters": f"throttle steps; {m['thrust_anchor']}",
         "ardusub.frame": "FRAME_CONFIG read from the vehicle",
         "ardusub.motor_directions": "MOT_n_DIRECTION read from the vehicle",
-        "axes": "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
+        "axes": "--axes"
+        if args.axes != "auto"
+        else "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
         "estimator.imu_accel_psd": f"IMU noise in a hold, {m['imu_hold_sd_m_s2']:.3g} m/s^2 every "
         f"{m['imu_interval_s']:.3g} s (floor {IMU_PSD_FLOOR:g})",
@@ -397,7 +407,7 @@ def _write_preset(
         else "not resolved: 0 kept",
         "link.realtime": "a loop on a real link runs real time",
     }
-    axes = "z,roll,pitch,yaw" if chk["frame"] == "vectored_6dof" and args.heavy_attitude else "z,yaw"
+    axes = args.axes if args.axes != "auto" else FRAME_AXES.get(chk["frame"], "z,yaw")
     commission = {
         "base": args.vehicle,
         "link": args.link,
@@ -484,6 +494,11 @@ def run_commission(args: argparse.Namespace) -> int:
         say(str(err))
         return 2
     problems = checks.depth_problems(args.min_depth, args.max_depth, rating, {})
+    if args.axes != "auto":
+        try:
+            parse_axes(args.axes)
+        except ValueError as err:
+            problems.append(f"--axes: {err}")
     if problems:
         for p in problems:
             say(p)
@@ -566,28 +581,37 @@ def _stages(
         _save(state_path, state)
         _say_measure(state["measure"])
     thrusters = _thrusters_file(out, base_ref, base, state["measure"])
-    if "fits" not in state.get("identify", {}):
-        state.setdefault("identify", {})
-        if "tlog" not in state["identify"]:
-            state["identify"]["tlog"] = str(session.link.tlog.path) if session.link.tlog is not None else ""
-
-        def identify_stage() -> None:
-            _identify(flights, out, thrusters, args, state)
-            session.link._conn.flush_tlog()
-
-        timed("identify", identify_stage)
-    heave, yaw = _fits(out, thrusters, state, args, base, lambda: verify.surface(session))
-    state["identify"]["heave"] = model.fit_summary(heave)
-    state["identify"]["yaw"] = model.fit_summary(yaw)
-    state["identify"]["fits"] = True
-    _save(state_path, state)
-    _say_fit(heave, yaw, base)
+    ident = state.setdefault("identify", {})
+    if "tlog" not in ident and session.link.tlog is not None:
+        ident["tlog"] = str(session.link.tlog.path)
     preset = out / f"{args.name}.toml"
-    start = {c: _start_gains(c, base) for c in ("rpd", "pd")}
-    _write_preset(preset, args, base, state, heave, yaw, start, "the search's start (not yet tuned)")
-    if "tune" not in state:  # the vehicle floats at the surface, disarmed, while the twin is searched
-        state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
+    with _fit_pool() as pool:  # the fits run in their own processes while the vehicle flies on
+        if "heave_window" not in ident:
+            t0, t1, _ = timed("identify", flights.heave_excitation)
+            ident["heave_window"] = [t0, t1]
+            _save(state_path, state)
+        _flush_tlog(session)
+        heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
+        if "yaw_window" not in ident:
+            t0, t1, _ = timed("identify-yaw", flights.yaw_excitation)
+            ident["yaw_window"] = [t0, t1]
+            _save(state_path, state)
+        _flush_tlog(session)
+        yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
+        heave = _fit_result(heave_job)
+        ident["heave"] = model.fit_summary(heave)
         _save(state_path, state)
+        _say_fit(heave, None, base)
+        verify.surface(session)  # the vehicle floats at the surface, disarmed, while the twin is searched
+        start = {c: _start_gains(c, base) for c in ("rpd", "pd")}
+        _write_preset(preset, args, base, state, heave, None, start, "the search's start (not yet tuned)")
+        if "tune" not in state:
+            state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
+            _save(state_path, state)
+        yaw = _fit_result(yaw_job)
+    ident["yaw"] = model.fit_summary(yaw)
+    _say_fit(None, yaw, base)
+    _save(state_path, state)
     gains = {c: _gains_table(c, r["gains"]) for c, r in state["tune"]["controllers"].items()}
     _write_preset(
         preset, args, base, state, heave, yaw, gains, f"tuned on the twin ({state['tune']['budget']} runs each)"
@@ -623,22 +647,25 @@ def _say_measure(m: dict[str, Any]) -> None:
 
 
 def _say_fit(heave: Any, yaw: Any, base: Any) -> None:
-    e = heave.estimates
-    say(
-        f"heave: m + m_A {e['mass_kg'].value:.3f} kg [{e['mass_kg'].interval[0]:.3f}, {e['mass_kg'].interval[1]:.3f}], "
-        f"B - W {e['net_buoyancy_n'].value:.3f} N, drag {e['linear_damping_n_s_m'].value:.2f} N s/m + "
-        f"{e['quadratic_damping_n_s2_m2'].value:.1f} N s^2/m^2"
-    )
-    if e["mass_kg"].value <= base.mass_kg + base.added_mass[2] and e["mass_kg"].value <= base.mass_kg:
+    if heave is not None:
+        e = heave.estimates
+        m = e["mass_kg"]
         say(
-            f"the preset's mass_kg {base.mass_kg:g} kg is above the fitted total {e['mass_kg'].value:.3f} kg: "
-            "the preset's mass is wrong (weigh the vehicle); the fitted total is written as its mass"
+            f"heave: m + m_A {m.value:.3f} kg [{m.interval[0]:.3f}, {m.interval[1]:.3f}], "
+            f"B - W {e['net_buoyancy_n'].value:.3f} N, drag {e['linear_damping_n_s_m'].value:.2f} N s/m + "
+            f"{e['quadratic_damping_n_s2_m2'].value:.1f} N s^2/m^2"
         )
-    y = yaw.estimates
-    say(
-        f"yaw: I_z - N_r {y['inertia_kg_m2'].value:.4f} kg m^2, "
-        f"drag {y['quadratic_damping_n_m_s2_rad2'].value:.3f} N m s^2/rad^2"
-    )
+        if m.value <= base.mass_kg:
+            say(
+                f"the preset's mass_kg {base.mass_kg:g} kg is above the fitted total {m.value:.3f} kg: the "
+                "preset's mass is wrong (weigh the vehicle); the fitted total is written as its mass"
+            )
+    if yaw is not None:
+        y = yaw.estimates
+        say(
+            f"yaw: I_z - N_r {y['inertia_kg_m2'].value:.4f} kg m^2, "
+            f"drag {y['quadratic_damping_n_m_s2_rad2'].value:.3f} N m s^2/rad^2"
+        )
 
 
 def _next_tlog(out: Path) -> Path:
@@ -723,7 +750,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fresh", action="store_true", help="fly every stage again (default: reuse DIR/commission.json)")
     p.add_argument("--no-verify", action="store_true", help="skip the verification flights")
     p.add_argument(
-        "--heavy-attitude", action="store_true", help="vectored_6dof: default axes z,roll,pitch,yaw (else z,yaw)"
+        "--axes",
+        default="auto",
+        help="the written preset's default axes (auto: every axis the frame reaches that the loop closes: "
+        "z,yaw on vectored, z,roll,pitch,yaw on vectored_6dof)",
     )
 
 

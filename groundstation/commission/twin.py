@@ -130,7 +130,7 @@ def write_twin_files(out: Path, sensors: TwinSensors, depth_m: float) -> dict[st
         "rate_noise_rad_s = 0.002\ngyro_bias_rad_s = 0.0\n"
     )
     (out / "twin-step.toml").write_text(
-        f'name = "twin-step"\nextends = "twin.toml"\n[[disturbance]]\nkind = "buoyancy"\nstart_s = 10.0\n'
+        f'name = "twin-step"\nextends = "twin.toml"\n[[disturbance]]\nkind = "buoyancy"\nstart_s = 6.0\n'
         f"delta_n = {BUOYANCY_STEP_N:g}\n"
     )
     (out / "twin-waves.toml").write_text(
@@ -143,13 +143,13 @@ def write_twin_files(out: Path, sensors: TwinSensors, depth_m: float) -> dict[st
     )
     change = out / "twin-change.csv"
     z1 = depth_m + DEPTH_CHANGE_M
-    change.write_text(f"t_s,depth_m\n0.000,{depth_m:.4f}\n8.000,{depth_m:.4f}\n11.000,{z1:.4f}\n25.000,{z1:.4f}\n")
+    change.write_text(f"t_s,depth_m\n0.000,{depth_m:.4f}\n5.000,{depth_m:.4f}\n8.000,{z1:.4f}\n20.000,{z1:.4f}\n")
     hold = f"hold:{depth_m:.4f}"
     return {
-        "hold": TwinCase("hold", str(base), hold, 20.0),
-        "step": TwinCase("step", str(out / "twin-step.toml"), hold, 25.0),
-        "waves": TwinCase("waves", str(out / "twin-waves.toml"), hold, 25.0),
-        "change": TwinCase("change", str(base), str(change), 25.0),
+        "hold": TwinCase("hold", str(base), hold, 15.0),
+        "step": TwinCase("step", str(out / "twin-step.toml"), hold, 20.0),
+        "waves": TwinCase("waves", str(out / "twin-waves.toml"), hold, 20.0),
+        "change": TwinCase("change", str(base), str(change), 18.0),
     }
 
 

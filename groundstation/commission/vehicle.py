@@ -42,8 +42,6 @@ from groundstation.runtime.loop import ControlLoop, LoopConfig
 
 TRUTH_RATE_HZ = 50.0
 """SIM_STATE rate asked of a simulated vehicle (the truth scoring uses)."""
-SITL_PARAM = "SIM_BUOYANCY"
-"""A parameter only the simulator has: the vehicle is SITL when it answers it."""
 
 
 class CommissionAbort(RuntimeError):

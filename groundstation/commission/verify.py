@@ -51,11 +51,11 @@ class VerifyPlan:
 
     depth_m: float = 1.0
     change_m: float = 0.4
-    settle_s: float = 20.0
+    settle_s: float = 15.0
     hold_s: float = 10.0
-    change_s: float = 15.0
+    change_s: float = 12.0
     step_n: float = 15.0
-    step_settle_s: float = 5.0
+    step_settle_s: float = 4.0
     step_s: float = 20.0
     sway_s: float = 10.0
 
@@ -70,8 +70,9 @@ def fly_ours(session: VehicleSession, loop: ControlLoop, plan: VerifyPlan, buoya
     session.arm(loop, "ours-dive")
     session.fly(loop, plan.settle_s, "ours-dive")
     session.fly(loop, plan.hold_s, "ours-hold")
-    loop.handle("hold", {"depth_m": plan.depth_m + plan.change_m}, loop.clock())
-    session.fly(loop, plan.change_s, "ours-change")
+    if plan.change_m:
+        loop.handle("hold", {"depth_m": plan.depth_m + plan.change_m}, loop.clock())
+        session.fly(loop, plan.change_s, "ours-change")
     session.fly(loop, plan.step_settle_s, "ours-presettle")
     if buoyancy_n is not None:
         session.guard.change("SIM_BUOYANCY", buoyancy_n + plan.step_n)
@@ -147,10 +148,11 @@ def fly_althold(session: VehicleSession, plan: VerifyPlan, buoyancy_n: float | N
         _sticks_until(session, "alt-dive", STICK_DOWN_Z, 0, lambda: _depth_reading(session) >= target, 60.0)
         _sticks_until(session, "alt-dive", 500, 0, never, plan.settle_s)
         _sticks_until(session, "alt-hold", 500, 0, never, plan.hold_s)
-        target = plan.depth_m + plan.change_m - STICK_LEAD_M
-        t0 = time.monotonic()
-        _sticks_until(session, "alt-change", STICK_DOWN_Z, 0, lambda: _depth_reading(session) >= target, 30.0)
-        _sticks_until(session, "alt-change", 500, 0, never, max(0.0, plan.change_s - (time.monotonic() - t0)))
+        if plan.change_m:
+            target = plan.depth_m + plan.change_m - STICK_LEAD_M
+            t0 = time.monotonic()
+            _sticks_until(session, "alt-change", STICK_DOWN_Z, 0, lambda: _depth_reading(session) >= target, 30.0)
+            _sticks_until(session, "alt-change", 500, 0, never, max(0.0, plan.change_s - (time.monotonic() - t0)))
         _sticks_until(session, "alt-presettle", 500, 0, never, plan.step_settle_s)
         if buoyancy_n is not None:
             session.guard.change("SIM_BUOYANCY", buoyancy_n + plan.step_n)
@@ -239,8 +241,7 @@ def score_all(
             if rows:
                 res[phase] = asdict(score_phase(rows, truth, params, zone_us))
         rows = session.rows_in(f"{who}-change")
-        target = plan.depth_m + plan.change_m if who == "ours" else None
-        res["change"] = score_change(rows, truth, target)
+        res["change"] = score_change(rows, truth, None)  # about where each settles (a sensor offset is not overshoot)
         out[who] = res
     for phase in ("hold", "step", "sway"):
         a, b = out["ours"].get(phase), out["alt"].get(phase)

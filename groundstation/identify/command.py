@@ -33,7 +33,7 @@ from groundstation.identify.excitation import (
 )
 from groundstation.identify.fit import AXIS_SPECS, HEAVE, YAW, AxisData, AxisFit, IdentifyError, fit_axis
 from groundstation.identify.preset_overlay import overlay_toml, write_overlay
-from groundstation.identify.tlog_heave import load_tlog_heave_data
+from groundstation.identify.tlog_heave import load_tlog_heave_data, load_tlog_yaw_data
 from groundstation.logs.readers import read_run
 
 
@@ -116,12 +116,12 @@ def plot_fit(data: AxisData, fit: AxisFit, path: Path, title: str) -> Path:
 
 
 def load_axis_data(log: str | Path, base: VehicleParams, axis: str, esc_zone_us: int = 0) -> AxisData:
-    """The samples of ``axis`` from a run log (CSV or MCAP: the loop's records) or, for heave, a
-    ``.tlog``: there the vehicle's own messages (``identify_tlog``), the thrust its ESCs were given,
-    not the loop's commanded force (which a ``.tlog`` of ours also carries, see ``logs.readers``)."""
+    """The samples of ``axis`` from a run log (CSV or MCAP: the loop's records) or a ``.tlog``: there the
+    vehicle's own messages (``identify_tlog``), the thrust its ESCs were given, not the loop's commanded
+    force or moment (which a ``.tlog`` of ours also carries, see ``logs.readers``)."""
     if Path(log).suffix == ".tlog":
-        if axis != "heave":
-            raise IdentifyError(axis, "a .tlog fit is heave only so far: fit the run's CSV for yaw")
+        if axis == "yaw":
+            return load_tlog_yaw_data(log, base, esc_zone_us=esc_zone_us)
         return load_tlog_heave_data(log, base, esc_zone_us=esc_zone_us)
     return load_heave_data(log, base) if axis == "heave" else load_yaw_data(log, base)
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -185,3 +187,66 @@ def test_the_twin_link_delays_commands_and_reports_an_imu() -> None:
         link.send(push)
     t = link.latest()
     assert t is not None and t.imu_velocity_down_m_s - v0 > 0.05
+
+
+def _heave_fit(mass: float, quad: float, net: float) -> Any:
+    from groundstation.identify.fit import HEAVE, AxisFit, Estimate, Excitation
+
+    def est(name: str, v: float, unit: str, trusted: bool = True) -> Estimate:
+        return Estimate(name, v, abs(v) * 0.02 + 1e-3, unit, trusted)
+
+    return AxisFit(
+        HEAVE,
+        {
+            "mass_kg": est("mass_kg", mass, "kg"),
+            "linear_damping_n_s_m": est("linear_damping_n_s_m", 0.0, "N s/m", False),
+            "quadratic_damping_n_s2_m2": est("quadratic_damping_n_s2_m2", quad, "N s^2/m^2"),
+            "net_buoyancy_n": est("net_buoyancy_n", net, "N"),
+            "delay_s": est("delay_s", 0.01, "s"),
+        },
+        Excitation(70.0, 0.9, 0.1, 0.3, 0.3),
+        0.012,
+        np.zeros(3),
+        {},
+        4.0,
+    )
+
+
+def test_the_written_preset_loads_and_run_takes_it_as_its_defaults(tmp_path: Path) -> None:
+    """The commissioned preset: the fitted heave model (a wrong base mass written as the fitted total),
+    the measured thrusters, the estimator, the link, the axes and the gains, each with a source."""
+    from groundstation.commission.write import preset_text, report_text
+    from groundstation.config.flight import resolve_flight
+    from groundstation.core.model import heave_params
+
+    base = load_vehicle("bluerov2")
+    text = preset_text(
+        name="mine",
+        base_ref="bluerov2",
+        base=base,
+        heave=_heave_fit(10.4, 60.0, 0.62),
+        yaw=None,
+        thrusters={"description": "measured", "max_forward_n": 51.2, "max_reverse_n": 50.1},
+        ardusub={"heave_map": {"quadratic_n": 102.0, "zone": 0.0625, "method": "steps"}},
+        estimator={"mode": "imu", "imu_accel_psd": 3e-7, "imu_depth_sd_m": 0.011},
+        link={"actuation_delay_s": 0.036, "esc_zone_us": 25, "realtime": True},
+        axes="z,yaw",
+        gains={"rpd": {"kp_n_m": 380.0, "kd_n_s_m": 125.0, "k1": 40.0, "k2": 400.0}},
+        gains_source="tuned on the twin",
+        commission={"base": "bluerov2", "k_up_n": 103.0},
+        sources={"thrusters": "steps", "axes": "frame"},
+    )
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    params = load_vehicle(path)
+    hp = heave_params(params)
+    assert (hp.mass_kg, hp.quadratic_damping_n_s2_m2, hp.restoring_n) == pytest.approx((10.4, 60.0, 0.62))
+    assert params.mass_kg == pytest.approx(10.4) and params.added_mass[2] == 0.0
+    assert "the preset's mass is wrong" in text
+    assert params.thruster.max_forward_n == pytest.approx(51.2) and params.thruster.deadband == 0.0
+    s = resolve_flight(path, "mavlink:udpin:127.0.0.1:1", {})
+    assert (s.axes, s.actuation_delay_s, s.esc_zone_us, s.realtime) == ("z,yaw", 0.036, 25, True)
+    assert s.fusion == {"mode": "imu", "imu_accel_psd": 3e-7, "imu_depth_sd_m": 0.011}
+    assert s.inline_gains["rpd"]["kp_n_m"] == 380.0
+    state = {"name": "mine", "base": "bluerov2", "measure": {"zone_us": 25.0, "actuation_delay_s": 0.036}}
+    assert "ESC zero zone | 25 us" in report_text(state, path)
