@@ -21,7 +21,8 @@ heartbeats, so it cannot keep the GCS failsafe quiet.
 
 Frames: ``run-sitl`` flies SIM_Submarine's ``vectored`` model (the BlueROV2,
 six thrusters). ``SitlProcess(model="vectored_6dof")`` (the BlueROV2 Heavy,
-eight thrusters; ``FRAME_CONFIG 2`` is added to its parameters) starts the
+eight thrusters; ``FRAME_CONFIG 2`` and ``SERVO1..8_FUNCTION`` Motor1..8 are
+added to its parameters: the stock files put the camera mount on SERVO8) starts the
 ``ardusub`` binary beside the script the same way ``run-sitl`` does, with
 that ``--model``: a fresh working folder, the stock parameter files, then
 ours. ``MODELS`` maps each model to its ArduSub frame and thruster count.
@@ -152,6 +153,9 @@ class SitlProcess:
         params = dict(params or {})
         if model != "vectored":
             params.setdefault("FRAME_CONFIG", float(MODELS[model][1]))
+            # every motor on its servo, as on the vehicle (the stock SITL files put the camera mount on SERVO8)
+            for n in range(1, MODELS[model][2] + 1):
+                params.setdefault(f"SERVO{n}_FUNCTION", float(32 + n))
         self.parm_path.write_text("".join(f"{k} {float(v):g}\n" for k, v in params.items()))
         self.log_path = log_path or Path(self._dir.name) / "sitl.log"
         self._proc: subprocess.Popen[bytes] | None = None

@@ -68,6 +68,7 @@ class LinkFacts:
     motor_directions: dict[int, float] = field(default_factory=dict)
     sitl: bool = False
     fence: dict[str, float] = field(default_factory=dict)
+    armed: bool = False
 
 
 def gather_facts(
@@ -89,6 +90,7 @@ def gather_facts(
         time.sleep(0.2)
     detail = link.stats().detail
     facts.ekf_ready = detail.get("ekf_vz_valid") == 1.0
+    facts.armed = bool(detail.get("vehicle_armed"))
     facts.requested_hz = {k.split(":", 1)[1]: v for k, v in detail.items() if k.startswith("requested_hz:")}
     facts.delivered_hz = {k.split(":", 1)[1]: v for k, v in detail.items() if k.startswith("rate_hz:")}
     latest = link.latest()
@@ -137,6 +139,8 @@ def link_problems(facts: LinkFacts, url: str, sysid: int = GCS_SYSTEM_ID, set_gc
             f"(BlueOS: a UDP endpoint sending to this machine's port) and --link"
         ]
     problems = []
+    if facts.armed:
+        problems.append("the vehicle is armed: disarm it (and leave it at the surface) before commissioning")
     if facts.vehicle_signs and not facts.have_key:
         problems.append(
             "the vehicle signs its MAVLink packets: give the key with --signing-key FILE (or RPD_MAVLINK_KEY)"
@@ -199,13 +203,20 @@ def frame_check(facts: LinkFacts, params: VehicleParams, preset: str) -> tuple[F
         ]
     frame = FRAMES[int(cfg)]
     mixer_rows = ardusub_frame(frame).factors.shape[0]
-    n_vehicle = len(facts.motor_functions) or mixer_rows
-    if n_vehicle != params.n_thrusters or mixer_rows != params.n_thrusters:
-        other = {6: "bluerov2", 8: "bluerov2_heavy"}.get(n_vehicle, "a preset with as many thrusters")
+    if mixer_rows != params.n_thrusters:
+        other = {6: "bluerov2", 8: "bluerov2_heavy"}.get(mixer_rows, "a preset with as many thrusters")
         return None, [
             f"a preset for another frame: {preset} has {params.n_thrusters} thrusters, the vehicle's FRAME_CONFIG "
-            f"{cfg:.0f} ({frame}) drives {n_vehicle} (SERVOn_FUNCTION Motor1..{n_vehicle}): start from {other}"
+            f"{cfg:.0f} ({frame}) drives {mixer_rows} (SERVOn_FUNCTION Motor1..{mixer_rows}): start from {other}"
         ]
+    if facts.motor_functions:
+        missing = [m for m in range(1, mixer_rows + 1) if m not in facts.motor_functions.values()]
+        if missing:
+            names = ", ".join(f"Motor{m} ({32 + m})" for m in missing)
+            return None, [
+                f"FRAME_CONFIG {cfg:.0f} ({frame}) mixes {mixer_rows} motors but no servo output carries {names}: "
+                f"set a SERVOn_FUNCTION to it (SERVO{missing[0]}_FUNCTION {32 + missing[0]} on a BlueROV2 frame)"
+            ]
     directions = tuple(facts.motor_directions.get(m, 1.0) for m in range(1, params.n_thrusters + 1))
     flips, bad = allocation_flips(params.allocation, ardusub_frame(frame, directions).factors)
     if bad:

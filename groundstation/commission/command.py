@@ -211,7 +211,9 @@ def _measure(flights: Flights, base: Any, short: bool) -> dict[str, Any]:
     zone_us = measure.zero_zone(zone_windows)
     flown = flights.steps(loop)
     steps = measure.step_forces([(lv, flights.session.rows_in(ph)) for lv, ph in flown])
-    imu_hold = measure.imu_noise([flights.session.rows_in(ph) for _, ph in flown])
+    step_rows = [flights.session.rows_in(ph) for _, ph in flown]
+    imu_hold = measure.imu_noise(step_rows)
+    imu_psd = measure.imu_velocity_psd(step_rows)
     zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
     tmap = measure.thrust_map(steps, zone_axis)
     tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
@@ -220,7 +222,8 @@ def _measure(flights: Flights, base: Any, short: bool) -> dict[str, Any]:
         "imu_sd_m_s2": rest.sd_m_s2,
         "imu_hold_sd_m_s2": imu_hold.sd_m_s2,
         "imu_interval_s": imu_hold.interval_s,
-        "imu_accel_psd": max(IMU_PSD_FLOOR, imu_hold.psd),
+        "imu_white_psd": imu_hold.psd,
+        "imu_accel_psd": max(IMU_PSD_FLOOR, imu_psd if math.isfinite(imu_psd) else imu_hold.psd),
         "depth_sd_m": depth.sd_m,
         "depth_rate_hz": depth.rate_hz,
         "depth_offset_ekf_m": depth.offset_ekf_m,
@@ -397,8 +400,9 @@ def _write_preset(
         if args.axes != "auto"
         else "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
-        "estimator.imu_accel_psd": f"IMU noise in a hold, {m['imu_hold_sd_m_s2']:.3g} m/s^2 every "
-        f"{m['imu_interval_s']:.3g} s (floor {IMU_PSD_FLOOR:g})",
+        "estimator.imu_accel_psd": "the random walk of the IMU's integrated velocity over the throttle steps "
+        f"(sample-to-sample noise {m['imu_hold_sd_m_s2']:.3g} m/s^2 every {m['imu_interval_s']:.3g} s; floor "
+        f"{IMU_PSD_FLOOR:g})",
         "estimator.imu_depth_sd_m": f"depth reading noise at a hold ({m['depth_rate_hz']:.1f} Hz readings)",
         "link.actuation_delay_s": f"median of {len(m['actuation_delays_s'])} throttle pulses, "
         "command -> half-way IMU response",
@@ -476,7 +480,8 @@ def _verify(session: VehicleSession, preset: Path, args: argparse.Namespace, sta
     verify.surface(session)
     verify.fly_althold(session, plan, buoyancy)
     zone = int(state["measure"]["zone_us"])
-    scores = verify.score_all(session, params, zone, plan, sitl)
+    dirs = model.flip_directions(params.n_thrusters, state["checks"]["flipped"])
+    scores = verify.score_all(session, params, zone, plan, sitl, dirs)
     scores["plan"] = plan.__dict__
     scores["settings"] = settings.header()
     return scores

@@ -97,6 +97,56 @@ def imu_noise(rows: Sequence[Row] | Sequence[Sequence[Row]], skip_s: float = 0.2
     return ImuNoise(float(np.mean(np.concatenate(accel))), sd, sd * sd * dt, int(n), dt)
 
 
+def _imu_velocity(rows: Sequence[Row]) -> tuple[np.ndarray, np.ndarray]:
+    """(vehicle time, the link's integrated IMU velocity) at each new IMU stamp."""
+    seen: dict[float, float] = {}
+    for r in rows:
+        v, s = r.telemetry.imu_velocity_down_m_s, r.telemetry.imu_stamp_s
+        if math.isfinite(v) and math.isfinite(s):
+            seen.setdefault(s, v)
+    t = np.array(sorted(seen))
+    return t, np.array([seen[k] for k in t])
+
+
+def _cubic_residual(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    x = (t - t.mean()) / max(1e-9, float(np.ptp(t)))
+    basis = np.vander(x, 4)
+    coef, *_ = np.linalg.lstsq(basis, v, rcond=None)
+    return v - basis @ coef
+
+
+def imu_velocity_psd(windows: Sequence[Sequence[Row]], skip_s: float = 0.2, reps: int = 200) -> float:
+    """The IMU's acceleration noise as the depth filter sees it, (m/s^2)^2/Hz: the random walk its
+    integrated velocity makes over constant-command windows (the smooth true motion removed by a cubic).
+
+    White noise of density S makes the velocity a random walk of variance S t; what is left after a cubic
+    fit over a window is a fixed fraction of S, found by simulating unit random walks at the same
+    stamps. A noise that is fast but averages out (the IMU's own filter) counts for what it leaves in the
+    velocity, not for its sample-to-sample size, which is what the filter's ``imu_accel_psd`` means.
+    Returns NaN without usable windows.
+    """
+    rng = np.random.default_rng(0)
+    measured, unit = [], []
+    for w in windows:
+        t, v = _imu_velocity(w)
+        if t.size < 20:
+            continue
+        keep = t >= t[0] + skip_s
+        t, v = t[keep], v[keep]
+        if t.size < 20:
+            continue
+        measured.append(float(np.mean(_cubic_residual(t, v) ** 2)))
+        dt = np.diff(t, prepend=t[0])
+        sims = [
+            float(np.mean(_cubic_residual(t, np.cumsum(rng.standard_normal(t.size) * np.sqrt(dt))) ** 2))
+            for _ in range(reps // max(1, len(windows)) + 1)
+        ]
+        unit.append(float(np.mean(sims)))
+    if not measured:
+        return math.nan
+    return float(np.sum(measured) / np.sum(unit))
+
+
 @dataclass(frozen=True)
 class DepthNoise:
     """The depth readings at a hold."""

@@ -306,7 +306,7 @@ class VehicleSession:
         finally:
             self.level = math.nan
 
-    def neutral(self, duration_s: float, phase: str, armed: bool = True) -> None:
+    def neutral(self, duration_s: float, phase: str) -> None:
         """Neutral commands for ``duration_s`` (the pilot-input failsafe stays quiet)."""
         self.raw((0.0,) * self.params.n_thrusters, duration_s, phase, math.nan, (-math.inf, math.inf))
 

@@ -187,9 +187,11 @@ def heading_sd_deg(rows: Sequence[Row]) -> float:
     return math.degrees(_sd(yaw))
 
 
-def force_sd_n(rows: Sequence[Row], params: VehicleParams, zone_us: int) -> float:
+def force_sd_n(
+    rows: Sequence[Row], params: VehicleParams, zone_us: int, directions: Sequence[float] | None = None
+) -> float:
     """Standard deviation of the heave force the ESCs were given, N."""
-    f = np.array([servo_heave_force_n(params, r.servo, zone_us) for r in rows], dtype=float)
+    f = np.array([servo_heave_force_n(params, r.servo, zone_us, directions) for r in rows], dtype=float)
     return _sd(f)
 
 
@@ -201,17 +203,32 @@ class PhaseScore:
     depth_mean_m: float
     heading_sd_deg: float
     force_sd_n: float
+    crossings_per_s: float
     samples: int
 
 
-def score_phase(rows: Sequence[Row], truth: bool, params: VehicleParams, zone_us: int) -> PhaseScore:
-    """The window's depth sd (true or EKF depth), heading sd and heave force sd."""
+def crossings_per_s(rows: Sequence[Row], z: np.ndarray) -> float:
+    """How often the depth crosses its window mean, per second (a limit cycle crosses often)."""
+    ok = np.isfinite(z)
+    if ok.sum() < 3:
+        return math.nan
+    t = np.array([r.t_s for r in rows])[ok]
+    e = z[ok] - float(np.mean(z[ok]))
+    span = float(t[-1] - t[0])
+    return int(np.count_nonzero(np.diff(np.sign(e)) != 0)) / span if span > 0 else math.nan
+
+
+def score_phase(
+    rows: Sequence[Row], truth: bool, params: VehicleParams, zone_us: int, directions: Sequence[float] | None = None
+) -> PhaseScore:
+    """The window's depth sd (true or EKF depth), heading sd, heave force sd and mean crossings."""
     z = _depths(rows, truth)
     return PhaseScore(
         1e3 * _sd(z),
         float(np.nanmean(z)) if np.isfinite(z).any() else math.nan,
         heading_sd_deg(rows),
-        force_sd_n(rows, params, zone_us),
+        force_sd_n(rows, params, zone_us, directions),
+        crossings_per_s(rows, z),
         len(rows),
     )
 
@@ -230,7 +247,12 @@ def score_change(rows: Sequence[Row], truth: bool, target_m: float | None) -> di
 
 
 def score_all(
-    session: VehicleSession, params: VehicleParams, zone_us: int, plan: VerifyPlan, truth: bool
+    session: VehicleSession,
+    params: VehicleParams,
+    zone_us: int,
+    plan: VerifyPlan,
+    truth: bool,
+    directions: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """Every window of both controllers, and the ratios ours / ALT_HOLD."""
     out: dict[str, Any] = {"depth_source": "true depth (SIM_STATE)" if truth else "the vehicle's EKF depth"}
@@ -239,7 +261,7 @@ def score_all(
         for phase in ("hold", "step", "sway"):
             rows = session.rows_in(f"{who}-{phase}")
             if rows:
-                res[phase] = asdict(score_phase(rows, truth, params, zone_us))
+                res[phase] = asdict(score_phase(rows, truth, params, zone_us, directions))
         rows = session.rows_in(f"{who}-change")
         res["change"] = score_change(rows, truth, None)  # about where each settles (a sensor offset is not overshoot)
         out[who] = res

@@ -256,9 +256,10 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
                     "ALT_HOLD heading sd deg",
                     "ours force sd N",
                     "ALT_HOLD force sd N",
+                    "ours / ALT_HOLD mean crossings per s",
                 ]
             ),
-            _row(["---"] * 8),
+            _row(["---"] * 9),
         ]
         for phase in ("hold", "step", "sway"):
             a, b = ver.get("ours", {}).get(phase), ver.get("alt", {}).get(phase)
@@ -275,6 +276,7 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
                         _num(b["heading_sd_deg"], ".2f"),
                         _num(a["force_sd_n"], ".2f"),
                         _num(b["force_sd_n"], ".2f"),
+                        f"{_num(a.get('crossings_per_s'), '.2f')} / {_num(b.get('crossings_per_s'), '.2f')}",
                     ]
                 )
             )
@@ -292,8 +294,9 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
 MEASURED = {
     "imu_bias_m_s2": ("IMU vertical acceleration bias", "m/s^2", "mean at rest, disarmed at the surface"),
     "imu_sd_m_s2": ("IMU vertical acceleration noise", "m/s^2", "first differences at rest"),
-    "imu_hold_sd_m_s2": ("IMU noise in a hold", "m/s^2", "first differences, thrusters running"),
-    "imu_accel_psd": ("IMU noise PSD (estimator)", "(m/s^2)^2/Hz", "hold noise^2 x sample interval"),
+    "imu_hold_sd_m_s2": ("IMU noise, thrusters running", "m/s^2", "first differences over the throttle steps"),
+    "imu_white_psd": ("IMU sample noise as a PSD", "(m/s^2)^2/Hz", "sample noise^2 x sample interval"),
+    "imu_accel_psd": ("IMU noise PSD (estimator)", "(m/s^2)^2/Hz", "random walk of the integrated velocity"),
     "depth_sd_m": ("depth reading noise", "m", "first differences of the readings at a hold"),
     "depth_rate_hz": ("depth reading rate", "Hz", "distinct readings per second"),
     "depth_offset_ekf_m": ("depth reading - the vehicle's EKF depth", "m", "mean at a hold"),

@@ -173,6 +173,7 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
                 f"tcp/127.0.0.1:{free_port()}",
                 "--log",
                 str(run_dir / "run.csv"),
+                *args.run_arg,
             ]
             result["command"] = " ".join(cmd)
             with open(run_dir / "run.out", "w") as fh:
@@ -276,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--settle", type=float, default=25.0)
     p.add_argument("--window", type=float, default=25.0)
     p.add_argument("--out", required=True)
+    p.add_argument("--run-arg", action="append", default=[], help="one more argument for groundstation run (diagnosis)")
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

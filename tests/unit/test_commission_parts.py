@@ -32,6 +32,10 @@ def test_the_frame_check_finds_flipped_thrusters_and_other_frames() -> None:
     facts = checks.LinkFacts(heartbeat=True, frame_config=1.0, motor_functions={n: n for n in range(1, 7)})
     fc, problems = checks.frame_check(facts, blue, "bluerov2")
     assert problems == [] and fc is not None and fc.flipped == (0, 1, 2, 3)
+    # the Heavy's frame with its eighth motor on no servo (ArduSub's SITL files put the camera mount on SERVO8)
+    heavy_facts = checks.LinkFacts(heartbeat=True, frame_config=2.0, motor_functions={n: n for n in range(1, 8)})
+    _, problems = checks.frame_check(heavy_facts, heavy, "bluerov2_heavy")
+    assert "no servo output carries Motor8 (40)" in problems[0] and "SERVO8_FUNCTION 40" in problems[0]
     _, problems = checks.frame_check(checks.LinkFacts(heartbeat=True, frame_config=5.0), blue, "bluerov2")
     assert "FRAME_CONFIG 5 (simplerov_4)" in problems[0]
 
@@ -53,6 +57,7 @@ def test_each_link_problem_is_one_line_with_what_to_set() -> None:
     assert "no HEARTBEAT" in checks.link_problems(checks.LinkFacts(), url)[0]
     cases = {
         "imu": ("a link without IMU", lambda f: setattr(f, "imu", False)),
+        "armed": ("disarm it", lambda f: setattr(f, "armed", True)),
         "ekf": ("wait for the EKF", lambda f: setattr(f, "ekf_ready", False)),
         "sysid": ("set MAV_GCS_SYSID 200", lambda f: setattr(f, "gcs_sysid", 255.0)),
         "signing": ("--signing-key", lambda f: setattr(f, "vehicle_signs", True)),
@@ -250,3 +255,18 @@ def test_the_written_preset_loads_and_run_takes_it_as_its_defaults(tmp_path: Pat
     assert s.inline_gains["rpd"]["kp_n_m"] == 380.0
     state = {"name": "mine", "base": "bluerov2", "measure": {"zone_us": 25.0, "actuation_delay_s": 0.036}}
     assert "ESC zero zone | 25 us" in report_text(state, path)
+
+
+def test_the_imu_psd_is_what_the_noise_leaves_in_the_velocity() -> None:
+    """White noise of density S: found within its spread; the same size of noise averaged over
+    neighbouring samples (an IMU's own filter) leaves much less, and counts for less."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 1.2, 0.01)
+    s = 1e-5
+    windows = [_rows(t, 0.1 * t + rng.standard_normal(t.size) * math.sqrt(s / 0.01)) for _ in range(12)]
+    assert measure.imu_velocity_psd(windows) == pytest.approx(s, rel=0.4)
+    smooth = [
+        _rows(t, 0.1 * t + np.convolve(rng.standard_normal(t.size), [0.5, -0.5], "same") * math.sqrt(s / 0.01))
+        for _ in range(12)
+    ]
+    assert measure.imu_velocity_psd(smooth) < 0.2 * s
