@@ -13,7 +13,6 @@ Whatever ends it (done, an abort, the e-stop, Ctrl-C, SIGTERM) the session's
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as _dt
 import json
 import math
@@ -22,7 +21,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -57,6 +56,8 @@ START_WO_RAD_S = 20.0
 """Where the search of RPD's and PD's heave gains starts on the fitted mass: the best configuration measured
 on ArduSub's SITL (``ardusub_sitl_imu.toml``: PD wc 6 rad/s, observer 20 rad/s)."""
 RIVALS = ("pd", "pid")
+MIN_GAIN = 0.03
+"""A search result is kept only if it costs this much less than the start on the twin (its noise)."""
 FRAME_AXES = {"vectored": "z,yaw", "vectored_6dof": "z,roll,pitch,yaw"}
 """The axes the loop closes by default on each frame: every one its allocation reaches (the vectored
 frame has no pitch authority; x, y need a position fix). ArduSub's MANUAL stabilises none of them."""
@@ -291,24 +292,40 @@ def _fit_result(future: Any) -> Any:
     return fit
 
 
-@contextlib.contextmanager
-def _fit_pool() -> Iterator[Any]:
-    """Two worker processes for the fits, below the loop and the vehicle's own software (nice 10). On an
-    abort they are stopped at once (the vehicle is made safe first, not after a fit has finished)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+class FitPool:
+    """Two worker processes for the fits, below the loop and the vehicle's own software (nice 10).
 
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    pool = ProcessPoolExecutor(max_workers=2, mp_context=ctx, initializer=os.nice, initargs=(10,))
-    try:
-        yield pool
-    except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+    They start at once (``__init__``), while nothing flies: starting them between two flights took
+    seconds on a busy machine, long enough for ArduSub's pilot-input failsafe (3 s without
+    MANUAL_CONTROL). On an abort they are stopped at once: the vehicle is made safe first, not
+    after a fit has finished.
+    """
+
+    def __init__(self) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        self.pool = ProcessPoolExecutor(max_workers=2, mp_context=ctx, initializer=os.nice, initargs=(10,))
+        for f in [self.pool.submit(_warm) for _ in range(2)]:
+            f.result()
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+        return self.pool.submit(fn, *args)
+
+    def close(self, aborted: bool) -> None:
+        if aborted:
+            for proc in list(getattr(self.pool, "_processes", {}).values()):
+                proc.terminate()
+            self.pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            self.pool.shutdown(wait=True)
+
+
+def _warm() -> None:
+    """Nothing: starts a worker (and imports what the fits need)."""
+    import groundstation.commission.model  # noqa: F401
 
 
 def _flush_tlog(session: VehicleSession) -> None:
@@ -332,6 +349,7 @@ def _estimator(m: dict[str, Any]) -> dict[str, Any]:
 
 def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """RPD and its rivals tuned on the twin with the same budget; returns each one's gains and costs."""
+    from groundstation.study.tune import Search
     from groundstation.study.tune import tune as cma_tune
 
     sensors = _twin_sensors(m, args.rate)
@@ -359,13 +377,21 @@ def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) 
             label=f"tune {controller} on the twin",
             evaluate_fn=twin.evaluate,
             start=_start_gains(controller, params),
+            knobs=twin.TWIN_KNOBS.get(controller),
+        )
+        better = res.terms["cost"] < (1.0 - MIN_GAIN) * res.start_terms["cost"]
+        start_gains = Search(setting, _start_gains(controller, params), twin.TWIN_KNOBS.get(controller)).gains(
+            [0.0] * 9
         )
         results["controllers"][controller] = {
-            "gains": res.gains,
+            "gains": res.gains if better else start_gains,
             "cost": res.terms["cost"],
             "rmse_mm": res.terms["rmse_mm"],
             "start_cost": res.start_terms["cost"],
             "evaluations": res.evaluations,
+            "kept": "tuned"
+            if better
+            else f"start (the search's best is not {100 * MIN_GAIN:.0f} % better on the twin)",
         }
     return results
 
@@ -581,6 +607,29 @@ def _stages(
     flights = Flights(
         session, base, args.vehicle, FlightPlan(args.min_depth, args.max_depth, args.rate, short=args.short), out
     )
+    pool = FitPool()  # its workers start now, disarmed at the surface
+    aborted = True
+    try:
+        code = _flown(session, args, base, state, state_path, out, flights, timed, base_ref, pool)
+        aborted = False
+        return code
+    finally:
+        pool.close(aborted)
+
+
+def _flown(
+    session: VehicleSession,
+    args: argparse.Namespace,
+    base: Any,
+    state: dict[str, Any],
+    state_path: Path,
+    out: Path,
+    flights: Flights,
+    timed: Callable[[str, Callable[[], Any]], Any],
+    base_ref: str,
+    pool: FitPool,
+) -> int:
+    """The stages from the measurements on (the fits' pool is started)."""
     if "measure" not in state:
         state["measure"] = timed("measure", lambda: _measure(flights, base, args.short))
         _save(state_path, state)
@@ -590,30 +639,30 @@ def _stages(
     if "tlog" not in ident and session.link.tlog is not None:
         ident["tlog"] = str(session.link.tlog.path)
     preset = out / f"{args.name}.toml"
-    with _fit_pool() as pool:  # the fits run in their own processes while the vehicle flies on
-        if "heave_window" not in ident:
-            t0, t1, _ = timed("identify", flights.heave_excitation)
-            ident["heave_window"] = [t0, t1]
-            _save(state_path, state)
-        _flush_tlog(session)
-        heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
-        if "yaw_window" not in ident:
-            t0, t1, _ = timed("identify-yaw", flights.yaw_excitation)
-            ident["yaw_window"] = [t0, t1]
-            _save(state_path, state)
-        _flush_tlog(session)
-        yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
-        heave = _fit_result(heave_job)
-        ident["heave"] = model.fit_summary(heave)
+    # the fits run in the pool's processes while the vehicle flies on
+    if "heave_window" not in ident:
+        t0, t1, _ = timed("identify", flights.heave_excitation)
+        ident["heave_window"] = [t0, t1]
         _save(state_path, state)
-        _say_fit(heave, None, base)
-        verify.surface(session)  # the vehicle floats at the surface, disarmed, while the twin is searched
-        start = {c: _start_gains(c, base) for c in ("rpd", "pd")}
-        _write_preset(preset, args, base, state, heave, None, start, "the search's start (not yet tuned)")
-        if "tune" not in state:
-            state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
-            _save(state_path, state)
-        yaw = _fit_result(yaw_job)
+    _flush_tlog(session)
+    heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
+    if "yaw_window" not in ident:
+        t0, t1, _ = timed("identify-yaw", flights.yaw_excitation)
+        ident["yaw_window"] = [t0, t1]
+        _save(state_path, state)
+    verify.surface(session)  # the vehicle floats at the surface, disarmed, while the fits and the twin run
+    _flush_tlog(session)
+    yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
+    heave = _fit_result(heave_job)
+    ident["heave"] = model.fit_summary(heave)
+    _save(state_path, state)
+    _say_fit(heave, None, base)
+    start = {c: _start_gains(c, base) for c in ("rpd", "pd")}
+    _write_preset(preset, args, base, state, heave, None, start, "the search's start (not yet tuned)")
+    if "tune" not in state:
+        state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
+        _save(state_path, state)
+    yaw = _fit_result(yaw_job)
     ident["yaw"] = model.fit_summary(yaw)
     _say_fit(None, yaw, base)
     _save(state_path, state)

@@ -35,7 +35,7 @@ from groundstation.core import frames
 from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
-from groundstation.study.tune import FAILED_COST, cost_terms
+from groundstation.study.tune import FAILED_COST, KNOBS, cost_terms
 from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
 
@@ -44,6 +44,9 @@ EKF_RATE_SD_M_S = 0.003
 BUOYANCY_STEP_N = 10.0
 """The twin's payload drop, N (a net-buoyancy step of the order of the SITL's +15 SIM_BUOYANCY: 9.4 N)."""
 DEPTH_CHANGE_M = 0.4
+TWIN_KNOBS = {c: tuple(k for k in KNOBS[c] if k.name != "kd_filter_hz") for c in ("pd", "rpd")}
+"""What the twin's search moves: tune's knobs, without the D-term filter for PD and RPD (on a vehicle with an
+IMU the rate is clean, and the filter only lags; the other controllers search tune's own knobs)."""
 
 
 @dataclass(frozen=True)

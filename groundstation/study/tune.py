@@ -172,12 +172,14 @@ class Search:
     commissioning's gains scaled to a fitted model.
     """
 
-    def __init__(self, setting: Any, start: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self, setting: Any, start: Mapping[str, Any] | None = None, knobs: Sequence[Knob] | None = None
+    ) -> None:
         params = load_vehicle(setting.vehicle)
         self.spec = registry.spec(setting.controller, "--controller")
-        if setting.controller not in KNOBS:
+        if knobs is None and setting.controller not in KNOBS:
             raise ValueError(f"no search space declared for {setting.controller}; add it to tune.KNOBS")
-        self.knobs = KNOBS[setting.controller]
+        self.knobs = tuple(knobs) if knobs is not None else KNOBS[setting.controller]
         from groundstation.config.gains import gains_path_for, load_gains
 
         shipped = load_gains(params, gains_path_for(setting.vehicle))[setting.controller].as_dict()
@@ -224,12 +226,13 @@ def tune(
     label: str = "tune",
     evaluate_fn: Callable[[Any], dict[str, float]] = evaluate,
     start: Mapping[str, Any] | None = None,
+    knobs: Sequence[Knob] | None = None,
 ) -> TuneResult:
     """Search ``setting`` with CMA-ES for ``budget`` evaluations (the shipped gains first).
 
     ``evaluate_fn`` scores one ``(setting, gains)`` job (module level: it runs in the workers;
     default ``evaluate``, the simulator's cases; ``commission.twin.evaluate``, a twin);
-    ``start`` the gains to start from over the shipped ones (``Search``).
+    ``start`` the gains to start from over the shipped ones, ``knobs`` what is searched (``Search``).
 
     Raises:
         ValueError: budget < 1 or a controller without a declared search space.
@@ -239,7 +242,7 @@ def tune(
 
     if budget < 1:
         raise ValueError(f"--budget must be >= 1, got {budget}")
-    search = Search(setting, start)
+    search = Search(setting, start, knobs)
     n = len(search.knobs)
     opts = {
         "bounds": [-SPAN_DECADES, SPAN_DECADES],
