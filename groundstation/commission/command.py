@@ -45,7 +45,7 @@ from groundstation.runtime.safety import SafetyConfig
 from groundstation.runtime.timing import tune_process
 
 STATE_FILE = "commission.json"
-PLAN_S = {"checks": 15, "measure": 85, "identify": 80, "identify-yaw": 65, "tune": 150, "verify": 200}
+PLAN_S = {"checks": 15, "measure": 85, "identify": 80, "identify-yaw": 65, "tune": 150, "verify": 190}
 """About how long each stage takes, s (the progress bar's ETA)."""
 IMU_PSD_FLOOR = 1e-8
 """The smallest IMU noise PSD the estimator is given ((m/s^2)^2/Hz): the SITL's near-perfect accelerometer."""
@@ -198,19 +198,28 @@ def _checks(session: VehicleSession, args: argparse.Namespace, base: Any, state:
     }
 
 
-def _measure(flights: Flights, base: Any, short: bool) -> dict[str, Any]:
-    rest = flights.rest(3.0 if short else 5.0)
+def _measure(flights: Flights, base: Any, short: bool) -> Callable[[], dict[str, Any]]:
+    """Fly the measurements (the flight's loop stays armed for the excitations); returns what computes
+    their results from the recorded samples, once the vehicle is safe at the surface."""
+    flights.rest(3.0 if short else 5.0)
     loop = flights.dive_and_hold(8.0 if short else 12.0)
-    hold_rows = flights.session.rows_in("hold")
-    depth = measure.depth_noise(hold_rows)
     edges = flights.pulses(loop, 2 if short else 4)
+    zone_windows = flights.zone(loop)
+    flown = flights.steps(loop)
+    return lambda: _measured(flights, base, edges, zone_windows, flown)
+
+
+def _measured(
+    flights: Flights, base: Any, edges: list[float], zone_windows: list[Any], flown: list[tuple[float, str]]
+) -> dict[str, Any]:
+    """The measurements' results (module ``measure``) from the recorded samples."""
+    rest = measure.imu_noise(flights.session.rows_in("rest"))
+    depth = measure.depth_noise(flights.session.rows_in("hold"))
     delays = measure.actuation_delay(flights.session.rows, edges)
     good = sorted(d for d in delays if math.isfinite(d))
     if not good:
         raise CommissionAbort("actuation delay: no throttle pulse showed in the IMU (are the thrusters on?)")
-    zone_windows = flights.zone(loop)
     zone_us = measure.zero_zone(zone_windows)
-    flown = flights.steps(loop)
     steps = measure.step_forces([(lv, flights.session.rows_in(ph)) for lv, ph in flown])
     step_rows = [flights.session.rows_in(ph) for _, ph in flown]
     imu_hold = measure.imu_noise(step_rows)
@@ -630,28 +639,22 @@ def _flown(
     pool: FitPool,
 ) -> int:
     """The stages from the measurements on (the fits' pool is started)."""
-    if "measure" not in state:
-        state["measure"] = timed("measure", lambda: _measure(flights, base, args.short))
+    ident = state.setdefault("identify", {})
+    preset = out / f"{args.name}.toml"
+    if not ("measure" in state and "heave_window" in ident and "yaw_window" in ident):  # one flight
+        if session.link.tlog is not None:
+            ident["tlog"] = str(session.link.tlog.path)
+        measured = timed("measure", lambda: _measure(flights, base, args.short))
+        ident["heave_window"] = list(timed("identify", flights.heave_excitation))
+        ident["yaw_window"] = list(timed("identify-yaw", flights.yaw_excitation))
+        verify.surface(session)  # the vehicle floats at the surface, disarmed, while the fits and the twin run
+        flights.end()
+        _flush_tlog(session)
+        state["measure"] = measured()
         _save(state_path, state)
         _say_measure(state["measure"])
     thrusters = _thrusters_file(out, base_ref, base, state["measure"])
-    ident = state.setdefault("identify", {})
-    if "tlog" not in ident and session.link.tlog is not None:
-        ident["tlog"] = str(session.link.tlog.path)
-    preset = out / f"{args.name}.toml"
-    # the fits run in the pool's processes while the vehicle flies on
-    if "heave_window" not in ident:
-        t0, t1, _ = timed("identify", flights.heave_excitation)
-        ident["heave_window"] = [t0, t1]
-        _save(state_path, state)
-    _flush_tlog(session)
     heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
-    if "yaw_window" not in ident:
-        t0, t1, _ = timed("identify-yaw", flights.yaw_excitation)
-        ident["yaw_window"] = [t0, t1]
-        _save(state_path, state)
-    verify.surface(session)  # the vehicle floats at the surface, disarmed, while the fits and the twin run
-    _flush_tlog(session)
     yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
     heave = _fit_result(heave_job)
     ident["heave"] = model.fit_summary(heave)

@@ -13,7 +13,10 @@ them) between PD holds, inside the depth range.
 - ``zone``: small throttle inputs either side of neutral (the ESCs' zero zone);
 - ``steps``: throttle steps (the heave thrust map per unit mass);
 - ``heave`` / ``yaw``: the identification excitations of ``identify.excitation``, from where the
-  vehicle is, recorded in the session's ``.tlog`` (heave) and a run log (yaw).
+  vehicle is, recorded in the session's ``.tlog`` (the fits read it).
+
+All of it is one flight on one control loop (``dive_and_hold`` starts it, ``play`` gives it the
+excitations): nothing stops sending pilot input between the parts.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from typing import Any
 
 from drivers.ardusub.mixing import AXES, mix
 from groundstation.commission import measure
-from groundstation.commission.vehicle import VehicleSession
+from groundstation.commission.vehicle import CommissionAbort, VehicleSession
 from groundstation.config.gains import controller_factory
 from groundstation.control.estimation.depth_fusion import FusionParams
 from groundstation.core.model import heave_params, yaw_params
@@ -152,6 +155,7 @@ class Flights:
     def __post_init__(self) -> None:
         self._make, _ = controller_factory(self.params, self.vehicle, None)
         self._gains = pd_gains(self.params)
+        self.loop: ControlLoop | None = None
 
     # ---- helpers ---------------------------------------------------------------------------------
     def _factory(self, name: str, overrides: Mapping[str, Any] | None = None, axes: Any = "z") -> Any:
@@ -187,8 +191,8 @@ class Flights:
         return (self.plan.min_depth_m - 0.2, self.plan.max_depth_m + 0.2)
 
     # ---- the flights -------------------------------------------------------------------------------
-    def rest(self, seconds: float = 5.0) -> measure.ImuNoise:
-        """Disarmed at the surface: the IMU at rest."""
+    def rest(self, seconds: float = 5.0) -> None:
+        """Disarmed at the surface: the IMU at rest (phase ``rest``)."""
         s = self.session
         s.phase = "rest"
         end = time.monotonic() + seconds
@@ -196,18 +200,40 @@ class Flights:
             s.poll_operator()
             s.check()
             time.sleep(0.05)
-        return measure.imu_noise(s.rows_in("rest"))
 
     def dive_and_hold(self, hold_s: float) -> ControlLoop:
-        """Arm, dive to mid-range (minimum jerk), hold ``hold_s``; returns the loop (still armed)."""
+        """Arm, dive to mid-range (minimum jerk), hold ``hold_s``; returns the loop (still armed).
+
+        The one loop of the whole flight (depth and heading held, ``z,yaw``): the measurements, then
+        the excitations (``play``), with no gap between them for ArduSub's pilot-input failsafe.
+        """
         z0 = max(0.0, self._depth()) if math.isfinite(self._depth()) else 0.0
         points = move_waypoints(z0, self.plan.mid_m, 1e4)
         path = write_csv(self.out_dir / "flights" / "dive.csv", "t_s,depth_m", points)
-        loop = self._loop(str(path))
+        loop = self._loop(str(path), "z,yaw", self.out_dir / "flights" / "flight.csv")
+        self.loop = loop
         self.session.arm(loop, "dive")
         self.session.fly(loop, points[1][0] + 3.0, "dive")
         self.session.fly(loop, hold_s, "hold")
         return loop
+
+    def play(self, path: Path, duration_s: float, phase: str) -> tuple[float, float]:
+        """Play the trajectory ``path`` on the flight's loop (loaded off its thread, started when loaded,
+        bound to where the vehicle is); returns its (unix start, unix end)."""
+        loop = self.loop
+        assert loop is not None
+        loop.handle("set_reference", {"trajectory": str(path)}, loop.clock())
+        end = time.monotonic() + 10.0
+        while loop.reference.spec != str(path):
+            if time.monotonic() > end:
+                raise CommissionAbort(f"{phase}: the trajectory {path} did not load")
+            self.session.fly(loop, 0.1, f"{phase}-load")
+        ok, reason = loop.handle("start_trajectory", {}, loop.clock())
+        if not ok:
+            raise CommissionAbort(f"{phase}: {reason}")
+        t0 = time.time()
+        self.session.fly(loop, duration_s, phase)
+        return t0, time.time()
 
     def pulses(self, loop: ControlLoop, count: int = 4, pulse_s: float = 0.35, between_s: float = 1.5) -> list[float]:
         """Throttle pulses between PD holds; returns the host times the pulses' commands were first sent."""
@@ -248,26 +274,17 @@ class Flights:
         self.session.fly(loop, hold_s, "steps-hold")
         return flown
 
-    def heave_excitation(self) -> tuple[float, float, Path]:
-        """The heave excitation from where the vehicle is; returns (unix start, unix end, its run log)."""
+    def heave_excitation(self) -> tuple[float, float]:
+        """The heave excitation from where the vehicle is (heading held); returns (unix start, unix end)."""
         spec = self.plan.heave_spec()
         points = excitation_waypoints(spec)
         z0 = self._depth()
         points[0] = (0.0, z0 if math.isfinite(z0) else spec.min_depth_m)
         path = write_csv(self.out_dir / "flights" / "heave.excitation.csv", "t_s,depth_m", points)
-        log = self.out_dir / "flights" / "heave.csv"
-        loop = self._loop(str(path), "z", log)
-        self.session.arm(loop, "heave")
-        t0 = time.time()
-        try:
-            self.session.fly(loop, points[-1][0], "heave")
-        finally:
-            if loop.recorder is not None:
-                loop.recorder.close()
-        return t0, time.time(), log
+        return self.play(path, points[-1][0], "heave")
 
-    def yaw_excitation(self) -> tuple[float, float, Path]:
-        """The yaw excitation about the present heading, depth held; returns (unix start, unix end, its run log)."""
+    def yaw_excitation(self) -> tuple[float, float]:
+        """The yaw excitation about the present heading, depth held; returns (unix start, unix end)."""
         t = self.session.link.latest()
         center = math.degrees(t.yaw_rad) if t is not None else 0.0
         spec = self.plan.yaw_spec(center)
@@ -275,13 +292,9 @@ class Flights:
         z0 = self._depth()
         points[0] = (0.0, z0 if math.isfinite(z0) else spec.depth_m, center)
         path = write_csv(self.out_dir / "flights" / "yaw.excitation.csv", "t_s,z_m,yaw_deg", points)
-        log = self.out_dir / "flights" / "yaw.csv"
-        loop = self._loop(str(path), "z,yaw", log)
-        self.session.arm(loop, "yaw")
-        t0 = time.time()
-        try:
-            self.session.fly(loop, points[-1][0], "yaw")
-        finally:
-            if loop.recorder is not None:
-                loop.recorder.close()
-        return t0, time.time(), log
+        return self.play(path, points[-1][0], "yaw")
+
+    def end(self) -> None:
+        """Close the flight's log (the vehicle is disarmed by the caller)."""
+        if self.loop is not None and self.loop.recorder is not None:
+            self.loop.recorder.close()
