@@ -223,7 +223,8 @@ def _measured(
     steps = measure.step_forces([(lv, flights.session.rows_in(ph)) for lv, ph in flown])
     step_rows = [flights.session.rows_in(ph) for _, ph in flown]
     imu_hold = measure.imu_noise(step_rows)
-    imu_psd = measure.imu_velocity_psd(step_rows)
+    flown_rows = [r for r in flights.session.rows if r.phase not in ("", "rest") and r.telemetry.vehicle_armed]
+    imu_psd, psd_scores = measure.choose_imu_psd(flown_rows, depth.sd_m)
     zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
     tmap = measure.thrust_map(steps, zone_axis)
     tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
@@ -233,7 +234,8 @@ def _measured(
         "imu_hold_sd_m_s2": imu_hold.sd_m_s2,
         "imu_interval_s": imu_hold.interval_s,
         "imu_white_psd": imu_hold.psd,
-        "imu_accel_psd": max(IMU_PSD_FLOOR, imu_psd if math.isfinite(imu_psd) else imu_hold.psd),
+        "imu_accel_psd": imu_psd,
+        "imu_psd_scores_m": {f"{k:g}": v for k, v in psd_scores.items()},
         "depth_sd_m": depth.sd_m,
         "depth_rate_hz": depth.rate_hz,
         "depth_offset_ekf_m": depth.offset_ekf_m,
@@ -274,11 +276,12 @@ def _thrusters_file(out: Path, base_ref: str, base: Any, m: dict[str, Any]) -> P
 
 
 def _fit_job(job: tuple[str, Any]) -> Any:
-    """One fit in a worker process (module level): ("heave" | "yaw", its arguments)."""
+    """One fit in a worker process (module level): ("heave" | "heave-depth" | "yaw", its arguments)."""
     kind, a = job
+    fit = {"heave": model.fit_heave_imu, "heave-depth": model.fit_heave, "yaw": model.fit_yaw}[kind]
     try:
-        return kind, (model.fit_heave(*a) if kind == "heave" else model.fit_yaw(*a)), None
-    except IdentifyError as err:
+        return kind, fit(*a), None
+    except (IdentifyError, ValueError) as err:
         return kind, None, str(err)
 
 
@@ -289,6 +292,8 @@ def _fit_args(
     tlog = Path(ident["tlog"])
     dirs = model.flip_directions(base.n_thrusters, state["checks"]["flipped"])
     if kind == "heave":
+        return (tlog, thrusters, tuple(ident["heave_window"]), m["zone_us"], dirs)
+    if kind == "heave-depth":
         return (tlog, thrusters, tuple(ident["heave_window"]), m["zone_us"], args.min_depth, dirs)
     return (tlog, thrusters, tuple(ident["yaw_window"]), m["zone_us"], dirs)
 
@@ -435,9 +440,9 @@ def _write_preset(
         if args.axes != "auto"
         else "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
-        "estimator.imu_accel_psd": "the random walk of the IMU's integrated velocity over the throttle steps "
-        f"(sample-to-sample noise {m['imu_hold_sd_m_s2']:.3g} m/s^2 every {m['imu_interval_s']:.3g} s; floor "
-        f"{IMU_PSD_FLOOR:g})",
+        "estimator.imu_accel_psd": "the density whose filter predicted the flight's depth readings 1 s ahead "
+        f"best (rms error m: {m.get('imu_psd_scores_m', {})}; the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} "
+        f"m/s^2)",
         "estimator.imu_depth_sd_m": f"depth reading noise at a hold ({m['depth_rate_hz']:.1f} Hz readings)",
         "link.actuation_delay_s": f"median of {len(m['actuation_delays_s'])} throttle pulses, "
         "command -> half-way IMU response",
@@ -656,6 +661,7 @@ def _flown(
     thrusters = _thrusters_file(out, base_ref, base, state["measure"])
     heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
     yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
+    depth_job = pool.submit(_fit_job, ("heave-depth", _fit_args("heave-depth", thrusters, state, args, base)))
     heave = _fit_result(heave_job)
     ident["heave"] = model.fit_summary(heave)
     _save(state_path, state)
@@ -667,6 +673,8 @@ def _flown(
         _save(state_path, state)
     yaw = _fit_result(yaw_job)
     ident["yaw"] = model.fit_summary(yaw)
+    kind, depth_fit, err = depth_job.result()
+    ident["heave_depth"] = model.fit_summary(depth_fit) if depth_fit is not None else {"_error": err}
     _say_fit(None, yaw, base)
     _save(state_path, state)
     gains = {c: _gains_table(c, r["gains"]) for c, r in state["tune"]["controllers"].items()}

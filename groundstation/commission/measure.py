@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -95,56 +96,6 @@ def imu_noise(rows: Sequence[Row] | Sequence[Sequence[Row]], skip_s: float = 0.2
     # white noise of sd s, its first differences have sd s / sqrt(2) (not s sqrt(2))
     sd = float(np.std(np.concatenate(diffs)) * math.sqrt(2.0))
     return ImuNoise(float(np.mean(np.concatenate(accel))), sd, sd * sd * dt, int(n), dt)
-
-
-def _imu_velocity(rows: Sequence[Row]) -> tuple[np.ndarray, np.ndarray]:
-    """(vehicle time, the link's integrated IMU velocity) at each new IMU stamp."""
-    seen: dict[float, float] = {}
-    for r in rows:
-        v, s = r.telemetry.imu_velocity_down_m_s, r.telemetry.imu_stamp_s
-        if math.isfinite(v) and math.isfinite(s):
-            seen.setdefault(s, v)
-    t = np.array(sorted(seen))
-    return t, np.array([seen[k] for k in t])
-
-
-def _cubic_residual(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    x = (t - t.mean()) / max(1e-9, float(np.ptp(t)))
-    basis = np.vander(x, 4)
-    coef, *_ = np.linalg.lstsq(basis, v, rcond=None)
-    return v - basis @ coef
-
-
-def imu_velocity_psd(windows: Sequence[Sequence[Row]], skip_s: float = 0.2, reps: int = 200) -> float:
-    """The IMU's acceleration noise as the depth filter sees it, (m/s^2)^2/Hz: the random walk its
-    integrated velocity makes over constant-command windows (the smooth true motion removed by a cubic).
-
-    White noise of density S makes the velocity a random walk of variance S t; what is left after a cubic
-    fit over a window is a fixed fraction of S, found by simulating unit random walks at the same
-    stamps. A noise that is fast but averages out (the IMU's own filter) counts for what it leaves in the
-    velocity, not for its sample-to-sample size, which is what the filter's ``imu_accel_psd`` means.
-    Returns NaN without usable windows.
-    """
-    rng = np.random.default_rng(0)
-    measured, unit = [], []
-    for w in windows:
-        t, v = _imu_velocity(w)
-        if t.size < 20:
-            continue
-        keep = t >= t[0] + skip_s
-        t, v = t[keep], v[keep]
-        if t.size < 20:
-            continue
-        measured.append(float(np.mean(_cubic_residual(t, v) ** 2)))
-        dt = np.diff(t, prepend=t[0])
-        sims = [
-            float(np.mean(_cubic_residual(t, np.cumsum(rng.standard_normal(t.size) * np.sqrt(dt))) ** 2))
-            for _ in range(reps // max(1, len(windows)) + 1)
-        ]
-        unit.append(float(np.mean(sims)))
-    if not measured:
-        return math.nan
-    return float(np.sum(measured) / np.sum(unit))
 
 
 @dataclass(frozen=True)
@@ -333,3 +284,72 @@ def thrust_map(forces: StepForces, zone: float) -> ThrustMap:
         return float(x @ y / (x @ x))
 
     return ThrustMap(fit(1.0), fit(-1.0), f0, pts)
+
+
+PSD_CANDIDATES = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+"""The IMU noise densities the flight chooses from, (m/s^2)^2/Hz."""
+
+
+def choose_imu_psd(
+    rows: Sequence[Row],
+    depth_sd_m: float,
+    candidates: Sequence[float] = PSD_CANDIDATES,
+    horizon_s: float = 1.0,
+    every: int = 3,
+) -> tuple[float, dict[float, float]]:
+    """The IMU noise density for the depth filter that predicts the flight's depth readings best.
+
+    For each candidate, the loop's IMU-aided filter (``control.estimation``'s, as the loop runs it) is
+    run over the recorded samples; from its state at every ``every``-th reading, the IMU alone carries
+    it ``horizon_s`` ahead (``imu_depth_kalman.predict``, the filter's own model), and the error against
+    the reading there is scored. A density that trusts the IMU too much drifts on its bias and noise,
+    one that trusts it too little follows the noisy readings: both predict worse. Returns (the best,
+    {candidate: rms error m}).
+    """
+    from groundstation.control.estimation import imu_depth_kalman as kf
+    from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
+    from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams
+
+    imu: dict[float, float] = {}
+    readings: dict[float, float] = {}
+    for r in rows:
+        t = r.telemetry
+        if math.isfinite(t.imu_stamp_s) and math.isfinite(t.imu_velocity_down_m_s):
+            imu.setdefault(t.imu_stamp_s, t.imu_velocity_down_m_s)
+        readings.setdefault(t.depth_stamp_s, t.depth_m)
+    it = np.array(sorted(imu))
+    iv = np.array([imu[k] for k in it])
+    rt = np.array(sorted(readings))
+    rz = np.array([readings[k] for k in rt])
+    scores: dict[float, float] = {}
+    for psd in candidates:
+        p = ImuKalmanParams(accel_psd=psd, depth_sd_m=max(depth_sd_m, 1e-4))
+        fusion = DepthFusion(fusion=FusionParams(mode="imu", imu=p))
+        anchors: list[Any] = []
+        last_stamp, count = math.nan, 0
+        for r in rows:
+            t = r.telemetry
+            fusion.observe(t)
+            if t.depth_stamp_s != last_stamp:
+                last_stamp = t.depth_stamp_s
+                count += 1
+                if count % every == 0 and fusion.imu_state is not None and count > 50:
+                    anchors.append(fusion.imu_state)
+        errors = []
+        for s in anchors:
+            target = s.t_s + horizon_s
+            k = int(np.searchsorted(rt, target))
+            if k >= rt.size:
+                break
+            lo, hi = int(np.searchsorted(it, s.t_s, side="right")), int(np.searchsorted(it, rt[k], side="right"))
+            state, v0 = s, float(np.interp(s.t_s, it, iv))
+            for j in range(lo, hi):
+                if it[j] - state.t_s > p.imu_gap_s:
+                    break
+                state = kf.predict(p, state, float(iv[j]) - v0, float(it[j]), psd)
+                v0 = float(iv[j])
+            else:
+                state = state._replace(depth_m=state.depth_m + state.depth_rate_m_s * (rt[k] - state.t_s))
+                errors.append(rz[k] - state.depth_m)
+        scores[psd] = float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
+    return min(scores, key=lambda c: scores[c]), scores

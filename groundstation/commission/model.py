@@ -139,6 +139,23 @@ def fit_heave(
     return fit_axis(data, min_depth_m=max(MIN_FIT_DEPTH_M, min_depth_m - 0.15))
 
 
+def fit_heave_imu(
+    tlog: Path,
+    params_path: Path,
+    window_unix_s: tuple[float, float],
+    zone_us: float,
+    directions: tuple[float, ...] | None = None,
+) -> AxisFit:
+    """The heave fit from the IMU (``imu_fit``): the model commissioning writes.
+
+    Raises:
+        IdentifyError: the run fails a guard.
+    """
+    from groundstation.commission.imu_fit import imu_heave_fit
+
+    return imu_heave_fit(tlog, load_vehicle(params_path), window_unix_s, int(round(zone_us)), directions)
+
+
 def fit_yaw(
     tlog: Path,
     params_path: Path,

@@ -195,10 +195,14 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
         "",
         "## Identified (95 % intervals)",
         "",
+        "heave: the IMU's acceleration against the force the ESCs' PWM made (written to the preset); yaw: "
+        "identify's output-error fit of the heading; heave_depth: identify's output-error fit of the depth "
+        "readings (a cross-check).",
+        "",
         _row(["parameter", "value", "interval", "trusted"]),
         _row(["---"] * 4),
     ]
-    for axis in ("heave", "yaw"):
+    for axis in ("heave", "yaw", "heave_depth"):
         for pname, e in ident.get(axis, {}).items():
             if pname.startswith("_"):
                 continue
@@ -222,8 +226,8 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
             f"Cases: {', '.join(tune.get('cases', []))}; budget {tune.get('budget', '?')} runs per controller "
             f"(CMA-ES, `study.tune`); cost = RMSE mm + 0.25 x heave force rms above 2 Hz + 0.25 x thrust variation.",
             "",
-            _row(["controller", "start cost", "tuned cost", "tuned RMSE mm", "runs"]),
-            _row(["---"] * 5),
+            _row(["controller", "start cost", "best cost found", "its RMSE mm", "runs", "written"]),
+            _row(["---"] * 6),
         ]
         for c, r in tune.get("controllers", {}).items():
             out.append(
@@ -234,6 +238,7 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
                         _num(r.get("cost"), ".3f"),
                         _num(r.get("rmse_mm"), ".2f"),
                         str(r.get("evaluations", "")),
+                        str(r.get("kept", "tuned")),
                     ]
                 )
             )
@@ -296,7 +301,7 @@ MEASURED = {
     "imu_sd_m_s2": ("IMU vertical acceleration noise", "m/s^2", "first differences at rest"),
     "imu_hold_sd_m_s2": ("IMU noise, thrusters running", "m/s^2", "first differences over the throttle steps"),
     "imu_white_psd": ("IMU sample noise as a PSD", "(m/s^2)^2/Hz", "sample noise^2 x sample interval"),
-    "imu_accel_psd": ("IMU noise PSD (estimator)", "(m/s^2)^2/Hz", "random walk of the integrated velocity"),
+    "imu_accel_psd": ("IMU noise PSD (estimator)", "(m/s^2)^2/Hz", "the best 1 s predictions of the readings"),
     "depth_sd_m": ("depth reading noise", "m", "first differences of the readings at a hold"),
     "depth_rate_hz": ("depth reading rate", "Hz", "distinct readings per second"),
     "depth_offset_ekf_m": ("depth reading - the vehicle's EKF depth", "m", "mean at a hold"),

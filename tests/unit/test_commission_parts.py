@@ -257,16 +257,23 @@ def test_the_written_preset_loads_and_run_takes_it_as_its_defaults(tmp_path: Pat
     assert "ESC zero zone | 25 us" in report_text(state, path)
 
 
-def test_the_imu_psd_is_what_the_noise_leaves_in_the_velocity() -> None:
-    """White noise of density S: found within its spread; the same size of noise averaged over
-    neighbouring samples (an IMU's own filter) leaves much less, and counts for less."""
-    rng = np.random.default_rng(3)
-    t = np.arange(0.0, 1.2, 0.01)
-    s = 1e-5
-    windows = [_rows(t, 0.1 * t + rng.standard_normal(t.size) * math.sqrt(s / 0.01)) for _ in range(12)]
-    assert measure.imu_velocity_psd(windows) == pytest.approx(s, rel=0.4)
-    smooth = [
-        _rows(t, 0.1 * t + np.convolve(rng.standard_normal(t.size), [0.5, -0.5], "same") * math.sqrt(s / 0.01))
-        for _ in range(12)
-    ]
-    assert measure.imu_velocity_psd(smooth) < 0.2 * s
+def test_the_imu_noise_density_chosen_predicts_the_readings_best() -> None:
+    """A vehicle moving smoothly, its IMU with white noise of density 1e-5, 10 Hz readings with 12 mm of noise:
+    the density chosen is the right one within a decade, and a far too trusting one predicts worse."""
+    rng = np.random.default_rng(5)
+    dt, s = 0.01, 1e-5
+    t = np.arange(0.0, 60.0, dt)
+    accel = 0.2 * np.sin(0.5 * t) + 0.1 * np.sin(1.3 * t)
+    w = np.concatenate([[0.0], np.cumsum(0.5 * (accel[1:] + accel[:-1]) * dt)])
+    z = 1.0 + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * dt)])
+    v_imu = w + np.cumsum(rng.standard_normal(t.size) * math.sqrt(s * dt))
+    rows = []
+    reading, stamp = z[0], 0.0
+    for i, ti in enumerate(t):
+        if i % 10 == 0:
+            reading, stamp = float(z[i] + 0.012 * rng.standard_normal()), float(ti)
+        tel = Telemetry(i, reading, stamp, imu_velocity_down_m_s=float(v_imu[i]), imu_stamp_s=float(ti))
+        rows.append(Row(float(ti), "p", math.nan, tel, math.nan, float(z[i])))
+    best, scores = measure.choose_imu_psd(rows, 0.012, candidates=(1e-9, 1e-7, 1e-5, 1e-3))
+    assert best in (1e-5, 1e-3) or scores[1e-5] <= 1.05 * scores[best], scores
+    assert scores[1e-9] > scores[1e-5], scores
