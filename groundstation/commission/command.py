@@ -277,8 +277,11 @@ def _thrusters_file(out: Path, base_ref: str, base: Any, m: dict[str, Any]) -> P
 
 def _fit_job(job: tuple[str, Any]) -> Any:
     """One fit in a worker process (module level): ("heave" | "heave-depth" | "yaw", its arguments)."""
+    import warnings
+
     kind, a = job
     fit = {"heave": model.fit_heave_imu, "heave-depth": model.fit_heave, "yaw": model.fit_yaw}[kind]
+    warnings.simplefilter("ignore", RuntimeWarning)  # a trial step that overflows is the solver's to reject
     try:
         return kind, fit(*a), None
     except (IdentifyError, ValueError) as err:
