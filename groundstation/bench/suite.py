@@ -7,13 +7,18 @@ anchor, figure, anchor, figure ..., ``--rounds`` pairs) and written with it:
 ``anchors`` holds the anchors, ``ratios`` every figure over its anchor, ``machine``
 what it ran on (CPU, cores, load average at start and end, Python, packages).
 
-Shape (design.md §10), medians and tails in microseconds:
+Shape (docs/design.md §10), medians and tails in microseconds:
 
 - ``step_us``: controller step cost, p50/p99 of ``pd_1dof``, ``rpd_1dof``, ``rpd_6dof``;
+- ``tick_us``: the control loop's tick in process, back to back, from its start to the
+  command's send (``compute``) and without the send (``whole``), on ``--axes z`` and
+  ``all``, compiled and with ``GROUNDSTATION_JIT=0`` (``python``, a subprocess of the same
+  run), ``ratio`` compiled over Python; ``study_cpu_s``: CPU seconds of one study run per
+  controller, the same two ways (``groundstation.bench.tick_cost``);
 - ``loop``: lateness of the real-time control loop against the real-time
   simulator over zenoh at 100, 500 and 1000 Hz (``p50_late_us``, ``p99_late_us``,
   ``max_late_us``, ``missed``, ``ticks``), ``BENCH_LOOP_S`` seconds each
-  (10 s; the issue suggests 60 s — pass ``--loop-seconds 60`` for that), plus
+  (10 s; ``--loop-seconds 60`` for longer cells), plus
   ``1000_spin200us`` (the same with a 200 us busy-wait before each deadline);
   the process asks for timer slack 1 ns, SCHED_FIFO and, for the whole run (anchors
   too), a 0 us CPU wake-up latency (``drivers.host.realtime.WakeupLatencyRequest``, as
@@ -37,13 +42,17 @@ Shape (design.md §10), medians and tails in microseconds:
   the tick's cost on it); ``without_wakeup_request`` one more pair (round trip,
   latency) with the run's PM QoS request released (``with_over_without``);
 - ``latency_us.mavlink_udp``: the same over MAVLink/UDP (direct);
+- ``trajectory_load``: a 23 MB waypoint file loaded mid-run (``set_reference``) into the
+  loop as ``groundstation run`` starts it, with and without ``--realtime``, beside the same
+  run's unloaded window (``groundstation.bench.trajectory_load``: ``missed_minus_unloaded``,
+  ``failsafes``, ``set_point_kept`` per run and the worst of each mode; 1.5 MB with ``--quick``);
 - ``rtf``: simulated seconds per wall second, ``lockstep_zenoh`` and ``inproc`` (the
   simulator alone; ``kernels`` names what steps it, ``inproc_python`` is the same
   with the pure-Python stepping, in the same run), ``lockstep_loop_zenoh`` (the loop
   in lockstep over zenoh) and ``inproc_loop`` (the loop on the simulator in this
   process, ``InProcessLink``).
 
-Anchors and ratios (issue 14): ``loop[rate].bare`` / ``anchors.bare_loop`` and
+Anchors and ratios: ``loop[rate].bare`` / ``anchors.bare_loop`` and
 ``loop[rate].ratio`` / ``ratios.loop_vs_bare`` (the bare loop on the same ticker
 with the simulator running, p50/p99/max and extra missed ticks);
 ``latency_us.zenoh.zenoh_rtt`` / ``anchors.zenoh_rtt_us`` (a bare zenoh round trip
@@ -68,8 +77,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from drivers.host.realtime import WakeupLatencyRequest
 from drivers.zenoh.link import ZenohLink
 from drivers.zenoh.session import open_session
@@ -87,10 +94,11 @@ from groundstation.bench.loop_lateness import armed_loop, interleaved, median_ce
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
 from groundstation.control.interface import PoseMeasurement
+from groundstation.core.percentiles import percentile, percentiles
 from groundstation.core.types import DepthReference, PoseReference
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.runtime.loop import ControlLoop, LoopConfig
-from groundstation.runtime.timing import freeze_gc, percentile, tune_process
+from groundstation.runtime.timing import freeze_gc, tune_process
 
 BENCH_LOOP_S = 10.0
 LOOP_CELLS = ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"), (1000, 200.0, "1000_spin200us"))
@@ -98,8 +106,8 @@ LOOP_CELLS = ((100, 0.0, "100"), (500, 0.0, "500"), (1000, 0.0, "1000"), (1000, 
 
 
 def _percentiles(samples_us: list[float]) -> dict[str, float]:
-    a = np.asarray(samples_us)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
+    p50, p99 = percentiles(samples_us, 50, 99)
+    return {"p50": p50, "p99": p99}
 
 
 def bench_steps(n: int = 20000) -> dict[str, dict[str, float]]:
@@ -396,7 +404,7 @@ def bench_loop_rates(seconds: float, rounds: int) -> dict[str, Any]:
 
 
 def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
-    """The ``ratios`` block: every figure over its anchor of the same run (design.md §10)."""
+    """The ``ratios`` block: every figure over its anchor of the same run (docs/design.md §10)."""
     loop, lat, rtf = result["loop"], result["latency_us"], result["rtf"]
     r: dict[str, Any] = {"step": step_ratios(result["step_us"])}
     cpu = result["anchors"]["cpu_work_us"]["p50"]
@@ -431,30 +439,43 @@ def collect_ratios(result: dict[str, Any]) -> dict[str, Any]:
     }
     if "tui" in result:
         r["tui"] = result["tui"]["ratio"]
+    if "tick_us" in result:
+        r["tick_compiled_vs_python"] = result["tick_us"]["ratio"]
+        r["study_cpu_compiled_vs_python"] = result["study_cpu_s"]["ratio"]
+    if "trajectory_load" in result:
+        r["trajectory_load_missed_minus_unloaded"] = {
+            mode: worst["missed_minus_unloaded"] for mode, worst in result["trajectory_load"]["worst"].items()
+        }
     return r
 
 
-BENCH_PARTS = 7
-"""The parts ``run_bench`` measures (steps, loop rates, axes, zenoh, MAVLink, rtf, TUI), one progress unit each."""
+QUICK_WAYPOINT_ROWS = 100_000
+"""Rows of the trajectory-load file with ``--quick`` (1.5 MB instead of 23 MB)."""
+
+BENCH_PARTS = 9
+"""The parts ``run_bench`` measures (steps, the tick, loop rates, axes, zenoh, MAVLink, trajectory load, rtf,
+TUI), one progress unit each."""
 
 
 def run_bench(out_dir: Path, loop_seconds: float, quick: bool, rounds: int = 2, tui: bool = True) -> dict[str, Any]:
     """Gather every figure beside its anchor, measured interleaved in this run; write ``bench.json``
     (progress with an ETA on standard error)."""
-    with Progress("bench", BENCH_PARTS, "parts") as progress:
-        result = _run_bench(loop_seconds, quick, rounds, tui, progress)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with Progress("bench", BENCH_PARTS, "parts") as progress:
+        result = _run_bench(loop_seconds, quick, rounds, tui, progress, out_dir)
     (out_dir / "bench.json").write_text(json.dumps(result, indent=2))
     return result
 
 
-def _run_bench(loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress) -> dict[str, Any]:
+def _run_bench(
+    loop_seconds: float, quick: bool, rounds: int, tui: bool, progress: Progress, out_dir: Path
+) -> dict[str, Any]:
     tuning = tune_process(realtime=True)
     wakeup = WakeupLatencyRequest(0)  # held for the whole run: anchors and figures alike
     if wakeup.acquire().startswith("cpu_dma_latency="):
         tuning.append(wakeup.status)
     try:
-        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup)
+        return _run_bench_parts(loop_seconds, quick, rounds, tui, progress, tuning, wakeup, out_dir)
     finally:
         wakeup.close()
 
@@ -467,6 +488,7 @@ def _run_bench_parts(
     progress: Progress,
     tuning: list[str],
     wakeup: WakeupLatencyRequest,
+    out_dir: Path,
 ) -> dict[str, Any]:
     result: dict[str, Any] = {"tuning": tuning, "machine": machine(), "anchors": {}}
     cpu0, wall0 = cpu_times(), time.monotonic()
@@ -482,6 +504,11 @@ def _run_bench_parts(
         json.dumps(result["anchors"]["cpu_work_us"]),
         flush=True,
     )
+    progress.advance()
+    from groundstation.bench.tick_cost import bench_tick
+
+    result.update(bench_tick(ticks=1000 if quick else 5000, study_s=10.0 if quick else 70.0))
+    print("tick_us:", json.dumps(result["tick_us"]["ratio"]), "study_cpu_s:", json.dumps(result["study_cpu_s"]))
     progress.advance()
     result["loop"] = bench_loop_rates(loop_seconds, rounds)
     result["anchors"]["bare_loop"] = {label: result["loop"][label]["bare"] for *_, label in LOOP_CELLS}
@@ -509,6 +536,13 @@ def _run_bench_parts(
         json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "rounds"} for k, v in result["latency_us"].items()}),
         flush=True,
     )
+    from groundstation.bench.trajectory_load import ROWS_23MB, bench_trajectory_load
+
+    result["trajectory_load"] = bench_trajectory_load(
+        out_dir, rounds=1 if quick else rounds, rows=QUICK_WAYPOINT_ROWS if quick else ROWS_23MB
+    )
+    print("trajectory_load:", json.dumps(result["trajectory_load"]["worst"]), flush=True)
+    progress.advance()
     from sim_vehicle.bench import bench_rtf
 
     result["rtf"] = bench_rtf(quick=quick)

@@ -29,6 +29,7 @@ from typing import Any
 from drivers.host.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
 from drivers.mavlink.link import GCS_SYSTEM_ID
 from groundstation.analysis.progress import Progress
+from groundstation.cli import values
 from groundstation.commission import checks, measure, model, twin, verify, write
 from groundstation.commission.flights import FlightPlan, Flights, pd_gains
 from groundstation.commission.vehicle import CommissionAbort, VehicleSession
@@ -786,31 +787,66 @@ def _restore_signals(handlers: dict[int, Any]) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``groundstation commission``."""
-    p.add_argument("--vehicle", required=True, help="the base preset: name or PATH.toml (e.g. bluerov2)")
-    p.add_argument("--link", required=True, help="mavlink:URL of the vehicle (e.g. mavlink:udpin:0.0.0.0:14550)")
+    p.add_argument(
+        "--vehicle", required=True, type=values.vehicle_name, help="the base preset: name or PATH.toml (e.g. bluerov2)"
+    )
+    p.add_argument(
+        "--link",
+        required=True,
+        type=values.link_url,
+        help="mavlink:URL of the vehicle (e.g. mavlink:udpin:0.0.0.0:14550)",
+    )
     p.add_argument("--out", required=True, help="DIR for the preset, the report, the logs and the resume state")
     p.add_argument("--name", default=None, help="the written preset's name (default BASE-commissioned)")
-    p.add_argument("--min-depth", type=float, default=0.6, help="shallowest depth flown, m (default 0.6)")
-    p.add_argument("--max-depth", type=float, default=1.6, help="deepest depth flown, m (default 1.6)")
+    p.add_argument("--min-depth", type=values.non_negative, default=0.6, help="shallowest depth flown, m (default 0.6)")
+    p.add_argument("--max-depth", type=values.positive, default=1.6, help="deepest depth flown, m (default 1.6)")
     p.add_argument(
-        "--verify-depth", type=float, default=None, help="depth of the verification hold, m (default mid-range)"
+        "--verify-depth",
+        type=values.positive,
+        default=None,
+        help="depth of the verification hold, m (default mid-range)",
     )
-    p.add_argument("--rate", type=float, default=100.0, help="control and telemetry rate, Hz (default 100)")
+    p.add_argument("--rate", type=values.rate_hz, default=100.0, help="control and telemetry rate, Hz (default 100)")
     p.add_argument(
-        "--budget", type=int, default=16, help="runs each controller's search may fly on the twin (default 16)"
+        "--budget",
+        type=values.positive_int,
+        default=16,
+        help="runs each controller's search may fly on the twin (default 16)",
     )
     p.add_argument(
         "--rivals", default=",".join(RIVALS), help="controllers tuned beside RPD, same budget (default pd,pid)"
     )
-    p.add_argument("--workers", type=int, default=None, help="the twin's parallel runs (default: the machine's cores)")
+    p.add_argument(
+        "--workers",
+        type=values.positive_int,
+        default=None,
+        help="the twin's parallel runs (default: the machine's cores)",
+    )
     p.add_argument(
         "--set-gcs-sysid", action="store_true", help="set MAV_GCS_SYSID to ours for the command (put back at the end)"
     )
-    p.add_argument("--signing-key", default=None, help="MAVLink signing key file (or env RPD_MAVLINK_KEY)")
-    p.add_argument("--ekf-timeout", type=float, default=45.0, help="how long to wait for the EKF, s (default 45)")
-    p.add_argument("--id", default="rov1", help="operator id for groundstation tui (default rov1)")
-    p.add_argument("--listen", action="append", default=None, help="zenoh endpoint for the TUI (default the loop's)")
-    p.add_argument("--zenoh-config", default=None, metavar="FILE", help="zenoh security settings")
+    p.add_argument(
+        "--signing-key",
+        default=None,
+        type=values.existing_file,
+        help="MAVLink signing key file (or env RPD_MAVLINK_KEY)",
+    )
+    p.add_argument(
+        "--ekf-timeout", type=values.positive, default=45.0, help="how long to wait for the EKF, s (default 45)"
+    )
+    p.add_argument(
+        "--id", default="rov1", type=values.vehicle_id, help="operator id for groundstation tui (default rov1)"
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        type=values.endpoint,
+        help="zenoh endpoint for the TUI (default the loop's)",
+    )
+    p.add_argument(
+        "--zenoh-config", default=None, type=values.existing_file, metavar="FILE", help="zenoh security settings"
+    )
     p.add_argument(
         "--realtime", action=argparse.BooleanOptionalAction, default=True, help="real-time scheduling (default on)"
     )

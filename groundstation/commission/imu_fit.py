@@ -27,9 +27,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from pymavlink import mavutil
 
 from drivers.mavlink.codec import DepthConfig, depth_from_pressure
+from drivers.mavlink.connection import mavlink_connection
 from groundstation.core.params import VehicleParams
 from groundstation.identify.fit import (
     HEAVE,
@@ -53,7 +53,7 @@ DELAYS_S = np.arange(0.0, 0.081, 0.005)
 
 def _imu(path: Path, t0: float, t1: float, sysid: int = 1) -> np.ndarray:
     """(vehicle time s, body specific force x, y, z) of every HIGHRES_IMU between vehicle times t0 and t1."""
-    conn = mavutil.mavlink_connection(str(path))
+    conn = mavlink_connection(str(path))
     out = []
     while (msg := conn.recv_match(type="HIGHRES_IMU")) is not None:
         if msg.get_srcSystem() != sysid:

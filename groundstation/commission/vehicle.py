@@ -227,7 +227,7 @@ class VehicleSession:
 
     # ---- flying ---------------------------------------------------------------------------------
     def make_loop(self, make: Callable[..., Any], cfg: LoopConfig, recorder: Any = None) -> ControlLoop:
-        """A control loop on this session's link, with the operator port and the truth."""
+        """A control loop on the vehicle session's link, with the operator port and the truth."""
         truth = self.true_depth if self.truth is not None else None
         self.loop = ControlLoop(
             self.link, self.params, make, cfg, recorder=recorder, operator=self.operator, truth_depth=truth

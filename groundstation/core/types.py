@@ -1,6 +1,6 @@
 """Plain data records shared by the control loop, the links and the simulator.
 
-Conventions (design.md §1): SI units, NED earth frame, z is depth (positive
+Conventions (docs/design.md §1): SI units, NED earth frame, z is depth (positive
 down), angles in radians, times in seconds. Fossen's symbols map to names as
 eta = pose [x, y, z, roll, pitch, yaw] (earth frame), nu = body velocity
 [u, v, w, p, q, r], tau = body wrench [X, Y, Z, K, M, N] (N, N*m).
@@ -105,27 +105,26 @@ class Telemetry:
         return math.isfinite(self.north_m) and math.isfinite(self.east_m)
 
     def is_finite(self) -> bool:
-        """True when every measurement the loop uses is a finite number."""
-        return all(
-            math.isfinite(v)
-            for v in (
-                self.depth_m,
-                self.depth_stamp_s,
-                self.roll_rad,
-                self.pitch_rad,
-                self.yaw_rad,
-                self.roll_rate_rad_s,
-                self.pitch_rate_rad_s,
-                self.yaw_rate_rad_s,
-            )
+        """True when every measurement the loop uses is a finite number (checked every tick: one sum,
+        which is finite only when each term is; inf - inf and NaN are not 0)."""
+        total = (
+            self.depth_m
+            + self.depth_stamp_s
+            + self.roll_rad
+            + self.pitch_rad
+            + self.yaw_rad
+            + self.roll_rate_rad_s
+            + self.pitch_rate_rad_s
+            + self.yaw_rate_rad_s
         )
+        return total - total == 0.0
 
 
 @dataclass(frozen=True, slots=True)
 class ThrusterCommand:
     """Normalised thruster commands, one per thruster, each in [-1, 1].
 
-    1 is full forward thrust of that thruster (design.md §1). ``telemetry_seq``
+    1 is full forward thrust of that thruster (docs/design.md §1). ``telemetry_seq``
     echoes the seq of the telemetry sample the command was computed from, so
     the vehicle side can measure sample-to-command latency.
     """

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,7 @@ import numpy as np
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.core.params import VehicleParams
 from groundstation.core.thruster import thrust_from_command
+from groundstation.core.types import parse_axes
 from groundstation.identify.excitation import (
     ExcitationSpec,
     YawExcitationSpec,
@@ -202,9 +204,11 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
             "duration": duration,
             "log": str(log),
             "no_log": False,
-            "axes": axes,
+            "axes": parse_axes(axes),
         }
     )
+    if getattr(args, "flight", None) is not None:  # the header says the excitation chose the axes
+        run_args.flight = replace(args.flight, axes=axes, sources={**args.flight.sources, "axes": "the excitation"})
     from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT
     from groundstation.analysis.progress import FollowLoop
 
@@ -229,7 +233,7 @@ def run_from_args(args: argparse.Namespace, run: Callable[[argparse.Namespace], 
             print("groundstation identify: give LOG to fit, or --fly to fly an excitation", file=sys.stderr)
             return 2
         fit, out_path, figure = identify_log(
-            log, args.vehicle, args.out, args.keep_untrusted, args.fit_min_depth, args.esc_zone_us, args.axis
+            log, args.vehicle.name, args.out, args.keep_untrusted, args.fit_min_depth, args.esc_zone_us, args.axis
         )
     except (IdentifyError, ConfigError, ValueError) as err:
         print(f"groundstation identify: {err}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""``groundstation soak --duration S``: hours of operation, with the figures a user needs (issue #15).
+"""``groundstation soak --duration S``: hours of operation, with the figures a user needs.
 
 Runs the real-time simulator (its own process), the control loop (``groundstation run
 --arm``, its own process, logging every tick) and a headless TUI client (``LoopClient``:
@@ -43,6 +43,8 @@ from typing import Any
 
 from drivers.host.ports import free_port
 from drivers.host.realtime import thread_policies
+from groundstation.cli import values
+from groundstation.core.percentiles import percentile
 from groundstation.launch.embedded import ChildProcess
 from groundstation.launch.priority import LOOP_ARGS, SIM_ARGS, lower_priority
 from groundstation.launch.sim_process import SimProcess
@@ -197,7 +199,7 @@ def run_soak(
     priority: str = "embedded",
     lower_client: bool = True,
 ) -> dict[str, Any]:
-    """Run the soak (module docstring); returns the report (also written to ``out/soak.json``).
+    """Run the soak (module docstring); returns the report (also written to ``OUT/soak.json``).
 
     ``loop_args``: more ``groundstation run`` options (e.g. ``--stale-after 0.2``).
     ``priority``: ``embedded`` (the embedded default's priorities) or ``normal`` (module docstring).
@@ -425,11 +427,8 @@ def _mcap_readback(log: Path) -> dict[str, Any]:
 
 
 def _p99(samples: list[float]) -> float:
-    """The 99th percentile by the nearest-rank rule (as ``runtime.timing.percentile``), NaN if empty."""
-    if not samples:
-        return math.nan
-    ordered = sorted(samples)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(0.99 * len(ordered)) - 1))]
+    """The 99th percentile (nearest rank, ``core.percentiles``), NaN if empty."""
+    return percentile(samples, 99, empty=math.nan)
 
 
 def _cell(header: list[str] | None, row: list[str], name: str) -> float:
@@ -494,13 +493,13 @@ def _total(t: dict[str, Any]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--duration", type=float, required=True, help="how long to run, s")
-    p.add_argument("--report-every", type=float, default=3600.0, help="report period, s (default 3600)")
-    p.add_argument("--rate", type=float, default=100.0, help="control rate, Hz (default 100)")
-    p.add_argument("--vehicle", default="leonard")
-    p.add_argument("--cycle", type=float, default=80.0, help="nudge the set-point every S s (default 80)")
-    p.add_argument("--stale-after", type=float, default=None, metavar="S", help="the loop's --stale-after")
-    p.add_argument("--grace", type=float, default=None, metavar="S", help="the loop's --grace")
+    p.add_argument("--duration", type=values.positive, required=True, help="how long to run, s")
+    p.add_argument("--report-every", type=values.positive, default=3600.0, help="report period, s (default 3600)")
+    p.add_argument("--rate", type=values.rate_hz, default=100.0, help="control rate, Hz (default 100)")
+    p.add_argument("--vehicle", default="leonard", type=values.vehicle_name)
+    p.add_argument("--cycle", type=values.positive, default=80.0, help="nudge the set-point every S s (default 80)")
+    p.add_argument("--stale-after", type=values.positive, default=None, metavar="S", help="the loop's --stale-after")
+    p.add_argument("--grace", type=values.non_negative, default=None, metavar="S", help="the loop's --grace")
     p.add_argument(
         "--priority",
         choices=PRIORITIES,

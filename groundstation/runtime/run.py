@@ -1,5 +1,10 @@
 """``groundstation run``: builds the control-loop process from its options and runs it.
 
+The options come parsed and checked (``groundstation.cli.loop_options``): ``args.vehicle`` has
+the preset's name and parameters, ``args.axes`` is an axis set, ``args.fusion`` the depth
+estimate's parameters, ``args.gain`` the controller's typed overrides and
+``args.controller_factory`` the gains file's ``(make, names)``.
+
 Wiring only: the vehicle link (zenoh or MAVLink), the operator port on zenoh,
 the recorder, signal handling (Ctrl-C and SIGTERM stop the loop and close the
 log), OS timing tuning and the garbage-collector freeze.
@@ -27,11 +32,9 @@ from drivers.link import LinkError, VehicleLink
 from drivers.zenoh.session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
 from drivers.zenoh.sim_admin import sim_admin
-from groundstation.config.flight import FlightSettings, resolve_flight
-from groundstation.config.gains import controller_factory, parse_gain_overrides
-from groundstation.config.load import ConfigError, load_vehicle
-from groundstation.control.estimation.depth_fusion import fusion_params
-from groundstation.core.types import HEAVE_ONLY, parse_axes
+from groundstation.config.flight import FlightSettings
+from groundstation.config.load import ConfigError
+from groundstation.core.types import HEAVE_ONLY
 from groundstation.logs.sinks import RunLog, open_sinks
 from groundstation.logs.tlog_recorder import TlogTickWriter
 from groundstation.runtime.loop import ControlLoop, LoopConfig
@@ -45,26 +48,21 @@ def default_log_path(vehicle_id: str) -> Path:
     return Path("runs") / f"{datetime.utcnow():%Y%m%dT%H%M%S}-{vehicle_id}.csv"
 
 
-def flight_flags(args: argparse.Namespace) -> dict[str, Any]:
-    """The run options a preset may default, as given on the command line (None: not given)."""
-    mapping = getattr(args, "wrench_mapping", "auto")
-    return {
-        "axes": getattr(args, "axes", None),
-        "fusion": getattr(args, "fusion", None) or None,
-        "actuation_delay_s": getattr(args, "actuation_delay", None),
-        "gains": getattr(args, "gains", None),
-        "wrench_mapping": None if mapping in (None, "auto") else mapping,
-        "realtime": getattr(args, "realtime", None),
-    }
-
-
 def flight_settings(args: argparse.Namespace) -> FlightSettings:
-    """The run's settings: flags over the preset's (on a MAVLink link) over the built-in defaults.
-
-    Raises:
-        ConfigError: a bad preset table or flag.
-    """
-    return resolve_flight(args.vehicle, args.link, flight_flags(args), bool(getattr(args, "lockstep", False)))
+    """The run's settings with their sources (``args.flight``, resolved by the command line), or, for a
+    caller that built its options by hand, the options as they are, each said to come from its flag."""
+    settings = getattr(args, "flight", None)
+    if settings is not None:
+        return settings
+    mapping = getattr(args, "wrench_mapping", "auto") or "auto"
+    return FlightSettings(
+        axes=",".join(args.axes),
+        actuation_delay_s=float(getattr(args, "actuation_delay", 0.0) or 0.0),
+        gains_file=Path(args.gains) if getattr(args, "gains", None) else None,
+        wrench_mapping=mapping,
+        realtime=bool(getattr(args, "realtime", False)),
+        sources={k: "options" for k in ("axes", "fusion", "actuation_delay_s", "gains", "wrench_mapping", "realtime")},
+    )
 
 
 def open_link(
@@ -82,7 +80,7 @@ def open_link(
         tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
         settings = settings or flight_settings(args)
         try:
-            options = mavlink_link_options(args.vehicle, params, settings.wrench_mapping)
+            options = mavlink_link_options(args.vehicle.name, params, settings.wrench_mapping)
         except (ConfigError, ValueError) as err:
             raise LinkError(f"mavlink link: {err}") from None
         return open_mavlink_link(
@@ -145,16 +143,12 @@ def _headless_printer(loop: ControlLoop, stop: threading.Event, realtime: bool =
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run the control loop until --duration, shutdown, Ctrl-C or SIGTERM. Returns an exit code."""
+    params = args.vehicle.params
+    make_controller, controllers = args.controller_factory
+    overrides, axes = args.gain, args.axes
+    settings = flight_settings(args)
     try:
-        params = load_vehicle(args.vehicle)
-        settings = flight_settings(args)
-        make_controller, controllers = controller_factory(
-            params, args.vehicle, settings.gains_file, settings.inline_gains
-        )
-        overrides = parse_gain_overrides(args.gain, args.controller)
-        axes = parse_axes(settings.axes)
-        make_controller(args.controller, overrides, axes)  # validate the choice, the overrides and the axes now
-        fusion = fusion_params(settings.fusion)
+        make_controller(args.controller, overrides, axes)  # identify --fly flies PD: build it once now
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
@@ -172,7 +166,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         vehicle_name=params.name,
         axes=",".join(axes),
         turn_rate_deg_s=args.turn_rate,
-        fusion=fusion,
+        fusion=args.fusion,
         actuation_delay_s=settings.actuation_delay_s,
         safety=SafetyConfig(stale_after_s=args.stale_after or max(3 * period_s, 0.1), grace_s=args.grace),
     )
@@ -212,8 +206,9 @@ def run_from_args(args: argparse.Namespace) -> int:
                 if log_path
                 else []
             )
-            if sinks and getattr(link, "tlog", None) is not None:  # MAVLink: the loop's ticks in its .tlog too
-                sinks.append(TlogTickWriter(link.tlog))
+            tlog = getattr(link, "tlog", None)
+            if sinks and tlog is not None:  # MAVLink: the loop's ticks in its .tlog too
+                sinks.append(TlogTickWriter(tlog))
             recorder = RunLog(sinks) if sinks else None
         except (OSError, ValueError) as err:
             print(f"groundstation run: cannot open the log: {err}", file=sys.stderr)

@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from drivers.host.realtime import set_thread_policy, thread_policy
+from drivers.link import SampleHookLink
 from groundstation.core.types import ThrusterCommand
 from groundstation.runtime.timing import Ticker
 
@@ -47,6 +49,11 @@ class Running:
     started_s: float
     _lockstep_seq: int
     loader: Any
+    clock: Callable[[], float]
+    sleep: Callable[[float], None]
+    stop_requested: threading.Event
+    tick: Callable[..., Any]
+    handle: Callable[..., tuple[bool, str]]
 
     def run(self, duration_s: float | None = None) -> LoopSummary:
         """Run until ``duration_s`` of loop time, a shutdown request or ``stop_requested``.
@@ -72,11 +79,12 @@ class Running:
     def _run_lockstep(self, n_ticks: float) -> None:
         """Each tick uses the sample the previous command produced (run() may be called in chunks).
 
-        On a link that offers ``set_sample_hook`` (zenoh) the tick runs on the link's receiving
-        thread as the sample arrives (``OnSample``); otherwise this thread waits for each sample.
+        On a link that offers a sample hook (``drivers.link.SampleHookLink``: zenoh, MAVLink) the
+        tick runs on the link's receiving thread as the sample arrives (``OnSample``); otherwise
+        this thread waits for each sample.
         Either way a tick with no sample (None: FAILSAFE) follows ``lockstep_timeout_s`` without one.
         """
-        if hasattr(self.link, "set_sample_hook"):
+        if isinstance(self.link, SampleHookLink):
             OnSample(self, n_ticks).run()
             return
         while self.tick_count < n_ticks and not self.stop_requested.is_set():

@@ -38,6 +38,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from groundstation.analysis import runs
-from groundstation.analysis.pool import JobError, Progress, WorkerPool, stop_on_sigterm
+from groundstation.analysis.pool import JobError, Progress, Runner, WorkerPool, stop_on_sigterm
 from groundstation.analysis.runs import RunSpec
 from groundstation.config.load import ConfigError, load_vehicle, read_toml
 from groundstation.control import registry
@@ -224,15 +225,19 @@ def tune(
     search_seed: int = 1,
     workers: int | None = None,
     label: str = "tune",
+    runner: Runner | None = None,
     evaluate_fn: Callable[[Any], dict[str, float]] = evaluate,
     start: Mapping[str, Any] | None = None,
     knobs: Sequence[Knob] | None = None,
 ) -> TuneResult:
     """Search ``setting`` with CMA-ES for ``budget`` evaluations (the shipped gains first).
 
-    ``evaluate_fn`` scores one ``(setting, gains)`` job (module level: it runs in the workers;
-    default ``evaluate``, the simulator's cases; ``commission.twin.evaluate``, a twin);
-    ``start`` the gains to start from over the shipped ones, ``knobs`` what is searched (``Search``).
+    Each generation's candidates are evaluated at once, over ``workers`` local processes or the
+    workers of ``runner`` (a ``cluster.DaskRunner``: ``tune --cluster``); the search is the same
+    either way (the candidates' costs come back in their order). ``evaluate_fn`` scores one
+    ``(setting, gains)`` job (module level: it runs in the workers; default ``evaluate``, the
+    simulator's cases; ``commission.twin.evaluate``, a twin); ``start`` the gains to start from
+    over the shipped ones, ``knobs`` what is searched (``Search``).
 
     Raises:
         ValueError: budget < 1 or a controller without a declared search space.
@@ -254,7 +259,8 @@ def tune(
     progress = Progress(label, budget, "runs" if len(setting.seeds) * len(setting.cases) == 1 else "evaluations")
     t0 = time.monotonic()
     try:
-        with stop_on_sigterm(), WorkerPool(workers) as pool:
+        pool_cm = nullcontext(runner) if runner is not None else WorkerPool(workers)
+        with stop_on_sigterm(), pool_cm as pool:
             first = pool.map([(setting, search.gains([0.0] * n))], evaluate_fn, progress)[0]
             best_u, best = [0.0] * n, first
             used, history = 1, [first["cost"]]
@@ -372,7 +378,12 @@ def read_tuned(path: Path, controller: str) -> tuple[dict[str, Any], dict[str, A
     return dict(raw[controller]), summary
 
 
-def _weights(items: Sequence[str] | None) -> dict[str, float]:
+def parse_weights(items: Sequence[str] | None) -> dict[str, float]:
+    """``["hf=2", "tv=0.5"]`` -> the cost weights (the defaults for the terms not given).
+
+    Raises:
+        ConfigError: not TERM=W, an unknown term, or a weight that is not finite and >= 0.
+    """
     out = dict(WEIGHTS)
     for item in items or []:
         key, sep, value = item.partition("=")
@@ -390,14 +401,18 @@ def _weights(items: Sequence[str] | None) -> dict[str, float]:
 
 def run_from_args(args: argparse.Namespace) -> int:
     """CLI entry: tune, write the gains file, print the outcome."""
+    from groundstation.analysis.cluster import open_cluster
+
+    runner = None
     try:
+        runner = open_cluster(getattr(args, "cluster", None), args.workers)
         cases = tuple(dict.fromkeys(args.case or ["nominal"]))
         setting = Setting(
             args.vehicle,
             args.controller,
             cases,
             tuple(args.seed or DEFAULT_SEEDS),
-            _weights(args.weight),
+            parse_weights(args.weight),
             args.rate,
             args.duration if args.duration is not None else runs.DEFAULT_DURATION_S,
         )
@@ -410,11 +425,15 @@ def run_from_args(args: argparse.Namespace) -> int:
             args.search_seed,
             args.workers,
             f"tune {args.controller} on {Path(args.vehicle).stem}",
+            runner,
         )
         path = write_gains(result, Path(args.out))
     except (ConfigError, ValueError, RuntimeError, JobError) as err:
         print(f"groundstation tune: {err}", file=sys.stderr)
         return 2
+    finally:
+        if runner is not None:
+            runner.close()
     s, b = result.start_terms, result.terms
     print(
         f"{args.controller} on {args.vehicle}, {case_label(setting.cases)}: "

@@ -1,8 +1,8 @@
 """``groundstation commission`` on ArduSub's SITL: start the firmware (a frame's model), commission it, stop it.
 
-    .venv/bin/python -m tests.firmware.commission_on_sitl --vehicle bluerov2 --out out/c-blue
+    .venv/bin/python -m tests.firmware.commission_on_sitl --vehicle bluerov2 --out runs/commission-bluerov2
     .venv/bin/python -m tests.firmware.commission_on_sitl --model vectored_6dof --vehicle bluerov2_heavy \
-        --out out/c-heavy
+        --out runs/commission-heavy
 
 The firmware gets ``JS_GAIN_DEFAULT 1`` (full authority for the ground station) and, unless
 ``--stock-sysid``, ``MAV_GCS_SYSID 200``; any other argument goes to ``groundstation commission``

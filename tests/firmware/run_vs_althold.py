@@ -16,7 +16,7 @@ SITL's TCP port): the sd of each window about its own mean, the heave force the 
 (SERVO_OUTPUT_RAW in each part's .tlog, through the preset's thrusters) and the error's zero
 crossings per second (a limit cycle crosses often). Writes ``OUT/results.json``.
 
-    .venv/bin/python -m tests.firmware.run_vs_althold --vehicle ardusub_sitl --runs 5 --out out/accept
+    .venv/bin/python -m tests.firmware.run_vs_althold --vehicle ardusub_sitl --runs 5 --out runs/run-vs-althold
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import socket
 import subprocess
 import sys
 import threading
@@ -33,19 +34,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink import mavutil
 
 from drivers.ardusub.mixing import ardusub_frame
 from drivers.ardusub.sitl import MODELS, SitlAdmin, SitlProcess, free_instance
 from drivers.host.ports import free_port
 from drivers.host.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
+from drivers.mavlink.connection import mavlink_connection
 from drivers.mavlink.link import MavlinkLink
 from groundstation.commission import verify
 from groundstation.commission.checks import allocation_flips
 from groundstation.commission.vehicle import VehicleSession
 from groundstation.config.flight import resolve_flight
 from groundstation.config.load import load_vehicle
-from groundstation.firmware.rig import free_udp_port, servo_heave_force_n
+from groundstation.firmware.rig import servo_heave_force_n
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -76,7 +77,7 @@ class Truth(threading.Thread):
 
 def servo_series(tlog: Path) -> tuple[np.ndarray, list[tuple[int, ...]]]:
     """(unix time, PWM tuple) of every SERVO_OUTPUT_RAW from the vehicle (system 1) in a .tlog."""
-    conn = mavutil.mavlink_connection(str(tlog))
+    conn = mavlink_connection(str(tlog))
     t, pwm = [], []
     while True:
         msg = conn.recv_match(type="SERVO_OUTPUT_RAW")
@@ -130,7 +131,7 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
     zone = resolve_flight(args.vehicle, "mavlink:x", {}).esc_zone_us or 25
     run_dir = out / f"run{k}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    port = free_udp_port()
+    port = free_port(socket.SOCK_DGRAM)
     sitl = SitlProcess(
         port,
         free_instance(),

@@ -21,13 +21,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 
 from drivers.ardusub.sitl import SitlAdmin, SitlProcess, free_instance
 from drivers.host.ports import free_endpoint, free_port
+from drivers.mavlink.connection import A, mavlink_connection
 from groundstation.config.load import load_vehicle
 from groundstation.core.model import heave_params
-from tests.firmware.conftest import require_sitl, wait_until
+from tests.firmware.conftest import require_sitl
+from tests.helpers import wait_for
 
 pytestmark = require_sitl
 SIM_MASS_KG = 10.5
@@ -51,8 +52,11 @@ def sitl(tmp_path: Path) -> Iterator[tuple[SitlProcess, int]]:
     port = free_port(socket.SOCK_DGRAM)
     proc = SitlProcess(port, free_instance(), {"JS_GAIN_DEFAULT": 1.0}, log_path=tmp_path / "sitl.log")
     proc.start()
-    wait_until(
-        lambda: f"SERIAL1 on TCP port {proc.admin_port}" in proc.log_path.read_text(errors="replace"), 60.0, "SITL"
+    wait_for(
+        lambda: f"SERIAL1 on TCP port {proc.admin_port}" in proc.log_path.read_text(errors="replace"),
+        60.0,
+        0.02,
+        "SITL",
     )
     try:
         yield proc, port
@@ -62,7 +66,7 @@ def sitl(tmp_path: Path) -> Iterator[tuple[SitlProcess, int]]:
 
 def _default_stream_rate(port: int, seconds: float = 4.0) -> float:
     """SCALED_PRESSURE2 per second on the UDP port with nobody asking (ArduSub's default: 2 Hz)."""
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=251)
+    conn = mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=251)
     t0, n = time.monotonic(), 0
     try:
         while time.monotonic() - t0 < seconds:
@@ -139,9 +143,9 @@ class ImuDropRelay:
 
 
 def _armed_ever(tlog: Path) -> bool:
-    conn = mavutil.mavlink_connection(str(tlog))
+    conn = mavlink_connection(str(tlog))
     while (msg := conn.recv_match(type="HEARTBEAT")) is not None:
-        if msg.get_srcSystem() == 1 and msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+        if msg.get_srcSystem() == 1 and msg.base_mode & A.MAV_MODE_FLAG_SAFETY_ARMED:
             return True
     return False
 

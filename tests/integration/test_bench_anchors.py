@@ -48,7 +48,6 @@ def test_the_responder_anchor_answers_the_shipped_simulator_in_lockstep() -> Non
 
 
 def test_mavlink_udp_round_trip_through_an_echo_process() -> None:
-    pytest.importorskip("pymavlink")
     rtt = udp_rtt(n=30)
     assert rtt["n"] >= 25 and 0.0 < rtt["p50"] <= rtt["max"]  # UDP: a datagram may be lost
 
@@ -144,6 +143,17 @@ def test_bench_json_holds_every_figure_beside_its_anchor(tmp_path) -> None:
     )
     assert bench["rtf"]["inproc_python"] > 0.0 and bench["rtf"]["kernels"] in ("python", jit.BACKEND)
     assert set(bench["ratios"]["step_p50_vs_cpu_work"]) == set(bench["step_us"])
+    for axes in ("z", "all"):
+        for backend in ("compiled", "python"):
+            assert bench["tick_us"][backend][axes]["compute"]["p50"] > 0.0
+        assert set(bench["ratios"]["tick_compiled_vs_python"][axes]) == {"compute", "whole"}
+    assert set(bench["study_cpu_s"]["compiled"]) == {"pd", "rpd", "pid", "adrc"}
+    load = bench["trajectory_load"]
+    assert [r["realtime"] for r in load["runs"]] == [False, True] and set(load["worst"]) == {"normal", "realtime"}
+    for run in load["runs"]:
+        assert run["answer"]["ok"] and run["unloaded"]["ticks"] > 0 and run["loading"]["ticks"] > 0, run
+    assert set(bench["ratios"]["trajectory_load_missed_minus_unloaded"]) == {"normal", "realtime"}
+    assert not list(tmp_path.glob("*.csv"))  # the waypoint file is removed
 
 
 def test_the_bench_loop_opens_its_session_as_run_realtime_does() -> None:

@@ -1,4 +1,4 @@
-"""The issue's loaded-machine run (issue #15): a headless armed loop beside CPU-bound processes
+"""The loaded-machine run: a headless armed loop beside CPU-bound processes
 (at low priority, as the compiler of the report), with the product's bounds (stale after 0.1 s,
 grace 0.5 s). What the machine does to the samples is not the subject (a CI machine may be far
 busier); the policy is: every stale transient gives neutral thrust at once and resumes by itself
@@ -16,7 +16,7 @@ import pytest
 
 from groundstation.launch.sim_process import SimProcess
 from groundstation.logs.csv_recorder import read_log
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 pytestmark = pytest.mark.slow

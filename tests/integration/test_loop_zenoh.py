@@ -1,4 +1,4 @@
-"""The control loop against the real simulated vehicle over real zenoh on loopback (issue 4 acceptance)."""
+"""The control loop against the real simulated vehicle over real zenoh on loopback."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh import wire
 from drivers.zenoh.session import open_session
 from groundstation.analysis.log_report import armed_columns, metrics_of
@@ -21,11 +22,11 @@ from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.logs.csv_recorder import read_log
 from groundstation.runtime.safety import SafetyState
 from groundstation.runtime.timing import freeze_gc, tune_process
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, loop_against
 
 SWITCH_BOUND_N = 2.0
-"""Documented bound on the heave-force step at a PD <-> RPD switch (README, Safety)."""
+"""Documented bound on the heave-force step at a PD <-> RPD switch (docs/guides/multi-axis.md)."""
 
 
 def _armed_metrics(log: Path) -> tuple[float, float]:

@@ -1,5 +1,5 @@
-"""Operator commands never block the tick or move the set-point by themselves (issue #15, item 5),
-and a telemetry loss shorter than the grace resumes by itself (item 6); on the shipped simulator."""
+"""Operator commands never block the tick or move the set-point by themselves,
+and a telemetry loss shorter than the grace resumes by itself; on the shipped simulator."""
 
 from __future__ import annotations
 
@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 
+from drivers.host.ports import free_endpoint
 from drivers.zenoh.session import open_session
 from groundstation.launch.sim_process import SimProcess, sim_admin
 from groundstation.logs.csv_recorder import read_log
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.safety import SafetyState
 from groundstation.tui.client import LoopClient
-from tests.conftest import free_endpoint, wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, inproc_loop, loop_against
 
 CSV = "t_s,z_m\n0,0.3\n5,0.8\n10,0.8\n"
@@ -69,7 +70,7 @@ def test_a_trajectory_file_is_parsed_off_the_tick_and_swapped_in_without_moving_
 
 
 def test_loading_while_a_trajectory_runs_holds_where_it_was_instead_of_the_arming_depth() -> None:
-    """The defect of the issue: "loaded (start it to run)" made the vehicle rise 0.3 m unasked."""
+    """The defect this guards against: "loaded (start it to run)" made the vehicle rise 0.3 m unasked."""
     loop, _, records = inproc_loop(trajectory="hold:0.3")
     loop.run(5.0)
     assert loop.reference.running and loop.reference.hold_ref.pose[2] < 0.1  # armed at the surface

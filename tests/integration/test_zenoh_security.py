@@ -1,4 +1,4 @@
-"""Authenticated, access-controlled zenoh (issue #15): real sessions on loopback with mTLS,
+"""Authenticated, access-controlled zenoh: real sessions on loopback with mTLS,
 user-password authentication and the loop's ACL, credentials made by ``security-init``'s code
 in the test. A peer without a valid certificate cannot connect; an authenticated watcher can
 watch but cannot command the loop; the configured operator can."""
@@ -16,7 +16,7 @@ from drivers.zenoh.session import open_session
 from groundstation.launch.security import make_credentials
 from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.tui.client import LoopClient
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 from tests.integration.loop_helpers import LoopThread, inproc_loop
 
 pytest.importorskip("cryptography")

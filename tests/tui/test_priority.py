@@ -1,4 +1,4 @@
-"""Process priorities of the embedded default (issue 14): the loop above the TUI where the OS allows,
+"""Process priorities of the embedded default: the loop above the TUI where the OS allows,
 a clean fallback where it does not. Real processes; nothing timed."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from groundstation.launch.embedded import EmbeddedSession
-from tests.conftest import wait_for
+from tests.helpers import wait_for
 
 
 def test_the_tui_lowers_its_own_priority_and_its_threads_inherit_it() -> None:
