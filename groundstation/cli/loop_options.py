@@ -111,7 +111,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         type=values.positive,
         default=None,
         metavar="S",
-        help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s))",
+        help="telemetry older than S seconds means FAILSAFE (default max(3 periods, 0.1 s; 0.3 s over MAVLink))",
     )
     p.add_argument(
         "--grace",
@@ -139,6 +139,15 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
         "delivered this long ago (default: the preset's [link] actuation_delay_s on a MAVLink link, else 0)",
+    )
+    p.add_argument(
+        "--reference",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="a limit of every depth change (groundstation/control/reference/shaper.py) over the "
+        "preset's [reference] table: speed_down_m_s, speed_up_m_s, accel_m_s2, jerk_m_s3 (repeatable; "
+        "refused when it would saturate the vertical thrusters); off: depth changes are steps",
     )
     p.add_argument(
         "--realtime",
@@ -260,6 +269,7 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     """``run`` / ``identify``: the checks between options, and their typed results (module docstring)."""
     from groundstation.config.flight import resolve_flight
     from groundstation.config.gains import controller_factory, parse_gain_overrides
+    from groundstation.config.reference import reference_items, reference_limits
     from groundstation.control.estimation.depth_fusion import fusion_params
     from groundstation.control.reference.pose_profiles import parse_pose_trajectory
     from groundstation.core.types import parse_axes
@@ -287,6 +297,13 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     args.wrench_mapping = settings.wrench_mapping
     args.realtime = settings.realtime
     args.flight = settings
+    items = args.reference or []
+    args.shape_depth_changes = "off" not in items
+    args.reference_limits = (
+        checked("--reference", lambda: reference_limits(preset.name, preset.params, reference_items(items)))
+        if args.shape_depth_changes
+        else None
+    )
     args.controller_factory = (make, names)
 
 

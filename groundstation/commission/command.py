@@ -36,6 +36,7 @@ from groundstation.commission.vehicle import CommissionAbort, VehicleSession
 from groundstation.config.flight import resolve_flight
 from groundstation.config.gains import controller_factory, load_gains
 from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
+from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.model import heave_params, yaw_params
 from groundstation.core.types import parse_axes
@@ -180,7 +181,7 @@ def _checks(session: VehicleSession, args: argparse.Namespace, base: Any, state:
         + (
             "on (the vehicle signs, we sign)"
             if facts.vehicle_signs and facts.have_key
-            else "off (anyone on this network can command the vehicle: see docs/hardware-mavlink.md, Signing)"
+            else "off (anyone on this network can command the vehicle: see docs/ardusub/signing.md)"
         ),
     ]
     assert fc is not None
@@ -514,6 +515,7 @@ def _verify(session: VehicleSession, preset: Path, args: argparse.Namespace, sta
         vehicle_name=params.name,
         fusion=fusion_params(settings.fusion),
         actuation_delay_s=settings.actuation_delay_s,
+        reference_limits=reference_limits(preset, params),  # depth changes shaped as run shapes them
         safety=SafetyConfig(stale_after_s=0.5, max_depth_m=args.max_depth + 0.6),
     )
     sitl = bool(state["checks"].get("sitl"))

@@ -171,6 +171,7 @@ class Flights:
             vehicle_id="commission",
             vehicle_name=self.params.name,
             fusion=FusionParams(),
+            shape_depth_changes=False,  # the measurements and excitations are flown as designed
             safety=SafetyConfig(
                 stale_after_s=0.5, min_depth_m=self.plan.envelope[0], max_depth_m=self.plan.envelope[1]
             ),

@@ -30,6 +30,7 @@ import numpy as np
 from groundstation.analysis.runs import TickSink, score
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import load_vehicle
+from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core import frames
 from groundstation.core.types import ThrusterCommand
@@ -203,6 +204,7 @@ def fly_twin(setting: TwinSetting, gains: Mapping[str, Any], case: TwinCase, see
         vehicle_name=params.name,
         fusion=fusion_params(dict(setting.fusion)),
         actuation_delay_s=setting.actuation_delay_s,
+        reference_limits=reference_limits(setting.vehicle, params),  # depth changes shaped as run shapes them
         safety=SafetyConfig(stale_after_s=1.0),
     )
     sink = TickSink(params.n_thrusters)

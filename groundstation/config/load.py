@@ -323,10 +323,12 @@ _TOP_KEYS = (
     "gains",
     "estimator",
     "link",
+    "reference",
 )
 """Top-level tables of a vehicle file; ``[control]``, ``[gains]``, ``[estimator]`` and ``[link]`` (how the
 vehicle is flown over its own link) are read by ``config.flight``, ``[ardusub]`` by ``runtime.ardusub_setup``,
-``[identification]`` and ``[commission]`` are provenance."""
+``[reference]`` (the limits of a depth change) by ``config.reference``, ``[identification]`` and
+``[commission]`` are provenance."""
 HEAVE_TOLERANCE = 1e-6
 
 

@@ -41,6 +41,7 @@ from drivers.ardusub.sitl import free_instance
 from groundstation.cli import values
 from groundstation.config.gains import controller_factory
 from groundstation.config.load import ConfigError, load_vehicle
+from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.types import ThrusterCommand
 from groundstation.firmware.rig import COLUMNS, Sampler, SitlRig
@@ -85,6 +86,7 @@ def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConf
         vehicle_id="sitl",
         vehicle_name=name,
         fusion=fusion_params(cfg.fusion),
+        reference_limits=reference_limits(cfg.vehicle, load_vehicle(cfg.vehicle)),
         actuation_delay_s=cfg.actuation_delay_s,
         # generous: the SITL pauses on a busy machine (1 s seen at load average 25)
         safety=SafetyConfig(stale_after_s=2.0),
@@ -119,7 +121,7 @@ def _fly_ours(
             raise RuntimeError(f"{controller}: could not arm: {reason}")
         sampler.loop, sampler.phase, sampler.ref_depth_m = loop, "settle", cfg.target_depth_m
         stepper = _step_later(rig, sampler, cfg, cfg.settle_s)
-        summary = loop.run(cfg.settle_s + cfg.window_s)
+        summary = loop.run(loop.t_s + cfg.settle_s + cfg.window_s)  # from the arming on
         sampler.phase, sampler.loop = "done", None
         stepper.join()
     if summary.final_state != "ARMED" or loop.failsafe_count:
@@ -139,7 +141,7 @@ def _fly_althold(rig: SitlRig, sampler: Sampler, cfg: SitlExperimentConfig, make
         if not ok:
             raise RuntimeError(f"althold: could not arm: {reason}")
         sampler.loop, sampler.phase, sampler.ref_depth_m = loop, "approach", cfg.target_depth_m
-        loop.run(cfg.settle_s / 2.0)
+        loop.run(loop.t_s + cfg.settle_s / 2.0)
         sampler.loop = None
     ok, reason = link.request_mode("ALT_HOLD", 3.0)
     if not ok:

@@ -205,6 +205,8 @@ def fly(args: argparse.Namespace, run: Callable[[argparse.Namespace], int]) -> t
             "log": str(log),
             "no_log": False,
             "axes": parse_axes(axes),
+            "reference_limits": None,  # the excitation is flown as designed (its own speed limit), not shaped
+            "shape_depth_changes": False,
         }
     )
     if getattr(args, "flight", None) is not None:  # the header says the excitation chose the axes

@@ -73,6 +73,19 @@ def test_without_vehicle_rate_it_is_exactly_the_depth_only_estimator() -> None:
 
 def test_a_repeated_reading_is_used_once_and_a_stale_rate_falls_back() -> None:
     fusion = DepthFusion()
+    for k in range(60):  # 6 s of a speed that agrees with the readings: from then on it is fused
+        stamp = 1.0 - 0.1 * (60 - k)
+        depth = 1.0 + 0.2 * (stamp - 1.0)
+        fusion.observe(
+            Telemetry(
+                seq=k - 60,
+                depth_m=depth,
+                depth_stamp_s=stamp,
+                vehicle_depth_rate_m_s=0.2,
+                vehicle_depth_rate_stamp_s=stamp,
+            )
+        )
+    assert fusion.agreement.agreed
     fusion.observe(
         Telemetry(seq=1, depth_m=1.0, depth_stamp_s=1.0, vehicle_depth_rate_m_s=0.2, vehicle_depth_rate_stamp_s=1.0)
     )
