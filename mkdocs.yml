@@ -67,6 +67,8 @@ nav:
       - First dive: ardusub/first-dive.md
       - Thrust paths and calibration: ardusub/thrust-paths.md
       - Identification: ardusub/identification.md
+      - Commissioning: ardusub/commission.md
+      - Beside Cockpit and QGroundControl: ardusub/cockpit-qgc.md
       - Signing: ardusub/signing.md
       - Failsafes: ardusub/failsafes.md
       - Troubleshooting: ardusub/troubleshooting.md

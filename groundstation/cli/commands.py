@@ -128,6 +128,13 @@ COMMANDS: tuple[Command, ...] = (
         "groundstation.identify.calibrate:run_from_args",
     ),
     Command(
+        "commission",
+        "check, measure, identify, tune on a twin and verify an ArduSub vehicle -> DIR/<name>.toml",
+        "groundstation.commission.command:add_arguments",
+        "groundstation.commission.command:run_from_args",
+        extra="analysis",
+    ),
+    Command(
         "security-init",
         "a CA, certificates, passwords and zenoh configs (mTLS + ACL)",
         f"{TOOLS}:add_security_options",

@@ -6,6 +6,12 @@ implements, the trajectory's turns at ``--turn-rate``) and hands the results on 
 ``args.vehicle`` a ``VehiclePreset``, ``args.axes`` an ``AxisSet``, ``args.fusion`` a
 ``FusionParams``, ``args.gain`` the overrides by the controller's schema,
 ``args.controller_factory`` the gains file's ``(make, names)``.
+
+On a MAVLink link the preset's ``[control]``, ``[gains]``, ``[estimator]`` and ``[link]`` tables
+give the defaults of ``--axes``, ``--gains``, ``--fusion``, ``--actuation-delay``,
+``--wrench-mapping`` and ``--realtime`` (``config.flight``); ``resolve`` puts the resolved values
+in their options and the whole ``FlightSettings``, with where each setting came from, in
+``args.flight``.
 """
 
 from __future__ import annotations
@@ -49,7 +55,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "--gains",
         default=None,
         type=values.existing_file,
-        help="controller gains TOML (default config/controllers/<vehicle>.toml)",
+        help="controller gains TOML (default: the preset's [control] gains on a MAVLink link, "
+        "else config/controllers/<vehicle>.toml)",
     )
     p.add_argument(
         "--gain",
@@ -61,9 +68,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--axes",
-        default="z",
+        default=None,
         type=values.axes,
-        help="closed-loop axes: z | z,yaw | z,roll,pitch,yaw | all (all needs a position fix; default z)",
+        help="closed-loop axes: z | z,yaw | z,roll,pitch,yaw | all (all needs a position fix; "
+        "default: the preset's [control] axes on a MAVLink link, else z)",
     )
     p.add_argument(
         "--trajectory",
@@ -121,15 +129,16 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         help="depth estimate (groundstation/control/estimation/depth_fusion.py): mode=auto (the vehicle's rate "
         "fused when it reports one; default) | depth_only | model (heave-model Kalman filter fed "
         "the applied force) | imu (Kalman filter on the vehicle's HIGHRES_IMU acceleration; auto "
-        "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable)",
+        "without one), and the filters' numbers, e.g. force_psd=0.3, imu_accel_psd=1e-8 (repeatable; "
+        "over the preset's [estimator] on a MAVLink link)",
     )
     p.add_argument(
         "--actuation-delay",
         type=values.non_negative,
-        default=0.0,
+        default=None,
         metavar="S",
         help="how long a command takes to act on the vehicle, s: the observer is told the wrench "
-        "delivered this long ago (default 0; ArduSub SITL over MAVLink: about 0.03)",
+        "delivered this long ago (default: the preset's [link] actuation_delay_s on a MAVLink link, else 0)",
     )
     p.add_argument(
         "--reference",
@@ -142,8 +151,10 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--realtime",
-        action="store_true",
-        help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="try SCHED_FIFO scheduling and hold a 0 us CPU wake-up latency request (needs privileges; "
+        "default: on for a MAVLink link unless the preset's [link] realtime says otherwise, off on zenoh)",
     )
     p.add_argument(
         "--spin-us",
@@ -162,7 +173,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         default="auto",
         choices=("auto", "mixer", "force_map"),
         help="MAVLink wrench path only: force -> pilot input by the inverse mixer, or by the preset's "
-        "calibrated force map (auto: force_map if the preset holds a measured [ardusub.heave_map])",
+        "calibrated force map (auto: the preset's [link] wrench_mapping, else force_map if the preset "
+        "holds a measured [ardusub.heave_map])",
     )
     p.add_argument(
         "--signing-key",
@@ -255,10 +267,12 @@ def add_tui_options(p: argparse.ArgumentParser) -> None:
 
 def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``run`` / ``identify``: the checks between options, and their typed results (module docstring)."""
+    from groundstation.config.flight import resolve_flight
     from groundstation.config.gains import controller_factory, parse_gain_overrides
     from groundstation.config.reference import reference_items, reference_limits
-    from groundstation.control.estimation.depth_fusion import FusionParams
+    from groundstation.control.estimation.depth_fusion import fusion_params
     from groundstation.control.reference.pose_profiles import parse_pose_trajectory
+    from groundstation.core.types import parse_axes
 
     def checked(option: str, fn: Any) -> Any:
         try:
@@ -267,15 +281,22 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error(f"argument {option}: {err}")
 
     preset: values.VehiclePreset = args.vehicle
-    make, names = checked("--gains", lambda: controller_factory(preset.params, preset.name, args.gains))
+    settings = checked("--vehicle", lambda: resolve_flight(preset.name, args.link, flight_flags(args), args.lockstep))
+    make, names = checked(
+        "--gains", lambda: controller_factory(preset.params, preset.name, settings.gains_file, settings.inline_gains)
+    )
     if args.controller not in names:
         parser.error(f"argument --controller: unknown controller {args.controller!r}; choose from {', '.join(names)}")
     args.gain = checked("--gain", lambda: parse_gain_overrides([f"{k}={v}" for k, v in args.gain], args.controller))
+    args.axes = checked("--axes", lambda: parse_axes(settings.axes))
     checked("--axes", lambda: make(args.controller, args.gain, args.axes))
     if args.trajectory is not None:
         checked("--trajectory", lambda: parse_pose_trajectory(args.trajectory, math.radians(args.turn_rate)))
-    if args.fusion is None:
-        args.fusion = FusionParams()
+    args.fusion = checked("--fusion", lambda: fusion_params(settings.fusion))
+    args.actuation_delay = settings.actuation_delay_s
+    args.wrench_mapping = settings.wrench_mapping
+    args.realtime = settings.realtime
+    args.flight = settings
     items = args.reference or []
     args.shape_depth_changes = "off" not in items
     args.reference_limits = (
@@ -284,6 +305,20 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         else None
     )
     args.controller_factory = (make, names)
+
+
+def flight_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The options a preset may default, as given on the command line (None: not given)."""
+    mapping = getattr(args, "wrench_mapping", "auto")
+    axes = getattr(args, "axes", None)
+    return {
+        "axes": ",".join(axes) if axes is not None else None,
+        "fusion": getattr(args, "fusion_items", None),
+        "actuation_delay_s": getattr(args, "actuation_delay", None),
+        "gains": getattr(args, "gains", None),
+        "wrench_mapping": None if mapping in (None, "auto") else mapping,
+        "realtime": getattr(args, "realtime", None),
+    }
 
 
 def run_loop(args: argparse.Namespace) -> int:

@@ -8,6 +8,11 @@ estimate's parameters, ``args.gain`` the controller's typed overrides and
 Wiring only: the vehicle link (zenoh or MAVLink), the operator port on zenoh,
 the recorder, signal handling (Ctrl-C and SIGTERM stop the loop and close the
 log), OS timing tuning and the garbage-collector freeze.
+
+On a MAVLink link the settings a preset carries (``config.flight``: axes,
+gains, the depth estimate, the actuation delay, the link's wrench mapping and
+rates, real-time scheduling) are the defaults and the flags override them; the
+start-up output and the log's first event say where each setting came from.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from drivers.link import LinkError, VehicleLink
 from drivers.zenoh.session import DEFAULT_ENDPOINT as DEFAULT_VEHICLE_ENDPOINT
 from drivers.zenoh.session import DEFAULT_LOOP_ENDPOINT, open_session
 from drivers.zenoh.sim_admin import sim_admin
+from groundstation.config.flight import FlightSettings
 from groundstation.config.load import ConfigError
 from groundstation.core.types import HEAVE_ONLY
 from groundstation.logs.sinks import RunLog, open_sinks
@@ -53,7 +59,26 @@ def default_log_path(vehicle_id: str) -> Path:
     return Path("runs") / f"{datetime.utcnow():%Y%m%dT%H%M%S}-{vehicle_id}.csv"
 
 
-def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Path | None) -> VehicleLink:
+def flight_settings(args: argparse.Namespace) -> FlightSettings:
+    """The run's settings with their sources (``args.flight``, resolved by the command line), or, for a
+    caller that built its options by hand, the options as they are, each said to come from its flag."""
+    settings = getattr(args, "flight", None)
+    if settings is not None:
+        return settings
+    mapping = getattr(args, "wrench_mapping", "auto") or "auto"
+    return FlightSettings(
+        axes=",".join(args.axes),
+        actuation_delay_s=float(getattr(args, "actuation_delay", 0.0) or 0.0),
+        gains_file=Path(args.gains) if getattr(args, "gains", None) else None,
+        wrench_mapping=mapping,
+        realtime=bool(getattr(args, "realtime", False)),
+        sources={k: "options" for k in ("axes", "fusion", "actuation_delay_s", "gains", "wrench_mapping", "realtime")},
+    )
+
+
+def open_link(
+    args: argparse.Namespace, session: Any, params: Any, log_path: Path | None, settings: FlightSettings | None = None
+) -> VehicleLink:
     """The vehicle link named by ``--link``."""
     if args.link == "zenoh":
         from drivers.zenoh.link import ZenohLink
@@ -64,8 +89,9 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
         from groundstation.runtime.ardusub_setup import mavlink_link_options
 
         tlog = Path(args.tlog) if args.tlog else (log_path.with_suffix(".tlog") if log_path else None)
+        settings = settings or flight_settings(args)
         try:
-            options = mavlink_link_options(args.vehicle.name, params, getattr(args, "wrench_mapping", "auto"))
+            options = mavlink_link_options(args.vehicle.name, params, settings.wrench_mapping)
         except (ConfigError, ValueError) as err:
             raise LinkError(f"mavlink link: {err}") from None
         return open_mavlink_link(
@@ -74,7 +100,7 @@ def open_link(args: argparse.Namespace, session: Any, params: Any, log_path: Pat
             thrust_path=args.thrust_path,
             signing_key_file=args.signing_key,
             tlog_path=tlog,
-            rate_hz=args.rate,
+            rate_hz=settings.telemetry_rate_hz or args.rate,
             **options,
         )
     raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")
@@ -131,11 +157,13 @@ def run_from_args(args: argparse.Namespace) -> int:
     params = args.vehicle.params
     make_controller, controllers = args.controller_factory
     overrides, axes = args.gain, args.axes
+    settings = flight_settings(args)
     try:
         make_controller(args.controller, overrides, axes)  # identify --fly flies PD: build it once now
     except (ConfigError, ValueError) as err:
         print(f"groundstation run: {err}", file=sys.stderr)
         return 2
+    realtime = settings.realtime
     log_path = None if args.no_log else Path(args.log) if args.log else default_log_path(args.id)
     period_s = 1.0 / args.rate
     cfg = LoopConfig(
@@ -150,7 +178,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         axes=",".join(axes),
         turn_rate_deg_s=args.turn_rate,
         fusion=args.fusion,
-        actuation_delay_s=args.actuation_delay,
+        actuation_delay_s=settings.actuation_delay_s,
         reference_limits=args.reference_limits,
         shape_depth_changes=args.shape_depth_changes,
         safety=SafetyConfig(
@@ -160,9 +188,9 @@ def run_from_args(args: argparse.Namespace) -> int:
     with ExitStack() as stack:
         # --realtime: every thread started from here on (zenoh's I/O, which runs the telemetry callback, the log
         # writer, the status publisher) at SCHED_FIFO 45: none holds the GIL while the machine's load preempts it
-        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if args.realtime else ""
+        threads_tuning = inherited_fifo(LOOP_THREADS_PRIORITY) if realtime else ""
         # --realtime: idle CPUs wake at once (PM QoS, as cyclictest asks); released when the process ends
-        wakeup = stack.enter_context(WakeupLatencyRequest(0)) if args.realtime else None
+        wakeup = stack.enter_context(WakeupLatencyRequest(0)) if realtime else None
         try:
             session = open_session(
                 listen=args.listen or [DEFAULT_LOOP_ENDPOINT],
@@ -175,7 +203,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             return 2
         stack.callback(session.close)
         try:
-            link = open_link(args, session, params, log_path)
+            link = open_link(args, session, params, log_path, settings)
         except LinkError as err:
             print(f"groundstation run: {err}", file=sys.stderr)
             return 2
@@ -208,11 +236,18 @@ def run_from_args(args: argparse.Namespace) -> int:
 
         loop = ControlLoop(link, params, factory, cfg, recorder=recorder, operator=operator)
         _install_signal_handlers(loop)
-        tuned = tune_process(args.realtime)
+        tuned = tune_process(realtime)
         if threads_tuning.startswith("SCHED_FIFO="):
             tuned.append(f"threads_{threads_tuning}")
         if wakeup is not None and wakeup.held:
             tuned.append(wakeup.status)
+        if realtime and not any(t.startswith("SCHED_FIFO") for t in tuned):
+            print(
+                "groundstation run: real-time scheduling refused by the OS (needs CAP_SYS_NICE or an rtprio "
+                "limit); the loop runs on the normal scheduler",
+                file=sys.stderr,
+                flush=True,
+            )
         print(
             f"groundstation run: id={args.id} vehicle={params.name} controller={args.controller} "
             f"axes={','.join(axes)} "
@@ -220,13 +255,15 @@ def run_from_args(args: argparse.Namespace) -> int:
             f"log={','.join(map(str, recorder.paths)) if recorder else None}",
             flush=True,
         )
+        print(f"groundstation run: settings: {settings.header()}", flush=True)
+        loop.log_event(f"settings: {settings.header()}")
         if args.arm:
             ok, reason = loop.arm_when_ready()
             if not ok:
                 print(f"groundstation run: could not arm: {reason}", file=sys.stderr)
         printer_stop = threading.Event()
         if args.headless:
-            _headless_printer(loop, printer_stop, args.realtime)
+            _headless_printer(loop, printer_stop, realtime)
         freeze_gc()
         try:
             # the time an arm request waited for the vehicle does not count against the duration

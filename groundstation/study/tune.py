@@ -167,17 +167,24 @@ def evaluate(job: tuple[Setting, dict[str, Any]]) -> dict[str, float]:
 
 
 class Search:
-    """The knobs of one controller in CMA-ES coordinates u = log10(value / shipped)."""
+    """The knobs of one controller in CMA-ES coordinates u = log10(value / shipped).
 
-    def __init__(self, setting: Setting) -> None:
+    ``start``: gains over the shipped ones to start from (and span the search around), e.g.
+    commissioning's gains scaled to a fitted model.
+    """
+
+    def __init__(
+        self, setting: Any, start: Mapping[str, Any] | None = None, knobs: Sequence[Knob] | None = None
+    ) -> None:
         params = load_vehicle(setting.vehicle)
         self.spec = registry.spec(setting.controller, "--controller")
-        if setting.controller not in KNOBS:
+        if knobs is None and setting.controller not in KNOBS:
             raise ValueError(f"no search space declared for {setting.controller}; add it to tune.KNOBS")
-        self.knobs = KNOBS[setting.controller]
+        self.knobs = tuple(knobs) if knobs is not None else KNOBS[setting.controller]
         from groundstation.config.gains import gains_path_for, load_gains
 
-        self.shipped = load_gains(params, gains_path_for(setting.vehicle))[setting.controller].as_dict()
+        shipped = load_gains(params, gains_path_for(setting.vehicle))[setting.controller].as_dict()
+        self.shipped = {**shipped, **dict(start or {})}
         self.x0 = [k.shipped(self.shipped) for k in self.knobs]
         for k, x in zip(self.knobs, self.x0):
             if not (math.isfinite(x) and x > 0.0):
@@ -212,19 +219,25 @@ class TuneResult:
 
 
 def tune(
-    setting: Setting,
+    setting: Any,
     budget: int,
     sigma0: float = DEFAULT_SIGMA0,
     search_seed: int = 1,
     workers: int | None = None,
     label: str = "tune",
     runner: Runner | None = None,
+    evaluate_fn: Callable[[Any], dict[str, float]] = evaluate,
+    start: Mapping[str, Any] | None = None,
+    knobs: Sequence[Knob] | None = None,
 ) -> TuneResult:
     """Search ``setting`` with CMA-ES for ``budget`` evaluations (the shipped gains first).
 
     Each generation's candidates are evaluated at once, over ``workers`` local processes or the
     workers of ``runner`` (a ``cluster.DaskRunner``: ``tune --cluster``); the search is the same
-    either way (the candidates' costs come back in their order).
+    either way (the candidates' costs come back in their order). ``evaluate_fn`` scores one
+    ``(setting, gains)`` job (module level: it runs in the workers; default ``evaluate``, the
+    simulator's cases; ``commission.twin.evaluate``, a twin); ``start`` the gains to start from
+    over the shipped ones, ``knobs`` what is searched (``Search``).
 
     Raises:
         ValueError: budget < 1 or a controller without a declared search space.
@@ -234,7 +247,7 @@ def tune(
 
     if budget < 1:
         raise ValueError(f"--budget must be >= 1, got {budget}")
-    search = Search(setting)
+    search = Search(setting, start, knobs)
     n = len(search.knobs)
     opts = {
         "bounds": [-SPAN_DECADES, SPAN_DECADES],
@@ -248,13 +261,13 @@ def tune(
     try:
         pool_cm = nullcontext(runner) if runner is not None else WorkerPool(workers)
         with stop_on_sigterm(), pool_cm as pool:
-            start = pool.map([(setting, search.gains([0.0] * n))], evaluate, progress)[0]
-            best_u, best = [0.0] * n, start
-            used, history = 1, [start["cost"]]
+            first = pool.map([(setting, search.gains([0.0] * n))], evaluate_fn, progress)[0]
+            best_u, best = [0.0] * n, first
+            used, history = 1, [first["cost"]]
             while used < budget:
                 xs = es.ask()
                 take = xs[: budget - used]
-                terms = pool.map([(setting, search.gains(x)) for x in take], evaluate, progress)
+                terms = pool.map([(setting, search.gains(x)) for x in take], evaluate_fn, progress)
                 used += len(take)
                 for x, t in zip(take, terms):
                     if t["cost"] < best["cost"]:
@@ -277,8 +290,8 @@ def tune(
         "evaluations": used,
         "cost": best["cost"],
         "terms": best,
-        "start_cost": start["cost"],
-        "start_terms": start,
+        "start_cost": first["cost"],
+        "start_terms": first,
         "weights": dict(setting.weights),
         "cost_formula": "rmse_z/1mm + w_hf*sqrt(force_hf_power)/1N + w_tv*thrust_tv/(100 N/s)",
         "optimiser": f"CMA-ES (cma {cma.__version__})",
@@ -291,7 +304,7 @@ def tune(
         "history_best_cost": history,
         "wall_s": round(time.monotonic() - t0, 1),
     }
-    return TuneResult(search.gains(best_u), best, start, used, history, record)
+    return TuneResult(search.gains(best_u), best, first, used, history, record)
 
 
 # ---------------------------------------------------------------------------- the gains file
