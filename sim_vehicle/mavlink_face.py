@@ -214,7 +214,7 @@ class MavlinkFace:
             self._last_sample = (telemetry, truth, boot_ms)
             due = self._streams.due(t_s)
             depth_m = self._streams.reading(telemetry, t_s)
-            self._streams.accelerometer(truth, t_s)
+            self._streams.accelerometer(truth, t_s, telemetry)
         if due:
             self._send_stream(due, telemetry, truth, boot_ms, depth_m)
 

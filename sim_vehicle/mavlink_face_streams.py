@@ -13,10 +13,11 @@
   speed (a perfect EKF). LOCAL_POSITION_NED is not sent: ArduSub sends it
   only once the EKF has an origin, which a BlueROV2 without GPS lacks.
 - HIGHRES_IMU (only when asked, as ArduSub): the accelerometer's specific
-  force in body axes, from the simulator's true earth-frame velocity
-  differenced between consecutive samples (so its integral is exactly the
-  true velocity change), minus gravity, rotated to the body frame; gyro
-  from the body rates.
+  force in body axes, the newest sample of the scenario's accelerometer
+  (``sim_vehicle.accelerometer``, with its noise, biases, vibration and lever
+  arm) that the telemetry carries; a scenario without one gets the same
+  model without errors (``accelerometer.specific_force`` on the true state,
+  differenced between consecutive samples); gyro from the body rates.
 - EKF_STATUS_REPORT (3 Hz by default, as ArduSub 4.7 SITL sends it) with the
   firmware's start-up sequence in simulated time since the face's first
   sample (``EkfTimeline``): flags 0x400 (``EKF_UNINITIALIZED``) while its EKF
@@ -38,8 +39,8 @@ from typing import Any
 
 from drivers.mavlink import codec
 from drivers.mavlink.connection import A
-from groundstation.core import frames
 from groundstation.core.types import Telemetry
+from sim_vehicle.accelerometer import specific_force
 
 AT_REST = (0.0, 0.0, -codec.GRAVITY_M_S2)
 """Specific force of a level vehicle at rest, body FRD, m/s^2."""
@@ -124,7 +125,7 @@ class FaceStreams:
         self._next_due: dict[int, float] = {}
         self._next_wall: dict[int, float] = {}
         self._reading: tuple[float, float] | None = None  # (depth m, sim time s) of the held reading
-        self._velocity: tuple[float, tuple[float, float, float]] | None = None  # (sim time, NED velocity)
+        self._kinematics: tuple[float, Any] | None = None  # (sim time, kinematic state of the ideal model)
         self.specific_force: tuple[float, float, float] = AT_REST
         """The accelerometer's newest reading (``accelerometer``), body FRD, m/s^2."""
 
@@ -166,23 +167,26 @@ class FaceStreams:
         """Make a wall stream due at once (e.g. a heartbeat after an arm)."""
         self._next_wall[msg_id] = -math.inf
 
-    def accelerometer(self, truth: Any, t_s: float) -> tuple[float, float, float]:
-        """Specific force at sample ``t_s``: the true NED velocity's change since the previous sample
-        over the interval, minus gravity, in body axes (kept in ``specific_force``). Only while
-        HIGHRES_IMU is streamed: otherwise nothing is computed and the next reading starts afresh."""
+    def accelerometer(self, truth: Any, t_s: float, t: Telemetry | None = None) -> tuple[float, float, float]:
+        """The specific force at sample ``t_s`` (kept in ``specific_force``): the telemetry's accelerometer
+        reading when it carries one, else the error-free model on the true state over the interval since
+        the previous sample. Only while HIGHRES_IMU is streamed: otherwise nothing is computed and the
+        next reading starts afresh."""
         if A.MAVLINK_MSG_ID_HIGHRES_IMU not in self.intervals:
-            self._velocity = None
+            self._kinematics = None
+            return self.specific_force
+        if t is not None and t.has_accelerometer():
+            self.specific_force = (t.accel_x_m_s2, t.accel_y_m_s2, t.accel_z_m_s2)
             return self.specific_force
         if truth is None or not hasattr(truth, "nu"):
             return self.specific_force
-        att = frames.attitude(*(float(x) for x in truth.eta[3:6]))
-        v = frames.rotate(att, [float(x) for x in truth.nu[:3]])  # J(eta) nu, linear part: NED velocity
-        prev, self._velocity = self._velocity, (t_s, v)
-        if prev is None or not t_s > prev[0]:
+        prev = self._kinematics
+        if prev is not None and not t_s > prev[0]:
             return self.specific_force
-        dt = t_s - prev[0]
-        a = [(v[i] - prev[1][i]) / dt for i in range(3)]
-        self.specific_force = frames.to_body(att.rot, (a[0], a[1], a[2] - codec.GRAVITY_M_S2))
+        f, state = specific_force(truth.eta, truth.nu, prev[1] if prev else None, t_s - prev[0] if prev else 0.0)
+        self._kinematics = (t_s, state)
+        if prev is not None:
+            self.specific_force = f
         return self.specific_force
 
     def reading(self, t: Telemetry, t_s: float) -> float:

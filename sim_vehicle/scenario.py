@@ -170,6 +170,43 @@ class PositionSensorConfig:
 
 
 @dataclass(frozen=True)
+class AccelerometerConfig:
+    """Accelerometer (the IMU's, MEMS class; docs/design.md §15), off unless ``enabled``.
+
+    Figures by default: the TDK InvenSense ICM-20602 of the Blue Robotics Navigator
+    (noise density 100 ug/sqrt(Hz), datasheet DS-000176). Its zero-g offset (+-25 mg
+    initial tolerance, InvenSense's figure for this family) is mostly removed by the
+    autopilot's accelerometer calibration; ``bias_m_s2`` is a residual of 2-5 mg. The
+    bias walk (1e-4 m/s^2/sqrt(s), 0.8 mg after a minute) and the vibration
+    (0.1 m/s^2 RMS at full thrust, after ArduPilot's 20 Hz INS_ACCEL_FILTER) are
+    assumptions of the consumer-MEMS order, not datasheet figures.
+
+    Attributes:
+        enabled: the vehicle has an accelerometer (Telemetry's accel fields are NaN without one).
+        rate_hz: sample rate (ArduSub streams HIGHRES_IMU at up to 100 Hz on request).
+        latency_s: measurement to publication delay, s.
+        noise_density_m_s2_rt_hz: white noise density, m/s^2/sqrt(Hz); each sample, the mean
+            over its interval, gets noise_density sqrt(rate_hz) RMS per axis.
+        bias_m_s2: constant bias per body axis (x, y, z FRD), m/s^2.
+        bias_walk_m_s2_rt_s: random-walk bias density, m/s^2/sqrt(s) per axis (the bias drifts
+            by this times sqrt(t)).
+        vibration_m_s2: RMS white noise per axis at full thrust on every thruster, m/s^2,
+            scaled by the mean |thrust| / capacity of the thrusters (thruster vibration).
+        offset_m: mounting point in body axes from the body origin, m (the lever arm: the
+            sensor feels alpha x r + omega x (omega x r) too).
+    """
+
+    enabled: bool = False
+    rate_hz: float = 100.0
+    latency_s: float = 0.005
+    noise_density_m_s2_rt_hz: float = 100e-6 * GRAVITY_M_S2
+    bias_m_s2: tuple[float, float, float] = (0.02, -0.02, 0.05)
+    bias_walk_m_s2_rt_s: float = 1e-4
+    vibration_m_s2: float = 0.1
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything about a simulated run except the vehicle preset and the seed.
 
@@ -183,6 +220,7 @@ class Scenario:
         disturbances: timed disturbances.
         source: file it was read from ("" if built in code).
         position: horizontal position sensor settings (off by default).
+        accelerometer: the IMU's accelerometer (off by default).
     """
 
     name: str = "ideal"
@@ -194,6 +232,7 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     source: str = ""
     position: PositionSensorConfig = field(default_factory=PositionSensorConfig)
+    accelerometer: AccelerometerConfig = field(default_factory=AccelerometerConfig)
 
     def true_params(self, preset: VehicleParams) -> VehicleParams:
         """The plant's parameters at t = 0: the preset with the mismatch applied.
@@ -274,7 +313,7 @@ def parse_scenario(raw: Mapping[str, Any], path: str | Path) -> Scenario:
     """Validate a parsed scenario table (see the module docstring for the schema)."""
     check_keys(raw, _TOP_KEYS, path)
     sensors = _table(raw, "sensors", path, "")
-    check_keys(sensors, ("depth", "attitude", "position"), path, "sensors")
+    check_keys(sensors, ("depth", "attitude", "position", "accelerometer"), path, "sensors")
     surface = _table(raw, "surface", path, "")
     check_keys(surface, ("hull_height_m",), path, "surface")
     items = raw.get("disturbance", [])
@@ -288,6 +327,7 @@ def parse_scenario(raw: Mapping[str, Any], path: str | Path) -> Scenario:
         depth=_parse_depth(_table(sensors, "depth", path, "sensors"), path),
         attitude=_parse_attitude(_table(sensors, "attitude", path, "sensors"), path),
         position=_parse_position(_table(sensors, "position", path, "sensors"), path),
+        accelerometer=_parse_accelerometer(_table(sensors, "accelerometer", path, "sensors"), path),
         disturbances=tuple(parse_disturbance(d, path, i) for i, d in enumerate(items)),
         source=str(path),
     )
@@ -392,4 +432,32 @@ def _parse_position(t: dict[str, Any], path: str | Path) -> PositionSensorConfig
         rate_hz=rate,
         latency_s=require_number(t, "latency_s", path, pre, default=d.latency_s, minimum=0.0),
         noise_m=require_number(t, "noise_m", path, pre, default=d.noise_m, minimum=0.0),
+    )
+
+
+def _parse_accelerometer(t: dict[str, Any], path: str | Path) -> AccelerometerConfig:
+    pre, d = "sensors.accelerometer", AccelerometerConfig()
+    check_keys(t, tuple(AccelerometerConfig.__dataclass_fields__), path, pre)
+    enabled = t.get("enabled", d.enabled)
+    if not isinstance(enabled, bool):
+        raise ConfigError(path, f"{pre}.enabled", f"expected true or false, got {enabled!r}")
+    bias = require_vector(t, "bias_m_s2", path, pre, length=3, default=d.bias_m_s2)
+    offset = require_vector(t, "offset_m", path, pre, length=3, default=d.offset_m)
+    for key, vec, bound in (("bias_m_s2", bias, 5.0), ("offset_m", offset, 2.0)):
+        for i, x in enumerate(vec.tolist()):
+            if abs(x) > bound:
+                raise ConfigError(path, f"{pre}.{key}[{i}]", f"must be within +-{bound}, got {x!r}")
+    return AccelerometerConfig(
+        enabled=enabled,
+        rate_hz=require_number(t, "rate_hz", path, pre, default=d.rate_hz, positive=True),
+        latency_s=require_number(t, "latency_s", path, pre, default=d.latency_s, minimum=0.0),
+        noise_density_m_s2_rt_hz=require_number(
+            t, "noise_density_m_s2_rt_hz", path, pre, default=d.noise_density_m_s2_rt_hz, minimum=0.0
+        ),
+        bias_m_s2=(float(bias[0]), float(bias[1]), float(bias[2])),
+        bias_walk_m_s2_rt_s=require_number(
+            t, "bias_walk_m_s2_rt_s", path, pre, default=d.bias_walk_m_s2_rt_s, minimum=0.0
+        ),
+        vibration_m_s2=require_number(t, "vibration_m_s2", path, pre, default=d.vibration_m_s2, minimum=0.0),
+        offset_m=(float(offset[0]), float(offset[1]), float(offset[2])),
     )

@@ -22,6 +22,15 @@ origin's north and east (eta x, y) with white noise of ``noise_m`` per axis,
 like a DVL dead-reckoned or USBL fix; disabled, it samples nothing and adds
 no events, so a scenario without it runs exactly as before.
 
+Accelerometer (optional, ``[sensors.accelerometer] enabled = true``;
+``sim_vehicle.accelerometer``): the specific force in body axes with its
+errors, sampled at its own rate; each published sample is rotated to the
+earth frame with the newest published attitude and integrated
+(``core.imu.ImuIntegral``, as the MAVLink link integrates HIGHRES_IMU), so a
+telemetry record carries the newest sample and the running integral however
+many samples fell between two records. Its samples publish no record of
+their own; disabled, it samples nothing and adds no events.
+
 At reset every sensor is primed with one sample of the initial state,
 available at once, so a client has a finite first sample.
 """
@@ -36,7 +45,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from groundstation.core.frames import rotation_matrix, ssa
-from sim_vehicle.scenario import GRAVITY_M_S2, AttitudeSensorConfig, DepthSensorConfig, PositionSensorConfig
+from groundstation.core.imu import ImuIntegral, Vec3, earth_acceleration
+from sim_vehicle.accelerometer import Accelerometer
+from sim_vehicle.scenario import (
+    GRAVITY_M_S2,
+    AccelerometerConfig,
+    AttitudeSensorConfig,
+    DepthSensorConfig,
+    PositionSensorConfig,
+)
+
+IMU_GAP_S = 0.25
+"""Accelerometer samples further apart than this are not integrated across (as the MAVLink link)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +77,16 @@ class AttitudeSample:
     roll_rate_rad_s: float
     pitch_rate_rad_s: float
     yaw_rate_rad_s: float
+    stamp_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class AccelSample:
+    """One accelerometer sample: specific force, body FRD (m/s^2), and its measurement time (s)."""
+
+    x_m_s2: float
+    y_m_s2: float
+    z_m_s2: float
     stamp_s: float
 
 
@@ -82,6 +112,7 @@ class Sensors:
         physics_dt_s: the plant's step, s.
         seed: seeds independent generators (one per sensor).
         position: position sensor settings (None or disabled: no position fix).
+        accelerometer: accelerometer settings (None or disabled: none).
     """
 
     def __init__(
@@ -91,8 +122,13 @@ class Sensors:
         physics_dt_s: float,
         seed: int = 0,
         position: PositionSensorConfig | None = None,
+        accelerometer: AccelerometerConfig | None = None,
     ) -> None:
         self.depth_cfg = depth
+        self.accel_cfg = accelerometer if accelerometer is not None and accelerometer.enabled else None
+        acc = self.accel_cfg
+        self.accel_period_steps = _period_steps(acc.rate_hz, physics_dt_s) if acc else 0
+        self._acc_delay = int(round(acc.latency_s / physics_dt_s)) if acc else 0
         self.attitude_cfg = attitude
         self.position_cfg = position if position is not None and position.enabled else None
         self.dt_s = physics_dt_s
@@ -113,7 +149,8 @@ class Sensors:
     ) -> None:
         """New generators from ``seed``, new gyro bias, empty queues; primes every output."""
         # spawn(3) gives the same first two children as spawn(2): depth and attitude keep their streams
-        depth_seq, att_seq, pos_seq = np.random.SeedSequence(int(seed)).spawn(3)
+        # spawn(4) gives the same first three children as spawn(3): the accelerometer's is new
+        depth_seq, att_seq, pos_seq, acc_seq = np.random.SeedSequence(int(seed)).spawn(4)
         self._rng_depth = np.random.default_rng(depth_seq)
         self._rng_att = np.random.default_rng(att_seq)
         self._rng_pos = np.random.default_rng(pos_seq)
@@ -127,6 +164,15 @@ class Sensors:
         self.depth = self._measure_depth(eta, t)
         self.attitude = self._measure_attitude(eta, nu, t)
         self.position: PositionSample | None = self._measure_position(eta, t) if self.position_cfg else None
+        self._acc_queue: deque[tuple[int, AccelSample]] = deque()
+        self.accel: AccelSample | None = None
+        self.imu = ImuIntegral(IMU_GAP_S)
+        """The published samples' earth-frame acceleration, integrated (``core.imu``)."""
+        self._accelerometer = (
+            Accelerometer(self.accel_cfg, np.random.default_rng(acc_seq)) if self.accel_cfg is not None else None
+        )
+        if self._accelerometer is not None:
+            self._publish_accel(self._measure_accel(eta, nu, 0.0, t))
 
     def _schedules(self) -> list[tuple[int, int, deque]]:
         """(period, delay, queue) of every enabled sensor."""
@@ -137,6 +183,19 @@ class Sensors:
         if self.position_cfg is not None:
             out.append((self.position_period_steps, self._pos_delay, self._pos_queue))
         return out
+
+    def _measure_accel(
+        self, eta: Sequence[float], nu: Sequence[float], thrust_fraction: float, t: float
+    ) -> AccelSample:
+        assert self._accelerometer is not None
+        fx, fy, fz = self._accelerometer.measure(eta, nu, thrust_fraction)
+        return AccelSample(fx, fy, fz, t)
+
+    def _publish_accel(self, sample: AccelSample) -> None:
+        a = self.attitude
+        f: Vec3 = (sample.x_m_s2, sample.y_m_s2, sample.z_m_s2)
+        self.imu.add(sample.stamp_s, earth_acceleration(a.roll_rad, a.pitch_rad, a.yaw_rad, f))
+        self.accel = sample
 
     def next_output_step(self, step_index: int) -> int:
         """The first physics step after ``step_index`` at which a new sample is published."""
@@ -162,10 +221,16 @@ class Sensors:
             nxt = min(nxt, (step_index // self.position_period_steps + 1) * self.position_period_steps)
             if self._pos_queue:
                 nxt = min(nxt, self._pos_queue[0][0])
+        if self.accel_cfg is not None:
+            nxt = min(nxt, (step_index // self.accel_period_steps + 1) * self.accel_period_steps)
+            if self._acc_queue:
+                nxt = min(nxt, self._acc_queue[0][0])
         return max(nxt, step_index + 1)
 
-    def update(self, step_index: int, eta: Sequence[float], nu: Sequence[float]) -> bool:
+    def update(self, step_index: int, eta: Sequence[float], nu: Sequence[float], thrust_fraction: float = 0.0) -> bool:
         """Sample what is due at ``step_index`` (plant state at that step) and publish what is ready.
+
+        ``thrust_fraction``: the thrusters' mean |thrust| / capacity now (the accelerometer's vibration).
 
         Returns:
             True when a new depth, attitude or position sample became available.
@@ -188,6 +253,11 @@ class Sensors:
             while self._pos_queue and self._pos_queue[0][0] <= step_index:
                 self.position = self._pos_queue.popleft()[1]
                 fresh = True
+        if self._accelerometer is not None:
+            if step_index % self.accel_period_steps == 0:
+                self._acc_queue.append((step_index + self._acc_delay, self._measure_accel(eta, nu, thrust_fraction, t)))
+            while self._acc_queue and self._acc_queue[0][0] <= step_index:
+                self._publish_accel(self._acc_queue.popleft()[1])
         return fresh
 
     def _sensor_depth_m(self, eta: Sequence[float]) -> float:

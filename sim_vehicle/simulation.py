@@ -52,7 +52,13 @@ class Simulation:
         self.armed = True
         self.seed = int(seed)
         self.plant = Plant(scenario.true_params(preset), scenario, seed, physics_dt_s, initial_depth_m)
-        self.sensors = Sensors(scenario.depth, scenario.attitude, physics_dt_s, seed, scenario.position)
+        self.sensors = Sensors(
+            scenario.depth, scenario.attitude, physics_dt_s, seed, scenario.position, scenario.accelerometer
+        )
+        preset_thrust = preset.thruster
+        self._thrust_capacity_n = max(preset_thrust.max_forward_n, preset_thrust.max_reverse_n) * max(
+            1, self.plant.n_thrusters
+        )
         self._timeout_steps = max(1, int(round(esc_timeout_s / physics_dt_s)))
         self.reset(seed, initial_depth_m)
 
@@ -137,8 +143,14 @@ class Simulation:
                     stop = min(stop, last + self._timeout_steps)
             self.plant.run(stop - now)
             eta, nu = self.plant.state_lists()
-            fresh = self.sensors.update(stop, eta, nu) or fresh
+            fresh = self.sensors.update(stop, eta, nu, self._thrust_fraction()) or fresh
         return fresh
+
+    def _thrust_fraction(self) -> float:
+        """The thrusters' mean |thrust| over their capacity now (the accelerometer's vibration scale)."""
+        if self.sensors.accel_cfg is None:
+            return 0.0
+        return sum(abs(f) for f in self.plant.thrust_n) / self._thrust_capacity_n
 
     def next_output_step(self) -> int:
         """The physics step at which the next sensor sample will be published."""
@@ -153,6 +165,18 @@ class Simulation:
         position = (
             {} if fix is None else {"north_m": fix.north_m, "east_m": fix.east_m, "position_stamp_s": fix.stamp_s}
         )
+        acc, imu = self.sensors.accel, self.sensors.imu
+        if acc is not None:
+            vn, ve, vd = imu.velocity
+            position.update(
+                accel_x_m_s2=acc.x_m_s2,
+                accel_y_m_s2=acc.y_m_s2,
+                accel_z_m_s2=acc.z_m_s2,
+                imu_velocity_north_m_s=vn,
+                imu_velocity_east_m_s=ve,
+                imu_velocity_down_m_s=vd,
+                imu_stamp_s=imu.stamp_s,
+            )
         return Telemetry(
             seq=seq,
             depth_m=d.depth_m,

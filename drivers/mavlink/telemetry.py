@@ -41,9 +41,10 @@ depth message, carrying the newest attitude. It
   sends no EKF_STATUS_REPORT is trusted;
 - integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD),
   rotated to the earth frame with the newest ATTITUDE and gravity removed,
-  into ``imu_velocity_down_m_s`` (trapezoid in the IMU's own ``time_usec``;
-  an interval longer than ``IMU_GAP_S`` is not integrated), so the loop sees
-  what the IMU measured however many messages fell between two ticks;
+  into ``imu_velocity_north/east/down_m_s`` (``core.imu.ImuIntegral``: trapezoid
+  in the IMU's own ``time_usec``; an interval longer than ``IMU_GAP_S`` is not
+  integrated), so the loop sees what the IMU measured however many messages
+  fell between two ticks, and carries the newest reading as ``accel_*_m_s2``;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
   calls when the vehicle comes back after a heartbeat gap), and keeps the
@@ -61,7 +62,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers.mavlink import codec
-from groundstation.core import frames
+from groundstation.core.imu import ImuIntegral, earth_acceleration
 from groundstation.core.types import Telemetry
 
 REBOOT_BACKSTEP_MS = 1000
@@ -138,7 +139,8 @@ class TelemetryAssembler:
         self._boot_rx: tuple[float, float] | None = None  # (vehicle time s, local rx s) of the newest stamp
         self.nav_source = ""
         self.ekf_vz_valid: bool | None = None  # None: the vehicle sent no EKF_STATUS_REPORT yet
-        self._imu = (math.nan, math.nan, math.nan)  # (integrated down velocity, stamp s, last a_down)
+        self._imu = ImuIntegral(IMU_GAP_S)
+        self._accel = (math.nan, math.nan, math.nan)  # the newest HIGHRES_IMU specific force, body FRD
 
     def on_depth(
         self, time_boot_ms: int, press_abs_hpa: float, now_s: float, flags: VehicleFlags = VehicleFlags()
@@ -206,14 +208,19 @@ class TelemetryAssembler:
             position_stamp_s=pos_stamp,
             vehicle_depth_rate_m_s=vz,
             vehicle_depth_rate_stamp_s=vz_stamp,
-            imu_velocity_down_m_s=self._imu[0],
-            imu_stamp_s=self._imu[1],
+            imu_velocity_north_m_s=self._imu.velocity[0],
+            imu_velocity_east_m_s=self._imu.velocity[1],
+            imu_velocity_down_m_s=self._imu.velocity[2],
+            imu_stamp_s=self._imu.stamp_s,
+            accel_x_m_s2=self._accel[0],
+            accel_y_m_s2=self._accel[1],
+            accel_z_m_s2=self._accel[2],
         )
 
     def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
         """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
 
-        a_down = e_down^T R(roll, pitch) f + g (``frames.down_row``; yaw does not enter).
+        a = R(roll, pitch, yaw) f + g e_z (``core.imu.earth_acceleration``), integrated.
         Returns a reject reason or None.
         """
         fx, fy, fz = (float(v) for v in accel_body_m_s2)
@@ -221,17 +228,10 @@ class TelemetryAssembler:
             return "imu out of range"
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
-        d0, d1, d2 = frames.down_row(self._attitude[0], self._attitude[1])
-        a_down = d0 * fx + d1 * fy + d2 * fz + codec.GRAVITY_M_S2
-        v, t_prev, a_prev = self._imu
-        if math.isnan(t_prev):
-            self._imu = (0.0, stamp_s, a_down)
-        elif stamp_s <= t_prev:
+        roll, pitch, yaw = self._attitude[0], self._attitude[1], self._attitude[2]
+        if not self._imu.add(stamp_s, earth_acceleration(roll, pitch, yaw, (fx, fy, fz))):
             return "imu stale"
-        elif stamp_s - t_prev > IMU_GAP_S:
-            self._imu = (v, stamp_s, a_down)
-        else:
-            self._imu = (v + 0.5 * (stamp_s - t_prev) * (a_prev + a_down), stamp_s, a_down)
+        self._accel = (fx, fy, fz)
         return None
 
     def on_local_position(

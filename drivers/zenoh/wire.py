@@ -15,15 +15,19 @@ key                        kind       payload                     direction
 ``alive/loop``             liveliness token                       control loop
 =========================  =========  ==========================  =====================
 
-Binary payloads (record format version 2) are little-endian ``struct`` records
-with a 8-byte header ``magic u8 (0xA5) | version u8 (2) | kind u8 | flags u8 |
+Binary payloads (record format version 3) are little-endian ``struct`` records
+with a 8-byte header ``magic u8 (0xA5) | version u8 (3) | kind u8 | flags u8 |
 seq u32`` and a 4-byte trailer, ``crc32 u32``: the CRC-32 (``zlib.crc32``, the
 IEEE 802.3 polynomial) of every byte before it. Telemetry with
-``FLAG_HAS_POSITION`` carries a position block after its 88-byte base record
-(92 bytes with the trailer, 116 with the position; receivers accept both
-lengths; the flag says which). Version 1 (the same records without the
-trailer) is refused: a record whose bytes were changed on the way must not be
-flown. JSON payloads are objects with ``"v": 1`` (unchanged). Decoders raise
+``FLAG_HAS_POSITION`` carries a position block after its 88-byte base record,
+and with ``FLAG_HAS_IMU`` an accelerometer block after that (the newest
+specific force in body axes FRD, the running NED integral of the earth-frame
+acceleration and its stamp: 7 doubles); the flags say which blocks follow
+(92 bytes with the trailer and neither block, +24 with the position, +56 with
+the accelerometer). Version 2 (the same records without the accelerometer
+block) and version 1 (without the trailer) are refused and counted: a record
+of another layout, or whose bytes were changed on the way, must not be flown.
+JSON payloads are objects with ``"v": 1`` (unchanged). Decoders raise
 ``WireError`` with the reason on anything malformed, truncated, of the wrong
 version, failing its checksum (``ChecksumError``), non-finite or out of range;
 receivers drop such messages and count them.
@@ -42,8 +46,8 @@ from groundstation.core.types import Telemetry, ThrusterCommand
 
 VERSION = 1
 """Version of the JSON payloads (``"v"``)."""
-RECORD_VERSION = 2
-"""Version of the binary records: 2 adds the CRC-32 trailer (version 1 had none)."""
+RECORD_VERSION = 3
+"""Version of the binary records: 3 adds the accelerometer block, 2 the CRC-32 trailer (1 had none)."""
 MAGIC = 0xA5
 KIND_TELEMETRY = 1
 KIND_COMMAND = 2
@@ -53,6 +57,10 @@ FLAG_ARMED = 0x01
 FLAG_THRUST_TIMEOUT = 0x02
 FLAG_HAS_POSITION = 0x04
 """Telemetry: a position block (north_m, east_m, position_stamp_s) follows the base record."""
+FLAG_HAS_IMU = 0x08
+"""Telemetry: an accelerometer block follows (after the position block when both are there)."""
+MAX_ABS_SPECIFIC_FORCE_M_S2 = 160.0
+"""16 g, the accelerometer's widest range."""
 
 MAX_THRUSTERS = 16
 MAX_ABS_DEPTH_M = 1000.0
@@ -72,6 +80,8 @@ _TELEMETRY = struct.Struct("<BBBBI10d")
 _POSITION = struct.Struct("<3d")
 TELEMETRY_SIZE = _TELEMETRY.size + CRC_SIZE
 TELEMETRY_WITH_POSITION_SIZE = _TELEMETRY.size + _POSITION.size + CRC_SIZE
+# optional block when FLAG_HAS_IMU: specific force x, y, z (body FRD), integrated NED velocity, its stamp
+_IMU = struct.Struct("<7d")
 # telemetry_seq (i64), n_thrusters (u8), then n doubles
 _COMMAND_HEAD = struct.Struct("<BBBBIqB")
 # time_s, eta(6), nu(6), heave force applied (N), n_thrusters, then n thrust forces
@@ -164,14 +174,16 @@ def encode_telemetry(t: Telemetry, time_s: float) -> bytes:
     """Pack a telemetry sample (``time_s`` = vehicle clock at publication).
 
     A sample with a position fix (``t.has_position()``) sets ``FLAG_HAS_POSITION``
-    and appends the position block (116 bytes); without one it is the 92-byte
-    base record; both end with the CRC-32 trailer.
+    and appends the position block, one with an accelerometer (``t.has_accelerometer()``)
+    ``FLAG_HAS_IMU`` and the accelerometer block; the record ends with the CRC-32 trailer.
     """
     position = t.has_position()
+    imu = t.has_accelerometer()
     flags = (
         (FLAG_ARMED if t.vehicle_armed else 0)
         | (FLAG_THRUST_TIMEOUT if t.thrust_timeout else 0)
         | (FLAG_HAS_POSITION if position else 0)
+        | (FLAG_HAS_IMU if imu else 0)
     )
     base = _TELEMETRY.pack(
         MAGIC,
@@ -190,16 +202,38 @@ def encode_telemetry(t: Telemetry, time_s: float) -> bytes:
         t.yaw_rate_rad_s,
         t.attitude_stamp_s,
     )
-    return with_crc(base + _POSITION.pack(t.north_m, t.east_m, t.position_stamp_s) if position else base)
+    if position:
+        base += _POSITION.pack(t.north_m, t.east_m, t.position_stamp_s)
+    if imu:
+        base += _IMU.pack(
+            t.accel_x_m_s2,
+            t.accel_y_m_s2,
+            t.accel_z_m_s2,
+            t.imu_velocity_north_m_s,
+            t.imu_velocity_east_m_s,
+            t.imu_velocity_down_m_s,
+            t.imu_stamp_s,
+        )
+    return with_crc(base)
+
+
+def telemetry_size(flags: int) -> int:
+    """The length of a telemetry record with these flags, trailer included, bytes."""
+    return (
+        TELEMETRY_SIZE
+        + (_POSITION.size if flags & FLAG_HAS_POSITION else 0)
+        + (_IMU.size if flags & FLAG_HAS_IMU else 0)
+    )
 
 
 def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
-    """Unpack and validate a telemetry sample (92 bytes, or 116 with a position fix); raises ``WireError``."""
+    """Unpack and validate a telemetry sample (``telemetry_size`` of its flags); raises ``WireError``."""
     flags, _ = _check_header(data, KIND_TELEMETRY, _TELEMETRY.size)
-    size = TELEMETRY_WITH_POSITION_SIZE if flags & FLAG_HAS_POSITION else TELEMETRY_SIZE
+    size = telemetry_size(flags)
     if len(data) != size:
         with_or_not = "with" if flags & FLAG_HAS_POSITION else "without"
-        raise WireError(f"telemetry {with_or_not} the position flag must be {size} bytes, got {len(data)}")
+        imu = " and the accelerometer flag" if flags & FLAG_HAS_IMU else ""
+        raise WireError(f"telemetry {with_or_not} the position flag{imu} must be {size} bytes, got {len(data)}")
     _check_crc(data)
     (_, _, _, flags, seq, time_s, depth, depth_stamp, roll, pitch, yaw, p, q, r, att_stamp) = _TELEMETRY.unpack_from(
         data
@@ -213,6 +247,23 @@ def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
         north, east, pos_stamp = _POSITION.unpack_from(data, _TELEMETRY.size)
         _check_finite("position_m", (north, east), MAX_ABS_POSITION_M)
         _check_finite("position_stamp_s", (pos_stamp,), 1.0e9)
+    imu: dict[str, float] = {}
+    if flags & FLAG_HAS_IMU:
+        fx, fy, fz, vn, ve, vd, imu_stamp = _IMU.unpack_from(
+            data, _TELEMETRY.size + (_POSITION.size if flags & FLAG_HAS_POSITION else 0)
+        )
+        _check_finite("accel_m_s2", (fx, fy, fz), MAX_ABS_SPECIFIC_FORCE_M_S2)
+        _check_finite("imu_velocity_m_s", (vn, ve, vd), 1.0e6)
+        _check_finite("imu_stamp_s", (imu_stamp,), 1.0e9)
+        imu = {
+            "accel_x_m_s2": fx,
+            "accel_y_m_s2": fy,
+            "accel_z_m_s2": fz,
+            "imu_velocity_north_m_s": vn,
+            "imu_velocity_east_m_s": ve,
+            "imu_velocity_down_m_s": vd,
+            "imu_stamp_s": imu_stamp,
+        }
     return Telemetry(
         seq=seq,
         depth_m=depth,
@@ -230,6 +281,7 @@ def decode_telemetry(data: bytes, received_s: float = math.nan) -> Telemetry:
         north_m=north,
         east_m=east,
         position_stamp_s=pos_stamp,
+        **imu,
     )
 
 

@@ -68,6 +68,9 @@ class RunSpec:
         axes: the closed-loop axes ("z": the paper's experiment; "z,yaw" ...).
         trajectory: the reference (``pose_reference.parse_pose_trajectory``).
         turn_rate_deg_s: peak yaw rate of its heading turns, deg/s.
+        sensors: dotted-key scenario overrides of the vehicle's sensor fit, applied under
+            ``overrides`` and not part of the case's name (e.g. the accelerometer on for every
+            case of a study: (("sensors.accelerometer.enabled", True),)).
     """
 
     vehicle: str
@@ -82,6 +85,7 @@ class RunSpec:
     axes: str = "z"
     trajectory: str = "paper"
     turn_rate_deg_s: float = 10.0
+    sensors: tuple[tuple[str, Any], ...] = ()
 
     @property
     def label(self) -> str:
@@ -316,14 +320,16 @@ def fly(
 
     first = specs[0]
     if any(
-        (s.vehicle, s.case, s.overrides, s.seed) != (first.vehicle, first.case, first.overrides, first.seed)
+        (s.vehicle, s.case, s.overrides, s.sensors, s.seed)
+        != (first.vehicle, first.case, first.overrides, first.sensors, first.seed)
         for s in specs
     ):
-        raise ValueError("fly: the runs must share vehicle, case, overrides and seed")
+        raise ValueError("fly: the runs must share vehicle, case, overrides, sensors and seed")
     params = load_vehicle(first.vehicle)
     vid = f"exp-{os.getpid()}-{first.seed}"
     out: list[RunResult] = []
-    with open_case(transport, first.vehicle, first.case, vid, first.seed, dict(first.overrides)) as sim:
+    scenario_overrides = {**dict(first.sensors), **dict(first.overrides)}
+    with open_case(transport, first.vehicle, first.case, vid, first.seed, scenario_overrides) as sim:
         for spec in specs:
             log = (logs or {}).get(spec.controller)
             with sim.run(spec.rate_hz, spec.seed) as run:

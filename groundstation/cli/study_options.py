@@ -14,7 +14,7 @@ from functools import partial
 from groundstation.cli import values
 from groundstation.cli.values import _checked
 
-CONTROLLERS = ("pd", "rpd", "pid", "adrc")
+CONTROLLERS = ("pd", "rpd", "rpd_accel", "pid", "adrc", "adrc_accel")
 """The controllers the study flies."""
 
 
@@ -122,7 +122,13 @@ def experiment_options(
         action="append",
         default=None,
         type=controller,
-        help=f"pd | rpd | pid | adrc (repeatable; default {controllers})",
+        help=f"pd | rpd | rpd_accel | pid | adrc | adrc_accel (repeatable; default {controllers})",
+    )
+    p.add_argument(
+        "--accelerometer",
+        action="store_true",
+        help="every case with its accelerometer on (sensors.accelerometer.enabled = true), for every "
+        "controller: the PID's acceleration loop and the *_accel observers use it",
     )
     p.add_argument("--seed", type=values.non_negative_int, default=1, help="one seed (default 1)")
     p.add_argument(
@@ -194,7 +200,13 @@ def add_experiment_options(p: argparse.ArgumentParser) -> None:
 
 def add_study_options(p: argparse.ArgumentParser) -> None:
     """The options of ``study``."""
-    experiment_options(p, "leonard, bluerov2_heavy", "heave", "pd, rpd, pid, adrc", "1-20")
+    experiment_options(
+        p,
+        "leonard, bluerov2_heavy",
+        "heave",
+        "pd, rpd, pid, adrc; with --accelerometer also rpd_accel, adrc_accel",
+        "1-20",
+    )
     p.add_argument(
         "--tune",
         type=values.positive_int,

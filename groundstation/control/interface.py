@@ -49,10 +49,14 @@ class PoseMeasurement(NamedTuple):
         eta: [x, y, z, roll, pitch, yaw], m / rad; NaN where there is no source
             (x, y without a position fix).
         eta_dot: its rate, m/s / rad/s (NaN where unknown).
+        accel: the measured earth-frame acceleration of the linear axes over the interval since
+            the previous sample, m/s^2 (x, y, z: NED, gravity removed; from the IMU's integral,
+            ``core.imu``), NaN where there is no accelerometer; the angular axes are NaN.
     """
 
     eta: Vec
     eta_dot: Vec
+    accel: Vec = NAN6
 
     @staticmethod
     def heave(depth_m: float, depth_rate_m_s: float, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> PoseMeasurement:

@@ -20,7 +20,7 @@ from typing import Any, Protocol
 from groundstation.control import schema
 from groundstation.control.interface import Controller
 from groundstation.control.laws import adrc
-from groundstation.control.laws.default_gains import pd_defaults, rpd_defaults
+from groundstation.control.laws.default_gains import pd_defaults, rpd_accel_defaults, rpd_defaults
 from groundstation.control.laws.law_controllers import make_law_controller
 from groundstation.control.laws.pd_gains import PD_GAINS, PdGains
 from groundstation.control.laws.pid_axes import (
@@ -114,6 +114,16 @@ def _rpd(params: VehicleParams, gains: RpdGains, axes: AxisSet) -> Controller:
     return make_law_controller("rpd", params, gains, axes)
 
 
+def _rpd_accel(params: VehicleParams, gains: RpdGains, axes: AxisSet) -> Controller:
+    controller = make_law_controller("rpd", params, gains, axes)
+    controller.name = "rpd_accel"
+    return controller
+
+
+def _adrc_accel(params: VehicleParams, gains: adrc.AdrcGains, axes: AxisSet) -> Controller:
+    return adrc.build(params, gains, "adrc_accel")
+
+
 def _pid(params: VehicleParams, gains: PidAllGains, axes: AxisSet) -> Controller:
     depth = PidController(gains.depth, heave_params(params), min(heave_thrust_capacity_n(params)))
     return depth if axes == HEAVE_ONLY else PidAxesController(params, gains, axes, depth)
@@ -141,6 +151,16 @@ REGISTRY: Mapping[str, ControllerSpec] = {
             AXIS_SETS,
         ),
         ControllerSpec(
+            "rpd_accel",
+            "RPD with the accelerometer-aided SM-ESO: Xi_hat blended with the IMU's measured disturbance "
+            "(the same law and gains as rpd; docs/design.md §15)",
+            RPD_GAINS,
+            RpdGains.of,
+            rpd_accel_defaults,
+            _rpd_accel,
+            AXIS_SETS,
+        ),
+        ControllerSpec(
             "pid",
             "ArduSub's controllers scaled to the vehicle: AC_PosControl's depth cascade, "
             "AC_AttitudeControl's angle P -> rate PID, AC_PosControl NE",
@@ -157,6 +177,15 @@ REGISTRY: Mapping[str, ControllerSpec] = {
             adrc.AdrcGains.of,
             adrc.adrc_defaults,
             lambda p, g, a: adrc.build(p, g),
+        ),
+        ControllerSpec(
+            "adrc_accel",
+            "ADRC with the accelerometer-aided ESO: z3 blended with the IMU's measured disturbance "
+            "(the same law and gains as adrc; docs/design.md §15)",
+            adrc.ADRC_GAINS,
+            adrc.AdrcGains.of,
+            adrc.adrc_accel_defaults,
+            _adrc_accel,
         ),
     )
 }

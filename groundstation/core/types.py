@@ -77,6 +77,11 @@ class Telemetry:
             (its differences between two samples are what the IMU measured, however
             many IMU messages fell between two ticks); NaN when not reported.
         imu_stamp_s: vehicle time of the newest IMU sample in that integral, s.
+        imu_velocity_north_m_s, imu_velocity_east_m_s: the same integral's north and
+            east components, m/s (the earth-frame rotation uses the vehicle's yaw).
+        accel_x_m_s2, accel_y_m_s2, accel_z_m_s2: the newest accelerometer sample,
+            specific force in body axes (FRD), m/s^2 (at rest and level: 0, 0, -g);
+            NaN without an accelerometer.
     """
 
     seq: int
@@ -99,6 +104,24 @@ class Telemetry:
     vehicle_depth_rate_stamp_s: float = NAN
     imu_velocity_down_m_s: float = NAN
     imu_stamp_s: float = NAN
+    imu_velocity_north_m_s: float = NAN
+    imu_velocity_east_m_s: float = NAN
+    accel_x_m_s2: float = NAN
+    accel_y_m_s2: float = NAN
+    accel_z_m_s2: float = NAN
+
+    def has_accelerometer(self) -> bool:
+        """True when the sample carries a finite accelerometer reading and IMU integral."""
+        total = (
+            self.accel_x_m_s2
+            + self.accel_y_m_s2
+            + self.accel_z_m_s2
+            + self.imu_velocity_north_m_s
+            + self.imu_velocity_east_m_s
+            + self.imu_velocity_down_m_s
+            + self.imu_stamp_s
+        )
+        return total - total == 0.0
 
     def has_position(self) -> bool:
         """True when the sample carries a finite horizontal position fix."""

@@ -61,6 +61,8 @@ PHYSICS_DT_S = 0.001
 ESC_TIMEOUT_S = 0.25
 REFERENCE_CONTROLLER = "rpd"
 """Ratios are every other controller's metric over this one's, paired by seed."""
+AIDED_REFERENCE = "rpd_accel"
+"""When flown, also every other controller's metric over this one's (``c/rpd_accel``)."""
 
 SCALAR_METRICS = (
     "rmse_z_m",
@@ -272,6 +274,8 @@ class Plan:
     axes: str = "z"
     trajectory: str = "paper"
     turn_rate_deg_s: float = 10.0
+    sensors: tuple[tuple[str, Any], ...] = ()
+    """Scenario overrides of the sensor fit for every run (``RunSpec.sensors``; ``--accelerometer``)."""
 
     @property
     def multi_axis(self) -> bool:
@@ -308,6 +312,7 @@ class Plan:
                             self.axes,
                             self.trajectory,
                             self.turn_rate_deg_s,
+                            self.sensors,
                         )
                         for c in self.controllers
                     )
@@ -386,23 +391,33 @@ def aggregate(results: Sequence[RunResult], controllers: Sequence[str], seeds: S
             if failures:
                 entry["failed"] = failures
             cases[key][c] = entry
-        if REFERENCE_CONTROLLER in per_ctrl:
-            ref = [per_ctrl[REFERENCE_CONTROLLER][s].metrics for s in seeds]
-            ratios[key] = {
-                f"{c}/{REFERENCE_CONTROLLER}": {
-                    m: stats.paired_ratio([per_ctrl[c][s].metrics.get(m) for s in seeds], [x.get(m) for x in ref])
-                    for m in RATIO_METRICS
+        for reference in (REFERENCE_CONTROLLER, AIDED_REFERENCE):
+            if reference not in per_ctrl:
+                continue
+            ref = [per_ctrl[reference][s].metrics for s in seeds]
+            ratios.setdefault(key, {}).update(
+                {
+                    f"{c}/{reference}": {
+                        m: stats.paired_ratio([per_ctrl[c][s].metrics.get(m) for s in seeds], [x.get(m) for x in ref])
+                        for m in RATIO_METRICS
+                    }
+                    for c in controllers
+                    if c != reference
                 }
-                for c in controllers
-                if c != REFERENCE_CONTROLLER
-            }
+            )
     return {"cases": cases, "ratios": ratios}
 
 
-def _setup_record(vehicle: str, case: str, overrides: Sequence[tuple[str, Any]], rate_hz: float) -> dict[str, Any]:
+def _setup_record(
+    vehicle: str,
+    case: str,
+    overrides: Sequence[tuple[str, Any]],
+    rate_hz: float,
+    sensors: Sequence[tuple[str, Any]] = (),
+) -> dict[str, Any]:
     """What the simulator did to the plant and the sensors in this case (for reviewers)."""
     params = load_vehicle(vehicle)
-    scenario = runs.load_case(case, overrides)
+    scenario = runs.load_case(case, (*sensors, *overrides))
     return {
         "scenario": _jsonable(asdict(scenario)),
         "simulator": {
@@ -449,10 +464,13 @@ def vehicle_results(plan: Plan, vehicle: str, results: Sequence[RunResult]) -> d
         "gains_source": source,
         "estimator": {**asdict(runs.DifferentiatorParams()), **plan.estimator},
         "setup": {
-            case_key(c, o): _setup_record(vehicle, c, o, plan.rate_hz) for c, o in case_points(plan.cases, plan.sweeps)
+            case_key(c, o): _setup_record(vehicle, c, o, plan.rate_hz, plan.sensors)
+            for c, o in case_points(plan.cases, plan.sweeps)
         },
         "paper_table_rmse_z_m": PAPER_TABLE,
     }
+    if plan.sensors:  # an experiment with the scenarios' own sensors writes exactly what it always did
+        out["sensors"] = {k: v for k, v in plan.sensors}
     if plan.multi_axis:  # a heave-only experiment writes exactly what it always did
         out.update(
             axes=",".join(parse_axes(plan.axes)), trajectory=plan.trajectory, turn_rate_deg_s=plan.turn_rate_deg_s
@@ -612,7 +630,17 @@ def _plan_from_args(args: argparse.Namespace) -> Plan:
         axes=getattr(args, "axes", "z"),
         trajectory=getattr(args, "trajectory", "paper"),
         turn_rate_deg_s=getattr(args, "turn_rate", 10.0),
+        sensors=sensor_overrides(args),
     )
+
+
+ACCELEROMETER_ON = (("sensors.accelerometer.enabled", True),)
+"""The sensor fit of ``--accelerometer``: every case's accelerometer on (its own figures)."""
+
+
+def sensor_overrides(args: argparse.Namespace) -> tuple[tuple[str, Any], ...]:
+    """The sensor overrides the options ask for (``--accelerometer``)."""
+    return ACCELEROMETER_ON if getattr(args, "accelerometer", False) else ()
 
 
 def parse_estimator(items: Sequence[str]) -> dict[str, Any]:

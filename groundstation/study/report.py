@@ -70,40 +70,47 @@ def _controllers(res: Mapping[str, Any]) -> list[str]:
     return list(res.get("controllers") or next(iter(res["cases"].values())))
 
 
+def _name(c: str) -> str:
+    return c.upper().replace("_ACCEL", "+accel")
+
+
 def tables(res: Mapping[str, Any]) -> list[str]:
     """The Markdown tables of one vehicle."""
     ctrls = _controllers(res)
-    others = [c for c in ctrls if c != "rpd"]
     lines = [
         "",
         "Depth RMSE against the true depth, mm (mean ± half-width of the 95 % interval over seeds):",
         "",
-        "| class | " + " | ".join(c.upper() for c in ctrls) + " |",
+        "| class | " + " | ".join(_name(c) for c in ctrls) + " |",
         "|---|" + "---|" * len(ctrls),
     ]
     for case, per in res["cases"].items():
         lines.append(f"| {case} | " + " | ".join(_cell(per[c]["stats"]["rmse_z_m"]) for c in ctrls) + " |")
-    if "rpd" in ctrls and others:
+    for ref in ("rpd", "rpd_accel"):
+        others = [c for c in ctrls if c != ref]
+        if ref not in ctrls or not others:
+            continue
         lines += [
             "",
-            "Ratio of mean RMSE to RPD's, paired by seed [BCa bootstrap 95 % interval] (> 1: RPD tracks better):",
+            f"Ratio of mean RMSE to {_name(ref)}'s, paired by seed [BCa bootstrap 95 % interval] "
+            f"(> 1: {_name(ref)} tracks better):",
             "",
-            "| class | " + " | ".join(f"{c.upper()}/RPD" for c in others) + " |",
+            "| class | " + " | ".join(f"{_name(c)}/{_name(ref)}" for c in others) + " |",
             "|---|" + "---|" * len(others),
         ]
         for case in res["cases"]:
             r = res["ratios"].get(case, {})
             lines.append(
-                f"| {case} | " + " | ".join(_ratio(r.get(f"{c}/rpd", {}).get("rmse_z_m")) for c in others) + " |"
+                f"| {case} | " + " | ".join(_ratio(r.get(f"{c}/{ref}", {}).get("rmse_z_m")) for c in others) + " |"
             )
     lines += [
         "",
         "Thrust total variation, N/s (all thrusters), and heave-command power above 2 Hz, N²:",
         "",
         "| class | "
-        + " | ".join(f"{c.upper()} TV" for c in ctrls)
+        + " | ".join(f"{_name(c)} TV" for c in ctrls)
         + " | "
-        + " | ".join(f"{c.upper()} HF" for c in ctrls)
+        + " | ".join(f"{_name(c)} HF" for c in ctrls)
         + " |",
         "|---|" + "---|" * (2 * len(ctrls)),
     ]
@@ -272,6 +279,78 @@ def check_goals(
     return goals
 
 
+AIDED_PID_PAIRS = 16
+"""Of the 20 (vehicle, class) pairs, the accelerometer-aided RPD's goals against PID and ADRC."""
+AIDED_PID_CLASSES = ("waves", "tether_pull")
+"""Classes where the aided RPD must reach the PID goal in every pair."""
+AIDED_VS_PAPER = 1.10
+"""The aided RPD's RMSE at most this times the depth-only RPD's, every class (its bias must not cost)."""
+
+
+def aided_goals(by_vehicle: Mapping[str, Mapping[str, Any]]) -> list[tuple[str, bool | None, str]]:
+    """The goals of the accelerometer-aided RPD (``rpd_accel``; none when it was not flown), against
+    the PID, the aided ADRC (the same sensors) and the depth-only RPD, paired by seed."""
+    goals: list[tuple[str, bool | None, str]] = []
+
+    def rows(pair: str, metric: str) -> list[tuple[str, str, dict]]:
+        return [
+            (v, case, r[pair][metric])
+            for v, res in by_vehicle.items()
+            for case, r in res["ratios"].items()
+            if pair in r
+        ]
+
+    def listed(items: list[tuple[str, str, dict]], label: str) -> str:
+        return ", ".join(f"{v}/{c} {label} = {1 / r['ratio']:.2f} {_ci_inv(r)}" for v, c, r in items) or "none"
+
+    pid = rows("pid/rpd_accel", "rmse_z_m")
+    if pid:
+        bad = [(v, c, r) for v, c, r in pid if not (r["ratio"] and r["ratio"] >= 1 / GOAL_PID_RATIO)]
+        must = [(v, c, r) for v, c, r in bad if c.split("@")[0] in AIDED_PID_CLASSES]
+        goals.append(
+            (
+                f"RPD+accel mean RMSE ≤ {GOAL_PID_RATIO} × PID's in ≥ {AIDED_PID_PAIRS} of 20 pairs and in every "
+                + " and ".join(AIDED_PID_CLASSES)
+                + " pair",
+                len(pid) - len(bad) >= AIDED_PID_PAIRS * len(pid) / 20 and not must,
+                f"{len(pid) - len(bad)}/{len(pid)} pairs; fails: " + listed(bad, "RPD+accel/PID"),
+            )
+        )
+    adrc = rows("adrc_accel/rpd_accel", "rmse_z_m")
+    if adrc:
+        bad = [(v, c, r) for v, c, r in adrc if not (r["ratio"] and r["ratio"] >= 1.0)]
+        goals.append(
+            (
+                f"RPD+accel mean RMSE ≤ ADRC+accel's (the same sensors) in ≥ {AIDED_PID_PAIRS} of 20 pairs",
+                len(adrc) - len(bad) >= AIDED_PID_PAIRS * len(adrc) / 20,
+                f"{len(adrc) - len(bad)}/{len(adrc)} pairs; ADRC+accel better in: "
+                + listed(bad, "RPD+accel/ADRC+accel"),
+            )
+        )
+    tv = rows("pid/rpd_accel", "thrust_tv_n_per_s")
+    if tv:
+        bad = [(v, c, r) for v, c, r in tv if not (r["ratio"] and r["ratio"] >= 1.0)]
+        goals.append(
+            (
+                "RPD+accel thrust total variation ≤ PID's in every pair",
+                not bad,
+                f"{len(tv) - len(bad)}/{len(tv)} pairs; fails: " + listed(bad, "RPD+accel/PID"),
+            )
+        )
+    paper = rows("rpd/rpd_accel", "rmse_z_m")
+    if paper:
+        bad = [(v, c, r) for v, c, r in paper if not (r["ratio"] and 1 / r["ratio"] <= AIDED_VS_PAPER)]
+        goals.append(
+            (
+                f"RPD+accel (with the accelerometer's bias and noise) ≤ {AIDED_VS_PAPER} × the depth-only RPD "
+                "in every class",
+                not bad,
+                f"{len(paper) - len(bad)}/{len(paper)} pairs; fails: " + listed(bad, "RPD+accel/RPD"),
+            )
+        )
+    return goals
+
+
 def _ci_inv(r: Mapping[str, Any]) -> str:
     ci = r.get("ci95")
     return f"[{1 / ci[1]:.2f}, {1 / ci[0]:.2f}]" if ci else ""
@@ -348,7 +427,7 @@ def write_report(root: Path) -> Path:
         pngs = box_plots(res, d)
         lines += [""] + [f"![{p.stem}]({p.relative_to(root)})" for p in pngs] + [""]
     lines += ["## Goals", "", "| goal | met | figures |", "|---|---|---|"]
-    for goal, ok, detail in check_goals(by_vehicle, table1, study):
+    for goal, ok, detail in check_goals(by_vehicle, table1, study) + aided_goals(by_vehicle):
         lines.append(f"| {goal} | {'yes' if ok else 'no' if ok is not None else '—'} | {detail} |")
     lines += ["", "## Reading", ""] + reading(by_vehicle) + [""]
     path = root / "report.md"

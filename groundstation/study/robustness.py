@@ -47,10 +47,12 @@ from groundstation.analysis.classes import expand_cases
 from groundstation.analysis.cluster import open_cluster
 from groundstation.analysis.pool import JobError, Runner, default_workers
 from groundstation.config.load import ConfigError
-from groundstation.study.experiment import Plan, parse_estimator, run_plan
+from groundstation.study.experiment import Plan, parse_estimator, run_plan, sensor_overrides
 
 STUDY_VEHICLES = ("leonard", "bluerov2_heavy")
 STUDY_CONTROLLERS = ("pd", "rpd", "pid", "adrc")
+ACCEL_CONTROLLERS = ("pd", "rpd", "rpd_accel", "pid", "adrc", "adrc_accel")
+"""The default controllers with ``--accelerometer``: the observers alone and aided, on the same sensors."""
 
 
 def machine() -> str:
@@ -90,6 +92,7 @@ def tune_all(
     duration_s: float,
     cases: tuple[str, ...] = ("nominal",),
     runner: Runner | None = None,
+    sensors: tuple[tuple[str, Any], ...] = (),
 ) -> dict[str, float]:
     """Tune every (vehicle, controller) without a file in ``out`` with the same budget on the same ``cases``
     (over ``workers`` local processes, or ``runner``'s); wall time per pair."""
@@ -102,7 +105,7 @@ def tune_all(
                 continue
             t0 = time.monotonic()
             result = tune(
-                Setting(v, c, cases, duration_s=duration_s),
+                Setting(v, c, cases, duration_s=duration_s, sensors=sensors),
                 budget,
                 workers=workers,
                 label=f"tune {c} on {Path(v).stem}",
@@ -136,7 +139,8 @@ def run_from_args(args: argparse.Namespace) -> int:
     try:
         runner = open_cluster(getattr(args, "cluster", None), args.workers)  # before anything is written
         vehicles = args.vehicle or list(STUDY_VEHICLES)
-        controllers = args.controller or list(STUDY_CONTROLLERS)
+        sensors = sensor_overrides(args)
+        controllers = args.controller or list(ACCEL_CONTROLLERS if sensors else STUDY_CONTROLLERS)
         duration = args.duration if args.duration is not None else runs.DEFAULT_DURATION_S
         gains_dir = None if args.gains in (None, "shipped") else args.gains
         meta: dict[str, Any] = {
@@ -153,7 +157,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             for case in tune_cases:
                 runs.load_case(case)
             meta["tune_wall_s_by_pair"] = tune_all(
-                vehicles, controllers, args.tune, Path(gains_dir), args.workers, duration, tune_cases, runner
+                vehicles, controllers, args.tune, Path(gains_dir), args.workers, duration, tune_cases, runner, sensors
             )
             meta["tune_cases"] = list(tune_cases)
             meta["tune_wall_s"] = round(time.monotonic() - t0, 1)
@@ -173,6 +177,7 @@ def run_from_args(args: argparse.Namespace) -> int:
             logs=args.logs,
             cache_dir=None if args.fresh else str(out / "cache"),
             ship_logs=runner is not None,
+            sensors=sensors,
         )
         tally: dict[str, Any] = {}
         t0, c0 = time.monotonic(), _cpu_s()

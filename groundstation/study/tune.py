@@ -113,7 +113,13 @@ The model's own numbers are not searched for any controller: RPD's m_z and
 ADRC's b0 = 1 / m_z (``b0_scale`` = 1) are the same knowledge, so the comparison
 stays one of observers. (Searched too, b0 dominated ADRC's search: x1.12 on b0
 alone raised its nominal RMSE from 1.0 to 6.7 mm, so no candidate of the first
-generations beat the start and the budget was spent there.)"""
+generations beat the start and the budget was spent there.)
+
+The accelerometer-aided observers (``rpd_accel``, ``adrc_accel``) search the same knobs as
+the observer alone plus the blend's crossover and its accelerometer filter (docs/design.md §15),
+with the same budget: two more knobs in the same number of runs."""
+KNOBS["rpd_accel"] = (*KNOBS["rpd"], Knob("accel_blend_rad_s"), Knob("accel_filter_rad_s"))
+KNOBS["adrc_accel"] = (*KNOBS["adrc"], Knob("accel_blend_rad_s"), Knob("accel_filter_rad_s"))
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,8 @@ class Setting:
     weights: Mapping[str, float] = field(default_factory=lambda: dict(WEIGHTS))
     rate_hz: float = 100.0
     duration_s: float = runs.DEFAULT_DURATION_S
+    sensors: tuple[tuple[str, Any], ...] = ()
+    """Scenario overrides of the sensor fit for every run (``RunSpec.sensors``)."""
 
 
 def case_label(cases: Sequence[str]) -> str:
@@ -155,6 +163,7 @@ def evaluate(job: tuple[Setting, dict[str, Any]]) -> dict[str, float]:
             gains,
             rate_hz=setting.rate_hz,
             duration_s=setting.duration_s,
+            sensors=setting.sensors,
         )
         try:
             metrics = runs.fly_inproc(spec).metrics

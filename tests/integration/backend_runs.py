@@ -68,8 +68,13 @@ LOOP_CASES = (
     ("leonard", "disturbed_yaw", "rpd", "z,yaw", "paper+heading:3=90"),
     ("leonard", "disturbed_yaw", "pid", "z,yaw", "paper+heading:3=90"),
     ("bluerov2_heavy", "waves", "rpd", "z,roll,pitch,yaw", "paper"),
+    ("leonard", "waves+imu", "rpd_accel", "z", "paper"),
+    ("leonard", "waves+imu", "adrc_accel", "z", "paper"),
+    ("leonard", "waves+imu", "pid", "z", "paper"),
+    ("leonard", "current_station+imu", "rpd_accel", "all", "hold"),
 )
-"""(vehicle, scenario, controller, axes, trajectory) of the closed-loop runs: every law, both model views."""
+"""(vehicle, scenario, controller, axes, trajectory) of the closed-loop runs: every law, both model views
+(``+imu``: the scenario with its accelerometer on, the accelerometer-aided observers)."""
 
 
 def loop_run(
@@ -83,7 +88,9 @@ def loop_run(
 
     params = load_vehicle(vehicle)
     make, names = controller_factory(params, vehicle, None)
-    link = InProcessLink(params, early(load_scenario(scenario)), seed=2)
+    name, imu = scenario.removesuffix("+imu"), scenario.endswith("+imu")
+    overrides = {"sensors.accelerometer.enabled": True} if imu else None
+    link = InProcessLink(params, early(load_scenario(name, overrides)), seed=2)
     rows: list[list[float]] = []
 
     class Rows:

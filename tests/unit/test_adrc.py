@@ -127,7 +127,7 @@ def test_fal_is_linear_within_delta_and_a_power_law_beyond() -> None:
 
 
 def test_the_registry_declares_adrc_with_its_schema_and_the_tui_cycle_includes_it() -> None:
-    assert registry.names()[-1] == "adrc"
+    assert "adrc" in registry.names()
     spec = registry.spec("adrc")
     assert {"kp_n_m", "kd_n_s_m", "wo_rad_s", "b0_scale", "delta_m", "feedback", "model_terms"} <= {
         g.name for g in spec.gains

@@ -160,6 +160,19 @@ def test_the_link_integrates_highres_imu_in_the_earth_frame() -> None:
     assert t.imu_velocity_down_m_s == pytest.approx(1.0 - 0.5 * 0.01 * 1.0, abs=1e-9)  # first interval half-ramped
 
 
+def test_the_link_integrates_north_and_east_with_the_heading_and_carries_the_newest_reading() -> None:
+    """Heading east (yaw pi/2), accelerating 0.5 m/s^2 forward: the east integral grows, north stays."""
+    a = _assembler_with_depth()
+    a.on_attitude(1000, (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0), 1.0)
+    for k in range(101):
+        assert a.on_imu(1_000_000 + 10_000 * k, (0.5, 0.0, -GRAVITY_M_S2), 1.0 + 0.01 * k) is None
+    t = a.on_depth(2000, 1013.25 + 10.0, 2.0)
+    assert not isinstance(t, str) and t.has_accelerometer()
+    assert t.imu_velocity_east_m_s == pytest.approx(0.5, abs=1e-9)
+    assert t.imu_velocity_north_m_s == pytest.approx(0.0, abs=1e-9)
+    assert (t.accel_x_m_s2, t.accel_y_m_s2, t.accel_z_m_s2) == (0.5, 0.0, -GRAVITY_M_S2)
+
+
 def test_the_link_refuses_bad_imu_samples_and_skips_gaps() -> None:
     a = _assembler_with_depth()
     assert a.on_imu(1_000_000, (0.0, 0.0, -GRAVITY_M_S2 + 1.0), 1.0) is None

@@ -1,4 +1,5 @@
-"""Telemetry on the wire: the 92-byte record (88 + CRC-32), the position block behind FLAG_HAS_POSITION, rejects."""
+"""Telemetry on the wire: the 92-byte record (88 + CRC-32), the position block behind FLAG_HAS_POSITION,
+the accelerometer block behind FLAG_HAS_IMU, rejects."""
 
 from __future__ import annotations
 
@@ -34,9 +35,9 @@ def test_without_a_fix_the_record_is_88_bytes_and_its_crc32() -> None:
     data = wire.encode_telemetry(BASE, 12.36)
     assert len(data) == wire.TELEMETRY_SIZE == 92
     assert data[3] & wire.FLAG_HAS_POSITION == 0
-    # the exact record format v2 layout: header + 10 float64, then the CRC-32 of those 88 bytes
+    # the exact record format v3 layout: header + 10 float64, then the CRC-32 of those 88 bytes
     fields = struct.unpack("<BBBBI10dI", data)
-    assert fields[:5] == (wire.MAGIC, 2, wire.KIND_TELEMETRY, wire.FLAG_ARMED, 7)
+    assert fields[:5] == (wire.MAGIC, 3, wire.KIND_TELEMETRY, wire.FLAG_ARMED, 7)
     assert fields[5:15] == (12.36, 0.31, 12.34, 0.01, -0.02, 1.5, 0.003, -0.004, 0.05, 12.345)
     assert fields[15] == zlib.crc32(data[:88])
     t = wire.decode_telemetry(data, received_s=1.0)
@@ -55,11 +56,55 @@ def test_a_fix_rides_in_a_position_block_and_round_trips() -> None:
     assert t.has_position() and t.depth_m == 0.31 and t.attitude_stamp_s == 12.345
 
 
-def test_a_record_of_format_v2_from_another_sender_decodes() -> None:
-    body = struct.pack("<BBBBI10d", 0xA5, 2, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
+def test_a_record_of_format_v3_from_another_sender_decodes() -> None:
+    body = struct.pack("<BBBBI10d", 0xA5, 3, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
     t = wire.decode_telemetry(body + struct.pack("<I", zlib.crc32(body)))
     assert (t.seq, t.depth_m, t.thrust_timeout, t.vehicle_armed) == (99, 2.0, True, False)
-    assert not t.has_position()
+    assert not t.has_position() and not t.has_accelerometer()
+
+
+def test_a_version_2_record_of_the_layout_before_the_accelerometer_is_refused() -> None:
+    body = struct.pack("<BBBBI10d", 0xA5, 2, 1, 0x02, 99, 1.0, 2.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.95)
+    with pytest.raises(wire.WireError, match="unsupported record version 2"):
+        wire.decode_telemetry(body + struct.pack("<I", zlib.crc32(body)))
+
+
+WITH_IMU = replace(
+    WITH_FIX,
+    accel_x_m_s2=0.1,
+    accel_y_m_s2=-0.2,
+    accel_z_m_s2=-9.7,
+    imu_velocity_north_m_s=0.01,
+    imu_velocity_east_m_s=0.02,
+    imu_velocity_down_m_s=-0.3,
+    imu_stamp_s=12.33,
+)
+
+
+@pytest.mark.parametrize("fix", [True, False])
+def test_an_accelerometer_rides_in_its_block_after_the_position_and_round_trips(fix: bool) -> None:
+    sample = WITH_IMU if fix else replace(WITH_IMU, north_m=math.nan, east_m=math.nan)
+    data = wire.encode_telemetry(sample, 12.36)
+    assert len(data) == (wire.TELEMETRY_WITH_POSITION_SIZE if fix else wire.TELEMETRY_SIZE) + 56
+    assert data[3] & wire.FLAG_HAS_IMU and bool(data[3] & wire.FLAG_HAS_POSITION) == fix
+    t = wire.decode_telemetry(data)
+    assert t.has_accelerometer() and t.has_position() == fix
+    got = (t.accel_x_m_s2, t.accel_y_m_s2, t.accel_z_m_s2, t.imu_velocity_north_m_s, t.imu_velocity_east_m_s)
+    assert got == (0.1, -0.2, -9.7, 0.01, 0.02)
+    assert (t.imu_velocity_down_m_s, t.imu_stamp_s) == (-0.3, 12.33)
+
+
+def test_malformed_accelerometer_blocks_are_rejected_with_the_reason() -> None:
+    good = wire.encode_telemetry(WITH_IMU, 12.36)
+    with pytest.raises(wire.WireError, match="accelerometer flag must be 172 bytes, got 171"):
+        wire.decode_telemetry(good[:-5] + good[-4:])
+    flagged = bytearray(wire.encode_telemetry(WITH_FIX, 12.36))
+    flagged[3] |= wire.FLAG_HAS_IMU
+    with pytest.raises(wire.WireError, match="must be 172 bytes, got 116"):
+        wire.decode_telemetry(wire.with_crc(bytes(flagged[:-4])))
+    huge = wire.encode_telemetry(replace(WITH_IMU, accel_z_m_s2=-400.0), 12.36)
+    with pytest.raises(wire.WireError, match="accel_m_s2"):
+        wire.decode_telemetry(huge)
 
 
 def test_a_version_1_record_without_a_checksum_is_refused() -> None:

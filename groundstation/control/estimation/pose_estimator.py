@@ -31,10 +31,13 @@ from dataclasses import dataclass, field
 from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
 from groundstation.control.estimation.depth_rate import DepthRateEstimator, DifferentiatorParams, predict
 from groundstation.control.estimation.settling import SettlingMonitor
-from groundstation.control.interface import PoseMeasurement
+from groundstation.control.interface import NAN6, PoseMeasurement
 from groundstation.core import frames
 from groundstation.core.model import HeaveParams
 from groundstation.core.types import Telemetry
+
+IMU_GAP_S = 0.25
+"""Two IMU integrals further apart than this give no acceleration (the link does not integrate across it)."""
 
 POSITION_FILTER = DifferentiatorParams(
     jerk_psd_m2_s5=0.02, meas_noise_m=0.02, initial_rate_std_m_s=0.05, initial_accel_std_m_s2=0.05
@@ -76,6 +79,8 @@ class PoseEstimator:
         "_east",
         "_fix_stamp_s",
         "_now_s",
+        "_imu",
+        "_accel",
         "settling",
     )
 
@@ -94,6 +99,8 @@ class PoseEstimator:
         self._roll_rad = self._pitch_rad = 0.0
         self._yaw_rad = math.nan
         self._rates = (0.0, 0.0, 0.0)
+        self._imu: tuple[float, float, float, float] | None = None  # (v_n, v_e, v_d, stamp) of the last sample
+        self._accel: tuple[float, ...] = NAN6
         self.settling = SettlingMonitor()
         """How far the depth readings are from the fused depth estimate (``readiness``)."""
 
@@ -108,9 +115,32 @@ class PoseEstimator:
         self._now_s = max(t.depth_stamp_s, t.attitude_stamp_s) if math.isfinite(t.attitude_stamp_s) else t.depth_stamp_s
         if t.has_position() and math.isfinite(t.position_stamp_s) and t.position_stamp_s != self._fix_stamp_s:
             self._fuse_fix(t.north_m, t.east_m, t.position_stamp_s)
+        self._take_imu(t)
         d = self.depth
         d.observe(t, applied_heave_n)
         self.settling.note(t.depth_m, t.depth_stamp_s, d.depth_m, d.depth_rate_m_s, d.estimate_t_s, d.is_fused)
+
+    def _take_imu(self, t: Telemetry) -> None:
+        """The mean earth-frame acceleration since the previous sample: the IMU integral's change over
+        its stamps' interval (NaN without an accelerometer, across a gap, or without a new IMU sample)."""
+        if not t.has_accelerometer():
+            self._imu, self._accel = None, NAN6
+            return
+        now = (t.imu_velocity_north_m_s, t.imu_velocity_east_m_s, t.imu_velocity_down_m_s, t.imu_stamp_s)
+        last, self._imu = self._imu, now
+        dt = now[3] - last[3] if last is not None else 0.0
+        if last is None or not 0.0 < dt <= IMU_GAP_S:
+            if last is None or dt != 0.0:
+                self._accel = NAN6
+            return
+        self._accel = (
+            (now[0] - last[0]) / dt,
+            (now[1] - last[1]) / dt,
+            (now[2] - last[2]) / dt,
+            math.nan,
+            math.nan,
+            math.nan,
+        )
 
     def readiness(self) -> str | None:
         """What the depth estimate still waits for before a dive may rely on it (one line), or None:
@@ -161,4 +191,5 @@ class PoseEstimator:
         return PoseMeasurement(
             (x, y, self.depth.depth_m, self._roll_rad, self._pitch_rad, yaw),
             (xd, yd, self.depth.depth_rate_m_s, *self._rates),
+            self._accel,
         )

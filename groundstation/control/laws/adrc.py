@@ -50,6 +50,11 @@ part on the observer's z1, z2 (AC_ADRC: e1 = target - z1, e2 = -z2);
 ``"estimator"`` on the loop's depth and rate estimate, as PD and RPD do.
 AC_ADRC's extra factor 1/(e^2 + 1) on z3 (e in m) differs from 1 by < 1e-4 on
 these errors and is left out.
+
+With ``accel_blend_rad_s`` > 0 the law uses z3 blended with the accelerometer's
+direct measurement of f, y_a = a_meas - (a_known + b0 F_applied), by the same
+complementary pair as RPD's (``control.estimation.accel_blend``, docs/design.md §15);
+the observer itself is unchanged. 0 (the default) is AC_ADRC's law.
 """
 
 from __future__ import annotations
@@ -62,6 +67,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from groundstation.control import schema
+from groundstation.control.estimation.accel_blend import BLEND_GAINS, blend_alpha, blend_step, lag_mean
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
@@ -122,7 +128,7 @@ ADRC_OWN_GAINS: schema.Schema = (
 )
 """ADRC's own gains (the rest are the PD's)."""
 
-ADRC_GAINS: schema.Schema = schema.for_axes(PD_AXIS_GAINS, HEAVE_ONLY) + ADRC_OWN_GAINS
+ADRC_GAINS: schema.Schema = schema.for_axes(PD_AXIS_GAINS, HEAVE_ONLY) + ADRC_OWN_GAINS + BLEND_GAINS
 """The heave ADRC's gains, flat: Kp, Kd and the observer's."""
 
 DEFAULT_WO_RAD_S = {"leonard": 6.0, "bluerov2": 6.0, "bluerov2_heavy": 6.0}
@@ -141,6 +147,9 @@ class AdrcGains:
         feedback: "eso" (z1, z2) or "estimator" (the loop's estimate) for the PD part.
         model_terms: the model's known terms in the observer and the feed-forward.
         bumpless: start the observer at the force applied before engagement.
+        accel_blend_rad_s: crossover of the accelerometer-aided z3, rad/s (0: the ESO alone).
+        accel_filter_rad_s: wq of its low-pass on the accelerometer's measurement, rad/s.
+        accel_lag_s: the thrusters' lag it applies to the delivered force, s.
     """
 
     pd: PdGains
@@ -150,9 +159,14 @@ class AdrcGains:
     feedback: str = "eso"
     model_terms: bool = True
     bumpless: bool = True
+    accel_blend_rad_s: float = 0.0
+    accel_filter_rad_s: float = 8.0
+    accel_lag_s: float = 0.0
 
     def __post_init__(self) -> None:
-        schema.check(ADRC_OWN_GAINS, {g.name: getattr(self, g.name) for g in ADRC_OWN_GAINS})
+        schema.check(
+            ADRC_OWN_GAINS + BLEND_GAINS, {g.name: getattr(self, g.name) for g in ADRC_OWN_GAINS + BLEND_GAINS}
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """The gains by their ``ADRC_GAINS`` names."""
@@ -160,6 +174,9 @@ class AdrcGains:
             "kp_n_m": self.pd.kp_n_m,
             "kd_n_s_m": self.pd.kd_n_s_m,
             **{g.name: getattr(self, g.name) for g in ADRC_OWN_GAINS},
+            "accel_blend_rad_s": self.accel_blend_rad_s,
+            "accel_filter_rad_s": self.accel_filter_rad_s,
+            "accel_lag_s": self.accel_lag_s,
         }
 
     @staticmethod
@@ -174,6 +191,9 @@ class AdrcGains:
             str(v["feedback"]),
             bool(v["model_terms"]),
             bool(v["bumpless"]),
+            float(v["accel_blend_rad_s"]),
+            float(v["accel_filter_rad_s"]),
+            float(v["accel_lag_s"]),
         )
 
 
@@ -186,7 +206,18 @@ def adrc_defaults(params: VehicleParams) -> AdrcGains:
     that keeps the depth sensor's noise (1.5 mm at 50 Hz) off the thrusters about as well
     as RPD's observer does (docs/study/index.md).
     """
-    return AdrcGains(pd_defaults(params), DEFAULT_WO_RAD_S.get(params.name, 6.0))
+    return AdrcGains(
+        pd_defaults(params), DEFAULT_WO_RAD_S.get(params.name, 6.0), accel_lag_s=params.thruster.time_constant_s
+    )
+
+
+def adrc_accel_defaults(params: VehicleParams) -> AdrcGains:
+    """ADRC's defaults with the accelerometer blend on (``default_gains.ACCEL_BLEND_RAD_S``)."""
+    from dataclasses import replace
+
+    from groundstation.control.laws.default_gains import ACCEL_BLEND_RAD_S
+
+    return replace(adrc_defaults(params), accel_blend_rad_s=ACCEL_BLEND_RAD_S)
 
 
 @jittable
@@ -223,9 +254,15 @@ class AdrcState(NamedTuple):
 
 A_Z1, A_Z2, A_Z3, A_E, A_KNOWN, A_APPLIED, A_ENGAGED, A_BUMPLESS = range(8)
 """The kernel's state: the fields of ``AdrcState`` in order (engaged 1 or 0)."""
+A_BLEND_E, A_BLEND_VALID, A_BLEND_Y, A_LAG = 8, 9, 10, 11
+"""Then the accelerometer blend's e, its count of measurements (0: none), its y_f, and the delivered force
+through the thrusters' lag, N (``accel_blend``)."""
+ADRC_STATE_SIZE = 12
 
 K_MASS, K_LIN, K_QUAD, K_RESTORING, K_KP, K_KD, K_WO, K_B0_SCALE, K_DELTA, K_ESO, K_MODEL = range(11)
-"""The kernel's constants: the heave model, the gains, feedback on the ESO (1) and the model terms (1)."""
+K_BLEND, K_BLEND_Q, K_LAG = 11, 12, 13
+"""The kernel's constants: the heave model, the gains, feedback on the ESO (1), the model terms (1)
+and the blend's crossover and filter (rad/s; crossover 0: off) and lag (s)."""
 
 
 def adrc_constants(hp: HeaveParams, g: AdrcGains) -> Any:
@@ -242,6 +279,9 @@ def adrc_constants(hp: HeaveParams, g: AdrcGains) -> Any:
         g.delta_m,
         1.0 if g.feedback == "eso" else 0.0,
         1.0 if g.model_terms else 0.0,
+        g.accel_blend_rad_s,
+        g.accel_filter_rad_s,
+        g.accel_lag_s,
     )
     values = tuple(float(x) for x in flat)
     return np.array(values, dtype=np.float64) if jit_mode.ENABLED else values
@@ -249,7 +289,7 @@ def adrc_constants(hp: HeaveParams, g: AdrcGains) -> Any:
 
 def adrc_state(g: AdrcGains, applied_force_n: float = math.nan) -> Any:
     """State for (re)engagement; the next step initialises the observer on its sample."""
-    st: Any = np.zeros(8) if jit_mode.ENABLED else [0.0] * 8
+    st: Any = np.zeros(ADRC_STATE_SIZE) if jit_mode.ENABLED else [0.0] * ADRC_STATE_SIZE
     st[A_BUMPLESS] = applied_force_n if g.bumpless else math.nan
     return st
 
@@ -268,6 +308,7 @@ def adrc_kernel(
     st: Any,
     depth_m: float,
     depth_rate_m_s: float,
+    accel_down_m_s2: float,
     z_d: float,
     rate_d: float,
     accel_d: float,
@@ -291,6 +332,20 @@ def adrc_kernel(
         z1, z2, z3 = st[A_Z1], st[A_Z2], st[A_Z3]
     else:
         z1, z2, z3 = depth_m, depth_rate_m_s, 0.0
+    f_hat = z3
+    if c[K_BLEND] > 0.0:  # z3 with the accelerometer's measurement of f (accel_blend, design §15)
+        y_a = math.nan
+        if engaged:
+            x0 = st[A_LAG] if st[A_BLEND_VALID] != 0.0 else st[A_APPLIED]
+            applied_mean, st[A_LAG] = lag_mean(x0, st[A_APPLIED], c[K_LAG], dt_s)
+            y_a = accel_down_m_s2 - (st[A_KNOWN] + b0 * applied_mean)
+        if y_a - y_a == 0.0:
+            alpha_c, alpha_q = blend_alpha(c[K_BLEND], dt_s), blend_alpha(c[K_BLEND_Q], dt_s)
+            st[A_BLEND_E], st[A_BLEND_Y], st[A_BLEND_VALID], f_hat = blend_step(
+                alpha_c, alpha_q, st[A_BLEND_E], st[A_BLEND_Y], st[A_BLEND_VALID], z3, y_a
+            )
+        else:
+            st[A_BLEND_VALID] = 0.0
     y, w = (z1, z2) if c[K_ESO] != 0.0 else (depth_m, depth_rate_m_s)
     e_z, e_dot = y - z_d, w - rate_d  # eq. 9 on heave (the PD's law, ADRC's feedback)
     ff = heave_feedforward(mass, c[K_LIN], c[K_QUAD], c[K_RESTORING], accel_d, rate_d, w)
@@ -299,12 +354,12 @@ def adrc_kernel(
         ff = mass * accel_d
     bumpless = st[A_BUMPLESS]
     if not engaged and bumpless == bumpless:  # not NaN: start at the applied force
-        z3 = b0 * (ff + p_term + d_term - bumpless)
-    dist_term = -z3 / b0
+        z3 = f_hat = b0 * (ff + p_term + d_term - bumpless)
+    dist_term = -f_hat / b0
     force = ff + p_term + d_term + dist_term
     i = 2
     out[6 + i], out[12 + i], out[18 + i], out[24 + i], out[30 + i] = force, ff, p_term, d_term, dist_term
-    out[36 + i], out[42 + i], out[48 + i], out[54 + i] = 0.0, z3, e_z, e_dot
+    out[36 + i], out[42 + i], out[48 + i], out[54 + i] = 0.0, f_hat, e_z, e_dot
     out[0], out[1], out[2], out[3], out[4], out[5] = heave_wrench(force, roll_rad, pitch_rad)
     st[A_Z1], st[A_Z2], st[A_Z3], st[A_E] = z1, z2, z3, z1 - depth_m
     st[A_KNOWN], st[A_APPLIED], st[A_ENGAGED], st[A_BUMPLESS] = known_accel(c, depth_rate_m_s), force, 1.0, math.nan
@@ -321,12 +376,11 @@ class AdrcController:
     The step is ``adrc_kernel`` (``core.jit``).
     """
 
-    name = "adrc"
     axes = HEAVE_ONLY
-    __slots__ = ("hp", "adrc_gains", "rejected", "_constants", "_st", "_last", "_saturated", "_attitude")
+    __slots__ = ("name", "hp", "adrc_gains", "rejected", "_constants", "_st", "_last", "_saturated", "_attitude")
 
-    def __init__(self, hp: HeaveParams, gains: AdrcGains) -> None:
-        self.hp, self.adrc_gains = hp, gains
+    def __init__(self, hp: HeaveParams, gains: AdrcGains, name: str = "adrc") -> None:
+        self.name, self.hp, self.adrc_gains = name, hp, gains
         self._constants = adrc_constants(hp, gains)
         self._st = adrc_state(gains)
         self.rejected = 0
@@ -359,6 +413,7 @@ class AdrcController:
             self._st,
             float(eta[2]),
             float(eta_dot[2]),
+            float(meas.accel[2]),
             float(ref.pose[2]),
             float(ref.rate[2]),
             float(ref.accel[2]),
@@ -384,6 +439,6 @@ class AdrcController:
         return self.adrc_gains.as_dict()
 
 
-def build(params: VehicleParams, gains: AdrcGains) -> AdrcController:
-    """The heave ADRC on the nominal ``params`` (the registry's factory)."""
-    return AdrcController(heave_params(params), gains)
+def build(params: VehicleParams, gains: AdrcGains, name: str = "adrc") -> AdrcController:
+    """The heave ADRC on the nominal ``params`` (the registry's factory; ``name`` its registry name)."""
+    return AdrcController(heave_params(params), gains, name)

@@ -12,7 +12,7 @@ mu1 the weight of its sliding-mode terms. The shipped gains files
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -93,4 +93,23 @@ def rpd_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> RpdGain
     t = t or tuning_of(params)
     eso = SmEsoGains.from_bandwidth(t.observer_rad_s, t.mu1, t.lam, t.scheme)
     eso_xy = SmEsoGains.from_bandwidth(t.horizontal_observer_rad_s, t.mu1, t.lam, t.scheme)
-    return RpdGains(pd_defaults(params, t), eso, t.gamma, RpdOptions(k_hat_max=t.k_hat_max), eso_xy)
+    return RpdGains(
+        pd_defaults(params, t),
+        eso,
+        t.gamma,
+        RpdOptions(k_hat_max=t.k_hat_max),
+        eso_xy,
+        accel_lag_s=params.thruster.time_constant_s,
+    )
+
+
+ACCEL_BLEND_RAD_S = 1.0
+"""Crossover of the accelerometer-aided estimate of ``rpd_accel`` and ``adrc_accel``, rad/s
+(docs/design.md §15): below the depth observer's bandwidth (3-4 rad/s), so the blend takes
+the observer where it is right, and high enough that a step disturbance is the accelerometer's
+within ~1 s; an accelerometer bias b still leaves no DC error (H(0) = 0)."""
+
+
+def rpd_accel_defaults(params: VehicleParams, t: HeaveTuning | None = None) -> RpdGains:
+    """RPD's defaults with the accelerometer blend on (``ACCEL_BLEND_RAD_S``)."""
+    return replace(rpd_defaults(params, t), accel_blend_rad_s=ACCEL_BLEND_RAD_S)

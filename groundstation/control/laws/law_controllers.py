@@ -33,7 +33,16 @@ def law_gains(g: RpdGains, index: tuple[int, ...], observer: bool) -> LawGains:
     """The law's gains on the eta indices ``index`` (the observer's: x, y have their own)."""
     kp, kd = g.pd.on(index)
     return LawGains(
-        kp, kd, tuple(g.horizontal if i < 2 else g.eso for i in index), g.gamma, g.options, observer, g.pd.kd_filter_hz
+        kp,
+        kd,
+        tuple(g.horizontal if i < 2 else g.eso for i in index),
+        g.gamma,
+        g.options,
+        observer,
+        g.pd.kd_filter_hz,
+        g.accel_blend_rad_s if observer else 0.0,
+        g.accel_filter_rad_s,
+        g.accel_lag_s,
     )
 
 
@@ -70,7 +79,7 @@ def default_gains6(params: VehicleParams, tuning: HeaveTuning | None = None) -> 
 
 def pd_only(g: RpdGains) -> RpdGains:
     """The same gains with no sign term and no bumpless start (the PD controller ignores the observer)."""
-    return RpdGains(g.pd, g.eso, 0.0, RpdOptions(bumpless=False), g.eso_xy)
+    return RpdGains(g.pd, g.eso, 0.0, RpdOptions(bumpless=False), g.eso_xy, 0.0, g.accel_filter_rad_s, g.accel_lag_s)
 
 
 def make_six_dof_controller(

@@ -47,12 +47,15 @@ The hover force is 0 N (ArduSub), or the nominal g_z = B - W when given
 (``hover_from_model``).
 
 Acceleration measurement. ArduSub closes the accel loop on the IMU's vertical
-acceleration (INS_ACCEL_FILTER 20 Hz, ``AP_InertialSensor``). The loop's
-measurement has no accelerometer, so ``a_meas`` is the backward difference of
-the depth rate, filtered at ``accel_diff_filter_hz`` (1 Hz: on the paper
-profile that is as smooth as a Kalman acceleration estimate; at 20 Hz the
-command chatters three times as much, with the same RMSE). This stand-in is
-the one part that is not ArduSub's.
+acceleration (INS_ACCEL_FILTER 20 Hz, ``AP_InertialSensor``). With
+``imu_accel`` = 1 (the default) and a vehicle that reports its accelerometer
+(``PoseMeasurement.accel``: the IMU's earth-frame acceleration, the mean over
+the tick's interval, which averages as much as a 20 Hz filter at 50 Hz ticks)
+``a_meas`` is that; otherwise (no accelerometer, or ``imu_accel`` = 0) it is the
+backward difference of the depth rate, filtered at ``accel_diff_filter_hz``
+(1 Hz: on the paper profile that is as smooth as a Kalman acceleration
+estimate; at 20 Hz the command chatters three times as much, with the same
+RMSE), the one stand-in that is not ArduSub's.
 
 Anti-windup as ``AC_PID::update_i``: while the output is saturated (own
 clamp, or ``notify_applied(..., saturated=True)`` from the allocation) the
@@ -149,6 +152,14 @@ PID_GAINS: schema.Schema = (
         "low-pass on the differentiated depth rate standing in for the IMU (0 = off)",
         **_NONNEG,
     ),
+    Gain(
+        "imu_accel",
+        "1",
+        "1: the accel loop on the IMU's acceleration when the vehicle reports one (ArduSub); "
+        "0: on the differenced depth rate",
+        low=0.0,
+        high=1.0,
+    ),
     Gain("speed_max_m_s", "m/s", "PILOT_SPEED_UP/DN: bound of the position loop's velocity correction", **_POS),
     Gain("accel_max_m_s2", "m/s^2", "PILOT_ACCEL_Z: limit of the sqrt controller (0 = linear P)", **_NONNEG),
     Gain("hover_force_n", "N", "force added to the output, positive down (ArduSub: 0, neutral throttle)"),
@@ -176,6 +187,7 @@ class PidGains:
         accel_d_filter_hz: PSC_ACCZ_FLTD, Hz (0 = off).
         accel_diff_filter_hz: low-pass on the differentiated depth rate that
             stands in for the IMU's acceleration, Hz (0 = off).
+        imu_accel: 1: the IMU's acceleration when there is one, 0: always the stand-in.
         speed_max_m_s: PILOT_SPEED_UP/DN, bound of the position loop's velocity correction, m/s (> 0).
         accel_max_m_s2: PILOT_ACCEL_Z, the sqrt controller's limit, m/s^2 (0 = linear P).
         hover_force_n: force added to the output, N, positive down (MOT_THST_HOVER).
@@ -195,6 +207,7 @@ class PidGains:
     accel_error_filter_hz: float = ARDUSUB_ACCZ_FLTE_HZ
     accel_d_filter_hz: float = ARDUSUB_ACCZ_FLTD_HZ
     accel_diff_filter_hz: float = 1.0
+    imu_accel: float = 1.0
     speed_max_m_s: float = ARDUSUB_PILOT_SPEED_CM_S / 100.0
     accel_max_m_s2: float = ARDUSUB_PILOT_ACCEL_Z_CM_S2 / 100.0
     hover_force_n: float = 0.0
@@ -282,6 +295,7 @@ GAIN_ORDER = tuple(f.name for f in fields(PidGains))
 """The gains in ``pid_constants`` (``PidGains``' fields in order)."""
 G_ACCEL_DIFF_FILTER_HZ = GAIN_ORDER.index("accel_diff_filter_hz")
 G_ACCEL_MAX_M_S2 = GAIN_ORDER.index("accel_max_m_s2")
+G_IMU_ACCEL = GAIN_ORDER.index("imu_accel")
 G_HOVER_FORCE_N = GAIN_ORDER.index("hover_force_n")
 G_POS_P_1_S = GAIN_ORDER.index("pos_p_1_s")
 G_SPEED_MAX_M_S = GAIN_ORDER.index("speed_max_m_s")
@@ -330,6 +344,7 @@ def pid_kernel(
     st: Any,
     z: float,
     w: float,
+    accel_imu: float,
     z_d: float,
     rate_d: float,
     accel_d: float,
@@ -348,10 +363,12 @@ def pid_kernel(
     reset = st[D_RESET] != 0.0
     v_corr = sqrt_controller(z_d - z, c[G_POS_P_1_S], c[G_ACCEL_MAX_M_S2], dt_s)
     vel_target = clamp(v_corr, c[G_SPEED_MAX_M_S]) + rate_d
-    # the stand-in for ArduSub's IMU vertical acceleration: the depth rate differenced and filtered
+    # ArduSub's IMU vertical acceleration, or its stand-in: the depth rate differenced and filtered
     raw = (w - st[D_PREV_RATE]) / dt_s
     st[D_PREV_RATE] = w
-    if reset:
+    if c[G_IMU_ACCEL] != 0.0 and accel_imu - accel_imu == 0.0:
+        st[D_ACC_MEAS] = accel_imu
+    elif reset:
         st[D_ACC_MEAS] = raw
     else:
         st[D_ACC_MEAS] += st[D_ALPHA_DIFF] * (raw - st[D_ACC_MEAS])
@@ -466,7 +483,8 @@ class PidController:
             self.rejected += 1
             return self._last
         out = terms_buffer()
-        pid_kernel(self._constants, self._st, z, w, zd, wd, ad, float(eta[3]), float(eta[4]), float(dt_s), out)
+        a_imu = float(meas.accel[2])
+        pid_kernel(self._constants, self._st, z, w, a_imu, zd, wd, ad, float(eta[3]), float(eta[4]), float(dt_s), out)
         body = tuple(out[:6].tolist()) if jit_mode.ENABLED else tuple(out[:6])
         limited = self._st[D_LIMITED] != 0.0
         self._last = ControlOutput(body, HEAVE_ONLY, TermsByColumn(out, (2,)), 0.0, bool(limited))

@@ -4,7 +4,10 @@
               - Kp e - Kd e_dot - M_eta d_hat - K_hat Sign(e_dot)        (eq. 27)
     K_hat'  = gamma ||e_dot||                                             (eq. 28)
 
-``d_hat`` is the SM-ESO's Xi_hat (``sm_eso.py``). Order of one step: the
+``d_hat`` is the SM-ESO's Xi_hat (``sm_eso.py``), or with ``accel_blend_rad_s`` > 0
+that Xi_hat blended with the accelerometer's measurement of the disturbance on the
+linear axes (``control.estimation.accel_blend``, docs/design.md §15; 0, the default,
+is the paper's observer). Order of one step: the
 observer is first advanced over the interval since the previous step, with
 the wrench actually applied there (``applied`` in the state: the commanded
 one unless the caller reported a saturated one) and the new sample; the law
@@ -40,6 +43,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from groundstation.control import schema
+from groundstation.control.estimation.accel_blend import BLEND_GAINS
 from groundstation.control.laws.pd_gains import PD_GAINS, PdGains
 from groundstation.control.laws.sm_eso import ESO_GAINS, SmEsoGains
 from groundstation.control.schema import Gain
@@ -67,8 +71,8 @@ ESO_XY_GAINS: schema.Schema = (
 )
 """The observer's gains on the horizontal axes (mu1, mu2 and the scheme are shared)."""
 
-RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + ESO_XY_GAINS + RPD_OWN_GAINS + OPTION_GAINS
-"""RPD's gains, flat: the PD's, the observer's, gamma and the options."""
+RPD_GAINS: schema.Schema = PD_GAINS + ESO_GAINS + ESO_XY_GAINS + BLEND_GAINS + RPD_OWN_GAINS + OPTION_GAINS
+"""RPD's gains, flat: the PD's, the observer's (and its accelerometer blend), gamma and the options."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,6 +107,9 @@ class RpdGains:
         pd: Kp, Kd per axis (eq. 27 uses the PD's gains).
         eso: SM-ESO gains (eqs. 20-26), used on each active axis but x and y.
         eso_xy: the observer on x and y (None: ``eso``), slower: a position fix is 5-10 Hz and late.
+        accel_blend_rad_s: crossover wc of the accelerometer-aided estimate, rad/s (0: the paper's SM-ESO).
+        accel_filter_rad_s: wq of its low-pass on the accelerometer's measurement, rad/s.
+        accel_lag_s: the thrusters' lag it applies to the delivered wrench, s.
         gamma: adaptation gain of K_hat' = gamma |e_dot|, N s/m per s (N/m).
         options: practical options (defaults = the paper's law).
     """
@@ -112,9 +119,13 @@ class RpdGains:
     gamma: float
     options: RpdOptions = field(default_factory=RpdOptions)
     eso_xy: SmEsoGains | None = None
+    accel_blend_rad_s: float = 0.0
+    accel_filter_rad_s: float = 8.0
+    accel_lag_s: float = 0.0
 
     def __post_init__(self) -> None:
         schema.check(RPD_OWN_GAINS, {"gamma": self.gamma})
+        schema.check(BLEND_GAINS, {g.name: getattr(self, g.name) for g in BLEND_GAINS})
 
     @property
     def horizontal(self) -> SmEsoGains:
@@ -130,6 +141,9 @@ class RpdGains:
             "lam_xy": h.lam,
             "k1_xy": h.k1,
             "k2_xy": h.k2,
+            "accel_blend_rad_s": self.accel_blend_rad_s,
+            "accel_filter_rad_s": self.accel_filter_rad_s,
+            "accel_lag_s": self.accel_lag_s,
             "gamma": self.gamma,
             **{g.name: getattr(self.options, g.name) for g in OPTION_GAINS},
         }
@@ -143,4 +157,13 @@ class RpdGains:
             float(v["k_hat_max"]), float(v["k_hat_initial"]), float(v["boundary_layer_m_s"]), bool(v["bumpless"])
         )
         eso_xy = SmEsoGains(float(v["lam_xy"]), float(v["k1_xy"]), float(v["k2_xy"]), eso.mu1, eso.mu2, eso.scheme)
-        return RpdGains(PdGains.of(v), eso, float(v["gamma"]), opts, eso_xy)
+        return RpdGains(
+            PdGains.of(v),
+            eso,
+            float(v["gamma"]),
+            opts,
+            eso_xy,
+            float(v["accel_blend_rad_s"]),
+            float(v["accel_filter_rad_s"]),
+            float(v["accel_lag_s"]),
+        )

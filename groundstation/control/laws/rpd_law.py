@@ -9,7 +9,10 @@
 on the active axes A of an axis set; every other axis gets no earth wrench
 (left to passive stability or to the pilot). PD (eq. 9) is the same law with
 the observer and the sign term off (``LawGains.observer`` False). ``d_hat`` is
-the SM-ESO's Xi_hat (eqs. 20-26, ``sm_eso.eso_advance`` per axis).
+the SM-ESO's Xi_hat (eqs. 20-26, ``sm_eso.eso_advance`` per axis), or, with
+``accel_blend_rad_s`` > 0 on the linear axes the accelerometer measures, that
+Xi_hat blended with the accelerometer's direct measurement of the disturbance
+(``control.estimation.accel_blend``, docs/design.md §15).
 
 The nominal model enters through one of two *model views* (``control.laws.model_views``):
 the heave reduction at level attitude (docs/design.md §6, the paper's experiment, axis
@@ -43,6 +46,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from groundstation.control.estimation.accel_blend import blend_alpha, blend_step, lag_mean
 from groundstation.control.interface import (
     AxisTerms,
     ControlOutput,
@@ -87,6 +91,10 @@ class LawGains:
         kd_filter_hz: cut-off of the first-order low-pass on e_dot in the Kd term, Hz (0: off). The
             observer and the sign term keep the unfiltered rate. Exact discretisation at each step's dt:
             e_f += (1 - exp(-2 pi f dt)) (e_dot - e_f), started at e_dot on engagement.
+        accel_blend_rad_s: crossover of the accelerometer-aided estimate on x, y, z, rad/s (0: the
+            SM-ESO alone, the paper; ``accel_blend``).
+        accel_filter_rad_s: wq of the blend's low-pass on the accelerometer's measurement, rad/s.
+        accel_lag_s: the thrusters' lag the blend applies to the delivered wrench, s.
     """
 
     kp: Vec
@@ -96,6 +104,9 @@ class LawGains:
     options: RpdOptions
     observer: bool = True
     kd_filter_hz: float = 0.0
+    accel_blend_rad_s: float = 0.0
+    accel_filter_rad_s: float = 8.0
+    accel_lag_s: float = 0.0
     lam: Vec = field(default=(), init=False, repr=False, compare=False)
     """Lambda per active axis (eq. 20), from ``eso`` (cached)."""
 
@@ -111,7 +122,9 @@ C_ACTIVE = 14
 """Six slots: 1 on the active eta indices, 0 elsewhere."""
 C_AXIS = 20
 """Eight per axis slot: kp, kd, lam, k1, k2, mu1, mu2, implicit (1 or 0)."""
-C_VIEW = C_AXIS + 8 * 6
+C_BLEND = C_AXIS + 8 * 6
+"""The accelerometer blend's crossover wc, rad/s (0: off), then its filter wq, rad/s, and lag T, s."""
+C_VIEW = C_BLEND + 3
 """The view's constants (``model_views``): its kind, then its model."""
 
 # ---- the state ------------------------------------------------------------------------
@@ -125,7 +138,12 @@ S_LAST = 16
 cosines, drift_body, J_dot nu, eta_dot: 40 floats)."""
 S_AXIS = S_LAST + 40
 """Four per axis slot: sigma_hat, xi_hat, sigma, the filtered e_dot."""
-STATE_SIZE = S_AXIS + 4 * 6
+S_BLEND = S_AXIS + 4 * 6
+"""Three per axis slot: the blend's e, its count of measurements (0: none), its y_f (``accel_blend``)."""
+S_LAG = S_BLEND + 3 * 6
+"""Six: the delivered wrench through the thrusters' lag (view's form); 1 once it is started; six: its
+mean over the last interval."""
+STATE_SIZE = S_LAG + 13
 
 TERMS = 6 + 9 * 6
 """The step's output: the body wrench, then the nine ``AxisTerms`` fields, six floats each (eta order)."""
@@ -156,7 +174,19 @@ def law_constants(view: ModelView, g: LawGains) -> Any:
             axes += [g.kp[k], g.kd[k], e.lam, e.k1, e.k2, e.mu1, e.mu2, 1.0 if e.scheme == "implicit" else 0.0]
         else:
             axes += [0.0] * 8
-    flat = [float(x) for x in (*head, *slots, *active, *axes, *view.constants())]
+    flat = [
+        float(x)
+        for x in (
+            *head,
+            *slots,
+            *active,
+            *axes,
+            g.accel_blend_rad_s,
+            g.accel_filter_rad_s,
+            g.accel_lag_s,
+            *view.constants(),
+        )
+    ]
     return np.array(flat, dtype=np.float64) if jit_mode.ENABLED else tuple(flat)
 
 
@@ -235,7 +265,16 @@ def _stored_attitude(st: Any) -> frames.Attitude:
 
 @jit
 def law_kernel(
-    c: Any, st: Any, eta: Vec, eta_dot: Vec, pose_d: Vec, rate_d: Vec, accel_d: Vec, dt_s: float, out: Any
+    c: Any,
+    st: Any,
+    eta: Vec,
+    eta_dot: Vec,
+    accel_m: Vec,
+    pose_d: Vec,
+    rate_d: Vec,
+    accel_d: Vec,
+    dt_s: float,
+    out: Any,
 ) -> int:
     """One step of eqs. 20-28 (or eq. 9 without the observer) on the view's axes (module docstring).
 
@@ -246,6 +285,7 @@ def law_kernel(
     written then.
     """
     eta, eta_dot, pose_d, rate_d, accel_d = _f6(eta), _f6(eta_dot), _f6(pose_d), _f6(rate_d), _f6(accel_d)
+    accel_m = _f6(accel_m)
     n = int(c[C_N])
     earth = c[C_VIEW] != 0.0
     needed = 0.0
@@ -330,6 +370,27 @@ def law_kernel(
     if fc > 0.0 and not engaged:
         alpha = 1.0  # engagement: the filter starts at the rate error
     rate_f_valid = st[S_RATE_F_VALID] != 0.0
+    wc_blend = c[C_BLEND]
+    alpha_blend = blend_alpha(wc_blend, dt_s) if wc_blend > 0.0 else 0.0
+    alpha_q = blend_alpha(c[C_BLEND + 1], dt_s) if wc_blend > 0.0 else 0.0
+    # the blend's known part: the delivered wrench through the thrusters' lag, its mean over the interval
+    acc_lag: Vec = acc
+    applied_lag = st[S_APPLIED]
+    if wc_blend > 0.0:
+        if not observe:
+            st[S_LAG + 6] = 0.0
+        else:
+            started = st[S_LAG + 6] != 0.0
+            nw = 6 if earth else 1
+            for k in range(nw):
+                u = st[S_APPLIED + k]
+                st[S_LAG + 7 + k], st[S_LAG + k] = lag_mean(st[S_LAG + k] if started else u, u, c[C_BLEND + 2], dt_s)
+            st[S_LAG + 6] = 1.0
+            applied_lag = st[S_LAG + 7]
+            if earth:
+                acc_lag = earth_acceleration_of(
+                    diagonal, inv_diag, inv_rows, last_att, last_drift, last_jdot, _six(st, S_LAG + 7)
+                )
     norm2 = 0.0
     for k in range(n):
         i = int(c[C_INDEX + k])
@@ -351,6 +412,7 @@ def law_kernel(
         if observer:
             sig = xd + lam * x  # eq. 20
             s = S_AXIS + 4 * k
+            known = 0.0
             if observe:
                 if earth:
                     known = acc[i] + lam * last_rate[i]
@@ -374,6 +436,21 @@ def law_kernel(
             else:
                 sh, xi = sig, 0.0
             st[s], st[s + 1], st[s + 2] = sh, xi, sig
+            if wc_blend > 0.0 and i < 3:  # the accelerometer-aided estimate (accel_blend, design §15)
+                b = S_BLEND + 3 * k
+                if not observe:
+                    y_a = math.nan
+                elif earth:
+                    y_a = accel_m[i] - acc_lag[i]
+                else:
+                    lagged = (st[S_APPLIED] - applied_lag) / c[C_VIEW + views.V_HEAVE]
+                    y_a = accel_m[i] - (known - lam * last_rate[i] - lagged)
+                if y_a - y_a == 0.0:
+                    st[b], st[b + 2], st[b + 1], _ = blend_step(
+                        alpha_blend, alpha_q, st[b], st[b + 2], st[b + 1], xi, y_a
+                    )
+                else:
+                    st[b + 1] = 0.0
     st[S_RATE_F_VALID] = 1.0 if alpha != 0.0 else 0.0
     if not observer:
         for k in range(n):
@@ -395,7 +472,8 @@ def law_kernel(
                 out[T_SIGN + i] = -k_hat * max(-1.0, min(1.0, vk / phi))
             else:  # Sign, 0 at 0
                 out[T_SIGN + i] = -k_hat * (0.0 if vk == 0.0 else math.copysign(1.0, vk))
-            out[T_XI + i] = st[S_AXIS + 4 * k + 1]
+            b = S_BLEND + 3 * k
+            out[T_XI + i] = st[b + 2] + st[b] if st[b + 1] != 0.0 else st[S_AXIS + 4 * k + 1]
         if not engaged and st[S_BUMPLESS] != 0.0:  # Xi_hat so that the first output is the applied wrench
             if earth:
                 _bumpless_earth(c, st, n, diagonal, diag, rows, att, out)
@@ -407,6 +485,9 @@ def law_kernel(
                 ]
             for k in range(n):
                 st[S_AXIS + 4 * k + 1] = out[T_XI + int(c[C_INDEX + k])]
+                b = S_BLEND + 3 * k
+                if st[b + 1] != 0.0:
+                    st[b] = out[T_XI + int(c[C_INDEX + k])] - st[b + 2]
         if earth:
             xi6 = _embed(c, n, out, T_XI)
             m_xi = earth_mass_times_of(diagonal, diag, rows, att, xi6)
@@ -634,7 +715,9 @@ class LawController:
             ref = self._hold
         out = terms_buffer()
         eta = meas.eta
-        code = law_kernel(self._constants, self._st, eta, meas.eta_dot, ref.pose, ref.rate, ref.accel, dt_s, out)
+        code = law_kernel(
+            self._constants, self._st, eta, meas.eta_dot, meas.accel, ref.pose, ref.rate, ref.accel, dt_s, out
+        )
         if code == 2:
             self.rejected += 1
             return self._last
