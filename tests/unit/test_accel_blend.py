@@ -20,7 +20,7 @@ def run_blend(xi: list[float], y: list[float], wc: float = 1.0, wq: float = 8.0)
     e = y_f = count = 0.0
     out = []
     for a, b in zip(xi, y):
-        e, y_f, count, blended = blend_step(blend_alpha(wc, DT), blend_alpha(wq, DT), e, y_f, count, a, b)
+        e, y_f, count, blended = blend_step(blend_alpha(wc, DT), blend_alpha(wq, DT), 0.0, e, y_f, count, a, b)
         out.append(blended)
     return out
 
@@ -30,6 +30,19 @@ def test_a_constant_accelerometer_bias_is_rejected_at_dc() -> None:
     out = run_blend([0.2] * n, [0.2 + 0.05] * n)
     assert out[0] == 0.2  # it starts at the observer's estimate
     assert out[-1] == pytest.approx(0.2, abs=1e-9)
+
+
+def test_during_the_warm_up_the_estimate_is_the_observers_and_its_transient_is_not_learnt_as_bias() -> None:
+    alpha_c, alpha_q, warmup = blend_alpha(1.0, DT), blend_alpha(8.0, DT), 200.0
+    e = y_f = count = 0.0
+    outs = []
+    for k in range(3000):
+        xi = 0.2 + (0.5 * math.exp(-k * DT / 0.3) if k < 200 else 0.0)  # the observer converging from +0.5
+        e, y_f, count, out = blend_step(alpha_c, alpha_q, warmup, e, y_f, count, xi, 0.25)
+        outs.append(out)
+    assert outs[150] == pytest.approx(0.2 + 0.5 * math.exp(-1.5 / 0.3), abs=1e-12)  # the observer's own
+    assert outs[400] == pytest.approx(0.2, abs=1e-6)  # right away after it: no transient averaged in
+    assert outs[-1] == pytest.approx(0.2, abs=1e-9)
 
 
 def test_a_disturbance_step_is_the_accelerometers_long_before_the_observers() -> None:
@@ -66,9 +79,10 @@ def test_without_an_accelerometer_the_aided_option_is_the_observer_alone(plain: 
 
 @pytest.mark.parametrize("aided", ["rpd_accel", "adrc_accel"])
 def test_a_measured_disturbance_moves_the_aided_law_within_a_fraction_of_a_second(aided: str) -> None:
-    """Depth held still; from 1 s on, the accelerometer says the vehicle accelerates down by 0.3 m/s^2 more
-    than the model explains for the force applied: 0.2 s later the aided law pushes up by more than 40 %
-    of m_z x 0.3 N more than before, while the same law without the accelerometer has not moved."""
+    """Depth held still; from 3 s on (after the blend's 2 s warm-up), the accelerometer says the vehicle
+    accelerates down by 0.3 m/s^2 more than the model explains for the force applied: 0.2 s later the
+    aided law pushes up by more than 40 % of m_z x 0.3 N more than before, while the same law without
+    the accelerometer has not moved."""
     from groundstation.core.model import heave_params
 
     hp = heave_params(PARAMS)
@@ -78,8 +92,8 @@ def test_a_measured_disturbance_moves_the_aided_law_within_a_fraction_of_a_secon
     meas = PoseMeasurement.heave(1.0, 0.0)
     forces: dict[str, list[float]] = {"plain": [], "aided": []}
     last = 0.0
-    for k in range(121):
-        push = 0.3 if k > 100 else 0.0
+    for k in range(321):
+        push = 0.3 if k > 300 else 0.0
         predicted = (last - hp.restoring_n) / hp.mass_kg  # the model's acceleration for the force applied
         accel = (math.nan, math.nan, predicted + push, math.nan, math.nan, math.nan)
         for name, law, m in (("plain", plain, meas), ("aided", aided_law, meas._replace(accel=accel))):
@@ -87,5 +101,5 @@ def test_a_measured_disturbance_moves_the_aided_law_within_a_fraction_of_a_secon
             law.notify_applied(out.wrench_body, False)
             forces[name].append(out.wrench_body[2])
         last = forces["aided"][-1]
-    assert forces["aided"][120] < forces["aided"][100] - 0.4 * 0.3 * hp.mass_kg
-    assert forces["plain"][120] == pytest.approx(forces["plain"][100], abs=0.05 * 0.3 * hp.mass_kg)
+    assert forces["aided"][320] < forces["aided"][300] - 0.4 * 0.3 * hp.mass_kg
+    assert forces["plain"][320] == pytest.approx(forces["plain"][300], abs=0.05 * 0.3 * hp.mass_kg)

@@ -31,11 +31,14 @@ two states per axis, each low-pass discretised exactly at the step's dt:
     Xi_blend_k = y_f,k + e_k
 
 started at y_f = y_a and e = Xi_hat - y_a (the first blend equals Xi_hat). e is the
-estimate of -b, the accelerometer's bias (plus the slow part of the observer's error);
-a constant is best estimated by the mean of all that was seen, so e starts as the
-running mean of Xi_hat - y_f (gain 1/(k+1) at the k-th measurement since engagement)
-and turns into the low-pass L once 1/(k+1) falls below 1 - exp(-wc dt), after about
-1/(wc dt) steps: the bias is learnt at the rate the data allow instead of only at wc. Without a measurement
+estimate of -b, the accelerometer's bias (plus the slow part of the observer's error).
+For ``accel_warmup_s`` after the start the estimate is the observer's as it is
+(e = Xi_hat - y_f: the SM-ESO converges in finite time from its start, and that
+transient must not be averaged into the bias); then, a constant being best estimated
+by the mean of all that was seen, e is the running mean of Xi_hat - y_f (gain 1/(k+1)
+at the k-th step after the warm-up) until 1/(k+1) falls below 1 - exp(-wc dt), after
+about 1/(wc dt) steps, and the low-pass L from there: the bias is learnt at the rate
+the data allow instead of only at wc. Without a measurement
 (no accelerometer, a gap) the estimate is Xi_hat and the filter restarts on the next one.
 The observer itself is untouched: its finite-time convergence (eqs. 25-26) holds as
 before, and the blend is a stable first-order filter of its bounded output.
@@ -85,6 +88,14 @@ BLEND_GAINS: schema.Schema = (
         low=0.0,
         high=2.0,
     ),
+    Gain(
+        "accel_warmup_s",
+        "s",
+        "time after the start during which the estimate is the observer's alone (its own convergence), "
+        "before the accelerometer's bias is learnt",
+        low=0.0,
+        high=60.0,
+    ),
 )
 """The blend's gains (docs/design.md §15)."""
 
@@ -109,13 +120,21 @@ def blend_alpha(wc_rad_s: float, dt_s: float) -> float:
 
 @jittable
 def blend_step(
-    alpha_c: float, alpha_q: float, e: float, y_f: float, count: float, xi_hat: float, y_a: float
+    alpha_c: float,
+    alpha_q: float,
+    warmup_steps: float,
+    e: float,
+    y_f: float,
+    count: float,
+    xi_hat: float,
+    y_a: float,
 ) -> tuple[float, float, float, float]:
     """One step of the blend: (e, y_f, count, Xi_blend) from the observer's ``xi_hat`` and the measured ``y_a``.
 
     Args:
         alpha_c: ``blend_alpha(wc, dt)`` of this step (the complementary pair's low-pass L).
         alpha_q: ``blend_alpha(wq, dt)`` (the accelerometer path's low-pass Q).
+        warmup_steps: steps after the start during which the estimate is the observer's (``accel_warmup_s / dt``).
         e: L(Xi_hat - y_f) at the previous step (ignored when ``count`` is 0).
         y_f: Q y_a at the previous step (ignored when ``count`` is 0).
         count: measurements taken since the blend started (0: start now).
@@ -124,7 +143,11 @@ def blend_step(
     """
     if count > 0.0:
         y_f = y_f + alpha_q * (y_a - y_f)
-        e = e + max(alpha_c, 1.0 / (count + 1.0)) * (xi_hat - y_f - e)
+        learnt = count - warmup_steps
+        if learnt < 0.0:  # warming up: the observer's estimate as it is
+            e = xi_hat - y_f
+        else:
+            e = e + max(alpha_c, 1.0 / (learnt + 1.0)) * (xi_hat - y_f - e)
     else:
         y_f = y_a
         e = xi_hat - y_a

@@ -150,6 +150,7 @@ class AdrcGains:
         accel_blend_rad_s: crossover of the accelerometer-aided z3, rad/s (0: the ESO alone).
         accel_filter_rad_s: wq of its low-pass on the accelerometer's measurement, rad/s.
         accel_lag_s: the thrusters' lag it applies to the delivered force, s.
+        accel_warmup_s: its warm-up (the observer's estimate alone), s.
     """
 
     pd: PdGains
@@ -162,6 +163,7 @@ class AdrcGains:
     accel_blend_rad_s: float = 0.0
     accel_filter_rad_s: float = 8.0
     accel_lag_s: float = 0.0
+    accel_warmup_s: float = 2.0
 
     def __post_init__(self) -> None:
         schema.check(
@@ -177,6 +179,7 @@ class AdrcGains:
             "accel_blend_rad_s": self.accel_blend_rad_s,
             "accel_filter_rad_s": self.accel_filter_rad_s,
             "accel_lag_s": self.accel_lag_s,
+            "accel_warmup_s": self.accel_warmup_s,
         }
 
     @staticmethod
@@ -194,6 +197,7 @@ class AdrcGains:
             float(v["accel_blend_rad_s"]),
             float(v["accel_filter_rad_s"]),
             float(v["accel_lag_s"]),
+            float(v["accel_warmup_s"]),
         )
 
 
@@ -260,7 +264,7 @@ through the thrusters' lag, N (``accel_blend``)."""
 ADRC_STATE_SIZE = 12
 
 K_MASS, K_LIN, K_QUAD, K_RESTORING, K_KP, K_KD, K_WO, K_B0_SCALE, K_DELTA, K_ESO, K_MODEL = range(11)
-K_BLEND, K_BLEND_Q, K_LAG = 11, 12, 13
+K_BLEND, K_BLEND_Q, K_LAG, K_WARMUP = 11, 12, 13, 14
 """The kernel's constants: the heave model, the gains, feedback on the ESO (1), the model terms (1)
 and the blend's crossover and filter (rad/s; crossover 0: off) and lag (s)."""
 
@@ -282,6 +286,7 @@ def adrc_constants(hp: HeaveParams, g: AdrcGains) -> Any:
         g.accel_blend_rad_s,
         g.accel_filter_rad_s,
         g.accel_lag_s,
+        g.accel_warmup_s,
     )
     values = tuple(float(x) for x in flat)
     return np.array(values, dtype=np.float64) if jit_mode.ENABLED else values
@@ -341,8 +346,9 @@ def adrc_kernel(
             y_a = accel_down_m_s2 - (st[A_KNOWN] + b0 * applied_mean)
         if y_a - y_a == 0.0:
             alpha_c, alpha_q = blend_alpha(c[K_BLEND], dt_s), blend_alpha(c[K_BLEND_Q], dt_s)
+            warmup_steps = c[K_WARMUP] / dt_s if dt_s > 0.0 else 0.0
             st[A_BLEND_E], st[A_BLEND_Y], st[A_BLEND_VALID], f_hat = blend_step(
-                alpha_c, alpha_q, st[A_BLEND_E], st[A_BLEND_Y], st[A_BLEND_VALID], z3, y_a
+                alpha_c, alpha_q, warmup_steps, st[A_BLEND_E], st[A_BLEND_Y], st[A_BLEND_VALID], z3, y_a
             )
         else:
             st[A_BLEND_VALID] = 0.0

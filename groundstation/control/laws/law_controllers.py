@@ -43,6 +43,7 @@ def law_gains(g: RpdGains, index: tuple[int, ...], observer: bool) -> LawGains:
         g.accel_blend_rad_s if observer else 0.0,
         g.accel_filter_rad_s,
         g.accel_lag_s,
+        g.accel_warmup_s,
     )
 
 
@@ -79,7 +80,17 @@ def default_gains6(params: VehicleParams, tuning: HeaveTuning | None = None) -> 
 
 def pd_only(g: RpdGains) -> RpdGains:
     """The same gains with no sign term and no bumpless start (the PD controller ignores the observer)."""
-    return RpdGains(g.pd, g.eso, 0.0, RpdOptions(bumpless=False), g.eso_xy, 0.0, g.accel_filter_rad_s, g.accel_lag_s)
+    return RpdGains(
+        g.pd,
+        g.eso,
+        0.0,
+        RpdOptions(bumpless=False),
+        g.eso_xy,
+        0.0,
+        g.accel_filter_rad_s,
+        g.accel_lag_s,
+        g.accel_warmup_s,
+    )
 
 
 def make_six_dof_controller(

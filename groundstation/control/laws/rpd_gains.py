@@ -110,6 +110,7 @@ class RpdGains:
         accel_blend_rad_s: crossover wc of the accelerometer-aided estimate, rad/s (0: the paper's SM-ESO).
         accel_filter_rad_s: wq of its low-pass on the accelerometer's measurement, rad/s.
         accel_lag_s: the thrusters' lag it applies to the delivered wrench, s.
+        accel_warmup_s: its warm-up (the observer's estimate alone), s.
         gamma: adaptation gain of K_hat' = gamma |e_dot|, N s/m per s (N/m).
         options: practical options (defaults = the paper's law).
     """
@@ -122,6 +123,7 @@ class RpdGains:
     accel_blend_rad_s: float = 0.0
     accel_filter_rad_s: float = 8.0
     accel_lag_s: float = 0.0
+    accel_warmup_s: float = 2.0
 
     def __post_init__(self) -> None:
         schema.check(RPD_OWN_GAINS, {"gamma": self.gamma})
@@ -144,6 +146,7 @@ class RpdGains:
             "accel_blend_rad_s": self.accel_blend_rad_s,
             "accel_filter_rad_s": self.accel_filter_rad_s,
             "accel_lag_s": self.accel_lag_s,
+            "accel_warmup_s": self.accel_warmup_s,
             "gamma": self.gamma,
             **{g.name: getattr(self.options, g.name) for g in OPTION_GAINS},
         }
@@ -166,4 +169,5 @@ class RpdGains:
             float(v["accel_blend_rad_s"]),
             float(v["accel_filter_rad_s"]),
             float(v["accel_lag_s"]),
+            float(v["accel_warmup_s"]),
         )

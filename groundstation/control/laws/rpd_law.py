@@ -95,6 +95,7 @@ class LawGains:
             SM-ESO alone, the paper; ``accel_blend``).
         accel_filter_rad_s: wq of the blend's low-pass on the accelerometer's measurement, rad/s.
         accel_lag_s: the thrusters' lag the blend applies to the delivered wrench, s.
+        accel_warmup_s: the blend's warm-up (the observer's estimate alone), s.
     """
 
     kp: Vec
@@ -107,6 +108,7 @@ class LawGains:
     accel_blend_rad_s: float = 0.0
     accel_filter_rad_s: float = 8.0
     accel_lag_s: float = 0.0
+    accel_warmup_s: float = 2.0
     lam: Vec = field(default=(), init=False, repr=False, compare=False)
     """Lambda per active axis (eq. 20), from ``eso`` (cached)."""
 
@@ -123,8 +125,8 @@ C_ACTIVE = 14
 C_AXIS = 20
 """Eight per axis slot: kp, kd, lam, k1, k2, mu1, mu2, implicit (1 or 0)."""
 C_BLEND = C_AXIS + 8 * 6
-"""The accelerometer blend's crossover wc, rad/s (0: off), then its filter wq, rad/s, and lag T, s."""
-C_VIEW = C_BLEND + 3
+"""The accelerometer blend's crossover wc, rad/s (0: off), then its filter wq, rad/s, lag T, s, warm-up, s."""
+C_VIEW = C_BLEND + 4
 """The view's constants (``model_views``): its kind, then its model."""
 
 # ---- the state ------------------------------------------------------------------------
@@ -184,6 +186,7 @@ def law_constants(view: ModelView, g: LawGains) -> Any:
             g.accel_blend_rad_s,
             g.accel_filter_rad_s,
             g.accel_lag_s,
+            g.accel_warmup_s,
             *view.constants(),
         )
     ]
@@ -373,6 +376,7 @@ def law_kernel(
     wc_blend = c[C_BLEND]
     alpha_blend = blend_alpha(wc_blend, dt_s) if wc_blend > 0.0 else 0.0
     alpha_q = blend_alpha(c[C_BLEND + 1], dt_s) if wc_blend > 0.0 else 0.0
+    warmup_steps = c[C_BLEND + 3] / dt_s if dt_s > 0.0 else 0.0
     # the blend's known part: the delivered wrench through the thrusters' lag, its mean over the interval
     acc_lag: Vec = acc
     applied_lag = st[S_APPLIED]
@@ -447,7 +451,7 @@ def law_kernel(
                     y_a = accel_m[i] - (known - lam * last_rate[i] - lagged)
                 if y_a - y_a == 0.0:
                     st[b], st[b + 2], st[b + 1], _ = blend_step(
-                        alpha_blend, alpha_q, st[b], st[b + 2], st[b + 1], xi, y_a
+                        alpha_blend, alpha_q, warmup_steps, st[b], st[b + 2], st[b + 1], xi, y_a
                     )
                 else:
                     st[b + 1] = 0.0
