@@ -1,4 +1,4 @@
-"""``groundstation sitl-experiment``: PD, RPD, PID and ArduSub's own ALT_HOLD on the real firmware.
+"""``groundstation sitl-experiment``: PD, RPD (also accelerometer-aided), PID and ArduSub's ALT_HOLD on the firmware.
 
 One ArduSub SITL (``SitlRig``) flies every controller in turn through the
 same scenario, in one run:
@@ -50,7 +50,7 @@ from groundstation.runtime.ardusub_setup import mavlink_link_options
 from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
 
-CONTROLLERS = ("pd", "rpd", "pid", "althold")
+CONTROLLERS = ("pd", "rpd", "rpd_accel", "pid", "althold")
 ALT_HOLD_CARRIER = "rpd"
 
 
@@ -81,7 +81,7 @@ def _loop_cfg(cfg: SitlExperimentConfig, controller: str, name: str) -> LoopConf
     return LoopConfig(
         rate_hz=cfg.rate_hz,
         controller=controller,
-        controllers=("pd", "rpd", "pid"),
+        controllers=("pd", "rpd", "rpd_accel", "pid"),
         trajectory=f"hold:{cfg.target_depth_m}:{10 * (cfg.settle_s + cfg.window_s)}",
         vehicle_id="sitl",
         vehicle_name=name,
@@ -299,7 +299,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=None,
         choices=CONTROLLERS,
-        help="pd | rpd | pid | althold (repeatable; default all four)",
+        help="pd | rpd | rpd_accel | pid | althold (repeatable; default all five)",
     )
     p.add_argument("--target-depth", type=values.positive, default=d.target_depth_m, help="m (default 1.0)")
     p.add_argument(
