@@ -90,6 +90,7 @@ nav:
           - Reading the study: study/index.md
           - Study report: study/report.md
           - With the accelerometer: study/accel/report.md
+          - With the accelerometer, tuned on a set of cases: study/accel/multi/report.md
           - Tuned on a set of cases, leonard: study/robust/leonard-report.md
           - Tuned on a set of cases, bluerov2_heavy: study/robust/bluerov2_heavy-report.md
           - Filtered derivative trade-off: study/tradeoff-dfilter.md
