@@ -5,7 +5,7 @@ A ``Command`` names the function that adds its options and the one that runs it,
 checks, the runner for the chosen command), the extra it needs, and the step that checks
 what depends on several options. Adding a command is one entry here::
 
-    Command("commission", "...", "groundstation.commission.command:add_arguments",
+    Command("commission", "...", "groundstation.commission.options:add_arguments",
             "groundstation.commission.command:run_from_args"),
 
 With no subcommand: the embedded default (simulated vehicle + control loop + TUI).
@@ -130,7 +130,7 @@ COMMANDS: tuple[Command, ...] = (
     Command(
         "commission",
         "check, measure, identify, tune on a twin and verify an ArduSub vehicle -> DIR/<name>.toml",
-        "groundstation.commission.command:add_arguments",
+        "groundstation.commission.options:add_arguments",
         "groundstation.commission.command:run_from_args",
         extra="analysis",
     ),
