@@ -6,7 +6,7 @@ soon as it is done (a second run reuses them; ``--fresh`` flies everything
 again), with a progress bar and ETA over the whole plan. Bad input is one line
 each and nothing is flown: a vehicle that does not answer, a preset for
 another frame, a link without IMU, a depth range outside the vehicle's limits.
-Whatever ends it (done, an abort, the e-stop, Ctrl-C, SIGTERM) the session's
+Whatever ends it (done, an abort, the e-stop, Ctrl-C, SIGTERM) the vehicle session's
 ``close`` disarms the vehicle and puts back every parameter it changed.
 """
 

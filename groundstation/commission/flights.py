@@ -13,7 +13,7 @@ them) between PD holds, inside the depth range.
 - ``zone``: small throttle inputs either side of neutral (the ESCs' zero zone);
 - ``steps``: throttle steps (the heave thrust map per unit mass);
 - ``heave`` / ``yaw``: the identification excitations of ``identify.excitation``, from where the
-  vehicle is, recorded in the session's ``.tlog`` (the fits read it).
+  vehicle is, recorded in the commissioning flight's ``.tlog`` (the fits read it).
 
 All of it is one flight on one control loop (``dive_and_hold`` starts it, ``play`` gives it the
 excitations): nothing stops sending pilot input between the parts.

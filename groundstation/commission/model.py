@@ -11,7 +11,7 @@ its two directions as measured (``thruster_model``): the identification then
 reads the ESCs' PWM through thrusters as they are, not as the preset guessed.
 
 The fits are ``groundstation.identify``'s (output error, multiple shooting,
-intervals, guard rails): heave from the session's ``.tlog`` (the PWM the ESCs
+intervals, guard rails): heave from the commissioning flight's ``.tlog`` (the PWM the ESCs
 were given), yaw from the yaw flight's run log.
 """
 
@@ -122,7 +122,7 @@ def fit_heave(
     min_depth_m: float,
     directions: tuple[float, ...] | None = None,
 ) -> AxisFit:
-    """The heave fit of the excitation's stretch of the session's ``.tlog``, thrusters as measured.
+    """The heave fit of the excitation's stretch of the commissioning flight's ``.tlog``, thrusters as measured.
 
     Raises:
         IdentifyError: the run fails a guard (too little excitation, no convergence...).

@@ -121,7 +121,7 @@ class VehicleSession:
         link_options: more ``MavlinkLink`` options (mixer, wrench mapping).
         signing_key_file: MAVLink signing key (or env ``RPD_MAVLINK_KEY``).
         operator: an ``OperatorPort`` (zenoh) for the TUI, or None.
-        tlog_path: the session's ``.tlog`` (default ``DIR/session.tlog``).
+        tlog_path: the commissioning flight's ``.tlog`` (default ``DIR/session.tlog``).
     """
 
     def __init__(
