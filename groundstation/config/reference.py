@@ -35,6 +35,7 @@ from groundstation.config.load import (
     require_string,
     vehicle_path,
 )
+from groundstation.config.flight import shown
 from groundstation.control.reference.limits import default_limits, peak_force_n, vertical_margins_n
 from groundstation.control.reference.shaper import ShaperLimits
 from groundstation.core.model import heave_params
@@ -133,3 +134,23 @@ def reference_limits(
     merged = {k: getattr(limits, k) for k in LIMIT_KEYS}
     merged.update(overrides)
     return limits_from_table(merged, params, COMMAND_LINE, prefix="")
+
+
+def reference_header(
+    name_or_path: str | Path, limits: ShaperLimits | None, overrides: Mapping[str, float] | None = None
+) -> str:
+    """One line for the run's settings header: the depth-change limits and where they came from
+    (``--reference``, the preset's ``[reference]`` table, or the vehicle's thrust margin);
+    ``limits`` None: depth changes are not shaped (``--reference off``)."""
+    if limits is None:
+        return f"reference=off (flag {COMMAND_LINE})"
+    values = ",".join(f"{k}={getattr(limits, k):.3g}" for k in LIMIT_KEYS)
+    path, table = reference_table(name_or_path)
+    sources = []
+    if overrides:
+        sources.append(f"flag {COMMAND_LINE}")
+    if any(k in table for k in LIMIT_KEYS) and set(overrides or ()) != set(LIMIT_KEYS):
+        sources.append(f"preset {shown(path)} [{TABLE}]")
+    if not all(k in table or k in (overrides or {}) for k in LIMIT_KEYS):
+        sources.append("default (the vehicle's thrust margin)")
+    return f"reference={values} ({', '.join(sources)})"

@@ -76,6 +76,19 @@ def flight_settings(args: argparse.Namespace) -> FlightSettings:
     )
 
 
+def depth_change_header(args: argparse.Namespace) -> str:
+    """The settings header's depth-change limits with their source (``config.reference.reference_header``)."""
+    from groundstation.config.reference import reference_header, reference_items
+
+    if not getattr(args, "shape_depth_changes", True):
+        return reference_header(args.vehicle, None)
+    limits = getattr(args, "reference_limits", None)
+    if limits is None:
+        return "reference=the vehicle's thrust margin (default)"
+    items = [i for i in (getattr(args, "reference", None) or []) if i.strip() != "off"]
+    return reference_header(getattr(args.vehicle, "name", args.vehicle), limits, reference_items(items))
+
+
 def open_link(
     args: argparse.Namespace, session: Any, params: Any, log_path: Path | None, settings: FlightSettings | None = None
 ) -> VehicleLink:
@@ -255,8 +268,9 @@ def run_from_args(args: argparse.Namespace) -> int:
             f"log={','.join(map(str, recorder.paths)) if recorder else None}",
             flush=True,
         )
-        print(f"groundstation run: settings: {settings.header()}", flush=True)
-        loop.log_event(f"settings: {settings.header()}")
+        header = f"{settings.header()}; {depth_change_header(args)}"
+        print(f"groundstation run: settings: {header}", flush=True)
+        loop.log_event(f"settings: {header}")
         if args.arm:
             ok, reason = loop.arm_when_ready()
             if not ok:

@@ -69,6 +69,12 @@ class Truth(threading.Thread):
         self._halt.set()
         self.join(2.0)
 
+    def save(self, path: Path) -> None:
+        """The rows as CSV (unix time, phase, true depth m, true yaw rad), to score estimators offline."""
+        with open(path, "w") as fh:
+            fh.write("t_unix_s,phase,truth_depth_m,truth_yaw_rad\n")
+            fh.writelines(f"{t:.3f},{ph},{z:.5f},{y:.5f}\n" for t, ph, z, y in self.rows)
+
     def window(self, phase: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sel = [r for r in self.rows if r[1] == phase]
         a = np.array([(r[0], r[2], r[3]) for r in sel], dtype=float).reshape(-1, 3)
@@ -233,6 +239,7 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
         finally:
             truth.stop()
             admin.close()
+        truth.save(run_dir / "truth.csv")
         ours_servo = servo_series(run_dir / "run.tlog")
         alt_servo = servo_series(run_dir / "althold.tlog")
         for who, servo in (("ours", ours_servo), ("alt", alt_servo)):

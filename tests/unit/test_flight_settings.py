@@ -113,3 +113,27 @@ def test_the_loader_accepts_the_flight_tables_and_the_depth_rating(tmp_path: Pat
 def test_a_lockstep_run_is_not_real_time_unless_asked() -> None:
     assert resolve_flight("ardusub_sitl", MAV, {}, lockstep=True).realtime is False
     assert resolve_flight("ardusub_sitl", MAV, {"realtime": True}, lockstep=True).realtime is True
+
+
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        ([], "reference=speed_down_m_s=0.3,speed_up_m_s=0.3,accel_m_s2=0.5,jerk_m_s3=1 (preset "),
+        (["--reference", "jerk_m_s3=2"], "jerk_m_s3=2 (flag --reference, preset "),
+        (["--reference", "off"], "reference=off (flag --reference)"),
+    ],
+)
+def test_the_run_header_says_the_depth_change_limits_and_their_source(extra: list[str], says: str) -> None:
+    from groundstation.cli.parser import parse
+    from groundstation.runtime.run import depth_change_header
+
+    args, _ = parse(["run", "--vehicle", "ardusub_sitl", "--link", MAV, *extra])
+    assert says in depth_change_header(args)
+
+
+def test_a_preset_without_limits_says_they_come_from_the_thrust_margin() -> None:
+    from groundstation.cli.parser import parse
+    from groundstation.runtime.run import depth_change_header
+
+    args, _ = parse(["run", "--vehicle", "leonard"])
+    assert "(default (the vehicle's thrust margin))" in depth_change_header(args)
