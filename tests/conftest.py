@@ -44,6 +44,23 @@ started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them 
 one at a time, so the suite's own other tests never starve them."""
 
 
+LONG_FIRST = (
+    "integration/test_commission_face.py",
+    "integration/test_identify_flight.py",
+    "integration/test_bench_anchors.py",
+    "integration/test_mavlink_loop.py",
+    "integration/test_study_cluster.py",
+    "test_docs.py",
+)
+"""The longest modules (minutes of flying in real time each): collected first, so that in parallel they
+start at once instead of one of them running alone at the end of the suite."""
+
+
+def _long_first_rank(item: pytest.Item) -> int:
+    relative = item.path.resolve().relative_to(TESTS).as_posix()
+    return next((i for i, module in enumerate(LONG_FIRST) if relative == module), len(LONG_FIRST))
+
+
 def _matches(prefix: str, relative: str, name: str) -> bool:
     module, _, test = prefix.partition("::")
     return (relative == module or relative.startswith(module + "/")) and name.startswith(test)
@@ -57,9 +74,10 @@ def group_of(path: Path, name: str = "") -> str:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Every test in its group (``xdist_group``; without pytest-xdist the mark is inert), the real-time
-    ones marked ``realtime``."""
+    """The longest modules first (``LONG_FIRST``), every test in its group (``xdist_group``; without
+    pytest-xdist the mark is inert), the real-time ones marked ``realtime``."""
     xdist = config.pluginmanager.hasplugin("xdist")
+    items.sort(key=_long_first_rank)  # stable: the order within a module is kept
     for item in items:
         relative = item.path.resolve().relative_to(TESTS).as_posix()
         if any(_matches(prefix, relative, item.name) for prefix in REALTIME):

@@ -25,6 +25,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from groundstation.config.flight import shown
 from groundstation.config.load import (
     VEHICLES_DIR,
     ConfigError,
@@ -35,7 +36,6 @@ from groundstation.config.load import (
     require_string,
     vehicle_path,
 )
-from groundstation.config.flight import shown
 from groundstation.control.reference.limits import default_limits, peak_force_n, vertical_margins_n
 from groundstation.control.reference.shaper import ShaperLimits
 from groundstation.core.model import heave_params

@@ -160,9 +160,10 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
         truth.start()
         try:
             wait_ekf(port, params)
+            time.sleep(args.warmup)  # the firmware running (its IMU settling) before either controller flies
             endpoint = f"tcp/127.0.0.1:{free_port()}"
             cmd = [
-                str(ROOT / ".venv/bin/groundstation"),
+                args.groundstation,
                 "run",
                 "--vehicle",
                 args.vehicle,
@@ -284,7 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step", type=float, default=15.0)
     p.add_argument("--settle", type=float, default=25.0)
     p.add_argument("--window", type=float, default=25.0)
+    p.add_argument("--warmup", type=float, default=0.0, help="seconds the firmware runs before ours flies, s")
     p.add_argument("--out", required=True)
+    p.add_argument(
+        "--groundstation", default=str(ROOT / ".venv/bin/groundstation"), help="the command to run (diagnosis)"
+    )
     p.add_argument("--run-arg", action="append", default=[], help="one more argument for groundstation run (diagnosis)")
     args = p.parse_args(argv)
     out = Path(args.out)
