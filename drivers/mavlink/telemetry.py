@@ -39,9 +39,9 @@ depth message, carrying the newest attitude. It
   starts at ~3.7 s and its vertical speed is 0.1-0.4 m/s off for another
   ~5 s, the flag clear, until it converges (flag set at ~9 s). A vehicle that
   sends no EKF_STATUS_REPORT is trusted;
-- integrates the IMU's vertical acceleration (HIGHRES_IMU, floats, body frame
-  FRD; from the specific force's magnitude, ``frames.down_acceleration``, so
-  the EKF's tilt errors do not enter it) into ``imu_velocity_down_m_s`` (trapezoid in the IMU's own ``time_usec``;
+- integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD),
+  rotated to the earth frame with the newest ATTITUDE and gravity removed,
+  into ``imu_velocity_down_m_s`` (trapezoid in the IMU's own ``time_usec``;
   an interval longer than ``IMU_GAP_S`` is not integrated), so the loop sees
   what the IMU measured however many messages fell between two ticks;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
@@ -211,9 +211,9 @@ class TelemetryAssembler:
         )
 
     def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
-        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration,
-        ``a_down = g - |f|`` (``frames.down_acceleration``: independent of the vehicle's attitude
-        estimate, whose tilt errors would otherwise enter as false vertical acceleration).
+        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
+
+        a_down = e_down^T R(roll, pitch) f + g (``frames.down_row``; yaw does not enter).
         Returns a reject reason or None.
         """
         fx, fy, fz = (float(v) for v in accel_body_m_s2)
@@ -221,7 +221,8 @@ class TelemetryAssembler:
             return "imu out of range"
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
-        a_down = frames.down_acceleration((fx, fy, fz), codec.GRAVITY_M_S2)
+        d0, d1, d2 = frames.down_row(self._attitude[0], self._attitude[1])
+        a_down = d0 * fx + d1 * fy + d2 * fz + codec.GRAVITY_M_S2
         v, t_prev, a_prev = self._imu
         if math.isnan(t_prev):
             self._imu = (0.0, stamp_s, a_down)

@@ -4,15 +4,14 @@
 centimetre of noise the heave mass comes out within about 10 % (95 %) from a
 minute of excitation. The IMU measures the acceleration itself, a hundred
 times a second, so commissioning (which requires an IMU) fits the heave
-equation directly (docs/design.md §6, eq. 1 reduced to heave):
+equation directly (design.md §6, eq. 1 reduced to heave):
 
     F_z = m a + d1 w + d2 |w| w + b
 
 on a 20 Hz grid of the excitation's stretch of the ``.tlog``: ``F_z`` the
 earth-frame heave force the ESCs' PWM made (the thrusters as measured, the
-zero zone), ``a`` the IMU's earth-frame vertical acceleration (HIGHRES_IMU's
-specific force as the link takes it, ``core.frames.down_acceleration``: g minus its
-magnitude, so the EKF's tilt errors do not enter; averaged over each grid step), ``w``
+zero zone), ``a`` the IMU's earth-frame vertical acceleration (HIGHRES_IMU
+rotated by ATTITUDE, gravity added back, averaged over each grid step), ``w``
 the vertical speed. The accelerometer's bias and the speed come from the depth
 readings: over 8 s windows the readings are matched by the doubly integrated
 acceleration with its own start depth and speed per window and one bias for
@@ -31,7 +30,6 @@ import numpy as np
 
 from drivers.mavlink.codec import DepthConfig, depth_from_pressure
 from drivers.mavlink.connection import mavlink_connection
-from groundstation.core.frames import down_acceleration
 from groundstation.core.params import VehicleParams
 from groundstation.identify.fit import (
     HEAVE,
@@ -101,8 +99,10 @@ def imu_heave_fit(
     grid = np.arange(max(t0, imu[0, 0]), min(t1, imu[-1, 0]), GRID_S)
     # the IMU's earth-down acceleration, averaged over each grid step (gravity added back)
     ti = imu[:, 0]
-    # from the specific force's magnitude, as the link integrates it (independent of the EKF's tilt)
-    a_imu = np.array([down_acceleration(f, GRAVITY_M_S2) for f in imu[:, 1:4].tolist()])
+    ai_att = _held(ti, sig.attitude.t_s, np.asarray(sig.attitude.values, dtype=float))
+    r, p = ai_att[:, 0], ai_att[:, 1]
+    down = np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
+    a_imu = np.sum(down * imu[:, 1:4], axis=1) + GRAVITY_M_S2
     bins = np.clip(np.searchsorted(grid, ti, side="right") - 1, 0, grid.size - 1)
     counts = np.bincount(bins, minlength=grid.size)
     a = np.bincount(bins, weights=a_imu, minlength=grid.size) / np.maximum(counts, 1)

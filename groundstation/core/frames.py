@@ -140,22 +140,6 @@ def down_row(roll_rad: float, pitch_rad: float) -> tuple[float, float, float]:
     return _down(math.cos(roll_rad), math.sin(roll_rad), math.cos(pitch_rad), math.sin(pitch_rad))
 
 
-@jittable
-def down_acceleration(specific_force_body: Sequence[float], gravity_m_s2: float) -> float:
-    """The vertical (NED-down) acceleration an accelerometer measures, m/s^2, from the magnitude of
-    its specific force ``f = R^T (a - g e_z)`` (any frame): ``a_z = g - |f|``.
-
-    Exact for a vehicle that does not accelerate horizontally, whatever its attitude; the error is
-    ``|a_h|^2 / 2g`` (2 mm/s^2 at 0.2 m/s^2 of horizontal acceleration). The rotated form
-    ``e_z^T R f + g`` needs the attitude, and an attitude estimate wrong by ``delta`` makes it
-    wrong by about ``g delta^2 / 2`` even at rest: ArduSub's EKF without a position fix let its
-    pitch wander by 2 degrees on a hold while the vehicle stayed level, 6 mm/s^2 of false
-    vertical acceleration, more than the depth filter's bias model follows.
-    """
-    fx, fy, fz = specific_force_body[0], specific_force_body[1], specific_force_body[2]
-    return gravity_m_s2 - math.sqrt(fx * fx + fy * fy + fz * fz)
-
-
 class Attitude(NamedTuple):
     """R(Theta) and T(Theta) at one attitude, evaluated once for the float products below.
 

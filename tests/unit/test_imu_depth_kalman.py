@@ -187,26 +187,3 @@ def test_predict_is_the_kalman_propagation_f_p_ft_plus_q() -> None:
     np.testing.assert_allclose(np.array(s2.p).reshape(3, 3), f @ p0 @ f.T + q, atol=1e-15)
     assert s2.depth_rate_m_s == pytest.approx(0.1 + dv - 0.01 * dt)
     assert s2.depth_m == pytest.approx(1.0 + dt * (0.1 + s2.depth_rate_m_s) / 2)
-
-
-def test_a_wrong_attitude_estimate_is_no_vertical_acceleration() -> None:
-    """A level vehicle at rest whose AHRS says it is pitched 2 deg and rolled 1 deg: the specific
-    force is still (0, 0, -g), and so the vertical acceleration the link integrates is zero (rotated
-    by the wrong attitude it would be g (1 - cos 2 deg cos 1 deg), 7 mm/s^2)."""
-    a = _assembler_with_depth()
-    a.on_attitude(1005, (math.radians(1.0), math.radians(2.0), 0.0, 0.0, 0.0, 0.0), 1.005)
-    for k in range(101):
-        assert a.on_imu(1_000_000 + 10_000 * k, (0.0, 0.0, -GRAVITY_M_S2), 1.0 + 0.01 * k) is None
-    t = a.on_depth(2000, 1013.25 + 10.0, 2.0)
-    assert not isinstance(t, str)
-    assert t.imu_velocity_down_m_s == pytest.approx(0.0, abs=1e-12)
-
-
-def test_the_vertical_acceleration_does_not_depend_on_the_attitude() -> None:
-    """f = R^T (a - g e_z) for any attitude: |f| gives a_z exactly when a is vertical."""
-    from groundstation.core import frames
-
-    for roll, pitch, yaw, a_down in ((0.0, 0.0, 0.0, 0.4), (0.3, -0.2, 1.0, -0.7), (-0.5, 0.4, -2.0, 0.0)):
-        rot = np.array(frames.rotation_rows(roll, pitch, yaw))  # body -> earth
-        f_body = rot.T @ np.array([0.0, 0.0, a_down - GRAVITY_M_S2])
-        assert frames.down_acceleration(tuple(f_body), GRAVITY_M_S2) == pytest.approx(a_down, abs=1e-12)
