@@ -39,14 +39,12 @@ depth message, carrying the newest attitude. It
   starts at ~3.7 s and its vertical speed is 0.1-0.4 m/s off for another
   ~5 s, the flag clear, until it converges (flag set at ~9 s). A vehicle that
   sends no EKF_STATUS_REPORT is trusted;
-- integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD) in
-  the earth frame into ``imu_velocity_north/east/down_m_s`` (``core.imu.ImuIntegral``:
-  trapezoid in the IMU's own ``time_usec``; an interval longer than ``IMU_GAP_S`` is
-  not integrated), so the loop sees what the IMU measured however many messages
-  fell between two ticks, and carries the newest reading as ``accel_*_m_s2``. North
-  and east are the specific force rotated by the newest ATTITUDE; down is from the
-  specific force's magnitude (``frames.down_acceleration``), so the EKF's tilt
-  errors do not enter it;
+- integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD),
+  rotated to the earth frame with the newest ATTITUDE and gravity removed,
+  into ``imu_velocity_north/east/down_m_s`` (``core.imu.ImuIntegral``: trapezoid
+  in the IMU's own ``time_usec``; an interval longer than ``IMU_GAP_S`` is not
+  integrated), so the loop sees what the IMU measured however many messages
+  fell between two ticks, and carries the newest reading as ``accel_*_m_s2``;
 - detects a vehicle reboot when the boot time (``time_boot_ms``) goes back by
   more than a second (by any amount after ``expect_new_boot``, which the link
   calls when the vehicle comes back after a heartbeat gap), and keeps the
@@ -64,7 +62,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers.mavlink import codec
-from groundstation.core import frames
 from groundstation.core.imu import ImuIntegral, earth_acceleration
 from groundstation.core.types import Telemetry
 
@@ -221,11 +218,9 @@ class TelemetryAssembler:
         )
 
     def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
-        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-frame acceleration.
+        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
 
-        North and east: ``R(roll, pitch, yaw) f`` (``core.imu.earth_acceleration``); down:
-        ``g - |f|`` (``frames.down_acceleration``: independent of the vehicle's attitude
-        estimate, whose tilt errors would otherwise enter as false vertical acceleration).
+        a = R(roll, pitch, yaw) f + g e_z (``core.imu.earth_acceleration``), integrated.
         Returns a reject reason or None.
         """
         fx, fy, fz = (float(v) for v in accel_body_m_s2)
@@ -234,9 +229,7 @@ class TelemetryAssembler:
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
         roll, pitch, yaw = self._attitude[0], self._attitude[1], self._attitude[2]
-        north, east, _ = earth_acceleration(roll, pitch, yaw, (fx, fy, fz))
-        down = frames.down_acceleration((fx, fy, fz), codec.GRAVITY_M_S2)
-        if not self._imu.add(stamp_s, (north, east, down)):
+        if not self._imu.add(stamp_s, earth_acceleration(roll, pitch, yaw, (fx, fy, fz))):
             return "imu stale"
         self._accel = (fx, fy, fz)
         return None
