@@ -22,7 +22,8 @@ def _edited(g: Gain, value: object) -> object:
     if g.kind == "choice":
         return next(c for c in g.choices if c != value)
     x = float(value)  # type: ignore[arg-type]
-    return x * 1.25 if math.isfinite(x) and x > 0.0 else 0.5
+    y = x * 1.25 if math.isfinite(x) and x > 0.0 else 0.5
+    return y if y <= g.high else 0.5 * (x + max(g.low, 0.0))  # within the gain's bounds
 
 
 @pytest.mark.parametrize("name", registry.names())
