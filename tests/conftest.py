@@ -56,8 +56,13 @@ LONG_FIRST = (
 start at once instead of one of them running alone at the end of the suite."""
 
 
+def _relative(path: Path) -> str:
+    """A test module's path relative to tests/, as ``GROUPS``, ``REALTIME`` and ``LONG_FIRST`` name it."""
+    return path.resolve().relative_to(TESTS).as_posix()
+
+
 def _long_first_rank(item: pytest.Item) -> int:
-    relative = item.path.resolve().relative_to(TESTS).as_posix()
+    relative = _relative(item.path)
     return next((i for i, module in enumerate(LONG_FIRST) if relative == module), len(LONG_FIRST))
 
 
@@ -69,7 +74,7 @@ def _matches(prefix: str, relative: str, name: str) -> bool:
 def group_of(path: Path, name: str = "") -> str:
     """The parallel suite's group of test ``name`` in the module at ``path`` (the module's path unless
     ``GROUPS`` names it)."""
-    relative = path.resolve().relative_to(TESTS).as_posix()
+    relative = _relative(path)
     return next((group for prefix, group in GROUPS.items() if _matches(prefix, relative, name)), relative)
 
 
@@ -79,7 +84,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     xdist = config.pluginmanager.hasplugin("xdist")
     items.sort(key=_long_first_rank)  # stable: the order within a module is kept
     for item in items:
-        relative = item.path.resolve().relative_to(TESTS).as_posix()
+        relative = _relative(item.path)
         if any(_matches(prefix, relative, item.name) for prefix in REALTIME):
             item.add_marker(pytest.mark.realtime)
         if xdist:

@@ -299,11 +299,13 @@ def resolve_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     args.flight = settings
     items = args.reference or []
     args.shape_depth_changes = "off" not in items
-    args.reference_limits = (
-        checked("--reference", lambda: reference_limits(preset.name, preset.params, reference_items(items)))
-        if args.shape_depth_changes
-        else None
-    )
+    if args.shape_depth_changes:
+        args.reference_overrides = checked("--reference", lambda: reference_items(items))
+        args.reference_limits = checked(
+            "--reference", lambda: reference_limits(preset.name, preset.params, args.reference_overrides)
+        )
+    else:
+        args.reference_overrides, args.reference_limits = {}, None
     args.controller_factory = (make, names)
 
 

@@ -78,15 +78,15 @@ def flight_settings(args: argparse.Namespace) -> FlightSettings:
 
 def depth_change_header(args: argparse.Namespace) -> str:
     """The settings header's depth-change limits with their source (``config.reference.reference_header``)."""
-    from groundstation.config.reference import reference_header, reference_items
+    from groundstation.config.reference import reference_header
 
     if not getattr(args, "shape_depth_changes", True):
         return reference_header(args.vehicle, None)
     limits = getattr(args, "reference_limits", None)
     if limits is None:
         return "reference=the vehicle's thrust margin (default)"
-    items = [i for i in (getattr(args, "reference", None) or []) if i.strip() != "off"]
-    return reference_header(getattr(args.vehicle, "name", args.vehicle), limits, reference_items(items))
+    overrides = getattr(args, "reference_overrides", None)  # parsed once by the command line
+    return reference_header(getattr(args.vehicle, "name", args.vehicle), limits, overrides)
 
 
 def open_link(
