@@ -45,6 +45,7 @@ from drivers.mavlink.output import MANUAL_MODE, ArmPolicy, ManualControl, PilotM
 from drivers.mavlink.receive_loop import ReceiveLoop
 from drivers.mavlink.signing import SigningKeyError, load_signing_key
 from drivers.mavlink.telemetry import TelemetryAssembler
+from groundstation.core.imu import DOWN_CORRECTION_S
 from groundstation.core.params import VehicleParams
 from groundstation.core.types import LinkStats, Telemetry, ThrusterCommand
 
@@ -88,6 +89,8 @@ class MavlinkLink(VehicleMessages):
         rate_hz: telemetry rate to request (the control rate).
         heartbeat_timeout_s: no vehicle heartbeat for this long = disconnected.
         auto_arm, auto_disarm_after_s: follow the commands' ``armed`` flag (``ArmPolicy``).
+        down_correction_s: how slowly the vehicle's ATTITUDE is pulled towards the accelerometer's
+            down for the vertical acceleration, s (``TelemetryAssembler``; 0: ATTITUDE alone).
         clock: monotonic time source.
     """
 
@@ -120,6 +123,7 @@ class MavlinkLink(VehicleMessages):
         auto_arm: bool = True,
         auto_disarm_after_s: float | None = 1.0,
         ekf_origin: tuple[float, float, float] | None = None,
+        down_correction_s: float = DOWN_CORRECTION_S,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if depth_message not in DEPTH_MESSAGES:
@@ -152,7 +156,11 @@ class MavlinkLink(VehicleMessages):
         self._hb_timeout_s = heartbeat_timeout_s
         self._target_wanted = target_system
         self._assembler = TelemetryAssembler(
-            depth or codec.DepthConfig(), surface_pressure_hpa, surface_samples, await_surface_s=1.0
+            depth or codec.DepthConfig(),
+            surface_pressure_hpa,
+            surface_samples,
+            await_surface_s=1.0,
+            down_correction_s=down_correction_s,
         )
         self._surface_param = f"BARO{DEPTH_MESSAGES.index(depth_message) + 1}_GND_PRESS"
         self._param_names = streams.params_to_read(self._surface_param)

@@ -62,7 +62,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from drivers.mavlink import codec
-from groundstation.core.imu import ImuIntegral, earth_acceleration
+from groundstation.core import frames
+from groundstation.core.imu import DOWN_CORRECTION_S, GRAVITY_M_S2, DownCorrection, ImuIntegral, earth_acceleration
 from groundstation.core.types import Telemetry
 
 REBOOT_BACKSTEP_MS = 1000
@@ -104,6 +105,9 @@ class TelemetryAssembler:
         surface_pressure_hpa: fixed surface pressure, or None to calibrate.
         surface_samples: readings averaged by the calibration.
         await_surface_s: how long to wait for ``set_surface`` before calibrating.
+        down_correction_s: time constant over which the ATTITUDE's down direction is pulled
+            towards the accelerometer's for the vertical acceleration (``core.imu.DownCorrection``);
+            0 rotates by ATTITUDE alone.
     """
 
     def __init__(
@@ -112,6 +116,7 @@ class TelemetryAssembler:
         surface_pressure_hpa: float | None = None,
         surface_samples: int = 10,
         await_surface_s: float = 0.0,
+        down_correction_s: float = DOWN_CORRECTION_S,
     ) -> None:
         self.cfg = depth
         self.surface_hpa = surface_pressure_hpa
@@ -140,6 +145,7 @@ class TelemetryAssembler:
         self.nav_source = ""
         self.ekf_vz_valid: bool | None = None  # None: the vehicle sent no EKF_STATUS_REPORT yet
         self._imu = ImuIntegral(IMU_GAP_S)
+        self._down = DownCorrection(down_correction_s, IMU_GAP_S)
         self._accel = (math.nan, math.nan, math.nan)  # the newest HIGHRES_IMU specific force, body FRD
 
     def on_depth(
@@ -218,9 +224,11 @@ class TelemetryAssembler:
         )
 
     def on_imu(self, time_usec: int, accel_body_m_s2: Sequence[float], now_s: float) -> str | None:
-        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-down acceleration.
+        """HIGHRES_IMU's specific force (body FRD, m/s^2): integrate its earth-frame acceleration.
 
-        a = R(roll, pitch, yaw) f + g e_z (``core.imu.earth_acceleration``), integrated.
+        a = R(roll, pitch, yaw) f + g e_z (``core.imu.earth_acceleration``), integrated; the
+        down component with ATTITUDE's down direction corrected towards gravity's as the
+        accelerometer sees it (``core.imu.DownCorrection``, time constant ``down_correction_s``).
         Returns a reject reason or None.
         """
         fx, fy, fz = (float(v) for v in accel_body_m_s2)
@@ -229,7 +237,10 @@ class TelemetryAssembler:
         self.note_boot_time(int(time_usec) // 1000, now_s)
         stamp_s = time_usec / 1e6 + self._offset_s
         roll, pitch, yaw = self._attitude[0], self._attitude[1], self._attitude[2]
-        if not self._imu.add(stamp_s, earth_acceleration(roll, pitch, yaw, (fx, fy, fz))):
+        north, east, _ = earth_acceleration(roll, pitch, yaw, (fx, fy, fz))
+        d = self._down.down(stamp_s, frames.down_row(roll, pitch), (fx, fy, fz))
+        down = d[0] * fx + d[1] * fy + d[2] * fz + GRAVITY_M_S2
+        if not self._imu.add(stamp_s, (north, east, down)):
             return "imu stale"
         self._accel = (fx, fy, fz)
         return None

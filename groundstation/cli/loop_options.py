@@ -141,6 +141,15 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         "delivered this long ago (default: the preset's [link] actuation_delay_s on a MAVLink link, else 0)",
     )
     p.add_argument(
+        "--down-correction",
+        type=values.non_negative,
+        default=None,
+        metavar="S",
+        help="MAVLink: time constant over which the link pulls the autopilot's attitude towards the "
+        "accelerometer's down for the vertical acceleration, s (0: off; default: the preset's [link] "
+        "down_correction_s, else 5)",
+    )
+    p.add_argument(
         "--reference",
         action="append",
         default=None,
@@ -320,6 +329,7 @@ def flight_flags(args: argparse.Namespace) -> dict[str, Any]:
         "gains": getattr(args, "gains", None),
         "wrench_mapping": None if mapping in (None, "auto") else mapping,
         "realtime": getattr(args, "realtime", None),
+        "down_correction_s": getattr(args, "down_correction", None),
     }
 
 

@@ -19,6 +19,7 @@ simulator's sensors are not the vehicle's, and Table I keeps its settings)::
     esc_zone_us = 25                # us around 1500 with no thrust (the ESCs' zero zone)
     telemetry_rate_hz = 100         # Hz each stream is asked at (default: the control rate)
     realtime = true                 # SCHED_FIFO + wake-up latency request (default: on for a real link)
+    down_correction_s = 5.0         # s, ATTITUDE's tilt pulled to the accelerometer's (core.imu; 0: off)
 
 ``resolve_flight`` merges, setting by setting, a command-line flag (given:
 not None), else the preset (through its ``extends`` chain, the file that
@@ -37,12 +38,13 @@ from typing import Any
 from groundstation.config.load import CONFIG_DIR, ConfigError, read_toml, vehicle_path, vehicle_ref
 from groundstation.control import registry
 from groundstation.control.estimation.depth_fusion import fusion_params
+from groundstation.core.imu import DOWN_CORRECTION_S
 from groundstation.core.types import parse_axes
 
 TABLES = ("control", "gains", "estimator", "link")
 """The preset's top-level tables this module reads (``config.load`` accepts and ignores them)."""
 CONTROL_KEYS = ("axes", "gains")
-LINK_KEYS = ("actuation_delay_s", "wrench_mapping", "esc_zone_us", "telemetry_rate_hz", "realtime")
+LINK_KEYS = ("actuation_delay_s", "wrench_mapping", "esc_zone_us", "telemetry_rate_hz", "realtime", "down_correction_s")
 WRENCH_MAPPINGS = ("auto", "mixer", "force_map")
 DEFAULT_AXES = "z"
 CONTROLLERS_DIR = CONFIG_DIR / "controllers"
@@ -62,6 +64,9 @@ class FlightSettings:
         esc_zone_us: half-width of the ESCs' zero-thrust zone around 1500 us (0: none known).
         telemetry_rate_hz: the rate asked of each stream (None: the control rate).
         realtime: real-time scheduling for the loop.
+        down_correction_s: time constant over which the link pulls the autopilot's attitude's down
+            direction towards the accelerometer's for the vertical acceleration, s (0: off;
+            ``core.imu.DownCorrection``).
         sources: per setting name, where it came from.
     """
 
@@ -74,6 +79,7 @@ class FlightSettings:
     esc_zone_us: int = 0
     telemetry_rate_hz: float | None = None
     realtime: bool = False
+    down_correction_s: float = DOWN_CORRECTION_S
     sources: dict[str, str] = field(default_factory=dict)
 
     def header(self) -> str:
@@ -88,6 +94,7 @@ class FlightSettings:
             "esc_zone_us": str(self.esc_zone_us),
             "telemetry_rate_hz": f"{self.telemetry_rate_hz:g}" if self.telemetry_rate_hz else "control rate",
             "realtime": "on" if self.realtime else "off",
+            "down_correction_s": f"{self.down_correction_s:g}",
         }
         if self.inline_gains:
             values["gains"] += " + inline " + ",".join(sorted(self.inline_gains))
@@ -254,6 +261,8 @@ def resolve_flight(
     elif sources["realtime"] == "default" and real:
         sources["realtime"] = "default for a real link"
     values["realtime"] = realtime
+    correction = choose("down_correction_s", "--down-correction", "link", "down_correction_s", DOWN_CORRECTION_S)
+    values["down_correction_s"] = _number(correction, path, "link.down_correction_s", 0.0, 600.0)
     values["gains_file"], values["inline_gains"] = _gains(flags.get("gains"), vehicle, chain, real, sources)
     return FlightSettings(**values, sources=sources)
 

@@ -114,6 +114,7 @@ def open_link(
             signing_key_file=args.signing_key,
             tlog_path=tlog,
             rate_hz=settings.telemetry_rate_hz or args.rate,
+            down_correction_s=settings.down_correction_s,
             **options,
         )
     raise LinkError(f"--link {args.link!r}: expected 'zenoh' or 'mavlink:URL'")

@@ -22,6 +22,7 @@ def test_ardusub_sitl_with_no_flags_flies_the_best_known_configuration() -> None
     assert s.gains_file is not None and s.gains_file.name == "ardusub_sitl_imu.toml"
     assert s.realtime is True
     assert s.esc_zone_us == 25
+    assert s.down_correction_s == pytest.approx(5.0) and "ardusub_sitl.toml" in s.sources["down_correction_s"]
     for key in ("axes", "fusion", "actuation_delay_s", "gains", "realtime"):
         assert s.sources[key].startswith("preset ") and "ardusub_sitl.toml" in s.sources[key], key
     header = s.header()
@@ -39,6 +40,9 @@ def test_flags_override_the_preset_and_say_so() -> None:
     assert s.sources["axes"] == "flag --axes"
     assert s.sources["realtime"] == "flag --realtime"
     assert "flag --fusion" in s.sources["fusion"]
+    off = resolve_flight("ardusub_sitl", MAV, {"down_correction_s": 0.0})
+    assert off.down_correction_s == 0.0 and off.sources["down_correction_s"] == "flag --down-correction"
+    assert "down_correction_s=0 (flag --down-correction)" in off.header()
 
 
 def test_the_simulator_path_ignores_the_flight_tables() -> None:
@@ -89,6 +93,7 @@ def test_an_overlay_inherits_and_overrides_along_its_extends_chain(tmp_path: Pat
         ("[link]\nactuation_delay_s = 5.0\n", "link.actuation_delay_s"),
         ('[link]\nrealtime = "yes"\n', "link.realtime"),
         ('[link]\nwrench_mapping = "magic"\n', "link.wrench_mapping"),
+        ("[link]\ndown_correction_s = -2.0\n", "link.down_correction_s"),
         ("[estimator]\nimu_accel_psd = -1.0\n", "estimator"),
         ("[estimator]\nwhatever = 1.0\n", "estimator"),
         ("[gains.nonsense]\nkp_n_m = 1.0\n", "gains.nonsense"),

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 
 from drivers.mavlink.codec import GRAVITY_M_S2
-from drivers.mavlink.telemetry import IMU_GAP_S, TelemetryAssembler
+from drivers.mavlink.telemetry import DOWN_CORRECTION_S, IMU_GAP_S, TelemetryAssembler
 from groundstation.config.load import load_vehicle
 from groundstation.control.estimation import imu_depth_kalman as kf
 from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams, fusion_from_items
+from groundstation.core import frames
+from groundstation.core.imu import DownCorrection
 from groundstation.core.model import heave_acceleration, heave_params
 from groundstation.core.types import Telemetry
 
@@ -183,6 +185,65 @@ def test_the_link_refuses_bad_imu_samples_and_skips_gaps() -> None:
     assert a.on_imu(1_000_000 + gap_us, (0.0, 0.0, -GRAVITY_M_S2 + 1.0), 1.5) is None
     t = a.on_depth(1500, 1013.25 + 10.0, 1.5)
     assert not isinstance(t, str) and t.imu_velocity_down_m_s == 0.0  # nothing integrated across the gap
+
+
+def _pitched(theta_rad: float, f_earth: tuple[float, float, float]) -> tuple[float, float, float]:
+    """An earth-frame (NED) specific force seen in the body axes of a vehicle pitched by ``theta_rad``."""
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    return (c * f_earth[0] - s * f_earth[2], f_earth[1], s * f_earth[0] + c * f_earth[2])
+
+
+def test_the_down_correction_pulls_a_wrong_tilt_to_gravitys_within_a_few_time_constants() -> None:
+    """The vehicle level (f = -g e_z), its reported attitude pitched 2 deg: the attitude alone makes
+    g (1 - cos 2 deg) = 6 mm/s^2 of false vertical acceleration; after five time constants the
+    corrected down is gravity's and the false acceleration is gone."""
+    f = (0.0, 0.0, -GRAVITY_M_S2)
+    wrong = frames.down_row(0.0, math.radians(2.0))
+    assert (wrong[0] * f[0] + wrong[2] * f[2]) + GRAVITY_M_S2 == pytest.approx(5.97e-3, rel=1e-2)
+    corr = DownCorrection(time_constant_s=2.0, gap_s=IMU_GAP_S)
+    for k in range(1001):  # 10 s at 100 Hz
+        d = corr.down(0.01 * k, wrong, f)
+    assert d == pytest.approx((0.0, 0.0, 1.0), abs=0.035 * math.exp(-5.0) * 1.1)
+    assert abs(sum(di * fi for di, fi in zip(d, f)) + GRAVITY_M_S2) < 1e-4
+    assert math.isclose(math.hypot(*d), 1.0, rel_tol=1e-12)
+
+
+def test_the_down_correction_off_is_the_attitude_and_bad_samples_do_not_move_it() -> None:
+    wrong = frames.down_row(0.0, math.radians(2.0))
+    level = (0.0, 0.0, -GRAVITY_M_S2)
+    assert DownCorrection(0.0, IMU_GAP_S).down(0.0, wrong, level) == wrong
+    corr = DownCorrection(time_constant_s=1.0, gap_s=IMU_GAP_S)
+    corr.down(0.0, wrong, level)
+    corr.down(0.01, wrong, (0.0, 0.0, -3.0 * GRAVITY_M_S2))  # a knock: |f| = 3 g
+    corr.down(0.01 + IMU_GAP_S + 0.1, wrong, level)  # after a gap
+    corr.down(0.0, wrong, level)  # time going back
+    assert corr.correction == (0.0, 0.0, 0.0)
+    for k in range(1, 2001):  # a steady 30 deg error is held at the limit (0.1: 5.7 deg)
+        corr.down(0.01 * (k + 100), frames.down_row(0.0, math.radians(30.0)), level)
+    assert math.hypot(*corr.correction) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="time_constant_s"):
+        DownCorrection(-1.0, IMU_GAP_S)
+
+
+def test_the_link_corrects_the_vehicles_wrong_tilt_in_the_vertical_acceleration() -> None:
+    """ATTITUDE reports 2 deg of pitch the vehicle does not have (ArduSub's EKF without a position fix):
+    after settling, a real 0.5 m/s^2 down acceleration integrates to within 1 mm/s of 0.5 m/s over a
+    second, where rotating by ATTITUDE alone also integrates the 6 mm/s^2 of tilted gravity."""
+
+    def down_speed(correction_s: float) -> float:
+        a = TelemetryAssembler(surface_pressure_hpa=1013.25, down_correction_s=correction_s)
+        a.on_attitude(1000, (0.0, math.radians(2.0), 0.0, 0.0, 0.0, 0.0), 1.0)
+        for k in range(3001):  # 30 s level at rest, then 1 s accelerating down
+            a.on_imu(1_000_000 + 10_000 * k, (0.0, 0.0, -GRAVITY_M_S2), 1.0 + 0.01 * k)
+        t0 = a.on_depth(31000, 1013.25 + 10.0, 31.0)
+        for k in range(1, 101):
+            a.on_imu(31_000_000 + 10_000 * k, (0.0, 0.0, 0.5 - GRAVITY_M_S2), 31.0 + 0.01 * k)
+        t1 = a.on_depth(32000, 1013.25 + 20.0, 32.0)
+        assert not isinstance(t0, str) and not isinstance(t1, str)
+        return t1.imu_velocity_down_m_s - t0.imu_velocity_down_m_s
+
+    assert down_speed(DOWN_CORRECTION_S) == pytest.approx(0.5 - 0.5 * 0.01 * 0.5, abs=1e-3)
+    assert down_speed(0.0) == pytest.approx(0.5 - 0.5 * 0.01 * 0.5 + 5.6e-3, abs=1e-3)
 
 
 def test_predict_is_the_kalman_propagation_f_p_ft_plus_q() -> None:
