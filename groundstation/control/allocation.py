@@ -124,6 +124,12 @@ class AllocationResult(NamedTuple):
         return np.asarray(self.values[2 * n : 2 * n + 6], dtype=np.float64)
 
     @property
+    def achieved(self) -> tuple[float, ...]:
+        """``achieved_wrench`` as six Python floats."""
+        n = self.n
+        return tuple(_floats(self.values[2 * n : 2 * n + 6]))
+
+    @property
     def shortfall(self) -> tuple[float, ...]:
         """Commanded minus achieved body wrench on every axis [X, Y, Z, K, M, N]."""
         n = self.n

@@ -173,6 +173,10 @@ class _Kernel:
                     self._compiled = numba.njit(cache=True, nogil=True)(self.py_func)
                 except RuntimeError:  # no writable cache location (read-only install and home): compile per process
                     self._compiled = numba.njit(cache=False, nogil=True)(self.py_func)
+                if names.get(self.py_func.__name__) is self:
+                    # Python callers in the kernel's own module (the control tick's stages) call the
+                    # dispatcher directly from now on, without this wrapper's extra call (~0.15 us).
+                    names[self.py_func.__name__] = self._compiled
             return self._compiled
 
 

@@ -16,6 +16,7 @@ status is handed to it without blocking.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import time
@@ -68,6 +69,12 @@ NEEDS_POSITION = ("x", "y")
 """Axes that can only be controlled with a position fix."""
 
 NAN6: Vec = (math.nan,) * 6
+
+
+@functools.lru_cache(maxsize=16)
+def needs_position(axes: AxisSet) -> bool:
+    """``axes`` include one that needs a position fix (``NEEDS_POSITION``; cached: checked every tick)."""
+    return any(a in axes for a in NEEDS_POSITION)
 
 
 class PendingRequest(Protocol):
@@ -321,7 +328,7 @@ class ControlLoop(Running):
         self.last = record = TickRecord(
             tick=self.tick_count,
             t_s=self.t_s,
-            late_us=round(late_us, 1),
+            late_us=round(late_us, 1) if late_us else late_us,  # round() costs ~0.4 us, and 0 is 0
             telemetry=telemetry,
             telemetry_age_s=(now_s - telemetry.received_s) if telemetry is not None else math.nan,
             truth_depth_m=truth_depth_m,
@@ -335,7 +342,7 @@ class ControlLoop(Running):
             allocation=alloc,
             heave_force_alloc_n=delivered_n,
             command=command,
-            events=tuple(self._events),
+            events=tuple(self._events) if self._events else (),
             axes=self.axes,
             pilot=step.pilot,
             truth_pose=truth_pose,
@@ -368,22 +375,23 @@ class ControlLoop(Running):
 
     def telemetry_problem(self, telemetry: Telemetry | None, now_s: float) -> str | None:
         """Why ``telemetry`` must not be used now, or None (``safety.telemetry_problem``)."""
-        if telemetry is not None and not self.link.connected:
-            return "vehicle link lost"
-        if (
-            telemetry is not None
-            and self.safety.state == SafetyState.ARMED
-            and telemetry.thrust_timeout
-            and not telemetry.vehicle_armed
-            and telemetry.received_s > self._engaged_s + 0.2
-        ):
-            return "the vehicle disarmed itself (its own failsafe)"  # e.g. ArduSub's GCS / pilot-input failsafe
-        if self.cfg.lockstep and telemetry is not None:
-            # Lockstep time is the simulator's: each tick waits for the sample its previous
-            # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
-            # age of a sample says nothing and must not make a run non-deterministic.
-            now_s = telemetry.received_s
-        return telemetry_problem(telemetry, now_s, self.cfg.safety)
+        cfg = self.cfg
+        if telemetry is not None:
+            if not self.link.connected:
+                return "vehicle link lost"
+            if (
+                telemetry.thrust_timeout
+                and not telemetry.vehicle_armed
+                and self.safety.state == SafetyState.ARMED
+                and telemetry.received_s > self._engaged_s + 0.2
+            ):
+                return "the vehicle disarmed itself (its own failsafe)"  # e.g. ArduSub's GCS / pilot-input failsafe
+            if cfg.lockstep:
+                # Lockstep time is the simulator's: each tick waits for the sample its previous
+                # command produced (lockstep_timeout_s is the staleness bound), so the wall-clock
+                # age of a sample says nothing and must not make a run non-deterministic.
+                now_s = telemetry.received_s
+        return telemetry_problem(telemetry, now_s, cfg.safety)
 
     def readiness(self, telemetry: Telemetry | None) -> str | None:
         """What a dive still waits for (an arm request is deferred until none: ``safety``), or None.
@@ -414,7 +422,7 @@ class ControlLoop(Running):
 
     def axes_problem(self, axes: AxisSet) -> str | None:
         """Why ``axes`` cannot be controlled now (x, y without a position fix), or None."""
-        if any(a in axes for a in NEEDS_POSITION) and not self.estimator.has_position:
+        if needs_position(axes) and not self.estimator.has_position:
             return (
                 "no position fix: x, y (axes all) need a position source in the telemetry "
                 "(a DVL/USBL fix, MAVLink LOCAL_POSITION_NED)"
@@ -424,25 +432,28 @@ class ControlLoop(Running):
     def _control(self, estimate: PoseMeasurement, now_s: float) -> ControlStep:
         """The control stage: the controller's step when ARMED (with the bumpless offset and the
         pilot's share), the failsafe action in FAILSAFE, thrust off otherwise."""
-        if self.safety.state == SafetyState.ARMED:
-            sticks = self.pilot.at(now_s)
-            piloted = pilot.split(sticks, self.axes, estimate.eta[5], self.authority, self.cfg.pilot)
-            self.reference.drift(piloted.rates, self.period_s)
-            ref = self.reference.sample(self.period_s)
-            out = self.controller.step(estimate, ref, self.period_s)
+        state = self.safety.state
+        if state == SafetyState.ARMED:
+            period_s, reference = self.period_s, self.reference
+            piloted = pilot.split(self.pilot.at(now_s), self.axes, estimate.eta[5], self.authority, self.cfg.pilot)
+            reference.drift(piloted.rates, period_s)
+            out = self.controller.step(estimate, reference.sample(period_s), period_s)
             wrench = out.wrench_body
+            offset = self.offset_eta
             if self._bumpless_target is not None:  # the first step after a switch: start from the wrench before
-                self.offset_eta = _earth_of(tuple(t - w for t, w in zip(self._bumpless_target, wrench)), estimate)
+                self.offset_eta = offset = _earth_of(
+                    tuple(t - w for t, w in zip(self._bumpless_target, wrench)), estimate
+                )
                 self._bumpless_target = None
-            elif any(self.offset_eta):
-                decay = math.exp(-self.period_s / BUMPLESS_TAU_S)
-                self.offset_eta = tuple(x * decay for x in self.offset_eta)
-            if any(self.offset_eta):
-                wrench = tuple(a + b for a, b in zip(wrench, _body_of(self.offset_eta, estimate)))
+            elif offset is not ZERO6 and any(offset):
+                decay = math.exp(-period_s / BUMPLESS_TAU_S)
+                self.offset_eta = offset = tuple(x * decay for x in offset)
+            if offset is not ZERO6 and any(offset):
+                wrench = tuple(a + b for a, b in zip(wrench, _body_of(offset, estimate)))
             if piloted is not pilot.NONE:
                 wrench = tuple(a + b for a, b in zip(wrench, piloted.body_wrench))
             return ControlStep(out, wrench, True, piloted)
-        if self.safety.state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
+        if state == SafetyState.FAILSAFE and self.cfg.safety.failsafe_action == "surface":
             roll, pitch = self.estimator.attitude
             return ControlStep(None, heave_wrench(-self.cfg.safety.surface_force_n, roll, pitch), True, pilot.NONE)
         return THRUST_OFF
@@ -454,7 +465,7 @@ class ControlLoop(Running):
             if self.safety.state == SafetyState.ARMED:
                 self.controller.notify_applied(self._delayed((0.0,) * 6), False)
             return 0.0
-        applied = tuple(alloc.achieved_wrench.tolist())
+        applied = alloc.achieved
         if self.safety.state == SafetyState.ARMED:
             self.controller.notify_applied(self._delayed(applied), alloc.saturated)
         return delivered_heave_n(applied, estimate.eta[3], estimate.eta[4])

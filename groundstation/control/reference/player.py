@@ -254,6 +254,10 @@ class ReferencePlayer:
         A running trajectory stops first (holding where it was), as for a nudge. With limits the
         depth moves at the heave rate through the shaper (its changes of rate and the stop shaped).
         """
+        if not any(rates) and (self.shaper is None or self._drift_z == 0.0):  # no pilot input, none before
+            if any(self.hold_ref.rate):
+                self.hold_ref = PoseReference.hold(self.hold_ref.pose)
+            return
         if self.shaper is not None:
             self._drift_depth(rates[2])
             rates = (*rates[:2], 0.0, *rates[3:])

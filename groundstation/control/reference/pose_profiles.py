@@ -134,14 +134,24 @@ class BoundPose:
 
     profiles: tuple[AxisProfile | None, ...]
     hold: tuple[float, ...]
+    _profiled: tuple[tuple[int, AxisProfile], ...] = field(default=(), init=False, repr=False, compare=False)
+    """(eta index, profile) of the profiled axes (sampled every tick: the others are not visited)."""
+    _held: PoseReference = field(default=PoseReference(()), init=False, repr=False, compare=False)
+    """The sample when no axis is profiled (the hold, at rest)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_profiled", tuple((i, p) for i, p in enumerate(self.profiles) if p is not None))
+        object.__setattr__(self, "_held", PoseReference(tuple(self.hold), (0.0,) * 6, (0.0,) * 6))
 
     def sample(self, t_s: float) -> PoseReference:
         """eta_d, eta_dot_d, eta_dd_d at ``t_s`` (s from the start)."""
+        profiled = self._profiled
+        if not profiled:
+            return self._held
         pose, rate, accel = list(self.hold), [0.0] * 6, [0.0] * 6
-        for i, p in enumerate(self.profiles):
-            if p is not None:
-                s = p.sample(t_s)
-                pose[i], rate[i], accel[i] = s.depth_m, s.depth_rate_m_s, s.depth_accel_m_s2
+        for i, p in profiled:
+            s = p.sample(t_s)
+            pose[i], rate[i], accel[i] = s.depth_m, s.depth_rate_m_s, s.depth_accel_m_s2
         return PoseReference(tuple(pose), tuple(rate), tuple(accel))
 
 
