@@ -54,6 +54,7 @@ class Allocator:
         weights: vec6 axis weights used in ``pinv``.
         pinv_priority: ``pinv`` with the X and Y columns zeroed: the forces of the priority part.
         constants: everything ``allocate_into`` needs, flat (``allocation_constants``).
+        n: the thruster count (``n_thrusters``, kept: read every tick).
     """
 
     matrix: FloatArray
@@ -64,6 +65,7 @@ class Allocator:
     weights: FloatArray
     pinv_priority: FloatArray = field(init=False, repr=False)
     constants: Any = field(init=False, repr=False)
+    n: int = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         # pinv restricted to the priority axes (the X and Y columns zeroed): f_prio = pinv_priority @ tau
@@ -71,6 +73,7 @@ class Allocator:
         keep[list(PRIORITY_AXES)] = 1.0
         object.__setattr__(self, "pinv_priority", np.ascontiguousarray(np.asarray(self.pinv) * keep[None, :]))
         object.__setattr__(self, "constants", allocation_constants(self))
+        object.__setattr__(self, "n", self.n_thrusters)
 
     @property
     def n_thrusters(self) -> int:
@@ -205,7 +208,7 @@ def allocate(a: Allocator, tau_body: ArrayLike, priority: ArrayLike | None = Non
     """
     tau = tau_body if type(tau_body) is tuple and len(tau_body) == 6 else _six(tau_body)
     t0, t1, t2, t3, t4, t5 = tau
-    n = a.n_thrusters
+    n = a.n
     out = np.empty(2 * n + 12) if jit_mode.ENABLED else [0.0] * (2 * n + 12)
     if priority is None:
         done = allocate_into(a.constants, t0, t1, t2, t3, t4, t5, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, out)

@@ -262,14 +262,26 @@ class DepthFusion:
             self._rate_stamp = rate_stamp
         self.using_vehicle_rate = fresh
 
+    def estimate(self) -> tuple[float, float, float, bool]:
+        """(``depth_m``, ``depth_rate_m_s``, ``estimate_t_s``, ``is_fused``) read at once (the loop reads
+        them every tick): from the model filter, the IMU filter, the fused rate or the depth alone."""
+        kalman = self.kalman
+        if kalman is not None and kalman.state is not None:
+            k = kalman.state
+            return k.depth_m, k.depth_rate_m_s, k.t_s, True
+        if self.using_imu and self.imu_state is not None:
+            i = self.imu_state
+            return i.depth_m, i.depth_rate_m_s, i.t_s, True
+        fused = self.fused
+        if fused is not None:
+            return fused.depth_m, fused.depth_rate_m_s, fused.t_s, True
+        d = self.depth_only
+        return d.depth_m, d.depth_rate_m_s, self._depth_stamp, self.using_imu
+
     @property
     def depth_m(self) -> float:
         """Current depth estimate, m (NaN before the first sample)."""
-        if self.kalman is not None and self.kalman.state is not None:
-            return self.kalman.state.depth_m
-        if self.using_imu and self.imu_state is not None:
-            return self.imu_state.depth_m
-        return self.fused.depth_m if self.fused is not None else self.depth_only.depth_m
+        return self.estimate()[0]
 
     def readiness(self) -> str | None:
         """What the estimate's inputs wait for (one line), or None: a vehicle speed that has not yet
@@ -281,25 +293,17 @@ class DepthFusion:
     @property
     def is_fused(self) -> bool:
         """The estimate leans on more than the depth readings (the vehicle's speed, its IMU, the model)."""
-        return (self.kalman is not None and self.kalman.state is not None) or self.using_imu or self.fused is not None
+        return self.estimate()[3]
 
     @property
     def estimate_t_s(self) -> float:
         """The vehicle time the estimate is at, s (the newest rate or IMU stamp fused; else the depth's)."""
-        if self.kalman is not None and self.kalman.state is not None:
-            return self.kalman.state.t_s
-        if self.using_imu and self.imu_state is not None:
-            return self.imu_state.t_s
-        return self.fused.t_s if self.fused is not None else self._depth_stamp
+        return self.estimate()[2]
 
     @property
     def depth_rate_m_s(self) -> float:
         """Current depth-rate estimate, m/s (NaN before the first sample)."""
-        if self.kalman is not None and self.kalman.state is not None:
-            return self.kalman.state.depth_rate_m_s
-        if self.using_imu and self.imu_state is not None:
-            return self.imu_state.depth_rate_m_s
-        return self.fused.depth_rate_m_s if self.fused is not None else self.depth_only.depth_rate_m_s
+        return self.estimate()[1]
 
 
 def fusion_params(values: dict[str, object]) -> FusionParams:

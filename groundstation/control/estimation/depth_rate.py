@@ -144,6 +144,14 @@ def predict(p: DifferentiatorParams, s: DiffState, dt_s: float) -> DiffState:
     return DiffState._make(_predict(p.kernel_args[0], p.jerk_psd_m2_s5, s, float(dt_s)))
 
 
+def predict_mean(p: DifferentiatorParams, s: DiffState, dt_s: float) -> tuple[float, float]:
+    """(depth_m, depth_rate_m_s) of ``predict(p, s, dt_s)`` (the extrapolated estimate without its
+    covariance: what a reading of the estimate needs), m, m/s."""
+    if dt_s <= 0.0:
+        return s[0], s[1]
+    return _mean_ahead(p.kernel_args[0], s, float(dt_s))
+
+
 def update(p: DifferentiatorParams, s: DiffState, depth_m: float, dt_s: float) -> DiffState:
     """Take a new depth sample ``depth_m`` taken ``dt_s`` after the state's time.
 
@@ -197,16 +205,28 @@ def diff_kernel(
 def _predict(kind: int, q: float, s: State, dt_s: float) -> State:
     if dt_s <= 0.0:
         return s
-    since = s[10] + dt_s
     if kind != 0:
-        return (s[9] + since * s[1], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], since)
+        depth, rate = _mean_ahead(kind, s, dt_s)
+        return (depth, rate, s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10] + dt_s)
     return _kalman_predict(q, s, dt_s)
 
 
 @jittable
+def _mean_ahead(kind: int, s: State, dt_s: float) -> tuple[float, float]:
+    """The estimate's depth and rate ``dt_s`` > 0 ahead: Kalman x+ = F x (constant acceleration), the
+    others from the last sample's anchor at the rate held."""
+    if kind != 0:
+        return s[9] + (s[10] + dt_s) * s[1], s[1]
+    h = dt_s
+    h2 = 0.5 * h * h
+    return s[0] + h * s[1] + h2 * s[2], s[1] + h * s[2]
+
+
+@jittable
 def _kalman_predict(q: float, s: State, h: float) -> State:
-    """x+ = F x, P+ = F P F^T + Q for the constant-acceleration model (white jerk q)."""
-    z, v, a, p00, p01, p02, p11, p12, p22, anchor, since = s
+    """x+ = F x (``_mean_ahead``), P+ = F P F^T + Q for the constant-acceleration model (white jerk q)."""
+    _, _, a, p00, p01, p02, p11, p12, p22, anchor, since = s
+    z_ahead, v_ahead = _mean_ahead(0, s, h)
     h2 = 0.5 * h * h
     r00 = p00 + h * p01 + h2 * p02
     r01 = p01 + h * p11 + h2 * p12
@@ -215,8 +235,8 @@ def _kalman_predict(q: float, s: State, h: float) -> State:
     r12 = p12 + h * p22
     qh = q * h
     return (
-        z + h * v + h2 * a,
-        v + h * a,
+        z_ahead,
+        v_ahead,
         a,
         r00 + h * r01 + h2 * r02 + qh * (h * h * h * h) / 20.0,
         r01 + h * r02 + qh * (h * h * h) / 8.0,

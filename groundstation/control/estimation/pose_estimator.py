@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass, field
 
 from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
-from groundstation.control.estimation.depth_rate import DepthRateEstimator, DifferentiatorParams, predict
+from groundstation.control.estimation.depth_rate import DepthRateEstimator, DifferentiatorParams, predict_mean
 from groundstation.control.estimation.settling import SettlingMonitor
 from groundstation.control.interface import NAN6, PoseMeasurement
 from groundstation.core import frames
@@ -116,9 +116,8 @@ class PoseEstimator:
         if t.has_position() and math.isfinite(t.position_stamp_s) and t.position_stamp_s != self._fix_stamp_s:
             self._fuse_fix(t.north_m, t.east_m, t.position_stamp_s)
         self._take_imu(t)
-        d = self.depth
-        d.observe(t, applied_heave_n)
-        self.settling.note(t.depth_m, t.depth_stamp_s, d.depth_m, d.depth_rate_m_s, d.estimate_t_s, d.is_fused)
+        self.depth.observe(t, applied_heave_n)
+        self.settling.note(t.depth_m, t.depth_stamp_s, *self.depth.estimate())
 
     def _take_imu(self, t: Telemetry) -> None:
         """The mean earth-frame acceleration since the previous sample: the IMU integral's change over
@@ -176,20 +175,16 @@ class PoseEstimator:
         if not self.has_position:
             return math.nan, math.nan, math.nan, math.nan
         ahead = max(self._now_s - self._fix_stamp_s, 0.0)
-        out = []
-        for est in (self._north, self._east):
-            assert est.state is not None
-            s = predict(est.params, est.state, ahead)
-            out.append((s.depth_m, s.depth_rate_m_s))
-        (x, xd), (y, yd) = out
+        north, east = self._north, self._east
+        assert north.state is not None and east.state is not None
+        x, xd = predict_mean(north.params, north.state, ahead)
+        y, yd = predict_mean(east.params, east.state, ahead)
         return x, y, xd, yd
 
     def measurement(self) -> PoseMeasurement:
         """The estimate as a controller sees it (NaN where there is no source yet)."""
         x, y, xd, yd = self._horizontal()
-        yaw = self._yaw_rad
+        z, zd, _, _ = self.depth.estimate()
         return PoseMeasurement(
-            (x, y, self.depth.depth_m, self._roll_rad, self._pitch_rad, yaw),
-            (xd, yd, self.depth.depth_rate_m_s, *self._rates),
-            self._accel,
+            (x, y, z, self._roll_rad, self._pitch_rad, self._yaw_rad), (xd, yd, zd, *self._rates), self._accel
         )
