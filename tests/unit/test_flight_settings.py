@@ -22,7 +22,7 @@ def test_ardusub_sitl_with_no_flags_flies_the_best_known_configuration() -> None
     assert s.gains_file is not None and s.gains_file.name == "ardusub_sitl_imu.toml"
     assert s.realtime is True
     assert s.esc_zone_us == 25
-    assert s.down_correction_s == pytest.approx(5.0) and "ardusub_sitl.toml" in s.sources["down_correction_s"]
+    assert s.down_correction_s == pytest.approx(2.0) and "ardusub_sitl.toml" in s.sources["down_correction_s"]
     for key in ("axes", "fusion", "actuation_delay_s", "gains", "realtime"):
         assert s.sources[key].startswith("preset ") and "ardusub_sitl.toml" in s.sources[key], key
     header = s.header()
