@@ -366,8 +366,7 @@ def _estimator(m: dict[str, Any]) -> dict[str, Any]:
 
 def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """RPD and its rivals tuned on the twin with the same budget; returns each one's gains and costs."""
-    from groundstation.study.tune import Search
-    from groundstation.study.tune import tune as cma_tune
+    from groundstation.analysis.pool import WorkerPool
 
     sensors = _twin_sensors(m, args.rate)
     depth = 0.5 * (args.min_depth + args.max_depth)
@@ -375,42 +374,49 @@ def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) 
     names = ("hold", "step", "change") if args.short else tuple(cases)
     params = load_vehicle(preset)
     results: dict[str, Any] = {"cases": list(names), "budget": args.budget, "controllers": {}}
-    for controller in ("rpd", *args.rivals):
-        setting = twin.TwinSetting(
-            vehicle=str(preset),
-            controller=controller,
-            cases=names,
-            case_specs=tuple(cases.values()),
-            sensors=sensors,
-            depth_m=depth,
-            fusion=_estimator(m),
-            actuation_delay_s=m["actuation_delay_s"],
-            rate_hz=args.rate,
-        )
-        res = cma_tune(
-            setting,
-            args.budget,
-            workers=args.workers,
-            label=f"tune {controller} on the twin",
-            evaluate_fn=twin.evaluate,
-            start=_start_gains(controller, params),
-            knobs=twin.TWIN_KNOBS.get(controller),
-        )
-        better = res.terms["cost"] < (1.0 - MIN_GAIN) * res.start_terms["cost"]
-        start_gains = Search(setting, _start_gains(controller, params), twin.TWIN_KNOBS.get(controller)).gains(
-            [0.0] * 9
-        )
-        results["controllers"][controller] = {
-            "gains": res.gains if better else start_gains,
-            "cost": res.terms["cost"],
-            "rmse_mm": res.terms["rmse_mm"],
-            "start_cost": res.start_terms["cost"],
-            "evaluations": res.evaluations,
-            "kept": "tuned"
-            if better
-            else f"start (the search's best is not {100 * MIN_GAIN:.0f} % better on the twin)",
-        }
+    with WorkerPool(args.workers) as workers:  # one set of worker processes for every controller's search
+        for controller in ("rpd", *args.rivals):
+            setting = twin.TwinSetting(
+                vehicle=str(preset),
+                controller=controller,
+                cases=names,
+                case_specs=tuple(cases.values()),
+                sensors=sensors,
+                depth_m=depth,
+                fusion=_estimator(m),
+                actuation_delay_s=m["actuation_delay_s"],
+                rate_hz=args.rate,
+            )
+            results["controllers"][controller] = _tune_one(setting, _start_gains(controller, params), args, workers)
     return results
+
+
+def _tune_one(
+    setting: twin.TwinSetting, start: dict[str, Any], args: argparse.Namespace, workers: Any
+) -> dict[str, Any]:
+    """One controller searched on the twin over ``workers``: its gains (the start's unless 3 % better), costs."""
+    from groundstation.study.tune import Search
+    from groundstation.study.tune import tune as cma_tune
+
+    knobs = twin.TWIN_KNOBS.get(setting.controller)
+    res = cma_tune(
+        setting,
+        args.budget,
+        label=f"tune {setting.controller} on the twin",
+        runner=workers,
+        evaluate_fn=twin.evaluate,
+        start=start,
+        knobs=knobs,
+    )
+    better = res.terms["cost"] < (1.0 - MIN_GAIN) * res.start_terms["cost"]
+    return {
+        "gains": res.gains if better else Search(setting, start, knobs).gains([0.0] * 9),
+        "cost": res.terms["cost"],
+        "rmse_mm": res.terms["rmse_mm"],
+        "start_cost": res.start_terms["cost"],
+        "evaluations": res.evaluations,
+        "kept": "tuned" if better else f"start (the search's best is not {100 * MIN_GAIN:.0f} % better on the twin)",
+    }
 
 
 def _write_preset(
@@ -665,7 +671,6 @@ def _flown(
     thrusters = _thrusters_file(out, base_ref, base, state["measure"])
     heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
     yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
-    depth_job = pool.submit(_fit_job, ("heave-depth", _fit_args("heave-depth", thrusters, state, args, base)))
     heave = _fit_result(heave_job)
     ident["heave"] = model.fit_summary(heave)
     _save(state_path, state)
@@ -675,10 +680,11 @@ def _flown(
     if "tune" not in state:
         state["tune"] = timed("tune", lambda: _tune(preset, state["measure"], args, out))
         _save(state_path, state)
+    # the depth readings' fit is a cross-check the tuning does not need: it starts once the tuning is done
+    # (the twin's runs and the yaw fit have the cores until then) and ends while the vehicle verifies
+    depth_job = pool.submit(_fit_job, ("heave-depth", _fit_args("heave-depth", thrusters, state, args, base)))
     yaw = _fit_result(yaw_job)
     ident["yaw"] = model.fit_summary(yaw)
-    kind, depth_fit, err = depth_job.result()
-    ident["heave_depth"] = model.fit_summary(depth_fit) if depth_fit is not None else {"_error": err}
     _say_fit(None, yaw, base)
     _save(state_path, state)
     gains = {c: _gains_table(c, r["gains"]) for c, r in state["tune"]["controllers"].items()}
@@ -689,6 +695,9 @@ def _flown(
     if not args.no_verify:
         state["verify"] = timed("verify", lambda: _verify(session, preset, args, state))
         _save(state_path, state)
+    kind, depth_fit, err = depth_job.result()
+    ident["heave_depth"] = model.fit_summary(depth_fit) if depth_fit is not None else {"_error": err}
+    _save(state_path, state)
     (out / "report.md").write_text(write.report_text(state, preset))
     say(f"wrote {out / 'report.md'}")
     ver = state.get("verify", {})
