@@ -58,9 +58,18 @@ START_WO_RAD_S = 20.0
 on ArduSub's SITL (``ardusub_sitl_imu.toml``: PD wc 6 rad/s, observer 20 rad/s)."""
 MIN_GAIN = 0.03
 """A search result is kept only if it costs this much less than the start on the twin (its noise)."""
-FRAME_AXES = {"vectored": "z,yaw", "vectored_6dof": "z,roll,pitch,yaw"}
-"""The axes the loop closes by default on each frame: every one its allocation reaches (the vectored
-frame has no pitch authority; x, y need a position fix). ArduSub's MANUAL stabilises none of them."""
+FRAME_AXES = {"vectored": "z,yaw", "vectored_6dof": "z,yaw"}
+"""The axes the written preset closes by default: the ones commissioning identifies (heave and yaw; x, y
+need a position fix). The vectored_6dof frame reaches roll and pitch too, but commissioning does not
+identify them, and closed on the base preset's roll/pitch model they limit-cycled on ArduSub's SITL
+(8 Hz, 4 N m of torque sd: its vertical thrusters act on a 0.25 m arm where the BlueROV2 Heavy preset
+has 0.12 m for pitch, and with the 42 ms delay the observer's loop gain was too high). ArduSub's MANUAL
+stabilises none of them; the Heavy is stable in roll and pitch by its buoyancy. ``--axes`` asks for more."""
+FRAME_AXES_WHY = {
+    "vectored": "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
+    "vectored_6dof": "the axes commissioning identifies (roll and pitch are reachable but not identified: "
+    "closed on the base's model they limit-cycled on ArduSub's SITL; --axes z,roll,pitch,yaw once they are)",
+}
 SERVO_RATE_HZ = 50.0
 """SERVO_OUTPUT_RAW rate asked for while commissioning (the heave and yaw fits read it; the link's own is 10 Hz)."""
 
@@ -445,9 +454,7 @@ def _write_preset(
         "thrusters": f"throttle steps; {m['thrust_anchor']}",
         "ardusub.frame": "FRAME_CONFIG read from the vehicle",
         "ardusub.motor_directions": "MOT_n_DIRECTION read from the vehicle",
-        "axes": "--axes"
-        if args.axes != "auto"
-        else "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
+        "axes": "--axes" if args.axes != "auto" else FRAME_AXES_WHY.get(chk["frame"], FRAME_AXES_WHY["vectored"]),
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
         "estimator.imu_accel_psd": "the density whose filter predicted the flight's depth readings 1 s ahead "
         f"best (rms error m: {m.get('imu_psd_scores_m', {})}; the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} "

@@ -82,6 +82,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--axes",
         default="auto",
-        help="the written preset's default axes (auto: every axis the frame reaches that the loop closes: "
-        "z,yaw on vectored, z,roll,pitch,yaw on vectored_6dof)",
+        help="the written preset's default axes (auto: the axes commissioning identifies, z,yaw; "
+        "on vectored_6dof roll and pitch are reachable but not identified)",
     )
