@@ -40,7 +40,9 @@ depth message, carrying the newest attitude. It
   ~5 s, the flag clear, until it converges (flag set at ~9 s). A vehicle that
   sends no EKF_STATUS_REPORT is trusted;
 - integrates the IMU's acceleration (HIGHRES_IMU, floats, body frame FRD),
-  rotated to the earth frame with the newest ATTITUDE and gravity removed,
+  rotated to the earth frame with the newest ATTITUDE (its down direction
+  pulled towards the accelerometer's over ``down_correction_s``:
+  ``core.imu.DownCorrection``) and gravity removed,
   into ``imu_velocity_north/east/down_m_s`` (``core.imu.ImuIntegral``: trapezoid
   in the IMU's own ``time_usec``; an interval longer than ``IMU_GAP_S`` is not
   integrated), so the loop sees what the IMU measured however many messages

@@ -58,18 +58,15 @@ START_WO_RAD_S = 20.0
 on ArduSub's SITL (``ardusub_sitl_imu.toml``: PD wc 6 rad/s, observer 20 rad/s)."""
 MIN_GAIN = 0.03
 """A search result is kept only if it costs this much less than the start on the twin (its noise)."""
-FRAME_AXES = {"vectored": "z,yaw", "vectored_6dof": "z,yaw"}
+COMMISSIONED_AXES = "z,yaw"
 """The axes the written preset closes by default: the ones commissioning identifies (heave and yaw; x, y
-need a position fix). The vectored_6dof frame reaches roll and pitch too, but commissioning does not
-identify them, and closed on the base preset's roll/pitch model they limit-cycled on ArduSub's SITL
-(8 Hz, 4 N m of torque sd: its vertical thrusters act on a 0.25 m arm where the BlueROV2 Heavy preset
-has 0.12 m for pitch, and with the 42 ms delay the observer's loop gain was too high). ArduSub's MANUAL
-stabilises none of them; the Heavy is stable in roll and pitch by its buoyancy. ``--axes`` asks for more."""
-FRAME_AXES_WHY = {
-    "vectored": "every axis the frame's allocation reaches that the loop closes (ArduSub's MANUAL stabilises nothing)",
-    "vectored_6dof": "the axes commissioning identifies (roll and pitch are reachable but not identified: "
-    "closed on the base's model they limit-cycled on ArduSub's SITL; --axes z,roll,pitch,yaw once they are)",
-}
+need a position fix; ArduSub's MANUAL stabilises none of them). ``--axes`` asks for more."""
+REACHED_NOT_IDENTIFIED = {"vectored_6dof": "roll and pitch"}
+"""Axes a frame's allocation reaches that commissioning does not identify. On the BlueROV2 Heavy's frame,
+closed on the base preset's roll/pitch model, they limit-cycled on ArduSub's SITL (8 Hz, 4 N m of
+torque sd: its vertical thrusters act on a 0.25 m arm where the Heavy preset has 0.12 m for pitch, and
+with the 42 ms delay the observer's loop gain was too high); the Heavy is stable in roll and pitch by
+its buoyancy."""
 SERVO_RATE_HZ = 50.0
 """SERVO_OUTPUT_RAW rate asked for while commissioning (the heave and yaw fits read it; the link's own is 10 Hz)."""
 
@@ -373,6 +370,17 @@ def _estimator(m: dict[str, Any]) -> dict[str, Any]:
     return {"mode": "imu", "imu_accel_psd": float(m["imu_accel_psd"]), "imu_depth_sd_m": float(m["depth_sd_m"])}
 
 
+def _axes_source(frame: str) -> str:
+    """Why the written preset closes ``COMMISSIONED_AXES`` on ``frame`` (its [control] axes comment)."""
+    why = "the axes commissioning identifies (ArduSub's MANUAL stabilises nothing)"
+    if frame in REACHED_NOT_IDENTIFIED:
+        why += (
+            f"; {REACHED_NOT_IDENTIFIED[frame]} are reachable but not identified: closed on the base's model they "
+            "limit-cycled on ArduSub's SITL (--axes z,roll,pitch,yaw once they are identified)"
+        )
+    return why
+
+
 def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """RPD and its rivals tuned on the twin with the same budget; returns each one's gains and costs."""
     from groundstation.analysis.pool import WorkerPool
@@ -454,7 +462,7 @@ def _write_preset(
         "thrusters": f"throttle steps; {m['thrust_anchor']}",
         "ardusub.frame": "FRAME_CONFIG read from the vehicle",
         "ardusub.motor_directions": "MOT_n_DIRECTION read from the vehicle",
-        "axes": "--axes" if args.axes != "auto" else FRAME_AXES_WHY.get(chk["frame"], FRAME_AXES_WHY["vectored"]),
+        "axes": "--axes" if args.axes != "auto" else _axes_source(chk["frame"]),
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
         "estimator.imu_accel_psd": "the density whose filter predicted the flight's depth readings 1 s ahead "
         f"best (rms error m: {m.get('imu_psd_scores_m', {})}; the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} "
@@ -467,7 +475,7 @@ def _write_preset(
         else "not resolved: 0 kept",
         "link.realtime": "a loop on a real link runs real time",
     }
-    axes = args.axes if args.axes != "auto" else FRAME_AXES.get(chk["frame"], "z,yaw")
+    axes = args.axes if args.axes != "auto" else COMMISSIONED_AXES
     commission = {
         "base": args.vehicle,
         "link": args.link,

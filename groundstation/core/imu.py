@@ -16,12 +16,13 @@ One implementation, used by both (``integrate``).
 The attitude a vehicle reports is its own estimate, and its tilt can be wrong by
 degrees for long stretches (ArduSub's EKF with no position fix, measured on its
 SITL: pitch wandering up to 2 deg while the vehicle stayed level); rotated by it,
-gravity leaks into the vertical acceleration (g sin 2 deg = 0.34 m/s^2 at worst,
-6-8 mm/s^2 measured over a hold). ``DownCorrection`` pulls the reported attitude's
-down direction towards the accelerometer's own over a time constant of seconds:
-over seconds the mean specific force of a vehicle that is not accelerating for
-that long points up, f = -g R^T e_z, so the slow part of the tilt comes from
-gravity and the fast part from the reported attitude (a complementary filter).
+gravity leaks into the vertical acceleration as g (1 - cos 2 deg) = 6 mm/s^2 (6-8
+mm/s^2 measured over a hold) and into the horizontal as g sin 2 deg = 0.34 m/s^2.
+``DownCorrection`` pulls the reported attitude's down direction towards the
+accelerometer's own over a time constant of seconds: over seconds the mean
+specific force of a vehicle that is not accelerating for that long points up,
+f = -g R^T e_z, so the slow part of the tilt comes from gravity and the fast
+part from the reported attitude (a complementary filter).
 """
 
 from __future__ import annotations
