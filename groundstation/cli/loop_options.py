@@ -147,7 +147,7 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="MAVLink: time constant over which the link pulls the autopilot's attitude towards the "
         "accelerometer's down for the vertical acceleration, s (0: off; default: the preset's [link] "
-        "down_correction_s, else 5)",
+        "down_correction_s, else 2)",
     )
     p.add_argument(
         "--reference",

@@ -37,6 +37,7 @@ from groundstation.config.gains import controller_factory, load_gains
 from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
 from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
+from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams
 from groundstation.core.model import heave_params, yaw_params
 from groundstation.core.types import parse_axes
 from groundstation.identify.fit import IdentifyError
@@ -230,7 +231,7 @@ def _measured(
     step_rows = [flights.session.rows_in(ph) for _, ph in flown]
     imu_hold = measure.imu_noise(step_rows)
     flown_rows = [r for r in flights.session.rows if r.phase not in ("", "rest") and r.telemetry.vehicle_armed]
-    imu_psd, psd_scores = measure.choose_imu_psd(flown_rows, depth.sd_m)
+    choice = measure.choose_estimator(flown_rows, depth.sd_m)
     zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
     tmap = measure.thrust_map(steps, zone_axis)
     tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
@@ -240,8 +241,10 @@ def _measured(
         "imu_hold_sd_m_s2": imu_hold.sd_m_s2,
         "imu_interval_s": imu_hold.interval_s,
         "imu_white_psd": imu_hold.psd,
-        "imu_accel_psd": imu_psd,
-        "imu_psd_scores_m": {f"{k:g}": v for k, v in psd_scores.items()},
+        "imu_accel_psd": choice.accel_psd,
+        "imu_bias_psd": choice.bias_psd,
+        "estimator_scores_m": {f"{a:g}/{b:g}": v for (a, b), v in choice.scores_m.items()},
+        "estimator_scored_on": choice.scored_on,
         "depth_sd_m": depth.sd_m,
         "depth_rate_hz": depth.rate_hz,
         "depth_offset_ekf_m": depth.offset_ekf_m,
@@ -367,7 +370,23 @@ def _twin_sensors(m: dict[str, Any], rate_hz: float) -> twin.TwinSensors:
 
 
 def _estimator(m: dict[str, Any]) -> dict[str, Any]:
-    return {"mode": "imu", "imu_accel_psd": float(m["imu_accel_psd"]), "imu_depth_sd_m": float(m["depth_sd_m"])}
+    return {
+        "mode": "imu",
+        "imu_accel_psd": float(m["imu_accel_psd"]),
+        "imu_bias_psd": float(m.get("imu_bias_psd", ImuKalmanParams.bias_psd)),
+        "imu_depth_sd_m": float(m["depth_sd_m"]),
+    }
+
+
+def _estimator_source(m: dict[str, Any]) -> str:
+    """Where the written filter's noise figures came from (its [estimator] comment)."""
+    scores = m.get("estimator_scores_m", {})
+    best = sorted(scores.items(), key=lambda kv: kv[1])[:3]
+    shown = ", ".join(f"{k} {1e3 * v:.2f} mm" for k, v in best)
+    return (
+        f"the pair (accel_psd/bias_psd) with the least {m.get('estimator_scored_on', measure.PREDICTION_SCORED)} "
+        f"of {len(scores)} (best: {shown}); the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} m/s^2"
+    )
 
 
 def _axes_source(frame: str) -> str:
@@ -464,9 +483,8 @@ def _write_preset(
         "ardusub.motor_directions": "MOT_n_DIRECTION read from the vehicle",
         "axes": "--axes" if args.axes != "auto" else _axes_source(chk["frame"]),
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
-        "estimator.imu_accel_psd": "the density whose filter predicted the flight's depth readings 1 s ahead "
-        f"best (rms error m: {m.get('imu_psd_scores_m', {})}; the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} "
-        f"m/s^2)",
+        "estimator.imu_accel_psd": _estimator_source(m),
+        "estimator.imu_bias_psd": "chosen with imu_accel_psd (above)",
         "estimator.imu_depth_sd_m": f"depth reading noise at a hold ({m['depth_rate_hz']:.1f} Hz readings)",
         "link.actuation_delay_s": f"median of {len(m['actuation_delays_s'])} throttle pulses, "
         "command -> half-way IMU response",
@@ -474,6 +492,7 @@ def _write_preset(
         if m.get("zone_measured")
         else "not resolved: 0 kept",
         "link.realtime": "a loop on a real link runs real time",
+        "link.down_correction_s": "the tilt correction the flights (and the estimator's choice) were recorded with",
     }
     axes = args.axes if args.axes != "auto" else COMMISSIONED_AXES
     commission = {
@@ -502,7 +521,12 @@ def _write_preset(
         },
         ardusub=ardusub,
         estimator=_estimator(m),
-        link={"actuation_delay_s": round(float(m["actuation_delay_s"]), 3), "esc_zone_us": zone, "realtime": True},
+        link={
+            "actuation_delay_s": round(float(m["actuation_delay_s"]), 3),
+            "esc_zone_us": zone,
+            "realtime": True,
+            "down_correction_s": resolve_flight(args.vehicle, args.link, {}).down_correction_s,
+        },
         axes=axes,
         gains=gains,
         gains_source=gains_source,
@@ -517,9 +541,11 @@ def _verify(session: VehicleSession, preset: Path, args: argparse.Namespace, sta
     params = load_vehicle(preset)
     settings = resolve_flight(preset, args.link, {})
     tlog = _next_tlog(Path(args.out))
-    session.switch_vehicle(
-        params, mavlink_link_options(preset, params, settings.wrench_mapping), str(tlog.relative_to(Path(args.out)))
-    )
+    link_options = {
+        **mavlink_link_options(preset, params, settings.wrench_mapping),
+        "down_correction_s": settings.down_correction_s,
+    }
+    session.switch_vehicle(params, link_options, str(tlog.relative_to(Path(args.out))))
     make, names = controller_factory(params, str(preset), settings.gains_file, settings.inline_gains)
     plan = verify.VerifyPlan(depth_m=args.verify_depth or 0.5 * (args.min_depth + args.max_depth))
     if args.short:
@@ -588,7 +614,10 @@ def run_commission(args: argparse.Namespace) -> int:
             base,
             out,
             rate_hz=args.rate,
-            link_options=mavlink_link_options(args.vehicle, base, "auto"),
+            link_options={
+                **mavlink_link_options(args.vehicle, base, "auto"),
+                "down_correction_s": resolve_flight(args.vehicle, args.link, {}).down_correction_s,
+            },
             signing_key_file=args.signing_key,
             operator=operator,
             tlog_path=_next_tlog(out),

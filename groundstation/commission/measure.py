@@ -21,7 +21,10 @@ numbers, SI units:
   step, from the IMU's velocity change, with the drag (module ``calibrate``'s
   integrated heave equation, divided by the mass):
   ``dv = f_k dt - d int v|v| dt``, v the EKF's speed at the step's start plus
-  the IMU's change; and ``thrust_map``: ``F_up = c a|a|`` per direction.
+  the IMU's change; and ``thrust_map``: ``F_up = c a|a|`` per direction;
+- ``choose_estimator``: the IMU-aided depth filter's noise density and bias
+  random walk that hold best on the flight (against the true depth where the
+  vehicle is a simulator, else by predicting the readings).
 """
 
 from __future__ import annotations
@@ -289,26 +292,110 @@ def thrust_map(forces: StepForces, zone: float) -> ThrustMap:
 PSD_CANDIDATES = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
 """The IMU noise densities the flight chooses from, (m/s^2)^2/Hz."""
 
+BIAS_PSD_CANDIDATES = (1e-11, 1e-10, 1e-9)
+"""The accelerometer bias random walks the flight chooses from, (m/s^2)^2/s."""
 
-def choose_imu_psd(
+HOLD_PHASES = ("hold", "delay-hold", "zone-hold", "steps-hold")
+"""The flight's phases where the loop holds a depth (what the chosen estimate is scored on, with truth)."""
+
+SCORED_SPEED_M_S = 0.05
+"""Samples where the true depth moves faster than this are not scored (the estimate's and SIM_STATE's
+stamps differ by up to a sample: at speed that, not the estimate, would dominate the error), m/s."""
+
+TRUTH_SCORED = "the error against the true depth (SIM_STATE) at the flight's holds, sd (its mean removed)"
+PREDICTION_SCORED = "the error of 1 s predictions of the depth readings from the IMU alone, rms"
+
+
+@dataclass(frozen=True)
+class EstimatorChoice:
+    """The IMU-aided depth filter's noise figures chosen from a flight.
+
+    Attributes:
+        accel_psd: IMU acceleration noise density, (m/s^2)^2/Hz (``imu_accel_psd``).
+        bias_psd: accelerometer bias random walk, (m/s^2)^2/s (``imu_bias_psd``).
+        scores_m: per (accel_psd, bias_psd) candidate, its error, m (``scored_on`` says which).
+        scored_on: what the candidates were scored on (``TRUTH_SCORED`` or ``PREDICTION_SCORED``).
+    """
+
+    accel_psd: float
+    bias_psd: float
+    scores_m: dict[tuple[float, float], float]
+    scored_on: str
+
+
+def choose_estimator(
     rows: Sequence[Row],
     depth_sd_m: float,
-    candidates: Sequence[float] = PSD_CANDIDATES,
+    accel_candidates: Sequence[float] = PSD_CANDIDATES,
+    bias_candidates: Sequence[float] = BIAS_PSD_CANDIDATES,
     horizon_s: float = 1.0,
     every: int = 3,
-) -> tuple[float, dict[float, float]]:
-    """The IMU noise density for the depth filter that predicts the flight's depth readings best.
+) -> EstimatorChoice:
+    """The IMU-aided depth filter's (accel_psd, bias_psd) that holds best on the flight's own samples.
 
-    For each candidate, the loop's IMU-aided filter (``control.estimation``'s, as the loop runs it) is
-    run over the recorded samples; from its state at every ``every``-th reading, the IMU alone carries
-    it ``horizon_s`` ahead (``imu_depth_kalman.predict``, the filter's own model), and the error against
-    the reading there is scored. A density that trusts the IMU too much drifts on its bias and noise,
-    one that trusts it too little follows the noisy readings: both predict worse. Returns (the best,
-    {candidate: rms error m}).
+    For each candidate pair, the loop's IMU-aided filter (``control.estimation``'s, as the loop runs
+    it) is run over the recorded samples. Where the vehicle reports its true depth (a simulator's
+    SIM_STATE), a candidate is scored on what the loop holds on: the estimate's error against the true
+    depth at the flight's holds (``HOLD_PHASES``, slow samples only), its mean (the depth sensor's
+    offset, which no filter removes) taken out. A vehicle has no truth: from the filter's state at every
+    ``every``-th reading the IMU alone carries it ``horizon_s`` ahead (``imu_depth_kalman.predict``, the
+    filter's own model) and the error against the reading there is scored. A density that trusts the
+    IMU too much drifts on its bias and noise, one that trusts it too little follows the noisy
+    readings: both score worse.
     """
-    from groundstation.control.estimation import imu_depth_kalman as kf
-    from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
     from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams
+
+    truth = _truth_samples(rows)
+    scores: dict[tuple[float, float], float] = {}
+    for a in accel_candidates:
+        for b in bias_candidates:
+            p = ImuKalmanParams(accel_psd=a, bias_psd=b, depth_sd_m=max(depth_sd_m, 1e-4))
+            scores[(a, b)] = (
+                _truth_error(rows, p, truth) if truth is not None else _prediction_error(rows, p, horizon_s, every)
+            )
+    best = min(scores, key=lambda c: scores[c])
+    return EstimatorChoice(best[0], best[1], scores, TRUTH_SCORED if truth is not None else PREDICTION_SCORED)
+
+
+def _fusion(p: Any) -> Any:
+    from groundstation.control.estimation.depth_fusion import DepthFusion, FusionParams
+
+    return DepthFusion(fusion=FusionParams(mode="imu", imu=p))
+
+
+def _truth_samples(rows: Sequence[Row]) -> set[int] | None:
+    """Indices of the rows scored against the true depth (a new reading, at a hold, slow), or None
+    when the flight has no truth for most of its holds."""
+    held = [i for i, r in enumerate(rows) if r.phase in HOLD_PHASES]
+    known = [i for i in held if math.isfinite(rows[i].truth_m)]
+    if not held or len(known) < 0.5 * len(held):
+        return None
+    t = np.array([rows[i].t_s for i in known])
+    z = np.array([rows[i].truth_m for i in known])
+    speed = np.abs(np.gradient(z, t)) if len(known) > 2 else np.zeros(len(known))
+    slow = {i for i, v in zip(known, speed) if v < SCORED_SPEED_M_S}
+    new_reading, last = set(), math.nan
+    for i, r in enumerate(rows):
+        if r.telemetry.depth_stamp_s != last:
+            last = r.telemetry.depth_stamp_s
+            new_reading.add(i)
+    return slow & new_reading
+
+
+def _truth_error(rows: Sequence[Row], p: Any, scored: set[int], warm_up: int = 50) -> float:
+    fusion, errors, count, last = _fusion(p), [], 0, math.nan
+    for i, r in enumerate(rows):
+        fusion.observe(r.telemetry)
+        if r.telemetry.depth_stamp_s != last:
+            last = r.telemetry.depth_stamp_s
+            count += 1
+        if i in scored and count > warm_up and fusion.imu_state is not None:
+            errors.append(fusion.depth_m - r.truth_m)
+    return float(np.std(errors)) if len(errors) > 10 else math.inf
+
+
+def _prediction_error(rows: Sequence[Row], p: Any, horizon_s: float, every: int) -> float:
+    from groundstation.control.estimation import imu_depth_kalman as kf
 
     imu: dict[float, float] = {}
     readings: dict[float, float] = {}
@@ -321,35 +408,31 @@ def choose_imu_psd(
     iv = np.array([imu[k] for k in it])
     rt = np.array(sorted(readings))
     rz = np.array([readings[k] for k in rt])
-    scores: dict[float, float] = {}
-    for psd in candidates:
-        p = ImuKalmanParams(accel_psd=psd, depth_sd_m=max(depth_sd_m, 1e-4))
-        fusion = DepthFusion(fusion=FusionParams(mode="imu", imu=p))
-        anchors: list[Any] = []
-        last_stamp, count = math.nan, 0
-        for r in rows:
-            t = r.telemetry
-            fusion.observe(t)
-            if t.depth_stamp_s != last_stamp:
-                last_stamp = t.depth_stamp_s
-                count += 1
-                if count % every == 0 and fusion.imu_state is not None and count > 50:
-                    anchors.append(fusion.imu_state)
-        errors = []
-        for s in anchors:
-            target = s.t_s + horizon_s
-            k = int(np.searchsorted(rt, target))
-            if k >= rt.size:
+    fusion = _fusion(p)
+    anchors: list[Any] = []
+    last_stamp, count = math.nan, 0
+    for r in rows:
+        t = r.telemetry
+        fusion.observe(t)
+        if t.depth_stamp_s != last_stamp:
+            last_stamp = t.depth_stamp_s
+            count += 1
+            if count % every == 0 and fusion.imu_state is not None and count > 50:
+                anchors.append(fusion.imu_state)
+    errors = []
+    for s in anchors:
+        target = s.t_s + horizon_s
+        k = int(np.searchsorted(rt, target))
+        if k >= rt.size:
+            break
+        lo, hi = int(np.searchsorted(it, s.t_s, side="right")), int(np.searchsorted(it, rt[k], side="right"))
+        state, v0 = s, float(np.interp(s.t_s, it, iv))
+        for j in range(lo, hi):
+            if it[j] - state.t_s > p.imu_gap_s:
                 break
-            lo, hi = int(np.searchsorted(it, s.t_s, side="right")), int(np.searchsorted(it, rt[k], side="right"))
-            state, v0 = s, float(np.interp(s.t_s, it, iv))
-            for j in range(lo, hi):
-                if it[j] - state.t_s > p.imu_gap_s:
-                    break
-                state = kf.predict(p, state, float(iv[j]) - v0, float(it[j]), psd)
-                v0 = float(iv[j])
-            else:
-                state = state._replace(depth_m=state.depth_m + state.depth_rate_m_s * (rt[k] - state.t_s))
-                errors.append(rz[k] - state.depth_m)
-        scores[psd] = float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
-    return min(scores, key=lambda c: scores[c]), scores
+            state = kf.predict(p, state, float(iv[j]) - v0, float(it[j]), p.accel_psd)
+            v0 = float(iv[j])
+        else:
+            state = state._replace(depth_m=state.depth_m + state.depth_rate_m_s * (rt[k] - state.t_s))
+            errors.append(rz[k] - state.depth_m)
+    return float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf

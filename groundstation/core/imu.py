@@ -37,8 +37,11 @@ GRAVITY_M_S2 = 9.80665
 
 Vec3 = tuple[float, float, float]
 
-DOWN_CORRECTION_S = 5.0
-"""The default time constant of ``DownCorrection``, s (a link's ``[link] down_correction_s``)."""
+DOWN_CORRECTION_S = 2.0
+"""The default time constant of ``DownCorrection``, s (a link's ``[link] down_correction_s``): on ArduSub's
+SITL, whose EKF tilt wanders by up to 2 deg over a hold, 5 s left 2 mm of that wander in the depth
+estimate and 2 s none; the cost, a horizontal acceleration a leaking as about a^2 / 2g of vertical one,
+is second order."""
 
 
 def earth_acceleration(roll_rad: float, pitch_rad: float, yaw_rad: float, f_body: Sequence[float]) -> Vec3:

@@ -257,23 +257,48 @@ def test_the_written_preset_loads_and_run_takes_it_as_its_defaults(tmp_path: Pat
     assert "ESC zero zone | 25 us" in report_text(state, path)
 
 
-def test_the_imu_noise_density_chosen_predicts_the_readings_best() -> None:
-    """A vehicle moving smoothly, its IMU with white noise of density 1e-5, 10 Hz readings with 12 mm of noise:
-    the density chosen is the right one within a decade, and a far too trusting one predicts worse."""
-    rng = np.random.default_rng(5)
-    dt, s = 0.01, 1e-5
+def _smooth_flight(truth: bool, seed: int = 5, white_psd: float = 1e-5, accel_m_s2: float = 0.2) -> list[Row]:
+    """A vehicle moving smoothly for 60 s at a hold, its IMU with white noise of density ``white_psd``,
+    10 Hz readings with 12 mm of noise; the true depth recorded when ``truth``."""
+    rng = np.random.default_rng(seed)
+    dt = 0.01
     t = np.arange(0.0, 60.0, dt)
-    accel = 0.2 * np.sin(0.5 * t) + 0.1 * np.sin(1.3 * t)
+    accel = accel_m_s2 * np.sin(0.5 * t) + 0.5 * accel_m_s2 * np.sin(1.3 * t)
     w = np.concatenate([[0.0], np.cumsum(0.5 * (accel[1:] + accel[:-1]) * dt)])
     z = 1.0 + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * dt)])
-    v_imu = w + np.cumsum(rng.standard_normal(t.size) * math.sqrt(s * dt))
+    v_imu = w + np.cumsum(rng.standard_normal(t.size) * math.sqrt(white_psd * dt))
     rows = []
     reading, stamp = z[0], 0.0
     for i, ti in enumerate(t):
         if i % 10 == 0:
             reading, stamp = float(z[i] + 0.012 * rng.standard_normal()), float(ti)
         tel = Telemetry(i, reading, stamp, imu_velocity_down_m_s=float(v_imu[i]), imu_stamp_s=float(ti))
-        rows.append(Row(float(ti), "p", math.nan, tel, math.nan, float(z[i])))
-    best, scores = measure.choose_imu_psd(rows, 0.012, candidates=(1e-9, 1e-7, 1e-5, 1e-3))
-    assert best in (1e-5, 1e-3) or scores[1e-5] <= 1.05 * scores[best], scores
+        rows.append(Row(float(ti), "hold", math.nan, tel, math.nan, float(z[i]) if truth else math.nan))
+    return rows
+
+
+def test_without_truth_the_estimator_chosen_predicts_the_readings_best() -> None:
+    """No true depth (a vehicle, not a simulator): the density chosen by predicting the readings is the
+    right one within a decade, and a far too trusting one predicts worse."""
+    choice = measure.choose_estimator(
+        _smooth_flight(truth=False), 0.012, accel_candidates=(1e-9, 1e-7, 1e-5, 1e-3), bias_candidates=(1e-9,)
+    )
+    scores = {a: v for (a, _), v in choice.scores_m.items()}
+    assert choice.scored_on == measure.PREDICTION_SCORED
+    assert choice.accel_psd in (1e-5, 1e-3) or scores[1e-5] <= 1.05 * scores[choice.accel_psd], scores
     assert scores[1e-9] > scores[1e-5], scores
+
+
+def test_with_truth_the_estimator_chosen_holds_closest_to_the_true_depth() -> None:
+    """A simulator's true depth at the holds: candidates are scored on the estimate's error against it;
+    the IMU's true density wins within a decade, a far too trusting and a far too doubting one are worse,
+    and the error of the one chosen is well below the readings' 12 mm noise."""
+    rows = _smooth_flight(truth=True, accel_m_s2=0.02)
+    choice = measure.choose_estimator(
+        rows, 0.012, accel_candidates=(1e-9, 1e-7, 1e-5, 1e-3), bias_candidates=(1e-11, 1e-9)
+    )
+    scores = {a: min(v for (a2, _), v in choice.scores_m.items() if a2 == a) for a in (1e-9, 1e-7, 1e-5, 1e-3)}
+    assert choice.scored_on == measure.TRUTH_SCORED
+    assert choice.accel_psd in (1e-7, 1e-5), scores
+    assert scores[1e-9] > scores[choice.accel_psd] and scores[1e-3] > scores[choice.accel_psd], scores
+    assert choice.scores_m[(choice.accel_psd, choice.bias_psd)] < 0.006, scores
