@@ -50,7 +50,11 @@ STATE_FILE = "commission.json"
 PLAN_S = {"checks": 15, "measure": 85, "identify": 80, "identify-yaw": 65, "tune": 150, "verify": 190}
 """About how long each stage takes, s (the progress bar's ETA)."""
 IMU_PSD_FLOOR = 1e-8
-"""The smallest IMU noise PSD the estimator is given ((m/s^2)^2/Hz): the SITL's near-perfect accelerometer."""
+"""The smallest IMU noise PSD the estimator is given ((m/s^2)^2/Hz). The filter's density is the
+accelerometer's own noise, measured at rest (the first differences with the thrusters running are
+mostly the vehicle's true acceleration, which the IMU measures, not its error); ArduSub's SITL's
+accelerometer is nearly exact (3e-9 at rest), and floored here it held the buoyancy step at
+0.32-0.38 x ALT_HOLD where the 1e-7 that scored best against the true depth held it at 0.36-0.69 x."""
 WC_YAW_RAD_S = 2.0
 """The commissioned yaw gains: PD at this bandwidth on the fitted yaw inertia (as the yaw excitation flew)."""
 START_WC_RAD_S = 6.0
@@ -231,7 +235,8 @@ def _measured(
     step_rows = [flights.session.rows_in(ph) for _, ph in flown]
     imu_hold = measure.imu_noise(step_rows)
     flown_rows = [r for r in flights.session.rows if r.phase not in ("", "rest") and r.telemetry.vehicle_armed]
-    choice = measure.choose_estimator(flown_rows, depth.sd_m)
+    accel_psd = max(rest.psd, IMU_PSD_FLOOR) if math.isfinite(rest.psd) else IMU_PSD_FLOOR
+    choice = measure.choose_estimator(flown_rows, depth.sd_m, accel_candidates=(accel_psd,))
     zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
     tmap = measure.thrust_map(steps, zone_axis)
     tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
@@ -241,6 +246,7 @@ def _measured(
         "imu_hold_sd_m_s2": imu_hold.sd_m_s2,
         "imu_interval_s": imu_hold.interval_s,
         "imu_white_psd": imu_hold.psd,
+        "imu_rest_psd": rest.psd,
         "imu_accel_psd": choice.accel_psd,
         "imu_bias_psd": choice.bias_psd,
         "estimator_scores_m": {f"{a:g}/{b:g}": v for (a, b), v in choice.scores_m.items()},
@@ -380,13 +386,19 @@ def _estimator(m: dict[str, Any]) -> dict[str, Any]:
 
 def _estimator_source(m: dict[str, Any]) -> str:
     """Where the written filter's noise figures came from (its [estimator] comment)."""
-    scores = m.get("estimator_scores_m", {})
-    best = sorted(scores.items(), key=lambda kv: kv[1])[:3]
-    shown = ", ".join(f"{k} {1e3 * v:.2f} mm" for k, v in best)
+    rest = m.get("imu_rest_psd", math.nan)
     return (
-        f"the pair (accel_psd/bias_psd) with the least {m.get('estimator_scored_on', measure.PREDICTION_SCORED)} "
-        f"of {len(scores)} (best: {shown}); the IMU's sample noise {m['imu_hold_sd_m_s2']:.3g} m/s^2"
+        f"the accelerometer's noise density at rest ({rest:.3g}: sd^2 x sample interval), at least "
+        f"{IMU_PSD_FLOOR:g}; with thrusters running its samples vary by {m['imu_hold_sd_m_s2']:.3g} m/s^2, "
+        "mostly the vehicle's own acceleration"
     )
+
+
+def _bias_source(m: dict[str, Any]) -> str:
+    """Where the written filter's bias random walk came from (its [estimator] comment)."""
+    scores = m.get("estimator_scores_m", {})
+    shown = ", ".join(f"{k.split('/')[-1]} {1e3 * v:.2f} mm" for k, v in sorted(scores.items(), key=lambda kv: kv[1]))
+    return f"of {len(scores)} candidates, the one scored best on {m.get('estimator_scored_on', '')} ({shown})"
 
 
 def _axes_source(frame: str) -> str:
@@ -484,7 +496,7 @@ def _write_preset(
         "axes": "--axes" if args.axes != "auto" else _axes_source(chk["frame"]),
         "estimator.mode": "the IMU-aided depth estimate (HIGHRES_IMU present)",
         "estimator.imu_accel_psd": _estimator_source(m),
-        "estimator.imu_bias_psd": "chosen with imu_accel_psd (above)",
+        "estimator.imu_bias_psd": _bias_source(m),
         "estimator.imu_depth_sd_m": f"depth reading noise at a hold ({m['depth_rate_hz']:.1f} Hz readings)",
         "link.actuation_delay_s": f"median of {len(m['actuation_delays_s'])} throttle pulses, "
         "command -> half-way IMU response",

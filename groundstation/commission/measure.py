@@ -331,7 +331,11 @@ def choose_estimator(
     horizon_s: float = 1.0,
     every: int = 3,
 ) -> EstimatorChoice:
-    """The IMU-aided depth filter's (accel_psd, bias_psd) that holds best on the flight's own samples.
+    """The IMU-aided depth filter's (accel_psd, bias_psd) that scores best on the flight's own samples.
+
+    ``commission`` gives one ``accel_candidates``, the accelerometer's own noise at rest, and scores
+    the bias random walks: on ArduSub's SITL the density that scored best against the true depth
+    (1e-7) held a buoyancy step worse than the sensor's own (1e-8), so the density is not scored there.
 
     For each candidate pair, the loop's IMU-aided filter (``control.estimation``'s, as the loop runs
     it) is run over the recorded samples. Where the vehicle reports its true depth (a simulator's
