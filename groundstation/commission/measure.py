@@ -6,7 +6,7 @@ numbers, SI units:
 - ``imu_noise``: the IMU's vertical acceleration at rest (gravity removed,
   earth frame, as the link integrates HIGHRES_IMU by trapezoids): its bias
   (mean), its white-noise sd from the first differences (a slow true motion
-  hardly shows there) and the power spectral density the IMU-aided filter
+  hardly shows there; taken robustly, so a few jumps do not count) and the power spectral density the IMU-aided filter
   takes (``imu_accel_psd`` = sd^2 x the sample interval);
 - ``depth_noise``: the depth readings at a hold (each 10 Hz reading once, by
   its vehicle stamp): their noise sd (first differences / sqrt 2), and their
@@ -70,6 +70,10 @@ class ImuNoise:
     interval_s: float
 
 
+MAD_TO_SD = 1.4826
+"""A normal distribution's sd over its median absolute deviation."""
+
+
 def imu_noise(rows: Sequence[Row] | Sequence[Sequence[Row]], skip_s: float = 0.2) -> ImuNoise:
     """Bias, white-noise sd and PSD of the IMU's vertical acceleration (see the module docstring).
 
@@ -96,8 +100,11 @@ def imu_noise(rows: Sequence[Row] | Sequence[Sequence[Row]], skip_s: float = 0.2
         raise ValueError(f"only {n} IMU samples: is HIGHRES_IMU streaming?")
     dt = float(np.median(np.concatenate(dts)))
     # the link integrates the IMU by trapezoids, so each acceleration seen is the mean of two samples: for a
-    # white noise of sd s, its first differences have sd s / sqrt(2) (not s sqrt(2))
-    sd = float(np.std(np.concatenate(diffs)) * math.sqrt(2.0))
+    # white noise of sd s, its first differences have sd s / sqrt(2) (not s sqrt(2)). Their sd is taken
+    # robustly (1.4826 x the median absolute deviation): a few jumps (an attitude message late, a knock)
+    # made the sd at rest 0.24 m/s^2 on one flight where the sensor's noise was 0.0006 m/s^2
+    d = np.concatenate(diffs)
+    sd = float(MAD_TO_SD * np.median(np.abs(d - np.median(d))) * math.sqrt(2.0))
     return ImuNoise(float(np.mean(np.concatenate(accel))), sd, sd * sd * dt, int(n), dt)
 
 

@@ -117,6 +117,9 @@ def test_imu_and_depth_noise_are_measured_from_the_samples() -> None:
     assert imu.bias_m_s2 == pytest.approx(0.02, abs=0.01)
     assert imu.sd_m_s2 == pytest.approx(0.05, rel=0.15)
     assert imu.psd == pytest.approx(imu.sd_m_s2**2 * 0.01, rel=0.01)
+    knocked = 0.02 + 0.05 * rng.standard_normal(t.size)
+    knocked[::97] += 3.0  # a few jumps (a late attitude, a knock) are not the sensor's noise
+    assert measure.imu_noise(_rows(t, knocked)).sd_m_s2 == pytest.approx(0.05, rel=0.15)
     # 10 Hz readings, each repeated at 100 Hz, 12 mm noise about 1.0 m
     readings = 1.0 + 0.012 * rng.standard_normal(100)
     depth = np.repeat(readings, 10)
