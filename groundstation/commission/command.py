@@ -55,6 +55,12 @@ accelerometer's own noise, measured at rest (the first differences with the thru
 mostly the vehicle's true acceleration, which the IMU measures, not its error); ArduSub's SITL's
 accelerometer is nearly exact (3e-9 at rest), and floored here it held the buoyancy step at
 0.32-0.38 x ALT_HOLD where the 1e-7 that scored best against the true depth held it at 0.36-0.69 x."""
+IMU_BIAS_PSD = 1e-11
+"""The bias random walk the written filter gets ((m/s^2)^2/s): a steady accelerometer bias, as ArduSub's
+SITL's is. A flight of minutes cannot measure a bias that drifts over longer: scored against the true
+depth at the commissioning flight's holds (which follow open-loop excitations) 1e-9 scored best on both
+frames, yet held the buoyancy step at 0.46-0.57 x ALT_HOLD on the Heavy where 1e-11 held it at 0.39-0.41 x;
+the flight's scores are reported beside it."""
 WC_YAW_RAD_S = 2.0
 """The commissioned yaw gains: PD at this bandwidth on the fitted yaw inertia (as the yaw excitation flew)."""
 START_WC_RAD_S = 6.0
@@ -248,7 +254,7 @@ def _measured(
         "imu_white_psd": imu_hold.psd,
         "imu_rest_psd": rest.psd,
         "imu_accel_psd": choice.accel_psd,
-        "imu_bias_psd": choice.bias_psd,
+        "imu_bias_psd": IMU_BIAS_PSD,
         "estimator_scores_m": {f"{a:g}/{b:g}": v for (a, b), v in choice.scores_m.items()},
         "estimator_scored_on": choice.scored_on,
         "depth_sd_m": depth.sd_m,
@@ -398,7 +404,10 @@ def _bias_source(m: dict[str, Any]) -> str:
     """Where the written filter's bias random walk came from (its [estimator] comment)."""
     scores = m.get("estimator_scores_m", {})
     shown = ", ".join(f"{k.split('/')[-1]} {1e3 * v:.2f} mm" for k, v in sorted(scores.items(), key=lambda kv: kv[1]))
-    return f"of {len(scores)} candidates, the one scored best on {m.get('estimator_scored_on', '')} ({shown})"
+    return (
+        f"a steady bias (a flight of minutes cannot measure its drift); the flight's scores, not used: "
+        f"{m.get('estimator_scored_on', '')} ({shown})"
+    )
 
 
 def _axes_source(frame: str) -> str:

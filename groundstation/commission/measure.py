@@ -340,9 +340,10 @@ def choose_estimator(
 ) -> EstimatorChoice:
     """The IMU-aided depth filter's (accel_psd, bias_psd) that scores best on the flight's own samples.
 
-    ``commission`` gives one ``accel_candidates``, the accelerometer's own noise at rest, and scores
-    the bias random walks: on ArduSub's SITL the density that scored best against the true depth
-    (1e-7) held a buoyancy step worse than the sensor's own (1e-8), so the density is not scored there.
+    ``commission`` writes neither choice: it gives one ``accel_candidates``, the accelerometer's own
+    noise at rest, and reports the bias random walks' scores beside the steady bias it writes. On
+    ArduSub's SITL the density and the bias walk that scored best against the true depth at the
+    flight's holds (1e-7, 1e-9) each held a buoyancy step worse than the sensor's noise and a steady bias.
 
     For each candidate pair, the loop's IMU-aided filter (``control.estimation``'s, as the loop runs
     it) is run over the recorded samples. Where the vehicle reports its true depth (a simulator's

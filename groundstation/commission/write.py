@@ -303,7 +303,7 @@ MEASURED = {
     "imu_white_psd": ("IMU sample noise as a PSD", "(m/s^2)^2/Hz", "sample noise^2 x sample interval"),
     "imu_rest_psd": ("IMU noise PSD at rest", "(m/s^2)^2/Hz", "noise at rest^2 x sample interval"),
     "imu_accel_psd": ("IMU noise PSD (estimator)", "(m/s^2)^2/Hz", "the noise PSD at rest, at least 1e-8"),
-    "imu_bias_psd": ("IMU bias random walk (estimator)", "(m/s^2)^2/s", "the candidate the flight scored best"),
+    "imu_bias_psd": ("IMU bias random walk (estimator)", "(m/s^2)^2/s", "a steady bias (not measured)"),
     "depth_sd_m": ("depth reading noise", "m", "first differences of the readings at a hold"),
     "depth_rate_hz": ("depth reading rate", "Hz", "distinct readings per second"),
     "depth_offset_ekf_m": ("depth reading - the vehicle's EKF depth", "m", "mean at a hold"),

@@ -71,6 +71,10 @@ def test_commission_on_the_simulators_mavlink_face_writes_a_flyable_preset(tmp_p
     s = resolve_flight(preset, "mavlink:udpin:127.0.0.1:1", {})
     assert s.axes == "z,yaw" and s.fusion["mode"] == "imu" and 0.0 < s.actuation_delay_s < 0.2
     assert "rpd" in s.inline_gains and s.sources["axes"].startswith("preset ")
+    # the filter's density is the accelerometer's noise at rest (at least the floor),
+    # its bias random walk one of the candidates scored, the tilt correction the one flown
+    assert s.fusion["imu_accel_psd"] >= 1e-8 and s.fusion["imu_bias_psd"] in (1e-11, 1e-10, 1e-9), s.fusion
+    assert s.down_correction_s == 2.0 and s.sources["down_correction_s"].startswith("preset ")
     report = (out / "report.md").read_text()
     assert "## Measured" in report and "## Tuned on the twin" in report
     assert "no HEARTBEAT" not in done.stderr
