@@ -37,7 +37,6 @@ from groundstation.config.gains import controller_factory, load_gains
 from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
 from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
-from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams
 from groundstation.core.model import heave_params, yaw_params
 from groundstation.core.types import parse_axes
 from groundstation.identify.fit import IdentifyError
@@ -385,7 +384,7 @@ def _estimator(m: dict[str, Any]) -> dict[str, Any]:
     return {
         "mode": "imu",
         "imu_accel_psd": float(m["imu_accel_psd"]),
-        "imu_bias_psd": float(m.get("imu_bias_psd", ImuKalmanParams.bias_psd)),
+        "imu_bias_psd": float(m.get("imu_bias_psd", IMU_BIAS_PSD)),
         "imu_depth_sd_m": float(m["depth_sd_m"]),
     }
 
@@ -546,7 +545,7 @@ def _write_preset(
             "actuation_delay_s": round(float(m["actuation_delay_s"]), 3),
             "esc_zone_us": zone,
             "realtime": True,
-            "down_correction_s": resolve_flight(args.vehicle, args.link, {}).down_correction_s,
+            "down_correction_s": args.down_correction,
         },
         axes=axes,
         gains=gains,
@@ -607,6 +606,8 @@ def run_commission(args: argparse.Namespace) -> int:
     try:
         base = load_vehicle(args.vehicle)
         rating = depth_rating_m(args.vehicle)
+        # the link's tilt correction as the base flies it: the flights, and the written preset, use it
+        args.down_correction = resolve_flight(args.vehicle, args.link, {}).down_correction_s
     except ConfigError as err:
         say(str(err))
         return 2
@@ -637,7 +638,7 @@ def run_commission(args: argparse.Namespace) -> int:
             rate_hz=args.rate,
             link_options={
                 **mavlink_link_options(args.vehicle, base, "auto"),
-                "down_correction_s": resolve_flight(args.vehicle, args.link, {}).down_correction_s,
+                "down_correction_s": args.down_correction,
             },
             signing_key_file=args.signing_key,
             operator=operator,

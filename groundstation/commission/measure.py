@@ -6,8 +6,9 @@ numbers, SI units:
 - ``imu_noise``: the IMU's vertical acceleration at rest (gravity removed,
   earth frame, as the link integrates HIGHRES_IMU by trapezoids): its bias
   (mean), its white-noise sd from the first differences (a slow true motion
-  hardly shows there; taken robustly, so a few jumps do not count) and the power spectral density the IMU-aided filter
-  takes (``imu_accel_psd`` = sd^2 x the sample interval);
+  hardly shows there; taken robustly, so a few jumps do not count) and the
+  power spectral density the IMU-aided filter takes (``imu_accel_psd`` = sd^2
+  x the sample interval);
 - ``depth_noise``: the depth readings at a hold (each 10 Hz reading once, by
   its vehicle stamp): their noise sd (first differences / sqrt 2), and their
   offset from the vehicle's EKF depth and, in SITL, from the true depth;
@@ -22,9 +23,9 @@ numbers, SI units:
   integrated heave equation, divided by the mass):
   ``dv = f_k dt - d int v|v| dt``, v the EKF's speed at the step's start plus
   the IMU's change; and ``thrust_map``: ``F_up = c a|a|`` per direction;
-- ``choose_estimator``: the IMU-aided depth filter's noise density and bias
-  random walk that hold best on the flight (against the true depth where the
-  vehicle is a simulator, else by predicting the readings).
+- ``choose_estimator``: candidate noise figures of the IMU-aided depth filter
+  scored on the flight (against the true depth where the vehicle is a
+  simulator, else by predicting the readings); ``commission`` reports them.
 """
 
 from __future__ import annotations
