@@ -51,8 +51,8 @@ FloatArray = NDArray[np.float64]
 
 #: Relative standard error above which a parameter is flagged as not to be trusted.
 TRUST_REL_STDERR = 0.10
-#: Cap on the output-error solver's function evaluations. Our simulator's runs converge in under 200;
-#: a .tlog of the real ArduSub firmware (10 Hz barometer, 2 cm noise, ESC dead zone) needed up to ~700.
+#: Cap on the output-error solver's function evaluations, a guard against a fit that wanders: at the
+#: shipped tolerance our simulator's runs and .tlogs converge in tens.
 MAX_EVALUATIONS = 1000
 
 
@@ -70,8 +70,10 @@ class AxisSpec:
             (span of q, sd and max of |q_dot|, sd of q_dd).
         bias_trust_abs: absolute standard error below which b_a (which may be near 0) is trusted.
         uses_min_depth: leave out samples shallower than ``min_depth_m`` (heave only).
-        solver_tol: least squares' ftol and xtol (the yaw fit's tiny residuals met 1e-10 only after
-            hundreds of evaluations, with the same estimates as at 1e-8).
+        solver_tol: least squares' ftol and xtol. At 1e-10 the refits of the jackknife crept along a
+            flat valley for hundreds of evaluations (more than ``MAX_EVALUATIONS`` on some .tlog flights,
+            and the yaw fit's tiny residuals likewise); 1e-8 stops in tens, with estimates that differ
+            by less than a hundredth of their standard errors.
     """
 
     axis: str
@@ -88,7 +90,7 @@ class AxisSpec:
     min_accel_sd: float
     bias_trust_abs: float
     uses_min_depth: bool
-    solver_tol: float = 1e-10
+    solver_tol: float = 1e-8
 
 
 HEAVE = AxisSpec(
@@ -134,7 +136,6 @@ YAW = AxisSpec(
     min_accel_sd=0.1,
     bias_trust_abs=0.05,
     uses_min_depth=False,
-    solver_tol=1e-8,
 )
 AXIS_SPECS = {"heave": HEAVE, "yaw": YAW}
 #: Parameter names of the heave fit (kept for callers that fit heave only).

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from groundstation.config.load import ConfigError, load_vehicle
 from groundstation.control.reference.depth_profiles import waypoints
-from groundstation.core.model import heave_params
+from groundstation.core.model import HeaveParams, heave_acceleration, heave_params
+from groundstation.identify import fit as fit_module
 from groundstation.identify.excitation import ExcitationSpec, excitation_waypoints, write_excitation_csv
 from groundstation.identify.fit import (
     HEAVE,
@@ -21,6 +23,7 @@ from groundstation.identify.fit import (
     Excitation,
     IdentifyError,
     check_excitation,
+    fit_axis,
 )
 from groundstation.identify.preset_overlay import overlay_toml, overlay_values, write_overlay
 
@@ -221,3 +224,49 @@ def test_a_yaw_fit_writes_the_yaw_entries_and_refuses_an_inertia_below_the_rigid
         path = write_overlay(Path(d) / "y.toml", overlay_toml(yaw_fit(light), "leonard", base, "yaw.csv"))
         assert "the preset's inertia is wrong" in path.read_text()
         assert yaw_params(load_vehicle(path)).mass_kg == pytest.approx(light)
+
+
+def _closed_loop_heave_run(truth: HeaveParams, seed: int = 3) -> AxisData:
+    """The excitation flown by a PD on the shipped heave model: 10 Hz depth readings (2 mm noise) and
+    a force logged as 10 Hz servo outputs, each held until the next, as in a .tlog."""
+    ref = waypoints(excitation_waypoints(ExcitationSpec()))
+    dt, tau_s = 0.01, 0.07
+    rng = np.random.default_rng(seed)
+    z = w = thrust = reading = logged = 0.0
+    depth, force = [], []
+    for k in range(int(ref.duration_s / dt)):
+        r = ref.sample(k * dt)
+        if k % 10 == 0:
+            reading = z + rng.normal(0.0, 0.002)
+        cmd = truth.restoring_n + 400.0 * (r.depth_m - reading) + 150.0 * (r.depth_rate_m_s - w)
+        cmd += truth.mass_kg * r.depth_accel_m_s2
+        if k % 10 == 5 or k == 0:
+            logged = cmd
+        depth.append(reading)
+        force.append(logged)
+        thrust += dt / tau_s * (cmd - thrust)
+        w += dt * heave_acceleration(truth, w, thrust)
+        z += dt * w
+    return AxisData(np.arange(len(depth)) * dt, np.array(depth), np.array(force), tau_s)
+
+
+def test_the_fit_stops_in_tens_of_evaluations_where_a_tighter_tolerance_finds_the_same_model(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    truth = HeaveParams(72.0, 65.0, 400.0, 6.0)
+    data = _closed_loop_heave_run(truth)
+    evaluations: list[int] = []
+
+    def counted(*args: object, **kwargs: object) -> object:
+        sol = least_squares(*args, **kwargs)
+        evaluations.append(int(sol.nfev))
+        return sol
+
+    monkeypatch.setattr(fit_module, "least_squares", counted)
+    shipped = fit_axis(data)
+    assert len(evaluations) == 6 and max(evaluations) < 50, evaluations  # the fit and its 5 jackknife refits
+    tight = fit_axis(replace(data, axis=replace(HEAVE, solver_tol=HEAVE.solver_tol / 100)))
+    for name, est in shipped.estimates.items():
+        assert abs(est.value - tight.estimates[name].value) < 0.05 * est.stderr, name
+    assert shipped.estimates["mass_kg"].value == pytest.approx(truth.mass_kg, rel=0.05)
+    assert shipped.estimates["net_buoyancy_n"].value == pytest.approx(truth.restoring_n, abs=0.1)
