@@ -32,9 +32,10 @@ run: $(STAMP)
 
 # The real-time tests (the ArduSub firmware, the CPU-load test, sensor rates: tests/conftest.py)
 # run after the parallel part, one at a time, so the suite's other tests never starve them.
+# Each part ends with its 25 slowest tests, where the suite's time goes.
 test: $(STAMP) $(MAVPROXY) lint typecheck docs
-	$(BIN)/python -m pytest $(PARALLEL) -m "not realtime"
-	$(BIN)/python -m pytest -m realtime
+	$(BIN)/python -m pytest $(PARALLEL) -m "not realtime" --durations=25
+	$(BIN)/python -m pytest -m realtime --durations=25
 
 # The quick loop while developing: unit, contract, architecture and command-line tests.
 test-fast: $(STAMP)

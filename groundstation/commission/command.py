@@ -28,6 +28,7 @@ from typing import Any
 
 from drivers.host.realtime import LOOP_THREADS_PRIORITY, inherited_fifo
 from drivers.mavlink.link import GCS_SYSTEM_ID
+from drivers.mavlink.telemetry import ARDUSUB_PA_PER_M
 from groundstation.analysis.progress import Progress
 from groundstation.commission import checks, measure, model, twin, verify, write
 from groundstation.commission.flights import FlightPlan, Flights, pd_gains
@@ -37,6 +38,7 @@ from groundstation.config.gains import controller_factory, load_gains
 from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles, load_vehicle, vehicle_path
 from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
+from groundstation.core.imu import GRAVITY_M_S2
 from groundstation.core.model import heave_params, yaw_params
 from groundstation.core.types import parse_axes
 from groundstation.identify.fit import IdentifyError
@@ -242,6 +244,7 @@ def _measured(
     flown_rows = [r for r in flights.session.rows if r.phase not in ("", "rest") and r.telemetry.vehicle_armed]
     accel_psd = max(rest.psd, IMU_PSD_FLOOR) if math.isfinite(rest.psd) else IMU_PSD_FLOOR
     choice = measure.choose_estimator(flown_rows, depth.sd_m, accel_candidates=(accel_psd,))
+    scale = _depth_scale(flights)
     zone_axis = (zone_us if math.isfinite(zone_us) else 0.0) / measure.PWM_PER_AXIS_US
     tmap = measure.thrust_map(steps, zone_axis)
     tf = model.thruster_model(base, tmap, steps, zone_us if math.isfinite(zone_us) else 0.0)
@@ -260,6 +263,7 @@ def _measured(
         "depth_rate_hz": depth.rate_hz,
         "depth_offset_ekf_m": depth.offset_ekf_m,
         "depth_offset_truth_m": depth.offset_truth_m,
+        **scale,
         "actuation_delays_s": delays,
         "actuation_delay_s": good[len(good) // 2],
         "zone_windows": [(w.level, w.accel_change_m_s2, w.noise_m_s2) for w in zone_windows],
@@ -734,6 +738,7 @@ def _flown(
         state["measure"] = measured()
         _save(state_path, state)
         _say_measure(state["measure"])
+        _say_water(state["measure"])
     thrusters = _thrusters_file(out, base_ref, base, state["measure"])
     heave_job = pool.submit(_fit_job, ("heave", _fit_args("heave", thrusters, state, args, base)))
     yaw_job = pool.submit(_fit_job, ("yaw", _fit_args("yaw", thrusters, state, args, base)))
@@ -779,6 +784,39 @@ def _flown(
 def _gains_table(controller: str, gains: dict[str, Any]) -> dict[str, Any]:
     """The tuned gains as a preset table (plain numbers and flags)."""
     return {k: (float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v) for k, v in gains.items()}
+
+
+def _depth_scale(flights: Flights) -> dict[str, Any]:
+    """The depth readings' scale against the IMU through the heave excitation (``measure.depth_scale``),
+    with the water's specific gravity it implies: what the link computed depth with, times the scale."""
+    detail = flights.session.link.stats().detail
+    density = float(detail.get("water_density_kg_m3", math.nan))
+    computed_for = density * GRAVITY_M_S2 / ARDUSUB_PA_PER_M
+    try:
+        scale = measure.depth_scale(flights.session.rows_in("heave"))
+    except ValueError as err:
+        return {"depth_scale": math.nan, "depth_scale_stderr": math.nan, "depth_scale_note": str(err)}
+    return {
+        "depth_scale": scale.ratio,
+        "depth_scale_stderr": scale.stderr,
+        "depth_specific_gravity": computed_for,
+        "water_specific_gravity": computed_for * scale.ratio,
+        "water_differs": scale.water_differs(),
+    }
+
+
+def _say_water(m: dict[str, Any]) -> None:
+    """One line when the depth's water is not the vehicle's (``measure.DepthScale.water_differs``)."""
+    if not m.get("water_differs"):
+        return
+    say(
+        f"the depth readings move {100.0 * (m['depth_scale'] - 1.0):+.1f} % "
+        f"(+-{100.0 * m['depth_scale_stderr']:.1f}) against the IMU's motion: the depth is computed for water "
+        f"of specific gravity {m['depth_specific_gravity']:.3f} and the vehicle's is about "
+        f"{m['water_specific_gravity']:.3f}; set BARO_SPEC_GRAV to it (fresh water 1.000, sea water about 1.024) "
+        "and commission again: with the wrong water every depth change is that much off, and the depth "
+        "estimate, which trusts the IMU, rings after each one"
+    )
 
 
 def _say_measure(m: dict[str, Any]) -> None:

@@ -23,6 +23,8 @@ numbers, SI units:
   integrated heave equation, divided by the mass):
   ``dv = f_k dt - d int v|v| dt``, v the EKF's speed at the step's start plus
   the IMU's change; and ``thrust_map``: ``F_up = c a|a|`` per direction;
+- ``depth_scale``: the depth readings' displacement over the IMU's through the heave excitation
+  (1 when the depth is computed in the vehicle's water: ``BARO_SPEC_GRAV``);
 - ``choose_estimator``: candidate noise figures of the IMU-aided depth filter
   scored on the flight (against the true depth where the vehicle is a
   simulator, else by predicting the readings); ``commission`` reports them.
@@ -143,10 +145,88 @@ def depth_noise(rows: Sequence[Row]) -> DepthNoise:
     return DepthNoise(sd, len(readings), rate, off_ekf, off_truth)
 
 
+@dataclass(frozen=True)
+class DepthScale:
+    """How far the depth readings move per metre the IMU measured (``depth_scale``).
+
+    Attributes:
+        ratio: the readings' displacement over the IMU's (1: the depth is computed in the vehicle's water).
+        stderr: its standard error.
+        readings: the readings it rests on.
+    """
+
+    ratio: float
+    stderr: float
+    readings: int
+
+    def water_differs(self, tolerance: float = 0.01) -> bool:
+        """The ratio is off 1 by more than ``tolerance`` and by more than three standard errors."""
+        off = abs(self.ratio - 1.0)
+        return math.isfinite(off) and off > tolerance and off > 3.0 * self.stderr
+
+
+def depth_scale(rows: Sequence[Row], window_s: float = 20.0) -> DepthScale:
+    """The depth readings' displacement over the IMU's, through a flight with vertical motion.
+
+    The depth comes from pressure through the water's density (ArduSub: 9800 Pa per metre times
+    ``BARO_SPEC_GRAV``); the IMU measures the motion itself. The IMU's velocity (``Telemetry``'s
+    integral, m/s down) is integrated to a displacement Z(t) and each distinct reading fitted as
+    ``z = k Z + c0 + c1 t + c2 t^2``, one quadratic per ``window_s`` (the IMU's bias and the start
+    of the integral; longer windows separate k from them better), k common: least squares, its
+    standard error from the residuals. In sea water with the fresh-water setting k = 1.025.
+
+    Raises:
+        ValueError: too few readings or IMU samples, or too little motion to tell.
+    """
+    readings: dict[float, float] = {}
+    imu: dict[float, float] = {}
+    for r in rows:
+        t = r.telemetry
+        readings.setdefault(t.depth_stamp_s, t.depth_m)
+        if math.isfinite(t.imu_stamp_s) and math.isfinite(t.imu_velocity_down_m_s):
+            imu.setdefault(t.imu_stamp_s, t.imu_velocity_down_m_s)
+    if len(readings) < 50 or len(imu) < 50:
+        raise ValueError(f"{len(readings)} depth readings and {len(imu)} IMU samples: too few for the depth's scale")
+    it = np.array(sorted(imu))
+    iv = np.array([imu[k] for k in it])
+    displacement = np.concatenate([[0.0], np.cumsum(0.5 * (iv[1:] + iv[:-1]) * np.diff(it))])
+    rt = np.array(sorted(k for k in readings if it[0] <= k <= it[-1]))
+    z = np.array([readings[k] for k in rt])
+    windows = np.floor((rt - rt[0]) / window_s).astype(int)
+    n_w = int(windows.max()) + 1
+    design = np.zeros((rt.size, 1 + 3 * n_w))
+    design[:, 0] = np.interp(rt, it, displacement)
+    local = rt - (rt[0] + windows * window_s)
+    rows_ix = np.arange(rt.size)
+    for power in range(3):
+        design[rows_ix, 1 + 3 * windows + power] = local**power
+    keep = np.any(design[:, 1:] != 0.0, axis=0)
+    design = np.column_stack([design[:, 0], design[:, 1:][:, keep]])
+    coef, *_ = np.linalg.lstsq(design, z, rcond=None)
+    residual = z - design @ coef
+    dof = rt.size - design.shape[1]
+    if dof < 20:
+        raise ValueError("too few readings per window for the depth's scale")
+    cov = np.linalg.pinv(design.T @ design) * float(residual @ residual) / dof
+    stderr = math.sqrt(max(float(cov[0, 0]), 0.0))
+    if not stderr < 0.05:
+        raise ValueError(f"too little vertical motion to tell the depth's scale (+-{stderr:.2f})")
+    return DepthScale(float(coef[0]), stderr, int(rt.size))
+
+
 def actuation_delay(
     rows: Sequence[Row], edges: Sequence[float], pre_s: float = 0.15, plateau_s: tuple[float, float] = (0.15, 0.3)
 ) -> list[float]:
-    """Command -> half-way IMU response times, s, one per edge (host send times); NaN where unclear."""
+    """Command -> half-way IMU response times, s, one per edge (host send times); NaN where unclear.
+
+    Before the edge the acceleration is at one level (the median over ``pre_s``), on the plateau
+    (``plateau_s`` after it) at another; the pulse shows when the two differ by more than four
+    standard errors of their difference (the samples' own noise: 0.18 m/s^2 on ArduSub's SITL Heavy
+    armed, where a 0.15 throttle pulse moves the level by about 0.3 m/s^2). The response time is the
+    change point: where the samples from the edge to the plateau's end split best (least squares)
+    into a part at the first level and a part at the second, which for a ramp is its half-way point,
+    and is not fooled by one noisy sample crossing half-way early.
+    """
     t, _, a = _imu_accel(rows)
     out = []
     for t0 in edges:
@@ -156,25 +236,25 @@ def actuation_delay(
             out.append(math.nan)
             continue
         base, level = float(np.median(before)), float(np.median(after))
-        noise = float(np.std(before)) + 1e-6
-        if abs(level - base) < 3.0 * noise:
+        stderr = math.sqrt(float(np.var(before)) / before.size + float(np.var(after)) / after.size) + 1e-6
+        if abs(level - base) < 4.0 * stderr:
             out.append(math.nan)
             continue
-        half = base + 0.5 * (level - base)
         sel = (t >= t0) & (t < t0 + plateau_s[1])
         ts, xs = t[sel], a[sel]
-        crossed = np.nonzero((xs - half) * np.sign(level - base) >= 0.0)[0]
-        if crossed.size == 0:
+        if xs.size < 2:
             out.append(math.nan)
             continue
-        k = int(crossed[0])
+        # cost of splitting before sample k: the first k at the base level, the rest at the new one
+        at_base = np.concatenate([[0.0], np.cumsum((xs - base) ** 2)])
+        at_level = np.concatenate([np.cumsum(((xs - level) ** 2)[::-1])[::-1], [0.0]])
+        k = int(np.argmin(at_base + at_level))
         if k == 0:
             out.append(float(ts[0] - t0))
-            continue
-        # linear interpolation between the samples either side of the half-way level
-        x0, x1 = xs[k - 1], xs[k]
-        frac = (half - x0) / (x1 - x0) if x1 != x0 else 1.0
-        out.append(float(ts[k - 1] + frac * (ts[k] - ts[k - 1]) - t0))
+        elif k == xs.size:
+            out.append(math.nan)  # never reached the new level inside the window
+        else:
+            out.append(float(0.5 * (ts[k - 1] + ts[k]) - t0))
     return out
 
 

@@ -190,7 +190,15 @@ def report_text(state: Mapping[str, Any], preset: Path) -> str:
     out += ["", "## Measured", "", _row(["quantity", "value", "how"]), _row(["---"] * 3)]
     for key, (label, unit, how) in MEASURED.items():
         if key in m:
-            out.append(_row([label, f"{_num(m[key], '.4g')} {unit}", how]))
+            out.append(_row([label, f"{_num(m[key], '.4g')} {unit}".rstrip(), how]))
+    if m.get("water_differs"):
+        out += [
+            "",
+            f"The depth is computed for water of specific gravity {_num(m['depth_specific_gravity'], '.3f')} "
+            f"(BARO_SPEC_GRAV), but its readings move {_num(100.0 * (m['depth_scale'] - 1.0), '+.1f')} % against "
+            f"the IMU's motion: the vehicle's water is about {_num(m['water_specific_gravity'], '.3f')}. Set "
+            "BARO_SPEC_GRAV to it and commission again.",
+        ]
     out += [
         "",
         "## Identified (95 % intervals)",
@@ -308,6 +316,9 @@ MEASURED = {
     "depth_rate_hz": ("depth reading rate", "Hz", "distinct readings per second"),
     "depth_offset_ekf_m": ("depth reading - the vehicle's EKF depth", "m", "mean at a hold"),
     "depth_offset_truth_m": ("depth reading - the true depth (SITL)", "m", "mean at a hold"),
+    "depth_scale": ("depth readings' motion / the IMU's", "", "the heave excitation (1: the depth's water is right)"),
+    "depth_specific_gravity": ("water the depth is computed for", "", "BARO_SPEC_GRAV as the link read it"),
+    "water_specific_gravity": ("the vehicle's water", "", "that times the depth readings' scale"),
     "actuation_delay_s": ("actuation delay", "s", "median command -> half-way IMU response, throttle pulses"),
     "zone_us": ("ESC zero zone", "us", "small throttle inputs either side of neutral"),
     "k_up_n": ("heave thrust at full throttle up", "N", "throttle steps, scaled by the base's thrusters"),

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from drivers.ardusub.sitl import MODELS, SitlProcess, free_instance
 from drivers.host.ports import free_endpoint, free_port
+from tests.firmware.sitl_args import add_param_option, boot_params
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,11 +32,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vehicle", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--stock-sysid", action="store_true", help="leave MAV_GCS_SYSID at ArduSub's 255")
+    add_param_option(p)
     args, rest = p.parse_known_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     port = free_port(socket.SOCK_DGRAM)
     params = {"JS_GAIN_DEFAULT": 1.0} | ({} if args.stock_sysid else {"MAV_GCS_SYSID": 200.0})
+    params |= boot_params(args.param)
     sitl = SitlProcess(port, free_instance(), params, log_path=out / "sitl.log", model=args.model)
     sitl.start()
     t0, load0 = time.monotonic(), os.getloadavg()

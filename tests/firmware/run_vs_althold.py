@@ -47,6 +47,7 @@ from groundstation.commission.vehicle import VehicleSession
 from groundstation.config.flight import resolve_flight
 from groundstation.config.load import load_vehicle
 from groundstation.firmware.rig import servo_heave_force_n
+from tests.firmware.sitl_args import add_param_option, boot_params
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -118,6 +119,40 @@ def score(
     }
 
 
+def first_dive(truth: Truth, tolerance_m: float = 0.01) -> dict[str, float]:
+    """The dive after arming, on the true depth: from the moment the vehicle first moved 1 cm, its
+    overshoot beyond the depth it then held (the mean of the scored hold: the true depth differs from
+    the depth asked by the depth sensor's offset) and when it last was more than ``tolerance_m`` from it."""
+    t_dive, z_dive, _ = truth.window("ours-dive")
+    _, z_hold, _ = truth.window("ours-hold")
+    ok = np.isfinite(z_dive)
+    t, z = t_dive[ok], z_dive[ok]
+    moved = np.nonzero(z > z[0] + 0.01)[0] if z.size else np.array([], dtype=int)
+    if not moved.size or not np.isfinite(z_hold).any():
+        return {}
+    held = float(np.nanmean(z_hold))
+    t, z = t[moved[0] :] - t[moved[0]], z[moved[0] :]
+    out = np.nonzero(np.abs(z - held) > tolerance_m)[0]
+    return {
+        "overshoot_mm": 1e3 * max(0.0, float(z.max()) - held),
+        "within_1cm_s": float(t[out[-1]]) if out.size else 0.0,
+        "held_m": held,
+    }
+
+
+def armed_after_s(run_csv: Path) -> float:
+    """Seconds from the loop's first logged tick to its arming (what it waited for: the reason in the log)."""
+    from groundstation.logs.csv_recorder import read_log
+
+    try:
+        cols = read_log(run_csv)
+        t = [float(v) for v in cols["t_s"]]
+    except (OSError, KeyError, ValueError):
+        return math.nan
+    armed = next((t[i] for i, ev in enumerate(cols["event"]) if "->ARMED" in ev), math.nan)
+    return armed - t[0] if t else math.nan
+
+
 def wait_ekf(port: int, params: Any, timeout_s: float = 90.0) -> None:
     """The firmware's EKF vertical velocity valid (then the link closes again)."""
     with MavlinkLink(f"udpin:127.0.0.1:{port}", params=params, rate_hz=10.0) as link:
@@ -141,7 +176,12 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
     sitl = SitlProcess(
         port,
         free_instance(),
-        {"MAV_GCS_SYSID": 200.0, "JS_GAIN_DEFAULT": 1.0, "SIM_BUOYANCY": args.buoyancy},
+        {
+            "MAV_GCS_SYSID": 200.0,
+            "JS_GAIN_DEFAULT": 1.0,
+            "SIM_BUOYANCY": args.buoyancy,
+            **boot_params(args.param),
+        },
         log_path=run_dir / "sitl.log",
         model=args.model,
     )
@@ -247,6 +287,8 @@ def one_run(args: argparse.Namespace, k: int, out: Path) -> dict[str, Any]:
             result[who] = {
                 ph: score(truth, f"{who}-{ph}", servo, params, zone, dirs) for ph in ("hold", "step", "sway")
             }
+        result["ours"]["first_dive"] = first_dive(truth)
+        result["ours"]["armed_after_s"] = armed_after_s(run_dir / "run.csv")
         for ph in ("hold", "step", "sway"):
             a, b = result["ours"][ph], result["alt"][ph]
             if a and b:
@@ -268,8 +310,11 @@ def summary(r: dict[str, Any]) -> str:
         a, b = r.get("ours", {}).get(phase, {}), r.get("alt", {}).get(phase, {})
         return f"{a.get(key, nan):.2f} / {b.get(key, nan):.2f}"
 
+    dive = r.get("ours", {}).get("first_dive", {})
     return (
         f"step depth sd {pair('step', 'depth_sd_mm')} mm = {r.get('step_ratio', nan):.2f}x; "
+        f"first dive (armed after {r.get('ours', {}).get('armed_after_s', nan):.1f} s) overshoot "
+        f"{dive.get('overshoot_mm', nan):.1f} mm, within 1 cm after {dive.get('within_1cm_s', nan):.1f} s; "
         f"heading sd step {pair('step', 'heading_sd_deg')} deg, sway {pair('sway', 'heading_sd_deg')} deg; "
         f"force sd {pair('step', 'force_sd_n')} N; load {r['load_before'][0]:.1f}-{r.get('load_after', [nan])[0]:.1f}"
     )
@@ -291,6 +336,7 @@ def main(argv: list[str] | None = None) -> int:
         "--groundstation", default=str(ROOT / ".venv/bin/groundstation"), help="the command to run (diagnosis)"
     )
     p.add_argument("--run-arg", action="append", default=[], help="one more argument for groundstation run (diagnosis)")
+    add_param_option(p)
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

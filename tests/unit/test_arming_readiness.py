@@ -136,3 +136,35 @@ def test_depth_only_mode_never_waits_for_the_vehicles_speed() -> None:
     for k in range(5):
         fusion.observe(sample(k, 0.1 * k, 0.3, 0.05))
     assert fusion.readiness() is None and not fusion.is_fused
+
+
+def test_an_imu_estimate_is_ready_once_its_bias_is_known_and_knows_it_then() -> None:
+    from groundstation.control.estimation.imu_depth_kalman import ImuKalmanParams
+
+    params = ImuKalmanParams(depth_sd_m=0.011, accel_psd=1e-8, bias_psd=1e-11)
+    est = PoseEstimator(fusion=FusionParams(mode="imu", imu=params))
+    rng = np.random.default_rng(7)
+    bias, waits, ready_at = -0.011, [], math.nan  # ArduSub's SITL: its earth-down acceleration 0.011 m/s^2 off
+    noise = rng.normal(0.0, 0.011, 150)
+    for k in range(1500):  # 15 s at rest: IMU at 100 Hz, a depth reading every 10th sample
+        t = 0.01 * k
+        est.update(
+            Telemetry(
+                seq=k,
+                depth_m=0.5 + noise[k // 10],
+                depth_stamp_s=0.1 * (k // 10),
+                received_s=t,
+                imu_velocity_down_m_s=bias * t,
+                imu_stamp_s=t,
+            )
+        )
+        problem = est.readiness()
+        if problem is not None:
+            waits.append(problem)
+        elif math.isnan(ready_at):
+            ready_at = t
+    assert "the depth estimate's IMU bias (known to" in waits[0] and "at most 1)" in waits[0]
+    print(f"ready {ready_at:.2f} s after the first sample")
+    assert 3.0 < ready_at < 12.0, ready_at  # not at once, and not for ever
+    assert est.readiness() is None
+    assert est.depth.imu_state.bias_m_s2 == pytest.approx(bias, abs=0.002)

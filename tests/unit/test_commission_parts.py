@@ -305,3 +305,63 @@ def test_with_truth_the_estimator_chosen_holds_closest_to_the_true_depth() -> No
     assert choice.accel_psd in (1e-7, 1e-5), scores
     assert scores[1e-9] > scores[choice.accel_psd] and scores[1e-3] > scores[choice.accel_psd], scores
     assert choice.scores_m[(choice.accel_psd, choice.bias_psd)] < 0.006, scores
+
+
+def _excitation_rows(reading_scale: float, seed: int = 3) -> list[Row]:
+    """75 s of heave excitation (0.4-1.4 m, up to 0.3 m/s), the IMU with a 0.011 m/s^2 bias and white
+    noise, 10 Hz readings of ``reading_scale`` x the true depth with 12 mm of noise."""
+    rng = np.random.default_rng(seed)
+    dt = 0.01
+    t = np.arange(0.0, 75.0, dt)
+    z = 0.9 + 0.35 * np.sin(0.4 * t) + 0.15 * np.sin(1.1 * t + 1.0)
+    w = np.gradient(z, dt)
+    v_imu = w - w[0] + 0.011 * t + np.cumsum(rng.standard_normal(t.size) * math.sqrt(1e-8 * dt))
+    rows, reading, stamp = [], 0.0, 0.0
+    for i, ti in enumerate(t):
+        if i % 10 == 0:
+            reading, stamp = float(reading_scale * z[i] + 0.012 * rng.standard_normal()), float(ti)
+        tel = Telemetry(i, reading, stamp, imu_velocity_down_m_s=float(v_imu[i]), imu_stamp_s=float(ti))
+        rows.append(Row(float(ti), "heave", math.nan, tel, math.nan, math.nan))
+    return rows
+
+
+@pytest.mark.parametrize("scale", [1.0, 10042.0 / 9800.0])  # the right water; sea water read as fresh
+def test_the_depth_scale_against_the_imu_tells_the_water_the_depth_is_computed_for(scale: float) -> None:
+    got = measure.depth_scale(_excitation_rows(scale))
+    assert got.ratio == pytest.approx(scale, abs=3.0 * got.stderr) and got.stderr < 0.005, got
+    assert got.water_differs() is (scale != 1.0)
+
+
+def test_a_hold_is_too_little_motion_for_the_depth_scale() -> None:
+    rows = _smooth_flight(truth=False, accel_m_s2=0.0005)
+    with pytest.raises(ValueError, match="too little vertical motion|too few"):
+        measure.depth_scale(rows)
+
+
+def test_the_report_says_which_water_to_set_when_the_depth_is_computed_for_another(tmp_path: Path) -> None:
+    from groundstation.commission.write import report_text
+
+    measured = {"depth_scale": 1.0251, "depth_scale_stderr": 0.004, "depth_specific_gravity": 1.0}
+    state = {"name": "mine", "base": "bluerov2", "measure": {**measured, "water_specific_gravity": 1.0251}}
+    assert "depth readings' motion / the IMU's | 1.025 |" in report_text(state, tmp_path / "mine.toml")
+    assert "Set BARO_SPEC_GRAV" not in report_text(state, tmp_path / "mine.toml")
+    state["measure"]["water_differs"] = True
+    assert "readings move +2.5 % against the IMU's motion: the vehicle's water is about 1.025" in report_text(
+        state, tmp_path / "mine.toml"
+    )
+
+
+def test_the_actuation_delay_shows_through_noise_as_large_as_the_pulse() -> None:
+    """ArduSub's SITL Heavy, armed: 0.18 m/s^2 of noise per IMU sample, a pulse of 0.3 m/s^2 that
+    ramps in over 20 ms from 30 ms after the command (half-way at 40 ms). Each pulse is found, within
+    25 ms, and their median (what commissioning writes) within 10 ms."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 8.0, 0.01)
+    edges = [1.0, 3.0, 5.0, 7.0]
+    accel = np.zeros_like(t)
+    for k, e in enumerate(edges):
+        ramp = np.clip((t - e - 0.03) / 0.02, 0.0, 1.0) * ((t - e) < 0.35)
+        accel += (0.3 if k % 2 == 0 else -0.3) * ramp
+    delays = measure.actuation_delay(_rows(t, accel + rng.normal(0.0, 0.18, t.size)), edges)
+    assert delays == pytest.approx([0.04] * 4, abs=0.025), delays
+    assert float(np.median(delays)) == pytest.approx(0.04, abs=0.01), delays

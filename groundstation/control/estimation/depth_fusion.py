@@ -284,9 +284,18 @@ class DepthFusion:
         return self.estimate()[0]
 
     def readiness(self) -> str | None:
-        """What the estimate's inputs wait for (one line), or None: a vehicle speed that has not yet
-        agreed with the depth readings (``settling.SpeedAgreement``) is not fused meanwhile."""
-        if self.fusion.mode == "depth_only" or self.agreement.agreed or not self.agreement.seen:
+        """What the estimate's inputs wait for (one line), or None: the IMU filter's bias known to
+        ``ImuKalmanParams.ready_bias_sd``; a vehicle speed that has not yet agreed with the depth
+        readings (``settling.SpeedAgreement``) is not fused meanwhile."""
+        if self.fusion.mode == "depth_only":
+            return None
+        imu = self.imu_state
+        if self.using_imu and imu is not None and imu.bias_sd_m_s2 > self.fusion.imu.ready_bias_sd:
+            return (
+                f"the depth estimate's IMU bias (known to {1000.0 * imu.bias_sd_m_s2:.1f} mm/s^2, "
+                f"at most {1000.0 * self.fusion.imu.ready_bias_sd:g})"
+            )
+        if self.agreement.agreed or not self.agreement.seen:
             return None
         return self.agreement.problem()
 

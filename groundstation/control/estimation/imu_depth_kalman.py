@@ -48,9 +48,20 @@ class ImuKalmanParams:
         depth_sd_m: standard deviation of one depth reading, m.
         accel_psd: power spectral density of the IMU's acceleration error, (m/s^2)^2 / Hz.
         bias_psd: random walk of the acceleration bias, (m/s^2)^2 / s.
-        rate_var: variance of the vehicle's own vertical speed, (m/s)^2 (inf: not used).
+        rate_var: variance of the vehicle's own vertical speed, (m/s)^2 (inf: not used). Its
+            errors are slow (after a move ArduSub's EKF speed stays a few mm/s off for seconds),
+            so each report is worth less than its own noise says; yet it steadies the estimate
+            against the IMU. On ArduSub's SITL, 1e-3 instead of 1e-4 took the commissioned
+            BlueROV2's first dive from 4-9 mm of overshoot and a 1.2-1.5 cm dip 15-20 s later to
+            none (three runs), and its buoyancy step from 0.38-0.46 to 0.34-0.39 x ALT_HOLD; but the
+            commissioned Heavy's step from 0.39-0.41 to 0.60-0.66 x. The default stays 1e-4.
         rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed).
         initial_bias_sd: bias uncertainty at the start, m/s^2.
+        ready_bias_sd: bias uncertainty below which a dive may rely on the estimate, m/s^2
+            (``depth_fusion.DepthFusion.readiness``). The filter starts knowing nothing of the bias
+            (``initial_bias_sd``) and learns it from the readings: with 10 Hz readings of 1.1 cm of
+            noise, at rest, it is known to 1 mm/s^2 after about 6 s; carried through a 4 s dive,
+            1 mm/s^2 is at most 8 mm of depth before the readings correct it.
         imu_gap_s: an IMU stamp step longer than this is a gap (no increment used across it), s.
     """
 
@@ -60,10 +71,11 @@ class ImuKalmanParams:
     rate_var: float = 1e-4
     rate_rel_sd: float = 1.0
     initial_bias_sd: float = 0.05
+    ready_bias_sd: float = 0.001
     imu_gap_s: float = 0.25
 
     def __post_init__(self) -> None:
-        for name in ("depth_sd_m", "accel_psd", "rate_var", "initial_bias_sd", "imu_gap_s"):
+        for name in ("depth_sd_m", "accel_psd", "rate_var", "initial_bias_sd", "ready_bias_sd", "imu_gap_s"):
             value = getattr(self, name)
             if not (value > 0.0 and not math.isnan(value)):
                 raise ValueError(f"imu filter {name} must be > 0, got {value}")
@@ -85,6 +97,11 @@ class ImuKalmanState(NamedTuple):
     bias_m_s2: float
     t_s: float
     p: tuple[float, ...]
+
+    @property
+    def bias_sd_m_s2(self) -> float:
+        """Standard deviation of the bias estimate, m/s^2."""
+        return math.sqrt(max(self.p[8], 0.0))
 
 
 def start(p: ImuKalmanParams, depth_m: float, rate_m_s: float, t_s: float) -> ImuKalmanState:
