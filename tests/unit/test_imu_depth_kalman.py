@@ -261,3 +261,31 @@ def test_predict_is_the_kalman_propagation_f_p_ft_plus_q() -> None:
     np.testing.assert_allclose(np.array(s2.p).reshape(3, 3), f @ p0 @ f.T + q, atol=1e-15)
     assert s2.depth_rate_m_s == pytest.approx(0.1 + dv - 0.01 * dt)
     assert s2.depth_m == pytest.approx(1.0 + dt * (0.1 + s2.depth_rate_m_s) / 2)
+
+
+def test_after_a_move_the_vehicles_speed_counts_less_for_the_memorys_time() -> None:
+    """The recent speed is the peak of |w|, decaying over ``rate_memory_s``; the vehicle's speed report
+    is weighted by the larger of it and the present speed: at rest right after a 0.3 m/s move it
+    hardly moves the estimate, 60 s later (or with no memory) it moves it as at rest."""
+    settled = (1e-5, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-6)  # a filter that has run a while
+
+    def stop_then_rest(params: kf.ImuKalmanParams, rest_s: float) -> kf.ImuKalmanState:
+        s = kf.ImuKalmanState(1.0, 0.3, 0.0, 0.0, settled, 0.3)
+        s = kf.predict(params, s, -0.3, 0.1, params.accel_psd)  # the IMU says it stopped
+        for k in range(int(round(rest_s / 0.1))):
+            s = kf.predict(params, s, 0.0, 0.1 * (k + 2), params.accel_psd)
+        return s
+
+    def pull(s: kf.ImuKalmanState, params: kf.ImuKalmanParams) -> float:
+        """How far a report 1 cm/s off moves the estimate's rate, m/s."""
+        return kf.rate(params, s, s.depth_rate_m_s + 0.01).depth_rate_m_s - s.depth_rate_m_s
+
+    memory, forgetful = kf.ImuKalmanParams(rate_memory_s=10.0), kf.ImuKalmanParams(rate_memory_s=0.0)
+    just_stopped = stop_then_rest(memory, 0.0)
+    assert just_stopped.depth_rate_m_s == pytest.approx(0.0, abs=1e-9)
+    assert just_stopped.recent_speed_m_s == pytest.approx(0.3 * math.exp(-0.01), rel=1e-6)
+    assert stop_then_rest(forgetful, 0.0).recent_speed_m_s == pytest.approx(0.0, abs=1e-9)
+    assert pull(just_stopped, memory) < 0.05 * pull(stop_then_rest(forgetful, 0.0), forgetful)
+    later = stop_then_rest(memory, 60.0)
+    assert later.recent_speed_m_s == pytest.approx(0.3 * math.exp(-6.01), rel=1e-3)
+    assert pull(later, memory) == pytest.approx(pull(stop_then_rest(forgetful, 60.0), forgetful), rel=0.1)

@@ -22,10 +22,12 @@ differences)::
 
 A depth reading z_m taken at t_m <= t is brought forward along the rate
 (y = z_m + (t - t_m) w - z: the reading measures z - (t - t_m) w, H = (1, -(t - t_m), 0)); the vehicle's own vertical
-speed, when given, corrects w with variance ``rate_var + (rate_rel_sd w)^2``:
-the EKF's speed lags a fast motion (on the SITL it was 0.1 m/s off in a
-dive at 0.4 m/s), so while the vehicle moves fast the filter leans on its
-IMU, and the EKF's error does not become a false bias. Without fresh IMU
+speed, when given, corrects w with variance ``rate_var + (rate_rel_sd w_r)^2``,
+w_r the larger of |w| and the recent speed (its peak, decaying over
+``rate_memory_s``): the EKF's speed lags a fast motion (on the SITL it was
+0.1 m/s off in a dive at 0.4 m/s) and stays a few mm/s off for seconds after
+it, so while and after the vehicle moves fast the filter leans on its IMU, and
+the EKF's error does not become a false bias or a false motion. Without fresh IMU
 samples the filter predicts with dv = 0 and the process noise of
 ``no_imu_accel_psd`` (the loop then normally uses the complementary filter:
 ``depth_fusion``).
@@ -48,14 +50,17 @@ class ImuKalmanParams:
         depth_sd_m: standard deviation of one depth reading, m.
         accel_psd: power spectral density of the IMU's acceleration error, (m/s^2)^2 / Hz.
         bias_psd: random walk of the acceleration bias, (m/s^2)^2 / s.
-        rate_var: variance of the vehicle's own vertical speed, (m/s)^2 (inf: not used). Its
-            errors are slow (after a move ArduSub's EKF speed stays a few mm/s off for seconds),
-            so each report is worth less than its own noise says; yet it steadies the estimate
-            against the IMU. On ArduSub's SITL, 1e-3 instead of 1e-4 took the commissioned
-            BlueROV2's first dive from 4-9 mm of overshoot and a 1.2-1.5 cm dip 15-20 s later to
-            none (three runs), and its buoyancy step from 0.38-0.46 to 0.34-0.39 x ALT_HOLD; but the
-            commissioned Heavy's step from 0.39-0.41 to 0.60-0.66 x. The default stays 1e-4.
-        rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed).
+        rate_var: variance of the vehicle's own vertical speed at rest, (m/s)^2 (inf: not used). On
+            ArduSub's SITL, weighting it less at every speed (1e-3) spared the BlueROV2's first dive
+            but cost the Heavy's buoyancy step (0.35-0.40 x ALT_HOLD at 1e-4, 0.60-0.66 x at 1e-3);
+            ``rate_memory_s`` weights it less only after a move.
+        rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed:
+            with the larger of the present speed and the recent one, ``rate_memory_s``).
+        rate_memory_s: how long a move's speed keeps inflating that variance, s: the speed's peak,
+            decaying over this time constant (0: the present speed only). After a move ArduSub's EKF
+            speed stays a few mm/s off for seconds; replayed over ArduSub's SITL flights, 10 s took
+            the estimate's error against the true depth over the 35 s after the first dive from
+            5.5-7.3 mm to 2.5-4.1 mm (four runs, both frames), the buoyancy step's within 0.2 mm.
         initial_bias_sd: bias uncertainty at the start, m/s^2.
         ready_bias_sd: bias uncertainty below which a dive may rely on the estimate, m/s^2
             (``depth_fusion.DepthFusion.readiness``). The filter starts knowing nothing of the bias
@@ -70,6 +75,7 @@ class ImuKalmanParams:
     bias_psd: float = 1e-9
     rate_var: float = 1e-4
     rate_rel_sd: float = 1.0
+    rate_memory_s: float = 10.0
     initial_bias_sd: float = 0.05
     ready_bias_sd: float = 0.001
     imu_gap_s: float = 0.25
@@ -79,7 +85,7 @@ class ImuKalmanParams:
             value = getattr(self, name)
             if not (value > 0.0 and not math.isnan(value)):
                 raise ValueError(f"imu filter {name} must be > 0, got {value}")
-        for name in ("bias_psd", "rate_rel_sd"):
+        for name in ("bias_psd", "rate_rel_sd", "rate_memory_s"):
             value = getattr(self, name)
             if not (value >= 0.0 and math.isfinite(value)):
                 raise ValueError(f"imu filter {name} must be finite and >= 0, got {value}")
@@ -90,13 +96,15 @@ NO_IMU_ACCEL_PSD = 1.0
 
 
 class ImuKalmanState(NamedTuple):
-    """Estimate at vehicle time ``t_s`` and its covariance (row-major 3x3)."""
+    """Estimate at vehicle time ``t_s``, its covariance (row-major 3x3) and the recent speed (the peak
+    of |w|, decaying over ``ImuKalmanParams.rate_memory_s``), m/s."""
 
     depth_m: float
     depth_rate_m_s: float
     bias_m_s2: float
     t_s: float
     p: tuple[float, ...]
+    recent_speed_m_s: float = 0.0
 
     @property
     def bias_sd_m_s2(self) -> float:
@@ -107,7 +115,8 @@ class ImuKalmanState(NamedTuple):
 def start(p: ImuKalmanParams, depth_m: float, rate_m_s: float, t_s: float) -> ImuKalmanState:
     """State on the first reading: the reading's depth, the given rate, no bias."""
     r = p.depth_sd_m * p.depth_sd_m
-    return ImuKalmanState(depth_m, rate_m_s, 0.0, t_s, (r, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0, p.initial_bias_sd**2))
+    p0 = (r, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0, p.initial_bias_sd**2)
+    return ImuKalmanState(depth_m, rate_m_s, 0.0, t_s, p0, abs(rate_m_s))
 
 
 def predict(p: ImuKalmanParams, s: ImuKalmanState, dv_m_s: float, t_s: float, accel_psd: float) -> ImuKalmanState:
@@ -134,7 +143,9 @@ def predict(p: ImuKalmanParams, s: ImuKalmanState, dv_m_s: float, t_s: float, ac
     n01 += q * dt * dt / 2.0
     n11 += q * dt
     n22 = p22 + p.bias_psd * dt
-    return ImuKalmanState(z_new, w_new, b, t_s, (n00, n01, a02, n01, n11, a12, a02, a12, n22))
+    memory = math.exp(-dt / p.rate_memory_s) if p.rate_memory_s > 0.0 else 0.0
+    recent = max(abs(w_new), s.recent_speed_m_s * memory)
+    return ImuKalmanState(z_new, w_new, b, t_s, (n00, n01, a02, n01, n11, a12, a02, a12, n22), recent)
 
 
 def _correct(s: ImuKalmanState, h: tuple[float, float, float], y: float, r: float) -> ImuKalmanState:
@@ -161,7 +172,9 @@ def _correct(s: ImuKalmanState, h: tuple[float, float, float], y: float, r: floa
         0.5 * (newp[5] + newp[7]),
         newp[8],
     )
-    return ImuKalmanState(s.depth_m + k[0] * y, s.depth_rate_m_s + k[1] * y, s.bias_m_s2 + k[2] * y, s.t_s, sym)
+    return ImuKalmanState(
+        s.depth_m + k[0] * y, s.depth_rate_m_s + k[1] * y, s.bias_m_s2 + k[2] * y, s.t_s, sym, s.recent_speed_m_s
+    )
 
 
 def depth(p: ImuKalmanParams, s: ImuKalmanState, depth_m: float, stamp_s: float) -> ImuKalmanState:
@@ -172,8 +185,9 @@ def depth(p: ImuKalmanParams, s: ImuKalmanState, depth_m: float, stamp_s: float)
 
 
 def rate(p: ImuKalmanParams, s: ImuKalmanState, rate_m_s: float) -> ImuKalmanState:
-    """The vehicle's own vertical speed (at the state's time)."""
+    """The vehicle's own vertical speed (at the state's time); its variance grows with the larger of the
+    present and the recent speed (``ImuKalmanParams.rate_memory_s``)."""
     if math.isinf(p.rate_var):
         return s
-    r = p.rate_var + (p.rate_rel_sd * s.depth_rate_m_s) ** 2
+    r = p.rate_var + (p.rate_rel_sd * max(abs(s.depth_rate_m_s), s.recent_speed_m_s)) ** 2
     return _correct(s, (0.0, 1.0, 0.0), rate_m_s - s.depth_rate_m_s, r)
