@@ -57,10 +57,12 @@ class ImuKalmanParams:
         rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed:
             with the larger of the present speed and the recent one, ``rate_memory_s``).
         rate_memory_s: how long a move's speed keeps inflating that variance, s: the speed's peak,
-            decaying over this time constant (0: the present speed only). After a move ArduSub's EKF
-            speed stays a few mm/s off for seconds; replayed over ArduSub's SITL flights, 10 s took
-            the estimate's error against the true depth over the 35 s after the first dive from
-            5.5-7.3 mm to 2.5-4.1 mm (four runs, both frames), the buoyancy step's within 0.2 mm.
+            decaying over this time constant (0, the default: the present speed only). After a move
+            ArduSub's EKF speed stays a few mm/s off for seconds; replayed over ArduSub's SITL
+            flights, 10 s took the estimate's error against the true depth over the 35 s after the
+            first dive from 5.5-7.3 mm to 2.3-4.1 mm (five runs, both frames). Flown on the
+            commissioned Heavy it took that dive from 13-17 mm of overshoot to 5 mm, but the
+            buoyancy step 35 s later from 0.35-0.41 to 0.58 x ALT_HOLD (the memory not yet gone).
         initial_bias_sd: bias uncertainty at the start, m/s^2.
         ready_bias_sd: bias uncertainty below which a dive may rely on the estimate, m/s^2
             (``depth_fusion.DepthFusion.readiness``). The filter starts knowing nothing of the bias
@@ -75,7 +77,7 @@ class ImuKalmanParams:
     bias_psd: float = 1e-9
     rate_var: float = 1e-4
     rate_rel_sd: float = 1.0
-    rate_memory_s: float = 10.0
+    rate_memory_s: float = 0.0
     initial_bias_sd: float = 0.05
     ready_bias_sd: float = 0.001
     imu_gap_s: float = 0.25
