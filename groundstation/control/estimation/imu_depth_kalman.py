@@ -52,7 +52,7 @@ class ImuKalmanParams:
         bias_psd: random walk of the acceleration bias, (m/s^2)^2 / s.
         rate_var: variance of the vehicle's own vertical speed at rest, (m/s)^2 (inf: not used). On
             ArduSub's SITL, weighting it less at every speed (1e-3) spared the BlueROV2's first dive
-            but cost the Heavy's buoyancy step (0.35-0.40 x ALT_HOLD at 1e-4, 0.60-0.66 x at 1e-3);
+            but cost the Heavy's buoyancy step (0.35-0.43 x ALT_HOLD at 1e-4, 0.60-0.66 x at 1e-3);
             ``rate_memory_s`` weights it less only after a move.
         rate_rel_sd: relative error of the vehicle's speed, 1 (its variance grows with the speed:
             with the larger of the present speed and the recent one, ``rate_memory_s``).
@@ -61,8 +61,8 @@ class ImuKalmanParams:
             ArduSub's EKF speed stays a few mm/s off for seconds; replayed over ArduSub's SITL
             flights, 10 s took the estimate's error against the true depth over the 35 s after the
             first dive from 5.5-7.3 mm to 2.3-4.1 mm (five runs, both frames). Flown on the
-            commissioned Heavy it took that dive from 13-17 mm of overshoot to 5 mm, but the
-            buoyancy step 35 s later from 0.35-0.41 to 0.58 x ALT_HOLD (the memory not yet gone).
+            commissioned Heavy it took that dive from 13-20 mm of overshoot to 3-5 mm, but the
+            buoyancy step 35 s later from 0.35-0.43 to 0.54-0.58 x ALT_HOLD (the memory not yet gone).
         initial_bias_sd: bias uncertainty at the start, m/s^2.
         ready_bias_sd: bias uncertainty below which a dive may rely on the estimate, m/s^2
             (``depth_fusion.DepthFusion.readiness``). The filter starts knowing nothing of the bias
