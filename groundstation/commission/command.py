@@ -815,7 +815,7 @@ def _say_water(m: dict[str, Any]) -> None:
         f"of specific gravity {m['depth_specific_gravity']:.3f} and the vehicle's is about "
         f"{m['water_specific_gravity']:.3f}; set BARO_SPEC_GRAV to it (fresh water 1.000, sea water about 1.024) "
         "and commission again: with the wrong water every depth change is that much off, and the depth "
-        "estimate, which trusts the IMU, rings after each one"
+        "estimate, which trusts the IMU, creeps after each one"
     )
 
 
