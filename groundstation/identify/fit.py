@@ -52,7 +52,8 @@ FloatArray = NDArray[np.float64]
 #: Relative standard error above which a parameter is flagged as not to be trusted.
 TRUST_REL_STDERR = 0.10
 #: Cap on the output-error solver's function evaluations, a guard against a fit that wanders: at the
-#: shipped tolerance our simulator's runs and .tlogs converge in tens.
+#: shipped tolerance the heave fits of our simulator's runs and .tlogs converge in tens; commission's yaw
+#: fit (its own 1e-6) took up to about 350, and one of its jackknife refits more than this (``_solve``).
 MAX_EVALUATIONS = 1000
 
 
