@@ -31,11 +31,10 @@ run: $(STAMP)
 	$(BIN)/groundstation
 
 # The real-time tests (the ArduSub firmware, the CPU-load test, sensor rates: tests/conftest.py)
-# run after the parallel part, one at a time, so the suite's other tests never starve them.
-# Each part ends with its 25 slowest tests, where the suite's time goes.
+# run one at a time beside the parallel part (tests/suite.py): they wait on clocks they do not
+# own and take about half a core. Each part ends with its 25 slowest tests.
 test: $(STAMP) $(MAVPROXY) lint typecheck docs
-	$(BIN)/python -m pytest $(PARALLEL) -m "not realtime" --durations=25
-	$(BIN)/python -m pytest -m realtime --durations=25
+	$(BIN)/python -m tests.suite --workers $(PYTEST_WORKERS) --realtime-log $(VENV)/realtime-tests.log
 
 # The quick loop while developing: unit, contract, architecture and command-line tests.
 test-fast: $(STAMP)

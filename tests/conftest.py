@@ -7,8 +7,8 @@ In parallel (``pytest -n 2 --dist loadgroup``, as ``make test`` runs it) each wo
 groups: by default a test module is one group, so its module fixtures (a firmware boot, an
 identification flight) are set up once; every test against the ArduSub firmware is one group
 (one firmware at a time); the test that loads every CPU with busy processes is a group of its
-own. The real-time tests (``REALTIME``) are left to a serial run after the parallel one
-(``make test``). Ports are the OS's free ones and firmware instances are chosen free
+own. The real-time tests (``REALTIME``) are left to a serial run beside the parallel one
+(``make test``: ``tests/suite.py``). Ports are the OS's free ones and firmware instances are chosen free
 (``drivers.ardusub.sitl.free_instance``), so two workers never share one.
 """
 
@@ -40,8 +40,9 @@ GROUPS = {
 
 REALTIME = ("firmware", "integration/test_failsafe_under_load.py", "contract/test_sim_zenoh.py::test_realtime")
 """Tests that fly in real time against a clock they do not own (the ArduSub firmware, CPU-bound processes
-started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them after the parallel part,
-one at a time, so the suite's own other tests never starve them."""
+started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them one at a time beside the
+parallel part (``tests/suite.py``), so they never compete with each other for one firmware's ports or
+one machine's idle core."""
 
 
 LONG_FIRST = (
