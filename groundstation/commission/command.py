@@ -39,7 +39,7 @@ from groundstation.config.load import ConfigError, depth_rating_m, list_vehicles
 from groundstation.config.reference import reference_limits
 from groundstation.control.estimation.depth_fusion import fusion_params
 from groundstation.core.imu import GRAVITY_M_S2
-from groundstation.core.model import heave_params, yaw_params
+from groundstation.core.model import heave_params
 from groundstation.core.types import parse_axes
 from groundstation.identify.fit import IdentifyError
 from groundstation.runtime.ardusub_setup import mavlink_link_options
@@ -63,7 +63,12 @@ depth at the commissioning flight's holds (which follow open-loop excitations) 1
 frames, yet held the buoyancy step at 0.46-0.57 x ALT_HOLD on the Heavy where 1e-11 held it at 0.39-0.41 x;
 the flight's scores are reported beside it."""
 WC_YAW_RAD_S = 2.0
-"""The commissioned yaw gains: PD at this bandwidth on the fitted yaw inertia (as the yaw excitation flew)."""
+"""The commissioned yaw gains: PD at this bandwidth on the written preset's yaw inertia (the fitted one
+when its fit is trusted, else the base's), as the yaw excitation flew. On ArduSub's SITL 4 rad/s
+held the BlueROV2's heading through the sway input better (2.2-2.4 deg sd against 3.1-4.2) at no cost
+to depth, but cost the Heavy's buoyancy step (0.47-0.55 x ALT_HOLD against 0.35-0.43, twice the heave
+force sd): both frames' yaw fits were untrusted, so the gains stood on the base's inertia, which on
+the Heavy is above the fit's whole interval."""
 START_WC_RAD_S = 6.0
 START_WO_RAD_S = 20.0
 """Where the search of RPD's and PD's heave gains starts on the fitted mass: the best configuration measured
@@ -148,9 +153,9 @@ class PlanProgress:
 
 def _start_gains(controller: str, params: Any) -> dict[str, Any]:
     """The search's start: for PD and RPD the best configuration measured on the SITL, on the fitted mass."""
-    m, iz = heave_params(params).mass_kg, yaw_params(params).mass_kg
-    yaw = {"kp_yaw_nm_rad": iz * WC_YAW_RAD_S**2, "kd_yaw_nm_s_rad": 2.0 * iz * WC_YAW_RAD_S}
-    pd = {"kp_n_m": m * START_WC_RAD_S**2, "kd_n_s_m": 2.0 * m * START_WC_RAD_S, "kd_filter_hz": 0.0, **yaw}
+    m = heave_params(params).mass_kg
+    pd = {"kp_n_m": m * START_WC_RAD_S**2, "kd_n_s_m": 2.0 * m * START_WC_RAD_S, "kd_filter_hz": 0.0}
+    pd.update(_yaw_gains(params))
     if controller == "pd":
         return pd
     if controller == "rpd":
@@ -422,6 +427,24 @@ def _axes_source(frame: str) -> str:
             "limit-cycled on ArduSub's SITL (--axes z,roll,pitch,yaw once they are identified)"
         )
     return why
+
+
+YAW_GAINS = ("kp_yaw_nm_rad", "kd_yaw_nm_s_rad")
+
+
+def _yaw_gains(params: Any) -> dict[str, float]:
+    """PD on the yaw axis at ``WC_YAW_RAD_S``, critically damped, on ``params``' yaw inertia (I_z - N_r)."""
+    pd = pd_gains(params, WC_YAW_RAD_S)
+    return {k: pd[k] for k in YAW_GAINS}
+
+
+def _on_written_yaw(gains: dict[str, Any], preset: Path) -> dict[str, Any]:
+    """Each controller's tuned gains with the yaw gains on the yaw inertia ``preset`` was written with.
+
+    The twin tunes heave while the yaw fit still runs, so the search starts (and keeps) yaw gains on
+    the base's inertia; once the fit is written (where trusted) they are set on it."""
+    yaw = _yaw_gains(load_vehicle(preset))
+    return {c: {**g, **{k: yaw[k] for k in YAW_GAINS if k in g}} for c, g in gains.items()}
 
 
 def _tune(preset: Path, m: dict[str, Any], args: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -759,9 +782,10 @@ def _flown(
     _say_fit(None, yaw, base)
     _save(state_path, state)
     gains = {c: _gains_table(c, r["gains"]) for c, r in state["tune"]["controllers"].items()}
-    _write_preset(
-        preset, args, base, state, heave, yaw, gains, f"tuned on the twin ({state['tune']['budget']} runs each)"
-    )
+    source = f"tuned on the twin ({state['tune']['budget']} runs each)"
+    _write_preset(preset, args, base, state, heave, yaw, gains, source)
+    gains = _on_written_yaw(gains, preset)  # read back: the yaw inertia the preset flies with
+    _write_preset(preset, args, base, state, heave, yaw, gains, source)
     say(f"wrote {preset}")
     if not args.no_verify:
         state["verify"] = timed("verify", lambda: _verify(session, preset, args, state))

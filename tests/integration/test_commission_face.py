@@ -15,10 +15,13 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 from drivers.host.ports import free_endpoint, free_port
+from groundstation.commission.command import WC_YAW_RAD_S
 from groundstation.config.flight import resolve_flight
 from groundstation.config.load import load_vehicle
-from groundstation.core.model import heave_params
+from groundstation.core.model import heave_params, yaw_params
 from groundstation.launch.sim_process import SimProcess
 
 BASE = "ardusub_sitl"
@@ -71,6 +74,11 @@ def test_commission_on_the_simulators_mavlink_face_writes_a_flyable_preset(tmp_p
     s = resolve_flight(preset, "mavlink:udpin:127.0.0.1:1", {})
     assert s.axes == "z,yaw" and s.fusion["mode"] == "imu" and 0.0 < s.actuation_delay_s < 0.2
     assert "rpd" in s.inline_gains and s.sources["axes"].startswith("preset ")
+    iz = yaw_params(params).mass_kg  # the yaw PD stands on the inertia the preset flies with (fitted or base)
+    for controller in ("rpd", "pd"):
+        gains = s.inline_gains[controller]
+        assert gains["kp_yaw_nm_rad"] == pytest.approx(iz * WC_YAW_RAD_S**2, rel=1e-3), gains
+        assert gains["kd_yaw_nm_s_rad"] == pytest.approx(2.0 * iz * WC_YAW_RAD_S, rel=1e-3), gains
     # the filter's density is the accelerometer's noise at rest (at least the floor),
     # its bias random walk one of the candidates scored, the tilt correction the one flown
     assert s.fusion["imu_accel_psd"] >= 1e-8 and s.fusion["imu_bias_psd"] in (1e-11, 1e-10, 1e-9), s.fusion
