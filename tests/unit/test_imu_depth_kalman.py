@@ -113,17 +113,21 @@ def test_an_imu_gap_is_not_integrated_across() -> None:
     assert np.std(r["depth_err"][later]) < 0.004
 
 
-def test_predict_and_correct_keep_the_covariance_symmetric_and_positive() -> None:
-    p = kf.ImuKalmanParams()
+@pytest.mark.parametrize("rate_error_sd", [0.0, 0.005])
+def test_predict_and_correct_keep_the_covariance_symmetric_and_positive(rate_error_sd: float) -> None:
+    """Positive definite over the states in use: (z, w, b), and e when it has a variance."""
+    p = kf.ImuKalmanParams(rate_error_sd_m_s=rate_error_sd)
     s = kf.start(p, 1.0, 0.0, 0.0)
     for k in range(1, 500):
         s = kf.predict(p, s, 0.0, 0.01 * k, p.accel_psd)
         if k % 10 == 0:
             s = kf.depth(p, s, 1.0, 0.01 * k - 0.005)
         s = kf.rate(p, s, 0.0)
-    m = np.array(s.p).reshape(3, 3)
+    m = np.array(s.p).reshape(4, 4)
     np.testing.assert_allclose(m, m.T)
-    assert np.all(np.linalg.eigvalsh(m) > 0)
+    used = 4 if rate_error_sd > 0.0 else 3
+    assert np.all(np.linalg.eigvalsh(m[:used, :used]) > 0)
+    assert used == 4 or not np.any(m[3])
 
 
 def test_params_are_checked_and_set_by_name() -> None:
@@ -247,27 +251,69 @@ def test_the_link_corrects_the_vehicles_wrong_tilt_in_the_vertical_acceleration(
 
 
 def test_predict_is_the_kalman_propagation_f_p_ft_plus_q() -> None:
-    """The hand-expanded covariance step equals F P F^T + Q written out with numpy."""
-    p = kf.ImuKalmanParams(bias_psd=1e-6)
-    a = np.random.default_rng(1).normal(size=(3, 3))
+    """The hand-expanded covariance step equals F P F^T + Q written out with numpy (the speed error a
+    Gauss-Markov process: phi = exp(-dt / tau), its variance held at sigma^2)."""
+    p = kf.ImuKalmanParams(bias_psd=1e-6, rate_error_sd_m_s=0.005)
+    a = np.random.default_rng(1).normal(size=(4, 4))
     p0 = a @ a.T
-    s = kf.ImuKalmanState(1.0, 0.1, 0.01, 0.0, tuple(p0.ravel()))
+    s = kf.ImuKalmanState(1.0, 0.1, 0.01, 0.0, tuple(p0.ravel()), 0.0, 0.002)
     dt, dv = 0.013, 0.02
     s2 = kf.predict(p, s, dv, dt, p.accel_psd)
-    f = np.array([[1.0, dt, -dt * dt / 2], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]])
-    q = p.accel_psd * np.array([[dt**3 / 3, dt**2 / 2, 0], [dt**2 / 2, dt, 0], [0, 0, 0]]) + np.diag(
-        [0.0, 0.0, p.bias_psd * dt]
-    )
-    np.testing.assert_allclose(np.array(s2.p).reshape(3, 3), f @ p0 @ f.T + q, atol=1e-15)
+    phi = math.exp(-dt / p.rate_error_tau_s)
+    f = np.array([[1.0, dt, -dt * dt / 2, 0.0], [0.0, 1.0, -dt, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, phi]])
+    q = np.zeros((4, 4))
+    q[:2, :2] = p.accel_psd * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    q[2, 2], q[3, 3] = p.bias_psd * dt, p.rate_error_sd_m_s**2 * (1.0 - phi * phi)
+    np.testing.assert_allclose(np.array(s2.p).reshape(4, 4), f @ p0 @ f.T + q, atol=1e-15)
     assert s2.depth_rate_m_s == pytest.approx(0.1 + dv - 0.01 * dt)
     assert s2.depth_m == pytest.approx(1.0 + dt * (0.1 + s2.depth_rate_m_s) / 2)
+    assert s2.rate_error_m_s == pytest.approx(0.002 * phi)
+
+
+def test_without_a_speed_error_it_is_the_three_state_filter() -> None:
+    """sigma = 0: the speed's error stays 0 with no variance and the filter is the (z, w, b) one: a rate
+    report moves the estimate as the three-state update does (its gain p_ww / (p_ww + r))."""
+    p = kf.ImuKalmanParams()
+    assert p.rate_error_sd_m_s == 0.0  # the default
+    s = kf.start(p, 1.0, 0.0, 0.0)
+    for k in range(1, 200):
+        s = kf.predict(p, s, 0.0, 0.01 * k, p.accel_psd)
+        if k % 10 == 0:
+            s = kf.depth(p, s, 1.0, 0.01 * k)
+    assert s.rate_error_m_s == 0.0 and all(s.p[4 * i + 3] == 0.0 for i in range(4))
+    p_ww = s.p[5]
+    moved = kf.rate(p, s, 0.01).depth_rate_m_s - s.depth_rate_m_s
+    assert moved == pytest.approx((0.01 - s.depth_rate_m_s) * p_ww / (p_ww + p.rate_var), rel=1e-9)
+
+
+def test_a_steady_error_of_the_vehicles_speed_is_learnt_not_taken_as_motion() -> None:
+    """At rest the vehicle's speed report is 5 mm/s off for 30 s (ArduSub's EKF after a move): the error
+    state takes it and the depth stays put, where the three-state filter leans on the report and the
+    depth drifts until the readings pull it back."""
+
+    def drift(params: kf.ImuKalmanParams) -> float:
+        s = kf.start(params, 1.0, 0.0, 0.0)
+        worst = 0.0
+        for k in range(1, 6001):
+            t = 0.01 * k
+            s = kf.predict(params, s, 0.0, t, params.accel_psd)
+            if k % 10 == 0:
+                s = kf.depth(params, s, 1.0, t)  # the readings say it does not move (noise-free here)
+            s = kf.rate(params, s, 0.005 if t > 30.0 else 0.0)
+            if t > 30.0:
+                worst = max(worst, abs(s.depth_m - 1.0))
+        return worst
+
+    with_error, three_state = drift(kf.ImuKalmanParams(rate_error_sd_m_s=0.005)), drift(kf.ImuKalmanParams())
+    print(f"worst depth drift: {1e3 * with_error:.2f} mm with the error state, {1e3 * three_state:.2f} mm without")
+    assert with_error < 0.5 * three_state
 
 
 def test_after_a_move_the_vehicles_speed_counts_less_for_the_memorys_time() -> None:
     """The recent speed is the peak of |w|, decaying over ``rate_memory_s``; the vehicle's speed report
     is weighted by the larger of it and the present speed: at rest right after a 0.3 m/s move it
     hardly moves the estimate, 60 s later (or with no memory) it moves it as at rest."""
-    settled = (1e-5, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-6)  # a filter that has run a while
+    settled = tuple(np.diag([1e-5, 1e-4, 1e-6, 2.5e-5]).ravel())  # a filter that has run a while
 
     def stop_then_rest(params: kf.ImuKalmanParams, rest_s: float) -> kf.ImuKalmanState:
         s = kf.ImuKalmanState(1.0, 0.3, 0.0, 0.0, settled, 0.3)
