@@ -10,10 +10,10 @@ MAVPROXY := $(VENV)/.mavproxy
 
 .PHONY: run test test-fast lint typecheck docs docs-generate bench experiment experiment-multi study clean
 
-# The suite in parallel: three workers on a CI machine's two cores (many tests wait on clocks
-# they do not own: with one worker per core a third of the CPU sat idle), each taking whole groups
-# (a test module, or every firmware test: tests/conftest.py). PYTEST_WORKERS=0 runs it serially.
-PYTEST_WORKERS ?= 3
+# The suite in parallel: one worker per core of a CI machine (2), each taking whole groups
+# (a test module, or every firmware test: tests/conftest.py); three took as long, each test
+# slower. PYTEST_WORKERS=0 runs it serially.
+PYTEST_WORKERS ?= 2
 PARALLEL := $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup)
 
 $(STAMP): pyproject.toml

@@ -3,7 +3,7 @@ the groups the parallel suite keeps together.
 
 Everything here talks to 127.0.0.1 only, with multicast and gossip scouting off.
 
-In parallel (``pytest -n 3 --dist loadgroup``, as ``make test`` runs it) each worker takes whole
+In parallel (``pytest -n 2 --dist loadgroup``, as ``make test`` runs it) each worker takes whole
 groups: by default a test module is one group, so its module fixtures (a firmware boot, an
 identification flight) are set up once; every test against the ArduSub firmware is one group
 (one firmware at a time); the test that loads every CPU with busy processes is a group of its

@@ -35,7 +35,7 @@ def _parts(workers: int, extra: list[str]) -> tuple[list[str], list[str]]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tests.suite", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--workers", type=int, default=3, help="xdist workers of the parallel part (0: serial)")
+    ap.add_argument("--workers", type=int, default=2, help="xdist workers of the parallel part (0: serial)")
     ap.add_argument("--realtime-log", type=Path, default=Path(".venv/realtime-tests.log"))
     ap.add_argument("pytest_args", nargs="*", help="passed to both parts (after --)")
     args = ap.parse_args(argv)

@@ -138,7 +138,16 @@ def test_a_telemetry_gap_shorter_than_the_grace_resumes_by_itself_and_a_longer_o
             wait_for(lambda: loop.link.stats().sample_age_s < 0.05, 10.0, what="telemetry back")
             time.sleep(0.5)
             assert loop.safety.state == SafetyState.FAILSAFE, "a long loss must wait for the operator"
-            assert loop.handle("arm", {}, loop.clock())[0]
+            # the operator re-arms; on a loaded machine the newest sample may be past the 0.1 s
+            # staleness bound at the moment asked, and the request is refused saying so: asked again
+            answers: list[tuple[bool, str]] = []
+            wait_for(
+                lambda: answers.append(loop.handle("arm", {}, loop.clock())) or answers[-1][0],
+                10.0,
+                interval_s=0.05,
+                what="the operator's re-arm accepted",
+                detail=lambda: f"last answer {answers[-1] if answers else None}",
+            )
             runner.stop()
     finally:
         sim.stop()
