@@ -20,6 +20,7 @@ from groundstation.runtime.loop import ControlLoop, LoopConfig
 from groundstation.runtime.safety import SafetyConfig
 from sim_vehicle.inproc import InProcessLink
 from sim_vehicle.scenario import load_scenario
+from tests.helpers import wait_for
 
 
 @contextmanager
@@ -94,6 +95,27 @@ class LoopThread:
         assert not self.thread.is_alive(), "control loop thread did not stop"
         if self.error is not None:
             raise self.error
+
+
+def operator_rearms(loop: ControlLoop, timeout_s: float = 10.0) -> str:
+    """The operator's arm request, asked again until accepted (the loop running on another thread);
+    returns the accepted answer's reason. On a loaded machine the newest sample may be past the
+    staleness bound at the moment asked: the request is then refused, saying so, as the product
+    should."""
+    answers: list[tuple[bool, str]] = []
+
+    def accepted() -> bool:
+        answers.append(loop.handle("arm", {}, loop.clock()))
+        return answers[-1][0]
+
+    wait_for(
+        accepted,
+        timeout_s,
+        interval_s=0.05,
+        what="the operator's arm request accepted",
+        detail=lambda: f"{len(answers)} asked, the last answer {answers[-1] if answers else None}",
+    )
+    return answers[-1][1]
 
 
 class Records:

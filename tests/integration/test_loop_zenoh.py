@@ -23,7 +23,7 @@ from groundstation.logs.csv_recorder import read_log
 from groundstation.runtime.safety import SafetyState
 from groundstation.runtime.timing import freeze_gc, tune_process
 from tests.helpers import wait_for
-from tests.integration.loop_helpers import LoopThread, loop_against
+from tests.integration.loop_helpers import LoopThread, loop_against, operator_rearms
 
 SWITCH_BOUND_N = 2.0
 """Documented bound on the heave-force step at a PD <-> RPD switch (docs/guides/multi-axis.md)."""
@@ -143,8 +143,7 @@ def test_simulator_killed_gives_failsafe_then_recovers_and_waits_for_rearm(tmp_p
             )
             time.sleep(0.3)
             assert loop.safety.state == SafetyState.FAILSAFE, "must wait for the operator to re-arm"
-            ok, reason = loop.handle("arm", {}, loop.clock())
-            assert ok, reason
+            operator_rearms(loop)
             _wait_state(loop, SafetyState.ARMED, 15.0)
             runner.stop()
     finally:

@@ -18,7 +18,7 @@ from groundstation.runtime.operator import ZenohOperatorPort
 from groundstation.runtime.safety import SafetyState
 from groundstation.tui.client import LoopClient
 from tests.helpers import wait_for
-from tests.integration.loop_helpers import LoopThread, inproc_loop, loop_against
+from tests.integration.loop_helpers import LoopThread, inproc_loop, loop_against, operator_rearms
 
 CSV = "t_s,z_m\n0,0.3\n5,0.8\n10,0.8\n"
 
@@ -138,16 +138,7 @@ def test_a_telemetry_gap_shorter_than_the_grace_resumes_by_itself_and_a_longer_o
             wait_for(lambda: loop.link.stats().sample_age_s < 0.05, 10.0, what="telemetry back")
             time.sleep(0.5)
             assert loop.safety.state == SafetyState.FAILSAFE, "a long loss must wait for the operator"
-            # the operator re-arms; on a loaded machine the newest sample may be past the 0.1 s
-            # staleness bound at the moment asked, and the request is refused saying so: asked again
-            answers: list[tuple[bool, str]] = []
-            wait_for(
-                lambda: answers.append(loop.handle("arm", {}, loop.clock())) or answers[-1][0],
-                10.0,
-                interval_s=0.05,
-                what="the operator's re-arm accepted",
-                detail=lambda: f"last answer {answers[-1] if answers else None}",
-            )
+            operator_rearms(loop)
             runner.stop()
     finally:
         sim.stop()
