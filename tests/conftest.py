@@ -41,8 +41,8 @@ GROUPS = {
 REALTIME = ("firmware", "integration/test_failsafe_under_load.py", "contract/test_sim_zenoh.py::test_realtime")
 """Tests that fly in real time against a clock they do not own (the ArduSub firmware, CPU-bound processes
 started on purpose, sensor rates): marked ``realtime``; ``make test`` runs them one at a time beside the
-parallel part (``tests/suite.py``), so they never compete with each other for one firmware's ports or
-one machine's idle core."""
+parallel part (``tests/suite.py``): together they take about half a core, and two firmwares, or the
+CPU-bound processes beside a firmware, would compete for what the parallel part leaves."""
 
 
 LONG_FIRST = (
