@@ -77,9 +77,10 @@ class ImuKalmanParams:
             the estimate's error against the true depth over the 35 s after the first dive from
             5.5-6.4 mm to 3.7-5.3 mm (four runs, both frames), the step's unchanged. Flown on the
             commissioned frames it took the first dive to 0-3 mm of overshoot, within 1 cm after
-            3.5-3.9 s (Heavy) and 8.4-9.0 s (BlueROV2, its water set for fresh), but held the buoyancy
-            step at 0.53-0.68 x ALT_HOLD on the Heavy (0.35-0.43 without) and 0.45-0.60 x on the
-            BlueROV2 (0.38-0.46): as every lower weight on the EKF's speed did, so it stays an option.
+            3.5-3.9 s (Heavy; BlueROV2 with its water set right 3.5-3.6 s, for fresh 8.4-9.0 s), but
+            held the buoyancy step at 0.53-0.68 x ALT_HOLD on the Heavy (0.35-0.43 without) and
+            0.45-0.60 x on the BlueROV2 (0.38-0.46): as every lower weight on the EKF's speed did, so
+            it stays an option.
         rate_error_tau_s: its time constant, s.
         imu_gap_s: an IMU stamp step longer than this is a gap (no increment used across it), s.
     """
