@@ -97,11 +97,10 @@ class LoopThread:
             raise self.error
 
 
-def operator_rearms(loop: ControlLoop, timeout_s: float = 10.0) -> str:
-    """The operator's arm request, asked again until accepted (the loop running on another thread);
-    returns the accepted answer's reason. On a loaded machine the newest sample may be past the
-    staleness bound at the moment asked: the request is then refused, saying so, as the product
-    should."""
+def operator_rearms(loop: ControlLoop, timeout_s: float = 10.0) -> None:
+    """The operator's arm request, asked again until accepted (the loop running on another thread).
+    On a loaded machine the newest sample may be past the staleness bound at the moment asked: the
+    request is then refused, saying so, as the product should."""
     answers: list[tuple[bool, str]] = []
 
     def accepted() -> bool:
@@ -115,7 +114,6 @@ def operator_rearms(loop: ControlLoop, timeout_s: float = 10.0) -> str:
         what="the operator's arm request accepted",
         detail=lambda: f"{len(answers)} asked, the last answer {answers[-1] if answers else None}",
     )
-    return answers[-1][1]
 
 
 class Records:
